@@ -1,0 +1,125 @@
+//! The equations of motion: the paper's eqs. (1)–(14), as a pure function of state and input.
+
+use nalgebra::{Matrix3, Vector3};
+
+use crate::params::Params;
+use crate::state::{N_INPUTS, P, PHI, PSI, Q, R, StateVector, THETA, U, V, W};
+
+/// The generalised forces of eq. (7): roll, pitch and yaw torques (N·m) and total thrust (N).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Wrench {
+    /// u_φ = l (F2 − F4), N·m (eq. 2).
+    pub roll: f64,
+    /// u_θ = l (F3 − F1), N·m (eq. 3).
+    pub pitch: f64,
+    /// u_ψ = c (F2 − F1 + F4 − F3), N·m (eq. 4).
+    pub yaw: f64,
+    /// u_T = F1 + F2 + F3 + F4, N.
+    pub thrust: f64,
+}
+
+/// Eq. (7): rotor thrusts to generalised forces.
+pub fn mix(params: &Params, f: &[f64; N_INPUTS]) -> Wrench {
+    let l = params.arm_length;
+    let c = params.yaw_coefficient;
+    Wrench {
+        roll: l * (f[1] - f[3]),
+        pitch: l * (f[2] - f[0]),
+        yaw: c * (f[1] - f[0] + f[3] - f[2]),
+        thrust: f[0] + f[1] + f[2] + f[3],
+    }
+}
+
+/// Rotor thrusts clamped to the actuator range [0, F_max].
+pub fn saturate(params: &Params, f: &[f64; N_INPUTS]) -> [f64; N_INPUTS] {
+    f.map(|fi| fi.clamp(0.0, params.max_thrust))
+}
+
+/// Rotor speeds Ω_i = sqrt(F_i / k_f), rad/s, for thrusts already in [0, F_max].
+pub fn rotor_speeds(params: &Params, f: &[f64; N_INPUTS]) -> [f64; N_INPUTS] {
+    f.map(|fi| (fi.max(0.0) / params.thrust_coefficient).sqrt())
+}
+
+/// Residual rotor speed Ω_r = Σ (−1)^i Ω_i of eq. (14) (rotors 2 and 4 counted positive), rad/s.
+pub fn residual_rotor_speed(params: &Params, f: &[f64; N_INPUTS]) -> f64 {
+    let w = rotor_speeds(params, f);
+    -w[0] + w[1] - w[2] + w[3]
+}
+
+/// Body-to-earth rotation R = Rz(ψ)·Ry(θ)·Rx(φ) (ZYX Euler angles).
+pub fn body_to_earth(phi: f64, theta: f64, psi: f64) -> Matrix3<f64> {
+    let (sf, cf) = phi.sin_cos();
+    let (st, ct) = theta.sin_cos();
+    let (sp, cp) = psi.sin_cos();
+    Matrix3::new(
+        ct * cp,
+        sf * st * cp - cf * sp,
+        cf * st * cp + sf * sp,
+        ct * sp,
+        sf * st * sp + cf * cp,
+        cf * st * sp - sf * cp,
+        -st,
+        sf * ct,
+        cf * ct,
+    )
+}
+
+/// State derivative for thrusts `f` (used as given: saturate first, see [`saturate`]) and a roll
+/// disturbance `roll_disturbance` expressed as an angular acceleration (rad/s²).
+///
+/// Translational: eqs. (8)–(10) in the body frame, position rates by the body-to-earth rotation.
+/// Rotational: eqs. (11)–(13) with the torques of eq. (7) and the gyroscopic term of eq. (14).
+/// Euler-angle rates: the inverse of eq. (1), singular at θ = ±90° (the caller checks).
+pub fn derivatives(params: &Params, x: &StateVector, f: &[f64; N_INPUTS], roll_disturbance: f64) -> StateVector {
+    let (phi, theta, psi) = (x[PHI], x[THETA], x[PSI]);
+    let (u, v, w) = (x[U], x[V], x[W]);
+    let (p, q, r) = (x[P], x[Q], x[R]);
+    let g = params.gravity;
+    let (sf, cf) = phi.sin_cos();
+    let (st, ct) = theta.sin_cos();
+
+    let wrench = mix(params, f);
+    let (d_phi, d_theta) = if params.gyroscopic {
+        let omega_r = residual_rotor_speed(params, f);
+        (q * params.rotor_inertia * omega_r, -p * params.rotor_inertia * omega_r)
+    } else {
+        (0.0, 0.0)
+    };
+
+    let mut dx = StateVector::zeros();
+    let pos_rate = body_to_earth(phi, theta, psi) * Vector3::new(u, v, w);
+    dx[0] = pos_rate[0];
+    dx[1] = pos_rate[1];
+    dx[2] = pos_rate[2];
+    dx[U] = r * v - q * w - g * st;
+    dx[V] = p * w - r * u + g * sf * ct;
+    dx[W] = q * u - p * v + g * ct * cf - wrench.thrust / params.mass;
+    dx[PHI] = p + (sf * q + cf * r) * st / ct;
+    dx[THETA] = cf * q - sf * r;
+    dx[PSI] = (sf * q + cf * r) / ct;
+    dx[P] = ((params.iyy - params.izz) * q * r + wrench.roll + d_phi) / params.ixx + roll_disturbance;
+    dx[Q] = ((params.izz - params.ixx) * p * r + wrench.pitch + d_theta) / params.iyy;
+    dx[R] = ((params.ixx - params.iyy) * p * q + wrench.yaw) / params.izz;
+    dx
+}
+
+/// One classical RK4 step of length `h` with the input held constant.
+pub fn rk4_step(
+    params: &Params,
+    x: &StateVector,
+    f: &[f64; N_INPUTS],
+    roll_disturbance: f64,
+    h: f64,
+) -> StateVector {
+    let k1 = derivatives(params, x, f, roll_disturbance);
+    let k2 = derivatives(params, &(x + k1 * (h / 2.0)), f, roll_disturbance);
+    let k3 = derivatives(params, &(x + k2 * (h / 2.0)), f, roll_disturbance);
+    let k4 = derivatives(params, &(x + k3 * h), f, roll_disturbance);
+    x + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0)
+}
+
+/// Hover trim: the rotor thrusts that hold a level, resting quadcopter in equilibrium at any yaw
+/// (all four equal to m·g/4; yaw only rotates the frame).
+pub fn hover_trim(params: &Params) -> [f64; N_INPUTS] {
+    [params.hover_thrust_per_rotor(); N_INPUTS]
+}

@@ -1,0 +1,203 @@
+//! Physical and environmental parameters of the quadcopter.
+//!
+//! Every parameter carries its unit and its source: "paper table" for the values of the paper's Table
+//! "Quadcopter Model Parameters", "our choice" (with the reason) for what the paper leaves out.
+
+use serde::{Deserialize, Serialize};
+
+use crate::PlantError;
+
+/// Parameters of the plant. `Params::default()` is the paper's airframe in the paper's noisy environment
+/// (roll disturbance from 1 s and noisy sensors); [`Params::noise_free`] switches the environment off.
+///
+/// Deserialising fills missing fields from the defaults and refuses unknown ones, so a scenario file can
+/// override only what it changes. Always call [`Params::validate`] (done by [`crate::Plant::new`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Params {
+    /// Mass m, kg. Paper table: 0.8.
+    pub mass: f64,
+    /// Arm length l (rotor centre to centre of mass), m. Paper table: 0.2.
+    pub arm_length: f64,
+    /// Gravity g, m/s². Paper table: 9.81. Zero is allowed (torque-free tests).
+    pub gravity: f64,
+    /// Force-to-torque coefficient c of eq. (4), m. Paper table: 3.0e-5, printed as kg·m²; in eq. (4)
+    /// τ_ψ = c·(F2 − F1 + F4 − F3) it multiplies a force to give a torque, so it acts as a length. The
+    /// consequence: yaw authority is tiny (about 1e-4 N·m at hover differential thrusts), so yaw responds
+    /// slowly whatever the controller does.
+    pub yaw_coefficient: f64,
+    /// Body inertia about x, kg·m². Paper table: 2.28e-2.
+    pub ixx: f64,
+    /// Body inertia about y, kg·m². Paper table: 3.10e-2.
+    pub iyy: f64,
+    /// Body inertia about z, kg·m². Paper table: 4.40e-2.
+    pub izz: f64,
+    /// Rotor (motor + propeller) inertia I_m about its spin axis, kg·m². Paper table: 8.30e-5.
+    pub rotor_inertia: f64,
+    /// Thrust coefficient k_f in F = k_f·Ω², N·s²/rad². Our choice: 3.0e-6, a typical value for a
+    /// 0.8 kg quadcopter with 8–10 inch propellers; it puts hover at Ω ≈ 809 rad/s (7 700 rpm). Only the
+    /// gyroscopic term of eq. (14) uses it.
+    pub thrust_coefficient: f64,
+    /// Maximum thrust per rotor F_max, N. Our choice: 4.0, a thrust-to-weight ratio of about 2, common
+    /// for this class; must exceed the hover thrust per rotor m·g/4 (1.962 N by default).
+    pub max_thrust: f64,
+    /// Whether the propeller gyroscopic torque of eq. (14) acts. Our choice: on (the paper includes it);
+    /// off is for analytic tests such as torque-free rotation.
+    pub gyroscopic: bool,
+    /// Standard deviation of the attitude sensor noise (each Euler angle), rad. Our choice: 0.01
+    /// (0.57°), a typical AHRS; the paper says only "white noise".
+    pub noise_attitude: f64,
+    /// Standard deviation of the gyro noise (each body rate), rad/s. Our choice: 0.02, a consumer MEMS
+    /// gyro sampled at 1 kHz.
+    pub noise_rates: f64,
+    /// Standard deviation of the altitude sensor noise, m. Our choice: 0.1, a barometer.
+    pub noise_altitude: f64,
+    /// Standard deviation of the position sensor noise (each axis), m. Our choice: 0.1, RTK-GNSS or
+    /// motion capture class.
+    pub noise_position: f64,
+    /// Probability that a sensor group (attitude, rates, altitude, position) misses a sample, each
+    /// group drawn independently per sample, in [0, 1]. Our choice: 0 (the paper's "missing
+    /// measurements" are selectable, not default).
+    pub dropout_probability: f64,
+    /// Standard deviation of the roll disturbance, rad/s² (an angular acceleration d_φ added to eq. (11);
+    /// the torque is ixx times this). Paper: "white noise, μ = 0, σ = 1"; the paper calls d an
+    /// "angular acceleration disturbance", so we read σ = 1 in rad/s². Zero switches it off.
+    pub disturbance_std: f64,
+    /// Hold time of each disturbance sample, s: the white noise is a zero-order-held sequence of
+    /// independent draws. Our choice: 0.01 (the paper gives no bandwidth).
+    pub disturbance_hold: f64,
+    /// Time at which the roll disturbance starts, s. Paper: 1.
+    pub disturbance_start: f64,
+    /// Longest RK4 sub-step, s: a step of length h is integrated with ceil(h / max_internal_step) equal
+    /// sub-steps (and split where the disturbance changes). Our choice: 1e-3; the fastest closed-loop
+    /// modes are well below 100 rad/s, where RK4 at 1 ms is accurate to far better than sensor noise.
+    pub max_internal_step: f64,
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        Self {
+            mass: 0.8,
+            arm_length: 0.2,
+            gravity: 9.81,
+            yaw_coefficient: 3.0e-5,
+            ixx: 2.28e-2,
+            iyy: 3.10e-2,
+            izz: 4.40e-2,
+            rotor_inertia: 8.30e-5,
+            thrust_coefficient: 3.0e-6,
+            max_thrust: 4.0,
+            gyroscopic: true,
+            noise_attitude: 0.01,
+            noise_rates: 0.02,
+            noise_altitude: 0.1,
+            noise_position: 0.1,
+            dropout_probability: 0.0,
+            disturbance_std: 1.0,
+            disturbance_hold: 0.01,
+            disturbance_start: 1.0,
+            max_internal_step: 1e-3,
+        }
+    }
+}
+
+impl Params {
+    /// The paper's airframe with the environment switched off: no sensor noise, no dropout, no
+    /// disturbance (paper Figs. 2–3).
+    pub fn noise_free() -> Self {
+        Self::default().without_sensor_noise().without_disturbance()
+    }
+
+    /// The same parameters with every sensor noise level and the dropout probability set to zero.
+    pub fn without_sensor_noise(mut self) -> Self {
+        self.noise_attitude = 0.0;
+        self.noise_rates = 0.0;
+        self.noise_altitude = 0.0;
+        self.noise_position = 0.0;
+        self.dropout_probability = 0.0;
+        self
+    }
+
+    /// The same parameters with the roll disturbance switched off.
+    pub fn without_disturbance(mut self) -> Self {
+        self.disturbance_std = 0.0;
+        self
+    }
+
+    /// Thrust per rotor that balances gravity, N.
+    pub fn hover_thrust_per_rotor(&self) -> f64 {
+        self.mass * self.gravity / 4.0
+    }
+
+    /// Checks every parameter; the error names the first offending one.
+    pub fn validate(&self) -> Result<(), PlantError> {
+        let positive = [
+            ("mass", self.mass),
+            ("arm_length", self.arm_length),
+            ("ixx", self.ixx),
+            ("iyy", self.iyy),
+            ("izz", self.izz),
+            ("thrust_coefficient", self.thrust_coefficient),
+            ("max_thrust", self.max_thrust),
+            ("disturbance_hold", self.disturbance_hold),
+            ("max_internal_step", self.max_internal_step),
+        ];
+        let non_negative = [
+            ("gravity", self.gravity),
+            ("yaw_coefficient", self.yaw_coefficient),
+            ("rotor_inertia", self.rotor_inertia),
+            ("noise_attitude", self.noise_attitude),
+            ("noise_rates", self.noise_rates),
+            ("noise_altitude", self.noise_altitude),
+            ("noise_position", self.noise_position),
+            ("dropout_probability", self.dropout_probability),
+            ("disturbance_std", self.disturbance_std),
+            ("disturbance_start", self.disturbance_start),
+        ];
+        for (name, value) in positive.iter().chain(non_negative.iter()) {
+            if !value.is_finite() {
+                return Err(invalid(name, *value, "must be finite"));
+            }
+        }
+        for (name, value) in positive {
+            if value <= 0.0 {
+                return Err(invalid(name, value, "must be > 0"));
+            }
+        }
+        for (name, value) in non_negative {
+            if value < 0.0 {
+                return Err(invalid(name, value, "must be >= 0"));
+            }
+        }
+        if self.dropout_probability > 1.0 {
+            return Err(invalid("dropout_probability", self.dropout_probability, "must be <= 1"));
+        }
+        // A rigid body's principal inertias obey the triangle inequality; a violation is a typo.
+        for (name, value, a, b) in [
+            ("ixx", self.ixx, self.iyy, self.izz),
+            ("iyy", self.iyy, self.izz, self.ixx),
+            ("izz", self.izz, self.ixx, self.iyy),
+        ] {
+            if value > a + b {
+                return Err(invalid(
+                    name,
+                    value,
+                    "violates the triangle inequality of principal inertias (each <= sum of the other two)",
+                ));
+            }
+        }
+        let hover = self.hover_thrust_per_rotor();
+        if self.max_thrust <= hover {
+            return Err(PlantError::InvalidParameter {
+                name: "max_thrust",
+                value: self.max_thrust,
+                reason: format!("must exceed the hover thrust per rotor m*g/4 = {hover} N"),
+            });
+        }
+        Ok(())
+    }
+}
+
+fn invalid(name: &'static str, value: f64, reason: &str) -> PlantError {
+    PlantError::InvalidParameter { name, value, reason: reason.to_owned() }
+}

@@ -1,0 +1,246 @@
+//! The stateful plant: true state, time, actuators, the seeded disturbance and sensor noise.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+use serde::{Deserialize, Serialize};
+
+use crate::PlantError;
+use crate::dynamics::{rk4_step, saturate};
+use crate::params::Params;
+use crate::state::{N_INPUTS, P, PHI, PSI, Q, R, State, THETA, X, Y, Z};
+
+/// Smallest |cos θ| the Euler-angle kinematics accept; beyond it the inverse of eq. (1) blows up.
+const MIN_COS_THETA: f64 = 1e-6;
+
+/// RNG stream of the roll disturbance. Disturbance and sensors draw from separate streams of the same
+/// seed, so switching sensor noise on or off leaves the disturbance sequence unchanged.
+const STREAM_DISTURBANCE: u64 = 0;
+/// RNG stream of the sensors.
+const STREAM_SENSORS: u64 = 1;
+
+/// One sample of every sensor; `None` where the sensor group dropped out.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Measurement {
+    /// Measured Euler angles (φ, θ, ψ), rad.
+    pub attitude: Option<[f64; 3]>,
+    /// Measured body rates (p, q, r), rad/s.
+    pub rates: Option<[f64; 3]>,
+    /// Measured altitude h, m.
+    pub altitude: Option<f64>,
+    /// Measured NED position (x, y, z), m.
+    pub position: Option<[f64; 3]>,
+}
+
+/// The roll disturbance: a zero-order-held sequence of independent normal draws, one per hold
+/// interval j = floor((t − start) / hold). Draws are made in interval order whatever the step lengths
+/// the host uses, so the disturbance seen at a given time does not depend on how time was stepped.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct Disturbance {
+    rng: ChaCha8Rng,
+    /// Index of the interval `value` belongs to; `None` before the first draw.
+    interval: Option<u64>,
+    /// Current angular acceleration, rad/s².
+    value: f64,
+}
+
+impl Disturbance {
+    /// The value on interval `j`, drawing every interval up to `j` that was not drawn yet.
+    fn value_on_interval(&mut self, j: u64, std: f64) -> f64 {
+        while self.interval.is_none_or(|i| i < j) {
+            let z: f64 = self.rng.sample(StandardNormal);
+            self.value = std * z;
+            self.interval = Some(self.interval.map_or(0, |i| i + 1));
+        }
+        self.value
+    }
+}
+
+/// The quadcopter: parameters, true state, simulation time, the last applied (saturated) thrusts and
+/// the seeded random streams. Cloning or serialising it captures everything that affects the future,
+/// so a restored copy replays bit-identically.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Plant {
+    params: Params,
+    state: State,
+    time: f64,
+    thrust: [f64; N_INPUTS],
+    disturbance: Disturbance,
+    sensor_rng: ChaCha8Rng,
+}
+
+impl Plant {
+    /// A plant at `state` and time 0, with every random draw derived from `seed`.
+    pub fn new(params: Params, state: State, seed: u64) -> Result<Self, PlantError> {
+        params.validate()?;
+        check_state(&state)?;
+        let mut dist_rng = ChaCha8Rng::seed_from_u64(seed);
+        dist_rng.set_stream(STREAM_DISTURBANCE);
+        let mut sensor_rng = ChaCha8Rng::seed_from_u64(seed);
+        sensor_rng.set_stream(STREAM_SENSORS);
+        Ok(Self {
+            params,
+            state,
+            time: 0.0,
+            thrust: [0.0; N_INPUTS],
+            disturbance: Disturbance { rng: dist_rng, interval: None, value: 0.0 },
+            sensor_rng,
+        })
+    }
+
+    /// The parameters in use.
+    pub fn params(&self) -> &Params {
+        &self.params
+    }
+
+    /// The true state (not what the sensors see).
+    pub fn state(&self) -> &State {
+        &self.state
+    }
+
+    /// Replaces the true state (e.g. to start from a perturbation); rejected if not finite or singular.
+    pub fn set_state(&mut self, state: State) -> Result<(), PlantError> {
+        check_state(&state)?;
+        self.state = state;
+        Ok(())
+    }
+
+    /// Simulation time, s.
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// Rotor thrusts applied during the last step, after saturation, N.
+    pub fn applied_thrust(&self) -> [f64; N_INPUTS] {
+        self.thrust
+    }
+
+    /// Roll disturbance (angular acceleration, rad/s²) acting during the last sub-step.
+    pub fn roll_disturbance(&self) -> f64 {
+        if self.params.disturbance_std == 0.0 || self.disturbance.interval.is_none() {
+            0.0
+        } else {
+            self.disturbance.value
+        }
+    }
+
+    /// Advances the plant by `h` seconds with the commanded rotor thrusts held constant (zero-order
+    /// hold). Commands are saturated to [0, F_max]. The step is integrated by RK4 with sub-steps no
+    /// longer than `max_internal_step`, split where the disturbance sample changes.
+    ///
+    /// On error nothing changes: the state, time and random streams are those before the call.
+    pub fn step(&mut self, thrust_command: [f64; N_INPUTS], h: f64) -> Result<(), PlantError> {
+        if !(h.is_finite() && h > 0.0) {
+            return Err(PlantError::InvalidStepSize { h });
+        }
+        if let Some(i) = thrust_command.iter().position(|v| !v.is_finite()) {
+            return Err(PlantError::NonFiniteInput { rotor: i + 1, value: thrust_command[i] });
+        }
+        let p = &self.params;
+        let f = saturate(p, &thrust_command);
+        let mut disturbance = self.disturbance.clone();
+        let mut x = self.state.x;
+        let t_end = self.time + h;
+        let mut t = self.time;
+        while t < t_end {
+            let (seg_end, d) = if p.disturbance_std > 0.0 {
+                let seg_end = next_disturbance_change(p, t).filter(|b| *b < t_end - boundary_tol(p));
+                let seg_end = seg_end.unwrap_or(t_end);
+                let mid = 0.5 * (t + seg_end);
+                let d = if mid < p.disturbance_start {
+                    0.0
+                } else {
+                    // Non-negative and finite: `mid` is past the start and both are finite.
+                    let j = ((mid - p.disturbance_start) / p.disturbance_hold).floor() as u64;
+                    disturbance.value_on_interval(j, p.disturbance_std)
+                };
+                (seg_end, d)
+            } else {
+                (t_end, 0.0)
+            };
+            let len = seg_end - t;
+            let n = (len / p.max_internal_step).ceil().max(1.0);
+            let hs = len / n;
+            for i in 0..n as u64 {
+                x = rk4_step(p, &x, &f, d, hs);
+                if !x.iter().all(|v| v.is_finite()) {
+                    return Err(PlantError::NonFiniteState { time: t + (i + 1) as f64 * hs });
+                }
+                if x[THETA].cos().abs() < MIN_COS_THETA {
+                    return Err(PlantError::EulerSingularity { time: t + (i + 1) as f64 * hs });
+                }
+            }
+            t = seg_end;
+        }
+        self.state.x = x;
+        self.time = t_end;
+        self.thrust = f;
+        self.disturbance = disturbance;
+        Ok(())
+    }
+
+    /// Samples every sensor from the current true state: true value plus zero-mean normal noise of the
+    /// configured level, each group missing with the dropout probability. The same number of draws is
+    /// made whatever the noise levels, so runs that differ only in noise level share random numbers.
+    pub fn measure(&mut self) -> Measurement {
+        let p = &self.params;
+        let x = &self.state.x;
+        let rng = &mut self.sensor_rng;
+        let mut noisy = |value: f64, std: f64| {
+            let z: f64 = rng.sample(StandardNormal);
+            value + std * z
+        };
+        let attitude = [
+            noisy(x[PHI], p.noise_attitude),
+            noisy(x[THETA], p.noise_attitude),
+            noisy(x[PSI], p.noise_attitude),
+        ];
+        let rates = [noisy(x[P], p.noise_rates), noisy(x[Q], p.noise_rates), noisy(x[R], p.noise_rates)];
+        let altitude = noisy(-x[Z], p.noise_altitude);
+        let position = [
+            noisy(x[X], p.noise_position),
+            noisy(x[Y], p.noise_position),
+            noisy(x[Z], p.noise_position),
+        ];
+        let mut present = || self.sensor_rng.random::<f64>() >= self.params.dropout_probability;
+        let (a, r, h, pos) = (present(), present(), present(), present());
+        Measurement {
+            attitude: a.then_some(attitude),
+            rates: r.then_some(rates),
+            altitude: h.then_some(altitude),
+            position: pos.then_some(position),
+        }
+    }
+}
+
+/// Tolerance for "this time is on a disturbance boundary", so that accumulated rounding in t never
+/// creates sliver sub-steps.
+fn boundary_tol(p: &Params) -> f64 {
+    1e-9 * p.disturbance_hold
+}
+
+/// The first time after `t` at which the disturbance sample changes.
+fn next_disturbance_change(p: &Params, t: f64) -> Option<f64> {
+    let tol = boundary_tol(p);
+    if t < p.disturbance_start - tol {
+        return Some(p.disturbance_start);
+    }
+    let j = ((t - p.disturbance_start) / p.disturbance_hold).floor() + 1.0;
+    let mut b = p.disturbance_start + j * p.disturbance_hold;
+    if b - t <= tol {
+        b += p.disturbance_hold;
+    }
+    b.is_finite().then_some(b)
+}
+
+fn check_state(state: &State) -> Result<(), PlantError> {
+    if !state.is_finite() {
+        return Err(PlantError::InvalidState { reason: "a component is not finite".into() });
+    }
+    if state.x[THETA].cos().abs() < MIN_COS_THETA {
+        return Err(PlantError::InvalidState {
+            reason: format!("pitch {} rad is at the Euler-angle singularity (±90°)", state.x[THETA]),
+        });
+    }
+    Ok(())
+}

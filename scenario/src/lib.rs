@@ -1,0 +1,403 @@
+//! # scenario: the experiments as data
+//!
+//! A scenario file (`scenarios/*.toml`) says everything a run needs besides the gains and the seed
+//! override: duration and control period, initial condition, environment (roll disturbance, sensor
+//! noise), plant parameter overrides, whether a controller flies, and the reference signal. The CLI,
+//! the tuner and the bridge all read scenarios through this crate, so one file means the same run
+//! everywhere.
+//!
+//! This crate is not in DESIGN.md §2's list: the scenario types are needed by the CLI, the tuner and
+//! the bridge alike, and none of the algorithm crates is the right owner (the plant must not know
+//! references, the controller must not know initial conditions or noise switches).
+//!
+//! May depend on: `plant` (parameters, state), serde and toml. It reads files only in
+//! [`Scenario::from_path`]; everything else is pure.
+#![forbid(unsafe_code)]
+
+use std::path::{Path, PathBuf};
+
+use plant::{Params, PlantError, State};
+use serde::{Deserialize, Serialize};
+
+/// Why a scenario could not be loaded. Every variant names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    /// The file could not be read.
+    #[error("{file}: cannot read: {source}")]
+    Io {
+        /// The file.
+        file: String,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// The file is not valid TOML, has an unknown key, lacks a required one or has a value of the wrong
+    /// type. The message comes from the TOML parser and holds the key, line and column.
+    #[error("{file}: {message}")]
+    Parse {
+        /// The file.
+        file: String,
+        /// The parser's message.
+        message: String,
+    },
+    /// A value parses but is out of range.
+    #[error("{file}: `{key}` = {value}: {reason}")]
+    Invalid {
+        /// The file.
+        file: String,
+        /// Dotted key path, e.g. `reference.delay`.
+        key: String,
+        /// The value as written.
+        value: String,
+        /// Why it is refused.
+        reason: String,
+    },
+    /// No built-in scenario has that name, and it is not a file either.
+    #[error("unknown scenario `{name}`: not a file, and not one of the built-in scenarios ({known})")]
+    Unknown {
+        /// The name asked for.
+        name: String,
+        /// The built-in names.
+        known: String,
+    },
+}
+
+/// Who flies: nothing (rotor thrusts held at hover trim) or the PIDA controller.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Control {
+    /// Open loop: every rotor holds the hover-trim thrust m·g/4.
+    None,
+    /// The PIDA controller closes the loop.
+    Pida,
+}
+
+/// Initial condition. Defaults: the paper's start, at rest and level at 50 m.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Initial {
+    /// North and east position, m.
+    pub position: [f64; 2],
+    /// Altitude, m (up).
+    pub altitude: f64,
+    /// Roll, pitch, yaw, degrees.
+    pub attitude_deg: [f64; 3],
+    /// Body velocity (u, v, w), m/s.
+    pub body_velocity: [f64; 3],
+    /// Body rates (p, q, r), rad/s.
+    pub body_rates: [f64; 3],
+}
+
+impl Default for Initial {
+    fn default() -> Self {
+        Self {
+            position: [0.0; 2],
+            altitude: 50.0,
+            attitude_deg: [0.0; 3],
+            body_velocity: [0.0; 3],
+            body_rates: [0.0; 3],
+        }
+    }
+}
+
+/// The environment switches. Defaults: the paper's noisy environment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Environment {
+    /// The paper's white-noise roll disturbance (level, hold time and start are plant parameters).
+    /// `false` overrides `plant.disturbance_std` to zero.
+    pub roll_disturbance: bool,
+    /// Noise on every sensor (levels and dropout are plant parameters). `false` overrides every
+    /// `plant.noise_*` and `plant.dropout_probability` to zero.
+    pub sensor_noise: bool,
+}
+
+impl Default for Environment {
+    fn default() -> Self {
+        Self { roll_disturbance: true, sensor_noise: true }
+    }
+}
+
+/// 1/(2π) rad/s, the paper's spiral ω.
+pub const PAPER_SPIRAL_OMEGA: f64 = 1.0 / (2.0 * std::f64::consts::PI);
+
+/// The reference the controller tracks.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
+pub enum Reference {
+    /// Hold the initial attitude, altitude and position.
+    Hover,
+    /// Step commands applied after a delay (paper: φ = −5°, θ = 10°, ψ = 30°, altitude 50 → 20 m, 2 s).
+    Step {
+        /// Time before the commands apply, s.
+        delay: f64,
+        /// Commanded roll, degrees.
+        roll_deg: f64,
+        /// Commanded pitch, degrees.
+        pitch_deg: f64,
+        /// Commanded yaw, degrees.
+        yaw_deg: f64,
+        /// Commanded altitude, m.
+        altitude: f64,
+    },
+    /// The paper's spiral: x = a·sin(3ωt) + a·cos(ωt), y = a·sin(ωt) + a·cos(3ωt), h = climb·t,
+    /// applied as offsets from the start point (so the reference starts where the vehicle is).
+    Spiral {
+        /// ω, rad/s. Paper: 1/(2π).
+        #[serde(default = "paper_omega")]
+        omega: f64,
+        /// a, m. Paper: 2.
+        #[serde(default = "paper_amplitude")]
+        amplitude: f64,
+        /// Climb rate, m/s. Paper: 0.3.
+        #[serde(default = "paper_climb")]
+        climb_rate: f64,
+    },
+}
+
+fn paper_omega() -> f64 {
+    PAPER_SPIRAL_OMEGA
+}
+fn paper_amplitude() -> f64 {
+    2.0
+}
+fn paper_climb() -> f64 {
+    0.3
+}
+
+/// What the reference asks for at one instant.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Setpoint {
+    /// Roll, pitch, yaw, rad.
+    pub attitude: [f64; 3],
+    /// Altitude, m.
+    pub altitude: f64,
+    /// North and east position, m, when the reference is a trajectory (the position loop's input).
+    pub position: Option<[f64; 2]>,
+}
+
+impl Reference {
+    /// The setpoint at time `t` for a run that started at `initial`.
+    pub fn setpoint(&self, t: f64, initial: &Initial) -> Setpoint {
+        let hold = Setpoint {
+            attitude: initial.attitude_deg.map(f64::to_radians),
+            altitude: initial.altitude,
+            position: None,
+        };
+        match *self {
+            Reference::Hover => hold,
+            Reference::Step { delay, roll_deg, pitch_deg, yaw_deg, altitude } => {
+                if t < delay {
+                    hold
+                } else {
+                    Setpoint {
+                        attitude: [roll_deg.to_radians(), pitch_deg.to_radians(), yaw_deg.to_radians()],
+                        altitude,
+                        position: None,
+                    }
+                }
+            }
+            Reference::Spiral { omega, amplitude, climb_rate } => {
+                let a = amplitude;
+                let wt = omega * t;
+                // Offsets from the start: subtract the shape's value at t = 0, which is (a, a).
+                let x = a * (3.0 * wt).sin() + a * wt.cos() - a;
+                let y = a * wt.sin() + a * (3.0 * wt).cos() - a;
+                Setpoint {
+                    attitude: [0.0, 0.0, initial.attitude_deg[2].to_radians()],
+                    altitude: initial.altitude + climb_rate * t,
+                    position: Some([initial.position[0] + x, initial.position[1] + y]),
+                }
+            }
+        }
+    }
+}
+
+/// One experiment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Short name, used for output file names.
+    pub name: String,
+    /// What the experiment shows.
+    #[serde(default)]
+    pub description: String,
+    /// Simulated time, s.
+    pub duration: f64,
+    /// Control and sampling period, s. Default 1 ms.
+    #[serde(default = "default_period")]
+    pub period: f64,
+    /// Seed of every random draw, unless the command line overrides it.
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+    /// Who flies.
+    pub control: Control,
+    /// Initial condition.
+    #[serde(default)]
+    pub initial: Initial,
+    /// Environment switches.
+    #[serde(default)]
+    pub environment: Environment,
+    /// The reference signal.
+    #[serde(default = "default_reference")]
+    pub reference: Reference,
+    /// Plant parameter overrides; anything not given keeps the default of [`plant::Params`].
+    #[serde(default)]
+    pub plant: Params,
+}
+
+fn default_period() -> f64 {
+    1e-3
+}
+fn default_seed() -> u64 {
+    1
+}
+fn default_reference() -> Reference {
+    Reference::Hover
+}
+
+/// The scenarios shipped in `scenarios/`, compiled in so that `pida fly hover` works from any folder.
+pub const BUILTIN: [(&str, &str); 4] = [
+    ("hover", include_str!("../../scenarios/hover.toml")),
+    ("disturbance", include_str!("../../scenarios/disturbance.toml")),
+    ("step", include_str!("../../scenarios/step.toml")),
+    ("spiral", include_str!("../../scenarios/spiral.toml")),
+];
+
+impl Scenario {
+    /// Parses and validates scenario text; `origin` names the source in errors.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ScenarioError> {
+        let scenario: Scenario = toml::from_str(text)
+            .map_err(|e| ScenarioError::Parse { file: origin.to_owned(), message: e.to_string() })?;
+        scenario.validate(origin)?;
+        Ok(scenario)
+    }
+
+    /// Reads, parses and validates a scenario file.
+    pub fn from_path(path: &Path) -> Result<Self, ScenarioError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io { file: file.clone(), source })?;
+        Self::from_toml_str(&text, &file)
+    }
+
+    /// A built-in scenario by name, or a file by path: a path that exists wins over a name.
+    pub fn load(name_or_path: &str) -> Result<Self, ScenarioError> {
+        let path = PathBuf::from(name_or_path);
+        if path.is_file() {
+            return Self::from_path(&path);
+        }
+        match BUILTIN.iter().find(|(n, _)| *n == name_or_path) {
+            Some((n, text)) => Self::from_toml_str(text, &format!("scenarios/{n}.toml")),
+            None => Err(ScenarioError::Unknown {
+                name: name_or_path.to_owned(),
+                known: BUILTIN.map(|(n, _)| n).join(", "),
+            }),
+        }
+    }
+
+    /// The plant parameters of this run: the overrides with the environment switches applied.
+    pub fn plant_params(&self) -> Params {
+        let mut p = self.plant.clone();
+        if !self.environment.roll_disturbance {
+            p = p.without_disturbance();
+        }
+        if !self.environment.sensor_noise {
+            p = p.without_sensor_noise();
+        }
+        p
+    }
+
+    /// The initial true state.
+    pub fn initial_state(&self) -> State {
+        let i = &self.initial;
+        let mut s = State::hover(i.position[0], i.position[1], i.altitude, i.attitude_deg[2].to_radians());
+        s.x[plant::state::PHI] = i.attitude_deg[0].to_radians();
+        s.x[plant::state::THETA] = i.attitude_deg[1].to_radians();
+        for k in 0..3 {
+            s.x[plant::state::U + k] = i.body_velocity[k];
+            s.x[plant::state::P + k] = i.body_rates[k];
+        }
+        s
+    }
+
+    /// Number of control periods in the run.
+    pub fn steps(&self) -> u64 {
+        // Validated: duration and period are finite and positive, period <= duration.
+        (self.duration / self.period).round() as u64
+    }
+
+    fn validate(&self, file: &str) -> Result<(), ScenarioError> {
+        let bad = |key: &str, value: String, reason: &str| ScenarioError::Invalid {
+            file: file.to_owned(),
+            key: key.to_owned(),
+            value,
+            reason: reason.to_owned(),
+        };
+        let finite = |key: &str, v: f64| {
+            if v.is_finite() { Ok(()) } else { Err(bad(key, v.to_string(), "must be finite")) }
+        };
+        if self.name.trim().is_empty() {
+            return Err(bad("name", format!("{:?}", self.name), "must not be empty"));
+        }
+        finite("duration", self.duration)?;
+        if self.duration <= 0.0 {
+            return Err(bad("duration", self.duration.to_string(), "must be > 0 s"));
+        }
+        finite("period", self.period)?;
+        if self.period <= 0.0 || self.period > self.duration {
+            return Err(bad("period", self.period.to_string(), "must be > 0 s and no longer than `duration`"));
+        }
+        let i = &self.initial;
+        for (k, v) in [("initial.altitude", i.altitude)]
+            .into_iter()
+            .chain(i.position.iter().map(|v| ("initial.position", *v)))
+            .chain(i.attitude_deg.iter().map(|v| ("initial.attitude_deg", *v)))
+            .chain(i.body_velocity.iter().map(|v| ("initial.body_velocity", *v)))
+            .chain(i.body_rates.iter().map(|v| ("initial.body_rates", *v)))
+        {
+            finite(k, v)?;
+        }
+        if i.attitude_deg[1].abs() >= 89.0 {
+            return Err(bad(
+                "initial.attitude_deg",
+                format!("{:?}", i.attitude_deg),
+                "pitch must be within ±89° (Euler angles are singular at ±90°)",
+            ));
+        }
+        match &self.reference {
+            Reference::Hover => {}
+            Reference::Step { delay, roll_deg, pitch_deg, yaw_deg, altitude } => {
+                finite("reference.delay", *delay)?;
+                if *delay < 0.0 {
+                    return Err(bad("reference.delay", delay.to_string(), "must be >= 0 s"));
+                }
+                finite("reference.roll_deg", *roll_deg)?;
+                finite("reference.pitch_deg", *pitch_deg)?;
+                finite("reference.yaw_deg", *yaw_deg)?;
+                finite("reference.altitude", *altitude)?;
+                for (k, v) in [("reference.roll_deg", roll_deg), ("reference.pitch_deg", pitch_deg)] {
+                    if v.abs() >= 89.0 {
+                        return Err(bad(k, v.to_string(), "must be within ±89°"));
+                    }
+                }
+            }
+            Reference::Spiral { omega, amplitude, climb_rate } => {
+                finite("reference.omega", *omega)?;
+                finite("reference.amplitude", *amplitude)?;
+                finite("reference.climb_rate", *climb_rate)?;
+                if *omega <= 0.0 {
+                    return Err(bad("reference.omega", omega.to_string(), "must be > 0 rad/s"));
+                }
+                if *amplitude < 0.0 {
+                    return Err(bad("reference.amplitude", amplitude.to_string(), "must be >= 0 m"));
+                }
+            }
+        }
+        match self.plant.validate() {
+            Ok(()) => Ok(()),
+            Err(PlantError::InvalidParameter { name, value, reason }) => {
+                Err(bad(&format!("plant.{name}"), value.to_string(), &reason))
+            }
+            Err(other) => Err(bad("plant", String::new(), &other.to_string())),
+        }
+    }
+}
