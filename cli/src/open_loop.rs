@@ -108,7 +108,8 @@ pub fn run(scenario: &Scenario, seed: u64, out: &Path) -> Result<Summary> {
     let params = scenario.plant_params();
     let thrust = hover_trim(&params);
     let initial = scenario.initial_state();
-    let mut plant = Plant::new(params, initial, seed).with_context(|| format!("scenario `{}`", scenario.name))?;
+    let mut plant =
+        Plant::new(params, initial, seed).with_context(|| format!("scenario `{}`", scenario.name))?;
     let mut buf = String::new();
     let mut summary = Summary {
         name: scenario.name.clone(),
@@ -137,7 +138,8 @@ pub fn run(scenario: &Scenario, seed: u64, out: &Path) -> Result<Summary> {
         summary.max_drift = summary.max_drift.max((s.position() - initial.position()).norm());
     }
     summary.time = plant.time();
-    w.flush().with_context(|| format!("writing {}", csv_path.display()))?;
+    w.flush()
+        .with_context(|| format!("writing {}", csv_path.display()))?;
     Ok(summary)
 }
 

@@ -70,7 +70,12 @@ pub fn body_to_earth(phi: f64, theta: f64, psi: f64) -> Matrix3<f64> {
 /// Translational: eqs. (8)–(10) in the body frame, position rates by the body-to-earth rotation.
 /// Rotational: eqs. (11)–(13) with the torques of eq. (7) and the gyroscopic term of eq. (14).
 /// Euler-angle rates: the inverse of eq. (1), singular at θ = ±90° (the caller checks).
-pub fn derivatives(params: &Params, x: &StateVector, f: &[f64; N_INPUTS], roll_disturbance: f64) -> StateVector {
+pub fn derivatives(
+    params: &Params,
+    x: &StateVector,
+    f: &[f64; N_INPUTS],
+    roll_disturbance: f64,
+) -> StateVector {
     let (phi, theta, psi) = (x[PHI], x[THETA], x[PSI]);
     let (u, v, w) = (x[U], x[V], x[W]);
     let (p, q, r) = (x[P], x[Q], x[R]);
@@ -81,7 +86,10 @@ pub fn derivatives(params: &Params, x: &StateVector, f: &[f64; N_INPUTS], roll_d
     let wrench = mix(params, f);
     let (d_phi, d_theta) = if params.gyroscopic {
         let omega_r = residual_rotor_speed(params, f);
-        (q * params.rotor_inertia * omega_r, -p * params.rotor_inertia * omega_r)
+        (
+            q * params.rotor_inertia * omega_r,
+            -p * params.rotor_inertia * omega_r,
+        )
     } else {
         (0.0, 0.0)
     };

@@ -170,7 +170,11 @@ impl Params {
             }
         }
         if self.dropout_probability > 1.0 {
-            return Err(invalid("dropout_probability", self.dropout_probability, "must be <= 1"));
+            return Err(invalid(
+                "dropout_probability",
+                self.dropout_probability,
+                "must be <= 1",
+            ));
         }
         // A rigid body's principal inertias obey the triangle inequality; a violation is a typo.
         for (name, value, a, b) in [
@@ -191,7 +195,7 @@ impl Params {
             return Err(PlantError::InvalidParameter {
                 name: "max_thrust",
                 value: self.max_thrust,
-                reason: format!("must exceed the hover thrust per rotor m*g/4 = {hover} N"),
+                reason: format!("must exceed the hover thrust per rotor m*g/4 = {hover:.4} N"),
             });
         }
         Ok(())
@@ -199,5 +203,9 @@ impl Params {
 }
 
 fn invalid(name: &'static str, value: f64, reason: &str) -> PlantError {
-    PlantError::InvalidParameter { name, value, reason: reason.to_owned() }
+    PlantError::InvalidParameter {
+        name,
+        value,
+        reason: reason.to_owned(),
+    }
 }

@@ -83,7 +83,11 @@ impl Plant {
             state,
             time: 0.0,
             thrust: [0.0; N_INPUTS],
-            disturbance: Disturbance { rng: dist_rng, interval: None, value: 0.0 },
+            disturbance: Disturbance {
+                rng: dist_rng,
+                interval: None,
+                value: 0.0,
+            },
             sensor_rng,
         })
     }
@@ -134,7 +138,10 @@ impl Plant {
             return Err(PlantError::InvalidStepSize { h });
         }
         if let Some(i) = thrust_command.iter().position(|v| !v.is_finite()) {
-            return Err(PlantError::NonFiniteInput { rotor: i + 1, value: thrust_command[i] });
+            return Err(PlantError::NonFiniteInput {
+                rotor: i + 1,
+                value: thrust_command[i],
+            });
         }
         let p = &self.params;
         let f = saturate(p, &thrust_command);
@@ -164,10 +171,14 @@ impl Plant {
             for i in 0..n as u64 {
                 x = rk4_step(p, &x, &f, d, hs);
                 if !x.iter().all(|v| v.is_finite()) {
-                    return Err(PlantError::NonFiniteState { time: t + (i + 1) as f64 * hs });
+                    return Err(PlantError::NonFiniteState {
+                        time: t + (i + 1) as f64 * hs,
+                    });
                 }
                 if x[THETA].cos().abs() < MIN_COS_THETA {
-                    return Err(PlantError::EulerSingularity { time: t + (i + 1) as f64 * hs });
+                    return Err(PlantError::EulerSingularity {
+                        time: t + (i + 1) as f64 * hs,
+                    });
                 }
             }
             t = seg_end;
@@ -195,7 +206,11 @@ impl Plant {
             noisy(x[THETA], p.noise_attitude),
             noisy(x[PSI], p.noise_attitude),
         ];
-        let rates = [noisy(x[P], p.noise_rates), noisy(x[Q], p.noise_rates), noisy(x[R], p.noise_rates)];
+        let rates = [
+            noisy(x[P], p.noise_rates),
+            noisy(x[Q], p.noise_rates),
+            noisy(x[R], p.noise_rates),
+        ];
         let altitude = noisy(-x[Z], p.noise_altitude);
         let position = [
             noisy(x[X], p.noise_position),
@@ -235,11 +250,16 @@ fn next_disturbance_change(p: &Params, t: f64) -> Option<f64> {
 
 fn check_state(state: &State) -> Result<(), PlantError> {
     if !state.is_finite() {
-        return Err(PlantError::InvalidState { reason: "a component is not finite".into() });
+        return Err(PlantError::InvalidState {
+            reason: "a component is not finite".into(),
+        });
     }
     if state.x[THETA].cos().abs() < MIN_COS_THETA {
         return Err(PlantError::InvalidState {
-            reason: format!("pitch {} rad is at the Euler-angle singularity (±90°)", state.x[THETA]),
+            reason: format!(
+                "pitch {} rad is at the Euler-angle singularity (±90°)",
+                state.x[THETA]
+            ),
         });
     }
     Ok(())

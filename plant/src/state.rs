@@ -35,8 +35,18 @@ pub const R: usize = 11;
 
 /// Names with units, in state order, for headers and reports.
 pub const STATE_NAMES: [&str; N_STATES] = [
-    "x [m]", "y [m]", "z [m]", "u [m/s]", "v [m/s]", "w [m/s]", "phi [rad]", "theta [rad]", "psi [rad]",
-    "p [rad/s]", "q [rad/s]", "r [rad/s]",
+    "x [m]",
+    "y [m]",
+    "z [m]",
+    "u [m/s]",
+    "v [m/s]",
+    "w [m/s]",
+    "phi [rad]",
+    "theta [rad]",
+    "psi [rad]",
+    "p [rad/s]",
+    "q [rad/s]",
+    "r [rad/s]",
 ];
 
 /// The state as a plain vector: the integrator and the Jacobians work on the vector, users on the

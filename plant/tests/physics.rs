@@ -1,4 +1,5 @@
 //! Physics invariants, analytic solutions and determinism of the plant.
+#![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
 
 use plant::state::{P, PHI, PSI, Q, R, THETA, U, V, W, X, Y, Z};
 use plant::{Params, Plant, PlantError, State, StateVector, derivatives, hover_trim, jacobians, rk4_step};
@@ -19,7 +20,10 @@ fn hover_trim_holds_every_state_for_60_s_at_any_yaw() {
         }
         assert!((plant.time() - 60.0).abs() < 1e-9);
         for (i, (a, b)) in plant.state().x.iter().zip(x0.x.iter()).enumerate() {
-            assert!((a - b).abs() <= 1e-9, "yaw {yaw}: state {i} moved from {b} to {a}");
+            assert!(
+                (a - b).abs() <= 1e-9,
+                "yaw {yaw}: state {i} moved from {b} to {a}"
+            );
         }
     }
 }
@@ -34,7 +38,10 @@ fn free_fall_matches_the_analytic_parabola() {
         let t = k as f64 * 1e-3;
         let expected = h0 - params.gravity * t * t / 2.0;
         let h = plant.state().altitude();
-        assert!(rel_close(h, expected, 1e-9, 0.0), "t = {t}: h = {h}, expected {expected}");
+        assert!(
+            rel_close(h, expected, 1e-9, 0.0),
+            "t = {t}: h = {h}, expected {expected}"
+        );
         let w = plant.state().x[W];
         assert!(rel_close(w, params.gravity * t, 1e-9, 0.0), "t = {t}: w = {w}");
     }
@@ -42,7 +49,11 @@ fn free_fall_matches_the_analytic_parabola() {
 
 #[test]
 fn torque_free_rotation_conserves_energy_and_angular_momentum() {
-    let params = Params { gravity: 0.0, gyroscopic: false, ..Params::noise_free() };
+    let params = Params {
+        gravity: 0.0,
+        gyroscopic: false,
+        ..Params::noise_free()
+    };
     let mut x0 = State::hover(0.0, 0.0, 10.0, 0.4);
     x0.x[PHI] = 0.1;
     x0.x[THETA] = -0.15;
@@ -63,14 +74,26 @@ fn torque_free_rotation_conserves_energy_and_angular_momentum() {
     for _ in 0..10_000 {
         plant.step([0.0; 4], 1e-3).unwrap();
         let s = plant.state();
-        assert!(rel_close(energy(s), e0, 1e-9, 0.0), "energy {} vs {e0}", energy(s));
+        assert!(
+            rel_close(energy(s), e0, 1e-9, 0.0),
+            "energy {} vs {e0}",
+            energy(s)
+        );
         let l = momentum(s);
-        assert!(rel_close(l.norm(), l0.norm(), 1e-9, 0.0), "|L| {} vs {}", l.norm(), l0.norm());
+        assert!(
+            rel_close(l.norm(), l0.norm(), 1e-9, 0.0),
+            "|L| {} vs {}",
+            l.norm(),
+            l0.norm()
+        );
         assert!((l - l0).norm() <= 1e-9 * l0.norm(), "L drifted: {l} vs {l0}");
         max_rate_change = max_rate_change.max((s.x[P] - x0.x[P]).abs());
     }
     // Non-trivial: the body rates really precess (otherwise the test proves nothing).
-    assert!(max_rate_change > 0.1, "body rates barely moved: {max_rate_change}");
+    assert!(
+        max_rate_change > 0.1,
+        "body rates barely moved: {max_rate_change}"
+    );
 }
 
 fn manoeuvre_start() -> State {
@@ -91,7 +114,10 @@ const MANOEUVRE_THRUST: [f64; 4] = [1.8, 2.2, 2.1, 1.9];
 #[test]
 fn rk4_converges_at_fourth_order() {
     let run = |h: f64| {
-        let params = Params { max_internal_step: h, ..Params::noise_free() };
+        let params = Params {
+            max_internal_step: h,
+            ..Params::noise_free()
+        };
         let mut plant = Plant::new(params, manoeuvre_start(), 1).unwrap();
         plant.step(MANOEUVRE_THRUST, 2.0).unwrap();
         plant.state().x
@@ -102,16 +128,25 @@ fn rk4_converges_at_fourth_order() {
     for (i, (a, b)) in reference.iter().zip(start.iter()).enumerate() {
         assert!((a - b).abs() > 1e-3, "state {i} did not move");
     }
-    let errors: Vec<f64> = [0.2, 0.1, 0.05].iter().map(|h| (run(*h) - reference).norm()).collect();
+    let errors: Vec<f64> = [0.2, 0.1, 0.05]
+        .iter()
+        .map(|h| (run(*h) - reference).norm())
+        .collect();
     for pair in errors.windows(2) {
         let ratio = pair[0] / pair[1];
-        assert!((13.0..19.5).contains(&ratio), "error ratio {ratio} (errors {errors:?}), expected about 16");
+        assert!(
+            (13.0..19.5).contains(&ratio),
+            "error ratio {ratio} (errors {errors:?}), expected about 16"
+        );
     }
 }
 
 #[test]
 fn a_step_is_split_into_sub_steps_no_longer_than_max_internal_step() {
-    let params = Params { max_internal_step: 1e-3, ..Params::noise_free() };
+    let params = Params {
+        max_internal_step: 1e-3,
+        ..Params::noise_free()
+    };
     let mut plant = Plant::new(params.clone(), manoeuvre_start(), 1).unwrap();
     plant.step(MANOEUVRE_THRUST, 0.01).unwrap();
     let mut x = manoeuvre_start().x;
@@ -142,7 +177,12 @@ fn torque_signs_follow_eqs_2_to_4() {
     let yaw = derivatives(&params, &x, &[h - d, h + d, h - d, h + d], 0.0);
     assert!(yaw[R] > 0.0 && yaw[P] == 0.0 && yaw[Q] == 0.0, "{yaw}");
     // Roll torque magnitude is l*(F2 - F4) / Ixx exactly.
-    assert!(rel_close(roll[P], params.arm_length * 2.0 * d / params.ixx, 1e-12, 0.0));
+    assert!(rel_close(
+        roll[P],
+        params.arm_length * 2.0 * d / params.ixx,
+        1e-12,
+        0.0
+    ));
     // More thrust than weight climbs (w < 0 is up in NED).
     let climb = derivatives(&params, &x, &[h + d; 4], 0.0);
     assert!(climb[W] < 0.0);
@@ -236,18 +276,34 @@ fn jacobians_at_a_tilted_spinning_state_match_hand_derived_entries() {
         ((V, P), w, "dv/dp"),
         ((W, PHI), -g * theta.cos() * phi.sin(), "dw/dphi"),
         ((W, THETA), -g * theta.sin() * phi.cos(), "dw/dtheta"),
-        ((P, Q), ((p.iyy - p.izz) * r + p.rotor_inertia * omega_r) / p.ixx, "dp/dq"),
+        (
+            (P, Q),
+            ((p.iyy - p.izz) * r + p.rotor_inertia * omega_r) / p.ixx,
+            "dp/dq",
+        ),
         ((P, R), (p.iyy - p.izz) * q / p.ixx, "dp/dr"),
-        ((Q, P), ((p.izz - p.ixx) * r - p.rotor_inertia * omega_r) / p.iyy, "dq/dp"),
+        (
+            (Q, P),
+            ((p.izz - p.ixx) * r - p.rotor_inertia * omega_r) / p.iyy,
+            "dq/dp",
+        ),
         ((R, P), (p.ixx - p.iyy) * q / p.izz, "dr/dp"),
         ((THETA, PHI), -phi.sin() * q - phi.cos() * r, "dtheta/dphi"),
-        ((PSI, THETA), (phi.sin() * q + phi.cos() * r) * theta.sin() / theta.cos().powi(2), "dpsi/dtheta"),
+        (
+            (PSI, THETA),
+            (phi.sin() * q + phi.cos() * r) * theta.sin() / theta.cos().powi(2),
+            "dpsi/dtheta",
+        ),
         ((PHI, Q), phi.sin() * theta.tan(), "dphi/dq"),
         ((X, U), theta.cos() * psi.cos(), "dx/du"),
         ((Z, U), -theta.sin(), "dz/du"),
     ];
     for ((i, j), want, name) in entries {
-        assert!(rel_close(a[(i, j)], want, 1e-6, 1e-8), "{name}: numeric {} vs {want}", a[(i, j)]);
+        assert!(
+            rel_close(a[(i, j)], want, 1e-6, 1e-8),
+            "{name}: numeric {} vs {want}",
+            a[(i, j)]
+        );
     }
     let l = p.arm_length;
     let im = p.rotor_inertia;
@@ -259,7 +315,11 @@ fn jacobians_at_a_tilted_spinning_state_match_hand_derived_entries() {
         ((R, 3), p.yaw_coefficient / p.izz, "dr/dF4"),
     ];
     for ((i, j), want, name) in input_entries {
-        assert!(rel_close(b[(i, j)], want, 1e-6, 1e-8), "{name}: numeric {} vs {want}", b[(i, j)]);
+        assert!(
+            rel_close(b[(i, j)], want, 1e-6, 1e-8),
+            "{name}: numeric {} vs {want}",
+            b[(i, j)]
+        );
     }
 }
 
@@ -267,7 +327,10 @@ fn jacobians_at_a_tilted_spinning_state_match_hand_derived_entries() {
 fn linearisation_refuses_points_outside_the_differentiable_region() {
     let p = Params::noise_free();
     let s = State::hover(0.0, 0.0, 50.0, 0.0);
-    assert!(matches!(jacobians(&p, &s, &[0.0, 2.0, 2.0, 2.0]), Err(PlantError::LinearisationPoint { .. })));
+    assert!(matches!(
+        jacobians(&p, &s, &[0.0, 2.0, 2.0, 2.0]),
+        Err(PlantError::LinearisationPoint { .. })
+    ));
     assert!(matches!(
         jacobians(&p, &s, &[2.0, p.max_thrust, 2.0, 2.0]),
         Err(PlantError::LinearisationPoint { .. })
@@ -309,10 +372,20 @@ fn roll_disturbance_makes_the_uncontrolled_attitude_diverge_at_the_analytic_rate
     let params = Params::default();
     let k = params.disturbance_std.powi(2) * params.disturbance_hold;
     let (want_p2, want_phi2) = (k * 9.0, k * 9f64.powi(3) / 3.0);
-    assert!((0.5..2.0).contains(&(p2 / want_p2)), "var p = {p2}, analytic {want_p2}");
-    assert!((0.5..2.0).contains(&(phi2_late / want_phi2)), "var phi = {phi2_late}, analytic {want_phi2}");
+    assert!(
+        (0.5..2.0).contains(&(p2 / want_p2)),
+        "var p = {p2}, analytic {want_p2}"
+    );
+    assert!(
+        (0.5..2.0).contains(&(phi2_late / want_phi2)),
+        "var phi = {phi2_late}, analytic {want_phi2}"
+    );
     // Divergence: the spread grows like (t - 1)^3, i.e. by (9/2)^3 = 91 from t = 3 s to 10 s.
-    assert!(phi2_late / phi2_early > 30.0, "phi^2 grew only {}x", phi2_late / phi2_early);
+    assert!(
+        phi2_late / phi2_early > 30.0,
+        "phi^2 grew only {}x",
+        phi2_late / phi2_early
+    );
 }
 
 #[test]
@@ -327,7 +400,10 @@ fn the_same_seed_replays_bit_identically_and_another_seed_differs() {
 
 #[test]
 fn a_saved_plant_replays_bit_identically_from_a_clone_and_from_json() {
-    let params = Params { dropout_probability: 0.2, ..Params::default() };
+    let params = Params {
+        dropout_probability: 0.2,
+        ..Params::default()
+    };
     let thrust = hover_trim(&params);
     let mut plant = Plant::new(params, State::hover(0.0, 0.0, 50.0, 0.0), 5).unwrap();
     for _ in 0..1500 {
@@ -381,27 +457,87 @@ fn bad_inputs_are_refused_and_leave_the_plant_unchanged() {
         Err(PlantError::NonFiniteInput { rotor: 2, value }) => assert!(value.is_nan()),
         other => panic!("expected NonFiniteInput for rotor 2, got {other:?}"),
     }
-    assert!(matches!(plant.step([2.0; 4], f64::INFINITY), Err(PlantError::InvalidStepSize { .. })));
-    assert!(matches!(plant.step([2.0; 4], 0.0), Err(PlantError::InvalidStepSize { .. })));
-    assert!(matches!(plant.step([2.0; 4], -1e-3), Err(PlantError::InvalidStepSize { .. })));
+    assert!(matches!(
+        plant.step([2.0; 4], f64::INFINITY),
+        Err(PlantError::InvalidStepSize { .. })
+    ));
+    assert!(matches!(
+        plant.step([2.0; 4], 0.0),
+        Err(PlantError::InvalidStepSize { .. })
+    ));
+    assert!(matches!(
+        plant.step([2.0; 4], -1e-3),
+        Err(PlantError::InvalidStepSize { .. })
+    ));
     assert_eq!(plant, before);
     let mut bad = State::hover(0.0, 0.0, 1.0, 0.0);
     bad.x[THETA] = std::f64::consts::FRAC_PI_2;
-    assert!(matches!(plant.set_state(bad), Err(PlantError::InvalidState { .. })));
+    assert!(matches!(
+        plant.set_state(bad),
+        Err(PlantError::InvalidState { .. })
+    ));
     assert_eq!(plant, before);
 }
 
 #[test]
 fn invalid_parameters_are_rejected_by_name() {
     let cases: Vec<(Params, &str)> = vec![
-        (Params { mass: -0.8, ..Params::default() }, "mass"),
-        (Params { ixx: f64::NAN, ..Params::default() }, "ixx"),
-        (Params { max_thrust: 1.9, ..Params::default() }, "max_thrust"),
-        (Params { noise_rates: -0.1, ..Params::default() }, "noise_rates"),
-        (Params { dropout_probability: 1.5, ..Params::default() }, "dropout_probability"),
-        (Params { max_internal_step: 0.0, ..Params::default() }, "max_internal_step"),
-        (Params { izz: 1.0, ..Params::default() }, "izz"),
-        (Params { disturbance_hold: f64::INFINITY, ..Params::default() }, "disturbance_hold"),
+        (
+            Params {
+                mass: -0.8,
+                ..Params::default()
+            },
+            "mass",
+        ),
+        (
+            Params {
+                ixx: f64::NAN,
+                ..Params::default()
+            },
+            "ixx",
+        ),
+        (
+            Params {
+                max_thrust: 1.9,
+                ..Params::default()
+            },
+            "max_thrust",
+        ),
+        (
+            Params {
+                noise_rates: -0.1,
+                ..Params::default()
+            },
+            "noise_rates",
+        ),
+        (
+            Params {
+                dropout_probability: 1.5,
+                ..Params::default()
+            },
+            "dropout_probability",
+        ),
+        (
+            Params {
+                max_internal_step: 0.0,
+                ..Params::default()
+            },
+            "max_internal_step",
+        ),
+        (
+            Params {
+                izz: 1.0,
+                ..Params::default()
+            },
+            "izz",
+        ),
+        (
+            Params {
+                disturbance_hold: f64::INFINITY,
+                ..Params::default()
+            },
+            "disturbance_hold",
+        ),
     ];
     for (params, name) in cases {
         match Plant::new(params, State::default(), 1) {
@@ -414,7 +550,10 @@ fn invalid_parameters_are_rejected_by_name() {
 
 #[test]
 fn sensor_noise_and_dropout_have_the_configured_statistics() {
-    let params = Params { dropout_probability: 0.25, ..Params::default().without_disturbance() };
+    let params = Params {
+        dropout_probability: 0.25,
+        ..Params::default().without_disturbance()
+    };
     let truth = State::hover(0.0, 0.0, 50.0, 0.0);
     let mut plant = Plant::new(params.clone(), truth, 4).unwrap();
     let n = 20_000;
@@ -436,8 +575,14 @@ fn sensor_noise_and_dropout_have_the_configured_statistics() {
     assert!((drop - 0.25).abs() < 0.02, "dropout rate {drop}");
     let std_alt = (sum2_alt / count_alt as f64).sqrt();
     let std_p = (sum2_p / count_p as f64).sqrt();
-    assert!((std_alt / params.noise_altitude - 1.0).abs() < 0.03, "altitude noise std {std_alt}");
-    assert!((std_p / params.noise_rates - 1.0).abs() < 0.03, "gyro noise std {std_p}");
+    assert!(
+        (std_alt / params.noise_altitude - 1.0).abs() < 0.03,
+        "altitude noise std {std_alt}"
+    );
+    assert!(
+        (std_p / params.noise_rates - 1.0).abs() < 0.03,
+        "gyro noise std {std_p}"
+    );
     // Noise off: the sensors read the truth exactly.
     let mut quiet = Plant::new(Params::noise_free(), truth, 4).unwrap();
     let m = quiet.measure();

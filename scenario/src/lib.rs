@@ -113,7 +113,10 @@ pub struct Environment {
 
 impl Default for Environment {
     fn default() -> Self {
-        Self { roll_disturbance: true, sensor_noise: true }
+        Self {
+            roll_disturbance: true,
+            sensor_noise: true,
+        }
     }
 }
 
@@ -185,18 +188,32 @@ impl Reference {
         };
         match *self {
             Reference::Hover => hold,
-            Reference::Step { delay, roll_deg, pitch_deg, yaw_deg, altitude } => {
+            Reference::Step {
+                delay,
+                roll_deg,
+                pitch_deg,
+                yaw_deg,
+                altitude,
+            } => {
                 if t < delay {
                     hold
                 } else {
                     Setpoint {
-                        attitude: [roll_deg.to_radians(), pitch_deg.to_radians(), yaw_deg.to_radians()],
+                        attitude: [
+                            roll_deg.to_radians(),
+                            pitch_deg.to_radians(),
+                            yaw_deg.to_radians(),
+                        ],
                         altitude,
                         position: None,
                     }
                 }
             }
-            Reference::Spiral { omega, amplitude, climb_rate } => {
+            Reference::Spiral {
+                omega,
+                amplitude,
+                climb_rate,
+            } => {
                 let a = amplitude;
                 let wt = omega * t;
                 // Offsets from the start: subtract the shape's value at t = 0, which is (a, a).
@@ -266,8 +283,10 @@ pub const BUILTIN: [(&str, &str); 4] = [
 impl Scenario {
     /// Parses and validates scenario text; `origin` names the source in errors.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ScenarioError> {
-        let scenario: Scenario = toml::from_str(text)
-            .map_err(|e| ScenarioError::Parse { file: origin.to_owned(), message: e.to_string() })?;
+        let scenario: Scenario = toml::from_str(text).map_err(|e| ScenarioError::Parse {
+            file: origin.to_owned(),
+            message: e.to_string(),
+        })?;
         scenario.validate(origin)?;
         Ok(scenario)
     }
@@ -275,7 +294,10 @@ impl Scenario {
     /// Reads, parses and validates a scenario file.
     pub fn from_path(path: &Path) -> Result<Self, ScenarioError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io { file: file.clone(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+            file: file.clone(),
+            source,
+        })?;
         Self::from_toml_str(&text, &file)
     }
 
@@ -309,7 +331,12 @@ impl Scenario {
     /// The initial true state.
     pub fn initial_state(&self) -> State {
         let i = &self.initial;
-        let mut s = State::hover(i.position[0], i.position[1], i.altitude, i.attitude_deg[2].to_radians());
+        let mut s = State::hover(
+            i.position[0],
+            i.position[1],
+            i.altitude,
+            i.attitude_deg[2].to_radians(),
+        );
         s.x[plant::state::PHI] = i.attitude_deg[0].to_radians();
         s.x[plant::state::THETA] = i.attitude_deg[1].to_radians();
         for k in 0..3 {
@@ -333,7 +360,11 @@ impl Scenario {
             reason: reason.to_owned(),
         };
         let finite = |key: &str, v: f64| {
-            if v.is_finite() { Ok(()) } else { Err(bad(key, v.to_string(), "must be finite")) }
+            if v.is_finite() {
+                Ok(())
+            } else {
+                Err(bad(key, v.to_string(), "must be finite"))
+            }
         };
         if self.name.trim().is_empty() {
             return Err(bad("name", format!("{:?}", self.name), "must not be empty"));
@@ -344,7 +375,11 @@ impl Scenario {
         }
         finite("period", self.period)?;
         if self.period <= 0.0 || self.period > self.duration {
-            return Err(bad("period", self.period.to_string(), "must be > 0 s and no longer than `duration`"));
+            return Err(bad(
+                "period",
+                self.period.to_string(),
+                "must be > 0 s and no longer than `duration`",
+            ));
         }
         let i = &self.initial;
         for (k, v) in [("initial.altitude", i.altitude)]
@@ -365,7 +400,13 @@ impl Scenario {
         }
         match &self.reference {
             Reference::Hover => {}
-            Reference::Step { delay, roll_deg, pitch_deg, yaw_deg, altitude } => {
+            Reference::Step {
+                delay,
+                roll_deg,
+                pitch_deg,
+                yaw_deg,
+                altitude,
+            } => {
                 finite("reference.delay", *delay)?;
                 if *delay < 0.0 {
                     return Err(bad("reference.delay", delay.to_string(), "must be >= 0 s"));
@@ -374,13 +415,20 @@ impl Scenario {
                 finite("reference.pitch_deg", *pitch_deg)?;
                 finite("reference.yaw_deg", *yaw_deg)?;
                 finite("reference.altitude", *altitude)?;
-                for (k, v) in [("reference.roll_deg", roll_deg), ("reference.pitch_deg", pitch_deg)] {
+                for (k, v) in [
+                    ("reference.roll_deg", roll_deg),
+                    ("reference.pitch_deg", pitch_deg),
+                ] {
                     if v.abs() >= 89.0 {
                         return Err(bad(k, v.to_string(), "must be within ±89°"));
                     }
                 }
             }
-            Reference::Spiral { omega, amplitude, climb_rate } => {
+            Reference::Spiral {
+                omega,
+                amplitude,
+                climb_rate,
+            } => {
                 finite("reference.omega", *omega)?;
                 finite("reference.amplitude", *amplitude)?;
                 finite("reference.climb_rate", *climb_rate)?;
@@ -388,7 +436,11 @@ impl Scenario {
                     return Err(bad("reference.omega", omega.to_string(), "must be > 0 rad/s"));
                 }
                 if *amplitude < 0.0 {
-                    return Err(bad("reference.amplitude", amplitude.to_string(), "must be >= 0 m"));
+                    return Err(bad(
+                        "reference.amplitude",
+                        amplitude.to_string(),
+                        "must be >= 0 m",
+                    ));
                 }
             }
         }

@@ -1,0 +1,111 @@
+//! The `pida` binary as a user runs it.
+#![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
+
+use std::process::Command;
+
+fn pida() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_pida"))
+}
+
+fn tempdir(tag: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("pida-cli-test-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+#[test]
+fn fly_disturbance_writes_a_csv_with_units_and_one_row_per_step() {
+    let out = tempdir("fly");
+    let status = pida()
+        .args(["fly", "disturbance", "--seed", "3", "--out"])
+        .arg(&out)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let mut reader = csv::Reader::from_path(out.join("disturbance.csv")).unwrap();
+    let header = reader.headers().unwrap().clone();
+    assert_eq!(&header[0], "t [s]");
+    assert!(header.iter().any(|h| h == "phi [rad]") && header.iter().any(|h| h == "F4 [N]"));
+    let phi = header.iter().position(|h| h == "phi [rad]").unwrap();
+    let rows: Vec<csv::StringRecord> = reader.records().map(|r| r.unwrap()).collect();
+    assert_eq!(rows.len(), 10_001, "initial row plus one per 1 ms step over 10 s");
+    let last_t: f64 = rows[10_000][0].parse().unwrap();
+    assert!((last_t - 10.0).abs() < 1e-9);
+    // Before the disturbance starts the roll is exactly zero; by the end it is not.
+    let phi_at = |k: usize| rows[k][phi].parse::<f64>().unwrap();
+    assert_eq!(phi_at(999), 0.0);
+    assert!(phi_at(10_000).abs() > 1e-3);
+    // The same seed again gives the same bytes.
+    let again = tempdir("fly-again");
+    assert!(
+        pida()
+            .args(["fly", "disturbance", "--seed", "3", "--out"])
+            .arg(&again)
+            .status()
+            .unwrap()
+            .success()
+    );
+    assert_eq!(
+        std::fs::read(out.join("disturbance.csv")).unwrap(),
+        std::fs::read(again.join("disturbance.csv")).unwrap()
+    );
+}
+
+#[test]
+fn a_bad_scenario_file_fails_with_a_message_naming_file_and_key() {
+    let dir = tempdir("bad");
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("broken.toml");
+    std::fs::write(
+        &file,
+        "name = \"x\"\nduration = 1.0\ncontrol = \"none\"\n[plant]\nmass = -2.0\n",
+    )
+    .unwrap();
+    let out = pida()
+        .arg("fly")
+        .arg(&file)
+        .arg("--out")
+        .arg(dir.join("out"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("broken.toml") && err.contains("plant.mass"), "{err}");
+    assert!(
+        !dir.join("out").exists(),
+        "nothing is written for a refused scenario"
+    );
+}
+
+#[test]
+fn a_closed_loop_scenario_says_what_is_missing_instead_of_flying_something_else() {
+    let out = pida()
+        .args(["fly", "step", "--out"])
+        .arg(tempdir("step"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("controller"));
+}
+
+#[test]
+fn paper_runs_the_open_loop_experiments_into_one_folder() {
+    let out = tempdir("paper");
+    let status = pida().args(["paper", "--out"]).arg(&out).status().unwrap();
+    assert!(status.success());
+    let summary = std::fs::read_to_string(out.join("summary.md")).unwrap();
+    assert!(
+        summary.contains("| hover |") && summary.contains("| disturbance |"),
+        "{summary}"
+    );
+    // Paper Figs. 2-3: at hover trim without noise the vehicle does not move in 60 s.
+    let mut reader = csv::Reader::from_path(out.join("hover.csv")).unwrap();
+    let rows: Vec<csv::StringRecord> = reader.records().map(|r| r.unwrap()).collect();
+    assert_eq!(rows.len(), 60_001);
+    let last = &rows[60_000];
+    for (i, field) in last.iter().enumerate().skip(1).take(12) {
+        let v: f64 = field.parse().unwrap();
+        let want = if i == 3 { -50.0 } else { 0.0 };
+        assert!((v - want).abs() < 1e-9, "column {i} ended at {v}");
+    }
+}

@@ -1,0 +1,181 @@
+//! Scenario files: the shipped ones say what the paper says, and bad files fail with a specific error.
+#![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
+
+use scenario::{BUILTIN, Control, PAPER_SPIRAL_OMEGA, Reference, Scenario, ScenarioError};
+
+const MINIMAL: &str = r#"
+name = "t"
+duration = 1.0
+control = "none"
+"#;
+
+#[test]
+fn the_shipped_scenarios_encode_the_papers_experiments() {
+    let hover = Scenario::load("hover").unwrap();
+    assert_eq!(hover.control, Control::None);
+    assert_eq!(hover.initial.altitude, 50.0);
+    let p = hover.plant_params();
+    assert_eq!(
+        (p.disturbance_std, p.noise_attitude, p.noise_altitude),
+        (0.0, 0.0, 0.0)
+    );
+
+    let dist = Scenario::load("disturbance").unwrap();
+    assert_eq!(dist.control, Control::None);
+    let p = dist.plant_params();
+    assert_eq!((p.disturbance_std, p.disturbance_start), (1.0, 1.0));
+
+    let step = Scenario::load("step").unwrap();
+    assert_eq!(step.control, Control::Pida);
+    assert!(
+        step.plant_params().noise_attitude > 0.0,
+        "the step experiment has noisy measurements"
+    );
+    assert_eq!(
+        step.reference,
+        Reference::Step {
+            delay: 2.0,
+            roll_deg: -5.0,
+            pitch_deg: 10.0,
+            yaw_deg: 30.0,
+            altitude: 20.0
+        }
+    );
+
+    let spiral = Scenario::load("spiral").unwrap();
+    assert_eq!(spiral.duration, 60.0);
+    match spiral.reference {
+        Reference::Spiral {
+            omega,
+            amplitude,
+            climb_rate,
+        } => {
+            assert!((omega - PAPER_SPIRAL_OMEGA).abs() < 1e-15);
+            assert_eq!((amplitude, climb_rate), (2.0, 0.3));
+        }
+        other => panic!("spiral reference is {other:?}"),
+    }
+    assert_eq!(BUILTIN.len(), 4);
+}
+
+#[test]
+fn the_shipped_files_on_disk_are_the_built_in_ones() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
+    for (name, text) in BUILTIN {
+        let from_disk = Scenario::from_path(&dir.join(format!("{name}.toml"))).unwrap();
+        assert_eq!(from_disk, Scenario::from_toml_str(text, name).unwrap());
+    }
+}
+
+#[test]
+fn step_reference_switches_at_the_delay() {
+    let step = Scenario::load("step").unwrap();
+    let before = step.reference.setpoint(1.999, &step.initial);
+    assert_eq!((before.attitude, before.altitude), ([0.0; 3], 50.0));
+    let after = step.reference.setpoint(2.0, &step.initial);
+    assert!((after.attitude[0] - (-5f64).to_radians()).abs() < 1e-15);
+    assert!((after.attitude[2] - 30f64.to_radians()).abs() < 1e-15);
+    assert_eq!(after.altitude, 20.0);
+}
+
+#[test]
+fn spiral_reference_starts_at_the_start_point_and_follows_the_papers_curve() {
+    let mut spiral = Scenario::load("spiral").unwrap();
+    spiral.initial.position = [3.0, -1.0];
+    let s0 = spiral.reference.setpoint(0.0, &spiral.initial);
+    assert_eq!(s0.position, Some([3.0, -1.0]));
+    assert_eq!(s0.altitude, 50.0);
+    let t = 7.3;
+    let w = PAPER_SPIRAL_OMEGA;
+    let s = spiral.reference.setpoint(t, &spiral.initial);
+    let [x, y] = s.position.unwrap();
+    let want_x = 3.0 + 2.0 * (3.0 * w * t).sin() + 2.0 * (w * t).cos() - 2.0;
+    let want_y = -1.0 + 2.0 * (w * t).sin() + 2.0 * (3.0 * w * t).cos() - 2.0;
+    assert!((x - want_x).abs() < 1e-12 && (y - want_y).abs() < 1e-12);
+    assert!((s.altitude - (50.0 + 0.3 * t)).abs() < 1e-12);
+}
+
+fn parse_err(text: &str) -> String {
+    match Scenario::from_toml_str(text, "bad.toml") {
+        Ok(s) => panic!("accepted a bad scenario: {s:?}"),
+        Err(e) => e.to_string(),
+    }
+}
+
+#[test]
+fn an_unknown_key_is_an_error_naming_file_and_key() {
+    let e = parse_err(&format!("{MINIMAL}\ndurration = 2.0\n"));
+    assert!(e.contains("bad.toml") && e.contains("durration"), "{e}");
+    let e = parse_err(&format!("{MINIMAL}\n[plant]\nmas = 1.0\n"));
+    assert!(e.contains("bad.toml") && e.contains("mas"), "{e}");
+    let e = parse_err(&format!(
+        "{MINIMAL}\n[reference]\nkind = \"step\"\ndelay = 1.0\nroll_deg = 0.0\npitch_deg = 0.0\nyaw_deg = 0.0\naltitude = 1.0\ngain = 2\n"
+    ));
+    assert!(e.contains("bad.toml") && e.contains("gain"), "{e}");
+}
+
+#[test]
+fn a_missing_field_is_an_error_naming_it() {
+    let e = parse_err("name = \"t\"\ncontrol = \"none\"\n");
+    assert!(e.contains("bad.toml") && e.contains("duration"), "{e}");
+}
+
+#[test]
+fn a_bad_value_is_an_error_naming_file_key_and_reason() {
+    let cases = [
+        (format!("{MINIMAL}period = -0.001\n"), "`period`", "must be > 0"),
+        (
+            MINIMAL.replace("duration = 1.0", "duration = 0.0"),
+            "`duration`",
+            "must be > 0",
+        ),
+        (
+            format!("{MINIMAL}[plant]\nmass = -1.0\n"),
+            "`plant.mass`",
+            "must be > 0",
+        ),
+        (
+            format!("{MINIMAL}[plant]\nmax_thrust = 1.0\n"),
+            "`plant.max_thrust`",
+            "hover thrust",
+        ),
+        (
+            format!("{MINIMAL}[initial]\nattitude_deg = [0.0, 95.0, 0.0]\n"),
+            "`initial.attitude_deg`",
+            "pitch",
+        ),
+        (
+            format!("{MINIMAL}[reference]\nkind = \"spiral\"\nomega = -1.0\n"),
+            "`reference.omega`",
+            "must be > 0",
+        ),
+        (
+            format!("{MINIMAL}duration = nan\n").replace("duration = 1.0\n", ""),
+            "`duration`",
+            "finite",
+        ),
+    ];
+    for (text, key, reason) in cases {
+        let e = parse_err(&text);
+        assert!(
+            e.contains("bad.toml") && e.contains(key) && e.contains(reason),
+            "{key}: {e}"
+        );
+    }
+    // A value of the wrong type is the parser's error, which names the key.
+    let e = parse_err(&MINIMAL.replace("duration = 1.0", "duration = \"ten\""));
+    assert!(e.contains("bad.toml") && e.contains("duration"), "{e}");
+    let e = parse_err(&MINIMAL.replace("\"none\"", "\"lqr\""));
+    assert!(e.contains("lqr") && e.contains("control"), "{e}");
+}
+
+#[test]
+fn an_unknown_name_lists_the_built_in_scenarios() {
+    match Scenario::load("hoverr") {
+        Err(ScenarioError::Unknown { name, known }) => {
+            assert_eq!(name, "hoverr");
+            assert!(known.contains("hover") && known.contains("spiral"));
+        }
+        other => panic!("{other:?}"),
+    }
+}
