@@ -44,16 +44,20 @@ pub struct Params {
     /// Whether the propeller gyroscopic torque of eq. (14) acts. Our choice: on (the paper includes it);
     /// off is for analytic tests such as torque-free rotation.
     pub gyroscopic: bool,
-    /// Standard deviation of the attitude sensor noise (each Euler angle), rad. Our choice: 0.01
-    /// (0.57°), a typical AHRS; the paper says only "white noise".
+    /// Standard deviation of the attitude sensor noise (each Euler angle), rad. Our choice: 1e-3
+    /// (0.06°), a good-grade AHRS; the paper says only "white noise". At the 0.01 rad of a consumer
+    /// AHRS the paper's gains saturate every channel on noise alone: their noise gains
+    /// kp + kd/Tf + ka/Tf² are about 570 N·m/rad in roll and 1.7e5 N·m/rad in yaw, against 0.8 and
+    /// 2.4e-4 N·m of authority. Filtering that noise is the estimator's job.
     pub noise_attitude: f64,
-    /// Standard deviation of the gyro noise (each body rate), rad/s. Our choice: 0.02, a consumer MEMS
+    /// Standard deviation of the gyro noise (each body rate), rad/s. Our choice: 5e-3, a good MEMS
     /// gyro sampled at 1 kHz.
     pub noise_rates: f64,
-    /// Standard deviation of the altitude sensor noise, m. Our choice: 0.1, a barometer.
+    /// Standard deviation of the altitude sensor noise, m. Our choice: 0.02, a filtered barometer
+    /// or a laser altimeter.
     pub noise_altitude: f64,
-    /// Standard deviation of the position sensor noise (each axis), m. Our choice: 0.1, RTK-GNSS or
-    /// motion capture class.
+    /// Standard deviation of the position sensor noise (each axis), m. Our choice: 0.02, RTK-GNSS or
+    /// motion-capture class.
     pub noise_position: f64,
     /// Probability that a sensor group (attitude, rates, altitude, position) misses a sample, each
     /// group drawn independently per sample, in [0, 1]. Our choice: 0 (the paper's "missing
@@ -88,10 +92,10 @@ impl Default for Params {
             thrust_coefficient: 3.0e-6,
             max_thrust: 4.0,
             gyroscopic: true,
-            noise_attitude: 0.01,
-            noise_rates: 0.02,
-            noise_altitude: 0.1,
-            noise_position: 0.1,
+            noise_attitude: 1e-3,
+            noise_rates: 5e-3,
+            noise_altitude: 0.02,
+            noise_position: 0.02,
             dropout_probability: 0.0,
             disturbance_std: 1.0,
             disturbance_hold: 0.01,

@@ -16,6 +16,7 @@
 
 use std::path::{Path, PathBuf};
 
+pub use controller::Setpoint;
 use plant::{Params, PlantError, State};
 use serde::{Deserialize, Serialize};
 
@@ -165,17 +166,6 @@ fn paper_amplitude() -> f64 {
 }
 fn paper_climb() -> f64 {
     0.3
-}
-
-/// What the reference asks for at one instant.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Setpoint {
-    /// Roll, pitch, yaw, rad.
-    pub attitude: [f64; 3],
-    /// Altitude, m.
-    pub altitude: f64,
-    /// North and east position, m, when the reference is a trajectory (the position loop's input).
-    pub position: Option<[f64; 2]>,
 }
 
 impl Reference {

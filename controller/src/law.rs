@@ -1,0 +1,179 @@
+//! The MIMO law: four PIDA channels, hover/tilt feed-forward, the position loop and the mixer.
+
+use plant::{Params, State};
+use serde::{Deserialize, Serialize};
+
+use crate::channel::{ChannelOutput, ChannelState, DerivativeOn, Pida};
+use crate::gains::Gains;
+use crate::mixer::{Mixed, Mixer};
+
+/// What the reference asks for at one instant.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Setpoint {
+    /// Roll, pitch, yaw, rad. With a position reference and the position loop on, roll and pitch are
+    /// replaced by the loop's output.
+    pub attitude: [f64; 3],
+    /// Altitude, m.
+    pub altitude: f64,
+    /// North and east position, m, when the reference is a trajectory.
+    pub position: Option<[f64; 2]>,
+}
+
+/// One step's output.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Command {
+    /// Rotor thrusts F1..F4 after the mixer, N.
+    pub thrust: [f64; 4],
+    /// Channel demands (u_φ N·m, u_θ N·m, u_ψ N·m, u_T N) before the mixer.
+    pub wrench: [f64; 4],
+    /// The attitude references the channels tracked (after the position loop), rad.
+    pub attitude_ref: [f64; 3],
+    /// Per-channel terms (roll, pitch, yaw, altitude).
+    pub channels: [ChannelOutput; 4],
+    /// The mixer's result.
+    pub mixed: Mixed,
+}
+
+/// The memory of the whole law, for snapshot/restore.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ControllerState {
+    /// Roll, pitch, yaw, altitude, north, east channels.
+    pub channels: [ChannelState; 6],
+}
+
+/// The PIDA flight controller.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Controller {
+    roll: Pida,
+    pitch: Pida,
+    yaw: Pida,
+    altitude: Pida,
+    north: Pida,
+    east: Pida,
+    position_enabled: bool,
+    tilt_limit: f64,
+    mixer: Mixer,
+    mass: f64,
+    gravity: f64,
+    max_total_thrust: f64,
+}
+
+/// Wraps an angle to (−π, π].
+pub fn wrap_angle(a: f64) -> f64 {
+    let two_pi = std::f64::consts::TAU;
+    let w = a - two_pi * (a / two_pi).round();
+    if w <= -std::f64::consts::PI { w + two_pi } else { w }
+}
+
+impl Controller {
+    /// A controller for `params`' airframe with validated `gains`.
+    pub fn new(gains: &Gains, params: &Params) -> Self {
+        let mixer = Mixer::new(params);
+        let mk = |g| Pida::new(g, gains.derivative_on, gains.anti_windup);
+        let mut roll = mk(gains.roll);
+        let mut pitch = mk(gains.pitch);
+        let mut yaw = mk(gains.yaw);
+        let rp = gains.limits.roll_pitch * mixer.max_roll_torque();
+        let yw = gains.limits.yaw * params.yaw_coefficient * params.mass * params.gravity;
+        roll.set_limits(-rp, rp);
+        pitch.set_limits(-rp, rp);
+        yaw.set_limits(-yw, yw);
+        let tilt_limit = gains.position.tilt_limit_deg.to_radians();
+        let a_max = params.gravity * tilt_limit.tan();
+        let pos = gains.position.channel();
+        let mut north = Pida::new(pos, DerivativeOn::Error, gains.anti_windup);
+        let mut east = Pida::new(pos, DerivativeOn::Error, gains.anti_windup);
+        north.set_limits(-a_max, a_max);
+        east.set_limits(-a_max, a_max);
+        Self {
+            roll,
+            pitch,
+            yaw,
+            altitude: mk(gains.altitude),
+            north,
+            east,
+            position_enabled: gains.position.enabled,
+            tilt_limit,
+            mixer,
+            mass: params.mass,
+            gravity: params.gravity,
+            max_total_thrust: 4.0 * params.max_thrust,
+        }
+    }
+
+    /// Back to rest.
+    pub fn reset(&mut self) {
+        for c in self.channels_mut() {
+            c.reset();
+        }
+    }
+
+    fn channels_mut(&mut self) -> [&mut Pida; 6] {
+        [&mut self.roll, &mut self.pitch, &mut self.yaw, &mut self.altitude, &mut self.north, &mut self.east]
+    }
+
+    /// The law's memory.
+    pub fn snapshot(&self) -> ControllerState {
+        ControllerState {
+            channels: [
+                self.roll.snapshot(),
+                self.pitch.snapshot(),
+                self.yaw.snapshot(),
+                self.altitude.snapshot(),
+                self.north.snapshot(),
+                self.east.snapshot(),
+            ],
+        }
+    }
+
+    /// Restores a memory taken by [`Controller::snapshot`].
+    pub fn restore(&mut self, s: &ControllerState) {
+        for (c, st) in self.channels_mut().into_iter().zip(s.channels.iter()) {
+            c.restore(*st);
+        }
+    }
+
+    /// One control period: setpoint and state estimate at t_k, period h; returns the rotor thrusts.
+    pub fn step(&mut self, sp: &Setpoint, est: &State, h: f64) -> Command {
+        let [phi, theta, psi] = [est.x[plant::state::PHI], est.x[plant::state::THETA], est.x[plant::state::PSI]];
+        let mut att_ref = sp.attitude;
+        if let (true, Some([n_ref, e_ref])) = (self.position_enabled, sp.position) {
+            let a_n = self.north.update(n_ref, est.x[plant::state::X], h).u;
+            let a_e = self.east.update(e_ref, est.x[plant::state::Y], h).u;
+            // Small-angle inversion of the thrust direction in the heading frame:
+            // forward acceleration = −g·θ, rightward acceleration = g·φ.
+            let (s, c) = psi.sin_cos();
+            let a_fwd = a_n * c + a_e * s;
+            let a_right = -a_n * s + a_e * c;
+            let lim = self.tilt_limit;
+            att_ref[1] = (-a_fwd / self.gravity).atan().clamp(-lim, lim);
+            att_ref[0] = (a_right / self.gravity).atan().clamp(-lim, lim);
+        }
+        let roll = self.roll.update(att_ref[0], phi, h);
+        let pitch = self.pitch.update(att_ref[1], theta, h);
+        let yaw = self.yaw.update_with_error(wrap_angle(att_ref[2] - psi), psi, h);
+        // Hover and tilt feed-forward; the tilt factor is capped at 60° so a tumbling estimate cannot
+        // demand unbounded thrust.
+        let tilt = (phi.cos() * theta.cos()).max(0.5);
+        let ff = self.mass * self.gravity / tilt;
+        self.altitude.set_limits(-ff, self.max_total_thrust - ff);
+        let alt = self.altitude.update(sp.altitude, est.altitude(), h);
+        let total = ff + alt.u;
+        let mixed = self.mixer.mix(roll.u, pitch.u, yaw.u, total);
+        if mixed.saturated {
+            // Anti-windup on what the rotors really deliver.
+            let w = self.mixer.wrench(&mixed.thrust);
+            self.roll.delivered(w[0], h);
+            self.pitch.delivered(w[1], h);
+            self.yaw.delivered(w[2], h);
+            self.altitude.delivered(w[3] - ff, h);
+        }
+        Command {
+            thrust: mixed.thrust,
+            wrench: [roll.u, pitch.u, yaw.u, total],
+            attitude_ref: att_ref,
+            channels: [roll, pitch, yaw, alt],
+            mixed,
+        }
+    }
+}
