@@ -52,12 +52,14 @@ pub struct PositionGains {
 }
 
 impl Default for PositionGains {
-    /// Our choice: a 1.4 rad/s, ζ ≈ 0.85 outer loop, several times slower than the attitude loops so
-    /// the cascade does not fight (on the spiral, kp = 0.36/1.0/2.0/4.0 with matching kd gave 0.85 /
-    /// 0.41 / 0.23 / 0.17 m RMSE; 2.0 keeps the margin); 20° tilt keeps the small-angle mapping
-    /// accurate.
+    /// Our choice: a 1 rad/s, ζ = 0.8 outer loop with a 0.5 s derivative filter, several times
+    /// slower than the attitude loops so the cascade does not fight. On the noisy spiral, faster
+    /// loops or shorter filters pass the position noise into the roll/pitch references, saturate the
+    /// mixer and starve the collective (kp 2, kd 2.4, Tf 0.1: 0.22 m RMSE but the altitude runs away);
+    /// this choice gives about 0.43 m RMSE with the altitude held. 20° tilt keeps the small-angle
+    /// mapping accurate.
     fn default() -> Self {
-        Self { enabled: true, kp: 2.0, ki: 0.0, kd: 2.4, ka: 0.0, tf: 0.1, tilt_limit_deg: 20.0 }
+        Self { enabled: true, kp: 1.0, ki: 0.0, kd: 1.6, ka: 0.0, tf: 0.5, tilt_limit_deg: 20.0 }
     }
 }
 
@@ -116,6 +118,8 @@ pub struct Gains {
 
 /// `gains/paper.toml`, compiled in so that the default needs no file.
 pub const PAPER_GAINS: &str = include_str!("../../gains/paper.toml");
+/// `gains/paper-literal.toml`: the paper's literal law (derivative and acceleration on the error).
+pub const PAPER_LITERAL_GAINS: &str = include_str!("../../gains/paper-literal.toml");
 
 impl Gains {
     /// Parses and validates gains; `origin` names the source in errors.
@@ -130,6 +134,12 @@ impl Gains {
     pub fn paper() -> Self {
         // The shipped file is checked by a test; failing here is a build defect, not user input.
         Self::from_toml_str(PAPER_GAINS, "gains/paper.toml").expect("gains/paper.toml is valid")
+    }
+
+    /// The shipped paper gains under the paper's literal law (derivative on the error).
+    pub fn paper_literal() -> Self {
+        // As for `paper`: a test checks the shipped file.
+        Self::from_toml_str(PAPER_LITERAL_GAINS, "gains/paper-literal.toml").expect("gains/paper-literal.toml is valid")
     }
 
     /// Checks every value; the error names the first offending key.

@@ -44,17 +44,16 @@ pub struct Params {
     /// Whether the propeller gyroscopic torque of eq. (14) acts. Our choice: on (the paper includes it);
     /// off is for analytic tests such as torque-free rotation.
     pub gyroscopic: bool,
-    /// Standard deviation of the attitude sensor noise (each Euler angle), rad. Our choice: 1e-3
-    /// (0.06°), a good-grade AHRS; the paper says only "white noise". At the 0.01 rad of a consumer
-    /// AHRS the paper's gains saturate every channel on noise alone: their noise gains
-    /// kp + kd/Tf + ka/Tf² are about 570 N·m/rad in roll and 1.7e5 N·m/rad in yaw, against 0.8 and
-    /// 2.4e-4 N·m of authority. Filtering that noise is the estimator's job.
+    /// Standard deviation of the attitude sensor noise (each Euler angle), rad. Our choice: 3e-4
+    /// (0.017°), a navigation-grade INS; the paper says only "white noise". The paper's gains cannot
+    /// take more without an estimator: their noise gains kp + kd/Tf + ka/Tf² are about 570 N·m/rad in
+    /// roll and 1.7e5 N·m/rad in yaw, against 0.8 and 2.4e-4 N·m of authority, so at the 0.01 rad of a
+    /// consumer AHRS every channel saturates on noise alone (and yaw does even at this level).
     pub noise_attitude: f64,
-    /// Standard deviation of the gyro noise (each body rate), rad/s. Our choice: 5e-3, a good MEMS
+    /// Standard deviation of the gyro noise (each body rate), rad/s. Our choice: 3e-3, a good MEMS
     /// gyro sampled at 1 kHz.
     pub noise_rates: f64,
-    /// Standard deviation of the altitude sensor noise, m. Our choice: 0.02, a filtered barometer
-    /// or a laser altimeter.
+    /// Standard deviation of the altitude sensor noise, m. Our choice: 5e-3, a laser altimeter.
     pub noise_altitude: f64,
     /// Standard deviation of the position sensor noise (each axis), m. Our choice: 0.02, RTK-GNSS or
     /// motion-capture class.
@@ -92,9 +91,9 @@ impl Default for Params {
             thrust_coefficient: 3.0e-6,
             max_thrust: 4.0,
             gyroscopic: true,
-            noise_attitude: 1e-3,
-            noise_rates: 5e-3,
-            noise_altitude: 0.02,
+            noise_attitude: 3e-4,
+            noise_rates: 3e-3,
+            noise_altitude: 5e-3,
             noise_position: 0.02,
             dropout_probability: 0.0,
             disturbance_std: 1.0,

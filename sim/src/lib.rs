@@ -14,6 +14,7 @@
 #![forbid(unsafe_code)]
 
 pub mod axis;
+pub mod report;
 
 use controller::{Command, Controller, Gains, Setpoint};
 use estimator::PassThrough;

@@ -97,9 +97,33 @@ pub fn bang_bang_time(distance: f64, a_go: f64, a_stop: f64) -> f64 {
     v_peak / a_go + v_peak / a_stop
 }
 
+/// The time-optimal settling-time bound for a step of `distance` into a band of half-width `band`:
+/// a bang-bang manoeuvre that stops exactly at the band's far edge crosses its near edge no later
+/// than any other admissible trajectory can enter the band for good.
+pub fn settling_bound(distance: f64, band: f64, a_go: f64, a_stop: f64) -> f64 {
+    let d = distance.abs();
+    if d <= band {
+        return 0.0;
+    }
+    if !(a_go > 0.0 && a_stop > 0.0) {
+        return f64::INFINITY;
+    }
+    let far = d + band;
+    let near = d - band;
+    let v_peak = (2.0 * far * a_go * a_stop / (a_go + a_stop)).sqrt();
+    let x_acc = v_peak * v_peak / (2.0 * a_go);
+    if near <= x_acc {
+        (2.0 * near / a_go).sqrt()
+    } else {
+        bang_bang_time(far, a_go, a_stop) - (2.0 * (far - near) / a_stop).sqrt()
+    }
+}
+
 /// Metrics of one channel's step response.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct ChannelMetrics {
+    /// Channel name.
+    pub channel: &'static str,
     /// Overshoot, %.
     pub overshoot_pct: Option<f64>,
     /// 2 % settling time from the step, s (`None`: not settled).

@@ -1,0 +1,245 @@
+//! PNG figures like the paper's: attitude, rates, altitude, 2D and 3D trajectory, and overlays of
+//! two runs. Text uses the embedded DejaVu Sans, so no system font is needed.
+
+use std::path::Path;
+use std::sync::Once;
+
+use anyhow::{Result, anyhow};
+use plotters::prelude::*;
+use sim::Sample;
+
+/// At most this many points per line: more are invisible at this resolution and slow to draw.
+const MAX_POINTS: usize = 3000;
+
+fn register_font() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        // Failing only means text is missing from the figures; the data are unaffected.
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, dejavu::sans::regular());
+    });
+}
+
+/// One line of a panel.
+pub struct Line {
+    /// Legend label.
+    pub label: String,
+    /// Colour.
+    pub color: RGBColor,
+    /// (x, y) points.
+    pub points: Vec<(f64, f64)>,
+}
+
+/// One panel: a y label and its lines.
+pub struct Panel {
+    /// Y axis label with unit.
+    pub y_label: String,
+    /// Lines.
+    pub lines: Vec<Line>,
+}
+
+fn decimate<T: Copy>(v: &[T]) -> Vec<T> {
+    let step = v.len().div_ceil(MAX_POINTS).max(1);
+    v.iter().step_by(step).copied().collect()
+}
+
+fn bounds(points: impl Iterator<Item = (f64, f64)>) -> ((f64, f64), (f64, f64)) {
+    let mut b = ((f64::INFINITY, f64::NEG_INFINITY), (f64::INFINITY, f64::NEG_INFINITY));
+    for (x, y) in points {
+        if x.is_finite() && y.is_finite() {
+            b.0 = (b.0.0.min(x), b.0.1.max(x));
+            b.1 = (b.1.0.min(y), b.1.1.max(y));
+        }
+    }
+    let pad = |(lo, hi): (f64, f64)| {
+        if !lo.is_finite() {
+            return (0.0, 1.0);
+        }
+        let span = (hi - lo).max(1e-9 * lo.abs().max(1.0)).max(1e-12);
+        (lo - 0.05 * span, hi + 0.05 * span)
+    };
+    (pad(b.0), pad(b.1))
+}
+
+/// Stacked panels sharing an x label.
+pub fn panels(path: &Path, title: &str, x_label: &str, panels: &[Panel]) -> Result<()> {
+    register_font();
+    let height = 280 * panels.len() as u32 + 40;
+    let root = BitMapBackend::new(path, (1100, height)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
+    let root = root.titled(title, ("sans-serif", 22)).map_err(|e| anyhow!("{e}"))?;
+    let areas = root.split_evenly((panels.len(), 1));
+    for (area, panel) in areas.iter().zip(panels) {
+        let ((x0, x1), (y0, y1)) = bounds(panel.lines.iter().flat_map(|l| l.points.iter().copied()));
+        let mut chart = ChartBuilder::on(area)
+            .margin(8)
+            .x_label_area_size(35)
+            .y_label_area_size(70)
+            .build_cartesian_2d(x0..x1, y0..y1)
+            .map_err(|e| anyhow!("{e}"))?;
+        chart
+            .configure_mesh()
+            .x_desc(x_label)
+            .y_desc(panel.y_label.as_str())
+            .draw()
+            .map_err(|e| anyhow!("{e}"))?;
+        for line in &panel.lines {
+            let color = line.color;
+            chart
+                .draw_series(LineSeries::new(decimate(&line.points), color.stroke_width(2)))
+                .map_err(|e| anyhow!("{e}"))?
+                .label(line.label.as_str())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .position(SeriesLabelPosition::UpperRight)
+            .draw()
+            .map_err(|e| anyhow!("{e}"))?;
+    }
+    root.present().map_err(|e| anyhow!("{e}"))?;
+    Ok(())
+}
+
+/// A 3D trajectory (north, east, altitude) with optional reference.
+pub fn trajectory_3d(path: &Path, title: &str, lines: &[(String, RGBColor, Vec<(f64, f64, f64)>)]) -> Result<()> {
+    register_font();
+    let root = BitMapBackend::new(path, (1000, 900)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
+    let all = lines.iter().flat_map(|l| l.2.iter().copied());
+    let ((x0, x1), (y0, y1)) = bounds(all.clone().map(|(x, y, _)| (x, y)));
+    let ((z0, z1), _) = bounds(all.map(|(_, _, z)| (z, 0.0)));
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 22))
+        .margin(20)
+        .build_cartesian_3d(x0..x1, z0..z1, y0..y1)
+        .map_err(|e| anyhow!("{e}"))?;
+    chart.with_projection(|mut p| {
+        p.yaw = 0.6;
+        p.pitch = 0.35;
+        p.scale = 0.85;
+        p.into_matrix()
+    });
+    chart.configure_axes().draw().map_err(|e| anyhow!("{e}"))?;
+    for (label, color, pts) in lines {
+        let color = *color;
+        let pts: Vec<(f64, f64, f64)> = decimate(pts).into_iter().map(|(x, y, z)| (x, z, y)).collect();
+        chart
+            .draw_series(LineSeries::new(pts, color.stroke_width(2)))
+            .map_err(|e| anyhow!("{e}"))?
+            .label(label.as_str())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| anyhow!("{e}"))?;
+    root.present().map_err(|e| anyhow!("{e}"))?;
+    Ok(())
+}
+
+const TRUE_COLORS: [RGBColor; 3] = [RGBColor(31, 119, 180), RGBColor(214, 39, 40), RGBColor(44, 160, 44)];
+const REF_COLOR: RGBColor = RGBColor(0, 0, 0);
+
+fn series(samples: &[Sample], f: impl Fn(&Sample) -> f64) -> Vec<(f64, f64)> {
+    samples.iter().map(|s| (s.t, f(s))).collect()
+}
+
+fn attitude_ref(s: &Sample, k: usize) -> f64 {
+    s.command.map_or(s.setpoint.attitude[k], |c| c.attitude_ref[k]).to_degrees()
+}
+
+/// Every figure of one run, named `<stem>_*.png` in `dir`. Returns the files written.
+pub fn flight_figures(dir: &Path, stem: &str, title: &str, samples: &[Sample]) -> Result<Vec<String>> {
+    let mut written = Vec::new();
+    let names = ["roll phi [deg]", "pitch theta [deg]", "yaw psi [deg]"];
+    let att: Vec<Panel> = (0..3)
+        .map(|k| Panel {
+            y_label: names[k].into(),
+            lines: vec![
+                Line { label: "true".into(), color: TRUE_COLORS[0], points: series(samples, |s| s.truth.euler()[k].to_degrees()) },
+                Line { label: "reference".into(), color: REF_COLOR, points: series(samples, |s| attitude_ref(s, k)) },
+            ],
+        })
+        .collect();
+    let f = format!("{stem}_attitude.png");
+    panels(&dir.join(&f), &format!("{title}: roll, pitch and yaw"), "t [s]", &att)?;
+    written.push(f);
+
+    let rate_names = ["p [deg/s]", "q [deg/s]", "r [deg/s]"];
+    let rates: Vec<Panel> = (0..3)
+        .map(|k| Panel {
+            y_label: rate_names[k].into(),
+            lines: vec![Line {
+                label: "true".into(),
+                color: TRUE_COLORS[1],
+                points: series(samples, |s| s.truth.rates()[k].to_degrees()),
+            }],
+        })
+        .collect();
+    let f = format!("{stem}_rates.png");
+    panels(&dir.join(&f), &format!("{title}: angular velocity"), "t [s]", &rates)?;
+    written.push(f);
+
+    let alt = [Panel {
+        y_label: "altitude [m]".into(),
+        lines: vec![
+            Line { label: "true".into(), color: TRUE_COLORS[0], points: series(samples, |s| s.truth.altitude()) },
+            Line { label: "reference".into(), color: REF_COLOR, points: series(samples, |s| s.setpoint.altitude) },
+        ],
+    }];
+    let f = format!("{stem}_altitude.png");
+    panels(&dir.join(&f), &format!("{title}: altitude"), "t [s]", &alt)?;
+    written.push(f);
+
+    let mut lines2d = vec![Line {
+        label: "true".into(),
+        color: TRUE_COLORS[0],
+        points: samples.iter().map(|s| (s.truth.x[1], s.truth.x[0])).collect(),
+    }];
+    let mut lines3d = vec![(
+        "true".to_owned(),
+        TRUE_COLORS[0],
+        samples.iter().map(|s| (s.truth.x[1], s.truth.x[0], s.truth.altitude())).collect::<Vec<_>>(),
+    )];
+    if samples.iter().any(|s| s.setpoint.position.is_some()) {
+        let r: Vec<_> = samples.iter().filter_map(|s| s.setpoint.position.map(|p| (p, s.setpoint.altitude))).collect();
+        lines2d.push(Line { label: "reference".into(), color: REF_COLOR, points: r.iter().map(|(p, _)| (p[1], p[0])).collect() });
+        lines3d.push(("reference".into(), REF_COLOR, r.iter().map(|(p, h)| (p[1], p[0], *h)).collect()));
+    }
+    let f = format!("{stem}_trajectory_2d.png");
+    panels(&dir.join(&f), &format!("{title}: 2D trajectory (north vs east)"), "east y [m]", &[Panel { y_label: "north x [m]".into(), lines: lines2d }])?;
+    written.push(f);
+    let f = format!("{stem}_trajectory_3d.png");
+    trajectory_3d(&dir.join(&f), &format!("{title}: 3D trajectory (east, altitude, north)"), &lines3d)?;
+    written.push(f);
+    Ok(written)
+}
+
+/// Two (or more) runs of one scenario on the same axes: roll, pitch, yaw and altitude.
+pub fn overlay(path: &Path, title: &str, runs: &[(&str, &[Sample])]) -> Result<()> {
+    let names = ["roll phi [deg]", "pitch theta [deg]", "yaw psi [deg]", "altitude [m]"];
+    let value = |s: &Sample, k: usize| if k < 3 { s.truth.euler()[k].to_degrees() } else { s.truth.altitude() };
+    let reference = |s: &Sample, k: usize| if k < 3 { attitude_ref(s, k) } else { s.setpoint.altitude };
+    let panels_: Vec<Panel> = (0..4)
+        .map(|k| {
+            let mut lines: Vec<Line> = runs
+                .iter()
+                .enumerate()
+                .map(|(i, (label, samples))| Line {
+                    label: (*label).to_owned(),
+                    color: TRUE_COLORS[i % 3],
+                    points: series(samples, |s| value(s, k)),
+                })
+                .collect();
+            if let Some((_, samples)) = runs.first() {
+                lines.push(Line { label: "reference".into(), color: REF_COLOR, points: series(samples, |s| reference(s, k)) });
+            }
+            Panel { y_label: names[k].into(), lines }
+        })
+        .collect();
+    panels(path, title, "t [s]", &panels_)
+}

@@ -1,0 +1,165 @@
+//! One recorded flight: run the episode, write the CSV, compute the metrics.
+
+use std::fmt::Write as _;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use controller::Gains;
+use plant::STATE_NAMES;
+use scenario::Scenario;
+use sim::report::{RunMetrics, metrics};
+use sim::{Episode, Outcome, Sample};
+
+/// A finished flight.
+pub struct Flight {
+    /// Every sample, steps 0..=N.
+    pub samples: Vec<Sample>,
+    /// Metrics.
+    pub metrics: RunMetrics,
+    /// How it ended.
+    pub outcome: Outcome,
+}
+
+/// Flies `scenario` with `gains` and `seed`.
+pub fn fly(scenario: &Scenario, gains: &Gains, label: &str, seed: u64) -> Result<Flight> {
+    let mut episode = Episode::new(scenario, gains, seed)?;
+    let mut samples = Vec::with_capacity(scenario.steps() as usize + 1);
+    let outcome = episode.run(|s| samples.push(*s));
+    let metrics = metrics(scenario, gains, label, seed, &samples);
+    Ok(Flight { samples, metrics, outcome })
+}
+
+fn header() -> Vec<String> {
+    let mut h: Vec<String> = ["t [s]", "ref phi [rad]", "ref theta [rad]", "ref psi [rad]", "ref altitude [m]"]
+        .iter()
+        .map(|s| (*s).to_owned())
+        .collect();
+    h.push("ref x [m]".into());
+    h.push("ref y [m]".into());
+    h.extend(STATE_NAMES.iter().map(|s| format!("true {s}")));
+    h.push("true altitude [m]".into());
+    for s in [
+        "meas phi [rad]",
+        "meas theta [rad]",
+        "meas psi [rad]",
+        "meas p [rad/s]",
+        "meas q [rad/s]",
+        "meas r [rad/s]",
+        "meas altitude [m]",
+        "meas x [m]",
+        "meas y [m]",
+        "meas z [m]",
+    ] {
+        h.push(s.into());
+    }
+    h.extend(STATE_NAMES.iter().map(|s| format!("est {s}")));
+    for s in [
+        "u_phi [N*m]",
+        "u_theta [N*m]",
+        "u_psi [N*m]",
+        "u_T [N]",
+        "F1 [N]",
+        "F2 [N]",
+        "F3 [N]",
+        "F4 [N]",
+        "mixer saturated [0/1]",
+        "roll disturbance [rad/s^2]",
+    ] {
+        h.push(s.into());
+    }
+    h
+}
+
+/// Writes every sample as a CSV row. Missing values (a dropped sensor, no position reference, no
+/// controller) are empty fields. Numbers are Rust's shortest round-trip form: the file is exact.
+pub fn write_csv(path: &Path, samples: &[Sample]) -> Result<()> {
+    let file = File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    let mut w = csv::Writer::from_writer(BufWriter::new(file));
+    w.write_record(header())?;
+    let mut buf = String::new();
+    for s in samples {
+        let mut field = |v: Option<f64>| -> csv::Result<()> {
+            buf.clear();
+            if let Some(v) = v {
+                let _ = write!(buf, "{v}");
+            }
+            w.write_field(buf.as_bytes())
+        };
+        field(Some(s.t))?;
+        let att_ref = s.command.map_or(s.setpoint.attitude, |c| c.attitude_ref);
+        for a in att_ref {
+            field(Some(a))?;
+        }
+        field(Some(s.setpoint.altitude))?;
+        field(s.setpoint.position.map(|p| p[0]))?;
+        field(s.setpoint.position.map(|p| p[1]))?;
+        for v in s.truth.x.iter() {
+            field(Some(*v))?;
+        }
+        field(Some(s.truth.altitude()))?;
+        let m = &s.measurement;
+        for k in 0..3 {
+            field(m.attitude.map(|a| a[k]))?;
+        }
+        for k in 0..3 {
+            field(m.rates.map(|a| a[k]))?;
+        }
+        field(m.altitude)?;
+        for k in 0..3 {
+            field(m.position.map(|a| a[k]))?;
+        }
+        for v in s.estimate.x.iter() {
+            field(Some(*v))?;
+        }
+        for k in 0..4 {
+            field(s.command.map(|c| c.wrench[k]))?;
+        }
+        for f in s.thrust {
+            field(Some(f))?;
+        }
+        field(s.command.map(|c| f64::from(u8::from(c.mixed.saturated))))?;
+        field(Some(s.disturbance))?;
+        w.write_record(None::<&[u8]>)?;
+    }
+    w.flush().with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
+fn opt(v: Option<f64>, digits: usize) -> String {
+    v.map_or_else(|| "-".to_owned(), |v| format!("{v:.digits$}"))
+}
+
+/// A Markdown table of metrics, one row per run and channel.
+pub fn metrics_table(runs: &[&RunMetrics]) -> String {
+    let mut s = String::from(
+        "| scenario | variant | channel | overshoot [%] | settling [s] | bound [s] | ratio | ss error | rms error | peak effort | rms effort | saturated [s] | jitter |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in runs {
+        for c in &r.channels {
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {} | {} | {} | {} | {:.3e} | {:.3e} | {:.3e} | {:.3e} | {:.3} | {:.3e} |",
+                r.scenario,
+                r.label,
+                c.channel,
+                opt(c.overshoot_pct, 2),
+                opt(c.settling_time, 3),
+                opt(c.settling_bound, 3),
+                opt(c.settling_ratio, 2),
+                c.steady_state_error,
+                c.rms_error,
+                c.peak_effort,
+                c.rms_effort,
+                c.time_saturated,
+                c.jitter,
+            );
+        }
+        if let (Some(rmse), Some(max)) = (r.position_rmse, r.position_max_error) {
+            let _ = writeln!(s, "| {} | {} | position | RMSE {rmse:.4} m, max {max:.4} m | | | | | | | | | |", r.scenario, r.label);
+        }
+    }
+    s
+}

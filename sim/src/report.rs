@@ -1,0 +1,130 @@
+//! Metrics of a recorded run: per channel step-response and effort figures, and for trajectories the
+//! position error.
+
+use controller::Gains;
+use plant::Params;
+use scenario::{Reference, Scenario};
+use serde::Serialize;
+use tuner::metrics::{
+    ChannelMetrics, jitter, overshoot_pct, rms, rms_diff, settling_bound, settling_time, steady_state_error,
+};
+
+use crate::Sample;
+
+/// Channel names in channel order.
+pub const CHANNELS: [&str; 4] = ["roll", "pitch", "yaw", "altitude"];
+
+/// Every metric of one run.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunMetrics {
+    /// Scenario name.
+    pub scenario: String,
+    /// A label for the variant (gains file, derivative mode).
+    pub label: String,
+    /// Seed.
+    pub seed: u64,
+    /// Simulated time reached, s.
+    pub duration: f64,
+    /// Per channel.
+    pub channels: Vec<ChannelMetrics>,
+    /// Horizontal position RMSE against the trajectory, m (trajectories only).
+    pub position_rmse: Option<f64>,
+    /// Largest horizontal position error, m (trajectories only).
+    pub position_max_error: Option<f64>,
+}
+
+/// The response of channel `c` (true roll, pitch, yaw in rad; altitude in m).
+fn response(s: &Sample, c: usize) -> f64 {
+    if c < 3 { s.truth.euler()[c] } else { s.truth.altitude() }
+}
+
+/// The reference of channel `c` the controller tracked.
+fn reference(s: &Sample, c: usize) -> f64 {
+    if c < 3 { s.command.map_or(s.setpoint.attitude[c], |cmd| cmd.attitude_ref[c]) } else { s.setpoint.altitude }
+}
+
+/// Computes the metrics of `samples` (as handed out by [`crate::Episode::run`]).
+pub fn metrics(scenario: &Scenario, gains: &Gains, label: &str, seed: u64, samples: &[Sample]) -> RunMetrics {
+    let params = scenario.plant_params();
+    let t: Vec<f64> = samples.iter().map(|s| s.t).collect();
+    let time_saturated =
+        samples.iter().filter(|s| s.command.is_some_and(|c| c.mixed.saturated)).count() as f64 * scenario.period;
+    let mut channels = Vec::with_capacity(4);
+    let mut y = Vec::with_capacity(samples.len());
+    let mut r = Vec::with_capacity(samples.len());
+    let mut u = Vec::with_capacity(samples.len());
+    for (c, name) in CHANNELS.iter().enumerate() {
+        y.clear();
+        r.clear();
+        u.clear();
+        for s in samples {
+            y.push(response(s, c));
+            r.push(reference(s, c));
+            u.push(s.command.map_or(0.0, |cmd| cmd.wrench[c]));
+        }
+        let (mut overshoot, mut settling, mut bound) = (None, None, None);
+        if let Reference::Step { delay, roll_deg, pitch_deg, yaw_deg, altitude } = scenario.reference {
+            let y0 = y.first().copied().unwrap_or(0.0);
+            let target = [roll_deg.to_radians(), pitch_deg.to_radians(), yaw_deg.to_radians(), altitude][c];
+            let band = 0.02 * (target - y0).abs();
+            overshoot = overshoot_pct(&t, &y, y0, target, delay);
+            settling = settling_time(&t, &y, target, band, delay);
+            let (a_go, a_stop) = axis_accelerations(&params, gains, c, target - y0);
+            bound = Some(settling_bound(target - y0, band, a_go, a_stop));
+        }
+        let target_end = r.last().copied().unwrap_or(0.0);
+        channels.push(ChannelMetrics {
+            channel: name,
+            overshoot_pct: overshoot,
+            settling_time: settling,
+            settling_bound: bound,
+            settling_ratio: settling.zip(bound).map(|(s, b)| if b > 0.0 { s / b } else { f64::INFINITY }),
+            steady_state_error: steady_state_error(&t, &y, target_end, 1.0),
+            rms_error: rms_diff(&r, &y),
+            peak_effort: u.iter().fold(0.0_f64, |m, v| m.max(v.abs())),
+            rms_effort: rms(&u),
+            time_saturated,
+            jitter: jitter(&y),
+        });
+    }
+    let (mut position_rmse, mut position_max_error) = (None, None);
+    if matches!(scenario.reference, Reference::Spiral { .. }) {
+        let err: Vec<f64> = samples
+            .iter()
+            .filter_map(|s| {
+                s.setpoint.position.map(|[n, e]| ((s.truth.x[0] - n).powi(2) + (s.truth.x[1] - e).powi(2)).sqrt())
+            })
+            .collect();
+        position_rmse = Some(rms(&err));
+        position_max_error = Some(err.iter().fold(0.0_f64, |m, v| m.max(*v)));
+    }
+    RunMetrics {
+        scenario: scenario.name.clone(),
+        label: label.to_owned(),
+        seed,
+        duration: samples.last().map_or(0.0, |s| s.t),
+        channels,
+        position_rmse,
+        position_max_error,
+    }
+}
+
+/// The largest accelerations the actuators allow on channel `c`, towards a step of sign `step` and
+/// back: roll/pitch l·F_max/I, yaw 2c·F_max/Izz (two rotors at F_max, two off), altitude g down
+/// (rotors off) and 4F_max/m − g up. They ignore coupling (the rotational bounds assume the whole
+/// torque is free), so they are optimistic: a real settling time can only be longer.
+fn axis_accelerations(p: &Params, _gains: &Gains, c: usize, step: f64) -> (f64, f64) {
+    match c {
+        0 => (p.arm_length * p.max_thrust / p.ixx, p.arm_length * p.max_thrust / p.ixx),
+        1 => (p.arm_length * p.max_thrust / p.iyy, p.arm_length * p.max_thrust / p.iyy),
+        2 => {
+            let a = 2.0 * p.yaw_coefficient * p.max_thrust / p.izz;
+            (a, a)
+        }
+        _ => {
+            let up = 4.0 * p.max_thrust / p.mass - p.gravity;
+            let down = p.gravity;
+            if step < 0.0 { (down, up) } else { (up, down) }
+        }
+    }
+}
