@@ -73,7 +73,9 @@ fn load_gains(path: Option<&Path>) -> Result<(Gains, String)> {
         None => Ok((Gains::paper(), "paper".to_owned())),
         Some(p) => {
             let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-            let label = p.file_stem().map_or_else(|| "gains".into(), |s| s.to_string_lossy().into_owned());
+            let label = p
+                .file_stem()
+                .map_or_else(|| "gains".into(), |s| s.to_string_lossy().into_owned());
             Ok((Gains::from_toml_str(&text, &p.display().to_string())?, label))
         }
     }
@@ -95,7 +97,10 @@ fn run_cli(cli: Cli) -> Result<()> {
             plots::overlay(
                 &f,
                 "step: D/A terms on the measurement (paper.toml) vs on the error (the paper's literal law)",
-                &[("on the measurement", &ours.samples), ("on the error (literal)", &literal.samples)],
+                &[
+                    ("on the measurement", &ours.samples),
+                    ("on the error (literal)", &literal.samples),
+                ],
             )?;
             run::write_csv(&out.join("step_paper-literal.csv"), &literal.samples)?;
             metrics.push(literal.metrics);
@@ -103,7 +108,13 @@ fn run_cli(cli: Cli) -> Result<()> {
             println!("overlay: {}", f.display());
             println!("results written to {}", out.display());
         }
-        Command::Fly { scenarios, all, gains, seed, out } => {
+        Command::Fly {
+            scenarios,
+            all,
+            gains,
+            seed,
+            out,
+        } => {
             let (gains, label) = load_gains(gains.as_deref())?;
             let names: Vec<String> = if all {
                 BUILTIN.iter().map(|(n, _)| (*n).to_owned()).collect()
@@ -121,8 +132,17 @@ fn run_cli(cli: Cli) -> Result<()> {
 }
 
 /// Loads every scenario first (so a bad file fails before anything is written), then flies each.
-fn fly_many(names: &[String], gains: &Gains, label: &str, seed: Option<u64>, out: &Path) -> Result<Vec<RunMetrics>> {
-    let scenarios = names.iter().map(|n| Scenario::load(n)).collect::<Result<Vec<_>, _>>()?;
+fn fly_many(
+    names: &[String],
+    gains: &Gains,
+    label: &str,
+    seed: Option<u64>,
+    out: &Path,
+) -> Result<Vec<RunMetrics>> {
+    let scenarios = names
+        .iter()
+        .map(|n| Scenario::load(n))
+        .collect::<Result<Vec<_>, _>>()?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let mut all = Vec::new();
     for scenario in &scenarios {
@@ -135,9 +155,18 @@ fn fly_many(names: &[String], gains: &Gains, label: &str, seed: Option<u64>, out
         std::fs::write(&json, serde_json::to_string_pretty(&flight.metrics)?)
             .with_context(|| format!("writing {}", json.display()))?;
         match &flight.outcome {
-            Outcome::Completed => println!("{}: {} steps, seed {seed}: {}", scenario.name, scenario.steps(), csv.display()),
+            Outcome::Completed => println!(
+                "{}: {} steps, seed {seed}: {}",
+                scenario.name,
+                scenario.steps(),
+                csv.display()
+            ),
             Outcome::Stopped { t, reason } => {
-                println!("{}: stopped at t = {t} s ({reason}); the record up to there is kept: {}", scenario.name, csv.display())
+                println!(
+                    "{}: stopped at t = {t} s ({reason}); the record up to there is kept: {}",
+                    scenario.name,
+                    csv.display()
+                )
             }
         }
         println!("  figures: {}", figures.join(", "));
@@ -151,6 +180,7 @@ fn write_metrics(out: &Path, metrics: &[RunMetrics]) -> Result<()> {
     let table = run::metrics_table(&refs);
     println!("{table}");
     std::fs::write(out.join("metrics.md"), &table).context("writing metrics.md")?;
-    std::fs::write(out.join("metrics.json"), serde_json::to_string_pretty(metrics)?).context("writing metrics.json")?;
+    std::fs::write(out.join("metrics.json"), serde_json::to_string_pretty(metrics)?)
+        .context("writing metrics.json")?;
     Ok(())
 }

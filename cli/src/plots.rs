@@ -29,6 +29,9 @@ pub struct Line {
     pub points: Vec<(f64, f64)>,
 }
 
+/// A labelled 3D line: (label, colour, (east, north, altitude) points).
+pub type Line3 = (String, RGBColor, Vec<(f64, f64, f64)>);
+
 /// One panel: a y label and its lines.
 pub struct Panel {
     /// Y axis label with unit.
@@ -43,7 +46,10 @@ fn decimate<T: Copy>(v: &[T]) -> Vec<T> {
 }
 
 fn bounds(points: impl Iterator<Item = (f64, f64)>) -> ((f64, f64), (f64, f64)) {
-    let mut b = ((f64::INFINITY, f64::NEG_INFINITY), (f64::INFINITY, f64::NEG_INFINITY));
+    let mut b = (
+        (f64::INFINITY, f64::NEG_INFINITY),
+        (f64::INFINITY, f64::NEG_INFINITY),
+    );
     for (x, y) in points {
         if x.is_finite() && y.is_finite() {
             b.0 = (b.0.0.min(x), b.0.1.max(x));
@@ -66,7 +72,9 @@ pub fn panels(path: &Path, title: &str, x_label: &str, panels: &[Panel]) -> Resu
     let height = 280 * panels.len() as u32 + 40;
     let root = BitMapBackend::new(path, (1100, height)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
-    let root = root.titled(title, ("sans-serif", 22)).map_err(|e| anyhow!("{e}"))?;
+    let root = root
+        .titled(title, ("sans-serif", 22))
+        .map_err(|e| anyhow!("{e}"))?;
     let areas = root.split_evenly((panels.len(), 1));
     for (area, panel) in areas.iter().zip(panels) {
         let ((x0, x1), (y0, y1)) = bounds(panel.lines.iter().flat_map(|l| l.points.iter().copied()));
@@ -103,7 +111,7 @@ pub fn panels(path: &Path, title: &str, x_label: &str, panels: &[Panel]) -> Resu
 }
 
 /// A 3D trajectory (north, east, altitude) with optional reference.
-pub fn trajectory_3d(path: &Path, title: &str, lines: &[(String, RGBColor, Vec<(f64, f64, f64)>)]) -> Result<()> {
+pub fn trajectory_3d(path: &Path, title: &str, lines: &[Line3]) -> Result<()> {
     register_font();
     let root = BitMapBackend::new(path, (1000, 900)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
@@ -141,7 +149,11 @@ pub fn trajectory_3d(path: &Path, title: &str, lines: &[(String, RGBColor, Vec<(
     Ok(())
 }
 
-const TRUE_COLORS: [RGBColor; 3] = [RGBColor(31, 119, 180), RGBColor(214, 39, 40), RGBColor(44, 160, 44)];
+const TRUE_COLORS: [RGBColor; 3] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+];
 const REF_COLOR: RGBColor = RGBColor(0, 0, 0);
 
 fn series(samples: &[Sample], f: impl Fn(&Sample) -> f64) -> Vec<(f64, f64)> {
@@ -149,7 +161,9 @@ fn series(samples: &[Sample], f: impl Fn(&Sample) -> f64) -> Vec<(f64, f64)> {
 }
 
 fn attitude_ref(s: &Sample, k: usize) -> f64 {
-    s.command.map_or(s.setpoint.attitude[k], |c| c.attitude_ref[k]).to_degrees()
+    s.command
+        .map_or(s.setpoint.attitude[k], |c| c.attitude_ref[k])
+        .to_degrees()
 }
 
 /// Every figure of one run, named `<stem>_*.png` in `dir`. Returns the files written.
@@ -160,13 +174,26 @@ pub fn flight_figures(dir: &Path, stem: &str, title: &str, samples: &[Sample]) -
         .map(|k| Panel {
             y_label: names[k].into(),
             lines: vec![
-                Line { label: "true".into(), color: TRUE_COLORS[0], points: series(samples, |s| s.truth.euler()[k].to_degrees()) },
-                Line { label: "reference".into(), color: REF_COLOR, points: series(samples, |s| attitude_ref(s, k)) },
+                Line {
+                    label: "true".into(),
+                    color: TRUE_COLORS[0],
+                    points: series(samples, |s| s.truth.euler()[k].to_degrees()),
+                },
+                Line {
+                    label: "reference".into(),
+                    color: REF_COLOR,
+                    points: series(samples, |s| attitude_ref(s, k)),
+                },
             ],
         })
         .collect();
     let f = format!("{stem}_attitude.png");
-    panels(&dir.join(&f), &format!("{title}: roll, pitch and yaw"), "t [s]", &att)?;
+    panels(
+        &dir.join(&f),
+        &format!("{title}: roll, pitch and yaw"),
+        "t [s]",
+        &att,
+    )?;
     written.push(f);
 
     let rate_names = ["p [deg/s]", "q [deg/s]", "r [deg/s]"];
@@ -181,14 +208,27 @@ pub fn flight_figures(dir: &Path, stem: &str, title: &str, samples: &[Sample]) -
         })
         .collect();
     let f = format!("{stem}_rates.png");
-    panels(&dir.join(&f), &format!("{title}: angular velocity"), "t [s]", &rates)?;
+    panels(
+        &dir.join(&f),
+        &format!("{title}: angular velocity"),
+        "t [s]",
+        &rates,
+    )?;
     written.push(f);
 
     let alt = [Panel {
         y_label: "altitude [m]".into(),
         lines: vec![
-            Line { label: "true".into(), color: TRUE_COLORS[0], points: series(samples, |s| s.truth.altitude()) },
-            Line { label: "reference".into(), color: REF_COLOR, points: series(samples, |s| s.setpoint.altitude) },
+            Line {
+                label: "true".into(),
+                color: TRUE_COLORS[0],
+                points: series(samples, |s| s.truth.altitude()),
+            },
+            Line {
+                label: "reference".into(),
+                color: REF_COLOR,
+                points: series(samples, |s| s.setpoint.altitude),
+            },
         ],
     }];
     let f = format!("{stem}_altitude.png");
@@ -203,27 +243,70 @@ pub fn flight_figures(dir: &Path, stem: &str, title: &str, samples: &[Sample]) -
     let mut lines3d = vec![(
         "true".to_owned(),
         TRUE_COLORS[0],
-        samples.iter().map(|s| (s.truth.x[1], s.truth.x[0], s.truth.altitude())).collect::<Vec<_>>(),
+        samples
+            .iter()
+            .map(|s| (s.truth.x[1], s.truth.x[0], s.truth.altitude()))
+            .collect::<Vec<_>>(),
     )];
     if samples.iter().any(|s| s.setpoint.position.is_some()) {
-        let r: Vec<_> = samples.iter().filter_map(|s| s.setpoint.position.map(|p| (p, s.setpoint.altitude))).collect();
-        lines2d.push(Line { label: "reference".into(), color: REF_COLOR, points: r.iter().map(|(p, _)| (p[1], p[0])).collect() });
-        lines3d.push(("reference".into(), REF_COLOR, r.iter().map(|(p, h)| (p[1], p[0], *h)).collect()));
+        let r: Vec<_> = samples
+            .iter()
+            .filter_map(|s| s.setpoint.position.map(|p| (p, s.setpoint.altitude)))
+            .collect();
+        lines2d.push(Line {
+            label: "reference".into(),
+            color: REF_COLOR,
+            points: r.iter().map(|(p, _)| (p[1], p[0])).collect(),
+        });
+        lines3d.push((
+            "reference".into(),
+            REF_COLOR,
+            r.iter().map(|(p, h)| (p[1], p[0], *h)).collect(),
+        ));
     }
     let f = format!("{stem}_trajectory_2d.png");
-    panels(&dir.join(&f), &format!("{title}: 2D trajectory (north vs east)"), "east y [m]", &[Panel { y_label: "north x [m]".into(), lines: lines2d }])?;
+    panels(
+        &dir.join(&f),
+        &format!("{title}: 2D trajectory (north vs east)"),
+        "east y [m]",
+        &[Panel {
+            y_label: "north x [m]".into(),
+            lines: lines2d,
+        }],
+    )?;
     written.push(f);
     let f = format!("{stem}_trajectory_3d.png");
-    trajectory_3d(&dir.join(&f), &format!("{title}: 3D trajectory (east, altitude, north)"), &lines3d)?;
+    trajectory_3d(
+        &dir.join(&f),
+        &format!("{title}: 3D trajectory (east, altitude, north)"),
+        &lines3d,
+    )?;
     written.push(f);
     Ok(written)
 }
 
 /// Two (or more) runs of one scenario on the same axes: roll, pitch, yaw and altitude.
 pub fn overlay(path: &Path, title: &str, runs: &[(&str, &[Sample])]) -> Result<()> {
-    let names = ["roll phi [deg]", "pitch theta [deg]", "yaw psi [deg]", "altitude [m]"];
-    let value = |s: &Sample, k: usize| if k < 3 { s.truth.euler()[k].to_degrees() } else { s.truth.altitude() };
-    let reference = |s: &Sample, k: usize| if k < 3 { attitude_ref(s, k) } else { s.setpoint.altitude };
+    let names = [
+        "roll phi [deg]",
+        "pitch theta [deg]",
+        "yaw psi [deg]",
+        "altitude [m]",
+    ];
+    let value = |s: &Sample, k: usize| {
+        if k < 3 {
+            s.truth.euler()[k].to_degrees()
+        } else {
+            s.truth.altitude()
+        }
+    };
+    let reference = |s: &Sample, k: usize| {
+        if k < 3 {
+            attitude_ref(s, k)
+        } else {
+            s.setpoint.altitude
+        }
+    };
     let panels_: Vec<Panel> = (0..4)
         .map(|k| {
             let mut lines: Vec<Line> = runs
@@ -236,9 +319,16 @@ pub fn overlay(path: &Path, title: &str, runs: &[(&str, &[Sample])]) -> Result<(
                 })
                 .collect();
             if let Some((_, samples)) = runs.first() {
-                lines.push(Line { label: "reference".into(), color: REF_COLOR, points: series(samples, |s| reference(s, k)) });
+                lines.push(Line {
+                    label: "reference".into(),
+                    color: REF_COLOR,
+                    points: series(samples, |s| reference(s, k)),
+                });
             }
-            Panel { y_label: names[k].into(), lines }
+            Panel {
+                y_label: names[k].into(),
+                lines,
+            }
         })
         .collect();
     panels(path, title, "t [s]", &panels_)

@@ -28,14 +28,24 @@ pub fn fly(scenario: &Scenario, gains: &Gains, label: &str, seed: u64) -> Result
     let mut samples = Vec::with_capacity(scenario.steps() as usize + 1);
     let outcome = episode.run(|s| samples.push(*s));
     let metrics = metrics(scenario, gains, label, seed, &samples);
-    Ok(Flight { samples, metrics, outcome })
+    Ok(Flight {
+        samples,
+        metrics,
+        outcome,
+    })
 }
 
 fn header() -> Vec<String> {
-    let mut h: Vec<String> = ["t [s]", "ref phi [rad]", "ref theta [rad]", "ref psi [rad]", "ref altitude [m]"]
-        .iter()
-        .map(|s| (*s).to_owned())
-        .collect();
+    let mut h: Vec<String> = [
+        "t [s]",
+        "ref phi [rad]",
+        "ref theta [rad]",
+        "ref psi [rad]",
+        "ref altitude [m]",
+    ]
+    .iter()
+    .map(|s| (*s).to_owned())
+    .collect();
     h.push("ref x [m]".into());
     h.push("ref y [m]".into());
     h.extend(STATE_NAMES.iter().map(|s| format!("true {s}")));
@@ -158,7 +168,11 @@ pub fn metrics_table(runs: &[&RunMetrics]) -> String {
             );
         }
         if let (Some(rmse), Some(max)) = (r.position_rmse, r.position_max_error) {
-            let _ = writeln!(s, "| {} | {} | position | RMSE {rmse:.4} m, max {max:.4} m | | | | | | | | | |", r.scenario, r.label);
+            let _ = writeln!(
+                s,
+                "| {} | {} | position | RMSE {rmse:.4} m, max {max:.4} m | | | | | | | | | |",
+                r.scenario, r.label
+            );
         }
     }
     s

@@ -25,8 +25,8 @@ fn fly_disturbance_writes_a_csv_with_units_and_one_row_per_step() {
     let mut reader = csv::Reader::from_path(out.join("disturbance.csv")).unwrap();
     let header = reader.headers().unwrap().clone();
     assert_eq!(&header[0], "t [s]");
-    assert!(header.iter().any(|h| h == "phi [rad]") && header.iter().any(|h| h == "F4 [N]"));
-    let phi = header.iter().position(|h| h == "phi [rad]").unwrap();
+    assert!(header.iter().any(|h| h == "true phi [rad]") && header.iter().any(|h| h == "F4 [N]"));
+    let phi = header.iter().position(|h| h == "true phi [rad]").unwrap();
     let rows: Vec<csv::StringRecord> = reader.records().map(|r| r.unwrap()).collect();
     assert_eq!(rows.len(), 10_001, "initial row plus one per 1 ms step over 10 s");
     let last_t: f64 = rows[10_000][0].parse().unwrap();
@@ -78,14 +78,58 @@ fn a_bad_scenario_file_fails_with_a_message_naming_file_and_key() {
 }
 
 #[test]
-fn a_closed_loop_scenario_says_what_is_missing_instead_of_flying_something_else() {
+fn fly_step_with_a_gains_file_writes_csv_figures_and_metrics() {
+    let out = tempdir("step");
+    let gains = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../gains/paper-literal.toml");
+    let status = pida()
+        .args(["fly", "step", "--gains"])
+        .arg(&gains)
+        .arg("--out")
+        .arg(&out)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    for f in [
+        "step.csv",
+        "step_attitude.png",
+        "step_rates.png",
+        "step_altitude.png",
+        "step_trajectory_2d.png",
+        "step_trajectory_3d.png",
+        "metrics.md",
+    ] {
+        let len = std::fs::metadata(out.join(f)).map(|m| m.len()).unwrap_or(0);
+        assert!(len > 300, "{f} missing or empty");
+    }
+    let png = std::fs::read(out.join("step_attitude.png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("step_metrics.json")).unwrap()).unwrap();
+    assert_eq!(json["label"], "paper-literal");
+    assert_eq!(json["channels"].as_array().unwrap().len(), 4);
+    assert!(json["channels"][0]["overshoot_pct"].as_f64().is_some());
+}
+
+#[test]
+fn a_bad_gains_file_fails_before_anything_is_written() {
+    let dir = tempdir("badgains");
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("g.toml");
+    let text =
+        std::fs::read_to_string(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../gains/paper.toml"))
+            .unwrap();
+    std::fs::write(&file, text.replace("tf = 0.0437", "tf = -1.0")).unwrap();
     let out = pida()
-        .args(["fly", "step", "--out"])
-        .arg(tempdir("step"))
+        .args(["fly", "step", "--gains"])
+        .arg(&file)
+        .arg("--out")
+        .arg(dir.join("out"))
         .output()
         .unwrap();
     assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("controller"));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("g.toml") && err.contains("roll.tf"), "{err}");
+    assert!(!dir.join("out").exists());
 }
 
 #[test]
@@ -93,7 +137,7 @@ fn paper_runs_the_open_loop_experiments_into_one_folder() {
     let out = tempdir("paper");
     let status = pida().args(["paper", "--out"]).arg(&out).status().unwrap();
     assert!(status.success());
-    let summary = std::fs::read_to_string(out.join("summary.md")).unwrap();
+    let summary = std::fs::read_to_string(out.join("metrics.md")).unwrap();
     assert!(
         summary.contains("| hover |") && summary.contains("| disturbance |"),
         "{summary}"
@@ -102,10 +146,12 @@ fn paper_runs_the_open_loop_experiments_into_one_folder() {
     let mut reader = csv::Reader::from_path(out.join("hover.csv")).unwrap();
     let rows: Vec<csv::StringRecord> = reader.records().map(|r| r.unwrap()).collect();
     assert_eq!(rows.len(), 60_001);
+    let header = reader.headers().unwrap().clone();
+    let first = header.iter().position(|h| h == "true x [m]").unwrap();
     let last = &rows[60_000];
-    for (i, field) in last.iter().enumerate().skip(1).take(12) {
+    for (i, field) in last.iter().enumerate().skip(first).take(12) {
         let v: f64 = field.parse().unwrap();
-        let want = if i == 3 { -50.0 } else { 0.0 };
-        assert!((v - want).abs() < 1e-9, "column {i} ended at {v}");
+        let want = if i == first + 2 { -50.0 } else { 0.0 };
+        assert!((v - want).abs() < 1e-9, "{} ended at {v}", &header[i]);
     }
 }

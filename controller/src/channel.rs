@@ -182,7 +182,14 @@ impl Pida {
         let z1 = s.z1;
         s.z1 = decay * z1 + (1.0 - decay) * x;
         s.z2 = decay * s.z2 + (1.0 - decay) * x + ah * decay * (z1 - x);
-        ChannelOutput { u, unlimited, p, i, d, a }
+        ChannelOutput {
+            u,
+            unlimited,
+            p,
+            i,
+            d,
+            a,
+        }
     }
 
     /// Tells the channel what the actuator really delivered in its last update (e.g. after the mixer
@@ -193,8 +200,14 @@ impl Pida {
         if delivered == s.last_unlimited || !delivered.is_finite() {
             return;
         }
-        let increment =
-            integral_increment(self.anti_windup, self.gains.ki, s.last_error, s.last_unlimited, delivered, h);
+        let increment = integral_increment(
+            self.anti_windup,
+            self.gains.ki,
+            s.last_error,
+            s.last_unlimited,
+            delivered,
+            h,
+        );
         s.integral += increment - s.last_increment;
         s.last_increment = increment;
     }
@@ -210,7 +223,11 @@ fn integral_increment(aw: AntiWindup, ki: f64, e: f64, unlimited: f64, delivered
             if pushing_up || pushing_down { 0.0 } else { h * e }
         }
         AntiWindup::BackCalculation { tt } => {
-            let excess = if ki != 0.0 { (delivered - unlimited) / (ki * tt) } else { 0.0 };
+            let excess = if ki != 0.0 {
+                (delivered - unlimited) / (ki * tt)
+            } else {
+                0.0
+            };
             h * (e + excess)
         }
     }

@@ -59,14 +59,28 @@ impl Default for PositionGains {
     /// this choice gives about 0.43 m RMSE with the altitude held. 20° tilt keeps the small-angle
     /// mapping accurate.
     fn default() -> Self {
-        Self { enabled: true, kp: 1.0, ki: 0.0, kd: 1.6, ka: 0.0, tf: 0.5, tilt_limit_deg: 20.0 }
+        Self {
+            enabled: true,
+            kp: 1.0,
+            ki: 0.0,
+            kd: 1.6,
+            ka: 0.0,
+            tf: 0.5,
+            tilt_limit_deg: 20.0,
+        }
     }
 }
 
 impl PositionGains {
     /// The channel gains of the north and east loops.
     pub fn channel(&self) -> ChannelGains {
-        ChannelGains { kp: self.kp, ki: self.ki, kd: self.kd, ka: self.ka, tf: self.tf }
+        ChannelGains {
+            kp: self.kp,
+            ki: self.ki,
+            kd: self.kd,
+            ka: self.ka,
+            tf: self.tf,
+        }
     }
 }
 
@@ -86,7 +100,10 @@ pub struct Limits {
 
 impl Default for Limits {
     fn default() -> Self {
-        Self { roll_pitch: 1.0, yaw: 0.5 }
+        Self {
+            roll_pitch: 1.0,
+            yaw: 0.5,
+        }
     }
 }
 
@@ -124,8 +141,10 @@ pub const PAPER_LITERAL_GAINS: &str = include_str!("../../gains/paper-literal.to
 impl Gains {
     /// Parses and validates gains; `origin` names the source in errors.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, GainsError> {
-        let gains: Gains = toml::from_str(text)
-            .map_err(|e| GainsError::Parse { file: origin.to_owned(), message: e.to_string() })?;
+        let gains: Gains = toml::from_str(text).map_err(|e| GainsError::Parse {
+            file: origin.to_owned(),
+            message: e.to_string(),
+        })?;
         gains.validate(origin)?;
         Ok(gains)
     }
@@ -139,7 +158,8 @@ impl Gains {
     /// The shipped paper gains under the paper's literal law (derivative on the error).
     pub fn paper_literal() -> Self {
         // As for `paper`: a test checks the shipped file.
-        Self::from_toml_str(PAPER_LITERAL_GAINS, "gains/paper-literal.toml").expect("gains/paper-literal.toml is valid")
+        Self::from_toml_str(PAPER_LITERAL_GAINS, "gains/paper-literal.toml")
+            .expect("gains/paper-literal.toml is valid")
     }
 
     /// Checks every value; the error names the first offending key.
@@ -158,7 +178,13 @@ impl Gains {
             ("altitude", self.altitude),
             ("position", p.channel()),
         ] {
-            for (k, v) in [("kp", g.kp), ("ki", g.ki), ("kd", g.kd), ("ka", g.ka), ("tf", g.tf)] {
+            for (k, v) in [
+                ("kp", g.kp),
+                ("ki", g.ki),
+                ("kd", g.kd),
+                ("ka", g.ka),
+                ("tf", g.tf),
+            ] {
                 if !v.is_finite() {
                     return Err(bad(format!("{name}.{k}"), v, "must be finite"));
                 }
@@ -167,13 +193,24 @@ impl Gains {
                 }
             }
             if g.tf <= 0.0 {
-                return Err(bad(format!("{name}.tf"), g.tf, "the derivative filter time constant must be > 0"));
+                return Err(bad(
+                    format!("{name}.tf"),
+                    g.tf,
+                    "the derivative filter time constant must be > 0",
+                ));
             }
         }
         if !(p.tilt_limit_deg.is_finite() && p.tilt_limit_deg > 0.0 && p.tilt_limit_deg < 60.0) {
-            return Err(bad("position.tilt_limit_deg".into(), p.tilt_limit_deg, "must be in (0, 60) degrees"));
+            return Err(bad(
+                "position.tilt_limit_deg".into(),
+                p.tilt_limit_deg,
+                "must be in (0, 60) degrees",
+            ));
         }
-        for (k, v) in [("limits.roll_pitch", self.limits.roll_pitch), ("limits.yaw", self.limits.yaw)] {
+        for (k, v) in [
+            ("limits.roll_pitch", self.limits.roll_pitch),
+            ("limits.yaw", self.limits.yaw),
+        ] {
             if !(v.is_finite() && v > 0.0 && v <= 1.0) {
                 return Err(bad(k.into(), v, "must be in (0, 1]"));
             }

@@ -109,7 +109,14 @@ impl Controller {
     }
 
     fn channels_mut(&mut self) -> [&mut Pida; 6] {
-        [&mut self.roll, &mut self.pitch, &mut self.yaw, &mut self.altitude, &mut self.north, &mut self.east]
+        [
+            &mut self.roll,
+            &mut self.pitch,
+            &mut self.yaw,
+            &mut self.altitude,
+            &mut self.north,
+            &mut self.east,
+        ]
     }
 
     /// The law's memory.
@@ -135,7 +142,11 @@ impl Controller {
 
     /// One control period: setpoint and state estimate at t_k, period h; returns the rotor thrusts.
     pub fn step(&mut self, sp: &Setpoint, est: &State, h: f64) -> Command {
-        let [phi, theta, psi] = [est.x[plant::state::PHI], est.x[plant::state::THETA], est.x[plant::state::PSI]];
+        let [phi, theta, psi] = [
+            est.x[plant::state::PHI],
+            est.x[plant::state::THETA],
+            est.x[plant::state::PSI],
+        ];
         let mut att_ref = sp.attitude;
         if let (true, Some([n_ref, e_ref])) = (self.position_enabled, sp.position) {
             let a_n = self.north.update(n_ref, est.x[plant::state::X], h).u;

@@ -47,7 +47,12 @@ impl Mixer {
     /// Eq. (7): rotor thrusts → (u_φ, u_θ, u_ψ, u_T).
     pub fn wrench(&self, f: &[f64; 4]) -> [f64; 4] {
         let (l, c) = (self.arm_length, self.yaw_coefficient);
-        [l * (f[1] - f[3]), l * (f[2] - f[0]), c * (f[1] - f[0] + f[3] - f[2]), f.iter().sum()]
+        [
+            l * (f[1] - f[3]),
+            l * (f[2] - f[0]),
+            c * (f[1] - f[0] + f[3] - f[2]),
+            f.iter().sum(),
+        ]
     }
 
     /// Unsaturated inverse of eq. (7): (u_φ, u_θ, u_ψ, u_T) → (F1, F2, F3, F4).
@@ -57,8 +62,17 @@ impl Mixer {
     }
 
     fn parts(&self, roll: f64, pitch: f64, yaw: f64, thrust: f64) -> (f64, f64, f64, f64) {
-        let yaw_part = if self.yaw_coefficient > 0.0 { yaw / (4.0 * self.yaw_coefficient) } else { 0.0 };
-        (roll / (2.0 * self.arm_length), pitch / (2.0 * self.arm_length), yaw_part, thrust / 4.0)
+        let yaw_part = if self.yaw_coefficient > 0.0 {
+            yaw / (4.0 * self.yaw_coefficient)
+        } else {
+            0.0
+        };
+        (
+            roll / (2.0 * self.arm_length),
+            pitch / (2.0 * self.arm_length),
+            yaw_part,
+            thrust / 4.0,
+        )
     }
 
     /// Rotor thrusts for the demanded torques and total thrust. When they do not fit in
@@ -74,7 +88,9 @@ impl Mixer {
         let (a, b) = (a * attitude_scale, b * attitude_scale);
         let offsets = |ys: f64| [-b - ys, a + ys, b - ys, -a + ys];
         let spread = |o: [f64; 4]| {
-            let (lo, hi) = o.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| (l.min(*v), h.max(*v)));
+            let (lo, hi) = o.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| {
+                (l.min(*v), h.max(*v))
+            });
             (lo, hi, hi - lo)
         };
         // Yaw: the spread grows monotonically with |yaw scale|, so bisect for the largest that fits.
@@ -84,7 +100,11 @@ impl Mixer {
             let (mut lo, mut hi) = (0.0, 1.0);
             for _ in 0..40 {
                 let mid = 0.5 * (lo + hi);
-                if spread(offsets(y * mid)).2 <= fmax { lo = mid } else { hi = mid }
+                if spread(offsets(y * mid)).2 <= fmax {
+                    lo = mid
+                } else {
+                    hi = mid
+                }
             }
             lo
         };

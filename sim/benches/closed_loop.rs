@@ -1,8 +1,8 @@
 //! The 60 s spiral at 1 kHz in process, no estimator: steps per second and the real-time factor.
 #![allow(missing_docs, clippy::unwrap_used)]
 
-use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use controller::Gains;
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use scenario::Scenario;
 use sim::Episode;
 

@@ -69,7 +69,14 @@ pub fn choose_kp(
     (lo, hi): (f64, f64),
 ) -> (f64, f64) {
     let eval = |kp: f64| {
-        let (t, y) = step_response(axis, ChannelGains { kp, ..gains }, derivative_on, size, 30.0, 1e-3);
+        let (t, y) = step_response(
+            axis,
+            ChannelGains { kp, ..gains },
+            derivative_on,
+            size,
+            30.0,
+            1e-3,
+        );
         paper_objective(&t, &y, size)
     };
     let grid = |lo: f64, hi: f64, n: usize| -> (f64, f64) {
@@ -90,17 +97,51 @@ pub fn choose_kp(
 
 /// The four channels as single axes of `params`' airframe with `gains`' output limits, each with the
 /// paper's step command on it (φ −5°, θ 10°, ψ 30°, altitude −30 m).
-pub fn paper_axes(params: &plant::Params, gains: &controller::Gains) -> [(&'static str, Axis, ChannelGains, f64); 4] {
+pub fn paper_axes(
+    params: &plant::Params,
+    gains: &controller::Gains,
+) -> [(&'static str, Axis, ChannelGains, f64); 4] {
     let mg = params.mass * params.gravity;
     let rp = gains.limits.roll_pitch * params.arm_length * params.max_thrust;
     let yw = gains.limits.yaw * params.yaw_coefficient * mg;
     [
-        ("roll", Axis { inertia: params.ixx, u_min: -rp, u_max: rp }, gains.roll, (-5f64).to_radians()),
-        ("pitch", Axis { inertia: params.iyy, u_min: -rp, u_max: rp }, gains.pitch, 10f64.to_radians()),
-        ("yaw", Axis { inertia: params.izz, u_min: -yw, u_max: yw }, gains.yaw, 30f64.to_radians()),
+        (
+            "roll",
+            Axis {
+                inertia: params.ixx,
+                u_min: -rp,
+                u_max: rp,
+            },
+            gains.roll,
+            (-5f64).to_radians(),
+        ),
+        (
+            "pitch",
+            Axis {
+                inertia: params.iyy,
+                u_min: -rp,
+                u_max: rp,
+            },
+            gains.pitch,
+            10f64.to_radians(),
+        ),
+        (
+            "yaw",
+            Axis {
+                inertia: params.izz,
+                u_min: -yw,
+                u_max: yw,
+            },
+            gains.yaw,
+            30f64.to_radians(),
+        ),
         (
             "altitude",
-            Axis { inertia: params.mass, u_min: -mg, u_max: 4.0 * params.max_thrust - mg },
+            Axis {
+                inertia: params.mass,
+                u_min: -mg,
+                u_max: 4.0 * params.max_thrust - mg,
+            },
             gains.altitude,
             -30.0,
         ),

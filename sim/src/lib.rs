@@ -87,8 +87,10 @@ impl Episode {
     pub fn new(scenario: &Scenario, gains: &Gains, seed: u64) -> Result<Self, SimError> {
         let params = scenario.plant_params();
         let initial = scenario.initial_state();
-        let plant = Plant::new(params.clone(), initial, seed)
-            .map_err(|source| SimError::Plant { scenario: scenario.name.clone(), source })?;
+        let plant = Plant::new(params.clone(), initial, seed).map_err(|source| SimError::Plant {
+            scenario: scenario.name.clone(),
+            source,
+        })?;
         let controller = match scenario.control {
             Control::None => None,
             Control::Pida => Some(Controller::new(gains, &params)),
@@ -108,16 +110,15 @@ impl Episode {
         &self.plant
     }
 
-    /// Samples, decides and advances one period. Returns the sample of step k.
-    pub fn step(&mut self) -> Result<Sample, (Sample, PlantError)> {
+    /// Samples, decides and advances one period. Returns the sample of step k and whether the plant
+    /// took the step (on error nothing advanced).
+    pub fn step(&mut self) -> (Sample, Result<(), PlantError>) {
         let sample = self.sample();
-        match self.plant.step(sample.thrust, self.scenario.period) {
-            Ok(()) => {
-                self.k += 1;
-                Ok(sample)
-            }
-            Err(e) => Err((sample, e)),
+        let result = self.plant.step(sample.thrust, self.scenario.period);
+        if result.is_ok() {
+            self.k += 1;
         }
+        (sample, result)
     }
 
     /// Measures, estimates and decides at the current step without advancing the plant.
@@ -128,9 +129,22 @@ impl Episode {
         let measurement = self.plant.measure();
         let estimate = self.estimator.update(&measurement);
         let setpoint = self.scenario.reference.setpoint(t, &self.scenario.initial);
-        let command = self.controller.as_mut().map(|c| c.step(&setpoint, &estimate, self.scenario.period));
+        let command = self
+            .controller
+            .as_mut()
+            .map(|c| c.step(&setpoint, &estimate, self.scenario.period));
         let thrust = command.map_or(self.trim, |c| c.thrust);
-        Sample { k: self.k, t, setpoint, truth, measurement, estimate, command, thrust, disturbance }
+        Sample {
+            k: self.k,
+            t,
+            setpoint,
+            truth,
+            measurement,
+            estimate,
+            command,
+            thrust,
+            disturbance,
+        }
     }
 
     /// Runs the scenario to its end, handing every sample to `on_sample`: steps 0..N−1 and a final
@@ -138,12 +152,10 @@ impl Episode {
     pub fn run(&mut self, mut on_sample: impl FnMut(&Sample)) -> Outcome {
         let n = self.scenario.steps();
         while self.k < n {
-            match self.step() {
-                Ok(s) => on_sample(&s),
-                Err((s, reason)) => {
-                    on_sample(&s);
-                    return Outcome::Stopped { t: s.t, reason };
-                }
+            let (s, result) = self.step();
+            on_sample(&s);
+            if let Err(reason) = result {
+                return Outcome::Stopped { t: s.t, reason };
             }
         }
         let last = self.sample();

@@ -35,20 +35,32 @@ pub struct RunMetrics {
 
 /// The response of channel `c` (true roll, pitch, yaw in rad; altitude in m).
 fn response(s: &Sample, c: usize) -> f64 {
-    if c < 3 { s.truth.euler()[c] } else { s.truth.altitude() }
+    if c < 3 {
+        s.truth.euler()[c]
+    } else {
+        s.truth.altitude()
+    }
 }
 
 /// The reference of channel `c` the controller tracked.
 fn reference(s: &Sample, c: usize) -> f64 {
-    if c < 3 { s.command.map_or(s.setpoint.attitude[c], |cmd| cmd.attitude_ref[c]) } else { s.setpoint.altitude }
+    if c < 3 {
+        s.command
+            .map_or(s.setpoint.attitude[c], |cmd| cmd.attitude_ref[c])
+    } else {
+        s.setpoint.altitude
+    }
 }
 
 /// Computes the metrics of `samples` (as handed out by [`crate::Episode::run`]).
 pub fn metrics(scenario: &Scenario, gains: &Gains, label: &str, seed: u64, samples: &[Sample]) -> RunMetrics {
     let params = scenario.plant_params();
     let t: Vec<f64> = samples.iter().map(|s| s.t).collect();
-    let time_saturated =
-        samples.iter().filter(|s| s.command.is_some_and(|c| c.mixed.saturated)).count() as f64 * scenario.period;
+    let time_saturated = samples
+        .iter()
+        .filter(|s| s.command.is_some_and(|c| c.mixed.saturated))
+        .count() as f64
+        * scenario.period;
     let mut channels = Vec::with_capacity(4);
     let mut y = Vec::with_capacity(samples.len());
     let mut r = Vec::with_capacity(samples.len());
@@ -63,9 +75,21 @@ pub fn metrics(scenario: &Scenario, gains: &Gains, label: &str, seed: u64, sampl
             u.push(s.command.map_or(0.0, |cmd| cmd.wrench[c]));
         }
         let (mut overshoot, mut settling, mut bound) = (None, None, None);
-        if let Reference::Step { delay, roll_deg, pitch_deg, yaw_deg, altitude } = scenario.reference {
+        if let Reference::Step {
+            delay,
+            roll_deg,
+            pitch_deg,
+            yaw_deg,
+            altitude,
+        } = scenario.reference
+        {
             let y0 = y.first().copied().unwrap_or(0.0);
-            let target = [roll_deg.to_radians(), pitch_deg.to_radians(), yaw_deg.to_radians(), altitude][c];
+            let target = [
+                roll_deg.to_radians(),
+                pitch_deg.to_radians(),
+                yaw_deg.to_radians(),
+                altitude,
+            ][c];
             let band = 0.02 * (target - y0).abs();
             overshoot = overshoot_pct(&t, &y, y0, target, delay);
             settling = settling_time(&t, &y, target, band, delay);
@@ -78,7 +102,9 @@ pub fn metrics(scenario: &Scenario, gains: &Gains, label: &str, seed: u64, sampl
             overshoot_pct: overshoot,
             settling_time: settling,
             settling_bound: bound,
-            settling_ratio: settling.zip(bound).map(|(s, b)| if b > 0.0 { s / b } else { f64::INFINITY }),
+            settling_ratio: settling
+                .zip(bound)
+                .map(|(s, b)| if b > 0.0 { s / b } else { f64::INFINITY }),
             steady_state_error: steady_state_error(&t, &y, target_end, 1.0),
             rms_error: rms_diff(&r, &y),
             peak_effort: u.iter().fold(0.0_f64, |m, v| m.max(v.abs())),
@@ -92,7 +118,9 @@ pub fn metrics(scenario: &Scenario, gains: &Gains, label: &str, seed: u64, sampl
         let err: Vec<f64> = samples
             .iter()
             .filter_map(|s| {
-                s.setpoint.position.map(|[n, e]| ((s.truth.x[0] - n).powi(2) + (s.truth.x[1] - e).powi(2)).sqrt())
+                s.setpoint
+                    .position
+                    .map(|[n, e]| ((s.truth.x[0] - n).powi(2) + (s.truth.x[1] - e).powi(2)).sqrt())
             })
             .collect();
         position_rmse = Some(rms(&err));
@@ -115,8 +143,14 @@ pub fn metrics(scenario: &Scenario, gains: &Gains, label: &str, seed: u64, sampl
 /// torque is free), so they are optimistic: a real settling time can only be longer.
 fn axis_accelerations(p: &Params, _gains: &Gains, c: usize, step: f64) -> (f64, f64) {
     match c {
-        0 => (p.arm_length * p.max_thrust / p.ixx, p.arm_length * p.max_thrust / p.ixx),
-        1 => (p.arm_length * p.max_thrust / p.iyy, p.arm_length * p.max_thrust / p.iyy),
+        0 => (
+            p.arm_length * p.max_thrust / p.ixx,
+            p.arm_length * p.max_thrust / p.ixx,
+        ),
+        1 => (
+            p.arm_length * p.max_thrust / p.iyy,
+            p.arm_length * p.max_thrust / p.iyy,
+        ),
         2 => {
             let a = 2.0 * p.yaw_coefficient * p.max_thrust / p.izz;
             (a, a)

@@ -40,7 +40,11 @@ pub fn settling_time(t: &[f64], y: &[f64], target: f64, band: f64, t_step: f64) 
     };
     // Interpolate the band crossing between sample i (outside) and i + 1 (inside).
     let (e0, e1) = ((y[i] - target).abs(), (y[i + 1] - target).abs());
-    let frac = if e0 > e1 { ((e0 - band) / (e0 - e1)).clamp(0.0, 1.0) } else { 1.0 };
+    let frac = if e0 > e1 {
+        ((e0 - band) / (e0 - e1)).clamp(0.0, 1.0)
+    } else {
+        1.0
+    };
     Some(t[i] + frac * (t[i + 1] - t[i]) - t_step)
 }
 

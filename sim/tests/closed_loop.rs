@@ -1,0 +1,144 @@
+//! The closed loop on the paper's experiments.
+#![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
+
+use controller::{DerivativeOn, Gains};
+use plant::Params;
+use scenario::{Control, Scenario};
+use sim::report::{RunMetrics, metrics};
+use sim::{Episode, Outcome, Sample};
+
+fn fly(scenario: &Scenario, gains: &Gains, seed: u64) -> (Vec<Sample>, Outcome, RunMetrics) {
+    let mut ep = Episode::new(scenario, gains, seed).unwrap();
+    let mut samples = Vec::new();
+    let outcome = ep.run(|s| samples.push(*s));
+    let m = metrics(scenario, gains, "test", seed, &samples);
+    (samples, outcome, m)
+}
+
+#[test]
+fn controlled_hover_without_noise_holds_within_a_millimetre_for_60_s() {
+    let mut hover = Scenario::load("hover").unwrap();
+    hover.control = Control::Pida;
+    let (samples, outcome, _) = fly(&hover, &Gains::paper(), 1);
+    assert_eq!(outcome, Outcome::Completed);
+    assert_eq!(samples.len(), 60_001);
+    for s in &samples {
+        let d = (s.truth.position() - samples[0].truth.position()).norm();
+        assert!(d < 1e-3, "moved {d} m at t = {}", s.t);
+    }
+}
+
+#[test]
+fn the_controller_keeps_the_disturbed_attitude_bounded_where_it_diverges_without() {
+    let open = Scenario::load("disturbance").unwrap();
+    let mut closed = open.clone();
+    closed.control = Control::Pida;
+    let max_roll = |samples: &[Sample]| {
+        samples
+            .iter()
+            .map(|s| s.truth.euler()[0].abs())
+            .fold(0.0, f64::max)
+    };
+    for seed in 1..=3 {
+        let (a, _, _) = fly(&open, &Gains::paper(), seed);
+        let (b, outcome, _) = fly(&closed, &Gains::paper(), seed);
+        assert_eq!(outcome, Outcome::Completed);
+        let (open_roll, closed_roll) = (max_roll(&a), max_roll(&b));
+        assert!(
+            open_roll > 5f64.to_radians(),
+            "seed {seed}: open loop reached only {open_roll} rad"
+        );
+        assert!(
+            closed_roll < 1f64.to_radians(),
+            "seed {seed}: closed loop reached {closed_roll} rad"
+        );
+    }
+}
+
+fn settled(m: &RunMetrics, channel: &str) -> (f64, f64) {
+    let c = m.channels.iter().find(|c| c.channel == channel).unwrap();
+    (
+        c.settling_time
+            .unwrap_or_else(|| panic!("{channel} did not settle: {c:?}")),
+        c.settling_bound.unwrap(),
+    )
+}
+
+#[test]
+fn the_noise_free_step_settles_in_every_channel_no_faster_than_physics_allows() {
+    let mut step = Scenario::load("step").unwrap();
+    step.environment.sensor_noise = false;
+    step.environment.roll_disturbance = false;
+    let (_, outcome, m) = fly(&step, &Gains::paper(), 1);
+    assert_eq!(outcome, Outcome::Completed);
+    for ch in ["roll", "pitch", "yaw", "altitude"] {
+        let (ts, bound) = settled(&m, ch);
+        assert!(
+            ts >= bound,
+            "{ch} settled in {ts} s, faster than the bang-bang bound {bound} s"
+        );
+    }
+    let roll = &m.channels[0];
+    assert!(roll.overshoot_pct.unwrap() < 10.0, "{roll:?}");
+}
+
+#[test]
+fn the_noisy_step_settles_in_roll_pitch_and_altitude_and_moves_yaw() {
+    let step = Scenario::load("step").unwrap();
+    let (samples, outcome, m) = fly(&step, &Gains::paper(), 1);
+    assert_eq!(outcome, Outcome::Completed);
+    for ch in ["roll", "pitch", "altitude"] {
+        settled(&m, ch);
+    }
+    // Yaw has 2.4e-4 N·m of authority against a noise gain of 1.7e5 N·m/rad (see plant::Params):
+    // without an estimator it creeps; it must still go most of the way.
+    let yaw_end = samples.last().unwrap().truth.euler()[2];
+    assert!(
+        yaw_end > 0.5 * 30f64.to_radians(),
+        "yaw reached only {yaw_end} rad"
+    );
+}
+
+#[test]
+fn the_spiral_is_tracked_with_a_bounded_position_error() {
+    let spiral = Scenario::load("spiral").unwrap();
+    let (samples, outcome, m) = fly(&spiral, &Gains::paper(), 1);
+    assert_eq!(outcome, Outcome::Completed);
+    let rmse = m.position_rmse.unwrap();
+    assert!(rmse < 0.6, "position RMSE {rmse} m");
+    assert!(m.position_max_error.unwrap() < 1.5);
+    let last = samples.last().unwrap();
+    assert!(
+        (last.truth.altitude() - last.setpoint.altitude).abs() < 0.5,
+        "altitude lost on the spiral"
+    );
+}
+
+#[test]
+fn the_same_seed_gives_bit_identical_runs_and_another_seed_does_not() {
+    let step = Scenario::load("step").unwrap();
+    let (a, _, _) = fly(&step, &Gains::paper(), 7);
+    let (b, _, _) = fly(&step, &Gains::paper(), 7);
+    let (c, _, _) = fly(&step, &Gains::paper(), 8);
+    assert_eq!(a, b);
+    assert_ne!(a, c);
+}
+
+#[test]
+fn the_shipped_kp_values_are_what_the_documented_search_finds() {
+    let params = Params::default();
+    for (gains, mode) in [
+        (Gains::paper(), DerivativeOn::Measurement),
+        (Gains::paper_literal(), DerivativeOn::Error),
+    ] {
+        assert_eq!(gains.derivative_on, mode);
+        for (name, axis, channel, size) in sim::axis::paper_axes(&params, &gains) {
+            let (kp, _) = sim::axis::choose_kp(&axis, channel, mode, size, (0.01, 1000.0));
+            assert!(
+                (kp - channel.kp).abs() <= 0.01 * channel.kp,
+                "{mode:?} {name}: shipped kp {} but the search finds {kp}",
+                channel.kp
+            );
+        }
+    }
+}
