@@ -24,9 +24,6 @@ fn continuous(t: f64, ramp: bool) -> f64 {
 }
 
 fn max_error(h: f64, ramp: bool) -> f64 {
-    let mut c = Pida::new(G, DerivativeOn::Error, AntiWindup::None);
-    c.update(0.0, 0.0, h); // at rest before t = 0 (the filter starts on its input)
-    c.reset();
     let mut c2 = Pida::new(G, DerivativeOn::Error, AntiWindup::None);
     // Start the filter at rest on e = 0, then apply the input from t = 0.
     c2.restore(controller::ChannelState {
