@@ -101,6 +101,8 @@ pub struct Pida {
     anti_windup: AntiWindup,
     limits: (f64, f64),
     state: ChannelState,
+    /// (h, e^(−h/Tf)) of the last update: the period rarely changes, and exp is the channel's cost.
+    decay_cache: (f64, f64),
 }
 
 impl Pida {
@@ -113,6 +115,7 @@ impl Pida {
             anti_windup,
             limits: (f64::NEG_INFINITY, f64::INFINITY),
             state: ChannelState::default(),
+            decay_cache: (f64::NAN, f64::NAN),
         }
     }
 
@@ -178,7 +181,10 @@ impl Pida {
         s.last_unlimited = unlimited;
         // Exact ZOH update of the filter chain (see the module docs).
         let ah = h / g.tf;
-        let decay = (-ah).exp();
+        if self.decay_cache.0 != h {
+            self.decay_cache = (h, (-ah).exp());
+        }
+        let decay = self.decay_cache.1;
         let z1 = s.z1;
         s.z1 = decay * z1 + (1.0 - decay) * x;
         s.z2 = decay * s.z2 + (1.0 - decay) * x + ah * decay * (z1 - x);

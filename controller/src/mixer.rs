@@ -77,7 +77,7 @@ impl Mixer {
 
     /// Rotor thrusts for the demanded torques and total thrust. When they do not fit in
     /// [0, F_max]⁴: roll and pitch are scaled together (keeping their ratio) until their spread fits,
-    /// then yaw is scaled down until it fits beside them, then the collective is moved as little as
+    /// then yaw is scaled down until it fits beside them (the exact largest fraction), then the collective is moved as little as
     /// possible to bring every rotor into range.
     pub fn mix(&self, roll: f64, pitch: f64, yaw: f64, thrust: f64) -> Mixed {
         let fmax = self.max_thrust;
@@ -87,29 +87,18 @@ impl Mixer {
         let attitude_scale = if rp_spread > fmax { fmax / rp_spread } else { 1.0 };
         let (a, b) = (a * attitude_scale, b * attitude_scale);
         let offsets = |ys: f64| [-b - ys, a + ys, b - ys, -a + ys];
-        let spread = |o: [f64; 4]| {
-            let (lo, hi) = o.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| {
+        let range = |o: [f64; 4]| {
+            o.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| {
                 (l.min(*v), h.max(*v))
-            });
-            (lo, hi, hi - lo)
+            })
         };
-        // Yaw: the spread grows monotonically with |yaw scale|, so bisect for the largest that fits.
-        let yaw_scale = if spread(offsets(y)).2 <= fmax {
-            1.0
-        } else {
-            let (mut lo, mut hi) = (0.0, 1.0);
-            for _ in 0..40 {
-                let mid = 0.5 * (lo + hi);
-                if spread(offsets(y * mid)).2 <= fmax {
-                    lo = mid
-                } else {
-                    hi = mid
-                }
-            }
-            lo
-        };
+        // Yaw adds +t to rotors 2, 4 and −t to rotors 1, 3. With A = |a|, B = |b| the spread is
+        // max(2·max(A, B), A + B + 2|t|) (work through the four rotor offsets), so the largest yaw
+        // that fits is |t| ≤ (F_max − A − B)/2: closed form, no iteration.
+        let room = 0.5 * (fmax - a.abs() - b.abs()).max(0.0);
+        let yaw_scale = if y.abs() <= room { 1.0 } else { room / y.abs() };
         let o = offsets(y * yaw_scale);
-        let (omin, omax, _) = spread(o);
+        let (omin, omax) = range(o);
         // Collective: closest to the demand with every rotor in [0, F_max].
         // The spread fits, so -omin <= fmax - omax up to rounding; never let rounding invert the range
         // (f64::clamp panics on an inverted range).

@@ -48,9 +48,11 @@ pub fn residual_rotor_speed(params: &Params, f: &[f64; N_INPUTS]) -> f64 {
 
 /// Body-to-earth rotation R = Rz(ψ)·Ry(θ)·Rx(φ) (ZYX Euler angles).
 pub fn body_to_earth(phi: f64, theta: f64, psi: f64) -> Matrix3<f64> {
-    let (sf, cf) = phi.sin_cos();
-    let (st, ct) = theta.sin_cos();
-    let (sp, cp) = psi.sin_cos();
+    rotation(phi.sin_cos(), theta.sin_cos(), psi.sin_cos())
+}
+
+/// The rotation from the sines and cosines, which the derivative function has already.
+fn rotation((sf, cf): (f64, f64), (st, ct): (f64, f64), (sp, cp): (f64, f64)) -> Matrix3<f64> {
     Matrix3::new(
         ct * cp,
         sf * st * cp - cf * sp,
@@ -76,26 +78,52 @@ pub fn derivatives(
     f: &[f64; N_INPUTS],
     roll_disturbance: f64,
 ) -> StateVector {
-    let (phi, theta, psi) = (x[PHI], x[THETA], x[PSI]);
+    derivatives_with(params, x, &Actuation::new(params, f), roll_disturbance)
+}
+
+/// What the rotor thrusts do, computed once per step: the integrator holds the thrusts constant over
+/// a step, and the four square roots of the rotor speeds are the costliest part of the derivative.
+#[derive(Debug, Clone, Copy)]
+pub struct Actuation {
+    wrench: Wrench,
+    omega_r: f64,
+}
+
+impl Actuation {
+    /// The wrench of eq. (7) and the residual rotor speed of eq. (14) for thrusts `f`.
+    pub fn new(params: &Params, f: &[f64; N_INPUTS]) -> Self {
+        let omega_r = if params.gyroscopic {
+            residual_rotor_speed(params, f)
+        } else {
+            0.0
+        };
+        Self {
+            wrench: mix(params, f),
+            omega_r,
+        }
+    }
+}
+
+/// [`derivatives`] with the actuation precomputed.
+pub fn derivatives_with(
+    params: &Params,
+    x: &StateVector,
+    act: &Actuation,
+    roll_disturbance: f64,
+) -> StateVector {
     let (u, v, w) = (x[U], x[V], x[W]);
     let (p, q, r) = (x[P], x[Q], x[R]);
     let g = params.gravity;
-    let (sf, cf) = phi.sin_cos();
-    let (st, ct) = theta.sin_cos();
-
-    let wrench = mix(params, f);
-    let (d_phi, d_theta) = if params.gyroscopic {
-        let omega_r = residual_rotor_speed(params, f);
-        (
-            q * params.rotor_inertia * omega_r,
-            -p * params.rotor_inertia * omega_r,
-        )
-    } else {
-        (0.0, 0.0)
-    };
+    let (sf, cf) = x[PHI].sin_cos();
+    let (st, ct) = x[THETA].sin_cos();
+    let wrench = act.wrench;
+    let (d_phi, d_theta) = (
+        q * params.rotor_inertia * act.omega_r,
+        -p * params.rotor_inertia * act.omega_r,
+    );
 
     let mut dx = StateVector::zeros();
-    let pos_rate = body_to_earth(phi, theta, psi) * Vector3::new(u, v, w);
+    let pos_rate = rotation((sf, cf), (st, ct), x[PSI].sin_cos()) * Vector3::new(u, v, w);
     dx[0] = pos_rate[0];
     dx[1] = pos_rate[1];
     dx[2] = pos_rate[2];
@@ -119,10 +147,21 @@ pub fn rk4_step(
     roll_disturbance: f64,
     h: f64,
 ) -> StateVector {
-    let k1 = derivatives(params, x, f, roll_disturbance);
-    let k2 = derivatives(params, &(x + k1 * (h / 2.0)), f, roll_disturbance);
-    let k3 = derivatives(params, &(x + k2 * (h / 2.0)), f, roll_disturbance);
-    let k4 = derivatives(params, &(x + k3 * h), f, roll_disturbance);
+    rk4_step_with(params, x, &Actuation::new(params, f), roll_disturbance, h)
+}
+
+/// [`rk4_step`] with the actuation precomputed.
+pub fn rk4_step_with(
+    params: &Params,
+    x: &StateVector,
+    act: &Actuation,
+    roll_disturbance: f64,
+    h: f64,
+) -> StateVector {
+    let k1 = derivatives_with(params, x, act, roll_disturbance);
+    let k2 = derivatives_with(params, &(x + k1 * (h / 2.0)), act, roll_disturbance);
+    let k3 = derivatives_with(params, &(x + k2 * (h / 2.0)), act, roll_disturbance);
+    let k4 = derivatives_with(params, &(x + k3 * h), act, roll_disturbance);
     x + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0)
 }
 

@@ -6,7 +6,7 @@ use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
 use crate::PlantError;
-use crate::dynamics::{rk4_step, saturate};
+use crate::dynamics::{Actuation, rk4_step_with, saturate};
 use crate::params::Params;
 use crate::state::{N_INPUTS, P, PHI, PSI, Q, R, State, THETA, X, Y, Z};
 
@@ -145,6 +145,7 @@ impl Plant {
         }
         let p = &self.params;
         let f = saturate(p, &thrust_command);
+        let act = Actuation::new(p, &f);
         let mut disturbance = self.disturbance.clone();
         let mut x = self.state.x;
         let t_end = self.time + h;
@@ -169,7 +170,7 @@ impl Plant {
             let n = (len / p.max_internal_step).ceil().max(1.0);
             let hs = len / n;
             for i in 0..n as u64 {
-                x = rk4_step(p, &x, &f, d, hs);
+                x = rk4_step_with(p, &x, &act, d, hs);
                 if !x.iter().all(|v| v.is_finite()) {
                     return Err(PlantError::NonFiniteState {
                         time: t + (i + 1) as f64 * hs,
