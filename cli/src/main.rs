@@ -38,6 +38,16 @@ enum Command {
         #[arg(long)]
         seed: Option<u64>,
     },
+    /// Package the plant as an FMI 2.0 Co-Simulation FMU (`cargo build --release -p fmu` first, or
+    /// use scripts/fmu.sh which does both).
+    Fmu {
+        /// The built cdylib (default: libfmu.so next to this executable).
+        #[arg(long)]
+        lib: Option<PathBuf>,
+        /// The archive to write.
+        #[arg(long, default_value = "quadcopter.fmu")]
+        out: PathBuf,
+    },
     /// Fly scenarios: built-in names (hover, disturbance, step, spiral) or TOML files.
     Fly {
         /// Scenario names or files.
@@ -107,6 +117,14 @@ fn run_cli(cli: Cli) -> Result<()> {
             write_metrics(&out, &metrics)?;
             println!("overlay: {}", f.display());
             println!("results written to {}", out.display());
+        }
+        Command::Fmu { lib, out } => {
+            let lib = match lib {
+                Some(l) => l,
+                None => std::env::current_exe()?.with_file_name("libfmu.so"),
+            };
+            fmu::package::write_fmu(&lib, &out)?;
+            println!("wrote {} (GUID {})", out.display(), fmu::xml::guid());
         }
         Command::Fly {
             scenarios,

@@ -66,7 +66,15 @@ pub struct Plant {
     time: f64,
     thrust: [f64; N_INPUTS],
     disturbance: Disturbance,
+    /// False switches the roll disturbance off (an FMU input); the draws for the skipped intervals are
+    /// still made when it comes back on, so the sequence stays tied to time.
+    #[serde(default = "yes")]
+    disturbance_active: bool,
     sensor_rng: ChaCha8Rng,
+}
+
+fn yes() -> bool {
+    true
 }
 
 impl Plant {
@@ -88,8 +96,26 @@ impl Plant {
                 interval: None,
                 value: 0.0,
             },
+            disturbance_active: true,
             sensor_rng,
         })
+    }
+
+    /// The same plant starting at time `t0` instead of 0 (an FMU's start time). The disturbance
+    /// start stays an absolute time.
+    pub fn starting_at(mut self, t0: f64) -> Result<Self, PlantError> {
+        if !t0.is_finite() {
+            return Err(PlantError::InvalidState {
+                reason: format!("start time {t0} is not finite"),
+            });
+        }
+        self.time = t0;
+        Ok(self)
+    }
+
+    /// Switches the roll disturbance on or off from the next step.
+    pub fn set_disturbance_active(&mut self, active: bool) {
+        self.disturbance_active = active;
     }
 
     /// The parameters in use.
@@ -121,7 +147,10 @@ impl Plant {
 
     /// Roll disturbance (angular acceleration, rad/s²) acting during the last sub-step.
     pub fn roll_disturbance(&self) -> f64 {
-        if self.params.disturbance_std == 0.0 || self.disturbance.interval.is_none() {
+        if !self.disturbance_active
+            || self.params.disturbance_std == 0.0
+            || self.disturbance.interval.is_none()
+        {
             0.0
         } else {
             self.disturbance.value
@@ -160,7 +189,8 @@ impl Plant {
                 } else {
                     // Non-negative and finite: `mid` is past the start and both are finite.
                     let j = ((mid - p.disturbance_start) / p.disturbance_hold).floor() as u64;
-                    disturbance.value_on_interval(j, p.disturbance_std)
+                    let d = disturbance.value_on_interval(j, p.disturbance_std);
+                    if self.disturbance_active { d } else { 0.0 }
                 };
                 (seg_end, d)
             } else {

@@ -1,0 +1,547 @@
+//! The host side: load any FMI 2.0 Co-Simulation FMU (a `.fmu` archive or an unpacked folder),
+//! read its variables, check its GUID, instantiate, step, get/set values and FMU state. The bridge's
+//! coordinator and the tests use it.
+
+use std::collections::HashMap;
+use std::ffi::{CStr, CString, c_char, c_int, c_void};
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use crate::sys::*;
+
+/// Why a host operation failed.
+#[derive(Debug, thiserror::Error)]
+pub enum HostError {
+    /// Reading or unpacking the FMU failed.
+    #[error("{path}: {message}")]
+    Io {
+        /// The file or folder.
+        path: String,
+        /// What went wrong.
+        message: String,
+    },
+    /// modelDescription.xml is missing something a CS FMU must have.
+    #[error("{path}: modelDescription.xml: {message}")]
+    ModelDescription {
+        /// The file.
+        path: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// The shared library lacks an FMI 2 function.
+    #[error("{library}: missing FMI 2 function {function}")]
+    MissingFunction {
+        /// The library.
+        library: String,
+        /// The function.
+        function: &'static str,
+    },
+    /// An FMI call returned a status worse than Warning.
+    #[error("{function} returned status {status}{}", if log.is_empty() { String::new() } else { format!(": {log}") })]
+    Call {
+        /// The function.
+        function: &'static str,
+        /// The status (0 OK .. 4 Fatal).
+        status: i32,
+        /// What the FMU logged meanwhile.
+        log: String,
+    },
+    /// fmi2Instantiate returned NULL.
+    #[error("fmi2Instantiate returned NULL: {log}")]
+    Instantiate {
+        /// What the FMU logged.
+        log: String,
+    },
+    /// No variable of that name.
+    #[error("the FMU has no variable `{0}`")]
+    UnknownVariable(String),
+}
+
+/// A variable as the model description declares it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HostVar {
+    /// Name.
+    pub name: String,
+    /// Value reference.
+    pub vr: u32,
+    /// `Real`, `Integer`, `Boolean`, `String` or `Enumeration`.
+    pub ty: String,
+    /// Causality attribute (default "local").
+    pub causality: String,
+    /// Start value as written, if any.
+    pub start: Option<String>,
+}
+
+macro_rules! fns {
+    ($($name:ident: $ty:ty,)*) => {
+        /// Every FMI 2 common and CS function, resolved at load time.
+        #[allow(non_snake_case, missing_docs)]
+        pub struct Fns { $(pub $name: $ty,)* }
+
+        impl Fns {
+            fn load(lib: &libloading::Library, path: &str) -> Result<Self, HostError> {
+                Ok(Self { $($name: {
+                    // SAFETY: the symbol is an FMI 2 function of the declared C signature (the standard).
+                    let sym: libloading::Symbol<$ty> = unsafe { lib.get(concat!(stringify!($name), "\0").as_bytes()) }
+                        .map_err(|_| HostError::MissingFunction { library: path.to_owned(), function: stringify!($name) })?;
+                    *sym
+                },)* })
+            }
+        }
+    };
+}
+
+type C = fmi2Component;
+type Vr = *const fmi2ValueReference;
+fns! {
+    fmi2GetTypesPlatform: unsafe extern "C" fn() -> *const c_char,
+    fmi2GetVersion: unsafe extern "C" fn() -> *const c_char,
+    fmi2SetDebugLogging: unsafe extern "C" fn(C, fmi2Boolean, usize, *const fmi2String) -> fmi2Status,
+    fmi2Instantiate: unsafe extern "C" fn(fmi2String, fmi2Type, fmi2String, fmi2String, *const fmi2CallbackFunctions, fmi2Boolean, fmi2Boolean) -> C,
+    fmi2FreeInstance: unsafe extern "C" fn(C),
+    fmi2SetupExperiment: unsafe extern "C" fn(C, fmi2Boolean, fmi2Real, fmi2Real, fmi2Boolean, fmi2Real) -> fmi2Status,
+    fmi2EnterInitializationMode: unsafe extern "C" fn(C) -> fmi2Status,
+    fmi2ExitInitializationMode: unsafe extern "C" fn(C) -> fmi2Status,
+    fmi2Terminate: unsafe extern "C" fn(C) -> fmi2Status,
+    fmi2Reset: unsafe extern "C" fn(C) -> fmi2Status,
+    fmi2GetReal: unsafe extern "C" fn(C, Vr, usize, *mut fmi2Real) -> fmi2Status,
+    fmi2GetInteger: unsafe extern "C" fn(C, Vr, usize, *mut fmi2Integer) -> fmi2Status,
+    fmi2GetBoolean: unsafe extern "C" fn(C, Vr, usize, *mut fmi2Boolean) -> fmi2Status,
+    fmi2GetString: unsafe extern "C" fn(C, Vr, usize, *mut fmi2String) -> fmi2Status,
+    fmi2SetReal: unsafe extern "C" fn(C, Vr, usize, *const fmi2Real) -> fmi2Status,
+    fmi2SetInteger: unsafe extern "C" fn(C, Vr, usize, *const fmi2Integer) -> fmi2Status,
+    fmi2SetBoolean: unsafe extern "C" fn(C, Vr, usize, *const fmi2Boolean) -> fmi2Status,
+    fmi2SetString: unsafe extern "C" fn(C, Vr, usize, *const fmi2String) -> fmi2Status,
+    fmi2GetFMUstate: unsafe extern "C" fn(C, *mut fmi2FMUstate) -> fmi2Status,
+    fmi2SetFMUstate: unsafe extern "C" fn(C, fmi2FMUstate) -> fmi2Status,
+    fmi2FreeFMUstate: unsafe extern "C" fn(C, *mut fmi2FMUstate) -> fmi2Status,
+    fmi2SerializedFMUstateSize: unsafe extern "C" fn(C, fmi2FMUstate, *mut usize) -> fmi2Status,
+    fmi2SerializeFMUstate: unsafe extern "C" fn(C, fmi2FMUstate, *mut fmi2Byte, usize) -> fmi2Status,
+    fmi2DeSerializeFMUstate: unsafe extern "C" fn(C, *const fmi2Byte, usize, *mut fmi2FMUstate) -> fmi2Status,
+    fmi2GetDirectionalDerivative: unsafe extern "C" fn(C, Vr, usize, Vr, usize, *const fmi2Real, *mut fmi2Real) -> fmi2Status,
+    fmi2SetRealInputDerivatives: unsafe extern "C" fn(C, Vr, usize, *const fmi2Integer, *const fmi2Real) -> fmi2Status,
+    fmi2GetRealOutputDerivatives: unsafe extern "C" fn(C, Vr, usize, *const fmi2Integer, *mut fmi2Real) -> fmi2Status,
+    fmi2DoStep: unsafe extern "C" fn(C, fmi2Real, fmi2Real, fmi2Boolean) -> fmi2Status,
+    fmi2CancelStep: unsafe extern "C" fn(C) -> fmi2Status,
+    fmi2GetStatus: unsafe extern "C" fn(C, fmi2StatusKind, *mut fmi2Status) -> fmi2Status,
+    fmi2GetRealStatus: unsafe extern "C" fn(C, fmi2StatusKind, *mut fmi2Real) -> fmi2Status,
+    fmi2GetIntegerStatus: unsafe extern "C" fn(C, fmi2StatusKind, *mut fmi2Integer) -> fmi2Status,
+    fmi2GetBooleanStatus: unsafe extern "C" fn(C, fmi2StatusKind, *mut fmi2Boolean) -> fmi2Status,
+    fmi2GetStringStatus: unsafe extern "C" fn(C, fmi2StatusKind, *mut fmi2String) -> fmi2Status,
+}
+
+unsafe extern "C" {
+    /// The variadic logger of csrc/host_logger.c.
+    fn pida_host_logger(
+        env: *mut c_void,
+        instance: fmi2String,
+        status: fmi2Status,
+        category: fmi2String,
+        message: fmi2String,
+        ...
+    );
+}
+
+/// The component environment: the C shim calls `sink` with the formatted message.
+#[repr(C)]
+struct LogEnv {
+    sink: extern "C" fn(*mut c_void, *const c_char, c_int, *const c_char, *const c_char),
+    records: Mutex<Vec<String>>,
+}
+
+extern "C" fn log_sink(
+    env: *mut c_void,
+    instance: *const c_char,
+    status: c_int,
+    category: *const c_char,
+    message: *const c_char,
+) {
+    let text = |p: *const c_char| {
+        if p.is_null() {
+            String::new()
+        } else {
+            // SAFETY: the shim passes NUL-terminated strings (or NULL, handled).
+            unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned()
+        }
+    };
+    // SAFETY: env is the LogEnv this host created for the instance; it outlives the instance.
+    let env = unsafe { &*env.cast::<LogEnv>() };
+    let line = format!(
+        "[{}] {} {}: {}",
+        status,
+        text(instance),
+        text(category),
+        text(message)
+    );
+    if let Ok(mut r) = env.records.lock() {
+        r.push(line);
+    }
+}
+
+/// An FMU on disk: its model description and its loaded library.
+pub struct Fmu {
+    dir: PathBuf,
+    /// The GUID the model description declares.
+    pub guid: String,
+    /// The CoSimulation modelIdentifier.
+    pub model_identifier: String,
+    /// Every variable.
+    pub variables: Vec<HostVar>,
+    by_name: HashMap<String, usize>,
+    fns: Fns,
+    _lib: libloading::Library,
+}
+
+static UNPACK_COUNTER: AtomicU64 = AtomicU64::new(0);
+
+fn io(path: &Path, e: impl std::fmt::Display) -> HostError {
+    HostError::Io {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    }
+}
+
+impl Fmu {
+    /// Opens a `.fmu` archive (unpacked into a fresh temporary folder) or an unpacked FMU folder.
+    pub fn open(path: &Path) -> Result<Self, HostError> {
+        let dir = if path.is_dir() {
+            path.to_path_buf()
+        } else {
+            let n = UNPACK_COUNTER.fetch_add(1, Ordering::Relaxed);
+            let dir = std::env::temp_dir().join(format!("pida-fmu-{}-{n}", std::process::id()));
+            let file = std::fs::File::open(path).map_err(|e| io(path, e))?;
+            let mut zip = zip::ZipArchive::new(file).map_err(|e| io(path, e))?;
+            zip.extract(&dir).map_err(|e| io(path, e))?;
+            dir
+        };
+        let md_path = dir.join("modelDescription.xml");
+        let text = std::fs::read_to_string(&md_path).map_err(|e| io(&md_path, e))?;
+        let bad = |m: &str| HostError::ModelDescription {
+            path: md_path.display().to_string(),
+            message: m.to_owned(),
+        };
+        let doc = roxmltree::Document::parse(&text).map_err(|e| bad(&e.to_string()))?;
+        let root = doc.root_element();
+        if root.attribute("fmiVersion") != Some("2.0") {
+            return Err(bad("fmiVersion is not 2.0"));
+        }
+        let guid = root.attribute("guid").ok_or_else(|| bad("no guid"))?.to_owned();
+        let cs = root
+            .children()
+            .find(|n| n.has_tag_name("CoSimulation"))
+            .ok_or_else(|| bad("no CoSimulation element: not a Co-Simulation FMU"))?;
+        let model_identifier = cs
+            .attribute("modelIdentifier")
+            .ok_or_else(|| bad("no modelIdentifier"))?
+            .to_owned();
+        let mut variables = Vec::new();
+        if let Some(mv) = root.children().find(|n| n.has_tag_name("ModelVariables")) {
+            for sv in mv.children().filter(|n| n.has_tag_name("ScalarVariable")) {
+                let ty = sv
+                    .children()
+                    .find(|n| n.is_element())
+                    .ok_or_else(|| bad("a ScalarVariable has no type"))?;
+                variables.push(HostVar {
+                    name: sv
+                        .attribute("name")
+                        .ok_or_else(|| bad("a ScalarVariable has no name"))?
+                        .to_owned(),
+                    vr: sv
+                        .attribute("valueReference")
+                        .and_then(|v| v.parse().ok())
+                        .ok_or_else(|| bad("a ScalarVariable has no valid valueReference"))?,
+                    ty: ty.tag_name().name().to_owned(),
+                    causality: sv.attribute("causality").unwrap_or("local").to_owned(),
+                    start: ty.attribute("start").map(str::to_owned),
+                });
+            }
+        }
+        let by_name = variables
+            .iter()
+            .enumerate()
+            .map(|(i, v)| (v.name.clone(), i))
+            .collect();
+        let so = dir
+            .join("binaries")
+            .join("linux64")
+            .join(format!("{model_identifier}.so"));
+        // SAFETY: loading a shared library runs its initialisers; an FMU's are the FMU vendor's.
+        let lib = unsafe { libloading::Library::new(&so) }.map_err(|e| io(&so, e))?;
+        let fns = Fns::load(&lib, &so.display().to_string())?;
+        Ok(Self {
+            dir,
+            guid,
+            model_identifier,
+            variables,
+            by_name,
+            fns,
+            _lib: lib,
+        })
+    }
+
+    /// The folder the FMU is unpacked in.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// The raw function table, for tests that call the C API directly.
+    pub fn fns(&self) -> &Fns {
+        &self.fns
+    }
+
+    /// A variable by name.
+    pub fn var(&self, name: &str) -> Result<&HostVar, HostError> {
+        self.by_name
+            .get(name)
+            .map(|i| &self.variables[*i])
+            .ok_or_else(|| HostError::UnknownVariable(name.to_owned()))
+    }
+
+    /// The value reference of a variable by name.
+    pub fn vr(&self, name: &str) -> Result<u32, HostError> {
+        self.var(name).map(|v| v.vr)
+    }
+
+    /// Instantiates with the model description's GUID.
+    pub fn instantiate(&self, name: &str) -> Result<Instance<'_>, HostError> {
+        self.instantiate_with(name, &self.guid, fmi2CoSimulation)
+    }
+
+    /// Instantiates with any GUID and type (for tests of the FMU's checks).
+    pub fn instantiate_with(&self, name: &str, guid: &str, ty: fmi2Type) -> Result<Instance<'_>, HostError> {
+        let env = Box::new(LogEnv {
+            sink: log_sink,
+            records: Mutex::new(Vec::new()),
+        });
+        let env_ptr: *const LogEnv = &*env;
+        let callbacks = Box::new(fmi2CallbackFunctions {
+            logger: Some(pida_host_logger),
+            allocateMemory: None,
+            freeMemory: None,
+            stepFinished: None,
+            componentEnvironment: env_ptr.cast_mut().cast(),
+        });
+        let cstr = |s: &str| {
+            CString::new(s).map_err(|e| HostError::Io {
+                path: s.to_owned(),
+                message: e.to_string(),
+            })
+        };
+        let (n, g) = (cstr(name)?, cstr(guid)?);
+        let uri = cstr(&format!("file://{}", self.dir.join("resources").display()))?;
+        // SAFETY: valid strings and callbacks that outlive the instance (kept in the Instance).
+        let c = unsafe {
+            (self.fns.fmi2Instantiate)(
+                n.as_ptr(),
+                ty,
+                g.as_ptr(),
+                uri.as_ptr(),
+                &*callbacks,
+                fmi2False,
+                fmi2False,
+            )
+        };
+        let inst = Instance {
+            fmu: self,
+            c,
+            env,
+            _callbacks: callbacks,
+        };
+        if c.is_null() {
+            return Err(HostError::Instantiate { log: inst.log_text() });
+        }
+        Ok(inst)
+    }
+}
+
+/// A saved FMU state, freed with its instance.
+pub struct FmuState(fmi2FMUstate);
+
+/// One instance of an FMU. Freed (fmi2FreeInstance) on drop.
+pub struct Instance<'a> {
+    fmu: &'a Fmu,
+    c: fmi2Component,
+    env: Box<LogEnv>,
+    _callbacks: Box<fmi2CallbackFunctions>,
+}
+
+// SAFETY: FMI 2 instances may be used from any one thread at a time; the instance owns its
+// callbacks and the LogEnv is a Mutex.
+unsafe impl Send for Instance<'_> {}
+
+impl Instance<'_> {
+    /// The raw component, for tests that call the C API directly.
+    pub fn component(&self) -> fmi2Component {
+        self.c
+    }
+
+    /// Everything the FMU logged so far, one line each.
+    pub fn log_lines(&self) -> Vec<String> {
+        self.env.records.lock().map(|r| r.clone()).unwrap_or_default()
+    }
+
+    fn log_text(&self) -> String {
+        self.log_lines().join("; ")
+    }
+
+    fn check(&self, function: &'static str, status: fmi2Status) -> Result<fmi2Status, HostError> {
+        if status > fmi2Warning {
+            Err(HostError::Call {
+                function,
+                status,
+                log: self.log_text(),
+            })
+        } else {
+            Ok(status)
+        }
+    }
+
+    /// fmi2SetupExperiment (no tolerance) + enter and exit initialisation mode, with `init` called
+    /// in between for start values.
+    pub fn initialize(
+        &mut self,
+        start: f64,
+        stop: Option<f64>,
+        init: impl FnOnce(&mut Self) -> Result<(), HostError>,
+    ) -> Result<(), HostError> {
+        let f = &self.fmu.fns;
+        // SAFETY: a live component; plain values.
+        let s = unsafe {
+            (f.fmi2SetupExperiment)(
+                self.c,
+                fmi2False,
+                0.0,
+                start,
+                i32::from(stop.is_some()),
+                stop.unwrap_or(0.0),
+            )
+        };
+        self.check("fmi2SetupExperiment", s)?;
+        // SAFETY: as above.
+        let s = unsafe { (f.fmi2EnterInitializationMode)(self.c) };
+        self.check("fmi2EnterInitializationMode", s)?;
+        init(self)?;
+        // SAFETY: as above.
+        let s = unsafe { (f.fmi2ExitInitializationMode)(self.c) };
+        self.check("fmi2ExitInitializationMode", s).map(|_| ())
+    }
+
+    /// fmi2SetReal.
+    pub fn set_real(&mut self, vrs: &[u32], values: &[f64]) -> Result<fmi2Status, HostError> {
+        assert_eq!(vrs.len(), values.len(), "one value per reference");
+        // SAFETY: arrays of the given length.
+        let s = unsafe { (self.fmu.fns.fmi2SetReal)(self.c, vrs.as_ptr(), vrs.len(), values.as_ptr()) };
+        self.check("fmi2SetReal", s)
+    }
+
+    /// fmi2GetReal.
+    pub fn get_real(&self, vrs: &[u32], out: &mut [f64]) -> Result<(), HostError> {
+        assert_eq!(vrs.len(), out.len(), "one value per reference");
+        // SAFETY: arrays of the given length.
+        let s = unsafe { (self.fmu.fns.fmi2GetReal)(self.c, vrs.as_ptr(), vrs.len(), out.as_mut_ptr()) };
+        self.check("fmi2GetReal", s).map(|_| ())
+    }
+
+    /// fmi2SetInteger.
+    pub fn set_integer(&mut self, vrs: &[u32], values: &[i32]) -> Result<(), HostError> {
+        assert_eq!(vrs.len(), values.len(), "one value per reference");
+        // SAFETY: arrays of the given length.
+        let s = unsafe { (self.fmu.fns.fmi2SetInteger)(self.c, vrs.as_ptr(), vrs.len(), values.as_ptr()) };
+        self.check("fmi2SetInteger", s).map(|_| ())
+    }
+
+    /// fmi2SetBoolean.
+    pub fn set_boolean(&mut self, vrs: &[u32], values: &[bool]) -> Result<(), HostError> {
+        let v: Vec<fmi2Boolean> = values.iter().map(|b| i32::from(*b)).collect();
+        // SAFETY: arrays of the given length.
+        let s = unsafe {
+            (self.fmu.fns.fmi2SetBoolean)(self.c, vrs.as_ptr(), vrs.len().min(v.len()), v.as_ptr())
+        };
+        self.check("fmi2SetBoolean", s).map(|_| ())
+    }
+
+    /// fmi2GetBoolean.
+    pub fn get_boolean(&self, vrs: &[u32]) -> Result<Vec<bool>, HostError> {
+        let mut v = vec![0; vrs.len()];
+        // SAFETY: arrays of the given length.
+        let s = unsafe { (self.fmu.fns.fmi2GetBoolean)(self.c, vrs.as_ptr(), vrs.len(), v.as_mut_ptr()) };
+        self.check("fmi2GetBoolean", s)?;
+        Ok(v.into_iter().map(|b| b != 0).collect())
+    }
+
+    /// fmi2DoStep; Ok(status) for OK, Warning or Discard (a discarded step is not a host error).
+    pub fn do_step(&mut self, t: f64, h: f64) -> Result<fmi2Status, HostError> {
+        // SAFETY: a live component; plain values.
+        let s = unsafe { (self.fmu.fns.fmi2DoStep)(self.c, t, h, fmi2True) };
+        if s == fmi2Discard {
+            Ok(s)
+        } else {
+            self.check("fmi2DoStep", s)
+        }
+    }
+
+    /// fmi2Terminate.
+    pub fn terminate(&mut self) -> Result<(), HostError> {
+        // SAFETY: a live component.
+        let s = unsafe { (self.fmu.fns.fmi2Terminate)(self.c) };
+        self.check("fmi2Terminate", s).map(|_| ())
+    }
+
+    /// fmi2GetFMUstate into a new state.
+    pub fn get_state(&mut self) -> Result<FmuState, HostError> {
+        let mut st: fmi2FMUstate = std::ptr::null_mut();
+        // SAFETY: a live component and a pointer to a NULL state (allocate a new one).
+        let s = unsafe { (self.fmu.fns.fmi2GetFMUstate)(self.c, &mut st) };
+        self.check("fmi2GetFMUstate", s)?;
+        Ok(FmuState(st))
+    }
+
+    /// fmi2SetFMUstate.
+    pub fn set_state(&mut self, state: &FmuState) -> Result<(), HostError> {
+        // SAFETY: a state from this FMU.
+        let s = unsafe { (self.fmu.fns.fmi2SetFMUstate)(self.c, state.0) };
+        self.check("fmi2SetFMUstate", s).map(|_| ())
+    }
+
+    /// fmi2FreeFMUstate.
+    pub fn free_state(&mut self, mut state: FmuState) -> Result<(), HostError> {
+        // SAFETY: a state from this FMU, freed once.
+        let s = unsafe { (self.fmu.fns.fmi2FreeFMUstate)(self.c, &mut state.0) };
+        self.check("fmi2FreeFMUstate", s).map(|_| ())
+    }
+
+    /// fmi2SerializedFMUstateSize + fmi2SerializeFMUstate.
+    pub fn serialize_state(&mut self, state: &FmuState) -> Result<Vec<u8>, HostError> {
+        let mut size = 0usize;
+        // SAFETY: a state from this FMU and a valid out pointer.
+        let s = unsafe { (self.fmu.fns.fmi2SerializedFMUstateSize)(self.c, state.0, &mut size) };
+        self.check("fmi2SerializedFMUstateSize", s)?;
+        let mut buf = vec![0u8; size];
+        // SAFETY: a buffer of `size` bytes.
+        let s =
+            unsafe { (self.fmu.fns.fmi2SerializeFMUstate)(self.c, state.0, buf.as_mut_ptr().cast(), size) };
+        self.check("fmi2SerializeFMUstate", s)?;
+        Ok(buf)
+    }
+
+    /// fmi2DeSerializeFMUstate into a new state.
+    pub fn deserialize_state(&mut self, bytes: &[u8]) -> Result<FmuState, HostError> {
+        let mut st: fmi2FMUstate = std::ptr::null_mut();
+        // SAFETY: `bytes.len()` bytes and a pointer to a NULL state.
+        let s = unsafe {
+            (self.fmu.fns.fmi2DeSerializeFMUstate)(self.c, bytes.as_ptr().cast(), bytes.len(), &mut st)
+        };
+        self.check("fmi2DeSerializeFMUstate", s)?;
+        Ok(FmuState(st))
+    }
+}
+
+impl Drop for Instance<'_> {
+    fn drop(&mut self) {
+        if !self.c.is_null() {
+            // SAFETY: a live component, freed once.
+            unsafe { (self.fmu.fns.fmi2FreeInstance)(self.c) };
+        }
+    }
+}

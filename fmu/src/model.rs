@@ -1,0 +1,529 @@
+//! The FMU instance in safe Rust: the standard's state machine, the variable values, stepping, FMU
+//! state. The C layer (`export`) only converts pointers and statuses.
+
+use plant::{Measurement, Params, Plant, State, hover_trim};
+use serde::{Deserialize, Serialize};
+
+use crate::vars::{Value, Var, variables};
+
+/// FMI status, in Rust.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Status {
+    /// fmi2OK.
+    Ok,
+    /// fmi2Warning.
+    Warning,
+    /// fmi2Discard.
+    Discard,
+    /// fmi2Error.
+    Error,
+    /// fmi2Fatal.
+    Fatal,
+}
+
+/// The instance states of FMI 2.0 Co-Simulation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Phase {
+    /// After fmi2Instantiate (or fmi2Reset).
+    Instantiated,
+    /// Between fmi2EnterInitializationMode and fmi2ExitInitializationMode.
+    InitializationMode,
+    /// Ready for fmi2DoStep.
+    StepComplete,
+    /// A step was discarded; the simulation cannot go on.
+    StepFailed,
+    /// After fmi2Terminate.
+    Terminated,
+    /// After an error the instance cannot recover from (e.g. a panic): only reset or free.
+    Error,
+}
+
+/// Log categories declared in modelDescription.xml.
+pub const LOG_CATEGORIES: [(&str, &str); 5] = [
+    ("logStatusError", "Errors (always logged)"),
+    ("logStatusWarning", "Warnings"),
+    ("logStatusDiscard", "Discarded calls and steps"),
+    ("logFmiCall", "Every FMI call"),
+    ("logAll", "Everything"),
+];
+
+/// The values behind the variable table.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Model {
+    /// Plant parameters (fixed parameters of the FMU).
+    pub params: Params,
+    /// Seed of every random draw.
+    pub seed: i32,
+    /// Initial condition: north, east, altitude, φ, θ, ψ, u, v, w, p, q, r.
+    pub initial: [f64; 12],
+    /// Rotor thrust inputs F1..F4, N.
+    pub thrust: [f64; 4],
+    /// The disturbance switch input.
+    pub disturbance_on: bool,
+    /// The plant, once initialised.
+    pub plant: Option<Plant>,
+    /// The sensor outputs (held while a sensor group drops out) and their validity flags.
+    pub meas: [f64; 10],
+    /// Attitude, rates, altitude, position validity.
+    pub valid: [bool; 4],
+}
+
+/// Seeds are FMI Integers (i32); the plant takes a u64. Negative seeds map to distinct values.
+pub fn seed_to_u64(seed: i32) -> u64 {
+    i64::from(seed) as u64
+}
+
+impl Default for Model {
+    fn default() -> Self {
+        let params = Params::default();
+        let mut initial = [0.0; 12];
+        initial[2] = 50.0;
+        Self {
+            thrust: hover_trim(&params),
+            params,
+            seed: 1,
+            initial,
+            disturbance_on: true,
+            plant: None,
+            meas: [0.0; 10],
+            valid: [true; 4],
+        }
+    }
+}
+
+impl Model {
+    /// The initial true state from the initial-condition parameters.
+    pub fn initial_state(&self) -> State {
+        let i = &self.initial;
+        let mut s = State::hover(i[0], i[1], i[2], i[5]);
+        s.x[plant::state::PHI] = i[3];
+        s.x[plant::state::THETA] = i[4];
+        for k in 0..6 {
+            s.x[plant::state::U + k] = i[6 + k];
+        }
+        s
+    }
+
+    /// The true state: the plant's, or the initial one before initialisation.
+    pub fn truth(&self) -> State {
+        self.plant
+            .as_ref()
+            .map_or_else(|| self.initial_state(), |p| *p.state())
+    }
+
+    /// Stores a measurement; a missing group keeps its last value and clears its flag.
+    pub fn store(&mut self, m: &Measurement) {
+        if let Some(a) = m.attitude {
+            self.meas[0..3].copy_from_slice(&a);
+        }
+        if let Some(r) = m.rates {
+            self.meas[3..6].copy_from_slice(&r);
+        }
+        if let Some(h) = m.altitude {
+            self.meas[6] = h;
+        }
+        if let Some(p) = m.position {
+            self.meas[7..10].copy_from_slice(&p);
+        }
+        self.valid = [
+            m.attitude.is_some(),
+            m.rates.is_some(),
+            m.altitude.is_some(),
+            m.position.is_some(),
+        ];
+    }
+
+    /// Before initialisation the sensor outputs read the truth.
+    fn preview_measurement(&mut self) {
+        let s = self.initial_state();
+        let x = &s.x;
+        self.meas = [x[6], x[7], x[8], x[9], x[10], x[11], -x[2], x[0], x[1], x[2]];
+        self.valid = [true; 4];
+    }
+}
+
+/// Where log messages go: (status, category, message). Set by the C layer to the host's logger.
+pub type Logger = Box<dyn Fn(Status, &str, &str)>;
+
+/// Everything an FMU state snapshot restores.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Snapshot {
+    phase: Phase,
+    model: Model,
+    start_time: f64,
+    stop_time: Option<f64>,
+    time: f64,
+    terminated: bool,
+}
+
+/// Prefix of serialised FMU states; the GUID follows, then JSON.
+const STATE_MAGIC: &str = "pida-quadcopter-fmu-state/1";
+
+/// One FMU instance.
+pub struct Instance {
+    name: String,
+    logger: Logger,
+    logging_on: bool,
+    categories: Vec<bool>,
+    phase: Phase,
+    model: Model,
+    start_time: f64,
+    stop_time: Option<f64>,
+    time: f64,
+    terminated: bool,
+    inject_panic: bool,
+}
+
+fn allowed(phase: Phase, allowed: &[Phase]) -> bool {
+    allowed.contains(&phase)
+}
+
+use Phase::{Error as PhError, InitializationMode, Instantiated, StepComplete, StepFailed, Terminated};
+
+const SET_PHASES: [Phase; 3] = [Instantiated, InitializationMode, StepComplete];
+const GET_PHASES: [Phase; 5] = [InitializationMode, StepComplete, StepFailed, Terminated, PhError];
+
+impl Instance {
+    /// A fresh instance with every variable at its start value.
+    pub fn new(name: &str, logger: Logger, logging_on: bool) -> Self {
+        let mut model = Model::default();
+        model.preview_measurement();
+        Self {
+            name: name.to_owned(),
+            logger,
+            logging_on,
+            categories: vec![true; LOG_CATEGORIES.len()],
+            phase: Instantiated,
+            model,
+            start_time: 0.0,
+            stop_time: None,
+            time: 0.0,
+            terminated: false,
+            inject_panic: std::env::var_os("PIDA_FMU_INJECT_PANIC").is_some(),
+        }
+    }
+
+    /// The instance name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// The current phase.
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+
+    /// Logs `msg` under `category` if logging is on for it; errors always.
+    pub fn log(&self, status: Status, category: &str, msg: &str) {
+        let enabled = |c: &str| {
+            LOG_CATEGORIES
+                .iter()
+                .position(|(n, _)| *n == c)
+                .is_none_or(|i| self.categories[i])
+        };
+        if status >= Status::Error || (self.logging_on && (enabled(category) || enabled("logAll"))) {
+            (self.logger)(status, category, msg);
+        }
+    }
+
+    /// Logs an error and returns fmi2Error.
+    pub fn error(&self, msg: &str) -> Status {
+        self.log(Status::Error, "logStatusError", msg);
+        Status::Error
+    }
+
+    fn check(&self, func: &str, phases: &[Phase]) -> Result<(), Status> {
+        if allowed(self.phase, phases) {
+            self.log(Status::Ok, "logFmiCall", func);
+            Ok(())
+        } else {
+            Err(self.error(&format!(
+                "illegal call sequence: {func} is not allowed in state {:?}",
+                self.phase
+            )))
+        }
+    }
+
+    /// After a panic: nothing but reset or free is allowed.
+    pub fn poison(&mut self) {
+        self.phase = PhError;
+    }
+
+    /// fmi2SetDebugLogging.
+    pub fn set_debug_logging(&mut self, on: bool, categories: &[&str]) -> Status {
+        for c in categories {
+            if !LOG_CATEGORIES.iter().any(|(n, _)| n == c) {
+                return self.error(&format!("unknown log category `{c}`; declared: logStatusError, logStatusWarning, logStatusDiscard, logFmiCall, logAll"));
+            }
+        }
+        self.logging_on = on;
+        if categories.is_empty() {
+            self.categories.iter_mut().for_each(|c| *c = on);
+        } else {
+            for (i, (n, _)) in LOG_CATEGORIES.iter().enumerate() {
+                if categories.contains(n) {
+                    self.categories[i] = on;
+                }
+            }
+        }
+        Status::Ok
+    }
+
+    /// fmi2SetupExperiment.
+    pub fn setup_experiment(&mut self, start: f64, stop: Option<f64>) -> Status {
+        if let Err(s) = self.check("fmi2SetupExperiment", &[Instantiated]) {
+            return s;
+        }
+        if !start.is_finite() || stop.is_some_and(|t| !t.is_finite() || t < start) {
+            return self.error(&format!("invalid experiment: start {start}, stop {stop:?}"));
+        }
+        self.start_time = start;
+        self.stop_time = stop;
+        self.time = start;
+        Status::Ok
+    }
+
+    /// fmi2EnterInitializationMode.
+    pub fn enter_initialization_mode(&mut self) -> Status {
+        if let Err(s) = self.check("fmi2EnterInitializationMode", &[Instantiated]) {
+            return s;
+        }
+        self.phase = InitializationMode;
+        Status::Ok
+    }
+
+    /// fmi2ExitInitializationMode: validates the parameters, builds the plant, samples the sensors.
+    pub fn exit_initialization_mode(&mut self) -> Status {
+        if let Err(s) = self.check("fmi2ExitInitializationMode", &[InitializationMode]) {
+            return s;
+        }
+        let m = &mut self.model;
+        let plant = Plant::new(m.params.clone(), m.initial_state(), seed_to_u64(m.seed))
+            .and_then(|p| p.starting_at(self.start_time));
+        match plant {
+            Ok(mut p) => {
+                p.set_disturbance_active(m.disturbance_on);
+                let meas = p.measure();
+                m.store(&meas);
+                m.plant = Some(p);
+                self.time = self.start_time;
+                self.phase = StepComplete;
+                Status::Ok
+            }
+            Err(e) => self.error(&format!("cannot initialise: {e}")),
+        }
+    }
+
+    /// fmi2Terminate.
+    pub fn terminate(&mut self) -> Status {
+        if let Err(s) = self.check("fmi2Terminate", &[StepComplete, StepFailed]) {
+            return s;
+        }
+        self.phase = Terminated;
+        Status::Ok
+    }
+
+    /// fmi2Reset: back to the state after instantiation, every variable at its start value.
+    pub fn reset(&mut self) -> Status {
+        self.log(Status::Ok, "logFmiCall", "fmi2Reset");
+        self.model = Model::default();
+        self.model.preview_measurement();
+        self.phase = Instantiated;
+        self.start_time = 0.0;
+        self.stop_time = None;
+        self.time = 0.0;
+        self.terminated = false;
+        Status::Ok
+    }
+
+    fn var(&self, vr: u32) -> Result<&'static Var, Status> {
+        variables()
+            .get(vr as usize)
+            .ok_or_else(|| self.error(&format!("unknown value reference {vr}")))
+    }
+
+    /// fmi2GetReal / GetInteger / GetBoolean: `out` receives one value per reference.
+    pub fn get(&self, func: &str, vrs: &[u32], out: &mut dyn FnMut(usize, Value) -> bool) -> Status {
+        if let Err(s) = self.check(func, &GET_PHASES) {
+            return s;
+        }
+        for (i, vr) in vrs.iter().enumerate() {
+            let v = match self.var(*vr) {
+                Ok(v) => v,
+                Err(s) => return s,
+            };
+            if !out(i, (v.get)(&self.model)) {
+                return self.error(&format!(
+                    "{func}: value reference {vr} (`{}`) is a {:?}",
+                    v.name, v.ty
+                ));
+            }
+        }
+        Status::Ok
+    }
+
+    /// fmi2SetReal / SetInteger / SetBoolean.
+    pub fn set(&mut self, func: &str, vrs: &[u32], values: &dyn Fn(usize) -> Value) -> Status {
+        if let Err(s) = self.check(func, &SET_PHASES) {
+            return s;
+        }
+        // Check everything first, so a refused call changes nothing.
+        for (i, vr) in vrs.iter().enumerate() {
+            let var = match self.var(*vr) {
+                Ok(v) => v,
+                Err(s) => return s,
+            };
+            let value = values(i);
+            if value.ty() != var.ty {
+                return self.error(&format!(
+                    "{func}: `{}` (value reference {vr}) is a {:?}",
+                    var.name, var.ty
+                ));
+            }
+            let Some(_) = var.set else {
+                return self.error(&format!("{func}: `{}` is an output and cannot be set", var.name));
+            };
+            if var.is_parameter() && self.phase == StepComplete {
+                return self.error(&format!(
+                    "{func}: parameter `{}` is fixed after initialisation",
+                    var.name
+                ));
+            }
+            if let Value::Real(x) = value
+                && !x.is_finite()
+            {
+                self.log(
+                    Status::Discard,
+                    "logStatusDiscard",
+                    &format!(
+                        "{func}: `{}` = {x} refused: values must be finite; the previous value is kept",
+                        var.name
+                    ),
+                );
+                return Status::Discard;
+            }
+        }
+        for (i, vr) in vrs.iter().enumerate() {
+            let var = &variables()[*vr as usize];
+            if let Some(set) = var.set {
+                set(&mut self.model, values(i));
+            }
+        }
+        if let Some(p) = self.model.plant.as_mut() {
+            p.set_disturbance_active(self.model.disturbance_on);
+        }
+        if self.model.plant.is_none() {
+            self.model.preview_measurement();
+        }
+        Status::Ok
+    }
+
+    /// fmi2DoStep.
+    pub fn do_step(&mut self, t: f64, h: f64) -> Status {
+        if let Err(s) = self.check("fmi2DoStep", &[StepComplete]) {
+            return s;
+        }
+        if !(h.is_finite() && h > 0.0 && t.is_finite()) {
+            return self.error(&format!("fmi2DoStep: invalid step t = {t}, h = {h}"));
+        }
+        let tol = 1e-9 * self.time.abs().max(1.0);
+        if (t - self.time).abs() > tol {
+            return self.error(&format!(
+                "fmi2DoStep: communication point {t} does not match the FMU's time {}",
+                self.time
+            ));
+        }
+        if let Some(stop) = self.stop_time
+            && t + h > stop + tol
+        {
+            return self.error(&format!(
+                "fmi2DoStep: step to {} passes the stop time {stop}",
+                t + h
+            ));
+        }
+        if self.inject_panic {
+            panic!("injected panic (PIDA_FMU_INJECT_PANIC is set)");
+        }
+        let thrust = self.model.thrust;
+        let Some(plant) = self.model.plant.as_mut() else {
+            return self.error("fmi2DoStep: the plant is not initialised");
+        };
+        match plant.step(thrust, h) {
+            Ok(()) => {
+                let meas = plant.measure();
+                self.time = plant.time();
+                self.model.store(&meas);
+                Status::Ok
+            }
+            Err(e) => {
+                self.phase = StepFailed;
+                self.terminated = true;
+                self.log(
+                    Status::Discard,
+                    "logStatusDiscard",
+                    &format!(
+                        "fmi2DoStep from t = {t} discarded: {e}; the state at t = {} is kept",
+                        self.time
+                    ),
+                );
+                Status::Discard
+            }
+        }
+    }
+
+    /// fmi2GetRealStatus(fmi2LastSuccessfulTime).
+    pub fn last_successful_time(&self) -> f64 {
+        self.time
+    }
+
+    /// fmi2GetBooleanStatus(fmi2Terminated).
+    pub fn terminated(&self) -> bool {
+        self.terminated
+    }
+
+    /// fmi2GetFMUstate.
+    pub fn snapshot(&self) -> Snapshot {
+        Snapshot {
+            phase: self.phase,
+            model: self.model.clone(),
+            start_time: self.start_time,
+            stop_time: self.stop_time,
+            time: self.time,
+            terminated: self.terminated,
+        }
+    }
+
+    /// fmi2SetFMUstate.
+    pub fn restore(&mut self, s: &Snapshot) {
+        self.phase = s.phase;
+        self.model = s.model.clone();
+        self.start_time = s.start_time;
+        self.stop_time = s.stop_time;
+        self.time = s.time;
+        self.terminated = s.terminated;
+    }
+}
+
+impl Snapshot {
+    /// Self-contained bytes: magic, GUID, JSON (f64 exact), so another process can restore them.
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let json = serde_json::to_string(self).unwrap_or_default();
+        format!("{STATE_MAGIC}\n{}\n{json}", crate::xml::guid()).into_bytes()
+    }
+
+    /// Parses bytes from [`Snapshot::to_bytes`], refusing another FMU's or version's.
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self, String> {
+        let text = std::str::from_utf8(bytes).map_err(|_| "serialized FMU state is not UTF-8".to_owned())?;
+        let mut parts = text.splitn(3, '\n');
+        let (magic, guid, json) = (parts.next(), parts.next(), parts.next());
+        if magic != Some(STATE_MAGIC) {
+            return Err(format!("serialized FMU state has no `{STATE_MAGIC}` header"));
+        }
+        if guid != Some(crate::xml::guid()) {
+            return Err(format!(
+                "serialized FMU state is from another FMU (GUID {guid:?})"
+            ));
+        }
+        serde_json::from_str(json.unwrap_or("")).map_err(|e| format!("serialized FMU state is corrupt: {e}"))
+    }
+}

@@ -1,0 +1,83 @@
+//! Builds `quadcopter.fmu`: modelDescription.xml, binaries/linux64/quadcopter.so (the cdylib,
+//! renamed: FMI wants no `lib` prefix), documentation/index.html.
+
+use std::io::Write;
+use std::path::Path;
+
+use zip::write::SimpleFileOptions;
+
+use crate::xml::{MODEL_IDENTIFIER, documentation, model_description};
+
+/// Why packaging failed.
+#[derive(Debug, thiserror::Error)]
+pub enum PackageError {
+    /// The cdylib is missing.
+    #[error("{0} not found: build it first with `cargo build --release -p fmu`")]
+    MissingLibrary(String),
+    /// Writing the archive failed.
+    #[error("{path}: {message}")]
+    Write {
+        /// The archive.
+        path: String,
+        /// What went wrong.
+        message: String,
+    },
+}
+
+/// Writes the `.fmu` archive at `out` from the built cdylib at `library`.
+pub fn write_fmu(library: &Path, out: &Path) -> Result<(), PackageError> {
+    let so =
+        std::fs::read(library).map_err(|_| PackageError::MissingLibrary(library.display().to_string()))?;
+    let err = |e: &dyn std::fmt::Display| PackageError::Write {
+        path: out.display().to_string(),
+        message: e.to_string(),
+    };
+    if let Some(dir) = out.parent() {
+        std::fs::create_dir_all(dir).map_err(|e| err(&e))?;
+    }
+    let file = std::fs::File::create(out).map_err(|e| err(&e))?;
+    let mut zip = zip::ZipWriter::new(file);
+    let opts = SimpleFileOptions::default().compression_method(zip::CompressionMethod::Deflated);
+    let (md, doc) = (model_description(), documentation());
+    let entries: [(String, &[u8]); 3] = [
+        ("modelDescription.xml".into(), md.as_bytes()),
+        (format!("binaries/linux64/{MODEL_IDENTIFIER}.so"), &so),
+        ("documentation/index.html".into(), doc.as_bytes()),
+    ];
+    for (name, data) in entries {
+        zip.start_file(name, opts).map_err(|e| err(&e))?;
+        zip.write_all(data).map_err(|e| err(&e))?;
+    }
+    zip.finish().map_err(|e| err(&e))?;
+    Ok(())
+}
+
+/// Writes the same content unpacked into the folder `dir` (what a host extracts), for tests and
+/// benchmarks that load the FMU without a zip round trip.
+pub fn write_dir(library: &Path, dir: &Path) -> Result<(), PackageError> {
+    let err = |e: &dyn std::fmt::Display| PackageError::Write {
+        path: dir.display().to_string(),
+        message: e.to_string(),
+    };
+    if !library.is_file() {
+        return Err(PackageError::MissingLibrary(library.display().to_string()));
+    }
+    let bin = dir.join("binaries").join("linux64");
+    std::fs::create_dir_all(&bin).map_err(|e| err(&e))?;
+    std::fs::create_dir_all(dir.join("documentation")).map_err(|e| err(&e))?;
+    std::fs::write(dir.join("modelDescription.xml"), model_description()).map_err(|e| err(&e))?;
+    std::fs::write(dir.join("documentation").join("index.html"), documentation()).map_err(|e| err(&e))?;
+    std::fs::copy(library, bin.join(format!("{MODEL_IDENTIFIER}.so"))).map_err(|e| err(&e))?;
+    Ok(())
+}
+
+/// The cdylib next to a test or bench executable (target/<profile>/deps/x → target/<profile>).
+pub fn built_library() -> Option<std::path::PathBuf> {
+    let exe = std::env::current_exe().ok()?;
+    let mut dir = exe.parent()?;
+    if dir.ends_with("deps") {
+        dir = dir.parent()?;
+    }
+    let lib = dir.join("libfmu.so");
+    lib.is_file().then_some(lib)
+}

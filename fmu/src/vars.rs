@@ -1,0 +1,448 @@
+//! The one table of the FMU's variables. modelDescription.xml, the documentation page, the GUID and
+//! the C layer's value-reference lookup are all derived from it.
+
+use std::sync::OnceLock;
+
+use plant::Params;
+
+use crate::model::Model;
+
+/// A variable's base type.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Ty {
+    /// fmi2Real.
+    Real,
+    /// fmi2Integer.
+    Integer,
+    /// fmi2Boolean.
+    Boolean,
+}
+
+/// A value of one of the base types.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Value {
+    /// Real.
+    Real(f64),
+    /// Integer.
+    Integer(i32),
+    /// Boolean.
+    Boolean(bool),
+}
+
+impl Value {
+    /// The base type.
+    pub fn ty(&self) -> Ty {
+        match self {
+            Value::Real(_) => Ty::Real,
+            Value::Integer(_) => Ty::Integer,
+            Value::Boolean(_) => Ty::Boolean,
+        }
+    }
+    fn real(self) -> f64 {
+        if let Value::Real(x) = self { x } else { f64::NAN }
+    }
+    fn boolean(self) -> bool {
+        matches!(self, Value::Boolean(true))
+    }
+    fn integer(self) -> i32 {
+        if let Value::Integer(i) = self { i } else { 0 }
+    }
+}
+
+/// Causality of a variable.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Causality {
+    /// Fixed parameter, settable before initialisation.
+    Parameter,
+    /// Input, settable at any communication point.
+    Input,
+    /// Output, computed.
+    Output,
+}
+
+/// One row of the table.
+pub struct Var {
+    /// Name (flat naming convention, dots for structure).
+    pub name: &'static str,
+    /// Base type.
+    pub ty: Ty,
+    /// Causality.
+    pub causality: Causality,
+    /// Unit, or "" for none.
+    pub unit: &'static str,
+    /// What it is and where its default comes from.
+    pub description: &'static str,
+    /// Reads the value.
+    pub get: fn(&Model) -> Value,
+    /// Writes the value (parameters and inputs only).
+    pub set: Option<fn(&mut Model, Value)>,
+}
+
+impl Var {
+    /// True for parameters.
+    pub fn is_parameter(&self) -> bool {
+        self.causality == Causality::Parameter
+    }
+
+    /// The start value (parameters and inputs), from a default model.
+    pub fn start(&self) -> Option<Value> {
+        (self.causality != Causality::Output).then(|| (self.get)(default_model()))
+    }
+}
+
+fn default_model() -> &'static Model {
+    static M: OnceLock<Model> = OnceLock::new();
+    M.get_or_init(Model::default)
+}
+
+macro_rules! param {
+    ($field:ident, $unit:expr, $desc:expr) => {
+        Var {
+            name: concat!("param.", stringify!($field)),
+            ty: Ty::Real,
+            causality: Causality::Parameter,
+            unit: $unit,
+            description: $desc,
+            get: |m| Value::Real(m.params.$field),
+            set: Some(|m, v| m.params.$field = v.real()),
+        }
+    };
+}
+
+macro_rules! real {
+    ($name:expr, $causality:expr, $unit:expr, $desc:expr, $get:expr, $set:expr) => {
+        Var {
+            name: $name,
+            ty: Ty::Real,
+            causality: $causality,
+            unit: $unit,
+            description: $desc,
+            get: $get,
+            set: $set,
+        }
+    };
+}
+
+macro_rules! initial {
+    ($name:expr, $i:expr, $unit:expr, $desc:expr) => {
+        real!(
+            concat!("initial.", $name),
+            Causality::Parameter,
+            $unit,
+            $desc,
+            |m| Value::Real(m.initial[$i]),
+            Some(|m, v| m.initial[$i] = v.real())
+        )
+    };
+}
+
+macro_rules! truth {
+    ($name:expr, $i:expr, $unit:expr, $desc:expr) => {
+        real!(
+            $name,
+            Causality::Output,
+            $unit,
+            $desc,
+            |m| Value::Real(m.truth().x[$i]),
+            None
+        )
+    };
+}
+
+macro_rules! meas {
+    ($name:expr, $i:expr, $unit:expr, $desc:expr) => {
+        real!(
+            concat!("meas.", $name),
+            Causality::Output,
+            $unit,
+            $desc,
+            |m| Value::Real(m.meas[$i]),
+            None
+        )
+    };
+}
+
+/// The table, in value-reference order: the value reference of a variable is its index.
+pub fn variables() -> &'static [Var] {
+    static VARS: OnceLock<Vec<Var>> = OnceLock::new();
+    VARS.get_or_init(build)
+}
+
+fn build() -> Vec<Var> {
+    // Keep the plant's parameter list complete: this destructuring fails to compile when a field is
+    // added to plant::Params and not to the table.
+    let Params {
+        mass: _,
+        arm_length: _,
+        gravity: _,
+        yaw_coefficient: _,
+        ixx: _,
+        iyy: _,
+        izz: _,
+        rotor_inertia: _,
+        thrust_coefficient: _,
+        max_thrust: _,
+        gyroscopic: _,
+        noise_attitude: _,
+        noise_rates: _,
+        noise_altitude: _,
+        noise_position: _,
+        dropout_probability: _,
+        disturbance_std: _,
+        disturbance_hold: _,
+        disturbance_start: _,
+        max_internal_step: _,
+    } = Params::default();
+    vec![
+        param!(mass, "kg", "Mass m (paper table)"),
+        param!(arm_length, "m", "Arm length l (paper table)"),
+        param!(gravity, "m/s2", "Gravity g (paper table)"),
+        param!(
+            yaw_coefficient,
+            "m",
+            "Force-to-torque coefficient c of eq. (4) (paper table, printed kg m2; acts as a length)"
+        ),
+        param!(ixx, "kg.m2", "Body inertia about x (paper table)"),
+        param!(iyy, "kg.m2", "Body inertia about y (paper table)"),
+        param!(izz, "kg.m2", "Body inertia about z (paper table)"),
+        param!(
+            rotor_inertia,
+            "kg.m2",
+            "Rotor inertia Im of eq. (14) (paper table)"
+        ),
+        param!(
+            thrust_coefficient,
+            "N.s2",
+            "Thrust coefficient kf in F = kf Omega^2 (our choice)"
+        ),
+        param!(
+            max_thrust,
+            "N",
+            "Largest thrust per rotor (our choice, thrust-to-weight about 2)"
+        ),
+        param!(
+            noise_attitude,
+            "rad",
+            "Attitude sensor noise standard deviation (our choice)"
+        ),
+        param!(noise_rates, "rad/s", "Gyro noise standard deviation (our choice)"),
+        param!(
+            noise_altitude,
+            "m",
+            "Altitude sensor noise standard deviation (our choice)"
+        ),
+        param!(
+            noise_position,
+            "m",
+            "Position sensor noise standard deviation (our choice)"
+        ),
+        param!(
+            dropout_probability,
+            "1",
+            "Probability that a sensor group misses a sample (our choice: 0)"
+        ),
+        param!(
+            disturbance_std,
+            "rad/s2",
+            "Roll disturbance standard deviation (paper: sigma = 1)"
+        ),
+        param!(
+            disturbance_hold,
+            "s",
+            "Hold time of each disturbance sample (our choice)"
+        ),
+        param!(
+            disturbance_start,
+            "s",
+            "Start time of the roll disturbance (paper: 1 s)"
+        ),
+        param!(max_internal_step, "s", "Longest RK4 sub-step (our choice)"),
+        initial!("north", 0, "m", "Initial north position x"),
+        initial!("east", 1, "m", "Initial east position y"),
+        initial!("altitude", 2, "m", "Initial altitude h = -z (paper: 50 m)"),
+        initial!("phi", 3, "rad", "Initial roll"),
+        initial!("theta", 4, "rad", "Initial pitch"),
+        initial!("psi", 5, "rad", "Initial yaw"),
+        initial!("u", 6, "m/s", "Initial body velocity u"),
+        initial!("v", 7, "m/s", "Initial body velocity v"),
+        initial!("w", 8, "m/s", "Initial body velocity w"),
+        initial!("p", 9, "rad/s", "Initial roll rate"),
+        initial!("q", 10, "rad/s", "Initial pitch rate"),
+        initial!("r", 11, "rad/s", "Initial yaw rate"),
+        real!(
+            "F1",
+            Causality::Input,
+            "N",
+            "Rotor 1 thrust command (saturated to [0, max_thrust])",
+            |m| Value::Real(m.thrust[0]),
+            Some(|m, v| m.thrust[0] = v.real())
+        ),
+        real!(
+            "F2",
+            Causality::Input,
+            "N",
+            "Rotor 2 thrust command",
+            |m| Value::Real(m.thrust[1]),
+            Some(|m, v| m.thrust[1] = v.real())
+        ),
+        real!(
+            "F3",
+            Causality::Input,
+            "N",
+            "Rotor 3 thrust command",
+            |m| Value::Real(m.thrust[2]),
+            Some(|m, v| m.thrust[2] = v.real())
+        ),
+        real!(
+            "F4",
+            Causality::Input,
+            "N",
+            "Rotor 4 thrust command",
+            |m| Value::Real(m.thrust[3]),
+            Some(|m, v| m.thrust[3] = v.real())
+        ),
+        truth!("x", 0, "m", "True north position (NED)"),
+        truth!("y", 1, "m", "True east position"),
+        truth!("z", 2, "m", "True down position"),
+        truth!("u", 3, "m/s", "True body velocity u"),
+        truth!("v", 4, "m/s", "True body velocity v"),
+        truth!("w", 5, "m/s", "True body velocity w"),
+        truth!("phi", 6, "rad", "True roll"),
+        truth!("theta", 7, "rad", "True pitch"),
+        truth!("psi", 8, "rad", "True yaw"),
+        truth!("p", 9, "rad/s", "True roll rate"),
+        truth!("q", 10, "rad/s", "True pitch rate"),
+        truth!("r", 11, "rad/s", "True yaw rate"),
+        real!(
+            "altitude",
+            Causality::Output,
+            "m",
+            "True altitude h = -z",
+            |m| Value::Real(m.truth().altitude()),
+            None
+        ),
+        meas!(
+            "phi",
+            0,
+            "rad",
+            "Measured roll (held while the attitude sensor drops out)"
+        ),
+        meas!("theta", 1, "rad", "Measured pitch"),
+        meas!("psi", 2, "rad", "Measured yaw"),
+        meas!("p", 3, "rad/s", "Measured roll rate"),
+        meas!("q", 4, "rad/s", "Measured pitch rate"),
+        meas!("r", 5, "rad/s", "Measured yaw rate"),
+        meas!("altitude", 6, "m", "Measured altitude"),
+        meas!("x", 7, "m", "Measured north position"),
+        meas!("y", 8, "m", "Measured east position"),
+        meas!("z", 9, "m", "Measured down position"),
+        real!(
+            "applied.F1",
+            Causality::Output,
+            "N",
+            "Rotor 1 thrust applied in the last step (after saturation)",
+            |m| Value::Real(m.plant.as_ref().map_or(0.0, |p| p.applied_thrust()[0])),
+            None
+        ),
+        real!(
+            "applied.F2",
+            Causality::Output,
+            "N",
+            "Rotor 2 thrust applied",
+            |m| Value::Real(m.plant.as_ref().map_or(0.0, |p| p.applied_thrust()[1])),
+            None
+        ),
+        real!(
+            "applied.F3",
+            Causality::Output,
+            "N",
+            "Rotor 3 thrust applied",
+            |m| Value::Real(m.plant.as_ref().map_or(0.0, |p| p.applied_thrust()[2])),
+            None
+        ),
+        real!(
+            "applied.F4",
+            Causality::Output,
+            "N",
+            "Rotor 4 thrust applied",
+            |m| Value::Real(m.plant.as_ref().map_or(0.0, |p| p.applied_thrust()[3])),
+            None
+        ),
+        real!(
+            "roll_disturbance",
+            Causality::Output,
+            "rad/s2",
+            "Roll disturbance acting in the last step",
+            |m| Value::Real(m.plant.as_ref().map_or(0.0, |p| p.roll_disturbance())),
+            None
+        ),
+        Var {
+            name: "param.seed",
+            ty: Ty::Integer,
+            causality: Causality::Parameter,
+            unit: "",
+            description: "Seed of every random draw (disturbance and sensor noise)",
+            get: |m| Value::Integer(m.seed),
+            set: Some(|m, v| m.seed = v.integer()),
+        },
+        Var {
+            name: "param.gyroscopic",
+            ty: Ty::Boolean,
+            causality: Causality::Parameter,
+            unit: "",
+            description: "Whether the propeller gyroscopic torque of eq. (14) acts",
+            get: |m| Value::Boolean(m.params.gyroscopic),
+            set: Some(|m, v| m.params.gyroscopic = v.boolean()),
+        },
+        Var {
+            name: "disturbance_enabled",
+            ty: Ty::Boolean,
+            causality: Causality::Input,
+            unit: "",
+            description: "Roll disturbance switch",
+            get: |m| Value::Boolean(m.disturbance_on),
+            set: Some(|m, v| m.disturbance_on = v.boolean()),
+        },
+        Var {
+            name: "meas.attitude_valid",
+            ty: Ty::Boolean,
+            causality: Causality::Output,
+            unit: "",
+            description: "False when the attitude sensor dropped out this sample",
+            get: |m| Value::Boolean(m.valid[0]),
+            set: None,
+        },
+        Var {
+            name: "meas.rates_valid",
+            ty: Ty::Boolean,
+            causality: Causality::Output,
+            unit: "",
+            description: "False when the gyro dropped out",
+            get: |m| Value::Boolean(m.valid[1]),
+            set: None,
+        },
+        Var {
+            name: "meas.altitude_valid",
+            ty: Ty::Boolean,
+            causality: Causality::Output,
+            unit: "",
+            description: "False when the altitude sensor dropped out",
+            get: |m| Value::Boolean(m.valid[2]),
+            set: None,
+        },
+        Var {
+            name: "meas.position_valid",
+            ty: Ty::Boolean,
+            causality: Causality::Output,
+            unit: "",
+            description: "False when the position sensor dropped out",
+            get: |m| Value::Boolean(m.valid[3]),
+            set: None,
+        },
+    ]
+}
+
+/// The value reference of a variable by name.
+pub fn vr(name: &str) -> Option<u32> {
+    variables().iter().position(|v| v.name == name).map(|i| i as u32)
+}

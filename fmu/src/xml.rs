@@ -1,0 +1,169 @@
+//! modelDescription.xml, the documentation page and the GUID, all generated from the variable table.
+//!
+//! Written with `format!` and one escape function rather than an XML crate: the document has a fixed
+//! shape, and every text that goes into it passes through [`escape`].
+
+use std::fmt::Write as _;
+use std::sync::OnceLock;
+
+use sha2::{Digest, Sha256};
+
+use crate::model::LOG_CATEGORIES;
+use crate::vars::{Causality, Ty, Value, Var, variables};
+
+/// The modelIdentifier: the shared library's base name inside the .fmu.
+pub const MODEL_IDENTIFIER: &str = "quadcopter";
+
+fn escape(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+fn value_text(v: Value) -> String {
+    match v {
+        // `{:?}` prints the shortest round-trip form, always with a decimal point or exponent.
+        Value::Real(x) => format!("{x:?}"),
+        Value::Integer(i) => i.to_string(),
+        Value::Boolean(b) => b.to_string(),
+    }
+}
+
+fn table_fingerprint() -> String {
+    let mut s = String::from("pida-quadcopter/1\n");
+    for (i, v) in variables().iter().enumerate() {
+        let _ = writeln!(
+            s,
+            "{i} {} {:?} {:?} {} {:?}",
+            v.name,
+            v.ty,
+            v.causality,
+            v.unit,
+            v.start()
+        );
+    }
+    s
+}
+
+/// The GUID: a hash of the variable table (names, types, causalities, units, start values), so the
+/// XML and the binary agree by construction and any change to the interface changes it.
+pub fn guid() -> &'static str {
+    static GUID: OnceLock<String> = OnceLock::new();
+    GUID.get_or_init(|| {
+        let d = Sha256::digest(table_fingerprint().as_bytes());
+        let h: String = d.iter().take(16).map(|b| format!("{b:02x}")).collect();
+        format!(
+            "{{{}-{}-{}-{}-{}}}",
+            &h[0..8],
+            &h[8..12],
+            &h[12..16],
+            &h[16..20],
+            &h[20..32]
+        )
+    })
+}
+
+fn scalar(v: &Var, vr: usize) -> String {
+    let (causality, variability, initial) = match (v.causality, v.ty) {
+        (Causality::Parameter, _) => ("parameter", "fixed", Some("exact")),
+        (Causality::Input, Ty::Real) => ("input", "continuous", None),
+        (Causality::Input, _) => ("input", "discrete", None),
+        (Causality::Output, Ty::Real) => ("output", "continuous", Some("calculated")),
+        (Causality::Output, _) => ("output", "discrete", Some("calculated")),
+    };
+    let mut s = format!(
+        "    <ScalarVariable name=\"{}\" valueReference=\"{vr}\" description=\"{}\" causality=\"{causality}\" variability=\"{variability}\"",
+        escape(v.name),
+        escape(v.description)
+    );
+    if let Some(i) = initial {
+        let _ = write!(s, " initial=\"{i}\"");
+    }
+    s.push_str(">\n      <");
+    s.push_str(match v.ty {
+        Ty::Real => "Real",
+        Ty::Integer => "Integer",
+        Ty::Boolean => "Boolean",
+    });
+    if v.ty == Ty::Real && !v.unit.is_empty() {
+        let _ = write!(s, " unit=\"{}\"", escape(v.unit));
+    }
+    if let Some(start) = v.start() {
+        let _ = write!(s, " start=\"{}\"", value_text(start));
+    }
+    s.push_str("/>\n    </ScalarVariable>\n");
+    s
+}
+
+/// modelDescription.xml.
+pub fn model_description() -> String {
+    let vars = variables();
+    let mut units: Vec<&str> = vars
+        .iter()
+        .filter(|v| v.ty == Ty::Real && !v.unit.is_empty())
+        .map(|v| v.unit)
+        .collect();
+    units.sort_unstable();
+    units.dedup();
+    let mut s = String::new();
+    let _ = write!(
+        s,
+        r#"<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="2.0" modelName="quadcopter" guid="{guid}" description="6-DOF quadcopter of the PIDA paper (pida-cosim plant)" author="pida-cosim" version="{version}" generationTool="pida-cosim fmu crate" variableNamingConvention="structured" numberOfEventIndicators="0">
+  <CoSimulation modelIdentifier="{MODEL_IDENTIFIER}" canHandleVariableCommunicationStepSize="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" canNotUseMemoryManagementFunctions="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" providesDirectionalDerivative="false"/>
+  <UnitDefinitions>
+"#,
+        guid = guid(),
+        version = env!("CARGO_PKG_VERSION"),
+    );
+    for u in &units {
+        let _ = writeln!(s, "    <Unit name=\"{}\"/>", escape(u));
+    }
+    s.push_str("  </UnitDefinitions>\n  <LogCategories>\n");
+    for (n, d) in LOG_CATEGORIES {
+        let _ = writeln!(s, "    <Category name=\"{n}\" description=\"{}\"/>", escape(d));
+    }
+    s.push_str("  </LogCategories>\n  <DefaultExperiment startTime=\"0.0\" stopTime=\"10.0\" stepSize=\"0.001\"/>\n  <ModelVariables>\n");
+    for (i, v) in vars.iter().enumerate() {
+        s.push_str(&scalar(v, i));
+    }
+    s.push_str("  </ModelVariables>\n  <ModelStructure>\n    <Outputs>\n");
+    let outputs: Vec<usize> = vars
+        .iter()
+        .enumerate()
+        .filter(|(_, v)| v.causality == Causality::Output)
+        .map(|(i, _)| i + 1)
+        .collect();
+    for i in &outputs {
+        let _ = writeln!(s, "      <Unknown index=\"{i}\"/>");
+    }
+    s.push_str("    </Outputs>\n    <InitialUnknowns>\n");
+    for i in &outputs {
+        let _ = writeln!(s, "      <Unknown index=\"{i}\"/>");
+    }
+    s.push_str("    </InitialUnknowns>\n  </ModelStructure>\n</fmiModelDescription>\n");
+    s
+}
+
+/// documentation/index.html: every variable with its unit, default and description.
+pub fn documentation() -> String {
+    let mut s = format!(
+        "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>quadcopter.fmu</title></head><body>\n<h1>quadcopter.fmu</h1>\n<p>FMI 2.0 Co-Simulation FMU of the 6-DOF quadcopter of the PIDA paper, exported by pida-cosim. GUID {}.</p>\n<p>Inputs are the four rotor thrusts (N) and the disturbance switch; outputs are the true state, every sensor reading (held while a sensor drops out, with a validity flag) and the applied thrusts. Parameters are fixed once initialisation ends. Non-finite inputs are refused with fmi2Discard; a step that would leave the state non-finite or reach the Euler singularity returns fmi2Discard and the state of its start is kept.</p>\n<table border=\"1\"><tr><th>value reference</th><th>name</th><th>type</th><th>causality</th><th>unit</th><th>default</th><th>description</th></tr>\n",
+        escape(guid())
+    );
+    for (i, v) in variables().iter().enumerate() {
+        let _ = writeln!(
+            s,
+            "<tr><td>{i}</td><td>{}</td><td>{:?}</td><td>{:?}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+            escape(v.name),
+            v.ty,
+            v.causality,
+            escape(v.unit),
+            v.start().map(value_text).unwrap_or_default(),
+            escape(v.description)
+        );
+    }
+    s.push_str("</table></body></html>\n");
+    s
+}
