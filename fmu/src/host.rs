@@ -43,7 +43,7 @@ pub enum HostError {
         /// The function.
         function: &'static str,
         /// The status (0 OK .. 4 Fatal).
-        status: i32,
+        status: u32,
         /// What the FMU logged meanwhile.
         log: String,
     },
@@ -427,12 +427,16 @@ impl Instance<'_> {
         self.check("fmi2ExitInitializationMode", s).map(|_| ())
     }
 
-    /// fmi2SetReal.
+    /// fmi2SetReal; Ok(status) for OK, Warning or Discard (a refused value is reported, not fatal).
     pub fn set_real(&mut self, vrs: &[u32], values: &[f64]) -> Result<fmi2Status, HostError> {
         assert_eq!(vrs.len(), values.len(), "one value per reference");
         // SAFETY: arrays of the given length.
         let s = unsafe { (self.fmu.fns.fmi2SetReal)(self.c, vrs.as_ptr(), vrs.len(), values.as_ptr()) };
-        self.check("fmi2SetReal", s)
+        if s == fmi2Discard {
+            Ok(s)
+        } else {
+            self.check("fmi2SetReal", s)
+        }
     }
 
     /// fmi2GetReal.

@@ -98,8 +98,9 @@ impl Model {
         let mut s = State::hover(i[0], i[1], i[2], i[5]);
         s.x[plant::state::PHI] = i[3];
         s.x[plant::state::THETA] = i[4];
-        for k in 0..6 {
+        for k in 0..3 {
             s.x[plant::state::U + k] = i[6 + k];
+            s.x[plant::state::P + k] = i[9 + k];
         }
         s
     }
@@ -213,7 +214,8 @@ impl Instance {
         self.phase
     }
 
-    /// Logs `msg` under `category` if logging is on for it; errors always.
+    /// Logs `msg` under `category` if logging is on for it; discards and errors always (they refuse
+    /// something the host asked for, and the host must be able to see why).
     pub fn log(&self, status: Status, category: &str, msg: &str) {
         let enabled = |c: &str| {
             LOG_CATEGORIES
@@ -221,7 +223,7 @@ impl Instance {
                 .position(|(n, _)| *n == c)
                 .is_none_or(|i| self.categories[i])
         };
-        if status >= Status::Error || (self.logging_on && (enabled(category) || enabled("logAll"))) {
+        if status >= Status::Discard || (self.logging_on && (enabled(category) || enabled("logAll"))) {
             (self.logger)(status, category, msg);
         }
     }

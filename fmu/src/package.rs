@@ -71,13 +71,13 @@ pub fn write_dir(library: &Path, dir: &Path) -> Result<(), PackageError> {
     Ok(())
 }
 
-/// The cdylib next to a test or bench executable (target/<profile>/deps/x → target/<profile>).
+/// The cdylib built with a test or bench executable. `cargo test` and `cargo bench` build it in
+/// target/<profile>/deps, next to the executable, and do not always copy it up to target/<profile>,
+/// so the copy in deps wins.
 pub fn built_library() -> Option<std::path::PathBuf> {
     let exe = std::env::current_exe().ok()?;
-    let mut dir = exe.parent()?;
-    if dir.ends_with("deps") {
-        dir = dir.parent()?;
-    }
-    let lib = dir.join("libfmu.so");
-    lib.is_file().then_some(lib)
+    let dir = exe.parent()?;
+    [dir.join("libfmu.so"), dir.parent()?.join("libfmu.so")]
+        .into_iter()
+        .find(|p| p.is_file())
 }

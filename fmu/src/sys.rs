@@ -34,8 +34,8 @@ pub const fmi2True: fmi2Boolean = 1;
 /// `fmi2False`.
 pub const fmi2False: fmi2Boolean = 0;
 
-/// `fmi2Status`.
-pub type fmi2Status = c_int;
+/// `fmi2Status` (a C enum: `unsigned int` with gcc on x86-64, as bindgen sees it).
+pub type fmi2Status = c_uint;
 /// `fmi2OK`.
 pub const fmi2OK: fmi2Status = 0;
 /// `fmi2Warning`.
@@ -49,15 +49,15 @@ pub const fmi2Fatal: fmi2Status = 4;
 /// `fmi2Pending`.
 pub const fmi2Pending: fmi2Status = 5;
 
-/// `fmi2Type`.
-pub type fmi2Type = c_int;
+/// `fmi2Type` (a C enum).
+pub type fmi2Type = c_uint;
 /// `fmi2ModelExchange`.
 pub const fmi2ModelExchange: fmi2Type = 0;
 /// `fmi2CoSimulation`.
 pub const fmi2CoSimulation: fmi2Type = 1;
 
-/// `fmi2StatusKind`.
-pub type fmi2StatusKind = c_int;
+/// `fmi2StatusKind` (a C enum).
+pub type fmi2StatusKind = c_uint;
 /// `fmi2DoStepStatus`.
 pub const fmi2DoStepStatus: fmi2StatusKind = 0;
 /// `fmi2PendingStatus`.

@@ -206,7 +206,10 @@ impl Plant {
                         time: t + (i + 1) as f64 * hs,
                     });
                 }
-                if x[THETA].cos().abs() < MIN_COS_THETA {
+                // A sub-step can jump across ±90° without landing near it: a sign change of cos θ is
+                // the singularity too.
+                let (c_new, c_old) = (x[THETA].cos(), self.state.x[THETA].cos());
+                if c_new.abs() < MIN_COS_THETA || c_new.signum() != c_old.signum() {
                     return Err(PlantError::EulerSingularity {
                         time: t + (i + 1) as f64 * hs,
                     });

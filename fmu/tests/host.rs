@@ -1,0 +1,457 @@
+//! The FMU through the C ABI, driven by our host: bit-identity with the native plant, the standard's
+//! state machine, Instantiate's checks, FMU state, instances and threads, non-finite inputs.
+#![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
+
+use std::path::PathBuf;
+use std::sync::OnceLock;
+
+use fmu::host::{Fmu, Instance};
+use fmu::sys::*;
+use plant::{Params, Plant, State, hover_trim};
+
+/// The FMU unpacked once per test process.
+fn fmu() -> &'static Fmu {
+    static FMU: OnceLock<Fmu> = OnceLock::new();
+    FMU.get_or_init(|| {
+        let lib = fmu::package::built_library().expect("libfmu.so next to the test binary");
+        let dir: PathBuf = std::env::temp_dir().join(format!("pida-fmu-test-{}", std::process::id()));
+        fmu::package::write_dir(&lib, &dir).unwrap();
+        Fmu::open(&dir).unwrap()
+    })
+}
+
+const OUTPUTS: [&str; 27] = [
+    "x",
+    "y",
+    "z",
+    "u",
+    "v",
+    "w",
+    "phi",
+    "theta",
+    "psi",
+    "p",
+    "q",
+    "r",
+    "altitude",
+    "meas.phi",
+    "meas.theta",
+    "meas.psi",
+    "meas.p",
+    "meas.q",
+    "meas.r",
+    "meas.altitude",
+    "meas.x",
+    "meas.y",
+    "meas.z",
+    "applied.F1",
+    "applied.F2",
+    "applied.F3",
+    "applied.F4",
+];
+
+fn vrs(names: &[&str]) -> Vec<u32> {
+    names.iter().map(|n| fmu().vr(n).unwrap()).collect()
+}
+
+/// A time-varying thrust profile that moves every state.
+fn thrust_at(k: usize) -> [f64; 4] {
+    let t = k as f64 * 1e-3;
+    let h = 1.962;
+    [
+        h + 0.02 * (t * 1.3).sin(),
+        h + 0.03 * (t * 0.7).cos(),
+        h - 0.01 * t.sin(),
+        h + 0.015 * (t * 2.1).sin(),
+    ]
+}
+
+fn native_outputs(plant: &Plant, meas: &[f64; 10]) -> Vec<f64> {
+    let s = plant.state();
+    let mut v: Vec<f64> = s.x.iter().copied().collect();
+    v.push(s.altitude());
+    v.extend_from_slice(meas);
+    v.extend_from_slice(&plant.applied_thrust());
+    v
+}
+
+fn store(meas: &mut [f64; 10], m: &plant::Measurement) {
+    if let Some(a) = m.attitude {
+        meas[0..3].copy_from_slice(&a);
+    }
+    if let Some(r) = m.rates {
+        meas[3..6].copy_from_slice(&r);
+    }
+    if let Some(h) = m.altitude {
+        meas[6] = h;
+    }
+    if let Some(p) = m.position {
+        meas[7..10].copy_from_slice(&p);
+    }
+}
+
+fn started(name: &str) -> Instance<'static> {
+    let mut inst = fmu().instantiate(name).unwrap();
+    inst.initialize(0.0, None, |i| {
+        // A little dropout so the held-value logic is exercised too.
+        i.set_real(&vrs(&["param.dropout_probability"]), &[0.05])
+            .map(|_| ())
+    })
+    .unwrap();
+    inst
+}
+
+#[test]
+fn sixty_seconds_through_the_c_abi_match_the_native_plant_bit_for_bit() {
+    let params = Params {
+        dropout_probability: 0.05,
+        ..Params::default()
+    };
+    let mut plant = Plant::new(params, State::hover(0.0, 0.0, 50.0, 0.0), 1).unwrap();
+    let mut meas = [0.0; 10];
+    store(&mut meas, &plant.measure());
+    let mut inst = started("bit-identity");
+    let (out_vrs, in_vrs) = (vrs(&OUTPUTS), vrs(&["F1", "F2", "F3", "F4"]));
+    let mut got = vec![0.0; OUTPUTS.len()];
+    let mut t = 0.0;
+    for k in 0..60_000 {
+        let u = thrust_at(k);
+        inst.set_real(&in_vrs, &u).unwrap();
+        assert_eq!(inst.do_step(t, 1e-3).unwrap(), fmi2OK, "step {k}");
+        plant.step(u, 1e-3).unwrap();
+        store(&mut meas, &plant.measure());
+        t += 1e-3;
+        if k % 100 == 99 || k < 10 {
+            inst.get_real(&out_vrs, &mut got).unwrap();
+            let want = native_outputs(&plant, &meas);
+            for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+                assert_eq!(
+                    g.to_bits(),
+                    w.to_bits(),
+                    "step {k}: {} is {g}, native {w}",
+                    OUTPUTS[i]
+                );
+            }
+        }
+    }
+}
+
+/// Calls through the raw C table; each row: what to do, the status it must return.
+#[test]
+fn illegal_call_orders_return_errors_and_never_crash() {
+    let f = fmu().fns();
+    let vr_f1 = fmu().vr("F1").unwrap();
+    let vr_mass = fmu().vr("param.mass").unwrap();
+    let one = [1.0f64];
+    let mut out = [0.0f64];
+    unsafe {
+        // NULL component: every function refuses.
+        let null = std::ptr::null_mut();
+        assert_eq!((f.fmi2DoStep)(null, 0.0, 1e-3, 1), fmi2Error);
+        assert_eq!((f.fmi2Terminate)(null), fmi2Error);
+        assert_eq!((f.fmi2GetReal)(null, &vr_f1, 1, out.as_mut_ptr()), fmi2Error);
+        assert_eq!((f.fmi2SetReal)(null, &vr_f1, 1, one.as_ptr()), fmi2Error);
+        assert_eq!((f.fmi2EnterInitializationMode)(null), fmi2Error);
+        (f.fmi2FreeInstance)(null);
+
+        let inst = fmu().instantiate("illegal").unwrap();
+        let c = inst.component();
+        // Instantiated: no DoStep, no GetReal, no ExitInitializationMode, no Terminate.
+        assert_eq!((f.fmi2DoStep)(c, 0.0, 1e-3, 1), fmi2Error);
+        assert_eq!((f.fmi2GetReal)(c, &vr_f1, 1, out.as_mut_ptr()), fmi2Error);
+        assert_eq!((f.fmi2ExitInitializationMode)(c), fmi2Error);
+        assert_eq!((f.fmi2Terminate)(c), fmi2Error);
+        assert_eq!((f.fmi2SetupExperiment)(c, 0, 0.0, 0.0, 0, 0.0), fmi2OK);
+        assert_eq!((f.fmi2EnterInitializationMode)(c), fmi2OK);
+        // Initialization mode: no DoStep, no second Enter.
+        assert_eq!((f.fmi2DoStep)(c, 0.0, 1e-3, 1), fmi2Error);
+        assert_eq!((f.fmi2EnterInitializationMode)(c), fmi2Error);
+        assert_eq!((f.fmi2ExitInitializationMode)(c), fmi2OK);
+        // Step complete: unknown VR, NULL arrays, wrong time, zero step, fixed parameter.
+        let unknown = 100_000u32;
+        assert_eq!((f.fmi2GetReal)(c, &unknown, 1, out.as_mut_ptr()), fmi2Error);
+        assert_eq!(
+            (f.fmi2GetReal)(c, std::ptr::null(), 1, out.as_mut_ptr()),
+            fmi2Error
+        );
+        assert_eq!((f.fmi2SetReal)(c, &vr_f1, 1, std::ptr::null()), fmi2Error);
+        assert_eq!((f.fmi2SetReal)(c, &vr_mass, 1, one.as_ptr()), fmi2Error);
+        let vr_seed = fmu().vr("param.seed").unwrap();
+        let int_one = [1i32];
+        assert_eq!(
+            (f.fmi2SetReal)(c, &vr_seed, 1, one.as_ptr()),
+            fmi2Error,
+            "seed is an Integer"
+        );
+        assert_eq!(
+            (f.fmi2GetInteger)(c, &vr_f1, 1, int_one.as_ptr().cast_mut()),
+            fmi2Error,
+            "F1 is a Real"
+        );
+        assert_eq!(
+            (f.fmi2DoStep)(c, 0.5, 1e-3, 1),
+            fmi2Error,
+            "wrong communication point"
+        );
+        assert_eq!((f.fmi2DoStep)(c, 0.0, 0.0, 1), fmi2Error, "zero step");
+        assert_eq!((f.fmi2DoStep)(c, 0.0, -1e-3, 1), fmi2Error, "negative step");
+        assert_eq!((f.fmi2CancelStep)(c), fmi2Error);
+        assert_eq!(
+            (f.fmi2GetDirectionalDerivative)(c, &vr_f1, 1, &vr_f1, 1, one.as_ptr(), out.as_mut_ptr()),
+            fmi2Error
+        );
+        assert_eq!(
+            (f.fmi2DoStep)(c, 0.0, 1e-3, 1),
+            fmi2OK,
+            "the refused calls changed nothing"
+        );
+        let mut s = 0.0;
+        assert_eq!((f.fmi2GetRealStatus)(c, fmi2LastSuccessfulTime, &mut s), fmi2OK);
+        assert_eq!(s, 1e-3);
+        assert_eq!((f.fmi2Terminate)(c), fmi2OK);
+        // Terminated: no input, no step, no second Terminate; outputs still readable.
+        assert_eq!((f.fmi2SetReal)(c, &vr_f1, 1, one.as_ptr()), fmi2Error);
+        assert_eq!((f.fmi2DoStep)(c, 1e-3, 1e-3, 1), fmi2Error);
+        assert_eq!((f.fmi2Terminate)(c), fmi2Error);
+        assert_eq!((f.fmi2GetReal)(c, &vr_f1, 1, out.as_mut_ptr()), fmi2OK);
+        // Reset brings it back to Instantiated.
+        assert_eq!((f.fmi2Reset)(c), fmi2OK);
+        assert_eq!((f.fmi2DoStep)(c, 0.0, 1e-3, 1), fmi2Error);
+        let lines = inst.log_lines();
+        assert!(
+            lines.iter().any(|l| l.contains("illegal call sequence")),
+            "{lines:?}"
+        );
+        assert!(
+            lines.iter().any(|l| l.contains("unknown value reference")),
+            "{lines:?}"
+        );
+    }
+}
+
+#[test]
+fn instantiate_refuses_wrong_guid_null_logger_empty_name_and_model_exchange() {
+    let fmu = fmu();
+    let e = fmu
+        .instantiate_with("x", "{00000000-0000-0000-0000-000000000000}", fmi2CoSimulation)
+        .err()
+        .unwrap();
+    assert!(e.to_string().contains("wrong GUID"), "{e}");
+    let e = fmu
+        .instantiate_with("", &fmu.guid, fmi2CoSimulation)
+        .err()
+        .unwrap();
+    assert!(e.to_string().contains("name"), "{e}");
+    let e = fmu
+        .instantiate_with("me", &fmu.guid, fmi2ModelExchange)
+        .err()
+        .unwrap();
+    assert!(e.to_string().contains("Co-Simulation only"), "{e}");
+    // NULL logger and NULL callbacks: NULL, and no crash (there is nobody to log to).
+    let f = fmu.fns();
+    let cb = fmi2CallbackFunctions {
+        logger: None,
+        allocateMemory: None,
+        freeMemory: None,
+        stepFinished: None,
+        componentEnvironment: std::ptr::null_mut(),
+    };
+    let guid = std::ffi::CString::new(fmu.guid.clone()).unwrap();
+    unsafe {
+        assert!(
+            (f.fmi2Instantiate)(
+                c"n".as_ptr(),
+                fmi2CoSimulation,
+                guid.as_ptr(),
+                std::ptr::null(),
+                &cb,
+                0,
+                0
+            )
+            .is_null()
+        );
+        assert!(
+            (f.fmi2Instantiate)(
+                c"n".as_ptr(),
+                fmi2CoSimulation,
+                guid.as_ptr(),
+                std::ptr::null(),
+                std::ptr::null(),
+                0,
+                0
+            )
+            .is_null()
+        );
+        assert!(
+            (f.fmi2Instantiate)(
+                std::ptr::null(),
+                fmi2CoSimulation,
+                guid.as_ptr(),
+                std::ptr::null(),
+                std::ptr::null(),
+                0,
+                0
+            )
+            .is_null()
+        );
+    }
+}
+
+#[test]
+fn resource_uris_are_percent_decoded_in_both_file_forms() {
+    assert_eq!(
+        fmu::export::resource_path("file:///tmp/a%20b/resources").as_deref(),
+        Some("/tmp/a b/resources")
+    );
+    assert_eq!(
+        fmu::export::resource_path("file:/tmp/x").as_deref(),
+        Some("/tmp/x")
+    );
+    assert_eq!(fmu::export::resource_path("http://x/y"), None);
+}
+
+fn run(inst: &mut Instance<'_>, from: usize, to: usize) -> Vec<f64> {
+    let (out_vrs, in_vrs) = (vrs(&OUTPUTS), vrs(&["F1", "F2", "F3", "F4"]));
+    let mut trace = Vec::new();
+    let mut got = vec![0.0; OUTPUTS.len()];
+    for k in from..to {
+        inst.set_real(&in_vrs, &thrust_at(k)).unwrap();
+        assert_eq!(inst.do_step(k as f64 * 1e-3, 1e-3).unwrap(), fmi2OK);
+        inst.get_real(&out_vrs, &mut got).unwrap();
+        trace.extend_from_slice(&got);
+    }
+    trace
+}
+
+#[test]
+fn fmu_state_rolls_back_and_serialises_bit_identically() {
+    let mut a = started("state");
+    run(&mut a, 0, 5000);
+    let saved = a.get_state().unwrap();
+    let first = run(&mut a, 5000, 7000);
+    a.set_state(&saved).unwrap();
+    let again = run(&mut a, 5000, 7000);
+    assert_eq!(first, again, "set back to t = 5 s and rerun: not bit-identical");
+    // Serialise, free, deserialise into a fresh instance.
+    let bytes = a.serialize_state(&saved).unwrap();
+    a.free_state(saved).unwrap();
+    drop(a);
+    let mut b = fmu().instantiate("fresh").unwrap();
+    let restored = b.deserialize_state(&bytes).unwrap();
+    b.set_state(&restored).unwrap();
+    assert_eq!(
+        run(&mut b, 5000, 7000),
+        first,
+        "a deserialised state does not replay"
+    );
+    // Garbage is refused.
+    assert!(b.deserialize_state(b"not a state").is_err());
+    let mut tampered = bytes.clone();
+    tampered[40] ^= 1;
+    assert!(
+        b.deserialize_state(&tampered).is_err(),
+        "a state with another GUID must be refused"
+    );
+}
+
+#[test]
+fn instances_are_independent_interleaved_and_across_threads() {
+    let mut alone = started("alone");
+    let reference = run(&mut alone, 0, 2000);
+    let (mut a, mut b) = (started("a"), started("b"));
+    let (mut ta, mut tb) = (Vec::new(), Vec::new());
+    for k in (0..2000).step_by(100) {
+        ta.extend(run(&mut a, k, k + 100));
+        tb.extend(run(&mut b, k, k + 100));
+    }
+    assert_eq!(ta, reference);
+    assert_eq!(tb, reference);
+    let traces: Vec<Vec<f64>> = std::thread::scope(|s| {
+        let handles: Vec<_> = (0..2)
+            .map(|i| s.spawn(move || run(&mut started(&format!("thread{i}")), 0, 2000)))
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    assert!(traces.iter().all(|t| *t == reference));
+}
+
+#[test]
+fn non_finite_inputs_are_discarded_and_the_previous_value_kept() {
+    let mut inst = started("nan");
+    let f1 = vrs(&["F1"]);
+    inst.set_real(&f1, &[2.5]).unwrap();
+    for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+        let e = inst.set_real(&f1, &[bad]);
+        assert_eq!(
+            e.ok(),
+            Some(fmi2Discard),
+            "SetReal({bad}) must return fmi2Discard"
+        );
+    }
+    let mut v = [0.0];
+    inst.get_real(&f1, &mut v).unwrap();
+    assert_eq!(v[0], 2.5);
+    assert_eq!(inst.do_step(0.0, 1e-3).unwrap(), fmi2OK);
+    assert!(inst.log_lines().iter().any(|l| l.contains("must be finite")));
+}
+
+#[test]
+fn a_step_into_the_euler_singularity_is_discarded_and_reported() {
+    let mut inst = fmu().instantiate("tumble").unwrap();
+    inst.initialize(0.0, None, |i| {
+        // Pitching at 20 rad/s from 80°: θ reaches 90° within the first step.
+        i.set_real(&vrs(&["initial.theta", "initial.q"]), &[80f64.to_radians(), 20.0])
+            .map(|_| ())
+    })
+    .unwrap();
+    assert_eq!(inst.do_step(0.0, 0.1).unwrap(), fmi2Discard);
+    let f = fmu().fns();
+    let (mut term, mut last) = (0, -1.0);
+    unsafe {
+        assert_eq!(
+            (f.fmi2GetBooleanStatus)(inst.component(), fmi2Terminated, &mut term),
+            fmi2OK
+        );
+        assert_eq!(
+            (f.fmi2GetRealStatus)(inst.component(), fmi2LastSuccessfulTime, &mut last),
+            fmi2OK
+        );
+    }
+    assert_eq!((term, last), (fmi2True, 0.0));
+    let mut theta = [0.0];
+    inst.get_real(&vrs(&["theta"]), &mut theta).unwrap();
+    assert_eq!(
+        theta[0],
+        80f64.to_radians(),
+        "the state of the step's start is kept"
+    );
+}
+
+#[test]
+fn the_model_description_is_generated_from_the_table() {
+    let md = fmu::xml::model_description();
+    let vars = fmu::vars::variables();
+    assert_eq!(md.matches("<ScalarVariable ").count(), vars.len());
+    assert!(md.contains(fmu::xml::guid()));
+    let outputs = vars
+        .iter()
+        .filter(|v| v.causality == fmu::vars::Causality::Output)
+        .count();
+    let structure = &md[md.find("<ModelStructure>").unwrap()..];
+    assert_eq!(
+        structure.matches("<Unknown ").count(),
+        2 * outputs,
+        "Outputs and InitialUnknowns list every output"
+    );
+    // Every plant parameter is a parameter of the FMU.
+    for p in [
+        "param.mass",
+        "param.max_thrust",
+        "param.noise_attitude",
+        "param.max_internal_step",
+        "param.seed",
+        "param.gyroscopic",
+    ] {
+        assert!(fmu().vr(p).is_ok(), "{p}");
+    }
+}

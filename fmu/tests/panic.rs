@@ -1,0 +1,28 @@
+//! A panic inside the model becomes fmi2Error and the host process goes on. Its own test binary,
+//! because the fault is injected through an environment variable read at instantiation.
+#![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
+
+use fmu::host::Fmu;
+use fmu::sys::*;
+
+#[test]
+fn an_injected_panic_returns_an_error_and_the_process_survives() {
+    let lib = fmu::package::built_library().expect("libfmu.so next to the test binary");
+    let dir = std::env::temp_dir().join(format!("pida-fmu-panic-{}", std::process::id()));
+    fmu::package::write_dir(&lib, &dir).unwrap();
+    let fmu = Fmu::open(&dir).unwrap();
+    // SAFETY: this test binary has a single test; nothing else reads the environment concurrently.
+    unsafe { std::env::set_var("PIDA_FMU_INJECT_PANIC", "1") };
+    let mut inst = fmu.instantiate("panicky").unwrap();
+    unsafe { std::env::remove_var("PIDA_FMU_INJECT_PANIC") };
+    inst.initialize(0.0, None, |_| Ok(())).unwrap();
+    let e = inst.do_step(0.0, 1e-3).unwrap_err();
+    assert!(e.to_string().contains("panic"), "{e}");
+    // The instance is poisoned (only reset or free), the process and other instances are fine.
+    assert!(inst.do_step(0.0, 1e-3).is_err());
+    let f = fmu.fns();
+    assert_eq!(unsafe { (f.fmi2Reset)(inst.component()) }, fmi2OK);
+    let mut other = fmu.instantiate("healthy").unwrap();
+    other.initialize(0.0, None, |_| Ok(())).unwrap();
+    assert_eq!(other.do_step(0.0, 1e-3).unwrap(), fmi2OK);
+}
