@@ -7,7 +7,7 @@ use std::sync::OnceLock;
 
 use fmu::host::{Fmu, Instance};
 use fmu::sys::*;
-use plant::{Params, Plant, State, hover_trim};
+use plant::{Params, Plant, State};
 
 /// The FMU unpacked once per test process.
 fn fmu() -> &'static Fmu {
