@@ -455,3 +455,44 @@ fn the_model_description_is_generated_from_the_table() {
         assert!(fmu().vr(p).is_ok(), "{p}");
     }
 }
+
+#[test]
+fn only_fmi2_functions_are_exported() {
+    let lib = fmu::package::built_library().unwrap();
+    let out = std::process::Command::new("nm")
+        .args(["-D", "--defined-only"])
+        .arg(&lib)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "nm failed");
+    let text = String::from_utf8_lossy(&out.stdout);
+    let symbols: Vec<&str> = text.lines().filter_map(|l| l.split_whitespace().nth(2)).collect();
+    assert!(symbols.len() >= 33, "too few exports: {symbols:?}");
+    let foreign: Vec<&&str> = symbols.iter().filter(|s| !s.starts_with("fmi2")).collect();
+    assert!(foreign.is_empty(), "exported besides fmi2*: {foreign:?}");
+}
+
+#[test]
+fn log_messages_reach_the_host_verbatim_through_printf() {
+    let mut inst = fmu().instantiate("percent").unwrap();
+    let f = fmu().fns();
+    // An unknown category name with printf directives in it: the FMU must escape them.
+    let cat = c"100%s%d%n";
+    let cats = [cat.as_ptr()];
+    let s = unsafe { (f.fmi2SetDebugLogging)(inst.component(), fmi2True, 1, cats.as_ptr()) };
+    assert_eq!(s, fmi2Error);
+    let lines = inst.log_lines();
+    assert!(lines.iter().any(|l| l.contains("`100%s%d%n`")), "{lines:?}");
+    // Declared categories are accepted, and logFmiCall then reports calls.
+    let cats = [c"logFmiCall".as_ptr()];
+    assert_eq!(
+        unsafe { (f.fmi2SetDebugLogging)(inst.component(), fmi2True, 1, cats.as_ptr()) },
+        fmi2OK
+    );
+    inst.initialize(0.0, None, |_| Ok(())).unwrap();
+    assert!(
+        inst.log_lines()
+            .iter()
+            .any(|l| l.contains("fmi2ExitInitializationMode"))
+    );
+}
