@@ -46,6 +46,21 @@ fn bench(c: &mut Criterion) {
             std::hint::black_box(t)
         })
     });
+    g.bench_function("FMU fmi2DoStep only (inputs set once)", |b| {
+        b.iter(|| {
+            let mut inst = fmu.instantiate("bench").unwrap();
+            inst.initialize(0.0, None, |_| Ok(())).unwrap();
+            inst.set_real(&vr_f, &thrust).unwrap();
+            let mut t = 0.0;
+            for k in 0..60_000 {
+                if inst.do_step(t, 1e-3).unwrap() != 0 {
+                    break;
+                }
+                t = (k + 1) as f64 * 1e-3;
+            }
+            std::hint::black_box(t)
+        })
+    });
     g.finish();
 }
 

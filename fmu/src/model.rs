@@ -370,10 +370,10 @@ impl Instance {
             return s;
         }
         // Check everything first, so a refused call changes nothing.
+        let vars = variables();
         for (i, vr) in vrs.iter().enumerate() {
-            let var = match self.var(*vr) {
-                Ok(v) => v,
-                Err(s) => return s,
+            let Some(var) = vars.get(*vr as usize) else {
+                return self.error(&format!("unknown value reference {vr}"));
             };
             let value = values(i);
             if value.ty() != var.ty {
@@ -382,9 +382,9 @@ impl Instance {
                     var.name, var.ty
                 ));
             }
-            let Some(_) = var.set else {
+            if var.set.is_none() {
                 return self.error(&format!("{func}: `{}` is an output and cannot be set", var.name));
-            };
+            }
             if var.is_parameter() && self.phase == StepComplete {
                 return self.error(&format!(
                     "{func}: parameter `{}` is fixed after initialisation",
@@ -406,8 +406,7 @@ impl Instance {
             }
         }
         for (i, vr) in vrs.iter().enumerate() {
-            let var = &variables()[*vr as usize];
-            if let Some(set) = var.set {
+            if let Some(set) = vars[*vr as usize].set {
                 set(&mut self.model, values(i));
             }
         }
