@@ -8,6 +8,7 @@
 
 mod plots;
 mod run;
+mod stability;
 
 use std::path::{Path, PathBuf};
 
@@ -46,6 +47,20 @@ enum Command {
         lib: Option<PathBuf>,
         /// The archive to write.
         #[arg(long, default_value = "quadcopter.fmu")]
+        out: PathBuf,
+    },
+    /// Linearise about hover (or a state file), and report closed-loop eigenvalues, per-channel margins
+    /// and the Lyapunov certificate AᵀP + PA = −I.
+    Stability {
+        /// Gains file (default: the shipped gains/paper.toml).
+        #[arg(long)]
+        gains: Option<PathBuf>,
+        /// `hover` (50 m, level) or a TOML file with an `[initial]`-style state (position, altitude,
+        /// attitude_deg, body_velocity, body_rates).
+        #[arg(long, default_value = "hover")]
+        at: String,
+        /// Folder for stability.json (created if missing).
+        #[arg(long, default_value = "results")]
         out: PathBuf,
     },
     /// Fly scenarios: built-in names (hover, disturbance, step, spiral) or TOML files.
@@ -117,6 +132,10 @@ fn run_cli(cli: Cli) -> Result<()> {
             write_metrics(&out, &metrics)?;
             println!("overlay: {}", f.display());
             println!("results written to {}", out.display());
+        }
+        Command::Stability { gains, at, out } => {
+            let (gains, _) = load_gains(gains.as_deref())?;
+            stability::run(&gains, &at, &out)?;
         }
         Command::Fmu { lib, out } => {
             let lib = match lib {

@@ -15,6 +15,7 @@
 
 pub mod axis;
 pub mod report;
+pub mod stability;
 
 use controller::{Command, Controller, Gains, Setpoint};
 use estimator::PassThrough;

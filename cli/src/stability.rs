@@ -1,0 +1,131 @@
+//! `pida stability`: tables and JSON of the linear analysis.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use controller::Gains;
+use plant::{Params, State};
+use sim::stability::{NoCertificate, Pole, analyse};
+
+fn state_at(at: &str) -> Result<State> {
+    if at == "hover" {
+        return Ok(State::hover(0.0, 0.0, 50.0, 0.0));
+    }
+    #[derive(serde::Deserialize)]
+    #[serde(deny_unknown_fields)]
+    struct File {
+        initial: scenario::Initial,
+    }
+    let text = std::fs::read_to_string(at).with_context(|| format!("reading {at}"))?;
+    let f: File = toml::from_str(&text).with_context(|| format!("{at}: expected an [initial] table"))?;
+    let i = f.initial;
+    let mut s = State::hover(
+        i.position[0],
+        i.position[1],
+        i.altitude,
+        i.attitude_deg[2].to_radians(),
+    );
+    s.x[plant::state::PHI] = i.attitude_deg[0].to_radians();
+    s.x[plant::state::THETA] = i.attitude_deg[1].to_radians();
+    for k in 0..3 {
+        s.x[plant::state::U + k] = i.body_velocity[k];
+        s.x[plant::state::P + k] = i.body_rates[k];
+    }
+    anyhow::ensure!(s.is_finite(), "{at}: the state is not finite");
+    Ok(s)
+}
+
+fn pole_rows(s: &mut String, poles: &[Pole]) {
+    s.push_str("| re [1/s] | im [rad/s] | damping | natural frequency [rad/s] |\n|---|---|---|---|\n");
+    for p in poles {
+        let _ = writeln!(
+            s,
+            "| {:.6e} | {:.6e} | {:.4} | {:.6e} |",
+            p.re, p.im, p.damping, p.natural_frequency
+        );
+    }
+}
+
+/// Runs the analysis, prints the tables and writes `<out>/stability.json`.
+pub fn run(gains: &Gains, at: &str, out: &Path) -> Result<()> {
+    let params = Params::default();
+    let state = state_at(at)?;
+    let r = analyse(&params, gains, &state)?;
+    let mut s = String::new();
+    let _ = writeln!(s, "# Stability at {at}\n");
+    if r.equilibrium_residual > 1e-9 {
+        let _ = writeln!(
+            s,
+            "Note: this point is not an equilibrium (|f| = {:.3e}); the eigenvalues describe the local linearisation only.\n",
+            r.equilibrium_residual
+        );
+    }
+    for n in &r.notes {
+        let _ = writeln!(s, "Note: {n}.");
+    }
+    let _ = writeln!(
+        s,
+        "\n## Closed loop ({} states): {}\n",
+        r.states.len(),
+        if r.closed_loop_stable {
+            "stable (every eigenvalue in the left half-plane)"
+        } else {
+            "UNSTABLE"
+        }
+    );
+    pole_rows(&mut s, &r.closed_loop_poles);
+    s.push_str("\n## Lyapunov certificate, closed loop (A^T P + P A = -I)\n\n");
+    match &r.certificate {
+        Ok(c) if c.positive_definite => {
+            let _ = writeln!(
+                s,
+                "P is symmetric positive definite: eigenvalues in [{:.4e}, {:.4e}], condition number {:.3e}, backward error {:.3e}, asymmetry {:.3e}.",
+                c.eigen_range.0, c.eigen_range.1, c.condition, c.relative_residual, c.asymmetry
+            );
+        }
+        Ok(c) => {
+            let _ = writeln!(s, "P is NOT positive definite (eigenvalues in [{:.4e}, {:.4e}]): no Lyapunov certificate; the closed loop is not asymptotically stable.", c.eigen_range.0, c.eigen_range.1);
+        }
+        Err(NoCertificate::Singular) => s.push_str("The Lyapunov operator is singular (two eigenvalues sum to zero): no unique solution, no certificate.\n"),
+    }
+    s.push_str("\n## Open loop (the plant alone at hover trim)\n\n");
+    pole_rows(&mut s, &r.open_loop_poles);
+    if let Err(NoCertificate::Singular) = r.open_loop_certificate {
+        s.push_str("\nEvery open-loop eigenvalue is 0, so A^T P + P A = -Q has no solution at all, let alone a positive definite one: the Lyapunov argument only applies to the closed loop.\n");
+    }
+    s.push_str("\n## Margins (each channel alone at hover, loop broken at the actuator)\n\n| channel | gain crossovers: phase margin | with the 1 ms sample-and-hold | phase crossovers: gain margin |\n|---|---|---|---|\n");
+    for m in &r.margins {
+        let pm: Vec<String> = m
+            .phase_margins
+            .iter()
+            .map(|(w, p)| format!("{p:.1}° at {w:.3} rad/s"))
+            .collect();
+        let gm: Vec<String> = m
+            .gain_margins
+            .iter()
+            .map(|(w, g)| format!("{g:.1} dB at {w:.4} rad/s"))
+            .collect();
+        let pz: Vec<String> = m
+            .phase_margins_with_zoh
+            .iter()
+            .map(|(_, p)| format!("{p:.1}°"))
+            .collect();
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} |",
+            m.channel,
+            pm.join(", "),
+            pz.join(", "),
+            gm.join(", ")
+        );
+    }
+    s.push_str("\n(A negative gain margin at a low-frequency phase crossover means the loop goes unstable if its gain falls by that much: the conditionally stable low end of a PIDA around a double integrator.)\n");
+    println!("{s}");
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let json = out.join("stability.json");
+    std::fs::write(&json, serde_json::to_string_pretty(&r)?)
+        .with_context(|| format!("writing {}", json.display()))?;
+    println!("written: {}", json.display());
+    Ok(())
+}
