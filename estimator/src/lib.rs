@@ -1,16 +1,23 @@
 //! # estimator: the Genetic Filter and its baselines
 //!
-//! Job: an `Estimator` trait (predict with the applied input, update with an optional measurement,
-//! estimate, reset, snapshot), the paper's Genetic Filter (Algorithm 2) with a negative log-posterior
-//! cost, and the baselines a user compares it with: linear Kalman filter, EKF, bootstrap particle
-//! filter.
+//! Job: one [`Estimator`] trait (predict with the applied input, update with an optional
+//! measurement, estimate, spread, reset; `Clone` is the snapshot), generic over a [`Model`] so the same
+//! filters run on the quadcopter ([`quad`]) and on standard benchmarks ([`model::Ungm`],
+//! [`model::Linear`]): the paper's Genetic Filter ([`Genetic`]), and the baselines a user compares it
+//! with, the Kalman filter (linear KF / EKF, [`Kalman`]) and the bootstrap particle filter
+//! ([`Particle`]). Plus [`PassThrough`], the "none" slot.
 //!
-//! May depend on: `plant`'s types and process model, pure maths crates, and an injected seeded RNG.
+//! May depend on: `plant`'s types and process model, nalgebra, and rand with an injected seed.
 //! Never on zenoh, FFI or I/O.
-//!
-//! Status: the "none" estimator ([`PassThrough`]) is here, because the closed loop needs its slot
-//! filled; the filters land with the estimator issue.
 #![forbid(unsafe_code)]
+
+pub mod bench;
+mod filters;
+pub mod model;
+pub mod quad;
+
+pub use filters::{Estimator, Genetic, GfConfig, Kalman, Particle};
+pub use model::{Meas, Model};
 
 use plant::state::{P, PHI, X, Z};
 use plant::{Measurement, State};

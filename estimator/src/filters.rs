@@ -1,0 +1,485 @@
+//! The filters: Kalman (linear KF / EKF), bootstrap particle filter, Genetic Filter.
+
+use nalgebra::{DMatrix, DVector};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+
+use crate::model::{Meas, Model};
+
+/// What every filter offers the closed loop and the benchmarks.
+pub trait Estimator: Send {
+    /// Short name (`kf`, `ekf`, `pf`, `gf`).
+    fn name(&self) -> &'static str;
+    /// Advances one step with the applied input.
+    fn predict(&mut self, u: &[f64]);
+    /// Corrects with a measurement; `None` (all sensors missing) leaves the prediction.
+    fn update(&mut self, m: Option<Meas<'_>>);
+    /// The estimate.
+    fn estimate(&self) -> &[f64];
+    /// Standard deviation of the estimate per state (covariance diagonal or population spread).
+    fn spread(&self) -> Vec<f64>;
+    /// Restarts at x0 with standard deviation std0 per state.
+    fn reset(&mut self, x0: &[f64], std0: &[f64]);
+}
+
+fn normal(rng: &mut ChaCha8Rng) -> f64 {
+    rng.sample(StandardNormal)
+}
+
+/// Kalman filter on any [`Model`], with Jacobians by central differences. On a linear model the
+/// Jacobians are the model's matrices (to rounding), so this is the linear Kalman filter; on a
+/// nonlinear one it is the extended Kalman filter. The covariance update is Joseph's form, which stays
+/// symmetric positive semi-definite under rounding.
+#[derive(Debug, Clone)]
+pub struct Kalman<M: Model> {
+    model: M,
+    name: &'static str,
+    k: u64,
+    x: DVector<f64>,
+    p: DMatrix<f64>,
+}
+
+fn jacobian(n_out: usize, x: &[f64], f: impl Fn(&[f64], &mut [f64])) -> DMatrix<f64> {
+    let n = x.len();
+    let mut j = DMatrix::zeros(n_out, n);
+    let (mut fp, mut fm) = (vec![0.0; n_out], vec![0.0; n_out]);
+    let mut xp = x.to_vec();
+    for c in 0..n {
+        let d = 1e-6 * x[c].abs().max(1.0);
+        xp[c] = x[c] + d;
+        f(&xp, &mut fp);
+        xp[c] = x[c] - d;
+        f(&xp, &mut fm);
+        xp[c] = x[c];
+        for r in 0..n_out {
+            j[(r, c)] = (fp[r] - fm[r]) / (2.0 * d);
+        }
+    }
+    j
+}
+
+impl<M: Model + Send> Kalman<M> {
+    /// A filter at x0 with standard deviation std0; `name` is `kf` or `ekf`.
+    pub fn new(model: M, name: &'static str, x0: &[f64], std0: &[f64]) -> Self {
+        let mut f = Self {
+            model,
+            name,
+            k: 0,
+            x: DVector::zeros(x0.len()),
+            p: DMatrix::zeros(x0.len(), x0.len()),
+        };
+        f.reset(x0, std0);
+        f
+    }
+
+    /// The covariance.
+    pub fn covariance(&self) -> &DMatrix<f64> {
+        &self.p
+    }
+}
+
+impl<M: Model + Send> Estimator for Kalman<M> {
+    fn name(&self) -> &'static str {
+        self.name
+    }
+    fn predict(&mut self, u: &[f64]) {
+        self.k += 1;
+        let (m, k, n) = (&self.model, self.k, self.x.len());
+        let f = jacobian(n, self.x.as_slice(), |x, out| {
+            out.copy_from_slice(x);
+            m.propagate(k, out, u);
+        });
+        m.propagate(k, self.x.as_mut_slice(), u);
+        let q = DMatrix::from_diagonal(&DVector::from_iterator(n, m.q_std().iter().map(|s| s * s)));
+        self.p = &f * &self.p * f.transpose() + q;
+    }
+    fn update(&mut self, meas: Option<Meas<'_>>) {
+        let Some(meas) = meas else { return };
+        let m = &self.model;
+        let rows: Vec<usize> = (0..m.meas_dim()).filter(|i| meas.present[*i]).collect();
+        if rows.is_empty() {
+            return;
+        }
+        let n = self.x.len();
+        let hfull = jacobian(m.meas_dim(), self.x.as_slice(), |x, out| m.measure(x, out));
+        let mut zhat = vec![0.0; m.meas_dim()];
+        m.measure(self.x.as_slice(), &mut zhat);
+        let h = DMatrix::from_fn(rows.len(), n, |r, c| hfull[(rows[r], c)]);
+        let innov = DVector::from_iterator(rows.len(), rows.iter().map(|&i| meas.z[i] - zhat[i]));
+        let r = DMatrix::from_diagonal(&DVector::from_iterator(
+            rows.len(),
+            rows.iter().map(|&i| m.r_std()[i].powi(2)),
+        ));
+        let s = &h * &self.p * h.transpose() + &r;
+        let Some(s_inv) = s.try_inverse() else { return };
+        let gain = &self.p * h.transpose() * s_inv;
+        self.x += &gain * innov;
+        let ikh = DMatrix::identity(n, n) - &gain * &h;
+        self.p = &ikh * &self.p * ikh.transpose() + &gain * r * gain.transpose();
+    }
+    fn estimate(&self) -> &[f64] {
+        self.x.as_slice()
+    }
+    fn spread(&self) -> Vec<f64> {
+        self.p.diagonal().iter().map(|v| v.max(0.0).sqrt()).collect()
+    }
+    fn reset(&mut self, x0: &[f64], std0: &[f64]) {
+        self.k = 0;
+        self.x = DVector::from_column_slice(x0);
+        self.p = DMatrix::from_diagonal(&DVector::from_iterator(x0.len(), std0.iter().map(|s| s * s)));
+    }
+}
+
+/// Gaussian log-likelihood misfit Σ ((z − h(x)) / r)² over the present components.
+fn misfit<M: Model>(m: &M, x: &[f64], meas: &Meas<'_>, zbuf: &mut [f64]) -> f64 {
+    m.measure(x, zbuf);
+    let r = m.r_std();
+    (0..zbuf.len())
+        .filter(|i| meas.present[*i])
+        .map(|i| ((meas.z[i] - zbuf[i]) / r[i]).powi(2))
+        .sum()
+}
+
+/// Bootstrap particle filter with systematic resampling after every update.
+#[derive(Debug, Clone)]
+pub struct Particle<M: Model> {
+    model: M,
+    k: u64,
+    n: usize,
+    particles: Vec<f64>,
+    weights: Vec<f64>,
+    mean: Vec<f64>,
+    rng: ChaCha8Rng,
+    scratch: Vec<f64>,
+    zbuf: Vec<f64>,
+}
+
+impl<M: Model + Send> Particle<M> {
+    /// `count` particles drawn around x0, every draw from `seed`.
+    pub fn new(model: M, count: usize, x0: &[f64], std0: &[f64], seed: u64) -> Self {
+        let dim = x0.len();
+        let zdim = model.meas_dim();
+        let mut f = Self {
+            model,
+            k: 0,
+            n: count.max(1),
+            particles: Vec::new(),
+            weights: Vec::new(),
+            mean: vec![0.0; dim],
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            scratch: Vec::new(),
+            zbuf: vec![0.0; zdim],
+        };
+        f.reset(x0, std0);
+        f
+    }
+
+    fn recompute_mean(&mut self) {
+        let d = self.mean.len();
+        self.mean.iter_mut().for_each(|m| *m = 0.0);
+        for (i, w) in self.weights.iter().enumerate() {
+            for j in 0..d {
+                self.mean[j] += w * self.particles[i * d + j];
+            }
+        }
+    }
+}
+
+impl<M: Model + Send> Estimator for Particle<M> {
+    fn name(&self) -> &'static str {
+        "pf"
+    }
+    fn predict(&mut self, u: &[f64]) {
+        self.k += 1;
+        let d = self.mean.len();
+        for i in 0..self.n {
+            let x = &mut self.particles[i * d..(i + 1) * d];
+            self.model.propagate(self.k, x, u);
+            for (j, xj) in x.iter_mut().enumerate() {
+                *xj += self.model.q_std()[j] * normal(&mut self.rng);
+            }
+        }
+        self.recompute_mean();
+    }
+    fn update(&mut self, meas: Option<Meas<'_>>) {
+        let Some(meas) = meas else { return };
+        let d = self.mean.len();
+        let mut logw: Vec<f64> = (0..self.n)
+            .map(|i| {
+                -0.5 * misfit(
+                    &self.model,
+                    &self.particles[i * d..(i + 1) * d],
+                    &meas,
+                    &mut self.zbuf,
+                )
+            })
+            .collect();
+        let max = logw.iter().fold(f64::NEG_INFINITY, |m, v| m.max(*v));
+        logw.iter_mut().for_each(|v| *v = (*v - max).exp());
+        let sum: f64 = logw.iter().sum();
+        if !(sum > 0.0 && sum.is_finite()) {
+            return;
+        }
+        self.weights = logw.into_iter().map(|w| w / sum).collect();
+        self.recompute_mean();
+        // Systematic resampling: one uniform draw, N evenly spaced pointers.
+        let start: f64 = self.rng.random::<f64>() / self.n as f64;
+        self.scratch.clear();
+        let (mut c, mut i) = (self.weights[0], 0);
+        for k in 0..self.n {
+            let ptr = start + k as f64 / self.n as f64;
+            while ptr > c && i + 1 < self.n {
+                i += 1;
+                c += self.weights[i];
+            }
+            self.scratch
+                .extend_from_slice(&self.particles[i * d..(i + 1) * d]);
+        }
+        std::mem::swap(&mut self.particles, &mut self.scratch);
+        self.weights.iter_mut().for_each(|w| *w = 1.0 / self.n as f64);
+    }
+    fn estimate(&self) -> &[f64] {
+        &self.mean
+    }
+    fn spread(&self) -> Vec<f64> {
+        population_spread(&self.particles, &self.mean, self.n)
+    }
+    fn reset(&mut self, x0: &[f64], std0: &[f64]) {
+        let d = x0.len();
+        self.k = 0;
+        self.particles = (0..self.n * d)
+            .map(|i| x0[i % d] + std0[i % d] * normal(&mut self.rng))
+            .collect();
+        self.weights = vec![1.0 / self.n as f64; self.n];
+        self.recompute_mean();
+    }
+}
+
+fn population_spread(pop: &[f64], mean: &[f64], n: usize) -> Vec<f64> {
+    let d = mean.len();
+    (0..d)
+        .map(|j| ((0..n).map(|i| (pop[i * d + j] - mean[j]).powi(2)).sum::<f64>() / n as f64).sqrt())
+        .collect()
+}
+
+/// Settings of the Genetic Filter. Defaults are ours (the paper gives none): small populations and
+/// few generations, because the population is carried from step to step (see [`Genetic`]) and only
+/// has to refine, not rediscover, the posterior.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GfConfig {
+    /// Individuals.
+    pub population: usize,
+    /// GA generations per measurement (the paper's i_max of Algorithm 2).
+    pub generations: usize,
+    /// Probability that a child is a blend of two parents (else a copy of the first).
+    pub crossover: f64,
+    /// Probability that each state of a child is mutated.
+    pub mutation: f64,
+    /// Mutation standard deviation as a fraction of the prior spread of that state.
+    pub mutation_scale: f64,
+    /// Best individuals copied unchanged into the next generation.
+    pub elites: usize,
+    /// Tournament size of the selection.
+    pub tournament: usize,
+}
+
+impl Default for GfConfig {
+    fn default() -> Self {
+        Self {
+            population: 40,
+            generations: 2,
+            crossover: 0.8,
+            mutation: 0.1,
+            mutation_scale: 0.5,
+            elites: 2,
+            tournament: 2,
+        }
+    }
+}
+
+/// The Genetic Filter (paper Algorithm 2), as we read it:
+///
+/// - the population is carried from one measurement to the next; each step first propagates every
+///   individual through the model with process noise drawn from Q (Algorithm 2's "propagate
+///   individuals"), which makes the population a sample of the prior;
+/// - the cost of an individual is a negative log-posterior: the measurement misfit weighted by R⁻¹
+///   plus its deviation from its own propagated (prior) state, weighted by the prior's spread (the
+///   population's per-state standard deviation, floored at Q); children inherit the prior state of
+///   their first parent. Without the prior term, states no sensor sees (velocities) are not
+///   estimable and the GA degenerates to a likelihood search. Measuring the deviation from each
+///   individual's own prior rather than from the population mean keeps multimodal priors (UNGM's
+///   sign ambiguity) intact: on UNGM that took the mean RMSE from 10.0 to 7.3 at 200 × 5, and
+///   fewer generations (less selection pressure) to 5.7 at 200 × 2;
+/// - `generations` rounds of tournament selection, blend crossover, Gaussian mutation and elitism;
+/// - the estimate is the mean of the last generation (the paper's choice), which also becomes the
+///   next step's population.
+///
+/// A missing measurement leaves the propagated population as it is (predict only), so its spread
+/// grows with Q. Every draw comes from the seeded RNG.
+#[derive(Debug, Clone)]
+pub struct Genetic<M: Model> {
+    model: M,
+    cfg: GfConfig,
+    k: u64,
+    pop: Vec<f64>,
+    next: Vec<f64>,
+    /// Each individual's propagated (prior) state, inherited from its first parent.
+    origin: Vec<f64>,
+    next_origin: Vec<f64>,
+    cost: Vec<f64>,
+    mean: Vec<f64>,
+    prior_mean: Vec<f64>,
+    prior_std: Vec<f64>,
+    rng: ChaCha8Rng,
+    zbuf: Vec<f64>,
+    order: Vec<usize>,
+}
+
+impl<M: Model + Send> Genetic<M> {
+    /// A filter with its population drawn around x0, every draw from `seed`.
+    pub fn new(model: M, cfg: GfConfig, x0: &[f64], std0: &[f64], seed: u64) -> Self {
+        let d = x0.len();
+        let zdim = model.meas_dim();
+        let cfg = GfConfig {
+            population: cfg.population.max(2),
+            tournament: cfg.tournament.max(1),
+            ..cfg
+        };
+        let mut f = Self {
+            model,
+            cfg,
+            k: 0,
+            pop: Vec::new(),
+            next: Vec::new(),
+            origin: Vec::new(),
+            next_origin: Vec::new(),
+            cost: vec![0.0; cfg.population],
+            mean: vec![0.0; d],
+            prior_mean: vec![0.0; d],
+            prior_std: vec![0.0; d],
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            zbuf: vec![0.0; zdim],
+            order: (0..cfg.population).collect(),
+        };
+        f.reset(x0, std0);
+        f
+    }
+
+    fn mean_of_population(&mut self) {
+        let (n, d) = (self.cfg.population, self.mean.len());
+        self.mean.iter_mut().for_each(|m| *m = 0.0);
+        for i in 0..n {
+            for j in 0..d {
+                self.mean[j] += self.pop[i * d + j] / n as f64;
+            }
+        }
+    }
+
+    /// Costs of the whole population (fields borrowed apart, so no copies).
+    fn evaluate(&mut self, meas: &Meas<'_>) {
+        let d = self.mean.len();
+        for (i, c) in self.cost.iter_mut().enumerate() {
+            let x = &self.pop[i * d..(i + 1) * d];
+            let o = &self.origin[i * d..(i + 1) * d];
+            let prior: f64 = x
+                .iter()
+                .zip(o.iter().zip(&self.prior_std))
+                .map(|(xi, (m, s))| ((xi - m) / s).powi(2))
+                .sum();
+            *c = misfit(&self.model, x, meas, &mut self.zbuf) + prior;
+        }
+    }
+
+    fn select(&mut self) -> usize {
+        let n = self.cfg.population;
+        let mut best = self.rng.random_range(0..n);
+        for _ in 1..self.cfg.tournament {
+            let c = self.rng.random_range(0..n);
+            if self.cost[c] < self.cost[best] {
+                best = c;
+            }
+        }
+        best
+    }
+}
+
+impl<M: Model + Send> Estimator for Genetic<M> {
+    fn name(&self) -> &'static str {
+        "gf"
+    }
+    fn predict(&mut self, u: &[f64]) {
+        self.k += 1;
+        let (n, d) = (self.cfg.population, self.mean.len());
+        for i in 0..n {
+            let x = &mut self.pop[i * d..(i + 1) * d];
+            self.model.propagate(self.k, x, u);
+            for (j, xj) in x.iter_mut().enumerate() {
+                *xj += self.model.q_std()[j] * normal(&mut self.rng);
+            }
+        }
+        self.mean_of_population();
+    }
+    fn update(&mut self, meas: Option<Meas<'_>>) {
+        let Some(meas) = meas else { return };
+        let (n, d) = (self.cfg.population, self.mean.len());
+        // The prior: the propagated population's mean and spread (floored at Q).
+        self.prior_mean.copy_from_slice(&self.mean);
+        let spread = population_spread(&self.pop, &self.mean, n);
+        for j in 0..d {
+            self.prior_std[j] = spread[j].max(self.model.q_std()[j]).max(1e-12);
+        }
+        self.origin.clone_from(&self.pop);
+        self.evaluate(&meas);
+        let mut child = vec![0.0; d];
+        for _ in 0..self.cfg.generations {
+            self.order.sort_by(|a, b| self.cost[*a].total_cmp(&self.cost[*b]));
+            self.next.clear();
+            self.next_origin.clear();
+            let elites = self.cfg.elites.min(n);
+            for e in 0..elites {
+                let i = self.order[e];
+                self.next.extend_from_slice(&self.pop[i * d..(i + 1) * d]);
+                self.next_origin
+                    .extend_from_slice(&self.origin[i * d..(i + 1) * d]);
+            }
+            while self.next.len() < n * d {
+                let (a, b) = (self.select(), self.select());
+                let blend = self.rng.random::<f64>() < self.cfg.crossover;
+                let alpha: f64 = self.rng.random();
+                for j in 0..d {
+                    let (xa, xb) = (self.pop[a * d + j], self.pop[b * d + j]);
+                    child[j] = if blend {
+                        alpha * xa + (1.0 - alpha) * xb
+                    } else {
+                        xa
+                    };
+                    if self.rng.random::<f64>() < self.cfg.mutation {
+                        child[j] += self.cfg.mutation_scale * self.prior_std[j] * normal(&mut self.rng);
+                    }
+                }
+                self.next.extend_from_slice(&child);
+                self.next_origin
+                    .extend_from_slice(&self.origin[a * d..(a + 1) * d]);
+            }
+            std::mem::swap(&mut self.pop, &mut self.next);
+            std::mem::swap(&mut self.origin, &mut self.next_origin);
+            self.evaluate(&meas);
+        }
+        self.mean_of_population();
+    }
+    fn estimate(&self) -> &[f64] {
+        &self.mean
+    }
+    fn spread(&self) -> Vec<f64> {
+        population_spread(&self.pop, &self.mean, self.cfg.population)
+    }
+    fn reset(&mut self, x0: &[f64], std0: &[f64]) {
+        let d = x0.len();
+        self.k = 0;
+        self.pop = (0..self.cfg.population * d)
+            .map(|i| x0[i % d] + std0[i % d] * normal(&mut self.rng))
+            .collect();
+        self.mean_of_population();
+    }
+}

@@ -1,0 +1,146 @@
+//! The quadcopter as a filtering model: the plant's RK4 as the process model, its sensors as the
+//! measurement model, and the adapters between `plant::Measurement` and the filters' vectors.
+
+use plant::state::{N_STATES, P, PHI, PSI, Q, R, THETA, X, Y, Z};
+use plant::{Measurement, Params, State, rk4_step};
+
+use crate::model::Model;
+
+/// Measurement layout: φ, θ, ψ, p, q, r, h, x, y, z.
+pub const MEAS_DIM: usize = 10;
+
+/// The plant as a model for the filters.
+#[derive(Debug, Clone)]
+pub struct QuadModel {
+    params: Params,
+    h: f64,
+    q: [f64; N_STATES],
+    r: [f64; MEAS_DIM],
+}
+
+impl QuadModel {
+    /// The model of `params`' plant stepped at period `h`. The process noise is our choice: the roll
+    /// disturbance's per-step effect on p (σ·h) where it is on, and small floors elsewhere for what
+    /// the model leaves out; the measurement noise is the plant's sensor noise (floored so that a
+    /// noise-free sensor does not give an infinite weight).
+    pub fn new(params: &Params, h: f64) -> Self {
+        let floor = |s: f64| s.max(1e-6);
+        let dist = (params.disturbance_std * h).max(1e-5);
+        let mut q = [1e-6; N_STATES];
+        q[plant::state::U] = 1e-4;
+        q[plant::state::V] = 1e-4;
+        q[plant::state::W] = 1e-4;
+        q[P] = dist;
+        q[Q] = 1e-5;
+        q[R] = 1e-5;
+        let (a, g, hn, pn) = (
+            params.noise_attitude,
+            params.noise_rates,
+            params.noise_altitude,
+            params.noise_position,
+        );
+        let r = [a, a, a, g, g, g, hn, pn, pn, pn].map(floor);
+        Self {
+            params: params.clone(),
+            h,
+            q,
+            r,
+        }
+    }
+}
+
+impl Model for QuadModel {
+    fn state_dim(&self) -> usize {
+        N_STATES
+    }
+    fn meas_dim(&self) -> usize {
+        MEAS_DIM
+    }
+    fn propagate(&self, _k: u64, x: &mut [f64], u: &[f64]) {
+        let mut s = plant::StateVector::from_column_slice(x);
+        let f = [u[0], u[1], u[2], u[3]];
+        let n = (self.h / self.params.max_internal_step).ceil().max(1.0);
+        for _ in 0..n as usize {
+            s = rk4_step(&self.params, &s, &f, 0.0, self.h / n);
+        }
+        x.copy_from_slice(s.as_slice());
+    }
+    fn measure(&self, x: &[f64], z: &mut [f64]) {
+        z.copy_from_slice(&[
+            x[PHI], x[THETA], x[PSI], x[P], x[Q], x[R], -x[Z], x[X], x[Y], x[Z],
+        ]);
+    }
+    fn q_std(&self) -> &[f64] {
+        &self.q
+    }
+    fn r_std(&self) -> &[f64] {
+        &self.r
+    }
+}
+
+/// Writes a measurement into the filters' vector and presence mask.
+pub fn to_vector(m: &Measurement, z: &mut [f64; MEAS_DIM], present: &mut [bool; MEAS_DIM]) {
+    let put =
+        |z: &mut [f64; MEAS_DIM], p: &mut [bool; MEAS_DIM], at: usize, v: Option<&[f64]>, len: usize| {
+            for k in 0..len {
+                p[at + k] = v.is_some();
+                if let Some(v) = v {
+                    z[at + k] = v[k];
+                }
+            }
+        };
+    put(z, present, 0, m.attitude.as_ref().map(|a| &a[..]), 3);
+    put(z, present, 3, m.rates.as_ref().map(|a| &a[..]), 3);
+    put(z, present, 6, m.altitude.as_ref().map(std::slice::from_ref), 1);
+    put(z, present, 7, m.position.as_ref().map(|a| &a[..]), 3);
+}
+
+/// A state from the filters' vector.
+pub fn to_state(x: &[f64]) -> State {
+    State {
+        x: plant::StateVector::from_column_slice(x),
+    }
+}
+
+/// The altitude channel alone as a linear model: state (h, ḣ), input the vertical acceleration,
+/// measurement h. The linear Kalman filter of the paper's "height and vertical velocity".
+#[derive(Debug, Clone)]
+pub struct AltitudeModel {
+    h: f64,
+    q: [f64; 2],
+    r: [f64; 1],
+}
+
+impl AltitudeModel {
+    /// At period `h` with the plant's altitude noise.
+    pub fn new(params: &Params, h: f64) -> Self {
+        Self {
+            h,
+            q: [1e-6, 1e-3],
+            r: [params.noise_altitude.max(1e-6)],
+        }
+    }
+}
+
+impl Model for AltitudeModel {
+    fn state_dim(&self) -> usize {
+        2
+    }
+    fn meas_dim(&self) -> usize {
+        1
+    }
+    fn propagate(&self, _k: u64, x: &mut [f64], u: &[f64]) {
+        let a = u[0];
+        x[0] += self.h * x[1] + 0.5 * self.h * self.h * a;
+        x[1] += self.h * a;
+    }
+    fn measure(&self, x: &[f64], z: &mut [f64]) {
+        z[0] = x[0];
+    }
+    fn q_std(&self) -> &[f64] {
+        &self.q
+    }
+    fn r_std(&self) -> &[f64] {
+        &self.r
+    }
+}
