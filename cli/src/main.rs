@@ -6,6 +6,7 @@
 //!
 //! May depend on: every workspace crate. Nothing depends on it.
 
+mod bench;
 mod plots;
 mod run;
 mod stability;
@@ -16,8 +17,8 @@ use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use controller::Gains;
 use scenario::{BUILTIN, Scenario};
-use sim::Outcome;
 use sim::report::RunMetrics;
+use sim::{EstimatorKind, Outcome};
 
 /// Co-simulation of the PIDA quadcopter flight stack.
 #[derive(Parser)]
@@ -76,10 +77,27 @@ enum Command {
         /// Seed for every random draw (default: the scenario's own seed).
         #[arg(long)]
         seed: Option<u64>,
+        /// The estimator between the sensors and the controller: none, kf, ekf, pf, gf.
+        #[arg(long, default_value = "none")]
+        estimator: EstimatorKind,
         /// Results folder (created if missing).
         #[arg(long, default_value = "results")]
         out: PathBuf,
     },
+    /// Benchmarks: `estimators` (UNGM and the quadcopter experiments, every filter).
+    Bench {
+        /// What to benchmark.
+        what: BenchWhat,
+        /// Folder for the JSON (created if missing).
+        #[arg(long, default_value = "results")]
+        out: PathBuf,
+    },
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum BenchWhat {
+    /// Every estimator on UNGM (50 runs) and on the noisy step and spiral experiments.
+    Estimators,
 }
 
 fn main() -> std::process::ExitCode {
@@ -111,13 +129,45 @@ fn run_cli(cli: Cli) -> Result<()> {
         Command::Paper { out, seed } => {
             let (gains, label) = load_gains(None)?;
             let all: Vec<String> = BUILTIN.iter().map(|(n, _)| (*n).to_owned()).collect();
-            let mut metrics = fly_many(&all, &gains, &label, seed, &out)?;
+            let mut metrics = fly_many(&all, &gains, &label, seed, &out, EstimatorKind::None)?;
+            let closed: Vec<String> = vec!["step".into(), "spiral".into()];
+            metrics.extend(fly_many(&closed, &gains, &label, seed, &out, EstimatorKind::Gf)?);
+            let mut overlays = Vec::new();
+            for name in &closed {
+                // PIDA vs PIDA-GF (paper Figs. 7-11).
+                let sc = Scenario::load(name)?;
+                let s = seed.unwrap_or(sc.seed);
+                let raw = run::fly(&sc, &gains, &label, s, EstimatorKind::None)?;
+                let gf = run::fly(&sc, &gains, &label, s, EstimatorKind::Gf)?;
+                let f = out.join(format!("{name}_overlay_gf.png"));
+                plots::overlay(
+                    &f,
+                    &format!("{name}: PIDA vs PIDA-GF"),
+                    &[("PIDA", &raw.samples), ("PIDA-GF", &gf.samples)],
+                )?;
+                overlays.push(f);
+                if name == "spiral" {
+                    let f = out.join("spiral_overlay_gf_trajectory.png");
+                    plots::trajectory_overlay(
+                        &f,
+                        "spiral: 2D trajectory, PIDA vs PIDA-GF",
+                        &[("PIDA", &raw.samples), ("PIDA-GF", &gf.samples)],
+                    )?;
+                    overlays.push(f);
+                }
+            }
             // The paper's literal law (derivative and acceleration on the error) against ours.
             let step = Scenario::load("step")?;
             let seed_step = seed.unwrap_or(step.seed);
             let literal_gains = Gains::paper_literal();
-            let ours = run::fly(&step, &gains, &label, seed_step)?;
-            let literal = run::fly(&step, &literal_gains, "paper-literal", seed_step)?;
+            let ours = run::fly(&step, &gains, &label, seed_step, EstimatorKind::None)?;
+            let literal = run::fly(
+                &step,
+                &literal_gains,
+                "paper-literal",
+                seed_step,
+                EstimatorKind::None,
+            )?;
             let f = out.join("step_overlay_derivative_mode.png");
             plots::overlay(
                 &f,
@@ -127,10 +177,13 @@ fn run_cli(cli: Cli) -> Result<()> {
                     ("on the error (literal)", &literal.samples),
                 ],
             )?;
+            overlays.push(f);
             run::write_csv(&out.join("step_paper-literal.csv"), &literal.samples)?;
             metrics.push(literal.metrics);
             write_metrics(&out, &metrics)?;
-            println!("overlay: {}", f.display());
+            for f in overlays {
+                println!("overlay: {}", f.display());
+            }
             println!("results written to {}", out.display());
         }
         Command::Stability { gains, at, out } => {
@@ -145,11 +198,16 @@ fn run_cli(cli: Cli) -> Result<()> {
             fmu::package::write_fmu(&lib, &out)?;
             println!("wrote {} (GUID {})", out.display(), fmu::xml::guid());
         }
+        Command::Bench {
+            what: BenchWhat::Estimators,
+            out,
+        } => bench::estimators(&out)?,
         Command::Fly {
             scenarios,
             all,
             gains,
             seed,
+            estimator,
             out,
         } => {
             let (gains, label) = load_gains(gains.as_deref())?;
@@ -160,7 +218,7 @@ fn run_cli(cli: Cli) -> Result<()> {
             } else {
                 scenarios
             };
-            let metrics = fly_many(&names, &gains, &label, seed, &out)?;
+            let metrics = fly_many(&names, &gains, &label, seed, &out, estimator)?;
             write_metrics(&out, &metrics)?;
             println!("results written to {}", out.display());
         }
@@ -175,6 +233,7 @@ fn fly_many(
     label: &str,
     seed: Option<u64>,
     out: &Path,
+    estimator: EstimatorKind,
 ) -> Result<Vec<RunMetrics>> {
     let scenarios = names
         .iter()
@@ -184,11 +243,19 @@ fn fly_many(
     let mut all = Vec::new();
     for scenario in &scenarios {
         let seed = seed.unwrap_or(scenario.seed);
-        let flight = run::fly(scenario, gains, label, seed)?;
-        let csv = out.join(format!("{}.csv", scenario.name));
+        // Runs with an estimator are named after it too: step_gf.csv next to step.csv.
+        let (stem, variant) = match estimator {
+            EstimatorKind::None => (scenario.name.clone(), label.to_owned()),
+            e => (
+                format!("{}_{}", scenario.name, e.name()),
+                format!("{label}+{}", e.name()),
+            ),
+        };
+        let flight = run::fly(scenario, gains, &variant, seed, estimator)?;
+        let csv = out.join(format!("{stem}.csv"));
         run::write_csv(&csv, &flight.samples)?;
-        let figures = plots::flight_figures(out, &scenario.name, &scenario.name, &flight.samples)?;
-        let json = out.join(format!("{}_metrics.json", scenario.name));
+        let figures = plots::flight_figures(out, &stem, &stem, &flight.samples)?;
+        let json = out.join(format!("{stem}_metrics.json"));
         std::fs::write(&json, serde_json::to_string_pretty(&flight.metrics)?)
             .with_context(|| format!("writing {}", json.display()))?;
         match &flight.outcome {

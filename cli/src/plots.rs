@@ -333,3 +333,35 @@ pub fn overlay(path: &Path, title: &str, runs: &[(&str, &[Sample])]) -> Result<(
         .collect();
     panels(path, title, "t [s]", &panels_)
 }
+
+/// Two (or more) runs' horizontal trajectories on the same axes, with the reference of the first.
+pub fn trajectory_overlay(path: &Path, title: &str, runs: &[(&str, &[Sample])]) -> Result<()> {
+    let mut lines: Vec<Line> = runs
+        .iter()
+        .enumerate()
+        .map(|(i, (label, samples))| Line {
+            label: (*label).to_owned(),
+            color: TRUE_COLORS[i % 3],
+            points: samples.iter().map(|s| (s.truth.x[1], s.truth.x[0])).collect(),
+        })
+        .collect();
+    if let Some((_, samples)) = runs.first() {
+        lines.push(Line {
+            label: "reference".into(),
+            color: REF_COLOR,
+            points: samples
+                .iter()
+                .filter_map(|s| s.setpoint.position.map(|p| (p[1], p[0])))
+                .collect(),
+        });
+    }
+    panels(
+        path,
+        title,
+        "east y [m]",
+        &[Panel {
+            y_label: "north x [m]".into(),
+            lines,
+        }],
+    )
+}

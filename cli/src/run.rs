@@ -10,7 +10,7 @@ use controller::Gains;
 use plant::STATE_NAMES;
 use scenario::Scenario;
 use sim::report::{RunMetrics, metrics};
-use sim::{Episode, Outcome, Sample};
+use sim::{Episode, EstimatorKind, Outcome, Sample};
 
 /// A finished flight.
 pub struct Flight {
@@ -22,12 +22,19 @@ pub struct Flight {
     pub outcome: Outcome,
 }
 
-/// Flies `scenario` with `gains` and `seed`.
-pub fn fly(scenario: &Scenario, gains: &Gains, label: &str, seed: u64) -> Result<Flight> {
-    let mut episode = Episode::new(scenario, gains, seed)?;
+/// Flies `scenario` with `gains`, `seed` and `estimator` in the slot.
+pub fn fly(
+    scenario: &Scenario,
+    gains: &Gains,
+    label: &str,
+    seed: u64,
+    estimator: EstimatorKind,
+) -> Result<Flight> {
+    let mut episode = Episode::with_estimator(scenario, gains, seed, estimator)?;
     let mut samples = Vec::with_capacity(scenario.steps() as usize + 1);
     let outcome = episode.run(|s| samples.push(*s));
-    let metrics = metrics(scenario, gains, label, seed, &samples);
+    let mut metrics = metrics(scenario, gains, label, seed, &samples);
+    metrics.estimator_us_per_update = Some(episode.estimator_seconds_per_update() * 1e6);
     Ok(Flight {
         samples,
         metrics,
@@ -167,6 +174,19 @@ pub fn metrics_table(runs: &[&RunMetrics]) -> String {
                 c.jitter,
             );
         }
+        let est: Vec<String> = r
+            .estimation_rmse
+            .iter()
+            .map(|(n, v)| format!("{n} {v:.2e}"))
+            .collect();
+        let _ = writeln!(
+            s,
+            "| {} | {} | estimation RMSE | {} ({:.1} µs/update) | | | | | | | | | |",
+            r.scenario,
+            r.label,
+            est.join(", "),
+            r.estimator_us_per_update.unwrap_or(0.0)
+        );
         if let (Some(rmse), Some(max)) = (r.position_rmse, r.position_max_error) {
             let _ = writeln!(
                 s,

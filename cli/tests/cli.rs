@@ -155,3 +155,44 @@ fn paper_runs_the_open_loop_experiments_into_one_folder() {
         assert!((v - want).abs() < 1e-9, "{} ended at {v}", &header[i]);
     }
 }
+
+#[test]
+fn bench_estimators_writes_a_table_for_every_filter() {
+    let out = tempdir("bench");
+    let status = pida()
+        .args(["bench", "estimators", "--out"])
+        .arg(&out)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("bench_estimators.json")).unwrap()).unwrap();
+    let ungm = json["ungm"].as_array().unwrap();
+    assert_eq!(ungm.len(), 3);
+    let rmse = |name: &str| {
+        ungm.iter().find(|r| r["estimator"] == name).unwrap()["mean_rmse"]
+            .as_f64()
+            .unwrap()
+    };
+    assert!(rmse("gf") < rmse("ekf") && rmse("pf") < rmse("ekf"));
+    let quad = json["quadcopter"].as_array().unwrap();
+    assert_eq!(quad.len(), 10, "5 estimators x 2 experiments");
+}
+
+#[test]
+fn fly_with_the_genetic_filter_names_its_outputs_after_it() {
+    let out = tempdir("gf");
+    let status = pida()
+        .args(["fly", "step", "--estimator", "gf", "--out"])
+        .arg(&out)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    assert!(out.join("step_gf.csv").exists() && out.join("step_gf_attitude.png").exists());
+    let bad = pida()
+        .args(["fly", "step", "--estimator", "ukf"])
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("ukf"));
+}

@@ -426,8 +426,8 @@ impl<M: Model + Send> Estimator for Genetic<M> {
         // The prior: the propagated population's mean and spread (floored at Q).
         self.prior_mean.copy_from_slice(&self.mean);
         let spread = population_spread(&self.pop, &self.mean, n);
-        for j in 0..d {
-            self.prior_std[j] = spread[j].max(self.model.q_std()[j]).max(1e-12);
+        for ((p, s), q) in self.prior_std.iter_mut().zip(&spread).zip(self.model.q_std()) {
+            *p = s.max(*q).max(1e-12);
         }
         self.origin.clone_from(&self.pop);
         self.evaluate(&meas);
@@ -447,15 +447,11 @@ impl<M: Model + Send> Estimator for Genetic<M> {
                 let (a, b) = (self.select(), self.select());
                 let blend = self.rng.random::<f64>() < self.cfg.crossover;
                 let alpha: f64 = self.rng.random();
-                for j in 0..d {
+                for (j, c) in child.iter_mut().enumerate() {
                     let (xa, xb) = (self.pop[a * d + j], self.pop[b * d + j]);
-                    child[j] = if blend {
-                        alpha * xa + (1.0 - alpha) * xb
-                    } else {
-                        xa
-                    };
+                    *c = if blend { alpha * xa + (1.0 - alpha) * xb } else { xa };
                     if self.rng.random::<f64>() < self.cfg.mutation {
-                        child[j] += self.cfg.mutation_scale * self.prior_std[j] * normal(&mut self.rng);
+                        *c += self.cfg.mutation_scale * self.prior_std[j] * normal(&mut self.rng);
                     }
                 }
                 self.next.extend_from_slice(&child);

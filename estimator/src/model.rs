@@ -87,8 +87,8 @@ impl Model for Linear {
     fn propagate(&self, _k: u64, x: &mut [f64], _u: &[f64]) {
         let n = x.len();
         let old: Vec<f64> = x.to_vec();
-        for i in 0..n {
-            x[i] = (0..n).map(|j| self.f[i * n + j] * old[j]).sum();
+        for (i, xi) in x.iter_mut().enumerate() {
+            *xi = (0..n).map(|j| self.f[i * n + j] * old[j]).sum();
         }
     }
     fn measure(&self, x: &[f64], z: &mut [f64]) {

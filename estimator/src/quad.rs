@@ -19,20 +19,28 @@ pub struct QuadModel {
 }
 
 impl QuadModel {
-    /// The model of `params`' plant stepped at period `h`. The process noise is our choice: the roll
-    /// disturbance's per-step effect on p (σ·h) where it is on, and small floors elsewhere for what
-    /// the model leaves out; the measurement noise is the plant's sensor noise (floored so that a
-    /// noise-free sensor does not give an infinite weight).
+    /// The model of `params`' plant stepped at period `h`. The process noise is our choice (see the
+    /// body), at least the roll disturbance's per-step effect on p (σ·h); the measurement noise is the
+    /// plant's sensor noise (floored so that a noise-free sensor does not give an infinite weight).
     pub fn new(params: &Params, h: f64) -> Self {
         let floor = |s: f64| s.max(1e-6);
         let dist = (params.disturbance_std * h).max(1e-5);
-        let mut q = [1e-6; N_STATES];
-        q[plant::state::U] = 1e-4;
-        q[plant::state::V] = 1e-4;
-        q[plant::state::W] = 1e-4;
-        q[P] = dist;
-        q[Q] = 1e-5;
-        q[R] = 1e-5;
+        // Per-step process noise, our choice, tuned on the noisy step experiment (attitude RMSE and
+        // jitter with the GF): position 1e-3 m, velocity 1e-3 m/s, attitude 3e-5 rad, rates 1e-3 rad/s
+        // (with 1e-4 m on position the GF's position estimate drifted 0.76 m RMS on the spiral).
+        // Smaller values let a 40-individual population collapse onto a drifting prior (attitude RMSE
+        // then exceeds the raw sensor's); larger ones pass the noise through.
+        let (qp, qv, qa, qr) = (1e-3, 1e-3, 3e-5, 1e-3);
+        let mut q = [qp; N_STATES];
+        q[plant::state::U] = qv;
+        q[plant::state::V] = qv;
+        q[plant::state::W] = qv;
+        q[PHI] = qa;
+        q[THETA] = qa;
+        q[PSI] = qa;
+        q[P] = dist.max(qr);
+        q[Q] = qr;
+        q[R] = qr;
         let (a, g, hn, pn) = (
             params.noise_attitude,
             params.noise_rates,

@@ -31,6 +31,11 @@ pub struct RunMetrics {
     pub position_rmse: Option<f64>,
     /// Largest horizontal position error, m (trajectories only).
     pub position_max_error: Option<f64>,
+    /// RMS of estimate − truth per state the controller uses (φ, θ, ψ in rad, p, q, r in rad/s,
+    /// altitude in m, w in m/s).
+    pub estimation_rmse: Vec<(String, f64)>,
+    /// Mean wall time per estimator update, µs (filled in by the caller, who timed the run).
+    pub estimator_us_per_update: Option<f64>,
 }
 
 /// The response of channel `c` (true roll, pitch, yaw in rad; altitude in m).
@@ -126,7 +131,24 @@ pub fn metrics(scenario: &Scenario, gains: &Gains, label: &str, seed: u64, sampl
         position_rmse = Some(rms(&err));
         position_max_error = Some(err.iter().fold(0.0_f64, |m, v| m.max(*v)));
     }
+    let est = |name: &str, f: &dyn Fn(&Sample) -> f64| {
+        let v: Vec<f64> = samples.iter().map(f).collect();
+        (name.to_owned(), rms(&v))
+    };
+    use plant::state::{P, PHI, PSI, Q, R, THETA, W};
+    let estimation_rmse = vec![
+        est("phi", &|s| s.estimate.x[PHI] - s.truth.x[PHI]),
+        est("theta", &|s| s.estimate.x[THETA] - s.truth.x[THETA]),
+        est("psi", &|s| s.estimate.x[PSI] - s.truth.x[PSI]),
+        est("p", &|s| s.estimate.x[P] - s.truth.x[P]),
+        est("q", &|s| s.estimate.x[Q] - s.truth.x[Q]),
+        est("r", &|s| s.estimate.x[R] - s.truth.x[R]),
+        est("altitude", &|s| s.estimate.altitude() - s.truth.altitude()),
+        est("w", &|s| s.estimate.x[W] - s.truth.x[W]),
+    ];
     RunMetrics {
+        estimation_rmse,
+        estimator_us_per_update: None,
         scenario: scenario.name.clone(),
         label: label.to_owned(),
         seed,

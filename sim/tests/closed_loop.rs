@@ -142,3 +142,66 @@ fn the_shipped_kp_values_are_what_the_documented_search_finds() {
         }
     }
 }
+
+#[test]
+fn in_the_noisy_step_pida_gf_flies_with_less_attitude_jitter_than_raw_measurements() {
+    use sim::EstimatorKind;
+    let step = Scenario::load("step").unwrap();
+    let g = Gains::paper();
+    let run = |k: EstimatorKind| {
+        let mut ep = Episode::with_estimator(&step, &g, 1, k).unwrap();
+        let mut samples = Vec::new();
+        assert_eq!(ep.run(|s| samples.push(*s)), Outcome::Completed);
+        (metrics(&step, &g, k.name(), 1, &samples), samples)
+    };
+    let (raw, _) = run(EstimatorKind::None);
+    let (gf, gf_samples) = run(EstimatorKind::Gf);
+    for c in 0..2 {
+        let (a, b) = (raw.channels[c].jitter, gf.channels[c].jitter);
+        assert!(
+            b < 0.7 * a,
+            "{}: jitter with GF {b} vs raw {a}",
+            raw.channels[c].channel
+        );
+    }
+    // The GF's attitude estimate is better than the raw sensor (3e-4 rad).
+    let phi = gf.estimation_rmse.iter().find(|(n, _)| n == "phi").unwrap().1;
+    assert!(phi < 2.5e-4, "GF roll RMSE {phi}");
+    // With the GF in the loop roll and pitch still settle.
+    for c in 0..2 {
+        assert!(gf.channels[c].settling_time.is_some(), "{:?}", gf.channels[c]);
+    }
+    // Same seed, same estimates.
+    let (_, again) = run(EstimatorKind::Gf);
+    assert_eq!(gf_samples, again);
+}
+
+#[test]
+fn every_estimator_flies_the_noisy_step_without_losing_the_vehicle() {
+    use sim::EstimatorKind;
+    let step = Scenario::load("step").unwrap();
+    let g = Gains::paper();
+    for k in EstimatorKind::ALL {
+        let mut ep = Episode::with_estimator(&step, &g, 2, k).unwrap();
+        let mut last = None;
+        assert_eq!(ep.run(|s| last = Some(*s)), Outcome::Completed, "{}", k.name());
+        let s = last.unwrap();
+        // Roll and pitch end at their commands within a degree, altitude within 2 m.
+        assert!(
+            (s.truth.euler()[0] - (-5f64).to_radians()).abs() < 1f64.to_radians(),
+            "{}",
+            k.name()
+        );
+        assert!(
+            (s.truth.euler()[1] - 10f64.to_radians()).abs() < 1f64.to_radians(),
+            "{}",
+            k.name()
+        );
+        assert!(
+            (s.truth.altitude() - 20.0).abs() < 2.0,
+            "{}: altitude {}",
+            k.name(),
+            s.truth.altitude()
+        );
+    }
+}

@@ -1,0 +1,134 @@
+//! `pida bench estimators`: every estimator on UNGM and on the noisy quadcopter experiments.
+
+use std::fmt::Write as _;
+use std::path::Path;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use controller::Gains;
+use estimator::bench::{Kind, UNGM_GF, UNGM_PARTICLES, ungm_rmse};
+use scenario::Scenario;
+use serde::Serialize;
+use sim::{EstimatorKind, LOOP_PARTICLES};
+
+#[derive(Serialize)]
+struct UngmRow {
+    estimator: &'static str,
+    model_evaluations_per_step: usize,
+    mean_rmse: f64,
+    median_rmse: f64,
+    us_per_step: f64,
+}
+
+#[derive(Serialize)]
+struct QuadRow {
+    scenario: String,
+    estimator: &'static str,
+    model_evaluations_per_step: usize,
+    rmse_altitude: f64,
+    rmse_vertical_speed: f64,
+    rmse_attitude: f64,
+    us_per_update: f64,
+    realtime_factor_at_1khz: f64,
+}
+
+/// Runs the benchmark, prints the tables, writes `<out>/bench_estimators.json`.
+pub fn estimators(out: &Path) -> Result<()> {
+    let runs = 50;
+    let mut ungm = Vec::new();
+    for (kind, name, evals) in [
+        (Kind::Ekf, "ekf", 1),
+        (Kind::Pf, "pf", UNGM_PARTICLES),
+        (Kind::Gf, "gf", UNGM_GF.population),
+    ] {
+        let t = Instant::now();
+        let mut r: Vec<f64> = (0..runs).map(|s| ungm_rmse(kind, s)).collect();
+        let elapsed = t.elapsed().as_secs_f64();
+        r.sort_by(f64::total_cmp);
+        ungm.push(UngmRow {
+            estimator: name,
+            model_evaluations_per_step: evals,
+            mean_rmse: r.iter().sum::<f64>() / runs as f64,
+            median_rmse: (r[runs as usize / 2 - 1] + r[runs as usize / 2]) / 2.0,
+            us_per_step: elapsed / (runs as f64 * 100.0) * 1e6,
+        });
+    }
+    let gains = Gains::paper();
+    let mut quad = Vec::new();
+    for name in ["step", "spiral"] {
+        let sc = Scenario::load(name)?;
+        for kind in EstimatorKind::ALL {
+            let f = crate::run::fly(&sc, &gains, kind.name(), sc.seed, kind)?;
+            let rm = |g: &dyn Fn(&sim::Sample) -> f64| {
+                (f.samples.iter().map(|s| g(s).powi(2)).sum::<f64>() / f.samples.len() as f64).sqrt()
+            };
+            use plant::state::{PHI, PSI, THETA, W};
+            let us = f.metrics.estimator_us_per_update.unwrap_or(0.0);
+            quad.push(QuadRow {
+                scenario: name.to_owned(),
+                estimator: kind.name(),
+                model_evaluations_per_step: match kind {
+                    EstimatorKind::None => 0,
+                    EstimatorKind::Kf => 1,
+                    EstimatorKind::Ekf => 25,
+                    EstimatorKind::Pf => LOOP_PARTICLES,
+                    EstimatorKind::Gf => estimator::GfConfig::default().population,
+                },
+                rmse_altitude: rm(&|s| s.estimate.altitude() - s.truth.altitude()),
+                rmse_vertical_speed: rm(&|s| s.estimate.x[W] - s.truth.x[W]),
+                rmse_attitude: rm(&|s| {
+                    ((s.estimate.x[PHI] - s.truth.x[PHI]).powi(2)
+                        + (s.estimate.x[THETA] - s.truth.x[THETA]).powi(2)
+                        + (s.estimate.x[PSI] - s.truth.x[PSI]).powi(2))
+                    .sqrt()
+                }),
+                us_per_update: us,
+                realtime_factor_at_1khz: if us > 0.0 { 1000.0 / us } else { f64::INFINITY },
+            });
+        }
+    }
+    let mut s = String::from(
+        "## UNGM (100 steps, 50 runs, seeds 0..49)\n\n| estimator | model evaluations / step | mean RMSE | median RMSE | µs / step |\n|---|---|---|---|---|\n",
+    );
+    for r in &ungm {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {:.3} | {:.3} | {:.2} |",
+            r.estimator, r.model_evaluations_per_step, r.mean_rmse, r.median_rmse, r.us_per_step
+        );
+    }
+    s.push_str("\n## Quadcopter, noisy experiments, in the loop\n\n| scenario | estimator | model evaluations / step | RMSE altitude [m] | RMSE w [m/s] | RMSE attitude [rad] | µs / update | real-time factor at 1 kHz |\n|---|---|---|---|---|---|---|---|\n");
+    for r in &quad {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {:.3e} | {:.3e} | {:.3e} | {:.2} | {:.0} |",
+            r.scenario,
+            r.estimator,
+            r.model_evaluations_per_step,
+            r.rmse_altitude,
+            r.rmse_vertical_speed,
+            r.rmse_attitude,
+            r.us_per_update,
+            r.realtime_factor_at_1khz
+        );
+    }
+    println!("{s}");
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    #[derive(Serialize)]
+    struct All<'a> {
+        ungm: &'a [UngmRow],
+        quadcopter: &'a [QuadRow],
+    }
+    let json = out.join("bench_estimators.json");
+    std::fs::write(
+        &json,
+        serde_json::to_string_pretty(&All {
+            ungm: &ungm,
+            quadcopter: &quad,
+        })?,
+    )
+    .with_context(|| format!("writing {}", json.display()))?;
+    std::fs::write(out.join("bench_estimators.md"), &s).context("writing bench_estimators.md")?;
+    println!("written: {}", json.display());
+    Ok(())
+}
