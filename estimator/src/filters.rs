@@ -449,7 +449,11 @@ impl<M: Model + Send> Estimator for Genetic<M> {
                 let alpha: f64 = self.rng.random();
                 for (j, c) in child.iter_mut().enumerate() {
                     let (xa, xb) = (self.pop[a * d + j], self.pop[b * d + j]);
-                    *c = if blend { alpha * xa + (1.0 - alpha) * xb } else { xa };
+                    *c = if blend {
+                        alpha * xa + (1.0 - alpha) * xb
+                    } else {
+                        xa
+                    };
                     if self.rng.random::<f64>() < self.cfg.mutation {
                         *c += self.cfg.mutation_scale * self.prior_std[j] * normal(&mut self.rng);
                     }
