@@ -6,9 +6,13 @@
 //! paper's objective f = Σ (M_s − 5 %)² + (t_s − 2 s)² with divergence penalties.
 //!
 //! May depend on: pure maths crates, rayon for parallel candidate evaluation, and at most `plant`'s
-//! types. Never on zenoh, FFI or I/O: the CLI and the bridge feed it episodes.
+//! types. Never on zenoh, FFI or I/O: the CLI and the bridge feed it episodes (the quadcopter
+//! objective lives in `sim::tuning`, which owns the closed loop).
 //!
-//! Status: the metrics are here (the controller issue needs them); SDSA lands with the tuner issue.
 #![forbid(unsafe_code)]
 
+pub mod benchmarks;
 pub mod metrics;
+pub mod sdsa;
+
+pub use sdsa::{Objective, Sdsa, SdsaConfig};
