@@ -132,3 +132,67 @@ pub fn estimators(out: &Path) -> Result<()> {
     println!("written: {}", json.display());
     Ok(())
 }
+
+#[derive(Serialize)]
+struct TunerRow {
+    function: &'static str,
+    dimensions: usize,
+    optimiser: &'static str,
+    success_rate: f64,
+    median_evaluations_to_success: Option<u64>,
+    median_best: f64,
+}
+
+/// `pida bench tuners`: 4 functions × {4, 20} dimensions × 20 seeds × 20 000 evaluations.
+pub fn tuners(out: &Path) -> Result<()> {
+    use tuner::baselines::{Optimiser, run};
+    use tuner::benchmarks::{Kind as F, TestFunction};
+    let (seeds, budget, target) = (20u64, 20_000u64, 1e-6);
+    let mut rows = Vec::new();
+    for f in F::ALL {
+        for n in [4, 20] {
+            let tf = TestFunction { kind: f, n };
+            for opt in Optimiser::ALL {
+                let outs: Vec<tuner::baselines::Outcome> =
+                    (0..seeds).map(|s| run(opt, &tf, budget, target, s)).collect();
+                let mut best: Vec<f64> = outs.iter().map(|o| o.best).collect();
+                best.sort_by(f64::total_cmp);
+                let mut evals: Vec<u64> = outs.iter().filter_map(|o| o.evaluations_to_target).collect();
+                evals.sort_unstable();
+                rows.push(TunerRow {
+                    function: f.name(),
+                    dimensions: n,
+                    optimiser: opt.name(),
+                    success_rate: evals.len() as f64 / seeds as f64,
+                    median_evaluations_to_success: evals.get(evals.len() / 2).copied(),
+                    median_best: (best[seeds as usize / 2 - 1] + best[seeds as usize / 2]) / 2.0,
+                });
+            }
+        }
+    }
+    let mut s = String::from(
+        "| function | n | optimiser | success (f < 1e-6) | median evaluations to success | median best |\n|---|---|---|---|---|---|\n",
+    );
+    for r in &rows {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {:.0} % | {} | {:.3e} |",
+            r.function,
+            r.dimensions,
+            r.optimiser,
+            100.0 * r.success_rate,
+            r.median_evaluations_to_success
+                .map_or("-".into(), |e| e.to_string()),
+            r.median_best
+        );
+    }
+    println!("{s}");
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    std::fs::write(
+        out.join("bench_tuners.json"),
+        serde_json::to_string_pretty(&rows)?,
+    )
+    .context("writing bench_tuners.json")?;
+    std::fs::write(out.join("bench_tuners.md"), &s).context("writing bench_tuners.md")?;
+    Ok(())
+}

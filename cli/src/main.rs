@@ -10,6 +10,7 @@ mod bench;
 mod plots;
 mod run;
 mod stability;
+mod tune;
 
 use std::path::{Path, PathBuf};
 
@@ -84,6 +85,36 @@ enum Command {
         #[arg(long, default_value = "results")]
         out: PathBuf,
     },
+    /// Tune the PIDA gains with SDSA on a step scenario (Ctrl-C writes a checkpoint; --resume
+    /// continues it).
+    Tune {
+        /// Scenario name or file (its reference must be a step).
+        scenario: String,
+        /// SDSA iterations (the paper's i_max).
+        #[arg(long, default_value_t = 979)]
+        iters: usize,
+        /// Seed of the run (SDSA's draws and every candidate's episode).
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Output folder.
+        #[arg(long, default_value = "results/tune")]
+        out: PathBuf,
+        /// Bounds file (default: the shipped gains/bounds.toml).
+        #[arg(long)]
+        bounds: Option<PathBuf>,
+        /// Objective: paper, one-sided, itae.
+        #[arg(long, default_value = "paper")]
+        objective: String,
+        /// Estimator in the loop: none, kf, ekf, pf, gf.
+        #[arg(long, default_value = "none")]
+        estimator: EstimatorKind,
+        /// Start gains (default: the shipped gains/paper.toml).
+        #[arg(long)]
+        gains: Option<PathBuf>,
+        /// Continue from the checkpoint in the output folder.
+        #[arg(long)]
+        resume: bool,
+    },
     /// Benchmarks: `estimators` (UNGM and the quadcopter experiments, every filter).
     Bench {
         /// What to benchmark.
@@ -98,6 +129,8 @@ enum Command {
 enum BenchWhat {
     /// Every estimator on UNGM (50 runs) and on the noisy step and spiral experiments.
     Estimators,
+    /// SDSA, Nelder-Mead, CMA-ES and random search on Sphere, Rosenbrock, Rastrigin and Ackley.
+    Tuners,
 }
 
 fn main() -> std::process::ExitCode {
@@ -111,7 +144,7 @@ fn main() -> std::process::ExitCode {
     }
 }
 
-fn load_gains(path: Option<&Path>) -> Result<(Gains, String)> {
+pub(crate) fn load_gains(path: Option<&Path>) -> Result<(Gains, String)> {
     match path {
         None => Ok((Gains::paper(), "paper".to_owned())),
         Some(p) => {
@@ -202,6 +235,39 @@ fn run_cli(cli: Cli) -> Result<()> {
             what: BenchWhat::Estimators,
             out,
         } => bench::estimators(&out)?,
+        Command::Bench {
+            what: BenchWhat::Tuners,
+            out,
+        } => bench::tuners(&out)?,
+        Command::Tune {
+            scenario,
+            iters,
+            seed,
+            out,
+            bounds,
+            objective,
+            estimator,
+            gains,
+            resume,
+        } => {
+            let objective = match objective.as_str() {
+                "paper" => tuner::objective::ObjectiveKind::Paper,
+                "one-sided" => tuner::objective::ObjectiveKind::OneSided,
+                "itae" => tuner::objective::ObjectiveKind::Itae,
+                other => bail!("unknown objective `{other}`: one of paper, one-sided, itae"),
+            };
+            tune::run(tune::TuneArgs {
+                scenario,
+                iters,
+                seed,
+                out,
+                bounds,
+                objective,
+                estimator,
+                gains,
+                resume,
+            })?;
+        }
         Command::Fly {
             scenarios,
             all,

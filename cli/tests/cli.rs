@@ -196,3 +196,100 @@ fn fly_with_the_genetic_filter_names_its_outputs_after_it() {
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("ukf"));
 }
+
+fn tune(out: &std::path::Path, iters: &str, extra: &[&str], threads: &str) -> std::process::Output {
+    pida()
+        .args(["tune", "step", "--iters", iters, "--out"])
+        .arg(out)
+        .args(extra)
+        .env("RAYON_NUM_THREADS", threads)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn tune_writes_gains_that_fly_reads_and_is_thread_count_and_resume_independent() {
+    let a = tempdir("tune-a");
+    let out = tune(&a, "6", &[], "2");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    for f in [
+        "tuned.toml",
+        "convergence.csv",
+        "convergence.png",
+        "tune_metrics.md",
+        "checkpoint.json",
+    ] {
+        assert!(a.join(f).exists(), "{f} missing");
+    }
+    // The tuned objective is no worse than the paper's (SDSA keeps the start point's value).
+    let table = std::fs::read_to_string(a.join("tune_metrics.md")).unwrap();
+    let line = table.lines().next().unwrap();
+    let nums: Vec<f64> = line
+        .split_whitespace()
+        .filter_map(|w| w.trim_end_matches(',').parse().ok())
+        .collect();
+    assert_eq!(nums.len(), 2, "{line}");
+    assert!(nums[1] < nums[0], "tuning did not lower the objective: {line}");
+    // `pida fly --gains` reads the result.
+    let fly = pida()
+        .args(["fly", "step", "--gains"])
+        .arg(a.join("tuned.toml"))
+        .arg("--out")
+        .arg(a.join("fly"))
+        .status()
+        .unwrap();
+    assert!(fly.success());
+    // One thread gives the same bits as two.
+    let b = tempdir("tune-b");
+    assert!(tune(&b, "6", &[], "1").status.success());
+    assert_eq!(
+        std::fs::read(a.join("tuned.toml")).unwrap(),
+        std::fs::read(b.join("tuned.toml")).unwrap()
+    );
+    // Three iterations, then resume to six: the same result as six at once.
+    let c = tempdir("tune-c");
+    assert!(tune(&c, "3", &[], "2").status.success());
+    let resumed = tune(&c, "6", &["--resume"], "2");
+    assert!(
+        resumed.status.success(),
+        "{}",
+        String::from_utf8_lossy(&resumed.stderr)
+    );
+    assert_eq!(
+        std::fs::read(a.join("convergence.csv")).unwrap(),
+        std::fs::read(c.join("convergence.csv")).unwrap()
+    );
+    assert_eq!(
+        std::fs::read(a.join("tuned.toml")).unwrap(),
+        std::fs::read(c.join("tuned.toml")).unwrap()
+    );
+    // A mismatched resume is refused.
+    let bad = tune(&c, "6", &["--resume", "--seed", "9"], "2");
+    assert!(!bad.status.success() && String::from_utf8_lossy(&bad.stderr).contains("another run"));
+}
+
+#[test]
+fn ctrl_c_stops_tuning_cleanly_with_a_checkpoint() {
+    let d = tempdir("tune-int");
+    let mut child = pida()
+        .args(["tune", "step", "--iters", "500", "--out"])
+        .arg(&d)
+        .spawn()
+        .unwrap();
+    // Wait for the first checkpoint (written once the simplexes are evaluated), then a little more.
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
+    while !d.join("checkpoint.json").exists() && std::time::Instant::now() < deadline {
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    std::thread::sleep(std::time::Duration::from_secs(2));
+    let _ = std::process::Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status();
+    let status = child.wait().unwrap();
+    assert!(status.success(), "interrupted tuning must exit cleanly");
+    let ckpt: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d.join("checkpoint.json")).unwrap()).unwrap();
+    let it = ckpt["sdsa"]["iteration"].as_u64().unwrap();
+    assert!(it < 500, "stopped at iteration {it}");
+    assert!(d.join("tuned.toml").exists());
+}

@@ -16,6 +16,7 @@
 pub mod axis;
 pub mod report;
 pub mod stability;
+pub mod tuning;
 
 use controller::{Command, Controller, Gains, Setpoint};
 use estimator::quad::{AltitudeModel, MEAS_DIM, QuadModel, to_state, to_vector};

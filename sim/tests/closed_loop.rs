@@ -205,3 +205,30 @@ fn every_estimator_flies_the_noisy_step_without_losing_the_vehicle() {
         );
     }
 }
+
+#[test]
+fn the_tuning_objective_penalises_an_unstable_gain_set() {
+    use sim::tuning::{Bounds, DEFAULT_BOUNDS, TuningProblem};
+    let step = Scenario::load("step").unwrap();
+    let p = TuningProblem {
+        scenario: step,
+        base: Gains::paper(),
+        bounds: Bounds::from_toml_str(DEFAULT_BOUNDS, "bounds").unwrap(),
+        kind: tuner::objective::ObjectiveKind::Paper,
+        estimator: sim::EstimatorKind::None,
+    };
+    let good = p.cost(&Gains::paper(), 1);
+    let mut bad = Gains::paper();
+    bad.roll.kd = 0.0;
+    bad.roll.ka = 0.0;
+    let unstable = p.cost(&bad, 1);
+    assert!(
+        unstable >= good + tuner::objective::UNSETTLED_PENALTY,
+        "unstable {unstable}, paper {good}"
+    );
+    // The shipped bounds hold the shipped gains.
+    let (lo, hi) = p.bounds.vectors();
+    for ((v, l), h) in sim::tuning::to_vector(&Gains::paper()).iter().zip(&lo).zip(&hi) {
+        assert!(v >= l && v <= h);
+    }
+}

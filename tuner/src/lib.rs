@@ -11,8 +11,10 @@
 //!
 #![forbid(unsafe_code)]
 
+pub mod baselines;
 pub mod benchmarks;
 pub mod metrics;
+pub mod objective;
 pub mod sdsa;
 
 pub use sdsa::{Objective, Sdsa, SdsaConfig};

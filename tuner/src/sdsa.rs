@@ -184,6 +184,11 @@ impl Sdsa {
         values
     }
 
+    /// Changes the iteration limit (a resumed run may be given more iterations than it started with).
+    pub fn set_max_iterations(&mut self, n: usize) {
+        self.cfg.max_iterations = n;
+    }
+
     /// The best point and value so far.
     pub fn best(&self) -> (&[f64], f64) {
         (&self.best.0, self.best.1)

@@ -1,0 +1,255 @@
+//! `pida tune`: SDSA on a step scenario with a progress bar, Ctrl-C checkpoints and `--resume`.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use anyhow::{Context, Result, bail};
+use indicatif::{ProgressBar, ProgressStyle};
+use scenario::{Reference, Scenario};
+use serde::{Deserialize, Serialize};
+use sim::EstimatorKind;
+use sim::tuning::{Bounds, DEFAULT_BOUNDS, TuningProblem, from_vector, to_vector, variable_names};
+use tuner::objective::ObjectiveKind;
+use tuner::{Objective, Sdsa, SdsaConfig};
+
+/// What `--resume` needs to continue exactly where a run stopped.
+#[derive(Serialize, Deserialize)]
+struct Checkpoint {
+    scenario: String,
+    objective: ObjectiveKind,
+    estimator: String,
+    seed: u64,
+    bounds: Bounds,
+    base: String,
+    sdsa: Sdsa,
+}
+
+/// The options of one tuning run.
+pub struct TuneArgs {
+    /// Scenario name or file.
+    pub scenario: String,
+    /// SDSA iterations.
+    pub iters: usize,
+    /// Run seed.
+    pub seed: u64,
+    /// Output folder.
+    pub out: PathBuf,
+    /// Bounds file.
+    pub bounds: Option<PathBuf>,
+    /// Objective.
+    pub objective: ObjectiveKind,
+    /// Estimator in the loop.
+    pub estimator: EstimatorKind,
+    /// Start gains (default: the paper's).
+    pub gains: Option<PathBuf>,
+    /// Continue from the checkpoint in `out`.
+    pub resume: bool,
+}
+
+fn write_checkpoint(path: &Path, c: &Checkpoint) -> Result<()> {
+    let tmp = path.with_extension("json.tmp");
+    std::fs::write(&tmp, serde_json::to_vec(c)?).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
+/// Runs the tuning.
+pub fn run(a: TuneArgs) -> Result<()> {
+    // First of all, so that Ctrl-C during the set-up also ends cleanly.
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        // A second handler cannot be installed in one process; the error only means it exists already.
+        let _ = ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst));
+    }
+    let scenario = Scenario::load(&a.scenario)?;
+    if !matches!(scenario.reference, Reference::Step { .. }) {
+        bail!(
+            "scenario `{}` has no step reference: the tuning objective is defined on step responses",
+            scenario.name
+        );
+    }
+    let bounds = match &a.bounds {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            Bounds::from_toml_str(&text, &p.display().to_string()).map_err(anyhow::Error::msg)?
+        }
+        None => Bounds::from_toml_str(DEFAULT_BOUNDS, "gains/bounds.toml").map_err(anyhow::Error::msg)?,
+    };
+    let (start_gains, label) = crate::load_gains(a.gains.as_deref())?;
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let ckpt_path = a.out.join("checkpoint.json");
+    let problem = TuningProblem {
+        scenario: scenario.clone(),
+        base: start_gains.clone(),
+        bounds: bounds.clone(),
+        kind: a.objective,
+        estimator: a.estimator,
+    };
+    let (lo, hi) = problem.bounds();
+    let mut sdsa = if a.resume {
+        let bytes = std::fs::read(&ckpt_path)
+            .with_context(|| format!("--resume: no checkpoint at {}", ckpt_path.display()))?;
+        let c: Checkpoint = serde_json::from_slice(&bytes)
+            .with_context(|| format!("{}: not a tuning checkpoint", ckpt_path.display()))?;
+        if c.scenario != scenario.name
+            || c.objective != a.objective
+            || c.estimator != a.estimator.name()
+            || c.seed != a.seed
+            || c.bounds != bounds
+        {
+            bail!(
+                "{}: the checkpoint is of another run (scenario {}, objective {:?}, estimator {}, seed {}); pass the same options to resume it",
+                ckpt_path.display(),
+                c.scenario,
+                c.objective,
+                c.estimator,
+                c.seed
+            );
+        }
+        println!(
+            "resuming at iteration {} ({} evaluations)",
+            c.sdsa.iteration, c.sdsa.evaluations
+        );
+        let mut s = c.sdsa;
+        s.set_max_iterations(a.iters);
+        s
+    } else {
+        let x0: Vec<f64> = to_vector(&start_gains)
+            .iter()
+            .zip(lo.iter().zip(&hi))
+            .map(|(v, (l, h))| v.clamp(*l, *h))
+            .collect();
+        Sdsa::new(
+            &problem,
+            SdsaConfig {
+                max_iterations: a.iters,
+                ..SdsaConfig::default()
+            },
+            Some(&x0),
+            a.seed,
+        )
+    };
+    let pb = ProgressBar::new(a.iters as u64);
+    pb.set_style(
+        ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} iterations, best {msg}, {elapsed} elapsed, ETA {eta}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    pb.set_position(sdsa.iteration as u64);
+    let started = std::time::Instant::now();
+    let evals_before = sdsa.evaluations;
+    let checkpoint = |s: &Sdsa| Checkpoint {
+        scenario: scenario.name.clone(),
+        objective: a.objective,
+        estimator: a.estimator.name().to_owned(),
+        seed: a.seed,
+        bounds: bounds.clone(),
+        base: start_gains.to_toml_string(),
+        sdsa: s.clone(),
+    };
+    // A checkpoint right away, so even a run stopped in its first iterations can be resumed.
+    write_checkpoint(&ckpt_path, &checkpoint(&sdsa))?;
+    let mut io_error = None;
+    sdsa.run(
+        &problem,
+        |s| {
+            pb.set_position(s.iteration as u64);
+            pb.set_message(format!("{:.4}", s.best().1));
+            if s.iteration % 25 == 0
+                && let Err(e) = write_checkpoint(&ckpt_path, &checkpoint(s))
+            {
+                io_error = Some(e);
+            }
+        },
+        || stop.load(Ordering::SeqCst),
+    );
+    pb.finish();
+    if let Some(e) = io_error {
+        return Err(e);
+    }
+    write_checkpoint(&ckpt_path, &checkpoint(&sdsa))?;
+    let secs = started.elapsed().as_secs_f64();
+    let evals = sdsa.evaluations - evals_before;
+    if stop.load(Ordering::SeqCst) {
+        println!(
+            "stopped at iteration {}: checkpoint {} (continue with --resume)",
+            sdsa.iteration,
+            ckpt_path.display()
+        );
+    }
+    println!(
+        "{evals} evaluations in {secs:.1} s ({:.1} evaluations/s)",
+        evals as f64 / secs.max(1e-9)
+    );
+
+    // Outputs: gains, convergence, before/after.
+    let (best_x, best_f) = sdsa.best();
+    let tuned = from_vector(&start_gains, best_x);
+    let gains_path = a.out.join("tuned.toml");
+    let mut text = format!(
+        "# Tuned by `pida tune {}` (SDSA, {} iterations, {} evaluations, seed {}, objective {:?}, estimator {}).\n# Best objective {best_f}.\n",
+        scenario.name,
+        sdsa.iteration,
+        sdsa.evaluations,
+        a.seed,
+        a.objective,
+        a.estimator.name()
+    );
+    text.push_str(&tuned.to_toml_string());
+    std::fs::write(&gains_path, text).with_context(|| format!("writing {}", gains_path.display()))?;
+    let mut csv = String::from("iteration,best objective\n");
+    for (i, v) in sdsa.history_iteration.iter().enumerate() {
+        let _ = writeln!(csv, "{},{v}", i + 1);
+    }
+    std::fs::write(a.out.join("convergence.csv"), csv).context("writing convergence.csv")?;
+    let mut csv = String::from("evaluation,best objective\n");
+    for (i, v) in sdsa.history_evaluation.iter().enumerate() {
+        let _ = writeln!(csv, "{},{v}", i + 1);
+    }
+    std::fs::write(a.out.join("convergence_evaluations.csv"), csv)
+        .context("writing convergence_evaluations.csv")?;
+    let points: Vec<(f64, f64)> = sdsa
+        .history_iteration
+        .iter()
+        .enumerate()
+        .map(|(i, v)| ((i + 1) as f64, v.max(1e-300).log10()))
+        .collect();
+    crate::plots::panels(
+        &a.out.join("convergence.png"),
+        "Performance of SDSA versus iteration",
+        "iteration",
+        &[crate::plots::Panel {
+            y_label: "log10 best objective".into(),
+            lines: vec![crate::plots::Line {
+                label: "SDSA".into(),
+                color: plotters::style::RGBColor(31, 119, 180),
+                points,
+            }],
+        }],
+    )?;
+    let before = crate::run::fly(&scenario, &start_gains, &label, scenario.seed, a.estimator)?;
+    let after = crate::run::fly(&scenario, &tuned, "tuned", scenario.seed, a.estimator)?;
+    let f_before = problem.cost(&start_gains, scenario.seed);
+    let f_after = problem.cost(&tuned, scenario.seed);
+    let mut table =
+        format!("Objective on the scenario's own seed: {label} {f_before:.4}, tuned {f_after:.4}\n\n");
+    table.push_str(&crate::run::metrics_table(&[&before.metrics, &after.metrics]));
+    let names = variable_names();
+    table.push_str("\n| variable | before | tuned |\n|---|---|---|\n");
+    for ((n, b), t) in names.iter().zip(to_vector(&start_gains)).zip(best_x) {
+        let _ = writeln!(table, "| {n} | {b} | {t} |");
+    }
+    println!("{table}");
+    std::fs::write(a.out.join("tune_metrics.md"), &table).context("writing tune_metrics.md")?;
+    println!(
+        "tuned gains: {} (pida fly {} --gains {})",
+        gains_path.display(),
+        scenario.name,
+        gains_path.display()
+    );
+    Ok(())
+}

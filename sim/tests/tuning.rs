@@ -1,0 +1,53 @@
+//! SDSA on the quadcopter: tuning the step experiment from the paper's gains.
+#![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
+
+use controller::Gains;
+use scenario::Scenario;
+use sim::tuning::{Bounds, DEFAULT_BOUNDS, TuningProblem, from_vector, to_vector};
+use sim::{Episode, EstimatorKind};
+use tuner::objective::ObjectiveKind;
+use tuner::{Sdsa, SdsaConfig};
+
+#[test]
+fn tuning_the_step_lowers_the_objective_and_meets_the_roll_and_pitch_targets() {
+    let step = Scenario::load("step").unwrap();
+    let p = TuningProblem {
+        scenario: step.clone(),
+        base: Gains::paper(),
+        bounds: Bounds::from_toml_str(DEFAULT_BOUNDS, "bounds").unwrap(),
+        kind: ObjectiveKind::Paper,
+        estimator: EstimatorKind::None,
+    };
+    let x0 = to_vector(&Gains::paper());
+    let mut s = Sdsa::new(
+        &p,
+        SdsaConfig {
+            max_iterations: 40,
+            ..SdsaConfig::default()
+        },
+        Some(&x0),
+        1,
+    );
+    s.run(&p, |_| {}, || false);
+    let tuned = from_vector(&Gains::paper(), s.best().0);
+    let (before, after) = (p.cost(&Gains::paper(), step.seed), p.cost(&tuned, step.seed));
+    assert!(after < before, "objective {before} -> {after}");
+    let mut ep = Episode::new(&step, &tuned, step.seed).unwrap();
+    let mut samples = Vec::new();
+    ep.run(|x| samples.push(*x));
+    let m = sim::report::metrics(&step, &tuned, "tuned", step.seed, &samples);
+    for c in &m.channels[..2] {
+        let (os, ts) = (c.overshoot_pct.unwrap(), c.settling_time.unwrap());
+        assert!(
+            os <= 5.0 && ts <= 2.0,
+            "{}: overshoot {os} %, settling {ts} s",
+            c.channel
+        );
+    }
+    // Yaw and altitude: what the actuators allow, reported against the bang-bang bound.
+    for c in &m.channels[2..] {
+        if let (Some(ts), Some(b)) = (c.settling_time, c.settling_bound) {
+            assert!(ts >= b, "{} settled faster than physics allows", c.channel);
+        }
+    }
+}
