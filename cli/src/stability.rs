@@ -19,19 +19,7 @@ fn state_at(at: &str) -> Result<State> {
     }
     let text = std::fs::read_to_string(at).with_context(|| format!("reading {at}"))?;
     let f: File = toml::from_str(&text).with_context(|| format!("{at}: expected an [initial] table"))?;
-    let i = f.initial;
-    let mut s = State::hover(
-        i.position[0],
-        i.position[1],
-        i.altitude,
-        i.attitude_deg[2].to_radians(),
-    );
-    s.x[plant::state::PHI] = i.attitude_deg[0].to_radians();
-    s.x[plant::state::THETA] = i.attitude_deg[1].to_radians();
-    for k in 0..3 {
-        s.x[plant::state::U + k] = i.body_velocity[k];
-        s.x[plant::state::P + k] = i.body_rates[k];
-    }
+    let s = f.initial.to_state();
     anyhow::ensure!(s.is_finite(), "{at}: the state is not finite");
     Ok(s)
 }

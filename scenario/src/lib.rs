@@ -88,6 +88,25 @@ pub struct Initial {
     pub body_rates: [f64; 3],
 }
 
+impl Initial {
+    /// The plant state this describes.
+    pub fn to_state(&self) -> State {
+        let mut s = State::hover(
+            self.position[0],
+            self.position[1],
+            self.altitude,
+            self.attitude_deg[2].to_radians(),
+        );
+        s.x[plant::state::PHI] = self.attitude_deg[0].to_radians();
+        s.x[plant::state::THETA] = self.attitude_deg[1].to_radians();
+        for k in 0..3 {
+            s.x[plant::state::U + k] = self.body_velocity[k];
+            s.x[plant::state::P + k] = self.body_rates[k];
+        }
+        s
+    }
+}
+
 impl Default for Initial {
     fn default() -> Self {
         Self {
@@ -320,20 +339,7 @@ impl Scenario {
 
     /// The initial true state.
     pub fn initial_state(&self) -> State {
-        let i = &self.initial;
-        let mut s = State::hover(
-            i.position[0],
-            i.position[1],
-            i.altitude,
-            i.attitude_deg[2].to_radians(),
-        );
-        s.x[plant::state::PHI] = i.attitude_deg[0].to_radians();
-        s.x[plant::state::THETA] = i.attitude_deg[1].to_radians();
-        for k in 0..3 {
-            s.x[plant::state::U + k] = i.body_velocity[k];
-            s.x[plant::state::P + k] = i.body_rates[k];
-        }
-        s
+        self.initial.to_state()
     }
 
     /// Number of control periods in the run.
