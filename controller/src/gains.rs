@@ -56,8 +56,8 @@ impl Default for PositionGains {
     /// slower than the attitude loops so the cascade does not fight. On the noisy spiral, faster
     /// loops or shorter filters pass the position noise into the roll/pitch references, saturate the
     /// mixer and starve the collective (kp 2, kd 2.4, Tf 0.1: 0.22 m RMSE but the altitude runs away);
-    /// this choice gives about 0.43 m RMSE with the altitude held. 20° tilt keeps the small-angle
-    /// mapping accurate.
+    /// this choice gives about 0.43 m RMSE with the altitude held, 0.18 m with the trajectory's
+    /// acceleration fed forward. 20° tilt keeps the small-angle mapping accurate.
     fn default() -> Self {
         Self {
             enabled: true,

@@ -17,6 +17,9 @@ pub struct Setpoint {
     pub altitude: f64,
     /// North and east position, m, when the reference is a trajectory.
     pub position: Option<[f64; 2]>,
+    /// North and east acceleration of the trajectory, m/s², fed forward by the position loop (which
+    /// otherwise lags a curving path by its own bandwidth).
+    pub acceleration: Option<[f64; 2]>,
 }
 
 /// One step's output.
@@ -149,8 +152,9 @@ impl Controller {
         ];
         let mut att_ref = sp.attitude;
         if let (true, Some([n_ref, e_ref])) = (self.position_enabled, sp.position) {
-            let a_n = self.north.update(n_ref, est.x[plant::state::X], h).u;
-            let a_e = self.east.update(e_ref, est.x[plant::state::Y], h).u;
+            let [ff_n, ff_e] = sp.acceleration.unwrap_or([0.0; 2]);
+            let a_n = self.north.update(n_ref, est.x[plant::state::X], h).u + ff_n;
+            let a_e = self.east.update(e_ref, est.x[plant::state::Y], h).u + ff_e;
             // Small-angle inversion of the thrust direction in the heading frame:
             // forward acceleration = −g·θ, rightward acceleration = g·φ.
             let (s, c) = psi.sin_cos();

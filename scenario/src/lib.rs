@@ -194,6 +194,7 @@ impl Reference {
             attitude: initial.attitude_deg.map(f64::to_radians),
             altitude: initial.altitude,
             position: None,
+            acceleration: None,
         };
         match *self {
             Reference::Hover => hold,
@@ -215,6 +216,7 @@ impl Reference {
                         ],
                         altitude,
                         position: None,
+                        acceleration: None,
                     }
                 }
             }
@@ -228,10 +230,14 @@ impl Reference {
                 // Offsets from the start: subtract the shape's value at t = 0, which is (a, a).
                 let x = a * (3.0 * wt).sin() + a * wt.cos() - a;
                 let y = a * wt.sin() + a * (3.0 * wt).cos() - a;
+                let w2 = omega * omega;
+                let ax = -9.0 * a * w2 * (3.0 * wt).sin() - a * w2 * wt.cos();
+                let ay = -a * w2 * wt.sin() - 9.0 * a * w2 * (3.0 * wt).cos();
                 Setpoint {
                     attitude: [0.0, 0.0, initial.attitude_deg[2].to_radians()],
                     altitude: initial.altitude + climb_rate * t,
                     position: Some([initial.position[0] + x, initial.position[1] + y]),
+                    acceleration: Some([ax, ay]),
                 }
             }
         }

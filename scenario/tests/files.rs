@@ -179,3 +179,34 @@ fn an_unknown_name_lists_the_built_in_scenarios() {
         other => panic!("{other:?}"),
     }
 }
+
+#[test]
+fn the_spiral_acceleration_is_the_second_derivative_of_its_position() {
+    let spiral = Scenario::load("spiral").unwrap();
+    let h = 1e-3;
+    for t in [0.5, 7.3, 31.0, 55.5] {
+        let p = |t: f64| spiral.reference.setpoint(t, &spiral.initial).position.unwrap();
+        let (a, b, c) = (p(t - h), p(t), p(t + h));
+        let acc = spiral
+            .reference
+            .setpoint(t, &spiral.initial)
+            .acceleration
+            .unwrap();
+        for k in 0..2 {
+            let numeric = (a[k] - 2.0 * b[k] + c[k]) / (h * h);
+            assert!(
+                (numeric - acc[k]).abs() < 1e-5,
+                "t = {t}: {numeric} vs {}",
+                acc[k]
+            );
+        }
+    }
+    assert_eq!(
+        Scenario::load("step")
+            .unwrap()
+            .reference
+            .setpoint(5.0, &spiral.initial)
+            .acceleration,
+        None
+    );
+}

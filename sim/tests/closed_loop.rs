@@ -105,7 +105,7 @@ fn the_spiral_is_tracked_with_a_bounded_position_error() {
     let (samples, outcome, m) = fly(&spiral, &Gains::paper(), 1);
     assert_eq!(outcome, Outcome::Completed);
     let rmse = m.position_rmse.unwrap();
-    assert!(rmse < 0.6, "position RMSE {rmse} m");
+    assert!(rmse < 0.3, "position RMSE {rmse} m");
     assert!(m.position_max_error.unwrap() < 1.5);
     let last = samples.last().unwrap();
     assert!(
