@@ -172,56 +172,37 @@ impl Plant {
                 value: thrust_command[i],
             });
         }
-        let p = &self.params;
-        let f = saturate(p, &thrust_command);
-        let act = Actuation::new(p, &f);
-        let mut disturbance = self.disturbance.clone();
-        let mut x = self.state.x;
-        let t_end = self.time + h;
-        let mut t = self.time;
-        while t < t_end {
-            let (seg_end, d) = if p.disturbance_std > 0.0 {
-                let seg_end = next_disturbance_change(p, t).filter(|b| *b < t_end - boundary_tol(p));
-                let seg_end = seg_end.unwrap_or(t_end);
-                let mid = 0.5 * (t + seg_end);
-                let d = if mid < p.disturbance_start {
-                    0.0
-                } else {
-                    // Non-negative and finite: `mid` is past the start and both are finite.
-                    let j = ((mid - p.disturbance_start) / p.disturbance_hold).floor() as u64;
-                    let d = disturbance.value_on_interval(j, p.disturbance_std);
-                    if self.disturbance_active { d } else { 0.0 }
-                };
-                (seg_end, d)
-            } else {
-                (t_end, 0.0)
-            };
-            let len = seg_end - t;
-            let n = (len / p.max_internal_step).ceil().max(1.0);
-            let hs = len / n;
-            for i in 0..n as u64 {
-                x = rk4_step_with(p, &x, &act, d, hs);
-                if !x.iter().all(|v| v.is_finite()) {
-                    return Err(PlantError::NonFiniteState {
-                        time: t + (i + 1) as f64 * hs,
-                    });
-                }
-                // A sub-step can jump across ±90° without landing near it: a sign change of cos θ is
-                // the singularity too.
-                let (c_new, c_old) = (x[THETA].cos(), self.state.x[THETA].cos());
-                if c_new.abs() < MIN_COS_THETA || c_new.signum() != c_old.signum() {
-                    return Err(PlantError::EulerSingularity {
-                        time: t + (i + 1) as f64 * hs,
-                    });
-                }
+        let f = saturate(&self.params, &thrust_command);
+        // The disturbance is advanced in place (no copy of its RNG on the hot path); on error its
+        // three fields are put back, so a refused step still changes nothing.
+        let saved = (
+            self.disturbance.interval,
+            self.disturbance.value,
+            self.disturbance.rng.get_word_pos(),
+        );
+        let result = integrate(
+            &self.params,
+            &mut self.disturbance,
+            self.disturbance_active,
+            &self.state.x,
+            self.time,
+            h,
+            &f,
+        );
+        match result {
+            Ok(x) => {
+                self.state.x = x;
+                self.time += h;
+                self.thrust = f;
+                Ok(())
             }
-            t = seg_end;
+            Err(e) => {
+                self.disturbance.interval = saved.0;
+                self.disturbance.value = saved.1;
+                self.disturbance.rng.set_word_pos(saved.2);
+                Err(e)
+            }
         }
-        self.state.x = x;
-        self.time = t_end;
-        self.thrust = f;
-        self.disturbance = disturbance;
-        Ok(())
     }
 
     /// Samples every sensor from the current true state: true value plus zero-mean normal noise of the
@@ -260,6 +241,64 @@ impl Plant {
             position: pos.then_some(position),
         }
     }
+}
+
+/// Integrates [t0, t0 + h] from `x0` with thrusts `f`: sub-steps no longer than max_internal_step,
+/// split where the disturbance sample changes.
+fn integrate(
+    p: &Params,
+    disturbance: &mut Disturbance,
+    active: bool,
+    x0: &crate::state::StateVector,
+    t0: f64,
+    h: f64,
+    f: &[f64; N_INPUTS],
+) -> Result<crate::state::StateVector, PlantError> {
+    let act = Actuation::new(p, f);
+    let mut x = *x0;
+    let t_end = t0 + h;
+    let mut t = t0;
+    let c_old = x0[THETA].cos();
+    while t < t_end {
+        let (seg_end, d) = if p.disturbance_std > 0.0 {
+            let seg_end = next_disturbance_change(p, t)
+                .filter(|b| *b < t_end - boundary_tol(p))
+                .unwrap_or(t_end);
+            let mid = 0.5 * (t + seg_end);
+            let d = if mid < p.disturbance_start {
+                0.0
+            } else {
+                // Non-negative and finite: `mid` is past the start and both are finite.
+                let j = ((mid - p.disturbance_start) / p.disturbance_hold).floor() as u64;
+                let d = disturbance.value_on_interval(j, p.disturbance_std);
+                if active { d } else { 0.0 }
+            };
+            (seg_end, d)
+        } else {
+            (t_end, 0.0)
+        };
+        let len = seg_end - t;
+        let n = (len / p.max_internal_step).ceil().max(1.0);
+        let hs = len / n;
+        for i in 0..n as u64 {
+            x = rk4_step_with(p, &x, &act, d, hs);
+            if !x.iter().all(|v| v.is_finite()) {
+                return Err(PlantError::NonFiniteState {
+                    time: t + (i + 1) as f64 * hs,
+                });
+            }
+            // A sub-step can jump across ±90° without landing near it: a sign change of cos θ is the
+            // singularity too.
+            let c_new = x[THETA].cos();
+            if c_new.abs() < MIN_COS_THETA || c_new.signum() != c_old.signum() {
+                return Err(PlantError::EulerSingularity {
+                    time: t + (i + 1) as f64 * hs,
+                });
+            }
+        }
+        t = seg_end;
+    }
+    Ok(x)
 }
 
 /// Tolerance for "this time is on a disturbance boundary", so that accumulated rounding in t never
