@@ -87,34 +87,7 @@ enum Command {
     },
     /// Tune the PIDA gains with SDSA on a step scenario (Ctrl-C writes a checkpoint; --resume
     /// continues it).
-    Tune {
-        /// Scenario name or file (its reference must be a step).
-        scenario: String,
-        /// SDSA iterations (the paper's i_max).
-        #[arg(long, default_value_t = 979)]
-        iters: usize,
-        /// Seed of the run (SDSA's draws and every candidate's episode).
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// Output folder.
-        #[arg(long, default_value = "results/tune")]
-        out: PathBuf,
-        /// Bounds file (default: the shipped gains/bounds.toml).
-        #[arg(long)]
-        bounds: Option<PathBuf>,
-        /// Objective: paper, one-sided, itae.
-        #[arg(long, default_value = "paper")]
-        objective: String,
-        /// Estimator in the loop: none, kf, ekf, pf, gf.
-        #[arg(long, default_value = "none")]
-        estimator: EstimatorKind,
-        /// Start gains (default: the shipped gains/paper.toml).
-        #[arg(long)]
-        gains: Option<PathBuf>,
-        /// Continue from the checkpoint in the output folder.
-        #[arg(long)]
-        resume: bool,
-    },
+    Tune(tune::TuneArgs),
     /// Benchmarks: `estimators` (UNGM and the quadcopter experiments, every filter).
     Bench {
         /// What to benchmark.
@@ -239,35 +212,7 @@ fn run_cli(cli: Cli) -> Result<()> {
             what: BenchWhat::Tuners,
             out,
         } => bench::tuners(&out)?,
-        Command::Tune {
-            scenario,
-            iters,
-            seed,
-            out,
-            bounds,
-            objective,
-            estimator,
-            gains,
-            resume,
-        } => {
-            let objective = match objective.as_str() {
-                "paper" => tuner::objective::ObjectiveKind::Paper,
-                "one-sided" => tuner::objective::ObjectiveKind::OneSided,
-                "itae" => tuner::objective::ObjectiveKind::Itae,
-                other => bail!("unknown objective `{other}`: one of paper, one-sided, itae"),
-            };
-            tune::run(tune::TuneArgs {
-                scenario,
-                iters,
-                seed,
-                out,
-                bounds,
-                objective,
-                estimator,
-                gains,
-                resume,
-            })?;
-        }
+        Command::Tune(args) => tune::run(args)?,
         Command::Fly {
             scenarios,
             all,

@@ -26,26 +26,41 @@ struct Checkpoint {
     sdsa: Sdsa,
 }
 
-/// The options of one tuning run.
+/// The options of one tuning run (the `pida tune` arguments).
+#[derive(clap::Args)]
 pub struct TuneArgs {
-    /// Scenario name or file.
+    /// Scenario name or file (its reference must be a step).
     pub scenario: String,
-    /// SDSA iterations.
+    /// SDSA iterations (the paper's i_max).
+    #[arg(long, default_value_t = 979)]
     pub iters: usize,
-    /// Run seed.
+    /// Seed of the run (SDSA's draws and every candidate's episode).
+    #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Output folder.
+    #[arg(long, default_value = "results/tune")]
     pub out: PathBuf,
-    /// Bounds file.
+    /// Bounds file (default: the shipped gains/bounds.toml).
+    #[arg(long)]
     pub bounds: Option<PathBuf>,
-    /// Objective.
+    /// Objective: paper, one-sided, itae.
+    #[arg(long, default_value = "paper", value_parser = parse_objective)]
     pub objective: ObjectiveKind,
-    /// Estimator in the loop.
+    /// Estimator in the loop: none, kf, ekf, pf, gf.
+    #[arg(long, default_value = "none")]
     pub estimator: EstimatorKind,
-    /// Start gains (default: the paper's).
+    /// Start gains (default: the shipped gains/paper.toml).
+    #[arg(long)]
     pub gains: Option<PathBuf>,
-    /// Continue from the checkpoint in `out`.
+    /// Continue from the checkpoint in the output folder.
+    #[arg(long)]
     pub resume: bool,
+}
+
+/// The objective by its serde (kebab-case) name, so the CLI and checkpoints spell it the same way.
+fn parse_objective(s: &str) -> Result<ObjectiveKind, String> {
+    serde_json::from_value(serde_json::Value::String(s.to_owned()))
+        .map_err(|_| format!("unknown objective `{s}`: one of paper, one-sided, itae"))
 }
 
 fn write_checkpoint(path: &Path, c: &Checkpoint) -> Result<()> {
