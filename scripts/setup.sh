@@ -18,8 +18,8 @@ if ! ls /usr/lib/llvm-*/lib/libclang.so* /usr/lib/x86_64-linux-gnu/libclang-*.so
 fi
 
 # The Python FMI hosts the tests use (fmpy, libcosimpy), in a venv of the project's own.
-PY_REQS="FMPy==0.3.32 libcosimpy==0.0.6 numpy"
-if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c "import fmpy, libcosimpy" >/dev/null 2>&1; then
+PY_REQS="FMPy==0.3.32 libcosimpy==0.0.6 eclipse-zenoh==1.10.2 numpy"
+if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c "import fmpy, libcosimpy, zenoh" >/dev/null 2>&1; then
     echo "setup: creating .venv with $PY_REQS"
     python3 -m venv .venv
     .venv/bin/pip install -q --disable-pip-version-check $PY_REQS

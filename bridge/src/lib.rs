@@ -2,11 +2,67 @@
 //!
 //! Job: the wire protocol (documented in `docs/protocol.md`), the coordinator that hosts any FMI 2.0
 //! CS FMU and drives step k in lockstep (y_k → estimator → controller → fmi2DoStep), and the generic
-//! peer runtime that serves any component implementing the in-process component trait.
+//! peer runtime that serves any component implementing the in-process component traits of
+//! `sim::component`.
 //!
-//! May depend on: zenoh, an FMI host layer (fmi / libloading) and serde. It knows messages and FMI,
-//! not quadcopter maths: components come from the algorithm crates through the CLI.
-//!
-//! Status: the crate exists so the workspace shows the architecture; the lockstep lands with the
-//! zenoh issue (issue 7).
+//! May depend on: zenoh, the FMI host layer of `fmu` (the one crate with `unsafe`), serde, and `sim`
+//! for the component traits and the record type. It knows messages and FMI, not quadcopter maths:
+//! the components come from the algorithm crates; the reference r_k comes from the scenario.
 #![forbid(unsafe_code)]
+
+pub mod coordinator;
+pub mod mapping;
+pub mod net;
+pub mod peer;
+pub mod protocol;
+
+pub use coordinator::{CoordinatorOptions, Report, RunOutcome, coordinate};
+pub use mapping::{Mapping, RunConfig};
+pub use net::ZenohOptions;
+pub use peer::{PeerOptions, PeerReport, join, serve_controller, serve_estimator};
+pub use protocol::{Rejected, Role, Setup, VERSION};
+
+/// Why a lockstep run or a peer failed.
+#[derive(Debug, thiserror::Error)]
+pub enum BridgeError {
+    /// zenoh refused an operation.
+    #[error("zenoh: {0}")]
+    Zenoh(String),
+    /// A run config, mapping or option is wrong.
+    #[error("configuration: {0}")]
+    Config(String),
+    /// The hosted FMU failed.
+    #[error("FMU: {0}")]
+    Fmu(String),
+    /// The run could not start: a peer is missing or never reachable.
+    #[error("start-up: {0}")]
+    Startup(String),
+    /// The coordinator refused this peer (version, duplicate role, run id).
+    #[error("refused by the coordinator: {0}")]
+    Refused(String),
+    /// A peer failed or its coordinator went away.
+    #[error("peer: {0}")]
+    Peer(String),
+    /// A message could not be encoded (a non-finite number: JSON has none).
+    #[error("encoding: {0}")]
+    Encode(String),
+    /// The run stopped because a peer died or fell silent.
+    #[error("run aborted at step {k} (t = {t} s): {role} `{name}`: {why}")]
+    Aborted {
+        /// The peer's role.
+        role: Role,
+        /// Its name.
+        name: String,
+        /// The step awaited.
+        k: u64,
+        /// Its time, s.
+        t: f64,
+        /// What happened.
+        why: String,
+    },
+}
+
+/// Maps a zenoh error into [`BridgeError::Zenoh`] with what was being done.
+pub(crate) fn zerr(what: &'static str) -> impl Fn(zenoh::Error) -> BridgeError {
+    move |e| BridgeError::Zenoh(format!("{what}: {e}"))
+}

@@ -54,11 +54,15 @@ pub fn estimators(out: &Path) -> Result<()> {
         });
     }
     let gains = Gains::paper();
+    let in_process = crate::lockstep::LockstepArgs {
+        transport: crate::lockstep::Transport::InProcess,
+        ..Default::default()
+    };
     let mut quad = Vec::new();
     for name in ["step", "spiral"] {
         let sc = Scenario::load(name)?;
         for kind in EstimatorKind::ALL {
-            let f = crate::run::fly(&sc, &gains, kind.name(), sc.seed, kind)?;
+            let f = crate::run::fly(&sc, &gains, kind.name(), sc.seed, kind, &in_process)?;
             let rm = |g: &dyn Fn(&sim::Sample) -> f64| {
                 (f.samples.iter().map(|s| g(s).powi(2)).sum::<f64>() / f.samples.len() as f64).sqrt()
             };

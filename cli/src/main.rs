@@ -7,6 +7,7 @@
 //! May depend on: every workspace crate. Nothing depends on it.
 
 mod bench;
+mod lockstep;
 mod plots;
 mod run;
 mod stability;
@@ -18,8 +19,8 @@ use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use controller::Gains;
 use scenario::{BUILTIN, Scenario};
+use sim::EstimatorKind;
 use sim::report::RunMetrics;
-use sim::{EstimatorKind, Outcome};
 
 /// Co-simulation of the PIDA quadcopter flight stack.
 #[derive(Parser)]
@@ -40,6 +41,9 @@ enum Command {
         /// Seed for every random draw (default: each scenario's own seed).
         #[arg(long)]
         seed: Option<u64>,
+        /// Transport and zenoh options.
+        #[command(flatten)]
+        lockstep: lockstep::LockstepArgs,
     },
     /// Package the plant as an FMI 2.0 Co-Simulation FMU (`cargo build --release -p fmu` first, or
     /// use scripts/fmu.sh which does both).
@@ -84,6 +88,9 @@ enum Command {
         /// Results folder (created if missing).
         #[arg(long, default_value = "results")]
         out: PathBuf,
+        /// Transport and zenoh options.
+        #[command(flatten)]
+        lockstep: lockstep::LockstepArgs,
     },
     /// Tune the PIDA gains with SDSA on a step scenario (Ctrl-C writes a checkpoint; --resume
     /// continues it).
@@ -132,19 +139,27 @@ pub(crate) fn load_gains(path: Option<&Path>) -> Result<(Gains, String)> {
 
 fn run_cli(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Paper { out, seed } => {
+        Command::Paper { out, seed, lockstep } => {
             let (gains, label) = load_gains(None)?;
             let all: Vec<String> = BUILTIN.iter().map(|(n, _)| (*n).to_owned()).collect();
-            let mut metrics = fly_many(&all, &gains, &label, seed, &out, EstimatorKind::None)?;
+            let mut metrics = fly_many(&all, &gains, &label, seed, &out, EstimatorKind::None, &lockstep)?;
             let closed: Vec<String> = vec!["step".into(), "spiral".into()];
-            metrics.extend(fly_many(&closed, &gains, &label, seed, &out, EstimatorKind::Gf)?);
+            metrics.extend(fly_many(
+                &closed,
+                &gains,
+                &label,
+                seed,
+                &out,
+                EstimatorKind::Gf,
+                &lockstep,
+            )?);
             let mut overlays = Vec::new();
             for name in &closed {
                 // PIDA vs PIDA-GF (paper Figs. 7-11).
                 let sc = Scenario::load(name)?;
                 let s = seed.unwrap_or(sc.seed);
-                let raw = run::fly(&sc, &gains, &label, s, EstimatorKind::None)?;
-                let gf = run::fly(&sc, &gains, &label, s, EstimatorKind::Gf)?;
+                let raw = run::fly(&sc, &gains, &label, s, EstimatorKind::None, &lockstep)?.complete()?;
+                let gf = run::fly(&sc, &gains, &label, s, EstimatorKind::Gf, &lockstep)?.complete()?;
                 let f = out.join(format!("{name}_overlay_gf.png"));
                 plots::overlay(
                     &f,
@@ -166,14 +181,17 @@ fn run_cli(cli: Cli) -> Result<()> {
             let step = Scenario::load("step")?;
             let seed_step = seed.unwrap_or(step.seed);
             let literal_gains = Gains::paper_literal();
-            let ours = run::fly(&step, &gains, &label, seed_step, EstimatorKind::None)?;
+            let ours =
+                run::fly(&step, &gains, &label, seed_step, EstimatorKind::None, &lockstep)?.complete()?;
             let literal = run::fly(
                 &step,
                 &literal_gains,
                 "paper-literal",
                 seed_step,
                 EstimatorKind::None,
-            )?;
+                &lockstep,
+            )?
+            .complete()?;
             let f = out.join("step_overlay_derivative_mode.png");
             plots::overlay(
                 &f,
@@ -220,6 +238,7 @@ fn run_cli(cli: Cli) -> Result<()> {
             seed,
             estimator,
             out,
+            lockstep,
         } => {
             let (gains, label) = load_gains(gains.as_deref())?;
             let names: Vec<String> = if all {
@@ -229,7 +248,7 @@ fn run_cli(cli: Cli) -> Result<()> {
             } else {
                 scenarios
             };
-            let metrics = fly_many(&names, &gains, &label, seed, &out, estimator)?;
+            let metrics = fly_many(&names, &gains, &label, seed, &out, estimator, &lockstep)?;
             write_metrics(&out, &metrics)?;
             println!("results written to {}", out.display());
         }
@@ -245,6 +264,7 @@ fn fly_many(
     seed: Option<u64>,
     out: &Path,
     estimator: EstimatorKind,
+    lockstep: &lockstep::LockstepArgs,
 ) -> Result<Vec<RunMetrics>> {
     let scenarios = names
         .iter()
@@ -262,27 +282,60 @@ fn fly_many(
                 format!("{label}+{}", e.name()),
             ),
         };
-        let flight = run::fly(scenario, gains, &variant, seed, estimator)?;
+        let flight = run::fly(scenario, gains, &variant, seed, estimator, lockstep)?;
         let csv = out.join(format!("{stem}.csv"));
+        let partial = out.join(format!("{stem}.incomplete.csv"));
+        let why = out.join(format!("{stem}.incomplete.txt"));
+        if let run::End::Aborted(e) = &flight.end {
+            // Keep what was recorded, under a name no one mistakes for a finished run.
+            run::write_csv(&partial, &flight.samples)?;
+            std::fs::write(
+                &why,
+                format!(
+                    "incomplete: {} of {} samples\n{e}\n",
+                    flight.samples.len(),
+                    scenario.steps() + 1
+                ),
+            )?;
+            let _ = std::fs::remove_file(&csv);
+            bail!(
+                "{}: {e}; the {} samples recorded are in {} (marked incomplete)",
+                scenario.name,
+                flight.samples.len(),
+                partial.display()
+            );
+        }
+        let _ = std::fs::remove_file(&partial);
+        let _ = std::fs::remove_file(&why);
         run::write_csv(&csv, &flight.samples)?;
         let figures = plots::flight_figures(out, &stem, &stem, &flight.samples)?;
         let json = out.join(format!("{stem}_metrics.json"));
         std::fs::write(&json, serde_json::to_string_pretty(&flight.metrics)?)
             .with_context(|| format!("writing {}", json.display()))?;
-        match &flight.outcome {
-            Outcome::Completed => println!(
-                "{}: {} steps, seed {seed}: {}",
+        let via = match &flight.lockstep {
+            Some(r) => format!(
+                " (zenoh lockstep, run {}, {:.2} s wall, {} refused)",
+                r.run,
+                r.wall.as_secs_f64(),
+                r.rejected.total()
+            ),
+            None => " (in-process)".to_owned(),
+        };
+        match &flight.end {
+            run::End::Completed => println!(
+                "{}: {} steps, seed {seed}{via}: {}",
                 scenario.name,
                 scenario.steps(),
                 csv.display()
             ),
-            Outcome::Stopped { t, reason } => {
+            run::End::Stopped { t, reason } => {
                 println!(
-                    "{}: stopped at t = {t} s ({reason}); the record up to there is kept: {}",
+                    "{}: stopped at t = {t} s ({reason}){via}; the record up to there is kept: {}",
                     scenario.name,
                     csv.display()
                 )
             }
+            run::End::Aborted(_) => {}
         }
         println!("  figures: {}", figures.join(", "));
         all.push(flight.metrics);

@@ -6,39 +6,99 @@ use std::io::BufWriter;
 use std::path::Path;
 
 use anyhow::{Context, Result};
+use bridge::RunOutcome;
 use controller::Gains;
 use plant::STATE_NAMES;
 use scenario::Scenario;
 use sim::report::{RunMetrics, metrics};
 use sim::{Episode, EstimatorKind, Outcome, Sample};
 
+use crate::lockstep::{LockstepArgs, Transport};
+
+/// How a flight ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum End {
+    /// Every step ran.
+    Completed,
+    /// The plant refused a step (e.g. the Euler singularity); the record up to it is kept.
+    Stopped {
+        /// Time of the refused step, s.
+        t: f64,
+        /// Why.
+        reason: String,
+    },
+    /// The lockstep run failed (a peer died or fell silent); the record is incomplete.
+    Aborted(String),
+}
+
 /// A finished flight.
 pub struct Flight {
-    /// Every sample, steps 0..=N.
+    /// Every sample, steps 0..=N (fewer when stopped or aborted).
     pub samples: Vec<Sample>,
     /// Metrics.
     pub metrics: RunMetrics,
     /// How it ended.
-    pub outcome: Outcome,
+    pub end: End,
+    /// The lockstep run's report (zenoh transport only).
+    pub lockstep: Option<bridge::Report>,
 }
 
-/// Flies `scenario` with `gains`, `seed` and `estimator` in the slot.
+impl Flight {
+    /// The flight, or an error if it was aborted (for callers that need a whole record).
+    pub fn complete(self) -> Result<Self> {
+        match &self.end {
+            End::Aborted(e) => anyhow::bail!("{e}"),
+            _ => Ok(self),
+        }
+    }
+}
+
+/// Flies `scenario` with `gains`, `seed` and `estimator` in the slot, over `transport`.
 pub fn fly(
     scenario: &Scenario,
     gains: &Gains,
     label: &str,
     seed: u64,
     estimator: EstimatorKind,
+    lockstep: &LockstepArgs,
 ) -> Result<Flight> {
-    let mut episode = Episode::with_estimator(scenario, gains, seed, estimator)?;
     let mut samples = Vec::with_capacity(scenario.steps() as usize + 1);
-    let outcome = episode.run(|s| samples.push(*s));
+    let (end, us, report) = match lockstep.transport {
+        Transport::InProcess => {
+            let mut episode = Episode::with_estimator(scenario, gains, seed, estimator)?;
+            let end = match episode.run(|s| samples.push(*s)) {
+                Outcome::Completed => End::Completed,
+                Outcome::Stopped { t, reason } => End::Stopped {
+                    t,
+                    reason: reason.to_string(),
+                },
+            };
+            (end, Some(episode.estimator_seconds_per_update() * 1e6), None)
+        }
+        Transport::Zenoh => {
+            match crate::lockstep::fly_local(scenario, gains, seed, estimator, lockstep, |s| samples.push(*s))
+            {
+                Ok(r) => {
+                    let end = match &r.outcome {
+                        RunOutcome::Completed => End::Completed,
+                        RunOutcome::Stopped { t, reason } => End::Stopped {
+                            t: *t,
+                            reason: reason.clone(),
+                        },
+                    };
+                    (end, None, Some(r))
+                }
+                Err(e) => (End::Aborted(format!("{e:#}")), None, None),
+            }
+        }
+    };
     let mut metrics = metrics(scenario, gains, label, seed, &samples);
-    metrics.estimator_us_per_update = Some(episode.estimator_seconds_per_update() * 1e6);
+    metrics.estimator_us_per_update = us;
     Ok(Flight {
         samples,
         metrics,
-        outcome,
+        end,
+        lockstep: report,
     })
 }
 

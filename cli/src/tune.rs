@@ -246,8 +246,20 @@ pub fn run(a: TuneArgs) -> Result<()> {
             }],
         }],
     )?;
-    let before = crate::run::fly(&scenario, &start_gains, &label, scenario.seed, a.estimator)?;
-    let after = crate::run::fly(&scenario, &tuned, "tuned", scenario.seed, a.estimator)?;
+    // The tuner's own transport: the same in-process loop it scored the candidates with.
+    let direct = crate::lockstep::LockstepArgs {
+        transport: crate::lockstep::Transport::InProcess,
+        ..Default::default()
+    };
+    let before = crate::run::fly(
+        &scenario,
+        &start_gains,
+        &label,
+        scenario.seed,
+        a.estimator,
+        &direct,
+    )?;
+    let after = crate::run::fly(&scenario, &tuned, "tuned", scenario.seed, a.estimator, &direct)?;
     let f_before = problem.cost(&start_gains, scenario.seed);
     let f_after = problem.cost(&tuned, scenario.seed);
     let mut table =

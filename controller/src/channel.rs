@@ -57,7 +57,7 @@ pub enum AntiWindup {
 }
 
 /// The terms of one update, for logging and tests.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize, Default)]
 pub struct ChannelOutput {
     /// The output after the limits.
     pub u: f64,

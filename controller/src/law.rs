@@ -23,7 +23,7 @@ pub struct Setpoint {
 }
 
 /// One step's output.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Command {
     /// Rotor thrusts F1..F4 after the mixer, N.
     pub thrust: [f64; 4],

@@ -12,7 +12,7 @@ pub struct Mixer {
 }
 
 /// What the mixer produced.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Mixed {
     /// Rotor thrusts F1..F4, N, each in [0, F_max].
     pub thrust: [f64; 4],

@@ -14,15 +14,17 @@
 #![forbid(unsafe_code)]
 
 pub mod axis;
+pub mod component;
 pub mod report;
 pub mod stability;
 pub mod tuning;
 
-use controller::{Command, Controller, Gains, Setpoint};
-use estimator::quad::{AltitudeModel, MEAS_DIM, QuadModel, to_state, to_vector};
-use estimator::{Estimator, Genetic, GfConfig, Kalman, Meas, Particle, PassThrough};
-use plant::{Measurement, Plant, PlantError, State, hover_trim};
-use scenario::{Control, Scenario};
+pub use component::{
+    ControllerComponent, ControllerSlot, Decision, EstimatorComponent, EstimatorSlot, LOOP_PARTICLES,
+};
+use controller::{Command, Gains, Setpoint};
+use plant::{Measurement, Plant, PlantError, State};
+use scenario::Scenario;
 
 /// Which estimator fills the slot between the sensors and the controller.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -64,24 +66,6 @@ impl std::str::FromStr for EstimatorKind {
             .find(|k| k.name() == s)
             .ok_or_else(|| format!("unknown estimator `{s}`: one of none, kf, ekf, pf, gf"))
     }
-}
-
-/// Particles of the PF in the loop: as many model propagations per step as the GF's default
-/// population, so the two compare at equal model evaluations.
-pub const LOOP_PARTICLES: usize = 40;
-
-/// Standard deviation of the filters' initial estimate: position, velocity, attitude, rates.
-const INITIAL_STD: [f64; 12] = [
-    0.05, 0.05, 0.05, 0.05, 0.05, 0.05, 0.005, 0.005, 0.005, 0.01, 0.01, 0.01,
-];
-
-enum Slot {
-    None(PassThrough),
-    Altitude {
-        kf: Box<Kalman<AltitudeModel>>,
-        raw: PassThrough,
-    },
-    Full(Box<dyn Estimator>),
 }
 
 /// Why an episode could not start.
@@ -135,17 +119,13 @@ pub enum Outcome {
     },
 }
 
-/// One closed-loop run of a scenario.
-pub struct Episode {
+/// One closed-loop run of a scenario, in process: the native plant and the two components called
+/// directly.
+pub struct Episode<E = EstimatorSlot, C = ControllerSlot> {
     plant: Plant,
-    estimator: Slot,
-    z: [f64; MEAS_DIM],
-    present: [bool; MEAS_DIM],
-    estimator_time: std::time::Duration,
-    estimator_updates: u64,
-    controller: Option<Controller>,
+    estimator: E,
+    controller: C,
     scenario: Scenario,
-    trim: [f64; 4],
     k: u64,
 }
 
@@ -164,55 +144,39 @@ impl Episode {
         seed: u64,
         kind: EstimatorKind,
     ) -> Result<Self, SimError> {
-        let params = scenario.plant_params();
-        let initial = scenario.initial_state();
-        let plant = Plant::new(params.clone(), initial, seed).map_err(|source| SimError::Plant {
-            scenario: scenario.name.clone(),
-            source,
-        })?;
-        let controller = match scenario.control {
-            Control::None => None,
-            Control::Pida => Some(Controller::new(gains, &params)),
-        };
-        let est_seed = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(0xE57);
-        let x0 = initial.x.as_slice();
-        let model = QuadModel::new(&params, scenario.period);
-        let estimator = match kind {
-            EstimatorKind::None => Slot::None(PassThrough::new(initial)),
-            EstimatorKind::Kf => Slot::Altitude {
-                kf: Box::new(Kalman::new(
-                    AltitudeModel::new(&params, scenario.period),
-                    "kf",
-                    &[initial.altitude(), 0.0],
-                    &[0.05, 0.05],
-                )),
-                raw: PassThrough::new(initial),
-            },
-            EstimatorKind::Ekf => Slot::Full(Box::new(Kalman::new(model, "ekf", x0, &INITIAL_STD))),
-            EstimatorKind::Pf => Slot::Full(Box::new(Particle::new(
-                model,
-                LOOP_PARTICLES,
-                x0,
-                &INITIAL_STD,
-                est_seed,
-            ))),
-            EstimatorKind::Gf => Slot::Full(Box::new(Genetic::new(
-                model,
-                GfConfig::default(),
-                x0,
-                &INITIAL_STD,
-                est_seed,
-            ))),
-        };
+        Self::with_components(
+            scenario,
+            seed,
+            EstimatorSlot::new(scenario, seed, kind),
+            ControllerSlot::new(scenario, gains),
+        )
+    }
+
+    /// Mean wall time per estimator update, s (0 before the first).
+    pub fn estimator_seconds_per_update(&self) -> f64 {
+        self.estimator.seconds_per_update()
+    }
+}
+
+impl<E: EstimatorComponent, C: ControllerComponent> Episode<E, C> {
+    /// An episode of `scenario` on the native plant seeded with `seed`, with any components.
+    pub fn with_components(
+        scenario: &Scenario,
+        seed: u64,
+        estimator: E,
+        controller: C,
+    ) -> Result<Self, SimError> {
+        let plant =
+            Plant::new(scenario.plant_params(), scenario.initial_state(), seed).map_err(|source| {
+                SimError::Plant {
+                    scenario: scenario.name.clone(),
+                    source,
+                }
+            })?;
         Ok(Self {
-            trim: hover_trim(&params),
-            estimator,
-            z: [0.0; MEAS_DIM],
-            present: [false; MEAS_DIM],
-            estimator_time: std::time::Duration::ZERO,
-            estimator_updates: 0,
-            controller,
             plant,
+            estimator,
+            controller,
             scenario: scenario.clone(),
             k: 0,
         })
@@ -240,13 +204,11 @@ impl Episode {
         let truth = *self.plant.state();
         let disturbance = self.plant.roll_disturbance();
         let measurement = self.plant.measure();
-        let estimate = self.estimate(&measurement);
+        let estimate = self
+            .estimator
+            .estimate(self.k, &measurement, &self.plant.applied_thrust());
         let setpoint = self.scenario.reference.setpoint(t, &self.scenario.initial);
-        let command = self
-            .controller
-            .as_mut()
-            .map(|c| c.step(&setpoint, &estimate, self.scenario.period));
-        let thrust = command.map_or(self.trim, |c| c.thrust);
+        let decision = self.controller.control(self.k, t, &setpoint, &estimate);
         Sample {
             k: self.k,
             t,
@@ -254,64 +216,10 @@ impl Episode {
             truth,
             measurement,
             estimate,
-            command,
-            thrust,
+            command: decision.command,
+            thrust: decision.thrust,
             disturbance,
         }
-    }
-
-    /// Mean wall time per estimator update, s (0 before the first).
-    pub fn estimator_seconds_per_update(&self) -> f64 {
-        if self.estimator_updates == 0 {
-            0.0
-        } else {
-            self.estimator_time.as_secs_f64() / self.estimator_updates as f64
-        }
-    }
-
-    /// x̂_k: predict with the thrust the plant applied over the last period, then update with y_k.
-    fn estimate(&mut self, m: &Measurement) -> State {
-        let started = std::time::Instant::now();
-        let u = self.plant.applied_thrust();
-        let first = self.k == 0;
-        let x = match &mut self.estimator {
-            Slot::None(p) => p.update(m),
-            Slot::Altitude { kf, raw } => {
-                let mut s = raw.update(m);
-                if !first {
-                    // Vertical acceleration from the applied thrust and the measured attitude.
-                    let p = self.plant.params();
-                    let (phi, theta) = (s.x[plant::state::PHI], s.x[plant::state::THETA]);
-                    let a = u.iter().sum::<f64>() * phi.cos() * theta.cos() / p.mass - p.gravity;
-                    kf.predict(&[a]);
-                }
-                let present = [m.altitude.is_some()];
-                let z = [m.altitude.unwrap_or(0.0)];
-                kf.update(Some(Meas {
-                    z: &z,
-                    present: &present,
-                }));
-                let e = kf.estimate();
-                s.x[plant::state::Z] = -e[0];
-                // Level-flight reading of the vertical speed: w ≈ −ḣ.
-                s.x[plant::state::W] = -e[1];
-                s
-            }
-            Slot::Full(f) => {
-                if !first {
-                    f.predict(&u);
-                }
-                to_vector(m, &mut self.z, &mut self.present);
-                f.update(Some(Meas {
-                    z: &self.z,
-                    present: &self.present,
-                }));
-                to_state(f.estimate())
-            }
-        };
-        self.estimator_time += started.elapsed();
-        self.estimator_updates += 1;
-        x
     }
 
     /// Runs the scenario to its end, handing every sample to `on_sample`: steps 0..N−1 and a final

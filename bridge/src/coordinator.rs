@@ -1,0 +1,781 @@
+//! The coordinator: hosts an FMI 2.0 CS FMU, owns simulation time, and drives the estimator and the
+//! controller peers in lockstep.
+//!
+//! Topology (chosen by measurement, see `pida bench lockstep`): a chain. Per step k the coordinator
+//! publishes r_k (to the controller) and y_k (to the estimator); the estimator publishes x̂_k, which
+//! the controller and the coordinator both take; the controller publishes u_k. The sequential path is
+//! three one-way hops (y → x̂ → u), against four for a hub where the coordinator relays x̂.
+
+use std::collections::HashMap;
+use std::path::Path;
+use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, channel};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use fmu::host::{Fmu, Instance};
+use plant::{Measurement, State, StateVector};
+use sim::Sample;
+use zenoh::Session;
+use zenoh::Wait;
+use zenoh::qos::CongestionControl;
+use zenoh::sample::SampleKind;
+
+use crate::mapping::Mapping;
+use crate::protocol::{
+    ControlMsg, EstimateMsg, Join, Keys, Kind, MeasurementMsg, ReferenceMsg, Reject, Rejected, Role, Setup,
+    TelemetryMsg, VERSION, Welcome, check_run_id, decode, encode,
+};
+use crate::{BridgeError, zerr};
+
+/// Time-outs and identity of a run.
+#[derive(Debug, Clone)]
+pub struct CoordinatorOptions {
+    /// Run id: every key lies under `pida/<run>/`.
+    pub run: String,
+    /// Longest wait for any reply during the run.
+    pub timeout: Duration,
+    /// Longest wait for the peers to join before step 0.
+    pub startup_timeout: Duration,
+    /// Publish a telemetry record per step.
+    pub telemetry: bool,
+}
+
+impl CoordinatorOptions {
+    /// Run `run` with the default time-outs (5 s per reply, 30 s to start).
+    pub fn new(run: &str) -> Self {
+        Self {
+            run: run.to_owned(),
+            timeout: Duration::from_secs(5),
+            startup_timeout: Duration::from_secs(30),
+            telemetry: true,
+        }
+    }
+}
+
+/// How a run that did not fail ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RunOutcome {
+    /// Every step ran.
+    Completed,
+    /// The FMU refused a step (fmi2Discard); what ran before is kept.
+    Stopped {
+        /// Time of the refused step, s.
+        t: f64,
+        /// What the FMU logged.
+        reason: String,
+    },
+}
+
+/// What a run did.
+#[derive(Debug, Clone)]
+pub struct Report {
+    /// The run id.
+    pub run: String,
+    /// Samples handed to the caller (steps 0..=N when completed).
+    pub samples: u64,
+    /// How it ended.
+    pub outcome: RunOutcome,
+    /// Messages refused, by reason.
+    pub rejected: Rejected,
+    /// The peers that took part: role and name.
+    pub peers: Vec<(Role, String)>,
+    /// Joins refused (second peer for a role, wrong version, malformed).
+    pub refused_joins: Vec<String>,
+    /// The hosted FMU's GUID.
+    pub guid: String,
+    /// Wall time of the stepping (after every peer was ready).
+    pub wall: Duration,
+}
+
+enum Event {
+    Estimate(Vec<u8>),
+    Control(Vec<u8>),
+    Alive(String, bool),
+    Joined(Role, String),
+    Matching,
+}
+
+/// The FMU and the value references of the mapped signals.
+struct Hosted<'a> {
+    inst: Instance<'a>,
+    thrust: Vec<u32>,
+    /// measurement (10), then truth (12 or 0), applied (4 or 0), disturbance (1 or 0).
+    reals: Vec<u32>,
+    values: Vec<f64>,
+    valid: Vec<u32>,
+    n_truth: usize,
+    n_applied: usize,
+    has_disturbance: bool,
+    last_thrust: [f64; 4],
+}
+
+/// Reads of one step.
+struct Outputs {
+    measurement: Measurement,
+    truth: State,
+    applied: [f64; 4],
+    disturbance: f64,
+}
+
+impl<'a> Hosted<'a> {
+    fn start(fmu: &'a Fmu, m: &Mapping, setup: &Setup, run: &str) -> Result<Self, BridgeError> {
+        let vr = |n: &str| fmu.vr(n).map_err(|e| BridgeError::Fmu(format!("mapping: {e}")));
+        let vrs = |ns: &[String]| ns.iter().map(|n| vr(n)).collect::<Result<Vec<_>, _>>();
+        let thrust = vrs(&m.thrust)?;
+        let mut reals = vrs(&m.measurement)?;
+        reals.extend(vrs(&m.truth)?);
+        reals.extend(vrs(&m.applied_thrust)?);
+        if let Some(d) = &m.disturbance {
+            reals.push(vr(d)?);
+        }
+        let valid = vrs(&m.valid)?;
+        let seed = match &m.seed {
+            Some(name) => Some((
+                vr(name)?,
+                i32::try_from(setup.seed).map_err(|_| {
+                    BridgeError::Config(format!(
+                        "seed {} does not fit the FMU's Integer seed `{name}` (at most {})",
+                        setup.seed,
+                        i32::MAX
+                    ))
+                })?,
+            )),
+            None => None,
+        };
+        // Every plant parameter, by name, from the scenario's effective parameters.
+        let mut reals_in: Vec<(u32, f64)> = Vec::new();
+        let mut bools_in: Vec<(u32, bool)> = Vec::new();
+        if let Some(prefix) = &m.parameter_prefix {
+            let v = serde_json::to_value(&setup.params).map_err(|e| BridgeError::Config(e.to_string()))?;
+            for (field, value) in v.as_object().into_iter().flatten() {
+                let r = vr(&format!("{prefix}{field}"))?;
+                match value {
+                    serde_json::Value::Bool(b) => bools_in.push((r, *b)),
+                    serde_json::Value::Number(n) => {
+                        let x = n
+                            .as_f64()
+                            .ok_or_else(|| BridgeError::Config(format!("parameter {field}")))?;
+                        reals_in.push((r, x));
+                    }
+                    other => {
+                        return Err(BridgeError::Config(format!(
+                            "plant parameter {field} = {other} has no FMI type"
+                        )));
+                    }
+                }
+            }
+        }
+        if !m.initial.is_empty() {
+            let s = setup.scenario.initial_state();
+            let x = &s.x;
+            let values = [
+                x[0], x[1], -x[2], x[6], x[7], x[8], x[3], x[4], x[5], x[9], x[10], x[11],
+            ];
+            for (name, v) in m.initial.iter().zip(values) {
+                reals_in.push((vr(name)?, v));
+            }
+        }
+        if let Some(name) = &m.disturbance_enabled {
+            bools_in.push((vr(name)?, setup.scenario.environment.roll_disturbance));
+        }
+        let mut inst = fmu
+            .instantiate(run)
+            .map_err(|e| BridgeError::Fmu(format!("instantiating: {e}")))?;
+        let stop = setup.steps as f64 * setup.period;
+        inst.initialize(0.0, Some(stop), |i| {
+            if let Some((r, s)) = seed {
+                i.set_integer(&[r], &[s])?;
+            }
+            for (r, v) in &reals_in {
+                i.set_real(&[*r], &[*v])?;
+            }
+            for (r, b) in &bools_in {
+                i.set_boolean(&[*r], &[*b])?;
+            }
+            Ok(())
+        })
+        .map_err(|e| BridgeError::Fmu(format!("initialising: {e}")))?;
+        let n = reals.len();
+        Ok(Self {
+            inst,
+            thrust,
+            values: vec![0.0; n],
+            reals,
+            valid,
+            n_truth: m.truth.len(),
+            n_applied: m.applied_thrust.len(),
+            has_disturbance: m.disturbance.is_some(),
+            last_thrust: [0.0; 4],
+        })
+    }
+
+    fn read(&mut self) -> Result<Outputs, BridgeError> {
+        self.inst
+            .get_real(&self.reals, &mut self.values)
+            .map_err(|e| BridgeError::Fmu(e.to_string()))?;
+        let valid = if self.valid.is_empty() {
+            vec![true; 4]
+        } else {
+            self.inst
+                .get_boolean(&self.valid)
+                .map_err(|e| BridgeError::Fmu(e.to_string()))?
+        };
+        let v = &self.values;
+        let three = |i: usize| [v[i], v[i + 1], v[i + 2]];
+        let measurement = Measurement {
+            attitude: valid[0].then(|| three(0)),
+            rates: valid[1].then(|| three(3)),
+            altitude: valid[2].then_some(v[6]),
+            position: valid[3].then(|| three(7)),
+        };
+        let mut at = 10;
+        let truth = if self.n_truth == 12 {
+            State {
+                x: StateVector::from_column_slice(&v[at..at + 12]),
+            }
+        } else {
+            State {
+                x: StateVector::repeat(f64::NAN),
+            }
+        };
+        at += self.n_truth;
+        let applied = if self.n_applied == 4 {
+            [v[at], v[at + 1], v[at + 2], v[at + 3]]
+        } else {
+            self.last_thrust
+        };
+        at += self.n_applied;
+        let disturbance = if self.has_disturbance { v[at] } else { 0.0 };
+        Ok(Outputs {
+            measurement,
+            truth,
+            applied,
+            disturbance,
+        })
+    }
+
+    /// Applies u_k and advances; `Ok(Some(reason))` when the FMU discarded the step.
+    fn step(&mut self, thrust: [f64; 4], t: f64, h: f64) -> Result<Option<String>, BridgeError> {
+        let discard = |inst: &Instance<'_>, what: &str| {
+            inst.log_lines()
+                .last()
+                .cloned()
+                .unwrap_or_else(|| format!("{what} returned fmi2Discard"))
+        };
+        let s = self
+            .inst
+            .set_real(&self.thrust, &thrust)
+            .map_err(|e| BridgeError::Fmu(e.to_string()))?;
+        if s != fmu::sys::fmi2OK {
+            return Ok(Some(discard(&self.inst, "fmi2SetReal")));
+        }
+        self.last_thrust = thrust;
+        let s = self
+            .inst
+            .do_step(t, h)
+            .map_err(|e| BridgeError::Fmu(e.to_string()))?;
+        if s != fmu::sys::fmi2OK {
+            return Ok(Some(discard(&self.inst, "fmi2DoStep")));
+        }
+        Ok(None)
+    }
+}
+
+/// Joins seen so far, shared with the join queryable's callback.
+#[derive(Default)]
+struct Joins {
+    by_role: HashMap<Role, String>,
+    refused: Vec<String>,
+}
+
+fn answer_join(
+    bytes: &[u8],
+    run: &str,
+    joins: &Mutex<Joins>,
+    setup: &Setup,
+) -> Result<(Welcome, Role, String), String> {
+    #[derive(serde::Deserialize)]
+    struct V {
+        v: u32,
+    }
+    let v: V = serde_json::from_slice(bytes).map_err(|e| format!("malformed join: {e}"))?;
+    if v.v != VERSION {
+        return Err(format!(
+            "protocol version mismatch: the peer speaks version {}, this coordinator speaks version {VERSION}",
+            v.v
+        ));
+    }
+    let j: Join = serde_json::from_slice(bytes).map_err(|e| format!("malformed join: {e}"))?;
+    if j.run != run {
+        return Err(format!("join for run `{}` on run `{run}`", j.run));
+    }
+    if j.role == Role::Bridge {
+        return Err("a peer cannot join as the bridge".into());
+    }
+    let mut g = joins
+        .lock()
+        .map_err(|_| "coordinator state poisoned".to_owned())?;
+    if let Some(first) = g.by_role.get(&j.role) {
+        return Err(format!(
+            "run `{run}` already has a {} (`{first}`); refused `{}`",
+            j.role, j.name
+        ));
+    }
+    g.by_role.insert(j.role, j.name.clone());
+    Ok((
+        Welcome {
+            v: VERSION,
+            run: run.to_owned(),
+            role: j.role,
+            setup: setup.clone(),
+        },
+        j.role,
+        j.name,
+    ))
+}
+
+/// Runs one lockstep episode: `setup` on the FMU at `fmu_path` (mapped by `mapping`), peers found
+/// over `session`. Every sample (steps 0..=N) goes to `on_sample` as soon as it is complete, so a
+/// run that fails still leaves the caller what was recorded. The FMU is terminated and freed on
+/// every path.
+pub fn coordinate(
+    session: &Session,
+    fmu_path: &Path,
+    mapping: &Mapping,
+    setup: &Setup,
+    opts: &CoordinatorOptions,
+    mut on_sample: impl FnMut(&Sample),
+) -> Result<Report, BridgeError> {
+    check_run_id(&opts.run).map_err(BridgeError::Config)?;
+    mapping.check()?;
+    let fmu = Fmu::open(fmu_path).map_err(|e| BridgeError::Fmu(e.to_string()))?;
+    let guid = fmu.guid.clone();
+    let mut hosted = Hosted::start(&fmu, mapping, setup, &opts.run)?;
+    let result = drive(session, &mut hosted, setup, opts, &mut on_sample);
+    // Terminate cleanly whatever happened; dropping the instance frees it.
+    let terminated = hosted.inst.terminate();
+    let mut report = result?;
+    terminated.map_err(|e| BridgeError::Fmu(format!("fmi2Terminate: {e}")))?;
+    report.guid = guid;
+    Ok(report)
+}
+
+fn drive(
+    session: &Session,
+    hosted: &mut Hosted<'_>,
+    setup: &Setup,
+    opts: &CoordinatorOptions,
+    on_sample: &mut impl FnMut(&Sample),
+) -> Result<Report, BridgeError> {
+    let run = opts.run.as_str();
+    let keys = Keys::new(run);
+    let (tx, rx): (Sender<Event>, Receiver<Event>) = channel();
+
+    // Subscribers first, so the peers' outputs are matched as soon as they declare them.
+    let t = tx.clone();
+    let _sub_x = session
+        .declare_subscriber(&keys.estimate)
+        .callback(move |s| {
+            let _ = t.send(Event::Estimate(s.payload().to_bytes().into_owned()));
+        })
+        .wait()
+        .map_err(zerr("subscribing to x̂"))?;
+    let t = tx.clone();
+    let _sub_u = session
+        .declare_subscriber(&keys.control)
+        .callback(move |s| {
+            let _ = t.send(Event::Control(s.payload().to_bytes().into_owned()));
+        })
+        .wait()
+        .map_err(zerr("subscribing to u"))?;
+    let t = tx.clone();
+    let _alive = session
+        .liveliness()
+        .declare_subscriber(&keys.alive_all)
+        .history(true)
+        .callback(move |s| {
+            let role = s.key_expr().as_str().rsplit('/').next().unwrap_or("").to_owned();
+            let _ = t.send(Event::Alive(role, s.kind() == SampleKind::Put));
+        })
+        .wait()
+        .map_err(zerr("watching liveliness"))?;
+    let block = |key: &str| {
+        session
+            .declare_publisher(key.to_owned())
+            .congestion_control(CongestionControl::Block)
+            .wait()
+            .map_err(zerr("declaring a publisher"))
+    };
+    let pub_r = block(&keys.reference)?;
+    let pub_y = block(&keys.measurement)?;
+    let pub_tel = block(&keys.telemetry)?;
+    let mut listeners = Vec::new();
+    for p in [&pub_r, &pub_y] {
+        let t = tx.clone();
+        listeners.push(
+            p.matching_listener()
+                .callback(move |_| {
+                    let _ = t.send(Event::Matching);
+                })
+                .wait()
+                .map_err(zerr("matching listener"))?,
+        );
+    }
+    let _token = session
+        .liveliness()
+        .declare_token(keys.alive(Role::Bridge))
+        .wait()
+        .map_err(zerr("declaring the bridge's liveliness token"))?;
+    let joins = Arc::new(Mutex::new(Joins::default()));
+    let (j2, s2, r2, t2) = (joins.clone(), setup.clone(), run.to_owned(), tx.clone());
+    let _queryable = session
+        .declare_queryable(&keys.join)
+        .callback(move |q| {
+            let bytes = q.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+            match answer_join(&bytes, &r2, &j2, &s2) {
+                Ok((w, role, name)) => {
+                    let body = encode(&w).unwrap_or_default();
+                    let _ = q.reply(q.key_expr().clone(), body).wait();
+                    let _ = t2.send(Event::Joined(role, name));
+                }
+                Err(why) => {
+                    if let Ok(mut g) = j2.lock() {
+                        g.refused.push(why.clone());
+                    }
+                    let _ = q.reply_err(why).wait();
+                }
+            }
+        })
+        .wait()
+        .map_err(zerr("declaring the join queryable"))?;
+    drop(tx);
+
+    // Wait for both peers: joined, alive, and matched by our publishers.
+    let mut alive: HashMap<String, bool> = HashMap::new();
+    let mut names: HashMap<Role, String> = HashMap::new();
+    let deadline = Instant::now() + opts.startup_timeout;
+    let required = [Role::Estimator, Role::Controller];
+    loop {
+        let matched = pub_r
+            .matching_status()
+            .wait()
+            .map(|m| m.matching())
+            .unwrap_or(false)
+            && pub_y
+                .matching_status()
+                .wait()
+                .map(|m| m.matching())
+                .unwrap_or(false);
+        let ready = required
+            .iter()
+            .all(|r| names.contains_key(r) && alive.get(r.name()).copied().unwrap_or(false));
+        if ready && matched {
+            break;
+        }
+        let left = deadline.saturating_duration_since(Instant::now());
+        match rx.recv_timeout(left.min(Duration::from_millis(50))) {
+            Ok(Event::Joined(role, name)) => {
+                names.insert(role, name);
+            }
+            Ok(Event::Alive(role, up)) => {
+                alive.insert(role, up);
+            }
+            Ok(_) => {}
+            Err(RecvTimeoutError::Timeout) if left.is_zero() => {
+                let missing: Vec<String> = required
+                    .iter()
+                    .filter(|r| !(names.contains_key(r) && alive.get(r.name()).copied().unwrap_or(false)))
+                    .map(|r| r.name().to_owned())
+                    .collect();
+                let what = if missing.is_empty() {
+                    "the peers joined but their subscriptions never matched".to_owned()
+                } else {
+                    format!("no {} joined", missing.join(" and no "))
+                };
+                return Err(BridgeError::Startup(format!(
+                    "run `{run}`: {what} within {:?}",
+                    opts.startup_timeout
+                )));
+            }
+            Err(RecvTimeoutError::Timeout) => {}
+            Err(RecvTimeoutError::Disconnected) => {
+                return Err(BridgeError::Zenoh("the session's callbacks went away".into()));
+            }
+        }
+    }
+
+    // Probe the chain until one probe comes back through the controller: matching status says our
+    // own publishers are matched, but not that the estimator already knows the controller.
+    let mut rejected = Rejected::default();
+    let mut n = 0u64;
+    'probe: loop {
+        if Instant::now() > deadline {
+            return Err(BridgeError::Startup(format!(
+                "run `{run}`: probes never came back through estimator and controller within {:?}",
+                opts.startup_timeout
+            )));
+        }
+        n += 1;
+        publish(
+            &pub_y,
+            &MeasurementMsg {
+                v: VERSION,
+                run: run.to_owned(),
+                kind: Kind::Probe,
+                k: n,
+                t: 0.0,
+                measurement: None,
+                applied_thrust: None,
+            },
+        )?;
+        let until = Instant::now() + Duration::from_millis(100);
+        while let Some(left) = until.checked_duration_since(Instant::now()) {
+            match rx.recv_timeout(left) {
+                Ok(Event::Control(b)) => {
+                    if let Ok(m) = decode::<ControlMsg>(&b, run) {
+                        if m.kind == Kind::Probe && m.k == n {
+                            break 'probe;
+                        }
+                    }
+                }
+                Ok(Event::Alive(role, false)) if required.iter().any(|r| r.name() == role) => {
+                    return Err(BridgeError::Startup(format!("the {role} left before step 0")));
+                }
+                Ok(_) => {}
+                Err(_) => break,
+            }
+        }
+    }
+
+    // Lockstep.
+    let started = Instant::now();
+    let h = setup.period;
+    let n_steps = setup.steps;
+    let mut samples = 0u64;
+    let mut outcome = RunOutcome::Completed;
+    for k in 0..=n_steps {
+        let t = k as f64 * h;
+        let out = hosted.read()?;
+        let setpoint = setup.scenario.reference.setpoint(t, &setup.scenario.initial);
+        publish(
+            &pub_r,
+            &ReferenceMsg {
+                v: VERSION,
+                run: run.to_owned(),
+                kind: Kind::Step,
+                k,
+                t,
+                setpoint: Some(setpoint),
+            },
+        )?;
+        publish(
+            &pub_y,
+            &MeasurementMsg {
+                v: VERSION,
+                run: run.to_owned(),
+                kind: Kind::Step,
+                k,
+                t,
+                measurement: Some(out.measurement),
+                applied_thrust: Some(out.applied),
+            },
+        )?;
+        let mut estimate: Option<[f64; 12]> = None;
+        let mut control: Option<ControlMsg> = None;
+        let deadline = Instant::now() + opts.timeout;
+        while estimate.is_none() || control.is_none() {
+            let left = deadline.saturating_duration_since(Instant::now());
+            let ev = match rx.recv_timeout(left) {
+                Ok(ev) => ev,
+                Err(_) => {
+                    let (role, what) = if estimate.is_none() {
+                        (Role::Estimator, "x̂")
+                    } else {
+                        (Role::Controller, "u")
+                    };
+                    return Err(BridgeError::Aborted {
+                        role,
+                        name: names.get(&role).cloned().unwrap_or_default(),
+                        k,
+                        t,
+                        why: format!("no {what} within {:?}", opts.timeout),
+                    });
+                }
+            };
+            match ev {
+                Event::Estimate(b) => match accept::<EstimateMsg>(&b, run, k, estimate.is_some(), |m| {
+                    (m.kind, m.k, m.estimate.is_some())
+                }) {
+                    Ok(Some(m)) => estimate = m.estimate,
+                    Ok(None) => {}
+                    Err(r) => rejected.count(&r),
+                },
+                Event::Control(b) => match accept::<ControlMsg>(&b, run, k, control.is_some(), |m| {
+                    (m.kind, m.k, m.thrust.is_some())
+                }) {
+                    Ok(Some(m)) => control = Some(m),
+                    Ok(None) => {}
+                    Err(r) => rejected.count(&r),
+                },
+                Event::Alive(role, false) => {
+                    if let Some(r) = required.iter().find(|r| r.name() == role) {
+                        return Err(BridgeError::Aborted {
+                            role: *r,
+                            name: names.get(r).cloned().unwrap_or_default(),
+                            k,
+                            t,
+                            why: "its liveliness token went away (the peer died or disconnected)".into(),
+                        });
+                    }
+                }
+                Event::Joined(..) | Event::Alive(..) | Event::Matching => {}
+            }
+        }
+        let (Some(estimate), Some(control)) = (estimate, control) else {
+            unreachable!("the loop above exits only with both")
+        };
+        let thrust = control.thrust.unwrap_or(out.applied);
+        let sample = Sample {
+            k,
+            t,
+            setpoint,
+            truth: out.truth,
+            measurement: out.measurement,
+            estimate: State {
+                x: StateVector::from_column_slice(&estimate),
+            },
+            command: control.command,
+            thrust,
+            disturbance: out.disturbance,
+        };
+        on_sample(&sample);
+        samples += 1;
+        if opts.telemetry {
+            publish(
+                &pub_tel,
+                &TelemetryMsg {
+                    v: VERSION,
+                    run: run.to_owned(),
+                    kind: Kind::Step,
+                    k,
+                    t,
+                    truth: Some(arr12(&out.truth)),
+                    setpoint: Some(setpoint),
+                    estimate: Some(estimate),
+                    thrust: Some(thrust),
+                    disturbance: Some(out.disturbance),
+                    status: None,
+                },
+            )?;
+        }
+        if k == n_steps {
+            break;
+        }
+        if let Some(reason) = hosted.step(thrust, t, h)? {
+            outcome = RunOutcome::Stopped { t, reason };
+            break;
+        }
+    }
+    let wall = started.elapsed();
+    let status = match &outcome {
+        RunOutcome::Completed => "completed".to_owned(),
+        RunOutcome::Stopped { t, reason } => format!("stopped at t = {t} s: {reason}"),
+    };
+    let end_k = samples.saturating_sub(1);
+    publish(
+        &pub_r,
+        &ReferenceMsg {
+            v: VERSION,
+            run: run.to_owned(),
+            kind: Kind::End,
+            k: end_k,
+            t: end_k as f64 * h,
+            setpoint: None,
+        },
+    )?;
+    publish(
+        &pub_y,
+        &MeasurementMsg {
+            v: VERSION,
+            run: run.to_owned(),
+            kind: Kind::End,
+            k: end_k,
+            t: end_k as f64 * h,
+            measurement: None,
+            applied_thrust: None,
+        },
+    )?;
+    let _ = publish(
+        &pub_tel,
+        &TelemetryMsg {
+            v: VERSION,
+            run: run.to_owned(),
+            kind: Kind::End,
+            k: end_k,
+            t: end_k as f64 * h,
+            truth: None,
+            setpoint: None,
+            estimate: None,
+            thrust: None,
+            disturbance: None,
+            status: Some(status),
+        },
+    );
+    // Late duplicates that arrived after the last step are refusals too.
+    while let Ok(ev) = rx.try_recv() {
+        let r = match ev {
+            Event::Estimate(b) => {
+                accept::<EstimateMsg>(&b, run, u64::MAX, true, |m| (m.kind, m.k, true)).err()
+            }
+            Event::Control(b) => accept::<ControlMsg>(&b, run, u64::MAX, true, |m| (m.kind, m.k, true)).err(),
+            _ => None,
+        };
+        if let Some(r) = r {
+            rejected.count(&r);
+        }
+    }
+    let refused_joins = joins.lock().map(|g| g.refused.clone()).unwrap_or_default();
+    let mut peers: Vec<(Role, String)> = names.into_iter().collect();
+    peers.sort_by_key(|(r, _)| r.name());
+    Ok(Report {
+        run: run.to_owned(),
+        samples,
+        outcome,
+        rejected,
+        peers,
+        refused_joins,
+        guid: String::new(),
+        wall,
+    })
+}
+
+/// Checks a reply for step `k`: `Ok(None)` for a late probe copy (harmless), a refusal for anything
+/// else that is not the first step-k message with its payload.
+fn accept<T: serde::de::DeserializeOwned>(
+    bytes: &[u8],
+    run: &str,
+    k: u64,
+    already: bool,
+    parts: impl Fn(&T) -> (Kind, u64, bool),
+) -> Result<Option<T>, Reject> {
+    let m: T = decode(bytes, run)?;
+    let (kind, got, has_payload) = parts(&m);
+    match kind {
+        Kind::Probe => Ok(None),
+        Kind::End => Err(Reject::Malformed("a peer sent `end`".into())),
+        Kind::Step if got != k || already => Err(Reject::Stale { got, expected: k }),
+        Kind::Step if !has_payload => Err(Reject::Malformed(format!("step {got} without its payload"))),
+        Kind::Step => Ok(Some(m)),
+    }
+}
+
+fn publish<T: serde::Serialize>(p: &zenoh::pubsub::Publisher<'_>, msg: &T) -> Result<(), BridgeError> {
+    let bytes = encode(msg).map_err(|e| BridgeError::Encode(e.to_string()))?;
+    p.put(bytes).wait().map_err(zerr("publishing"))
+}
+
+fn arr12(s: &State) -> [f64; 12] {
+    let mut a = [0.0; 12];
+    a.copy_from_slice(s.x.as_slice());
+    a
+}

@@ -1,0 +1,512 @@
+//! The peer runtime: serves any [`EstimatorComponent`] or [`ControllerComponent`] over zenoh, so the
+//! algorithm crates stay free of zenoh and the in-process runner and the peers run the same code.
+//!
+//! A peer joins (handshake on `pida/<run>/join`, which also hands it the [`Setup`]), declares its
+//! subscribers and publisher, then its liveliness token (the coordinator waits for it), and from then
+//! on works inside zenoh's subscriber callbacks: a step message in, the component called, the answer
+//! out, with no thread hand-off on the path. The peer never reads a wall clock for simulation time;
+//! wall time only bounds how long it waits for the coordinator.
+
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::mpsc::{RecvTimeoutError, Sender, channel};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use controller::Setpoint;
+use plant::{State, StateVector};
+use sim::{ControllerComponent, EstimatorComponent};
+use zenoh::Session;
+use zenoh::Wait;
+use zenoh::pubsub::Publisher;
+use zenoh::qos::CongestionControl;
+use zenoh::sample::SampleKind;
+
+use crate::protocol::{
+    ControlMsg, EstimateMsg, Join, Keys, Kind, MeasurementMsg, ReferenceMsg, Reject, Rejected, Role, Setup,
+    VERSION, Welcome, check_run_id, decode, encode,
+};
+use crate::{BridgeError, zerr};
+
+/// Identity and time-outs of a peer.
+#[derive(Debug, Clone)]
+pub struct PeerOptions {
+    /// Run id.
+    pub run: String,
+    /// Name shown in the coordinator's errors.
+    pub name: String,
+    /// Longest wait for the next step once stepping began.
+    pub timeout: Duration,
+    /// Longest wait for the coordinator before and after joining, until step 0.
+    pub startup_timeout: Duration,
+    /// The protocol version announced at the handshake ([`VERSION`]; other values exist to test the
+    /// coordinator's refusal).
+    pub version: u32,
+    /// Set by the owner to make the peer give up at once (e.g. the coordinator of the same process
+    /// failed before it could be seen).
+    pub cancel: Arc<AtomicBool>,
+}
+
+impl PeerOptions {
+    /// Peer `name` of run `run` with the default time-outs (5 s per step, 30 s to start).
+    pub fn new(run: &str, name: &str) -> Self {
+        Self {
+            run: run.to_owned(),
+            name: name.to_owned(),
+            timeout: Duration::from_secs(5),
+            startup_timeout: Duration::from_secs(30),
+            version: VERSION,
+            cancel: Arc::new(AtomicBool::new(false)),
+        }
+    }
+}
+
+/// What a peer did.
+#[derive(Debug, Clone)]
+pub struct PeerReport {
+    /// The role served.
+    pub role: Role,
+    /// Steps answered.
+    pub steps: u64,
+    /// Messages refused, by reason.
+    pub rejected: Rejected,
+}
+
+enum PeerEvent {
+    End,
+    Failed(String),
+    CoordinatorGone,
+}
+
+/// Asks the coordinator of `opts.run` for `role`; returns the run's setup.
+pub fn join(session: &Session, role: Role, opts: &PeerOptions) -> Result<Setup, BridgeError> {
+    check_run_id(&opts.run).map_err(BridgeError::Config)?;
+    let keys = Keys::new(&opts.run);
+    let querier = session
+        .declare_querier(&keys.join)
+        .timeout(opts.startup_timeout)
+        .wait()
+        .map_err(zerr("declaring the join querier"))?;
+    // A get sent before the coordinator's queryable is known returns no reply at once: wait until
+    // the querier matches it.
+    let listener = querier
+        .matching_listener()
+        .wait()
+        .map_err(zerr("join matching listener"))?;
+    let deadline = Instant::now() + opts.startup_timeout;
+    while !querier
+        .matching_status()
+        .wait()
+        .map(|m| m.matching())
+        .unwrap_or(false)
+    {
+        let left = deadline.saturating_duration_since(Instant::now());
+        if opts.cancel.load(Ordering::Acquire) {
+            return Err(BridgeError::Peer("cancelled".into()));
+        }
+        if left.is_zero() {
+            return Err(BridgeError::Startup(format!(
+                "no coordinator for run `{}` within {:?}",
+                opts.run, opts.startup_timeout
+            )));
+        }
+        let _ = listener.recv_timeout(left.min(Duration::from_millis(100)));
+    }
+    let body = Join {
+        v: opts.version,
+        run: opts.run.clone(),
+        role,
+        name: opts.name.clone(),
+    };
+    let body = encode(&body).map_err(|e| BridgeError::Encode(e.to_string()))?;
+    let replies = querier
+        .get()
+        .payload(body)
+        .wait()
+        .map_err(zerr("sending the join query"))?;
+    let reply = replies
+        .recv_timeout(opts.startup_timeout)
+        .map_err(zerr("waiting for the join reply"))?
+        .ok_or_else(|| {
+            BridgeError::Startup(format!("the coordinator of run `{}` did not answer", opts.run))
+        })?;
+    match reply.result() {
+        Ok(s) => {
+            let w: Welcome = decode(&s.payload().to_bytes(), &opts.run)
+                .map_err(|e| BridgeError::Refused(format!("bad welcome: {e}")))?;
+            if w.role != role {
+                return Err(BridgeError::Refused(format!(
+                    "asked for {role}, granted {}",
+                    w.role
+                )));
+            }
+            Ok(w.setup)
+        }
+        Err(e) => Err(BridgeError::Refused(
+            String::from_utf8_lossy(&e.payload().to_bytes()).into_owned(),
+        )),
+    }
+}
+
+/// Publishes for a callback: a failure goes to the peer's main loop.
+fn send<T: serde::Serialize>(p: &Publisher<'static>, msg: &T, tx: &Sender<PeerEvent>) {
+    let r = encode(msg)
+        .map_err(|e| format!("encoding: {e}"))
+        .and_then(|b| p.put(b).wait().map_err(|e| format!("publishing: {e}")));
+    if let Err(e) = r {
+        let _ = tx.send(PeerEvent::Failed(e));
+    }
+}
+
+struct EstimatorCore<E> {
+    component: E,
+    expected: u64,
+    rejected: Rejected,
+    out: Publisher<'static>,
+    run: String,
+    tx: Sender<PeerEvent>,
+    steps: Arc<AtomicU64>,
+}
+
+impl<E: EstimatorComponent> EstimatorCore<E> {
+    fn on_measurement(&mut self, bytes: &[u8]) {
+        let m: MeasurementMsg = match decode(bytes, &self.run) {
+            Ok(m) => m,
+            Err(r) => return self.rejected.count(&r),
+        };
+        let reply = |k: u64, t: f64, estimate: Option<[f64; 12]>| EstimateMsg {
+            v: VERSION,
+            run: self.run.clone(),
+            kind: if estimate.is_some() {
+                Kind::Step
+            } else {
+                Kind::Probe
+            },
+            k,
+            t,
+            estimate,
+        };
+        match m.kind {
+            Kind::Probe => send(&self.out, &reply(m.k, m.t, None), &self.tx),
+            Kind::End => {
+                let _ = self.tx.send(PeerEvent::End);
+            }
+            Kind::Step => {
+                if m.k != self.expected {
+                    return self.rejected.count(&Reject::Stale {
+                        got: m.k,
+                        expected: self.expected,
+                    });
+                }
+                let (Some(y), Some(u)) = (m.measurement, m.applied_thrust) else {
+                    return self.rejected.count(&Reject::Malformed(format!(
+                        "step {} without y or applied thrust",
+                        m.k
+                    )));
+                };
+                let comp = &mut self.component;
+                match catch_unwind(AssertUnwindSafe(|| comp.estimate(m.k, &y, &u))) {
+                    Ok(x) => {
+                        let mut a = [0.0; 12];
+                        a.copy_from_slice(x.x.as_slice());
+                        send(&self.out, &reply(m.k, m.t, Some(a)), &self.tx);
+                        self.expected += 1;
+                        self.steps.store(self.expected, Ordering::Release);
+                    }
+                    Err(_) => {
+                        let _ = self.tx.send(PeerEvent::Failed(format!(
+                            "the estimator panicked at step {}",
+                            m.k
+                        )));
+                    }
+                }
+            }
+        }
+    }
+}
+
+struct ControllerCore<C> {
+    component: C,
+    expected: u64,
+    rejected: Rejected,
+    out: Publisher<'static>,
+    run: String,
+    tx: Sender<PeerEvent>,
+    steps: Arc<AtomicU64>,
+    reference: Option<(f64, Setpoint)>,
+    estimate: Option<[f64; 12]>,
+}
+
+impl<C: ControllerComponent> ControllerCore<C> {
+    fn on_reference(&mut self, bytes: &[u8]) {
+        let m: ReferenceMsg = match decode(bytes, &self.run) {
+            Ok(m) => m,
+            Err(r) => return self.rejected.count(&r),
+        };
+        match m.kind {
+            Kind::Probe => {}
+            Kind::End => {
+                let _ = self.tx.send(PeerEvent::End);
+            }
+            Kind::Step => {
+                if m.k != self.expected || self.reference.is_some() {
+                    return self.rejected.count(&Reject::Stale {
+                        got: m.k,
+                        expected: self.expected,
+                    });
+                }
+                let Some(sp) = m.setpoint else {
+                    return self
+                        .rejected
+                        .count(&Reject::Malformed(format!("step {} without its setpoint", m.k)));
+                };
+                self.reference = Some((m.t, sp));
+                self.fire();
+            }
+        }
+    }
+
+    fn on_estimate(&mut self, bytes: &[u8]) {
+        let m: EstimateMsg = match decode(bytes, &self.run) {
+            Ok(m) => m,
+            Err(r) => return self.rejected.count(&r),
+        };
+        match m.kind {
+            Kind::Probe => send(
+                &self.out,
+                &ControlMsg {
+                    v: VERSION,
+                    run: self.run.clone(),
+                    kind: Kind::Probe,
+                    k: m.k,
+                    t: m.t,
+                    thrust: None,
+                    command: None,
+                },
+                &self.tx,
+            ),
+            Kind::End => {}
+            Kind::Step => {
+                if m.k != self.expected || self.estimate.is_some() {
+                    return self.rejected.count(&Reject::Stale {
+                        got: m.k,
+                        expected: self.expected,
+                    });
+                }
+                let Some(x) = m.estimate else {
+                    return self
+                        .rejected
+                        .count(&Reject::Malformed(format!("step {} without its estimate", m.k)));
+                };
+                self.estimate = Some(x);
+                self.fire();
+            }
+        }
+    }
+
+    /// Steps once both inputs of the awaited step are in (they arrive in either order).
+    fn fire(&mut self) {
+        let (Some((t, sp)), Some(x)) = (self.reference, self.estimate) else {
+            return;
+        };
+        let k = self.expected;
+        let state = State {
+            x: StateVector::from_column_slice(&x),
+        };
+        let comp = &mut self.component;
+        match catch_unwind(AssertUnwindSafe(|| comp.control(k, t, &sp, &state))) {
+            Ok(d) => {
+                let msg = ControlMsg {
+                    v: VERSION,
+                    run: self.run.clone(),
+                    kind: Kind::Step,
+                    k,
+                    t,
+                    thrust: Some(d.thrust),
+                    command: d.command,
+                };
+                send(&self.out, &msg, &self.tx);
+                self.reference = None;
+                self.estimate = None;
+                self.expected += 1;
+                self.steps.store(self.expected, Ordering::Release);
+            }
+            Err(_) => {
+                let _ = self
+                    .tx
+                    .send(PeerEvent::Failed(format!("the controller panicked at step {k}")));
+            }
+        }
+    }
+}
+
+/// Serves an estimator for one run: joins, builds the component from the run's setup with `make`,
+/// answers every y_k with x̂_k until the coordinator ends the run. Errors when refused, when the
+/// coordinator goes away or falls silent, or when `make` fails.
+pub fn serve_estimator<E: EstimatorComponent + 'static>(
+    session: &Session,
+    opts: &PeerOptions,
+    make: impl FnOnce(&Setup) -> Result<E, String>,
+) -> Result<PeerReport, BridgeError> {
+    let setup = join(session, Role::Estimator, opts)?;
+    let component = make(&setup).map_err(BridgeError::Config)?;
+    let keys = Keys::new(&opts.run);
+    let (tx, rx) = channel();
+    let steps = Arc::new(AtomicU64::new(0));
+    let out = block_publisher(session, &keys.estimate)?;
+    let core = Arc::new(Mutex::new(EstimatorCore {
+        component,
+        expected: 0,
+        rejected: Rejected::default(),
+        out,
+        run: opts.run.clone(),
+        tx: tx.clone(),
+        steps: steps.clone(),
+    }));
+    let c = core.clone();
+    let _sub = session
+        .declare_subscriber(&keys.measurement)
+        .callback(move |s| {
+            if let Ok(mut g) = c.lock() {
+                g.on_measurement(&s.payload().to_bytes());
+            }
+        })
+        .wait()
+        .map_err(zerr("subscribing to y"))?;
+    wait_for_end(session, &keys, Role::Estimator, opts, tx, rx, &steps)?;
+    let g = core
+        .lock()
+        .map_err(|_| BridgeError::Zenoh("estimator state poisoned".into()))?;
+    Ok(PeerReport {
+        role: Role::Estimator,
+        steps: g.expected,
+        rejected: g.rejected,
+    })
+}
+
+/// Serves a controller for one run, as [`serve_estimator`] does an estimator.
+pub fn serve_controller<C: ControllerComponent + 'static>(
+    session: &Session,
+    opts: &PeerOptions,
+    make: impl FnOnce(&Setup) -> Result<C, String>,
+) -> Result<PeerReport, BridgeError> {
+    let setup = join(session, Role::Controller, opts)?;
+    let component = make(&setup).map_err(BridgeError::Config)?;
+    let keys = Keys::new(&opts.run);
+    let (tx, rx) = channel();
+    let steps = Arc::new(AtomicU64::new(0));
+    let out = block_publisher(session, &keys.control)?;
+    let core = Arc::new(Mutex::new(ControllerCore {
+        component,
+        expected: 0,
+        rejected: Rejected::default(),
+        out,
+        run: opts.run.clone(),
+        tx: tx.clone(),
+        steps: steps.clone(),
+        reference: None,
+        estimate: None,
+    }));
+    let c = core.clone();
+    let _sub_r = session
+        .declare_subscriber(&keys.reference)
+        .callback(move |s| {
+            if let Ok(mut g) = c.lock() {
+                g.on_reference(&s.payload().to_bytes());
+            }
+        })
+        .wait()
+        .map_err(zerr("subscribing to r"))?;
+    let c = core.clone();
+    let _sub_x = session
+        .declare_subscriber(&keys.estimate)
+        .callback(move |s| {
+            if let Ok(mut g) = c.lock() {
+                g.on_estimate(&s.payload().to_bytes());
+            }
+        })
+        .wait()
+        .map_err(zerr("subscribing to x̂"))?;
+    wait_for_end(session, &keys, Role::Controller, opts, tx, rx, &steps)?;
+    let g = core
+        .lock()
+        .map_err(|_| BridgeError::Zenoh("controller state poisoned".into()))?;
+    Ok(PeerReport {
+        role: Role::Controller,
+        steps: g.expected,
+        rejected: g.rejected,
+    })
+}
+
+fn block_publisher(session: &Session, key: &str) -> Result<Publisher<'static>, BridgeError> {
+    session
+        .declare_publisher(key.to_owned())
+        .congestion_control(CongestionControl::Block)
+        .wait()
+        .map_err(zerr("declaring a publisher"))
+}
+
+/// Declares the peer's liveliness token (it is ready: subscribers and publisher exist) and waits
+/// until the run ends, the coordinator leaves, or nothing happens for too long.
+fn wait_for_end(
+    session: &Session,
+    keys: &Keys,
+    role: Role,
+    opts: &PeerOptions,
+    tx: Sender<PeerEvent>,
+    rx: std::sync::mpsc::Receiver<PeerEvent>,
+    steps: &AtomicU64,
+) -> Result<(), BridgeError> {
+    let t = tx.clone();
+    let _watch = session
+        .liveliness()
+        .declare_subscriber(keys.alive(Role::Bridge))
+        .history(true)
+        .callback(move |s| {
+            if s.kind() == SampleKind::Delete {
+                let _ = t.send(PeerEvent::CoordinatorGone);
+            }
+        })
+        .wait()
+        .map_err(zerr("watching the coordinator"))?;
+    drop(tx);
+    let _token = session
+        .liveliness()
+        .declare_token(keys.alive(role))
+        .wait()
+        .map_err(zerr("declaring the liveliness token"))?;
+    let mut last = (0u64, Instant::now());
+    loop {
+        match rx.recv_timeout(Duration::from_millis(50)) {
+            Ok(PeerEvent::End) => return Ok(()),
+            Ok(PeerEvent::Failed(why)) => return Err(BridgeError::Peer(format!("{role}: {why}"))),
+            Ok(PeerEvent::CoordinatorGone) => {
+                return Err(BridgeError::Peer(format!(
+                    "{role}: the coordinator of run `{}` went away after step {}",
+                    opts.run,
+                    steps.load(Ordering::Acquire)
+                )));
+            }
+            Err(RecvTimeoutError::Timeout) | Err(RecvTimeoutError::Disconnected) => {
+                if opts.cancel.load(Ordering::Acquire) {
+                    return Err(BridgeError::Peer("cancelled".into()));
+                }
+                let n = steps.load(Ordering::Acquire);
+                if n != last.0 {
+                    last = (n, Instant::now());
+                }
+                let limit = if n == 0 {
+                    opts.startup_timeout
+                } else {
+                    opts.timeout
+                };
+                if last.1.elapsed() > limit {
+                    return Err(BridgeError::Peer(format!(
+                        "{role}: no step from the coordinator of run `{}` within {limit:?} (after step {n})",
+                        opts.run
+                    )));
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,449 @@
+//! The wire protocol, version [`VERSION`]: keys, messages and their validation. `docs/protocol.md` is
+//! the reference for other languages; this module is the implementation, and the two must agree.
+//!
+//! Why JSON: it is self-describing (a Python peer needs nothing but `json`), serde_json with
+//! `float_roundtrip` and Python's `json` both round-trip f64 exactly, and the lockstep benchmark shows
+//! encoding is a few percent of a step next to the zenoh hops. Why one key per signal: a key per step
+//! would make zenoh declare a new resource every step; the step index travels in the message.
+
+use controller::{Command, Gains, Setpoint};
+use plant::{Measurement, Params};
+use scenario::Scenario;
+use serde::{Deserialize, Serialize};
+
+/// The protocol version this build speaks. Bumped on any change a peer could misread.
+pub const VERSION: u32 = 1;
+
+/// The roles of a run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Role {
+    /// The coordinator: hosts the FMU, owns time.
+    Bridge,
+    /// x̂_k from y_k.
+    Estimator,
+    /// u_k from r_k and x̂_k.
+    Controller,
+}
+
+impl Role {
+    /// The name used in keys and messages.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Bridge => "bridge",
+            Self::Estimator => "estimator",
+            Self::Controller => "controller",
+        }
+    }
+}
+
+impl std::fmt::Display for Role {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// The key expressions of one run. Every key of a run lies under `pida/<run-id>/`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Keys {
+    /// `pida/<run>/join`: the coordinator's queryable for the handshake.
+    pub join: String,
+    /// `pida/<run>/r`: r_k, coordinator → controller.
+    pub reference: String,
+    /// `pida/<run>/y`: y_k and the applied thrust, coordinator → estimator.
+    pub measurement: String,
+    /// `pida/<run>/xhat`: x̂_k, estimator → controller and coordinator.
+    pub estimate: String,
+    /// `pida/<run>/u`: u_k, controller → coordinator.
+    pub control: String,
+    /// `pida/<run>/telemetry`: one record per step, coordinator → observers.
+    pub telemetry: String,
+    /// `pida/<run>/alive/*`: liveliness tokens, one per role.
+    pub alive_all: String,
+}
+
+impl Keys {
+    /// The keys of run `run`, which must be a valid key chunk (see [`check_run_id`]).
+    pub fn new(run: &str) -> Self {
+        let p = format!("pida/{run}");
+        Self {
+            join: format!("{p}/join"),
+            reference: format!("{p}/r"),
+            measurement: format!("{p}/y"),
+            estimate: format!("{p}/xhat"),
+            control: format!("{p}/u"),
+            telemetry: format!("{p}/telemetry"),
+            alive_all: format!("{p}/alive/*"),
+        }
+    }
+
+    /// The liveliness token of `role`.
+    pub fn alive(&self, role: Role) -> String {
+        self.alive_all.replace('*', role.name())
+    }
+}
+
+/// A run id must be one non-empty key chunk: letters, digits, `-`, `_`, `.`.
+pub fn check_run_id(run: &str) -> Result<(), String> {
+    if run.is_empty() || run.len() > 64 {
+        return Err(format!("run id `{run}` must have 1 to 64 characters"));
+    }
+    if let Some(c) = run
+        .chars()
+        .find(|c| !(c.is_ascii_alphanumeric() || "-_.".contains(*c)))
+    {
+        return Err(format!(
+            "run id `{run}` contains `{c}`: use letters, digits, `-`, `_` and `.` only"
+        ));
+    }
+    Ok(())
+}
+
+/// What a data message is: a step, a route probe before step 0, or the end of the run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Kind {
+    /// Step k of the run; the payload fields are required.
+    Step,
+    /// A probe before step 0 (k is the probe number): each peer forwards it down the chain, so the
+    /// coordinator knows every route is established. Touches no component state.
+    Probe,
+    /// The run is over (k is the last step); peers leave.
+    End,
+}
+
+/// `pida/<run>/join` query payload: a peer asks to take a role.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Join {
+    /// Protocol version the peer speaks.
+    pub v: u32,
+    /// Run id.
+    pub run: String,
+    /// Role asked for.
+    pub role: Role,
+    /// Free-form peer name, used in error messages.
+    pub name: String,
+}
+
+/// The reply to an accepted [`Join`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Welcome {
+    /// Protocol version of the coordinator.
+    pub v: u32,
+    /// Run id.
+    pub run: String,
+    /// Role granted.
+    pub role: Role,
+    /// What the run is.
+    pub setup: Setup,
+}
+
+/// Everything a component needs to configure itself, sent by the coordinator at the handshake (so a
+/// peer needs no files of its own).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Setup {
+    /// The scenario.
+    pub scenario: Scenario,
+    /// The seed of every draw; components derive their own streams from it.
+    pub seed: u64,
+    /// Gains for the controller.
+    pub gains: Gains,
+    /// The estimator kind asked for (`none`, `kf`, `ekf`, `pf`, `gf`).
+    pub estimator: String,
+    /// The scenario's effective plant parameters (defaults, overrides and switches applied), for
+    /// peers that build their own models.
+    pub params: Params,
+    /// Control period h, s.
+    pub period: f64,
+    /// Number of steps N: messages carry k = 0..=N (step N is decided but not applied).
+    pub steps: u64,
+}
+
+/// `pida/<run>/r`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReferenceMsg {
+    /// Protocol version.
+    pub v: u32,
+    /// Run id.
+    pub run: String,
+    /// Message kind.
+    pub kind: Kind,
+    /// Step index (or probe number).
+    pub k: u64,
+    /// t_k = k·h, s.
+    pub t: f64,
+    /// r_k (steps only).
+    #[serde(default)]
+    pub setpoint: Option<Setpoint>,
+}
+
+/// `pida/<run>/y`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MeasurementMsg {
+    /// Protocol version.
+    pub v: u32,
+    /// Run id.
+    pub run: String,
+    /// Message kind.
+    pub kind: Kind,
+    /// Step index (or probe number).
+    pub k: u64,
+    /// t_k, s.
+    pub t: f64,
+    /// y_k (steps only); a sensor group that dropped out is `null`.
+    #[serde(default)]
+    pub measurement: Option<Measurement>,
+    /// Rotor thrusts the plant applied over the previous period, N (steps only).
+    #[serde(default)]
+    pub applied_thrust: Option<[f64; 4]>,
+}
+
+/// `pida/<run>/xhat`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EstimateMsg {
+    /// Protocol version.
+    pub v: u32,
+    /// Run id.
+    pub run: String,
+    /// Message kind.
+    pub kind: Kind,
+    /// Step index (or probe number).
+    pub k: u64,
+    /// t_k, s.
+    pub t: f64,
+    /// x̂_k = (x, y, z, u, v, w, φ, θ, ψ, p, q, r) (steps only).
+    #[serde(default)]
+    pub estimate: Option<[f64; 12]>,
+}
+
+/// `pida/<run>/u`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ControlMsg {
+    /// Protocol version.
+    pub v: u32,
+    /// Run id.
+    pub run: String,
+    /// Message kind.
+    pub kind: Kind,
+    /// Step index (or probe number).
+    pub k: u64,
+    /// t_k, s.
+    pub t: f64,
+    /// Rotor thrust commands F1..F4, N (steps only).
+    #[serde(default)]
+    pub thrust: Option<[f64; 4]>,
+    /// Optional internals of the law, recorded when present.
+    #[serde(default)]
+    pub command: Option<Command>,
+}
+
+/// `pida/<run>/telemetry`: what happened at step k, for observers.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TelemetryMsg {
+    /// Protocol version.
+    pub v: u32,
+    /// Run id.
+    pub run: String,
+    /// Message kind (`step`, or `end` with the outcome in `status`).
+    pub kind: Kind,
+    /// Step index.
+    pub k: u64,
+    /// t_k, s.
+    pub t: f64,
+    /// True state at t_k.
+    #[serde(default)]
+    pub truth: Option<[f64; 12]>,
+    /// r_k.
+    #[serde(default)]
+    pub setpoint: Option<Setpoint>,
+    /// x̂_k.
+    #[serde(default)]
+    pub estimate: Option<[f64; 12]>,
+    /// u_k.
+    #[serde(default)]
+    pub thrust: Option<[f64; 4]>,
+    /// Roll disturbance over the previous period, rad/s².
+    #[serde(default)]
+    pub disturbance: Option<f64>,
+    /// For `end`: `completed`, or why the run stopped.
+    #[serde(default)]
+    pub status: Option<String>,
+}
+
+/// Why a message was refused. Every refusal is counted; none is trusted.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum Reject {
+    /// Not JSON, or not the message this key carries.
+    #[error("malformed message: {0}")]
+    Malformed(String),
+    /// A protocol version other than ours.
+    #[error("protocol version {theirs}, this peer speaks {VERSION}")]
+    Version {
+        /// The message's version.
+        theirs: u32,
+    },
+    /// A message of another run on our key.
+    #[error("message of run `{theirs}` on run `{ours}`")]
+    ForeignRun {
+        /// The message's run id.
+        theirs: String,
+        /// Ours.
+        ours: String,
+    },
+    /// A step index other than the one awaited: stale, duplicate or from the future.
+    #[error("step {got} while awaiting step {expected}")]
+    Stale {
+        /// The message's step.
+        got: u64,
+        /// The awaited step.
+        expected: u64,
+    },
+}
+
+/// Refusal counts, by reason.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Rejected {
+    /// Not JSON or not the expected shape.
+    pub malformed: u64,
+    /// Wrong protocol version.
+    pub version: u64,
+    /// Another run's id.
+    pub foreign_run: u64,
+    /// Stale, duplicate or out-of-order step index.
+    pub stale: u64,
+}
+
+impl Rejected {
+    /// Counts one refusal.
+    pub fn count(&mut self, r: &Reject) {
+        match r {
+            Reject::Malformed(_) => self.malformed += 1,
+            Reject::Version { .. } => self.version += 1,
+            Reject::ForeignRun { .. } => self.foreign_run += 1,
+            Reject::Stale { .. } => self.stale += 1,
+        }
+    }
+
+    /// All refusals.
+    pub fn total(&self) -> u64 {
+        self.malformed + self.version + self.foreign_run + self.stale
+    }
+
+    /// Adds another set of counts.
+    pub fn add(&mut self, o: &Rejected) {
+        self.malformed += o.malformed;
+        self.version += o.version;
+        self.foreign_run += o.foreign_run;
+        self.stale += o.stale;
+    }
+}
+
+impl std::fmt::Display for Rejected {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} malformed, {} wrong version, {} foreign run, {} stale",
+            self.malformed, self.version, self.foreign_run, self.stale
+        )
+    }
+}
+
+/// The fields every message has, read first so that a message of another version or run is
+/// refused for that reason, not as malformed.
+#[derive(Deserialize)]
+struct Envelope {
+    v: u32,
+    run: String,
+}
+
+/// Decodes a message of type `T` for run `run`: version, then run id, then shape.
+pub fn decode<T: serde::de::DeserializeOwned>(bytes: &[u8], run: &str) -> Result<T, Reject> {
+    let env: Envelope = serde_json::from_slice(bytes).map_err(|e| Reject::Malformed(e.to_string()))?;
+    if env.v != VERSION {
+        return Err(Reject::Version { theirs: env.v });
+    }
+    if env.run != run {
+        return Err(Reject::ForeignRun {
+            theirs: env.run,
+            ours: run.to_owned(),
+        });
+    }
+    serde_json::from_slice(bytes).map_err(|e| Reject::Malformed(e.to_string()))
+}
+
+/// Encodes a message. Only non-finite numbers can fail (JSON has no NaN); the caller reports them.
+pub fn encode<T: Serialize>(msg: &T) -> Result<Vec<u8>, serde_json::Error> {
+    serde_json::to_vec(msg)
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    fn control(k: u64, thrust: [f64; 4]) -> ControlMsg {
+        ControlMsg {
+            v: VERSION,
+            run: "a".into(),
+            kind: Kind::Step,
+            k,
+            t: k as f64 * 1e-3,
+            thrust: Some(thrust),
+            command: None,
+        }
+    }
+
+    #[test]
+    fn floats_round_trip_exactly() {
+        let awkward = [0.1 + 0.2, f64::MIN_POSITIVE, 1.0 / 3.0, -2.220446049250313e-16];
+        let m = control(7, awkward);
+        let back: ControlMsg = decode(&encode(&m).unwrap(), "a").unwrap();
+        for (a, b) in back.thrust.unwrap().iter().zip(awkward) {
+            assert_eq!(a.to_bits(), b.to_bits());
+        }
+    }
+
+    #[test]
+    fn refusals_name_their_reason() {
+        let ok = encode(&control(1, [1.0; 4])).unwrap();
+        assert!(decode::<ControlMsg>(&ok, "a").is_ok());
+        assert!(matches!(
+            decode::<ControlMsg>(b"{not json", "a"),
+            Err(Reject::Malformed(_))
+        ));
+        assert!(matches!(
+            decode::<ControlMsg>(&ok, "b"),
+            Err(Reject::ForeignRun { .. })
+        ));
+        let v2 = String::from_utf8(ok.clone())
+            .unwrap()
+            .replace("\"v\":1", "\"v\":2");
+        let e = decode::<ControlMsg>(v2.as_bytes(), "a").unwrap_err();
+        assert_eq!(e, Reject::Version { theirs: 2 });
+        assert!(e.to_string().contains("version 2") && e.to_string().contains("speaks 1"));
+        // Right envelope, wrong shape.
+        let bad = br#"{"v":1,"run":"a","kind":"step","k":"three","t":0}"#;
+        assert!(matches!(
+            decode::<ControlMsg>(bad, "a"),
+            Err(Reject::Malformed(_))
+        ));
+        // NaN cannot travel: JSON has no NaN, so a NaN thrust arrives as null and is refused.
+        let nan = String::from_utf8(encode(&control(1, [f64::NAN, 1.0, 1.0, 1.0])).unwrap()).unwrap();
+        assert!(nan.contains("null"));
+        assert!(matches!(
+            decode::<ControlMsg>(nan.as_bytes(), "a"),
+            Err(Reject::Malformed(_))
+        ));
+    }
+
+    #[test]
+    fn run_ids_are_single_key_chunks() {
+        assert!(check_run_id("run-1.a_b").is_ok());
+        for bad in ["", "a/b", "a*", "$x", "a b", "#"] {
+            assert!(check_run_id(bad).is_err(), "{bad}");
+        }
+        let k = Keys::new("r1");
+        assert_eq!(k.alive(Role::Controller), "pida/r1/alive/controller");
+        assert_eq!(k.control, "pida/r1/u");
+    }
+}

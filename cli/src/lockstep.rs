@@ -1,0 +1,212 @@
+//! The zenoh side of the CLI: `pida fly`'s default transport (every component a zenoh peer in this
+//! process), `pida bridge` (the coordinator alone) and `pida peer` (one component alone).
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use anyhow::{Context, Result, anyhow, bail};
+use bridge::{CoordinatorOptions, Mapping, PeerOptions, Report, Setup, ZenohOptions};
+use controller::Gains;
+use scenario::Scenario;
+use sim::{ControllerSlot, EstimatorKind, EstimatorSlot, Sample};
+
+/// How the loop's components talk.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum Transport {
+    /// Every component a zenoh peer of this process, the plant the packaged quadcopter.fmu hosted by
+    /// the coordinator.
+    #[default]
+    Zenoh,
+    /// Direct calls on the native plant (what the tuner uses).
+    InProcess,
+}
+
+/// zenoh's own configuration, passed through.
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct ZenohArgs {
+    /// zenoh configuration file (JSON5): endpoints, TLS, user/password, access control.
+    #[arg(long = "zenoh-config", value_name = "FILE")]
+    pub zenoh_config: Option<PathBuf>,
+    /// Endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable).
+    #[arg(long, value_name = "ENDPOINT")]
+    pub connect: Vec<String>,
+    /// Endpoint to listen on, e.g. tcp/127.0.0.1:7447 (repeatable).
+    #[arg(long, value_name = "ENDPOINT")]
+    pub listen: Vec<String>,
+}
+
+impl ZenohArgs {
+    /// As the bridge crate takes them.
+    pub fn options(&self) -> ZenohOptions {
+        ZenohOptions {
+            config: self.zenoh_config.clone(),
+            connect: self.connect.clone(),
+            listen: self.listen.clone(),
+        }
+    }
+}
+
+/// Options of a lockstep run.
+#[derive(Debug, Clone, clap::Args)]
+pub struct LockstepArgs {
+    /// zenoh lockstep (default) or the direct in-process loop.
+    #[arg(long, value_enum, default_value = "zenoh")]
+    pub transport: Transport,
+    /// The plant FMU (default: target/fmu/quadcopter.fmu, packaged from the built libfmu.so when
+    /// missing or older than it).
+    #[arg(long, value_name = "FMU")]
+    pub fmu: Option<PathBuf>,
+    /// Run config (TOML, an `[fmu]` table) mapping another FMU's variables to the protocol's signals.
+    #[arg(long, value_name = "FILE")]
+    pub run_config: Option<PathBuf>,
+    /// Run id: every key of the run lies under pida/<run-id>/ (default: pida-<process id>).
+    #[arg(long)]
+    pub run_id: Option<String>,
+    /// Longest wait for any reply, s.
+    #[arg(long, default_value_t = 5.0)]
+    pub timeout: f64,
+    /// Longest wait for the peers to join, s.
+    #[arg(long, default_value_t = 30.0)]
+    pub startup_timeout: f64,
+    /// zenoh configuration.
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
+}
+
+impl Default for LockstepArgs {
+    fn default() -> Self {
+        Self {
+            transport: Transport::Zenoh,
+            fmu: None,
+            run_config: None,
+            run_id: None,
+            timeout: 5.0,
+            startup_timeout: 30.0,
+            zenoh: ZenohArgs::default(),
+        }
+    }
+}
+
+fn secs(what: &str, s: f64) -> Result<Duration> {
+    Duration::try_from_secs_f64(s)
+        .map_err(|_| anyhow!("{what} must be a non-negative number of seconds, not {s}"))
+}
+
+impl LockstepArgs {
+    /// The coordinator's options for a run of `scenario`.
+    pub fn coordinator(&self, scenario: &str) -> Result<CoordinatorOptions> {
+        let run = self
+            .run_id
+            .clone()
+            .unwrap_or_else(|| format!("pida-{}-{scenario}", std::process::id()));
+        Ok(CoordinatorOptions {
+            run,
+            timeout: secs("--timeout", self.timeout)?,
+            startup_timeout: secs("--startup-timeout", self.startup_timeout)?,
+            telemetry: true,
+        })
+    }
+
+    /// The FMU and its mapping.
+    pub fn plant(&self) -> Result<(PathBuf, Mapping)> {
+        let mapping = match &self.run_config {
+            Some(p) => bridge::RunConfig::load(p)?.fmu,
+            None => Mapping::default(),
+        };
+        let path = match (&self.fmu, &mapping.path) {
+            (Some(p), _) | (None, Some(p)) => p.clone(),
+            (None, None) => packaged_fmu()?,
+        };
+        Ok((path, mapping))
+    }
+}
+
+/// target/fmu/quadcopter.fmu next to this build, packaged from libfmu.so when missing or stale.
+pub fn packaged_fmu() -> Result<PathBuf> {
+    let exe = std::env::current_exe()?;
+    let dir = exe.parent().context("the executable has no folder")?;
+    let out = dir.parent().unwrap_or(dir).join("fmu").join("quadcopter.fmu");
+    let lib = fmu::package::built_library();
+    let mtime = |p: &Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
+    match lib {
+        Some(lib) if !out.is_file() || mtime(&lib) > mtime(&out) => {
+            // Write beside and rename, so parallel runs never read a half-written archive.
+            let tmp = out.with_extension(format!("fmu.tmp-{}", std::process::id()));
+            fmu::package::write_fmu(&lib, &tmp)?;
+            std::fs::rename(&tmp, &out).with_context(|| format!("writing {}", out.display()))?;
+            Ok(out)
+        }
+        _ if out.is_file() => Ok(out),
+        _ => bail!(
+            "no FMU at {} and no built libfmu.so to package: run `bash scripts/fmu.sh` or pass --fmu",
+            out.display()
+        ),
+    }
+}
+
+/// The run's setup as the coordinator hands it to the peers.
+pub fn setup(scenario: &Scenario, gains: &Gains, seed: u64, estimator: EstimatorKind) -> Setup {
+    Setup {
+        scenario: scenario.clone(),
+        seed,
+        gains: gains.clone(),
+        estimator: estimator.name().to_owned(),
+        params: scenario.plant_params(),
+        period: scenario.period,
+        steps: scenario.steps(),
+    }
+}
+
+/// Our estimator for a run's setup.
+pub fn make_estimator(s: &Setup) -> Result<EstimatorSlot, String> {
+    let kind: EstimatorKind = s.estimator.parse()?;
+    Ok(EstimatorSlot::new(&s.scenario, s.seed, kind))
+}
+
+/// Our controller for a run's setup.
+pub fn make_controller(s: &Setup) -> Result<ControllerSlot, String> {
+    Ok(ControllerSlot::new(&s.scenario, &s.gains))
+}
+
+/// A lockstep flight of every component in this process: one zenoh session (components of one
+/// session talk through zenoh's local routing), the estimator and controller served by the peer
+/// runtime on their own threads, the coordinator on this one. Samples go to `on_sample` as they come,
+/// so an aborted run leaves what it recorded.
+pub fn fly_local(
+    scenario: &Scenario,
+    gains: &Gains,
+    seed: u64,
+    estimator: EstimatorKind,
+    args: &LockstepArgs,
+    on_sample: impl FnMut(&Sample),
+) -> Result<Report> {
+    let (fmu_path, mapping) = args.plant()?;
+    let copts = args.coordinator(&scenario.name)?;
+    let session = args.zenoh.options().open()?;
+    let mut popts = PeerOptions::new(&copts.run, "in-process");
+    popts.timeout = copts.timeout;
+    popts.startup_timeout = copts.startup_timeout;
+    let setup = setup(scenario, gains, seed, estimator);
+    let result = std::thread::scope(|scope| {
+        let (s1, o1) = (session.clone(), popts.clone());
+        let est = scope.spawn(move || bridge::serve_estimator(&s1, &o1, make_estimator));
+        let (s2, o2) = (session.clone(), popts.clone());
+        let ctl = scope.spawn(move || bridge::serve_controller(&s2, &o2, make_controller));
+        let report = bridge::coordinate(&session, &fmu_path, &mapping, &setup, &copts, on_sample);
+        if report.is_err() {
+            popts.cancel.store(true, std::sync::atomic::Ordering::Release);
+        }
+        let peers = [est.join(), ctl.join()];
+        (report, peers)
+    });
+    let (report, peers) = result;
+    let report = report?;
+    for p in peers {
+        match p {
+            Ok(Ok(_)) => {}
+            Ok(Err(e)) => bail!("after the run: {e}"),
+            Err(_) => bail!("a peer thread panicked"),
+        }
+    }
+    Ok(report)
+}

@@ -1,0 +1,200 @@
+//! The two components between the sensors and the rotors, behind the traits both transports use.
+//!
+//! Why traits: the in-process [`crate::Episode`] and the zenoh peer runtime (crate `bridge`) must run
+//! the very same code for a run to be bit-identical across transports. Each trait method sees exactly
+//! what travels in one protocol message, nothing else (no plant handle, no wall clock), so anything
+//! that implements it can be served as a peer, and a peer written in another language only needs what
+//! the message carries.
+
+use controller::{Command, Controller, Gains, Setpoint};
+use estimator::quad::{AltitudeModel, MEAS_DIM, QuadModel, to_state, to_vector};
+use estimator::{Estimator, Genetic, GfConfig, Kalman, Meas, Particle, PassThrough};
+use plant::{Measurement, Params, State, hover_trim};
+use scenario::{Control, Scenario};
+
+use crate::EstimatorKind;
+
+/// The estimator's side of step k: y_k and the thrust the plant applied over the previous period
+/// (what the plant reports, after its own saturation) in, x̂_k out.
+pub trait EstimatorComponent: Send {
+    /// x̂_k. Called once per step, k = 0, 1, 2, … in order.
+    fn estimate(&mut self, k: u64, measurement: &Measurement, applied_thrust: &[f64; 4]) -> State;
+}
+
+/// The controller's side of step k: r_k and x̂_k in, the rotor thrust commands out.
+pub trait ControllerComponent: Send {
+    /// u_k. Called once per step, k = 0, 1, 2, … in order, with t_k = k·h.
+    fn control(&mut self, k: u64, t: f64, setpoint: &Setpoint, estimate: &State) -> Decision;
+}
+
+/// What a controller decided at one step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Decision {
+    /// Rotor thrust commands F1..F4, N (the plant saturates them).
+    pub thrust: [f64; 4],
+    /// The law's internals (channel demands, mixer), when the controller reports them.
+    pub command: Option<Command>,
+}
+
+/// Particles of the PF in the loop: as many model propagations per step as the GF's default
+/// population, so the two compare at equal model evaluations.
+pub const LOOP_PARTICLES: usize = 40;
+
+/// Standard deviation of the filters' initial estimate: position, velocity, attitude, rates.
+const INITIAL_STD: [f64; 12] = [
+    0.05, 0.05, 0.05, 0.05, 0.05, 0.05, 0.005, 0.005, 0.005, 0.01, 0.01, 0.01,
+];
+
+enum Slot {
+    None(PassThrough),
+    Altitude {
+        kf: Box<Kalman<AltitudeModel>>,
+        raw: PassThrough,
+    },
+    Full(Box<dyn Estimator>),
+}
+
+/// Our estimators (pass-through, KF, EKF, PF, GF) as one [`EstimatorComponent`].
+pub struct EstimatorSlot {
+    slot: Slot,
+    params: Params,
+    z: [f64; MEAS_DIM],
+    present: [bool; MEAS_DIM],
+    time: std::time::Duration,
+    updates: u64,
+}
+
+impl EstimatorSlot {
+    /// `kind` for `scenario`. Its random draws come from a stream derived from `seed`, so they never
+    /// disturb the plant's.
+    pub fn new(scenario: &Scenario, seed: u64, kind: EstimatorKind) -> Self {
+        let params = scenario.plant_params();
+        let initial = scenario.initial_state();
+        let est_seed = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(0xE57);
+        let x0 = initial.x.as_slice();
+        let model = QuadModel::new(&params, scenario.period);
+        let slot = match kind {
+            EstimatorKind::None => Slot::None(PassThrough::new(initial)),
+            EstimatorKind::Kf => Slot::Altitude {
+                kf: Box::new(Kalman::new(
+                    AltitudeModel::new(&params, scenario.period),
+                    "kf",
+                    &[initial.altitude(), 0.0],
+                    &[0.05, 0.05],
+                )),
+                raw: PassThrough::new(initial),
+            },
+            EstimatorKind::Ekf => Slot::Full(Box::new(Kalman::new(model, "ekf", x0, &INITIAL_STD))),
+            EstimatorKind::Pf => Slot::Full(Box::new(Particle::new(
+                model,
+                LOOP_PARTICLES,
+                x0,
+                &INITIAL_STD,
+                est_seed,
+            ))),
+            EstimatorKind::Gf => Slot::Full(Box::new(Genetic::new(
+                model,
+                GfConfig::default(),
+                x0,
+                &INITIAL_STD,
+                est_seed,
+            ))),
+        };
+        Self {
+            slot,
+            params,
+            z: [0.0; MEAS_DIM],
+            present: [false; MEAS_DIM],
+            time: std::time::Duration::ZERO,
+            updates: 0,
+        }
+    }
+
+    /// Mean wall time per update, s (0 before the first). Wall time is only reported, never used.
+    pub fn seconds_per_update(&self) -> f64 {
+        if self.updates == 0 {
+            0.0
+        } else {
+            self.time.as_secs_f64() / self.updates as f64
+        }
+    }
+}
+
+impl EstimatorComponent for EstimatorSlot {
+    /// Predict with the thrust applied over the last period, then update with y_k.
+    fn estimate(&mut self, k: u64, m: &Measurement, u: &[f64; 4]) -> State {
+        let started = std::time::Instant::now();
+        let first = k == 0;
+        let x = match &mut self.slot {
+            Slot::None(p) => p.update(m),
+            Slot::Altitude { kf, raw } => {
+                let mut s = raw.update(m);
+                if !first {
+                    // Vertical acceleration from the applied thrust and the measured attitude.
+                    let p = &self.params;
+                    let (phi, theta) = (s.x[plant::state::PHI], s.x[plant::state::THETA]);
+                    let a = u.iter().sum::<f64>() * phi.cos() * theta.cos() / p.mass - p.gravity;
+                    kf.predict(&[a]);
+                }
+                let present = [m.altitude.is_some()];
+                let z = [m.altitude.unwrap_or(0.0)];
+                kf.update(Some(Meas {
+                    z: &z,
+                    present: &present,
+                }));
+                let e = kf.estimate();
+                s.x[plant::state::Z] = -e[0];
+                // Level-flight reading of the vertical speed: w ≈ −ḣ.
+                s.x[plant::state::W] = -e[1];
+                s
+            }
+            Slot::Full(f) => {
+                if !first {
+                    f.predict(u);
+                }
+                to_vector(m, &mut self.z, &mut self.present);
+                f.update(Some(Meas {
+                    z: &self.z,
+                    present: &self.present,
+                }));
+                to_state(f.estimate())
+            }
+        };
+        self.time += started.elapsed();
+        self.updates += 1;
+        x
+    }
+}
+
+/// Our PIDA law, or the hover trim when the scenario flies open loop, as one
+/// [`ControllerComponent`].
+pub struct ControllerSlot {
+    law: Option<Controller>,
+    trim: [f64; 4],
+    period: f64,
+}
+
+impl ControllerSlot {
+    /// The scenario's controller flown with `gains`.
+    pub fn new(scenario: &Scenario, gains: &Gains) -> Self {
+        let params = scenario.plant_params();
+        Self {
+            law: match scenario.control {
+                Control::None => None,
+                Control::Pida => Some(Controller::new(gains, &params)),
+            },
+            trim: hover_trim(&params),
+            period: scenario.period,
+        }
+    }
+}
+
+impl ControllerComponent for ControllerSlot {
+    fn control(&mut self, _k: u64, _t: f64, setpoint: &Setpoint, estimate: &State) -> Decision {
+        let command = self.law.as_mut().map(|c| c.step(setpoint, estimate, self.period));
+        Decision {
+            thrust: command.map_or(self.trim, |c| c.thrust),
+            command,
+        }
+    }
+}
