@@ -421,6 +421,14 @@ fn drive(
                 .map_err(zerr("matching listener"))?,
         );
     }
+    // Telemetry is encoded only while someone listens: at 1 kHz the encoding is a fifth of a step.
+    let observed = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let o = observed.clone();
+    let _tel_listener = pub_tel
+        .matching_listener()
+        .callback(move |m| o.store(m.matching(), std::sync::atomic::Ordering::Release))
+        .wait()
+        .map_err(zerr("telemetry matching listener"))?;
     let _token = session
         .liveliness()
         .declare_token(keys.alive(Role::Bridge))
@@ -511,7 +519,9 @@ fn drive(
     'probe: loop {
         if Instant::now() > deadline {
             return Err(BridgeError::Startup(format!(
-                "run `{run}`: probes never came back through estimator and controller within {:?}",
+                "run `{run}`: both peers joined, but no probe came back through estimator and controller \
+                 within {:?}: the estimator's x̂ never reached the controller. Peers talk to each other \
+                 directly: each needs a listen endpoint the others can reach (--listen)",
                 opts.startup_timeout
             )));
         }
@@ -650,7 +660,7 @@ fn drive(
         };
         on_sample(&sample);
         samples += 1;
-        if opts.telemetry {
+        if opts.telemetry && observed.load(std::sync::atomic::Ordering::Acquire) {
             publish(
                 &pub_tel,
                 &TelemetryMsg {
@@ -751,7 +761,7 @@ fn drive(
 
 /// Checks a reply for step `k`: `Ok(None)` for a late probe copy (harmless), a refusal for anything
 /// else that is not the first step-k message with its payload.
-fn accept<T: serde::de::DeserializeOwned>(
+fn accept<T: serde::de::DeserializeOwned + crate::protocol::HasEnvelope>(
     bytes: &[u8],
     run: &str,
     k: u64,

@@ -42,9 +42,14 @@ impl ZenohOptions {
             c.insert_json5("connect/endpoints", &list(&self.connect))
                 .map_err(zerr(format!("connect endpoints {:?}", self.connect)))?;
         }
-        if !self.listen.is_empty() {
-            c.insert_json5("listen/endpoints", &list(&self.listen))
-                .map_err(zerr(format!("listen endpoints {:?}", self.listen)))?;
+        let listen = if self.listen.is_empty() && self.config.is_none() {
+            self.connect.first().and_then(|e| listen_toward(e)).into_iter().collect()
+        } else {
+            self.listen.clone()
+        };
+        if !listen.is_empty() {
+            c.insert_json5("listen/endpoints", &list(&listen))
+                .map_err(zerr(format!("listen endpoints {listen:?}")))?;
         }
         Ok(c)
     }
@@ -55,5 +60,38 @@ impl ZenohOptions {
         zenoh::open(c)
             .wait()
             .map_err(|e| BridgeError::Zenoh(format!("opening the zenoh session: {e}")))
+    }
+}
+
+/// A listen endpoint on the local address that routes toward `endpoint` (`proto/host:port`), on an
+/// ephemeral port. Why: peers of a run must reach each other directly (zenoh peers do not route for
+/// one another, and the chain's x̂ goes estimator → controller), and gossip tells each peer the
+/// others' listen endpoints; a peer that only connects could never be reached. The address is found
+/// by connecting a UDP socket, which sends nothing.
+fn listen_toward(endpoint: &str) -> Option<String> {
+    let (proto, addr) = endpoint.split_once('/')?;
+    let addr = addr.split('#').next()?;
+    let target = std::net::ToSocketAddrs::to_socket_addrs(addr).ok()?.next()?;
+    let any = if target.is_ipv4() { "0.0.0.0:0" } else { "[::]:0" };
+    let sock = std::net::UdpSocket::bind(any).ok()?;
+    sock.connect(target).ok()?;
+    let local = sock.local_addr().ok()?.ip();
+    Some(match local {
+        std::net::IpAddr::V4(ip) => format!("{proto}/{ip}:0"),
+        std::net::IpAddr::V6(ip) => format!("{proto}/[{ip}]:0"),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_connecting_peer_listens_on_the_address_toward_its_endpoint() {
+        assert_eq!(
+            listen_toward("tcp/127.0.0.1:7447").as_deref(),
+            Some("tcp/127.0.0.1:0")
+        );
+        assert_eq!(listen_toward("nonsense"), None);
     }
 }

@@ -6,10 +6,11 @@
 //! encoding is a few percent of a step next to the zenoh hops. Why one key per signal: a key per step
 //! would make zenoh declare a new resource every step; the step index travels in the message.
 
-use controller::{Command, Gains, Setpoint};
+use controller::{Gains, Setpoint};
 use plant::{Measurement, Params};
 use scenario::Scenario;
 use serde::{Deserialize, Serialize};
+use sim::CommandRecord;
 
 /// The protocol version this build speaks. Bumped on any change a peer could misread.
 pub const VERSION: u32 = 1;
@@ -232,9 +233,10 @@ pub struct ControlMsg {
     /// Rotor thrust commands F1..F4, N (steps only).
     #[serde(default)]
     pub thrust: Option<[f64; 4]>,
-    /// Optional internals of the law, recorded when present.
+    /// Optional: what the law reports for the record (channel demands, attitude references,
+    /// mixer saturation).
     #[serde(default)]
-    pub command: Option<Command>,
+    pub command: Option<CommandRecord>,
 }
 
 /// `pida/<run>/telemetry`: what happened at step k, for observers.
@@ -356,20 +358,51 @@ struct Envelope {
     run: String,
 }
 
-/// Decodes a message of type `T` for run `run`: version, then run id, then shape.
-pub fn decode<T: serde::de::DeserializeOwned>(bytes: &[u8], run: &str) -> Result<T, Reject> {
-    let env: Envelope = serde_json::from_slice(bytes).map_err(|e| Reject::Malformed(e.to_string()))?;
-    if env.v != VERSION {
-        return Err(Reject::Version { theirs: env.v });
+/// Decodes a message of type `T` for run `run`, refusing (in this order) another version, another
+/// run and a wrong shape. The common case parses once; only a message that fails is parsed again
+/// (as an envelope) to say why.
+pub fn decode<T: serde::de::DeserializeOwned + HasEnvelope>(bytes: &[u8], run: &str) -> Result<T, Reject> {
+    match serde_json::from_slice::<T>(bytes) {
+        Ok(m) => {
+            let (v, r) = m.envelope();
+            if v != VERSION {
+                Err(Reject::Version { theirs: v })
+            } else if r != run {
+                Err(Reject::ForeignRun {
+                    theirs: r.to_owned(),
+                    ours: run.to_owned(),
+                })
+            } else {
+                Ok(m)
+            }
+        }
+        Err(e) => match serde_json::from_slice::<Envelope>(bytes) {
+            Ok(env) if env.v != VERSION => Err(Reject::Version { theirs: env.v }),
+            Ok(env) if env.run != run => Err(Reject::ForeignRun {
+                theirs: env.run,
+                ours: run.to_owned(),
+            }),
+            _ => Err(Reject::Malformed(e.to_string())),
+        },
     }
-    if env.run != run {
-        return Err(Reject::ForeignRun {
-            theirs: env.run,
-            ours: run.to_owned(),
-        });
-    }
-    serde_json::from_slice(bytes).map_err(|e| Reject::Malformed(e.to_string()))
 }
+
+/// Messages that carry the protocol version and the run id.
+pub trait HasEnvelope {
+    /// (v, run).
+    fn envelope(&self) -> (u32, &str);
+}
+
+macro_rules! envelope {
+    ($($t:ty),*) => {$(
+        impl HasEnvelope for $t {
+            fn envelope(&self) -> (u32, &str) {
+                (self.v, &self.run)
+            }
+        }
+    )*};
+}
+envelope!(Join, Welcome, ReferenceMsg, MeasurementMsg, EstimateMsg, ControlMsg, TelemetryMsg);
 
 /// Encodes a message. Only non-finite numbers can fail (JSON has no NaN); the caller reports them.
 pub fn encode<T: Serialize>(msg: &T) -> Result<Vec<u8>, serde_json::Error> {

@@ -71,6 +71,9 @@ pub struct LockstepArgs {
     /// zenoh configuration.
     #[command(flatten)]
     pub zenoh: ZenohArgs,
+    /// The peers run elsewhere (`pida bridge`): host the FMU and coordinate only.
+    #[arg(skip)]
+    pub external_peers: bool,
 }
 
 impl Default for LockstepArgs {
@@ -83,6 +86,7 @@ impl Default for LockstepArgs {
             timeout: 5.0,
             startup_timeout: 30.0,
             zenoh: ZenohArgs::default(),
+            external_peers: false,
         }
     }
 }
@@ -95,10 +99,12 @@ fn secs(what: &str, s: f64) -> Result<Duration> {
 impl LockstepArgs {
     /// The coordinator's options for a run of `scenario`.
     pub fn coordinator(&self, scenario: &str) -> Result<CoordinatorOptions> {
-        let run = self
-            .run_id
-            .clone()
-            .unwrap_or_else(|| format!("pida-{}-{scenario}", std::process::id()));
+        let run = match &self.run_id {
+            // Several scenarios in one command get one run each.
+            Some(id) if self.external_peers => id.clone(),
+            Some(id) => format!("{id}-{scenario}"),
+            None => format!("pida-{}-{scenario}", std::process::id()),
+        };
         Ok(CoordinatorOptions {
             run,
             timeout: secs("--timeout", self.timeout)?,
@@ -209,4 +215,84 @@ pub fn fly_local(
         }
     }
     Ok(report)
+}
+
+/// The coordinator alone, the peers elsewhere on the zenoh network (`pida bridge`).
+pub fn fly_coordinator(
+    scenario: &Scenario,
+    gains: &Gains,
+    seed: u64,
+    estimator: EstimatorKind,
+    args: &LockstepArgs,
+    on_sample: impl FnMut(&Sample),
+) -> Result<Report> {
+    let (fmu_path, mapping) = args.plant()?;
+    let copts = args.coordinator(&scenario.name)?;
+    let session = args.zenoh.options().open()?;
+    eprintln!(
+        "bridge: run `{}`, zenoh id {}, waiting up to {:?} for an estimator and a controller",
+        copts.run,
+        session.zid(),
+        copts.startup_timeout
+    );
+    let setup = setup(scenario, gains, seed, estimator);
+    Ok(bridge::coordinate(&session, &fmu_path, &mapping, &setup, &copts, on_sample)?)
+}
+
+/// Which component `pida peer` serves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PeerRole {
+    /// The estimator the run's setup asks for (none, kf, ekf, pf, gf).
+    Estimator,
+    /// The PIDA controller with the run's gains.
+    Controller,
+}
+
+/// `pida peer`'s options.
+#[derive(Debug, Clone, clap::Args)]
+pub struct PeerArgs {
+    /// The component to serve.
+    #[arg(value_enum)]
+    pub role: PeerRole,
+    /// Run id of the coordinator to join.
+    #[arg(long)]
+    pub run_id: String,
+    /// Name shown in the coordinator's messages (default: role@host-pid).
+    #[arg(long)]
+    pub name: Option<String>,
+    /// Longest wait for the next step, s.
+    #[arg(long, default_value_t = 5.0)]
+    pub timeout: f64,
+    /// Longest wait for the coordinator, s.
+    #[arg(long, default_value_t = 30.0)]
+    pub startup_timeout: f64,
+    /// zenoh configuration.
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
+}
+
+/// Serves one component until the run ends.
+pub fn peer(a: &PeerArgs) -> Result<()> {
+    let role = match a.role {
+        PeerRole::Estimator => "estimator",
+        PeerRole::Controller => "controller",
+    };
+    let name = a
+        .name
+        .clone()
+        .unwrap_or_else(|| format!("{role}@pid{}", std::process::id()));
+    let mut opts = PeerOptions::new(&a.run_id, &name);
+    opts.timeout = secs("--timeout", a.timeout)?;
+    opts.startup_timeout = secs("--startup-timeout", a.startup_timeout)?;
+    let session = a.zenoh.options().open()?;
+    eprintln!("peer: {role} `{name}` joining run `{}` (zenoh id {})", a.run_id, session.zid());
+    let report = match a.role {
+        PeerRole::Estimator => bridge::serve_estimator(&session, &opts, make_estimator)?,
+        PeerRole::Controller => bridge::serve_controller(&session, &opts, make_controller)?,
+    };
+    println!(
+        "peer: {role}: run `{}` ended after {} steps; refused {}",
+        a.run_id, report.steps, report.rejected
+    );
+    Ok(())
 }

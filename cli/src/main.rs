@@ -92,6 +92,29 @@ enum Command {
         #[command(flatten)]
         lockstep: lockstep::LockstepArgs,
     },
+    /// Host the plant FMU and coordinate one lockstep run whose estimator and controller are zenoh
+    /// peers elsewhere (`pida peer`, a Python peer, another machine). Writes what `fly` writes.
+    Bridge {
+        /// Scenario name or file.
+        scenario: String,
+        /// Gains file handed to the controller (default: gains/paper.toml).
+        #[arg(long)]
+        gains: Option<PathBuf>,
+        /// Seed for every random draw (default: the scenario's own seed).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// The estimator the estimator peer is asked to run: none, kf, ekf, pf, gf.
+        #[arg(long, default_value = "none")]
+        estimator: EstimatorKind,
+        /// Results folder (created if missing).
+        #[arg(long, default_value = "results")]
+        out: PathBuf,
+        /// FMU, time-outs and zenoh options (--transport is ignored: always zenoh).
+        #[command(flatten)]
+        lockstep: lockstep::LockstepArgs,
+    },
+    /// Serve one component (estimator or controller) of a lockstep run as a zenoh peer.
+    Peer(lockstep::PeerArgs),
     /// Tune the PIDA gains with SDSA on a step scenario (Ctrl-C writes a checkpoint; --resume
     /// continues it).
     Tune(tune::TuneArgs),
@@ -231,6 +254,25 @@ fn run_cli(cli: Cli) -> Result<()> {
             out,
         } => bench::tuners(&out)?,
         Command::Tune(args) => tune::run(args)?,
+        Command::Peer(args) => lockstep::peer(&args)?,
+        Command::Bridge {
+            scenario,
+            gains,
+            seed,
+            estimator,
+            out,
+            mut lockstep,
+        } => {
+            let (gains, label) = load_gains(gains.as_deref())?;
+            if lockstep.run_id.is_none() {
+                bail!("pida bridge needs --run-id: the peers join by it");
+            }
+            lockstep.transport = lockstep::Transport::Zenoh;
+            lockstep.external_peers = true;
+            let metrics = fly_many(&[scenario], &gains, &label, seed, &out, estimator, &lockstep)?;
+            write_metrics(&out, &metrics)?;
+            println!("results written to {}", out.display());
+        }
         Command::Fly {
             scenarios,
             all,

@@ -76,8 +76,13 @@ pub fn fly(
             (end, Some(episode.estimator_seconds_per_update() * 1e6), None)
         }
         Transport::Zenoh => {
-            match crate::lockstep::fly_local(scenario, gains, seed, estimator, lockstep, |s| samples.push(*s))
-            {
+            let push = |s: &Sample| samples.push(*s);
+            let r = if lockstep.external_peers {
+                crate::lockstep::fly_coordinator(scenario, gains, seed, estimator, lockstep, push)
+            } else {
+                crate::lockstep::fly_local(scenario, gains, seed, estimator, lockstep, push)
+            };
+            match r {
                 Ok(r) => {
                     let end = match &r.outcome {
                         RunOutcome::Completed => End::Completed,
@@ -196,7 +201,7 @@ pub fn write_csv(path: &Path, samples: &[Sample]) -> Result<()> {
         for f in s.thrust {
             field(Some(f))?;
         }
-        field(s.command.map(|c| f64::from(u8::from(c.mixed.saturated))))?;
+        field(s.command.map(|c| f64::from(u8::from(c.saturated))))?;
         field(Some(s.disturbance))?;
         w.write_record(None::<&[u8]>)?;
     }

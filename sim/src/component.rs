@@ -6,13 +6,13 @@
 //! that implements it can be served as a peer, and a peer written in another language only needs what
 //! the message carries.
 
-use controller::{Command, Controller, Gains, Setpoint};
+use controller::{Controller, Gains, Setpoint};
 use estimator::quad::{AltitudeModel, MEAS_DIM, QuadModel, to_state, to_vector};
 use estimator::{Estimator, Genetic, GfConfig, Kalman, Meas, Particle, PassThrough};
 use plant::{Measurement, Params, State, hover_trim};
 use scenario::{Control, Scenario};
 
-use crate::EstimatorKind;
+use crate::{CommandRecord, EstimatorKind};
 
 /// The estimator's side of step k: y_k and the thrust the plant applied over the previous period
 /// (what the plant reports, after its own saturation) in, x̂_k out.
@@ -32,8 +32,8 @@ pub trait ControllerComponent: Send {
 pub struct Decision {
     /// Rotor thrust commands F1..F4, N (the plant saturates them).
     pub thrust: [f64; 4],
-    /// The law's internals (channel demands, mixer), when the controller reports them.
-    pub command: Option<Command>,
+    /// What the law reports for the record, when the controller reports it.
+    pub command: Option<CommandRecord>,
 }
 
 /// Particles of the PF in the loop: as many model propagations per step as the GF's default
@@ -194,7 +194,7 @@ impl ControllerComponent for ControllerSlot {
         let command = self.law.as_mut().map(|c| c.step(setpoint, estimate, self.period));
         Decision {
             thrust: command.map_or(self.trim, |c| c.thrust),
-            command,
+            command: command.as_ref().map(CommandRecord::from),
         }
     }
 }

@@ -96,12 +96,34 @@ pub struct Sample {
     pub measurement: Measurement,
     /// x̂_k.
     pub estimate: State,
-    /// The controller's output, when a controller flies.
-    pub command: Option<Command>,
+    /// What the controller reported of its law, when a controller flies.
+    pub command: Option<CommandRecord>,
     /// The rotor thrusts commanded (before the plant's own saturation), N.
     pub thrust: [f64; 4],
     /// The roll disturbance acting over the previous period, rad/s².
     pub disturbance: f64,
+}
+
+/// The part of a controller's [`Command`] that is recorded (CSV, metrics, figures) and that travels
+/// in the lockstep protocol: the channel demands, the attitude references and whether the mixer cut.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct CommandRecord {
+    /// Channel demands (u_φ N·m, u_θ N·m, u_ψ N·m, u_T N) before the mixer.
+    pub wrench: [f64; 4],
+    /// The attitude references the channels tracked (after the position loop), rad.
+    pub attitude_ref: [f64; 3],
+    /// True if the mixer cut anything.
+    pub saturated: bool,
+}
+
+impl From<&Command> for CommandRecord {
+    fn from(c: &Command) -> Self {
+        Self {
+            wrench: c.wrench,
+            attitude_ref: c.attitude_ref,
+            saturated: c.mixed.saturated,
+        }
+    }
 }
 
 /// How an episode ended.

@@ -63,7 +63,7 @@ pub fn metrics(scenario: &Scenario, gains: &Gains, label: &str, seed: u64, sampl
     let t: Vec<f64> = samples.iter().map(|s| s.t).collect();
     let time_saturated = samples
         .iter()
-        .filter(|s| s.command.is_some_and(|c| c.mixed.saturated))
+        .filter(|s| s.command.is_some_and(|c| c.saturated))
         .count() as f64
         * scenario.period;
     let mut channels = Vec::with_capacity(4);

@@ -167,7 +167,7 @@ impl TuningProblem {
             ys[1].push(e[1]);
             ys[2].push(e[2]);
             ys[3].push(s.truth.altitude());
-            saturated += usize::from(s.command.is_some_and(|c| c.mixed.saturated));
+            saturated += usize::from(s.command.is_some_and(|c| c.saturated));
         });
         let diverged = !matches!(outcome, Outcome::Completed);
         let targets = [
