@@ -731,6 +731,34 @@ fn drive(
             status: Some(status),
         },
     );
+    // Leave last: wait (briefly) for the peers to drop their tokens, so none of them sees the
+    // coordinator vanish before it has read `end`.
+    let mut gone: Vec<Role> = Vec::new();
+    let until = Instant::now() + opts.timeout.min(Duration::from_secs(2));
+    while gone.len() < required.len() {
+        let left = until.saturating_duration_since(Instant::now());
+        match rx.recv_timeout(left) {
+            Ok(Event::Alive(role, false)) => {
+                if let Some(r) = required.iter().find(|r| r.name() == role) {
+                    if !gone.contains(r) {
+                        gone.push(*r);
+                    }
+                }
+            }
+            Ok(Event::Estimate(b)) => {
+                if let Err(r) = accept::<EstimateMsg>(&b, run, u64::MAX, true, |m| (m.kind, m.k, true)) {
+                    rejected.count(&r);
+                }
+            }
+            Ok(Event::Control(b)) => {
+                if let Err(r) = accept::<ControlMsg>(&b, run, u64::MAX, true, |m| (m.kind, m.k, true)) {
+                    rejected.count(&r);
+                }
+            }
+            Ok(_) => {}
+            Err(_) => break,
+        }
+    }
     // Late duplicates that arrived after the last step are refusals too.
     while let Ok(ev) = rx.try_recv() {
         let r = match ev {

@@ -43,7 +43,11 @@ impl ZenohOptions {
                 .map_err(zerr(format!("connect endpoints {:?}", self.connect)))?;
         }
         let listen = if self.listen.is_empty() && self.config.is_none() {
-            self.connect.first().and_then(|e| listen_toward(e)).into_iter().collect()
+            self.connect
+                .first()
+                .and_then(|e| listen_toward(e))
+                .into_iter()
+                .collect()
         } else {
             self.listen.clone()
         };

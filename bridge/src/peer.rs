@@ -373,7 +373,7 @@ pub fn serve_estimator<E: EstimatorComponent + 'static>(
         })
         .wait()
         .map_err(zerr("subscribing to y"))?;
-    wait_for_end(session, &keys, Role::Estimator, opts, tx, rx, &steps)?;
+    wait_for_end(session, &keys, Role::Estimator, opts, tx, rx, &steps, setup.steps)?;
     let g = core
         .lock()
         .map_err(|_| BridgeError::Zenoh("estimator state poisoned".into()))?;
@@ -427,7 +427,16 @@ pub fn serve_controller<C: ControllerComponent + 'static>(
         })
         .wait()
         .map_err(zerr("subscribing to x̂"))?;
-    wait_for_end(session, &keys, Role::Controller, opts, tx, rx, &steps)?;
+    wait_for_end(
+        session,
+        &keys,
+        Role::Controller,
+        opts,
+        tx,
+        rx,
+        &steps,
+        setup.steps,
+    )?;
     let g = core
         .lock()
         .map_err(|_| BridgeError::Zenoh("controller state poisoned".into()))?;
@@ -456,6 +465,7 @@ fn wait_for_end(
     tx: Sender<PeerEvent>,
     rx: std::sync::mpsc::Receiver<PeerEvent>,
     steps: &AtomicU64,
+    last_step: u64,
 ) -> Result<(), BridgeError> {
     let t = tx.clone();
     let _watch = session
@@ -480,6 +490,9 @@ fn wait_for_end(
         match rx.recv_timeout(Duration::from_millis(50)) {
             Ok(PeerEvent::End) => return Ok(()),
             Ok(PeerEvent::Failed(why)) => return Err(BridgeError::Peer(format!("{role}: {why}"))),
+            // The token's removal can overtake the `end` message (declarations travel at a higher
+            // priority than data): after the last step it is the normal end.
+            Ok(PeerEvent::CoordinatorGone) if steps.load(Ordering::Acquire) > last_step => return Ok(()),
             Ok(PeerEvent::CoordinatorGone) => {
                 return Err(BridgeError::Peer(format!(
                     "{role}: the coordinator of run `{}` went away after step {}",

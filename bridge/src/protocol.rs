@@ -154,6 +154,9 @@ pub struct Setup {
     /// The scenario's effective plant parameters (defaults, overrides and switches applied), for
     /// peers that build their own models.
     pub params: Params,
+    /// The scenario's initial state x_0 = (x, y, z, u, v, w, φ, θ, ψ, p, q, r), for peers that do not
+    /// read scenarios.
+    pub initial_state: [f64; 12],
     /// Control period h, s.
     pub period: f64,
     /// Number of steps N: messages carry k = 0..=N (step N is decided but not applied).
@@ -402,7 +405,15 @@ macro_rules! envelope {
         }
     )*};
 }
-envelope!(Join, Welcome, ReferenceMsg, MeasurementMsg, EstimateMsg, ControlMsg, TelemetryMsg);
+envelope!(
+    Join,
+    Welcome,
+    ReferenceMsg,
+    MeasurementMsg,
+    EstimateMsg,
+    ControlMsg,
+    TelemetryMsg
+);
 
 /// Encodes a message. Only non-finite numbers can fail (JSON has no NaN); the caller reports them.
 pub fn encode<T: Serialize>(msg: &T) -> Result<Vec<u8>, serde_json::Error> {

@@ -158,6 +158,11 @@ pub fn setup(scenario: &Scenario, gains: &Gains, seed: u64, estimator: Estimator
         gains: gains.clone(),
         estimator: estimator.name().to_owned(),
         params: scenario.plant_params(),
+        initial_state: {
+            let mut a = [0.0; 12];
+            a.copy_from_slice(scenario.initial_state().x.as_slice());
+            a
+        },
         period: scenario.period,
         steps: scenario.steps(),
     }
@@ -236,7 +241,9 @@ pub fn fly_coordinator(
         copts.startup_timeout
     );
     let setup = setup(scenario, gains, seed, estimator);
-    Ok(bridge::coordinate(&session, &fmu_path, &mapping, &setup, &copts, on_sample)?)
+    Ok(bridge::coordinate(
+        &session, &fmu_path, &mapping, &setup, &copts, on_sample,
+    )?)
 }
 
 /// Which component `pida peer` serves.
@@ -285,7 +292,11 @@ pub fn peer(a: &PeerArgs) -> Result<()> {
     opts.timeout = secs("--timeout", a.timeout)?;
     opts.startup_timeout = secs("--startup-timeout", a.startup_timeout)?;
     let session = a.zenoh.options().open()?;
-    eprintln!("peer: {role} `{name}` joining run `{}` (zenoh id {})", a.run_id, session.zid());
+    eprintln!(
+        "peer: {role} `{name}` joining run `{}` (zenoh id {})",
+        a.run_id,
+        session.zid()
+    );
     let report = match a.role {
         PeerRole::Estimator => bridge::serve_estimator(&session, &opts, make_estimator)?,
         PeerRole::Controller => bridge::serve_controller(&session, &opts, make_controller)?,

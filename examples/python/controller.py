@@ -1,0 +1,75 @@
+"""A Python controller peer: cascaded PD (position -> tilt -> attitude, and altitude) with its own
+mixer, built from the plant parameters the run's setup carries. Its gains are its own (not the run's).
+
+    python examples/python/controller.py --run-id RUN --connect tcp/127.0.0.1:7447
+"""
+import math
+import threading
+
+from pida_peer import Peer, arguments
+
+args = arguments(__doc__).parse_args()
+peer = Peer(args, "controller")
+P, h = peer.setup["params"], peer.setup["period"]
+m, g, l, c, fmax = P["mass"], P["gravity"], P["arm_length"], P["yaw_coefficient"], P["max_thrust"]
+lock, inbox, state = threading.Lock(), {}, {"k": 0, "d": {}, "last": {}}
+
+
+def rate(name, value, tf):
+    """Filtered derivative (time constant tf) of a signal sampled every h."""
+    last = state["last"].get(name, value)
+    state["last"][name] = value
+    d = state["d"].get(name, 0.0) + (h / (tf + h)) * ((value - last) / h - state["d"].get(name, 0.0))
+    state["d"][name] = d
+    return d
+
+
+def control(r, x):
+    n_e, e_e, alt = x[0], x[1], -x[2]
+    phi, theta, psi, p, q, rr = x[6:12]
+    att = list(r["attitude"])
+    if r.get("position") is not None:
+        ff = r.get("acceleration") or [0.0, 0.0]
+        err_n, err_e = r["position"][0] - n_e, r["position"][1] - e_e
+        a_n = 1.0 * err_n + 1.6 * rate("n", err_n, 0.5) + ff[0]
+        a_e = 1.0 * err_e + 1.6 * rate("e", err_e, 0.5) + ff[1]
+        fwd, right = a_n * math.cos(psi) + a_e * math.sin(psi), -a_n * math.sin(psi) + a_e * math.cos(psi)
+        lim = math.radians(20)
+        att[1] = max(-lim, min(lim, math.atan(-fwd / g)))
+        att[0] = max(-lim, min(lim, math.atan(right / g)))
+    wrap = math.atan2(math.sin(att[2] - psi), math.cos(att[2] - psi))
+    t_phi = P["ixx"] * (15.0**2 * (att[0] - phi) - 2 * 0.8 * 15.0 * p)
+    t_theta = P["iyy"] * (15.0**2 * (att[1] - theta) - 2 * 0.8 * 15.0 * q)
+    t_psi = P["izz"] * (2.0**2 * wrap - 2 * 0.9 * 2.0 * rr)
+    climb = rate("h", alt, 0.2)
+    total = m * (g + 4.0 * (r["altitude"] - alt) - 3.0 * climb) / max(0.5, math.cos(phi) * math.cos(theta))
+    f = [
+        total / 4 - t_theta / (2 * l) - t_psi / (4 * c),
+        total / 4 + t_phi / (2 * l) + t_psi / (4 * c),
+        total / 4 + t_theta / (2 * l) - t_psi / (4 * c),
+        total / 4 - t_phi / (2 * l) + t_psi / (4 * c),
+    ]
+    clipped = [max(0.0, min(fmax, fi)) for fi in f]
+    record = {"wrench": [t_phi, t_theta, t_psi, total], "attitude_ref": att, "saturated": clipped != f}
+    return clipped, record
+
+
+def offer(key, msg):
+    with lock:
+        if msg["kind"] == "probe":
+            if key == "xhat":  # route check before step 0: pass it on
+                peer.send("u", "probe", msg["k"], msg["t"])
+            return
+        if msg["k"] != state["k"]:
+            return  # stale or duplicate: dropped
+        inbox[key] = msg
+        if "r" in inbox and "xhat" in inbox:  # r_k and x̂_k arrive in either order
+            thrust, record = control(inbox["r"]["setpoint"], inbox["xhat"]["estimate"])
+            peer.send("u", "step", msg["k"], msg["t"], thrust=thrust, command=record)
+            inbox.clear()
+            state["k"] += 1
+
+
+subs = [peer.on("r", lambda msg: offer("r", msg)), peer.on("xhat", lambda msg: offer("xhat", msg))]
+peer.serve("u")
+print(f"controller: run {args.run_id} ended after {state['k']} steps")
