@@ -495,10 +495,18 @@ fn drive(
                     .filter(|r| !(names.contains_key(r) && alive.get(r.name()).copied().unwrap_or(false)))
                     .map(|r| r.name().to_owned())
                     .collect();
+                let unmatched: Vec<&str> = [(&pub_r, &keys.reference), (&pub_y, &keys.measurement)]
+                    .into_iter()
+                    .filter(|(p, _)| !p.matching_status().wait().map(|m| m.matching()).unwrap_or(false))
+                    .map(|(_, k)| k.as_str())
+                    .collect();
                 let what = if missing.is_empty() {
-                    "the peers joined but their subscriptions never matched".to_owned()
+                    format!(
+                        "the peers joined, but nobody subscribed to {}",
+                        unmatched.join(" and ")
+                    )
                 } else {
-                    format!("no {} joined", missing.join(" and no "))
+                    format!("no {} ready (joined and alive)", missing.join(" and no "))
                 };
                 return Err(BridgeError::Startup(format!(
                     "run `{run}`: {what} within {:?}",

@@ -1,0 +1,360 @@
+#![allow(clippy::unwrap_used, missing_docs)]
+//! The lockstep against the in-process loop, and its faults: rogue messages, refused joins, two runs
+//! on one network, silent and dead peers. Everything on loopback, multicast scouting off.
+
+use std::path::PathBuf;
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+use bridge::protocol::{ControlMsg, Keys, Kind, MeasurementMsg, VERSION, decode, encode};
+use bridge::{BridgeError, CoordinatorOptions, Mapping, PeerOptions, Role, Setup, ZenohOptions};
+use controller::Gains;
+use scenario::Scenario;
+use sim::{ControllerSlot, Episode, EstimatorKind, EstimatorSlot, Sample};
+use zenoh::Wait;
+
+fn fmu_dir() -> &'static PathBuf {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let lib = fmu::package::built_library().expect("libfmu.so next to the test binary");
+        let dir = std::env::temp_dir().join(format!("pida-bridge-test-{}", std::process::id()));
+        fmu::package::write_dir(&lib, &dir).unwrap();
+        dir
+    })
+}
+
+fn scenario(name: &str, duration: f64) -> Scenario {
+    let mut s = Scenario::load(name).unwrap();
+    s.duration = duration;
+    s
+}
+
+fn setup(sc: &Scenario, seed: u64, kind: EstimatorKind) -> Setup {
+    let mut x0 = [0.0; 12];
+    x0.copy_from_slice(sc.initial_state().x.as_slice());
+    Setup {
+        scenario: sc.clone(),
+        seed,
+        gains: Gains::paper(),
+        estimator: kind.name().into(),
+        params: sc.plant_params(),
+        initial_state: x0,
+        period: sc.period,
+        steps: sc.steps(),
+    }
+}
+
+fn in_process(sc: &Scenario, seed: u64, kind: EstimatorKind) -> Vec<Sample> {
+    let mut e = Episode::with_estimator(sc, &Gains::paper(), seed, kind).unwrap();
+    let mut v = Vec::new();
+    e.run(|s| v.push(*s));
+    v
+}
+
+fn peers_opts(run: &str) -> PeerOptions {
+    let mut o = PeerOptions::new(run, "test");
+    o.startup_timeout = Duration::from_secs(10);
+    o
+}
+
+fn make_est(s: &Setup) -> Result<EstimatorSlot, String> {
+    Ok(EstimatorSlot::new(&s.scenario, s.seed, s.estimator.parse()?))
+}
+
+fn make_ctl(s: &Setup) -> Result<ControllerSlot, String> {
+    Ok(ControllerSlot::new(&s.scenario, &s.gains))
+}
+
+/// Runs coordinator + both peers of `run`: coordinator on `cs`, peers on `ps`.
+fn lockstep(
+    cs: &zenoh::Session,
+    ps: &zenoh::Session,
+    run: &str,
+    setup: &Setup,
+) -> (
+    Result<bridge::Report, BridgeError>,
+    Vec<Sample>,
+    [bridge::PeerReport; 2],
+) {
+    let mut samples = Vec::new();
+    let mut copts = CoordinatorOptions::new(run);
+    copts.startup_timeout = Duration::from_secs(10);
+    let o = peers_opts(run);
+    let o = &o;
+    std::thread::scope(|s| {
+        let e = s.spawn(move || bridge::serve_estimator(ps, o, make_est));
+        let c = s.spawn(move || bridge::serve_controller(ps, o, make_ctl));
+        let r = bridge::coordinate(cs, fmu_dir(), &Mapping::default(), setup, &copts, |x| {
+            samples.push(*x)
+        });
+        let e = e.join().unwrap().unwrap();
+        let c = c.join().unwrap().unwrap();
+        (r, samples, [e, c])
+    })
+}
+
+fn same(a: &[Sample], b: &[Sample]) {
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(b) {
+        // Debug prints every f64 exactly (and tells -0 from 0).
+        assert_eq!(format!("{x:?}"), format!("{y:?}"), "step {}", x.k);
+    }
+}
+
+fn local() -> zenoh::Session {
+    ZenohOptions::default().open().unwrap()
+}
+
+#[test]
+fn one_session_lockstep_equals_the_in_process_loop_with_the_gf() {
+    let sc = scenario("step", 1.5);
+    let s = local();
+    let (r, got, peers) = lockstep(&s, &s, "eq-gf", &setup(&sc, 3, EstimatorKind::Gf));
+    let r = r.unwrap();
+    same(&got, &in_process(&sc, 3, EstimatorKind::Gf));
+    assert_eq!(r.samples, sc.steps() + 1);
+    assert_eq!(r.rejected.total(), 0);
+    assert_eq!(peers[0].steps, sc.steps() + 1);
+    assert_eq!(peers[1].steps, sc.steps() + 1);
+}
+
+#[test]
+fn rogue_messages_are_refused_counted_and_change_nothing() {
+    let sc = scenario("step", 1.0);
+    let s = local();
+    let run = "rogue";
+    let keys = Keys::new(run);
+    // At step 100 a rogue injects, on every key, one malformed message, one of version 2, one of
+    // another run and one stale step.
+    let (k2, s2) = (keys.clone(), s.clone());
+    let _rogue = s
+        .declare_subscriber(&keys.measurement)
+        .callback(move |smp| {
+            let Ok(m) = decode::<MeasurementMsg>(&smp.payload().to_bytes(), "rogue") else {
+                return;
+            };
+            if m.kind != Kind::Step || m.k != 100 {
+                return;
+            }
+            let stale = |key: &str| match key {
+                "u" => encode(&ControlMsg {
+                    v: VERSION,
+                    run: "rogue".into(),
+                    kind: Kind::Step,
+                    k: 50,
+                    t: 0.05,
+                    thrust: Some([9.0; 4]),
+                    command: None,
+                })
+                .unwrap(),
+                "xhat" => format!(r#"{{"v":1,"run":"rogue","kind":"step","k":50,"t":0.05,"estimate":[{}]}}"#, ["0.0"; 12].join(",")).into_bytes(),
+                "r" => br#"{"v":1,"run":"rogue","kind":"step","k":50,"t":0.05,"setpoint":{"attitude":[0,0,0],"altitude":1,"position":null,"acceleration":null}}"#.to_vec(),
+                _ => br#"{"v":1,"run":"rogue","kind":"step","k":50,"t":0.05,"measurement":{"attitude":null,"rates":null,"altitude":null,"position":null},"applied_thrust":[0,0,0,0]}"#.to_vec(),
+            };
+            for (key, name) in [(&k2.control, "u"), (&k2.estimate, "xhat"), (&k2.reference, "r"), (&k2.measurement, "y")] {
+                let good = String::from_utf8(stale(name)).unwrap();
+                let bad: Vec<Vec<u8>> = vec![
+                    b"{\"v\":1,\"run\":\"rogue\",\"kind\":\"st".to_vec(),
+                    good.replace("\"v\":1", "\"v\":2").into_bytes(),
+                    good.replace("\"run\":\"rogue\"", "\"run\":\"other\"").into_bytes(),
+                    good.into_bytes(),
+                ];
+                for b in bad {
+                    s2.put(key.clone(), b).wait().unwrap();
+                }
+            }
+        })
+        .wait()
+        .unwrap();
+    let (r, got, [est, ctl]) = lockstep(&s, &s, run, &setup(&sc, 1, EstimatorKind::None));
+    let r = r.unwrap();
+    same(&got, &in_process(&sc, 1, EstimatorKind::None));
+    // The coordinator reads u and x̂; the estimator y; the controller r and x̂.
+    let two = bridge::Rejected {
+        malformed: 2,
+        version: 2,
+        foreign_run: 2,
+        stale: 2,
+    };
+    assert_eq!(r.rejected, two, "coordinator");
+    assert_eq!(ctl.rejected, two, "controller");
+    assert_eq!(
+        est.rejected,
+        bridge::Rejected {
+            malformed: 1,
+            version: 1,
+            foreign_run: 1,
+            stale: 1
+        },
+        "estimator"
+    );
+}
+
+#[test]
+fn a_second_controller_and_a_wrong_version_are_refused_at_the_handshake() {
+    let sc = scenario("step", 0.5);
+    let s = local();
+    let run = "joins";
+    let mut copts = CoordinatorOptions::new(run);
+    copts.startup_timeout = Duration::from_secs(3);
+    let st = setup(&sc, 1, EstimatorKind::None);
+    std::thread::scope(|scope| {
+        let coord =
+            scope.spawn(|| bridge::coordinate(&s, fmu_dir(), &Mapping::default(), &st, &copts, |_| {}));
+        let mut o = peers_opts(run);
+        o.version = 99;
+        let e = bridge::join(&s, Role::Controller, &o).unwrap_err().to_string();
+        assert!(e.contains("version 99") && e.contains("version 1"), "{e}");
+        // The first controller joins (and then never declares itself ready) ...
+        let first = peers_opts(run);
+        bridge::join(&s, Role::Controller, &first).unwrap();
+        // ... so a second one is refused, by name.
+        let mut second = peers_opts(run);
+        second.name = "intruder".into();
+        let e = bridge::serve_controller(&s, &second, make_ctl)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("already has a controller") && e.contains("intruder"),
+            "{e}"
+        );
+        let e = coord.join().unwrap().unwrap_err().to_string();
+        assert!(e.contains("no estimator") && e.contains("ready"), "{e}");
+    });
+}
+
+#[test]
+fn two_runs_on_one_network_do_not_interfere() {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let a = ZenohOptions {
+        listen: vec![format!("tcp/127.0.0.1:{port}")],
+        ..Default::default()
+    }
+    .open()
+    .unwrap();
+    let b = ZenohOptions {
+        connect: vec![format!("tcp/127.0.0.1:{port}")],
+        ..Default::default()
+    }
+    .open()
+    .unwrap();
+    let sc = scenario("spiral", 1.0);
+    let (sa, sb) = (
+        setup(&sc, 1, EstimatorKind::None),
+        setup(&sc, 2, EstimatorKind::None),
+    );
+    // Each run's coordinator on one session and its peers on the other: both cross the link.
+    let (ra, rb) = std::thread::scope(|scope| {
+        let ra = scope.spawn(|| lockstep(&a, &b, "run-a", &sa));
+        let rb = scope.spawn(|| lockstep(&b, &a, "run-b", &sb));
+        (ra.join().unwrap(), rb.join().unwrap())
+    });
+    for ((r, got, _), seed) in [(ra, 1), (rb, 2)] {
+        assert_eq!(r.unwrap().rejected.total(), 0);
+        same(&got, &in_process(&sc, seed, EstimatorKind::None));
+    }
+}
+
+/// A hand-written controller that answers steps up to `last`, then goes silent (`drop_token` false)
+/// or vanishes (`drop_token` true).
+fn faulty_controller(s: &zenoh::Session, run: &str, last: u64, drop_token: bool) {
+    let keys = Keys::new(run);
+    let setup = bridge::join(s, Role::Controller, &peers_opts(run)).unwrap();
+    let trim = plant::hover_trim(&setup.params);
+    let publisher = s.declare_publisher(keys.control.clone()).wait().unwrap();
+    let token = s
+        .liveliness()
+        .declare_token(keys.alive(Role::Controller))
+        .wait()
+        .unwrap();
+    let (tx, rx) = std::sync::mpsc::channel();
+    let run2 = run.to_owned();
+    let _sub = s
+        .declare_subscriber(&keys.estimate)
+        .callback(move |smp| {
+            let m: bridge::protocol::EstimateMsg = decode(&smp.payload().to_bytes(), &run2).unwrap();
+            let _ = tx.send((m.kind, m.k));
+        })
+        .wait()
+        .unwrap();
+    let _r = s
+        .declare_subscriber(&keys.reference)
+        .callback(|_| {})
+        .wait()
+        .unwrap();
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while let Ok((kind, k)) = rx.recv_timeout(deadline.saturating_duration_since(Instant::now())) {
+        if kind == Kind::Step && k > last {
+            break;
+        }
+        let msg = ControlMsg {
+            v: VERSION,
+            run: run.into(),
+            kind,
+            k,
+            t: k as f64 * 1e-3,
+            thrust: (kind == Kind::Step).then_some(trim),
+            command: None,
+        };
+        publisher.put(encode(&msg).unwrap()).wait().unwrap();
+    }
+    if drop_token {
+        drop(token);
+        std::thread::sleep(Duration::from_secs(2));
+    } else {
+        std::thread::sleep(Duration::from_secs(2));
+        drop(token);
+    }
+}
+
+#[test]
+fn a_silent_or_dead_peer_aborts_the_run_within_the_timeout_naming_it() {
+    let sc = scenario("hover", 5.0);
+    for (run, dead) in [("silent", false), ("dead", true)] {
+        let s = local();
+        let st = setup(&sc, 1, EstimatorKind::None);
+        let mut copts = CoordinatorOptions::new(run);
+        copts.timeout = Duration::from_millis(500);
+        let mut n = 0u64;
+        let started = Instant::now();
+        let o = peers_opts(run);
+        let (o, sr) = (&o, &s);
+        let err = std::thread::scope(|scope| {
+            let e = scope.spawn(move || bridge::serve_estimator(sr, o, make_est));
+            scope.spawn(move || faulty_controller(sr, run, 20, dead));
+            let r = bridge::coordinate(sr, fmu_dir(), &Mapping::default(), &st, &copts, |_| n += 1);
+            // The estimator learns that the coordinator left and stops too.
+            let e = e.join().unwrap();
+            assert!(e.is_err(), "{:?}", e.as_ref().map(|r| r.steps));
+            r.unwrap_err()
+        });
+        match &err {
+            BridgeError::Aborted { role, k, .. } => {
+                assert_eq!(*role, Role::Controller);
+                assert_eq!(*k, 21);
+            }
+            other => panic!("{other}"),
+        }
+        let text = err.to_string();
+        assert!(
+            text.contains("controller") && text.contains("step 21") && text.contains("t = 0.021"),
+            "{text}"
+        );
+        if dead {
+            assert!(text.contains("liveliness"), "{text}");
+        } else {
+            assert!(text.contains("no u within"), "{text}");
+        }
+        // Everything decided before the fault was handed over.
+        assert_eq!(n, 21);
+        assert!(
+            started.elapsed() < Duration::from_secs(5),
+            "{run}: {:?}",
+            started.elapsed()
+        );
+    }
+}
