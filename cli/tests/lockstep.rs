@@ -1,0 +1,291 @@
+//! The zenoh lockstep as a user runs it: `pida fly` over zenoh against `--transport in-process`,
+//! the coordinator and the peers as separate processes on tcp/127.0.0.1, a peer killed mid-run, and
+//! the Python peers of examples/python.
+#![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+fn pida() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_pida"))
+}
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
+}
+
+fn tempdir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("pida-lockstep-test-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// A copy of a built-in scenario with another duration, as a file.
+fn short(name: &str, duration: f64, dir: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(root().join("scenarios").join(format!("{name}.toml"))).unwrap();
+    let mut out = String::new();
+    for line in text.lines() {
+        if line.starts_with("duration") {
+            out.push_str(&format!("duration = {duration}\n"));
+        } else {
+            out.push_str(line);
+            out.push('\n');
+        }
+    }
+    let p = dir.join(format!("{name}.toml"));
+    std::fs::write(&p, out).unwrap();
+    p
+}
+
+fn ok(o: Output) -> String {
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(o.status.success(), "{text}");
+    text
+}
+
+/// Waits for a child at most `limit`; kills it (and fails) if it hangs.
+fn wait(mut c: Child, limit: Duration, what: &str) -> (bool, String) {
+    let start = Instant::now();
+    loop {
+        if let Some(status) = c.try_wait().unwrap() {
+            let o = c.wait_with_output().unwrap();
+            let text = format!(
+                "{}{}",
+                String::from_utf8_lossy(&o.stdout),
+                String::from_utf8_lossy(&o.stderr)
+            );
+            return (status.success(), text);
+        }
+        if start.elapsed() > limit {
+            let _ = c.kill();
+            let o = c.wait_with_output().unwrap();
+            panic!(
+                "{what} hung for {limit:?}: {}{}",
+                String::from_utf8_lossy(&o.stdout),
+                String::from_utf8_lossy(&o.stderr)
+            );
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn spawn(cmd: &mut Command) -> Child {
+    cmd.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap()
+}
+
+#[test]
+fn zenoh_and_in_process_write_byte_identical_csv_for_step_and_spiral() {
+    let (z, d) = (tempdir("zenoh"), tempdir("direct"));
+    let text = ok(pida()
+        .args(["fly", "step", "spiral", "--out"])
+        .arg(&z)
+        .output()
+        .unwrap());
+    assert!(text.contains("zenoh lockstep"), "{text}");
+    ok(pida()
+        .args(["fly", "step", "spiral", "--transport", "in-process", "--out"])
+        .arg(&d)
+        .output()
+        .unwrap());
+    for name in ["step.csv", "spiral.csv"] {
+        let (a, b) = (
+            std::fs::read(z.join(name)).unwrap(),
+            std::fs::read(d.join(name)).unwrap(),
+        );
+        assert!(a.len() > 1_000_000, "{name}: {} bytes", a.len());
+        assert!(a == b, "{name} differs between zenoh and in-process");
+    }
+}
+
+#[test]
+fn bridge_and_peers_in_three_processes_over_tcp_equal_the_in_process_run() {
+    let dir = tempdir("three");
+    let sc = short("spiral", 3.0, &dir);
+    let port = free_port();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let bridge = spawn(
+        pida()
+            .args(["bridge"])
+            .arg(&sc)
+            .args(["--estimator", "gf", "--run-id", "three", "--listen", &ep, "--out"])
+            .arg(dir.join("zenoh")),
+    );
+    let est = spawn(pida().args(["peer", "estimator", "--run-id", "three", "--connect", &ep]));
+    let ctl = spawn(pida().args(["peer", "controller", "--run-id", "three", "--connect", &ep]));
+    let limit = Duration::from_secs(120);
+    let (b_ok, b) = wait(bridge, limit, "bridge");
+    let (e_ok, e) = wait(est, limit, "estimator");
+    let (c_ok, c) = wait(ctl, limit, "controller");
+    assert!(
+        b_ok && e_ok && c_ok,
+        "bridge: {b}\nestimator: {e}\ncontroller: {c}"
+    );
+    assert!(e.contains("3001 steps") && c.contains("3001 steps"), "{e}\n{c}");
+    ok(pida()
+        .args(["fly"])
+        .arg(&sc)
+        .args(["--estimator", "gf", "--transport", "in-process", "--out"])
+        .arg(dir.join("direct"))
+        .output()
+        .unwrap());
+    let a = std::fs::read(dir.join("zenoh").join("spiral_gf.csv")).unwrap();
+    let b = std::fs::read(dir.join("direct").join("spiral_gf.csv")).unwrap();
+    assert!(a == b, "the three-process GF run differs from the in-process one");
+}
+
+#[test]
+fn a_peer_killed_mid_run_aborts_within_the_timeout_and_the_partial_csv_is_kept_and_marked() {
+    let dir = tempdir("kill");
+    let port = free_port();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let out = dir.join("out");
+    // A stale complete file from an earlier run must not survive an aborted one.
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::write(out.join("spiral.csv"), "old").unwrap();
+    let bridge = spawn(
+        pida()
+            .args([
+                "bridge",
+                "spiral",
+                "--run-id",
+                "kill",
+                "--timeout",
+                "2",
+                "--listen",
+                &ep,
+                "--out",
+            ])
+            .arg(&out),
+    );
+    let est = spawn(pida().args(["peer", "estimator", "--run-id", "kill", "--connect", &ep]));
+    let mut ctl = spawn(pida().args(["peer", "controller", "--run-id", "kill", "--connect", &ep]));
+    // The 60 s spiral takes several seconds over TCP; kill the controller once stepping began.
+    std::thread::sleep(Duration::from_secs(3));
+    ctl.kill().unwrap();
+    let killed = Instant::now();
+    let (b_ok, b) = wait(bridge, Duration::from_secs(30), "bridge");
+    let took = killed.elapsed();
+    assert!(!b_ok, "{b}");
+    assert!(
+        took < Duration::from_secs(10),
+        "the bridge took {took:?} to notice"
+    );
+    assert!(b.contains("controller") && b.contains("aborted at step"), "{b}");
+    let (e_ok, e) = wait(est, Duration::from_secs(30), "estimator");
+    assert!(!e_ok && e.contains("coordinator"), "{e}");
+    let _ = ctl.wait();
+    assert!(
+        !out.join("spiral.csv").exists(),
+        "a complete-looking CSV was left"
+    );
+    let why = std::fs::read_to_string(out.join("spiral.incomplete.txt")).unwrap();
+    assert!(
+        why.starts_with("incomplete") && why.contains("controller"),
+        "{why}"
+    );
+    let rows = csv::Reader::from_path(out.join("spiral.incomplete.csv"))
+        .unwrap()
+        .records()
+        .count();
+    assert!(rows > 100 && rows < 60_001, "{rows} rows");
+    assert!(why.contains(&format!("{rows} of 60001")), "{why}");
+}
+
+fn python() -> PathBuf {
+    let p = root().join(".venv").join("bin").join("python");
+    assert!(
+        p.is_file(),
+        "{} missing: the test command (scripts/test.sh) creates it with eclipse-zenoh",
+        p.display()
+    );
+    p
+}
+
+#[test]
+fn the_python_estimator_stands_in_and_the_run_stays_byte_identical() {
+    let dir = tempdir("py-est");
+    let sc = short("spiral", 10.0, &dir);
+    let ep = format!("tcp/127.0.0.1:{}", free_port());
+    let bridge = spawn(
+        pida()
+            .args(["bridge"])
+            .arg(&sc)
+            .args(["--run-id", "pyest", "--listen", &ep, "--out"])
+            .arg(dir.join("zenoh")),
+    );
+    let est = spawn(
+        Command::new(python())
+            .arg(root().join("examples/python/estimator.py"))
+            .args(["--run-id", "pyest", "--connect", &ep]),
+    );
+    let ctl = spawn(pida().args(["peer", "controller", "--run-id", "pyest", "--connect", &ep]));
+    let limit = Duration::from_secs(180);
+    let (b_ok, b) = wait(bridge, limit, "bridge");
+    let (e_ok, e) = wait(est, limit, "python estimator");
+    let (c_ok, c) = wait(ctl, limit, "controller");
+    assert!(
+        b_ok && e_ok && c_ok,
+        "bridge: {b}\nestimator: {e}\ncontroller: {c}"
+    );
+    assert!(e.contains("10001 steps"), "{e}");
+    ok(pida()
+        .args(["fly"])
+        .arg(&sc)
+        .args(["--transport", "in-process", "--out"])
+        .arg(dir.join("direct"))
+        .output()
+        .unwrap());
+    let a = std::fs::read(dir.join("zenoh").join("spiral.csv")).unwrap();
+    let b = std::fs::read(dir.join("direct").join("spiral.csv")).unwrap();
+    assert!(a == b, "the Python pass-through differs from the Rust one");
+}
+
+#[test]
+fn the_python_controller_flies_the_spiral_with_bounded_position_error() {
+    let dir = tempdir("py-ctl");
+    let ep = format!("tcp/127.0.0.1:{}", free_port());
+    let out = dir.join("zenoh");
+    let bridge = spawn(
+        pida()
+            .args(["bridge", "spiral", "--run-id", "pyctl", "--listen", &ep, "--out"])
+            .arg(&out),
+    );
+    let ctl = spawn(
+        Command::new(python())
+            .arg(root().join("examples/python/controller.py"))
+            .args(["--run-id", "pyctl", "--connect", &ep]),
+    );
+    let est = spawn(pida().args(["peer", "estimator", "--run-id", "pyctl", "--connect", &ep]));
+    let limit = Duration::from_secs(300);
+    let (b_ok, b) = wait(bridge, limit, "bridge");
+    let (c_ok, c) = wait(ctl, limit, "python controller");
+    let (e_ok, e) = wait(est, limit, "estimator");
+    assert!(
+        b_ok && e_ok && c_ok,
+        "bridge: {b}\nestimator: {e}\ncontroller: {c}"
+    );
+    assert!(c.contains("60001 steps"), "{c}");
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("spiral_metrics.json")).unwrap()).unwrap();
+    let rmse = m["position_rmse"].as_f64().unwrap();
+    let max = m["position_max_error"].as_f64().unwrap();
+    // The spiral's radius grows to about 8 m; a controller that lost it would be metres off.
+    assert!(rmse < 0.5 && max < 2.0, "position RMSE {rmse} m, max {max} m");
+}
