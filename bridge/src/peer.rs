@@ -373,7 +373,15 @@ pub fn serve_estimator<E: EstimatorComponent + 'static>(
         })
         .wait()
         .map_err(zerr("subscribing to y"))?;
-    wait_for_end(session, &keys, Role::Estimator, opts, tx, rx, &steps, setup.steps)?;
+    wait_for_end(
+        session,
+        &keys,
+        Role::Estimator,
+        opts,
+        (tx, rx),
+        &steps,
+        setup.steps,
+    )?;
     let g = core
         .lock()
         .map_err(|_| BridgeError::Zenoh("estimator state poisoned".into()))?;
@@ -432,8 +440,7 @@ pub fn serve_controller<C: ControllerComponent + 'static>(
         &keys,
         Role::Controller,
         opts,
-        tx,
-        rx,
+        (tx, rx),
         &steps,
         setup.steps,
     )?;
@@ -462,8 +469,7 @@ fn wait_for_end(
     keys: &Keys,
     role: Role,
     opts: &PeerOptions,
-    tx: Sender<PeerEvent>,
-    rx: std::sync::mpsc::Receiver<PeerEvent>,
+    (tx, rx): (Sender<PeerEvent>, std::sync::mpsc::Receiver<PeerEvent>),
     steps: &AtomicU64,
     last_step: u64,
 ) -> Result<(), BridgeError> {

@@ -7,6 +7,7 @@
 //! May depend on: every workspace crate. Nothing depends on it.
 
 mod bench;
+mod bench_lockstep;
 mod lockstep;
 mod plots;
 mod run;
@@ -115,6 +116,19 @@ enum Command {
     },
     /// Serve one component (estimator or controller) of a lockstep run as a zenoh peer.
     Peer(lockstep::PeerArgs),
+    /// The far end of `pida bench lockstep`'s raw round trip (echoes pings).
+    #[command(hide = true)]
+    BenchPong {
+        /// Endpoint to listen on.
+        #[arg(long)]
+        listen: String,
+        /// Key namespace.
+        #[arg(long)]
+        run_id: String,
+        /// Pings to answer before leaving.
+        #[arg(long)]
+        rounds: usize,
+    },
     /// Tune the PIDA gains with SDSA on a step scenario (Ctrl-C writes a checkpoint; --resume
     /// continues it).
     Tune(tune::TuneArgs),
@@ -134,6 +148,9 @@ enum BenchWhat {
     Estimators,
     /// SDSA, Nelder-Mead, CMA-ES and random search on Sphere, Rosenbrock, Rastrigin and Ackley.
     Tuners,
+    /// The 60 s spiral over zenoh (one process; three processes pinned and unpinned) against
+    /// zenoh's raw round trip.
+    Lockstep,
 }
 
 fn main() -> std::process::ExitCode {
@@ -253,6 +270,15 @@ fn run_cli(cli: Cli) -> Result<()> {
             what: BenchWhat::Tuners,
             out,
         } => bench::tuners(&out)?,
+        Command::Bench {
+            what: BenchWhat::Lockstep,
+            out,
+        } => bench_lockstep::run(&out)?,
+        Command::BenchPong {
+            listen,
+            run_id,
+            rounds,
+        } => bench_lockstep::pong(&listen, &run_id, rounds)?,
         Command::Tune(args) => tune::run(args)?,
         Command::Peer(args) => lockstep::peer(&args)?,
         Command::Bridge {
@@ -354,6 +380,13 @@ fn fly_many(
         let json = out.join(format!("{stem}_metrics.json"));
         std::fs::write(&json, serde_json::to_string_pretty(&flight.metrics)?)
             .with_context(|| format!("writing {}", json.display()))?;
+        if let Some(r) = &flight.lockstep {
+            let summary = bench_lockstep::LockstepSummary::from(r);
+            std::fs::write(
+                out.join(format!("{stem}_lockstep.json")),
+                serde_json::to_string_pretty(&summary)?,
+            )?;
+        }
         let via = match &flight.lockstep {
             Some(r) => format!(
                 " (zenoh lockstep, run {}, {:.2} s wall, {} refused)",

@@ -1,0 +1,356 @@
+//! `pida bench lockstep`: the 60 s spiral at 1 kHz over zenoh, all in one process and as three
+//! processes on tcp/127.0.0.1, pinned to one core and not, each next to zenoh's raw ping-pong round
+//! trip for the same payload and placement, measured in the same run.
+//!
+//! Why ratios: this machine is shared and noisy; a lockstep step is judged against the raw hops it
+//! needs (the chain needs three one-way hops, 1.5 round trips), measured minutes apart at most.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::mpsc::channel;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use controller::Gains;
+use scenario::Scenario;
+use serde::Serialize;
+use sim::EstimatorKind;
+use zenoh::Wait;
+use zenoh::qos::CongestionControl;
+
+use crate::lockstep::{LockstepArgs, Transport, ZenohArgs};
+
+/// A step message's size: the measurement message of the spiral is about this long.
+const PAYLOAD: usize = 320;
+const ROUNDS: usize = 5_000;
+
+#[derive(Serialize)]
+struct Row {
+    placement: String,
+    lockstep_wall_s: f64,
+    steps: u64,
+    steps_per_s: f64,
+    realtime_factor: f64,
+    us_per_step: f64,
+    raw_rtt_us_mean: f64,
+    raw_rtt_us_median: f64,
+    sequential_hops: f64,
+    ratio_to_raw_hops: f64,
+}
+
+/// What `pida bridge` writes next to the CSV: the lockstep run's report.
+#[derive(Serialize, serde::Deserialize)]
+pub struct LockstepSummary {
+    /// Run id.
+    pub run: String,
+    /// Samples recorded.
+    pub samples: u64,
+    /// Wall time of the stepping, s.
+    pub wall_s: f64,
+    /// Refusals by reason.
+    pub rejected: bridge::Rejected,
+    /// The peers: role and name.
+    pub peers: Vec<(String, String)>,
+    /// The FMU's GUID.
+    pub fmu_guid: String,
+}
+
+impl From<&bridge::Report> for LockstepSummary {
+    fn from(r: &bridge::Report) -> Self {
+        Self {
+            run: r.run.clone(),
+            samples: r.samples,
+            wall_s: r.wall.as_secs_f64(),
+            rejected: r.rejected,
+            peers: r.peers.iter().map(|(a, b)| (a.to_string(), b.clone())).collect(),
+            fmu_guid: r.guid.clone(),
+        }
+    }
+}
+
+fn stats(mut v: Vec<f64>) -> (f64, f64) {
+    v.sort_by(f64::total_cmp);
+    let mean = v.iter().sum::<f64>() / v.len().max(1) as f64;
+    (mean, v.get(v.len() / 2).copied().unwrap_or(f64::NAN))
+}
+
+/// Round trips between this process and a `pida bench-pong` (or, with `local`, inside one session).
+fn ping(connect: Option<&str>, run: &str) -> Result<Vec<f64>> {
+    let z = ZenohArgs {
+        connect: connect.into_iter().map(str::to_owned).collect(),
+        ..Default::default()
+    };
+    let session = z.options().open()?;
+    let (ping_key, pong_key) = (format!("pida-bench/{run}/ping"), format!("pida-bench/{run}/pong"));
+    let _local_pong = if connect.is_none() {
+        let s2 = session.clone();
+        let pk = pong_key.clone();
+        Some(
+            session
+                .declare_subscriber(ping_key.clone())
+                .callback(move |s| {
+                    let _ = s2
+                        .put(pk.clone(), s.payload().clone())
+                        .congestion_control(CongestionControl::Block)
+                        .wait();
+                })
+                .wait()
+                .map_err(|e| anyhow::anyhow!("{e}"))?,
+        )
+    } else {
+        None
+    };
+    let (tx, rx) = channel();
+    let _sub = session
+        .declare_subscriber(pong_key)
+        .callback(move |_| {
+            let _ = tx.send(Instant::now());
+        })
+        .wait()
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let publisher = session
+        .declare_publisher(ping_key)
+        .congestion_control(CongestionControl::Block)
+        .wait()
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let deadline = Instant::now() + Duration::from_secs(20);
+    // Matched, and one round made it (the pong side's own publisher is matched too).
+    loop {
+        if Instant::now() > deadline {
+            bail!("the ping-pong peer never answered");
+        }
+        if publisher
+            .matching_status()
+            .wait()
+            .map(|m| m.matching())
+            .unwrap_or(false)
+        {
+            publisher
+                .put(vec![0u8; PAYLOAD])
+                .wait()
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
+            if rx.recv_timeout(Duration::from_millis(100)).is_ok() {
+                break;
+            }
+        } else {
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+    while rx.try_recv().is_ok() {}
+    let mut rtts = Vec::with_capacity(ROUNDS);
+    let payload = vec![7u8; PAYLOAD];
+    for _ in 0..ROUNDS {
+        let t0 = Instant::now();
+        publisher
+            .put(payload.clone())
+            .wait()
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        let t1 = rx
+            .recv_timeout(Duration::from_secs(5))
+            .context("a pong was lost")?;
+        rtts.push((t1 - t0).as_secs_f64() * 1e6);
+    }
+    Ok(rtts)
+}
+
+/// `pida bench-pong`: echoes every ping (the far end of the raw round trip).
+pub fn pong(listen: &str, run: &str, rounds: usize) -> Result<()> {
+    let z = ZenohArgs {
+        listen: vec![listen.to_owned()],
+        ..Default::default()
+    };
+    let session = z.options().open()?;
+    let pong_key = format!("pida-bench/{run}/pong");
+    let publisher = session
+        .declare_publisher(pong_key)
+        .congestion_control(CongestionControl::Block)
+        .wait()
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let (tx, rx) = channel();
+    let _sub = session
+        .declare_subscriber(format!("pida-bench/{run}/ping"))
+        .callback(move |s| {
+            let _ = tx.send(s.payload().clone());
+        })
+        .wait()
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut n = 0;
+    while n < rounds + 1_000 {
+        match rx.recv_timeout(Duration::from_secs(20)) {
+            Ok(p) => {
+                publisher.put(p).wait().map_err(|e| anyhow::anyhow!("{e}"))?;
+                n += 1;
+            }
+            Err(_) => break,
+        }
+    }
+    Ok(())
+}
+
+fn free_port() -> Result<u16> {
+    Ok(std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port())
+}
+
+fn command(pin: bool, exe: &Path) -> Command {
+    if pin {
+        let mut c = Command::new("taskset");
+        c.args(["-c", "0"]).arg(exe);
+        c
+    } else {
+        Command::new(exe)
+    }
+}
+
+/// Raw round trips to a ponger process with the given placement.
+fn raw_remote(pin: bool, exe: &Path, tag: &str) -> Result<Vec<f64>> {
+    let port = free_port()?;
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let mut ponger = command(pin, exe)
+        .args(["bench-pong", "--listen", &ep, "--run-id", tag, "--rounds"])
+        .arg(ROUNDS.to_string())
+        .stdout(Stdio::null())
+        .spawn()?;
+    let r = ping(Some(&ep), tag);
+    let _ = ponger.kill();
+    let _ = ponger.wait();
+    r
+}
+
+/// The spiral with bridge, estimator and controller as three processes.
+fn lockstep_remote(pin: bool, exe: &Path, dir: &Path, tag: &str) -> Result<LockstepSummary> {
+    let port = free_port()?;
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let out = dir.join(tag);
+    let mut bridge = command(pin, exe)
+        .args(["bridge", "spiral", "--run-id", tag, "--listen", &ep, "--out"])
+        .arg(&out)
+        .stdout(Stdio::null())
+        .spawn()?;
+    let mut peers = Vec::new();
+    for role in ["estimator", "controller"] {
+        peers.push(
+            command(pin, exe)
+                .args(["peer", role, "--run-id", tag, "--connect", &ep])
+                .stdout(Stdio::null())
+                .spawn()?,
+        );
+    }
+    let status = bridge.wait()?;
+    for mut p in peers {
+        let _ = p.wait();
+    }
+    if !status.success() {
+        bail!("the {tag} bridge failed");
+    }
+    let text = std::fs::read_to_string(out.join("spiral_lockstep.json"))?;
+    Ok(serde_json::from_str(&text)?)
+}
+
+/// Runs the benchmark, prints the table, writes `<out>/bench_lockstep.json`.
+pub fn run(out: &Path) -> Result<()> {
+    std::fs::create_dir_all(out)?;
+    let exe = std::env::current_exe()?;
+    let sc = Scenario::load("spiral")?;
+    let gains = Gains::paper();
+    let work: PathBuf = std::env::temp_dir().join(format!("pida-bench-lockstep-{}", std::process::id()));
+    let mut rows = Vec::new();
+
+    // In-process loop, for scale.
+    let t0 = Instant::now();
+    let mut e = sim::Episode::new(&sc, &gains, sc.seed)?;
+    e.run(|_| {});
+    let direct = t0.elapsed().as_secs_f64();
+
+    // All in one process: one zenoh session.
+    let mut samples = 0u64;
+    let report = crate::lockstep::fly_local(
+        &sc,
+        &gains,
+        sc.seed,
+        EstimatorKind::None,
+        &LockstepArgs {
+            transport: Transport::Zenoh,
+            ..Default::default()
+        },
+        |_| samples += 1,
+    )?;
+    let (mean, median) = stats(ping(None, "local")?);
+    rows.push(row(
+        "one process (one session)",
+        report.wall.as_secs_f64(),
+        samples,
+        mean,
+        median,
+    ));
+
+    let have_taskset = Command::new("taskset").arg("-V").output().is_ok();
+    for pin in [true, false] {
+        if pin && !have_taskset {
+            println!("taskset not found: the pinned rows are not measured");
+            continue;
+        }
+        let tag = if pin { "pinned" } else { "unpinned" };
+        let s = lockstep_remote(pin, &exe, &work, &format!("bench-{tag}"))?;
+        let (mean, median) = stats(raw_remote(pin, &exe, &format!("raw-{tag}"))?);
+        let place = if pin {
+            "3 processes, tcp/127.0.0.1, all on core 0 (taskset -c 0)"
+        } else {
+            "3 processes, tcp/127.0.0.1, unpinned"
+        };
+        rows.push(row(place, s.wall_s, s.samples, mean, median));
+    }
+    let _ = std::fs::remove_dir_all(&work);
+
+    println!(
+        "in-process loop (no zenoh): {direct:.3} s for 60 s, {:.0}x real time",
+        60.0 / direct
+    );
+    println!(
+        "| placement | wall [s] | steps/s | x real time | µs/step | raw RTT mean / median [µs] | 1.5 RTT [µs] | ratio |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    for r in &rows {
+        println!(
+            "| {} | {:.3} | {:.0} | {:.1} | {:.1} | {:.1} / {:.1} | {:.1} | {:.2} |",
+            r.placement,
+            r.lockstep_wall_s,
+            r.steps_per_s,
+            r.realtime_factor,
+            r.us_per_step,
+            r.raw_rtt_us_mean,
+            r.raw_rtt_us_median,
+            r.sequential_hops * r.raw_rtt_us_mean / 2.0,
+            r.ratio_to_raw_hops
+        );
+    }
+    let json = out.join("bench_lockstep.json");
+    std::fs::write(
+        &json,
+        serde_json::to_string_pretty(&serde_json::json!({
+            "payload_bytes": PAYLOAD,
+            "raw_rounds": ROUNDS,
+            "in_process_wall_s": direct,
+            "rows": rows,
+        }))?,
+    )?;
+    println!("wrote {}", json.display());
+    Ok(())
+}
+
+fn row(placement: &str, wall: f64, steps: u64, rtt_mean: f64, rtt_median: f64) -> Row {
+    let us = wall / steps.max(1) as f64 * 1e6;
+    // The chain's sequential path: y → estimator → x̂ → controller → u → bridge, three one-way hops.
+    let hops = 3.0;
+    Row {
+        placement: placement.to_owned(),
+        lockstep_wall_s: wall,
+        steps,
+        steps_per_s: steps as f64 / wall,
+        realtime_factor: 60.0 / wall,
+        us_per_step: us,
+        raw_rtt_us_mean: rtt_mean,
+        raw_rtt_us_median: rtt_median,
+        sequential_hops: hops,
+        ratio_to_raw_hops: us / (hops * rtt_mean / 2.0),
+    }
+}
