@@ -70,6 +70,8 @@ pub struct PeerReport {
     pub steps: u64,
     /// Messages refused, by reason.
     pub rejected: Rejected,
+    /// Wall time spent inside the component, s (reported, never used for simulation time).
+    pub busy_s: f64,
 }
 
 enum PeerEvent {
@@ -160,6 +162,7 @@ fn send<T: serde::Serialize>(p: &Publisher<'static>, msg: &T, tx: &Sender<PeerEv
 
 struct EstimatorCore<E> {
     component: E,
+    busy: Duration,
     expected: u64,
     rejected: Rejected,
     out: Publisher<'static>,
@@ -205,7 +208,10 @@ impl<E: EstimatorComponent> EstimatorCore<E> {
                     )));
                 };
                 let comp = &mut self.component;
-                match catch_unwind(AssertUnwindSafe(|| comp.estimate(m.k, &y, &u))) {
+                let started = Instant::now();
+                let result = catch_unwind(AssertUnwindSafe(|| comp.estimate(m.k, &y, &u)));
+                self.busy += started.elapsed();
+                match result {
                     Ok(x) => {
                         let mut a = [0.0; 12];
                         a.copy_from_slice(x.x.as_slice());
@@ -227,6 +233,7 @@ impl<E: EstimatorComponent> EstimatorCore<E> {
 
 struct ControllerCore<C> {
     component: C,
+    busy: Duration,
     expected: u64,
     rejected: Rejected,
     out: Publisher<'static>,
@@ -314,7 +321,10 @@ impl<C: ControllerComponent> ControllerCore<C> {
             x: StateVector::from_column_slice(&x),
         };
         let comp = &mut self.component;
-        match catch_unwind(AssertUnwindSafe(|| comp.control(k, t, &sp, &state))) {
+        let started = Instant::now();
+        let result = catch_unwind(AssertUnwindSafe(|| comp.control(k, t, &sp, &state)));
+        self.busy += started.elapsed();
+        match result {
             Ok(d) => {
                 let msg = ControlMsg {
                     v: VERSION,
@@ -356,6 +366,7 @@ pub fn serve_estimator<E: EstimatorComponent + 'static>(
     let out = block_publisher(session, &keys.estimate)?;
     let core = Arc::new(Mutex::new(EstimatorCore {
         component,
+        busy: Duration::ZERO,
         expected: 0,
         rejected: Rejected::default(),
         out,
@@ -389,6 +400,7 @@ pub fn serve_estimator<E: EstimatorComponent + 'static>(
         role: Role::Estimator,
         steps: g.expected,
         rejected: g.rejected,
+        busy_s: g.busy.as_secs_f64(),
     })
 }
 
@@ -406,6 +418,7 @@ pub fn serve_controller<C: ControllerComponent + 'static>(
     let out = block_publisher(session, &keys.control)?;
     let core = Arc::new(Mutex::new(ControllerCore {
         component,
+        busy: Duration::ZERO,
         expected: 0,
         rejected: Rejected::default(),
         out,
@@ -451,6 +464,7 @@ pub fn serve_controller<C: ControllerComponent + 'static>(
         role: Role::Controller,
         steps: g.expected,
         rejected: g.rejected,
+        busy_s: g.busy.as_secs_f64(),
     })
 }
 

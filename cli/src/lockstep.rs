@@ -103,7 +103,11 @@ impl LockstepArgs {
             // Several scenarios in one command get one run each.
             Some(id) if self.external_peers => id.clone(),
             Some(id) => format!("{id}-{scenario}"),
-            None => format!("pida-{}-{scenario}", std::process::id()),
+            None => {
+                static RUNS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+                let n = RUNS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                format!("pida-{}-{n}-{scenario}", std::process::id())
+            }
         };
         Ok(CoordinatorOptions {
             run,
@@ -190,7 +194,7 @@ pub fn fly_local(
     estimator: EstimatorKind,
     args: &LockstepArgs,
     on_sample: impl FnMut(&Sample),
-) -> Result<Report> {
+) -> Result<(Report, Option<f64>)> {
     let (fmu_path, mapping) = args.plant()?;
     let copts = args.coordinator(&scenario.name)?;
     let session = args.zenoh.options().open()?;
@@ -212,14 +216,18 @@ pub fn fly_local(
     });
     let (report, peers) = result;
     let report = report?;
+    let mut estimator_us = None;
     for p in peers {
         match p {
+            Ok(Ok(p)) if p.role == bridge::Role::Estimator && p.steps > 0 => {
+                estimator_us = Some(p.busy_s / p.steps as f64 * 1e6);
+            }
             Ok(Ok(_)) => {}
             Ok(Err(e)) => bail!("after the run: {e}"),
             Err(_) => bail!("a peer thread panicked"),
         }
     }
-    Ok(report)
+    Ok((report, estimator_us))
 }
 
 /// The coordinator alone, the peers elsewhere on the zenoh network (`pida bridge`).
@@ -230,7 +238,7 @@ pub fn fly_coordinator(
     estimator: EstimatorKind,
     args: &LockstepArgs,
     on_sample: impl FnMut(&Sample),
-) -> Result<Report> {
+) -> Result<(Report, Option<f64>)> {
     let (fmu_path, mapping) = args.plant()?;
     let copts = args.coordinator(&scenario.name)?;
     let session = args.zenoh.options().open()?;
@@ -241,9 +249,8 @@ pub fn fly_coordinator(
         copts.startup_timeout
     );
     let setup = setup(scenario, gains, seed, estimator);
-    Ok(bridge::coordinate(
-        &session, &fmu_path, &mapping, &setup, &copts, on_sample,
-    )?)
+    let report = bridge::coordinate(&session, &fmu_path, &mapping, &setup, &copts, on_sample)?;
+    Ok((report, None))
 }
 
 /// Which component `pida peer` serves.

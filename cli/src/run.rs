@@ -83,7 +83,7 @@ pub fn fly(
                 crate::lockstep::fly_local(scenario, gains, seed, estimator, lockstep, push)
             };
             match r {
-                Ok(r) => {
+                Ok((r, us)) => {
                     let end = match &r.outcome {
                         RunOutcome::Completed => End::Completed,
                         RunOutcome::Stopped { t, reason } => End::Stopped {
@@ -91,7 +91,7 @@ pub fn fly(
                             reason: reason.clone(),
                         },
                     };
-                    (end, None, Some(r))
+                    (end, us, Some(r))
                 }
                 Err(e) => (End::Aborted(format!("{e:#}")), None, None),
             }
