@@ -120,11 +120,22 @@ fn bridge_and_peers_in_three_processes_over_tcp_equal_the_in_process_run() {
     let sc = short("spiral", 3.0, &dir);
     let port = free_port();
     let ep = format!("tcp/127.0.0.1:{port}");
+    // The bridge takes zenoh's own configuration file (JSON5) as it is.
+    let conf = dir.join("bridge.json5");
+    std::fs::write(
+        &conf,
+        format!(
+            "{{ mode: \"peer\", listen: {{ endpoints: [\"{ep}\"] }}, scouting: {{ multicast: {{ enabled: false }} }} }}"
+        ),
+    )
+    .unwrap();
     let bridge = spawn(
         pida()
             .args(["bridge"])
             .arg(&sc)
-            .args(["--estimator", "gf", "--run-id", "three", "--listen", &ep, "--out"])
+            .args(["--estimator", "gf", "--run-id", "three", "--zenoh-config"])
+            .arg(&conf)
+            .arg("--out")
             .arg(dir.join("zenoh")),
     );
     let est = spawn(pida().args(["peer", "estimator", "--run-id", "three", "--connect", &ep]));
