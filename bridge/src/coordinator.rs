@@ -344,14 +344,29 @@ pub fn coordinate(
     mapping: &Mapping,
     setup: &Setup,
     opts: &CoordinatorOptions,
+    on_sample: impl FnMut(&Sample),
+) -> Result<Report, BridgeError> {
+    coordinate_recorded(session, fmu_path, mapping, setup, opts, on_sample, |_, _, _| {})
+}
+
+/// As [`coordinate`], also handing every step message (sent, or received and accepted) to
+/// `on_message` as (k, key suffix `r` | `y` | `xhat` | `u`, bytes as on the wire): what
+/// [`crate::record`] writes.
+pub fn coordinate_recorded(
+    session: &Session,
+    fmu_path: &Path,
+    mapping: &Mapping,
+    setup: &Setup,
+    opts: &CoordinatorOptions,
     mut on_sample: impl FnMut(&Sample),
+    mut on_message: impl FnMut(u64, &str, &[u8]),
 ) -> Result<Report, BridgeError> {
     check_run_id(&opts.run).map_err(BridgeError::Config)?;
     mapping.check()?;
     let fmu = Fmu::open(fmu_path).map_err(|e| BridgeError::Fmu(e.to_string()))?;
     let guid = fmu.guid.clone();
     let mut hosted = Hosted::start(&fmu, mapping, setup, &opts.run)?;
-    let result = drive(session, &mut hosted, setup, opts, &mut on_sample);
+    let result = drive(session, &mut hosted, setup, opts, &mut on_sample, &mut on_message);
     // Terminate cleanly whatever happened; dropping the instance frees it.
     let terminated = hosted.inst.terminate();
     let mut report = result?;
@@ -366,6 +381,7 @@ fn drive(
     setup: &Setup,
     opts: &CoordinatorOptions,
     on_sample: &mut impl FnMut(&Sample),
+    on_message: &mut impl FnMut(u64, &str, &[u8]),
 ) -> Result<Report, BridgeError> {
     let run = opts.run.as_str();
     let keys = Keys::new(run);
@@ -534,7 +550,7 @@ fn drive(
             )));
         }
         n += 1;
-        publish(
+        let _ = publish(
             &pub_y,
             &MeasurementMsg {
                 v: VERSION,
@@ -575,7 +591,7 @@ fn drive(
         let t = k as f64 * h;
         let out = hosted.read()?;
         let setpoint = setup.scenario.reference.setpoint(t, &setup.scenario.initial);
-        publish(
+        let r_bytes = publish(
             &pub_r,
             &ReferenceMsg {
                 v: VERSION,
@@ -586,7 +602,7 @@ fn drive(
                 setpoint: Some(setpoint),
             },
         )?;
-        publish(
+        let y_bytes = publish(
             &pub_y,
             &MeasurementMsg {
                 v: VERSION,
@@ -598,6 +614,8 @@ fn drive(
                 applied_thrust: Some(out.applied),
             },
         )?;
+        on_message(k, "r", &r_bytes);
+        on_message(k, "y", &y_bytes);
         let mut estimate: Option<[f64; 12]> = None;
         let mut control: Option<ControlMsg> = None;
         let deadline = Instant::now() + opts.timeout;
@@ -624,14 +642,20 @@ fn drive(
                 Event::Estimate(b) => match accept::<EstimateMsg>(&b, run, k, estimate.is_some(), |m| {
                     (m.kind, m.k, m.estimate.is_some())
                 }) {
-                    Ok(Some(m)) => estimate = m.estimate,
+                    Ok(Some(m)) => {
+                        on_message(k, "xhat", &b);
+                        estimate = m.estimate;
+                    }
                     Ok(None) => {}
                     Err(r) => rejected.count(&r),
                 },
                 Event::Control(b) => match accept::<ControlMsg>(&b, run, k, control.is_some(), |m| {
                     (m.kind, m.k, m.thrust.is_some())
                 }) {
-                    Ok(Some(m)) => control = Some(m),
+                    Ok(Some(m)) => {
+                        on_message(k, "u", &b);
+                        control = Some(m);
+                    }
                     Ok(None) => {}
                     Err(r) => rejected.count(&r),
                 },
@@ -669,7 +693,7 @@ fn drive(
         on_sample(&sample);
         samples += 1;
         if opts.telemetry && observed.load(std::sync::atomic::Ordering::Acquire) {
-            publish(
+            let _ = publish(
                 &pub_tel,
                 &TelemetryMsg {
                     v: VERSION,
@@ -700,7 +724,7 @@ fn drive(
         RunOutcome::Stopped { t, reason } => format!("stopped at t = {t} s: {reason}"),
     };
     let end_k = samples.saturating_sub(1);
-    publish(
+    let _ = publish(
         &pub_r,
         &ReferenceMsg {
             v: VERSION,
@@ -711,7 +735,7 @@ fn drive(
             setpoint: None,
         },
     )?;
-    publish(
+    let _ = publish(
         &pub_y,
         &MeasurementMsg {
             v: VERSION,
@@ -815,9 +839,11 @@ fn accept<T: serde::de::DeserializeOwned + crate::protocol::HasEnvelope>(
     }
 }
 
-fn publish<T: serde::Serialize>(p: &zenoh::pubsub::Publisher<'_>, msg: &T) -> Result<(), BridgeError> {
+/// Publishes a message; returns its bytes (for the recorder).
+fn publish<T: serde::Serialize>(p: &zenoh::pubsub::Publisher<'_>, msg: &T) -> Result<Vec<u8>, BridgeError> {
     let bytes = encode(msg).map_err(|e| BridgeError::Encode(e.to_string()))?;
-    p.put(bytes).wait().map_err(zerr("publishing"))
+    p.put(bytes.clone()).wait().map_err(zerr("publishing"))?;
+    Ok(bytes)
 }
 
 fn arr12(s: &State) -> [f64; 12] {

@@ -15,8 +15,9 @@ pub mod mapping;
 pub mod net;
 pub mod peer;
 pub mod protocol;
+pub mod record;
 
-pub use coordinator::{CoordinatorOptions, Report, RunOutcome, coordinate};
+pub use coordinator::{CoordinatorOptions, Report, RunOutcome, coordinate, coordinate_recorded};
 pub use mapping::{Mapping, RunConfig};
 pub use net::ZenohOptions;
 pub use peer::{PeerOptions, PeerReport, join, serve_controller, serve_estimator};

@@ -71,6 +71,10 @@ pub struct LockstepArgs {
     /// zenoh configuration.
     #[command(flatten)]
     pub zenoh: ZenohArgs,
+    /// Record every protocol message of the run (one scenario only) in FILE (.pidarec, see
+    /// docs/protocol.md), for `pida replay`.
+    #[arg(long, value_name = "FILE")]
+    pub record: Option<PathBuf>,
     /// The peers run elsewhere (`pida bridge`): host the FMU and coordinate only.
     #[arg(skip)]
     pub external_peers: bool,
@@ -86,6 +90,7 @@ impl Default for LockstepArgs {
             timeout: 5.0,
             startup_timeout: 30.0,
             zenoh: ZenohArgs::default(),
+            record: None,
             external_peers: false,
         }
     }
@@ -183,6 +188,58 @@ pub fn make_controller(s: &Setup) -> Result<ControllerSlot, String> {
     Ok(ControllerSlot::new(&s.scenario, &s.gains))
 }
 
+/// The coordinator, recording when asked: the header (scenario, seed, gains, FMU GUID) first, the
+/// end line last, also when the run fails, so an interrupted run's record says so.
+fn coordinate(
+    session: &zenoh::Session,
+    fmu_path: &Path,
+    mapping: &Mapping,
+    setup: &Setup,
+    copts: &CoordinatorOptions,
+    record: Option<&Path>,
+    on_sample: impl FnMut(&Sample),
+) -> Result<Report> {
+    let Some(path) = record else {
+        return Ok(bridge::coordinate(
+            session, fmu_path, mapping, setup, copts, on_sample,
+        )?);
+    };
+    let guid = fmu::host::Fmu::open(fmu_path)?.guid.clone();
+    let header = bridge::record::Header {
+        format: "pidarec".into(),
+        version: bridge::record::FORMAT_VERSION,
+        protocol: bridge::VERSION,
+        run: copts.run.clone(),
+        fmu_guid: guid,
+        setup: setup.clone(),
+    };
+    let mut rec = bridge::record::Recorder::create(path, &header)?;
+    let result = bridge::coordinate_recorded(
+        session,
+        fmu_path,
+        mapping,
+        setup,
+        copts,
+        on_sample,
+        |k, key, b| rec.message(k, key, b),
+    );
+    let end = match &result {
+        Ok(r) => bridge::record::End {
+            samples: r.samples,
+            status: match &r.outcome {
+                bridge::RunOutcome::Completed => "completed".into(),
+                bridge::RunOutcome::Stopped { t, reason } => format!("stopped at t = {t} s: {reason}"),
+            },
+        },
+        Err(e) => bridge::record::End {
+            samples: 0,
+            status: format!("aborted: {e}"),
+        },
+    };
+    rec.finish(&end)?;
+    Ok(result?)
+}
+
 /// A lockstep flight of every component in this process: one zenoh session (components of one
 /// session talk through zenoh's local routing), the estimator and controller served by the peer
 /// runtime on their own threads, the coordinator on this one. Samples go to `on_sample` as they come,
@@ -207,7 +264,15 @@ pub fn fly_local(
         let est = scope.spawn(move || bridge::serve_estimator(&s1, &o1, make_estimator));
         let (s2, o2) = (session.clone(), popts.clone());
         let ctl = scope.spawn(move || bridge::serve_controller(&s2, &o2, make_controller));
-        let report = bridge::coordinate(&session, &fmu_path, &mapping, &setup, &copts, on_sample);
+        let report = coordinate(
+            &session,
+            &fmu_path,
+            &mapping,
+            &setup,
+            &copts,
+            args.record.as_deref(),
+            on_sample,
+        );
         if report.is_err() {
             popts.cancel.store(true, std::sync::atomic::Ordering::Release);
         }
@@ -249,7 +314,15 @@ pub fn fly_coordinator(
         copts.startup_timeout
     );
     let setup = setup(scenario, gains, seed, estimator);
-    let report = bridge::coordinate(&session, &fmu_path, &mapping, &setup, &copts, on_sample)?;
+    let report = coordinate(
+        &session,
+        &fmu_path,
+        &mapping,
+        &setup,
+        &copts,
+        args.record.as_deref(),
+        on_sample,
+    )?;
     Ok((report, None))
 }
 
@@ -312,5 +385,88 @@ pub fn peer(a: &PeerArgs) -> Result<()> {
         "peer: {role}: run `{}` ended after {} steps; refused {}",
         a.run_id, report.steps, report.rejected
     );
+    Ok(())
+}
+
+/// `pida replay`'s options.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ReplayArgs {
+    /// The recording (.pidarec).
+    pub recording: PathBuf,
+    /// The component to replay.
+    #[arg(long, value_enum)]
+    pub component: PeerRole,
+    /// Gains handed to the controller instead of the recorded ones.
+    #[arg(long)]
+    pub gains: Option<PathBuf>,
+    /// Estimator kind asked for instead of the recorded one.
+    #[arg(long)]
+    pub estimator: Option<EstimatorKind>,
+    /// Wait for an external peer (`pida peer`, a Python peer) to join instead of starting ours.
+    #[arg(long)]
+    pub external: bool,
+    /// Run id of the replay (default: replay-<process id>).
+    #[arg(long)]
+    pub run_id: Option<String>,
+    /// Longest wait for each answer, s.
+    #[arg(long, default_value_t = 5.0)]
+    pub timeout: f64,
+    /// zenoh configuration.
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
+}
+
+/// Replays a recording against a live component; an error when its outputs differ.
+pub fn replay(a: &ReplayArgs) -> Result<()> {
+    let rec = bridge::record::Recording::load(&a.recording)?;
+    if rec.end.is_none() {
+        eprintln!(
+            "replay: {} has no end line (an interrupted recording)",
+            a.recording.display()
+        );
+    }
+    let mut setup = rec.header.setup.clone();
+    if let Some(g) = &a.gains {
+        setup.gains = crate::load_gains(Some(g))?.0;
+    }
+    if let Some(e) = a.estimator {
+        setup.estimator = e.name().to_owned();
+    }
+    let run = a
+        .run_id
+        .clone()
+        .unwrap_or_else(|| format!("replay-{}", std::process::id()));
+    let timeout = secs("--timeout", a.timeout)?;
+    let session = a.zenoh.options().open()?;
+    let role = match a.component {
+        PeerRole::Estimator => bridge::Role::Estimator,
+        PeerRole::Controller => bridge::Role::Controller,
+    };
+    if a.external {
+        eprintln!("replay: waiting for a {role} to join run `{run}`");
+    }
+    let mut popts = PeerOptions::new(&run, "replayed");
+    popts.timeout = timeout;
+    let report = std::thread::scope(|scope| {
+        let peer = (!a.external).then(|| {
+            let (s, o) = (session.clone(), popts.clone());
+            scope.spawn(move || match role {
+                bridge::Role::Estimator => bridge::serve_estimator(&s, &o, make_estimator).map(|_| ()),
+                _ => bridge::serve_controller(&s, &o, make_controller).map(|_| ()),
+            })
+        });
+        let r = bridge::record::replay(&session, &rec, role, &setup, &run, timeout);
+        if r.is_err() {
+            popts.cancel.store(true, std::sync::atomic::Ordering::Release);
+        }
+        if let Some(p) = peer {
+            let _ = p.join();
+        }
+        r
+    })?;
+    println!("replay of the {role} ({}): {report}", a.recording.display());
+    if report.first.is_some() {
+        bail!("the live {role} differs from the recording");
+    }
     Ok(())
 }

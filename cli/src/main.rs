@@ -116,6 +116,9 @@ enum Command {
     },
     /// Serve one component (estimator or controller) of a lockstep run as a zenoh peer.
     Peer(lockstep::PeerArgs),
+    /// Feed a recording's inputs to a live component and report the first step where its outputs
+    /// differ from the recorded ones (or "identical, N steps").
+    Replay(lockstep::ReplayArgs),
     /// The far end of `pida bench lockstep`'s raw round trip (echoes pings).
     #[command(hide = true)]
     BenchPong {
@@ -281,6 +284,7 @@ fn run_cli(cli: Cli) -> Result<()> {
         } => bench_lockstep::pong(&listen, &run_id, rounds)?,
         Command::Tune(args) => tune::run(args)?,
         Command::Peer(args) => lockstep::peer(&args)?,
+        Command::Replay(args) => lockstep::replay(&args)?,
         Command::Bridge {
             scenario,
             gains,
@@ -338,6 +342,10 @@ fn fly_many(
         .iter()
         .map(|n| Scenario::load(n))
         .collect::<Result<Vec<_>, _>>()?;
+    if lockstep.record.is_some() && (scenarios.len() != 1 || lockstep.transport != lockstep::Transport::Zenoh)
+    {
+        bail!("--record records one scenario flown over zenoh");
+    }
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let mut all = Vec::new();
     for scenario in &scenarios {

@@ -1,0 +1,534 @@
+//! Record and replay: every step message of a lockstep run in a `.pidarec` file, and a driver that
+//! feeds the recorded inputs of one component to a live one and reports where its outputs differ.
+//!
+//! Format (version [`FORMAT_VERSION`], JSON Lines, documented in docs/protocol.md):
+//! line 1 `{"format":"pidarec","version":1,"protocol":1,"run":…,"fmu_guid":…,"setup":{…}}` (the
+//! setup holds the scenario, seed, gains and estimator); then one line per message
+//! `{"k":K,"key":"r"|"y"|"xhat"|"u","msg":{…}}` with the message exactly as it travelled; last
+//! `{"end":{"samples":N,"status":"…"}}`. A file without the end line is an interrupted recording.
+
+use std::io::{BufRead, BufWriter, Write};
+use std::path::Path;
+use std::sync::mpsc::channel;
+use std::time::{Duration, Instant};
+
+use serde::{Deserialize, Serialize};
+use serde_json::value::RawValue;
+use zenoh::Session;
+use zenoh::Wait;
+use zenoh::qos::CongestionControl;
+use zenoh::sample::SampleKind;
+
+use crate::protocol::{
+    ControlMsg, EstimateMsg, Keys, Kind, MeasurementMsg, ReferenceMsg, Role, Setup, VERSION, Welcome, decode,
+    encode,
+};
+use crate::{BridgeError, zerr};
+
+/// The `.pidarec` format version this build reads and writes.
+pub const FORMAT_VERSION: u32 = 1;
+
+/// The first line of a recording.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Header {
+    /// Always `pidarec`.
+    pub format: String,
+    /// [`FORMAT_VERSION`].
+    pub version: u32,
+    /// The protocol version of the messages.
+    pub protocol: u32,
+    /// The recorded run's id.
+    pub run: String,
+    /// GUID of the FMU that was stepped.
+    pub fmu_guid: String,
+    /// Scenario, seed, gains, estimator kind, parameters.
+    pub setup: Setup,
+}
+
+#[derive(Serialize, Deserialize)]
+struct Line<'a> {
+    k: u64,
+    key: String,
+    #[serde(borrow)]
+    msg: &'a RawValue,
+}
+
+#[derive(Serialize, Deserialize)]
+struct EndLine {
+    end: End,
+}
+
+/// The last line: how the recorded run ended.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct End {
+    /// Samples recorded.
+    pub samples: u64,
+    /// `completed`, or why it stopped.
+    pub status: String,
+}
+
+/// Writes a recording as the run goes.
+pub struct Recorder {
+    out: BufWriter<std::fs::File>,
+    path: String,
+    error: Option<std::io::Error>,
+}
+
+impl Recorder {
+    /// Creates `path` and writes the header.
+    pub fn create(path: &Path, header: &Header) -> Result<Self, BridgeError> {
+        let io = |e: std::io::Error| BridgeError::Config(format!("{}: {e}", path.display()));
+        let f = std::fs::File::create(path).map_err(io)?;
+        let mut out = BufWriter::new(f);
+        let h = serde_json::to_string(header).map_err(|e| BridgeError::Encode(e.to_string()))?;
+        writeln!(out, "{h}").map_err(io)?;
+        Ok(Self {
+            out,
+            path: path.display().to_string(),
+            error: None,
+        })
+    }
+
+    /// Appends one message (the first I/O error is kept and reported by [`Recorder::finish`]).
+    pub fn message(&mut self, k: u64, key: &str, bytes: &[u8]) {
+        if self.error.is_some() {
+            return;
+        }
+        let r = (|| {
+            write!(self.out, "{{\"k\":{k},\"key\":\"{key}\",\"msg\":")?;
+            self.out.write_all(bytes)?;
+            self.out.write_all(b"}\n")
+        })();
+        if let Err(e) = r {
+            self.error = Some(e);
+        }
+    }
+
+    /// Writes the end line and flushes.
+    pub fn finish(mut self, end: &End) -> Result<(), BridgeError> {
+        let io = |e: std::io::Error| BridgeError::Config(format!("{}: {e}", self.path));
+        if let Some(e) = self.error.take() {
+            return Err(io(e));
+        }
+        let line = serde_json::to_string(&EndLine { end: end.clone() })
+            .map_err(|e| BridgeError::Encode(e.to_string()))?;
+        writeln!(self.out, "{line}").map_err(io)?;
+        self.out.flush().map_err(io)
+    }
+}
+
+/// A recording read back.
+#[derive(Debug)]
+pub struct Recording {
+    /// The header.
+    pub header: Header,
+    /// (k, key, message bytes), in recorded order.
+    pub messages: Vec<(u64, String, Vec<u8>)>,
+    /// The end line, if the recording was finished.
+    pub end: Option<End>,
+    index: std::collections::HashMap<(u64, String), usize>,
+}
+
+impl Recording {
+    /// Reads and checks a `.pidarec` file.
+    pub fn load(path: &Path) -> Result<Self, BridgeError> {
+        let bad =
+            |line: usize, what: String| BridgeError::Config(format!("{}:{line}: {what}", path.display()));
+        let f = std::fs::File::open(path).map_err(|e| bad(0, e.to_string()))?;
+        let mut lines = std::io::BufReader::new(f).lines();
+        let first = lines
+            .next()
+            .ok_or_else(|| bad(1, "empty file".into()))?
+            .map_err(|e| bad(1, e.to_string()))?;
+        #[derive(Deserialize)]
+        struct Probe {
+            format: String,
+            version: u32,
+        }
+        let p: Probe =
+            serde_json::from_str(&first).map_err(|e| bad(1, format!("not a pidarec header: {e}")))?;
+        if p.format != "pidarec" {
+            return Err(bad(1, format!("format `{}`, expected `pidarec`", p.format)));
+        }
+        if p.version != FORMAT_VERSION {
+            return Err(bad(
+                1,
+                format!(
+                    "pidarec version {}, this build reads version {FORMAT_VERSION}",
+                    p.version
+                ),
+            ));
+        }
+        let header: Header = serde_json::from_str(&first).map_err(|e| bad(1, e.to_string()))?;
+        let mut messages = Vec::new();
+        let mut end = None;
+        for (i, line) in lines.enumerate() {
+            let n = i + 2;
+            let line = line.map_err(|e| bad(n, e.to_string()))?;
+            if end.is_some() {
+                return Err(bad(n, "data after the end line".into()));
+            }
+            if let Ok(e) = serde_json::from_str::<EndLine>(&line) {
+                end = Some(e.end);
+                continue;
+            }
+            let l: Line<'_> = serde_json::from_str(&line).map_err(|e| bad(n, e.to_string()))?;
+            messages.push((l.k, l.key, l.msg.get().as_bytes().to_vec()));
+        }
+        let index = messages
+            .iter()
+            .enumerate()
+            .map(|(i, (k, key, _))| ((*k, key.clone()), i))
+            .collect();
+        Ok(Self {
+            header,
+            messages,
+            end,
+            index,
+        })
+    }
+
+    /// The recorded message of step `k` on `key`.
+    fn find(&self, k: u64, key: &str) -> Option<&[u8]> {
+        self.index
+            .get(&(k, key.to_owned()))
+            .map(|i| self.messages[*i].2.as_slice())
+    }
+}
+
+/// Where a replayed component first differed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Difference {
+    /// Step.
+    pub k: u64,
+    /// What was recorded.
+    pub recorded: String,
+    /// What the live component answered.
+    pub live: String,
+}
+
+/// The outcome of a replay.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReplayReport {
+    /// Steps replayed.
+    pub steps: u64,
+    /// Steps whose output differed.
+    pub differing: u64,
+    /// The first of them.
+    pub first: Option<Difference>,
+}
+
+impl std::fmt::Display for ReplayReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match &self.first {
+            None => write!(f, "identical, {} steps", self.steps),
+            Some(d) => write!(
+                f,
+                "differs first at step {} ({} of {} steps differ): recorded {}, live {}",
+                d.k, self.differing, self.steps, d.recorded, d.live
+            ),
+        }
+    }
+}
+
+/// Feeds the recorded inputs of `role` (estimator: y_k; controller: r_k and x̂_k) to the live peer
+/// that joins run `run` (with `setup`, the recorded one or a variant), compares each answer with the
+/// recorded one bit for bit, and reports. The replay is open loop: every input is the recorded one.
+pub fn replay(
+    session: &Session,
+    rec: &Recording,
+    role: Role,
+    setup: &Setup,
+    run: &str,
+    timeout: Duration,
+) -> Result<ReplayReport, BridgeError> {
+    crate::protocol::check_run_id(run).map_err(BridgeError::Config)?;
+    if role == Role::Bridge {
+        return Err(BridgeError::Config(
+            "replay a component: estimator or controller".into(),
+        ));
+    }
+    let keys = Keys::new(run);
+    let (out_key, inputs): (&str, Vec<(&str, &String)>) = match role {
+        Role::Estimator => (&keys.estimate, vec![("y", &keys.measurement)]),
+        _ => (
+            &keys.control,
+            vec![("r", &keys.reference), ("xhat", &keys.estimate)],
+        ),
+    };
+    let (tx, rx) = channel::<(bool, Vec<u8>)>();
+    let t = tx.clone();
+    let _out = session
+        .declare_subscriber(out_key.to_owned())
+        .callback(move |s| {
+            let _ = t.send((true, s.payload().to_bytes().into_owned()));
+        })
+        .wait()
+        .map_err(zerr("subscribing to the output"))?;
+    let t = tx.clone();
+    let _alive = session
+        .liveliness()
+        .declare_subscriber(keys.alive(role))
+        .history(true)
+        .callback(move |s| {
+            let _ = t.send((false, vec![u8::from(s.kind() == SampleKind::Put)]));
+        })
+        .wait()
+        .map_err(zerr("watching the peer"))?;
+    let mut pubs = Vec::new();
+    for (name, key) in &inputs {
+        pubs.push((
+            *name,
+            session
+                .declare_publisher((*key).clone())
+                .congestion_control(CongestionControl::Block)
+                .wait()
+                .map_err(zerr("declaring a publisher"))?,
+        ));
+    }
+    let _token = session
+        .liveliness()
+        .declare_token(keys.alive(Role::Bridge))
+        .wait()
+        .map_err(zerr("declaring the token"))?;
+    let (s2, r2) = (setup.clone(), run.to_owned());
+    let _q = session
+        .declare_queryable(&keys.join)
+        .callback(move |q| {
+            let bytes = q.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+            match decode::<crate::protocol::Join>(&bytes, &r2) {
+                Ok(j) if j.role == role => {
+                    let w = Welcome {
+                        v: VERSION,
+                        run: r2.clone(),
+                        role,
+                        setup: s2.clone(),
+                    };
+                    let _ = q
+                        .reply(q.key_expr().clone(), encode(&w).unwrap_or_default())
+                        .wait();
+                }
+                Ok(j) => {
+                    let _ = q
+                        .reply_err(format!("this replay serves a {role}, not a {}", j.role))
+                        .wait();
+                }
+                Err(e) => {
+                    let _ = q.reply_err(format!("refused: {e}")).wait();
+                }
+            }
+        })
+        .wait()
+        .map_err(zerr("declaring the join queryable"))?;
+    drop(tx);
+
+    // Ready: the peer is alive and every input publisher matched; then one probe round trip.
+    let deadline = Instant::now() + Duration::from_secs(30).max(timeout);
+    let mut alive = false;
+    let mut n = 0u64;
+    'ready: loop {
+        if Instant::now() > deadline {
+            return Err(BridgeError::Startup(format!(
+                "no {role} answered the replay of run `{run}`"
+            )));
+        }
+        let matched = pubs
+            .iter()
+            .all(|(_, p)| p.matching_status().wait().map(|m| m.matching()).unwrap_or(false));
+        if alive && matched {
+            n += 1;
+            let probe_key = if role == Role::Estimator { "y" } else { "xhat" };
+            let bytes = probe(probe_key, run, n)?;
+            for (name, p) in &pubs {
+                if *name == probe_key {
+                    p.put(bytes.clone()).wait().map_err(zerr("probing"))?;
+                }
+            }
+        }
+        let until = Instant::now() + Duration::from_millis(100);
+        while let Some(left) = until.checked_duration_since(Instant::now()) {
+            match rx.recv_timeout(left) {
+                Ok((false, up)) => alive = up == [1],
+                Ok((true, b)) => {
+                    if let Ok((Kind::Probe, k)) = kind_and_k(&b, run, role) {
+                        if k == n {
+                            break 'ready;
+                        }
+                    }
+                }
+                Err(_) => break,
+            }
+        }
+    }
+
+    let mut report = ReplayReport {
+        steps: 0,
+        differing: 0,
+        first: None,
+    };
+    let n_steps = rec.messages.iter().map(|(k, _, _)| *k).max().map_or(0, |k| k + 1);
+    for k in 0..n_steps {
+        let Some(recorded) = rec.find(k, if role == Role::Estimator { "xhat" } else { "u" }) else {
+            break;
+        };
+        for (name, p) in &pubs {
+            let bytes = rec
+                .find(k, name)
+                .ok_or_else(|| BridgeError::Config(format!("the recording has no `{name}` at step {k}")))?;
+            p.put(rerun(bytes, name, run)?)
+                .wait()
+                .map_err(zerr("publishing"))?;
+        }
+        let until = Instant::now() + timeout;
+        let live = loop {
+            let left = until.saturating_duration_since(Instant::now());
+            match rx.recv_timeout(left) {
+                Ok((false, up)) if up == [0] => {
+                    return Err(BridgeError::Aborted {
+                        role,
+                        name: String::new(),
+                        k,
+                        t: k as f64 * setup.period,
+                        why: "the replayed peer went away".into(),
+                    });
+                }
+                Ok((false, _)) => {}
+                Ok((true, b)) => match kind_and_k(&b, run, role) {
+                    Ok((Kind::Step, got)) if got == k => break b,
+                    _ => {}
+                },
+                Err(_) => {
+                    return Err(BridgeError::Aborted {
+                        role,
+                        name: String::new(),
+                        k,
+                        t: k as f64 * setup.period,
+                        why: format!("no answer within {timeout:?}"),
+                    });
+                }
+            }
+        };
+        report.steps += 1;
+        let (a, b) = (payload(recorded, role)?, payload(&live, role)?);
+        if a != b {
+            report.differing += 1;
+            if report.first.is_none() {
+                report.first = Some(Difference {
+                    k,
+                    recorded: a,
+                    live: b,
+                });
+            }
+        }
+    }
+    // End the peer's run.
+    for (name, p) in &pubs {
+        let end = match *name {
+            "y" => encode(&MeasurementMsg {
+                v: VERSION,
+                run: run.to_owned(),
+                kind: Kind::End,
+                k: report.steps,
+                t: 0.0,
+                measurement: None,
+                applied_thrust: None,
+            }),
+            "r" => encode(&ReferenceMsg {
+                v: VERSION,
+                run: run.to_owned(),
+                kind: Kind::End,
+                k: report.steps,
+                t: 0.0,
+                setpoint: None,
+            }),
+            _ => continue,
+        }
+        .map_err(|e| BridgeError::Encode(e.to_string()))?;
+        p.put(end).wait().map_err(zerr("ending"))?;
+    }
+    // Let the peer leave before our token goes.
+    let until = Instant::now() + Duration::from_secs(2);
+    while let Some(left) = until.checked_duration_since(Instant::now()) {
+        match rx.recv_timeout(left) {
+            Ok((false, up)) if up == [0] => break,
+            Ok(_) => {}
+            Err(_) => break,
+        }
+    }
+    Ok(report)
+}
+
+fn probe(key: &str, run: &str, n: u64) -> Result<Vec<u8>, BridgeError> {
+    let r = match key {
+        "y" => encode(&MeasurementMsg {
+            v: VERSION,
+            run: run.to_owned(),
+            kind: Kind::Probe,
+            k: n,
+            t: 0.0,
+            measurement: None,
+            applied_thrust: None,
+        }),
+        _ => encode(&EstimateMsg {
+            v: VERSION,
+            run: run.to_owned(),
+            kind: Kind::Probe,
+            k: n,
+            t: 0.0,
+            estimate: None,
+        }),
+    };
+    r.map_err(|e| BridgeError::Encode(e.to_string()))
+}
+
+fn kind_and_k(bytes: &[u8], run: &str, role: Role) -> Result<(Kind, u64), BridgeError> {
+    let err = |e: crate::protocol::Reject| BridgeError::Peer(e.to_string());
+    Ok(match role {
+        Role::Estimator => {
+            let m: EstimateMsg = decode(bytes, run).map_err(err)?;
+            (m.kind, m.k)
+        }
+        _ => {
+            let m: ControlMsg = decode(bytes, run).map_err(err)?;
+            (m.kind, m.k)
+        }
+    })
+}
+
+/// A recorded message re-addressed to the replay's run.
+fn rerun(bytes: &[u8], key: &str, run: &str) -> Result<Vec<u8>, BridgeError> {
+    let bad = |e: serde_json::Error| BridgeError::Config(format!("recorded `{key}` message: {e}"));
+    let enc = |e: serde_json::Error| BridgeError::Encode(e.to_string());
+    match key {
+        "y" => {
+            let mut m: MeasurementMsg = serde_json::from_slice(bytes).map_err(bad)?;
+            m.run = run.to_owned();
+            encode(&m).map_err(enc)
+        }
+        "r" => {
+            let mut m: ReferenceMsg = serde_json::from_slice(bytes).map_err(bad)?;
+            m.run = run.to_owned();
+            encode(&m).map_err(enc)
+        }
+        _ => {
+            let mut m: EstimateMsg = serde_json::from_slice(bytes).map_err(bad)?;
+            m.run = run.to_owned();
+            encode(&m).map_err(enc)
+        }
+    }
+}
+
+/// The output's payload as an exact text (Debug prints every f64 exactly): what is compared.
+fn payload(bytes: &[u8], role: Role) -> Result<String, BridgeError> {
+    let bad = |e: serde_json::Error| BridgeError::Peer(format!("output: {e}"));
+    Ok(match role {
+        Role::Estimator => {
+            let m: EstimateMsg = serde_json::from_slice(bytes).map_err(bad)?;
+            format!("x̂ {:?}", m.estimate)
+        }
+        _ => {
+            let m: ControlMsg = serde_json::from_slice(bytes).map_err(bad)?;
+            format!("u {:?} {:?}", m.thrust, m.command)
+        }
+    })
+}

@@ -1,0 +1,75 @@
+//! `pida fly --record` then `pida replay` against both live components: identical; and a changed gain
+//! is caught at the first step it can change.
+#![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
+
+use std::path::Path;
+use std::process::Command;
+
+fn pida() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_pida"))
+}
+
+#[test]
+fn a_recorded_run_replays_identically_and_a_changed_gain_is_caught() {
+    let dir = std::env::temp_dir().join(format!("pida-record-test-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
+    let text = std::fs::read_to_string(root.join("scenarios/step.toml")).unwrap();
+    let sc = dir.join("step.toml");
+    std::fs::write(&sc, text.replace("duration = 40.0", "duration = 3.0")).unwrap();
+    let rec = dir.join("run.pidarec");
+    let o = pida()
+        .arg("fly")
+        .arg(&sc)
+        .args(["--estimator", "ekf", "--record"])
+        .arg(&rec)
+        .arg("--out")
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let first = std::fs::read_to_string(&rec).unwrap();
+    let header = first.lines().next().unwrap();
+    for field in [
+        "\"format\":\"pidarec\"",
+        "\"version\":1",
+        "\"fmu_guid\":\"{",
+        "\"gains\"",
+        "\"seed\":1",
+    ] {
+        assert!(header.contains(field), "{field} not in the header");
+    }
+    assert!(first.lines().last().unwrap().contains("\"completed\""));
+    for component in ["controller", "estimator"] {
+        let o = pida()
+            .arg("replay")
+            .arg(&rec)
+            .args(["--component", component])
+            .output()
+            .unwrap();
+        let out = String::from_utf8_lossy(&o.stdout);
+        assert!(
+            o.status.success(),
+            "{component}: {out}{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        assert!(out.contains("identical, 3001 steps"), "{component}: {out}");
+    }
+    // Roll kd changed. At step 0 the derivative term is zero whatever kd (its filter starts at the
+    // first measurement), so the first step that can differ is step 1.
+    let gains = std::fs::read_to_string(root.join("gains/paper.toml")).unwrap();
+    assert!(gains.contains("kd = 6.5097"));
+    let g2 = dir.join("changed.toml");
+    std::fs::write(&g2, gains.replace("kd = 6.5097", "kd = 6.6")).unwrap();
+    let o = pida()
+        .arg("replay")
+        .arg(&rec)
+        .args(["--component", "controller", "--gains"])
+        .arg(&g2)
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(!o.status.success(), "{out}");
+    assert!(out.contains("differs first at step 1 "), "{out}");
+}
