@@ -71,13 +71,19 @@ pub fn write_dir(library: &Path, dir: &Path) -> Result<(), PackageError> {
     Ok(())
 }
 
-/// The cdylib built with a test or bench executable. `cargo test` and `cargo bench` build it in
-/// target/<profile>/deps, next to the executable, and do not always copy it up to target/<profile>,
-/// so the copy in deps wins.
+/// The cdylib built with this executable: a test or bench executable lives in target/<profile>/deps
+/// next to it; the `pida` binary in target/<profile>, where `cargo build` copies it up but
+/// `cargo test` leaves it in deps. The newest of the candidates wins, so a stale copy never does.
 pub fn built_library() -> Option<std::path::PathBuf> {
     let exe = std::env::current_exe().ok()?;
     let dir = exe.parent()?;
-    [dir.join("libfmu.so"), dir.parent()?.join("libfmu.so")]
-        .into_iter()
-        .find(|p| p.is_file())
+    let mtime = |p: &std::path::Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
+    [
+        dir.join("libfmu.so"),
+        dir.join("deps").join("libfmu.so"),
+        dir.parent()?.join("libfmu.so"),
+    ]
+    .into_iter()
+    .filter(|p| p.is_file())
+    .max_by_key(|p| mtime(p))
 }
