@@ -550,18 +550,7 @@ fn drive(
             )));
         }
         n += 1;
-        let _ = publish(
-            &pub_y,
-            &MeasurementMsg {
-                v: VERSION,
-                run: run.to_owned(),
-                kind: Kind::Probe,
-                k: n,
-                t: 0.0,
-                measurement: None,
-                applied_thrust: None,
-            },
-        )?;
+        let _ = publish(&pub_y, &MeasurementMsg::bare(run, Kind::Probe, n, 0.0))?;
         let until = Instant::now() + Duration::from_millis(100);
         while let Some(left) = until.checked_duration_since(Instant::now()) {
             match rx.recv_timeout(left) {
@@ -726,26 +715,11 @@ fn drive(
     let end_k = samples.saturating_sub(1);
     let _ = publish(
         &pub_r,
-        &ReferenceMsg {
-            v: VERSION,
-            run: run.to_owned(),
-            kind: Kind::End,
-            k: end_k,
-            t: end_k as f64 * h,
-            setpoint: None,
-        },
+        &ReferenceMsg::bare(run, Kind::End, end_k, end_k as f64 * h),
     )?;
     let _ = publish(
         &pub_y,
-        &MeasurementMsg {
-            v: VERSION,
-            run: run.to_owned(),
-            kind: Kind::End,
-            k: end_k,
-            t: end_k as f64 * h,
-            measurement: None,
-            applied_thrust: None,
-        },
+        &MeasurementMsg::bare(run, Kind::End, end_k, end_k as f64 * h),
     )?;
     let _ = publish(
         &pub_tel,

@@ -160,8 +160,8 @@ fn send<T: serde::Serialize>(p: &Publisher<'static>, msg: &T, tx: &Sender<PeerEv
     }
 }
 
-struct EstimatorCore<E> {
-    component: E,
+/// What every peer keeps: its output publisher and its bookkeeping.
+struct Base {
     busy: Duration,
     expected: u64,
     rejected: Rejected,
@@ -171,15 +171,28 @@ struct EstimatorCore<E> {
     steps: Arc<AtomicU64>,
 }
 
+impl Base {
+    /// Step `expected` was answered.
+    fn advance(&mut self) {
+        self.expected += 1;
+        self.steps.store(self.expected, Ordering::Release);
+    }
+}
+
+struct EstimatorCore<E> {
+    component: E,
+    base: Base,
+}
+
 impl<E: EstimatorComponent> EstimatorCore<E> {
     fn on_measurement(&mut self, bytes: &[u8]) {
-        let m: MeasurementMsg = match decode(bytes, &self.run) {
+        let m: MeasurementMsg = match decode(bytes, &self.base.run) {
             Ok(m) => m,
-            Err(r) => return self.rejected.count(&r),
+            Err(r) => return self.base.rejected.count(&r),
         };
         let reply = |k: u64, t: f64, estimate: Option<[f64; 12]>| EstimateMsg {
             v: VERSION,
-            run: self.run.clone(),
+            run: self.base.run.clone(),
             kind: if estimate.is_some() {
                 Kind::Step
             } else {
@@ -190,19 +203,19 @@ impl<E: EstimatorComponent> EstimatorCore<E> {
             estimate,
         };
         match m.kind {
-            Kind::Probe => send(&self.out, &reply(m.k, m.t, None), &self.tx),
+            Kind::Probe => send(&self.base.out, &reply(m.k, m.t, None), &self.base.tx),
             Kind::End => {
-                let _ = self.tx.send(PeerEvent::End);
+                let _ = self.base.tx.send(PeerEvent::End);
             }
             Kind::Step => {
-                if m.k != self.expected {
-                    return self.rejected.count(&Reject::Stale {
+                if m.k != self.base.expected {
+                    return self.base.rejected.count(&Reject::Stale {
                         got: m.k,
-                        expected: self.expected,
+                        expected: self.base.expected,
                     });
                 }
                 let (Some(y), Some(u)) = (m.measurement, m.applied_thrust) else {
-                    return self.rejected.count(&Reject::Malformed(format!(
+                    return self.base.rejected.count(&Reject::Malformed(format!(
                         "step {} without y or applied thrust",
                         m.k
                     )));
@@ -210,17 +223,16 @@ impl<E: EstimatorComponent> EstimatorCore<E> {
                 let comp = &mut self.component;
                 let started = Instant::now();
                 let result = catch_unwind(AssertUnwindSafe(|| comp.estimate(m.k, &y, &u)));
-                self.busy += started.elapsed();
+                self.base.busy += started.elapsed();
                 match result {
                     Ok(x) => {
                         let mut a = [0.0; 12];
                         a.copy_from_slice(x.x.as_slice());
-                        send(&self.out, &reply(m.k, m.t, Some(a)), &self.tx);
-                        self.expected += 1;
-                        self.steps.store(self.expected, Ordering::Release);
+                        send(&self.base.out, &reply(m.k, m.t, Some(a)), &self.base.tx);
+                        self.base.advance();
                     }
                     Err(_) => {
-                        let _ = self.tx.send(PeerEvent::Failed(format!(
+                        let _ = self.base.tx.send(PeerEvent::Failed(format!(
                             "the estimator panicked at step {}",
                             m.k
                         )));
@@ -233,37 +245,32 @@ impl<E: EstimatorComponent> EstimatorCore<E> {
 
 struct ControllerCore<C> {
     component: C,
-    busy: Duration,
-    expected: u64,
-    rejected: Rejected,
-    out: Publisher<'static>,
-    run: String,
-    tx: Sender<PeerEvent>,
-    steps: Arc<AtomicU64>,
+    base: Base,
     reference: Option<(f64, Setpoint)>,
     estimate: Option<[f64; 12]>,
 }
 
 impl<C: ControllerComponent> ControllerCore<C> {
     fn on_reference(&mut self, bytes: &[u8]) {
-        let m: ReferenceMsg = match decode(bytes, &self.run) {
+        let m: ReferenceMsg = match decode(bytes, &self.base.run) {
             Ok(m) => m,
-            Err(r) => return self.rejected.count(&r),
+            Err(r) => return self.base.rejected.count(&r),
         };
         match m.kind {
             Kind::Probe => {}
             Kind::End => {
-                let _ = self.tx.send(PeerEvent::End);
+                let _ = self.base.tx.send(PeerEvent::End);
             }
             Kind::Step => {
-                if m.k != self.expected || self.reference.is_some() {
-                    return self.rejected.count(&Reject::Stale {
+                if m.k != self.base.expected || self.reference.is_some() {
+                    return self.base.rejected.count(&Reject::Stale {
                         got: m.k,
-                        expected: self.expected,
+                        expected: self.base.expected,
                     });
                 }
                 let Some(sp) = m.setpoint else {
                     return self
+                        .base
                         .rejected
                         .count(&Reject::Malformed(format!("step {} without its setpoint", m.k)));
                 };
@@ -274,34 +281,27 @@ impl<C: ControllerComponent> ControllerCore<C> {
     }
 
     fn on_estimate(&mut self, bytes: &[u8]) {
-        let m: EstimateMsg = match decode(bytes, &self.run) {
+        let m: EstimateMsg = match decode(bytes, &self.base.run) {
             Ok(m) => m,
-            Err(r) => return self.rejected.count(&r),
+            Err(r) => return self.base.rejected.count(&r),
         };
         match m.kind {
             Kind::Probe => send(
-                &self.out,
-                &ControlMsg {
-                    v: VERSION,
-                    run: self.run.clone(),
-                    kind: Kind::Probe,
-                    k: m.k,
-                    t: m.t,
-                    thrust: None,
-                    command: None,
-                },
-                &self.tx,
+                &self.base.out,
+                &ControlMsg::bare(&self.base.run, Kind::Probe, m.k, m.t),
+                &self.base.tx,
             ),
             Kind::End => {}
             Kind::Step => {
-                if m.k != self.expected || self.estimate.is_some() {
-                    return self.rejected.count(&Reject::Stale {
+                if m.k != self.base.expected || self.estimate.is_some() {
+                    return self.base.rejected.count(&Reject::Stale {
                         got: m.k,
-                        expected: self.expected,
+                        expected: self.base.expected,
                     });
                 }
                 let Some(x) = m.estimate else {
                     return self
+                        .base
                         .rejected
                         .count(&Reject::Malformed(format!("step {} without its estimate", m.k)));
                 };
@@ -316,33 +316,33 @@ impl<C: ControllerComponent> ControllerCore<C> {
         let (Some((t, sp)), Some(x)) = (self.reference, self.estimate) else {
             return;
         };
-        let k = self.expected;
+        let k = self.base.expected;
         let state = State {
             x: StateVector::from_column_slice(&x),
         };
         let comp = &mut self.component;
         let started = Instant::now();
         let result = catch_unwind(AssertUnwindSafe(|| comp.control(k, t, &sp, &state)));
-        self.busy += started.elapsed();
+        self.base.busy += started.elapsed();
         match result {
             Ok(d) => {
                 let msg = ControlMsg {
                     v: VERSION,
-                    run: self.run.clone(),
+                    run: self.base.run.clone(),
                     kind: Kind::Step,
                     k,
                     t,
                     thrust: Some(d.thrust),
                     command: d.command,
                 };
-                send(&self.out, &msg, &self.tx);
+                send(&self.base.out, &msg, &self.base.tx);
                 self.reference = None;
                 self.estimate = None;
-                self.expected += 1;
-                self.steps.store(self.expected, Ordering::Release);
+                self.base.advance();
             }
             Err(_) => {
                 let _ = self
+                    .base
                     .tx
                     .send(PeerEvent::Failed(format!("the controller panicked at step {k}")));
             }
@@ -358,50 +358,21 @@ pub fn serve_estimator<E: EstimatorComponent + 'static>(
     opts: &PeerOptions,
     make: impl FnOnce(&Setup) -> Result<E, String>,
 ) -> Result<PeerReport, BridgeError> {
-    let setup = join(session, Role::Estimator, opts)?;
-    let component = make(&setup).map_err(BridgeError::Config)?;
     let keys = Keys::new(&opts.run);
-    let (tx, rx) = channel();
-    let steps = Arc::new(AtomicU64::new(0));
-    let out = block_publisher(session, &keys.estimate)?;
-    let core = Arc::new(Mutex::new(EstimatorCore {
-        component,
-        busy: Duration::ZERO,
-        expected: 0,
-        rejected: Rejected::default(),
-        out,
-        run: opts.run.clone(),
-        tx: tx.clone(),
-        steps: steps.clone(),
-    }));
-    let c = core.clone();
-    let _sub = session
-        .declare_subscriber(&keys.measurement)
-        .callback(move |s| {
-            if let Ok(mut g) = c.lock() {
-                g.on_measurement(&s.payload().to_bytes());
-            }
-        })
-        .wait()
-        .map_err(zerr("subscribing to y"))?;
-    wait_for_end(
+    serve(
         session,
-        &keys,
-        Role::Estimator,
         opts,
-        (tx, rx),
-        &steps,
-        setup.steps,
-    )?;
-    let g = core
-        .lock()
-        .map_err(|_| BridgeError::Zenoh("estimator state poisoned".into()))?;
-    Ok(PeerReport {
-        role: Role::Estimator,
-        steps: g.expected,
-        rejected: g.rejected,
-        busy_s: g.busy.as_secs_f64(),
-    })
+        Role::Estimator,
+        &keys.estimate,
+        |setup, base| {
+            Ok(EstimatorCore {
+                component: make(setup)?,
+                base,
+            })
+        },
+        &[(&keys.measurement, EstimatorCore::on_measurement)],
+        |c| &c.base,
+    )
 }
 
 /// Serves a controller for one run, as [`serve_estimator`] does an estimator.
@@ -410,61 +381,80 @@ pub fn serve_controller<C: ControllerComponent + 'static>(
     opts: &PeerOptions,
     make: impl FnOnce(&Setup) -> Result<C, String>,
 ) -> Result<PeerReport, BridgeError> {
-    let setup = join(session, Role::Controller, opts)?;
-    let component = make(&setup).map_err(BridgeError::Config)?;
+    let keys = Keys::new(&opts.run);
+    serve(
+        session,
+        opts,
+        Role::Controller,
+        &keys.control,
+        |setup, base| {
+            Ok(ControllerCore {
+                component: make(setup)?,
+                base,
+                reference: None,
+                estimate: None,
+            })
+        },
+        &[
+            (&keys.reference, ControllerCore::on_reference),
+            (&keys.estimate, ControllerCore::on_estimate),
+        ],
+        |c| &c.base,
+    )
+}
+
+type Handler<T> = fn(&mut T, &[u8]);
+
+/// The runtime both roles share: join, build the core, route each input key to its handler inside
+/// zenoh's callback, declare readiness, wait for the end, report.
+fn serve<T: Send + 'static>(
+    session: &Session,
+    opts: &PeerOptions,
+    role: Role,
+    out_key: &str,
+    make: impl FnOnce(&Setup, Base) -> Result<T, String>,
+    inputs: &[(&String, Handler<T>)],
+    base_of: fn(&T) -> &Base,
+) -> Result<PeerReport, BridgeError> {
+    let setup = join(session, role, opts)?;
     let keys = Keys::new(&opts.run);
     let (tx, rx) = channel();
     let steps = Arc::new(AtomicU64::new(0));
-    let out = block_publisher(session, &keys.control)?;
-    let core = Arc::new(Mutex::new(ControllerCore {
-        component,
+    let base = Base {
         busy: Duration::ZERO,
         expected: 0,
         rejected: Rejected::default(),
-        out,
+        out: block_publisher(session, out_key)?,
         run: opts.run.clone(),
         tx: tx.clone(),
         steps: steps.clone(),
-        reference: None,
-        estimate: None,
-    }));
-    let c = core.clone();
-    let _sub_r = session
-        .declare_subscriber(&keys.reference)
-        .callback(move |s| {
-            if let Ok(mut g) = c.lock() {
-                g.on_reference(&s.payload().to_bytes());
-            }
-        })
-        .wait()
-        .map_err(zerr("subscribing to r"))?;
-    let c = core.clone();
-    let _sub_x = session
-        .declare_subscriber(&keys.estimate)
-        .callback(move |s| {
-            if let Ok(mut g) = c.lock() {
-                g.on_estimate(&s.payload().to_bytes());
-            }
-        })
-        .wait()
-        .map_err(zerr("subscribing to x̂"))?;
-    wait_for_end(
-        session,
-        &keys,
-        Role::Controller,
-        opts,
-        (tx, rx),
-        &steps,
-        setup.steps,
-    )?;
+    };
+    let core = Arc::new(Mutex::new(make(&setup, base).map_err(BridgeError::Config)?));
+    let mut subscribers = Vec::new();
+    for (key, handler) in inputs {
+        let (c, handler) = (core.clone(), *handler);
+        subscribers.push(
+            session
+                .declare_subscriber((*key).clone())
+                .callback(move |s| {
+                    if let Ok(mut g) = c.lock() {
+                        handler(&mut g, &s.payload().to_bytes());
+                    }
+                })
+                .wait()
+                .map_err(zerr("subscribing to an input"))?,
+        );
+    }
+    wait_for_end(session, &keys, role, opts, (tx, rx), &steps, setup.steps)?;
     let g = core
         .lock()
-        .map_err(|_| BridgeError::Zenoh("controller state poisoned".into()))?;
+        .map_err(|_| BridgeError::Zenoh(format!("{role} state poisoned")))?;
+    let b = base_of(&g);
     Ok(PeerReport {
-        role: Role::Controller,
-        steps: g.expected,
-        rejected: g.rejected,
-        busy_s: g.busy.as_secs_f64(),
+        role,
+        steps: b.expected,
+        rejected: b.rejected,
+        busy_s: b.busy.as_secs_f64(),
     })
 }
 

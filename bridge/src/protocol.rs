@@ -275,6 +275,21 @@ pub struct TelemetryMsg {
     pub status: Option<String>,
 }
 
+macro_rules! bare {
+    ($t:ty, $($field:ident),*) => {
+        impl $t {
+            /// A message without payload: a probe, or the end of the run (t = 0 for a probe).
+            pub fn bare(run: &str, kind: Kind, k: u64, t: f64) -> Self {
+                Self { v: VERSION, run: run.to_owned(), kind, k, t, $($field: None),* }
+            }
+        }
+    };
+}
+bare!(ReferenceMsg, setpoint);
+bare!(MeasurementMsg, measurement, applied_thrust);
+bare!(EstimateMsg, estimate);
+bare!(ControlMsg, thrust, command);
+
 /// Why a message was refused. Every refusal is counted; none is trusted.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum Reject {

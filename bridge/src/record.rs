@@ -424,23 +424,8 @@ pub fn replay(
     // End the peer's run.
     for (name, p) in &pubs {
         let end = match *name {
-            "y" => encode(&MeasurementMsg {
-                v: VERSION,
-                run: run.to_owned(),
-                kind: Kind::End,
-                k: report.steps,
-                t: 0.0,
-                measurement: None,
-                applied_thrust: None,
-            }),
-            "r" => encode(&ReferenceMsg {
-                v: VERSION,
-                run: run.to_owned(),
-                kind: Kind::End,
-                k: report.steps,
-                t: 0.0,
-                setpoint: None,
-            }),
+            "y" => encode(&MeasurementMsg::bare(run, Kind::End, report.steps, 0.0)),
+            "r" => encode(&ReferenceMsg::bare(run, Kind::End, report.steps, 0.0)),
             _ => continue,
         }
         .map_err(|e| BridgeError::Encode(e.to_string()))?;
@@ -460,23 +445,8 @@ pub fn replay(
 
 fn probe(key: &str, run: &str, n: u64) -> Result<Vec<u8>, BridgeError> {
     let r = match key {
-        "y" => encode(&MeasurementMsg {
-            v: VERSION,
-            run: run.to_owned(),
-            kind: Kind::Probe,
-            k: n,
-            t: 0.0,
-            measurement: None,
-            applied_thrust: None,
-        }),
-        _ => encode(&EstimateMsg {
-            v: VERSION,
-            run: run.to_owned(),
-            kind: Kind::Probe,
-            k: n,
-            t: 0.0,
-            estimate: None,
-        }),
+        "y" => encode(&MeasurementMsg::bare(run, Kind::Probe, n, 0.0)),
+        _ => encode(&EstimateMsg::bare(run, Kind::Probe, n, 0.0)),
     };
     r.map_err(|e| BridgeError::Encode(e.to_string()))
 }
