@@ -16,6 +16,7 @@ pub mod net;
 pub mod peer;
 pub mod protocol;
 pub mod record;
+pub mod workers;
 
 pub use coordinator::{CoordinatorOptions, Report, RunOutcome, coordinate, coordinate_recorded};
 pub use mapping::{Mapping, RunConfig};

@@ -116,6 +116,8 @@ enum Command {
     },
     /// Serve one component (estimator or controller) of a lockstep run as a zenoh peer.
     Peer(lockstep::PeerArgs),
+    /// Serve tuning evaluations to `pida tune --workers` over zenoh (until Ctrl-C).
+    Worker(tune::WorkerArgs),
     /// Feed a recording's inputs to a live component and report the first step where its outputs
     /// differ from the recorded ones (or "identical, N steps").
     Replay(lockstep::ReplayArgs),
@@ -285,6 +287,7 @@ fn run_cli(cli: Cli) -> Result<()> {
         Command::Tune(args) => tune::run(args)?,
         Command::Peer(args) => lockstep::peer(&args)?,
         Command::Replay(args) => lockstep::replay(&args)?,
+        Command::Worker(args) => tune::worker(&args)?,
         Command::Bridge {
             scenario,
             gains,

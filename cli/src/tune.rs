@@ -14,6 +14,108 @@ use sim::tuning::{Bounds, DEFAULT_BOUNDS, TuningProblem, from_vector, to_vector,
 use tuner::objective::ObjectiveKind;
 use tuner::{Objective, Sdsa, SdsaConfig};
 
+/// A tuning problem as it travels to `pida worker`s.
+#[derive(Serialize, Deserialize)]
+pub struct ProblemSpec {
+    /// The step scenario.
+    pub scenario: Scenario,
+    /// Gains the vector is applied to.
+    pub base: controller::Gains,
+    /// Variable bounds.
+    pub bounds: Bounds,
+    /// Objective.
+    pub kind: ObjectiveKind,
+    /// Estimator name.
+    pub estimator: String,
+}
+
+impl ProblemSpec {
+    fn of(p: &TuningProblem) -> Self {
+        Self {
+            scenario: p.scenario.clone(),
+            base: p.base.clone(),
+            bounds: p.bounds.clone(),
+            kind: p.kind,
+            estimator: p.estimator.name().to_owned(),
+        }
+    }
+
+    /// The problem a worker evaluates.
+    pub fn problem(self) -> Result<TuningProblem, String> {
+        Ok(TuningProblem {
+            estimator: self.estimator.parse()?,
+            scenario: self.scenario,
+            base: self.base,
+            bounds: self.bounds,
+            kind: self.kind,
+        })
+    }
+}
+
+/// The problem with its batches spread over a worker pool.
+struct Distributed<'a> {
+    inner: &'a TuningProblem,
+    pool: bridge::workers::Pool,
+}
+
+impl Objective for Distributed<'_> {
+    fn dim(&self) -> usize {
+        self.inner.dim()
+    }
+    fn bounds(&self) -> (Vec<f64>, Vec<f64>) {
+        self.inner.bounds()
+    }
+    fn eval(&self, x: &[f64], seed: u64) -> f64 {
+        self.inner.eval(x, seed)
+    }
+    fn eval_batch(&self, jobs: &[(&[f64], u64)]) -> Vec<f64> {
+        self.pool.eval_batch(jobs, &|x, seed| self.inner.eval(x, seed))
+    }
+}
+
+/// `pida worker`'s options.
+#[derive(Debug, Clone, clap::Args)]
+pub struct WorkerArgs {
+    /// Worker id (default: worker-<host pid>).
+    #[arg(long)]
+    pub name: Option<String>,
+    /// Evaluations at once (default: the number of cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// zenoh configuration.
+    #[command(flatten)]
+    pub zenoh: crate::lockstep::ZenohArgs,
+}
+
+/// Serves tuning evaluations until Ctrl-C.
+pub fn worker(a: &WorkerArgs) -> Result<()> {
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        let _ = ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst));
+    }
+    let id = a
+        .name
+        .clone()
+        .unwrap_or_else(|| format!("worker-{}", std::process::id()));
+    let threads = a
+        .threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let session = a.zenoh.options().open()?;
+    eprintln!("worker `{id}`: {threads} threads, zenoh id {}", session.zid());
+    let served = bridge::workers::serve_worker(&session, &id, threads, &stop, |problem, x, seed| {
+        let spec: ProblemSpec =
+            serde_json::from_value(problem.clone()).map_err(|e| format!("problem: {e}"))?;
+        let p = spec.problem()?;
+        if x.len() != p.dim() {
+            return Err(format!("a point of {} values for {} variables", x.len(), p.dim()));
+        }
+        Ok(p.eval(x, seed))
+    })?;
+    println!("worker `{id}`: {served} evaluations");
+    Ok(())
+}
+
 /// What `--resume` needs to continue exactly where a run stopped.
 #[derive(Serialize, Deserialize)]
 struct Checkpoint {
@@ -55,6 +157,17 @@ pub struct TuneArgs {
     /// Continue from the checkpoint in the output folder.
     #[arg(long)]
     pub resume: bool,
+    /// Spread each iteration's candidates over the local threads and the `pida worker`s on the zenoh
+    /// network: `auto` (whoever is present at each iteration) or N (wait for N first). The result is
+    /// bit-identical to a local run.
+    #[arg(long)]
+    pub workers: Option<bridge::workers::Workers>,
+    /// Longest wait for one remote evaluation before it is given to someone else, s.
+    #[arg(long, default_value_t = 30.0)]
+    pub worker_timeout: f64,
+    /// zenoh configuration (with --workers).
+    #[command(flatten)]
+    pub zenoh: crate::lockstep::ZenohArgs,
 }
 
 /// The objective by its serde (kebab-case) name, so the CLI and checkpoints spell it the same way.
@@ -169,8 +282,32 @@ pub fn run(a: TuneArgs) -> Result<()> {
     // A checkpoint right away, so even a run stopped in its first iterations can be resumed.
     write_checkpoint(&ckpt_path, &checkpoint(&sdsa))?;
     let mut io_error = None;
+    let distributed = match a.workers {
+        None => None,
+        Some(w) => {
+            let session = a.zenoh.options().open()?;
+            let timeout = std::time::Duration::try_from_secs_f64(a.worker_timeout)
+                .map_err(|_| anyhow::anyhow!("--worker-timeout must be a non-negative number of seconds"))?;
+            let pool = bridge::workers::Pool::new(
+                session,
+                serde_json::to_value(ProblemSpec::of(&problem))?,
+                rayon::current_num_threads(),
+                w,
+                timeout,
+            )?;
+            println!("workers present: {:?}", pool.present()?);
+            Some(Distributed {
+                inner: &problem,
+                pool,
+            })
+        }
+    };
+    let objective: &dyn Objective = match &distributed {
+        Some(d) => d,
+        None => &problem,
+    };
     sdsa.run(
-        &problem,
+        objective,
         |s| {
             pb.set_position(s.iteration as u64);
             pb.set_message(format!("{:.4}", s.best().1));
@@ -183,6 +320,14 @@ pub fn run(a: TuneArgs) -> Result<()> {
         || stop.load(Ordering::SeqCst),
     );
     pb.finish();
+    if let Some(d) = &distributed {
+        if let Ok(st) = d.pool.stats.lock() {
+            println!(
+                "evaluations: {} local, {} by workers, {} re-dispatched after a worker failed",
+                st.local, st.remote, st.redispatched
+            );
+        }
+    }
     if let Some(e) = io_error {
         return Err(e);
     }

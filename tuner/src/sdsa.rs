@@ -44,6 +44,12 @@ pub trait Objective: Sync {
     fn bounds(&self) -> (Vec<f64>, Vec<f64>);
     /// The value at `x` (inside the bounds). Must be finite; return a large penalty instead of NaN.
     fn eval(&self, x: &[f64], seed: u64) -> f64;
+    /// The values of a batch of (point, seed) jobs, in order. The default runs [`Objective::eval`] on
+    /// the rayon pool; an objective may spread the batch elsewhere (other processes, machines), as
+    /// long as each value is `eval(x, seed)`: SDSA's result then does not depend on who computed it.
+    fn eval_batch(&self, jobs: &[(&[f64], u64)]) -> Vec<f64> {
+        jobs.par_iter().map(|(x, seed)| self.eval(x, *seed)).collect()
+    }
 }
 
 /// SDSA settings (Table 1 by default).
@@ -166,13 +172,20 @@ impl Sdsa {
     fn evaluate(&mut self, obj: &dyn Objective, points: &[Vec<f64>]) -> Vec<f64> {
         let base = self.evaluations;
         let seed = self.seed;
-        let values: Vec<f64> = points
-            .par_iter()
+        let jobs: Vec<(&[f64], u64)> = points
+            .iter()
             .enumerate()
             .map(|(i, x)| {
-                let v = obj.eval(x, seed ^ (base + i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
-                if v.is_finite() { v } else { f64::MAX }
+                (
+                    x.as_slice(),
+                    seed ^ (base + i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15),
+                )
             })
+            .collect();
+        let values: Vec<f64> = obj
+            .eval_batch(&jobs)
+            .into_iter()
+            .map(|v| if v.is_finite() { v } else { f64::MAX })
             .collect();
         for (x, v) in points.iter().zip(&values) {
             self.evaluations += 1;

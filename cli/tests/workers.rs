@@ -1,0 +1,89 @@
+//! `pida tune --workers`: the tuned gains are bit-identical to a local run whatever the workers, also
+//! when a worker is killed mid-tuning.
+#![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
+
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+fn pida() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_pida"))
+}
+
+#[test]
+fn tuning_over_workers_one_of_them_killed_gives_the_local_result() {
+    let dir = std::env::temp_dir().join(format!("pida-workers-test-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let iters = "20";
+    let local = pida()
+        .args(["tune", "step", "--iters", iters, "--out"])
+        .arg(dir.join("local"))
+        .output()
+        .unwrap();
+    assert!(
+        local.status.success(),
+        "{}",
+        String::from_utf8_lossy(&local.stderr)
+    );
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    // The tuner listens and every worker connects to it: no discovery by gossip needed.
+    let spawn_worker = |name: &str| {
+        pida()
+            .args(["worker", "--name", name, "--threads", "1", "--connect", &ep])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap()
+    };
+    let tune = pida()
+        .args([
+            "tune",
+            "step",
+            "--iters",
+            iters,
+            "--workers",
+            "2",
+            "--worker-timeout",
+            "5",
+            "--listen",
+            &ep,
+        ])
+        // One local thread: the workers get most of the jobs, so the kill lands mid-evaluation.
+        .env("RAYON_NUM_THREADS", "1")
+        .arg("--out")
+        .arg(dir.join("workers"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut w1 = spawn_worker("w1");
+    let mut w2 = spawn_worker("w2");
+    // Kill one worker while the tuning runs (it is evaluating nearly all the time).
+    std::thread::sleep(Duration::from_millis(4000));
+    w2.kill().unwrap();
+    let o = tune.wait_with_output().unwrap();
+    let _ = w1.kill();
+    let _ = w1.wait();
+    let _ = w2.wait();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{text}{}", String::from_utf8_lossy(&o.stderr));
+    assert!(text.contains("workers present: [\"w1\", \"w2\"]"), "{text}");
+    assert!(text.contains("by workers"), "{text}");
+    eprintln!(
+        "{}",
+        text.lines()
+            .filter(|l| l.contains("evaluations"))
+            .collect::<Vec<_>>()
+            .join("\n")
+    );
+    let a = std::fs::read(dir.join("local").join("tuned.toml")).unwrap();
+    let b = std::fs::read(dir.join("workers").join("tuned.toml")).unwrap();
+    assert!(
+        a == b,
+        "the distributed tuning differs from the local one:\n{text}"
+    );
+}
