@@ -263,7 +263,7 @@ pub fn run(out: &Path) -> Result<()> {
 
     // All in one process: one zenoh session.
     let mut samples = 0u64;
-    let (report, _) = crate::lockstep::fly_local(
+    let (report, _) = crate::lockstep::fly_zenoh(
         &sc,
         &gains,
         sc.seed,

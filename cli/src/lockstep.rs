@@ -240,11 +240,13 @@ fn coordinate(
     Ok(result?)
 }
 
-/// A lockstep flight of every component in this process: one zenoh session (components of one
-/// session talk through zenoh's local routing), the estimator and controller served by the peer
-/// runtime on their own threads, the coordinator on this one. Samples go to `on_sample` as they come,
-/// so an aborted run leaves what it recorded.
-pub fn fly_local(
+/// A lockstep flight. With `args.external_peers` (`pida bridge`) only the coordinator runs here and
+/// the peers join from anywhere on the zenoh network; otherwise every component runs in this process
+/// on one zenoh session (components of one session talk through zenoh's local routing): the
+/// estimator and controller served by the peer runtime on their own threads, the coordinator on this
+/// one. Samples go to `on_sample` as they come, so an aborted run leaves what it recorded. Returns the
+/// report and, for local peers, the estimator's mean time per update, µs.
+pub fn fly_zenoh(
     scenario: &Scenario,
     gains: &Gains,
     seed: u64,
@@ -255,31 +257,32 @@ pub fn fly_local(
     let (fmu_path, mapping) = args.plant()?;
     let copts = args.coordinator(&scenario.name)?;
     let session = args.zenoh.options().open()?;
+    let setup = setup(scenario, gains, seed, estimator);
+    let record = args.record.as_deref();
+    if args.external_peers {
+        eprintln!(
+            "bridge: run `{}`, zenoh id {}, waiting up to {:?} for an estimator and a controller",
+            copts.run,
+            session.zid(),
+            copts.startup_timeout
+        );
+        let report = coordinate(&session, &fmu_path, &mapping, &setup, &copts, record, on_sample)?;
+        return Ok((report, None));
+    }
     let mut popts = PeerOptions::new(&copts.run, "in-process");
     popts.timeout = copts.timeout;
     popts.startup_timeout = copts.startup_timeout;
-    let setup = setup(scenario, gains, seed, estimator);
-    let result = std::thread::scope(|scope| {
+    let (report, peers) = std::thread::scope(|scope| {
         let (s1, o1) = (session.clone(), popts.clone());
         let est = scope.spawn(move || bridge::serve_estimator(&s1, &o1, make_estimator));
         let (s2, o2) = (session.clone(), popts.clone());
         let ctl = scope.spawn(move || bridge::serve_controller(&s2, &o2, make_controller));
-        let report = coordinate(
-            &session,
-            &fmu_path,
-            &mapping,
-            &setup,
-            &copts,
-            args.record.as_deref(),
-            on_sample,
-        );
+        let report = coordinate(&session, &fmu_path, &mapping, &setup, &copts, record, on_sample);
         if report.is_err() {
             popts.cancel.store(true, std::sync::atomic::Ordering::Release);
         }
-        let peers = [est.join(), ctl.join()];
-        (report, peers)
+        (report, [est.join(), ctl.join()])
     });
-    let (report, peers) = result;
     let report = report?;
     let mut estimator_us = None;
     for p in peers {
@@ -293,37 +296,6 @@ pub fn fly_local(
         }
     }
     Ok((report, estimator_us))
-}
-
-/// The coordinator alone, the peers elsewhere on the zenoh network (`pida bridge`).
-pub fn fly_coordinator(
-    scenario: &Scenario,
-    gains: &Gains,
-    seed: u64,
-    estimator: EstimatorKind,
-    args: &LockstepArgs,
-    on_sample: impl FnMut(&Sample),
-) -> Result<(Report, Option<f64>)> {
-    let (fmu_path, mapping) = args.plant()?;
-    let copts = args.coordinator(&scenario.name)?;
-    let session = args.zenoh.options().open()?;
-    eprintln!(
-        "bridge: run `{}`, zenoh id {}, waiting up to {:?} for an estimator and a controller",
-        copts.run,
-        session.zid(),
-        copts.startup_timeout
-    );
-    let setup = setup(scenario, gains, seed, estimator);
-    let report = coordinate(
-        &session,
-        &fmu_path,
-        &mapping,
-        &setup,
-        &copts,
-        args.record.as_deref(),
-        on_sample,
-    )?;
-    Ok((report, None))
 }
 
 /// Which component `pida peer` serves.

@@ -77,11 +77,7 @@ pub fn fly(
         }
         Transport::Zenoh => {
             let push = |s: &Sample| samples.push(*s);
-            let r = if lockstep.external_peers {
-                crate::lockstep::fly_coordinator(scenario, gains, seed, estimator, lockstep, push)
-            } else {
-                crate::lockstep::fly_local(scenario, gains, seed, estimator, lockstep, push)
-            };
+            let r = crate::lockstep::fly_zenoh(scenario, gains, seed, estimator, lockstep, push);
             match r {
                 Ok((r, us)) => {
                     let end = match &r.outcome {
