@@ -550,7 +550,7 @@ fn drive(
             )));
         }
         n += 1;
-        let _ = publish(&pub_y, &MeasurementMsg::bare(run, Kind::Probe, n, 0.0))?;
+        publish(&pub_y, &MeasurementMsg::bare(run, Kind::Probe, n, 0.0))?;
         let until = Instant::now() + Duration::from_millis(100);
         while let Some(left) = until.checked_duration_since(Instant::now()) {
             match rx.recv_timeout(left) {
@@ -580,31 +580,27 @@ fn drive(
         let t = k as f64 * h;
         let out = hosted.read()?;
         let setpoint = setup.scenario.reference.setpoint(t, &setup.scenario.initial);
-        let r_bytes = publish(
-            &pub_r,
-            &ReferenceMsg {
-                v: VERSION,
-                run: run.to_owned(),
-                kind: Kind::Step,
-                k,
-                t,
-                setpoint: Some(setpoint),
-            },
-        )?;
-        let y_bytes = publish(
-            &pub_y,
-            &MeasurementMsg {
-                v: VERSION,
-                run: run.to_owned(),
-                kind: Kind::Step,
-                k,
-                t,
-                measurement: Some(out.measurement),
-                applied_thrust: Some(out.applied),
-            },
-        )?;
+        let r_bytes = encode_msg(&ReferenceMsg {
+            v: VERSION,
+            run: run.to_owned(),
+            kind: Kind::Step,
+            k,
+            t,
+            setpoint: Some(setpoint),
+        })?;
+        let y_bytes = encode_msg(&MeasurementMsg {
+            v: VERSION,
+            run: run.to_owned(),
+            kind: Kind::Step,
+            k,
+            t,
+            measurement: Some(out.measurement),
+            applied_thrust: Some(out.applied),
+        })?;
         on_message(k, "r", &r_bytes);
         on_message(k, "y", &y_bytes);
+        put(&pub_r, r_bytes)?;
+        put(&pub_y, y_bytes)?;
         let mut estimate: Option<[f64; 12]> = None;
         let mut control: Option<ControlMsg> = None;
         let deadline = Instant::now() + opts.timeout;
@@ -682,7 +678,7 @@ fn drive(
         on_sample(&sample);
         samples += 1;
         if opts.telemetry && observed.load(std::sync::atomic::Ordering::Acquire) {
-            let _ = publish(
+            publish(
                 &pub_tel,
                 &TelemetryMsg {
                     v: VERSION,
@@ -713,11 +709,11 @@ fn drive(
         RunOutcome::Stopped { t, reason } => format!("stopped at t = {t} s: {reason}"),
     };
     let end_k = samples.saturating_sub(1);
-    let _ = publish(
+    publish(
         &pub_r,
         &ReferenceMsg::bare(run, Kind::End, end_k, end_k as f64 * h),
     )?;
-    let _ = publish(
+    publish(
         &pub_y,
         &MeasurementMsg::bare(run, Kind::End, end_k, end_k as f64 * h),
     )?;
@@ -813,11 +809,16 @@ fn accept<T: serde::de::DeserializeOwned + crate::protocol::HasEnvelope>(
     }
 }
 
-/// Publishes a message; returns its bytes (for the recorder).
-fn publish<T: serde::Serialize>(p: &zenoh::pubsub::Publisher<'_>, msg: &T) -> Result<Vec<u8>, BridgeError> {
-    let bytes = encode(msg).map_err(|e| BridgeError::Encode(e.to_string()))?;
-    p.put(bytes.clone()).wait().map_err(zerr("publishing"))?;
-    Ok(bytes)
+fn encode_msg<T: serde::Serialize>(msg: &T) -> Result<Vec<u8>, BridgeError> {
+    encode(msg).map_err(|e| BridgeError::Encode(e.to_string()))
+}
+
+fn put(p: &zenoh::pubsub::Publisher<'_>, bytes: Vec<u8>) -> Result<(), BridgeError> {
+    p.put(bytes).wait().map_err(zerr("publishing"))
+}
+
+fn publish<T: serde::Serialize>(p: &zenoh::pubsub::Publisher<'_>, msg: &T) -> Result<(), BridgeError> {
+    put(p, encode_msg(msg)?)
 }
 
 fn arr12(s: &State) -> [f64; 12] {
