@@ -22,8 +22,9 @@ use zenoh::sample::SampleKind;
 
 use crate::mapping::Mapping;
 use crate::protocol::{
-    ControlMsg, EstimateMsg, Join, Keys, Kind, MeasurementMsg, ReferenceMsg, Reject, Rejected, Role, Setup,
-    TelemetryMsg, VERSION, Welcome, check_run_id, decode, encode,
+    ControlMsg, EpisodeOp, EpisodeReply, EpisodeRequest, EstimateMsg, Join, Keys, Kind, MeasurementMsg,
+    ReferenceMsg, Reject, Rejected, Role, Setup, TelemetryMsg, VERSION, Welcome, check_run_id, decode,
+    encode,
 };
 use crate::{BridgeError, zerr};
 
@@ -38,6 +39,9 @@ pub struct CoordinatorOptions {
     pub startup_timeout: Duration,
     /// Publish a telemetry record per step.
     pub telemetry: bool,
+    /// Episode mode: after the start-up, run an episode per request on `pida/<run>/episode`
+    /// (FMU state restored, peers reset) until asked to finish; see `docs/protocol.md`.
+    pub episodes: bool,
 }
 
 impl CoordinatorOptions {
@@ -48,6 +52,7 @@ impl CoordinatorOptions {
             timeout: Duration::from_secs(5),
             startup_timeout: Duration::from_secs(30),
             telemetry: true,
+            episodes: false,
         }
     }
 }
@@ -73,8 +78,10 @@ pub struct Report {
     pub run: String,
     /// Samples handed to the caller (steps 0..=N when completed).
     pub samples: u64,
-    /// How it ended.
+    /// How it ended (in episode mode: how the last episode ended).
     pub outcome: RunOutcome,
+    /// Episodes run (episode mode; 0 otherwise).
+    pub episodes: u64,
     /// Messages refused, by reason.
     pub rejected: Rejected,
     /// The peers that took part: role and name.
@@ -93,6 +100,7 @@ enum Event {
     Alive(String, bool),
     Joined(Role, String),
     Matching,
+    Episode(zenoh::query::Query),
 }
 
 /// The FMU and the value references of the mapped signals.
@@ -107,6 +115,8 @@ struct Hosted<'a> {
     n_applied: usize,
     has_disturbance: bool,
     last_thrust: [f64; 4],
+    /// Episode mode: the state right after initialisation, restored before every episode.
+    initial: Option<fmu::host::FmuState>,
 }
 
 /// Reads of one step.
@@ -118,7 +128,13 @@ struct Outputs {
 }
 
 impl<'a> Hosted<'a> {
-    fn start(fmu: &'a Fmu, m: &Mapping, setup: &Setup, run: &str) -> Result<Self, BridgeError> {
+    fn start(
+        fmu: &'a Fmu,
+        m: &Mapping,
+        setup: &Setup,
+        run: &str,
+        episodes: bool,
+    ) -> Result<Self, BridgeError> {
         let vr = |n: &str| fmu.vr(n).map_err(|e| BridgeError::Fmu(format!("mapping: {e}")));
         let vrs = |ns: &[String]| ns.iter().map(|n| vr(n)).collect::<Result<Vec<_>, _>>();
         let thrust = vrs(&m.thrust)?;
@@ -195,6 +211,14 @@ impl<'a> Hosted<'a> {
             Ok(())
         })
         .map_err(|e| BridgeError::Fmu(format!("initialising: {e}")))?;
+        let initial = if episodes {
+            Some(
+                inst.get_state()
+                    .map_err(|e| BridgeError::Fmu(format!("saving the initial state (episode mode): {e}")))?,
+            )
+        } else {
+            None
+        };
         let n = reals.len();
         Ok(Self {
             inst,
@@ -206,7 +230,20 @@ impl<'a> Hosted<'a> {
             n_applied: m.applied_thrust.len(),
             has_disturbance: m.disturbance.is_some(),
             last_thrust: [0.0; 4],
+            initial,
         })
+    }
+
+    /// Back to the state right after initialisation (fmi2SetFMUstate, not a new instance).
+    fn restore(&mut self) -> Result<(), BridgeError> {
+        let Some(s) = &self.initial else {
+            return Err(BridgeError::Config("restore outside episode mode".into()));
+        };
+        self.inst
+            .set_state(s)
+            .map_err(|e| BridgeError::Fmu(format!("restoring the initial state: {e}")))?;
+        self.last_thrust = [0.0; 4];
+        Ok(())
     }
 
     fn read(&mut self) -> Result<Outputs, BridgeError> {
@@ -365,14 +402,273 @@ pub fn coordinate_recorded(
     mapping.check()?;
     let fmu = Fmu::open(fmu_path).map_err(|e| BridgeError::Fmu(e.to_string()))?;
     let guid = fmu.guid.clone();
-    let mut hosted = Hosted::start(&fmu, mapping, setup, &opts.run)?;
+    let mut hosted = Hosted::start(&fmu, mapping, setup, &opts.run, opts.episodes)?;
     let result = drive(session, &mut hosted, setup, opts, &mut on_sample, &mut on_message);
+    if let Some(s) = hosted.initial.take() {
+        let _ = hosted.inst.free_state(s);
+    }
     // Terminate cleanly whatever happened; dropping the instance frees it.
     let terminated = hosted.inst.terminate();
     let mut report = result?;
     terminated.map_err(|e| BridgeError::Fmu(format!("fmi2Terminate: {e}")))?;
     report.guid = guid;
     Ok(report)
+}
+
+/// What the coordinator holds while it steps: its publishers, the event channel and the
+/// bookkeeping of the peers.
+struct Link<'s> {
+    run: String,
+    keys: Keys,
+    pub_r: zenoh::pubsub::Publisher<'s>,
+    pub_y: zenoh::pubsub::Publisher<'s>,
+    pub_tel: zenoh::pubsub::Publisher<'s>,
+    rx: Receiver<Event>,
+    /// Someone subscribes to the telemetry.
+    observed: Arc<std::sync::atomic::AtomicBool>,
+    names: HashMap<Role, String>,
+    rejected: Rejected,
+    timeout: Duration,
+    startup_timeout: Duration,
+    telemetry: bool,
+}
+
+const REQUIRED: [Role; 2] = [Role::Estimator, Role::Controller];
+
+impl Link<'_> {
+    /// Probes the chain until one probe comes back through the controller: matching status says our
+    /// own publishers are matched, but not that the estimator already knows the controller.
+    fn probe(
+        &mut self,
+        deadline: Instant,
+        pending: &mut Vec<zenoh::query::Query>,
+    ) -> Result<(), BridgeError> {
+        let run = self.run.clone();
+        let mut n = 0u64;
+        loop {
+            if Instant::now() > deadline {
+                return Err(BridgeError::Startup(format!(
+                    "run `{run}`: both peers joined, but no probe came back through estimator and controller \
+                     within {:?}: the estimator's x̂ never reached the controller. Peers talk to each other \
+                     directly: each needs a listen endpoint the others can reach (--listen)",
+                    self.startup_timeout
+                )));
+            }
+            n += 1;
+            publish(&self.pub_y, &MeasurementMsg::bare(&run, Kind::Probe, n, 0.0))?;
+            let until = Instant::now() + Duration::from_millis(100);
+            while let Some(left) = until.checked_duration_since(Instant::now()) {
+                match self.rx.recv_timeout(left) {
+                    Ok(Event::Control(b)) => {
+                        if let Ok(m) = decode::<ControlMsg>(&b, &run) {
+                            if m.kind == Kind::Probe && m.k == n {
+                                return Ok(());
+                            }
+                        }
+                    }
+                    Ok(Event::Alive(role, false)) if REQUIRED.iter().any(|r| r.name() == role) => {
+                        return Err(BridgeError::Startup(format!("the {role} left before step 0")));
+                    }
+                    Ok(Event::Episode(q)) => pending.push(q),
+                    Ok(_) => {}
+                    Err(_) => break,
+                }
+            }
+        }
+    }
+
+    /// Steps 0..=N of one episode (the only one outside episode mode).
+    fn steps(
+        &mut self,
+        hosted: &mut Hosted<'_>,
+        setup: &Setup,
+        episode: Option<u64>,
+        on_sample: &mut impl FnMut(&Sample),
+        on_message: &mut impl FnMut(u64, &str, &[u8]),
+    ) -> Result<(u64, RunOutcome), BridgeError> {
+        let run = self.run.clone();
+        let run = run.as_str();
+        let h = setup.period;
+        let n_steps = setup.steps;
+        let mut samples = 0u64;
+        for k in 0..=n_steps {
+            let t = k as f64 * h;
+            let out = hosted.read()?;
+            let setpoint = setup.scenario.reference.setpoint(t, &setup.scenario.initial);
+            let r_bytes = encode_msg(&ReferenceMsg {
+                v: VERSION,
+                run: run.to_owned(),
+                kind: Kind::Step,
+                k,
+                t,
+                setpoint: Some(setpoint),
+            })?;
+            let y_bytes = encode_msg(&MeasurementMsg {
+                v: VERSION,
+                run: run.to_owned(),
+                kind: Kind::Step,
+                k,
+                t,
+                measurement: Some(out.measurement),
+                applied_thrust: Some(out.applied),
+            })?;
+            on_message(k, "r", &r_bytes);
+            on_message(k, "y", &y_bytes);
+            put(&self.pub_r, r_bytes)?;
+            put(&self.pub_y, y_bytes)?;
+            let mut estimate: Option<[f64; 12]> = None;
+            let mut control: Option<ControlMsg> = None;
+            let deadline = Instant::now() + self.timeout;
+            while estimate.is_none() || control.is_none() {
+                let left = deadline.saturating_duration_since(Instant::now());
+                let ev = match self.rx.recv_timeout(left) {
+                    Ok(ev) => ev,
+                    Err(_) => {
+                        let (role, what) = if estimate.is_none() {
+                            (Role::Estimator, "x̂")
+                        } else {
+                            (Role::Controller, "u")
+                        };
+                        return Err(BridgeError::Aborted {
+                            role,
+                            name: self.names.get(&role).cloned().unwrap_or_default(),
+                            k,
+                            t,
+                            why: format!("no {what} within {:?}", self.timeout),
+                        });
+                    }
+                };
+                match ev {
+                    Event::Estimate(b) => match accept::<EstimateMsg>(&b, run, k, estimate.is_some(), |m| {
+                        (m.kind, m.k, m.estimate.is_some())
+                    }) {
+                        Ok(Some(m)) => {
+                            on_message(k, "xhat", &b);
+                            estimate = m.estimate;
+                        }
+                        Ok(None) => {}
+                        Err(r) => self.rejected.count(&r),
+                    },
+                    Event::Control(b) => match accept::<ControlMsg>(&b, run, k, control.is_some(), |m| {
+                        (m.kind, m.k, m.thrust.is_some())
+                    }) {
+                        Ok(Some(m)) => {
+                            on_message(k, "u", &b);
+                            control = Some(m);
+                        }
+                        Ok(None) => {}
+                        Err(r) => self.rejected.count(&r),
+                    },
+                    Event::Alive(role, false) => {
+                        if let Some(r) = self.watched(&role, episode.is_some()) {
+                            return Err(BridgeError::Aborted {
+                                role: r,
+                                name: self.names.get(&r).cloned().unwrap_or_default(),
+                                k,
+                                t,
+                                why: "its liveliness token went away (the peer died or disconnected)".into(),
+                            });
+                        }
+                    }
+                    Event::Episode(q) => {
+                        let _ = q
+                            .reply_err(format!("episode running (step {k}): ask again when it ends"))
+                            .wait();
+                    }
+                    Event::Joined(..) | Event::Alive(..) | Event::Matching => {}
+                }
+            }
+            let (Some(estimate), Some(control)) = (estimate, control) else {
+                unreachable!("the loop above exits only with both")
+            };
+            let thrust = control.thrust.unwrap_or(out.applied);
+            let saturated = control.command.map(|c| c.saturated);
+            let sample = Sample {
+                k,
+                t,
+                setpoint,
+                truth: out.truth,
+                measurement: out.measurement,
+                estimate: State {
+                    x: StateVector::from_column_slice(&estimate),
+                },
+                command: control.command,
+                thrust,
+                disturbance: out.disturbance,
+            };
+            on_sample(&sample);
+            samples += 1;
+            // In episode mode always: the tuner scores from it, and must not miss the first records.
+            if self.telemetry
+                && (episode.is_some() || self.observed.load(std::sync::atomic::Ordering::Acquire))
+            {
+                publish(
+                    &self.pub_tel,
+                    &TelemetryMsg {
+                        v: VERSION,
+                        run: run.to_owned(),
+                        kind: Kind::Step,
+                        k,
+                        t,
+                        truth: Some(arr12(&out.truth)),
+                        setpoint: Some(setpoint),
+                        estimate: Some(estimate),
+                        thrust: Some(thrust),
+                        disturbance: Some(out.disturbance),
+                        status: None,
+                        saturated,
+                        episode,
+                    },
+                )?;
+            }
+            if k == n_steps {
+                break;
+            }
+            if let Some(reason) = hosted.step(thrust, t, h)? {
+                return Ok((samples, RunOutcome::Stopped { t, reason }));
+            }
+        }
+        Ok((samples, RunOutcome::Completed))
+    }
+
+    /// The role whose departure aborts the run: the estimator and controller always, the tuner in
+    /// episode mode.
+    fn watched(&self, role: &str, episodes: bool) -> Option<Role> {
+        REQUIRED
+            .iter()
+            .copied()
+            .chain(episodes.then_some(Role::Tuner))
+            .find(|r| r.name() == role)
+    }
+
+    /// The telemetry record that closes an episode (or the run).
+    fn telemetry_end(&self, k: u64, t: f64, status: String, episode: Option<u64>) -> Result<(), BridgeError> {
+        publish(
+            &self.pub_tel,
+            &TelemetryMsg {
+                v: VERSION,
+                run: self.run.clone(),
+                kind: Kind::End,
+                k,
+                t,
+                truth: None,
+                setpoint: None,
+                estimate: None,
+                thrust: None,
+                disturbance: None,
+                status: Some(status),
+                saturated: None,
+                episode,
+            },
+        )
+    }
+}
+
+fn status_of(outcome: &RunOutcome) -> String {
+    match outcome {
+        RunOutcome::Completed => "completed".to_owned(),
+        RunOutcome::Stopped { t, reason } => format!("stopped at t = {t} s: {reason}"),
+    }
 }
 
 fn drive(
@@ -422,11 +718,22 @@ fn drive(
             .wait()
             .map_err(zerr("declaring a publisher"))
     };
-    let pub_r = block(&keys.reference)?;
-    let pub_y = block(&keys.measurement)?;
-    let pub_tel = block(&keys.telemetry)?;
+    let mut link = Link {
+        run: run.to_owned(),
+        keys: keys.clone(),
+        pub_r: block(&keys.reference)?,
+        pub_y: block(&keys.measurement)?,
+        pub_tel: block(&keys.telemetry)?,
+        rx,
+        observed: Arc::new(std::sync::atomic::AtomicBool::new(false)),
+        names: HashMap::new(),
+        rejected: Rejected::default(),
+        timeout: opts.timeout,
+        startup_timeout: opts.startup_timeout,
+        telemetry: opts.telemetry,
+    };
     let mut listeners = Vec::new();
-    for p in [&pub_r, &pub_y] {
+    for p in [&link.pub_r, &link.pub_y] {
         let t = tx.clone();
         listeners.push(
             p.matching_listener()
@@ -438,13 +745,27 @@ fn drive(
         );
     }
     // Telemetry is encoded only while someone listens: at 1 kHz the encoding is a fifth of a step.
-    let observed = Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let o = observed.clone();
-    let _tel_listener = pub_tel
+    let o = link.observed.clone();
+    let _tel_listener = link
+        .pub_tel
         .matching_listener()
         .callback(move |m| o.store(m.matching(), std::sync::atomic::Ordering::Release))
         .wait()
         .map_err(zerr("telemetry matching listener"))?;
+    let _episodes = if opts.episodes {
+        let t = tx.clone();
+        Some(
+            session
+                .declare_queryable(&keys.episode)
+                .callback(move |q| {
+                    let _ = t.send(Event::Episode(q));
+                })
+                .wait()
+                .map_err(zerr("declaring the episode queryable"))?,
+        )
+    } else {
+        None
+    };
     let _token = session
         .liveliness()
         .declare_token(keys.alive(Role::Bridge))
@@ -476,44 +797,38 @@ fn drive(
 
     // Wait for both peers: joined, alive, and matched by our publishers.
     let mut alive: HashMap<String, bool> = HashMap::new();
-    let mut names: HashMap<Role, String> = HashMap::new();
+    let mut pending: Vec<zenoh::query::Query> = Vec::new();
     let deadline = Instant::now() + opts.startup_timeout;
-    let required = [Role::Estimator, Role::Controller];
+    let matched =
+        |p: &zenoh::pubsub::Publisher<'_>| p.matching_status().wait().map(|m| m.matching()).unwrap_or(false);
     loop {
-        let matched = pub_r
-            .matching_status()
-            .wait()
-            .map(|m| m.matching())
-            .unwrap_or(false)
-            && pub_y
-                .matching_status()
-                .wait()
-                .map(|m| m.matching())
-                .unwrap_or(false);
-        let ready = required
+        let ready = REQUIRED
             .iter()
-            .all(|r| names.contains_key(r) && alive.get(r.name()).copied().unwrap_or(false));
-        if ready && matched {
+            .all(|r| link.names.contains_key(r) && alive.get(r.name()).copied().unwrap_or(false));
+        if ready && matched(&link.pub_r) && matched(&link.pub_y) {
             break;
         }
         let left = deadline.saturating_duration_since(Instant::now());
-        match rx.recv_timeout(left.min(Duration::from_millis(50))) {
+        match link.rx.recv_timeout(left.min(Duration::from_millis(50))) {
             Ok(Event::Joined(role, name)) => {
-                names.insert(role, name);
+                link.names.insert(role, name);
             }
             Ok(Event::Alive(role, up)) => {
                 alive.insert(role, up);
             }
+            Ok(Event::Episode(q)) => pending.push(q),
             Ok(_) => {}
             Err(RecvTimeoutError::Timeout) if left.is_zero() => {
-                let missing: Vec<String> = required
+                let missing: Vec<String> = REQUIRED
                     .iter()
-                    .filter(|r| !(names.contains_key(r) && alive.get(r.name()).copied().unwrap_or(false)))
+                    .filter(|r| {
+                        !(link.names.contains_key(r) && alive.get(r.name()).copied().unwrap_or(false))
+                    })
                     .map(|r| r.name().to_owned())
                     .collect();
-                let unmatched: Vec<&str> = [(&pub_r, &keys.reference), (&pub_y, &keys.measurement)]
+                let unmatched: Vec<&str> = [(&link.pub_r, &keys.reference), (&link.pub_y, &keys.measurement)]
                     .into_iter()
-                    .filter(|(p, _)| !p.matching_status().wait().map(|m| m.matching()).unwrap_or(false))
+                    .filter(|(p, _)| !matched(p))
                     .map(|(_, k)| k.as_str())
                     .collect();
                 let what = if missing.is_empty() {
@@ -525,8 +840,9 @@ fn drive(
                     format!("no {} ready (joined and alive)", missing.join(" and no "))
                 };
                 return Err(BridgeError::Startup(format!(
-                    "run `{run}`: {what} within {:?}",
-                    opts.startup_timeout
+                    "run `{run}`: {what} within {:?}{}",
+                    opts.startup_timeout,
+                    crate::net::refusals_since_start()
                 )));
             }
             Err(RecvTimeoutError::Timeout) => {}
@@ -535,213 +851,35 @@ fn drive(
             }
         }
     }
+    link.probe(deadline, &mut pending)?;
 
-    // Probe the chain until one probe comes back through the controller: matching status says our
-    // own publishers are matched, but not that the estimator already knows the controller.
-    let mut rejected = Rejected::default();
-    let mut n = 0u64;
-    'probe: loop {
-        if Instant::now() > deadline {
-            return Err(BridgeError::Startup(format!(
-                "run `{run}`: both peers joined, but no probe came back through estimator and controller \
-                 within {:?}: the estimator's x̂ never reached the controller. Peers talk to each other \
-                 directly: each needs a listen endpoint the others can reach (--listen)",
-                opts.startup_timeout
-            )));
-        }
-        n += 1;
-        publish(&pub_y, &MeasurementMsg::bare(run, Kind::Probe, n, 0.0))?;
-        let until = Instant::now() + Duration::from_millis(100);
-        while let Some(left) = until.checked_duration_since(Instant::now()) {
-            match rx.recv_timeout(left) {
-                Ok(Event::Control(b)) => {
-                    if let Ok(m) = decode::<ControlMsg>(&b, run) {
-                        if m.kind == Kind::Probe && m.k == n {
-                            break 'probe;
-                        }
-                    }
-                }
-                Ok(Event::Alive(role, false)) if required.iter().any(|r| r.name() == role) => {
-                    return Err(BridgeError::Startup(format!("the {role} left before step 0")));
-                }
-                Ok(_) => {}
-                Err(_) => break,
-            }
-        }
-    }
-
-    // Lockstep.
     let started = Instant::now();
-    let h = setup.period;
-    let n_steps = setup.steps;
-    let mut samples = 0u64;
-    let mut outcome = RunOutcome::Completed;
-    for k in 0..=n_steps {
-        let t = k as f64 * h;
-        let out = hosted.read()?;
-        let setpoint = setup.scenario.reference.setpoint(t, &setup.scenario.initial);
-        let r_bytes = encode_msg(&ReferenceMsg {
-            v: VERSION,
-            run: run.to_owned(),
-            kind: Kind::Step,
-            k,
-            t,
-            setpoint: Some(setpoint),
-        })?;
-        let y_bytes = encode_msg(&MeasurementMsg {
-            v: VERSION,
-            run: run.to_owned(),
-            kind: Kind::Step,
-            k,
-            t,
-            measurement: Some(out.measurement),
-            applied_thrust: Some(out.applied),
-        })?;
-        on_message(k, "r", &r_bytes);
-        on_message(k, "y", &y_bytes);
-        put(&pub_r, r_bytes)?;
-        put(&pub_y, y_bytes)?;
-        let mut estimate: Option<[f64; 12]> = None;
-        let mut control: Option<ControlMsg> = None;
-        let deadline = Instant::now() + opts.timeout;
-        while estimate.is_none() || control.is_none() {
-            let left = deadline.saturating_duration_since(Instant::now());
-            let ev = match rx.recv_timeout(left) {
-                Ok(ev) => ev,
-                Err(_) => {
-                    let (role, what) = if estimate.is_none() {
-                        (Role::Estimator, "x̂")
-                    } else {
-                        (Role::Controller, "u")
-                    };
-                    return Err(BridgeError::Aborted {
-                        role,
-                        name: names.get(&role).cloned().unwrap_or_default(),
-                        k,
-                        t,
-                        why: format!("no {what} within {:?}", opts.timeout),
-                    });
-                }
-            };
-            match ev {
-                Event::Estimate(b) => match accept::<EstimateMsg>(&b, run, k, estimate.is_some(), |m| {
-                    (m.kind, m.k, m.estimate.is_some())
-                }) {
-                    Ok(Some(m)) => {
-                        on_message(k, "xhat", &b);
-                        estimate = m.estimate;
-                    }
-                    Ok(None) => {}
-                    Err(r) => rejected.count(&r),
-                },
-                Event::Control(b) => match accept::<ControlMsg>(&b, run, k, control.is_some(), |m| {
-                    (m.kind, m.k, m.thrust.is_some())
-                }) {
-                    Ok(Some(m)) => {
-                        on_message(k, "u", &b);
-                        control = Some(m);
-                    }
-                    Ok(None) => {}
-                    Err(r) => rejected.count(&r),
-                },
-                Event::Alive(role, false) => {
-                    if let Some(r) = required.iter().find(|r| r.name() == role) {
-                        return Err(BridgeError::Aborted {
-                            role: *r,
-                            name: names.get(r).cloned().unwrap_or_default(),
-                            k,
-                            t,
-                            why: "its liveliness token went away (the peer died or disconnected)".into(),
-                        });
-                    }
-                }
-                Event::Joined(..) | Event::Alive(..) | Event::Matching => {}
-            }
-        }
-        let (Some(estimate), Some(control)) = (estimate, control) else {
-            unreachable!("the loop above exits only with both")
-        };
-        let thrust = control.thrust.unwrap_or(out.applied);
-        let sample = Sample {
-            k,
-            t,
-            setpoint,
-            truth: out.truth,
-            measurement: out.measurement,
-            estimate: State {
-                x: StateVector::from_column_slice(&estimate),
-            },
-            command: control.command,
-            thrust,
-            disturbance: out.disturbance,
-        };
-        on_sample(&sample);
-        samples += 1;
-        if opts.telemetry && observed.load(std::sync::atomic::Ordering::Acquire) {
-            publish(
-                &pub_tel,
-                &TelemetryMsg {
-                    v: VERSION,
-                    run: run.to_owned(),
-                    kind: Kind::Step,
-                    k,
-                    t,
-                    truth: Some(arr12(&out.truth)),
-                    setpoint: Some(setpoint),
-                    estimate: Some(estimate),
-                    thrust: Some(thrust),
-                    disturbance: Some(out.disturbance),
-                    status: None,
-                },
-            )?;
-        }
-        if k == n_steps {
-            break;
-        }
-        if let Some(reason) = hosted.step(thrust, t, h)? {
-            outcome = RunOutcome::Stopped { t, reason };
-            break;
-        }
-    }
+    let (samples, outcome, episodes, last_h) = if opts.episodes {
+        serve_episodes(&mut link, hosted, setup, opts, pending, on_sample, on_message)?
+    } else {
+        let (samples, outcome) = link.steps(hosted, setup, None, on_sample, on_message)?;
+        (samples, outcome, 0, setup.period)
+    };
     let wall = started.elapsed();
-    let status = match &outcome {
-        RunOutcome::Completed => "completed".to_owned(),
-        RunOutcome::Stopped { t, reason } => format!("stopped at t = {t} s: {reason}"),
+    let status = if opts.episodes {
+        format!("finished after {episodes} episodes")
+    } else {
+        status_of(&outcome)
     };
     let end_k = samples.saturating_sub(1);
-    publish(
-        &pub_r,
-        &ReferenceMsg::bare(run, Kind::End, end_k, end_k as f64 * h),
-    )?;
-    publish(
-        &pub_y,
-        &MeasurementMsg::bare(run, Kind::End, end_k, end_k as f64 * h),
-    )?;
-    let _ = publish(
-        &pub_tel,
-        &TelemetryMsg {
-            v: VERSION,
-            run: run.to_owned(),
-            kind: Kind::End,
-            k: end_k,
-            t: end_k as f64 * h,
-            truth: None,
-            setpoint: None,
-            estimate: None,
-            thrust: None,
-            disturbance: None,
-            status: Some(status),
-        },
-    );
+    let end_t = if opts.episodes { 0.0 } else { end_k as f64 * last_h };
+    publish(&link.pub_r, &ReferenceMsg::bare(run, Kind::End, end_k, end_t))?;
+    publish(&link.pub_y, &MeasurementMsg::bare(run, Kind::End, end_k, end_t))?;
+    let _ = link.telemetry_end(end_k, end_t, status, None);
     // Leave last: wait (briefly) for the peers to drop their tokens, so none of them sees the
     // coordinator vanish before it has read `end`.
     let mut gone: Vec<Role> = Vec::new();
     let until = Instant::now() + opts.timeout.min(Duration::from_secs(2));
-    while gone.len() < required.len() {
+    while gone.len() < REQUIRED.len() {
         let left = until.saturating_duration_since(Instant::now());
-        match rx.recv_timeout(left) {
+        match link.rx.recv_timeout(left) {
             Ok(Event::Alive(role, false)) => {
-                if let Some(r) = required.iter().find(|r| r.name() == role) {
+                if let Some(r) = REQUIRED.iter().find(|r| r.name() == role) {
                     if !gone.contains(r) {
                         gone.push(*r);
                     }
@@ -749,12 +887,12 @@ fn drive(
             }
             Ok(Event::Estimate(b)) => {
                 if let Err(r) = accept::<EstimateMsg>(&b, run, u64::MAX, true, |m| (m.kind, m.k, true)) {
-                    rejected.count(&r);
+                    link.rejected.count(&r);
                 }
             }
             Ok(Event::Control(b)) => {
                 if let Err(r) = accept::<ControlMsg>(&b, run, u64::MAX, true, |m| (m.kind, m.k, true)) {
-                    rejected.count(&r);
+                    link.rejected.count(&r);
                 }
             }
             Ok(_) => {}
@@ -762,7 +900,7 @@ fn drive(
         }
     }
     // Late duplicates that arrived after the last step are refusals too.
-    while let Ok(ev) = rx.try_recv() {
+    while let Ok(ev) = link.rx.try_recv() {
         let r = match ev {
             Event::Estimate(b) => {
                 accept::<EstimateMsg>(&b, run, u64::MAX, true, |m| (m.kind, m.k, true)).err()
@@ -771,22 +909,129 @@ fn drive(
             _ => None,
         };
         if let Some(r) = r {
-            rejected.count(&r);
+            link.rejected.count(&r);
         }
     }
     let refused_joins = joins.lock().map(|g| g.refused.clone()).unwrap_or_default();
-    let mut peers: Vec<(Role, String)> = names.into_iter().collect();
+    let mut peers: Vec<(Role, String)> = link.names.into_iter().collect();
     peers.sort_by_key(|(r, _)| r.name());
     Ok(Report {
         run: run.to_owned(),
         samples,
         outcome,
-        rejected,
+        episodes,
+        rejected: link.rejected,
         peers,
         refused_joins,
         guid: String::new(),
         wall,
     })
+}
+
+/// Episode mode: waits for `episode` queries and answers each with a whole episode (FMU restored to
+/// its initial state, peers reset, steps 0..=N, telemetry tagged with the episode), until a `finish`
+/// query, the tuner leaving, or no query for the start-up time-out. Returns (samples of all
+/// episodes, the last outcome, episodes run, h).
+#[allow(clippy::too_many_arguments)]
+fn serve_episodes(
+    link: &mut Link<'_>,
+    hosted: &mut Hosted<'_>,
+    setup: &Setup,
+    opts: &CoordinatorOptions,
+    mut pending: Vec<zenoh::query::Query>,
+    on_sample: &mut impl FnMut(&Sample),
+    on_message: &mut impl FnMut(u64, &str, &[u8]),
+) -> Result<(u64, RunOutcome, u64, f64), BridgeError> {
+    let run = link.run.clone();
+    let (mut samples, mut outcome, mut episodes) = (0u64, RunOutcome::Completed, 0u64);
+    pending.reverse();
+    let mut idle_since = Instant::now();
+    loop {
+        let q = match pending.pop() {
+            Some(q) => q,
+            None => match link.rx.recv_timeout(Duration::from_millis(100)) {
+                Ok(Event::Episode(q)) => q,
+                Ok(Event::Alive(role, false)) => {
+                    if let Some(r) = link.watched(&role, true) {
+                        return Err(BridgeError::Aborted {
+                            role: r,
+                            name: link.names.get(&r).cloned().unwrap_or_default(),
+                            k: 0,
+                            t: 0.0,
+                            why: format!(
+                                "its liveliness token went away between episodes (after {episodes} episodes)"
+                            ),
+                        });
+                    }
+                    continue;
+                }
+                Ok(Event::Joined(role, name)) => {
+                    link.names.insert(role, name);
+                    continue;
+                }
+                Ok(Event::Estimate(b)) | Ok(Event::Control(b)) => {
+                    // Probe copies are harmless; anything else between episodes is refused.
+                    let kind = serde_json::from_slice::<serde_json::Value>(&b)
+                        .ok()
+                        .and_then(|v| v.get("kind").and_then(|k| k.as_str()).map(str::to_owned));
+                    if kind.as_deref() != Some("probe") {
+                        link.rejected
+                            .count(&Reject::Malformed("a step message between episodes".into()));
+                    }
+                    continue;
+                }
+                Ok(_) | Err(RecvTimeoutError::Timeout) => {
+                    if idle_since.elapsed() > opts.startup_timeout {
+                        return Err(BridgeError::Startup(format!(
+                            "run `{run}`: no episode request on {} for {:?} (after {episodes} episodes)",
+                            link.keys.episode, opts.startup_timeout
+                        )));
+                    }
+                    continue;
+                }
+                Err(RecvTimeoutError::Disconnected) => {
+                    return Err(BridgeError::Zenoh("the session's callbacks went away".into()));
+                }
+            },
+        };
+        let bytes = q.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+        let req: EpisodeRequest = match decode(&bytes, &run) {
+            Ok(r) => r,
+            Err(e) => {
+                let _ = q.reply_err(format!("refused episode request: {e}")).wait();
+                continue;
+            }
+        };
+        let reply = |q: &zenoh::query::Query, samples: u64, status: String| -> Result<(), BridgeError> {
+            let body = encode_msg(&EpisodeReply {
+                v: VERSION,
+                run: run.clone(),
+                episode: req.episode,
+                samples,
+                status,
+            })?;
+            q.reply(q.key_expr().clone(), body)
+                .wait()
+                .map_err(zerr("answering an episode request"))
+        };
+        if req.op == EpisodeOp::Finish {
+            reply(&q, 0, format!("finished after {episodes} episodes"))?;
+            return Ok((samples, outcome, episodes, setup.period));
+        }
+        hosted.restore()?;
+        publish(&link.pub_r, &ReferenceMsg::bare(&run, Kind::Reset, 0, 0.0))?;
+        publish(&link.pub_y, &MeasurementMsg::bare(&run, Kind::Reset, 0, 0.0))?;
+        // The probe comes back only after both peers have taken the reset (same keys, same order).
+        link.probe(Instant::now() + opts.timeout, &mut pending)?;
+        let (n, o) = link.steps(hosted, setup, Some(req.episode), on_sample, on_message)?;
+        let last = n.saturating_sub(1);
+        link.telemetry_end(last, last as f64 * setup.period, status_of(&o), Some(req.episode))?;
+        reply(&q, n, status_of(&o))?;
+        samples += n;
+        outcome = o;
+        episodes += 1;
+        idle_since = Instant::now();
+    }
 }
 
 /// Checks a reply for step `k`: `Ok(None)` for a late probe copy (harmless), a refusal for anything
@@ -802,7 +1047,7 @@ fn accept<T: serde::de::DeserializeOwned + crate::protocol::HasEnvelope>(
     let (kind, got, has_payload) = parts(&m);
     match kind {
         Kind::Probe => Ok(None),
-        Kind::End => Err(Reject::Malformed("a peer sent `end`".into())),
+        Kind::End | Kind::Reset => Err(Reject::Malformed(format!("a peer sent `{kind:?}`"))),
         Kind::Step if got != k || already => Err(Reject::Stale { got, expected: k }),
         Kind::Step if !has_payload => Err(Reject::Malformed(format!("step {got} without its payload"))),
         Kind::Step => Ok(Some(m)),

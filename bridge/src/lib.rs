@@ -16,12 +16,16 @@ pub mod net;
 pub mod peer;
 pub mod protocol;
 pub mod record;
+pub mod tuning;
 pub mod workers;
 
 pub use coordinator::{CoordinatorOptions, Report, RunOutcome, coordinate, coordinate_recorded};
 pub use mapping::{Mapping, RunConfig};
 pub use net::ZenohOptions;
-pub use peer::{PeerOptions, PeerReport, join, serve_controller, serve_estimator};
+pub use peer::{
+    ControllerFactory, PeerOptions, PeerReport, join, serve_controller, serve_estimator,
+    serve_tunable_controller,
+};
 pub use protocol::{Rejected, Role, Setup, VERSION};
 
 /// Why a lockstep run or a peer failed.

@@ -86,6 +86,126 @@ fn listen_toward(endpoint: &str) -> Option<String> {
     })
 }
 
+/// What zenoh refused in this process: connections that failed authentication (user/password),
+/// TLS handshakes, messages denied by the access control list, connect failures. zenoh reports
+/// these only through its log (`tracing`), never through the API, so a run that waits for a peer
+/// whose credentials are wrong would only time out; this layer keeps those events so the time-out
+/// can say why. Installed by the binaries ([`install_diagnostics`]).
+static REFUSALS: std::sync::Mutex<Vec<(String, u64)>> = std::sync::Mutex::new(Vec::new());
+
+/// Distinct refusals kept (the first ones; later ones are counted only).
+const MAX_REFUSALS: usize = 32;
+
+/// The zenoh log targets whose events can name a refusal, with the level they log it at.
+const TARGETS: [(&str, tracing::Level); 5] = [
+    ("zenoh_transport::unicast::establishment", tracing::Level::DEBUG),
+    ("zenoh_link_tls", tracing::Level::DEBUG),
+    (
+        "zenoh::net::routing::interceptor::access_control",
+        tracing::Level::TRACE,
+    ),
+    ("zenoh::net::runtime::orchestrator", tracing::Level::DEBUG),
+    ("zenoh_link_tcp", tracing::Level::DEBUG),
+];
+
+/// Classifies one zenoh log line; `None` for everything that is not a refusal.
+fn refusal(target: &str, message: &str) -> Option<String> {
+    let m = message.trim();
+    let kind = if m.contains("UsrPwd") || m.contains("password") || m.contains("Invalid user") {
+        "authentication (user/password) failed"
+    } else if target.starts_with("zenoh_link_tls") && m.contains("TLS") {
+        "TLS handshake failed"
+    } else if target.contains("access_control")
+        && m.contains("unauthorized")
+        && !m.starts_with("Using cached")
+    {
+        "access control denied"
+    } else if m.contains("in response to an OpenSyn") || m.contains("instead of an OpenSyn") {
+        "the other side closed the handshake"
+    } else if m.contains("Unable to connect") {
+        "could not connect"
+    } else {
+        return None;
+    };
+    Some(format!("{kind}: {m}"))
+}
+
+struct Message(String);
+
+impl tracing::field::Visit for Message {
+    fn record_debug(&mut self, field: &tracing::field::Field, value: &dyn std::fmt::Debug) {
+        if field.name() == "message" {
+            self.0 = format!("{value:?}");
+        }
+    }
+    fn record_str(&mut self, field: &tracing::field::Field, value: &str) {
+        if field.name() == "message" {
+            self.0 = value.to_owned();
+        }
+    }
+}
+
+struct RefusalLayer;
+
+impl<S: tracing::Subscriber> tracing_subscriber::Layer<S> for RefusalLayer {
+    fn on_event(&self, event: &tracing::Event<'_>, _: tracing_subscriber::layer::Context<'_, S>) {
+        let mut m = Message(String::new());
+        event.record(&mut m);
+        if let Some(r) = refusal(event.metadata().target(), &m.0) {
+            record_refusal(r);
+        }
+    }
+}
+
+fn record_refusal(r: String) {
+    if let Ok(mut g) = REFUSALS.lock() {
+        if let Some(e) = g.iter_mut().find(|(s, _)| *s == r) {
+            e.1 += 1;
+        } else if g.len() < MAX_REFUSALS {
+            g.push((r, 1));
+        }
+    }
+}
+
+/// Installs the process's `tracing` subscriber: the refusal layer (only zenoh's refusal events
+/// reach it), plus zenoh's log on stderr when `RUST_LOG` is set. For binaries; a second call (or
+/// another subscriber already installed) leaves the first in place.
+pub fn install_diagnostics() {
+    use tracing_subscriber::Layer as _;
+    use tracing_subscriber::layer::SubscriberExt as _;
+    let mut targets = tracing_subscriber::filter::Targets::new();
+    for (t, level) in TARGETS {
+        targets = targets.with_target(t, level);
+    }
+    let log = std::env::var_os("RUST_LOG").map(|_| {
+        tracing_subscriber::fmt::layer()
+            .with_writer(std::io::stderr)
+            .with_filter(tracing_subscriber::EnvFilter::from_default_env())
+    });
+    let subscriber = tracing_subscriber::registry()
+        .with(RefusalLayer.with_filter(targets))
+        .with(log);
+    let _ = tracing::subscriber::set_global_default(subscriber);
+}
+
+/// The refusals seen so far in this process, each with how often it happened.
+pub fn refusals() -> Vec<(String, u64)> {
+    REFUSALS.lock().map(|g| g.clone()).unwrap_or_default()
+}
+
+/// The refusals as a clause to append to a time-out error: empty when there were none.
+pub fn refusals_since_start() -> String {
+    let r = refusals();
+    if r.is_empty() {
+        return String::new();
+    }
+    let list: Vec<String> = r
+        .iter()
+        .map(|(s, n)| if *n > 1 { format!("{s} (×{n})") } else { s.clone() })
+        .collect();
+    format!(". Meanwhile zenoh refused: {}", list.join("; "))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -97,5 +217,21 @@ mod tests {
             Some("tcp/127.0.0.1:0")
         );
         assert_eq!(listen_toward("nonsense"), None);
+    }
+
+    #[test]
+    fn zenoh_log_lines_are_classified_as_refusals_or_ignored() {
+        let t = "zenoh_transport::unicast::establishment::accept";
+        let pw = refusal(t, "UsrPwd extension - Recv OpenSyn. Invalid password.");
+        assert!(pw.is_some_and(|s| s.starts_with("authentication (user/password) failed")));
+        let tls = refusal(
+            "zenoh_link_tls::unicast",
+            "Can not accept TLS connection: peer sent no certificates",
+        );
+        assert!(tls.is_some_and(|s| s.starts_with("TLS handshake failed")));
+        let acl = "zenoh::net::routing::interceptor::access_control";
+        assert!(refusal(acl, "abc on all is unauthorized to Put on pida/x/y").is_some());
+        assert_eq!(refusal(acl, "abc on all is authorized to Put on pida/x/y"), None);
+        assert_eq!(refusal(t, "New transport link accepted from a to b"), None);
     }
 }

@@ -23,8 +23,9 @@ use zenoh::qos::CongestionControl;
 use zenoh::sample::SampleKind;
 
 use crate::protocol::{
-    ControlMsg, EstimateMsg, Join, Keys, Kind, MeasurementMsg, ReferenceMsg, Reject, Rejected, Role, Setup,
-    VERSION, Welcome, check_run_id, decode, encode,
+    ControlMsg, EstimateMsg, Join, Keys, Kind, MeasurementMsg, ParamSpec, ParamsOp, ParamsReply,
+    ParamsRequest, ReferenceMsg, Reject, Rejected, Role, Setup, VERSION, Welcome, check_run_id, decode,
+    encode,
 };
 use crate::{BridgeError, zerr};
 
@@ -108,8 +109,10 @@ pub fn join(session: &Session, role: Role, opts: &PeerOptions) -> Result<Setup, 
         }
         if left.is_zero() {
             return Err(BridgeError::Startup(format!(
-                "no coordinator for run `{}` within {:?}",
-                opts.run, opts.startup_timeout
+                "no coordinator for run `{}` within {:?}{}",
+                opts.run,
+                opts.startup_timeout,
+                crate::net::refusals_since_start()
             )));
         }
         let _ = listener.recv_timeout(left.min(Duration::from_millis(100)));
@@ -169,6 +172,9 @@ struct Base {
     run: String,
     tx: Sender<PeerEvent>,
     steps: Arc<AtomicU64>,
+    /// Every message handled (steps, resets, probes): the peer's sign of life from the coordinator.
+    progress: Arc<AtomicU64>,
+    setup: Setup,
 }
 
 impl Base {
@@ -176,11 +182,26 @@ impl Base {
     fn advance(&mut self) {
         self.expected += 1;
         self.steps.store(self.expected, Ordering::Release);
+        self.alive();
+    }
+
+    fn alive(&self) {
+        self.progress.fetch_add(1, Ordering::AcqRel);
+    }
+
+    /// A new episode: the next step is k = 0 again.
+    fn reset(&mut self) {
+        self.expected = 0;
+        self.steps.store(0, Ordering::Release);
+        self.alive();
     }
 }
 
+type Make<E> = Box<dyn FnMut(&Setup) -> Result<E, String> + Send>;
+
 struct EstimatorCore<E> {
     component: E,
+    make: Make<E>,
     base: Base,
 }
 
@@ -203,10 +224,25 @@ impl<E: EstimatorComponent> EstimatorCore<E> {
             estimate,
         };
         match m.kind {
-            Kind::Probe => send(&self.base.out, &reply(m.k, m.t, None), &self.base.tx),
+            Kind::Probe => {
+                self.base.alive();
+                send(&self.base.out, &reply(m.k, m.t, None), &self.base.tx)
+            }
             Kind::End => {
                 let _ = self.base.tx.send(PeerEvent::End);
             }
+            Kind::Reset => match (self.make)(&self.base.setup) {
+                Ok(c) => {
+                    self.component = c;
+                    self.base.reset();
+                }
+                Err(e) => {
+                    let _ = self
+                        .base
+                        .tx
+                        .send(PeerEvent::Failed(format!("rebuilding the estimator: {e}")));
+                }
+            },
             Kind::Step => {
                 if m.k != self.base.expected {
                     return self.base.rejected.count(&Reject::Stale {
@@ -243,14 +279,61 @@ impl<E: EstimatorComponent> EstimatorCore<E> {
     }
 }
 
-struct ControllerCore<C> {
-    component: C,
+/// Builds a run's controller and, for a tunable one, holds its parameters: set by the tuner over
+/// `pida/<run>/params`, taken at the next `reset`.
+pub trait ControllerFactory: Send + 'static {
+    /// The controller built.
+    type Component: ControllerComponent + 'static;
+    /// A controller for the run, with the parameters in force.
+    fn build(&mut self, setup: &Setup) -> Result<Self::Component, String>;
+    /// The tunable parameters with their values and bounds; empty when there are none.
+    fn parameters(&self) -> Vec<ParamSpec> {
+        Vec::new()
+    }
+    /// Checks and keeps new values (for the next build); the error says which value is wrong.
+    fn set_parameters(&mut self, values: &std::collections::BTreeMap<String, f64>) -> Result<(), String> {
+        let _ = values;
+        Err("this controller has no tunable parameters".into())
+    }
+}
+
+/// A controller without parameters, built by a function of the setup.
+struct Fixed<F>(F);
+
+impl<C, F> ControllerFactory for Fixed<F>
+where
+    C: ControllerComponent + 'static,
+    F: FnMut(&Setup) -> Result<C, String> + Send + 'static,
+{
+    type Component = C;
+    fn build(&mut self, setup: &Setup) -> Result<C, String> {
+        (self.0)(setup)
+    }
+}
+
+struct ControllerCore<F: ControllerFactory> {
+    component: F::Component,
+    factory: F,
     base: Base,
     reference: Option<(f64, Setpoint)>,
     estimate: Option<[f64; 12]>,
 }
 
-impl<C: ControllerComponent> ControllerCore<C> {
+impl<F: ControllerFactory> ControllerCore<F> {
+    /// A `pida/<run>/params` query: describe, or set (kept for the next reset).
+    fn on_params(&mut self, bytes: &[u8]) -> Result<Vec<u8>, String> {
+        let req: ParamsRequest = decode(bytes, &self.base.run).map_err(|e| format!("refused: {e}"))?;
+        if req.op == ParamsOp::Set {
+            self.factory.set_parameters(&req.values)?;
+        }
+        let reply = ParamsReply {
+            v: VERSION,
+            run: self.base.run.clone(),
+            params: self.factory.parameters(),
+        };
+        encode(&reply).map_err(|e| format!("encoding: {e}"))
+    }
+
     fn on_reference(&mut self, bytes: &[u8]) {
         let m: ReferenceMsg = match decode(bytes, &self.base.run) {
             Ok(m) => m,
@@ -261,6 +344,20 @@ impl<C: ControllerComponent> ControllerCore<C> {
             Kind::End => {
                 let _ = self.base.tx.send(PeerEvent::End);
             }
+            Kind::Reset => match self.factory.build(&self.base.setup) {
+                Ok(c) => {
+                    self.component = c;
+                    self.reference = None;
+                    self.estimate = None;
+                    self.base.reset();
+                }
+                Err(e) => {
+                    let _ = self
+                        .base
+                        .tx
+                        .send(PeerEvent::Failed(format!("rebuilding the controller: {e}")));
+                }
+            },
             Kind::Step => {
                 if m.k != self.base.expected || self.reference.is_some() {
                     return self.base.rejected.count(&Reject::Stale {
@@ -286,12 +383,15 @@ impl<C: ControllerComponent> ControllerCore<C> {
             Err(r) => return self.base.rejected.count(&r),
         };
         match m.kind {
-            Kind::Probe => send(
-                &self.base.out,
-                &ControlMsg::bare(&self.base.run, Kind::Probe, m.k, m.t),
-                &self.base.tx,
-            ),
-            Kind::End => {}
+            Kind::Probe => {
+                self.base.alive();
+                send(
+                    &self.base.out,
+                    &ControlMsg::bare(&self.base.run, Kind::Probe, m.k, m.t),
+                    &self.base.tx,
+                )
+            }
+            Kind::End | Kind::Reset => {}
             Kind::Step => {
                 if m.k != self.base.expected || self.estimate.is_some() {
                     return self.base.rejected.count(&Reject::Stale {
@@ -353,24 +453,28 @@ impl<C: ControllerComponent> ControllerCore<C> {
 /// Serves an estimator for one run: joins, builds the component from the run's setup with `make`,
 /// answers every y_k with x̂_k until the coordinator ends the run. Errors when refused, when the
 /// coordinator goes away or falls silent, or when `make` fails.
+/// In episode mode `make` builds the estimator afresh at every reset.
 pub fn serve_estimator<E: EstimatorComponent + 'static>(
     session: &Session,
     opts: &PeerOptions,
-    make: impl FnOnce(&Setup) -> Result<E, String>,
+    make: impl FnMut(&Setup) -> Result<E, String> + Send + 'static,
 ) -> Result<PeerReport, BridgeError> {
     let keys = Keys::new(&opts.run);
+    let mut make: Make<E> = Box::new(make);
     serve(
         session,
         opts,
         Role::Estimator,
         &keys.estimate,
-        |setup, base| {
+        |base| {
             Ok(EstimatorCore {
-                component: make(setup)?,
+                component: make(&base.setup)?,
+                make,
                 base,
             })
         },
         &[(&keys.measurement, EstimatorCore::on_measurement)],
+        None,
         |c| &c.base,
     )
 }
@@ -379,7 +483,17 @@ pub fn serve_estimator<E: EstimatorComponent + 'static>(
 pub fn serve_controller<C: ControllerComponent + 'static>(
     session: &Session,
     opts: &PeerOptions,
-    make: impl FnOnce(&Setup) -> Result<C, String>,
+    make: impl FnMut(&Setup) -> Result<C, String> + Send + 'static,
+) -> Result<PeerReport, BridgeError> {
+    serve_tunable_controller(session, opts, Fixed(make))
+}
+
+/// Serves a controller whose parameters a tuner may set (`pida/<run>/params`, see
+/// `docs/protocol.md`); each `reset` builds it afresh with the parameters last set.
+pub fn serve_tunable_controller<F: ControllerFactory>(
+    session: &Session,
+    opts: &PeerOptions,
+    mut factory: F,
 ) -> Result<PeerReport, BridgeError> {
     let keys = Keys::new(&opts.run);
     serve(
@@ -387,9 +501,10 @@ pub fn serve_controller<C: ControllerComponent + 'static>(
         opts,
         Role::Controller,
         &keys.control,
-        |setup, base| {
+        |base| {
             Ok(ControllerCore {
-                component: make(setup)?,
+                component: factory.build(&base.setup)?,
+                factory,
                 base,
                 reference: None,
                 estimate: None,
@@ -399,27 +514,34 @@ pub fn serve_controller<C: ControllerComponent + 'static>(
             (&keys.reference, ControllerCore::on_reference),
             (&keys.estimate, ControllerCore::on_estimate),
         ],
+        Some((&keys.params, ControllerCore::on_params)),
         |c| &c.base,
     )
 }
 
 type Handler<T> = fn(&mut T, &[u8]);
+type Answer<T> = fn(&mut T, &[u8]) -> Result<Vec<u8>, String>;
 
 /// The runtime both roles share: join, build the core, route each input key to its handler inside
-/// zenoh's callback, declare readiness, wait for the end, report.
+/// zenoh's callback (and queries on `query`'s key to its answer), declare readiness, wait for the
+/// end, report.
+#[allow(clippy::too_many_arguments)]
 fn serve<T: Send + 'static>(
     session: &Session,
     opts: &PeerOptions,
     role: Role,
     out_key: &str,
-    make: impl FnOnce(&Setup, Base) -> Result<T, String>,
+    make: impl FnOnce(Base) -> Result<T, String>,
     inputs: &[(&String, Handler<T>)],
+    query: Option<(&String, Answer<T>)>,
     base_of: fn(&T) -> &Base,
 ) -> Result<PeerReport, BridgeError> {
     let setup = join(session, role, opts)?;
     let keys = Keys::new(&opts.run);
     let (tx, rx) = channel();
     let steps = Arc::new(AtomicU64::new(0));
+    let progress = Arc::new(AtomicU64::new(0));
+    let last_step = setup.steps;
     let base = Base {
         busy: Duration::ZERO,
         expected: 0,
@@ -428,8 +550,33 @@ fn serve<T: Send + 'static>(
         run: opts.run.clone(),
         tx: tx.clone(),
         steps: steps.clone(),
+        progress: progress.clone(),
+        setup,
     };
-    let core = Arc::new(Mutex::new(make(&setup, base).map_err(BridgeError::Config)?));
+    let core = Arc::new(Mutex::new(make(base).map_err(BridgeError::Config)?));
+    let _queryable = match query {
+        Some((key, answer)) => {
+            let c = core.clone();
+            Some(
+                session
+                    .declare_queryable(key.clone())
+                    .callback(move |q| {
+                        let bytes = q.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+                        let result = match c.lock() {
+                            Ok(mut g) => answer(&mut g, &bytes),
+                            Err(_) => Err("peer state poisoned".into()),
+                        };
+                        let _ = match result {
+                            Ok(body) => q.reply(q.key_expr().clone(), body).wait(),
+                            Err(why) => q.reply_err(why).wait(),
+                        };
+                    })
+                    .wait()
+                    .map_err(zerr("declaring a queryable"))?,
+            )
+        }
+        None => None,
+    };
     let mut subscribers = Vec::new();
     for (key, handler) in inputs {
         let (c, handler) = (core.clone(), *handler);
@@ -445,7 +592,15 @@ fn serve<T: Send + 'static>(
                 .map_err(zerr("subscribing to an input"))?,
         );
     }
-    wait_for_end(session, &keys, role, opts, (tx, rx), &steps, setup.steps)?;
+    wait_for_end(
+        session,
+        &keys,
+        role,
+        opts,
+        (tx, rx),
+        (&steps, &progress),
+        last_step,
+    )?;
     let g = core
         .lock()
         .map_err(|_| BridgeError::Zenoh(format!("{role} state poisoned")))?;
@@ -474,7 +629,7 @@ fn wait_for_end(
     role: Role,
     opts: &PeerOptions,
     (tx, rx): (Sender<PeerEvent>, std::sync::mpsc::Receiver<PeerEvent>),
-    steps: &AtomicU64,
+    (steps, progress): (&AtomicU64, &AtomicU64),
     last_step: u64,
 ) -> Result<(), BridgeError> {
     let t = tx.clone();
@@ -514,7 +669,7 @@ fn wait_for_end(
                 if opts.cancel.load(Ordering::Acquire) {
                     return Err(BridgeError::Peer("cancelled".into()));
                 }
-                let n = steps.load(Ordering::Acquire);
+                let n = progress.load(Ordering::Acquire);
                 if n != last.0 {
                     last = (n, Instant::now());
                 }
@@ -525,8 +680,9 @@ fn wait_for_end(
                 };
                 if last.1.elapsed() > limit {
                     return Err(BridgeError::Peer(format!(
-                        "{role}: no step from the coordinator of run `{}` within {limit:?} (after step {n})",
-                        opts.run
+                        "{role}: no step from the coordinator of run `{}` within {limit:?} (after step {})",
+                        opts.run,
+                        steps.load(Ordering::Acquire)
                     )));
                 }
             }

@@ -25,6 +25,8 @@ pub enum Role {
     Estimator,
     /// u_k from r_k and x̂_k.
     Controller,
+    /// Asks the coordinator for episodes and the controller for parameters; scores the telemetry.
+    Tuner,
 }
 
 impl Role {
@@ -34,6 +36,7 @@ impl Role {
             Self::Bridge => "bridge",
             Self::Estimator => "estimator",
             Self::Controller => "controller",
+            Self::Tuner => "tuner",
         }
     }
 }
@@ -61,6 +64,10 @@ pub struct Keys {
     pub telemetry: String,
     /// `pida/<run>/alive/*`: liveliness tokens, one per role.
     pub alive_all: String,
+    /// `pida/<run>/params`: the controller's queryable for its tunable parameters (optional).
+    pub params: String,
+    /// `pida/<run>/episode`: the coordinator's queryable for episodes (episode mode only).
+    pub episode: String,
 }
 
 impl Keys {
@@ -75,6 +82,8 @@ impl Keys {
             control: format!("{p}/u"),
             telemetry: format!("{p}/telemetry"),
             alive_all: format!("{p}/alive/*"),
+            params: format!("{p}/params"),
+            episode: format!("{p}/episode"),
         }
     }
 
@@ -111,6 +120,10 @@ pub enum Kind {
     Probe,
     /// The run is over (k is the last step); peers leave.
     End,
+    /// Episode mode only, on `r` and `y` before each episode (k = 0): the plant was restored to its
+    /// initial state; components start afresh from the run's setup (and the controller from the
+    /// parameters last set), and the next step is k = 0 again.
+    Reset,
 }
 
 /// `pida/<run>/join` query payload: a peer asks to take a role.
@@ -273,6 +286,98 @@ pub struct TelemetryMsg {
     /// For `end`: `completed`, or why the run stopped.
     #[serde(default)]
     pub status: Option<String>,
+    /// Whether the controller reported mixer saturation at step k (absent when it reports nothing).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub saturated: Option<bool>,
+    /// Episode mode: the episode this record belongs to.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub episode: Option<u64>,
+}
+
+/// One tunable parameter of a controller: its name, the value in force and its bounds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ParamSpec {
+    /// Name, unique within the controller (e.g. `roll.kp`).
+    pub name: String,
+    /// Value in force.
+    pub value: f64,
+    /// Lower bound.
+    pub lo: f64,
+    /// Upper bound.
+    pub hi: f64,
+}
+
+/// What a [`ParamsRequest`] asks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ParamsOp {
+    /// List the parameters.
+    Describe,
+    /// Set some of them; they take effect at the next `reset`.
+    Set,
+}
+
+/// `pida/<run>/params` query payload, tuner → controller.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ParamsRequest {
+    /// Protocol version.
+    pub v: u32,
+    /// Run id.
+    pub run: String,
+    /// Describe or set.
+    pub op: ParamsOp,
+    /// For `set`: name → value (names the controller does not have are refused).
+    #[serde(default)]
+    pub values: std::collections::BTreeMap<String, f64>,
+}
+
+/// The controller's reply to a [`ParamsRequest`] (a refusal is a zenoh error reply with the reason).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ParamsReply {
+    /// Protocol version.
+    pub v: u32,
+    /// Run id.
+    pub run: String,
+    /// Every parameter with the value that will be in force from the next reset.
+    pub params: Vec<ParamSpec>,
+}
+
+/// What an [`EpisodeRequest`] asks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum EpisodeOp {
+    /// Restore the FMU to its initial state, reset the peers, run steps 0..=N.
+    Run,
+    /// No more episodes: end the run (peers leave).
+    Finish,
+}
+
+/// `pida/<run>/episode` query payload, tuner → coordinator.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeRequest {
+    /// Protocol version.
+    pub v: u32,
+    /// Run id.
+    pub run: String,
+    /// Run or finish.
+    pub op: EpisodeOp,
+    /// Episode number, chosen by the tuner; it tags the episode's telemetry.
+    pub episode: u64,
+}
+
+/// The coordinator's reply once an episode has run (after its last telemetry record).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeReply {
+    /// Protocol version.
+    pub v: u32,
+    /// Run id.
+    pub run: String,
+    /// The episode.
+    pub episode: u64,
+    /// Samples of the episode (N + 1 when completed).
+    pub samples: u64,
+    /// `completed`, or why the FMU stopped the episode.
+    pub status: String,
 }
 
 macro_rules! bare {
@@ -427,7 +532,11 @@ envelope!(
     MeasurementMsg,
     EstimateMsg,
     ControlMsg,
-    TelemetryMsg
+    TelemetryMsg,
+    ParamsRequest,
+    ParamsReply,
+    EpisodeRequest,
+    EpisodeReply
 );
 
 /// Encodes a message. Only non-finite numbers can fail (JSON has no NaN); the caller reports them.

@@ -96,7 +96,7 @@ impl Default for LockstepArgs {
     }
 }
 
-fn secs(what: &str, s: f64) -> Result<Duration> {
+pub fn secs(what: &str, s: f64) -> Result<Duration> {
     Duration::try_from_secs_f64(s)
         .map_err(|_| anyhow!("{what} must be a non-negative number of seconds, not {s}"))
 }
@@ -119,6 +119,7 @@ impl LockstepArgs {
             timeout: secs("--timeout", self.timeout)?,
             startup_timeout: secs("--startup-timeout", self.startup_timeout)?,
             telemetry: true,
+            episodes: false,
         })
     }
 
@@ -186,6 +187,67 @@ pub fn make_estimator(s: &Setup) -> Result<EstimatorSlot, String> {
 /// Our controller for a run's setup.
 pub fn make_controller(s: &Setup) -> Result<ControllerSlot, String> {
     Ok(ControllerSlot::new(&s.scenario, &s.gains))
+}
+
+/// Our PIDA controller as a tunable peer: its 20 parameters are the tuner's variables
+/// (`roll.kp` … `altitude.tf`), within `bounds`; it starts from the run's gains.
+pub struct PidaFactory {
+    bounds: sim::tuning::Bounds,
+    gains: Option<Gains>,
+}
+
+impl PidaFactory {
+    /// Parameters bounded by `bounds`.
+    pub fn new(bounds: sim::tuning::Bounds) -> Self {
+        Self { bounds, gains: None }
+    }
+}
+
+impl bridge::ControllerFactory for PidaFactory {
+    type Component = ControllerSlot;
+
+    fn build(&mut self, setup: &Setup) -> Result<ControllerSlot, String> {
+        let g = self.gains.get_or_insert_with(|| setup.gains.clone());
+        Ok(ControllerSlot::new(&setup.scenario, g))
+    }
+
+    fn parameters(&self) -> Vec<bridge::protocol::ParamSpec> {
+        let Some(g) = &self.gains else {
+            return Vec::new();
+        };
+        let (lo, hi) = self.bounds.vectors();
+        sim::tuning::variable_names()
+            .into_iter()
+            .zip(sim::tuning::to_vector(g))
+            .zip(lo.into_iter().zip(hi))
+            .map(|((name, value), (lo, hi))| bridge::protocol::ParamSpec { name, value, lo, hi })
+            .collect()
+    }
+
+    fn set_parameters(&mut self, values: &std::collections::BTreeMap<String, f64>) -> Result<(), String> {
+        let Some(g) = &self.gains else {
+            return Err("no gains yet".into());
+        };
+        let mut x = sim::tuning::to_vector(g);
+        let names = sim::tuning::variable_names();
+        let (lo, hi) = self.bounds.vectors();
+        for (name, v) in values {
+            let i = names.iter().position(|n| n == name).ok_or_else(|| {
+                format!(
+                    "no parameter `{name}` (the PIDA controller has {})",
+                    names.join(", ")
+                )
+            })?;
+            if !(v.is_finite() && *v >= lo[i] && *v <= hi[i]) {
+                return Err(format!("`{name}` = {v} is outside [{}, {}]", lo[i], hi[i]));
+            }
+            x[i] = *v;
+        }
+        let new = sim::tuning::from_vector(g, &x);
+        new.validate("parameters").map_err(|e| e.to_string())?;
+        self.gains = Some(new);
+        Ok(())
+    }
 }
 
 /// The coordinator, recording when asked: the header (scenario, seed, gains, FMU GUID) first, the
@@ -325,9 +387,24 @@ pub struct PeerArgs {
     /// Longest wait for the coordinator, s.
     #[arg(long, default_value_t = 30.0)]
     pub startup_timeout: f64,
+    /// Bounds of the controller's tunable parameters (default: the shipped gains/bounds.toml).
+    #[arg(long, value_name = "FILE")]
+    pub bounds: Option<PathBuf>,
     /// zenoh configuration.
     #[command(flatten)]
     pub zenoh: ZenohArgs,
+}
+
+/// The bounds file, or the shipped one.
+pub fn load_bounds(path: Option<&Path>) -> Result<sim::tuning::Bounds> {
+    match path {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            sim::tuning::Bounds::from_toml_str(&text, &p.display().to_string()).map_err(anyhow::Error::msg)
+        }
+        None => sim::tuning::Bounds::from_toml_str(sim::tuning::DEFAULT_BOUNDS, "gains/bounds.toml")
+            .map_err(anyhow::Error::msg),
+    }
 }
 
 /// Serves one component until the run ends.
@@ -351,7 +428,10 @@ pub fn peer(a: &PeerArgs) -> Result<()> {
     );
     let report = match a.role {
         PeerRole::Estimator => bridge::serve_estimator(&session, &opts, make_estimator)?,
-        PeerRole::Controller => bridge::serve_controller(&session, &opts, make_controller)?,
+        PeerRole::Controller => {
+            let factory = PidaFactory::new(load_bounds(a.bounds.as_deref())?);
+            bridge::serve_tunable_controller(&session, &opts, factory)?
+        }
     };
     println!(
         "peer: {role}: run `{}` ended after {} steps; refused {}",

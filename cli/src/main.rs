@@ -13,6 +13,7 @@ mod plots;
 mod run;
 mod stability;
 mod tune;
+mod tune_zenoh;
 
 use std::path::{Path, PathBuf};
 
@@ -159,6 +160,8 @@ enum BenchWhat {
 }
 
 fn main() -> std::process::ExitCode {
+    // zenoh tells refused connections (authentication, TLS, access control) only in its log.
+    bridge::net::install_diagnostics();
     match run_cli(Cli::parse()) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {

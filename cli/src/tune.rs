@@ -10,7 +10,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use scenario::{Reference, Scenario};
 use serde::{Deserialize, Serialize};
 use sim::EstimatorKind;
-use sim::tuning::{Bounds, DEFAULT_BOUNDS, TuningProblem, from_vector, to_vector, variable_names};
+use sim::tuning::{Bounds, TuningProblem, from_vector, to_vector, variable_names};
 use tuner::objective::ObjectiveKind;
 use tuner::{Objective, Sdsa, SdsaConfig};
 
@@ -165,9 +165,36 @@ pub struct TuneArgs {
     /// Longest wait for one remote evaluation before it is given to someone else, s.
     #[arg(long, default_value_t = 30.0)]
     pub worker_timeout: f64,
-    /// zenoh configuration (with --workers).
+    /// zenoh configuration (with --workers or --transport zenoh).
     #[command(flatten)]
     pub zenoh: crate::lockstep::ZenohArgs,
+    /// in-process (default: the native loop, candidates in parallel) or zenoh: the tuner is a
+    /// lockstep peer that sets the controller peer's parameters and asks the coordinator (hosting
+    /// the FMU, restored to its initial state before every episode) for one episode per candidate.
+    #[arg(long, value_enum, default_value = "in-process")]
+    pub transport: crate::lockstep::Transport,
+    /// With --transport zenoh: wait for an external controller peer (`pida peer controller`, the
+    /// Python controller) instead of starting ours.
+    #[arg(long)]
+    pub external_controller: bool,
+    /// With --transport zenoh: wait for an external estimator peer instead of starting ours.
+    #[arg(long)]
+    pub external_estimator: bool,
+    /// With --transport zenoh: run id (default: tune-<process id>).
+    #[arg(long)]
+    pub run_id: Option<String>,
+    /// With --transport zenoh: the plant FMU (default: the packaged quadcopter.fmu).
+    #[arg(long, value_name = "FMU")]
+    pub fmu: Option<PathBuf>,
+    /// With --transport zenoh: longest wait for any reply, s.
+    #[arg(long, default_value_t = 5.0)]
+    pub timeout: f64,
+    /// With --transport zenoh: longest wait for the peers to join, s.
+    #[arg(long, default_value_t = 30.0)]
+    pub startup_timeout: f64,
+    /// With --transport zenoh: longest wall time of one episode, s.
+    #[arg(long, default_value_t = 600.0)]
+    pub episode_timeout: f64,
 }
 
 /// The objective by its serde (kebab-case) name, so the CLI and checkpoints spell it the same way.
@@ -199,14 +226,11 @@ pub fn run(a: TuneArgs) -> Result<()> {
             scenario.name
         );
     }
-    let bounds = match &a.bounds {
-        Some(p) => {
-            let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-            Bounds::from_toml_str(&text, &p.display().to_string()).map_err(anyhow::Error::msg)?
-        }
-        None => Bounds::from_toml_str(DEFAULT_BOUNDS, "gains/bounds.toml").map_err(anyhow::Error::msg)?,
-    };
+    let bounds = crate::lockstep::load_bounds(a.bounds.as_deref())?;
     let (start_gains, label) = crate::load_gains(a.gains.as_deref())?;
+    if a.transport == crate::lockstep::Transport::Zenoh {
+        return crate::tune_zenoh::run(&a, &scenario, bounds, &start_gains, &stop);
+    }
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let ckpt_path = a.out.join("checkpoint.json");
     let problem = TuningProblem {

@@ -141,6 +141,24 @@ pub struct TuningProblem {
 impl TuningProblem {
     /// The cost of `gains` with episode seed `seed`.
     pub fn cost(&self, gains: &Gains, seed: u64) -> f64 {
+        if !matches!(self.scenario.reference, Reference::Step { .. }) {
+            return tuner::objective::DIVERGED_PENALTY;
+        }
+        if gains.validate("candidate").is_err() {
+            return tuner::objective::DIVERGED_PENALTY;
+        }
+        let Ok(mut ep) = Episode::with_estimator(&self.scenario, gains, seed, self.estimator) else {
+            return tuner::objective::DIVERGED_PENALTY;
+        };
+        let mut trace = StepTrace::with_capacity(self.scenario.steps() as usize + 1);
+        let outcome = ep.run(|s| trace.push(s.t, &s.truth, s.command.is_some_and(|c| c.saturated)));
+        trace.diverged = !matches!(outcome, Outcome::Completed);
+        self.score(&trace)
+    }
+
+    /// The objective of a flown step response, however it was flown (in process, or in lockstep
+    /// from the telemetry).
+    pub fn score(&self, trace: &StepTrace) -> f64 {
         let Reference::Step {
             delay,
             roll_deg,
@@ -151,39 +169,21 @@ impl TuningProblem {
         else {
             return tuner::objective::DIVERGED_PENALTY;
         };
-        if gains.validate("candidate").is_err() {
-            return tuner::objective::DIVERGED_PENALTY;
-        }
-        let Ok(mut ep) = Episode::with_estimator(&self.scenario, gains, seed, self.estimator) else {
-            return tuner::objective::DIVERGED_PENALTY;
-        };
-        let n = self.scenario.steps() as usize + 1;
-        let (mut t, mut ys) = (Vec::with_capacity(n), [(); 4].map(|_| Vec::with_capacity(n)));
-        let mut saturated = 0usize;
-        let outcome = ep.run(|s| {
-            t.push(s.t);
-            let e = s.truth.euler();
-            ys[0].push(e[0]);
-            ys[1].push(e[1]);
-            ys[2].push(e[2]);
-            ys[3].push(s.truth.altitude());
-            saturated += usize::from(s.command.is_some_and(|c| c.saturated));
-        });
-        let diverged = !matches!(outcome, Outcome::Completed);
         let targets = [
             roll_deg.to_radians(),
             pitch_deg.to_radians(),
             yaw_deg.to_radians(),
             altitude,
         ];
+        let (t, ys) = (&trace.t, &trace.ys);
         let channels: Vec<ChannelResult> = (0..4)
             .map(|c| {
                 let y0 = ys[c].first().copied().unwrap_or(0.0);
                 let size = (targets[c] - y0).abs().max(1e-12);
                 ChannelResult {
-                    overshoot_pct: overshoot_pct(&t, &ys[c], y0, targets[c], delay).unwrap_or(0.0),
-                    settling_time: settling_time(&t, &ys[c], targets[c], 0.02 * size, delay),
-                    itae: itae(&t, &ys[c], targets[c], delay) / size,
+                    overshoot_pct: overshoot_pct(t, &ys[c], y0, targets[c], delay).unwrap_or(0.0),
+                    settling_time: settling_time(t, &ys[c], targets[c], 0.02 * size, delay),
+                    itae: itae(t, &ys[c], targets[c], delay) / size,
                 }
             })
             .collect();
@@ -192,9 +192,46 @@ impl TuningProblem {
             self.kind,
             &channels,
             record,
-            diverged,
-            saturated as f64 / t.len().max(1) as f64,
+            trace.diverged,
+            trace.saturated as f64 / t.len().max(1) as f64,
         )
+    }
+}
+
+/// What the objective reads of a flown step response: time, the true roll, pitch, yaw and altitude,
+/// how many steps saturated the mixer, and whether the flight diverged.
+#[derive(Debug, Clone, Default)]
+pub struct StepTrace {
+    /// t_k, s.
+    pub t: Vec<f64>,
+    /// φ, θ, ψ (rad) and altitude (m) at t_k.
+    pub ys: [Vec<f64>; 4],
+    /// Steps whose command saturated.
+    pub saturated: usize,
+    /// The flight stopped before its end.
+    pub diverged: bool,
+}
+
+impl StepTrace {
+    /// An empty trace with room for `n` steps.
+    pub fn with_capacity(n: usize) -> Self {
+        Self {
+            t: Vec::with_capacity(n),
+            ys: [(); 4].map(|_| Vec::with_capacity(n)),
+            saturated: 0,
+            diverged: false,
+        }
+    }
+
+    /// Appends step (t, true state, saturated).
+    pub fn push(&mut self, t: f64, truth: &plant::State, saturated: bool) {
+        self.t.push(t);
+        let e = truth.euler();
+        self.ys[0].push(e[0]);
+        self.ys[1].push(e[1]);
+        self.ys[2].push(e[2]);
+        self.ys[3].push(truth.altitude());
+        self.saturated += usize::from(saturated);
     }
 }
 
