@@ -477,6 +477,46 @@ impl Link<'_> {
         }
     }
 
+    /// Waits for the controller's acknowledgement of a reset.
+    fn reset_ack(
+        &mut self,
+        deadline: Instant,
+        pending: &mut Vec<zenoh::query::Query>,
+    ) -> Result<(), BridgeError> {
+        let run = self.run.clone();
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match self.rx.recv_timeout(left) {
+                Ok(Event::Control(b)) => match decode::<ControlMsg>(&b, &run) {
+                    Ok(m) if m.kind == Kind::Reset => return Ok(()),
+                    Ok(m) if m.kind == Kind::Probe => {}
+                    Ok(m) => self.rejected.count(&Reject::Stale {
+                        got: m.k,
+                        expected: 0,
+                    }),
+                    Err(r) => self.rejected.count(&r),
+                },
+                Ok(Event::Alive(role, false)) if REQUIRED.iter().any(|r| r.name() == role) => {
+                    return Err(BridgeError::Startup(format!("the {role} left at a reset")));
+                }
+                Ok(Event::Episode(q)) => pending.push(q),
+                Ok(_) => {}
+                Err(_) => {
+                    return Err(BridgeError::Aborted {
+                        role: Role::Controller,
+                        name: self.names.get(&Role::Controller).cloned().unwrap_or_default(),
+                        k: 0,
+                        t: 0.0,
+                        why: format!(
+                            "no acknowledgement of the reset within {:?} (a controller for episode mode answers                              `reset` on r with `reset` on u)",
+                            self.timeout
+                        ),
+                    });
+                }
+            }
+        }
+    }
+
     /// Steps 0..=N of one episode (the only one outside episode mode).
     fn steps(
         &mut self,
@@ -1021,7 +1061,9 @@ fn serve_episodes(
         hosted.restore()?;
         publish(&link.pub_r, &ReferenceMsg::bare(&run, Kind::Reset, 0, 0.0))?;
         publish(&link.pub_y, &MeasurementMsg::bare(&run, Kind::Reset, 0, 0.0))?;
-        // The probe comes back only after both peers have taken the reset (same keys, same order).
+        // The controller acknowledges its reset on `u`; the probe through the chain comes back only
+        // after the estimator took its reset (same key, same order).
+        link.reset_ack(Instant::now() + opts.timeout, &mut pending)?;
         link.probe(Instant::now() + opts.timeout, &mut pending)?;
         let (n, o) = link.steps(hosted, setup, Some(req.episode), on_sample, on_message)?;
         let last = n.saturating_sub(1);

@@ -350,6 +350,13 @@ impl<F: ControllerFactory> ControllerCore<F> {
                     self.reference = None;
                     self.estimate = None;
                     self.base.reset();
+                    // The acknowledgement: x̂ comes from another peer, so the probe through the
+                    // chain cannot tell whether this reset on `r` was taken.
+                    send(
+                        &self.base.out,
+                        &ControlMsg::bare(&self.base.run, Kind::Reset, 0, 0.0),
+                        &self.base.tx,
+                    );
                 }
                 Err(e) => {
                     let _ = self

@@ -300,3 +300,93 @@ fn the_python_controller_flies_the_spiral_with_bounded_position_error() {
     // The spiral's radius grows to about 8 m; a controller that lost it would be metres off.
     assert!(rmse < 0.5 && max < 2.0, "position RMSE {rmse} m, max {max} m");
 }
+
+/// A short step scenario (3 s, steps at 0.5 s) as a file, for tuning.
+fn short_step(dir: &Path, duration: f64) -> PathBuf {
+    let p = short("step", duration, dir);
+    let text = std::fs::read_to_string(&p)
+        .unwrap()
+        .replace("delay = 2.0", "delay = 0.5");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// (objective of the controller's own parameters, best objective) from tune_metrics.md.
+fn objectives(dir: &Path) -> (f64, f64, String) {
+    let text = std::fs::read_to_string(dir.join("tune_metrics.md")).unwrap();
+    let num = |prefix: &str| -> f64 {
+        let line = text
+            .lines()
+            .find(|l| l.starts_with(prefix))
+            .unwrap_or_else(|| panic!("{text}"));
+        line[prefix.len()..].trim().parse().unwrap()
+    };
+    (
+        num("Objective of the controller's own parameters:"),
+        num("Best objective:"),
+        text,
+    )
+}
+
+#[test]
+fn the_lockstep_tuner_scores_our_controller_exactly_as_the_in_process_objective() {
+    let dir = tempdir("tune-rust");
+    let sc = short_step(&dir, 3.0);
+    let out = dir.join("out");
+    let o = pida()
+        .arg("tune")
+        .arg(&sc)
+        .args(["--transport", "zenoh", "--iters", "2", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let text = ok(o);
+    let (initial, best, table) = objectives(&out);
+    assert!(best <= initial && best.is_finite(), "{text}");
+    // The tuned gains re-flown in process with the scenario's seed give the very same objective:
+    // every episode really started from the FMU's initial state, with the peers reset.
+    assert!(table.contains("(identical)"), "{table}");
+    assert!(out.join("tuned.toml").is_file() && out.join("tuned.json").is_file());
+}
+
+#[test]
+fn tuning_the_external_python_controller_over_zenoh_lowers_its_objective() {
+    let dir = tempdir("tune-py");
+    let sc = short_step(&dir, 2.0);
+    let ep = format!("tcp/127.0.0.1:{}", free_port());
+    let out = dir.join("out");
+    let tuner = spawn(
+        pida()
+            .arg("tune")
+            .arg(&sc)
+            .args([
+                "--transport",
+                "zenoh",
+                "--external-controller",
+                "--run-id",
+                "pytune",
+            ])
+            .args(["--iters", "2", "--listen", &ep, "--out"])
+            .arg(&out),
+    );
+    // Deliberately soft attitude and altitude loops: there is something to tune.
+    let ctl = spawn(
+        Command::new(python())
+            .arg(root().join("examples/python/controller.py"))
+            .args(["--run-id", "pytune", "--connect", &ep])
+            .args(["--gains", r#"{"att_wn": 5, "alt_kd": 1}"#]),
+    );
+    let limit = Duration::from_secs(300);
+    let (t_ok, t) = wait(tuner, limit, "tuner");
+    let (c_ok, c) = wait(ctl, limit, "python controller");
+    assert!(t_ok && c_ok, "tuner: {t}\ncontroller: {c}");
+    assert!(
+        t.contains("att_wn = 5 in [2, 40]"),
+        "the tuner did not read the Python parameters: {t}"
+    );
+    let (initial, best, table) = objectives(&out);
+    assert!(best < initial, "the objective did not fall: {table}");
+    let tuned: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("tuned.json")).unwrap()).unwrap();
+    assert_eq!(tuned.as_object().unwrap().len(), 6, "{tuned}");
+}

@@ -1,14 +1,44 @@
 """A Python controller peer: cascaded PD (position -> tilt -> attitude, and altitude) with its own
-mixer, built from the plant parameters the run's setup carries. Its gains are its own (not the run's).
+mixer, built from the plant parameters the run's setup carries. Its gains are its own (not the run's),
+and tunable: it serves pida/<run>/params, so `pida tune --transport zenoh --external-controller` tunes
+them (attitude and yaw as natural frequency and damping, altitude as PD gains).
 
-    python examples/python/controller.py --run-id RUN --connect tcp/127.0.0.1:7447
+    python examples/python/controller.py --run-id RUN --connect tcp/127.0.0.1:7447 [--gains '{"att_wn": 8}']
 """
+import json
 import math
 import threading
 
 from pida_peer import Peer, arguments
 
-args = arguments(__doc__).parse_args()
+parser = arguments(__doc__)
+parser.add_argument("--gains", default="{}", help="JSON object overriding some of the default gains")
+args = parser.parse_args()
+# name: (default, lo, hi)
+TUNABLE = {
+    "att_wn": (15.0, 2.0, 40.0),
+    "att_zeta": (0.8, 0.2, 2.0),
+    "yaw_wn": (2.0, 0.2, 8.0),
+    "yaw_zeta": (0.9, 0.2, 2.0),
+    "alt_kp": (4.0, 0.2, 20.0),
+    "alt_kd": (3.0, 0.2, 20.0),
+}
+G = {name: spec[0] for name, spec in TUNABLE.items()}
+pending = dict(G)
+
+
+def set_values(values, target):
+    for name, v in values.items():
+        if name not in TUNABLE:
+            raise ValueError(f"no parameter {name!r} (this controller has {', '.join(TUNABLE)})")
+        lo, hi = TUNABLE[name][1:]
+        if not (isinstance(v, (int, float)) and lo <= v <= hi):
+            raise ValueError(f"{name} = {v} is outside [{lo}, {hi}]")
+    target.update(values)
+
+
+set_values(json.loads(args.gains), G)
+pending.update(G)
 peer = Peer(args, "controller")
 P, h = peer.setup["params"], peer.setup["period"]
 m, g, l, c, fmax = P["mass"], P["gravity"], P["arm_length"], P["yaw_coefficient"], P["max_thrust"]
@@ -38,11 +68,13 @@ def control(r, x):
         att[1] = max(-lim, min(lim, math.atan(-fwd / g)))
         att[0] = max(-lim, min(lim, math.atan(right / g)))
     wrap = math.atan2(math.sin(att[2] - psi), math.cos(att[2] - psi))
-    t_phi = P["ixx"] * (15.0**2 * (att[0] - phi) - 2 * 0.8 * 15.0 * p)
-    t_theta = P["iyy"] * (15.0**2 * (att[1] - theta) - 2 * 0.8 * 15.0 * q)
-    t_psi = P["izz"] * (2.0**2 * wrap - 2 * 0.9 * 2.0 * rr)
+    wn, z, ywn, yz = G["att_wn"], G["att_zeta"], G["yaw_wn"], G["yaw_zeta"]
+    t_phi = P["ixx"] * (wn**2 * (att[0] - phi) - 2 * z * wn * p)
+    t_theta = P["iyy"] * (wn**2 * (att[1] - theta) - 2 * z * wn * q)
+    t_psi = P["izz"] * (ywn**2 * wrap - 2 * yz * ywn * rr)
     climb = rate("h", alt, 0.2)
-    total = m * (g + 4.0 * (r["altitude"] - alt) - 3.0 * climb) / max(0.5, math.cos(phi) * math.cos(theta))
+    tilt = max(0.5, math.cos(phi) * math.cos(theta))
+    total = m * (g + G["alt_kp"] * (r["altitude"] - alt) - G["alt_kd"] * climb) / tilt
     f = [
         total / 4 - t_theta / (2 * l) - t_psi / (4 * c),
         total / 4 + t_phi / (2 * l) + t_psi / (4 * c),
@@ -54,8 +86,24 @@ def control(r, x):
     return clipped, record
 
 
+def describe():
+    with lock:
+        return [{"name": n, "value": pending[n], "lo": TUNABLE[n][1], "hi": TUNABLE[n][2]} for n in TUNABLE]
+
+
+def set_pending(values):
+    with lock:
+        set_values(values, pending)
+
+
 def offer(key, msg):
     with lock:
+        if msg["kind"] == "reset":  # a new episode: the parameters last set, fresh filter state
+            G.update(pending)
+            inbox.clear()
+            state.update({"k": 0, "d": {}, "last": {}})
+            peer.send("u", "reset", 0, 0.0)  # the acknowledgement the coordinator waits for
+            return
         if msg["kind"] == "probe":
             if key == "xhat":  # route check before step 0: pass it on
                 peer.send("u", "probe", msg["k"], msg["t"])
@@ -70,6 +118,7 @@ def offer(key, msg):
             state["k"] += 1
 
 
+peer.parameters(describe, set_pending)
 subs = [peer.on("r", lambda msg: offer("r", msg)), peer.on("xhat", lambda msg: offer("xhat", msg))]
 peer.serve("u")
 print(f"controller: run {args.run_id} ended after {state['k']} steps")

@@ -7,12 +7,17 @@ from pida_peer import Peer, arguments
 
 args = arguments(__doc__).parse_args()
 peer = Peer(args, "estimator")
-x = list(peer.setup["initial_state"])
-x[3:6] = [0.0, 0.0, 0.0]  # no sensor measures body velocity
+x0 = list(peer.setup["initial_state"])
+x0[3:6] = [0.0, 0.0, 0.0]  # no sensor measures body velocity
+x = list(x0)
 expected = [0]
 
 
 def on_measurement(msg):
+    if msg["kind"] == "reset":  # a new episode (tuning): start again from x0 at step 0
+        x[:] = x0
+        expected[0] = 0
+        return
     if msg["kind"] == "probe":  # route check before step 0: pass it on
         return peer.send("xhat", "probe", msg["k"], msg["t"])
     if msg["k"] != expected[0]:

@@ -71,6 +71,26 @@ class Peer:
 
         return self.session.declare_subscriber(f"{self.prefix}/{key}", callback)
 
+    def parameters(self, describe, set_values):
+        """Makes the controller tunable (`pida tune --transport zenoh`): `describe()` lists
+        {name, value, lo, hi}; `set_values({name: value})` checks and keeps them for the next `reset`
+        (raise ValueError to refuse, with the reason)."""
+
+        def on_query(query):
+            try:
+                msg = json.loads(query.payload.to_bytes()) if query.payload is not None else {}
+                if msg.get("v") != VERSION or msg.get("run") != self.run:
+                    raise ValueError(f"refused: version {msg.get('v')} / run {msg.get('run')!r}")
+                if msg.get("op") == "set":
+                    set_values(msg.get("values", {}))
+                elif msg.get("op") != "describe":
+                    raise ValueError(f"unknown op {msg.get('op')!r}")
+                query.reply(query.key_expr, json.dumps({"v": VERSION, "run": self.run, "params": describe()}))
+            except Exception as e:  # the tuner gets the reason as an error reply
+                query.reply_err(str(e))
+
+        self.queryable = self.session.declare_queryable(f"{self.prefix}/params", on_query)
+
     def _publisher(self, key):
         # Step messages must not be dropped: congestion control Block.
         if key not in self.publishers:
