@@ -108,26 +108,58 @@ const TARGETS: [(&str, tracing::Level); 5] = [
     ("zenoh_link_tcp", tracing::Level::DEBUG),
 ];
 
-/// Classifies one zenoh log line; `None` for everything that is not a refusal.
-fn refusal(target: &str, message: &str) -> Option<String> {
-    let m = message.trim();
-    let kind = if m.contains("UsrPwd") || m.contains("password") || m.contains("Invalid user") {
+/// Classifies one zenoh log line; `None` for everything that is not a refusal (zenoh also logs
+/// that authentication is configured, and every accepted connection, at the same levels).
+fn refusal(target: &str, level: tracing::Level, message: &str) -> Option<String> {
+    let m = tidy(message);
+    let has = |s: &str| m.contains(s);
+    // A failed handshake reaches zenoh's TLS accept loop as a warning (with a hint about file
+    // limits that does not apply to it).
+    let tls_warning = level <= tracing::Level::WARN && !has("expiration");
+    let kind = if has("UsrPwd") && (has("Invalid") || has("invalid")) {
         "authentication (user/password) failed"
-    } else if target.starts_with("zenoh_link_tls") && m.contains("TLS") {
+    } else if target.starts_with("zenoh_link_tls") && (has("Can not accept") || tls_warning) {
         "TLS handshake failed"
-    } else if target.contains("access_control")
-        && m.contains("unauthorized")
-        && !m.starts_with("Using cached")
-    {
+    } else if target.contains("access_control") && has("unauthorized") && !m.starts_with("Using cached") {
         "access control denied"
-    } else if m.contains("in response to an OpenSyn") || m.contains("instead of an OpenSyn") {
+    } else if has("in response to an OpenSyn") || has("instead of an OpenSyn") {
         "the other side closed the handshake"
-    } else if m.contains("Unable to connect") {
+    } else if has("Unable to connect") {
         "could not connect"
     } else {
         return None;
     };
     Some(format!("{kind}: {m}"))
+}
+
+/// A log line without zenoh's source locations (` at /…/file.rs:N.`), endpoint metadata
+/// (`#key=value;…`) and retry notes, cut to a readable length.
+fn tidy(message: &str) -> String {
+    let mut out = String::with_capacity(message.len());
+    let mut skip = false;
+    for c in message.trim().chars() {
+        if c == '#' {
+            skip = true;
+        } else if skip && (c.is_whitespace() || c == ':' || c == '!' || c == ']') {
+            skip = false;
+        }
+        if !skip {
+            out.push(c);
+        }
+    }
+    for cut in [
+        " at /",
+        ". Retry in",
+        ". Hint: increase the system open file limit",
+    ] {
+        if let Some(i) = out.find(cut) {
+            out.truncate(i);
+        }
+    }
+    if out.chars().count() > 300 {
+        out = out.chars().take(300).collect::<String>() + "…";
+    }
+    out
 }
 
 struct Message(String);
@@ -151,7 +183,8 @@ impl<S: tracing::Subscriber> tracing_subscriber::Layer<S> for RefusalLayer {
     fn on_event(&self, event: &tracing::Event<'_>, _: tracing_subscriber::layer::Context<'_, S>) {
         let mut m = Message(String::new());
         event.record(&mut m);
-        if let Some(r) = refusal(event.metadata().target(), &m.0) {
+        let meta = event.metadata();
+        if let Some(r) = refusal(meta.target(), *meta.level(), &m.0) {
             record_refusal(r);
         }
     }
@@ -199,10 +232,16 @@ pub fn refusals_since_start() -> String {
     if r.is_empty() {
         return String::new();
     }
-    let list: Vec<String> = r
+    // The first few say why; the rest only count.
+    const SHOWN: usize = 4;
+    let mut list: Vec<String> = r
         .iter()
+        .take(SHOWN)
         .map(|(s, n)| if *n > 1 { format!("{s} (×{n})") } else { s.clone() })
         .collect();
+    if r.len() > SHOWN {
+        list.push(format!("and {} more", r.len() - SHOWN));
+    }
     format!(". Meanwhile zenoh refused: {}", list.join("; "))
 }
 
@@ -221,7 +260,9 @@ mod tests {
 
     #[test]
     fn zenoh_log_lines_are_classified_as_refusals_or_ignored() {
+        use tracing::Level;
         let t = "zenoh_transport::unicast::establishment::accept";
+        let refusal = |target: &str, m: &str| super::refusal(target, Level::DEBUG, m);
         let pw = refusal(t, "UsrPwd extension - Recv OpenSyn. Invalid password.");
         assert!(pw.is_some_and(|s| s.starts_with("authentication (user/password) failed")));
         let tls = refusal(

@@ -390,3 +390,273 @@ fn tuning_the_external_python_controller_over_zenoh_lowers_its_objective() {
         serde_json::from_str(&std::fs::read_to_string(out.join("tuned.json")).unwrap()).unwrap();
     assert_eq!(tuned.as_object().unwrap().len(), 6, "{tuned}");
 }
+
+// ---- Closed to strangers: user/password, TLS, access control (see docs/security.md) ----
+
+/// Writes a zenoh configuration (JSON, which JSON5 reads): peer mode, no multicast, `listen` and
+/// `connect`, and `extra` merged at the top level.
+fn zenoh_config(
+    dir: &Path,
+    name: &str,
+    listen: &str,
+    connect: Option<&str>,
+    extra: serde_json::Value,
+) -> PathBuf {
+    let mut c = serde_json::json!({
+        "mode": "peer",
+        "scouting": {"multicast": {"enabled": false}},
+        "listen": {"endpoints": [listen]},
+        "connect": {"endpoints": connect.into_iter().collect::<Vec<_>>()},
+    });
+    for (k, v) in extra.as_object().unwrap() {
+        c[k] = v.clone();
+    }
+    let p = dir.join(format!("{name}.json5"));
+    std::fs::write(&p, serde_json::to_string_pretty(&c).unwrap()).unwrap();
+    p
+}
+
+/// `pida bridge` + `pida peer estimator` + `pida peer controller` of run `run`, each with its own
+/// zenoh configuration; returns (bridge ok, its output, estimator output, controller output).
+fn secured_run(
+    run: &str,
+    sc: &Path,
+    out: &Path,
+    configs: [&Path; 3],
+    startup_timeout: &str,
+) -> (bool, String, (bool, String), (bool, String)) {
+    let bridge = spawn(
+        pida()
+            .arg("bridge")
+            .arg(sc)
+            .args([
+                "--run-id",
+                run,
+                "--startup-timeout",
+                startup_timeout,
+                "--zenoh-config",
+            ])
+            .arg(configs[0])
+            .arg("--out")
+            .arg(out),
+    );
+    let peer = |role: &str, cfg: &Path| {
+        spawn(
+            pida()
+                .args([
+                    "peer",
+                    role,
+                    "--run-id",
+                    run,
+                    "--startup-timeout",
+                    startup_timeout,
+                    "--zenoh-config",
+                ])
+                .arg(cfg),
+        )
+    };
+    let est = peer("estimator", configs[1]);
+    let ctl = peer("controller", configs[2]);
+    let limit = Duration::from_secs(120);
+    let (b_ok, b) = wait(bridge, limit, "bridge");
+    let e = wait(est, limit, "estimator");
+    let c = wait(ctl, limit, "controller");
+    (b_ok, b, e, c)
+}
+
+fn in_process_csv(sc: &Path, dir: &Path) -> Vec<u8> {
+    let out = dir.join("direct");
+    ok(pida()
+        .arg("fly")
+        .arg(sc)
+        .args(["--transport", "in-process", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap());
+    std::fs::read(out.join("step.csv")).unwrap()
+}
+
+#[test]
+fn user_password_admits_the_right_peers_and_the_bridge_names_a_wrong_password() {
+    let dir = tempdir("usrpwd");
+    let sc = short("step", 1.0, &dir);
+    let dict = dir.join("users.txt");
+    std::fs::write(
+        &dict,
+        "bridge:b-secret\nestimator:e-secret\ncontroller:c-secret\n",
+    )
+    .unwrap();
+    let auth = |user: &str, password: &str| {
+        serde_json::json!({"transport": {"auth": {"usrpwd": {
+            "user": user, "password": password, "dictionary_file": dict.display().to_string()}}}})
+    };
+    for (run, password, admitted) in [("pw-ok", "c-secret", true), ("pw-bad", "guess", false)] {
+        let ep = format!("tcp/127.0.0.1:{}", free_port());
+        let b = zenoh_config(&dir, &format!("{run}-b"), &ep, None, auth("bridge", "b-secret"));
+        let e = zenoh_config(
+            &dir,
+            &format!("{run}-e"),
+            "tcp/127.0.0.1:0",
+            Some(&ep),
+            auth("estimator", "e-secret"),
+        );
+        let c = zenoh_config(
+            &dir,
+            &format!("{run}-c"),
+            "tcp/127.0.0.1:0",
+            Some(&ep),
+            auth("controller", password),
+        );
+        let out = dir.join(run);
+        let (b_ok, b_out, (e_ok, e_out), (c_ok, c_out)) = secured_run(run, &sc, &out, [&b, &e, &c], "6");
+        let all = format!("bridge: {b_out}\nestimator: {e_out}\ncontroller: {c_out}");
+        if admitted {
+            assert!(b_ok && e_ok && c_ok, "{all}");
+            assert!(
+                std::fs::read(out.join("step.csv")).unwrap() == in_process_csv(&sc, &dir),
+                "{all}"
+            );
+        } else {
+            assert!(!b_ok && !c_ok, "a wrong password got in: {all}");
+            assert!(b_out.contains("no controller ready"), "{all}");
+            assert!(
+                b_out.contains(
+                    "authentication (user/password) failed: UsrPwd extension - Recv OpenSyn. Invalid password"
+                ),
+                "the bridge does not say why: {all}"
+            );
+            assert!(c_out.contains("no coordinator for run `pw-bad`"), "{all}");
+        }
+    }
+}
+
+/// A CA and one certificate it signed for 127.0.0.1 and localhost (server and client use), as PEM
+/// files: (ca.pem, cert.pem, key.pem).
+fn certificates(dir: &Path) -> (PathBuf, PathBuf, PathBuf) {
+    use rcgen::{BasicConstraints, CertificateParams, DnType, ExtendedKeyUsagePurpose, IsCa, KeyPair};
+    let ca_key = KeyPair::generate().unwrap();
+    let mut ca = CertificateParams::new(Vec::<String>::new()).unwrap();
+    ca.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
+    ca.distinguished_name.push(DnType::CommonName, "pida test CA");
+    let ca = ca.self_signed(&ca_key).unwrap();
+    let key = KeyPair::generate().unwrap();
+    let mut p = CertificateParams::new(vec!["127.0.0.1".to_owned(), "localhost".to_owned()]).unwrap();
+    p.distinguished_name.push(DnType::CommonName, "pida peer");
+    p.extended_key_usages = vec![
+        ExtendedKeyUsagePurpose::ServerAuth,
+        ExtendedKeyUsagePurpose::ClientAuth,
+    ];
+    let cert = p.signed_by(&key, &ca, &ca_key).unwrap();
+    let files = (dir.join("ca.pem"), dir.join("cert.pem"), dir.join("key.pem"));
+    std::fs::write(&files.0, ca.pem()).unwrap();
+    std::fs::write(&files.1, cert.pem()).unwrap();
+    std::fs::write(&files.2, key.serialize_pem()).unwrap();
+    files
+}
+
+#[test]
+fn mutual_tls_admits_certified_peers_and_the_bridge_names_a_missing_certificate() {
+    let dir = tempdir("tls");
+    let sc = short("step", 1.0, &dir);
+    let (ca, cert, key) = certificates(&dir);
+    let s = |p: &Path| p.display().to_string();
+    // A peer without a certificate of its own: it trusts the CA and connects over TLS, but has
+    // nothing to show when the bridge asks for a client certificate.
+    let tls = |with_cert: bool| {
+        let mut t = serde_json::json!({
+            "root_ca_certificate": s(&ca),
+            "listen_private_key": s(&key),
+            "listen_certificate": s(&cert),
+            "enable_mtls": with_cert,
+        });
+        if with_cert {
+            t["connect_private_key"] = s(&key).into();
+            t["connect_certificate"] = s(&cert).into();
+        }
+        serde_json::json!({"transport": {"link": {"tls": t}}})
+    };
+    for (run, certified) in [("tls-ok", true), ("tls-bad", false)] {
+        let ep = format!("tls/127.0.0.1:{}", free_port());
+        let b = zenoh_config(&dir, &format!("{run}-b"), &ep, None, tls(true));
+        let e = zenoh_config(&dir, &format!("{run}-e"), "tls/127.0.0.1:0", Some(&ep), tls(true));
+        let c = zenoh_config(
+            &dir,
+            &format!("{run}-c"),
+            "tls/127.0.0.1:0",
+            Some(&ep),
+            tls(certified),
+        );
+        let out = dir.join(run);
+        let (b_ok, b_out, (e_ok, e_out), (c_ok, c_out)) = secured_run(run, &sc, &out, [&b, &e, &c], "6");
+        let all = format!("bridge: {b_out}\nestimator: {e_out}\ncontroller: {c_out}");
+        if certified {
+            assert!(b_ok && e_ok && c_ok, "{all}");
+            assert!(
+                std::fs::read(out.join("step.csv")).unwrap() == in_process_csv(&sc, &dir),
+                "{all}"
+            );
+        } else {
+            assert!(!b_ok && !c_ok, "a peer without a certificate got in: {all}");
+            assert!(b_out.contains("no controller ready"), "{all}");
+            assert!(
+                b_out.contains("TLS handshake failed: peer sent no certificates"),
+                "the bridge does not say why: {all}"
+            );
+            assert!(c_out.contains("CertificateRequired"), "{all}");
+        }
+    }
+}
+
+#[test]
+fn an_access_control_list_passes_the_runs_keys_and_refuses_keys_outside_it() {
+    let dir = tempdir("acl");
+    let sc = short("step", 1.0, &dir);
+    let acl = serde_json::json!({"access_control": {
+        "enabled": true,
+        "default_permission": "deny",
+        "rules": [{
+            "id": "the-run",
+            "messages": ["put", "delete", "declare_subscriber", "query", "reply", "declare_queryable",
+                         "liveliness_token", "declare_liveliness_subscriber", "liveliness_query"],
+            "flows": ["ingress", "egress"],
+            "permission": "allow",
+            "key_exprs": ["pida/acl-ok/**"],
+        }],
+        "subjects": [{"id": "anyone"}],
+        "policies": [{"rules": ["the-run"], "subjects": ["anyone"]}],
+    }});
+    // The same list on the bridge for both runs: only acl-ok's keys pass.
+    for (run, allowed) in [("acl-ok", true), ("acl-other", false)] {
+        let ep = format!("tcp/127.0.0.1:{}", free_port());
+        let b = zenoh_config(&dir, &format!("{run}-b"), &ep, None, acl.clone());
+        let none = serde_json::json!({});
+        let e = zenoh_config(
+            &dir,
+            &format!("{run}-e"),
+            "tcp/127.0.0.1:0",
+            Some(&ep),
+            none.clone(),
+        );
+        let c = zenoh_config(&dir, &format!("{run}-c"), "tcp/127.0.0.1:0", Some(&ep), none);
+        let out = dir.join(run);
+        let (b_ok, b_out, (e_ok, e_out), (c_ok, c_out)) = secured_run(run, &sc, &out, [&b, &e, &c], "6");
+        let all = format!("bridge: {b_out}\nestimator: {e_out}\ncontroller: {c_out}");
+        if allowed {
+            assert!(b_ok && e_ok && c_ok, "{all}");
+            assert!(
+                std::fs::read(out.join("step.csv")).unwrap() == in_process_csv(&sc, &dir),
+                "{all}"
+            );
+        } else {
+            assert!(
+                !b_ok && !e_ok && !c_ok,
+                "keys outside the list got through: {all}"
+            );
+            assert!(
+                b_out.contains("access control denied") && b_out.contains("is unauthorized to"),
+                "the bridge does not say why: {all}"
+            );
+            assert!(b_out.contains("pida/acl-other/"), "{all}");
+        }
+    }
+}
