@@ -259,6 +259,23 @@ mod tests {
     }
 
     #[test]
+    fn the_shipped_security_templates_are_valid_zenoh_configurations() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/zenoh");
+        let mut n = 0;
+        for e in std::fs::read_dir(&dir).into_iter().flatten().flatten() {
+            let o = ZenohOptions {
+                config: Some(e.path()),
+                ..Default::default()
+            };
+            if let Err(err) = o.to_config() {
+                panic!("{}: {err}", e.path().display());
+            }
+            n += 1;
+        }
+        assert_eq!(n, 4, "templates in {}", dir.display());
+    }
+
+    #[test]
     fn zenoh_log_lines_are_classified_as_refusals_or_ignored() {
         use tracing::Level;
         let t = "zenoh_transport::unicast::establishment::accept";
