@@ -1058,16 +1058,27 @@ fn serve_episodes(
             reply(&q, 0, format!("finished after {episodes} episodes"))?;
             return Ok((samples, outcome, episodes, setup.period));
         }
-        hosted.restore()?;
-        publish(&link.pub_r, &ReferenceMsg::bare(&run, Kind::Reset, 0, 0.0))?;
-        publish(&link.pub_y, &MeasurementMsg::bare(&run, Kind::Reset, 0, 0.0))?;
-        // The controller acknowledges its reset on `u`; the probe through the chain comes back only
-        // after the estimator took its reset (same key, same order).
-        link.reset_ack(Instant::now() + opts.timeout, &mut pending)?;
-        link.probe(Instant::now() + opts.timeout, &mut pending)?;
-        let (n, o) = link.steps(hosted, setup, Some(req.episode), on_sample, on_message)?;
-        let last = n.saturating_sub(1);
-        link.telemetry_end(last, last as f64 * setup.period, status_of(&o), Some(req.episode))?;
+        let mut episode = || -> Result<(u64, RunOutcome), BridgeError> {
+            hosted.restore()?;
+            publish(&link.pub_r, &ReferenceMsg::bare(&run, Kind::Reset, 0, 0.0))?;
+            publish(&link.pub_y, &MeasurementMsg::bare(&run, Kind::Reset, 0, 0.0))?;
+            // The controller acknowledges its reset on `u`; the probe through the chain comes back
+            // only after the estimator took its reset (same key, same order).
+            link.reset_ack(Instant::now() + opts.timeout, &mut pending)?;
+            link.probe(Instant::now() + opts.timeout, &mut pending)?;
+            let (n, o) = link.steps(hosted, setup, Some(req.episode), on_sample, on_message)?;
+            let last = n.saturating_sub(1);
+            link.telemetry_end(last, last as f64 * setup.period, status_of(&o), Some(req.episode))?;
+            Ok((n, o))
+        };
+        let (n, o) = match episode() {
+            Ok(r) => r,
+            Err(e) => {
+                // The tuner waits on this query: tell it why before leaving.
+                let _ = q.reply_err(format!("episode {}: {e}", req.episode)).wait();
+                return Err(e);
+            }
+        };
         reply(&q, n, status_of(&o))?;
         samples += n;
         outcome = o;

@@ -122,7 +122,7 @@ impl Tuner {
         let replies = q.get().payload(body).wait().map_err(zerr("sending a query"))?;
         let reply = replies
             .recv_timeout(limit)
-            .map_err(zerr("waiting for a reply"))?
+            .map_err(|_| BridgeError::Peer(format!("{what}: the answering peer went away without a reply")))?
             .ok_or_else(|| BridgeError::Peer(format!("{what}: no reply within {limit:?}")))?;
         match reply.result() {
             Ok(s) => Ok(s.payload().to_bytes().into_owned()),

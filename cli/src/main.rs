@@ -114,6 +114,10 @@ enum Command {
         /// FMU, time-outs and zenoh options (--transport is ignored: always zenoh).
         #[command(flatten)]
         lockstep: lockstep::LockstepArgs,
+        /// Episode mode: after the start-up, run one episode per request of a tuner
+        /// (`pida tune --transport zenoh --external-bridge`), restoring the FMU state each time.
+        #[arg(long)]
+        episodes: bool,
     },
     /// Serve one component (estimator or controller) of a lockstep run as a zenoh peer.
     Peer(lockstep::PeerArgs),
@@ -298,6 +302,7 @@ fn run_cli(cli: Cli) -> Result<()> {
             estimator,
             out,
             mut lockstep,
+            episodes,
         } => {
             let (gains, label) = load_gains(gains.as_deref())?;
             if lockstep.run_id.is_none() {
@@ -305,6 +310,11 @@ fn run_cli(cli: Cli) -> Result<()> {
             }
             lockstep.transport = lockstep::Transport::Zenoh;
             lockstep.external_peers = true;
+            if episodes {
+                let sc = scenario::Scenario::load(&scenario)?;
+                let setup = lockstep::setup(&sc, &gains, seed.unwrap_or(sc.seed), estimator);
+                return tune_zenoh::bridge_episodes(&setup, &lockstep);
+            }
             let metrics = fly_many(&[scenario], &gains, &label, seed, &out, estimator, &lockstep)?;
             write_metrics(&out, &metrics)?;
             println!("results written to {}", out.display());

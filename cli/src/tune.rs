@@ -180,6 +180,10 @@ pub struct TuneArgs {
     /// With --transport zenoh: wait for an external estimator peer instead of starting ours.
     #[arg(long)]
     pub external_estimator: bool,
+    /// With --transport zenoh: the coordinator runs elsewhere (`pida bridge --episodes`, with the
+    /// estimator and controller peers): only the tuner runs here and joins run --run-id.
+    #[arg(long)]
+    pub external_bridge: bool,
     /// With --transport zenoh: run id (default: tune-<process id>).
     #[arg(long)]
     pub run_id: Option<String>,

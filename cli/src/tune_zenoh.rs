@@ -106,10 +106,15 @@ struct Found {
     sdsa: Sdsa,
     episodes: u64,
     secs: f64,
+    /// What was scored: the scenario and gains of the bridge's setup.
+    problem: TuningProblem,
+    /// The run's seed (every episode replays it).
+    seed: u64,
 }
 
 /// Runs the lockstep tuning: coordinator, our estimator and controller (unless external) on this
-/// process's zenoh session, the tuner on this thread.
+/// process's zenoh session, the tuner on this thread; with `--external-bridge` only the tuner, which
+/// joins a `pida bridge --episodes` elsewhere.
 pub fn run(
     a: &TuneArgs,
     scenario: &Scenario,
@@ -141,13 +146,21 @@ pub fn run(
     };
     let episode_timeout = secs("--episode-timeout", a.episode_timeout)?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-    let problem = TuningProblem {
-        scenario: scenario.clone(),
-        base: start.clone(),
-        bounds: bounds.clone(),
-        kind: a.objective,
-        estimator: a.estimator,
-    };
+    if a.external_bridge {
+        if a.run_id.is_none() {
+            bail!("--external-bridge needs --run-id: the tuner joins the bridge's run by it");
+        }
+        let session = a.zenoh.options().open()?;
+        let mut topts = PeerOptions::new(&run_id, "tuner");
+        topts.timeout = copts.timeout;
+        topts.startup_timeout = copts.startup_timeout;
+        println!(
+            "tuning over zenoh: joining run `{run_id}` (zenoh id {})",
+            session.zid()
+        );
+        let found = search(&session, &topts, episode_timeout, scenario, a, stop)?;
+        return write_outputs(a, start, &found, None);
+    }
     let setup = crate::lockstep::setup(scenario, start, scenario.seed, a.estimator);
     let session = a.zenoh.options().open()?;
     let mut popts = PeerOptions::new(&run_id, "in-process");
@@ -184,7 +197,7 @@ pub fn run(
             let (s, o, b) = (session.clone(), popts.clone(), bounds.clone());
             scope.spawn(move || bridge::serve_tunable_controller(&s, &o, PidaFactory::new(b)))
         });
-        let found = search(&session, &topts, episode_timeout, &problem, a, stop);
+        let found = search(&session, &topts, episode_timeout, scenario, a, stop);
         if found.is_err() {
             popts.cancel.store(true, Ordering::Release);
         }
@@ -207,7 +220,32 @@ pub fn run(
             Err(_) => bail!("a peer thread panicked"),
         }
     }
-    write_outputs(a, scenario, start, &problem, &found, &report)
+    write_outputs(a, start, &found, Some(&report))
+}
+
+/// `pida bridge --episodes`: the coordinator alone in episode mode, for a tuner elsewhere.
+pub fn bridge_episodes(setup: &bridge::Setup, args: &LockstepArgs) -> Result<()> {
+    let (fmu_path, mapping) = args.plant()?;
+    let mut copts = args.coordinator(&setup.scenario.name)?;
+    copts.episodes = true;
+    let session = args.zenoh.options().open()?;
+    eprintln!(
+        "bridge: run `{}` in episode mode, zenoh id {}, waiting up to {:?} for an estimator and a controller",
+        copts.run,
+        session.zid(),
+        copts.startup_timeout
+    );
+    let r = bridge::coordinate(&session, &fmu_path, &mapping, setup, &copts, |_| {})?;
+    println!(
+        "bridge: run `{}`: {} episodes, {} samples in {:.1} s; peers {:?}; refused {}",
+        r.run,
+        r.episodes,
+        r.samples,
+        r.wall.as_secs_f64(),
+        r.peers,
+        r.rejected
+    );
+    Ok(())
 }
 
 /// The tuner's part: join, read the parameters, run SDSA over episodes, finish the run.
@@ -215,11 +253,29 @@ fn search(
     session: &zenoh::Session,
     opts: &PeerOptions,
     episode_timeout: Duration,
-    problem: &TuningProblem,
+    scenario: &Scenario,
     a: &TuneArgs,
     stop: &AtomicBool,
 ) -> Result<Found> {
     let tuner = Tuner::join(session, opts, episode_timeout)?;
+    // Scored on what the bridge flies, which must be the scenario asked for.
+    let setup = tuner.setup().clone();
+    if setup.scenario.name != scenario.name {
+        bail!(
+            "run `{}` flies scenario `{}`, not `{}`",
+            opts.run,
+            setup.scenario.name,
+            scenario.name
+        );
+    }
+    let problem = TuningProblem {
+        scenario: setup.scenario.clone(),
+        base: setup.gains.clone(),
+        bounds: crate::lockstep::load_bounds(a.bounds.as_deref())?,
+        kind: a.objective,
+        estimator: setup.estimator.parse().map_err(anyhow::Error::msg)?,
+    };
+    let problem = &problem;
     let specs = tuner.describe()?;
     if specs.is_empty() {
         bail!("the controller of run `{}` has no tunable parameters", opts.run);
@@ -311,17 +367,19 @@ fn search(
         episodes: sdsa.evaluations,
         sdsa,
         secs: started.elapsed().as_secs_f64(),
+        problem: TuningProblem {
+            scenario: problem.scenario.clone(),
+            base: problem.base.clone(),
+            bounds: problem.bounds.clone(),
+            kind: problem.kind,
+            estimator: problem.estimator,
+        },
+        seed: setup.seed,
     })
 }
 
-fn write_outputs(
-    a: &TuneArgs,
-    scenario: &Scenario,
-    start: &Gains,
-    problem: &TuningProblem,
-    f: &Found,
-    report: &bridge::Report,
-) -> Result<()> {
+fn write_outputs(a: &TuneArgs, start: &Gains, f: &Found, report: Option<&bridge::Report>) -> Result<()> {
+    let (problem, scenario) = (&f.problem, &f.problem.scenario);
     let tuned: BTreeMap<&str, f64> = f
         .specs
         .iter()
@@ -342,16 +400,17 @@ fn write_outputs(
     }
     std::fs::write(a.out.join("convergence_evaluations.csv"), csv)
         .context("writing convergence_evaluations.csv")?;
+    let bridge = match report {
+        Some(r) => format!("run `{}`, {} samples, FMU {}", r.run, r.samples, r.guid),
+        None => "external bridge".to_owned(),
+    };
     let mut table = format!(
-        "Tuned over zenoh (run `{}`, {} iterations, {} episodes in {:.1} s, {:.1} episodes/s; {} samples; FMU {}).\n\n\
+        "Tuned over zenoh ({bridge}; {} iterations, {} episodes in {:.1} s, {:.1} episodes/s).\n\n\
          Objective of the controller's own parameters: {}\nBest objective: {}\n",
-        report.run,
         f.sdsa.iteration,
         f.episodes,
         f.secs,
         f.episodes as f64 / f.secs.max(1e-9),
-        report.samples,
-        report.guid,
         f.initial_f,
         f.best_f
     );
@@ -371,11 +430,11 @@ fn write_outputs(
             gains.to_toml_string()
         );
         std::fs::write(a.out.join("tuned.toml"), text).context("writing tuned.toml")?;
-        let direct = problem.cost(&gains, scenario.seed);
+        let direct = problem.cost(&gains, f.seed);
         let _ = writeln!(
             table,
             "In-process objective of the tuned gains on seed {}: {direct} ({})",
-            scenario.seed,
+            f.seed,
             if direct.to_bits() == f.best_f.to_bits() {
                 "identical"
             } else {

@@ -660,3 +660,60 @@ fn an_access_control_list_passes_the_runs_keys_and_refuses_keys_outside_it() {
         }
     }
 }
+
+#[test]
+fn tuning_across_four_processes_fails_fast_and_clearly_when_the_controller_dies() {
+    let dir = tempdir("tune-kill");
+    let sc = short_step(&dir, 2.0);
+    let ep = format!("tcp/127.0.0.1:{}", free_port());
+    let run = "tunekill";
+    let bridge = spawn(
+        pida()
+            .arg("bridge")
+            .arg(&sc)
+            .args(["--episodes", "--run-id", run, "--listen", &ep]),
+    );
+    let est = spawn(pida().args(["peer", "estimator", "--run-id", run, "--connect", &ep]));
+    let mut ctl = spawn(pida().args(["peer", "controller", "--run-id", run, "--connect", &ep]));
+    let tuner = spawn(
+        pida()
+            .arg("tune")
+            .arg(&sc)
+            .args([
+                "--transport",
+                "zenoh",
+                "--external-bridge",
+                "--run-id",
+                run,
+                "--connect",
+                &ep,
+            ])
+            .args(["--iters", "500", "--out"])
+            .arg(dir.join("out")),
+    );
+    std::thread::sleep(Duration::from_secs(4));
+    ctl.kill().unwrap();
+    let killed = Instant::now();
+    let limit = Duration::from_secs(30);
+    let (t_ok, t) = wait(tuner, limit, "tuner");
+    let (b_ok, b) = wait(bridge, limit, "bridge");
+    let (_, e) = wait(est, limit, "estimator");
+    let _ = ctl.wait();
+    let all = format!("tuner: {t}\nbridge: {b}\nestimator: {e}");
+    assert!(!t_ok && !b_ok, "{all}");
+    assert!(killed.elapsed() < Duration::from_secs(20), "{all}");
+    assert!(
+        b.contains("controller `controller@pid"),
+        "the bridge does not name the controller: {all}"
+    );
+    // The tuner hears why from the bridge, not only that something went away.
+    assert!(t.contains("tuning over zenoh failed after"), "{all}");
+    assert!(
+        t.contains("controller `controller@pid"),
+        "the tuner does not say why: {all}"
+    );
+    assert!(
+        !dir.join("out").join("tuned.json").exists(),
+        "a failed tuning wrote results: {all}"
+    );
+}
