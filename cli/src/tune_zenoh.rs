@@ -225,6 +225,9 @@ pub fn run(
 
 /// `pida bridge --episodes`: the coordinator alone in episode mode, for a tuner elsewhere.
 pub fn bridge_episodes(setup: &bridge::Setup, args: &LockstepArgs) -> Result<()> {
+    if args.record.is_some() {
+        bail!("--record keeps one run's messages for `pida replay`: not with --episodes");
+    }
     let (fmu_path, mapping) = args.plant()?;
     let mut copts = args.coordinator(&setup.scenario.name)?;
     copts.episodes = true;
