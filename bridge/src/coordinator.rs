@@ -450,8 +450,9 @@ impl Link<'_> {
                 return Err(BridgeError::Startup(format!(
                     "run `{run}`: both peers joined, but no probe came back through estimator and controller \
                      within {:?}: the estimator's x̂ never reached the controller. Peers talk to each other \
-                     directly: each needs a listen endpoint the others can reach (--listen)",
-                    self.startup_timeout
+                     directly: each needs a listen endpoint the others can reach (--listen){}",
+                    self.startup_timeout,
+                    crate::net::refusals_since_start()
                 )));
             }
             n += 1;

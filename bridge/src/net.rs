@@ -7,6 +7,13 @@ use zenoh::{Config, Session, Wait};
 
 use crate::BridgeError;
 
+/// Which of two peers that learn of each other by gossip opens the connection: only the one with
+/// the greater zenoh id. Why: with zenoh's default (`always`) two peers that discover each other at
+/// the same moment both connect, each keeps the transport it accepted, both opened ones are closed as
+/// duplicates, and neither can reach the other (seen here: the estimator's x̂ never reached the
+/// controller in about one start in four when both peers started together).
+pub const GOSSIP_STRATEGY: &str = "\"greater-zid\"";
+
 /// Where zenoh's configuration comes from.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct ZenohOptions {
@@ -34,6 +41,8 @@ impl ZenohOptions {
                     .map_err(zerr("scouting".into()))?;
                 c.insert_json5("listen/endpoints", "[]")
                     .map_err(zerr("listen".into()))?;
+                c.insert_json5("scouting/gossip/autoconnect_strategy", GOSSIP_STRATEGY)
+                    .map_err(zerr("gossip".into()))?;
                 c
             }
         };

@@ -201,6 +201,18 @@ pub struct TuneArgs {
     pub episode_timeout: f64,
 }
 
+/// The tuning progress bar: iterations, best value, ETA.
+pub fn progress_bar(iters: usize) -> ProgressBar {
+    let pb = ProgressBar::new(iters as u64);
+    pb.set_style(
+        ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} iterations, best {msg}, {elapsed} elapsed, ETA {eta}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    pb
+}
+
 /// The objective by its serde (kebab-case) name, so the CLI and checkpoints spell it the same way.
 fn parse_objective(s: &str) -> Result<ObjectiveKind, String> {
     serde_json::from_value(serde_json::Value::String(s.to_owned()))
@@ -288,13 +300,7 @@ pub fn run(a: TuneArgs) -> Result<()> {
             a.seed,
         )
     };
-    let pb = ProgressBar::new(a.iters as u64);
-    pb.set_style(
-        ProgressStyle::with_template(
-            "{bar:40} {pos}/{len} iterations, best {msg}, {elapsed} elapsed, ETA {eta}",
-        )
-        .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
+    let pb = progress_bar(a.iters);
     pb.set_position(sdsa.iteration as u64);
     let started = std::time::Instant::now();
     let evals_before = sdsa.evaluations;

@@ -19,7 +19,6 @@ use bridge::protocol::ParamSpec;
 use bridge::tuning::Tuner;
 use bridge::{CoordinatorOptions, PeerOptions};
 use controller::Gains;
-use indicatif::{ProgressBar, ProgressStyle};
 use plant::{State, StateVector};
 use scenario::Scenario;
 use sim::tuning::{Bounds, StepTrace, TuningProblem, from_vector, variable_names};
@@ -319,13 +318,7 @@ fn search(
         Some(&x0),
         a.seed,
     );
-    let pb = ProgressBar::new(a.iters as u64);
-    pb.set_style(
-        ProgressStyle::with_template(
-            "{bar:40} {pos}/{len} iterations, best {msg}, {elapsed} elapsed, ETA {eta}",
-        )
-        .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
+    let pb = crate::tune::progress_bar(a.iters);
     sdsa.run(
         &obj,
         |s| {

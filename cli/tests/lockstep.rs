@@ -404,7 +404,7 @@ fn zenoh_config(
 ) -> PathBuf {
     let mut c = serde_json::json!({
         "mode": "peer",
-        "scouting": {"multicast": {"enabled": false}},
+        "scouting": {"multicast": {"enabled": false}, "gossip": {"autoconnect_strategy": "greater-zid"}},
         "listen": {"endpoints": [listen]},
         "connect": {"endpoints": connect.into_iter().collect::<Vec<_>>()},
     });
@@ -416,52 +416,63 @@ fn zenoh_config(
     p
 }
 
-/// `pida bridge` + `pida peer estimator` + `pida peer controller` of run `run`, each with its own
-/// zenoh configuration; returns (bridge ok, its output, estimator output, controller output).
-fn secured_run(
-    run: &str,
+/// One run of `pida bridge` + `pida peer estimator` + `pida peer controller`, each with its own zenoh
+/// configuration: the bridge listens on `ep`, the peers connect to it and listen on `peer_listen`,
+/// and `extra[i]` (bridge, estimator, controller) is merged into member i's. Admitted: all succeed
+/// and the CSV is byte-identical to the in-process run. Refused: every member named in `reasons`
+/// fails, and its output contains the text given with it.
+fn secured_case(
+    dir: &Path,
     sc: &Path,
-    out: &Path,
-    configs: [&Path; 3],
-    startup_timeout: &str,
-) -> (bool, String, (bool, String), (bool, String)) {
-    let bridge = spawn(
-        pida()
-            .arg("bridge")
-            .arg(sc)
-            .args([
-                "--run-id",
-                run,
-                "--startup-timeout",
-                startup_timeout,
-                "--zenoh-config",
-            ])
-            .arg(configs[0])
-            .arg("--out")
-            .arg(out),
+    run: &str,
+    (ep, peer_listen): (&str, &str),
+    extra: [serde_json::Value; 3],
+    reasons: Option<&[(usize, &str)]>,
+) {
+    let [xb, xe, xc] = extra;
+    let b = zenoh_config(dir, &format!("{run}-b"), ep, None, xb);
+    let e = zenoh_config(dir, &format!("{run}-e"), peer_listen, Some(ep), xe);
+    let c = zenoh_config(dir, &format!("{run}-c"), peer_listen, Some(ep), xc);
+    let out = dir.join(run);
+    let members = [("bridge", &b), ("estimator", &e), ("controller", &c)].map(|(role, cfg)| {
+        let mut cmd = pida();
+        match role {
+            "bridge" => cmd.arg("bridge").arg(sc).arg("--out").arg(&out),
+            _ => cmd.args(["peer", role]),
+        };
+        cmd.args(["--run-id", run, "--startup-timeout", "6", "--zenoh-config"])
+            .arg(cfg);
+        let child = spawn(&mut cmd);
+        if role == "bridge" {
+            std::thread::sleep(Duration::from_millis(200));
+        }
+        child
+    });
+    let results: Vec<(bool, String)> = members
+        .into_iter()
+        .zip(["bridge", "estimator", "controller"])
+        .map(|(child, what)| wait(child, Duration::from_secs(120), what))
+        .collect();
+    let all = format!(
+        "bridge: {}\nestimator: {}\ncontroller: {}",
+        results[0].1, results[1].1, results[2].1
     );
-    let peer = |role: &str, cfg: &Path| {
-        spawn(
-            pida()
-                .args([
-                    "peer",
-                    role,
-                    "--run-id",
-                    run,
-                    "--startup-timeout",
-                    startup_timeout,
-                    "--zenoh-config",
-                ])
-                .arg(cfg),
-        )
-    };
-    let est = peer("estimator", configs[1]);
-    let ctl = peer("controller", configs[2]);
-    let limit = Duration::from_secs(120);
-    let (b_ok, b) = wait(bridge, limit, "bridge");
-    let e = wait(est, limit, "estimator");
-    let c = wait(ctl, limit, "controller");
-    (b_ok, b, e, c)
+    match reasons {
+        None => {
+            assert!(results.iter().all(|r| r.0), "{all}");
+            let csv = std::fs::read(out.join("step.csv")).unwrap();
+            assert!(csv == in_process_csv(sc, dir), "{all}");
+        }
+        Some(reasons) => {
+            for (i, text) in reasons {
+                assert!(!results[*i].0, "member {i} got in: {all}");
+                assert!(
+                    results[*i].1.contains(text),
+                    "member {i} does not say `{text}`: {all}"
+                );
+            }
+        }
+    }
 }
 
 fn in_process_csv(sc: &Path, dir: &Path) -> Vec<u8> {
@@ -490,43 +501,22 @@ fn user_password_admits_the_right_peers_and_the_bridge_names_a_wrong_password() 
         serde_json::json!({"transport": {"auth": {"usrpwd": {
             "user": user, "password": password, "dictionary_file": dict.display().to_string()}}}})
     };
-    for (run, password, admitted) in [("pw-ok", "c-secret", true), ("pw-bad", "guess", false)] {
+    let wrong: &[(usize, &str)] = &[
+        (0, "no controller ready"),
+        (
+            0,
+            "authentication (user/password) failed: UsrPwd extension - Recv OpenSyn. Invalid password",
+        ),
+        (2, "no coordinator for run `pw-bad`"),
+    ];
+    for (run, password, reasons) in [("pw-ok", "c-secret", None), ("pw-bad", "guess", Some(wrong))] {
         let ep = format!("tcp/127.0.0.1:{}", free_port());
-        let b = zenoh_config(&dir, &format!("{run}-b"), &ep, None, auth("bridge", "b-secret"));
-        let e = zenoh_config(
-            &dir,
-            &format!("{run}-e"),
-            "tcp/127.0.0.1:0",
-            Some(&ep),
+        let extra = [
+            auth("bridge", "b-secret"),
             auth("estimator", "e-secret"),
-        );
-        let c = zenoh_config(
-            &dir,
-            &format!("{run}-c"),
-            "tcp/127.0.0.1:0",
-            Some(&ep),
             auth("controller", password),
-        );
-        let out = dir.join(run);
-        let (b_ok, b_out, (e_ok, e_out), (c_ok, c_out)) = secured_run(run, &sc, &out, [&b, &e, &c], "6");
-        let all = format!("bridge: {b_out}\nestimator: {e_out}\ncontroller: {c_out}");
-        if admitted {
-            assert!(b_ok && e_ok && c_ok, "{all}");
-            assert!(
-                std::fs::read(out.join("step.csv")).unwrap() == in_process_csv(&sc, &dir),
-                "{all}"
-            );
-        } else {
-            assert!(!b_ok && !c_ok, "a wrong password got in: {all}");
-            assert!(b_out.contains("no controller ready"), "{all}");
-            assert!(
-                b_out.contains(
-                    "authentication (user/password) failed: UsrPwd extension - Recv OpenSyn. Invalid password"
-                ),
-                "the bridge does not say why: {all}"
-            );
-            assert!(c_out.contains("no coordinator for run `pw-bad`"), "{all}");
-        }
+        ];
+        secured_case(&dir, &sc, run, (&ep, "tcp/127.0.0.1:0"), extra, reasons);
     }
 }
 
@@ -575,35 +565,15 @@ fn mutual_tls_admits_certified_peers_and_the_bridge_names_a_missing_certificate(
         }
         serde_json::json!({"transport": {"link": {"tls": t}}})
     };
-    for (run, certified) in [("tls-ok", true), ("tls-bad", false)] {
+    let missing: &[(usize, &str)] = &[
+        (0, "no controller ready"),
+        (0, "TLS handshake failed: peer sent no certificates"),
+        (2, "CertificateRequired"),
+    ];
+    for (run, certified, reasons) in [("tls-ok", true, None), ("tls-bad", false, Some(missing))] {
         let ep = format!("tls/127.0.0.1:{}", free_port());
-        let b = zenoh_config(&dir, &format!("{run}-b"), &ep, None, tls(true));
-        let e = zenoh_config(&dir, &format!("{run}-e"), "tls/127.0.0.1:0", Some(&ep), tls(true));
-        let c = zenoh_config(
-            &dir,
-            &format!("{run}-c"),
-            "tls/127.0.0.1:0",
-            Some(&ep),
-            tls(certified),
-        );
-        let out = dir.join(run);
-        let (b_ok, b_out, (e_ok, e_out), (c_ok, c_out)) = secured_run(run, &sc, &out, [&b, &e, &c], "6");
-        let all = format!("bridge: {b_out}\nestimator: {e_out}\ncontroller: {c_out}");
-        if certified {
-            assert!(b_ok && e_ok && c_ok, "{all}");
-            assert!(
-                std::fs::read(out.join("step.csv")).unwrap() == in_process_csv(&sc, &dir),
-                "{all}"
-            );
-        } else {
-            assert!(!b_ok && !c_ok, "a peer without a certificate got in: {all}");
-            assert!(b_out.contains("no controller ready"), "{all}");
-            assert!(
-                b_out.contains("TLS handshake failed: peer sent no certificates"),
-                "the bridge does not say why: {all}"
-            );
-            assert!(c_out.contains("CertificateRequired"), "{all}");
-        }
+        let extra = [tls(true), tls(true), tls(certified)];
+        secured_case(&dir, &sc, run, (&ep, "tls/127.0.0.1:0"), extra, reasons);
     }
 }
 
@@ -625,39 +595,19 @@ fn an_access_control_list_passes_the_runs_keys_and_refuses_keys_outside_it() {
         "subjects": [{"id": "anyone"}],
         "policies": [{"rules": ["the-run"], "subjects": ["anyone"]}],
     }});
+    let outside: &[(usize, &str)] = &[
+        (0, "access control denied"),
+        (0, "is unauthorized to"),
+        (0, "pida/acl-other/"),
+        (1, "no coordinator for run `acl-other`"),
+        (2, "no coordinator for run `acl-other`"),
+    ];
     // The same list on the bridge for both runs: only acl-ok's keys pass.
-    for (run, allowed) in [("acl-ok", true), ("acl-other", false)] {
+    for (run, reasons) in [("acl-ok", None), ("acl-other", Some(outside))] {
         let ep = format!("tcp/127.0.0.1:{}", free_port());
-        let b = zenoh_config(&dir, &format!("{run}-b"), &ep, None, acl.clone());
         let none = serde_json::json!({});
-        let e = zenoh_config(
-            &dir,
-            &format!("{run}-e"),
-            "tcp/127.0.0.1:0",
-            Some(&ep),
-            none.clone(),
-        );
-        let c = zenoh_config(&dir, &format!("{run}-c"), "tcp/127.0.0.1:0", Some(&ep), none);
-        let out = dir.join(run);
-        let (b_ok, b_out, (e_ok, e_out), (c_ok, c_out)) = secured_run(run, &sc, &out, [&b, &e, &c], "6");
-        let all = format!("bridge: {b_out}\nestimator: {e_out}\ncontroller: {c_out}");
-        if allowed {
-            assert!(b_ok && e_ok && c_ok, "{all}");
-            assert!(
-                std::fs::read(out.join("step.csv")).unwrap() == in_process_csv(&sc, &dir),
-                "{all}"
-            );
-        } else {
-            assert!(
-                !b_ok && !e_ok && !c_ok,
-                "keys outside the list got through: {all}"
-            );
-            assert!(
-                b_out.contains("access control denied") && b_out.contains("is unauthorized to"),
-                "the bridge does not say why: {all}"
-            );
-            assert!(b_out.contains("pida/acl-other/"), "{all}");
-        }
+        let extra = [acl.clone(), none.clone(), none];
+        secured_case(&dir, &sc, run, (&ep, "tcp/127.0.0.1:0"), extra, reasons);
     }
 }
 

@@ -29,6 +29,8 @@ class Peer:
         conf = zenoh.Config()
         conf.insert_json5("mode", '"peer"')
         conf.insert_json5("scouting/multicast/enabled", "false")
+        # Of two peers that find each other by gossip only one connects (see bridge::net).
+        conf.insert_json5("scouting/gossip/autoconnect_strategy", '"greater-zid"')
         conf.insert_json5("connect/endpoints", json.dumps(args.connect))
         # Peers reach each other directly: listen where the others can connect.
         conf.insert_json5("listen/endpoints", json.dumps(args.listen or ["tcp/127.0.0.1:0"]))
