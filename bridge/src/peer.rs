@@ -680,7 +680,10 @@ fn wait_for_end(
                 if n != last.0 {
                     last = (n, Instant::now());
                 }
-                let limit = if n == 0 {
+                // Mid-run silence is a fault; waiting before step 0 (for the start, or in episode
+                // mode for the tuner's next episode) or after step N may take as long as a start.
+                let at = steps.load(Ordering::Acquire);
+                let limit = if at == 0 || at > last_step {
                     opts.startup_timeout
                 } else {
                     opts.timeout
