@@ -6,7 +6,7 @@
 //! encoding is a few percent of a step next to the zenoh hops. Why one key per signal: a key per step
 //! would make zenoh declare a new resource every step; the step index travels in the message.
 
-use controller::{Gains, Setpoint};
+use controller::{ControllerGains, Setpoint};
 use plant::{Measurement, Params};
 use scenario::Scenario;
 use serde::{Deserialize, Serialize};
@@ -160,8 +160,9 @@ pub struct Setup {
     pub scenario: Scenario,
     /// The seed of every draw; components derive their own streams from it.
     pub seed: u64,
-    /// Gains for the controller.
-    pub gains: Gains,
+    /// The controller and its gains: a JSON object tagged by `controller` (`pida`, `cascade`, `se3`)
+    /// with the fields of the gains file (`gains/*.toml`).
+    pub gains: ControllerGains,
     /// The estimator kind asked for (`none`, `kf`, `ekf`, `pf`, `gf`).
     pub estimator: String,
     /// The scenario's effective plant parameters (defaults, overrides and switches applied), for

@@ -42,7 +42,7 @@ fn setup(sc: &Scenario, seed: u64, kind: EstimatorKind) -> Setup {
     Setup {
         scenario: sc.clone(),
         seed,
-        gains: Gains::paper(),
+        gains: Gains::paper().into(),
         estimator: kind.name().into(),
         params: sc.plant_params(),
         initial_state: x0,
@@ -69,7 +69,7 @@ fn make_est(s: &Setup) -> Result<EstimatorSlot, String> {
 }
 
 fn make_ctl(s: &Setup) -> Result<ControllerSlot, String> {
-    Ok(ControllerSlot::new(&s.scenario, &s.gains))
+    Ok(ControllerSlot::new(&s.scenario, &s.gains, s.estimator.parse()?))
 }
 
 /// Runs coordinator + both peers of `run`: coordinator on `cs`, peers on `ps`.
@@ -374,9 +374,15 @@ struct RollKp {
 impl ControllerFactory for RollKp {
     type Component = ControllerSlot;
     fn build(&mut self, setup: &Setup) -> Result<ControllerSlot, String> {
-        let mut g = setup.gains.clone();
+        let Some(mut g) = setup.gains.pida().cloned() else {
+            return Err("this test's controller tunes PIDA gains".into());
+        };
         g.roll.kp = *self.kp.get_or_insert(g.roll.kp);
-        Ok(ControllerSlot::new(&setup.scenario, &g))
+        Ok(ControllerSlot::new(
+            &setup.scenario,
+            &g.into(),
+            setup.estimator.parse()?,
+        ))
     }
     fn parameters(&self) -> Vec<ParamSpec> {
         vec![ParamSpec {

@@ -53,7 +53,7 @@ pub fn estimators(out: &Path) -> Result<()> {
             us_per_step: elapsed / (runs as f64 * 100.0) * 1e6,
         });
     }
-    let gains = Gains::paper();
+    let gains = controller::ControllerGains::Pida(Gains::paper());
     let in_process = crate::lockstep::LockstepArgs {
         transport: crate::lockstep::Transport::InProcess,
         ..Default::default()

@@ -251,13 +251,13 @@ pub fn run(out: &Path) -> Result<()> {
     std::fs::create_dir_all(out)?;
     let exe = std::env::current_exe()?;
     let sc = Scenario::load("spiral")?;
-    let gains = Gains::paper();
+    let gains = controller::ControllerGains::Pida(Gains::paper());
     let work: PathBuf = std::env::temp_dir().join(format!("pida-bench-lockstep-{}", std::process::id()));
     let mut rows = Vec::new();
 
     // In-process loop, for scale.
     let t0 = Instant::now();
-    let mut e = sim::Episode::new(&sc, &gains, sc.seed)?;
+    let mut e = sim::Episode::flying(&sc, &gains, sc.seed, sim::EstimatorKind::None)?;
     e.run(|_| {});
     let direct = t0.elapsed().as_secs_f64();
 

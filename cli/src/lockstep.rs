@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use anyhow::{Context, Result, anyhow, bail};
 use bridge::{CoordinatorOptions, Mapping, PeerOptions, Report, Setup, ZenohOptions};
-use controller::Gains;
+use controller::ControllerGains;
 use scenario::Scenario;
 use sim::{ControllerSlot, EstimatorKind, EstimatorSlot, Sample};
 
@@ -161,7 +161,7 @@ pub fn packaged_fmu() -> Result<PathBuf> {
 }
 
 /// The run's setup as the coordinator hands it to the peers.
-pub fn setup(scenario: &Scenario, gains: &Gains, seed: u64, estimator: EstimatorKind) -> Setup {
+pub fn setup(scenario: &Scenario, gains: &ControllerGains, seed: u64, estimator: EstimatorKind) -> Setup {
     Setup {
         scenario: scenario.clone(),
         seed,
@@ -186,39 +186,43 @@ pub fn make_estimator(s: &Setup) -> Result<EstimatorSlot, String> {
 
 /// Our controller for a run's setup.
 pub fn make_controller(s: &Setup) -> Result<ControllerSlot, String> {
-    Ok(ControllerSlot::new(&s.scenario, &s.gains))
+    Ok(ControllerSlot::new(&s.scenario, &s.gains, s.estimator.parse()?))
 }
 
-/// Our PIDA controller as a tunable peer: its 20 parameters are the tuner's variables
-/// (`roll.kp` … `altitude.tf`), within `bounds`; it starts from the run's gains.
-pub struct PidaFactory {
+/// Our controller (any of the line-up) as a tunable peer: its parameters are the tuner's variables
+/// (PIDA: `roll.kp` … `altitude.tf` within `bounds`; cascade and SE(3): their built-in tables); it
+/// flies the run's gains, or `chosen` when the peer was started with its own controller.
+pub struct LineupFactory {
     bounds: sim::tuning::Bounds,
-    gains: Option<Gains>,
+    gains: Option<ControllerGains>,
 }
 
-impl PidaFactory {
-    /// Parameters bounded by `bounds`.
-    pub fn new(bounds: sim::tuning::Bounds) -> Self {
-        Self { bounds, gains: None }
+impl LineupFactory {
+    /// PIDA parameters bounded by `bounds`; `chosen` replaces the run's gains.
+    pub fn new(bounds: sim::tuning::Bounds, chosen: Option<ControllerGains>) -> Self {
+        Self {
+            bounds,
+            gains: chosen,
+        }
     }
 }
 
-impl bridge::ControllerFactory for PidaFactory {
+impl bridge::ControllerFactory for LineupFactory {
     type Component = ControllerSlot;
 
     fn build(&mut self, setup: &Setup) -> Result<ControllerSlot, String> {
         let g = self.gains.get_or_insert_with(|| setup.gains.clone());
-        Ok(ControllerSlot::new(&setup.scenario, g))
+        Ok(ControllerSlot::new(&setup.scenario, g, setup.estimator.parse()?))
     }
 
     fn parameters(&self) -> Vec<bridge::protocol::ParamSpec> {
         let Some(g) = &self.gains else {
             return Vec::new();
         };
-        let (lo, hi) = self.bounds.vectors();
-        sim::tuning::variable_names()
+        let (lo, hi) = sim::tuning::bounds_of(g.kind(), &self.bounds);
+        sim::tuning::names_of(g)
             .into_iter()
-            .zip(sim::tuning::to_vector(g))
+            .zip(sim::tuning::values_of(g))
             .zip(lo.into_iter().zip(hi))
             .map(|((name, value), (lo, hi))| bridge::protocol::ParamSpec { name, value, lo, hi })
             .collect()
@@ -228,13 +232,14 @@ impl bridge::ControllerFactory for PidaFactory {
         let Some(g) = &self.gains else {
             return Err("no gains yet".into());
         };
-        let mut x = sim::tuning::to_vector(g);
-        let names = sim::tuning::variable_names();
-        let (lo, hi) = self.bounds.vectors();
+        let mut x = sim::tuning::values_of(g);
+        let names = sim::tuning::names_of(g);
+        let (lo, hi) = sim::tuning::bounds_of(g.kind(), &self.bounds);
         for (name, v) in values {
             let i = names.iter().position(|n| n == name).ok_or_else(|| {
                 format!(
-                    "no parameter `{name}` (the PIDA controller has {})",
+                    "no parameter `{name}` (the {} controller has {})",
+                    g.kind().name(),
                     names.join(", ")
                 )
             })?;
@@ -243,7 +248,7 @@ impl bridge::ControllerFactory for PidaFactory {
             }
             x[i] = *v;
         }
-        let new = sim::tuning::from_vector(g, &x);
+        let new = sim::tuning::with_values(g, &x);
         new.validate("parameters").map_err(|e| e.to_string())?;
         self.gains = Some(new);
         Ok(())
@@ -310,7 +315,7 @@ fn coordinate(
 /// report and, for local peers, the estimator's mean time per update, µs.
 pub fn fly_zenoh(
     scenario: &Scenario,
-    gains: &Gains,
+    gains: &ControllerGains,
     seed: u64,
     estimator: EstimatorKind,
     args: &LockstepArgs,
@@ -365,7 +370,7 @@ pub fn fly_zenoh(
 pub enum PeerRole {
     /// The estimator the run's setup asks for (none, kf, ekf, pf, gf).
     Estimator,
-    /// The PIDA controller with the run's gains.
+    /// Our controller: the run's (controller and gains), or the one chosen with --controller/--gains.
     Controller,
 }
 
@@ -387,9 +392,15 @@ pub struct PeerArgs {
     /// Longest wait for the coordinator, s.
     #[arg(long, default_value_t = 30.0)]
     pub startup_timeout: f64,
-    /// Bounds of the controller's tunable parameters (default: the shipped gains/bounds.toml).
+    /// Bounds of the PIDA controller's tunable parameters (default: the shipped gains/bounds.toml).
     #[arg(long, value_name = "FILE")]
     pub bounds: Option<PathBuf>,
+    /// Fly this controller (pida, cascade, se3) with its shipped gains instead of the run's.
+    #[arg(long)]
+    pub controller: Option<controller::ControllerKind>,
+    /// Fly these gains (any controller's file) instead of the run's.
+    #[arg(long, value_name = "FILE")]
+    pub gains: Option<PathBuf>,
     /// zenoh configuration.
     #[command(flatten)]
     pub zenoh: ZenohArgs,
@@ -429,7 +440,11 @@ pub fn peer(a: &PeerArgs) -> Result<()> {
     let report = match a.role {
         PeerRole::Estimator => bridge::serve_estimator(&session, &opts, make_estimator)?,
         PeerRole::Controller => {
-            let factory = PidaFactory::new(load_bounds(a.bounds.as_deref())?);
+            let chosen = match (a.controller, &a.gains) {
+                (None, None) => None,
+                (kind, path) => Some(crate::load_controller(kind, path.as_deref())?.0),
+            };
+            let factory = LineupFactory::new(load_bounds(a.bounds.as_deref())?, chosen);
             bridge::serve_tunable_controller(&session, &opts, factory)?
         }
     };
@@ -479,7 +494,7 @@ pub fn replay(a: &ReplayArgs) -> Result<()> {
     }
     let mut setup = rec.header.setup.clone();
     if let Some(g) = &a.gains {
-        setup.gains = crate::load_gains(Some(g))?.0;
+        setup.gains = crate::load_controller(None, Some(g))?.0;
     }
     if let Some(e) = a.estimator {
         setup.estimator = e.name().to_owned();

@@ -19,7 +19,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
-use controller::Gains;
+use controller::{ControllerGains, ControllerKind, Gains};
 use scenario::{BUILTIN, Scenario};
 use sim::EstimatorKind;
 use sim::report::RunMetrics;
@@ -60,9 +60,12 @@ enum Command {
     /// Linearise about hover (or a state file), and report closed-loop eigenvalues, per-channel margins
     /// and the Lyapunov certificate AᵀP + PA = −I.
     Stability {
-        /// Gains file (default: the shipped gains/paper.toml).
+        /// Gains file of any controller (default: the shipped gains of --controller).
         #[arg(long)]
         gains: Option<PathBuf>,
+        /// The controller: pida (default, the paper's gains), cascade, se3.
+        #[arg(long)]
+        controller: Option<ControllerKind>,
         /// `hover` (50 m, level) or a TOML file with an `[initial]`-style state (position, altitude,
         /// attitude_deg, body_velocity, body_rates).
         #[arg(long, default_value = "hover")]
@@ -78,9 +81,12 @@ enum Command {
         /// Fly all four built-in experiments.
         #[arg(long)]
         all: bool,
-        /// Gains file (default: the shipped gains/paper.toml).
+        /// Gains file of any controller (default: the shipped gains of --controller).
         #[arg(long)]
         gains: Option<PathBuf>,
+        /// The controller: pida (default, with the paper's gains), cascade, se3.
+        #[arg(long)]
+        controller: Option<ControllerKind>,
         /// Seed for every random draw (default: the scenario's own seed).
         #[arg(long)]
         seed: Option<u64>,
@@ -99,9 +105,12 @@ enum Command {
     Bridge {
         /// Scenario name or file.
         scenario: String,
-        /// Gains file handed to the controller (default: gains/paper.toml).
+        /// Gains file handed to the controller (default: the shipped gains of --controller).
         #[arg(long)]
         gains: Option<PathBuf>,
+        /// The controller the run asks for: pida (default, the paper's gains), cascade, se3.
+        #[arg(long)]
+        controller: Option<ControllerKind>,
         /// Seed for every random draw (default: the scenario's own seed).
         #[arg(long)]
         seed: Option<u64>,
@@ -176,15 +185,39 @@ fn main() -> std::process::ExitCode {
     }
 }
 
-pub(crate) fn load_gains(path: Option<&Path>) -> Result<(Gains, String)> {
+/// The controller and gains a command flies: a gains file (of any controller: its `controller` key
+/// says which), or the shipped gains of `kind` (default PIDA with the paper's gains). Both given:
+/// the file must be for that controller. Returns them with a label for output names.
+pub(crate) fn load_controller(
+    kind: Option<ControllerKind>,
+    path: Option<&Path>,
+) -> Result<(ControllerGains, String)> {
     match path {
-        None => Ok((Gains::paper(), "paper".to_owned())),
+        None => {
+            let kind = kind.unwrap_or_default();
+            let label = match kind {
+                ControllerKind::Pida => "paper".to_owned(),
+                k => k.name().to_owned(),
+            };
+            Ok((ControllerGains::shipped(kind), label))
+        }
         Some(p) => {
             let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
             let label = p
                 .file_stem()
                 .map_or_else(|| "gains".into(), |s| s.to_string_lossy().into_owned());
-            Ok((Gains::from_toml_str(&text, &p.display().to_string())?, label))
+            let g = ControllerGains::from_toml_str(&text, &p.display().to_string())?;
+            if let Some(k) = kind
+                && k != g.kind()
+            {
+                bail!(
+                    "--controller {} but {} holds gains of controller `{}`",
+                    k.name(),
+                    p.display(),
+                    g.kind().name()
+                );
+            }
+            Ok((g, label))
         }
     }
 }
@@ -192,7 +225,7 @@ pub(crate) fn load_gains(path: Option<&Path>) -> Result<(Gains, String)> {
 fn run_cli(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Paper { out, seed, lockstep } => {
-            let (gains, label) = load_gains(None)?;
+            let (gains, label) = load_controller(None, None)?;
             let all: Vec<String> = BUILTIN.iter().map(|(n, _)| (*n).to_owned()).collect();
             let mut metrics = fly_many(&all, &gains, &label, seed, &out, EstimatorKind::None, &lockstep)?;
             let closed: Vec<String> = vec!["step".into(), "spiral".into()];
@@ -232,7 +265,7 @@ fn run_cli(cli: Cli) -> Result<()> {
             // The paper's literal law (derivative and acceleration on the error) against ours.
             let step = Scenario::load("step")?;
             let seed_step = seed.unwrap_or(step.seed);
-            let literal_gains = Gains::paper_literal();
+            let literal_gains = ControllerGains::Pida(Gains::paper_literal());
             let ours =
                 run::fly(&step, &gains, &label, seed_step, EstimatorKind::None, &lockstep)?.complete()?;
             let literal = run::fly(
@@ -262,8 +295,13 @@ fn run_cli(cli: Cli) -> Result<()> {
             }
             println!("results written to {}", out.display());
         }
-        Command::Stability { gains, at, out } => {
-            let (gains, _) = load_gains(gains.as_deref())?;
+        Command::Stability {
+            gains,
+            controller,
+            at,
+            out,
+        } => {
+            let (gains, _) = load_controller(controller, gains.as_deref())?;
             stability::run(&gains, &at, &out)?;
         }
         Command::Fmu { lib, out } => {
@@ -298,13 +336,14 @@ fn run_cli(cli: Cli) -> Result<()> {
         Command::Bridge {
             scenario,
             gains,
+            controller,
             seed,
             estimator,
             out,
             mut lockstep,
             episodes,
         } => {
-            let (gains, label) = load_gains(gains.as_deref())?;
+            let (gains, label) = load_controller(controller, gains.as_deref())?;
             if lockstep.run_id.is_none() {
                 bail!("pida bridge needs --run-id: the peers join by it");
             }
@@ -323,12 +362,13 @@ fn run_cli(cli: Cli) -> Result<()> {
             scenarios,
             all,
             gains,
+            controller,
             seed,
             estimator,
             out,
             lockstep,
         } => {
-            let (gains, label) = load_gains(gains.as_deref())?;
+            let (gains, label) = load_controller(controller, gains.as_deref())?;
             let names: Vec<String> = if all {
                 BUILTIN.iter().map(|(n, _)| (*n).to_owned()).collect()
             } else if scenarios.is_empty() {
@@ -347,7 +387,7 @@ fn run_cli(cli: Cli) -> Result<()> {
 /// Loads every scenario first (so a bad file fails before anything is written), then flies each.
 fn fly_many(
     names: &[String],
-    gains: &Gains,
+    gains: &ControllerGains,
     label: &str,
     seed: Option<u64>,
     out: &Path,

@@ -7,7 +7,7 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 use bridge::RunOutcome;
-use controller::Gains;
+use controller::ControllerGains;
 use plant::STATE_NAMES;
 use scenario::Scenario;
 use sim::report::{RunMetrics, metrics};
@@ -56,7 +56,7 @@ impl Flight {
 /// Flies `scenario` with `gains`, `seed` and `estimator` in the slot, over `transport`.
 pub fn fly(
     scenario: &Scenario,
-    gains: &Gains,
+    gains: &ControllerGains,
     label: &str,
     seed: u64,
     estimator: EstimatorKind,
@@ -65,7 +65,7 @@ pub fn fly(
     let mut samples = Vec::with_capacity(scenario.steps() as usize + 1);
     let (end, us, report) = match lockstep.transport {
         Transport::InProcess => {
-            let mut episode = Episode::with_estimator(scenario, gains, seed, estimator)?;
+            let mut episode = Episode::flying(scenario, gains, seed, estimator)?;
             let end = match episode.run(|s| samples.push(*s)) {
                 Outcome::Completed => End::Completed,
                 Outcome::Stopped { t, reason } => End::Stopped {
@@ -93,7 +93,7 @@ pub fn fly(
             }
         }
     };
-    let mut metrics = metrics(scenario, gains, label, seed, &samples);
+    let mut metrics = metrics(scenario, label, seed, &samples);
     metrics.estimator_us_per_update = us;
     Ok(Flight {
         samples,

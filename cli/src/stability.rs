@@ -4,7 +4,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use anyhow::{Context, Result};
-use controller::Gains;
+use controller::ControllerGains;
 use plant::{Params, State};
 use sim::stability::{NoCertificate, Pole, analyse};
 
@@ -36,9 +36,13 @@ fn pole_rows(s: &mut String, poles: &[Pole]) {
 }
 
 /// Runs the analysis, prints the tables and writes `<out>/stability.json`.
-pub fn run(gains: &Gains, at: &str, out: &Path) -> Result<()> {
+pub fn run(gains: &ControllerGains, at: &str, out: &Path) -> Result<()> {
     let params = Params::default();
     let state = state_at(at)?;
+    let gains = match gains {
+        ControllerGains::Pida(g) => g,
+        other => return run_sampled(other, &params, &state, at, out),
+    };
     let r = analyse(&params, gains, &state)?;
     let mut s = String::new();
     let _ = writeln!(s, "# Stability at {at}\n");
@@ -115,5 +119,38 @@ pub fn run(gains: &Gains, at: &str, out: &Path) -> Result<()> {
     std::fs::write(&json, serde_json::to_string_pretty(&r)?)
         .with_context(|| format!("writing {}", json.display()))?;
     println!("written: {}", json.display());
+    Ok(())
+}
+
+/// The sampled-loop analysis of any controller (the cascade and SE(3) laws have no analytic
+/// linearisation here): eigenvalues of the one-period map, as s = ln(z)/h.
+fn run_sampled(gains: &ControllerGains, params: &Params, state: &State, at: &str, out: &Path) -> Result<()> {
+    let h = 1e-3;
+    let r = sim::stability::sampled_loop(params, gains, state, h)?;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "# Stability of the {} controller at {at} (sampled loop, h = {h} s, {} states; {} numbers of the controller's memory never reach the plant and are left out)\n",
+        r.controller, r.dimension, r.dropped
+    );
+    let _ = writeln!(
+        s,
+        "Spectral radius of the one-period map: {:.9} ({}).\n",
+        r.spectral_radius,
+        if r.spectral_radius < 1.0 {
+            "stable: every eigenvalue inside the unit circle"
+        } else {
+            "NOT asymptotically stable"
+        }
+    );
+    s.push_str("## Closed-loop poles, s = ln(z)/h\n\n");
+    pole_rows(&mut s, &r.poles);
+    print!("{s}");
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let f = out.join("stability.json");
+    let tmp = f.with_extension("json.tmp");
+    std::fs::write(&tmp, serde_json::to_string_pretty(&r)?)
+        .with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, &f).with_context(|| format!("writing {}", f.display()))?;
     Ok(())
 }

@@ -6,21 +6,28 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::{Context, Result, bail};
+use controller::{ControllerGains, ControllerKind};
 use indicatif::{ProgressBar, ProgressStyle};
 use scenario::{Reference, Scenario};
 use serde::{Deserialize, Serialize};
 use sim::EstimatorKind;
-use sim::tuning::{Bounds, TuningProblem, from_vector, to_vector, variable_names};
+use sim::tuning::{Bounds, Provenance, TuningProblem, Weights, names_of, values_of, with_values};
 use tuner::objective::ObjectiveKind;
 use tuner::{Objective, Sdsa, SdsaConfig};
 
 /// A tuning problem as it travels to `pida worker`s.
 #[derive(Serialize, Deserialize)]
 pub struct ProblemSpec {
-    /// The step scenario.
+    /// The first scenario.
     pub scenario: Scenario,
+    /// More scenarios.
+    #[serde(default)]
+    pub extra: Vec<Scenario>,
+    /// Their weights.
+    #[serde(default)]
+    pub weights: Weights,
     /// Gains the vector is applied to.
-    pub base: controller::Gains,
+    pub base: ControllerGains,
     /// Variable bounds.
     pub bounds: Bounds,
     /// Objective.
@@ -33,6 +40,8 @@ impl ProblemSpec {
     fn of(p: &TuningProblem) -> Self {
         Self {
             scenario: p.scenario.clone(),
+            extra: p.extra.clone(),
+            weights: p.weights,
             base: p.base.clone(),
             bounds: p.bounds.clone(),
             kind: p.kind,
@@ -45,6 +54,8 @@ impl ProblemSpec {
         Ok(TuningProblem {
             estimator: self.estimator.parse()?,
             scenario: self.scenario,
+            extra: self.extra,
+            weights: self.weights,
             base: self.base,
             bounds: self.bounds,
             kind: self.kind,
@@ -107,6 +118,7 @@ pub fn worker(a: &WorkerArgs) -> Result<()> {
         let spec: ProblemSpec =
             serde_json::from_value(problem.clone()).map_err(|e| format!("problem: {e}"))?;
         let p = spec.problem()?;
+        p.base.validate("problem").map_err(|e| e.to_string())?;
         if x.len() != p.dim() {
             return Err(format!("a point of {} values for {} variables", x.len(), p.dim()));
         }
@@ -120,6 +132,8 @@ pub fn worker(a: &WorkerArgs) -> Result<()> {
 #[derive(Serialize, Deserialize)]
 struct Checkpoint {
     scenario: String,
+    #[serde(default)]
+    controller: ControllerKind,
     objective: ObjectiveKind,
     estimator: String,
     seed: u64,
@@ -131,8 +145,20 @@ struct Checkpoint {
 /// The options of one tuning run (the `pida tune` arguments).
 #[derive(clap::Args)]
 pub struct TuneArgs {
-    /// Scenario name or file (its reference must be a step).
-    pub scenario: String,
+    /// Scenario name or file, or several separated by commas (e.g. `step,spiral`): the costs are
+    /// summed (the step objective on steps, position RMSE on trajectories, a saturation penalty on
+    /// both; see --weights).
+    #[arg(value_delimiter = ',')]
+    pub scenario: Vec<String>,
+    /// More scenarios (the same as listing them in the first argument).
+    #[arg(long, value_delimiter = ',')]
+    pub scenarios: Vec<String>,
+    /// The controller to tune: pida (default), cascade, se3 (start gains: --gains, or its shipped ones).
+    #[arg(long)]
+    pub controller: Option<ControllerKind>,
+    /// Weights of the scenarios' costs (default: the shipped gains/weights.toml).
+    #[arg(long, value_name = "FILE")]
+    pub weights: Option<PathBuf>,
     /// SDSA iterations (the paper's i_max).
     #[arg(long, default_value_t = 979)]
     pub iters: usize,
@@ -226,6 +252,18 @@ fn write_checkpoint(path: &Path, c: &Checkpoint) -> Result<()> {
     Ok(())
 }
 
+/// The weights file, or the shipped one.
+pub fn load_weights(path: Option<&Path>) -> Result<Weights> {
+    match path {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            Weights::from_toml_str(&text, &p.display().to_string()).map_err(anyhow::Error::msg)
+        }
+        None => Weights::from_toml_str(sim::tuning::DEFAULT_WEIGHTS, "gains/weights.toml")
+            .map_err(anyhow::Error::msg),
+    }
+}
+
 /// Runs the tuning.
 pub fn run(a: TuneArgs) -> Result<()> {
     // First of all, so that Ctrl-C during the set-up also ends cleanly.
@@ -235,22 +273,48 @@ pub fn run(a: TuneArgs) -> Result<()> {
         // A second handler cannot be installed in one process; the error only means it exists already.
         let _ = ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst));
     }
-    let scenario = Scenario::load(&a.scenario)?;
-    if !matches!(scenario.reference, Reference::Step { .. }) {
-        bail!(
-            "scenario `{}` has no step reference: the tuning objective is defined on step responses",
-            scenario.name
-        );
+    let names: Vec<&String> = a.scenario.iter().chain(&a.scenarios).collect();
+    let Some((first, more)) = names.split_first() else {
+        bail!("name a scenario to tune on (e.g. `step`, or `step,spiral`)");
+    };
+    let scenario = Scenario::load(first)?;
+    let extra = more
+        .iter()
+        .map(|n| Scenario::load(n))
+        .collect::<Result<Vec<_>, _>>()?;
+    for sc in std::iter::once(&scenario).chain(&extra) {
+        if sc.control == scenario::Control::None {
+            bail!(
+                "scenario `{}` flies without a controller: there is nothing to tune",
+                sc.name
+            );
+        }
     }
+    let weights = load_weights(a.weights.as_deref())?;
     let bounds = crate::lockstep::load_bounds(a.bounds.as_deref())?;
-    let (start_gains, label) = crate::load_gains(a.gains.as_deref())?;
+    let (start_gains, label) = crate::load_controller(a.controller, a.gains.as_deref())?;
     if a.transport == crate::lockstep::Transport::Zenoh {
+        if !extra.is_empty() {
+            bail!("--transport zenoh tunes on one scenario (episodes of one run); fly several in process");
+        }
+        if !matches!(scenario.reference, Reference::Step { .. }) {
+            bail!(
+                "--transport zenoh scores step responses; `{}` has no step",
+                scenario.name
+            );
+        }
         return crate::tune_zenoh::run(&a, &scenario, bounds, &start_gains, &stop);
     }
+    let scenario_list: Vec<String> = std::iter::once(&scenario)
+        .chain(&extra)
+        .map(|s| s.name.clone())
+        .collect();
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let ckpt_path = a.out.join("checkpoint.json");
     let problem = TuningProblem {
         scenario: scenario.clone(),
+        extra: extra.clone(),
+        weights,
         base: start_gains.clone(),
         bounds: bounds.clone(),
         kind: a.objective,
@@ -262,7 +326,8 @@ pub fn run(a: TuneArgs) -> Result<()> {
             .with_context(|| format!("--resume: no checkpoint at {}", ckpt_path.display()))?;
         let c: Checkpoint = serde_json::from_slice(&bytes)
             .with_context(|| format!("{}: not a tuning checkpoint", ckpt_path.display()))?;
-        if c.scenario != scenario.name
+        if c.scenario != scenario_list.join(",")
+            || c.controller != start_gains.kind()
             || c.objective != a.objective
             || c.estimator != a.estimator.name()
             || c.seed != a.seed
@@ -285,7 +350,7 @@ pub fn run(a: TuneArgs) -> Result<()> {
         s.set_max_iterations(a.iters);
         s
     } else {
-        let x0: Vec<f64> = to_vector(&start_gains)
+        let x0: Vec<f64> = values_of(&start_gains)
             .iter()
             .zip(lo.iter().zip(&hi))
             .map(|(v, (l, h))| v.clamp(*l, *h))
@@ -305,7 +370,8 @@ pub fn run(a: TuneArgs) -> Result<()> {
     let started = std::time::Instant::now();
     let evals_before = sdsa.evaluations;
     let checkpoint = |s: &Sdsa| Checkpoint {
-        scenario: scenario.name.clone(),
+        scenario: scenario_list.join(","),
+        controller: start_gains.kind(),
         objective: a.objective,
         estimator: a.estimator.name().to_owned(),
         seed: a.seed,
@@ -382,19 +448,42 @@ pub fn run(a: TuneArgs) -> Result<()> {
 
     // Outputs: gains, convergence, before/after.
     let (best_x, best_f) = sdsa.best();
-    let tuned = from_vector(&start_gains, best_x);
+    let tuned = with_values(&start_gains, best_x);
     let gains_path = a.out.join("tuned.toml");
-    let mut text = format!(
-        "# Tuned by `pida tune {}` (SDSA, {} iterations, {} evaluations, seed {}, objective {:?}, estimator {}).\n# Best objective {best_f}.\n",
-        scenario.name,
+    // The recorded objective is the tuned gains' cost on a fixed seed (the first scenario's), so that
+    // anyone can re-evaluate it: SDSA's own best value was drawn on that candidate's episode seed.
+    let eval_seed = scenario.seed;
+    let objective = problem.cost(&tuned, eval_seed);
+    let provenance = Provenance {
+        command: std::env::args()
+            .skip(1)
+            .map(|s| if s.contains(' ') { format!("'{s}'") } else { s })
+            .collect::<Vec<_>>()
+            .join(" "),
+        controller: tuned.kind().name().to_owned(),
+        scenarios: scenario_list.clone(),
+        estimator: a.estimator.name().to_owned(),
+        objective_kind: a.objective,
+        weights: problem.weights,
+        tuning_seed: a.seed,
+        iterations: sdsa.iteration as u64,
+        evaluations: sdsa.evaluations as u64,
+        best_found: best_f,
+        evaluation_seed: eval_seed,
+        objective,
+    };
+    let text = format!(
+        "# Tuned by `pida {}` (SDSA, {} iterations, {} evaluations, seed {}).\n# Objective on seed {eval_seed}: {objective} (SDSA's best, on its own episode seed: {best_f}).\n{}\n{}",
+        provenance.command,
         sdsa.iteration,
         sdsa.evaluations,
         a.seed,
-        a.objective,
-        a.estimator.name()
+        tuned.to_toml_string(),
+        provenance.to_toml_string()
     );
-    text.push_str(&tuned.to_toml_string());
-    std::fs::write(&gains_path, text).with_context(|| format!("writing {}", gains_path.display()))?;
+    let tmp = gains_path.with_extension("toml.tmp");
+    std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, &gains_path).with_context(|| format!("writing {}", gains_path.display()))?;
     let mut csv = String::from("iteration,best objective\n");
     for (i, v) in sdsa.history_iteration.iter().enumerate() {
         let _ = writeln!(csv, "{},{v}", i + 1);
@@ -444,9 +533,9 @@ pub fn run(a: TuneArgs) -> Result<()> {
     let mut table =
         format!("Objective on the scenario's own seed: {label} {f_before:.4}, tuned {f_after:.4}\n\n");
     table.push_str(&crate::run::metrics_table(&[&before.metrics, &after.metrics]));
-    let names = variable_names();
+    let names = names_of(&start_gains);
     table.push_str("\n| variable | before | tuned |\n|---|---|---|\n");
-    for ((n, b), t) in names.iter().zip(to_vector(&start_gains)).zip(best_x) {
+    for ((n, b), t) in names.iter().zip(values_of(&start_gains)).zip(best_x) {
         let _ = writeln!(table, "| {n} | {b} | {t} |");
     }
     println!("{table}");

@@ -18,13 +18,13 @@ use anyhow::{Context, Result, anyhow, bail};
 use bridge::protocol::ParamSpec;
 use bridge::tuning::Tuner;
 use bridge::{CoordinatorOptions, PeerOptions};
-use controller::Gains;
+use controller::ControllerGains;
 use plant::{State, StateVector};
 use scenario::Scenario;
-use sim::tuning::{Bounds, StepTrace, TuningProblem, from_vector, variable_names};
+use sim::tuning::{Bounds, StepTrace, TuningProblem, names_of, with_values};
 use tuner::{Objective, Sdsa, SdsaConfig};
 
-use crate::lockstep::{LockstepArgs, PidaFactory, make_estimator, secs};
+use crate::lockstep::{LineupFactory, LockstepArgs, make_estimator, secs};
 use crate::tune::TuneArgs;
 
 /// The controller peer's parameters as an objective: one lockstep episode per evaluation.
@@ -118,7 +118,7 @@ pub fn run(
     a: &TuneArgs,
     scenario: &Scenario,
     bounds: Bounds,
-    start: &Gains,
+    start: &ControllerGains,
     stop: &AtomicBool,
 ) -> Result<()> {
     if a.workers.is_some() || a.resume {
@@ -194,7 +194,7 @@ pub fn run(
         });
         let ctl = (!a.external_controller).then(|| {
             let (s, o, b) = (session.clone(), popts.clone(), bounds.clone());
-            scope.spawn(move || bridge::serve_tunable_controller(&s, &o, PidaFactory::new(b)))
+            scope.spawn(move || bridge::serve_tunable_controller(&s, &o, LineupFactory::new(b, None)))
         });
         let found = search(&session, &topts, episode_timeout, scenario, a, stop);
         if found.is_err() {
@@ -272,6 +272,8 @@ fn search(
     }
     let problem = TuningProblem {
         scenario: setup.scenario.clone(),
+        extra: Vec::new(),
+        weights: crate::tune::load_weights(a.weights.as_deref())?,
         base: setup.gains.clone(),
         bounds: crate::lockstep::load_bounds(a.bounds.as_deref())?,
         kind: a.objective,
@@ -365,6 +367,8 @@ fn search(
         secs: started.elapsed().as_secs_f64(),
         problem: TuningProblem {
             scenario: problem.scenario.clone(),
+            extra: Vec::new(),
+            weights: problem.weights,
             base: problem.base.clone(),
             bounds: problem.bounds.clone(),
             kind: problem.kind,
@@ -374,7 +378,12 @@ fn search(
     })
 }
 
-fn write_outputs(a: &TuneArgs, start: &Gains, f: &Found, report: Option<&bridge::Report>) -> Result<()> {
+fn write_outputs(
+    a: &TuneArgs,
+    start: &ControllerGains,
+    f: &Found,
+    report: Option<&bridge::Report>,
+) -> Result<()> {
     let (problem, scenario) = (&f.problem, &f.problem.scenario);
     let tuned: BTreeMap<&str, f64> = f
         .specs
@@ -413,8 +422,8 @@ fn write_outputs(a: &TuneArgs, start: &Gains, f: &Found, report: Option<&bridge:
     // Our PIDA controller: the tuned gains as a gains file, and the in-process objective of the same
     // gains on the same seed, which must be the same number.
     let names: Vec<&str> = f.specs.iter().map(|s| s.name.as_str()).collect();
-    if names == variable_names().iter().map(String::as_str).collect::<Vec<_>>() {
-        let gains = from_vector(start, &f.best);
+    if names == names_of(start).iter().map(String::as_str).collect::<Vec<_>>() {
+        let gains = with_values(start, &f.best);
         let text = format!(
             "# Tuned by `pida tune {} --transport zenoh` (SDSA, {} iterations, seed {}, objective {:?}, estimator {}).\n# Best objective {}.\n{}",
             scenario.name,

@@ -96,6 +96,15 @@ pub struct Limits {
     /// collective, and a saturated yaw channel at full authority leaves the altitude channel no
     /// thrust range at all (with the paper's c the yaw channel saturates for most of a 30° step).
     pub yaw: f64,
+    /// Share of the yaw room the mixer has left beside roll, pitch and the collective at this step
+    /// that the yaw channel may use, in (0, 1]. Default 0.9: the yaw demand then never makes the
+    /// mixer cut, and the margin absorbs the room's own jitter under sensor noise.
+    #[serde(default = "default_yaw_room")]
+    pub yaw_room: f64,
+}
+
+fn default_yaw_room() -> f64 {
+    0.9
 }
 
 impl Default for Limits {
@@ -103,6 +112,7 @@ impl Default for Limits {
         Self {
             roll_pitch: 1.0,
             yaw: 0.5,
+            yaw_room: default_yaw_room(),
         }
     }
 }
@@ -210,6 +220,7 @@ impl Gains {
         for (k, v) in [
             ("limits.roll_pitch", self.limits.roll_pitch),
             ("limits.yaw", self.limits.yaw),
+            ("limits.yaw_room", self.limits.yaw_room),
         ] {
             if !(v.is_finite() && v > 0.0 && v <= 1.0) {
                 return Err(bad(k.into(), v, "must be in (0, 1]"));

@@ -20,6 +20,10 @@ pub struct Setpoint {
     /// North and east acceleration of the trajectory, m/s², fed forward by the position loop (which
     /// otherwise lags a curving path by its own bandwidth).
     pub acceleration: Option<[f64; 2]>,
+    /// North, east and climb (up) velocity of the trajectory, m/s, fed forward by the cascade and
+    /// SE(3) controllers. Absent from older messages (then read as none).
+    #[serde(default)]
+    pub velocity: Option<[f64; 3]>,
 }
 
 /// One step's output.
@@ -59,6 +63,10 @@ pub struct Controller {
     mass: f64,
     gravity: f64,
     max_total_thrust: f64,
+    /// Fixed yaw torque limit (limits.yaw of the hover authority), N·m.
+    yaw_limit: f64,
+    /// Share of the yaw room left by roll, pitch and the collective that yaw may take.
+    yaw_fraction: f64,
 }
 
 /// Wraps an angle to (−π, π].
@@ -81,6 +89,7 @@ impl Controller {
         roll.set_limits(-rp, rp);
         pitch.set_limits(-rp, rp);
         yaw.set_limits(-yw, yw);
+        let yaw_limit = yw;
         let tilt_limit = gains.position.tilt_limit_deg.to_radians();
         let a_max = params.gravity * tilt_limit.tan();
         let pos = gains.position.channel();
@@ -101,6 +110,8 @@ impl Controller {
             mass: params.mass,
             gravity: params.gravity,
             max_total_thrust: 4.0 * params.max_thrust,
+            yaw_limit,
+            yaw_fraction: gains.limits.yaw_room,
         }
     }
 
@@ -166,7 +177,6 @@ impl Controller {
         }
         let roll = self.roll.update(att_ref[0], phi, h);
         let pitch = self.pitch.update(att_ref[1], theta, h);
-        let yaw = self.yaw.update_with_error(wrap_angle(att_ref[2] - psi), psi, h);
         // Hover and tilt feed-forward; the tilt factor is capped at 60° so a tumbling estimate cannot
         // demand unbounded thrust.
         let tilt = (phi.cos() * theta.cos()).max(0.5);
@@ -174,6 +184,16 @@ impl Controller {
         self.altitude.set_limits(-ff, self.max_total_thrust - ff);
         let alt = self.altitude.update(sp.altitude, est.altitude(), h);
         let total = ff + alt.u;
+        // Yaw asks for at most its share of what fits beside roll, pitch and the collective, so a
+        // yaw demand beyond the rotors' range is the channel's own limit (and its anti-windup), not
+        // a cut by the mixer.
+        let room_up = self.mixer.yaw_room(roll.u, pitch.u, 1.0, total);
+        let room_down = self.mixer.yaw_room(roll.u, pitch.u, -1.0, total);
+        self.yaw.set_limits(
+            -(self.yaw_fraction * room_down).min(self.yaw_limit),
+            (self.yaw_fraction * room_up).min(self.yaw_limit),
+        );
+        let yaw = self.yaw.update_with_error(wrap_angle(att_ref[2] - psi), psi, h);
         let mixed = self.mixer.mix(roll.u, pitch.u, yaw.u, total);
         if mixed.saturated {
             // Anti-windup on what the rotors really deliver.

@@ -11,12 +11,21 @@
 //! behind a zenoh peer.
 #![forbid(unsafe_code)]
 
+pub mod cascade;
 pub mod channel;
+pub mod common;
 pub mod gains;
 pub mod law;
+pub mod lineup;
 pub mod mixer;
+pub mod outer;
+pub mod se3;
 
+pub use cascade::{Cascade, CascadeGains};
 pub use channel::{AntiWindup, ChannelGains, ChannelOutput, ChannelState, DerivativeOn, Pida};
+pub use common::VelocitySource;
 pub use gains::{Gains, GainsError, Limits, PositionGains};
 pub use law::{Command, Controller, ControllerState, Setpoint, wrap_angle};
+pub use lineup::{ControllerGains, ControllerKind, FlightController, FlightState, RestoreError};
 pub use mixer::{Mixed, Mixer};
+pub use se3::{Se3, Se3Gains};

@@ -77,39 +77,60 @@ impl Mixer {
 
     /// Rotor thrusts for the demanded torques and total thrust. When they do not fit in
     /// [0, F_max]⁴: roll and pitch are scaled together (keeping their ratio) until their spread fits,
-    /// then yaw is scaled down until it fits beside them (the exact largest fraction), then the collective is moved as little as
-    /// possible to bring every rotor into range.
+    /// then the collective is moved as little as possible to keep them in range, and yaw gets what
+    /// room is left (the exact largest fraction of its demand that fits). Yaw comes last, as in PX4's
+    /// mixer: with the paper's c = 3e-5 m the yaw channel wants far more than the rotors have for
+    /// most of a 30° step, and taking that from the collective would starve the altitude channel.
     pub fn mix(&self, roll: f64, pitch: f64, yaw: f64, thrust: f64) -> Mixed {
         let fmax = self.max_thrust;
         let (a, b, y, c0) = self.parts(roll, pitch, yaw, thrust);
         // Roll/pitch alone: rotor offsets (-b, +a, +b, -a) spread 2·max(|a|, |b|).
-        let rp_spread = 2.0 * a.abs().max(b.abs());
-        let attitude_scale = if rp_spread > fmax { fmax / rp_spread } else { 1.0 };
-        let (a, b) = (a * attitude_scale, b * attitude_scale);
-        let offsets = |ys: f64| [-b - ys, a + ys, b - ys, -a + ys];
-        let range = |o: [f64; 4]| {
-            o.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| {
-                (l.min(*v), h.max(*v))
-            })
+        let half = a.abs().max(b.abs());
+        let attitude_scale = if 2.0 * half > fmax {
+            fmax / (2.0 * half)
+        } else {
+            1.0
         };
-        // Yaw adds +t to rotors 2, 4 and −t to rotors 1, 3. With A = |a|, B = |b| the spread is
-        // max(2·max(A, B), A + B + 2|t|) (work through the four rotor offsets), so the largest yaw
-        // that fits is |t| ≤ (F_max − A − B)/2: closed form, no iteration.
-        let room = 0.5 * (fmax - a.abs() - b.abs()).max(0.0);
+        let (a, b, half) = (a * attitude_scale, b * attitude_scale, half * attitude_scale);
+        // Collective: closest to the demand with the attitude offsets in range. The spread fits, so
+        // half <= fmax - half up to rounding; never let rounding invert the range.
+        let c = c0.max(half).min((fmax - half).max(half));
+        let room = self.yaw_room_parts(a, b, c, y);
         let yaw_scale = if y.abs() <= room { 1.0 } else { room / y.abs() };
-        let o = offsets(y * yaw_scale);
-        let (omin, omax) = range(o);
-        // Collective: closest to the demand with every rotor in [0, F_max].
-        // The spread fits, so -omin <= fmax - omax up to rounding; never let rounding invert the range
-        // (f64::clamp panics on an inverted range).
-        let lo = -omin;
-        let c = c0.max(lo).min((fmax - omax).max(lo));
-        let thrust = o.map(|oi| (c + oi).clamp(0.0, fmax));
+        let t = y * yaw_scale;
+        let thrust = [c - b - t, c + a + t, c + b - t, c - a + t].map(|f| f.clamp(0.0, fmax));
         Mixed {
             thrust,
             attitude_scale,
             yaw_scale,
             saturated: attitude_scale < 1.0 || yaw_scale < 1.0 || c != c0,
         }
+    }
+
+    /// The largest yaw torque (N·m, of the sign of `yaw`) that fits beside the given roll and pitch
+    /// torques and total thrust when they fit themselves: what a controller may ask for without
+    /// the mixer cutting anything.
+    pub fn yaw_room(&self, roll: f64, pitch: f64, yaw_sign: f64, thrust: f64) -> f64 {
+        let (a, b, _, c) = self.parts(roll, pitch, 0.0, thrust);
+        let room = self.yaw_room_parts(a, b, c, yaw_sign);
+        room * 4.0 * self.yaw_coefficient
+    }
+
+    /// Largest |t| (per-rotor yaw offset) with rotors 2, 4 at c ± a + t·sgn and 1, 3 at c ∓ b − t·sgn
+    /// all in [0, F_max].
+    fn yaw_room_parts(&self, a: f64, b: f64, c: f64, y: f64) -> f64 {
+        let fmax = self.max_thrust;
+        let base = [c - b, c + a, c + b, c - a];
+        // Yaw adds +t to rotors 2 and 4 and −t to rotors 1 and 3 (eq. 4).
+        let up = if y >= 0.0 {
+            [false, true, false, true]
+        } else {
+            [true, false, true, false]
+        };
+        base.iter()
+            .zip(up)
+            .map(|(&f, u)| if u { fmax - f } else { f })
+            .fold(f64::INFINITY, f64::min)
+            .max(0.0)
     }
 }

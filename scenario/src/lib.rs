@@ -195,6 +195,7 @@ impl Reference {
             altitude: initial.altitude,
             position: None,
             acceleration: None,
+            velocity: None,
         };
         match *self {
             Reference::Hover => hold,
@@ -217,6 +218,7 @@ impl Reference {
                         altitude,
                         position: None,
                         acceleration: None,
+                        velocity: None,
                     }
                 }
             }
@@ -233,11 +235,14 @@ impl Reference {
                 let w2 = omega * omega;
                 let ax = -9.0 * a * w2 * (3.0 * wt).sin() - a * w2 * wt.cos();
                 let ay = -a * w2 * wt.sin() - 9.0 * a * w2 * (3.0 * wt).cos();
+                let vx = 3.0 * a * omega * (3.0 * wt).cos() - a * omega * wt.sin();
+                let vy = a * omega * wt.cos() - 3.0 * a * omega * (3.0 * wt).sin();
                 Setpoint {
                     attitude: [0.0, 0.0, initial.attitude_deg[2].to_radians()],
                     altitude: initial.altitude + climb_rate * t,
                     position: Some([initial.position[0] + x, initial.position[1] + y]),
                     acceleration: Some([ax, ay]),
+                    velocity: Some([vx, vy, climb_rate]),
                 }
             }
         }

@@ -6,7 +6,7 @@
 //! that implements it can be served as a peer, and a peer written in another language only needs what
 //! the message carries.
 
-use controller::{Controller, Gains, Setpoint};
+use controller::{ControllerGains, FlightController, Setpoint};
 use estimator::quad::{AltitudeModel, MEAS_DIM, QuadModel, to_state, to_vector};
 use estimator::{Estimator, Genetic, GfConfig, Kalman, Meas, Particle, PassThrough};
 use plant::{Measurement, Params, State, hover_trim};
@@ -166,26 +166,36 @@ impl EstimatorComponent for EstimatorSlot {
     }
 }
 
-/// Our PIDA law, or the hover trim when the scenario flies open loop, as one
-/// [`ControllerComponent`].
+/// Our controllers (any of the line-up), or the hover trim when the scenario flies open loop, as
+/// one [`ControllerComponent`].
 pub struct ControllerSlot {
-    law: Option<Controller>,
+    law: Option<FlightController>,
     trim: [f64; 4],
     period: f64,
 }
 
 impl ControllerSlot {
-    /// The scenario's controller flown with `gains`.
-    pub fn new(scenario: &Scenario, gains: &Gains) -> Self {
+    /// The scenario's controller flown with `gains`, beside estimator `estimator` (the cascade and
+    /// SE(3) laws take the estimate's velocities only from an estimator that estimates them).
+    pub fn new(scenario: &Scenario, gains: &ControllerGains, estimator: EstimatorKind) -> Self {
         let params = scenario.plant_params();
         Self {
             law: match scenario.control {
                 Control::None => None,
-                Control::Pida => Some(Controller::new(gains, &params)),
+                Control::Pida => Some(FlightController::new(
+                    gains,
+                    &params,
+                    estimator.estimates_velocity(),
+                )),
             },
             trim: hover_trim(&params),
             period: scenario.period,
         }
+    }
+
+    /// The law flying, if the scenario has one (snapshot, restore, reset).
+    pub fn law_mut(&mut self) -> Option<&mut FlightController> {
+        self.law.as_mut()
     }
 }
 

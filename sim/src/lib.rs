@@ -15,6 +15,7 @@
 
 pub mod axis;
 pub mod component;
+pub mod lineup;
 pub mod report;
 pub mod stability;
 pub mod tuning;
@@ -22,7 +23,7 @@ pub mod tuning;
 pub use component::{
     ControllerComponent, ControllerSlot, Decision, EstimatorComponent, EstimatorSlot, LOOP_PARTICLES,
 };
-use controller::{Command, Gains, Setpoint};
+use controller::{Command, ControllerGains, Gains, Setpoint};
 use plant::{Measurement, Plant, PlantError, State};
 use scenario::Scenario;
 
@@ -45,6 +46,12 @@ pub enum EstimatorKind {
 impl EstimatorKind {
     /// All of them, in table order.
     pub const ALL: [EstimatorKind; 5] = [Self::None, Self::Kf, Self::Ekf, Self::Pf, Self::Gf];
+
+    /// Whether it estimates the velocities (the full-state filters); `none` and `kf` leave the
+    /// horizontal ones at zero.
+    pub fn estimates_velocity(self) -> bool {
+        matches!(self, Self::Ekf | Self::Pf | Self::Gf)
+    }
 
     /// The command-line name.
     pub fn name(self) -> &'static str {
@@ -166,11 +173,22 @@ impl Episode {
         seed: u64,
         kind: EstimatorKind,
     ) -> Result<Self, SimError> {
+        Self::flying(scenario, &ControllerGains::Pida(gains.clone()), seed, kind)
+    }
+
+    /// An episode of `scenario` flown by any controller of the line-up, with `kind` in the
+    /// estimator slot.
+    pub fn flying(
+        scenario: &Scenario,
+        gains: &ControllerGains,
+        seed: u64,
+        kind: EstimatorKind,
+    ) -> Result<Self, SimError> {
         Self::with_components(
             scenario,
             seed,
             EstimatorSlot::new(scenario, seed, kind),
-            ControllerSlot::new(scenario, gains),
+            ControllerSlot::new(scenario, gains, kind),
         )
     }
 

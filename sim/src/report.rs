@@ -1,7 +1,6 @@
 //! Metrics of a recorded run: per channel step-response and effort figures, and for trajectories the
 //! position error.
 
-use controller::Gains;
 use plant::Params;
 use scenario::{Reference, Scenario};
 use serde::Serialize;
@@ -58,7 +57,7 @@ fn reference(s: &Sample, c: usize) -> f64 {
 }
 
 /// Computes the metrics of `samples` (as handed out by [`crate::Episode::run`]).
-pub fn metrics(scenario: &Scenario, gains: &Gains, label: &str, seed: u64, samples: &[Sample]) -> RunMetrics {
+pub fn metrics(scenario: &Scenario, label: &str, seed: u64, samples: &[Sample]) -> RunMetrics {
     let params = scenario.plant_params();
     let t: Vec<f64> = samples.iter().map(|s| s.t).collect();
     let time_saturated = samples
@@ -98,7 +97,7 @@ pub fn metrics(scenario: &Scenario, gains: &Gains, label: &str, seed: u64, sampl
             let band = 0.02 * (target - y0).abs();
             overshoot = overshoot_pct(&t, &y, y0, target, delay);
             settling = settling_time(&t, &y, target, band, delay);
-            let (a_go, a_stop) = axis_accelerations(&params, gains, c, target - y0);
+            let (a_go, a_stop) = axis_accelerations(&params, c, target - y0);
             bound = Some(settling_bound(target - y0, band, a_go, a_stop));
         }
         let target_end = r.last().copied().unwrap_or(0.0);
@@ -163,7 +162,7 @@ pub fn metrics(scenario: &Scenario, gains: &Gains, label: &str, seed: u64, sampl
 /// back: roll/pitch l·F_max/I, yaw 2c·F_max/Izz (two rotors at F_max, two off), altitude g down
 /// (rotors off) and 4F_max/m − g up. They ignore coupling (the rotational bounds assume the whole
 /// torque is free), so they are optimistic: a real settling time can only be longer.
-fn axis_accelerations(p: &Params, _gains: &Gains, c: usize, step: f64) -> (f64, f64) {
+fn axis_accelerations(p: &Params, c: usize, step: f64) -> (f64, f64) {
     match c {
         0 => (
             p.arm_length * p.max_thrust / p.ixx,

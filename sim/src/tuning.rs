@@ -1,7 +1,9 @@
-//! The quadcopter tuning problem: 4 channels × {kp, ki, kd, ka, Tf} within bounds from a file,
-//! evaluated by flying a step scenario.
+//! The quadcopter tuning problem: any controller's parameter vector (PIDA: 4 channels × {kp, ki, kd,
+//! ka, Tf} within bounds from a file; cascade and SE(3): their built-in tables), evaluated by flying
+//! one or more scenarios: the paper's objective on steps, position RMSE on trajectories, and a
+//! saturation penalty on both, weighted by a weights file.
 
-use controller::{ChannelGains, Gains};
+use controller::{ChannelGains, ControllerGains, ControllerKind, Gains};
 use scenario::{Reference, Scenario};
 use serde::{Deserialize, Serialize};
 use tuner::Objective;
@@ -124,12 +126,158 @@ pub fn from_vector(base: &Gains, x: &[f64]) -> Gains {
     }
 }
 
-/// Flying a step scenario as an objective.
+/// The tunable names of any controller (PIDA: [`variable_names`]).
+pub fn names_of(g: &ControllerGains) -> Vec<String> {
+    match g {
+        ControllerGains::Pida(_) => variable_names(),
+        other => ControllerGains::builtin_bounds(other.kind())
+            .iter()
+            .map(|(n, _, _)| (*n).to_owned())
+            .collect(),
+    }
+}
+
+/// The tunable values of any controller, in [`names_of`] order.
+pub fn values_of(g: &ControllerGains) -> Vec<f64> {
+    match g {
+        ControllerGains::Pida(p) => to_vector(p),
+        other => other.builtin_values(),
+    }
+}
+
+/// `base` with its tunable values replaced by `x` (in [`names_of`] order).
+pub fn with_values(base: &ControllerGains, x: &[f64]) -> ControllerGains {
+    match base {
+        ControllerGains::Pida(p) => ControllerGains::Pida(from_vector(p, x)),
+        other => other.with_builtin_values(x),
+    }
+}
+
+/// (lo, hi) of any controller's tunable values: PIDA's from `pida` (its bounds file), the others'
+/// built in.
+pub fn bounds_of(kind: ControllerKind, pida: &Bounds) -> (Vec<f64>, Vec<f64>) {
+    match kind {
+        ControllerKind::Pida => pida.vectors(),
+        k => ControllerGains::builtin_bounds(k)
+            .iter()
+            .map(|(_, l, h)| (*l, *h))
+            .unzip(),
+    }
+}
+
+/// How the scenarios of a tuning are weighed (`gains/weights.toml`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Weights {
+    /// Multiplies the step objective (the paper's, or the one chosen with --objective).
+    pub step: f64,
+    /// Per metre of horizontal position RMSE on a trajectory.
+    pub position_rmse: f64,
+    /// Per unit of the fraction of a flight (any scenario) with the mixer cutting the demand.
+    pub saturation: f64,
+}
+
+impl Default for Weights {
+    /// The shipped `gains/weights.toml` (which gives the reasoning).
+    fn default() -> Self {
+        Self {
+            step: 1.0,
+            position_rmse: 1000.0,
+            saturation: 1000.0,
+        }
+    }
+}
+
+/// `gains/weights.toml`, compiled in.
+pub const DEFAULT_WEIGHTS: &str = include_str!("../../gains/weights.toml");
+
+impl Weights {
+    /// Parses and checks a weights file; errors name the key.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, String> {
+        let w: Weights = toml::from_str(text).map_err(|e| format!("{origin}: {e}"))?;
+        for (k, v) in [
+            ("step", w.step),
+            ("position_rmse", w.position_rmse),
+            ("saturation", w.saturation),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("{origin}: `{k}` = {v}: must be finite and >= 0"));
+            }
+        }
+        Ok(w)
+    }
+}
+
+/// Where a tuned gains file came from: the `[provenance]` table `pida tune` writes into it, enough to
+/// re-run the command and to re-evaluate the recorded objective.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Provenance {
+    /// The `pida` arguments that wrote the file.
+    pub command: String,
+    /// The controller tuned.
+    pub controller: String,
+    /// The scenarios flown, in order.
+    pub scenarios: Vec<String>,
+    /// The estimator in the loop.
+    pub estimator: String,
+    /// The step objective.
+    pub objective_kind: ObjectiveKind,
+    /// The weights.
+    pub weights: Weights,
+    /// SDSA's seed.
+    pub tuning_seed: u64,
+    /// SDSA iterations run.
+    pub iterations: u64,
+    /// Objective evaluations.
+    pub evaluations: u64,
+    /// SDSA's best value (on that candidate's own episode seed).
+    pub best_found: f64,
+    /// The episode seed the recorded objective was evaluated with.
+    pub evaluation_seed: u64,
+    /// The gains' objective on `evaluation_seed`.
+    pub objective: f64,
+}
+
+impl Provenance {
+    /// The `[provenance]` table of a gains file, if it has one.
+    pub fn from_gains_file(text: &str, origin: &str) -> Result<Option<Self>, String> {
+        #[derive(Deserialize)]
+        struct File {
+            provenance: Option<Provenance>,
+        }
+        // Only the provenance is read here; the rest is the gains' parser's business.
+        let table: toml::Table = toml::from_str(text).map_err(|e| format!("{origin}: {e}"))?;
+        let Some(p) = table.get("provenance") else {
+            return Ok(None);
+        };
+        let mut t = toml::Table::new();
+        t.insert("provenance".into(), p.clone());
+        let f: File = t.try_into().map_err(|e| format!("{origin}: [provenance]: {e}"))?;
+        Ok(f.provenance)
+    }
+
+    /// As a `[provenance]` table.
+    pub fn to_toml_string(&self) -> String {
+        #[derive(Serialize)]
+        struct File<'a> {
+            provenance: &'a Provenance,
+        }
+        // Plain data: serialising cannot fail.
+        toml::to_string(&File { provenance: self }).unwrap_or_default()
+    }
+}
+
+/// Flying one or more scenarios as an objective.
 pub struct TuningProblem {
-    /// The scenario (its reference must be a step).
+    /// The first scenario (a step, or a trajectory).
     pub scenario: Scenario,
+    /// More scenarios whose costs are added.
+    pub extra: Vec<Scenario>,
+    /// How the costs are weighed.
+    pub weights: Weights,
     /// Options, position loop and limits come from here.
-    pub base: Gains,
+    pub base: ControllerGains,
     /// Variable bounds.
     pub bounds: Bounds,
     /// Which objective.
@@ -139,33 +287,56 @@ pub struct TuningProblem {
 }
 
 impl TuningProblem {
-    /// The cost of `gains` with episode seed `seed`.
-    pub fn cost(&self, gains: &Gains, seed: u64) -> f64 {
-        if !matches!(self.scenario.reference, Reference::Step { .. }) {
-            return tuner::objective::DIVERGED_PENALTY;
-        }
+    /// The cost of `gains` with episode seed `seed`: the sum over the scenarios.
+    pub fn cost(&self, gains: &ControllerGains, seed: u64) -> f64 {
         if gains.validate("candidate").is_err() {
             return tuner::objective::DIVERGED_PENALTY;
         }
-        let Ok(mut ep) = Episode::with_estimator(&self.scenario, gains, seed, self.estimator) else {
-            return tuner::objective::DIVERGED_PENALTY;
-        };
-        let mut trace = StepTrace::with_capacity(self.scenario.steps() as usize + 1);
-        let outcome = ep.run(|s| trace.push(s.t, &s.truth, s.command.is_some_and(|c| c.saturated)));
-        trace.diverged = !matches!(outcome, Outcome::Completed);
-        self.score(&trace)
+        let mut total = 0.0;
+        for sc in std::iter::once(&self.scenario).chain(&self.extra) {
+            let Ok(mut ep) = Episode::flying(sc, gains, seed, self.estimator) else {
+                return tuner::objective::DIVERGED_PENALTY;
+            };
+            let mut trace = StepTrace::with_capacity(sc.steps() as usize + 1);
+            let outcome = ep.run(|s| trace.push_sample(s));
+            trace.diverged = !matches!(outcome, Outcome::Completed);
+            total += self.score_for(sc, &trace);
+        }
+        total
     }
 
-    /// The objective of a flown step response, however it was flown (in process, or in lockstep
+    /// The cost of the first scenario's flight, however it was flown (in process, or in lockstep
     /// from the telemetry).
     pub fn score(&self, trace: &StepTrace) -> f64 {
+        self.score_for(&self.scenario, trace)
+    }
+
+    /// The cost of one flight of `scenario`: the weighted step objective or trajectory RMSE, plus
+    /// the weighted saturated fraction.
+    pub fn score_for(&self, scenario: &Scenario, trace: &StepTrace) -> f64 {
+        if trace.diverged {
+            return tuner::objective::DIVERGED_PENALTY;
+        }
+        let sat = trace.saturated as f64 / trace.t.len().max(1) as f64;
+        let w = &self.weights;
+        match scenario.reference {
+            Reference::Step { .. } => w.step * self.step_cost(scenario, trace) + w.saturation * sat,
+            _ if trace.position_samples > 0 => {
+                let rmse = (trace.position_error_sq / trace.position_samples as f64).sqrt();
+                w.position_rmse * rmse + w.saturation * sat
+            }
+            _ => w.saturation * sat,
+        }
+    }
+
+    fn step_cost(&self, scenario: &Scenario, trace: &StepTrace) -> f64 {
         let Reference::Step {
             delay,
             roll_deg,
             pitch_deg,
             yaw_deg,
             altitude,
-        } = self.scenario.reference
+        } = scenario.reference
         else {
             return tuner::objective::DIVERGED_PENALTY;
         };
@@ -187,7 +358,7 @@ impl TuningProblem {
                 }
             })
             .collect();
-        let record = self.scenario.duration - delay;
+        let record = scenario.duration - delay;
         run_cost(
             self.kind,
             &channels,
@@ -210,6 +381,10 @@ pub struct StepTrace {
     pub saturated: usize,
     /// The flight stopped before its end.
     pub diverged: bool,
+    /// Σ of the squared horizontal distance to the trajectory, m² (trajectories only).
+    pub position_error_sq: f64,
+    /// Samples with a horizontal reference.
+    pub position_samples: usize,
 }
 
 impl StepTrace {
@@ -220,7 +395,23 @@ impl StepTrace {
             ys: [(); 4].map(|_| Vec::with_capacity(n)),
             saturated: 0,
             diverged: false,
+            position_error_sq: 0.0,
+            position_samples: 0,
         }
+    }
+
+    /// Appends one sample of a flight: its true state, saturation flag and position error.
+    pub fn push_sample(&mut self, s: &crate::Sample) {
+        self.push(s.t, &s.truth, s.command.is_some_and(|c| c.saturated));
+        if let Some([n, e]) = s.setpoint.position {
+            self.push_position_error((s.truth.x[0] - n).hypot(s.truth.x[1] - e));
+        }
+    }
+
+    /// Adds one horizontal position error, m.
+    pub fn push_position_error(&mut self, e: f64) {
+        self.position_error_sq += e * e;
+        self.position_samples += 1;
     }
 
     /// Appends step (t, true state, saturated).
@@ -237,12 +428,12 @@ impl StepTrace {
 
 impl Objective for TuningProblem {
     fn dim(&self) -> usize {
-        20
+        names_of(&self.base).len()
     }
     fn bounds(&self) -> (Vec<f64>, Vec<f64>) {
-        self.bounds.vectors()
+        bounds_of(self.base.kind(), &self.bounds)
     }
     fn eval(&self, x: &[f64], seed: u64) -> f64 {
-        self.cost(&from_vector(&self.base, x), seed)
+        self.cost(&with_values(&self.base, x), seed)
     }
 }

@@ -11,7 +11,7 @@ fn fly(scenario: &Scenario, gains: &Gains, seed: u64) -> (Vec<Sample>, Outcome, 
     let mut ep = Episode::new(scenario, gains, seed).unwrap();
     let mut samples = Vec::new();
     let outcome = ep.run(|s| samples.push(*s));
-    let m = metrics(scenario, gains, "test", seed, &samples);
+    let m = metrics(scenario, "test", seed, &samples);
     (samples, outcome, m)
 }
 
@@ -152,7 +152,7 @@ fn in_the_noisy_step_pida_gf_flies_with_less_attitude_jitter_than_raw_measuremen
         let mut ep = Episode::with_estimator(&step, &g, 1, k).unwrap();
         let mut samples = Vec::new();
         assert_eq!(ep.run(|s| samples.push(*s)), Outcome::Completed);
-        (metrics(&step, &g, k.name(), 1, &samples), samples)
+        (metrics(&step, k.name(), 1, &samples), samples)
     };
     let (raw, _) = run(EstimatorKind::None);
     let (gf, gf_samples) = run(EstimatorKind::Gf);
@@ -212,16 +212,18 @@ fn the_tuning_objective_penalises_an_unstable_gain_set() {
     let step = Scenario::load("step").unwrap();
     let p = TuningProblem {
         scenario: step,
-        base: Gains::paper(),
+        extra: Vec::new(),
+        weights: sim::tuning::Weights::default(),
+        base: Gains::paper().into(),
         bounds: Bounds::from_toml_str(DEFAULT_BOUNDS, "bounds").unwrap(),
         kind: tuner::objective::ObjectiveKind::Paper,
         estimator: sim::EstimatorKind::None,
     };
-    let good = p.cost(&Gains::paper(), 1);
+    let good = p.cost(&Gains::paper().into(), 1);
     let mut bad = Gains::paper();
     bad.roll.kd = 0.0;
     bad.roll.ka = 0.0;
-    let unstable = p.cost(&bad, 1);
+    let unstable = p.cost(&bad.into(), 1);
     assert!(
         unstable >= good + tuner::objective::UNSETTLED_PENALTY,
         "unstable {unstable}, paper {good}"

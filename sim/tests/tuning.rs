@@ -13,7 +13,9 @@ fn tuning_the_step_lowers_the_objective_and_meets_the_roll_and_pitch_targets() {
     let step = Scenario::load("step").unwrap();
     let p = TuningProblem {
         scenario: step.clone(),
-        base: Gains::paper(),
+        extra: Vec::new(),
+        weights: sim::tuning::Weights::default(),
+        base: Gains::paper().into(),
         bounds: Bounds::from_toml_str(DEFAULT_BOUNDS, "bounds").unwrap(),
         kind: ObjectiveKind::Paper,
         estimator: EstimatorKind::None,
@@ -30,12 +32,15 @@ fn tuning_the_step_lowers_the_objective_and_meets_the_roll_and_pitch_targets() {
     );
     s.run(&p, |_| {}, || false);
     let tuned = from_vector(&Gains::paper(), s.best().0);
-    let (before, after) = (p.cost(&Gains::paper(), step.seed), p.cost(&tuned, step.seed));
+    let (before, after) = (
+        p.cost(&Gains::paper().into(), step.seed),
+        p.cost(&tuned.clone().into(), step.seed),
+    );
     assert!(after < before, "objective {before} -> {after}");
     let mut ep = Episode::new(&step, &tuned, step.seed).unwrap();
     let mut samples = Vec::new();
     ep.run(|x| samples.push(*x));
-    let m = sim::report::metrics(&step, &tuned, "tuned", step.seed, &samples);
+    let m = sim::report::metrics(&step, "tuned", step.seed, &samples);
     for c in &m.channels[..2] {
         let (os, ts) = (c.overshoot_pct.unwrap(), c.settling_time.unwrap());
         assert!(
