@@ -200,3 +200,94 @@ pub fn tuners(out: &Path) -> Result<()> {
     std::fs::write(out.join("bench_tuners.md"), &s).context("writing bench_tuners.md")?;
     Ok(())
 }
+
+/// The gains sets `pida bench controllers` flies: every controller with its shipped gains, PIDA
+/// with the paper's and with its tuned ones.
+pub fn lineup() -> Result<Vec<(String, controller::ControllerGains)>> {
+    use controller::ControllerGains;
+    use controller::lineup::{CASCADE_GAINS, PIDA_TUNED_GAINS, SE3_GAINS};
+    let mut v = vec![("paper.toml".to_owned(), ControllerGains::Pida(Gains::paper()))];
+    for (name, text) in [
+        ("pida-tuned.toml", PIDA_TUNED_GAINS),
+        ("cascade.toml", CASCADE_GAINS),
+        ("se3.toml", SE3_GAINS),
+    ] {
+        v.push((name.to_owned(), ControllerGains::from_toml_str(text, &format!("gains/{name}"))?));
+    }
+    Ok(v)
+}
+
+/// `pida bench controllers`: every controller × {step, spiral, hold-disturbance, hold-noise} ×
+/// estimator {none, ekf, gf}, seeds 1..=`seeds`, medians; `<out>/bench_controllers.{json,md}`.
+/// Flights run one after the other so that µs/step is measured on an otherwise idle loop.
+pub fn controllers(out: &Path, seeds: u64) -> Result<()> {
+    anyhow::ensure!((1..=1000).contains(&seeds), "--seeds must be in 1..=1000");
+    let scenarios = ["step", "spiral", "hold-disturbance", "hold-noise"]
+        .iter()
+        .map(|n| Scenario::load(n))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut rows = Vec::new();
+    for (name, gains) in lineup()? {
+        for sc in &scenarios {
+            for est in [EstimatorKind::None, EstimatorKind::Ekf, EstimatorKind::Gf] {
+                let row = sim::lineup::bench_row(sc, &gains, &name, est, seeds)?;
+                eprintln!(
+                    "{:8} {:16} {:17} {:4}: rmse {:>8} sat {:.4}",
+                    row.controller,
+                    row.gains,
+                    row.scenario,
+                    row.estimator,
+                    row.position_rmse_m.map_or("-".into(), |v| format!("{v:.4}")),
+                    row.time_saturated_fraction
+                );
+                rows.push(row);
+            }
+        }
+    }
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let md = controllers_table(&rows, seeds);
+    println!("{md}");
+    for (file, body) in [
+        ("bench_controllers.json", serde_json::to_string_pretty(&rows)?),
+        ("bench_controllers.md", md),
+    ] {
+        let path = out.join(file);
+        let tmp = out.join(format!("{file}.tmp"));
+        std::fs::write(&tmp, body).with_context(|| format!("writing {}", tmp.display()))?;
+        std::fs::rename(&tmp, &path).with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(())
+}
+
+fn controllers_table(rows: &[sim::lineup::BenchRow], seeds: u64) -> String {
+    let f = |v: Option<f64>, d: usize| v.map_or("-".to_owned(), |x| format!("{x:.d$}"));
+    let mut s = format!(
+        "# Controllers: medians over seeds 1..={seeds}\n\nSaturated: the fraction of the flight with the mixer cutting the demand. Per channel: overshoot % / 2 % settling s (bang-bang bound s).\n\n| controller | gains | scenario | estimator | position RMSE m | max m | saturated % | roll | pitch | yaw | altitude | µs/step |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+    );
+    for r in rows {
+        let ch = |c: &sim::lineup::ChannelRow| {
+            if c.bound_s.is_none() && c.overshoot_pct.is_none() {
+                "-".to_owned()
+            } else {
+                format!("{} / {} ({})", f(c.overshoot_pct, 1), f(c.settling_s, 2), f(c.bound_s, 2))
+            }
+        };
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {} | {:.3} | {:.2} | {} | {} | {} | {} | {:.2} |",
+            r.controller,
+            r.gains,
+            r.scenario,
+            r.estimator,
+            f(r.position_rmse_m, 4),
+            r.position_max_m,
+            100.0 * r.time_saturated_fraction,
+            ch(&r.channels[0]),
+            ch(&r.channels[1]),
+            ch(&r.channels[2]),
+            ch(&r.channels[3]),
+            r.us_per_step
+        );
+    }
+    s
+}

@@ -220,9 +220,9 @@ impl bridge::ControllerFactory for LineupFactory {
             return Vec::new();
         };
         let (lo, hi) = sim::tuning::bounds_of(g.kind(), &self.bounds);
-        sim::tuning::names_of(g)
+        sim::tuning::names_of(g, &self.bounds)
             .into_iter()
-            .zip(sim::tuning::values_of(g))
+            .zip(sim::tuning::values_of(g, &self.bounds))
             .zip(lo.into_iter().zip(hi))
             .map(|((name, value), (lo, hi))| bridge::protocol::ParamSpec { name, value, lo, hi })
             .collect()
@@ -232,8 +232,8 @@ impl bridge::ControllerFactory for LineupFactory {
         let Some(g) = &self.gains else {
             return Err("no gains yet".into());
         };
-        let mut x = sim::tuning::values_of(g);
-        let names = sim::tuning::names_of(g);
+        let mut x = sim::tuning::values_of(g, &self.bounds);
+        let names = sim::tuning::names_of(g, &self.bounds);
         let (lo, hi) = sim::tuning::bounds_of(g.kind(), &self.bounds);
         for (name, v) in values {
             let i = names.iter().position(|n| n == name).ok_or_else(|| {
@@ -248,7 +248,7 @@ impl bridge::ControllerFactory for LineupFactory {
             }
             x[i] = *v;
         }
-        let new = sim::tuning::with_values(g, &x);
+        let new = sim::tuning::with_values(g, &self.bounds, &x);
         new.validate("parameters").map_err(|e| e.to_string())?;
         self.gains = Some(new);
         Ok(())

@@ -151,13 +151,16 @@ enum Command {
     /// Tune the PIDA gains with SDSA on a step scenario (Ctrl-C writes a checkpoint; --resume
     /// continues it).
     Tune(tune::TuneArgs),
-    /// Benchmarks: `estimators` (UNGM and the quadcopter experiments, every filter).
+    /// Benchmarks: `estimators`, `tuners`, `lockstep`, `controllers`.
     Bench {
         /// What to benchmark.
         what: BenchWhat,
         /// Folder for the JSON (created if missing).
         #[arg(long, default_value = "results")]
         out: PathBuf,
+        /// `controllers`: seeds 1..=N per row (medians).
+        #[arg(long, default_value_t = 5)]
+        seeds: u64,
     },
 }
 
@@ -170,6 +173,8 @@ enum BenchWhat {
     /// The 60 s spiral over zenoh (one process; three processes pinned and unpinned) against
     /// zenoh's raw round trip.
     Lockstep,
+    /// Every controller × {step, spiral, hold-disturbance, hold-noise} × estimator {none, ekf, gf}.
+    Controllers,
 }
 
 fn main() -> std::process::ExitCode {
@@ -312,18 +317,12 @@ fn run_cli(cli: Cli) -> Result<()> {
             fmu::package::write_fmu(&lib, &out)?;
             println!("wrote {} (GUID {})", out.display(), fmu::xml::guid());
         }
-        Command::Bench {
-            what: BenchWhat::Estimators,
-            out,
-        } => bench::estimators(&out)?,
-        Command::Bench {
-            what: BenchWhat::Tuners,
-            out,
-        } => bench::tuners(&out)?,
-        Command::Bench {
-            what: BenchWhat::Lockstep,
-            out,
-        } => bench_lockstep::run(&out)?,
+        Command::Bench { what, out, seeds } => match what {
+            BenchWhat::Estimators => bench::estimators(&out)?,
+            BenchWhat::Tuners => bench::tuners(&out)?,
+            BenchWhat::Lockstep => bench_lockstep::run(&out)?,
+            BenchWhat::Controllers => bench::controllers(&out, seeds)?,
+        },
         Command::BenchPong {
             listen,
             run_id,

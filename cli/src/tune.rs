@@ -252,6 +252,34 @@ fn write_checkpoint(path: &Path, c: &Checkpoint) -> Result<()> {
     Ok(())
 }
 
+/// The `pida tune` command that reproduces a result: every option the result depends on, none of
+/// those it does not (--out, --resume, --workers, threads), so the same tuning records the same text.
+fn canonical_command(a: &TuneArgs, scenarios: &[String], kind: ControllerKind) -> String {
+    let path = |p: &Option<PathBuf>| p.as_ref().map(|p| p.display().to_string());
+    let mut c = format!(
+        "pida tune {} --controller {} --iters {} --seed {} --objective {} --estimator {}",
+        scenarios.join(","),
+        kind.name(),
+        a.iters,
+        a.seed,
+        serde_json::to_value(a.objective)
+            .ok()
+            .and_then(|v| v.as_str().map(str::to_owned))
+            .unwrap_or_default(),
+        a.estimator.name()
+    );
+    for (flag, v) in [
+        ("--gains", path(&a.gains)),
+        ("--bounds", path(&a.bounds)),
+        ("--weights", path(&a.weights)),
+    ] {
+        if let Some(v) = v {
+            c.push_str(&format!(" {flag} {v}"));
+        }
+    }
+    c
+}
+
 /// The weights file, or the shipped one.
 pub fn load_weights(path: Option<&Path>) -> Result<Weights> {
     match path {
@@ -350,7 +378,7 @@ pub fn run(a: TuneArgs) -> Result<()> {
         s.set_max_iterations(a.iters);
         s
     } else {
-        let x0: Vec<f64> = values_of(&start_gains)
+        let x0: Vec<f64> = values_of(&start_gains, &bounds)
             .iter()
             .zip(lo.iter().zip(&hi))
             .map(|(v, (l, h))| v.clamp(*l, *h))
@@ -448,18 +476,14 @@ pub fn run(a: TuneArgs) -> Result<()> {
 
     // Outputs: gains, convergence, before/after.
     let (best_x, best_f) = sdsa.best();
-    let tuned = with_values(&start_gains, best_x);
+    let tuned = with_values(&start_gains, &bounds, best_x);
     let gains_path = a.out.join("tuned.toml");
     // The recorded objective is the tuned gains' cost on a fixed seed (the first scenario's), so that
     // anyone can re-evaluate it: SDSA's own best value was drawn on that candidate's episode seed.
     let eval_seed = scenario.seed;
     let objective = problem.cost(&tuned, eval_seed);
     let provenance = Provenance {
-        command: std::env::args()
-            .skip(1)
-            .map(|s| if s.contains(' ') { format!("'{s}'") } else { s })
-            .collect::<Vec<_>>()
-            .join(" "),
+        command: canonical_command(&a, &scenario_list, start_gains.kind()),
         controller: tuned.kind().name().to_owned(),
         scenarios: scenario_list.clone(),
         estimator: a.estimator.name().to_owned(),
@@ -473,7 +497,7 @@ pub fn run(a: TuneArgs) -> Result<()> {
         objective,
     };
     let text = format!(
-        "# Tuned by `pida {}` (SDSA, {} iterations, {} evaluations, seed {}).\n# Objective on seed {eval_seed}: {objective} (SDSA's best, on its own episode seed: {best_f}).\n{}\n{}",
+        "# Tuned by `{}` (SDSA, {} iterations, {} evaluations, seed {}).\n# Objective on seed {eval_seed}: {objective} (SDSA's best, on its own episode seed: {best_f}).\n{}\n{}",
         provenance.command,
         sdsa.iteration,
         sdsa.evaluations,
@@ -533,9 +557,9 @@ pub fn run(a: TuneArgs) -> Result<()> {
     let mut table =
         format!("Objective on the scenario's own seed: {label} {f_before:.4}, tuned {f_after:.4}\n\n");
     table.push_str(&crate::run::metrics_table(&[&before.metrics, &after.metrics]));
-    let names = names_of(&start_gains);
+    let names = names_of(&start_gains, &bounds);
     table.push_str("\n| variable | before | tuned |\n|---|---|---|\n");
-    for ((n, b), t) in names.iter().zip(values_of(&start_gains)).zip(best_x) {
+    for ((n, b), t) in names.iter().zip(values_of(&start_gains, &bounds)).zip(best_x) {
         let _ = writeln!(table, "| {n} | {b} | {t} |");
     }
     println!("{table}");

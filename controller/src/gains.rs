@@ -117,6 +117,21 @@ impl Default for Limits {
     }
 }
 
+/// Reference generators ahead of the yaw and altitude channels (ours: the paper has none). A step
+/// command becomes a time-optimal reference of bounded acceleration (accelerate, then brake along
+/// sqrt(2·a·|e|)), which a linear law can track without saturating: with the paper's c the whole
+/// yaw authority is 2.4e-4 N·m, and a linear PD on a 30° step either overshoots or crawls (its
+/// switching line is straight, the time-optimal one a parabola). Zero switches a generator off.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct Prefilter {
+    /// The yaw reference's largest acceleration, as a fraction of the hover yaw authority c·m·g/Izz,
+    /// in [0, 1].
+    pub yaw: f64,
+    /// The altitude reference's largest acceleration, m/s² (≥ 0).
+    pub altitude: f64,
+}
+
 /// A complete gains set.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -141,6 +156,9 @@ pub struct Gains {
     /// Channel output limits.
     #[serde(default)]
     pub limits: Limits,
+    /// Reference generators (off by default, as in the paper).
+    #[serde(default)]
+    pub prefilter: Prefilter,
 }
 
 /// `gains/paper.toml`, compiled in so that the default needs no file.
@@ -225,6 +243,13 @@ impl Gains {
             if !(v.is_finite() && v > 0.0 && v <= 1.0) {
                 return Err(bad(k.into(), v, "must be in (0, 1]"));
             }
+        }
+        let pf = &self.prefilter;
+        if !(pf.yaw.is_finite() && (0.0..=1.0).contains(&pf.yaw)) {
+            return Err(bad("prefilter.yaw".into(), pf.yaw, "must be in [0, 1]"));
+        }
+        if !(pf.altitude.is_finite() && pf.altitude >= 0.0) {
+            return Err(bad("prefilter.altitude".into(), pf.altitude, "must be finite and >= 0"));
         }
         if let AntiWindup::BackCalculation { tt } = self.anti_windup
             && !(tt.is_finite() && tt > 0.0)

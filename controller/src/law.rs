@@ -46,6 +46,52 @@ pub struct Command {
 pub struct ControllerState {
     /// Roll, pitch, yaw, altitude, north, east channels.
     pub channels: [ChannelState; 6],
+    /// The yaw and altitude reference generators.
+    #[serde(default)]
+    pub generators: [Generator; 2],
+}
+
+/// A time-optimal reference generator: (value, rate) driven towards a target with acceleration
+/// at most `a`, braking along rate = sqrt(2·a·|e|) (see [`crate::gains::Prefilter`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Generator {
+    /// The reference handed to the channel.
+    pub value: f64,
+    /// Its rate.
+    pub rate: f64,
+    /// False until the first step, which starts it at rest on the target.
+    pub started: bool,
+}
+
+impl Generator {
+    /// One period towards `target` (`e` = target − value, wrapped by the caller for angles) with
+    /// acceleration at most min(`a`, `a_now`): `a` is the planned one, `a_now` what the actuators can
+    /// give at this step.
+    pub fn step(&mut self, target: f64, e: impl Fn(f64, f64) -> f64, a: f64, a_now: f64, h: f64) -> f64 {
+        if !self.started {
+            *self = Self {
+                value: target,
+                rate: 0.0,
+                started: true,
+            };
+            return target;
+        }
+        let a = a.min(a_now).max(0.0);
+        let err = e(target, self.value);
+        // Braking curve with a linear zone of width 4·a·h² around the target, so the generator
+        // lands instead of chattering by one period's Δv.
+        let knee = 4.0 * a * h * h;
+        let want = if err.abs() <= knee {
+            err / (2.0 * h)
+        } else {
+            err.signum() * ((2.0 * a * (err.abs() - 0.5 * knee)).sqrt())
+        };
+        let lim = a * h;
+        let dv = (want - self.rate).clamp(-lim, lim);
+        self.rate += dv;
+        self.value += self.rate * h;
+        self.value
+    }
 }
 
 /// The PIDA flight controller.
@@ -67,6 +113,10 @@ pub struct Controller {
     yaw_limit: f64,
     /// Share of the yaw room left by roll, pitch and the collective that yaw may take.
     yaw_fraction: f64,
+    /// Yaw and altitude reference generators and their accelerations (0: off).
+    generators: [Generator; 2],
+    generator_accel: [f64; 2],
+    izz: f64,
 }
 
 /// Wraps an angle to (−π, π].
@@ -83,7 +133,11 @@ impl Controller {
         let mk = |g| Pida::new(g, gains.derivative_on, gains.anti_windup);
         let mut roll = mk(gains.roll);
         let mut pitch = mk(gains.pitch);
-        let mut yaw = mk(gains.yaw);
+        // A channel fed by a reference generator takes its derivative and acceleration terms on the
+        // error: the generated reference is smooth (no kick), and those terms then feed its rate and
+        // acceleration forward (see `Prefilter`).
+        let on = |generated: bool| if generated { DerivativeOn::Error } else { gains.derivative_on };
+        let mut yaw = Pida::new(gains.yaw, on(gains.prefilter.yaw > 0.0), gains.anti_windup);
         let rp = gains.limits.roll_pitch * mixer.max_roll_torque();
         let yw = gains.limits.yaw * params.yaw_coefficient * params.mass * params.gravity;
         roll.set_limits(-rp, rp);
@@ -101,7 +155,7 @@ impl Controller {
             roll,
             pitch,
             yaw,
-            altitude: mk(gains.altitude),
+            altitude: Pida::new(gains.altitude, on(gains.prefilter.altitude > 0.0), gains.anti_windup),
             north,
             east,
             position_enabled: gains.position.enabled,
@@ -112,6 +166,12 @@ impl Controller {
             max_total_thrust: 4.0 * params.max_thrust,
             yaw_limit,
             yaw_fraction: gains.limits.yaw_room,
+            generators: [Generator::default(); 2],
+            generator_accel: [
+                gains.prefilter.yaw * params.yaw_coefficient * params.mass * params.gravity / params.izz,
+                gains.prefilter.altitude,
+            ],
+            izz: params.izz,
         }
     }
 
@@ -120,6 +180,7 @@ impl Controller {
         for c in self.channels_mut() {
             c.reset();
         }
+        self.generators = [Generator::default(); 2];
     }
 
     fn channels_mut(&mut self) -> [&mut Pida; 6] {
@@ -144,6 +205,7 @@ impl Controller {
                 self.north.snapshot(),
                 self.east.snapshot(),
             ],
+            generators: self.generators,
         }
     }
 
@@ -152,6 +214,7 @@ impl Controller {
         for (c, st) in self.channels_mut().into_iter().zip(s.channels.iter()) {
             c.restore(*st);
         }
+        self.generators = s.generators;
     }
 
     /// One control period: setpoint and state estimate at t_k, period h; returns the rotor thrusts.
@@ -162,6 +225,11 @@ impl Controller {
             est.x[plant::state::PSI],
         ];
         let mut att_ref = sp.attitude;
+        let mut alt_ref = sp.altitude;
+        if self.generator_accel[1] > 0.0 {
+            let a = self.generator_accel[1];
+            alt_ref = self.generators[1].step(sp.altitude, |t, v| t - v, a, a, h);
+        }
         if let (true, Some([n_ref, e_ref])) = (self.position_enabled, sp.position) {
             let [ff_n, ff_e] = sp.acceleration.unwrap_or([0.0; 2]);
             let a_n = self.north.update(n_ref, est.x[plant::state::X], h).u + ff_n;
@@ -182,7 +250,7 @@ impl Controller {
         let tilt = (phi.cos() * theta.cos()).max(0.5);
         let ff = self.mass * self.gravity / tilt;
         self.altitude.set_limits(-ff, self.max_total_thrust - ff);
-        let alt = self.altitude.update(sp.altitude, est.altitude(), h);
+        let alt = self.altitude.update(alt_ref, est.altitude(), h);
         let total = ff + alt.u;
         // Yaw asks for at most its share of what fits beside roll, pitch and the collective, so a
         // yaw demand beyond the rotors' range is the channel's own limit (and its anti-windup), not
@@ -193,6 +261,14 @@ impl Controller {
             -(self.yaw_fraction * room_down).min(self.yaw_limit),
             (self.yaw_fraction * room_up).min(self.yaw_limit),
         );
+        if self.generator_accel[0] > 0.0 {
+            // The yaw reference accelerates by what the room allows now (the collective moves it, e.g.
+            // during an altitude step), with a fifth kept for the loop's own corrections; it brakes
+            // along the planned curve, for which the room is back by then.
+            let room = room_up.min(room_down) * self.yaw_fraction * 0.8 / self.izz;
+            let a = self.generator_accel[0];
+            att_ref[2] = self.generators[0].step(sp.attitude[2], |t, v| wrap_angle(t - v), a, room, h);
+        }
         let yaw = self.yaw.update_with_error(wrap_angle(att_ref[2] - psi), psi, h);
         let mixed = self.mixer.mix(roll.u, pitch.u, yaw.u, total);
         if mixed.saturated {

@@ -153,7 +153,7 @@ fn mixing_then_unmixing_is_the_identity_inside_the_limits() {
 }
 
 #[test]
-fn under_saturation_the_mixer_keeps_the_roll_pitch_ratio_then_yaw_then_collective() {
+fn under_saturation_the_mixer_keeps_the_roll_pitch_ratio_then_the_collective_then_yaw() {
     let p = Params::default();
     let m = Mixer::new(&p);
     // Far more roll and pitch torque than the rotors have: scaled together.
@@ -167,16 +167,48 @@ fn under_saturation_the_mixer_keeps_the_roll_pitch_ratio_then_yaw_then_collectiv
         (w[0] / w[1] - 3.0 / -1.5).abs() < 1e-9,
         "roll/pitch ratio changed: {w:?}"
     );
-    // Attitude fits, yaw does not: attitude kept whole, yaw cut.
+    // Attitude fits, yaw does not: attitude and collective kept whole, yaw cut to what is left.
     let mixed = m.mix(0.4, 0.0, 1.0, 7.848);
     assert_eq!(mixed.attitude_scale, 1.0);
     assert!(mixed.yaw_scale < 1.0);
     let w = m.wrench(&mixed.thrust);
-    assert!((w[0] - 0.4).abs() < 1e-9);
+    assert!((w[0] - 0.4).abs() < 1e-9 && (w[3] - 7.848).abs() < 1e-9, "{w:?}");
     // Everything fits but the collective: torques kept, collective moved.
     let mixed = m.mix(0.1, 0.1, 0.0, 100.0);
     let w = m.wrench(&mixed.thrust);
     assert!(mixed.saturated && (w[0] - 0.1).abs() < 1e-9 && (w[1] - 0.1).abs() < 1e-9 && w[3] < 100.0);
+}
+
+/// A yaw demand, however large, never takes roll, pitch or collective authority: over a grid of
+/// demands, the delivered roll, pitch and total thrust are those the mixer delivers with no yaw at
+/// all, and the delivered yaw is the largest that fits (`yaw_room`).
+#[test]
+fn a_saturated_yaw_never_takes_roll_pitch_or_thrust_authority() {
+    let p = Params::default();
+    let m = Mixer::new(&p);
+    let mut cut = 0;
+    for roll in [-1.0, -0.3, 0.0, 0.25, 0.9] {
+        for pitch in [-0.7, 0.0, 0.4] {
+            for thrust in [0.5, 4.0, 7.848, 12.0, 15.9] {
+                let without = m.wrench(&m.mix(roll, pitch, 0.0, thrust).thrust);
+                for yaw in [-1.0, -1e-3, -1e-4, 1e-4, 2e-4, 1e-3, 1.0] {
+                    let mixed = m.mix(roll, pitch, yaw, thrust);
+                    let w = m.wrench(&mixed.thrust);
+                    for i in [0, 1, 3] {
+                        assert!(
+                            (w[i] - without[i]).abs() < 1e-9,
+                            "yaw {yaw} changed channel {i}: {w:?} vs {without:?} (roll {roll}, pitch {pitch}, thrust {thrust})"
+                        );
+                    }
+                    let room = m.yaw_room(without[0], without[1], yaw.signum(), without[3]);
+                    let want = yaw.abs().min(room);
+                    assert!((w[2].abs() - want).abs() < 1e-12, "yaw {yaw}: delivered {}, room {room}", w[2]);
+                    cut += usize::from(mixed.yaw_scale < 1.0);
+                }
+            }
+        }
+    }
+    assert!(cut > 50, "the grid must exercise the cut ({cut} cases)");
 }
 
 fn gains_err(text: &str) -> String {

@@ -147,8 +147,12 @@ pub const PAPER_SPIRAL_OMEGA: f64 = 1.0 / (2.0 * std::f64::consts::PI);
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
 pub enum Reference {
-    /// Hold the initial attitude, altitude and position.
+    /// Hold the initial attitude and altitude (no position reference: the vehicle may drift; the
+    /// paper's open-loop hover).
     Hover,
+    /// Hold the initial position, altitude and heading with the position loop (the benchmark's
+    /// hover in noise and disturbance rejection).
+    Hold,
     /// Step commands applied after a delay (paper: φ = −5°, θ = 10°, ψ = 30°, altitude 50 → 20 m, 2 s).
     Step {
         /// Time before the commands apply, s.
@@ -199,6 +203,13 @@ impl Reference {
         };
         match *self {
             Reference::Hover => hold,
+            Reference::Hold => Setpoint {
+                attitude: [0.0, 0.0, initial.attitude_deg[2].to_radians()],
+                position: Some(initial.position),
+                acceleration: Some([0.0; 2]),
+                velocity: Some([0.0; 3]),
+                ..hold
+            },
             Reference::Step {
                 delay,
                 roll_deg,
@@ -300,6 +311,13 @@ pub const BUILTIN: [(&str, &str); 4] = [
     ("spiral", include_str!("../../scenarios/spiral.toml")),
 ];
 
+/// The controller benchmark's scenarios (`pida bench controllers`), also loadable by name; not part
+/// of `pida fly --all` (the paper's experiments).
+pub const BENCH: [(&str, &str); 2] = [
+    ("hold-noise", include_str!("../../scenarios/hold-noise.toml")),
+    ("hold-disturbance", include_str!("../../scenarios/hold-disturbance.toml")),
+];
+
 impl Scenario {
     /// Parses and validates scenario text; `origin` names the source in errors.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ScenarioError> {
@@ -327,11 +345,11 @@ impl Scenario {
         if path.is_file() {
             return Self::from_path(&path);
         }
-        match BUILTIN.iter().find(|(n, _)| *n == name_or_path) {
+        match BUILTIN.iter().chain(BENCH.iter()).find(|(n, _)| *n == name_or_path) {
             Some((n, text)) => Self::from_toml_str(text, &format!("scenarios/{n}.toml")),
             None => Err(ScenarioError::Unknown {
                 name: name_or_path.to_owned(),
-                known: BUILTIN.map(|(n, _)| n).join(", "),
+                known: BUILTIN.iter().chain(BENCH.iter()).map(|(n, _)| *n).collect::<Vec<_>>().join(", "),
             }),
         }
     }
@@ -406,7 +424,7 @@ impl Scenario {
             ));
         }
         match &self.reference {
-            Reference::Hover => {}
+            Reference::Hover | Reference::Hold => {}
             Reference::Step {
                 delay,
                 roll_deg,

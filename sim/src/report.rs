@@ -118,7 +118,7 @@ pub fn metrics(scenario: &Scenario, label: &str, seed: u64, samples: &[Sample]) 
         });
     }
     let (mut position_rmse, mut position_max_error) = (None, None);
-    if matches!(scenario.reference, Reference::Spiral { .. }) {
+    if samples.iter().any(|s| s.setpoint.position.is_some()) {
         let err: Vec<f64> = samples
             .iter()
             .filter_map(|s| {

@@ -39,7 +39,19 @@ pub struct ChannelBounds {
     pub tf: [f64; 2],
 }
 
-/// The bounds file (`gains/bounds.toml`).
+/// Bounds of the reference generators' accelerations (see `controller::gains::Prefilter`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PrefilterBounds {
+    /// [lo, hi] of `prefilter.yaw` (fraction of the hover yaw authority).
+    pub yaw: [f64; 2],
+    /// [lo, hi] of `prefilter.altitude`, m/s².
+    pub altitude: [f64; 2],
+}
+
+/// The bounds file (`gains/bounds.toml`). The four channels are always tuned; a `[position]` table
+/// adds the position loop's five numbers and a `[prefilter]` table the two reference generators
+/// (`gains/bounds-flight.toml` has both).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Bounds {
@@ -51,6 +63,12 @@ pub struct Bounds {
     pub yaw: ChannelBounds,
     /// Altitude.
     pub altitude: ChannelBounds,
+    /// The position loop, when it is tuned too.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub position: Option<ChannelBounds>,
+    /// The reference generators, when they are tuned too.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub prefilter: Option<PrefilterBounds>,
 }
 
 /// `gains/bounds.toml`, compiled in.
@@ -60,12 +78,28 @@ impl Bounds {
     /// Parses and checks a bounds file; errors name the key.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, String> {
         let b: Bounds = toml::from_str(text).map_err(|e| format!("{origin}: {e}"))?;
-        for (c, cb) in [
+        let mut channels = vec![
             ("roll", b.roll),
             ("pitch", b.pitch),
             ("yaw", b.yaw),
             ("altitude", b.altitude),
-        ] {
+        ];
+        if let Some(p) = b.position {
+            channels.push(("position", p));
+        }
+        if let Some(p) = b.prefilter {
+            for (k, [lo, hi]) in [("yaw", p.yaw), ("altitude", p.altitude)] {
+                if !(lo.is_finite() && hi.is_finite() && lo >= 0.0 && lo <= hi) {
+                    return Err(format!(
+                        "{origin}: `prefilter.{k}` = [{lo}, {hi}]: need 0 <= lo <= hi, finite"
+                    ));
+                }
+            }
+            if p.yaw[1] > 1.0 {
+                return Err(format!("{origin}: `prefilter.yaw` upper bound must be <= 1"));
+            }
+        }
+        for (c, cb) in channels {
             for (k, [lo, hi]) in [
                 ("kp", cb.kp),
                 ("ki", cb.ki),
@@ -86,12 +120,20 @@ impl Bounds {
         Ok(b)
     }
 
-    /// (lo, hi) vectors in variable order.
+    /// (lo, hi) vectors in variable order ([`pida_names`]).
     pub fn vectors(&self) -> (Vec<f64>, Vec<f64>) {
         let mut lo = Vec::new();
         let mut hi = Vec::new();
-        for cb in [self.roll, self.pitch, self.yaw, self.altitude] {
+        let mut channels = vec![self.roll, self.pitch, self.yaw, self.altitude];
+        channels.extend(self.position);
+        for cb in channels {
             for [l, h] in [cb.kp, cb.ki, cb.kd, cb.ka, cb.tf] {
+                lo.push(l);
+                hi.push(h);
+            }
+        }
+        if let Some(p) = self.prefilter {
+            for [l, h] in [p.yaw, p.altitude] {
                 lo.push(l);
                 hi.push(h);
             }
@@ -126,10 +168,23 @@ pub fn from_vector(base: &Gains, x: &[f64]) -> Gains {
     }
 }
 
-/// The tunable names of any controller (PIDA: [`variable_names`]).
-pub fn names_of(g: &ControllerGains) -> Vec<String> {
+/// The PIDA names `bounds` tunes: [`variable_names`], then `position.*` and `prefilter.*` when
+/// the bounds have those tables.
+pub fn pida_names(bounds: &Bounds) -> Vec<String> {
+    let mut v = variable_names();
+    if bounds.position.is_some() {
+        v.extend(["kp", "ki", "kd", "ka", "tf"].map(|k| format!("position.{k}")));
+    }
+    if bounds.prefilter.is_some() {
+        v.extend(["prefilter.yaw".to_owned(), "prefilter.altitude".to_owned()]);
+    }
+    v
+}
+
+/// The tunable names of any controller (PIDA: [`pida_names`]).
+pub fn names_of(g: &ControllerGains, bounds: &Bounds) -> Vec<String> {
     match g {
-        ControllerGains::Pida(_) => variable_names(),
+        ControllerGains::Pida(_) => pida_names(bounds),
         other => ControllerGains::builtin_bounds(other.kind())
             .iter()
             .map(|(n, _, _)| (*n).to_owned())
@@ -138,17 +193,40 @@ pub fn names_of(g: &ControllerGains) -> Vec<String> {
 }
 
 /// The tunable values of any controller, in [`names_of`] order.
-pub fn values_of(g: &ControllerGains) -> Vec<f64> {
+pub fn values_of(g: &ControllerGains, bounds: &Bounds) -> Vec<f64> {
     match g {
-        ControllerGains::Pida(p) => to_vector(p),
+        ControllerGains::Pida(p) => {
+            let mut v = to_vector(p);
+            if bounds.position.is_some() {
+                let c = p.position.channel();
+                v.extend([c.kp, c.ki, c.kd, c.ka, c.tf]);
+            }
+            if bounds.prefilter.is_some() {
+                v.extend([p.prefilter.yaw, p.prefilter.altitude]);
+            }
+            v
+        }
         other => other.builtin_values(),
     }
 }
 
 /// `base` with its tunable values replaced by `x` (in [`names_of`] order).
-pub fn with_values(base: &ControllerGains, x: &[f64]) -> ControllerGains {
+pub fn with_values(base: &ControllerGains, bounds: &Bounds, x: &[f64]) -> ControllerGains {
     match base {
-        ControllerGains::Pida(p) => ControllerGains::Pida(from_vector(p, x)),
+        ControllerGains::Pida(p) => {
+            let mut g = from_vector(p, x);
+            let mut i = 20;
+            if bounds.position.is_some() && x.len() >= i + 5 {
+                let pos = &mut g.position;
+                (pos.kp, pos.ki, pos.kd, pos.ka, pos.tf) = (x[i], x[i + 1], x[i + 2], x[i + 3], x[i + 4]);
+                i += 5;
+            }
+            if bounds.prefilter.is_some() && x.len() >= i + 2 {
+                g.prefilter.yaw = x[i];
+                g.prefilter.altitude = x[i + 1];
+            }
+            ControllerGains::Pida(g)
+        }
         other => other.with_builtin_values(x),
     }
 }
@@ -428,12 +506,12 @@ impl StepTrace {
 
 impl Objective for TuningProblem {
     fn dim(&self) -> usize {
-        names_of(&self.base).len()
+        names_of(&self.base, &self.bounds).len()
     }
     fn bounds(&self) -> (Vec<f64>, Vec<f64>) {
         bounds_of(self.base.kind(), &self.bounds)
     }
     fn eval(&self, x: &[f64], seed: u64) -> f64 {
-        self.cost(&with_values(&self.base, x), seed)
+        self.cost(&with_values(&self.base, &self.bounds, x), seed)
     }
 }

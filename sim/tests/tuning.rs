@@ -14,10 +14,15 @@ fn tuning_the_step_lowers_the_objective_and_meets_the_roll_and_pitch_targets() {
     let p = TuningProblem {
         scenario: step.clone(),
         extra: Vec::new(),
-        weights: sim::tuning::Weights::default(),
+        // The one-sided form of the paper's objective (overshoot below 5 % is free, which is what the
+        // assertions below ask for), without the saturation term.
+        weights: sim::tuning::Weights {
+            saturation: 0.0,
+            ..sim::tuning::Weights::default()
+        },
         base: Gains::paper().into(),
         bounds: Bounds::from_toml_str(DEFAULT_BOUNDS, "bounds").unwrap(),
-        kind: ObjectiveKind::Paper,
+        kind: ObjectiveKind::OneSided,
         estimator: EstimatorKind::None,
     };
     let x0 = to_vector(&Gains::paper());
