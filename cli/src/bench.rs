@@ -212,20 +212,30 @@ pub fn lineup() -> Result<Vec<(String, controller::ControllerGains)>> {
         ("cascade.toml", CASCADE_GAINS),
         ("se3.toml", SE3_GAINS),
     ] {
-        v.push((name.to_owned(), ControllerGains::from_toml_str(text, &format!("gains/{name}"))?));
+        v.push((
+            name.to_owned(),
+            ControllerGains::from_toml_str(text, &format!("gains/{name}"))?,
+        ));
     }
     Ok(v)
 }
 
-/// `pida bench controllers`: every controller × {step, spiral, hold-disturbance, hold-noise} ×
+/// `pida bench controllers`: every controller × {step, spiral, hold-disturbance, hold-noise, and the
+/// step on a realistic yaw coefficient} ×
 /// estimator {none, ekf, gf}, seeds 1..=`seeds`, medians; `<out>/bench_controllers.{json,md}`.
 /// Flights run one after the other so that µs/step is measured on an otherwise idle loop.
 pub fn controllers(out: &Path, seeds: u64) -> Result<()> {
     anyhow::ensure!((1..=1000).contains(&seeds), "--seeds must be in 1..=1000");
-    let scenarios = ["step", "spiral", "hold-disturbance", "hold-noise"]
-        .iter()
-        .map(|n| Scenario::load(n))
-        .collect::<Result<Vec<_>, _>>()?;
+    let scenarios = [
+        "step",
+        "spiral",
+        "hold-disturbance",
+        "hold-noise",
+        "step-realistic-c",
+    ]
+    .iter()
+    .map(|n| Scenario::load(n))
+    .collect::<Result<Vec<_>, _>>()?;
     let mut rows = Vec::new();
     for (name, gains) in lineup()? {
         for sc in &scenarios {
@@ -269,7 +279,12 @@ fn controllers_table(rows: &[sim::lineup::BenchRow], seeds: u64) -> String {
             if c.bound_s.is_none() && c.overshoot_pct.is_none() {
                 "-".to_owned()
             } else {
-                format!("{} / {} ({})", f(c.overshoot_pct, 1), f(c.settling_s, 2), f(c.bound_s, 2))
+                format!(
+                    "{} / {} ({})",
+                    f(c.overshoot_pct, 1),
+                    f(c.settling_s, 2),
+                    f(c.bound_s, 2)
+                )
             }
         };
         let _ = writeln!(

@@ -39,10 +39,12 @@ fn pole_rows(s: &mut String, poles: &[Pole]) {
 pub fn run(gains: &ControllerGains, at: &str, out: &Path) -> Result<()> {
     let params = Params::default();
     let state = state_at(at)?;
-    let gains = match gains {
+    let pida = match gains {
         ControllerGains::Pida(g) => g,
         other => return run_sampled(other, &params, &state, at, out),
     };
+    let sampled = sim::stability::sampled_loop(&params, gains, &state, 1e-3)?;
+    let gains = pida;
     let r = analyse(&params, gains, &state)?;
     let mut s = String::new();
     let _ = writeln!(s, "# Stability at {at}\n");
@@ -113,11 +115,37 @@ pub fn run(gains: &ControllerGains, at: &str, out: &Path) -> Result<()> {
         );
     }
     s.push_str("\n(A negative gain margin at a low-frequency phase crossover means the loop goes unstable if its gain falls by that much: the conditionally stable low end of a PIDA around a double integrator.)\n");
+    let _ = writeln!(
+        s,
+        "\n## The law sampled at h = 1 ms (the one-period map, {} states)\n\nSpectral radius {:.9}: {}. Fastest poles, s = ln(z)/h:\n",
+        sampled.dimension,
+        sampled.spectral_radius,
+        if sampled.spectral_radius < 1.0 {
+            "stable as flown"
+        } else {
+            "UNSTABLE as flown at 1 kHz, whatever the continuous analysis above says (a mode beyond what a 1 ms zero-order hold carries)"
+        }
+    );
+    pole_rows(&mut s, &sampled.poles[..sampled.poles.len().min(4)]);
     println!("{s}");
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let json = out.join("stability.json");
-    std::fs::write(&json, serde_json::to_string_pretty(&r)?)
-        .with_context(|| format!("writing {}", json.display()))?;
+    #[derive(serde::Serialize)]
+    struct Both<'a> {
+        #[serde(flatten)]
+        continuous: &'a sim::stability::Report,
+        sampled: &'a sim::stability::SampledLoop,
+    }
+    let tmp = json.with_extension("json.tmp");
+    std::fs::write(
+        &tmp,
+        serde_json::to_string_pretty(&Both {
+            continuous: &r,
+            sampled: &sampled,
+        })?,
+    )
+    .with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, &json).with_context(|| format!("writing {}", json.display()))?;
     println!("written: {}", json.display());
     Ok(())
 }

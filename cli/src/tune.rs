@@ -171,7 +171,8 @@ pub struct TuneArgs {
     /// Bounds file (default: the shipped gains/bounds.toml).
     #[arg(long)]
     pub bounds: Option<PathBuf>,
-    /// Objective: paper, one-sided, itae.
+    /// Step objective: paper, one-sided, itae, targets (the flight targets: 2 s for roll and pitch,
+    /// 1.5× and 2× the bang-bang bound for yaw and altitude).
     #[arg(long, default_value = "paper", value_parser = parse_objective)]
     pub objective: ObjectiveKind,
     /// Estimator in the loop: none, kf, ekf, pf, gf.
@@ -242,7 +243,7 @@ pub fn progress_bar(iters: usize) -> ProgressBar {
 /// The objective by its serde (kebab-case) name, so the CLI and checkpoints spell it the same way.
 fn parse_objective(s: &str) -> Result<ObjectiveKind, String> {
     serde_json::from_value(serde_json::Value::String(s.to_owned()))
-        .map_err(|_| format!("unknown objective `{s}`: one of paper, one-sided, itae"))
+        .map_err(|_| format!("unknown objective `{s}`: one of paper, one-sided, itae, targets"))
 }
 
 fn write_checkpoint(path: &Path, c: &Checkpoint) -> Result<()> {

@@ -422,7 +422,12 @@ fn write_outputs(
     // Our PIDA controller: the tuned gains as a gains file, and the in-process objective of the same
     // gains on the same seed, which must be the same number.
     let names: Vec<&str> = f.specs.iter().map(|s| s.name.as_str()).collect();
-    if names == names_of(start, &problem.bounds).iter().map(String::as_str).collect::<Vec<_>>() {
+    if names
+        == names_of(start, &problem.bounds)
+            .iter()
+            .map(String::as_str)
+            .collect::<Vec<_>>()
+    {
         let gains = with_values(start, &problem.bounds, &f.best);
         let text = format!(
             "# Tuned by `pida tune {} --transport zenoh` (SDSA, {} iterations, seed {}, objective {:?}, estimator {}).\n# Best objective {}.\n{}",

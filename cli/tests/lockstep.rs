@@ -115,6 +115,95 @@ fn zenoh_and_in_process_write_byte_identical_csv_for_step_and_spiral() {
 }
 
 #[test]
+fn every_controller_flies_the_spiral_over_zenoh_byte_identically_to_in_process() {
+    for (tag, args) in [
+        ("cascade", vec!["--controller", "cascade"]),
+        ("se3", vec!["--controller", "se3", "--estimator", "ekf"]),
+        ("pida-tuned", vec!["--gains", "gains/pida-tuned.toml"]),
+    ] {
+        let (z, d) = (
+            tempdir(&format!("{tag}-zenoh")),
+            tempdir(&format!("{tag}-direct")),
+        );
+        let text = ok(pida()
+            .current_dir(root())
+            .args(["fly", "spiral"])
+            .args(&args)
+            .arg("--out")
+            .arg(&z)
+            .output()
+            .unwrap());
+        assert!(text.contains("zenoh lockstep"), "{text}");
+        ok(pida()
+            .current_dir(root())
+            .args(["fly", "spiral", "--transport", "in-process"])
+            .args(&args)
+            .arg("--out")
+            .arg(&d)
+            .output()
+            .unwrap());
+        let name = if tag == "se3" {
+            "spiral_ekf.csv"
+        } else {
+            "spiral.csv"
+        };
+        let (a, b) = (
+            std::fs::read(z.join(name)).unwrap(),
+            std::fs::read(d.join(name)).unwrap(),
+        );
+        assert!(a.len() > 1_000_000, "{tag}: {} bytes", a.len());
+        assert!(a == b, "{tag}: {name} differs between zenoh and in-process");
+    }
+}
+
+#[test]
+fn a_controller_peer_started_with_its_own_controller_flies_it_in_the_run() {
+    let dir = tempdir("own-controller");
+    let sc = short("spiral", 3.0, &dir);
+    let port = free_port();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let bridge = spawn(
+        pida()
+            .args(["bridge"])
+            .arg(&sc)
+            .args(["--run-id", "own", "--listen", &ep, "--out"])
+            .arg(dir.join("zenoh")),
+    );
+    let est = spawn(pida().args(["peer", "estimator", "--run-id", "own", "--connect", &ep]));
+    let ctl = spawn(pida().args([
+        "peer",
+        "controller",
+        "--controller",
+        "se3",
+        "--run-id",
+        "own",
+        "--connect",
+        &ep,
+    ]));
+    let limit = Duration::from_secs(120);
+    let (b_ok, b) = wait(bridge, limit, "bridge");
+    let (e_ok, e) = wait(est, limit, "estimator");
+    let (c_ok, c) = wait(ctl, limit, "controller");
+    assert!(
+        b_ok && e_ok && c_ok,
+        "bridge: {b}\nestimator: {e}\ncontroller: {c}"
+    );
+    ok(pida()
+        .args(["fly"])
+        .arg(&sc)
+        .args(["--controller", "se3", "--transport", "in-process", "--out"])
+        .arg(dir.join("direct"))
+        .output()
+        .unwrap());
+    let a = std::fs::read(dir.join("zenoh").join("spiral.csv")).unwrap();
+    let b = std::fs::read(dir.join("direct").join("spiral.csv")).unwrap();
+    assert!(
+        a == b,
+        "the peer's own SE(3) run differs from the in-process SE(3) run"
+    );
+}
+
+#[test]
 fn bridge_and_peers_in_three_processes_over_tcp_equal_the_in_process_run() {
     let dir = tempdir("three");
     let sc = short("spiral", 3.0, &dir);

@@ -227,12 +227,44 @@ impl Cascade {
             sqrt_linear(err.y, g.attitude_kp, self.shaping.y),
             0.0,
         ) + yaw_axis * psi_rate;
-        // Body-rate PID on the low-passed gyro.
+        let (command, w3) = self.rate_loop(&rate_sp, &k.rates, thrust, h);
+        if self.source == VelocitySource::Observer {
+            outer::predict_observers(&mut self.observers, &k, w3, &self.af, h);
+        }
+        let e = euler_from_rotation(&rd);
+        Command {
+            attitude_ref: [e[0], e[1], sp.attitude[2]],
+            ..command
+        }
+    }
+
+    /// The innermost loop alone: body-rate setpoints (rad/s) and collective (N) in, rotor thrusts
+    /// out, for one period. [`Cascade::step`] calls it; it is public so that the rate loop can be
+    /// measured on its own (its bandwidth is a design number: `rate.kp` in rad/s).
+    pub fn rate_step(&mut self, rate_sp: [f64; 3], est: &State, thrust: f64, h: f64) -> Command {
+        let rates = Vector3::new(
+            est.x[plant::state::P],
+            est.x[plant::state::Q],
+            est.x[plant::state::R],
+        );
+        self.rate_loop(&Vector3::from(rate_sp), &rates, thrust, h).0
+    }
+
+    /// Body-rate PID on the low-passed gyro, the shared mixer and the anti-windup on what it
+    /// delivered; returns the command and the delivered collective.
+    fn rate_loop(
+        &mut self,
+        rate_sp: &Vector3<f64>,
+        gyro: &Vector3<f64>,
+        thrust: f64,
+        h: f64,
+    ) -> (Command, f64) {
+        let g = &self.gains;
         let tfs = [g.rate.lowpass, g.rate.lowpass, g.yaw_rate.lowpass];
-        let rates = Vector3::from_fn(|i, _| self.gyro[i].update(k.rates[i], tfs[i], h));
+        let rates = Vector3::from_fn(|i, _| self.gyro[i].update(gyro[i], tfs[i], h));
         let roll = self.rate[0].update(rate_sp.x, rates.x, h);
         let pitch = self.rate[1].update(rate_sp.y, rates.y, h);
-        let (lo, hi) = outer::yaw_limits(roll.u, pitch.u, thrust, &self.af, lim);
+        let (lo, hi) = outer::yaw_limits(roll.u, pitch.u, thrust, &self.af, &g.limits);
         self.rate[2].set_limits(lo, hi);
         let yaw = self.rate[2].update(rate_sp.z, rates.z, h);
         let torque = Vector3::new(roll.u, pitch.u, yaw.u);
@@ -242,22 +274,18 @@ impl Cascade {
                 c.delivered(w[i], h);
             }
         }
-        if self.source == VelocitySource::Observer {
-            outer::predict_observers(&mut self.observers, &k, w[3], &self.af, h);
-        }
-        let e = euler_from_rotation(&rd);
-        let attitude_ref = [e[0], e[1], sp.attitude[2]];
         let alt = ChannelOutput {
             u: thrust,
             unlimited: thrust,
             ..ChannelOutput::default()
         };
-        Command {
+        let command = Command {
             thrust: mixed.thrust,
             wrench: [roll.u, pitch.u, yaw.u, thrust],
-            attitude_ref,
+            attitude_ref: [0.0; 3],
             channels: [roll, pitch, yaw, alt],
             mixed,
-        }
+        };
+        (command, w[3])
     }
 }

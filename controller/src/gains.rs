@@ -249,7 +249,11 @@ impl Gains {
             return Err(bad("prefilter.yaw".into(), pf.yaw, "must be in [0, 1]"));
         }
         if !(pf.altitude.is_finite() && pf.altitude >= 0.0) {
-            return Err(bad("prefilter.altitude".into(), pf.altitude, "must be finite and >= 0"));
+            return Err(bad(
+                "prefilter.altitude".into(),
+                pf.altitude,
+                "must be finite and >= 0",
+            ));
         }
         if let AntiWindup::BackCalculation { tt } = self.anti_windup
             && !(tt.is_finite() && tt > 0.0)

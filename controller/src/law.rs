@@ -136,7 +136,13 @@ impl Controller {
         // A channel fed by a reference generator takes its derivative and acceleration terms on the
         // error: the generated reference is smooth (no kick), and those terms then feed its rate and
         // acceleration forward (see `Prefilter`).
-        let on = |generated: bool| if generated { DerivativeOn::Error } else { gains.derivative_on };
+        let on = |generated: bool| {
+            if generated {
+                DerivativeOn::Error
+            } else {
+                gains.derivative_on
+            }
+        };
         let mut yaw = Pida::new(gains.yaw, on(gains.prefilter.yaw > 0.0), gains.anti_windup);
         let rp = gains.limits.roll_pitch * mixer.max_roll_torque();
         let yw = gains.limits.yaw * params.yaw_coefficient * params.mass * params.gravity;
@@ -155,7 +161,11 @@ impl Controller {
             roll,
             pitch,
             yaw,
-            altitude: Pida::new(gains.altitude, on(gains.prefilter.altitude > 0.0), gains.anti_windup),
+            altitude: Pida::new(
+                gains.altitude,
+                on(gains.prefilter.altitude > 0.0),
+                gains.anti_windup,
+            ),
             north,
             east,
             position_enabled: gains.position.enabled,

@@ -202,7 +202,11 @@ fn a_saturated_yaw_never_takes_roll_pitch_or_thrust_authority() {
                     }
                     let room = m.yaw_room(without[0], without[1], yaw.signum(), without[3]);
                     let want = yaw.abs().min(room);
-                    assert!((w[2].abs() - want).abs() < 1e-12, "yaw {yaw}: delivered {}, room {room}", w[2]);
+                    assert!(
+                        (w[2].abs() - want).abs() < 1e-12,
+                        "yaw {yaw}: delivered {}, room {room}",
+                        w[2]
+                    );
                     cut += usize::from(mixed.yaw_scale < 1.0);
                 }
             }

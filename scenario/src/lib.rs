@@ -311,11 +311,18 @@ pub const BUILTIN: [(&str, &str); 4] = [
     ("spiral", include_str!("../../scenarios/spiral.toml")),
 ];
 
-/// The controller benchmark's scenarios (`pida bench controllers`), also loadable by name; not part
-/// of `pida fly --all` (the paper's experiments).
-pub const BENCH: [(&str, &str); 2] = [
+/// The controller benchmark's scenarios (`pida bench controllers`) and the step on a realistic yaw
+/// coefficient, also loadable by name; not part of `pida fly --all` (the paper's experiments).
+pub const BENCH: [(&str, &str); 3] = [
     ("hold-noise", include_str!("../../scenarios/hold-noise.toml")),
-    ("hold-disturbance", include_str!("../../scenarios/hold-disturbance.toml")),
+    (
+        "hold-disturbance",
+        include_str!("../../scenarios/hold-disturbance.toml"),
+    ),
+    (
+        "step-realistic-c",
+        include_str!("../../scenarios/step-realistic-c.toml"),
+    ),
 ];
 
 impl Scenario {
@@ -345,11 +352,20 @@ impl Scenario {
         if path.is_file() {
             return Self::from_path(&path);
         }
-        match BUILTIN.iter().chain(BENCH.iter()).find(|(n, _)| *n == name_or_path) {
+        match BUILTIN
+            .iter()
+            .chain(BENCH.iter())
+            .find(|(n, _)| *n == name_or_path)
+        {
             Some((n, text)) => Self::from_toml_str(text, &format!("scenarios/{n}.toml")),
             None => Err(ScenarioError::Unknown {
                 name: name_or_path.to_owned(),
-                known: BUILTIN.iter().chain(BENCH.iter()).map(|(n, _)| *n).collect::<Vec<_>>().join(", "),
+                known: BUILTIN
+                    .iter()
+                    .chain(BENCH.iter())
+                    .map(|(n, _)| *n)
+                    .collect::<Vec<_>>()
+                    .join(", "),
             }),
         }
     }

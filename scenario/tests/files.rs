@@ -210,3 +210,31 @@ fn the_spiral_acceleration_is_the_second_derivative_of_its_position() {
         None
     );
 }
+
+#[test]
+fn the_hold_reference_gives_the_start_position_and_zero_feed_forward() {
+    let s = Scenario::load("hold-noise").unwrap();
+    let sp = s.reference.setpoint(3.0, &s.initial);
+    assert_eq!(sp.position, Some(s.initial.position));
+    assert_eq!(sp.velocity, Some([0.0; 3]));
+    assert_eq!(sp.acceleration, Some([0.0; 2]));
+}
+
+#[test]
+fn the_spiral_velocity_is_the_derivative_of_its_position() {
+    let s = Scenario::load("spiral").unwrap();
+    let h = 1e-6;
+    for t in [0.0, 3.7, 21.0, 55.5] {
+        let (a, b, c) = (
+            s.reference.setpoint(t - h, &s.initial),
+            s.reference.setpoint(t, &s.initial),
+            s.reference.setpoint(t + h, &s.initial),
+        );
+        let (pa, pc) = (a.position.unwrap(), c.position.unwrap());
+        let v = b.velocity.unwrap();
+        for i in 0..2 {
+            assert!(((pc[i] - pa[i]) / (2.0 * h) - v[i]).abs() < 1e-6, "t {t}: {v:?}");
+        }
+        assert!(((c.altitude - a.altitude) / (2.0 * h) - v[2]).abs() < 1e-6);
+    }
+}

@@ -7,7 +7,13 @@ fn main() {
     let g = controller::ControllerGains::from_toml_str(&text, path).expect("gains");
     let est: sim::EstimatorKind = args.get(2).map_or("none", |s| s.as_str()).parse().unwrap();
     let seeds: u64 = args.get(3).map_or(1, |s| s.parse().unwrap());
-    for name in ["step", "spiral", "hold-disturbance", "hold-noise"] {
+    for name in [
+        "step",
+        "spiral",
+        "hold-disturbance",
+        "hold-noise",
+        "step-realistic-c",
+    ] {
         let sc = scenario::Scenario::load(name).unwrap();
         let r = sim::lineup::bench_row(&sc, &g, path, est, seeds).unwrap();
         println!(

@@ -56,6 +56,19 @@ fn reference(s: &Sample, c: usize) -> f64 {
     }
 }
 
+/// The settling-time target of channel `c` (roll, pitch, yaw, altitude) for a step of `distance`
+/// on `p`'s airframe, as the flight targets set it: 2 s for roll and pitch (the paper's), 1.5× the
+/// bang-bang bound for yaw, 2× for altitude (2 % band).
+pub fn settling_target(p: &Params, c: usize, distance: f64) -> f64 {
+    let (a_go, a_stop) = axis_accelerations(p, c, distance);
+    let bound = settling_bound(distance, 0.02 * distance.abs(), a_go, a_stop);
+    match c {
+        0 | 1 => 2.0,
+        2 => 1.5 * bound,
+        _ => 2.0 * bound,
+    }
+}
+
 /// Computes the metrics of `samples` (as handed out by [`crate::Episode::run`]).
 pub fn metrics(scenario: &Scenario, label: &str, seed: u64, samples: &[Sample]) -> RunMetrics {
     let params = scenario.plant_params();
@@ -162,7 +175,7 @@ pub fn metrics(scenario: &Scenario, label: &str, seed: u64, samples: &[Sample]) 
 /// back: roll/pitch l·F_max/I, yaw 2c·F_max/Izz (two rotors at F_max, two off), altitude g down
 /// (rotors off) and 4F_max/m − g up. They ignore coupling (the rotational bounds assume the whole
 /// torque is free), so they are optimistic: a real settling time can only be longer.
-fn axis_accelerations(p: &Params, c: usize, step: f64) -> (f64, f64) {
+pub fn axis_accelerations(p: &Params, c: usize, step: f64) -> (f64, f64) {
     match c {
         0 => (
             p.arm_length * p.max_thrust / p.ixx,

@@ -425,6 +425,7 @@ impl TuningProblem {
             altitude,
         ];
         let (t, ys) = (&trace.t, &trace.ys);
+        let params = scenario.plant_params();
         let channels: Vec<ChannelResult> = (0..4)
             .map(|c| {
                 let y0 = ys[c].first().copied().unwrap_or(0.0);
@@ -433,6 +434,7 @@ impl TuningProblem {
                     overshoot_pct: overshoot_pct(t, &ys[c], y0, targets[c], delay).unwrap_or(0.0),
                     settling_time: settling_time(t, &ys[c], targets[c], 0.02 * size, delay),
                     itae: itae(t, &ys[c], targets[c], delay) / size,
+                    target: crate::report::settling_target(&params, c, targets[c] - y0),
                 }
             })
             .collect();

@@ -15,6 +15,12 @@ pub enum ObjectiveKind {
     /// Integral of time-weighted absolute error, ∫ t |e| dt (s²·unit), per channel normalised by the
     /// step size.
     Itae,
+    /// The flight targets: max(0, M_s − 5)² + max(0, t_s − T)² + t_s/T per channel, with T the
+    /// channel's settling target (2 s for roll and pitch as in the paper; for yaw and altitude a
+    /// multiple of the bang-bang bound the actuators set, see `ChannelResult::target`). Unlike the
+    /// paper's form it does not let a channel that cannot settle in 2 s (yaw with the paper's c)
+    /// outweigh every other channel.
+    Targets,
 }
 
 /// Cost charged for a channel that never settles within the record, on top of the settling term
@@ -34,6 +40,8 @@ pub struct ChannelResult {
     pub settling_time: Option<f64>,
     /// ∫ t |e| dt / |step|, s².
     pub itae: f64,
+    /// The settling-time target of [`ObjectiveKind::Targets`], s (> 0).
+    pub target: f64,
 }
 
 /// The cost of one channel; `record` is the time available after the step, s.
@@ -48,6 +56,10 @@ pub fn channel_cost(kind: ObjectiveKind, c: &ChannelResult, record: f64) -> f64 
         ObjectiveKind::Paper => (c.overshoot_pct - 5.0).powi(2) + (ts - 2.0).powi(2) + unsettled,
         ObjectiveKind::OneSided => (c.overshoot_pct - 5.0).max(0.0).powi(2) + (ts - 2.0).powi(2) + unsettled,
         ObjectiveKind::Itae => c.itae + unsettled,
+        ObjectiveKind::Targets => {
+            let t = c.target.max(1e-3);
+            (c.overshoot_pct - 5.0).max(0.0).powi(2) + (ts - t).max(0.0).powi(2) + ts / t + unsettled
+        }
     }
 }
 

@@ -29,6 +29,7 @@ fn the_paper_objective_on_an_analytic_response_equals_the_hand_computed_value() 
         overshoot_pct: overshoot_pct(&t, &y, 0.0, 1.0, 0.0).unwrap(),
         settling_time: settling_time(&t, &y, 1.0, 0.02, 0.0),
         itae: itae(&t, &y, 1.0, 0.0),
+        target: 2.0,
     };
     let f = channel_cost(ObjectiveKind::Paper, &c, 20.0);
     assert!(
@@ -40,9 +41,22 @@ fn the_paper_objective_on_an_analytic_response_equals_the_hand_computed_value() 
         overshoot_pct: 3.0,
         settling_time: Some(2.5),
         itae: 0.0,
+        target: 2.0,
     };
     assert_eq!(channel_cost(ObjectiveKind::OneSided, &under, 20.0), 0.25);
     assert_eq!(channel_cost(ObjectiveKind::Paper, &under, 20.0), 4.0 + 0.25);
+    // Targets: only what exceeds 5 % and the target costs, plus t_s/T.
+    let slow = ChannelResult {
+        overshoot_pct: 7.0,
+        settling_time: Some(30.0),
+        itae: 0.0,
+        target: 25.0,
+    };
+    assert_eq!(
+        channel_cost(ObjectiveKind::Targets, &slow, 40.0),
+        4.0 + 25.0 + 1.2
+    );
+    assert_eq!(channel_cost(ObjectiveKind::Targets, &under, 20.0), 0.25 + 1.25);
     // ITAE of a unit error held for T is T²/2.
     let flat = vec![0.0; t.len()];
     assert!((itae(&t, &flat, 1.0, 0.0) - 200.0).abs() < 1e-6);
@@ -54,11 +68,13 @@ fn unsettled_diverged_and_saturated_runs_are_penalised() {
         overshoot_pct: 5.0,
         settling_time: Some(2.0),
         itae: 0.0,
+        target: 2.0,
     };
     let never = ChannelResult {
         overshoot_pct: 5.0,
         settling_time: None,
         itae: 0.0,
+        target: 2.0,
     };
     assert_eq!(run_cost(ObjectiveKind::Paper, &[settled], 20.0, false, 0.0), 0.0);
     assert_eq!(
