@@ -261,10 +261,7 @@ pub fn controllers(out: &Path, seeds: u64) -> Result<()> {
         ("bench_controllers.json", serde_json::to_string_pretty(&rows)?),
         ("bench_controllers.md", md),
     ] {
-        let path = out.join(file);
-        let tmp = out.join(format!("{file}.tmp"));
-        std::fs::write(&tmp, body).with_context(|| format!("writing {}", tmp.display()))?;
-        std::fs::rename(&tmp, &path).with_context(|| format!("writing {}", path.display()))?;
+        crate::write_atomic(&out.join(file), body)?;
     }
     Ok(())
 }

@@ -190,6 +190,16 @@ fn main() -> std::process::ExitCode {
     }
 }
 
+/// Writes `bytes` to `path` through a temporary file beside it and a rename, so that a reader never
+/// sees half a file and a failure never destroys an earlier complete one.
+pub(crate) fn write_atomic(path: &Path, bytes: impl AsRef<[u8]>) -> Result<()> {
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(format!(".tmp-{}", std::process::id()));
+    let tmp = PathBuf::from(tmp);
+    std::fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))
+}
+
 /// The controller and gains a command flies: a gains file (of any controller: its `controller` key
 /// says which), or the shipped gains of `kind` (default PIDA with the paper's gains). Both given:
 /// the file must be for that controller. Returns them with a label for output names.
@@ -232,7 +242,16 @@ fn run_cli(cli: Cli) -> Result<()> {
         Command::Paper { out, seed, lockstep } => {
             let (gains, label) = load_controller(None, None)?;
             let all: Vec<String> = BUILTIN.iter().map(|(n, _)| (*n).to_owned()).collect();
-            let mut metrics = fly_many(&all, &gains, &label, seed, &out, EstimatorKind::None, &lockstep)?;
+            let mut metrics = fly_many(
+                &all,
+                &gains,
+                &label,
+                seed,
+                &out,
+                EstimatorKind::None,
+                &lockstep,
+                None,
+            )?;
             let closed: Vec<String> = vec!["step".into(), "spiral".into()];
             metrics.extend(fly_many(
                 &closed,
@@ -242,6 +261,7 @@ fn run_cli(cli: Cli) -> Result<()> {
                 &out,
                 EstimatorKind::Gf,
                 &lockstep,
+                None,
             )?);
             let mut overlays = Vec::new();
             for name in &closed {
@@ -250,22 +270,8 @@ fn run_cli(cli: Cli) -> Result<()> {
                 let s = seed.unwrap_or(sc.seed);
                 let raw = run::fly(&sc, &gains, &label, s, EstimatorKind::None, &lockstep)?.complete()?;
                 let gf = run::fly(&sc, &gains, &label, s, EstimatorKind::Gf, &lockstep)?.complete()?;
-                let f = out.join(format!("{name}_overlay_gf.png"));
-                plots::overlay(
-                    &f,
-                    &format!("{name}: PIDA vs PIDA-GF"),
-                    &[("PIDA", &raw.samples), ("PIDA-GF", &gf.samples)],
-                )?;
-                overlays.push(f);
-                if name == "spiral" {
-                    let f = out.join("spiral_overlay_gf_trajectory.png");
-                    plots::trajectory_overlay(
-                        &f,
-                        "spiral: 2D trajectory, PIDA vs PIDA-GF",
-                        &[("PIDA", &raw.samples), ("PIDA-GF", &gf.samples)],
-                    )?;
-                    overlays.push(f);
-                }
+                let runs = [("PIDA", &raw.samples[..]), ("PIDA-GF", &gf.samples[..])];
+                overlays.extend(overlay_figures(&out, name, "gf", "PIDA vs PIDA-GF", &runs)?);
             }
             // The paper's literal law (derivative and acceleration on the error) against ours.
             let step = Scenario::load("step")?;
@@ -294,6 +300,46 @@ fn run_cli(cli: Cli) -> Result<()> {
             overlays.push(f);
             run::write_csv(&out.join("step_paper-literal.csv"), &literal.samples)?;
             metrics.push(literal.metrics);
+            // The PIDA tuned for flight beside the paper's gains, and the step again on rotors with a
+            // realistic yaw coefficient (scenarios/step-realistic-c.toml) with both.
+            let tuned = ControllerGains::from_toml_str(
+                controller::lineup::PIDA_TUNED_GAINS,
+                "gains/pida-tuned.toml",
+            )?;
+            let tag = Some("pida-tuned");
+            let flights: Vec<String> = vec!["step".into(), "spiral".into(), "step-realistic-c".into()];
+            metrics.extend(fly_many(
+                &flights,
+                &tuned,
+                "pida-tuned",
+                seed,
+                &out,
+                EstimatorKind::None,
+                &lockstep,
+                tag,
+            )?);
+            metrics.extend(fly_many(
+                &flights[2..],
+                &gains,
+                &label,
+                seed,
+                &out,
+                EstimatorKind::None,
+                &lockstep,
+                None,
+            )?);
+            for name in &flights {
+                let sc = Scenario::load(name)?;
+                let s = seed.unwrap_or(sc.seed);
+                let paper = run::fly(&sc, &gains, &label, s, EstimatorKind::None, &lockstep)?.complete()?;
+                let t = run::fly(&sc, &tuned, "pida-tuned", s, EstimatorKind::None, &lockstep)?.complete()?;
+                let runs = [
+                    ("paper gains", &paper.samples[..]),
+                    ("PIDA tuned", &t.samples[..]),
+                ];
+                let title = "the paper's gains vs gains/pida-tuned.toml";
+                overlays.extend(overlay_figures(&out, name, "tuned", title, &runs)?);
+            }
             write_metrics(&out, &metrics)?;
             for f in overlays {
                 println!("overlay: {}", f.display());
@@ -353,7 +399,16 @@ fn run_cli(cli: Cli) -> Result<()> {
                 let setup = lockstep::setup(&sc, &gains, seed.unwrap_or(sc.seed), estimator);
                 return tune_zenoh::bridge_episodes(&setup, &lockstep);
             }
-            let metrics = fly_many(&[scenario], &gains, &label, seed, &out, estimator, &lockstep)?;
+            let metrics = fly_many(
+                &[scenario],
+                &gains,
+                &label,
+                seed,
+                &out,
+                estimator,
+                &lockstep,
+                None,
+            )?;
             write_metrics(&out, &metrics)?;
             println!("results written to {}", out.display());
         }
@@ -375,12 +430,31 @@ fn run_cli(cli: Cli) -> Result<()> {
             } else {
                 scenarios
             };
-            let metrics = fly_many(&names, &gains, &label, seed, &out, estimator, &lockstep)?;
+            let metrics = fly_many(&names, &gains, &label, seed, &out, estimator, &lockstep, None)?;
             write_metrics(&out, &metrics)?;
             println!("results written to {}", out.display());
         }
     }
     Ok(())
+}
+
+/// `<name>_overlay_<tag>.png` of `runs`, and for the spiral also the 2D trajectory overlay.
+fn overlay_figures(
+    out: &Path,
+    name: &str,
+    tag: &str,
+    title: &str,
+    runs: &[(&str, &[sim::Sample])],
+) -> Result<Vec<PathBuf>> {
+    let f = out.join(format!("{name}_overlay_{tag}.png"));
+    plots::overlay(&f, &format!("{name}: {title}"), runs)?;
+    let mut files = vec![f];
+    if name == "spiral" {
+        let f = out.join(format!("spiral_overlay_{tag}_trajectory.png"));
+        plots::trajectory_overlay(&f, &format!("spiral: 2D trajectory, {title}"), runs)?;
+        files.push(f);
+    }
+    Ok(files)
 }
 
 /// Loads every scenario first (so a bad file fails before anything is written), then flies each.
@@ -392,6 +466,7 @@ fn fly_many(
     out: &Path,
     estimator: EstimatorKind,
     lockstep: &lockstep::LockstepArgs,
+    tag: Option<&str>,
 ) -> Result<Vec<RunMetrics>> {
     let scenarios = names
         .iter()
@@ -405,13 +480,17 @@ fn fly_many(
     let mut all = Vec::new();
     for scenario in &scenarios {
         let seed = seed.unwrap_or(scenario.seed);
-        // Runs with an estimator are named after it too: step_gf.csv next to step.csv.
+        // Runs with an estimator are named after it too (step_gf.csv next to step.csv), and so are
+        // runs of another controller than PIDA (spiral_se3.csv, after its gains' label) and tagged
+        // runs (step_pida-tuned.csv), so that a comparison in one folder overwrites nothing.
+        let base = match tag {
+            Some(t) => format!("{}_{t}", scenario.name),
+            None if gains.kind() == ControllerKind::Pida => scenario.name.clone(),
+            None => format!("{}_{label}", scenario.name),
+        };
         let (stem, variant) = match estimator {
-            EstimatorKind::None => (scenario.name.clone(), label.to_owned()),
-            e => (
-                format!("{}_{}", scenario.name, e.name()),
-                format!("{label}+{}", e.name()),
-            ),
+            EstimatorKind::None => (base, label.to_owned()),
+            e => (format!("{base}_{}", e.name()), format!("{label}+{}", e.name())),
         };
         let flight = run::fly(scenario, gains, &variant, seed, estimator, lockstep)?;
         let csv = out.join(format!("{stem}.csv"));

@@ -136,16 +136,13 @@ pub fn run(gains: &ControllerGains, at: &str, out: &Path) -> Result<()> {
         continuous: &'a sim::stability::Report,
         sampled: &'a sim::stability::SampledLoop,
     }
-    let tmp = json.with_extension("json.tmp");
-    std::fs::write(
-        &tmp,
+    crate::write_atomic(
+        &json,
         serde_json::to_string_pretty(&Both {
             continuous: &r,
             sampled: &sampled,
         })?,
-    )
-    .with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, &json).with_context(|| format!("writing {}", json.display()))?;
+    )?;
     println!("written: {}", json.display());
     Ok(())
 }
@@ -176,9 +173,6 @@ fn run_sampled(gains: &ControllerGains, params: &Params, state: &State, at: &str
     print!("{s}");
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let f = out.join("stability.json");
-    let tmp = f.with_extension("json.tmp");
-    std::fs::write(&tmp, serde_json::to_string_pretty(&r)?)
-        .with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, &f).with_context(|| format!("writing {}", f.display()))?;
+    crate::write_atomic(&f, serde_json::to_string_pretty(&r)?)?;
     Ok(())
 }

@@ -247,9 +247,7 @@ fn parse_objective(s: &str) -> Result<ObjectiveKind, String> {
 }
 
 fn write_checkpoint(path: &Path, c: &Checkpoint) -> Result<()> {
-    let tmp = path.with_extension("json.tmp");
-    std::fs::write(&tmp, serde_json::to_vec(c)?).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))?;
+    crate::write_atomic(path, serde_json::to_vec(c)?)?;
     Ok(())
 }
 
@@ -506,9 +504,7 @@ pub fn run(a: TuneArgs) -> Result<()> {
         tuned.to_toml_string(),
         provenance.to_toml_string()
     );
-    let tmp = gains_path.with_extension("toml.tmp");
-    std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, &gains_path).with_context(|| format!("writing {}", gains_path.display()))?;
+    crate::write_atomic(&gains_path, text)?;
     let mut csv = String::from("iteration,best objective\n");
     for (i, v) in sdsa.history_iteration.iter().enumerate() {
         let _ = writeln!(csv, "{},{v}", i + 1);

@@ -293,3 +293,86 @@ fn ctrl_c_stops_tuning_cleanly_with_a_checkpoint() {
     assert!(it < 500, "stopped at iteration {it}");
     assert!(d.join("tuned.toml").exists());
 }
+
+/// `pida bench controllers --seeds 1`: one row per gains set × scenario × estimator, each with
+/// exactly the documented fields, every number finite.
+#[test]
+fn bench_controllers_writes_one_finite_row_per_combination() {
+    let out = tempdir("bench-controllers");
+    let o = pida()
+        .args(["bench", "controllers", "--seeds", "1", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rows: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("bench_controllers.json")).unwrap()).unwrap();
+    let rows = rows.as_array().unwrap();
+    // 4 gains sets (paper, pida-tuned, cascade, se3) × 5 scenarios × 3 estimators.
+    assert_eq!(rows.len(), 4 * 5 * 3);
+    let fields = [
+        "controller",
+        "gains",
+        "scenario",
+        "estimator",
+        "seeds",
+        "position_rmse_m",
+        "position_max_m",
+        "time_saturated_fraction",
+        "channels",
+        "us_per_step",
+    ];
+    let finite = |v: &serde_json::Value, what: &str| {
+        if !v.is_null() {
+            let x = v.as_f64().unwrap_or_else(|| panic!("{what}: {v}"));
+            assert!(x.is_finite(), "{what} = {x}");
+        }
+    };
+    let mut controllers = std::collections::BTreeSet::new();
+    for r in rows {
+        let o = r.as_object().unwrap();
+        let mut keys: Vec<&str> = o.keys().map(String::as_str).collect();
+        keys.sort_unstable();
+        let mut want = fields.to_vec();
+        want.sort_unstable();
+        assert_eq!(keys, want, "{r}");
+        controllers.insert(o["controller"].as_str().unwrap().to_owned());
+        assert_eq!(o["seeds"], 1);
+        finite(&o["position_rmse_m"], "position_rmse_m");
+        // These are always numbers (serde writes NaN as null: a null here is a NaN).
+        for k in ["position_max_m", "time_saturated_fraction", "us_per_step"] {
+            assert!(o[k].as_f64().is_some_and(f64::is_finite), "{k}: {r}");
+        }
+        let f = o["time_saturated_fraction"].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&f));
+        let trajectory = o["scenario"] != "step" && o["scenario"] != "step-realistic-c";
+        assert_eq!(o["position_rmse_m"].is_null(), !trajectory, "{r}");
+        let ch = o["channels"].as_array().unwrap();
+        assert_eq!(ch.len(), 4);
+        for c in ch {
+            let c = c.as_object().unwrap();
+            let mut keys: Vec<&str> = c.keys().map(String::as_str).collect();
+            keys.sort_unstable();
+            assert_eq!(
+                keys,
+                ["bound_s", "channel", "overshoot_pct", "rms_effort", "settling_s"]
+            );
+            for k in ["bound_s", "overshoot_pct", "settling_s"] {
+                finite(&c[k], k);
+            }
+            assert!(c["rms_effort"].as_f64().is_some_and(f64::is_finite), "{r}");
+        }
+    }
+    assert_eq!(
+        controllers.into_iter().collect::<Vec<_>>(),
+        ["cascade", "pida", "se3"],
+        "every controller of the line-up"
+    );
+    let md = std::fs::read_to_string(out.join("bench_controllers.md")).unwrap();
+    assert_eq!(
+        md.lines()
+            .filter(|l| l.starts_with("| ") && !l.starts_with("| controller"))
+            .count(),
+        60
+    );
+}

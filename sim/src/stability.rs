@@ -237,18 +237,23 @@ pub fn poles(a: &DMatrix<f64>) -> Vec<Pole> {
     let mut v: Vec<Pole> = a
         .complex_eigenvalues()
         .iter()
-        .map(|l| {
-            let w = (l.re * l.re + l.im * l.im).sqrt();
-            Pole {
-                re: l.re,
-                im: l.im,
-                damping: if w > 0.0 { -l.re / w } else { 1.0 },
-                natural_frequency: w,
-            }
-        })
+        .map(|l| Pole::at(l.re, l.im))
         .collect();
     v.sort_by(|a, b| b.re.total_cmp(&a.re));
     v
+}
+
+impl Pole {
+    /// The pole at s = re + j·im.
+    pub fn at(re: f64, im: f64) -> Self {
+        let w = re.hypot(im);
+        Self {
+            re,
+            im,
+            damping: if w > 0.0 { -re / w } else { 1.0 },
+            natural_frequency: w,
+        }
+    }
 }
 
 /// The Lyapunov certificate.
@@ -601,13 +606,7 @@ pub fn sampled_loop(
         .iter()
         .map(|l| {
             let s = l.ln() / h;
-            let w = s.norm();
-            Pole {
-                re: s.re,
-                im: s.im,
-                damping: if w > 0.0 { -s.re / w } else { 1.0 },
-                natural_frequency: w,
-            }
+            Pole::at(s.re, s.im)
         })
         .collect();
     poles.sort_by(|a, b| b.re.total_cmp(&a.re));
