@@ -15,8 +15,8 @@ pub enum ObjectiveKind {
     /// Integral of time-weighted absolute error, ∫ t |e| dt (s²·unit), per channel normalised by the
     /// step size.
     Itae,
-    /// The flight targets, each channel measured against its own: 100·[(max(0, M_s − 5 %)/5 %)² +
-    /// max(0, t_s/T − 1)²] + t_s/T, with T the channel's settling target (2 s for roll and pitch as in the paper; for yaw and altitude a
+    /// The flight targets: max(0, M_s − 5)² + max(0, t_s − T)² + t_s/T per channel, with T the
+    /// channel's settling target (2 s for roll and pitch as in the paper; for yaw and altitude a
     /// multiple of the bang-bang bound the actuators set, see `ChannelResult::target`). Unlike the
     /// paper's form it does not let a channel that cannot settle in 2 s (yaw with the paper's c)
     /// outweigh every other channel.
@@ -58,9 +58,7 @@ pub fn channel_cost(kind: ObjectiveKind, c: &ChannelResult, record: f64) -> f64 
         ObjectiveKind::Itae => c.itae + unsettled,
         ObjectiveKind::Targets => {
             let t = c.target.max(1e-3);
-            let over = (c.overshoot_pct - 5.0).max(0.0) / 5.0;
-            let late = (ts / t - 1.0).max(0.0);
-            100.0 * (over * over + late * late) + ts / t + unsettled
+            (c.overshoot_pct - 5.0).max(0.0).powi(2) + (ts - t).max(0.0).powi(2) + ts / t + unsettled
         }
     }
 }

@@ -45,18 +45,18 @@ fn the_paper_objective_on_an_analytic_response_equals_the_hand_computed_value() 
     };
     assert_eq!(channel_cost(ObjectiveKind::OneSided, &under, 20.0), 0.25);
     assert_eq!(channel_cost(ObjectiveKind::Paper, &under, 20.0), 4.0 + 0.25);
-    // Targets: only what exceeds 5 % and the target costs, relative to them, plus t_s/T.
+    // Targets: only what exceeds 5 % and the target costs, plus t_s/T.
     let slow = ChannelResult {
         overshoot_pct: 7.0,
         settling_time: Some(30.0),
         itae: 0.0,
         target: 25.0,
     };
-    // 2 % over 5 % is 0.4 of it, 30 s against 25 s is 0.2 late.
+    // 2 % over 5 %, 5 s over 25 s, plus 30/25.
     let f = channel_cost(ObjectiveKind::Targets, &slow, 40.0);
-    assert!((f - (100.0 * (0.16 + 0.04) + 1.2)).abs() < 1e-12, "{f}");
+    assert!((f - (4.0 + 25.0 + 1.2)).abs() < 1e-12, "{f}");
     let f = channel_cost(ObjectiveKind::Targets, &under, 20.0);
-    assert!((f - (100.0 * 0.0625 + 1.25)).abs() < 1e-12, "{f}");
+    assert!((f - (0.25 + 1.25)).abs() < 1e-12, "{f}");
     // ITAE of a unit error held for T is T²/2.
     let flat = vec![0.0; t.len()];
     assert!((itae(&t, &flat, 1.0, 0.0) - 200.0).abs() < 1e-6);
