@@ -201,16 +201,20 @@ pub fn tuners(out: &Path) -> Result<()> {
     Ok(())
 }
 
-/// The gains sets `pida bench controllers` flies: every controller with its shipped gains, PIDA
-/// with the paper's and with its tuned ones.
+/// The gains sets `pida bench controllers` flies: PIDA with the paper's and with its tuned gains,
+/// the cascade and SE(3) with their hand-designed and their tuned gains.
 pub fn lineup() -> Result<Vec<(String, controller::ControllerGains)>> {
     use controller::ControllerGains;
-    use controller::lineup::{CASCADE_GAINS, PIDA_TUNED_GAINS, SE3_GAINS};
+    use controller::lineup::{
+        CASCADE_GAINS, CASCADE_TUNED_GAINS, PIDA_TUNED_GAINS, SE3_GAINS, SE3_TUNED_GAINS,
+    };
     let mut v = vec![("paper.toml".to_owned(), ControllerGains::Pida(Gains::paper()))];
     for (name, text) in [
         ("pida-tuned.toml", PIDA_TUNED_GAINS),
         ("cascade.toml", CASCADE_GAINS),
+        ("cascade-tuned.toml", CASCADE_TUNED_GAINS),
         ("se3.toml", SE3_GAINS),
+        ("se3-tuned.toml", SE3_TUNED_GAINS),
     ] {
         v.push((
             name.to_owned(),

@@ -308,8 +308,9 @@ fn bench_controllers_writes_one_finite_row_per_combination() {
     let rows: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("bench_controllers.json")).unwrap()).unwrap();
     let rows = rows.as_array().unwrap();
-    // 4 gains sets (paper, pida-tuned, cascade, se3) × 5 scenarios × 3 estimators.
-    assert_eq!(rows.len(), 4 * 5 * 3);
+    // 6 gains sets (paper, pida-tuned, cascade, cascade-tuned, se3, se3-tuned) × 5 scenarios ×
+    // 3 estimators.
+    assert_eq!(rows.len(), 6 * 5 * 3);
     let fields = [
         "controller",
         "gains",

@@ -265,8 +265,7 @@ impl Controller {
         // Yaw asks for at most its share of what fits beside roll, pitch and the collective, so a
         // yaw demand beyond the rotors' range is the channel's own limit (and its anti-windup), not
         // a cut by the mixer.
-        let room_up = self.mixer.yaw_room(roll.u, pitch.u, 1.0, total);
-        let room_down = self.mixer.yaw_room(roll.u, pitch.u, -1.0, total);
+        let (room_up, room_down) = self.mixer.yaw_rooms(roll.u, pitch.u, total);
         self.yaw.set_limits(
             -(self.yaw_fraction * room_down).min(self.yaw_limit),
             (self.yaw_fraction * room_up).min(self.yaw_limit),

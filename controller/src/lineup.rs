@@ -54,6 +54,10 @@ pub const CASCADE_GAINS: &str = include_str!("../../gains/cascade.toml");
 pub const SE3_GAINS: &str = include_str!("../../gains/se3.toml");
 /// `gains/pida-tuned.toml`, compiled in.
 pub const PIDA_TUNED_GAINS: &str = include_str!("../../gains/pida-tuned.toml");
+/// `gains/cascade-tuned.toml` (SDSA from `gains/cascade.toml`), compiled in.
+pub const CASCADE_TUNED_GAINS: &str = include_str!("../../gains/cascade-tuned.toml");
+/// `gains/se3-tuned.toml` (SDSA from `gains/se3.toml`), compiled in.
+pub const SE3_TUNED_GAINS: &str = include_str!("../../gains/se3-tuned.toml");
 
 /// A gains set of any controller. In a file the key `controller` (default `pida`, so the paper's
 /// files read as before) says which; over the wire the same key tags the JSON object.

@@ -116,6 +116,18 @@ impl Mixer {
         room * 4.0 * self.yaw_coefficient
     }
 
+    /// Both yaw rooms (positive, negative) of [`Mixer::yaw_room`] in one pass.
+    pub fn yaw_rooms(&self, roll: f64, pitch: f64, thrust: f64) -> (f64, f64) {
+        let (a, b, _, c) = self.parts(roll, pitch, 0.0, thrust);
+        let fmax = self.max_thrust;
+        // Rotors 2, 4 rise with a positive yaw, 1, 3 with a negative one (eq. 4).
+        let (f1, f2, f3, f4) = (c - b, c + a, c + b, c - a);
+        let up = (fmax - f2).min(fmax - f4).min(f1).min(f3).max(0.0);
+        let down = (fmax - f1).min(fmax - f3).min(f2).min(f4).max(0.0);
+        let k = 4.0 * self.yaw_coefficient;
+        (up * k, down * k)
+    }
+
     /// Largest |t| (per-rotor yaw offset) with rotors 2, 4 at c ± a + t·sgn and 1, 3 at c ∓ b − t·sgn
     /// all in [0, F_max].
     fn yaw_room_parts(&self, a: f64, b: f64, c: f64, y: f64) -> f64 {

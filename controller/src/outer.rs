@@ -241,8 +241,7 @@ pub fn attitude_mode(sp: &Setpoint, a_up: f64, k: &Kinematics, af: &Airframe) ->
 /// Torque limits for this step: roll/pitch fixed, yaw within its share of the room the mixer has
 /// beside the roll/pitch demand and the collective.
 pub fn yaw_limits(roll: f64, pitch: f64, thrust: f64, af: &Airframe, limits: &FlightLimits) -> (f64, f64) {
-    let up = af.mixer.yaw_room(roll, pitch, 1.0, thrust);
-    let down = af.mixer.yaw_room(roll, pitch, -1.0, thrust);
+    let (up, down) = af.mixer.yaw_rooms(roll, pitch, thrust);
     (-limits.yaw_room * down, limits.yaw_room * up)
 }
 

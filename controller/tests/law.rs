@@ -259,3 +259,18 @@ fn the_shipped_gains_hold_the_papers_table() {
     let g = Gains::paper();
     assert_eq!(Gains::from_toml_str(&g.to_toml_string(), "rt").unwrap(), g);
 }
+
+#[test]
+fn both_yaw_rooms_in_one_pass_equal_each_one_alone() {
+    let m = Mixer::new(&Params::default());
+    for (roll, pitch, thrust) in [
+        (0.0, 0.0, 7.848),
+        (0.3, -0.2, 4.0),
+        (-0.7, 0.5, 14.0),
+        (0.0, 0.0, 0.2),
+    ] {
+        let (up, down) = m.yaw_rooms(roll, pitch, thrust);
+        assert_eq!(up.to_bits(), m.yaw_room(roll, pitch, 1.0, thrust).to_bits());
+        assert_eq!(down.to_bits(), m.yaw_room(roll, pitch, -1.0, thrust).to_bits());
+    }
+}

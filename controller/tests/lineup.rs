@@ -11,6 +11,8 @@ fn shipped() -> Vec<ControllerGains> {
         .map(ControllerGains::shipped)
         .collect();
     v.push(ControllerGains::from_toml_str(PIDA_TUNED_GAINS, "pida-tuned").unwrap());
+    v.push(ControllerGains::from_toml_str(CASCADE_GAINS, "cascade").unwrap());
+    v.push(ControllerGains::from_toml_str(SE3_GAINS, "se3").unwrap());
     v
 }
 

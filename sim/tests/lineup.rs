@@ -2,7 +2,7 @@
 //! controller at hover, the shipped gains against the flight targets, the tuned gains' provenance.
 #![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
 
-use controller::lineup::PIDA_TUNED_GAINS;
+use controller::lineup::{CASCADE_TUNED_GAINS, PIDA_TUNED_GAINS, SE3_TUNED_GAINS};
 use controller::{ControllerGains, ControllerKind, Setpoint};
 use plant::{Params, State};
 use scenario::Scenario;
@@ -116,9 +116,12 @@ fn the_shipped_gains_fly_the_step_and_the_spiral_within_the_targets() {
     let step = Scenario::load("step").unwrap();
     let spiral = Scenario::load("spiral").unwrap();
     let tuned = ControllerGains::from_toml_str(PIDA_TUNED_GAINS, "pida-tuned").unwrap();
+    let hand = |t: &str| ControllerGains::from_toml_str(t, "hand-designed").unwrap();
     for (g, rmse_target) in [
         (ControllerGains::shipped(ControllerKind::Cascade), 0.05),
         (ControllerGains::shipped(ControllerKind::Se3), 0.05),
+        (hand(controller::lineup::CASCADE_GAINS), 0.05),
+        (hand(controller::lineup::SE3_GAINS), 0.05),
         (tuned, 0.08),
     ] {
         let name = g.kind().name();
@@ -162,12 +165,16 @@ fn the_shipped_gains_fly_the_step_and_the_spiral_within_the_targets() {
     }
 }
 
-/// `gains/pida-tuned.toml` was written by `pida tune`: its [provenance] names the scenarios,
+/// The tuned gains files were written by `pida tune`: its [provenance] names the scenarios,
 /// objective, weights and estimator, and re-evaluating the shipped gains on the recorded seed gives
 /// the recorded objective, bit for bit.
 #[test]
 fn the_tuned_gains_objective_is_the_recorded_number() {
-    for (file, text) in [("gains/pida-tuned.toml", PIDA_TUNED_GAINS)] {
+    for (file, text) in [
+        ("gains/pida-tuned.toml", PIDA_TUNED_GAINS),
+        ("gains/cascade-tuned.toml", CASCADE_TUNED_GAINS),
+        ("gains/se3-tuned.toml", SE3_TUNED_GAINS),
+    ] {
         let prov: Provenance = Provenance::from_gains_file(text, file)
             .unwrap()
             .expect("a [provenance] table");
