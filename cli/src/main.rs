@@ -244,24 +244,20 @@ fn run_cli(cli: Cli) -> Result<()> {
             let all: Vec<String> = BUILTIN.iter().map(|(n, _)| (*n).to_owned()).collect();
             let mut metrics = fly_many(
                 &all,
-                &gains,
-                &label,
+                Who::new(&gains, &label),
                 seed,
                 &out,
                 EstimatorKind::None,
                 &lockstep,
-                None,
             )?;
             let closed: Vec<String> = vec!["step".into(), "spiral".into()];
             metrics.extend(fly_many(
                 &closed,
-                &gains,
-                &label,
+                Who::new(&gains, &label),
                 seed,
                 &out,
                 EstimatorKind::Gf,
                 &lockstep,
-                None,
             )?);
             let mut overlays = Vec::new();
             for name in &closed {
@@ -310,23 +306,23 @@ fn run_cli(cli: Cli) -> Result<()> {
             let flights: Vec<String> = vec!["step".into(), "spiral".into(), "step-realistic-c".into()];
             metrics.extend(fly_many(
                 &flights,
-                &tuned,
-                "pida-tuned",
+                Who {
+                    gains: &tuned,
+                    label: "pida-tuned",
+                    tag,
+                },
                 seed,
                 &out,
                 EstimatorKind::None,
                 &lockstep,
-                tag,
             )?);
             metrics.extend(fly_many(
                 &flights[2..],
-                &gains,
-                &label,
+                Who::new(&gains, &label),
                 seed,
                 &out,
                 EstimatorKind::None,
                 &lockstep,
-                None,
             )?);
             for name in &flights {
                 let sc = Scenario::load(name)?;
@@ -401,13 +397,11 @@ fn run_cli(cli: Cli) -> Result<()> {
             }
             let metrics = fly_many(
                 &[scenario],
-                &gains,
-                &label,
+                Who::new(&gains, &label),
                 seed,
                 &out,
                 estimator,
                 &lockstep,
-                None,
             )?;
             write_metrics(&out, &metrics)?;
             println!("results written to {}", out.display());
@@ -430,7 +424,7 @@ fn run_cli(cli: Cli) -> Result<()> {
             } else {
                 scenarios
             };
-            let metrics = fly_many(&names, &gains, &label, seed, &out, estimator, &lockstep, None)?;
+            let metrics = fly_many(&names, Who::new(&gains, &label), seed, &out, estimator, &lockstep)?;
             write_metrics(&out, &metrics)?;
             println!("results written to {}", out.display());
         }
@@ -457,17 +451,34 @@ fn overlay_figures(
     Ok(files)
 }
 
+/// Who flies: the gains, their label (metrics, output names), and an optional tag for output names.
+#[derive(Clone, Copy)]
+struct Who<'a> {
+    gains: &'a ControllerGains,
+    label: &'a str,
+    tag: Option<&'a str>,
+}
+
+impl<'a> Who<'a> {
+    fn new(gains: &'a ControllerGains, label: &'a str) -> Self {
+        Self {
+            gains,
+            label,
+            tag: None,
+        }
+    }
+}
+
 /// Loads every scenario first (so a bad file fails before anything is written), then flies each.
 fn fly_many(
     names: &[String],
-    gains: &ControllerGains,
-    label: &str,
+    who: Who<'_>,
     seed: Option<u64>,
     out: &Path,
     estimator: EstimatorKind,
     lockstep: &lockstep::LockstepArgs,
-    tag: Option<&str>,
 ) -> Result<Vec<RunMetrics>> {
+    let Who { gains, label, tag } = who;
     let scenarios = names
         .iter()
         .map(|n| Scenario::load(n))

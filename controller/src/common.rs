@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 /// overshoot, while small errors see the plain linear loop (PX4's `sqrt_linear` shaping, written
 /// from its description). The two parts meet at |e| = 2a/k², where both give 2a/k.
 pub fn sqrt_linear(e: f64, k: f64, a: f64) -> f64 {
-    if !(a > 0.0) || !a.is_finite() {
+    if !(a.is_finite() && a > 0.0) {
         return k * e;
     }
     let knee = 2.0 * a / (k * k);

@@ -60,9 +60,11 @@ pub const CASCADE_TUNED_GAINS: &str = include_str!("../../gains/cascade-tuned.to
 pub const SE3_TUNED_GAINS: &str = include_str!("../../gains/se3-tuned.toml");
 
 /// A gains set of any controller. In a file the key `controller` (default `pida`, so the paper's
-/// files read as before) says which; over the wire the same key tags the JSON object.
+/// files read as before) says which; over the wire the same key tags the JSON object, and an object
+/// without it is read as PIDA gains (setups and recordings written before the line-up).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "controller", rename_all = "lowercase")]
+#[serde(try_from = "WireGains")]
 pub enum ControllerGains {
     /// PIDA gains.
     Pida(Gains),
@@ -70,6 +72,38 @@ pub enum ControllerGains {
     Cascade(CascadeGains),
     /// SE(3) gains.
     Se3(Se3Gains),
+}
+
+/// The serialised forms [`ControllerGains`] accepts.
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum WireGains {
+    /// Tagged by `controller`.
+    Tagged(TaggedGains),
+    /// Untagged: PIDA gains as before the line-up.
+    Legacy(Gains),
+}
+
+/// The tagged form (the one written).
+#[derive(Deserialize)]
+#[serde(tag = "controller", rename_all = "lowercase")]
+enum TaggedGains {
+    Pida(Gains),
+    Cascade(CascadeGains),
+    Se3(Se3Gains),
+}
+
+impl TryFrom<WireGains> for ControllerGains {
+    type Error = String;
+    fn try_from(w: WireGains) -> Result<Self, String> {
+        let g = match w {
+            WireGains::Tagged(TaggedGains::Pida(g)) | WireGains::Legacy(g) => Self::Pida(g),
+            WireGains::Tagged(TaggedGains::Cascade(g)) => Self::Cascade(g),
+            WireGains::Tagged(TaggedGains::Se3(g)) => Self::Se3(g),
+        };
+        g.validate("gains").map_err(|e| e.to_string())?;
+        Ok(g)
+    }
 }
 
 impl From<Gains> for ControllerGains {

@@ -129,20 +129,16 @@ impl Mixer {
     }
 
     /// Largest |t| (per-rotor yaw offset) with rotors 2, 4 at c ± a + t·sgn and 1, 3 at c ∓ b − t·sgn
-    /// all in [0, F_max].
+    /// all in [0, F_max]. Written as plain min chains: it runs every step.
     fn yaw_room_parts(&self, a: f64, b: f64, c: f64, y: f64) -> f64 {
         let fmax = self.max_thrust;
-        let base = [c - b, c + a, c + b, c - a];
+        let (f1, f2, f3, f4) = (c - b, c + a, c + b, c - a);
         // Yaw adds +t to rotors 2 and 4 and −t to rotors 1 and 3 (eq. 4).
-        let up = if y >= 0.0 {
-            [false, true, false, true]
+        let room = if y >= 0.0 {
+            (fmax - f2).min(fmax - f4).min(f1).min(f3)
         } else {
-            [true, false, true, false]
+            (fmax - f1).min(fmax - f3).min(f2).min(f4)
         };
-        base.iter()
-            .zip(up)
-            .map(|(&f, u)| if u { fmax - f } else { f })
-            .fold(f64::INFINITY, f64::min)
-            .max(0.0)
+        room.max(0.0)
     }
 }

@@ -217,3 +217,24 @@ fn the_cascade_rate_loop_bandwidth_is_its_design_value() {
         "measured bandwidth {measured:.1} rad/s against the design {design} rad/s"
     );
 }
+
+#[test]
+fn gains_travel_as_tagged_json_and_untagged_pida_gains_still_read() {
+    for g in shipped() {
+        let json = serde_json::to_string(&g).unwrap();
+        assert!(
+            json.contains(&format!("\"controller\":\"{}\"", g.kind().name())),
+            "{json}"
+        );
+        assert_eq!(serde_json::from_str::<ControllerGains>(&json).unwrap(), g);
+    }
+    // A setup or recording written before the line-up: PIDA gains without the tag.
+    let legacy = serde_json::to_string(&controller::Gains::paper()).unwrap();
+    assert!(!legacy.contains("controller"));
+    let g: ControllerGains = serde_json::from_str(&legacy).unwrap();
+    assert_eq!(g, ControllerGains::Pida(controller::Gains::paper()));
+    // Values are validated on the way in.
+    let bad = legacy.replacen("\"tf\":0.0437", "\"tf\":-1.0", 1);
+    assert_ne!(bad, legacy);
+    assert!(serde_json::from_str::<ControllerGains>(&bad).is_err());
+}

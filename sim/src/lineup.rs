@@ -48,14 +48,26 @@ pub struct BenchRow {
     pub us_per_step: f64,
 }
 
-/// One flight: its metrics, its samples' largest distance from the horizontal reference (the start
-/// point where there is none), whether it completed, and the wall time per step.
+/// What one benchmark flight gave.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Flown {
+    /// Its metrics.
+    pub metrics: RunMetrics,
+    /// The largest horizontal distance from the reference (the start point where there is none), m.
+    pub position_max: f64,
+    /// Every step ran.
+    pub completed: bool,
+    /// Wall time per step, µs.
+    pub us_per_step: f64,
+}
+
+/// One flight of `scenario` with `gains`, `seed` and `estimator`.
 pub fn fly(
     scenario: &Scenario,
     gains: &ControllerGains,
     seed: u64,
     estimator: EstimatorKind,
-) -> Result<(RunMetrics, f64, bool, f64), crate::SimError> {
+) -> Result<Flown, crate::SimError> {
     let mut ep = Episode::flying(scenario, gains, seed, estimator)?;
     let mut samples: Vec<Sample> = Vec::with_capacity(scenario.steps() as usize + 1);
     let start = std::time::Instant::now();
@@ -70,7 +82,12 @@ pub fn fly(
             (s.truth.x[0] - n).hypot(s.truth.x[1] - e)
         })
         .fold(0.0_f64, f64::max);
-    Ok((m, max, matches!(outcome, Outcome::Completed), us))
+    Ok(Flown {
+        metrics: m,
+        position_max: max,
+        completed: matches!(outcome, Outcome::Completed),
+        us_per_step: us,
+    })
 }
 
 /// The median of finite values; NaN when there are none (an always-failing channel).
@@ -101,8 +118,8 @@ pub fn bench_row(
     for seed in 1..=seeds {
         runs.push(fly(scenario, gains, seed, estimator)?);
     }
-    let col = |f: &dyn Fn(&(RunMetrics, f64, bool, f64)) -> f64| median(runs.iter().map(f).collect());
-    let opt = |f: &dyn Fn(&(RunMetrics, f64, bool, f64)) -> Option<f64>| {
+    let col = |f: &dyn Fn(&Flown) -> f64| median(runs.iter().map(f).collect());
+    let opt = |f: &dyn Fn(&Flown) -> Option<f64>| {
         let v: Vec<f64> = runs.iter().filter_map(f).collect();
         (2 * v.len() >= runs.len() && !v.is_empty()).then(|| median(v))
     };
@@ -110,10 +127,10 @@ pub fn bench_row(
     let channels = (0..4)
         .map(|c| ChannelRow {
             channel: crate::report::CHANNELS[c].to_owned(),
-            overshoot_pct: opt(&|r| r.0.channels[c].overshoot_pct),
-            settling_s: opt(&|r| r.0.channels[c].settling_time),
-            bound_s: opt(&|r| r.0.channels[c].settling_bound),
-            rms_effort: col(&|r| r.0.channels[c].rms_effort),
+            overshoot_pct: opt(&|r| r.metrics.channels[c].overshoot_pct),
+            settling_s: opt(&|r| r.metrics.channels[c].settling_time),
+            bound_s: opt(&|r| r.metrics.channels[c].settling_bound),
+            rms_effort: col(&|r| r.metrics.channels[c].rms_effort),
         })
         .collect();
     Ok(BenchRow {
@@ -122,10 +139,10 @@ pub fn bench_row(
         scenario: scenario.name.clone(),
         estimator: estimator.name().to_owned(),
         seeds,
-        position_rmse_m: opt(&|r| r.0.position_rmse),
-        position_max_m: col(&|r| r.1),
-        time_saturated_fraction: col(&|r| r.0.channels[0].time_saturated / dur),
+        position_rmse_m: opt(&|r| r.metrics.position_rmse),
+        position_max_m: col(&|r| r.position_max),
+        time_saturated_fraction: col(&|r| r.metrics.channels[0].time_saturated / dur),
         channels,
-        us_per_step: col(&|r| r.3),
+        us_per_step: col(&|r| r.us_per_step),
     })
 }

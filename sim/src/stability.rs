@@ -540,8 +540,8 @@ pub fn sampled_loop(
     let n = 12 + c0.len();
     let step = |z: &[f64]| -> Vec<f64> {
         let mut x = *at;
-        for i in 0..12 {
-            x.x[i] = z[i];
+        for (xi, zi) in x.x.iter_mut().zip(z) {
+            *xi = *zi;
         }
         let mut mem = memory.clone();
         set_numbers(&mut mem, &mut z[12..].iter().copied());

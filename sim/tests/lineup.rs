@@ -125,13 +125,15 @@ fn the_shipped_gains_fly_the_step_and_the_spiral_within_the_targets() {
         (tuned, 0.08),
     ] {
         let name = g.kind().name();
-        let (m, _, done, _) = sim::lineup::fly(&spiral, &g, 1, EstimatorKind::None).unwrap();
+        let f = sim::lineup::fly(&spiral, &g, 1, EstimatorKind::None).unwrap();
+        let (m, done) = (f.metrics, f.completed);
         assert!(done);
         let rmse = m.position_rmse.unwrap();
         assert!(rmse <= rmse_target, "{name}: spiral RMSE {rmse}");
         let sat = m.channels[0].time_saturated / spiral.duration;
         assert!(sat <= 0.02, "{name}: spiral saturated {sat}");
-        let (m, _, done, _) = sim::lineup::fly(&step, &g, 1, EstimatorKind::None).unwrap();
+        let f = sim::lineup::fly(&step, &g, 1, EstimatorKind::None).unwrap();
+        let (m, done) = (f.metrics, f.completed);
         assert!(done);
         let sat = m.channels[0].time_saturated / step.duration;
         assert!(sat <= 0.02, "{name}: step saturated {sat}");
