@@ -374,6 +374,6 @@ fn bench_controllers_writes_one_finite_row_per_combination() {
         md.lines()
             .filter(|l| l.starts_with("| ") && !l.starts_with("| controller"))
             .count(),
-        60
+        90
     );
 }

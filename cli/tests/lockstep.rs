@@ -142,10 +142,10 @@ fn every_controller_flies_the_spiral_over_zenoh_byte_identically_to_in_process()
             .arg(&d)
             .output()
             .unwrap());
-        let name = if tag == "se3" {
-            "spiral_ekf.csv"
-        } else {
-            "spiral.csv"
+        let name = match tag {
+            "se3" => "spiral_se3_ekf.csv",
+            "cascade" => "spiral_cascade.csv",
+            _ => "spiral.csv",
         };
         let (a, b) = (
             std::fs::read(z.join(name)).unwrap(),
@@ -196,7 +196,7 @@ fn a_controller_peer_started_with_its_own_controller_flies_it_in_the_run() {
         .output()
         .unwrap());
     let a = std::fs::read(dir.join("zenoh").join("spiral.csv")).unwrap();
-    let b = std::fs::read(dir.join("direct").join("spiral.csv")).unwrap();
+    let b = std::fs::read(dir.join("direct").join("spiral_se3.csv")).unwrap();
     assert!(
         a == b,
         "the peer's own SE(3) run differs from the in-process SE(3) run"
