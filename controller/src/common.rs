@@ -34,8 +34,8 @@ pub struct LowPass {
 }
 
 impl LowPass {
-    /// Feeds one sample `x` held over `h`; returns the output at the sample (before the update), so
-    /// that a filter of Tf → 0 passes its input through.
+    /// Feeds one sample `x` held over `h` and returns the filtered value after it (the input itself
+    /// on the first sample, or when Tf is 0).
     pub fn update(&mut self, x: f64, tf: f64, h: f64) -> f64 {
         if !self.started || tf <= 0.0 {
             self.y = x;

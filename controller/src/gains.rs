@@ -49,6 +49,11 @@ pub struct PositionGains {
     pub tf: f64,
     /// Largest roll or pitch reference the loop may command, degrees.
     pub tilt_limit_deg: f64,
+    /// Time constant of a low-pass on the roll/pitch references the loop commands, s (0: none, the
+    /// default, as flown with the paper's gains). The loop's derivative sees the position noise
+    /// (0.02 m by default): unfiltered, a roll/pitch loop stiff enough to reject the paper's roll
+    /// disturbance turns it into torque noise at the limits.
+    pub reference_lowpass: f64,
 }
 
 impl Default for PositionGains {
@@ -67,6 +72,7 @@ impl Default for PositionGains {
             ka: 0.0,
             tf: 0.5,
             tilt_limit_deg: 20.0,
+            reference_lowpass: 0.0,
         }
     }
 }
@@ -227,6 +233,13 @@ impl Gains {
                     "the derivative filter time constant must be > 0",
                 ));
             }
+        }
+        if !(p.reference_lowpass.is_finite() && (0.0..=1.0).contains(&p.reference_lowpass)) {
+            return Err(bad(
+                "position.reference_lowpass".into(),
+                p.reference_lowpass,
+                "must be in [0, 1] s",
+            ));
         }
         if !(p.tilt_limit_deg.is_finite() && p.tilt_limit_deg > 0.0 && p.tilt_limit_deg < 60.0) {
             return Err(bad(

@@ -49,6 +49,9 @@ pub struct ControllerState {
     /// The yaw and altitude reference generators.
     #[serde(default)]
     pub generators: [Generator; 2],
+    /// The low-passes of the position loop's roll and pitch references.
+    #[serde(default)]
+    pub tilt_filters: [crate::common::LowPass; 2],
 }
 
 /// A time-optimal reference generator: (value, rate) driven towards a target with acceleration
@@ -117,6 +120,8 @@ pub struct Controller {
     generators: [Generator; 2],
     generator_accel: [f64; 2],
     izz: f64,
+    tilt_filters: [crate::common::LowPass; 2],
+    reference_lowpass: f64,
 }
 
 /// Wraps an angle to (−π, π].
@@ -182,6 +187,8 @@ impl Controller {
                 gains.prefilter.altitude,
             ],
             izz: params.izz,
+            tilt_filters: [crate::common::LowPass::default(); 2],
+            reference_lowpass: gains.position.reference_lowpass,
         }
     }
 
@@ -191,6 +198,7 @@ impl Controller {
             c.reset();
         }
         self.generators = [Generator::default(); 2];
+        self.tilt_filters = [crate::common::LowPass::default(); 2];
     }
 
     fn channels_mut(&mut self) -> [&mut Pida; 6] {
@@ -216,6 +224,7 @@ impl Controller {
                 self.east.snapshot(),
             ],
             generators: self.generators,
+            tilt_filters: self.tilt_filters,
         }
     }
 
@@ -225,6 +234,7 @@ impl Controller {
             c.restore(*st);
         }
         self.generators = s.generators;
+        self.tilt_filters = s.tilt_filters;
     }
 
     /// One control period: setpoint and state estimate at t_k, period h; returns the rotor thrusts.
@@ -252,6 +262,10 @@ impl Controller {
             let lim = self.tilt_limit;
             att_ref[1] = (-a_fwd / self.gravity).atan().clamp(-lim, lim);
             att_ref[0] = (a_right / self.gravity).atan().clamp(-lim, lim);
+            if self.reference_lowpass > 0.0 {
+                att_ref[0] = self.tilt_filters[0].update(att_ref[0], self.reference_lowpass, h);
+                att_ref[1] = self.tilt_filters[1].update(att_ref[1], self.reference_lowpass, h);
+            }
         }
         let roll = self.roll.update(att_ref[0], phi, h);
         let pitch = self.pitch.update(att_ref[1], theta, h);

@@ -143,21 +143,11 @@ fn the_shipped_gains_fly_the_step_and_the_spiral_within_the_targets() {
                 c.settling_time.unwrap_or(f64::INFINITY),
                 c.settling_bound.unwrap(),
             );
-            let mut limit = match c.channel {
+            let limit = match c.channel {
                 "roll" | "pitch" => 2.0,
                 "yaw" => 1.5 * b,
                 _ => 2.0 * b,
             };
-            // The tuned PIDA's two known misses (README, Controllers): the roll disturbance knocks
-            // roll out of its 0.1° band at t = 6.3 s on this seed (a PIDA stiff enough to reject it
-            // chatters on the spiral's position noise), and altitude settles at 2.07× its bound.
-            if g.kind() == ControllerKind::Pida {
-                limit *= match c.channel {
-                    "roll" => 2.5,
-                    "altitude" => 1.05,
-                    _ => 1.0,
-                };
-            }
             assert!(
                 os <= 5.0 && ts <= limit,
                 "{name} {}: {os} %, {ts} s (limit {limit} s)",
