@@ -90,69 +90,56 @@ fn spawn(cmd: &mut Command) -> Child {
     cmd.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap()
 }
 
-#[test]
-fn zenoh_and_in_process_write_byte_identical_csv_for_step_and_spiral() {
-    let (z, d) = (tempdir("zenoh"), tempdir("direct"));
-    let text = ok(pida()
-        .args(["fly", "step", "spiral", "--out"])
-        .arg(&z)
-        .output()
-        .unwrap());
-    assert!(text.contains("zenoh lockstep"), "{text}");
-    ok(pida()
-        .args(["fly", "step", "spiral", "--transport", "in-process", "--out"])
-        .arg(&d)
-        .output()
-        .unwrap());
-    for name in ["step.csv", "spiral.csv"] {
+/// Flies `scenarios` with `args` over zenoh (the default) and in process, from the repository root,
+/// and asserts that every file of `csvs` is the same bytes (and a whole flight long).
+fn same_csv_over_both_transports(tag: &str, scenarios: &[&str], args: &[&str], csvs: &[&str]) {
+    let (z, d) = (
+        tempdir(&format!("{tag}-zenoh")),
+        tempdir(&format!("{tag}-direct")),
+    );
+    for (dir, transport) in [(&z, "zenoh"), (&d, "in-process")] {
+        let text = ok(pida()
+            .current_dir(root())
+            .arg("fly")
+            .args(scenarios)
+            .args(args)
+            .args(["--transport", transport, "--out"])
+            .arg(dir)
+            .output()
+            .unwrap());
+        assert_eq!(text.contains("zenoh lockstep"), transport == "zenoh", "{text}");
+    }
+    for name in csvs {
         let (a, b) = (
             std::fs::read(z.join(name)).unwrap(),
             std::fs::read(d.join(name)).unwrap(),
         );
-        assert!(a.len() > 1_000_000, "{name}: {} bytes", a.len());
-        assert!(a == b, "{name} differs between zenoh and in-process");
+        assert!(a.len() > 1_000_000, "{tag} {name}: {} bytes", a.len());
+        assert!(a == b, "{tag}: {name} differs between zenoh and in-process");
     }
 }
 
 #[test]
+fn zenoh_and_in_process_write_byte_identical_csv_for_step_and_spiral() {
+    same_csv_over_both_transports("paper", &["step", "spiral"], &[], &["step.csv", "spiral.csv"]);
+}
+
+#[test]
 fn every_controller_flies_the_spiral_over_zenoh_byte_identically_to_in_process() {
-    for (tag, args) in [
-        ("cascade", vec!["--controller", "cascade"]),
-        ("se3", vec!["--controller", "se3", "--estimator", "ekf"]),
-        ("pida-tuned", vec!["--gains", "gains/pida-tuned.toml"]),
+    for (tag, args, csv) in [
+        ("cascade", &["--controller", "cascade"][..], "spiral_cascade.csv"),
+        (
+            "se3",
+            &["--controller", "se3", "--estimator", "ekf"][..],
+            "spiral_se3_ekf.csv",
+        ),
+        (
+            "pida-tuned",
+            &["--gains", "gains/pida-tuned.toml"][..],
+            "spiral.csv",
+        ),
     ] {
-        let (z, d) = (
-            tempdir(&format!("{tag}-zenoh")),
-            tempdir(&format!("{tag}-direct")),
-        );
-        let text = ok(pida()
-            .current_dir(root())
-            .args(["fly", "spiral"])
-            .args(&args)
-            .arg("--out")
-            .arg(&z)
-            .output()
-            .unwrap());
-        assert!(text.contains("zenoh lockstep"), "{text}");
-        ok(pida()
-            .current_dir(root())
-            .args(["fly", "spiral", "--transport", "in-process"])
-            .args(&args)
-            .arg("--out")
-            .arg(&d)
-            .output()
-            .unwrap());
-        let name = match tag {
-            "se3" => "spiral_se3_ekf.csv",
-            "cascade" => "spiral_cascade.csv",
-            _ => "spiral.csv",
-        };
-        let (a, b) = (
-            std::fs::read(z.join(name)).unwrap(),
-            std::fs::read(d.join(name)).unwrap(),
-        );
-        assert!(a.len() > 1_000_000, "{tag}: {} bytes", a.len());
-        assert!(a == b, "{tag}: {name} differs between zenoh and in-process");
+        same_csv_over_both_transports(tag, &["spiral"], args, &[csv]);
     }
 }
 
