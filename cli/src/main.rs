@@ -190,13 +190,27 @@ fn main() -> std::process::ExitCode {
     }
 }
 
+/// A temporary name beside `path` that keeps its extension (`step.tmp-123.csv`: plotters picks the
+/// image format from it), unique to this process.
+pub(crate) fn temporary_beside(path: &Path) -> PathBuf {
+    let stem = path
+        .file_stem()
+        .map_or_else(|| "out".into(), |s| s.to_string_lossy().into_owned());
+    let name = match path.extension() {
+        Some(ext) => format!("{stem}.tmp-{}.{}", std::process::id(), ext.to_string_lossy()),
+        None => format!("{stem}.tmp-{}", std::process::id()),
+    };
+    path.with_file_name(name)
+}
+
 /// Writes `bytes` to `path` through a temporary file beside it and a rename, so that a reader never
 /// sees half a file and a failure never destroys an earlier complete one.
 pub(crate) fn write_atomic(path: &Path, bytes: impl AsRef<[u8]>) -> Result<()> {
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(format!(".tmp-{}", std::process::id()));
-    let tmp = PathBuf::from(tmp);
-    std::fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
+    let tmp = temporary_beside(path);
+    if let Err(e) = std::fs::write(&tmp, bytes) {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(e).with_context(|| format!("writing {}", tmp.display()));
+    }
     std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))
 }
 
@@ -508,9 +522,11 @@ fn fly_many(
         let partial = out.join(format!("{stem}.incomplete.csv"));
         let why = out.join(format!("{stem}.incomplete.txt"));
         if let run::End::Aborted(e) = &flight.end {
-            // Keep what was recorded, under a name no one mistakes for a finished run.
+            // Keep what was recorded, under a name no one mistakes for a finished run. The rule for
+            // an earlier complete result of the same name: it stays, whole (CSV, figures, metrics),
+            // beside the incomplete one; a failure never destroys a good result.
             run::write_csv(&partial, &flight.samples)?;
-            std::fs::write(
+            write_atomic(
                 &why,
                 format!(
                     "incomplete: {} of {} samples\n{e}\n",
@@ -518,9 +534,13 @@ fn fly_many(
                     scenario.steps() + 1
                 ),
             )?;
-            let _ = std::fs::remove_file(&csv);
+            let kept = if csv.exists() {
+                format!("; the earlier complete {} is untouched", csv.display())
+            } else {
+                String::new()
+            };
             bail!(
-                "{}: {e}; the {} samples recorded are in {} (marked incomplete)",
+                "{}: {e}; the {} samples recorded are in {} (marked incomplete){kept}",
                 scenario.name,
                 flight.samples.len(),
                 partial.display()
@@ -531,12 +551,11 @@ fn fly_many(
         run::write_csv(&csv, &flight.samples)?;
         let figures = plots::flight_figures(out, &stem, &stem, &flight.samples)?;
         let json = out.join(format!("{stem}_metrics.json"));
-        std::fs::write(&json, serde_json::to_string_pretty(&flight.metrics)?)
-            .with_context(|| format!("writing {}", json.display()))?;
+        write_atomic(&json, serde_json::to_string_pretty(&flight.metrics)?)?;
         if let Some(r) = &flight.lockstep {
             let summary = bench_lockstep::LockstepSummary::from(r);
-            std::fs::write(
-                out.join(format!("{stem}_lockstep.json")),
+            write_atomic(
+                &out.join(format!("{stem}_lockstep.json")),
                 serde_json::to_string_pretty(&summary)?,
             )?;
         }
@@ -575,8 +594,7 @@ fn write_metrics(out: &Path, metrics: &[RunMetrics]) -> Result<()> {
     let refs: Vec<&RunMetrics> = metrics.iter().collect();
     let table = run::metrics_table(&refs);
     println!("{table}");
-    std::fs::write(out.join("metrics.md"), &table).context("writing metrics.md")?;
-    std::fs::write(out.join("metrics.json"), serde_json::to_string_pretty(metrics)?)
-        .context("writing metrics.json")?;
+    write_atomic(&out.join("metrics.md"), &table)?;
+    write_atomic(&out.join("metrics.json"), serde_json::to_string_pretty(metrics)?)?;
     Ok(())
 }

@@ -66,8 +66,24 @@ fn bounds(points: impl Iterator<Item = (f64, f64)>) -> ((f64, f64), (f64, f64)) 
     (pad(b.0), pad(b.1))
 }
 
+/// Draws a figure into a temporary file beside `path` and renames it into place when complete, so a
+/// failed drawing never leaves half an image nor destroys an earlier one.
+fn drawn_atomically(path: &Path, draw: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
+    let tmp = crate::temporary_beside(path);
+    let result = draw(&tmp)
+        .and_then(|()| std::fs::rename(&tmp, path).map_err(|e| anyhow!("writing {}: {e}", path.display())));
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
+}
+
 /// Stacked panels sharing an x label.
 pub fn panels(path: &Path, title: &str, x_label: &str, panels: &[Panel]) -> Result<()> {
+    drawn_atomically(path, |p| draw_panels(p, title, x_label, panels))
+}
+
+fn draw_panels(path: &Path, title: &str, x_label: &str, panels: &[Panel]) -> Result<()> {
     register_font();
     let height = 280 * panels.len() as u32 + 40;
     let root = BitMapBackend::new(path, (1100, height)).into_drawing_area();
@@ -112,6 +128,10 @@ pub fn panels(path: &Path, title: &str, x_label: &str, panels: &[Panel]) -> Resu
 
 /// A 3D trajectory (north, east, altitude) with optional reference.
 pub fn trajectory_3d(path: &Path, title: &str, lines: &[Line3]) -> Result<()> {
+    drawn_atomically(path, |p| draw_trajectory_3d(p, title, lines))
+}
+
+fn draw_trajectory_3d(path: &Path, title: &str, lines: &[Line3]) -> Result<()> {
     register_font();
     let root = BitMapBackend::new(path, (1000, 900)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;

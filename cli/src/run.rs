@@ -89,6 +89,10 @@ pub fn fly(
                     };
                     (end, us, Some(r))
                 }
+                // A run that failed before its first step (no peers, a bad zenoh configuration, no FMU)
+                // is an error, not an aborted flight: there is nothing to keep, and nothing may be
+                // touched.
+                Err(e) if samples.is_empty() => return Err(e),
                 Err(e) => (End::Aborted(format!("{e:#}")), None, None),
             }
         }
@@ -152,7 +156,19 @@ fn header() -> Vec<String> {
 
 /// Writes every sample as a CSV row. Missing values (a dropped sensor, no position reference, no
 /// controller) are empty fields. Numbers are Rust's shortest round-trip form: the file is exact.
+/// Writes the CSV of `samples` to `path`, through a temporary file renamed into place when complete
+/// (a failure never leaves half a CSV, nor destroys an earlier complete one).
 pub fn write_csv(path: &Path, samples: &[Sample]) -> Result<()> {
+    let tmp = crate::temporary_beside(path);
+    let result = write_csv_to(&tmp, samples)
+        .and_then(|()| std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display())));
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
+}
+
+fn write_csv_to(path: &Path, samples: &[Sample]) -> Result<()> {
     let file = File::create(path).with_context(|| format!("creating {}", path.display()))?;
     let mut w = csv::Writer::from_writer(BufWriter::new(file));
     w.write_record(header())?;

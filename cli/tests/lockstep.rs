@@ -237,13 +237,77 @@ fn bridge_and_peers_in_three_processes_over_tcp_equal_the_in_process_run() {
     assert!(a == b, "the three-process GF run differs from the in-process one");
 }
 
+/// A run that fails before its first step (a missing zenoh configuration, no peers within the
+/// start-up time-out) is an error that writes nothing and touches no earlier result. On the main
+/// before this fix both deleted the earlier `step.csv` and wrote a header-only `step.incomplete.csv`.
+#[test]
+fn a_run_that_fails_before_step_0_touches_no_earlier_result() {
+    let dir = tempdir("before-step-0");
+    let sc = short("step", 0.5, &dir);
+    let out = dir.join("out");
+    ok(pida()
+        .arg("fly")
+        .arg(&sc)
+        .args(["--transport", "in-process", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap());
+    let snapshot = |d: &Path| -> Vec<(String, Vec<u8>)> {
+        let mut v: Vec<(String, Vec<u8>)> = std::fs::read_dir(d)
+            .unwrap()
+            .map(|e| {
+                let e = e.unwrap();
+                (
+                    e.file_name().to_string_lossy().into_owned(),
+                    std::fs::read(e.path()).unwrap(),
+                )
+            })
+            .collect();
+        v.sort();
+        v
+    };
+    let before = snapshot(&out);
+    assert!(
+        before.iter().any(|(n, _)| n == "step.csv"),
+        "{:?}",
+        before.iter().map(|f| &f.0).collect::<Vec<_>>()
+    );
+    let missing = pida()
+        .arg("fly")
+        .arg(&sc)
+        .arg("--zenoh-config")
+        .arg(dir.join("missing.json5"))
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(!missing.status.success());
+    let lonely = pida()
+        .arg("bridge")
+        .arg(&sc)
+        .args(["--run-id", "nobody", "--startup-timeout", "1", "--listen"])
+        .arg(format!("tcp/127.0.0.1:{}", free_port()))
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(!lonely.status.success());
+    let err = String::from_utf8_lossy(&lonely.stderr);
+    assert!(err.contains("within"), "{err}");
+    assert!(
+        before == snapshot(&out),
+        "an earlier result was touched by a run that never started"
+    );
+}
+
 #[test]
 fn a_peer_killed_mid_run_aborts_within_the_timeout_and_the_partial_csv_is_kept_and_marked() {
     let dir = tempdir("kill");
     let port = free_port();
     let ep = format!("tcp/127.0.0.1:{port}");
     let out = dir.join("out");
-    // A stale complete file from an earlier run must not survive an aborted one.
+    // An earlier complete result of the same name stays whole beside the aborted run's partial one
+    // (the rule: a failure never destroys a good result; the aborted run's files say incomplete).
     std::fs::create_dir_all(&out).unwrap();
     std::fs::write(out.join("spiral.csv"), "old").unwrap();
     let bridge = spawn(
@@ -278,10 +342,12 @@ fn a_peer_killed_mid_run_aborts_within_the_timeout_and_the_partial_csv_is_kept_a
     let (e_ok, e) = wait(est, Duration::from_secs(30), "estimator");
     assert!(!e_ok && e.contains("coordinator"), "{e}");
     let _ = ctl.wait();
-    assert!(
-        !out.join("spiral.csv").exists(),
-        "a complete-looking CSV was left"
+    assert_eq!(
+        std::fs::read_to_string(out.join("spiral.csv")).unwrap(),
+        "old",
+        "the earlier result was touched"
     );
+    assert!(b.contains("is untouched"), "{b}");
     let why = std::fs::read_to_string(out.join("spiral.incomplete.txt")).unwrap();
     assert!(
         why.starts_with("incomplete") && why.contains("controller"),
