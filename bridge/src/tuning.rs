@@ -193,7 +193,10 @@ impl Tuner {
         let e = self.next;
         self.next += 1;
         let reply = self.episode_query(EpisodeOp::Run, e)?;
-        let mut records = Vec::with_capacity(usize::try_from(reply.samples).unwrap_or(0));
+        // `samples` comes from the network: preallocate a bounded amount and let the records grow
+        // (a scenario may have up to scenario::MAX_STEPS steps; a record is a few hundred bytes).
+        let cap = usize::try_from(reply.samples.min(1 << 16)).unwrap_or(0);
+        let mut records = Vec::with_capacity(cap);
         let deadline = Instant::now() + self.episode_timeout;
         loop {
             let left = deadline.saturating_duration_since(Instant::now());

@@ -49,8 +49,13 @@ impl ProblemSpec {
         }
     }
 
-    /// The problem a worker evaluates.
+    /// The problem a worker evaluates, its scenarios and gains checked first (they come from the
+    /// network: a 10¹² s duration would size a trace beyond memory, a zero period loop forever).
     pub fn problem(self) -> Result<TuningProblem, String> {
+        for sc in std::iter::once(&self.scenario).chain(&self.extra) {
+            sc.validate("problem").map_err(|e| e.to_string())?;
+        }
+        self.base.validate("problem").map_err(|e| e.to_string())?;
         Ok(TuningProblem {
             estimator: self.estimator.parse()?,
             scenario: self.scenario,
@@ -118,7 +123,6 @@ pub fn worker(a: &WorkerArgs) -> Result<()> {
         let spec: ProblemSpec =
             serde_json::from_value(problem.clone()).map_err(|e| format!("problem: {e}"))?;
         let p = spec.problem()?;
-        p.base.validate("problem").map_err(|e| e.to_string())?;
         if x.len() != p.dim() {
             return Err(format!("a point of {} values for {} variables", x.len(), p.dim()));
         }
@@ -568,4 +572,42 @@ pub fn run(a: TuneArgs) -> Result<()> {
         gains_path.display()
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec(duration: f64, period: f64) -> ProblemSpec {
+        let mut scenario = Scenario::load("step").expect("the built-in step");
+        scenario.duration = duration;
+        scenario.period = period;
+        ProblemSpec {
+            scenario,
+            extra: Vec::new(),
+            weights: Weights::default(),
+            base: ControllerGains::shipped(ControllerKind::Pida),
+            bounds: Bounds::from_toml_str(sim::tuning::DEFAULT_BOUNDS, "bounds").expect("shipped bounds"),
+            kind: ObjectiveKind::Paper,
+            estimator: "none".into(),
+        }
+    }
+
+    /// What a worker is sent is checked before it sizes anything: before this, a 10¹² s duration
+    /// aborted the worker in `StepTrace::with_capacity`, and a zero period looped forever.
+    #[test]
+    fn a_worker_refuses_problems_it_cannot_size() {
+        for (d, p, key) in [
+            (1e12, 1e-3, "duration"),
+            (40.0, 0.0, "period"),
+            (f64::NAN, 1e-3, "duration"),
+        ] {
+            let e = match spec(d, p).problem() {
+                Ok(_) => panic!("accepted duration {d}, period {p}"),
+                Err(e) => e,
+            };
+            assert!(e.contains(key) && e.contains("problem"), "{e}");
+        }
+        assert!(spec(40.0, 1e-3).problem().is_ok());
+    }
 }

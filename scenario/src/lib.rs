@@ -311,6 +311,10 @@ pub const BUILTIN: [(&str, &str); 4] = [
     ("spiral", include_str!("../../scenarios/spiral.toml")),
 ];
 
+/// The most steps a scenario may have (duration / period): every record, trace and CSV is sized by
+/// it, and a scenario may come from the network (a worker's request, a run's setup).
+pub const MAX_STEPS: u64 = 10_000_000;
+
 /// The controller benchmark's scenarios (`pida bench controllers`) and the step on a realistic yaw
 /// coefficient, also loadable by name; not part of `pida fly --all` (the paper's experiments).
 pub const BENCH: [(&str, &str); 3] = [
@@ -393,7 +397,10 @@ impl Scenario {
         (self.duration / self.period).round() as u64
     }
 
-    fn validate(&self, file: &str) -> Result<(), ScenarioError> {
+    /// Checks every value, whatever the scenario's source (a file, a run's setup, a worker's
+    /// request); the error names `file` (the source) and the key. Bounds the number of steps by
+    /// [`MAX_STEPS`], so that no caller allocates or loops without limit on a value from outside.
+    pub fn validate(&self, file: &str) -> Result<(), ScenarioError> {
         let bad = |key: &str, value: String, reason: &str| ScenarioError::Invalid {
             file: file.to_owned(),
             key: key.to_owned(),
@@ -420,6 +427,17 @@ impl Scenario {
                 "period",
                 self.period.to_string(),
                 "must be > 0 s and no longer than `duration`",
+            ));
+        }
+        if self.duration / self.period > MAX_STEPS as f64 {
+            return Err(bad(
+                "duration",
+                self.duration.to_string(),
+                &format!(
+                    "is {} steps of {} s: at most {MAX_STEPS} steps (a 10 000 s flight at 1 kHz)",
+                    (self.duration / self.period).ceil(),
+                    self.period
+                ),
             ));
         }
         let i = &self.initial;

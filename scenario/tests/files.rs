@@ -238,3 +238,19 @@ fn the_spiral_velocity_is_the_derivative_of_its_position() {
         assert!(((c.altitude - a.altitude) / (2.0 * h) - v[2]).abs() < 1e-6);
     }
 }
+
+#[test]
+fn a_scenario_longer_than_the_step_limit_is_refused_naming_duration() {
+    let text = BUILTIN[2].1.replace("duration = 40.0", "duration = 1e12");
+    let e = Scenario::from_toml_str(&text, "long.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("long.toml") && e.contains("duration") && e.contains("10000000"),
+        "{e}"
+    );
+    // Validation is the same function whatever the source: a scenario built in code too.
+    let mut s = Scenario::load("step").unwrap();
+    s.period = 0.0;
+    assert!(s.validate("setup").unwrap_err().to_string().contains("period"));
+}
