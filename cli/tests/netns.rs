@@ -1,6 +1,7 @@
 //! Three hosts on one machine: bridge, controller and estimator in separate network namespaces joined
-//! by veth pairs (scripts/netns.sh), over TCP on the namespaces' own addresses. Where namespaces
-//! cannot be created (no root, no iproute2) the test says SKIPPED and why.
+//! by veth pairs (scripts/netns.sh), over TCP on the namespaces' own addresses. It says SKIPPED, and
+//! why, only for a missing privilege or tool (not root, no iproute2, root without CAP_SYS_ADMIN); any
+//! other failure to build the test bed fails the test.
 #![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
 
 use std::path::{Path, PathBuf};
@@ -25,8 +26,25 @@ impl Drop for Bed {
     }
 }
 
+/// Why this machine cannot make namespaces, when the reason is a missing privilege or tool (the only
+/// reasons to skip); `None` when it should be able to.
+fn missing_privilege() -> Option<String> {
+    let uid = Command::new("id").arg("-u").output().ok()?;
+    if String::from_utf8_lossy(&uid.stdout).trim() != "0" {
+        return Some("not root (network namespaces need root)".into());
+    }
+    if Command::new("ip").arg("-V").output().is_err() {
+        return Some("no `ip` command (iproute2 is not installed)".into());
+    }
+    None
+}
+
 #[test]
 fn bridge_controller_and_estimator_in_three_namespaces_equal_the_in_process_run() {
+    if let Some(why) = missing_privilege() {
+        eprintln!("SKIPPED: {why}");
+        return;
+    }
     let tag = format!("n{}", std::process::id() % 10_000_000);
     let up = Command::new("bash")
         .arg(root().join("scripts/netns.sh"))
@@ -35,11 +53,14 @@ fn bridge_controller_and_estimator_in_three_namespaces_equal_the_in_process_run(
         .unwrap();
     let _bed = Bed(tag.clone());
     if !up.status.success() {
-        eprintln!(
-            "SKIPPED: network namespaces cannot be created here: {}",
-            String::from_utf8_lossy(&up.stderr).trim()
-        );
-        return;
+        let err = String::from_utf8_lossy(&up.stderr);
+        // Root without CAP_SYS_ADMIN (an unprivileged container) is a missing privilege too; any
+        // other failure of the test bed is a failure.
+        if err.contains("Operation not permitted") {
+            eprintln!("SKIPPED: root lacks CAP_SYS_ADMIN here (`ip netns add`: Operation not permitted)");
+            return;
+        }
+        panic!("scripts/netns.sh up failed with root and iproute2 present: {}", err.trim());
     }
     let dir = std::env::temp_dir().join(format!("pida-netns-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
