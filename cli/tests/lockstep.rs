@@ -1,94 +1,16 @@
-//! The zenoh lockstep as a user runs it: `pida fly` over zenoh against `--transport in-process`,
-//! the coordinator and the peers as separate processes on tcp/127.0.0.1, a peer killed mid-run, and
-//! the Python peers of examples/python.
+//! The zenoh lockstep as a user runs it: `pida fly` over zenoh against `--transport in-process`
+//! (every controller of the line-up), the coordinator and the peers as separate processes on
+//! tcp/127.0.0.1, a run failing before step 0 or a peer killed mid-run, the Python peers of
+//! examples/python, and the tuner as a lockstep peer. The secured runs are in `security.rs`.
 #![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
 
+mod support;
+
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
-fn pida() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_pida"))
-}
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap()
-        .to_path_buf()
-}
-
-fn tempdir(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("pida-lockstep-test-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
-/// A copy of a built-in scenario with another duration, as a file.
-fn short(name: &str, duration: f64, dir: &Path) -> PathBuf {
-    let text = std::fs::read_to_string(root().join("scenarios").join(format!("{name}.toml"))).unwrap();
-    let mut out = String::new();
-    for line in text.lines() {
-        if line.starts_with("duration") {
-            out.push_str(&format!("duration = {duration}\n"));
-        } else {
-            out.push_str(line);
-            out.push('\n');
-        }
-    }
-    let p = dir.join(format!("{name}.toml"));
-    std::fs::write(&p, out).unwrap();
-    p
-}
-
-fn ok(o: Output) -> String {
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    assert!(o.status.success(), "{text}");
-    text
-}
-
-/// Waits for a child at most `limit`; kills it (and fails) if it hangs.
-fn wait(mut c: Child, limit: Duration, what: &str) -> (bool, String) {
-    let start = Instant::now();
-    loop {
-        if let Some(status) = c.try_wait().unwrap() {
-            let o = c.wait_with_output().unwrap();
-            let text = format!(
-                "{}{}",
-                String::from_utf8_lossy(&o.stdout),
-                String::from_utf8_lossy(&o.stderr)
-            );
-            return (status.success(), text);
-        }
-        if start.elapsed() > limit {
-            let _ = c.kill();
-            let o = c.wait_with_output().unwrap();
-            panic!(
-                "{what} hung for {limit:?}: {}{}",
-                String::from_utf8_lossy(&o.stdout),
-                String::from_utf8_lossy(&o.stderr)
-            );
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-}
-
-fn spawn(cmd: &mut Command) -> Child {
-    cmd.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap()
-}
+use support::{bridge_and_peers, free_port, ok, pida, root, short, spawn, tempdir, wait};
 
 /// Flies `scenarios` with `args` over zenoh (the default) and in process, from the repository root,
 /// and asserts that every file of `csvs` is the same bytes (and a whole flight long).
@@ -147,33 +69,14 @@ fn every_controller_flies_the_spiral_over_zenoh_byte_identically_to_in_process()
 fn a_controller_peer_started_with_its_own_controller_flies_it_in_the_run() {
     let dir = tempdir("own-controller");
     let sc = short("spiral", 3.0, &dir);
-    let port = free_port();
-    let ep = format!("tcp/127.0.0.1:{port}");
-    let bridge = spawn(
-        pida()
-            .args(["bridge"])
-            .arg(&sc)
-            .args(["--run-id", "own", "--listen", &ep, "--out"])
-            .arg(dir.join("zenoh")),
-    );
-    let est = spawn(pida().args(["peer", "estimator", "--run-id", "own", "--connect", &ep]));
-    let ctl = spawn(pida().args([
-        "peer",
-        "controller",
-        "--controller",
-        "se3",
-        "--run-id",
+    let ep = format!("tcp/127.0.0.1:{}", free_port());
+    bridge_and_peers(
+        &sc,
         "own",
-        "--connect",
         &ep,
-    ]));
-    let limit = Duration::from_secs(120);
-    let (b_ok, b) = wait(bridge, limit, "bridge");
-    let (e_ok, e) = wait(est, limit, "estimator");
-    let (c_ok, c) = wait(ctl, limit, "controller");
-    assert!(
-        b_ok && e_ok && c_ok,
-        "bridge: {b}\nestimator: {e}\ncontroller: {c}"
+        &["--listen", &ep],
+        &["--controller", "se3"],
+        &dir.join("zenoh"),
     );
     ok(pida()
         .args(["fly"])
@@ -205,24 +108,14 @@ fn bridge_and_peers_in_three_processes_over_tcp_equal_the_in_process_run() {
         ),
     )
     .unwrap();
-    let bridge = spawn(
-        pida()
-            .args(["bridge"])
-            .arg(&sc)
-            .args(["--estimator", "gf", "--run-id", "three", "--zenoh-config"])
-            .arg(&conf)
-            .arg("--out")
-            .arg(dir.join("zenoh")),
-    );
-    let est = spawn(pida().args(["peer", "estimator", "--run-id", "three", "--connect", &ep]));
-    let ctl = spawn(pida().args(["peer", "controller", "--run-id", "three", "--connect", &ep]));
-    let limit = Duration::from_secs(120);
-    let (b_ok, b) = wait(bridge, limit, "bridge");
-    let (e_ok, e) = wait(est, limit, "estimator");
-    let (c_ok, c) = wait(ctl, limit, "controller");
-    assert!(
-        b_ok && e_ok && c_ok,
-        "bridge: {b}\nestimator: {e}\ncontroller: {c}"
+    let conf_s = conf.to_str().unwrap();
+    let (_, e, c) = bridge_and_peers(
+        &sc,
+        "three",
+        &ep,
+        &["--estimator", "gf", "--zenoh-config", conf_s],
+        &[],
+        &dir.join("zenoh"),
     );
     assert!(e.contains("3001 steps") && c.contains("3001 steps"), "{e}\n{c}");
     ok(pida()
@@ -531,226 +424,6 @@ fn tuning_the_external_python_controller_over_zenoh_lowers_its_objective() {
     let tuned: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("tuned.json")).unwrap()).unwrap();
     assert_eq!(tuned.as_object().unwrap().len(), 6, "{tuned}");
-}
-
-// ---- Closed to strangers: user/password, TLS, access control (see docs/security.md) ----
-
-/// Writes a zenoh configuration (JSON, which JSON5 reads): peer mode, no multicast, `listen` and
-/// `connect`, and `extra` merged at the top level.
-fn zenoh_config(
-    dir: &Path,
-    name: &str,
-    listen: &str,
-    connect: Option<&str>,
-    extra: serde_json::Value,
-) -> PathBuf {
-    let mut c = serde_json::json!({
-        "mode": "peer",
-        "scouting": {"multicast": {"enabled": false}, "gossip": {"autoconnect_strategy": "greater-zid"}},
-        "listen": {"endpoints": [listen]},
-        "connect": {"endpoints": connect.into_iter().collect::<Vec<_>>()},
-    });
-    for (k, v) in extra.as_object().unwrap() {
-        c[k] = v.clone();
-    }
-    let p = dir.join(format!("{name}.json5"));
-    std::fs::write(&p, serde_json::to_string_pretty(&c).unwrap()).unwrap();
-    p
-}
-
-/// One run of `pida bridge` + `pida peer estimator` + `pida peer controller`, each with its own zenoh
-/// configuration: the bridge listens on `ep`, the peers connect to it and listen on `peer_listen`,
-/// and `extra[i]` (bridge, estimator, controller) is merged into member i's. Admitted: all succeed
-/// and the CSV is byte-identical to the in-process run. Refused: every member named in `reasons`
-/// fails, and its output contains the text given with it.
-fn secured_case(
-    dir: &Path,
-    sc: &Path,
-    run: &str,
-    (ep, peer_listen): (&str, &str),
-    extra: [serde_json::Value; 3],
-    reasons: Option<&[(usize, &str)]>,
-) {
-    let [xb, xe, xc] = extra;
-    let b = zenoh_config(dir, &format!("{run}-b"), ep, None, xb);
-    let e = zenoh_config(dir, &format!("{run}-e"), peer_listen, Some(ep), xe);
-    let c = zenoh_config(dir, &format!("{run}-c"), peer_listen, Some(ep), xc);
-    let out = dir.join(run);
-    let members = [("bridge", &b), ("estimator", &e), ("controller", &c)].map(|(role, cfg)| {
-        let mut cmd = pida();
-        match role {
-            "bridge" => cmd.arg("bridge").arg(sc).arg("--out").arg(&out),
-            _ => cmd.args(["peer", role]),
-        };
-        cmd.args(["--run-id", run, "--startup-timeout", "6", "--zenoh-config"])
-            .arg(cfg);
-        let child = spawn(&mut cmd);
-        if role == "bridge" {
-            std::thread::sleep(Duration::from_millis(200));
-        }
-        child
-    });
-    let results: Vec<(bool, String)> = members
-        .into_iter()
-        .zip(["bridge", "estimator", "controller"])
-        .map(|(child, what)| wait(child, Duration::from_secs(120), what))
-        .collect();
-    let all = format!(
-        "bridge: {}\nestimator: {}\ncontroller: {}",
-        results[0].1, results[1].1, results[2].1
-    );
-    match reasons {
-        None => {
-            assert!(results.iter().all(|r| r.0), "{all}");
-            let csv = std::fs::read(out.join("step.csv")).unwrap();
-            assert!(csv == in_process_csv(sc, dir), "{all}");
-        }
-        Some(reasons) => {
-            for (i, text) in reasons {
-                assert!(!results[*i].0, "member {i} got in: {all}");
-                assert!(
-                    results[*i].1.contains(text),
-                    "member {i} does not say `{text}`: {all}"
-                );
-            }
-        }
-    }
-}
-
-fn in_process_csv(sc: &Path, dir: &Path) -> Vec<u8> {
-    let out = dir.join("direct");
-    ok(pida()
-        .arg("fly")
-        .arg(sc)
-        .args(["--transport", "in-process", "--out"])
-        .arg(&out)
-        .output()
-        .unwrap());
-    std::fs::read(out.join("step.csv")).unwrap()
-}
-
-#[test]
-fn user_password_admits_the_right_peers_and_the_bridge_names_a_wrong_password() {
-    let dir = tempdir("usrpwd");
-    let sc = short("step", 1.0, &dir);
-    let dict = dir.join("users.txt");
-    std::fs::write(
-        &dict,
-        "bridge:b-secret\nestimator:e-secret\ncontroller:c-secret\n",
-    )
-    .unwrap();
-    let auth = |user: &str, password: &str| {
-        serde_json::json!({"transport": {"auth": {"usrpwd": {
-            "user": user, "password": password, "dictionary_file": dict.display().to_string()}}}})
-    };
-    let wrong: &[(usize, &str)] = &[
-        (0, "no controller ready"),
-        (
-            0,
-            "authentication (user/password) failed: UsrPwd extension - Recv OpenSyn. Invalid password",
-        ),
-        (2, "no coordinator for run `pw-bad`"),
-    ];
-    for (run, password, reasons) in [("pw-ok", "c-secret", None), ("pw-bad", "guess", Some(wrong))] {
-        let ep = format!("tcp/127.0.0.1:{}", free_port());
-        let extra = [
-            auth("bridge", "b-secret"),
-            auth("estimator", "e-secret"),
-            auth("controller", password),
-        ];
-        secured_case(&dir, &sc, run, (&ep, "tcp/127.0.0.1:0"), extra, reasons);
-    }
-}
-
-/// A CA and one certificate it signed for 127.0.0.1 and localhost (server and client use), as PEM
-/// files: (ca.pem, cert.pem, key.pem).
-fn certificates(dir: &Path) -> (PathBuf, PathBuf, PathBuf) {
-    use rcgen::{BasicConstraints, CertificateParams, DnType, ExtendedKeyUsagePurpose, IsCa, KeyPair};
-    let ca_key = KeyPair::generate().unwrap();
-    let mut ca = CertificateParams::new(Vec::<String>::new()).unwrap();
-    ca.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
-    ca.distinguished_name.push(DnType::CommonName, "pida test CA");
-    let ca = ca.self_signed(&ca_key).unwrap();
-    let key = KeyPair::generate().unwrap();
-    let mut p = CertificateParams::new(vec!["127.0.0.1".to_owned(), "localhost".to_owned()]).unwrap();
-    p.distinguished_name.push(DnType::CommonName, "pida peer");
-    p.extended_key_usages = vec![
-        ExtendedKeyUsagePurpose::ServerAuth,
-        ExtendedKeyUsagePurpose::ClientAuth,
-    ];
-    let cert = p.signed_by(&key, &ca, &ca_key).unwrap();
-    let files = (dir.join("ca.pem"), dir.join("cert.pem"), dir.join("key.pem"));
-    std::fs::write(&files.0, ca.pem()).unwrap();
-    std::fs::write(&files.1, cert.pem()).unwrap();
-    std::fs::write(&files.2, key.serialize_pem()).unwrap();
-    files
-}
-
-#[test]
-fn mutual_tls_admits_certified_peers_and_the_bridge_names_a_missing_certificate() {
-    let dir = tempdir("tls");
-    let sc = short("step", 1.0, &dir);
-    let (ca, cert, key) = certificates(&dir);
-    let s = |p: &Path| p.display().to_string();
-    // A peer without a certificate of its own: it trusts the CA and connects over TLS, but has
-    // nothing to show when the bridge asks for a client certificate.
-    let tls = |with_cert: bool| {
-        let mut t = serde_json::json!({
-            "root_ca_certificate": s(&ca),
-            "listen_private_key": s(&key),
-            "listen_certificate": s(&cert),
-            "enable_mtls": with_cert,
-        });
-        if with_cert {
-            t["connect_private_key"] = s(&key).into();
-            t["connect_certificate"] = s(&cert).into();
-        }
-        serde_json::json!({"transport": {"link": {"tls": t}}})
-    };
-    let missing: &[(usize, &str)] = &[
-        (0, "no controller ready"),
-        (0, "TLS handshake failed: peer sent no certificates"),
-        (2, "CertificateRequired"),
-    ];
-    for (run, certified, reasons) in [("tls-ok", true, None), ("tls-bad", false, Some(missing))] {
-        let ep = format!("tls/127.0.0.1:{}", free_port());
-        let extra = [tls(true), tls(true), tls(certified)];
-        secured_case(&dir, &sc, run, (&ep, "tls/127.0.0.1:0"), extra, reasons);
-    }
-}
-
-#[test]
-fn an_access_control_list_passes_the_runs_keys_and_refuses_keys_outside_it() {
-    let dir = tempdir("acl");
-    let sc = short("step", 1.0, &dir);
-    let acl = serde_json::json!({"access_control": {
-        "enabled": true,
-        "default_permission": "deny",
-        "rules": [{
-            "id": "the-run",
-            "messages": ["put", "delete", "declare_subscriber", "query", "reply", "declare_queryable",
-                         "liveliness_token", "declare_liveliness_subscriber", "liveliness_query"],
-            "flows": ["ingress", "egress"],
-            "permission": "allow",
-            "key_exprs": ["pida/acl-ok/**"],
-        }],
-        "subjects": [{"id": "anyone"}],
-        "policies": [{"rules": ["the-run"], "subjects": ["anyone"]}],
-    }});
-    let outside: &[(usize, &str)] = &[
-        (0, "access control denied"),
-        (0, "is unauthorized to"),
-        (0, "pida/acl-other/"),
-        (1, "no coordinator for run `acl-other`"),
-        (2, "no coordinator for run `acl-other`"),
-    ];
-    // The same list on the bridge for both runs: only acl-ok's keys pass.
-    for (run, reasons) in [("acl-ok", None), ("acl-other", Some(outside))] {
-        let ep = format!("tcp/127.0.0.1:{}", free_port());
-        let none = serde_json::json!({});
-        let extra = [acl.clone(), none.clone(), none];
-        secured_case(&dir, &sc, run, (&ep, "tcp/127.0.0.1:0"), extra, reasons);
-    }
 }
 
 #[test]

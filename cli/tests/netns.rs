@@ -60,7 +60,10 @@ fn bridge_controller_and_estimator_in_three_namespaces_equal_the_in_process_run(
             eprintln!("SKIPPED: root lacks CAP_SYS_ADMIN here (`ip netns add`: Operation not permitted)");
             return;
         }
-        panic!("scripts/netns.sh up failed with root and iproute2 present: {}", err.trim());
+        panic!(
+            "scripts/netns.sh up failed with root and iproute2 present: {}",
+            err.trim()
+        );
     }
     let dir = std::env::temp_dir().join(format!("pida-netns-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);

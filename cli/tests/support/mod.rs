@@ -1,0 +1,129 @@
+//! Helpers the CLI's process-level tests share: the built `pida`, the repository root, temporary
+//! folders, free ports, short scenario copies, and children waited for with a limit.
+// Each test binary uses its own subset of these.
+#![allow(dead_code, clippy::unwrap_used)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+pub fn pida() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_pida"))
+}
+
+pub fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
+}
+
+pub fn tempdir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("pida-process-test-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// A copy of a built-in scenario with another duration, as a file.
+pub fn short(name: &str, duration: f64, dir: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(root().join("scenarios").join(format!("{name}.toml"))).unwrap();
+    let mut out = String::new();
+    for line in text.lines() {
+        if line.starts_with("duration") {
+            out.push_str(&format!("duration = {duration}\n"));
+        } else {
+            out.push_str(line);
+            out.push('\n');
+        }
+    }
+    let p = dir.join(format!("{name}.toml"));
+    std::fs::write(&p, out).unwrap();
+    p
+}
+
+pub fn ok(o: Output) -> String {
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(o.status.success(), "{text}");
+    text
+}
+
+/// Waits for a child at most `limit`; kills it (and fails) if it hangs.
+pub fn wait(mut c: Child, limit: Duration, what: &str) -> (bool, String) {
+    let start = Instant::now();
+    loop {
+        if let Some(status) = c.try_wait().unwrap() {
+            let o = c.wait_with_output().unwrap();
+            let text = format!(
+                "{}{}",
+                String::from_utf8_lossy(&o.stdout),
+                String::from_utf8_lossy(&o.stderr)
+            );
+            return (status.success(), text);
+        }
+        if start.elapsed() > limit {
+            let _ = c.kill();
+            let o = c.wait_with_output().unwrap();
+            panic!(
+                "{what} hung for {limit:?}: {}{}",
+                String::from_utf8_lossy(&o.stdout),
+                String::from_utf8_lossy(&o.stderr)
+            );
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+pub fn spawn(cmd: &mut Command) -> Child {
+    cmd.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap()
+}
+
+/// `pida bridge <scenario>` listening on `ep` with `bridge_args`, and `pida peer estimator` and
+/// `pida peer controller` (with `controller_args`) joining run `run` from other processes; waits for
+/// all three at most 120 s and returns (bridge, estimator, controller) output, asserting success.
+pub fn bridge_and_peers(
+    scenario: &Path,
+    run: &str,
+    ep: &str,
+    bridge_args: &[&str],
+    controller_args: &[&str],
+    out: &Path,
+) -> (String, String, String) {
+    let bridge = spawn(
+        pida()
+            .arg("bridge")
+            .arg(scenario)
+            .args(["--run-id", run])
+            .args(bridge_args)
+            .arg("--out")
+            .arg(out),
+    );
+    let est = spawn(pida().args(["peer", "estimator", "--run-id", run, "--connect", ep]));
+    let ctl = spawn(pida().args(["peer", "controller"]).args(controller_args).args([
+        "--run-id",
+        run,
+        "--connect",
+        ep,
+    ]));
+    let limit = Duration::from_secs(120);
+    let (b_ok, b) = wait(bridge, limit, "bridge");
+    let (e_ok, e) = wait(est, limit, "estimator");
+    let (c_ok, c) = wait(ctl, limit, "controller");
+    assert!(
+        b_ok && e_ok && c_ok,
+        "bridge: {b}\nestimator: {e}\ncontroller: {c}"
+    );
+    (b, e, c)
+}
