@@ -23,8 +23,8 @@ use zenoh::sample::SampleKind;
 use crate::mapping::Mapping;
 use crate::protocol::{
     ControlMsg, EpisodeOp, EpisodeReply, EpisodeRequest, EstimateMsg, Join, Keys, Kind, MeasurementMsg,
-    ReferenceMsg, Reject, Rejected, Role, Setup, TelemetryMsg, VERSION, Welcome, check_run_id, decode,
-    encode,
+    ReferenceMsg, Reject, Rejected, Role, Setup, TelemetryMsg, VERSION, Welcome, check_run_id, decode_in,
+    encode, new_nonce,
 };
 use crate::{BridgeError, zerr};
 
@@ -328,6 +328,7 @@ struct Joins {
 fn answer_join(
     bytes: &[u8],
     run: &str,
+    nonce: &str,
     joins: &Mutex<Joins>,
     setup: &Setup,
 ) -> Result<(Welcome, Role, String), String> {
@@ -364,6 +365,7 @@ fn answer_join(
             v: VERSION,
             run: run.to_owned(),
             role: j.role,
+            nonce: nonce.to_owned(),
             setup: setup.clone(),
         },
         j.role,
@@ -419,6 +421,8 @@ pub fn coordinate_recorded(
 /// bookkeeping of the peers.
 struct Link<'s> {
     run: String,
+    /// This session's nonce: handed out in every welcome, carried by every message of the run.
+    nonce: String,
     keys: Keys,
     pub_r: zenoh::pubsub::Publisher<'s>,
     pub_y: zenoh::pubsub::Publisher<'s>,
@@ -456,12 +460,15 @@ impl Link<'_> {
                 )));
             }
             n += 1;
-            publish(&self.pub_y, &MeasurementMsg::bare(&run, Kind::Probe, n, 0.0))?;
+            publish(
+                &self.pub_y,
+                &MeasurementMsg::bare(&run, &self.nonce, Kind::Probe, n, 0.0),
+            )?;
             let until = Instant::now() + Duration::from_millis(100);
             while let Some(left) = until.checked_duration_since(Instant::now()) {
                 match self.rx.recv_timeout(left) {
                     Ok(Event::Control(b)) => {
-                        if let Ok(m) = decode::<ControlMsg>(&b, &run) {
+                        if let Ok(m) = decode_in::<ControlMsg>(&b, &run, &self.nonce) {
                             if m.kind == Kind::Probe && m.k == n {
                                 return Ok(());
                             }
@@ -488,7 +495,7 @@ impl Link<'_> {
         loop {
             let left = deadline.saturating_duration_since(Instant::now());
             match self.rx.recv_timeout(left) {
-                Ok(Event::Control(b)) => match decode::<ControlMsg>(&b, &run) {
+                Ok(Event::Control(b)) => match decode_in::<ControlMsg>(&b, &run, &self.nonce) {
                     Ok(m) if m.kind == Kind::Reset => return Ok(()),
                     Ok(m) if m.kind == Kind::Probe => {}
                     Ok(m) => self.rejected.count(&Reject::Stale {
@@ -527,8 +534,8 @@ impl Link<'_> {
         on_sample: &mut impl FnMut(&Sample),
         on_message: &mut impl FnMut(u64, &str, &[u8]),
     ) -> Result<(u64, RunOutcome), BridgeError> {
-        let run = self.run.clone();
-        let run = run.as_str();
+        let (run, nonce) = (self.run.clone(), self.nonce.clone());
+        let (run, nonce) = (run.as_str(), nonce.as_str());
         let h = setup.period;
         let n_steps = setup.steps;
         let mut samples = 0u64;
@@ -539,6 +546,7 @@ impl Link<'_> {
             let r_bytes = encode_msg(&ReferenceMsg {
                 v: VERSION,
                 run: run.to_owned(),
+                nonce: nonce.to_owned(),
                 kind: Kind::Step,
                 k,
                 t,
@@ -547,6 +555,7 @@ impl Link<'_> {
             let y_bytes = encode_msg(&MeasurementMsg {
                 v: VERSION,
                 run: run.to_owned(),
+                nonce: nonce.to_owned(),
                 kind: Kind::Step,
                 k,
                 t,
@@ -580,24 +589,24 @@ impl Link<'_> {
                     }
                 };
                 match ev {
-                    Event::Estimate(b) => match accept::<EstimateMsg>(&b, run, k, estimate.is_some(), |m| {
-                        (m.kind, m.k, m.estimate.is_some())
-                    }) {
-                        Ok(Some(m)) => {
-                            on_message(k, "xhat", &b);
-                            estimate = m.estimate;
+                    Event::Estimate(b) => {
+                        match accept::<EstimateMsg>(&b, run, nonce, k, estimate.is_some()) {
+                            Ok(Accepted::Step(m)) => {
+                                on_message(k, "xhat", &b);
+                                estimate = m.estimate;
+                            }
+                            Ok(Accepted::Ignored) => {}
+                            Ok(Accepted::Failed(why)) => return Err(self.failed(Role::Estimator, k, t, why)),
+                            Err(r) => self.rejected.count(&r),
                         }
-                        Ok(None) => {}
-                        Err(r) => self.rejected.count(&r),
-                    },
-                    Event::Control(b) => match accept::<ControlMsg>(&b, run, k, control.is_some(), |m| {
-                        (m.kind, m.k, m.thrust.is_some())
-                    }) {
-                        Ok(Some(m)) => {
+                    }
+                    Event::Control(b) => match accept::<ControlMsg>(&b, run, nonce, k, control.is_some()) {
+                        Ok(Accepted::Step(m)) => {
                             on_message(k, "u", &b);
                             control = Some(m);
                         }
-                        Ok(None) => {}
+                        Ok(Accepted::Ignored) => {}
+                        Ok(Accepted::Failed(why)) => return Err(self.failed(Role::Controller, k, t, why)),
                         Err(r) => self.rejected.count(&r),
                     },
                     Event::Alive(role, false) => {
@@ -648,6 +657,7 @@ impl Link<'_> {
                     &TelemetryMsg {
                         v: VERSION,
                         run: run.to_owned(),
+                        nonce: nonce.to_owned(),
                         kind: Kind::Step,
                         k,
                         t,
@@ -672,6 +682,17 @@ impl Link<'_> {
         Ok((samples, RunOutcome::Completed))
     }
 
+    /// The abort when the peer of `role` says (or shows) it cannot answer step k.
+    fn failed(&self, role: Role, k: u64, t: f64, why: String) -> BridgeError {
+        BridgeError::Aborted {
+            role,
+            name: self.names.get(&role).cloned().unwrap_or_default(),
+            k,
+            t,
+            why,
+        }
+    }
+
     /// The role whose departure aborts the run: the estimator and controller always, the tuner in
     /// episode mode.
     fn watched(&self, role: &str, episodes: bool) -> Option<Role> {
@@ -689,6 +710,7 @@ impl Link<'_> {
             &TelemetryMsg {
                 v: VERSION,
                 run: self.run.clone(),
+                nonce: self.nonce.clone(),
                 kind: Kind::End,
                 k,
                 t,
@@ -721,6 +743,8 @@ fn drive(
     on_message: &mut impl FnMut(u64, &str, &[u8]),
 ) -> Result<Report, BridgeError> {
     let run = opts.run.as_str();
+    let nonce = new_nonce();
+    let nonce = nonce.as_str();
     let keys = Keys::new(run);
     let (tx, rx): (Sender<Event>, Receiver<Event>) = channel();
 
@@ -761,6 +785,7 @@ fn drive(
     };
     let mut link = Link {
         run: run.to_owned(),
+        nonce: nonce.to_owned(),
         keys: keys.clone(),
         pub_r: block(&keys.reference)?,
         pub_y: block(&keys.measurement)?,
@@ -813,12 +838,18 @@ fn drive(
         .wait()
         .map_err(zerr("declaring the bridge's liveliness token"))?;
     let joins = Arc::new(Mutex::new(Joins::default()));
-    let (j2, s2, r2, t2) = (joins.clone(), setup.clone(), run.to_owned(), tx.clone());
+    let (j2, s2, r2, t2, n2) = (
+        joins.clone(),
+        setup.clone(),
+        run.to_owned(),
+        tx.clone(),
+        nonce.to_owned(),
+    );
     let _queryable = session
         .declare_queryable(&keys.join)
         .callback(move |q| {
             let bytes = q.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
-            match answer_join(&bytes, &r2, &j2, &s2) {
+            match answer_join(&bytes, &r2, &n2, &j2, &s2) {
                 Ok((w, role, name)) => {
                     let body = encode(&w).unwrap_or_default();
                     let _ = q.reply(q.key_expr().clone(), body).wait();
@@ -909,8 +940,14 @@ fn drive(
     };
     let end_k = samples.saturating_sub(1);
     let end_t = if opts.episodes { 0.0 } else { end_k as f64 * last_h };
-    publish(&link.pub_r, &ReferenceMsg::bare(run, Kind::End, end_k, end_t))?;
-    publish(&link.pub_y, &MeasurementMsg::bare(run, Kind::End, end_k, end_t))?;
+    publish(
+        &link.pub_r,
+        &ReferenceMsg::bare(run, nonce, Kind::End, end_k, end_t),
+    )?;
+    publish(
+        &link.pub_y,
+        &MeasurementMsg::bare(run, nonce, Kind::End, end_k, end_t),
+    )?;
     let _ = link.telemetry_end(end_k, end_t, status, None);
     // Leave last: wait (briefly) for the peers to drop their tokens, so none of them sees the
     // coordinator vanish before it has read `end`.
@@ -927,12 +964,12 @@ fn drive(
                 }
             }
             Ok(Event::Estimate(b)) => {
-                if let Err(r) = accept::<EstimateMsg>(&b, run, u64::MAX, true, |m| (m.kind, m.k, true)) {
+                if let Err(r) = accept::<EstimateMsg>(&b, run, nonce, u64::MAX, true) {
                     link.rejected.count(&r);
                 }
             }
             Ok(Event::Control(b)) => {
-                if let Err(r) = accept::<ControlMsg>(&b, run, u64::MAX, true, |m| (m.kind, m.k, true)) {
+                if let Err(r) = accept::<ControlMsg>(&b, run, nonce, u64::MAX, true) {
                     link.rejected.count(&r);
                 }
             }
@@ -943,10 +980,8 @@ fn drive(
     // Late duplicates that arrived after the last step are refusals too.
     while let Ok(ev) = link.rx.try_recv() {
         let r = match ev {
-            Event::Estimate(b) => {
-                accept::<EstimateMsg>(&b, run, u64::MAX, true, |m| (m.kind, m.k, true)).err()
-            }
-            Event::Control(b) => accept::<ControlMsg>(&b, run, u64::MAX, true, |m| (m.kind, m.k, true)).err(),
+            Event::Estimate(b) => accept::<EstimateMsg>(&b, run, nonce, u64::MAX, true).err(),
+            Event::Control(b) => accept::<ControlMsg>(&b, run, nonce, u64::MAX, true).err(),
             _ => None,
         };
         if let Some(r) = r {
@@ -983,7 +1018,7 @@ fn serve_episodes(
     on_sample: &mut impl FnMut(&Sample),
     on_message: &mut impl FnMut(u64, &str, &[u8]),
 ) -> Result<(u64, RunOutcome, u64, f64), BridgeError> {
-    let run = link.run.clone();
+    let (run, nonce) = (link.run.clone(), link.nonce.clone());
     let (mut samples, mut outcome, mut episodes) = (0u64, RunOutcome::Completed, 0u64);
     pending.reverse();
     let mut idle_since = Instant::now();
@@ -1036,7 +1071,7 @@ fn serve_episodes(
             },
         };
         let bytes = q.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
-        let req: EpisodeRequest = match decode(&bytes, &run) {
+        let req: EpisodeRequest = match decode_in(&bytes, &run, &nonce) {
             Ok(r) => r,
             Err(e) => {
                 let _ = q.reply_err(format!("refused episode request: {e}")).wait();
@@ -1061,8 +1096,14 @@ fn serve_episodes(
         }
         let mut episode = || -> Result<(u64, RunOutcome), BridgeError> {
             hosted.restore()?;
-            publish(&link.pub_r, &ReferenceMsg::bare(&run, Kind::Reset, 0, 0.0))?;
-            publish(&link.pub_y, &MeasurementMsg::bare(&run, Kind::Reset, 0, 0.0))?;
+            publish(
+                &link.pub_r,
+                &ReferenceMsg::bare(&run, &nonce, Kind::Reset, 0, 0.0),
+            )?;
+            publish(
+                &link.pub_y,
+                &MeasurementMsg::bare(&run, &nonce, Kind::Reset, 0, 0.0),
+            )?;
             // The controller acknowledges its reset on `u`; the probe through the chain comes back
             // only after the estimator took its reset (same key, same order).
             link.reset_ack(Instant::now() + opts.timeout, &mut pending)?;
@@ -1088,23 +1129,122 @@ fn serve_episodes(
     }
 }
 
-/// Checks a reply for step `k`: `Ok(None)` for a late probe copy (harmless), a refusal for anything
-/// else that is not the first step-k message with its payload.
-fn accept<T: serde::de::DeserializeOwned + crate::protocol::HasEnvelope>(
+/// A step reply (x̂ or u) as [`accept`] needs to see it.
+trait StepReply {
+    fn kind(&self) -> Kind;
+    fn k(&self) -> u64;
+    fn has_payload(&self) -> bool;
+    fn error(&self) -> Option<&str>;
+}
+
+impl StepReply for EstimateMsg {
+    fn kind(&self) -> Kind {
+        self.kind
+    }
+    fn k(&self) -> u64 {
+        self.k
+    }
+    fn has_payload(&self) -> bool {
+        self.estimate.is_some()
+    }
+    fn error(&self) -> Option<&str> {
+        self.error.as_deref()
+    }
+}
+
+impl StepReply for ControlMsg {
+    fn kind(&self) -> Kind {
+        self.kind
+    }
+    fn k(&self) -> u64 {
+        self.k
+    }
+    fn has_payload(&self) -> bool {
+        self.thrust.is_some()
+    }
+    fn error(&self) -> Option<&str> {
+        self.error.as_deref()
+    }
+}
+
+/// What a reply to the awaited step is.
+enum Accepted<T> {
+    /// The first step-k reply with its payload.
+    Step(T),
+    /// A late probe copy: harmless.
+    Ignored,
+    /// The peer of this session says it cannot answer step k, or sent step k in a shape that cannot
+    /// be read (e.g. a NaN, which JSON cannot carry): the run cannot go on, and waiting for the
+    /// time-out would only hide why.
+    Failed(String),
+}
+
+/// Checks a reply for step `k`: a refusal for anything that is not the first step-k message of this
+/// session with its payload (or a harmless probe copy).
+fn accept<
+    T: serde::de::DeserializeOwned + crate::protocol::HasEnvelope + crate::protocol::HasNonce + StepReply,
+>(
     bytes: &[u8],
     run: &str,
+    nonce: &str,
     k: u64,
     already: bool,
-    parts: impl Fn(&T) -> (Kind, u64, bool),
-) -> Result<Option<T>, Reject> {
-    let m: T = decode(bytes, run)?;
-    let (kind, got, has_payload) = parts(&m);
-    match kind {
-        Kind::Probe => Ok(None),
-        Kind::End | Kind::Reset => Err(Reject::Malformed(format!("a peer sent `{kind:?}`"))),
+) -> Result<Accepted<T>, Reject> {
+    let m: T = match decode_in(bytes, run, nonce) {
+        Ok(m) => m,
+        Err(Reject::Malformed(e)) => return unreadable_step(bytes, run, nonce, k, already, e),
+        Err(r) => return Err(r),
+    };
+    let got = m.k();
+    match m.kind() {
+        Kind::Probe => Ok(Accepted::Ignored),
+        Kind::End | Kind::Reset => Err(Reject::Malformed(format!("a peer sent `{:?}`", m.kind()))),
         Kind::Step if got != k || already => Err(Reject::Stale { got, expected: k }),
-        Kind::Step if !has_payload => Err(Reject::Malformed(format!("step {got} without its payload"))),
-        Kind::Step => Ok(Some(m)),
+        Kind::Step => match m.error() {
+            Some(why) => Ok(Accepted::Failed(why.to_owned())),
+            None if !m.has_payload() => Err(Reject::Malformed(format!("step {got} without its payload"))),
+            None => Ok(Accepted::Step(m)),
+        },
+    }
+}
+
+/// A message that does not parse: if its envelope says it is this session's answer to the awaited
+/// step, the peer is broken and the run fails naming it; otherwise it is one more malformed refusal.
+fn unreadable_step<T>(
+    bytes: &[u8],
+    run: &str,
+    nonce: &str,
+    k: u64,
+    already: bool,
+    e: String,
+) -> Result<Accepted<T>, Reject> {
+    #[derive(serde::Deserialize)]
+    struct Head {
+        v: u32,
+        run: String,
+        #[serde(default)]
+        nonce: String,
+        kind: Kind,
+        k: u64,
+    }
+    match serde_json::from_slice::<Head>(bytes) {
+        Ok(h)
+            if h.v == VERSION
+                && h.run == run
+                && h.nonce == nonce
+                && h.kind == Kind::Step
+                && h.k == k
+                && !already =>
+        {
+            let text = String::from_utf8_lossy(bytes);
+            let hint = if ["null", "NaN", "Infinity"].iter().any(|w| text.contains(w)) {
+                "non-finite value (JSON has no NaN or infinity: it arrives as null or an invalid literal); "
+            } else {
+                ""
+            };
+            Ok(Accepted::Failed(format!("{hint}step {k} cannot be read: {e}")))
+        }
+        _ => Err(Reject::Malformed(e)),
     }
 }
 

@@ -25,7 +25,7 @@ use zenoh::sample::SampleKind;
 use crate::protocol::{
     ControlMsg, EstimateMsg, Join, Keys, Kind, MeasurementMsg, ParamSpec, ParamsOp, ParamsReply,
     ParamsRequest, ReferenceMsg, Reject, Rejected, Role, Setup, VERSION, Welcome, check_run_id, decode,
-    encode,
+    decode_in, encode,
 };
 use crate::{BridgeError, zerr};
 
@@ -81,8 +81,9 @@ enum PeerEvent {
     CoordinatorGone,
 }
 
-/// Asks the coordinator of `opts.run` for `role`; returns the run's setup.
-pub fn join(session: &Session, role: Role, opts: &PeerOptions) -> Result<Setup, BridgeError> {
+/// Asks the coordinator of `opts.run` for `role`; returns its welcome (the run's setup and the
+/// session nonce every later message carries).
+pub fn join(session: &Session, role: Role, opts: &PeerOptions) -> Result<Welcome, BridgeError> {
     check_run_id(&opts.run).map_err(BridgeError::Config)?;
     let keys = Keys::new(&opts.run);
     let querier = session
@@ -145,7 +146,13 @@ pub fn join(session: &Session, role: Role, opts: &PeerOptions) -> Result<Setup, 
                     w.role
                 )));
             }
-            Ok(w.setup)
+            if w.nonce.is_empty() || w.nonce.len() > 64 {
+                return Err(BridgeError::Refused(format!(
+                    "bad welcome: a session nonce of {} characters",
+                    w.nonce.len()
+                )));
+            }
+            Ok(w)
         }
         Err(e) => Err(BridgeError::Refused(
             String::from_utf8_lossy(&e.payload().to_bytes()).into_owned(),
@@ -170,6 +177,8 @@ struct Base {
     rejected: Rejected,
     out: Publisher<'static>,
     run: String,
+    /// The session nonce from the welcome: messages without it are a stranger's.
+    nonce: String,
     tx: Sender<PeerEvent>,
     steps: Arc<AtomicU64>,
     /// Every message handled (steps, resets, probes): the peer's sign of life from the coordinator.
@@ -207,13 +216,14 @@ struct EstimatorCore<E> {
 
 impl<E: EstimatorComponent> EstimatorCore<E> {
     fn on_measurement(&mut self, bytes: &[u8]) {
-        let m: MeasurementMsg = match decode(bytes, &self.base.run) {
+        let m: MeasurementMsg = match decode_in(bytes, &self.base.run, &self.base.nonce) {
             Ok(m) => m,
             Err(r) => return self.base.rejected.count(&r),
         };
         let reply = |k: u64, t: f64, estimate: Option<[f64; 12]>| EstimateMsg {
             v: VERSION,
             run: self.base.run.clone(),
+            nonce: self.base.nonce.clone(),
             kind: if estimate.is_some() {
                 Kind::Step
             } else {
@@ -222,6 +232,7 @@ impl<E: EstimatorComponent> EstimatorCore<E> {
             k,
             t,
             estimate,
+            error: None,
         };
         match m.kind {
             Kind::Probe => {
@@ -264,6 +275,16 @@ impl<E: EstimatorComponent> EstimatorCore<E> {
                     Ok(x) => {
                         let mut a = [0.0; 12];
                         a.copy_from_slice(x.x.as_slice());
+                        if let Some((i, v)) = crate::protocol::first_non_finite(&a) {
+                            // JSON has no NaN: say so to the coordinator instead of sending a null.
+                            let why = format!("non-finite value in x̂_{} (element {i} = {v})", m.k);
+                            let mut msg = reply(m.k, m.t, None);
+                            msg.kind = Kind::Step;
+                            msg.error = Some(why.clone());
+                            send(&self.base.out, &msg, &self.base.tx);
+                            let _ = self.base.tx.send(PeerEvent::Failed(why));
+                            return;
+                        }
                         send(&self.base.out, &reply(m.k, m.t, Some(a)), &self.base.tx);
                         self.base.advance();
                     }
@@ -322,7 +343,8 @@ struct ControllerCore<F: ControllerFactory> {
 impl<F: ControllerFactory> ControllerCore<F> {
     /// A `pida/<run>/params` query: describe, or set (kept for the next reset).
     fn on_params(&mut self, bytes: &[u8]) -> Result<Vec<u8>, String> {
-        let req: ParamsRequest = decode(bytes, &self.base.run).map_err(|e| format!("refused: {e}"))?;
+        let req: ParamsRequest =
+            decode_in(bytes, &self.base.run, &self.base.nonce).map_err(|e| format!("refused: {e}"))?;
         if req.op == ParamsOp::Set {
             self.factory.set_parameters(&req.values)?;
         }
@@ -335,7 +357,7 @@ impl<F: ControllerFactory> ControllerCore<F> {
     }
 
     fn on_reference(&mut self, bytes: &[u8]) {
-        let m: ReferenceMsg = match decode(bytes, &self.base.run) {
+        let m: ReferenceMsg = match decode_in(bytes, &self.base.run, &self.base.nonce) {
             Ok(m) => m,
             Err(r) => return self.base.rejected.count(&r),
         };
@@ -354,7 +376,7 @@ impl<F: ControllerFactory> ControllerCore<F> {
                     // chain cannot tell whether this reset on `r` was taken.
                     send(
                         &self.base.out,
-                        &ControlMsg::bare(&self.base.run, Kind::Reset, 0, 0.0),
+                        &ControlMsg::bare(&self.base.run, &self.base.nonce, Kind::Reset, 0, 0.0),
                         &self.base.tx,
                     );
                 }
@@ -385,7 +407,7 @@ impl<F: ControllerFactory> ControllerCore<F> {
     }
 
     fn on_estimate(&mut self, bytes: &[u8]) {
-        let m: EstimateMsg = match decode(bytes, &self.base.run) {
+        let m: EstimateMsg = match decode_in(bytes, &self.base.run, &self.base.nonce) {
             Ok(m) => m,
             Err(r) => return self.base.rejected.count(&r),
         };
@@ -394,7 +416,7 @@ impl<F: ControllerFactory> ControllerCore<F> {
                 self.base.alive();
                 send(
                     &self.base.out,
-                    &ControlMsg::bare(&self.base.run, Kind::Probe, m.k, m.t),
+                    &ControlMsg::bare(&self.base.run, &self.base.nonce, Kind::Probe, m.k, m.t),
                     &self.base.tx,
                 )
             }
@@ -433,14 +455,36 @@ impl<F: ControllerFactory> ControllerCore<F> {
         self.base.busy += started.elapsed();
         match result {
             Ok(d) => {
+                let record_bad = d.command.as_ref().and_then(|c| {
+                    crate::protocol::first_non_finite(&c.wrench).or_else(|| {
+                        crate::protocol::first_non_finite(&c.attitude_ref).map(|(i, v)| (i + 4, v))
+                    })
+                });
+                let bad = crate::protocol::first_non_finite(&d.thrust)
+                    .map(|(i, v)| format!("non-finite value in u_{k} (thrust {i} = {v})"))
+                    .or_else(|| {
+                        record_bad.map(|(i, v)| {
+                            format!("non-finite value in the command record of step {k} (element {i} = {v})")
+                        })
+                    });
+                if let Some(why) = bad {
+                    // JSON has no NaN: say so to the coordinator instead of sending a null.
+                    let mut msg = ControlMsg::bare(&self.base.run, &self.base.nonce, Kind::Step, k, t);
+                    msg.error = Some(why.clone());
+                    send(&self.base.out, &msg, &self.base.tx);
+                    let _ = self.base.tx.send(PeerEvent::Failed(why));
+                    return;
+                }
                 let msg = ControlMsg {
                     v: VERSION,
                     run: self.base.run.clone(),
+                    nonce: self.base.nonce.clone(),
                     kind: Kind::Step,
                     k,
                     t,
                     thrust: Some(d.thrust),
                     command: d.command,
+                    error: None,
                 };
                 send(&self.base.out, &msg, &self.base.tx);
                 self.reference = None;
@@ -543,7 +587,7 @@ fn serve<T: Send + 'static>(
     query: Option<(&String, Answer<T>)>,
     base_of: fn(&T) -> &Base,
 ) -> Result<PeerReport, BridgeError> {
-    let setup = join(session, role, opts)?;
+    let Welcome { setup, nonce, .. } = join(session, role, opts)?;
     let keys = Keys::new(&opts.run);
     let (tx, rx) = channel();
     let steps = Arc::new(AtomicU64::new(0));
@@ -555,6 +599,7 @@ fn serve<T: Send + 'static>(
         rejected: Rejected::default(),
         out: block_publisher(session, out_key)?,
         run: opts.run.clone(),
+        nonce,
         tx: tx.clone(),
         steps: steps.clone(),
         progress: progress.clone(),

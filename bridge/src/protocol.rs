@@ -13,7 +13,8 @@ use serde::{Deserialize, Serialize};
 use sim::CommandRecord;
 
 /// The protocol version this build speaks. Bumped on any change a peer could misread.
-pub const VERSION: u32 = 1;
+/// Version 2 added the session nonce (`nonce`) that every data message and request must carry.
+pub const VERSION: u32 = 2;
 
 /// The roles of a run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -148,6 +149,8 @@ pub struct Welcome {
     pub run: String,
     /// Role granted.
     pub role: Role,
+    /// The session nonce of this run (see [`new_nonce`]): every message of the run carries it.
+    pub nonce: String,
     /// What the run is.
     pub setup: Setup,
 }
@@ -184,6 +187,9 @@ pub struct ReferenceMsg {
     pub v: u32,
     /// Run id.
     pub run: String,
+    /// The session nonce from the [`Welcome`] (absent: refused as a stranger's).
+    #[serde(default)]
+    pub nonce: String,
     /// Message kind.
     pub kind: Kind,
     /// Step index (or probe number).
@@ -202,6 +208,9 @@ pub struct MeasurementMsg {
     pub v: u32,
     /// Run id.
     pub run: String,
+    /// The session nonce from the [`Welcome`] (absent: refused as a stranger's).
+    #[serde(default)]
+    pub nonce: String,
     /// Message kind.
     pub kind: Kind,
     /// Step index (or probe number).
@@ -223,6 +232,9 @@ pub struct EstimateMsg {
     pub v: u32,
     /// Run id.
     pub run: String,
+    /// The session nonce from the [`Welcome`] (absent: refused as a stranger's).
+    #[serde(default)]
+    pub nonce: String,
     /// Message kind.
     pub kind: Kind,
     /// Step index (or probe number).
@@ -232,6 +244,10 @@ pub struct EstimateMsg {
     /// x̂_k = (x, y, z, u, v, w, φ, θ, ψ, p, q, r) (steps only).
     #[serde(default)]
     pub estimate: Option<[f64; 12]>,
+    /// A step the peer cannot answer (e.g. its estimate is not finite: JSON has no NaN), with why;
+    /// then `estimate` is absent and the coordinator aborts the run naming the peer.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
 }
 
 /// `pida/<run>/u`.
@@ -241,6 +257,9 @@ pub struct ControlMsg {
     pub v: u32,
     /// Run id.
     pub run: String,
+    /// The session nonce from the [`Welcome`] (absent: refused as a stranger's).
+    #[serde(default)]
+    pub nonce: String,
     /// Message kind.
     pub kind: Kind,
     /// Step index (or probe number).
@@ -254,6 +273,10 @@ pub struct ControlMsg {
     /// mixer saturation).
     #[serde(default)]
     pub command: Option<CommandRecord>,
+    /// A step the peer cannot answer (e.g. a thrust that is not finite), with why; then `thrust`
+    /// is absent and the coordinator aborts the run naming the peer.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
 }
 
 /// `pida/<run>/telemetry`: what happened at step k, for observers.
@@ -263,6 +286,9 @@ pub struct TelemetryMsg {
     pub v: u32,
     /// Run id.
     pub run: String,
+    /// The session nonce (an observer may ignore it; the tuner refuses records without it).
+    #[serde(default)]
+    pub nonce: String,
     /// Message kind (`step`, or `end` with the outcome in `status`).
     pub kind: Kind,
     /// Step index.
@@ -325,6 +351,9 @@ pub struct ParamsRequest {
     pub v: u32,
     /// Run id.
     pub run: String,
+    /// The session nonce from the [`Welcome`] (absent: refused as a stranger's).
+    #[serde(default)]
+    pub nonce: String,
     /// Describe or set.
     pub op: ParamsOp,
     /// For `set`: name → value (names the controller does not have are refused).
@@ -360,6 +389,9 @@ pub struct EpisodeRequest {
     pub v: u32,
     /// Run id.
     pub run: String,
+    /// The session nonce from the [`Welcome`] (absent: refused as a stranger's).
+    #[serde(default)]
+    pub nonce: String,
     /// Run or finish.
     pub op: EpisodeOp,
     /// Episode number, chosen by the tuner; it tags the episode's telemetry.
@@ -385,16 +417,21 @@ macro_rules! bare {
     ($t:ty, $($field:ident),*) => {
         impl $t {
             /// A message without payload: a probe, or the end of the run (t = 0 for a probe).
-            pub fn bare(run: &str, kind: Kind, k: u64, t: f64) -> Self {
-                Self { v: VERSION, run: run.to_owned(), kind, k, t, $($field: None),* }
+            pub fn bare(run: &str, nonce: &str, kind: Kind, k: u64, t: f64) -> Self {
+                Self { v: VERSION, run: run.to_owned(), nonce: nonce.to_owned(), kind, k, t, $($field: None),* }
             }
         }
     };
 }
 bare!(ReferenceMsg, setpoint);
 bare!(MeasurementMsg, measurement, applied_thrust);
-bare!(EstimateMsg, estimate);
-bare!(ControlMsg, thrust, command);
+bare!(EstimateMsg, estimate, error);
+bare!(ControlMsg, thrust, command, error);
+
+/// The first non-finite value of `values` with its index, for a sender's refusal.
+pub fn first_non_finite(values: &[f64]) -> Option<(usize, f64)> {
+    values.iter().copied().enumerate().find(|(_, v)| !v.is_finite())
+}
 
 /// Why a message was refused. Every refusal is counted; none is trusted.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -416,6 +453,15 @@ pub enum Reject {
         /// Ours.
         ours: String,
     },
+    /// Our run id without our session's nonce: a stranger, or a process of an earlier run with the
+    /// same id. Counted with the foreign runs.
+    #[error(
+        "message of run `{run}` without this session's nonce (a stranger, or an earlier run with the same id)"
+    )]
+    Stranger {
+        /// The run id.
+        run: String,
+    },
     /// A step index other than the one awaited: stale, duplicate or from the future.
     #[error("step {got} while awaiting step {expected}")]
     Stale {
@@ -433,7 +479,7 @@ pub struct Rejected {
     pub malformed: u64,
     /// Wrong protocol version.
     pub version: u64,
-    /// Another run's id.
+    /// Another run's id, or our id without our session's nonce.
     pub foreign_run: u64,
     /// Stale, duplicate or out-of-order step index.
     pub stale: u64,
@@ -445,7 +491,7 @@ impl Rejected {
         match r {
             Reject::Malformed(_) => self.malformed += 1,
             Reject::Version { .. } => self.version += 1,
-            Reject::ForeignRun { .. } => self.foreign_run += 1,
+            Reject::ForeignRun { .. } | Reject::Stranger { .. } => self.foreign_run += 1,
             Reject::Stale { .. } => self.stale += 1,
         }
     }
@@ -511,6 +557,65 @@ pub fn decode<T: serde::de::DeserializeOwned + HasEnvelope>(bytes: &[u8], run: &
     }
 }
 
+/// Decodes a message of run `run` that must carry the session nonce `nonce`: as [`decode`], and a
+/// message with our run id but another (or no) nonce is refused as a stranger's.
+pub fn decode_in<T: serde::de::DeserializeOwned + HasEnvelope + HasNonce>(
+    bytes: &[u8],
+    run: &str,
+    nonce: &str,
+) -> Result<T, Reject> {
+    let m: T = decode(bytes, run)?;
+    if m.nonce() != nonce {
+        return Err(Reject::Stranger { run: run.to_owned() });
+    }
+    Ok(m)
+}
+
+/// A fresh session nonce: 16 hex digits from the operating system's randomness.
+///
+/// Why a nonce and not the sender's zenoh id: zenoh's samples carry no sender id in its stable API.
+/// The nonce stops a stranger that does not listen (a leftover process of an earlier run with the
+/// same id, a misconfigured tool) from ending, resetting or feeding a run; anyone who can subscribe to
+/// the run's keys can read it, so against an eavesdropper the defence is authentication and access
+/// control (`docs/security.md`). Not a simulation draw: it never touches the run's bits. std's
+/// `RandomState` is seeded by the OS per instance, which is all a nonce needs (no extra crate).
+pub fn new_nonce() -> String {
+    use std::hash::{BuildHasher, Hasher};
+    let mut h = std::hash::RandomState::new().build_hasher();
+    h.write_u128(
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos()),
+    );
+    h.write_u32(std::process::id());
+    format!("{:016x}", h.finish())
+}
+
+/// Messages that carry the session nonce.
+pub trait HasNonce {
+    /// The nonce.
+    fn nonce(&self) -> &str;
+}
+
+macro_rules! nonce {
+    ($($t:ty),*) => {$(
+        impl HasNonce for $t {
+            fn nonce(&self) -> &str {
+                &self.nonce
+            }
+        }
+    )*};
+}
+nonce!(
+    TelemetryMsg,
+    ReferenceMsg,
+    MeasurementMsg,
+    EstimateMsg,
+    ControlMsg,
+    ParamsRequest,
+    EpisodeRequest
+);
+
 /// Messages that carry the protocol version and the run id.
 pub trait HasEnvelope {
     /// (v, run).
@@ -554,11 +659,13 @@ mod tests {
         ControlMsg {
             v: VERSION,
             run: "a".into(),
+            nonce: "n".into(),
             kind: Kind::Step,
             k,
             t: k as f64 * 1e-3,
             thrust: Some(thrust),
             command: None,
+            error: None,
         }
     }
 
@@ -586,12 +693,12 @@ mod tests {
         ));
         let v2 = String::from_utf8(ok.clone())
             .unwrap()
-            .replace("\"v\":1", "\"v\":2");
+            .replace("\"v\":2", "\"v\":3");
         let e = decode::<ControlMsg>(v2.as_bytes(), "a").unwrap_err();
-        assert_eq!(e, Reject::Version { theirs: 2 });
-        assert!(e.to_string().contains("version 2") && e.to_string().contains("speaks 1"));
+        assert_eq!(e, Reject::Version { theirs: 3 });
+        assert!(e.to_string().contains("version 3") && e.to_string().contains("speaks 2"));
         // Right envelope, wrong shape.
-        let bad = br#"{"v":1,"run":"a","kind":"step","k":"three","t":0}"#;
+        let bad = br#"{"v":2,"run":"a","kind":"step","k":"three","t":0}"#;
         assert!(matches!(
             decode::<ControlMsg>(bad, "a"),
             Err(Reject::Malformed(_))
@@ -603,6 +710,22 @@ mod tests {
             decode::<ControlMsg>(nan.as_bytes(), "a"),
             Err(Reject::Malformed(_))
         ));
+    }
+
+    #[test]
+    fn a_message_without_the_session_nonce_is_a_strangers() {
+        let ok = encode(&control(1, [1.0; 4])).unwrap();
+        assert!(decode_in::<ControlMsg>(&ok, "a", "n").is_ok());
+        let e = decode_in::<ControlMsg>(&ok, "a", "other").unwrap_err();
+        assert_eq!(e, Reject::Stranger { run: "a".into() });
+        // An end without any nonce (what a version-1 sender or a naive stranger writes).
+        let bare = br#"{"v":2,"run":"a","kind":"end","k":5,"t":0.005}"#;
+        let e = decode_in::<ReferenceMsg>(bare, "a", "n").unwrap_err();
+        let mut counts = Rejected::default();
+        counts.count(&e);
+        assert_eq!((counts.foreign_run, counts.total()), (1, 1));
+        assert_ne!(new_nonce(), new_nonce());
+        assert_eq!(new_nonce().len(), 16);
     }
 
     #[test]

@@ -2,7 +2,7 @@
 //! feeds the recorded inputs of one component to a live one and reports where its outputs differ.
 //!
 //! Format (version [`FORMAT_VERSION`], JSON Lines, documented in docs/protocol.md):
-//! line 1 `{"format":"pidarec","version":1,"protocol":1,"run":…,"fmu_guid":…,"setup":{…}}` (the
+//! line 1 `{"format":"pidarec","version":1,"protocol":2,"run":…,"fmu_guid":…,"setup":{…}}` (the
 //! setup holds the scenario, seed, gains and estimator); then one line per message
 //! `{"k":K,"key":"r"|"y"|"xhat"|"u","msg":{…}}` with the message exactly as it travelled; last
 //! `{"end":{"samples":N,"status":"…"}}`. A file without the end line is an interrupted recording.
@@ -21,7 +21,7 @@ use zenoh::sample::SampleKind;
 
 use crate::protocol::{
     ControlMsg, EstimateMsg, Keys, Kind, MeasurementMsg, ReferenceMsg, Role, Setup, VERSION, Welcome, decode,
-    encode,
+    decode_in, encode,
 };
 use crate::{BridgeError, zerr};
 
@@ -249,6 +249,9 @@ pub fn replay(
         ));
     }
     let keys = Keys::new(run);
+    // The replay is the live peer's coordinator: a session of its own.
+    let nonce = crate::protocol::new_nonce();
+    let nonce = nonce.as_str();
     let (out_key, inputs): (&str, Vec<(&str, &String)>) = match role {
         Role::Estimator => (&keys.estimate, vec![("y", &keys.measurement)]),
         _ => (
@@ -291,7 +294,7 @@ pub fn replay(
         .declare_token(keys.alive(Role::Bridge))
         .wait()
         .map_err(zerr("declaring the token"))?;
-    let (s2, r2) = (setup.clone(), run.to_owned());
+    let (s2, r2, n2) = (setup.clone(), run.to_owned(), nonce.to_owned());
     let _q = session
         .declare_queryable(&keys.join)
         .callback(move |q| {
@@ -302,6 +305,7 @@ pub fn replay(
                         v: VERSION,
                         run: r2.clone(),
                         role,
+                        nonce: n2.clone(),
                         setup: s2.clone(),
                     };
                     let _ = q
@@ -338,7 +342,7 @@ pub fn replay(
         if alive && matched {
             n += 1;
             let probe_key = if role == Role::Estimator { "y" } else { "xhat" };
-            let bytes = probe(probe_key, run, n)?;
+            let bytes = probe(probe_key, run, nonce, n)?;
             for (name, p) in &pubs {
                 if *name == probe_key {
                     p.put(bytes.clone()).wait().map_err(zerr("probing"))?;
@@ -350,7 +354,7 @@ pub fn replay(
             match rx.recv_timeout(left) {
                 Ok((false, up)) => alive = up == [1],
                 Ok((true, b)) => {
-                    if let Ok((Kind::Probe, k)) = kind_and_k(&b, run, role) {
+                    if let Ok((Kind::Probe, k)) = kind_and_k(&b, run, nonce, role) {
                         if k == n {
                             break 'ready;
                         }
@@ -375,7 +379,7 @@ pub fn replay(
             let bytes = rec
                 .find(k, name)
                 .ok_or_else(|| BridgeError::Config(format!("the recording has no `{name}` at step {k}")))?;
-            p.put(rerun(bytes, name, run)?)
+            p.put(rerun(bytes, name, run, nonce)?)
                 .wait()
                 .map_err(zerr("publishing"))?;
         }
@@ -393,7 +397,7 @@ pub fn replay(
                     });
                 }
                 Ok((false, _)) => {}
-                Ok((true, b)) => match kind_and_k(&b, run, role) {
+                Ok((true, b)) => match kind_and_k(&b, run, nonce, role) {
                     Ok((Kind::Step, got)) if got == k => break b,
                     _ => {}
                 },
@@ -424,8 +428,8 @@ pub fn replay(
     // End the peer's run.
     for (name, p) in &pubs {
         let end = match *name {
-            "y" => encode(&MeasurementMsg::bare(run, Kind::End, report.steps, 0.0)),
-            "r" => encode(&ReferenceMsg::bare(run, Kind::End, report.steps, 0.0)),
+            "y" => encode(&MeasurementMsg::bare(run, nonce, Kind::End, report.steps, 0.0)),
+            "r" => encode(&ReferenceMsg::bare(run, nonce, Kind::End, report.steps, 0.0)),
             _ => continue,
         }
         .map_err(|e| BridgeError::Encode(e.to_string()))?;
@@ -443,46 +447,49 @@ pub fn replay(
     Ok(report)
 }
 
-fn probe(key: &str, run: &str, n: u64) -> Result<Vec<u8>, BridgeError> {
+fn probe(key: &str, run: &str, nonce: &str, n: u64) -> Result<Vec<u8>, BridgeError> {
     let r = match key {
-        "y" => encode(&MeasurementMsg::bare(run, Kind::Probe, n, 0.0)),
-        _ => encode(&EstimateMsg::bare(run, Kind::Probe, n, 0.0)),
+        "y" => encode(&MeasurementMsg::bare(run, nonce, Kind::Probe, n, 0.0)),
+        _ => encode(&EstimateMsg::bare(run, nonce, Kind::Probe, n, 0.0)),
     };
     r.map_err(|e| BridgeError::Encode(e.to_string()))
 }
 
-fn kind_and_k(bytes: &[u8], run: &str, role: Role) -> Result<(Kind, u64), BridgeError> {
+fn kind_and_k(bytes: &[u8], run: &str, nonce: &str, role: Role) -> Result<(Kind, u64), BridgeError> {
     let err = |e: crate::protocol::Reject| BridgeError::Peer(e.to_string());
     Ok(match role {
         Role::Estimator => {
-            let m: EstimateMsg = decode(bytes, run).map_err(err)?;
+            let m: EstimateMsg = decode_in(bytes, run, nonce).map_err(err)?;
             (m.kind, m.k)
         }
         _ => {
-            let m: ControlMsg = decode(bytes, run).map_err(err)?;
+            let m: ControlMsg = decode_in(bytes, run, nonce).map_err(err)?;
             (m.kind, m.k)
         }
     })
 }
 
-/// A recorded message re-addressed to the replay's run.
-fn rerun(bytes: &[u8], key: &str, run: &str) -> Result<Vec<u8>, BridgeError> {
+/// A recorded message re-addressed to the replay's run and session.
+fn rerun(bytes: &[u8], key: &str, run: &str, nonce: &str) -> Result<Vec<u8>, BridgeError> {
     let bad = |e: serde_json::Error| BridgeError::Config(format!("recorded `{key}` message: {e}"));
     let enc = |e: serde_json::Error| BridgeError::Encode(e.to_string());
     match key {
         "y" => {
             let mut m: MeasurementMsg = serde_json::from_slice(bytes).map_err(bad)?;
             m.run = run.to_owned();
+            m.nonce = nonce.to_owned();
             encode(&m).map_err(enc)
         }
         "r" => {
             let mut m: ReferenceMsg = serde_json::from_slice(bytes).map_err(bad)?;
             m.run = run.to_owned();
+            m.nonce = nonce.to_owned();
             encode(&m).map_err(enc)
         }
         _ => {
             let mut m: EstimateMsg = serde_json::from_slice(bytes).map_err(bad)?;
             m.run = run.to_owned();
+            m.nonce = nonce.to_owned();
             encode(&m).map_err(enc)
         }
     }

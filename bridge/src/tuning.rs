@@ -16,7 +16,7 @@ use zenoh::query::Querier;
 use crate::peer::{PeerOptions, join};
 use crate::protocol::{
     EpisodeOp, EpisodeReply, EpisodeRequest, Keys, Kind, ParamSpec, ParamsOp, ParamsReply, ParamsRequest,
-    Role, Setup, TelemetryMsg, VERSION, decode, encode,
+    Role, Setup, TelemetryMsg, VERSION, Welcome, decode, decode_in, encode,
 };
 use crate::{BridgeError, zerr};
 
@@ -41,6 +41,8 @@ impl EpisodeTrace {
 /// A joined tuner.
 pub struct Tuner {
     run: String,
+    /// The session nonce from the welcome.
+    nonce: String,
     setup: Setup,
     params: Querier<'static>,
     episodes: Querier<'static>,
@@ -69,7 +71,7 @@ impl Tuner {
             })
             .wait()
             .map_err(zerr("subscribing to the telemetry"))?;
-        let setup = join(session, Role::Tuner, opts)?;
+        let Welcome { setup, nonce, .. } = join(session, Role::Tuner, opts)?;
         let token = session
             .liveliness()
             .declare_token(keys.alive(Role::Tuner))
@@ -84,6 +86,7 @@ impl Tuner {
         };
         Ok(Self {
             run: opts.run.clone(),
+            nonce,
             setup,
             params: querier(&keys.params, opts.timeout)?,
             episodes: querier(&keys.episode, episode_timeout)?,
@@ -145,6 +148,7 @@ impl Tuner {
         let body = encode(&ParamsRequest {
             v: VERSION,
             run: self.run.clone(),
+            nonce: self.nonce.clone(),
             op,
             values,
         })
@@ -174,6 +178,7 @@ impl Tuner {
         let body = encode(&EpisodeRequest {
             v: VERSION,
             run: self.run.clone(),
+            nonce: self.nonce.clone(),
             op,
             episode,
         })
@@ -206,7 +211,7 @@ impl Tuner {
                     records.len()
                 ))
             })?;
-            let Ok(m) = decode::<TelemetryMsg>(&bytes, &self.run) else {
+            let Ok(m) = decode_in::<TelemetryMsg>(&bytes, &self.run, &self.nonce) else {
                 continue;
             };
             if m.episode != Some(e) {

@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 
 use std::collections::BTreeMap;
 
-use bridge::protocol::{ControlMsg, Keys, Kind, MeasurementMsg, ParamSpec, VERSION, decode, encode};
+use bridge::protocol::{ControlMsg, Keys, Kind, MeasurementMsg, ParamSpec, decode, encode};
 use bridge::tuning::{EpisodeTrace, Tuner};
 use bridge::{
     BridgeError, ControllerFactory, CoordinatorOptions, Mapping, PeerOptions, Role, Setup, ZenohOptions,
@@ -131,8 +131,9 @@ fn rogue_messages_are_refused_counted_and_change_nothing() {
     let s = local();
     let run = "rogue";
     let keys = Keys::new(run);
-    // At step 100 a rogue injects, on every key, one malformed message, one of version 2, one of
-    // another run and one stale step.
+    // At step 100 a rogue that eavesdrops (it knows the session nonce) injects, on every key, one
+    // malformed message, one of version 3, one of another run and one stale step; and a stranger that
+    // does not know the nonce sends `end` on r and y.
     let (k2, s2) = (keys.clone(), s.clone());
     let _rogue = s
         .declare_subscriber(&keys.measurement)
@@ -143,32 +144,34 @@ fn rogue_messages_are_refused_counted_and_change_nothing() {
             if m.kind != Kind::Step || m.k != 100 {
                 return;
             }
+            let n = m.nonce.clone();
             let stale = |key: &str| match key {
                 "u" => encode(&ControlMsg {
-                    v: VERSION,
-                    run: "rogue".into(),
-                    kind: Kind::Step,
-                    k: 50,
-                    t: 0.05,
                     thrust: Some([9.0; 4]),
-                    command: None,
+                    ..ControlMsg::bare("rogue", &n, Kind::Step, 50, 0.05)
                 })
                 .unwrap(),
-                "xhat" => format!(r#"{{"v":1,"run":"rogue","kind":"step","k":50,"t":0.05,"estimate":[{}]}}"#, ["0.0"; 12].join(",")).into_bytes(),
-                "r" => br#"{"v":1,"run":"rogue","kind":"step","k":50,"t":0.05,"setpoint":{"attitude":[0,0,0],"altitude":1,"position":null,"acceleration":null}}"#.to_vec(),
-                _ => br#"{"v":1,"run":"rogue","kind":"step","k":50,"t":0.05,"measurement":{"attitude":null,"rates":null,"altitude":null,"position":null},"applied_thrust":[0,0,0,0]}"#.to_vec(),
+                "xhat" => format!(r#"{{"v":2,"run":"rogue","nonce":"{n}","kind":"step","k":50,"t":0.05,"estimate":[{}]}}"#, ["0.0"; 12].join(",")).into_bytes(),
+                "r" => format!(r#"{{"v":2,"run":"rogue","nonce":"{n}","kind":"step","k":50,"t":0.05,"setpoint":{{"attitude":[0,0,0],"altitude":1,"position":null,"acceleration":null}}}}"#).into_bytes(),
+                _ => format!(r#"{{"v":2,"run":"rogue","nonce":"{n}","kind":"step","k":50,"t":0.05,"measurement":{{"attitude":null,"rates":null,"altitude":null,"position":null}},"applied_thrust":[0,0,0,0]}}"#).into_bytes(),
             };
             for (key, name) in [(&k2.control, "u"), (&k2.estimate, "xhat"), (&k2.reference, "r"), (&k2.measurement, "y")] {
                 let good = String::from_utf8(stale(name)).unwrap();
                 let bad: Vec<Vec<u8>> = vec![
-                    b"{\"v\":1,\"run\":\"rogue\",\"kind\":\"st".to_vec(),
-                    good.replace("\"v\":1", "\"v\":2").into_bytes(),
+                    b"{\"v\":2,\"run\":\"rogue\",\"kind\":\"st".to_vec(),
+                    good.replace("\"v\":2", "\"v\":3").into_bytes(),
                     good.replace("\"run\":\"rogue\"", "\"run\":\"other\"").into_bytes(),
                     good.into_bytes(),
                 ];
                 for b in bad {
                     s2.put(key.clone(), b).wait().unwrap();
                 }
+            }
+            // The stranger: right version and run id, no nonce.
+            for key in [&k2.reference, &k2.measurement] {
+                s2.put(key.clone(), br#"{"v":2,"run":"rogue","kind":"end","k":100,"t":0.1}"#.to_vec())
+                    .wait()
+                    .unwrap();
             }
         })
         .wait()
@@ -184,13 +187,21 @@ fn rogue_messages_are_refused_counted_and_change_nothing() {
         stale: 2,
     };
     assert_eq!(r.rejected, two, "coordinator");
-    assert_eq!(ctl.rejected, two, "controller");
+    // The stranger's `end` counts with the foreign runs, and ended nobody (the run completed).
+    assert_eq!(
+        ctl.rejected,
+        bridge::Rejected {
+            foreign_run: 3,
+            ..two
+        },
+        "controller"
+    );
     assert_eq!(
         est.rejected,
         bridge::Rejected {
             malformed: 1,
             version: 1,
-            foreign_run: 1,
+            foreign_run: 2,
             stale: 1
         },
         "estimator"
@@ -211,7 +222,7 @@ fn a_second_controller_and_a_wrong_version_are_refused_at_the_handshake() {
         let mut o = peers_opts(run);
         o.version = 99;
         let e = bridge::join(&s, Role::Controller, &o).unwrap_err().to_string();
-        assert!(e.contains("version 99") && e.contains("version 1"), "{e}");
+        assert!(e.contains("version 99") && e.contains("version 2"), "{e}");
         // The first controller joins (and then never declares itself ready) ...
         let first = peers_opts(run);
         bridge::join(&s, Role::Controller, &first).unwrap();
@@ -270,8 +281,8 @@ fn two_runs_on_one_network_do_not_interfere() {
 /// or vanishes (`drop_token` true).
 fn faulty_controller(s: &zenoh::Session, run: &str, last: u64, drop_token: bool) {
     let keys = Keys::new(run);
-    let setup = bridge::join(s, Role::Controller, &peers_opts(run)).unwrap();
-    let trim = plant::hover_trim(&setup.params);
+    let welcome = bridge::join(s, Role::Controller, &peers_opts(run)).unwrap();
+    let trim = plant::hover_trim(&welcome.setup.params);
     let publisher = s.declare_publisher(keys.control.clone()).wait().unwrap();
     let token = s
         .liveliness()
@@ -299,13 +310,8 @@ fn faulty_controller(s: &zenoh::Session, run: &str, last: u64, drop_token: bool)
             break;
         }
         let msg = ControlMsg {
-            v: VERSION,
-            run: run.into(),
-            kind,
-            k,
-            t: k as f64 * 1e-3,
             thrust: (kind == Kind::Step).then_some(trim),
-            command: None,
+            ..ControlMsg::bare(run, &welcome.nonce, kind, k, k as f64 * 1e-3)
         };
         publisher.put(encode(&msg).unwrap()).wait().unwrap();
     }
@@ -364,6 +370,73 @@ fn a_silent_or_dead_peer_aborts_the_run_within_the_timeout_naming_it() {
             started.elapsed()
         );
     }
+}
+
+/// Our controller, except that from step `from` on its thrust is NaN.
+struct NanFrom {
+    inner: ControllerSlot,
+    from: u64,
+}
+
+impl sim::ControllerComponent for NanFrom {
+    fn control(&mut self, k: u64, t: f64, sp: &controller::Setpoint, x: &plant::State) -> sim::Decision {
+        let mut d = self.inner.control(k, t, sp, x);
+        if k >= self.from {
+            d.thrust[2] = f64::NAN;
+        }
+        d
+    }
+}
+
+#[test]
+fn a_controller_that_emits_nan_ends_the_run_at_once_saying_so() {
+    let sc = scenario("hover", 5.0);
+    let s = local();
+    let run = "nan";
+    let st = setup(&sc, 1, EstimatorKind::None);
+    let copts = CoordinatorOptions::new(run);
+    let o = peers_opts(run);
+    let (o, sr) = (&o, &s);
+    let started = Instant::now();
+    let (err, ctl) = std::thread::scope(|scope| {
+        let e = scope.spawn(move || bridge::serve_estimator(sr, o, make_est));
+        let c = scope.spawn(move || {
+            bridge::serve_controller(sr, o, |s: &Setup| {
+                Ok(NanFrom {
+                    inner: make_ctl(s)?,
+                    from: 30,
+                })
+            })
+        });
+        let r = bridge::coordinate(sr, fmu_dir(), &Mapping::default(), &st, &copts, |_| {});
+        let _ = e.join().unwrap();
+        (r.unwrap_err(), c.join().unwrap())
+    });
+    // The coordinator names the value, the step and the role, and does not wait for its 5 s
+    // time-out; the controller peer refused to send the NaN (as a null) and failed saying why.
+    let text = err.to_string();
+    assert!(
+        matches!(
+            err,
+            BridgeError::Aborted {
+                role: Role::Controller,
+                k: 30,
+                ..
+            }
+        ),
+        "{text}"
+    );
+    assert!(
+        text.contains("non-finite value in u_30 (thrust 2 = NaN)"),
+        "{text}"
+    );
+    assert!(
+        started.elapsed() < Duration::from_secs(4),
+        "{:?}",
+        started.elapsed()
+    );
+    let ctl = ctl.unwrap_err().to_string();
+    assert!(ctl.contains("non-finite value in u_30"), "{ctl}");
 }
 
 /// The PIDA controller with one tunable parameter, the roll kp.

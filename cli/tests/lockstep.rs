@@ -264,8 +264,12 @@ fn python() -> PathBuf {
     p
 }
 
+/// The Python estimator stands in for ours while a rogue (cli/tests/support/rogue.py) injects five bad
+/// messages on its input: it refuses and counts them exactly as the Rust peers do (the same four
+/// reasons; a stranger's `end` without the session nonce ends nothing), and the run stays
+/// byte-identical to the in-process one.
 #[test]
-fn the_python_estimator_stands_in_and_the_run_stays_byte_identical() {
+fn the_python_estimator_stands_in_refuses_a_rogue_and_the_run_stays_byte_identical() {
     let dir = tempdir("py-est");
     let sc = short("spiral", 10.0, &dir);
     let ep = format!("tcp/127.0.0.1:{}", free_port());
@@ -275,6 +279,11 @@ fn the_python_estimator_stands_in_and_the_run_stays_byte_identical() {
             .arg(&sc)
             .args(["--run-id", "pyest", "--listen", &ep, "--out"])
             .arg(dir.join("zenoh")),
+    );
+    let rogue = spawn(
+        Command::new(python())
+            .arg(root().join("cli/tests/support/rogue.py"))
+            .args(["pyest", &ep]),
     );
     let est = spawn(
         Command::new(python())
@@ -286,11 +295,24 @@ fn the_python_estimator_stands_in_and_the_run_stays_byte_identical() {
     let (b_ok, b) = wait(bridge, limit, "bridge");
     let (e_ok, e) = wait(est, limit, "python estimator");
     let (c_ok, c) = wait(ctl, limit, "controller");
+    let (r_ok, r) = wait(rogue, limit, "rogue");
     assert!(
-        b_ok && e_ok && c_ok,
-        "bridge: {b}\nestimator: {e}\ncontroller: {c}"
+        b_ok && e_ok && c_ok && r_ok,
+        "bridge: {b}\nestimator: {e}\ncontroller: {c}\nrogue: {r}"
     );
+    assert!(r.contains("rogue: fired at k="), "{r}");
     assert!(e.contains("10001 steps"), "{e}");
+    let counts: serde_json::Value = serde_json::from_str(
+        e.lines()
+            .find_map(|l| l.strip_prefix("refused: "))
+            .unwrap_or_else(|| panic!("no refusal counts in: {e}")),
+    )
+    .unwrap();
+    assert_eq!(
+        counts,
+        serde_json::json!({"malformed": 1, "version": 1, "foreign_run": 2, "stale": 1}),
+        "{e}"
+    );
     ok(pida()
         .args(["fly"])
         .arg(&sc)

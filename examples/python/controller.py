@@ -42,7 +42,7 @@ pending.update(G)
 peer = Peer(args, "controller")
 P, h = peer.setup["params"], peer.setup["period"]
 m, g, l, c, fmax = P["mass"], P["gravity"], P["arm_length"], P["yaw_coefficient"], P["max_thrust"]
-lock, inbox, state = threading.Lock(), {}, {"k": 0, "d": {}, "last": {}}
+lock, inbox, state = threading.Lock(), {}, {"d": {}, "last": {}}
 
 
 def rate(name, value, tf):
@@ -101,24 +101,22 @@ def offer(key, msg):
         if msg["kind"] == "reset":  # a new episode: the parameters last set, fresh filter state
             G.update(pending)
             inbox.clear()
-            state.update({"k": 0, "d": {}, "last": {}})
+            state.update({"d": {}, "last": {}})
             peer.send("u", "reset", 0, 0.0)  # the acknowledgement the coordinator waits for
             return
         if msg["kind"] == "probe":
             if key == "xhat":  # route check before step 0: pass it on
                 peer.send("u", "probe", msg["k"], msg["t"])
             return
-        if msg["k"] != state["k"]:
-            return  # stale or duplicate: dropped
         inbox[key] = msg
         if "r" in inbox and "xhat" in inbox:  # r_k and x̂_k arrive in either order
             thrust, record = control(inbox["r"]["setpoint"], inbox["xhat"]["estimate"])
             peer.send("u", "step", msg["k"], msg["t"], thrust=thrust, command=record)
             inbox.clear()
-            state["k"] += 1
+            peer.advance()
 
 
 peer.parameters(describe, set_pending)
 subs = [peer.on("r", lambda msg: offer("r", msg)), peer.on("xhat", lambda msg: offer("xhat", msg))]
 peer.serve("u")
-print(f"controller: run {args.run_id} ended after {state['k']} steps")
+print(f"controller: run {args.run_id} ended after {peer.expected} steps")

@@ -10,18 +10,15 @@ peer = Peer(args, "estimator")
 x0 = list(peer.setup["initial_state"])
 x0[3:6] = [0.0, 0.0, 0.0]  # no sensor measures body velocity
 x = list(x0)
-expected = [0]
 
 
 def on_measurement(msg):
     if msg["kind"] == "reset":  # a new episode (tuning): start again from x0 at step 0
         x[:] = x0
-        expected[0] = 0
         return
+    # Only accepted messages get here (the helper refused stale, foreign and malformed ones).
     if msg["kind"] == "probe":  # route check before step 0: pass it on
         return peer.send("xhat", "probe", msg["k"], msg["t"])
-    if msg["k"] != expected[0]:
-        return  # stale or duplicate: dropped
     y = msg["measurement"]
     if y["attitude"] is not None:
         x[6:9] = y["attitude"]
@@ -32,9 +29,9 @@ def on_measurement(msg):
     if y["altitude"] is not None:
         x[2] = -y["altitude"]  # the barometer overrides the position sensor's z
     peer.send("xhat", "step", msg["k"], msg["t"], estimate=x)
-    expected[0] += 1
+    peer.advance()
 
 
 sub = peer.on("y", on_measurement)
 peer.serve("xhat")
-print(f"estimator: run {args.run_id} ended after {expected[0]} steps")
+print(f"estimator: run {args.run_id} ended after {peer.expected} steps")

@@ -1,7 +1,15 @@
-"""The pida lockstep protocol (version 1) for Python peers; see docs/protocol.md.
+"""The pida lockstep protocol (version 2) for Python peers; see docs/protocol.md.
 
-A peer joins a run, gets the run's setup, answers one message per step, and leaves when the run ends or
-the coordinator goes away. Only `eclipse-zenoh` (1.10.x) and the standard library are needed.
+A peer joins a run, gets the run's setup and session nonce, answers one message per step, and leaves when
+the run ends or the coordinator goes away. Only `eclipse-zenoh` (1.10.x) and the standard library are
+needed.
+
+The helper applies the receiver's rules of docs/protocol.md before a handler sees a message, exactly as
+the Rust peers do: a message is refused and counted as `malformed` (not JSON, not an object, a field
+missing or of the wrong type, a step without its payload, or a handler that cannot read it),
+`version` (v != 2), `foreign_run` (another run id, or our id without our session's nonce: a stranger) or
+`stale` (a step other than the awaited one, or a second copy of it on the same key). No refused message
+ends the peer; the counts are printed as one JSON line when it leaves (`refused: {...}`).
 """
 import argparse
 import json
@@ -10,7 +18,18 @@ import time
 
 import zenoh
 
-VERSION = 1
+VERSION = 2
+# The payload a step message must carry, per input key.
+PAYLOAD = {"y": ("measurement", "applied_thrust"), "r": ("setpoint",), "xhat": ("estimate",)}
+KINDS = ("step", "probe", "end", "reset")
+
+
+class Refused(Exception):
+    """A message the protocol refuses; `reason` is one of the four counted reasons."""
+
+    def __init__(self, reason, why):
+        super().__init__(why)
+        self.reason = reason
 
 
 def arguments(description):
@@ -40,8 +59,13 @@ class Peer:
         self.done = threading.Event()
         self.error = None
         self.publishers = {}
-        self.last_k = -1
-        self.setup = self._join()
+        self.lock = threading.Lock()
+        # The next step awaited, and the last step accepted on each key (a second copy is stale).
+        self.expected = 0
+        self.seen = {}
+        self.refused = {"malformed": 0, "version": 0, "foreign_run": 0, "stale": 0}
+        welcome = self._join()
+        self.setup, self.nonce = welcome["setup"], welcome["nonce"]
 
     def _join(self):
         body = json.dumps({"v": VERSION, "run": self.run, "role": self.role, "name": f"python-{self.role}"})
@@ -51,25 +75,73 @@ class Peer:
             for reply in self.session.get(f"{self.prefix}/join", payload=body, timeout=5.0):
                 if reply.ok is None:
                     raise SystemExit(f"refused: {reply.err.payload.to_string()}")
-                return json.loads(reply.ok.payload.to_bytes())["setup"]
+                welcome = json.loads(reply.ok.payload.to_bytes())
+                if not isinstance(welcome.get("nonce"), str) or not welcome["nonce"]:
+                    raise SystemExit("bad welcome: no session nonce (a coordinator of protocol version 1?)")
+                return welcome
             time.sleep(0.05)
         raise SystemExit(f"no coordinator for run {self.run}")
 
+    def check(self, key, raw):
+        """The message on `key` if the protocol accepts it; raises Refused (with the reason) if not.
+        The checks run in the Rust peers' order: shape of the envelope, version, run, nonce, kind and
+        payload, step index."""
+        try:
+            msg = json.loads(raw)
+        except (ValueError, UnicodeDecodeError) as e:
+            raise Refused("malformed", f"not JSON: {e}")
+        if not isinstance(msg, dict):
+            raise Refused("malformed", "not a JSON object")
+        v = msg.get("v")
+        if not isinstance(v, int) or isinstance(v, bool):
+            raise Refused("malformed", "no protocol version")
+        if v != VERSION:
+            raise Refused("version", f"protocol version {v}, this peer speaks {VERSION}")
+        if not isinstance(msg.get("run"), str):
+            raise Refused("malformed", "no run id")
+        if msg["run"] != self.run:
+            raise Refused("foreign_run", f"message of run {msg['run']!r}")
+        kind, k, t = msg.get("kind"), msg.get("k"), msg.get("t")
+        if kind not in KINDS or not isinstance(k, int) or isinstance(k, bool) or k < 0:
+            raise Refused("malformed", "kind or k missing or invalid")
+        if not isinstance(t, (int, float)) or isinstance(t, bool):
+            raise Refused("malformed", "t missing or not a number")
+        if msg.get("nonce") != self.nonce:
+            raise Refused("foreign_run", "our run id without this session's nonce (a stranger)")
+        if kind == "step":
+            if any(msg.get(f) is None for f in PAYLOAD.get(key, ())):
+                raise Refused("malformed", f"step {k} without its payload")
+            if k != self.expected or self.seen.get(key) == k:
+                raise Refused("stale", f"step {k} while awaiting step {self.expected}")
+        return msg
+
+    def advance(self):
+        """The awaited step was answered: await the next one."""
+        self.expected += 1
+
     def on(self, key, handler):
+        """Calls `handler(msg)` for every accepted message on `key` (steps, probes, resets); `end` ends
+        the peer. Refusals are counted, never passed on, and never end the peer."""
+
         def callback(sample):
-            try:
-                msg = json.loads(sample.payload.to_bytes())
-                if msg.get("v") != VERSION or msg.get("run") != self.run:
-                    return  # refused: another version or another run
-                if msg["kind"] == "end":
-                    self.done.set()
-                else:
+            with self.lock:
+                try:
+                    msg = self.check(key, sample.payload.to_bytes())
+                    if msg["kind"] == "end":
+                        self.done.set()
+                        return
+                    if msg["kind"] == "reset":
+                        self.expected, self.seen = 0, {}
                     if msg["kind"] == "step":
-                        self.last_k = max(self.last_k, msg["k"])
-                    handler(msg)
-            except Exception as e:  # a bad message must not kill the peer silently
-                self.error = f"{key}: {e!r}"
-                self.done.set()
+                        self.seen[key] = msg["k"]
+                    try:
+                        handler(msg)
+                    except (KeyError, TypeError, ValueError, IndexError) as e:
+                        # The envelope was right but the payload cannot be used: refused as
+                        # malformed, like a payload of the wrong shape in Rust.
+                        raise Refused("malformed", f"unreadable payload: {e!r}")
+                except Refused as r:
+                    self.refused[r.reason] += 1
 
         return self.session.declare_subscriber(f"{self.prefix}/{key}", callback)
 
@@ -81,8 +153,8 @@ class Peer:
         def on_query(query):
             try:
                 msg = json.loads(query.payload.to_bytes()) if query.payload is not None else {}
-                if msg.get("v") != VERSION or msg.get("run") != self.run:
-                    raise ValueError(f"refused: version {msg.get('v')} / run {msg.get('run')!r}")
+                if msg.get("v") != VERSION or msg.get("run") != self.run or msg.get("nonce") != self.nonce:
+                    raise ValueError(f"refused: version {msg.get('v')} / run {msg.get('run')!r} / session nonce")
                 if msg.get("op") == "set":
                     set_values(msg.get("values", {}))
                 elif msg.get("op") != "describe":
@@ -102,7 +174,18 @@ class Peer:
         return self.publishers[key]
 
     def send(self, key, kind, k, t, **payload):
-        self._publisher(key).put(json.dumps({"v": VERSION, "run": self.run, "kind": kind, "k": k, "t": t, **payload}))
+        """Publishes one message. JSON has no NaN: a non-finite value is not sent as an invalid
+        literal; the step is answered with `error` instead, which ends the run naming this peer."""
+        msg = {"v": VERSION, "run": self.run, "nonce": self.nonce, "kind": kind, "k": k, "t": t, **payload}
+        try:
+            body = json.dumps(msg, allow_nan=False)
+        except ValueError:
+            why = f"non-finite value in the {key} answer of step {k}"
+            body = json.dumps({"v": VERSION, "run": self.run, "nonce": self.nonce, "kind": kind, "k": k,
+                               "t": t, "error": why})
+            self.error = why
+            self.done.set()
+        self._publisher(key).put(body)
 
     def serve(self, output_key):
         """Declares readiness (the output publisher and the liveliness token) and waits for the end."""
@@ -111,8 +194,8 @@ class Peer:
         def bridge_gone(sample):
             if sample.kind == zenoh.SampleKind.DELETE:
                 # After the last step (k = N) this is the normal end, whatever arrives first.
-                if self.last_k < self.setup["steps"]:
-                    self.error = f"the coordinator went away after step {self.last_k}"
+                if self.expected <= self.setup["steps"]:
+                    self.error = f"the coordinator went away while awaiting step {self.expected}"
                 self.done.set()
 
         watch = self.session.liveliness().declare_subscriber(f"{self.prefix}/alive/bridge", bridge_gone, history=True)
@@ -121,5 +204,6 @@ class Peer:
         token.undeclare()
         watch.undeclare()
         self.session.close()
+        print(f"refused: {json.dumps(self.refused)}", flush=True)
         if self.error:
             raise SystemExit(f"{self.role}: {self.error}")
