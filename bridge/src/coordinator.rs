@@ -42,6 +42,9 @@ pub struct CoordinatorOptions {
     /// Episode mode: after the start-up, run an episode per request on `pida/<run>/episode`
     /// (FMU state restored, peers reset) until asked to finish; see `docs/protocol.md`.
     pub episodes: bool,
+    /// Set by the owner (e.g. on Ctrl-C) to stop the run at the next step or within 50 ms of a wait:
+    /// [`BridgeError::Interrupted`], the FMU terminated as on every path.
+    pub cancel: Arc<std::sync::atomic::AtomicBool>,
 }
 
 impl CoordinatorOptions {
@@ -53,6 +56,7 @@ impl CoordinatorOptions {
             startup_timeout: Duration::from_secs(30),
             telemetry: true,
             episodes: false,
+            cancel: Arc::new(std::sync::atomic::AtomicBool::new(false)),
         }
     }
 }
@@ -435,11 +439,24 @@ struct Link<'s> {
     timeout: Duration,
     startup_timeout: Duration,
     telemetry: bool,
+    cancel: Arc<std::sync::atomic::AtomicBool>,
 }
 
 const REQUIRED: [Role; 2] = [Role::Estimator, Role::Controller];
 
+/// The longest a coordinator wait goes without looking at its cancel flag.
+const POLL: Duration = Duration::from_millis(50);
+
 impl Link<'_> {
+    /// An error if the owner asked the run to stop, at step `k`.
+    fn check_cancel(&self, k: u64, t: f64) -> Result<(), BridgeError> {
+        if self.cancel.load(std::sync::atomic::Ordering::Acquire) {
+            Err(BridgeError::Interrupted { k, t })
+        } else {
+            Ok(())
+        }
+    }
+
     /// Probes the chain until one probe comes back through the controller: matching status says our
     /// own publishers are matched, but not that the estimator already knows the controller.
     fn probe(
@@ -459,6 +476,7 @@ impl Link<'_> {
                     crate::net::refusals_since_start()
                 )));
             }
+            self.check_cancel(0, 0.0)?;
             n += 1;
             publish(
                 &self.pub_y,
@@ -493,8 +511,10 @@ impl Link<'_> {
     ) -> Result<(), BridgeError> {
         let run = self.run.clone();
         loop {
+            self.check_cancel(0, 0.0)?;
             let left = deadline.saturating_duration_since(Instant::now());
-            match self.rx.recv_timeout(left) {
+            match self.rx.recv_timeout(left.min(POLL)) {
+                Err(RecvTimeoutError::Timeout) if !left.is_zero() => {}
                 Ok(Event::Control(b)) => match decode_in::<ControlMsg>(&b, &run, &self.nonce) {
                     Ok(m) if m.kind == Kind::Reset => return Ok(()),
                     Ok(m) if m.kind == Kind::Probe => {}
@@ -541,6 +561,7 @@ impl Link<'_> {
         let mut samples = 0u64;
         for k in 0..=n_steps {
             let t = k as f64 * h;
+            self.check_cancel(k, t)?;
             let out = hosted.read()?;
             let setpoint = setup.scenario.reference.setpoint(t, &setup.scenario.initial);
             let r_bytes = encode_msg(&ReferenceMsg {
@@ -571,8 +592,12 @@ impl Link<'_> {
             let deadline = Instant::now() + self.timeout;
             while estimate.is_none() || control.is_none() {
                 let left = deadline.saturating_duration_since(Instant::now());
-                let ev = match self.rx.recv_timeout(left) {
+                let ev = match self.rx.recv_timeout(left.min(POLL)) {
                     Ok(ev) => ev,
+                    Err(RecvTimeoutError::Timeout) if !left.is_zero() => {
+                        self.check_cancel(k, t)?;
+                        continue;
+                    }
                     Err(_) => {
                         let (role, what) = if estimate.is_none() {
                             (Role::Estimator, "x̂")
@@ -797,6 +822,7 @@ fn drive(
         timeout: opts.timeout,
         startup_timeout: opts.startup_timeout,
         telemetry: opts.telemetry,
+        cancel: opts.cancel.clone(),
     };
     let mut listeners = Vec::new();
     for p in [&link.pub_r, &link.pub_y] {
@@ -874,6 +900,7 @@ fn drive(
     let matched =
         |p: &zenoh::pubsub::Publisher<'_>| p.matching_status().wait().map(|m| m.matching()).unwrap_or(false);
     loop {
+        link.check_cancel(0, 0.0)?;
         let ready = REQUIRED
             .iter()
             .all(|r| link.names.contains_key(r) && alive.get(r.name()).copied().unwrap_or(false));
@@ -1023,6 +1050,7 @@ fn serve_episodes(
     pending.reverse();
     let mut idle_since = Instant::now();
     loop {
+        link.check_cancel(0, 0.0)?;
         let q = match pending.pop() {
             Some(q) => q,
             None => match link.rx.recv_timeout(Duration::from_millis(100)) {

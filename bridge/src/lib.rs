@@ -66,6 +66,14 @@ pub enum BridgeError {
         /// What happened.
         why: String,
     },
+    /// The owner asked the run to stop (Ctrl-C); what ran before step `k` was handed over.
+    #[error("interrupted at step {k} (t = {t} s)")]
+    Interrupted {
+        /// The step that was not completed.
+        k: u64,
+        /// Its time, s.
+        t: f64,
+    },
 }
 
 /// Maps a zenoh error into [`BridgeError::Zenoh`] with what was being done.

@@ -124,15 +124,14 @@ pub fn estimators(out: &Path) -> Result<()> {
         quadcopter: &'a [QuadRow],
     }
     let json = out.join("bench_estimators.json");
-    std::fs::write(
+    crate::write_atomic(
         &json,
         serde_json::to_string_pretty(&All {
             ungm: &ungm,
             quadcopter: &quad,
         })?,
-    )
-    .with_context(|| format!("writing {}", json.display()))?;
-    std::fs::write(out.join("bench_estimators.md"), &s).context("writing bench_estimators.md")?;
+    )?;
+    crate::write_atomic(&out.join("bench_estimators.md"), &s)?;
     println!("written: {}", json.display());
     Ok(())
 }
@@ -192,12 +191,11 @@ pub fn tuners(out: &Path) -> Result<()> {
     }
     println!("{s}");
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    std::fs::write(
-        out.join("bench_tuners.json"),
+    crate::write_atomic(
+        &out.join("bench_tuners.json"),
         serde_json::to_string_pretty(&rows)?,
-    )
-    .context("writing bench_tuners.json")?;
-    std::fs::write(out.join("bench_tuners.md"), &s).context("writing bench_tuners.md")?;
+    )?;
+    crate::write_atomic(&out.join("bench_tuners.md"), &s)?;
     Ok(())
 }
 

@@ -324,7 +324,7 @@ pub fn run(out: &Path) -> Result<()> {
         );
     }
     let json = out.join("bench_lockstep.json");
-    std::fs::write(
+    crate::write_atomic(
         &json,
         serde_json::to_string_pretty(&serde_json::json!({
             "payload_bytes": PAYLOAD,

@@ -120,6 +120,8 @@ impl LockstepArgs {
             startup_timeout: secs("--startup-timeout", self.startup_timeout)?,
             telemetry: true,
             episodes: false,
+            // Ctrl-C stops the run at its next step (the FMU terminated, the record kept).
+            cancel: crate::interrupt::flag(),
         })
     }
 
@@ -281,13 +283,17 @@ fn coordinate(
         setup: setup.clone(),
     };
     let mut rec = bridge::record::Recorder::create(path, &header)?;
+    let (mut on_sample, mut handed) = (on_sample, 0u64);
     let result = bridge::coordinate_recorded(
         session,
         fmu_path,
         mapping,
         setup,
         copts,
-        on_sample,
+        |s| {
+            handed += 1;
+            on_sample(s)
+        },
         |k, key, b| rec.message(k, key, b),
     );
     let end = match &result {
@@ -298,8 +304,9 @@ fn coordinate(
                 bridge::RunOutcome::Stopped { t, reason } => format!("stopped at t = {t} s: {reason}"),
             },
         },
+        // The samples handed over before the failure: what the CSV beside it holds.
         Err(e) => bridge::record::End {
-            samples: 0,
+            samples: handed,
             status: format!("aborted: {e}"),
         },
     };
@@ -429,6 +436,8 @@ pub fn peer(a: &PeerArgs) -> Result<()> {
         .clone()
         .unwrap_or_else(|| format!("{role}@pid{}", std::process::id()));
     let mut opts = PeerOptions::new(&a.run_id, &name);
+    // Ctrl-C: the peer leaves within 50 ms (its token goes, so the coordinator names it).
+    opts.cancel = crate::interrupt::flag();
     opts.timeout = secs("--timeout", a.timeout)?;
     opts.startup_timeout = secs("--startup-timeout", a.startup_timeout)?;
     let session = a.zenoh.options().open()?;

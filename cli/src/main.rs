@@ -8,6 +8,7 @@
 
 mod bench;
 mod bench_lockstep;
+mod interrupt;
 mod lockstep;
 mod plots;
 mod run;
@@ -185,7 +186,11 @@ fn main() -> std::process::ExitCode {
         Err(e) => {
             // `{:#}` prints the whole context chain on one line; no backtrace noise for user errors.
             eprintln!("error: {e:#}");
-            std::process::ExitCode::FAILURE
+            if e.downcast_ref::<interrupt::Interrupted>().is_some() || interrupt::requested() {
+                std::process::ExitCode::from(interrupt::EXIT_CODE)
+            } else {
+                std::process::ExitCode::FAILURE
+            }
         }
     }
 }
@@ -254,99 +259,83 @@ pub(crate) fn load_controller(
 fn run_cli(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Paper { out, seed, lockstep } => {
+            // Every flight is flown once and written as it lands (an interrupted or aborted one leaves
+            // its `.incomplete.*` files); the overlays reuse the samples of the flights they compare.
             let (gains, label) = load_controller(None, None)?;
             let all: Vec<String> = BUILTIN.iter().map(|(n, _)| (*n).to_owned()).collect();
-            let mut metrics = fly_many(
-                &all,
-                Who::new(&gains, &label),
-                seed,
-                &out,
-                EstimatorKind::None,
-                &lockstep,
-            )?;
             let closed: Vec<String> = vec!["step".into(), "spiral".into()];
-            metrics.extend(fly_many(
-                &closed,
-                Who::new(&gains, &label),
-                seed,
-                &out,
-                EstimatorKind::Gf,
-                &lockstep,
-            )?);
+            let flights: Vec<String> = vec!["step".into(), "spiral".into(), "step-realistic-c".into()];
+            let paper = Who::new(&gains, &label);
+            let (mut metrics, mut raw) =
+                fly_many(&all, paper, seed, &out, EstimatorKind::None, &lockstep, &flights)?;
+            let (m, mut gf) = fly_many(&closed, paper, seed, &out, EstimatorKind::Gf, &lockstep, &closed)?;
+            metrics.extend(m);
             let mut overlays = Vec::new();
             for name in &closed {
                 // PIDA vs PIDA-GF (paper Figs. 7-11).
-                let sc = Scenario::load(name)?;
-                let s = seed.unwrap_or(sc.seed);
-                let raw = run::fly(&sc, &gains, &label, s, EstimatorKind::None, &lockstep)?.complete()?;
-                let gf = run::fly(&sc, &gains, &label, s, EstimatorKind::Gf, &lockstep)?.complete()?;
-                let runs = [("PIDA", &raw.samples[..]), ("PIDA-GF", &gf.samples[..])];
+                let (Some(a), Some(b)) = (raw.get(name), gf.remove(name)) else {
+                    continue;
+                };
+                let runs = [("PIDA", &a[..]), ("PIDA-GF", &b[..])];
                 overlays.extend(overlay_figures(&out, name, "gf", "PIDA vs PIDA-GF", &runs)?);
             }
             // The paper's literal law (derivative and acceleration on the error) against ours.
-            let step = Scenario::load("step")?;
-            let seed_step = seed.unwrap_or(step.seed);
             let literal_gains = ControllerGains::Pida(Gains::paper_literal());
-            let ours =
-                run::fly(&step, &gains, &label, seed_step, EstimatorKind::None, &lockstep)?.complete()?;
-            let literal = run::fly(
-                &step,
-                &literal_gains,
-                "paper-literal",
-                seed_step,
-                EstimatorKind::None,
-                &lockstep,
-            )?
-            .complete()?;
-            let f = out.join("step_overlay_derivative_mode.png");
-            plots::overlay(
-                &f,
-                "step: D/A terms on the measurement (paper.toml) vs on the error (the paper's literal law)",
-                &[
-                    ("on the measurement", &ours.samples),
-                    ("on the error (literal)", &literal.samples),
-                ],
-            )?;
-            overlays.push(f);
-            run::write_csv(&out.join("step_paper-literal.csv"), &literal.samples)?;
-            metrics.push(literal.metrics);
+            let literal = Who {
+                gains: &literal_gains,
+                label: "paper-literal",
+                tag: Some("paper-literal"),
+            };
+            let step = vec!["step".to_owned()];
+            let (m, lit) = fly_many(&step, literal, seed, &out, EstimatorKind::None, &lockstep, &step)?;
+            metrics.extend(m);
+            if let (Some(ours), Some(literal)) = (raw.get("step"), lit.get("step")) {
+                let f = out.join("step_overlay_derivative_mode.png");
+                plots::overlay(
+                    &f,
+                    "step: D/A terms on the measurement (paper.toml) vs on the error (the paper's literal law)",
+                    &[("on the measurement", ours), ("on the error (literal)", literal)],
+                )?;
+                overlays.push(f);
+            }
+            drop(lit);
             // The PIDA tuned for flight beside the paper's gains, and the step again on rotors with a
             // realistic yaw coefficient (scenarios/step-realistic-c.toml) with both.
             let tuned = ControllerGains::from_toml_str(
                 controller::lineup::PIDA_TUNED_GAINS,
                 "gains/pida-tuned.toml",
             )?;
-            let tag = Some("pida-tuned");
-            let flights: Vec<String> = vec!["step".into(), "spiral".into(), "step-realistic-c".into()];
-            metrics.extend(fly_many(
+            let who = Who {
+                gains: &tuned,
+                label: "pida-tuned",
+                tag: Some("pida-tuned"),
+            };
+            let (m, mut t) = fly_many(
                 &flights,
-                Who {
-                    gains: &tuned,
-                    label: "pida-tuned",
-                    tag,
-                },
+                who,
                 seed,
                 &out,
                 EstimatorKind::None,
                 &lockstep,
-            )?);
-            metrics.extend(fly_many(
+                &flights,
+            )?;
+            metrics.extend(m);
+            let (m, r) = fly_many(
                 &flights[2..],
-                Who::new(&gains, &label),
+                paper,
                 seed,
                 &out,
                 EstimatorKind::None,
                 &lockstep,
-            )?);
+                &flights,
+            )?;
+            metrics.extend(m);
+            raw.extend(r);
             for name in &flights {
-                let sc = Scenario::load(name)?;
-                let s = seed.unwrap_or(sc.seed);
-                let paper = run::fly(&sc, &gains, &label, s, EstimatorKind::None, &lockstep)?.complete()?;
-                let t = run::fly(&sc, &tuned, "pida-tuned", s, EstimatorKind::None, &lockstep)?.complete()?;
-                let runs = [
-                    ("paper gains", &paper.samples[..]),
-                    ("PIDA tuned", &t.samples[..]),
-                ];
+                let (Some(a), Some(b)) = (raw.remove(name), t.remove(name)) else {
+                    continue;
+                };
+                let runs = [("paper gains", &a[..]), ("PIDA tuned", &b[..])];
                 let title = "the paper's gains vs gains/pida-tuned.toml";
                 overlays.extend(overlay_figures(&out, name, "tuned", title, &runs)?);
             }
@@ -409,13 +398,14 @@ fn run_cli(cli: Cli) -> Result<()> {
                 let setup = lockstep::setup(&sc, &gains, seed.unwrap_or(sc.seed), estimator);
                 return tune_zenoh::bridge_episodes(&setup, &lockstep);
             }
-            let metrics = fly_many(
+            let (metrics, _) = fly_many(
                 &[scenario],
                 Who::new(&gains, &label),
                 seed,
                 &out,
                 estimator,
                 &lockstep,
+                &[],
             )?;
             write_metrics(&out, &metrics)?;
             println!("results written to {}", out.display());
@@ -438,7 +428,15 @@ fn run_cli(cli: Cli) -> Result<()> {
             } else {
                 scenarios
             };
-            let metrics = fly_many(&names, Who::new(&gains, &label), seed, &out, estimator, &lockstep)?;
+            let (metrics, _) = fly_many(
+                &names,
+                Who::new(&gains, &label),
+                seed,
+                &out,
+                estimator,
+                &lockstep,
+                &[],
+            )?;
             write_metrics(&out, &metrics)?;
             println!("results written to {}", out.display());
         }
@@ -483,7 +481,11 @@ impl<'a> Who<'a> {
     }
 }
 
-/// Loads every scenario first (so a bad file fails before anything is written), then flies each.
+/// The samples of the flights a caller asked [`fly_many`] to keep, by scenario name.
+type Kept = std::collections::HashMap<String, Vec<sim::Sample>>;
+
+/// Loads every scenario first (so a bad file fails before anything is written), then flies each,
+/// writing its results as it lands; returns the metrics, and the samples of the scenarios in `keep`.
 fn fly_many(
     names: &[String],
     who: Who<'_>,
@@ -491,7 +493,8 @@ fn fly_many(
     out: &Path,
     estimator: EstimatorKind,
     lockstep: &lockstep::LockstepArgs,
-) -> Result<Vec<RunMetrics>> {
+    keep: &[String],
+) -> Result<(Vec<RunMetrics>, Kept)> {
     let Who { gains, label, tag } = who;
     let scenarios = names
         .iter()
@@ -502,7 +505,7 @@ fn fly_many(
         bail!("--record records one scenario flown over zenoh");
     }
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let mut all = Vec::new();
+    let (mut all, mut kept) = (Vec::new(), Kept::new());
     for scenario in &scenarios {
         let seed = seed.unwrap_or(scenario.seed);
         // Runs with an estimator are named after it too (step_gf.csv next to step.csv), and so are
@@ -586,8 +589,11 @@ fn fly_many(
         }
         println!("  figures: {}", figures.join(", "));
         all.push(flight.metrics);
+        if keep.contains(&scenario.name) {
+            kept.insert(scenario.name.clone(), flight.samples);
+        }
     }
-    Ok(all)
+    Ok((all, kept))
 }
 
 fn write_metrics(out: &Path, metrics: &[RunMetrics]) -> Result<()> {

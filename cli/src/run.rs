@@ -43,16 +43,6 @@ pub struct Flight {
     pub lockstep: Option<bridge::Report>,
 }
 
-impl Flight {
-    /// The flight, or an error if it was aborted (for callers that need a whole record).
-    pub fn complete(self) -> Result<Self> {
-        match &self.end {
-            End::Aborted(e) => anyhow::bail!("{e}"),
-            _ => Ok(self),
-        }
-    }
-}
-
 /// Flies `scenario` with `gains`, `seed` and `estimator` in the slot, over `transport`.
 pub fn fly(
     scenario: &Scenario,
@@ -66,12 +56,25 @@ pub fn fly(
     let (end, us, report) = match lockstep.transport {
         Transport::InProcess => {
             let mut episode = Episode::flying(scenario, gains, seed, estimator)?;
-            let end = match episode.run(|s| samples.push(*s)) {
-                Outcome::Completed => End::Completed,
-                Outcome::Stopped { t, reason } => End::Stopped {
+            let stop = crate::interrupt::flag();
+            let end = match episode.run_unless(&stop, |s| samples.push(*s)) {
+                Some(Outcome::Completed) => End::Completed,
+                Some(Outcome::Stopped { t, reason }) => End::Stopped {
                     t,
                     reason: reason.to_string(),
                 },
+                // Before step 0 nothing ran: an error that touches nothing, as for any other failure
+                // before the first step.
+                None if samples.is_empty() => {
+                    return Err(
+                        crate::interrupt::Interrupted(format!("before {} started", scenario.name)).into(),
+                    );
+                }
+                None => End::Aborted(format!(
+                    "interrupted (Ctrl-C) at step {} (t = {} s)",
+                    samples.len(),
+                    samples.len() as f64 * scenario.period
+                )),
             };
             (end, Some(episode.estimator_seconds_per_update() * 1e6), None)
         }

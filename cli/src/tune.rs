@@ -2,8 +2,7 @@
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::Ordering;
 
 use anyhow::{Context, Result, bail};
 use controller::{ControllerGains, ControllerKind};
@@ -105,11 +104,7 @@ pub struct WorkerArgs {
 
 /// Serves tuning evaluations until Ctrl-C.
 pub fn worker(a: &WorkerArgs) -> Result<()> {
-    let stop = Arc::new(AtomicBool::new(false));
-    {
-        let stop = stop.clone();
-        let _ = ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst));
-    }
+    let stop = crate::interrupt::flag();
     let id = a
         .name
         .clone()
@@ -129,7 +124,8 @@ pub fn worker(a: &WorkerArgs) -> Result<()> {
         Ok(p.eval(x, seed))
     })?;
     println!("worker `{id}`: {served} evaluations");
-    Ok(())
+    // The worker serves until Ctrl-C: that is how it ends, and it says so with exit code 130.
+    Err(crate::interrupt::Interrupted(format!("worker `{id}` stopped after {served} evaluations")).into())
 }
 
 /// What `--resume` needs to continue exactly where a run stopped.
@@ -298,12 +294,7 @@ pub fn load_weights(path: Option<&Path>) -> Result<Weights> {
 /// Runs the tuning.
 pub fn run(a: TuneArgs) -> Result<()> {
     // First of all, so that Ctrl-C during the set-up also ends cleanly.
-    let stop = Arc::new(AtomicBool::new(false));
-    {
-        let stop = stop.clone();
-        // A second handler cannot be installed in one process; the error only means it exists already.
-        let _ = ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst));
-    }
+    let stop = crate::interrupt::flag();
     let names: Vec<&String> = a.scenario.iter().chain(&a.scenarios).collect();
     let Some((first, more)) = names.split_first() else {
         bail!("name a scenario to tune on (e.g. `step`, or `step,spiral`)");
@@ -334,7 +325,11 @@ pub fn run(a: TuneArgs) -> Result<()> {
                 scenario.name
             );
         }
-        return crate::tune_zenoh::run(&a, &scenario, bounds, &start_gains, &stop);
+        crate::tune_zenoh::run(&a, &scenario, bounds, &start_gains, &stop)?;
+        if stop.load(Ordering::SeqCst) {
+            return Err(crate::interrupt::Interrupted("tuning over zenoh stopped early".into()).into());
+        }
+        return Ok(());
     }
     let scenario_list: Vec<String> = std::iter::once(&scenario)
         .chain(&extra)
@@ -513,13 +508,12 @@ pub fn run(a: TuneArgs) -> Result<()> {
     for (i, v) in sdsa.history_iteration.iter().enumerate() {
         let _ = writeln!(csv, "{},{v}", i + 1);
     }
-    std::fs::write(a.out.join("convergence.csv"), csv).context("writing convergence.csv")?;
+    crate::write_atomic(&a.out.join("convergence.csv"), csv)?;
     let mut csv = String::from("evaluation,best objective\n");
     for (i, v) in sdsa.history_evaluation.iter().enumerate() {
         let _ = writeln!(csv, "{},{v}", i + 1);
     }
-    std::fs::write(a.out.join("convergence_evaluations.csv"), csv)
-        .context("writing convergence_evaluations.csv")?;
+    crate::write_atomic(&a.out.join("convergence_evaluations.csv"), csv)?;
     let points: Vec<(f64, f64)> = sdsa
         .history_iteration
         .iter()
@@ -564,13 +558,22 @@ pub fn run(a: TuneArgs) -> Result<()> {
         let _ = writeln!(table, "| {n} | {b} | {t} |");
     }
     println!("{table}");
-    std::fs::write(a.out.join("tune_metrics.md"), &table).context("writing tune_metrics.md")?;
+    crate::write_atomic(&a.out.join("tune_metrics.md"), &table)?;
     println!(
         "tuned gains: {} (pida fly {} --gains {})",
         gains_path.display(),
         scenario.name,
         gains_path.display()
     );
+    if stop.load(Ordering::SeqCst) {
+        // Everything above was written (the best so far, its provenance says how many iterations):
+        // the exit code still tells a script that the search did not run its course.
+        return Err(crate::interrupt::Interrupted(format!(
+            "tuning stopped at iteration {} (continue with --resume)",
+            sdsa.iteration
+        ))
+        .into());
+    }
     Ok(())
 }
 

@@ -142,6 +142,7 @@ pub fn run(
         startup_timeout: secs("--startup-timeout", a.startup_timeout)?,
         telemetry: true,
         episodes: true,
+        cancel: std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false)),
     };
     let episode_timeout = secs("--episode-timeout", a.episode_timeout)?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
@@ -392,19 +393,17 @@ fn write_outputs(
         .zip(f.best.iter().copied())
         .collect();
     let path = a.out.join("tuned.json");
-    std::fs::write(&path, serde_json::to_string_pretty(&tuned)?)
-        .with_context(|| format!("writing {}", path.display()))?;
+    crate::write_atomic(&path, serde_json::to_string_pretty(&tuned)?)?;
     let mut csv = String::from("iteration,best objective\n");
     for (i, v) in f.sdsa.history_iteration.iter().enumerate() {
         let _ = writeln!(csv, "{},{v}", i + 1);
     }
-    std::fs::write(a.out.join("convergence.csv"), csv).context("writing convergence.csv")?;
+    crate::write_atomic(&a.out.join("convergence.csv"), csv)?;
     let mut csv = String::from("evaluation,best objective\n");
     for (i, v) in f.sdsa.history_evaluation.iter().enumerate() {
         let _ = writeln!(csv, "{},{v}", i + 1);
     }
-    std::fs::write(a.out.join("convergence_evaluations.csv"), csv)
-        .context("writing convergence_evaluations.csv")?;
+    crate::write_atomic(&a.out.join("convergence_evaluations.csv"), csv)?;
     let bridge = match report {
         Some(r) => format!("run `{}`, {} samples, FMU {}", r.run, r.samples, r.guid),
         None => "external bridge".to_owned(),
@@ -439,7 +438,7 @@ fn write_outputs(
             f.best_f,
             gains.to_toml_string()
         );
-        std::fs::write(a.out.join("tuned.toml"), text).context("writing tuned.toml")?;
+        crate::write_atomic(&a.out.join("tuned.toml"), text)?;
         let direct = problem.cost(&gains, f.seed);
         let _ = writeln!(
             table,
@@ -457,7 +456,7 @@ fn write_outputs(
         let _ = writeln!(table, "| {} | {} | {t} | [{}, {}] |", s.name, s.value, s.lo, s.hi);
     }
     println!("{table}");
-    std::fs::write(a.out.join("tune_metrics.md"), &table).context("writing tune_metrics.md")?;
+    crate::write_atomic(&a.out.join("tune_metrics.md"), &table)?;
     println!("tuned parameters: {}", a.out.join("tuned.json").display());
     Ok(())
 }

@@ -277,4 +277,31 @@ impl<E: EstimatorComponent, C: ControllerComponent> Episode<E, C> {
         on_sample(&last);
         Outcome::Completed
     }
+
+    /// As [`Episode::run`], but looks at `stop` before every step (one relaxed load: nothing next to
+    /// a step) and returns `None` when it was set: the samples handed over so far are all there is.
+    pub fn run_unless(
+        &mut self,
+        stop: &std::sync::atomic::AtomicBool,
+        mut on_sample: impl FnMut(&Sample),
+    ) -> Option<Outcome> {
+        use std::sync::atomic::Ordering;
+        let n = self.scenario.steps();
+        while self.k < n {
+            if stop.load(Ordering::Relaxed) {
+                return None;
+            }
+            let (s, result) = self.step();
+            on_sample(&s);
+            if let Err(reason) = result {
+                return Some(Outcome::Stopped { t: s.t, reason });
+            }
+        }
+        if stop.load(Ordering::Relaxed) {
+            return None;
+        }
+        let last = self.sample();
+        on_sample(&last);
+        Some(Outcome::Completed)
+    }
 }
