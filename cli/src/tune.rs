@@ -131,6 +131,15 @@ pub fn worker(a: &WorkerArgs) -> Result<()> {
 /// What `--resume` needs to continue exactly where a run stopped.
 #[derive(Serialize, Deserialize)]
 struct Checkpoint {
+    /// Which run this is: a resume must be the same run.
+    #[serde(flatten)]
+    run: RunIdentity,
+    sdsa: Sdsa,
+}
+
+/// Everything that makes two tuning runs the same search.
+#[derive(Serialize, Deserialize)]
+struct RunIdentity {
     scenario: String,
     #[serde(default)]
     controller: ControllerKind,
@@ -139,7 +148,81 @@ struct Checkpoint {
     seed: u64,
     bounds: Bounds,
     base: String,
-    sdsa: Sdsa,
+    /// The scenarios as flown (not only their names: a file edited between the runs is another run).
+    /// Absent in checkpoints of earlier builds, which therefore cannot be resumed.
+    #[serde(default)]
+    definitions: Vec<Scenario>,
+    /// How the scenarios are weighed.
+    #[serde(default)]
+    weights: Option<Weights>,
+}
+
+impl RunIdentity {
+    /// What differs between this checkpoint and the run asked for, one phrase per field; empty when
+    /// the run may resume from it.
+    fn differences(&self, now: &RunIdentity) -> Vec<String> {
+        let mut d = Vec::new();
+        let mut differ = |what: &str, same: bool, was: String, is: String| {
+            if !same {
+                d.push(format!("{what} (checkpoint: {was}; now: {is})"));
+            }
+        };
+        differ(
+            "scenarios",
+            self.scenario == now.scenario,
+            self.scenario.clone(),
+            now.scenario.clone(),
+        );
+        differ(
+            "scenario definitions",
+            self.definitions == now.definitions,
+            format!("{} definitions", self.definitions.len()),
+            "a scenario file changed, or the checkpoint predates this check".into(),
+        );
+        differ(
+            "controller",
+            self.controller == now.controller,
+            self.controller.name().into(),
+            now.controller.name().into(),
+        );
+        differ(
+            "objective",
+            self.objective == now.objective,
+            format!("{:?}", self.objective),
+            format!("{:?}", now.objective),
+        );
+        differ(
+            "estimator",
+            self.estimator == now.estimator,
+            self.estimator.clone(),
+            now.estimator.clone(),
+        );
+        differ(
+            "seed",
+            self.seed == now.seed,
+            self.seed.to_string(),
+            now.seed.to_string(),
+        );
+        differ(
+            "bounds",
+            self.bounds == now.bounds,
+            "other bounds".into(),
+            "--bounds".into(),
+        );
+        differ(
+            "base gains",
+            self.base == now.base,
+            "other gains".into(),
+            "--gains".into(),
+        );
+        differ(
+            "weights",
+            self.weights == now.weights,
+            format!("{:?}", self.weights),
+            format!("{:?}", now.weights),
+        );
+        d
+    }
 }
 
 /// The options of one tuning run (the `pida tune` arguments).
@@ -347,25 +430,29 @@ pub fn run(a: TuneArgs) -> Result<()> {
         estimator: a.estimator,
     };
     let (lo, hi) = problem.bounds();
+    let definitions: Vec<Scenario> = std::iter::once(&scenario).chain(&extra).cloned().collect();
+    let identity = || RunIdentity {
+        scenario: scenario_list.join(","),
+        controller: start_gains.kind(),
+        objective: a.objective,
+        estimator: a.estimator.name().to_owned(),
+        seed: a.seed,
+        bounds: bounds.clone(),
+        base: start_gains.to_toml_string(),
+        definitions: definitions.clone(),
+        weights: Some(weights),
+    };
     let mut sdsa = if a.resume {
         let bytes = std::fs::read(&ckpt_path)
             .with_context(|| format!("--resume: no checkpoint at {}", ckpt_path.display()))?;
         let c: Checkpoint = serde_json::from_slice(&bytes)
             .with_context(|| format!("{}: not a tuning checkpoint", ckpt_path.display()))?;
-        if c.scenario != scenario_list.join(",")
-            || c.controller != start_gains.kind()
-            || c.objective != a.objective
-            || c.estimator != a.estimator.name()
-            || c.seed != a.seed
-            || c.bounds != bounds
-        {
+        let differences = c.run.differences(&identity());
+        if !differences.is_empty() {
             bail!(
-                "{}: the checkpoint is of another run (scenario {}, objective {:?}, estimator {}, seed {}); pass the same options to resume it",
+                "{}: the checkpoint is of another run: {}; pass the same options and files to resume it",
                 ckpt_path.display(),
-                c.scenario,
-                c.objective,
-                c.estimator,
-                c.seed
+                differences.join(", ")
             );
         }
         println!(
@@ -396,13 +483,7 @@ pub fn run(a: TuneArgs) -> Result<()> {
     let started = std::time::Instant::now();
     let evals_before = sdsa.evaluations;
     let checkpoint = |s: &Sdsa| Checkpoint {
-        scenario: scenario_list.join(","),
-        controller: start_gains.kind(),
-        objective: a.objective,
-        estimator: a.estimator.name().to_owned(),
-        seed: a.seed,
-        bounds: bounds.clone(),
-        base: start_gains.to_toml_string(),
+        run: identity(),
         sdsa: s.clone(),
     };
     // A checkpoint right away, so even a run stopped in its first iterations can be resumed.

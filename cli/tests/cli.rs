@@ -1,6 +1,8 @@
 //! The `pida` binary as a user runs it.
 #![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
 
+mod support;
+
 use std::process::Command;
 
 fn pida() -> Command {
@@ -286,12 +288,65 @@ fn ctrl_c_stops_tuning_cleanly_with_a_checkpoint() {
         .args(["-INT", &child.id().to_string()])
         .status();
     let status = child.wait().unwrap();
-    assert!(status.success(), "interrupted tuning must exit cleanly");
+    // A clean stop (everything written), and the exit code of a job ended by Ctrl-C.
+    assert_eq!(
+        status.code(),
+        Some(130),
+        "interrupted tuning must stop cleanly with 130"
+    );
     let ckpt: serde_json::Value =
         serde_json::from_slice(&std::fs::read(d.join("checkpoint.json")).unwrap()).unwrap();
     let it = ckpt["sdsa"]["iteration"].as_u64().unwrap();
     assert!(it < 500, "stopped at iteration {it}");
     assert!(d.join("tuned.toml").exists());
+    // Resumed after the Ctrl-C to two more iterations: the very bits of an uninterrupted run.
+    let target = (it + 2).to_string();
+    let resumed = tune(&d, &target, &["--resume"], "2");
+    assert!(
+        resumed.status.success(),
+        "{}",
+        String::from_utf8_lossy(&resumed.stderr)
+    );
+    let fresh = tempdir("tune-int-fresh");
+    assert!(tune(&fresh, &target, &[], "2").status.success());
+    for f in ["convergence.csv", "tuned.toml"] {
+        assert_eq!(
+            std::fs::read(d.join(f)).unwrap(),
+            std::fs::read(fresh.join(f)).unwrap(),
+            "{f} after resuming from the interrupted run"
+        );
+    }
+    // A resume with other base gains, or after the scenario file changed, is refused by name.
+    let base = support::root().join("gains").join("paper-literal.toml");
+    let other = tune(&d, "600", &["--resume", "--gains", base.to_str().unwrap()], "2");
+    let e = String::from_utf8_lossy(&other.stderr);
+    assert!(!other.status.success() && e.contains("base gains"), "{e}");
+}
+
+#[test]
+fn a_resume_after_the_scenario_file_changed_is_refused() {
+    let d = tempdir("tune-edited");
+    std::fs::create_dir_all(&d).unwrap();
+    let sc = support::short("step", 3.0, &d);
+    let run = |extra: &[&str]| {
+        pida()
+            .arg("tune")
+            .arg(&sc)
+            .arg("--out")
+            .arg(d.join("out"))
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    assert!(run(&["--iters", "2"]).status.success());
+    // Same name, same options, another experiment.
+    let text = std::fs::read_to_string(&sc)
+        .unwrap()
+        .replace("duration = 3", "duration = 4");
+    std::fs::write(&sc, text).unwrap();
+    let o = run(&["--resume", "--iters", "4"]);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && e.contains("scenario definitions"), "{e}");
 }
 
 /// `pida bench controllers --seeds 1`: one row per gains set × scenario × estimator, each with
