@@ -172,6 +172,9 @@ pub struct Instance {
     stop_time: Option<f64>,
     time: f64,
     terminated: bool,
+    /// Test builds only (`--features fault-injection`): panic in fmi2DoStep, to prove a panic never
+    /// crosses the FFI boundary. The packaged FMU is built without it and has no such code.
+    #[cfg(feature = "fault-injection")]
     inject_panic: bool,
 }
 
@@ -200,6 +203,7 @@ impl Instance {
             stop_time: None,
             time: 0.0,
             terminated: false,
+            #[cfg(feature = "fault-injection")]
             inject_panic: std::env::var_os("PIDA_FMU_INJECT_PANIC").is_some(),
         }
     }
@@ -442,6 +446,7 @@ impl Instance {
                 t + h
             ));
         }
+        #[cfg(feature = "fault-injection")]
         if self.inject_panic {
             panic!("injected panic (PIDA_FMU_INJECT_PANIC is set)");
         }
