@@ -398,12 +398,31 @@ fn the_lockstep_tuner_scores_our_controller_exactly_as_the_in_process_objective(
         .output()
         .unwrap();
     let text = ok(o);
-    let (initial, best, table) = objectives(&out);
-    assert!(best <= initial && best.is_finite(), "{text}");
-    // The tuned gains re-flown in process with the scenario's seed give the very same objective:
-    // every episode really started from the FMU's initial state, with the peers reset.
-    assert!(table.contains("(identical)"), "{table}");
-    assert!(out.join("tuned.toml").is_file() && out.join("tuned.json").is_file());
+    let (initial, best, _) = objectives(&out);
+    // Both numbers the lockstep tuner scored from the FMU's telemetry are, to the bit, the objective
+    // computed here in process by the library (the paper's gains, and the tuned gains read back from
+    // tuned.toml, on the scenario's seed): every episode really started from the FMU's initial state
+    // with the peers reset, and the scoring over zenoh is the in-process scoring.
+    let scenario = scenario::Scenario::load(sc.to_str().unwrap()).unwrap();
+    let problem = sim::tuning::TuningProblem {
+        scenario: scenario.clone(),
+        extra: Vec::new(),
+        weights: sim::tuning::Weights::from_toml_str(sim::tuning::DEFAULT_WEIGHTS, "weights").unwrap(),
+        base: controller::ControllerGains::shipped(controller::ControllerKind::Pida),
+        bounds: sim::tuning::Bounds::from_toml_str(sim::tuning::DEFAULT_BOUNDS, "bounds").unwrap(),
+        kind: tuner::objective::ObjectiveKind::Paper,
+        estimator: sim::EstimatorKind::None,
+    };
+    let paper = problem.cost(&problem.base, scenario.seed);
+    let tuned = controller::ControllerGains::from_toml_str(
+        &std::fs::read_to_string(out.join("tuned.toml")).unwrap(),
+        "tuned.toml",
+    )
+    .unwrap();
+    let direct = problem.cost(&tuned, scenario.seed);
+    assert_eq!(initial.to_bits(), paper.to_bits(), "{initial} vs {paper}: {text}");
+    assert_eq!(best.to_bits(), direct.to_bits(), "{best} vs {direct}: {text}");
+    assert!(out.join("tuned.json").is_file());
 }
 
 #[test]

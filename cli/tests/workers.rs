@@ -1,7 +1,9 @@
 //! `pida tune --workers`: the tuned gains are bit-identical to a local run whatever the workers, also
-//! when a worker is killed mid-tuning.
+//! when a worker is killed mid-tuning, and when a worker takes jobs and dies without answering them
+//! (each of them must then have been evaluated again elsewhere).
 #![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
 
+use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
@@ -46,7 +48,7 @@ fn tuning_over_workers_one_of_them_killed_gives_the_local_result() {
             "--iters",
             iters,
             "--workers",
-            "2",
+            "3",
             "--worker-timeout",
             "5",
             "--listen",
@@ -62,6 +64,21 @@ fn tuning_over_workers_one_of_them_killed_gives_the_local_result() {
         .unwrap();
     let mut w1 = spawn_worker("w1");
     let mut w2 = spawn_worker("w2");
+    // A third that takes three jobs, never answers them, and dies: the lost jobs must be re-done
+    // elsewhere, or the result would differ (or the tuning fail).
+    let python = Path::new(env!("CARGO_MANIFEST_DIR")).join("../.venv/bin/python");
+    assert!(
+        python.is_file(),
+        "{}: scripts/test.sh creates it",
+        python.display()
+    );
+    let hole = Command::new(python)
+        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/support/blackhole_worker.py"))
+        .args(["w3", &ep, "3"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
     // Kill one worker while the tuning runs (it is evaluating nearly all the time).
     std::thread::sleep(Duration::from_millis(4000));
     w2.kill().unwrap();
@@ -69,10 +86,16 @@ fn tuning_over_workers_one_of_them_killed_gives_the_local_result() {
     let _ = w1.kill();
     let _ = w1.wait();
     let _ = w2.wait();
+    let hole = hole.wait_with_output().unwrap();
+    let hole = String::from_utf8_lossy(&hole.stdout);
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{text}{}", String::from_utf8_lossy(&o.stderr));
-    assert!(text.contains("workers present: [\"w1\", \"w2\"]"), "{text}");
     assert!(text.contains("by workers"), "{text}");
+    // The black hole really took jobs (its own count, not the tuner's) and answered none.
+    assert!(
+        hole.contains("took 3 jobs, answered 0"),
+        "black hole: {hole}\ntuner: {text}"
+    );
     eprintln!(
         "{}",
         text.lines()
