@@ -75,6 +75,17 @@ fn native_outputs(plant: &Plant, meas: &[f64; 10]) -> Vec<f64> {
     v
 }
 
+/// Which sensor groups delivered this sample (attitude, rates, altitude, position): the FMU's
+/// `meas.*_valid` outputs.
+fn validity(m: &plant::Measurement) -> [bool; 4] {
+    [
+        m.attitude.is_some(),
+        m.rates.is_some(),
+        m.altitude.is_some(),
+        m.position.is_some(),
+    ]
+}
+
 fn store(meas: &mut [f64; 10], m: &plant::Measurement) {
     if let Some(a) = m.attitude {
         meas[0..3].copy_from_slice(&a);
@@ -112,28 +123,40 @@ fn sixty_seconds_through_the_c_abi_match_the_native_plant_bit_for_bit() {
     store(&mut meas, &plant.measure());
     let mut inst = started("bit-identity");
     let (out_vrs, in_vrs) = (vrs(&OUTPUTS), vrs(&["F1", "F2", "F3", "F4"]));
+    let valid_vrs = vrs(&[
+        "meas.attitude_valid",
+        "meas.rates_valid",
+        "meas.altitude_valid",
+        "meas.position_valid",
+    ]);
     let mut got = vec![0.0; OUTPUTS.len()];
     let mut t = 0.0;
+    let mut dropped = 0usize;
+    // Every step, every real output and every validity flag.
     for k in 0..60_000 {
         let u = thrust_at(k);
         inst.set_real(&in_vrs, &u).unwrap();
         assert_eq!(inst.do_step(t, 1e-3).unwrap(), fmi2OK, "step {k}");
         plant.step(u, 1e-3).unwrap();
-        store(&mut meas, &plant.measure());
+        let m = plant.measure();
+        store(&mut meas, &m);
         t += 1e-3;
-        if k % 100 == 99 || k < 10 {
-            inst.get_real(&out_vrs, &mut got).unwrap();
-            let want = native_outputs(&plant, &meas);
-            for (i, (g, w)) in got.iter().zip(&want).enumerate() {
-                assert_eq!(
-                    g.to_bits(),
-                    w.to_bits(),
-                    "step {k}: {} is {g}, native {w}",
-                    OUTPUTS[i]
-                );
-            }
+        inst.get_real(&out_vrs, &mut got).unwrap();
+        let want = native_outputs(&plant, &meas);
+        for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+            assert_eq!(
+                g.to_bits(),
+                w.to_bits(),
+                "step {k}: {} is {g}, native {w}",
+                OUTPUTS[i]
+            );
         }
+        let flags = inst.get_boolean(&valid_vrs).unwrap();
+        assert_eq!(flags, validity(&m), "step {k}: validity flags");
+        dropped += flags.iter().filter(|v| !**v).count();
     }
+    // 5 % dropout per group over 60,000 samples: the flags really were exercised both ways.
+    assert!((8_000..16_000).contains(&dropped), "{dropped} groups dropped");
 }
 
 /// Calls through the raw C table; each row: what to do, the status it must return.

@@ -89,12 +89,20 @@ fn fmpy_and_libcosim_run_the_fmu_and_agree_with_the_native_plant() {
         json["fmpy_validate"]
     );
 
-    // The native run: the FMU's defaults (paper parameters, seed 1, 50 m).
+    // The native run: the FMU's defaults (paper parameters, seed 1, 50 m), fed the very inputs the
+    // hosts applied (a different value every step).
+    let inputs: Vec<[f64; 4]> = serde_json::from_value(json["inputs"].clone()).unwrap();
+    let steps = (STOP / 1e-3).round() as usize;
+    assert_eq!(inputs.len(), steps + 1);
+    assert!(
+        inputs.windows(2).all(|w| w[0] != w[1]),
+        "the input changes every step"
+    );
     let mut plant = Plant::new(Params::default(), State::hover(0.0, 0.0, 50.0, 0.0), 1).unwrap();
     let m0 = plant.measure();
     let mut rows = vec![native(&plant, &m0)];
-    for _ in 0..(STOP / 1e-3).round() as usize {
-        plant.step(THRUST, 1e-3).unwrap();
+    for u in &inputs[..steps] {
+        plant.step(*u, 1e-3).unwrap();
         let m = plant.measure();
         rows.push(native(&plant, &m));
     }
@@ -115,14 +123,18 @@ fn fmpy_and_libcosim_run_the_fmu_and_agree_with_the_native_plant() {
                 row[j]
             );
         }
-        let last = series.last().unwrap().as_f64().unwrap();
-        let cosim = json["libcosim"]["final"][*name].as_f64().unwrap();
-        assert!(close(cosim, last), "libcosim final {name} = {cosim}, fmpy {last}");
-        assert!(
-            close(cosim, rows.last().unwrap()[j]),
-            "libcosim final {name} = {cosim}, native {}",
-            rows.last().unwrap()[j]
-        );
+        // libcosim, read after every macro step: rows 1..=N.
+        let cosim = json["libcosim"]["series"][*name].as_array().unwrap();
+        assert_eq!(cosim.len(), steps, "one libcosim row per step");
+        for (k, v) in cosim.iter().enumerate() {
+            let got = v.as_f64().unwrap();
+            assert!(
+                close(got, rows[k + 1][j]),
+                "libcosim {name} after step {}: {got} vs native {}",
+                k + 1,
+                rows[k + 1][j]
+            );
+        }
     }
     assert_eq!(json["libcosim"]["ok"], true);
     // The vehicle really moved: the comparison is not of constants.
