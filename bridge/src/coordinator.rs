@@ -405,6 +405,7 @@ pub fn coordinate_recorded(
     mut on_message: impl FnMut(u64, &str, &[u8]),
 ) -> Result<Report, BridgeError> {
     check_run_id(&opts.run).map_err(BridgeError::Config)?;
+    setup.validate().map_err(BridgeError::Config)?;
     mapping.check()?;
     let fmu = Fmu::open(fmu_path).map_err(|e| BridgeError::Fmu(e.to_string()))?;
     let guid = fmu.guid.clone();

@@ -146,6 +146,9 @@ pub fn join(session: &Session, role: Role, opts: &PeerOptions) -> Result<Welcome
                     w.role
                 )));
             }
+            w.setup
+                .validate()
+                .map_err(|e| BridgeError::Refused(format!("bad welcome: {e}")))?;
             if w.nonce.is_empty() || w.nonce.len() > 64 {
                 return Err(BridgeError::Refused(format!(
                     "bad welcome: a session nonce of {} characters",

@@ -180,6 +180,38 @@ pub struct Setup {
     pub steps: u64,
 }
 
+impl Setup {
+    /// The one check of a run's setup, wherever it comes from (a coordinator's options, a `Welcome`
+    /// from the network, a recording's header): the scenario (with its step limit), the plant
+    /// parameters, the gains, the estimator kind, and that period, steps and x₀ agree with the
+    /// scenario. The error names the field.
+    pub fn validate(&self) -> Result<(), String> {
+        self.scenario.validate("setup.scenario").map_err(|e| e.to_string())?;
+        if self.period.to_bits() != self.scenario.period.to_bits() {
+            return Err(format!(
+                "setup.period {} differs from the scenario's period {}",
+                self.period, self.scenario.period
+            ));
+        }
+        if self.steps != self.scenario.steps() {
+            return Err(format!(
+                "setup.steps {} differs from the scenario's {} steps",
+                self.steps,
+                self.scenario.steps()
+            ));
+        }
+        if let Some(i) = self.initial_state.iter().position(|v| !v.is_finite()) {
+            return Err(format!("setup.initial_state[{i}] is not finite"));
+        }
+        self.params.validate().map_err(|e| format!("setup.params: {e}"))?;
+        self.gains.validate("setup.gains").map_err(|e| e.to_string())?;
+        self.estimator
+            .parse::<sim::EstimatorKind>()
+            .map_err(|e| format!("setup.estimator: {e}"))?;
+        Ok(())
+    }
+}
+
 /// `pida/<run>/r`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ReferenceMsg {

@@ -28,6 +28,9 @@ use crate::{BridgeError, zerr};
 /// The `.pidarec` format version this build reads and writes.
 pub const FORMAT_VERSION: u32 = 1;
 
+/// The longest line a recording may have, bytes: a header (the setup) or one message is a few kB.
+pub const MAX_LINE: u64 = 1 << 20;
+
 /// The first line of a recording.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Header {
@@ -135,11 +138,25 @@ impl Recording {
         let bad =
             |line: usize, what: String| BridgeError::Config(format!("{}:{line}: {what}", path.display()));
         let f = std::fs::File::open(path).map_err(|e| bad(0, e.to_string()))?;
-        let mut lines = std::io::BufReader::new(f).lines();
-        let first = lines
-            .next()
-            .ok_or_else(|| bad(1, "empty file".into()))?
-            .map_err(|e| bad(1, e.to_string()))?;
+        let mut reader = std::io::BufReader::new(f);
+        // Lines are read with a bound (a file is input like any other: one endless line must not
+        // exhaust memory).
+        let mut read = |n: usize| -> Result<Option<String>, BridgeError> {
+            let mut buf = Vec::new();
+            let got = std::io::Read::take(&mut reader, MAX_LINE + 1)
+                .read_until(b'\n', &mut buf)
+                .map_err(|e| bad(n, e.to_string()))?;
+            if got == 0 {
+                return Ok(None);
+            }
+            if buf.last() == Some(&b'\n') {
+                buf.pop();
+            } else if buf.len() as u64 > MAX_LINE {
+                return Err(bad(n, format!("a line longer than {MAX_LINE} bytes")));
+            }
+            String::from_utf8(buf).map(Some).map_err(|e| bad(n, e.to_string()))
+        };
+        let first = read(1)?.ok_or_else(|| bad(1, "empty file".into()))?;
         #[derive(Deserialize)]
         struct Probe {
             format: String,
@@ -160,11 +177,12 @@ impl Recording {
             ));
         }
         let header: Header = serde_json::from_str(&first).map_err(|e| bad(1, e.to_string()))?;
+        header.setup.validate().map_err(|e| bad(1, e))?;
         let mut messages = Vec::new();
         let mut end = None;
-        for (i, line) in lines.enumerate() {
-            let n = i + 2;
-            let line = line.map_err(|e| bad(n, e.to_string()))?;
+        let mut n = 1;
+        while let Some(line) = read(n + 1)? {
+            n += 1;
             if end.is_some() {
                 return Err(bad(n, "data after the end line".into()));
             }
@@ -173,6 +191,15 @@ impl Recording {
                 continue;
             }
             let l: Line<'_> = serde_json::from_str(&line).map_err(|e| bad(n, e.to_string()))?;
+            if !["r", "y", "xhat", "u"].contains(&l.key.as_str()) {
+                return Err(bad(n, format!("key `{}`: a recording holds r, y, xhat and u", l.key)));
+            }
+            if l.k > header.setup.steps {
+                return Err(bad(
+                    n,
+                    format!("step {} of a run of {} steps", l.k, header.setup.steps),
+                ));
+            }
             messages.push((l.k, l.key, l.msg.get().as_bytes().to_vec()));
         }
         let index = messages
