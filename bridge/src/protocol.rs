@@ -186,7 +186,9 @@ impl Setup {
     /// parameters, the gains, the estimator kind, and that period, steps and x₀ agree with the
     /// scenario. The error names the field.
     pub fn validate(&self) -> Result<(), String> {
-        self.scenario.validate("setup.scenario").map_err(|e| e.to_string())?;
+        self.scenario
+            .validate("setup.scenario")
+            .map_err(|e| e.to_string())?;
         if self.period.to_bits() != self.scenario.period.to_bits() {
             return Err(format!(
                 "setup.period {} differs from the scenario's period {}",

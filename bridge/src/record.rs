@@ -154,7 +154,9 @@ impl Recording {
             } else if buf.len() as u64 > MAX_LINE {
                 return Err(bad(n, format!("a line longer than {MAX_LINE} bytes")));
             }
-            String::from_utf8(buf).map(Some).map_err(|e| bad(n, e.to_string()))
+            String::from_utf8(buf)
+                .map(Some)
+                .map_err(|e| bad(n, e.to_string()))
         };
         let first = read(1)?.ok_or_else(|| bad(1, "empty file".into()))?;
         #[derive(Deserialize)]
@@ -192,7 +194,10 @@ impl Recording {
             }
             let l: Line<'_> = serde_json::from_str(&line).map_err(|e| bad(n, e.to_string()))?;
             if !["r", "y", "xhat", "u"].contains(&l.key.as_str()) {
-                return Err(bad(n, format!("key `{}`: a recording holds r, y, xhat and u", l.key)));
+                return Err(bad(
+                    n,
+                    format!("key `{}`: a recording holds r, y, xhat and u", l.key),
+                ));
             }
             if l.k > header.setup.steps {
                 return Err(bad(

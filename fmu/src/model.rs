@@ -454,6 +454,14 @@ impl Instance {
         let Some(plant) = self.model.plant.as_mut() else {
             return self.error("fmi2DoStep: the plant is not initialised");
         };
+        // A step the plant would take seconds (or forever) over is the host's error, not a model
+        // failure: refused, and the instance stays where it was.
+        let limit = plant.params().max_step();
+        if h > limit {
+            return self.error(&format!(
+                "fmi2DoStep: step size {h} s is longer than the {limit} s this FMU integrates in one call"
+            ));
+        }
         match plant.step(thrust, h) {
             Ok(()) => {
                 let meas = plant.measure();

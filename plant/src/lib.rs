@@ -29,7 +29,12 @@ pub use params::Params;
 pub use plant::{Measurement, Plant};
 pub use state::{N_INPUTS, N_STATES, STATE_NAMES, State, StateVector};
 
+/// The most RK4 sub-steps one [`Plant::step`] may take (the step length over
+/// `Params::max_internal_step`): about a second of work, as many as a whole scenario may have.
+pub const MAX_SUBSTEPS: u64 = 10_000_000;
+
 /// Everything the plant refuses, with enough context to fix the cause.
+
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PlantError {
     /// A parameter is out of its physical range.
@@ -55,6 +60,15 @@ pub enum PlantError {
     InvalidStepSize {
         /// The offending step length, s.
         h: f64,
+    },
+    /// The step would take more internal RK4 sub-steps than [`MAX_SUBSTEPS`]: seconds of work for
+    /// one call, and without a bound a huge step length is a hang.
+    #[error("step length {h} s needs more than {MAX_SUBSTEPS} internal steps; at most {limit} s per step")]
+    StepTooLong {
+        /// The offending step length, s.
+        h: f64,
+        /// The longest step allowed with these parameters, s.
+        limit: f64,
     },
     /// Integration produced a non-finite state.
     #[error("the state became non-finite at t = {time} s; the step was rejected and nothing changed")]

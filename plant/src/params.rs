@@ -132,6 +132,11 @@ impl Params {
         self.mass * self.gravity / 4.0
     }
 
+    /// The longest step [`crate::Plant::step`] takes: [`crate::MAX_SUBSTEPS`] internal steps, s.
+    pub fn max_step(&self) -> f64 {
+        crate::MAX_SUBSTEPS as f64 * self.max_internal_step
+    }
+
     /// Checks every parameter; the error names the first offending one.
     pub fn validate(&self) -> Result<(), PlantError> {
         let positive = [

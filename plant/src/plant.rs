@@ -166,6 +166,10 @@ impl Plant {
         if !(h.is_finite() && h > 0.0) {
             return Err(PlantError::InvalidStepSize { h });
         }
+        let limit = self.params.max_step();
+        if h > limit {
+            return Err(PlantError::StepTooLong { h, limit });
+        }
         if let Some(i) = thrust_command.iter().position(|v| !v.is_finite()) {
             return Err(PlantError::NonFiniteInput {
                 rotor: i + 1,

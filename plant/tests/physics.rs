@@ -465,6 +465,12 @@ fn bad_inputs_are_refused_and_leave_the_plant_unchanged() {
         plant.step([2.0; 4], 0.0),
         Err(PlantError::InvalidStepSize { .. })
     ));
+    // A finite but enormous step (found by the FMU's call-sequence fuzzing: it was a hang of 10^116
+    // RK4 sub-steps) is refused at once.
+    match plant.step([2.0; 4], 1e120) {
+        Err(PlantError::StepTooLong { limit, .. }) => assert_eq!(limit, 1e4),
+        other => panic!("expected StepTooLong, got {other:?}"),
+    }
     assert!(matches!(
         plant.step([2.0; 4], -1e-3),
         Err(PlantError::InvalidStepSize { .. })
