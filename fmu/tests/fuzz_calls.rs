@@ -3,7 +3,7 @@
 //! step size, reset, terminate, initialisation in any order, FMU state get/set/free/serialise and
 //! deserialisation of mangled bytes) never crash the host process, every call returns a defined
 //! status, and afterwards the instance is usable again: fmi2Reset succeeds and a normal initialisation
-//! and step follow. Cases: `PROPTEST_CASES` (default 1,024 sequences of up to 60 calls).
+//! and step follow. Cases: `PROPTEST_CASES` (default 4,096 sequences of up to 60 calls).
 #![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
 
 use std::path::PathBuf;
@@ -232,7 +232,7 @@ fn run(calls: &[Call]) {
 
 proptest! {
     #![proptest_config(ProptestConfig {
-        cases: std::env::var("PROPTEST_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(1024),
+        cases: std::env::var("PROPTEST_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(4096),
         ..ProptestConfig::default()
     })]
 

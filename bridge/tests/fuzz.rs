@@ -1,0 +1,330 @@
+//! Property tests of every parser that reads outside input: `protocol::decode` for the message of
+//! every key (arbitrary bytes, mangled valid messages, arbitrary JSON in a valid envelope), the
+//! scenario and gains TOML parsers (mangled shipped files), `Setup::validate` on mangled welcomes, and
+//! the recording reader (mangled recordings). Each must answer Ok or a refusal, never panic, and what
+//! it accepts must be valid (re-encoded messages decode to the same value; accepted scenarios and
+//! gains pass their validation; accepted scenarios respect the step limit).
+//! Cases per property: `PROPTEST_CASES` (default 4,096; the recordings a quarter of that).
+#![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
+
+use bridge::protocol::{
+    ControlMsg, EpisodeReply, EpisodeRequest, EstimateMsg, HasEnvelope, Join, MeasurementMsg, ParamsReply,
+    ParamsRequest, ReferenceMsg, TelemetryMsg, Welcome, decode, encode,
+};
+use controller::{ControllerGains, Gains};
+use proptest::prelude::*;
+use scenario::Scenario;
+use serde::Serialize;
+use serde::de::DeserializeOwned;
+
+fn config() -> ProptestConfig {
+    ProptestConfig {
+        cases: std::env::var("PROPTEST_CASES")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(4096),
+        ..ProptestConfig::default()
+    }
+}
+
+/// One edit of a byte string.
+#[derive(Debug, Clone)]
+enum Edit {
+    Set(usize, u8),
+    Delete(usize),
+    Insert(usize, u8),
+    Truncate(usize),
+}
+
+/// Bytes that matter to JSON and TOML, and any byte.
+fn byte() -> impl Strategy<Value = u8> {
+    prop_oneof![
+        proptest::sample::select(b"{}[]\":,.-+0123456789eEnulltrfasN=#'\n \\".to_vec()),
+        any::<u8>(),
+    ]
+}
+
+fn edits() -> impl Strategy<Value = Vec<Edit>> {
+    let e = prop_oneof![
+        (any::<usize>(), byte()).prop_map(|(i, b)| Edit::Set(i, b)),
+        any::<usize>().prop_map(Edit::Delete),
+        (any::<usize>(), byte()).prop_map(|(i, b)| Edit::Insert(i, b)),
+        any::<usize>().prop_map(Edit::Truncate),
+    ];
+    proptest::collection::vec(e, 1..8)
+}
+
+fn mangle(bytes: &[u8], edits: &[Edit]) -> Vec<u8> {
+    let mut v = bytes.to_vec();
+    for e in edits {
+        let n = v.len().max(1);
+        match *e {
+            Edit::Set(i, b) if !v.is_empty() => v[i % n] = b,
+            Edit::Delete(i) if !v.is_empty() => {
+                v.remove(i % n);
+            }
+            Edit::Insert(i, b) => v.insert(i % (v.len() + 1), b),
+            Edit::Truncate(i) => v.truncate(i % (v.len() + 1)),
+            _ => {}
+        }
+    }
+    v
+}
+
+fn setup() -> bridge::Setup {
+    let sc = Scenario::load("step").unwrap();
+    let mut x0 = [0.0; 12];
+    x0.copy_from_slice(sc.initial_state().x.as_slice());
+    bridge::Setup {
+        params: sc.plant_params(),
+        initial_state: x0,
+        period: sc.period,
+        steps: sc.steps(),
+        seed: 7,
+        gains: Gains::paper().into(),
+        estimator: "gf".into(),
+        scenario: sc,
+    }
+}
+
+/// One valid message of every key, as on the wire.
+fn samples() -> Vec<(&'static str, Vec<u8>)> {
+    let st = setup();
+    let sp = st.scenario.reference.setpoint(2.0, &st.scenario.initial);
+    let mut r = ReferenceMsg::bare("run", "n0nce", bridge::protocol::Kind::Step, 3, 0.003);
+    r.setpoint = Some(sp);
+    let mut y = MeasurementMsg::bare("run", "n0nce", bridge::protocol::Kind::Step, 3, 0.003);
+    y.measurement = Some(plant::Measurement {
+        attitude: Some([0.1, -0.2, 0.3]),
+        rates: None,
+        altitude: Some(50.0),
+        position: Some([1.0, 2.0, -50.0]),
+    });
+    y.applied_thrust = Some([1.9; 4]);
+    let mut x = EstimateMsg::bare("run", "n0nce", bridge::protocol::Kind::Step, 3, 0.003);
+    x.estimate = Some([0.5; 12]);
+    let mut u = ControlMsg::bare("run", "n0nce", bridge::protocol::Kind::Step, 3, 0.003);
+    u.thrust = Some([1.9, 2.0, 1.95, 2.01]);
+    u.command = Some(sim::CommandRecord {
+        wrench: [0.01, -0.02, 0.0, 7.8],
+        attitude_ref: [0.0; 3],
+        saturated: true,
+    });
+    let welcome = Welcome {
+        v: bridge::VERSION,
+        run: "run".into(),
+        role: bridge::Role::Controller,
+        nonce: "n0nce".into(),
+        setup: st,
+    };
+    let e = |b: Result<Vec<u8>, serde_json::Error>| b.unwrap();
+    vec![
+        ("r", e(encode(&r))),
+        ("y", e(encode(&y))),
+        ("xhat", e(encode(&x))),
+        ("u", e(encode(&u))),
+        ("welcome", e(encode(&welcome))),
+        (
+            "join",
+            br#"{"v":2,"run":"run","role":"estimator","name":"a"}"#.to_vec(),
+        ),
+        (
+            "telemetry",
+            br#"{"v":2,"run":"run","nonce":"n0nce","kind":"step","k":1,"t":0.001,"truth":[0,0,0,0,0,0,0,0,0,0,0,0],"saturated":true,"episode":3}"#.to_vec(),
+        ),
+        (
+            "params",
+            br#"{"v":2,"run":"run","nonce":"n0nce","op":"set","values":{"roll.kp":98.5}}"#.to_vec(),
+        ),
+        (
+            "params-reply",
+            br#"{"v":2,"run":"run","params":[{"name":"roll.kp","value":1.0,"lo":0.0,"hi":2.0}]}"#.to_vec(),
+        ),
+        (
+            "episode",
+            br#"{"v":2,"run":"run","nonce":"n0nce","op":"run","episode":4}"#.to_vec(),
+        ),
+        (
+            "episode-reply",
+            br#"{"v":2,"run":"run","episode":4,"samples":3001,"status":"completed"}"#.to_vec(),
+        ),
+    ]
+}
+
+/// Decodes as `T`; what is accepted re-encodes to a message that decodes to the same value.
+fn round_trip<T>(bytes: &[u8]) -> bool
+where
+    T: DeserializeOwned + Serialize + HasEnvelope + PartialEq + std::fmt::Debug,
+{
+    match decode::<T>(bytes, "run") {
+        Ok(m) => {
+            // A value with a non-finite float cannot be encoded (JSON has no NaN): refused, not sent.
+            if let Ok(again) = encode(&m) {
+                let back: T = decode(&again, "run").unwrap();
+                assert_eq!(back, m);
+            }
+            true
+        }
+        Err(_) => false,
+    }
+}
+
+/// Every key's parser on `bytes`; the Welcome's setup is validated when it decodes.
+fn every_parser(bytes: &[u8]) {
+    round_trip::<ReferenceMsg>(bytes);
+    round_trip::<MeasurementMsg>(bytes);
+    round_trip::<EstimateMsg>(bytes);
+    round_trip::<ControlMsg>(bytes);
+    round_trip::<TelemetryMsg>(bytes);
+    round_trip::<Join>(bytes);
+    round_trip::<ParamsRequest>(bytes);
+    round_trip::<ParamsReply>(bytes);
+    round_trip::<EpisodeRequest>(bytes);
+    round_trip::<EpisodeReply>(bytes);
+    if let Ok(w) = decode::<Welcome>(bytes, "run") {
+        let _ = w.setup.validate();
+    }
+    let _ = bridge::protocol::decode_in::<ControlMsg>(bytes, "run", "n0nce");
+    let _ = bridge::protocol::decode_in::<MeasurementMsg>(bytes, "run", "n0nce");
+}
+
+fn json_value() -> impl Strategy<Value = serde_json::Value> {
+    let leaf = prop_oneof![
+        Just(serde_json::Value::Null),
+        any::<bool>().prop_map(serde_json::Value::Bool),
+        any::<i64>().prop_map(|i| serde_json::json!(i)),
+        any::<f64>().prop_map(|f| serde_json::json!(f)),
+        "[a-z]{0,6}".prop_map(serde_json::Value::String),
+    ];
+    leaf.prop_recursive(4, 32, 6, |inner| {
+        prop_oneof![
+            proptest::collection::vec(inner.clone(), 0..6).prop_map(serde_json::Value::Array),
+            proptest::collection::btree_map(
+                proptest::sample::select(vec![
+                    "kind",
+                    "k",
+                    "t",
+                    "setpoint",
+                    "measurement",
+                    "estimate",
+                    "thrust",
+                    "command",
+                    "attitude",
+                    "rates",
+                    "altitude",
+                    "position",
+                    "applied_thrust",
+                    "error",
+                    "op",
+                    "values",
+                    "episode",
+                    "samples",
+                    "status",
+                    "setup",
+                    "role",
+                    "name",
+                    "nonce",
+                ])
+                .prop_map(str::to_owned),
+                inner,
+                0..6
+            )
+            .prop_map(|m| serde_json::Value::Object(m.into_iter().collect())),
+        ]
+    })
+}
+
+proptest! {
+    #![proptest_config(config())]
+
+    #[test]
+    fn arbitrary_bytes_never_panic_a_decoder(bytes in proptest::collection::vec(any::<u8>(), 0..512)) {
+        every_parser(&bytes);
+    }
+
+    #[test]
+    fn mangled_messages_of_every_key_never_panic_and_what_decodes_round_trips(
+        which in 0usize..11, e in edits()
+    ) {
+        let all = samples();
+        let (_, good) = &all[which % all.len()];
+        every_parser(&mangle(good, &e));
+    }
+
+    #[test]
+    fn arbitrary_json_in_a_valid_envelope_never_panics(fields in json_value()) {
+        let mut msg = serde_json::json!({"v": 2, "run": "run", "nonce": "n0nce"});
+        if let (Some(m), serde_json::Value::Object(extra)) = (msg.as_object_mut(), fields) {
+            m.extend(extra);
+        }
+        every_parser(&serde_json::to_vec(&msg).unwrap());
+    }
+
+    #[test]
+    fn mangled_scenario_files_are_refused_or_valid(which in 0usize..4, e in edits()) {
+        let (name, text) = scenario::BUILTIN[which];
+        let bad = String::from_utf8_lossy(&mangle(text.as_bytes(), &e)).into_owned();
+        if let Ok(sc) = Scenario::from_toml_str(&bad, name) {
+            prop_assert!(sc.validate(name).is_ok());
+            prop_assert!(sc.steps() <= scenario::MAX_STEPS);
+        }
+    }
+
+    #[test]
+    fn mangled_gains_files_are_refused_or_valid(which in 0usize..4, e in edits()) {
+        let texts = [
+            controller::lineup::PIDA_TUNED_GAINS,
+            controller::lineup::CASCADE_GAINS,
+            controller::lineup::SE3_GAINS,
+            include_str!("../../gains/paper.toml"),
+        ];
+        let bad = String::from_utf8_lossy(&mangle(texts[which].as_bytes(), &e)).into_owned();
+        if let Ok(g) = ControllerGains::from_toml_str(&bad, "fuzz") {
+            prop_assert!(g.validate("fuzz").is_ok());
+        }
+    }
+}
+
+/// A small valid recording, as bytes.
+fn recording() -> Vec<u8> {
+    let dir = std::env::temp_dir().join(format!("pida-fuzz-rec-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("base.pidarec");
+    let header = bridge::record::Header {
+        format: "pidarec".into(),
+        version: bridge::record::FORMAT_VERSION,
+        protocol: bridge::VERSION,
+        run: "run".into(),
+        fmu_guid: "{g}".into(),
+        setup: setup(),
+    };
+    let mut rec = bridge::record::Recorder::create(&path, &header).unwrap();
+    for (key, bytes) in samples().into_iter().take(4) {
+        rec.message(3, key, &bytes);
+    }
+    rec.finish(&bridge::record::End {
+        samples: 4,
+        status: "completed".into(),
+    })
+    .unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    assert!(
+        bridge::record::Recording::load(&path).is_ok(),
+        "the base recording must load"
+    );
+    bytes
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: config().cases / 4, ..config() })]
+
+    #[test]
+    fn mangled_recordings_are_refused_or_read(e in edits()) {
+        static BASE: std::sync::OnceLock<Vec<u8>> = std::sync::OnceLock::new();
+        let base = BASE.get_or_init(recording);
+        let dir = std::env::temp_dir().join(format!("pida-fuzz-rec-{}", std::process::id()));
+        let path = dir.join(format!("case-{:?}.pidarec", std::thread::current().id()));
+        std::fs::write(&path, mangle(base, &e)).unwrap();
+        let _ = bridge::record::Recording::load(&path);
+    }
+}
