@@ -8,6 +8,7 @@
 
 mod bench;
 mod bench_lockstep;
+mod bench_soak;
 mod interrupt;
 mod lockstep;
 mod plots;
@@ -162,6 +163,9 @@ enum Command {
         /// `controllers`: seeds 1..=N per row (medians).
         #[arg(long, default_value_t = 5)]
         seeds: u64,
+        /// `soak`: steps of the run (the spiral, lengthened).
+        #[arg(long, default_value_t = 1_000_000)]
+        steps: u64,
     },
 }
 
@@ -176,6 +180,9 @@ enum BenchWhat {
     Lockstep,
     /// Every controller × {step, spiral, hold-disturbance, hold-noise} × estimator {none, ekf, gf}.
     Controllers,
+    /// Three processes over TCP for --steps steps with a rogue publishing garbage on every key at
+    /// 1 kHz: CSV against the in-process run, refusals, RSS of each process at start and end.
+    Soak,
 }
 
 fn main() -> std::process::ExitCode {
@@ -362,11 +369,17 @@ fn run_cli(cli: Cli) -> Result<()> {
             fmu::package::write_fmu(&lib, &out)?;
             println!("wrote {} (GUID {})", out.display(), fmu::xml::guid());
         }
-        Command::Bench { what, out, seeds } => match what {
+        Command::Bench {
+            what,
+            out,
+            seeds,
+            steps,
+        } => match what {
             BenchWhat::Estimators => bench::estimators(&out)?,
             BenchWhat::Tuners => bench::tuners(&out)?,
             BenchWhat::Lockstep => bench_lockstep::run(&out)?,
             BenchWhat::Controllers => bench::controllers(&out, seeds)?,
+            BenchWhat::Soak => bench_soak::run(&out, steps)?,
         },
         Command::BenchPong {
             listen,
