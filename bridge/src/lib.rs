@@ -10,12 +10,14 @@
 //! the components come from the algorithm crates; the reference r_k comes from the scenario.
 #![forbid(unsafe_code)]
 
+mod codec;
 pub mod coordinator;
 pub mod mapping;
 pub mod net;
 pub mod peer;
 pub mod protocol;
 pub mod record;
+mod replies;
 pub mod tuning;
 pub mod workers;
 
