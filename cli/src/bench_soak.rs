@@ -46,7 +46,7 @@ struct Soak {
     /// The bridge keeps every sample for the metrics and figures it writes at the end: its RSS grows
     /// by about this much per step (the peers keep nothing per step).
     sample_bytes: usize,
-    /// The bridge's RSS growth between the first and the last sample, per step, bytes.
+    /// The bridge's RSS growth from the first sample to its maximum, per step, bytes.
     bridge_growth_bytes_per_step: f64,
 }
 
@@ -281,7 +281,8 @@ pub fn run(out: &Path, steps: u64) -> Result<()> {
         estimator_refused: refused(&peer_text[0]),
         controller_refused: refused(&peer_text[1]),
         sample_bytes: std::mem::size_of::<sim::Sample>(),
-        bridge_growth_bytes_per_step: (rss[0].end_kb as f64 - rss[0].start_kb as f64) * 1024.0 / steps as f64,
+        // From the maximum: the last sample may come after the bridge freed its samples.
+        bridge_growth_bytes_per_step: (rss[0].max_kb as f64 - rss[0].start_kb as f64) * 1024.0 / steps as f64,
         rss,
     };
     println!(
