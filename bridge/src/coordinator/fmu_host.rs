@@ -1,0 +1,195 @@
+//! The coordinator's FMU: instantiated and initialised from the run's setup through the mapping,
+//! read and stepped once per step, restored before every episode.
+
+use super::*;
+
+impl<'a> Hosted<'a> {
+    pub(super) fn start(
+        fmu: &'a Fmu,
+        m: &Mapping,
+        setup: &Setup,
+        run: &str,
+        episodes: bool,
+    ) -> Result<Self, BridgeError> {
+        let vr = |n: &str| fmu.vr(n).map_err(|e| BridgeError::Fmu(format!("mapping: {e}")));
+        let vrs = |ns: &[String]| ns.iter().map(|n| vr(n)).collect::<Result<Vec<_>, _>>();
+        let thrust = vrs(&m.thrust)?;
+        let mut reals = vrs(&m.measurement)?;
+        reals.extend(vrs(&m.truth)?);
+        reals.extend(vrs(&m.applied_thrust)?);
+        if let Some(d) = &m.disturbance {
+            reals.push(vr(d)?);
+        }
+        let valid = vrs(&m.valid)?;
+        let seed = match &m.seed {
+            Some(name) => Some((
+                vr(name)?,
+                i32::try_from(setup.seed).map_err(|_| {
+                    BridgeError::Config(format!(
+                        "seed {} does not fit the FMU's Integer seed `{name}` (at most {})",
+                        setup.seed,
+                        i32::MAX
+                    ))
+                })?,
+            )),
+            None => None,
+        };
+        // Every plant parameter, by name, from the scenario's effective parameters.
+        let mut reals_in: Vec<(u32, f64)> = Vec::new();
+        let mut bools_in: Vec<(u32, bool)> = Vec::new();
+        if let Some(prefix) = &m.parameter_prefix {
+            let v = serde_json::to_value(&setup.params).map_err(|e| BridgeError::Config(e.to_string()))?;
+            for (field, value) in v.as_object().into_iter().flatten() {
+                let r = vr(&format!("{prefix}{field}"))?;
+                match value {
+                    serde_json::Value::Bool(b) => bools_in.push((r, *b)),
+                    serde_json::Value::Number(n) => {
+                        let x = n
+                            .as_f64()
+                            .ok_or_else(|| BridgeError::Config(format!("parameter {field}")))?;
+                        reals_in.push((r, x));
+                    }
+                    other => {
+                        return Err(BridgeError::Config(format!(
+                            "plant parameter {field} = {other} has no FMI type"
+                        )));
+                    }
+                }
+            }
+        }
+        if !m.initial.is_empty() {
+            let s = setup.scenario.initial_state();
+            let x = &s.x;
+            let values = [
+                x[0], x[1], -x[2], x[6], x[7], x[8], x[3], x[4], x[5], x[9], x[10], x[11],
+            ];
+            for (name, v) in m.initial.iter().zip(values) {
+                reals_in.push((vr(name)?, v));
+            }
+        }
+        if let Some(name) = &m.disturbance_enabled {
+            bools_in.push((vr(name)?, setup.scenario.environment.roll_disturbance));
+        }
+        let mut inst = fmu
+            .instantiate(run)
+            .map_err(|e| BridgeError::Fmu(format!("instantiating: {e}")))?;
+        let stop = setup.steps as f64 * setup.period;
+        inst.initialize(0.0, Some(stop), |i| {
+            if let Some((r, s)) = seed {
+                i.set_integer(&[r], &[s])?;
+            }
+            for (r, v) in &reals_in {
+                i.set_real(&[*r], &[*v])?;
+            }
+            for (r, b) in &bools_in {
+                i.set_boolean(&[*r], &[*b])?;
+            }
+            Ok(())
+        })
+        .map_err(|e| BridgeError::Fmu(format!("initialising: {e}")))?;
+        let initial = if episodes {
+            Some(
+                inst.get_state()
+                    .map_err(|e| BridgeError::Fmu(format!("saving the initial state (episode mode): {e}")))?,
+            )
+        } else {
+            None
+        };
+        let n = reals.len();
+        Ok(Self {
+            inst,
+            thrust,
+            values: vec![0.0; n],
+            reals,
+            valid,
+            n_truth: m.truth.len(),
+            n_applied: m.applied_thrust.len(),
+            has_disturbance: m.disturbance.is_some(),
+            last_thrust: [0.0; 4],
+            initial,
+        })
+    }
+
+    /// Back to the state right after initialisation (fmi2SetFMUstate, not a new instance).
+    pub(super) fn restore(&mut self) -> Result<(), BridgeError> {
+        let Some(s) = &self.initial else {
+            return Err(BridgeError::Config("restore outside episode mode".into()));
+        };
+        self.inst
+            .set_state(s)
+            .map_err(|e| BridgeError::Fmu(format!("restoring the initial state: {e}")))?;
+        self.last_thrust = [0.0; 4];
+        Ok(())
+    }
+
+    pub(super) fn read(&mut self) -> Result<Outputs, BridgeError> {
+        self.inst
+            .get_real(&self.reals, &mut self.values)
+            .map_err(|e| BridgeError::Fmu(e.to_string()))?;
+        let valid = if self.valid.is_empty() {
+            vec![true; 4]
+        } else {
+            self.inst
+                .get_boolean(&self.valid)
+                .map_err(|e| BridgeError::Fmu(e.to_string()))?
+        };
+        let v = &self.values;
+        let three = |i: usize| [v[i], v[i + 1], v[i + 2]];
+        let measurement = Measurement {
+            attitude: valid[0].then(|| three(0)),
+            rates: valid[1].then(|| three(3)),
+            altitude: valid[2].then_some(v[6]),
+            position: valid[3].then(|| three(7)),
+        };
+        let mut at = 10;
+        let truth = if self.n_truth == 12 {
+            State {
+                x: StateVector::from_column_slice(&v[at..at + 12]),
+            }
+        } else {
+            State {
+                x: StateVector::repeat(f64::NAN),
+            }
+        };
+        at += self.n_truth;
+        let applied = if self.n_applied == 4 {
+            [v[at], v[at + 1], v[at + 2], v[at + 3]]
+        } else {
+            self.last_thrust
+        };
+        at += self.n_applied;
+        let disturbance = if self.has_disturbance { v[at] } else { 0.0 };
+        Ok(Outputs {
+            measurement,
+            truth,
+            applied,
+            disturbance,
+        })
+    }
+
+    /// Applies u_k and advances; `Ok(Some(reason))` when the FMU discarded the step.
+    pub(super) fn step(&mut self, thrust: [f64; 4], t: f64, h: f64) -> Result<Option<String>, BridgeError> {
+        let discard = |inst: &Instance<'_>, what: &str| {
+            inst.log_lines()
+                .last()
+                .cloned()
+                .unwrap_or_else(|| format!("{what} returned fmi2Discard"))
+        };
+        let s = self
+            .inst
+            .set_real(&self.thrust, &thrust)
+            .map_err(|e| BridgeError::Fmu(e.to_string()))?;
+        if s != fmu::sys::fmi2OK {
+            return Ok(Some(discard(&self.inst, "fmi2SetReal")));
+        }
+        self.last_thrust = thrust;
+        let s = self
+            .inst
+            .do_step(t, h)
+            .map_err(|e| BridgeError::Fmu(e.to_string()))?;
+        if s != fmu::sys::fmi2OK {
+            return Ok(Some(discard(&self.inst, "fmi2DoStep")));
+        }
+        Ok(None)
+    }
+}

@@ -1,0 +1,516 @@
+//! The coordinator: hosts an FMI 2.0 CS FMU, owns simulation time, and drives the estimator and the
+//! controller peers in lockstep.
+//!
+//! Topology (chosen by measurement, see `pida bench lockstep`): a chain. Per step k the coordinator
+//! publishes r_k (to the controller) and y_k (to the estimator); the estimator publishes x̂_k, which
+//! the controller and the coordinator both take; the controller publishes u_k. The sequential path is
+//! three one-way hops (y → x̂ → u), against four for a hub where the coordinator relays x̂.
+
+use std::collections::HashMap;
+use std::path::Path;
+use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, channel};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use fmu::host::{Fmu, Instance};
+use plant::{Measurement, State, StateVector};
+use sim::Sample;
+use zenoh::Session;
+use zenoh::Wait;
+use zenoh::qos::CongestionControl;
+use zenoh::sample::SampleKind;
+
+use crate::mapping::Mapping;
+use crate::protocol::{
+    ControlMsg, EpisodeOp, EpisodeReply, EpisodeRequest, EstimateMsg, Join, Keys, Kind, MeasurementMsg,
+    ReferenceMsg, Reject, Rejected, Role, Setup, TelemetryMsg, VERSION, Welcome, check_run_id, decode_in,
+    encode, new_nonce,
+};
+use crate::replies::{Accepted, accept};
+use crate::{BridgeError, zerr};
+
+mod episodes;
+mod fmu_host;
+mod joins;
+mod stepping;
+
+use episodes::serve_episodes;
+use joins::answer_join;
+
+/// Time-outs and identity of a run.
+#[derive(Debug, Clone)]
+pub struct CoordinatorOptions {
+    /// Run id: every key lies under `pida/<run>/`.
+    pub run: String,
+    /// Longest wait for any reply during the run.
+    pub timeout: Duration,
+    /// Longest wait for the peers to join before step 0.
+    pub startup_timeout: Duration,
+    /// Publish a telemetry record per step.
+    pub telemetry: bool,
+    /// Episode mode: after the start-up, run an episode per request on `pida/<run>/episode`
+    /// (FMU state restored, peers reset) until asked to finish; see `docs/protocol.md`.
+    pub episodes: bool,
+    /// Set by the owner (e.g. on Ctrl-C) to stop the run at the next step or within 50 ms of a wait:
+    /// [`BridgeError::Interrupted`], the FMU terminated as on every path.
+    pub cancel: Arc<std::sync::atomic::AtomicBool>,
+}
+
+impl CoordinatorOptions {
+    /// Run `run` with the default time-outs (5 s per reply, 30 s to start).
+    pub fn new(run: &str) -> Self {
+        Self {
+            run: run.to_owned(),
+            timeout: Duration::from_secs(5),
+            startup_timeout: Duration::from_secs(30),
+            telemetry: true,
+            episodes: false,
+            cancel: Arc::new(std::sync::atomic::AtomicBool::new(false)),
+        }
+    }
+}
+
+/// How a run that did not fail ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RunOutcome {
+    /// Every step ran.
+    Completed,
+    /// The FMU refused a step (fmi2Discard); what ran before is kept.
+    Stopped {
+        /// Time of the refused step, s.
+        t: f64,
+        /// What the FMU logged.
+        reason: String,
+    },
+}
+
+/// What a run did.
+#[derive(Debug, Clone)]
+pub struct Report {
+    /// The run id.
+    pub run: String,
+    /// Samples handed to the caller (steps 0..=N when completed).
+    pub samples: u64,
+    /// How it ended (in episode mode: how the last episode ended).
+    pub outcome: RunOutcome,
+    /// Episodes run (episode mode; 0 otherwise).
+    pub episodes: u64,
+    /// Messages refused, by reason.
+    pub rejected: Rejected,
+    /// The peers that took part: role and name.
+    pub peers: Vec<(Role, String)>,
+    /// Joins refused (second peer for a role, wrong version, malformed).
+    pub refused_joins: Vec<String>,
+    /// The hosted FMU's GUID.
+    pub guid: String,
+    /// Wall time of the stepping (after every peer was ready).
+    pub wall: Duration,
+}
+
+enum Event {
+    Estimate(Vec<u8>),
+    Control(Vec<u8>),
+    Alive(String, bool),
+    Joined(Role, String),
+    Matching,
+    Episode(zenoh::query::Query),
+}
+
+/// The FMU and the value references of the mapped signals.
+struct Hosted<'a> {
+    inst: Instance<'a>,
+    thrust: Vec<u32>,
+    /// measurement (10), then truth (12 or 0), applied (4 or 0), disturbance (1 or 0).
+    reals: Vec<u32>,
+    values: Vec<f64>,
+    valid: Vec<u32>,
+    n_truth: usize,
+    n_applied: usize,
+    has_disturbance: bool,
+    last_thrust: [f64; 4],
+    /// Episode mode: the state right after initialisation, restored before every episode.
+    initial: Option<fmu::host::FmuState>,
+}
+
+/// Reads of one step.
+struct Outputs {
+    measurement: Measurement,
+    truth: State,
+    applied: [f64; 4],
+    disturbance: f64,
+}
+
+/// Joins seen so far, shared with the join queryable's callback.
+#[derive(Default)]
+struct Joins {
+    by_role: HashMap<Role, String>,
+    refused: Vec<String>,
+}
+
+/// Runs one lockstep episode: `setup` on the FMU at `fmu_path` (mapped by `mapping`), peers found
+/// over `session`. Every sample (steps 0..=N) goes to `on_sample` as soon as it is complete, so a
+/// run that fails still leaves the caller what was recorded. The FMU is terminated and freed on
+/// every path.
+pub fn coordinate(
+    session: &Session,
+    fmu_path: &Path,
+    mapping: &Mapping,
+    setup: &Setup,
+    opts: &CoordinatorOptions,
+    on_sample: impl FnMut(&Sample),
+) -> Result<Report, BridgeError> {
+    coordinate_recorded(session, fmu_path, mapping, setup, opts, on_sample, |_, _, _| {})
+}
+
+/// As [`coordinate`], also handing every step message (sent, or received and accepted) to
+/// `on_message` as (k, key suffix `r` | `y` | `xhat` | `u`, bytes as on the wire): what
+/// [`crate::record`] writes.
+pub fn coordinate_recorded(
+    session: &Session,
+    fmu_path: &Path,
+    mapping: &Mapping,
+    setup: &Setup,
+    opts: &CoordinatorOptions,
+    mut on_sample: impl FnMut(&Sample),
+    mut on_message: impl FnMut(u64, &str, &[u8]),
+) -> Result<Report, BridgeError> {
+    check_run_id(&opts.run).map_err(BridgeError::Config)?;
+    setup.validate().map_err(BridgeError::Config)?;
+    mapping.check()?;
+    let fmu = Fmu::open(fmu_path).map_err(|e| BridgeError::Fmu(e.to_string()))?;
+    let guid = fmu.guid.clone();
+    let mut hosted = Hosted::start(&fmu, mapping, setup, &opts.run, opts.episodes)?;
+    let result = drive(session, &mut hosted, setup, opts, &mut on_sample, &mut on_message);
+    if let Some(s) = hosted.initial.take() {
+        let _ = hosted.inst.free_state(s);
+    }
+    // Terminate cleanly whatever happened; dropping the instance frees it.
+    let terminated = hosted.inst.terminate();
+    let mut report = result?;
+    terminated.map_err(|e| BridgeError::Fmu(format!("fmi2Terminate: {e}")))?;
+    report.guid = guid;
+    Ok(report)
+}
+
+/// What the coordinator holds while it steps: its publishers, the event channel and the
+/// bookkeeping of the peers.
+struct Link<'s> {
+    run: String,
+    /// This session's nonce: handed out in every welcome, carried by every message of the run.
+    nonce: String,
+    keys: Keys,
+    pub_r: zenoh::pubsub::Publisher<'s>,
+    pub_y: zenoh::pubsub::Publisher<'s>,
+    pub_tel: zenoh::pubsub::Publisher<'s>,
+    rx: Receiver<Event>,
+    /// Someone subscribes to the telemetry.
+    observed: Arc<std::sync::atomic::AtomicBool>,
+    names: HashMap<Role, String>,
+    rejected: Rejected,
+    timeout: Duration,
+    startup_timeout: Duration,
+    telemetry: bool,
+    cancel: Arc<std::sync::atomic::AtomicBool>,
+}
+
+const REQUIRED: [Role; 2] = [Role::Estimator, Role::Controller];
+
+/// The longest a coordinator wait goes without looking at its cancel flag.
+const POLL: Duration = Duration::from_millis(50);
+
+fn status_of(outcome: &RunOutcome) -> String {
+    match outcome {
+        RunOutcome::Completed => "completed".to_owned(),
+        RunOutcome::Stopped { t, reason } => format!("stopped at t = {t} s: {reason}"),
+    }
+}
+
+fn drive(
+    session: &Session,
+    hosted: &mut Hosted<'_>,
+    setup: &Setup,
+    opts: &CoordinatorOptions,
+    on_sample: &mut impl FnMut(&Sample),
+    on_message: &mut impl FnMut(u64, &str, &[u8]),
+) -> Result<Report, BridgeError> {
+    let run = opts.run.as_str();
+    let nonce = new_nonce();
+    let nonce = nonce.as_str();
+    let keys = Keys::new(run);
+    let (tx, rx): (Sender<Event>, Receiver<Event>) = channel();
+
+    // Subscribers first, so the peers' outputs are matched as soon as they declare them.
+    let t = tx.clone();
+    let _sub_x = session
+        .declare_subscriber(&keys.estimate)
+        .callback(move |s| {
+            let _ = t.send(Event::Estimate(s.payload().to_bytes().into_owned()));
+        })
+        .wait()
+        .map_err(zerr("subscribing to x̂"))?;
+    let t = tx.clone();
+    let _sub_u = session
+        .declare_subscriber(&keys.control)
+        .callback(move |s| {
+            let _ = t.send(Event::Control(s.payload().to_bytes().into_owned()));
+        })
+        .wait()
+        .map_err(zerr("subscribing to u"))?;
+    let t = tx.clone();
+    let _alive = session
+        .liveliness()
+        .declare_subscriber(&keys.alive_all)
+        .history(true)
+        .callback(move |s| {
+            let role = s.key_expr().as_str().rsplit('/').next().unwrap_or("").to_owned();
+            let _ = t.send(Event::Alive(role, s.kind() == SampleKind::Put));
+        })
+        .wait()
+        .map_err(zerr("watching liveliness"))?;
+    let block = |key: &str| {
+        session
+            .declare_publisher(key.to_owned())
+            .congestion_control(CongestionControl::Block)
+            .wait()
+            .map_err(zerr("declaring a publisher"))
+    };
+    let mut link = Link {
+        run: run.to_owned(),
+        nonce: nonce.to_owned(),
+        keys: keys.clone(),
+        pub_r: block(&keys.reference)?,
+        pub_y: block(&keys.measurement)?,
+        pub_tel: block(&keys.telemetry)?,
+        rx,
+        observed: Arc::new(std::sync::atomic::AtomicBool::new(false)),
+        names: HashMap::new(),
+        rejected: Rejected::default(),
+        timeout: opts.timeout,
+        startup_timeout: opts.startup_timeout,
+        telemetry: opts.telemetry,
+        cancel: opts.cancel.clone(),
+    };
+    let mut listeners = Vec::new();
+    for p in [&link.pub_r, &link.pub_y] {
+        let t = tx.clone();
+        listeners.push(
+            p.matching_listener()
+                .callback(move |_| {
+                    let _ = t.send(Event::Matching);
+                })
+                .wait()
+                .map_err(zerr("matching listener"))?,
+        );
+    }
+    // Telemetry is encoded only while someone listens: at 1 kHz the encoding is a fifth of a step.
+    let o = link.observed.clone();
+    let _tel_listener = link
+        .pub_tel
+        .matching_listener()
+        .callback(move |m| o.store(m.matching(), std::sync::atomic::Ordering::Release))
+        .wait()
+        .map_err(zerr("telemetry matching listener"))?;
+    let _episodes = if opts.episodes {
+        let t = tx.clone();
+        Some(
+            session
+                .declare_queryable(&keys.episode)
+                .callback(move |q| {
+                    let _ = t.send(Event::Episode(q));
+                })
+                .wait()
+                .map_err(zerr("declaring the episode queryable"))?,
+        )
+    } else {
+        None
+    };
+    let _token = session
+        .liveliness()
+        .declare_token(keys.alive(Role::Bridge))
+        .wait()
+        .map_err(zerr("declaring the bridge's liveliness token"))?;
+    let joins = Arc::new(Mutex::new(Joins::default()));
+    let (j2, s2, r2, t2, n2) = (
+        joins.clone(),
+        setup.clone(),
+        run.to_owned(),
+        tx.clone(),
+        nonce.to_owned(),
+    );
+    let _queryable = session
+        .declare_queryable(&keys.join)
+        .callback(move |q| {
+            let bytes = q.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+            match answer_join(&bytes, &r2, &n2, &j2, &s2) {
+                Ok((w, role, name)) => {
+                    let body = encode(&w).unwrap_or_default();
+                    let _ = q.reply(q.key_expr().clone(), body).wait();
+                    let _ = t2.send(Event::Joined(role, name));
+                }
+                Err(why) => {
+                    if let Ok(mut g) = j2.lock() {
+                        g.refused.push(why.clone());
+                    }
+                    let _ = q.reply_err(why).wait();
+                }
+            }
+        })
+        .wait()
+        .map_err(zerr("declaring the join queryable"))?;
+    drop(tx);
+
+    // Wait for both peers: joined, alive, and matched by our publishers.
+    let mut alive: HashMap<String, bool> = HashMap::new();
+    let mut pending: Vec<zenoh::query::Query> = Vec::new();
+    let deadline = Instant::now() + opts.startup_timeout;
+    let matched =
+        |p: &zenoh::pubsub::Publisher<'_>| p.matching_status().wait().map(|m| m.matching()).unwrap_or(false);
+    loop {
+        link.check_cancel(0, 0.0)?;
+        let ready = REQUIRED
+            .iter()
+            .all(|r| link.names.contains_key(r) && alive.get(r.name()).copied().unwrap_or(false));
+        if ready && matched(&link.pub_r) && matched(&link.pub_y) {
+            break;
+        }
+        let left = deadline.saturating_duration_since(Instant::now());
+        match link.rx.recv_timeout(left.min(Duration::from_millis(50))) {
+            Ok(Event::Joined(role, name)) => {
+                link.names.insert(role, name);
+            }
+            Ok(Event::Alive(role, up)) => {
+                alive.insert(role, up);
+            }
+            Ok(Event::Episode(q)) => pending.push(q),
+            Ok(_) => {}
+            Err(RecvTimeoutError::Timeout) if left.is_zero() => {
+                let missing: Vec<String> = REQUIRED
+                    .iter()
+                    .filter(|r| {
+                        !(link.names.contains_key(r) && alive.get(r.name()).copied().unwrap_or(false))
+                    })
+                    .map(|r| r.name().to_owned())
+                    .collect();
+                let unmatched: Vec<&str> = [(&link.pub_r, &keys.reference), (&link.pub_y, &keys.measurement)]
+                    .into_iter()
+                    .filter(|(p, _)| !matched(p))
+                    .map(|(_, k)| k.as_str())
+                    .collect();
+                let what = if missing.is_empty() {
+                    format!(
+                        "the peers joined, but nobody subscribed to {}",
+                        unmatched.join(" and ")
+                    )
+                } else {
+                    format!("no {} ready (joined and alive)", missing.join(" and no "))
+                };
+                return Err(BridgeError::Startup(format!(
+                    "run `{run}`: {what} within {:?}{}",
+                    opts.startup_timeout,
+                    crate::net::refusals_since_start()
+                )));
+            }
+            Err(RecvTimeoutError::Timeout) => {}
+            Err(RecvTimeoutError::Disconnected) => {
+                return Err(BridgeError::Zenoh("the session's callbacks went away".into()));
+            }
+        }
+    }
+    link.probe(deadline, &mut pending)?;
+
+    let started = Instant::now();
+    let (samples, outcome, episodes, last_h) = if opts.episodes {
+        serve_episodes(&mut link, hosted, setup, opts, pending, on_sample, on_message)?
+    } else {
+        let (samples, outcome) = link.steps(hosted, setup, None, on_sample, on_message)?;
+        (samples, outcome, 0, setup.period)
+    };
+    let wall = started.elapsed();
+    let status = if opts.episodes {
+        format!("finished after {episodes} episodes")
+    } else {
+        status_of(&outcome)
+    };
+    let end_k = samples.saturating_sub(1);
+    let end_t = if opts.episodes { 0.0 } else { end_k as f64 * last_h };
+    publish(
+        &link.pub_r,
+        &ReferenceMsg::bare(run, nonce, Kind::End, end_k, end_t),
+    )?;
+    publish(
+        &link.pub_y,
+        &MeasurementMsg::bare(run, nonce, Kind::End, end_k, end_t),
+    )?;
+    let _ = link.telemetry_end(end_k, end_t, status, None);
+    // Leave last: wait (briefly) for the peers to drop their tokens, so none of them sees the
+    // coordinator vanish before it has read `end`.
+    let mut gone: Vec<Role> = Vec::new();
+    let until = Instant::now() + opts.timeout.min(Duration::from_secs(2));
+    while gone.len() < REQUIRED.len() {
+        let left = until.saturating_duration_since(Instant::now());
+        match link.rx.recv_timeout(left) {
+            Ok(Event::Alive(role, false)) => {
+                if let Some(r) = REQUIRED.iter().find(|r| r.name() == role) {
+                    if !gone.contains(r) {
+                        gone.push(*r);
+                    }
+                }
+            }
+            Ok(Event::Estimate(b)) => {
+                if let Err(r) = accept::<EstimateMsg>(&b, run, nonce, u64::MAX, true) {
+                    link.rejected.count(&r);
+                }
+            }
+            Ok(Event::Control(b)) => {
+                if let Err(r) = accept::<ControlMsg>(&b, run, nonce, u64::MAX, true) {
+                    link.rejected.count(&r);
+                }
+            }
+            Ok(_) => {}
+            Err(_) => break,
+        }
+    }
+    // Late duplicates that arrived after the last step are refusals too.
+    while let Ok(ev) = link.rx.try_recv() {
+        let r = match ev {
+            Event::Estimate(b) => accept::<EstimateMsg>(&b, run, nonce, u64::MAX, true).err(),
+            Event::Control(b) => accept::<ControlMsg>(&b, run, nonce, u64::MAX, true).err(),
+            _ => None,
+        };
+        if let Some(r) = r {
+            link.rejected.count(&r);
+        }
+    }
+    let refused_joins = joins.lock().map(|g| g.refused.clone()).unwrap_or_default();
+    let mut peers: Vec<(Role, String)> = link.names.into_iter().collect();
+    peers.sort_by_key(|(r, _)| r.name());
+    Ok(Report {
+        run: run.to_owned(),
+        samples,
+        outcome,
+        episodes,
+        rejected: link.rejected,
+        peers,
+        refused_joins,
+        guid: String::new(),
+        wall,
+    })
+}
+
+fn encode_msg<T: serde::Serialize>(msg: &T) -> Result<Vec<u8>, BridgeError> {
+    encode(msg).map_err(|e| BridgeError::Encode(e.to_string()))
+}
+
+fn put(p: &zenoh::pubsub::Publisher<'_>, bytes: Vec<u8>) -> Result<(), BridgeError> {
+    p.put(bytes).wait().map_err(zerr("publishing"))
+}
+
+fn publish<T: serde::Serialize>(p: &zenoh::pubsub::Publisher<'_>, msg: &T) -> Result<(), BridgeError> {
+    put(p, encode_msg(msg)?)
+}
+
+fn arr12(s: &State) -> [f64; 12] {
+    let mut a = [0.0; 12];
+    a.copy_from_slice(s.x.as_slice());
+    a
+}

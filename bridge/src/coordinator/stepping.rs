@@ -1,0 +1,315 @@
+//! The run's phases once the peers are there: the probe through the chain, a reset's acknowledgement,
+//! and the steps 0..=N of one episode (the only one outside episode mode).
+
+use super::*;
+
+impl Link<'_> {
+    /// An error if the owner asked the run to stop, at step `k`.
+    pub(super) fn check_cancel(&self, k: u64, t: f64) -> Result<(), BridgeError> {
+        if self.cancel.load(std::sync::atomic::Ordering::Acquire) {
+            Err(BridgeError::Interrupted { k, t })
+        } else {
+            Ok(())
+        }
+    }
+
+    /// Probes the chain until one probe comes back through the controller: matching status says our
+    /// own publishers are matched, but not that the estimator already knows the controller.
+    pub(super) fn probe(
+        &mut self,
+        deadline: Instant,
+        pending: &mut Vec<zenoh::query::Query>,
+    ) -> Result<(), BridgeError> {
+        let run = self.run.clone();
+        let mut n = 0u64;
+        loop {
+            if Instant::now() > deadline {
+                return Err(BridgeError::Startup(format!(
+                    "run `{run}`: both peers joined, but no probe came back through estimator and controller \
+                     within {:?}: the estimator's x̂ never reached the controller. Peers talk to each other \
+                     directly: each needs a listen endpoint the others can reach (--listen){}",
+                    self.startup_timeout,
+                    crate::net::refusals_since_start()
+                )));
+            }
+            self.check_cancel(0, 0.0)?;
+            n += 1;
+            publish(
+                &self.pub_y,
+                &MeasurementMsg::bare(&run, &self.nonce, Kind::Probe, n, 0.0),
+            )?;
+            let until = Instant::now() + Duration::from_millis(100);
+            while let Some(left) = until.checked_duration_since(Instant::now()) {
+                match self.rx.recv_timeout(left) {
+                    Ok(Event::Control(b)) => {
+                        if let Ok(m) = decode_in::<ControlMsg>(&b, &run, &self.nonce) {
+                            if m.kind == Kind::Probe && m.k == n {
+                                return Ok(());
+                            }
+                        }
+                    }
+                    Ok(Event::Alive(role, false)) if REQUIRED.iter().any(|r| r.name() == role) => {
+                        return Err(BridgeError::Startup(format!("the {role} left before step 0")));
+                    }
+                    Ok(Event::Episode(q)) => pending.push(q),
+                    Ok(_) => {}
+                    Err(_) => break,
+                }
+            }
+        }
+    }
+
+    /// Waits for the controller's acknowledgement of a reset.
+    pub(super) fn reset_ack(
+        &mut self,
+        deadline: Instant,
+        pending: &mut Vec<zenoh::query::Query>,
+    ) -> Result<(), BridgeError> {
+        let run = self.run.clone();
+        loop {
+            self.check_cancel(0, 0.0)?;
+            let left = deadline.saturating_duration_since(Instant::now());
+            match self.rx.recv_timeout(left.min(POLL)) {
+                Err(RecvTimeoutError::Timeout) if !left.is_zero() => {}
+                Ok(Event::Control(b)) => match decode_in::<ControlMsg>(&b, &run, &self.nonce) {
+                    Ok(m) if m.kind == Kind::Reset => return Ok(()),
+                    Ok(m) if m.kind == Kind::Probe => {}
+                    Ok(m) => self.rejected.count(&Reject::Stale {
+                        got: m.k,
+                        expected: 0,
+                    }),
+                    Err(r) => self.rejected.count(&r),
+                },
+                Ok(Event::Alive(role, false)) if REQUIRED.iter().any(|r| r.name() == role) => {
+                    return Err(BridgeError::Startup(format!("the {role} left at a reset")));
+                }
+                Ok(Event::Episode(q)) => pending.push(q),
+                Ok(_) => {}
+                Err(_) => {
+                    return Err(BridgeError::Aborted {
+                        role: Role::Controller,
+                        name: self.names.get(&Role::Controller).cloned().unwrap_or_default(),
+                        k: 0,
+                        t: 0.0,
+                        why: format!(
+                            "no acknowledgement of the reset within {:?} (a controller for episode mode answers                              `reset` on r with `reset` on u)",
+                            self.timeout
+                        ),
+                    });
+                }
+            }
+        }
+    }
+
+    /// Steps 0..=N of one episode (the only one outside episode mode).
+    pub(super) fn steps(
+        &mut self,
+        hosted: &mut Hosted<'_>,
+        setup: &Setup,
+        episode: Option<u64>,
+        on_sample: &mut impl FnMut(&Sample),
+        on_message: &mut impl FnMut(u64, &str, &[u8]),
+    ) -> Result<(u64, RunOutcome), BridgeError> {
+        let (run, nonce) = (self.run.clone(), self.nonce.clone());
+        let (run, nonce) = (run.as_str(), nonce.as_str());
+        let h = setup.period;
+        let n_steps = setup.steps;
+        let mut samples = 0u64;
+        for k in 0..=n_steps {
+            let t = k as f64 * h;
+            self.check_cancel(k, t)?;
+            let out = hosted.read()?;
+            let setpoint = setup.scenario.reference.setpoint(t, &setup.scenario.initial);
+            let r_bytes = encode_msg(&ReferenceMsg {
+                v: VERSION,
+                run: run.to_owned(),
+                nonce: nonce.to_owned(),
+                kind: Kind::Step,
+                k,
+                t,
+                setpoint: Some(setpoint),
+            })?;
+            let y_bytes = encode_msg(&MeasurementMsg {
+                v: VERSION,
+                run: run.to_owned(),
+                nonce: nonce.to_owned(),
+                kind: Kind::Step,
+                k,
+                t,
+                measurement: Some(out.measurement),
+                applied_thrust: Some(out.applied),
+            })?;
+            on_message(k, "r", &r_bytes);
+            on_message(k, "y", &y_bytes);
+            put(&self.pub_r, r_bytes)?;
+            put(&self.pub_y, y_bytes)?;
+            let mut estimate: Option<[f64; 12]> = None;
+            let mut control: Option<ControlMsg> = None;
+            let deadline = Instant::now() + self.timeout;
+            while estimate.is_none() || control.is_none() {
+                let left = deadline.saturating_duration_since(Instant::now());
+                let ev = match self.rx.recv_timeout(left.min(POLL)) {
+                    Ok(ev) => ev,
+                    Err(RecvTimeoutError::Timeout) if !left.is_zero() => {
+                        self.check_cancel(k, t)?;
+                        continue;
+                    }
+                    Err(_) => {
+                        let (role, what) = if estimate.is_none() {
+                            (Role::Estimator, "x̂")
+                        } else {
+                            (Role::Controller, "u")
+                        };
+                        return Err(BridgeError::Aborted {
+                            role,
+                            name: self.names.get(&role).cloned().unwrap_or_default(),
+                            k,
+                            t,
+                            why: format!("no {what} within {:?}", self.timeout),
+                        });
+                    }
+                };
+                match ev {
+                    Event::Estimate(b) => {
+                        match accept::<EstimateMsg>(&b, run, nonce, k, estimate.is_some()) {
+                            Ok(Accepted::Step(m)) => {
+                                on_message(k, "xhat", &b);
+                                estimate = m.estimate;
+                            }
+                            Ok(Accepted::Ignored) => {}
+                            Ok(Accepted::Failed(why)) => return Err(self.failed(Role::Estimator, k, t, why)),
+                            Err(r) => self.rejected.count(&r),
+                        }
+                    }
+                    Event::Control(b) => match accept::<ControlMsg>(&b, run, nonce, k, control.is_some()) {
+                        Ok(Accepted::Step(m)) => {
+                            on_message(k, "u", &b);
+                            control = Some(m);
+                        }
+                        Ok(Accepted::Ignored) => {}
+                        Ok(Accepted::Failed(why)) => return Err(self.failed(Role::Controller, k, t, why)),
+                        Err(r) => self.rejected.count(&r),
+                    },
+                    Event::Alive(role, false) => {
+                        if let Some(r) = self.watched(&role, episode.is_some()) {
+                            return Err(BridgeError::Aborted {
+                                role: r,
+                                name: self.names.get(&r).cloned().unwrap_or_default(),
+                                k,
+                                t,
+                                why: "its liveliness token went away (the peer died or disconnected)".into(),
+                            });
+                        }
+                    }
+                    Event::Episode(q) => {
+                        let _ = q
+                            .reply_err(format!("episode running (step {k}): ask again when it ends"))
+                            .wait();
+                    }
+                    Event::Joined(..) | Event::Alive(..) | Event::Matching => {}
+                }
+            }
+            let (Some(estimate), Some(control)) = (estimate, control) else {
+                unreachable!("the loop above exits only with both")
+            };
+            let thrust = control.thrust.unwrap_or(out.applied);
+            let saturated = control.command.map(|c| c.saturated);
+            let sample = Sample {
+                k,
+                t,
+                setpoint,
+                truth: out.truth,
+                measurement: out.measurement,
+                estimate: State {
+                    x: StateVector::from_column_slice(&estimate),
+                },
+                command: control.command,
+                thrust,
+                disturbance: out.disturbance,
+            };
+            on_sample(&sample);
+            samples += 1;
+            // In episode mode always: the tuner scores from it, and must not miss the first records.
+            if self.telemetry
+                && (episode.is_some() || self.observed.load(std::sync::atomic::Ordering::Acquire))
+            {
+                publish(
+                    &self.pub_tel,
+                    &TelemetryMsg {
+                        v: VERSION,
+                        run: run.to_owned(),
+                        nonce: nonce.to_owned(),
+                        kind: Kind::Step,
+                        k,
+                        t,
+                        truth: Some(arr12(&out.truth)),
+                        setpoint: Some(setpoint),
+                        estimate: Some(estimate),
+                        thrust: Some(thrust),
+                        disturbance: Some(out.disturbance),
+                        status: None,
+                        saturated,
+                        episode,
+                    },
+                )?;
+            }
+            if k == n_steps {
+                break;
+            }
+            if let Some(reason) = hosted.step(thrust, t, h)? {
+                return Ok((samples, RunOutcome::Stopped { t, reason }));
+            }
+        }
+        Ok((samples, RunOutcome::Completed))
+    }
+
+    /// The abort when the peer of `role` says (or shows) it cannot answer step k.
+    pub(super) fn failed(&self, role: Role, k: u64, t: f64, why: String) -> BridgeError {
+        BridgeError::Aborted {
+            role,
+            name: self.names.get(&role).cloned().unwrap_or_default(),
+            k,
+            t,
+            why,
+        }
+    }
+
+    /// The role whose departure aborts the run: the estimator and controller always, the tuner in
+    /// episode mode.
+    pub(super) fn watched(&self, role: &str, episodes: bool) -> Option<Role> {
+        REQUIRED
+            .iter()
+            .copied()
+            .chain(episodes.then_some(Role::Tuner))
+            .find(|r| r.name() == role)
+    }
+
+    /// The telemetry record that closes an episode (or the run).
+    pub(super) fn telemetry_end(
+        &self,
+        k: u64,
+        t: f64,
+        status: String,
+        episode: Option<u64>,
+    ) -> Result<(), BridgeError> {
+        publish(
+            &self.pub_tel,
+            &TelemetryMsg {
+                v: VERSION,
+                run: self.run.clone(),
+                nonce: self.nonce.clone(),
+                kind: Kind::End,
+                k,
+                t,
+                truth: None,
+                setpoint: None,
+                estimate: None,
+                thrust: None,
+                disturbance: None,
+                status: Some(status),
+                saturated: None,
+                episode,
+            },
+        )
+    }
+}

@@ -1,0 +1,165 @@
+//! The controller's side of a step: r_k and x̂_k in (either order), u_k out (or the reason it cannot
+//! be sent); parameter queries; resets acknowledged.
+
+use super::*;
+
+impl<F: ControllerFactory> ControllerCore<F> {
+    /// A `pida/<run>/params` query: describe, or set (kept for the next reset).
+    pub(super) fn on_params(&mut self, bytes: &[u8]) -> Result<Vec<u8>, String> {
+        let req: ParamsRequest =
+            decode_in(bytes, &self.base.run, &self.base.nonce).map_err(|e| format!("refused: {e}"))?;
+        if req.op == ParamsOp::Set {
+            self.factory.set_parameters(&req.values)?;
+        }
+        let reply = ParamsReply {
+            v: VERSION,
+            run: self.base.run.clone(),
+            params: self.factory.parameters(),
+        };
+        encode(&reply).map_err(|e| format!("encoding: {e}"))
+    }
+
+    pub(super) fn on_reference(&mut self, bytes: &[u8]) {
+        let m: ReferenceMsg = match decode_in(bytes, &self.base.run, &self.base.nonce) {
+            Ok(m) => m,
+            Err(r) => return self.base.rejected.count(&r),
+        };
+        match m.kind {
+            Kind::Probe => {}
+            Kind::End => {
+                let _ = self.base.tx.send(PeerEvent::End);
+            }
+            Kind::Reset => match self.factory.build(&self.base.setup) {
+                Ok(c) => {
+                    self.component = c;
+                    self.reference = None;
+                    self.estimate = None;
+                    self.base.reset();
+                    // The acknowledgement: x̂ comes from another peer, so the probe through the
+                    // chain cannot tell whether this reset on `r` was taken.
+                    send(
+                        &self.base.out,
+                        &ControlMsg::bare(&self.base.run, &self.base.nonce, Kind::Reset, 0, 0.0),
+                        &self.base.tx,
+                    );
+                }
+                Err(e) => {
+                    let _ = self
+                        .base
+                        .tx
+                        .send(PeerEvent::Failed(format!("rebuilding the controller: {e}")));
+                }
+            },
+            Kind::Step => {
+                if m.k != self.base.expected || self.reference.is_some() {
+                    return self.base.rejected.count(&Reject::Stale {
+                        got: m.k,
+                        expected: self.base.expected,
+                    });
+                }
+                let Some(sp) = m.setpoint else {
+                    return self
+                        .base
+                        .rejected
+                        .count(&Reject::Malformed(format!("step {} without its setpoint", m.k)));
+                };
+                self.reference = Some((m.t, sp));
+                self.fire();
+            }
+        }
+    }
+
+    pub(super) fn on_estimate(&mut self, bytes: &[u8]) {
+        let m: EstimateMsg = match decode_in(bytes, &self.base.run, &self.base.nonce) {
+            Ok(m) => m,
+            Err(r) => return self.base.rejected.count(&r),
+        };
+        match m.kind {
+            Kind::Probe => {
+                self.base.alive();
+                send(
+                    &self.base.out,
+                    &ControlMsg::bare(&self.base.run, &self.base.nonce, Kind::Probe, m.k, m.t),
+                    &self.base.tx,
+                )
+            }
+            Kind::End | Kind::Reset => {}
+            Kind::Step => {
+                if m.k != self.base.expected || self.estimate.is_some() {
+                    return self.base.rejected.count(&Reject::Stale {
+                        got: m.k,
+                        expected: self.base.expected,
+                    });
+                }
+                let Some(x) = m.estimate else {
+                    return self
+                        .base
+                        .rejected
+                        .count(&Reject::Malformed(format!("step {} without its estimate", m.k)));
+                };
+                self.estimate = Some(x);
+                self.fire();
+            }
+        }
+    }
+
+    /// Steps once both inputs of the awaited step are in (they arrive in either order).
+    pub(super) fn fire(&mut self) {
+        let (Some((t, sp)), Some(x)) = (self.reference, self.estimate) else {
+            return;
+        };
+        let k = self.base.expected;
+        let state = State {
+            x: StateVector::from_column_slice(&x),
+        };
+        let comp = &mut self.component;
+        let started = Instant::now();
+        let result = catch_unwind(AssertUnwindSafe(|| comp.control(k, t, &sp, &state)));
+        self.base.busy += started.elapsed();
+        match result {
+            Ok(d) => {
+                let record_bad = d.command.as_ref().and_then(|c| {
+                    crate::protocol::first_non_finite(&c.wrench).or_else(|| {
+                        crate::protocol::first_non_finite(&c.attitude_ref).map(|(i, v)| (i + 4, v))
+                    })
+                });
+                let bad = crate::protocol::first_non_finite(&d.thrust)
+                    .map(|(i, v)| format!("non-finite value in u_{k} (thrust {i} = {v})"))
+                    .or_else(|| {
+                        record_bad.map(|(i, v)| {
+                            format!("non-finite value in the command record of step {k} (element {i} = {v})")
+                        })
+                    });
+                if let Some(why) = bad {
+                    // JSON has no NaN: say so to the coordinator instead of sending a null.
+                    let mut msg = ControlMsg::bare(&self.base.run, &self.base.nonce, Kind::Step, k, t);
+                    msg.error = Some(why.clone());
+                    send(&self.base.out, &msg, &self.base.tx);
+                    let _ = self.base.tx.send(PeerEvent::Failed(why));
+                    return;
+                }
+                let msg = ControlMsg {
+                    v: VERSION,
+                    run: self.base.run.clone(),
+                    nonce: self.base.nonce.clone(),
+                    kind: Kind::Step,
+                    k,
+                    t,
+                    thrust: Some(d.thrust),
+                    command: d.command,
+                    error: None,
+                };
+                send(&self.base.out, &msg, &self.base.tx);
+                self.reference = None;
+                self.estimate = None;
+                self.base.advance();
+            }
+            Err(_) => {
+                let _ = self
+                    .base
+                    .tx
+                    .send(PeerEvent::Failed(format!("the controller panicked at step {k}")));
+            }
+        }
+    }
+}

@@ -1,0 +1,90 @@
+//! The estimator's side of a step: y_k in, x̂_k out (or the reason it cannot be sent), resets and
+//! probes passed on.
+
+use super::*;
+
+impl<E: EstimatorComponent> EstimatorCore<E> {
+    pub(super) fn on_measurement(&mut self, bytes: &[u8]) {
+        let m: MeasurementMsg = match decode_in(bytes, &self.base.run, &self.base.nonce) {
+            Ok(m) => m,
+            Err(r) => return self.base.rejected.count(&r),
+        };
+        let reply = |k: u64, t: f64, estimate: Option<[f64; 12]>| EstimateMsg {
+            v: VERSION,
+            run: self.base.run.clone(),
+            nonce: self.base.nonce.clone(),
+            kind: if estimate.is_some() {
+                Kind::Step
+            } else {
+                Kind::Probe
+            },
+            k,
+            t,
+            estimate,
+            error: None,
+        };
+        match m.kind {
+            Kind::Probe => {
+                self.base.alive();
+                send(&self.base.out, &reply(m.k, m.t, None), &self.base.tx)
+            }
+            Kind::End => {
+                let _ = self.base.tx.send(PeerEvent::End);
+            }
+            Kind::Reset => match (self.make)(&self.base.setup) {
+                Ok(c) => {
+                    self.component = c;
+                    self.base.reset();
+                }
+                Err(e) => {
+                    let _ = self
+                        .base
+                        .tx
+                        .send(PeerEvent::Failed(format!("rebuilding the estimator: {e}")));
+                }
+            },
+            Kind::Step => {
+                if m.k != self.base.expected {
+                    return self.base.rejected.count(&Reject::Stale {
+                        got: m.k,
+                        expected: self.base.expected,
+                    });
+                }
+                let (Some(y), Some(u)) = (m.measurement, m.applied_thrust) else {
+                    return self.base.rejected.count(&Reject::Malformed(format!(
+                        "step {} without y or applied thrust",
+                        m.k
+                    )));
+                };
+                let comp = &mut self.component;
+                let started = Instant::now();
+                let result = catch_unwind(AssertUnwindSafe(|| comp.estimate(m.k, &y, &u)));
+                self.base.busy += started.elapsed();
+                match result {
+                    Ok(x) => {
+                        let mut a = [0.0; 12];
+                        a.copy_from_slice(x.x.as_slice());
+                        if let Some((i, v)) = crate::protocol::first_non_finite(&a) {
+                            // JSON has no NaN: say so to the coordinator instead of sending a null.
+                            let why = format!("non-finite value in x̂_{} (element {i} = {v})", m.k);
+                            let mut msg = reply(m.k, m.t, None);
+                            msg.kind = Kind::Step;
+                            msg.error = Some(why.clone());
+                            send(&self.base.out, &msg, &self.base.tx);
+                            let _ = self.base.tx.send(PeerEvent::Failed(why));
+                            return;
+                        }
+                        send(&self.base.out, &reply(m.k, m.t, Some(a)), &self.base.tx);
+                        self.base.advance();
+                    }
+                    Err(_) => {
+                        let _ = self.base.tx.send(PeerEvent::Failed(format!(
+                            "the estimator panicked at step {}",
+                            m.k
+                        )));
+                    }
+                }
+            }
+        }
+    }
+}
