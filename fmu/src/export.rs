@@ -26,16 +26,6 @@ fn to_c(s: Status) -> fmi2Status {
     }
 }
 
-fn from_c(s: fmi2Status) -> Status {
-    match s {
-        fmi2OK => Status::Ok,
-        fmi2Warning => Status::Warning,
-        fmi2Discard => Status::Discard,
-        fmi2Fatal => Status::Fatal,
-        _ => Status::Error,
-    }
-}
-
 fn panic_text(p: &(dyn std::any::Any + Send)) -> String {
     p.downcast_ref::<&str>()
         .map(|s| (*s).to_owned())
@@ -690,9 +680,4 @@ pub unsafe extern "C" fn fmi2GetStringStatus(
             status_phase_ok(inst, "fmi2GetStringStatus").map_or_else(|s| s, |()| Status::Discard)
         })
     }
-}
-
-/// Maps a C status for the host side.
-pub fn status_from_c(s: fmi2Status) -> Status {
-    from_c(s)
 }

@@ -8,8 +8,8 @@ use super::*;
 /// episodes, the last outcome, episodes run, h).
 #[allow(clippy::too_many_arguments)]
 pub(super) fn serve_episodes(
-    link: &mut Link<'_>,
-    hosted: &mut Hosted<'_>,
+    link: &mut Lockstep<'_>,
+    hosted: &mut FmuHost<'_>,
     setup: &Setup,
     opts: &CoordinatorOptions,
     mut pending: Vec<zenoh::query::Query>,

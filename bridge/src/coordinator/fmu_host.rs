@@ -3,7 +3,7 @@
 
 use super::*;
 
-impl<'a> Hosted<'a> {
+impl<'a> FmuHost<'a> {
     pub(super) fn start(
         fmu: &'a Fmu,
         m: &Mapping,

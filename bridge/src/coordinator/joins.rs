@@ -2,7 +2,7 @@
 
 use super::*;
 
-pub(super) fn answer_join(
+fn answer_join(
     bytes: &[u8],
     run: &str,
     nonce: &str,
@@ -48,4 +48,34 @@ pub(super) fn answer_join(
         j.role,
         j.name,
     ))
+}
+
+/// What the join queryable's callback owns: the run it answers for and where it reports a join.
+pub(super) struct JoinDesk {
+    pub(super) joins: Arc<Mutex<Joins>>,
+    pub(super) setup: Setup,
+    pub(super) run: String,
+    pub(super) nonce: String,
+    /// The coordinator's event channel: an accepted join is reported as [`Event::Joined`].
+    pub(super) events: Sender<Event>,
+}
+
+impl JoinDesk {
+    /// Answers one join query: the welcome, or an error reply saying why (also kept for the report).
+    pub(super) fn answer(&self, q: &zenoh::query::Query) {
+        let bytes = q.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+        match answer_join(&bytes, &self.run, &self.nonce, &self.joins, &self.setup) {
+            Ok((w, role, name)) => {
+                let body = encode(&w).unwrap_or_default();
+                let _ = q.reply(q.key_expr().clone(), body).wait();
+                let _ = self.events.send(Event::Joined(role, name));
+            }
+            Err(why) => {
+                if let Ok(mut g) = self.joins.lock() {
+                    g.refused.push(why.clone());
+                }
+                let _ = q.reply_err(why).wait();
+            }
+        }
+    }
 }

@@ -35,7 +35,6 @@ mod joins;
 mod stepping;
 
 use episodes::serve_episodes;
-use joins::answer_join;
 
 /// Time-outs and identity of a run.
 #[derive(Debug, Clone)]
@@ -117,7 +116,7 @@ enum Event {
 }
 
 /// The FMU and the value references of the mapped signals.
-struct Hosted<'a> {
+struct FmuHost<'a> {
     inst: Instance<'a>,
     thrust: Vec<u32>,
     /// measurement (10), then truth (12 or 0), applied (4 or 0), disturbance (1 or 0).
@@ -179,7 +178,7 @@ pub fn coordinate_recorded(
     mapping.check()?;
     let fmu = Fmu::open(fmu_path).map_err(|e| BridgeError::Fmu(e.to_string()))?;
     let guid = fmu.guid.clone();
-    let mut hosted = Hosted::start(&fmu, mapping, setup, &opts.run, opts.episodes)?;
+    let mut hosted = FmuHost::start(&fmu, mapping, setup, &opts.run, opts.episodes)?;
     let result = drive(session, &mut hosted, setup, opts, &mut on_sample, &mut on_message);
     if let Some(s) = hosted.initial.take() {
         let _ = hosted.inst.free_state(s);
@@ -194,7 +193,7 @@ pub fn coordinate_recorded(
 
 /// What the coordinator holds while it steps: its publishers, the event channel and the
 /// bookkeeping of the peers.
-struct Link<'s> {
+struct Lockstep<'s> {
     run: String,
     /// This session's nonce: handed out in every welcome, carried by every message of the run.
     nonce: String,
@@ -227,7 +226,7 @@ fn status_of(outcome: &RunOutcome) -> String {
 
 fn drive(
     session: &Session,
-    hosted: &mut Hosted<'_>,
+    hosted: &mut FmuHost<'_>,
     setup: &Setup,
     opts: &CoordinatorOptions,
     on_sample: &mut impl FnMut(&Sample),
@@ -274,7 +273,7 @@ fn drive(
             .wait()
             .map_err(zerr("declaring a publisher"))
     };
-    let mut link = Link {
+    let mut link = Lockstep {
         run: run.to_owned(),
         nonce: nonce.to_owned(),
         keys: keys.clone(),
@@ -330,31 +329,16 @@ fn drive(
         .wait()
         .map_err(zerr("declaring the bridge's liveliness token"))?;
     let joins = Arc::new(Mutex::new(Joins::default()));
-    let (j2, s2, r2, t2, n2) = (
-        joins.clone(),
-        setup.clone(),
-        run.to_owned(),
-        tx.clone(),
-        nonce.to_owned(),
-    );
+    let desk = joins::JoinDesk {
+        joins: joins.clone(),
+        setup: setup.clone(),
+        run: run.to_owned(),
+        nonce: nonce.to_owned(),
+        events: tx.clone(),
+    };
     let _queryable = session
         .declare_queryable(&keys.join)
-        .callback(move |q| {
-            let bytes = q.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
-            match answer_join(&bytes, &r2, &n2, &j2, &s2) {
-                Ok((w, role, name)) => {
-                    let body = encode(&w).unwrap_or_default();
-                    let _ = q.reply(q.key_expr().clone(), body).wait();
-                    let _ = t2.send(Event::Joined(role, name));
-                }
-                Err(why) => {
-                    if let Ok(mut g) = j2.lock() {
-                        g.refused.push(why.clone());
-                    }
-                    let _ = q.reply_err(why).wait();
-                }
-            }
-        })
+        .callback(move |q| desk.answer(&q))
         .wait()
         .map_err(zerr("declaring the join queryable"))?;
     drop(tx);
@@ -382,7 +366,10 @@ fn drive(
                 alive.insert(role, up);
             }
             Ok(Event::Episode(q)) => pending.push(q),
-            Ok(_) => {}
+            // Nothing was sent yet: an x̂ or u now is a leftover or a stranger's, answered by nobody.
+            Ok(Event::Estimate(_) | Event::Control(_)) => {}
+            // Matching is re-read at the top of the loop.
+            Ok(Event::Matching) => {}
             Err(RecvTimeoutError::Timeout) if left.is_zero() => {
                 let missing: Vec<String> = REQUIRED
                     .iter()
@@ -466,7 +453,10 @@ fn drive(
                     link.rejected.count(&r);
                 }
             }
-            Ok(_) => {}
+            Ok(Event::Episode(q)) => {
+                let _ = q.reply_err("the run is over").wait();
+            }
+            Ok(Event::Alive(_, true) | Event::Joined(..) | Event::Matching) => {}
             Err(_) => break,
         }
     }
@@ -475,7 +465,11 @@ fn drive(
         let r = match ev {
             Event::Estimate(b) => accept::<EstimateMsg>(&b, run, nonce, u64::MAX, true).err(),
             Event::Control(b) => accept::<ControlMsg>(&b, run, nonce, u64::MAX, true).err(),
-            _ => None,
+            Event::Episode(q) => {
+                let _ = q.reply_err("the run is over").wait();
+                None
+            }
+            Event::Alive(..) | Event::Joined(..) | Event::Matching => None,
         };
         if let Some(r) = r {
             link.rejected.count(&r);

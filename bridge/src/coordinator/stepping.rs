@@ -3,7 +3,7 @@
 
 use super::*;
 
-impl Link<'_> {
+impl Lockstep<'_> {
     /// An error if the owner asked the run to stop, at step `k`.
     pub(super) fn check_cancel(&self, k: u64, t: f64) -> Result<(), BridgeError> {
         if self.cancel.load(std::sync::atomic::Ordering::Acquire) {
@@ -52,7 +52,11 @@ impl Link<'_> {
                         return Err(BridgeError::Startup(format!("the {role} left before step 0")));
                     }
                     Ok(Event::Episode(q)) => pending.push(q),
-                    Ok(_) => {}
+                    Ok(Event::Joined(role, name)) => {
+                        self.names.insert(role, name);
+                    }
+                    // x̂ probe answers (the controller passes them on as u), and events that change nothing here.
+                    Ok(Event::Estimate(_) | Event::Alive(..) | Event::Matching) => {}
                     Err(_) => break,
                 }
             }
@@ -84,7 +88,11 @@ impl Link<'_> {
                     return Err(BridgeError::Startup(format!("the {role} left at a reset")));
                 }
                 Ok(Event::Episode(q)) => pending.push(q),
-                Ok(_) => {}
+                Ok(Event::Joined(role, name)) => {
+                    self.names.insert(role, name);
+                }
+                // The estimator's answer to the reset is its next probe answer; copies are harmless.
+                Ok(Event::Estimate(_) | Event::Alive(..) | Event::Matching) => {}
                 Err(_) => {
                     return Err(BridgeError::Aborted {
                         role: Role::Controller,
@@ -104,7 +112,7 @@ impl Link<'_> {
     /// Steps 0..=N of one episode (the only one outside episode mode).
     pub(super) fn steps(
         &mut self,
-        hosted: &mut Hosted<'_>,
+        hosted: &mut FmuHost<'_>,
         setup: &Setup,
         episode: Option<u64>,
         on_sample: &mut impl FnMut(&Sample),
@@ -206,7 +214,10 @@ impl Link<'_> {
                             .reply_err(format!("episode running (step {k}): ask again when it ends"))
                             .wait();
                     }
-                    Event::Joined(..) | Event::Alive(..) | Event::Matching => {}
+                    Event::Joined(role, name) => {
+                        self.names.insert(role, name);
+                    }
+                    Event::Alive(..) | Event::Matching => {}
                 }
             }
             let (Some(estimate), Some(control)) = (estimate, control) else {

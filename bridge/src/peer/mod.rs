@@ -177,7 +177,7 @@ fn send<T: serde::Serialize>(p: &Publisher<'static>, msg: &T, tx: &Sender<PeerEv
 }
 
 /// What every peer keeps: its output publisher and its bookkeeping.
-struct Base {
+struct PeerState {
     busy: Duration,
     expected: u64,
     rejected: Rejected,
@@ -192,7 +192,7 @@ struct Base {
     setup: Setup,
 }
 
-impl Base {
+impl PeerState {
     /// Step `expected` was answered.
     fn advance(&mut self) {
         self.expected += 1;
@@ -217,7 +217,7 @@ type Make<E> = Box<dyn FnMut(&Setup) -> Result<E, String> + Send>;
 struct EstimatorCore<E> {
     component: E,
     make: Make<E>,
-    base: Base,
+    base: PeerState,
 }
 
 /// Builds a run's controller and, for a tunable one, holds its parameters: set by the tuner over
@@ -239,9 +239,9 @@ pub trait ControllerFactory: Send + 'static {
 }
 
 /// A controller without parameters, built by a function of the setup.
-struct Fixed<F>(F);
+struct FixedController<F>(F);
 
-impl<C, F> ControllerFactory for Fixed<F>
+impl<C, F> ControllerFactory for FixedController<F>
 where
     C: ControllerComponent + 'static,
     F: FnMut(&Setup) -> Result<C, String> + Send + 'static,
@@ -255,7 +255,7 @@ where
 struct ControllerCore<F: ControllerFactory> {
     component: F::Component,
     factory: F,
-    base: Base,
+    base: PeerState,
     reference: Option<(f64, Setpoint)>,
     estimate: Option<[f64; 12]>,
 }
@@ -295,7 +295,7 @@ pub fn serve_controller<C: ControllerComponent + 'static>(
     opts: &PeerOptions,
     make: impl FnMut(&Setup) -> Result<C, String> + Send + 'static,
 ) -> Result<PeerReport, BridgeError> {
-    serve_tunable_controller(session, opts, Fixed(make))
+    serve_tunable_controller(session, opts, FixedController(make))
 }
 
 /// Serves a controller whose parameters a tuner may set (`pida/<run>/params`, see
@@ -341,10 +341,10 @@ fn serve<T: Send + 'static>(
     opts: &PeerOptions,
     role: Role,
     out_key: &str,
-    make: impl FnOnce(Base) -> Result<T, String>,
+    make: impl FnOnce(PeerState) -> Result<T, String>,
     inputs: &[(&String, Handler<T>)],
     query: Option<(&String, Answer<T>)>,
-    base_of: fn(&T) -> &Base,
+    base_of: fn(&T) -> &PeerState,
 ) -> Result<PeerReport, BridgeError> {
     let Welcome { setup, nonce, .. } = join(session, role, opts)?;
     let keys = Keys::new(&opts.run);
@@ -352,7 +352,7 @@ fn serve<T: Send + 'static>(
     let steps = Arc::new(AtomicU64::new(0));
     let progress = Arc::new(AtomicU64::new(0));
     let last_step = setup.steps;
-    let base = Base {
+    let base = PeerState {
         busy: Duration::ZERO,
         expected: 0,
         rejected: Rejected::default(),
