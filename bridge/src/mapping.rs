@@ -26,8 +26,12 @@ pub struct Mapping {
     pub applied_thrust: Vec<String>,
     /// Roll disturbance (Real output), for the record; empty: recorded as 0.
     pub disturbance: Option<String>,
-    /// Integer parameter that seeds the FMU's random draws; none: the FMU's own seeding.
+    /// Integer parameter that seeds the FMU's random draws; none: the FMU's own seeding. Alone, it
+    /// takes seeds up to i32::MAX.
     pub seed: Option<String>,
+    /// Integer parameter with the seed's high 32 bits (then `seed` holds the low 32, both read as
+    /// unsigned): every u64 seed, as in process. Needs `seed`.
+    pub seed_high: Option<String>,
     /// Prefix of the plant-parameter variables: each field `f` of the scenario's effective plant
     /// parameters is set on `<prefix>f` (all must exist); none: the FMU's own parameters.
     pub parameter_prefix: Option<String>,
@@ -72,6 +76,7 @@ impl Default for Mapping {
             applied_thrust: list(&["applied.F1", "applied.F2", "applied.F3", "applied.F4"]),
             disturbance: Some("roll_disturbance".into()),
             seed: Some("param.seed".into()),
+            seed_high: Some("param.seed_high".into()),
             parameter_prefix: Some("param.".into()),
             initial: list(&[
                 "initial.north",

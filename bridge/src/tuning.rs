@@ -104,6 +104,26 @@ impl Tuner {
         &self.setup
     }
 
+    /// `e`, with the coordinator's reason when it aborted the run meanwhile (its telemetry `end`
+    /// record says why; waited for briefly): a peer that died between episodes is seen first by
+    /// whoever queried it, but only the coordinator names it.
+    fn with_reason(&self, e: BridgeError) -> BridgeError {
+        let until = Instant::now() + Duration::from_millis(500);
+        while let Some(left) = until.checked_duration_since(Instant::now()) {
+            let Ok(bytes) = self.telemetry.recv_timeout(left) else {
+                break;
+            };
+            if let Ok(m) = decode_in::<TelemetryMsg>(&bytes, &self.run, &self.nonce)
+                && m.kind == Kind::End
+                && m.episode.is_none()
+                && let Some(status) = m.status.filter(|s| s.starts_with("aborted"))
+            {
+                return BridgeError::Peer(format!("{e}; the coordinator {status}"));
+            }
+        }
+        e
+    }
+
     /// Waits until `q` reaches a queryable; `what` names it in the error.
     fn matched(&self, q: &Querier<'static>, what: &str) -> Result<(), BridgeError> {
         let deadline = Instant::now() + self.startup_timeout;
@@ -157,7 +177,8 @@ impl Tuner {
             ParamsOp::Describe => "describing the controller's parameters",
             ParamsOp::Set => "setting the controller's parameters",
         };
-        let bytes = Self::ask(&self.params, body, self.startup_timeout, what)?;
+        let bytes =
+            Self::ask(&self.params, body, self.startup_timeout, what).map_err(|e| self.with_reason(e))?;
         let r: ParamsReply =
             decode(&bytes, &self.run).map_err(|e| BridgeError::Peer(format!("{what}: bad reply: {e}")))?;
         Ok(r.params)

@@ -46,6 +46,20 @@ fn zenoh_and_in_process_write_byte_identical_csv_for_step_and_spiral() {
     same_csv_over_both_transports("paper", &["step", "spiral"], &[], &["step.csv", "spiral.csv"]);
 }
 
+/// Both transports take every u64 seed (the FMU carries it in two Integers): 2^40 + 3 and
+/// u64::MAX give the in-process bytes over zenoh (the zenoh path refused seeds above i32::MAX).
+#[test]
+fn seeds_beyond_32_bits_fly_byte_identically_over_both_transports() {
+    for seed in ["1099511627779", "18446744073709551615"] {
+        same_csv_over_both_transports(
+            &format!("seed-{seed}"),
+            &["step"],
+            &["--seed", seed],
+            &["step.csv"],
+        );
+    }
+}
+
 #[test]
 fn every_controller_flies_the_spiral_over_zenoh_byte_identically_to_in_process() {
     for (tag, args, csv) in [

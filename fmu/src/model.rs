@@ -52,8 +52,12 @@ pub const LOG_CATEGORIES: [(&str, &str); 5] = [
 pub struct Model {
     /// Plant parameters (fixed parameters of the FMU).
     pub params: Params,
-    /// Seed of every random draw.
+    /// Seed of every random draw: its low 32 bits (an FMI Integer, read as unsigned).
     pub seed: i32,
+    /// The seed's high 32 bits (read as unsigned), so that the FMU takes every u64 seed the native
+    /// plant takes. Absent in FMU states serialized before it existed: 0.
+    #[serde(default)]
+    pub seed_high: i32,
     /// Initial condition: north, east, altitude, φ, θ, ψ, u, v, w, p, q, r.
     pub initial: [f64; 12],
     /// Rotor thrust inputs F1..F4, N.
@@ -68,9 +72,15 @@ pub struct Model {
     pub valid: [bool; 4],
 }
 
-/// Seeds are FMI Integers (i32); the plant takes a u64. Negative seeds map to distinct values.
-pub fn seed_to_u64(seed: i32) -> u64 {
-    i64::from(seed) as u64
+/// The plant's u64 seed from the two FMI Integers that carry it: `high:low`, each half read as an
+/// unsigned 32-bit pattern (so seed 2^40 + 3 is high = 256, low = 3, and low = -1 is 2^32 - 1).
+pub fn seed_from_halves(low: i32, high: i32) -> u64 {
+    (u64::from(high as u32) << 32) | u64::from(low as u32)
+}
+
+/// The two FMI Integers (low, high) that carry a u64 seed; the inverse of [`seed_from_halves`].
+pub fn seed_to_halves(seed: u64) -> (i32, i32) {
+    ((seed & 0xFFFF_FFFF) as u32 as i32, (seed >> 32) as u32 as i32)
 }
 
 impl Default for Model {
@@ -82,6 +92,7 @@ impl Default for Model {
             thrust: hover_trim(&params),
             params,
             seed: 1,
+            seed_high: 0,
             initial,
             disturbance_on: true,
             plant: None,
@@ -304,8 +315,12 @@ impl Instance {
             return s;
         }
         let m = &mut self.model;
-        let plant = Plant::new(m.params.clone(), m.initial_state(), seed_to_u64(m.seed))
-            .and_then(|p| p.starting_at(self.start_time));
+        let plant = Plant::new(
+            m.params.clone(),
+            m.initial_state(),
+            seed_from_halves(m.seed, m.seed_high),
+        )
+        .and_then(|p| p.starting_at(self.start_time));
         match plant {
             Ok(mut p) => {
                 p.set_disturbance_active(m.disturbance_on);

@@ -381,7 +381,7 @@ fn build() -> Vec<Var> {
             ty: Ty::Integer,
             causality: Causality::Parameter,
             unit: "",
-            description: "Seed of every random draw (disturbance and sensor noise)",
+            description: "Seed of every random draw (disturbance and sensor noise): its low 32 bits, read as unsigned (param.seed_high holds the high ones)",
             get: |m| Value::Integer(m.seed),
             set: Some(|m, v| m.seed = v.integer()),
         },
@@ -438,6 +438,16 @@ fn build() -> Vec<Var> {
             description: "False when the position sensor dropped out",
             get: |m| Value::Boolean(m.valid[3]),
             set: None,
+        },
+        // Last, so that every earlier value reference stays what it was.
+        Var {
+            name: "param.seed_high",
+            ty: Ty::Integer,
+            causality: Causality::Parameter,
+            unit: "",
+            description: "High 32 bits of the seed, read as unsigned (seed = high * 2^32 + low)",
+            get: |m| Value::Integer(m.seed_high),
+            set: Some(|m, v| m.seed_high = v.integer()),
         },
     ]
 }

@@ -519,3 +519,52 @@ fn log_messages_reach_the_host_verbatim_through_printf() {
             .any(|l| l.contains("fmi2ExitInitializationMode"))
     );
 }
+
+/// Every u64 seed reaches the plant: the two Integers `param.seed` (low 32 bits) and
+/// `param.seed_high` (high 32 bits), each read as unsigned, give the native plant's draws for that
+/// seed, and seeds that differ only in their high half draw differently.
+#[test]
+fn a_64_bit_seed_through_its_two_integers_draws_as_the_native_plant() {
+    let out = vrs(&OUTPUTS);
+    let run = |seed: u64| -> Vec<f64> {
+        let mut inst = fmu().instantiate("seed64").unwrap();
+        let (low, high) = ((seed & 0xFFFF_FFFF) as u32 as i32, (seed >> 32) as u32 as i32);
+        inst.initialize(0.0, None, |i| {
+            i.set_integer(&vrs(&["param.seed", "param.seed_high"]), &[low, high])
+        })
+        .unwrap();
+        let mut t = 0.0;
+        for _ in 0..200 {
+            assert_eq!(inst.do_step(t, 1e-3).unwrap(), fmi2OK);
+            t += 1e-3;
+        }
+        let mut got = vec![0.0; OUTPUTS.len()];
+        inst.get_real(&out, &mut got).unwrap();
+        got
+    };
+    for seed in [3, (1u64 << 40) + 3, u64::MAX, 1u64 << 32] {
+        let mut plant = Plant::new(Params::default(), State::hover(0.0, 0.0, 50.0, 0.0), seed).unwrap();
+        let mut meas = [0.0; 10];
+        store(&mut meas, &plant.measure());
+        let u = plant::hover_trim(&Params::default());
+        for _ in 0..200 {
+            plant.step(u, 1e-3).unwrap();
+            store(&mut meas, &plant.measure());
+        }
+        let want = native_outputs(&plant, &meas);
+        let got = run(seed);
+        for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+            assert_eq!(
+                g.to_bits(),
+                w.to_bits(),
+                "seed {seed}: {} is {g}, native {w}",
+                OUTPUTS[i]
+            );
+        }
+    }
+    assert_ne!(
+        run(3),
+        run((1u64 << 40) + 3),
+        "the high half must change the draws"
+    );
+}

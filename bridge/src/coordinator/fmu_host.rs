@@ -21,18 +21,29 @@ impl<'a> FmuHost<'a> {
             reals.push(vr(d)?);
         }
         let valid = vrs(&m.valid)?;
-        let seed = match &m.seed {
-            Some(name) => Some((
+        // (value reference, value) of each Integer that carries the seed.
+        let seed: Vec<(u32, i32)> = match (&m.seed, &m.seed_high) {
+            (Some(low), Some(high)) => {
+                let (l, h) = fmu::model::seed_to_halves(setup.seed);
+                vec![(vr(low)?, l), (vr(high)?, h)]
+            }
+            (Some(name), None) => vec![(
                 vr(name)?,
                 i32::try_from(setup.seed).map_err(|_| {
                     BridgeError::Config(format!(
-                        "seed {} does not fit the FMU's Integer seed `{name}` (at most {})",
+                        "seed {} does not fit the FMU's Integer seed `{name}` (at most {}; map \
+                         `seed_high` too for 64-bit seeds)",
                         setup.seed,
                         i32::MAX
                     ))
                 })?,
-            )),
-            None => None,
+            )],
+            (None, Some(_)) => {
+                return Err(BridgeError::Config(
+                    "the mapping has `seed_high` without `seed`".into(),
+                ));
+            }
+            (None, None) => Vec::new(),
         };
         // Every plant parameter, by name, from the scenario's effective parameters.
         let mut reals_in: Vec<(u32, f64)> = Vec::new();
@@ -75,8 +86,8 @@ impl<'a> FmuHost<'a> {
             .map_err(|e| BridgeError::Fmu(format!("instantiating: {e}")))?;
         let stop = setup.steps as f64 * setup.period;
         inst.initialize(0.0, Some(stop), |i| {
-            if let Some((r, s)) = seed {
-                i.set_integer(&[r], &[s])?;
+            for (r, s) in &seed {
+                i.set_integer(&[*r], &[*s])?;
             }
             for (r, v) in &reals_in {
                 i.set_real(&[*r], &[*v])?;

@@ -407,7 +407,15 @@ fn drive(
 
     let started = Instant::now();
     let (samples, outcome, episodes, last_h) = if opts.episodes {
-        serve_episodes(&mut link, hosted, setup, opts, pending, on_sample, on_message)?
+        match serve_episodes(&mut link, hosted, setup, opts, pending, on_sample, on_message) {
+            Ok(r) => r,
+            Err(e) => {
+                // A tuner waiting on another query (e.g. the controller's parameters, when the
+                // controller died between episodes) hears the reason on the telemetry.
+                let _ = link.telemetry_end(0, 0.0, format!("aborted: {e}"), None);
+                return Err(e);
+            }
+        }
     } else {
         let (samples, outcome) = link.steps(hosted, setup, None, on_sample, on_message)?;
         (samples, outcome, 0, setup.period)
