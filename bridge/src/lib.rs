@@ -39,9 +39,16 @@ pub enum BridgeError {
     /// A run config, mapping or option is wrong.
     #[error("configuration: {0}")]
     Config(String),
-    /// The hosted FMU failed.
-    #[error("FMU: {0}")]
-    Fmu(String),
+    /// The hosted FMU failed: what the coordinator was doing, and the host's error (kept as the
+    /// source, so a caller can tell an FMI status from a missing library).
+    #[error("FMU: {what}{}", if what.is_empty() { "" } else { ": " })]
+    Fmu {
+        /// What was being done (empty when the source says it all).
+        what: String,
+        /// The host's error.
+        #[source]
+        source: fmu::host::HostError,
+    },
     /// The run could not start: a peer is missing or never reachable.
     #[error("start-up: {0}")]
     Startup(String),
@@ -76,6 +83,29 @@ pub enum BridgeError {
         /// Its time, s.
         t: f64,
     },
+}
+
+impl BridgeError {
+    /// The error with every source, one line (`a: b: c`): what travels to another process, which
+    /// sees no source chain.
+    pub fn chain(&self) -> String {
+        let mut text = self.to_string();
+        let mut next = std::error::Error::source(self);
+        while let Some(e) = next {
+            text.push_str(": ");
+            text.push_str(&e.to_string());
+            next = e.source();
+        }
+        text
+    }
+
+    /// [`BridgeError::Fmu`] for `what`.
+    pub(crate) fn fmu(what: &str, source: fmu::host::HostError) -> Self {
+        Self::Fmu {
+            what: what.to_owned(),
+            source,
+        }
+    }
 }
 
 /// Maps a zenoh error into [`BridgeError::Zenoh`] with what was being done.

@@ -122,3 +122,16 @@ fn unreadable_step<T>(
         _ => Err(Reject::Malformed(e)),
     }
 }
+
+/// An x̂ or u that arrives while no episode runs: a late probe copy is harmless (`None`); anything else
+/// is a refusal, decoded with the usual checks first so that a stranger's is counted as one.
+pub(crate) fn between_episodes<T>(bytes: &[u8], run: &str, nonce: &str) -> Option<Reject>
+where
+    T: serde::de::DeserializeOwned + crate::protocol::HasEnvelope + crate::protocol::HasNonce + StepReply,
+{
+    match decode_in::<T>(bytes, run, nonce) {
+        Ok(m) if m.kind() == Kind::Probe => None,
+        Ok(_) => Some(Reject::Malformed("a step message between episodes".into())),
+        Err(r) => Some(r),
+    }
+}

@@ -1,6 +1,7 @@
 //! Episode mode: one whole episode per request of the tuner, until it asks to finish.
 
 use super::*;
+use crate::replies::between_episodes;
 
 /// Episode mode: waits for `episode` queries and answers each with a whole episode (FMU restored to
 /// its initial state, peers reset, steps 0..=N, telemetry tagged with the episode), until a `finish`
@@ -44,14 +45,15 @@ pub(super) fn serve_episodes(
                     link.names.insert(role, name);
                     continue;
                 }
-                Ok(Event::Estimate(b)) | Ok(Event::Control(b)) => {
-                    // Probe copies are harmless; anything else between episodes is refused.
-                    let kind = serde_json::from_slice::<serde_json::Value>(&b)
-                        .ok()
-                        .and_then(|v| v.get("kind").and_then(|k| k.as_str()).map(str::to_owned));
-                    if kind.as_deref() != Some("probe") {
-                        link.rejected
-                            .count(&Reject::Malformed("a step message between episodes".into()));
+                Ok(Event::Estimate(b)) => {
+                    if let Some(r) = between_episodes::<EstimateMsg>(&b, &run, &nonce) {
+                        link.rejected.count(&r);
+                    }
+                    continue;
+                }
+                Ok(Event::Control(b)) => {
+                    if let Some(r) = between_episodes::<ControlMsg>(&b, &run, &nonce) {
+                        link.rejected.count(&r);
                     }
                     continue;
                 }
@@ -116,7 +118,9 @@ pub(super) fn serve_episodes(
             Ok(r) => r,
             Err(e) => {
                 // The tuner waits on this query: tell it why before leaving.
-                let _ = q.reply_err(format!("episode {}: {e}", req.episode)).wait();
+                let _ = q
+                    .reply_err(format!("episode {}: {}", req.episode, e.chain()))
+                    .wait();
                 return Err(e);
             }
         };

@@ -11,7 +11,7 @@ impl<'a> FmuHost<'a> {
         run: &str,
         episodes: bool,
     ) -> Result<Self, BridgeError> {
-        let vr = |n: &str| fmu.vr(n).map_err(|e| BridgeError::Fmu(format!("mapping: {e}")));
+        let vr = |n: &str| fmu.vr(n).map_err(|e| BridgeError::fmu("mapping", e));
         let vrs = |ns: &[String]| ns.iter().map(|n| vr(n)).collect::<Result<Vec<_>, _>>();
         let thrust = vrs(&m.thrust)?;
         let mut reals = vrs(&m.measurement)?;
@@ -83,7 +83,7 @@ impl<'a> FmuHost<'a> {
         }
         let mut inst = fmu
             .instantiate(run)
-            .map_err(|e| BridgeError::Fmu(format!("instantiating: {e}")))?;
+            .map_err(|e| BridgeError::fmu("instantiating", e))?;
         let stop = setup.steps as f64 * setup.period;
         inst.initialize(0.0, Some(stop), |i| {
             for (r, s) in &seed {
@@ -97,11 +97,11 @@ impl<'a> FmuHost<'a> {
             }
             Ok(())
         })
-        .map_err(|e| BridgeError::Fmu(format!("initialising: {e}")))?;
+        .map_err(|e| BridgeError::fmu("initialising", e))?;
         let initial = if episodes {
             Some(
                 inst.get_state()
-                    .map_err(|e| BridgeError::Fmu(format!("saving the initial state (episode mode): {e}")))?,
+                    .map_err(|e| BridgeError::fmu("saving the initial state (episode mode)", e))?,
             )
         } else {
             None
@@ -128,7 +128,7 @@ impl<'a> FmuHost<'a> {
         };
         self.inst
             .set_state(s)
-            .map_err(|e| BridgeError::Fmu(format!("restoring the initial state: {e}")))?;
+            .map_err(|e| BridgeError::fmu("restoring the initial state", e))?;
         self.last_thrust = [0.0; 4];
         Ok(())
     }
@@ -136,13 +136,13 @@ impl<'a> FmuHost<'a> {
     pub(super) fn read(&mut self) -> Result<Outputs, BridgeError> {
         self.inst
             .get_real(&self.reals, &mut self.values)
-            .map_err(|e| BridgeError::Fmu(e.to_string()))?;
+            .map_err(|e| BridgeError::fmu("", e))?;
         let valid = if self.valid.is_empty() {
             vec![true; 4]
         } else {
             self.inst
                 .get_boolean(&self.valid)
-                .map_err(|e| BridgeError::Fmu(e.to_string()))?
+                .map_err(|e| BridgeError::fmu("", e))?
         };
         let v = &self.values;
         let three = |i: usize| [v[i], v[i + 1], v[i + 2]];
@@ -189,15 +189,12 @@ impl<'a> FmuHost<'a> {
         let s = self
             .inst
             .set_real(&self.thrust, &thrust)
-            .map_err(|e| BridgeError::Fmu(e.to_string()))?;
+            .map_err(|e| BridgeError::fmu("", e))?;
         if s != fmu::sys::fmi2OK {
             return Ok(Some(discard(&self.inst, "fmi2SetReal")));
         }
         self.last_thrust = thrust;
-        let s = self
-            .inst
-            .do_step(t, h)
-            .map_err(|e| BridgeError::Fmu(e.to_string()))?;
+        let s = self.inst.do_step(t, h).map_err(|e| BridgeError::fmu("", e))?;
         if s != fmu::sys::fmi2OK {
             return Ok(Some(discard(&self.inst, "fmi2DoStep")));
         }

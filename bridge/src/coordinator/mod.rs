@@ -176,7 +176,7 @@ pub fn coordinate_recorded(
     check_run_id(&opts.run).map_err(BridgeError::Config)?;
     setup.validate().map_err(BridgeError::Config)?;
     mapping.check()?;
-    let fmu = Fmu::open(fmu_path).map_err(|e| BridgeError::Fmu(e.to_string()))?;
+    let fmu = Fmu::open(fmu_path).map_err(|e| BridgeError::fmu("", e))?;
     let guid = fmu.guid.clone();
     let mut hosted = FmuHost::start(&fmu, mapping, setup, &opts.run, opts.episodes)?;
     let result = drive(session, &mut hosted, setup, opts, &mut on_sample, &mut on_message);
@@ -186,7 +186,7 @@ pub fn coordinate_recorded(
     // Terminate cleanly whatever happened; dropping the instance frees it.
     let terminated = hosted.inst.terminate();
     let mut report = result?;
-    terminated.map_err(|e| BridgeError::Fmu(format!("fmi2Terminate: {e}")))?;
+    terminated.map_err(|e| BridgeError::fmu("fmi2Terminate", e))?;
     report.guid = guid;
     Ok(report)
 }
@@ -412,7 +412,7 @@ fn drive(
             Err(e) => {
                 // A tuner waiting on another query (e.g. the controller's parameters, when the
                 // controller died between episodes) hears the reason on the telemetry.
-                let _ = link.telemetry_end(0, 0.0, format!("aborted: {e}"), None);
+                let _ = link.telemetry_end(0, 0.0, format!("aborted: {}", e.chain()), None);
                 return Err(e);
             }
         }
