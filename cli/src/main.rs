@@ -411,17 +411,8 @@ fn run_cli(cli: Cli) -> Result<()> {
                 let setup = lockstep::setup(&sc, &gains, seed.unwrap_or(sc.seed), estimator);
                 return tune_zenoh::bridge_episodes(&setup, &lockstep);
             }
-            let (metrics, _) = fly_many(
-                &[scenario],
-                Who::new(&gains, &label),
-                seed,
-                &out,
-                estimator,
-                &lockstep,
-                &[],
-            )?;
-            write_metrics(&out, &metrics)?;
-            println!("results written to {}", out.display());
+            let who = Who::new(&gains, &label);
+            fly_and_report(&[scenario], who, seed, &out, estimator, &lockstep)?;
         }
         Command::Fly {
             scenarios,
@@ -441,17 +432,8 @@ fn run_cli(cli: Cli) -> Result<()> {
             } else {
                 scenarios
             };
-            let (metrics, _) = fly_many(
-                &names,
-                Who::new(&gains, &label),
-                seed,
-                &out,
-                estimator,
-                &lockstep,
-                &[],
-            )?;
-            write_metrics(&out, &metrics)?;
-            println!("results written to {}", out.display());
+            let who = Who::new(&gains, &label);
+            fly_and_report(&names, who, seed, &out, estimator, &lockstep)?;
         }
     }
     Ok(())
@@ -607,6 +589,21 @@ fn fly_many(
         }
     }
     Ok((all, kept))
+}
+
+/// `pida fly` and `pida bridge`: the flights, then the metrics table of all of them.
+fn fly_and_report(
+    names: &[String],
+    who: Who<'_>,
+    seed: Option<u64>,
+    out: &Path,
+    estimator: EstimatorKind,
+    lockstep: &lockstep::LockstepArgs,
+) -> Result<()> {
+    let (metrics, _) = fly_many(names, who, seed, out, estimator, lockstep, &[])?;
+    write_metrics(out, &metrics)?;
+    println!("results written to {}", out.display());
+    Ok(())
 }
 
 fn write_metrics(out: &Path, metrics: &[RunMetrics]) -> Result<()> {

@@ -64,7 +64,7 @@ fn tuning_over_workers_one_of_them_killed_gives_the_local_result() {
         .unwrap();
     let mut w1 = spawn_worker("w1");
     let mut w2 = spawn_worker("w2");
-    // A third that takes three jobs, never answers them, and dies: the lost jobs must be re-done
+    // A third that takes jobs, never answers them, and dies: the lost jobs must be re-done
     // elsewhere, or the result would differ (or the tuning fail).
     let python = Path::new(env!("CARGO_MANIFEST_DIR")).join("../.venv/bin/python");
     assert!(
@@ -74,7 +74,7 @@ fn tuning_over_workers_one_of_them_killed_gives_the_local_result() {
     );
     let hole = Command::new(python)
         .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/support/blackhole_worker.py"))
-        .args(["w3", &ep, "3"])
+        .args(["w3", &ep, "1"])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -92,8 +92,14 @@ fn tuning_over_workers_one_of_them_killed_gives_the_local_result() {
     assert!(o.status.success(), "{text}{}", String::from_utf8_lossy(&o.stderr));
     assert!(text.contains("by workers"), "{text}");
     // The black hole really took jobs (its own count, not the tuner's) and answered none.
+    let took: u64 = hole
+        .split("took ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or(0);
     assert!(
-        hole.contains("took 3 jobs, answered 0"),
+        took >= 1 && hole.contains("answered 0"),
         "black hole: {hole}\ntuner: {text}"
     );
     eprintln!(

@@ -2,7 +2,8 @@
 
 It declares what a `pida worker` declares (the token pida/workers/alive/<id> and the queryable
 pida/workers/<id>/eval), holds every evaluation query it is sent without replying, and once it has
-taken `--jobs` of them (or waited 60 s) it exits, dropping its token. Every job it took is lost with it:
+taken JOBS of them (or waited 60 s) it holds on for half a second more (taking whatever else comes)
+and exits, dropping its token. Every job it took is lost with it:
 a tuner whose result still equals the local run re-dispatched them all.
 
     python blackhole_worker.py ID ENDPOINT JOBS
@@ -33,6 +34,7 @@ def on_query(query):
 queryable = session.declare_queryable(f"pida/workers/{wid}/eval", on_query)
 token = session.liveliness().declare_token(f"pida/workers/alive/{wid}")
 enough.wait(60.0)
+time.sleep(0.5)
 print(f"blackhole: took {len(held)} jobs, answered 0", flush=True)
 token.undeclare()
 queryable.undeclare()
