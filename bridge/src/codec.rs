@@ -159,6 +159,23 @@ pub fn new_nonce() -> String {
     format!("{:016x}", h.finish())
 }
 
+/// Decodes a message that has a version but no run or nonce yet (a join, a worker's job): another
+/// version is named as such before any other check, so a peer of another build learns why.
+pub fn decode_versioned<T: serde::de::DeserializeOwned>(bytes: &[u8], what: &str) -> Result<T, String> {
+    #[derive(Deserialize)]
+    struct V {
+        v: u32,
+    }
+    let v: V = serde_json::from_slice(bytes).map_err(|e| format!("malformed {what}: {e}"))?;
+    if v.v != VERSION {
+        return Err(format!(
+            "protocol version mismatch: the {what} speaks version {}, this build speaks version {VERSION}",
+            v.v
+        ));
+    }
+    serde_json::from_slice(bytes).map_err(|e| format!("malformed {what}: {e}"))
+}
+
 /// Messages that carry the session nonce.
 pub trait HasNonce {
     /// The nonce.

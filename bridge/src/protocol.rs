@@ -447,6 +447,41 @@ pub struct EpisodeReply {
     pub status: String,
 }
 
+/// `pida/workers/<id>/eval` query payload: one evaluation job (`crate::workers`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct EvalRequest {
+    /// Protocol version.
+    pub v: u32,
+    /// What to evaluate (opaque to the bridge: the CLI's tuning problem).
+    pub problem: serde_json::Value,
+    /// The point.
+    pub x: Vec<f64>,
+    /// The evaluation's seed.
+    pub seed: u64,
+}
+
+/// A worker's reply to an [`EvalRequest`] (a refusal is an error reply saying why).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct EvalAnswer {
+    /// Protocol version.
+    pub v: u32,
+    /// The value; `None` when it was not finite.
+    pub value: Option<f64>,
+}
+
+/// Liveliness tokens of the tuning workers, one per worker id.
+pub const WORKERS_ALIVE: &str = "pida/workers/alive/*";
+
+/// The liveliness token of worker `id`.
+pub fn worker_alive_key(id: &str) -> String {
+    format!("pida/workers/alive/{id}")
+}
+
+/// The evaluation queryable of worker `id`.
+pub fn worker_eval_key(id: &str) -> String {
+    format!("pida/workers/{id}/eval")
+}
+
 macro_rules! bare {
     ($t:ty, $($field:ident),*) => {
         impl $t {
@@ -467,7 +502,9 @@ pub fn first_non_finite(values: &[f64]) -> Option<(usize, f64)> {
     values.iter().copied().enumerate().find(|(_, v)| !v.is_finite())
 }
 
-pub use crate::codec::{HasEnvelope, HasNonce, Reject, Rejected, decode, decode_in, encode, new_nonce};
+pub use crate::codec::{
+    HasEnvelope, HasNonce, Reject, Rejected, decode, decode_in, decode_versioned, encode, new_nonce,
+};
 
 #[cfg(test)]
 mod tests {

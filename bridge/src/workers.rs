@@ -4,43 +4,21 @@
 //!
 //! Why the result cannot depend on the workers: a job is (problem, x, seed) and its value is a pure
 //! function of them, computed by the same code wherever it runs; the pool only decides who computes.
-//! Keys: `pida/workers/alive/<id>` (liveliness) and `pida/workers/<id>/eval` (queryable).
-//! Request `{"v":1,"problem":{…},"x":[…],"seed":S}`, reply `{"v":1,"value":V}` (`null` when not
-//! finite) or an error reply saying why.
+//! The keys and messages are in [`crate::protocol`] ([`EvalRequest`], [`EvalAnswer`],
+//! [`worker_eval_key`], [`worker_alive_key`]) and docs/protocol.md.
 
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Condvar, Mutex};
 use std::time::{Duration, Instant};
 
-use serde::{Deserialize, Serialize};
 use zenoh::Session;
 use zenoh::Wait;
 
-use crate::protocol::VERSION;
+use crate::protocol::{
+    EvalAnswer, EvalRequest, VERSION, WORKERS_ALIVE, decode_versioned, worker_alive_key, worker_eval_key,
+};
 use crate::{BridgeError, zerr};
-
-/// A job sent to a worker.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct Request {
-    /// Protocol version.
-    pub v: u32,
-    /// What to evaluate (opaque to the bridge: the CLI's tuning problem).
-    pub problem: serde_json::Value,
-    /// The point.
-    pub x: Vec<f64>,
-    /// The evaluation's seed.
-    pub seed: u64,
-}
-
-/// A worker's answer.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct Answer {
-    /// Protocol version.
-    pub v: u32,
-    /// The value; `None` when it was not finite.
-    pub value: Option<f64>,
-}
 
 /// Serves evaluations until `stop` is set: `threads` threads take queries from one queue and answer
 /// each with `eval(problem, x, seed)`.
@@ -53,12 +31,12 @@ pub fn serve_worker(
 ) -> Result<u64, BridgeError> {
     crate::protocol::check_run_id(id).map_err(BridgeError::Config)?;
     let queryable = session
-        .declare_queryable(format!("pida/workers/{id}/eval"))
+        .declare_queryable(worker_eval_key(id))
         .wait()
         .map_err(zerr("declaring the worker's queryable"))?;
     let _token = session
         .liveliness()
-        .declare_token(format!("pida/workers/alive/{id}"))
+        .declare_token(worker_alive_key(id))
         .wait()
         .map_err(zerr("declaring the worker's token"))?;
     let served = std::sync::atomic::AtomicU64::new(0);
@@ -70,19 +48,11 @@ pub fn serve_worker(
                         continue;
                     };
                     let bytes = q.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
-                    let answer = serde_json::from_slice::<Request>(&bytes)
-                        .map_err(|e| format!("malformed request: {e}"))
-                        .and_then(|r| {
-                            if r.v == VERSION {
-                                Ok(r)
-                            } else {
-                                Err(format!("protocol version {}, this worker speaks {VERSION}", r.v))
-                            }
-                        })
+                    let answer = decode_versioned::<EvalRequest>(&bytes, "request")
                         .and_then(|r| eval(&r.problem, &r.x, r.seed));
                     let _ = match answer {
                         Ok(v) => {
-                            let a = Answer {
+                            let a = EvalAnswer {
                                 v: VERSION,
                                 value: v.is_finite().then_some(v),
                             };
@@ -186,7 +156,7 @@ impl Pool {
         let replies = self
             .session
             .liveliness()
-            .get("pida/workers/alive/*")
+            .get(WORKERS_ALIVE)
             .timeout(Duration::from_secs(2))
             .wait()
             .map_err(zerr("listing workers"))?;
@@ -295,7 +265,7 @@ impl Pool {
     }
 
     fn remote(&self, id: &str, x: &[f64], seed: u64) -> Result<f64, String> {
-        let req = Request {
+        let req = EvalRequest {
             v: VERSION,
             problem: self.problem.clone(),
             x: x.to_vec(),
@@ -304,7 +274,7 @@ impl Pool {
         let body = serde_json::to_vec(&req).map_err(|e| e.to_string())?;
         let replies = self
             .session
-            .get(format!("pida/workers/{id}/eval"))
+            .get(worker_eval_key(id))
             .payload(body)
             .timeout(self.timeout)
             .wait()
@@ -315,7 +285,7 @@ impl Pool {
             .ok_or_else(|| format!("worker {id} did not answer within {:?}", self.timeout))?;
         match reply.result() {
             Ok(s) => {
-                let a: Answer = serde_json::from_slice(&s.payload().to_bytes()).map_err(|e| e.to_string())?;
+                let a: EvalAnswer = decode_versioned(&s.payload().to_bytes(), "worker's answer")?;
                 Ok(a.value.unwrap_or(f64::MAX))
             }
             Err(e) => Err(String::from_utf8_lossy(&e.payload().to_bytes()).into_owned()),

@@ -1,6 +1,7 @@
 //! The handshake: a peer's join checked (version, run, role free) and answered with the welcome.
 
 use super::*;
+use crate::protocol::decode_versioned;
 
 fn answer_join(
     bytes: &[u8],
@@ -9,18 +10,7 @@ fn answer_join(
     joins: &Mutex<Joins>,
     setup: &Setup,
 ) -> Result<(Welcome, Role, String), String> {
-    #[derive(serde::Deserialize)]
-    struct V {
-        v: u32,
-    }
-    let v: V = serde_json::from_slice(bytes).map_err(|e| format!("malformed join: {e}"))?;
-    if v.v != VERSION {
-        return Err(format!(
-            "protocol version mismatch: the peer speaks version {}, this coordinator speaks version {VERSION}",
-            v.v
-        ));
-    }
-    let j: Join = serde_json::from_slice(bytes).map_err(|e| format!("malformed join: {e}"))?;
+    let j: Join = decode_versioned(bytes, "peer")?;
     if j.run != run {
         return Err(format!("join for run `{}` on run `{run}`", j.run));
     }
