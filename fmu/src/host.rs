@@ -474,6 +474,16 @@ impl Instance<'_> {
         Ok(v.into_iter().map(|b| b != 0).collect())
     }
 
+    /// fmi2GetBoolean of a fixed number of variables, into an array: nothing allocated (the
+    /// coordinator reads the validity flags every step).
+    pub fn get_booleans<const N: usize>(&self, vrs: &[u32; N]) -> Result<[bool; N], HostError> {
+        let mut v = [0; N];
+        // SAFETY: arrays of length N.
+        let s = unsafe { (self.fmu.fns.fmi2GetBoolean)(self.c, vrs.as_ptr(), N, v.as_mut_ptr()) };
+        self.check("fmi2GetBoolean", s)?;
+        Ok(v.map(|b| b != 0))
+    }
+
     /// fmi2DoStep; Ok(status) for OK, Warning or Discard (a discarded step is not a host error).
     pub fn do_step(&mut self, t: f64, h: f64) -> Result<fmi2Status, HostError> {
         // SAFETY: a live component; plain values.

@@ -105,15 +105,7 @@ impl Default for Model {
 impl Model {
     /// The initial true state from the initial-condition parameters.
     pub fn initial_state(&self) -> State {
-        let i = &self.initial;
-        let mut s = State::hover(i[0], i[1], i[2], i[5]);
-        s.x[plant::state::PHI] = i[3];
-        s.x[plant::state::THETA] = i[4];
-        for k in 0..3 {
-            s.x[plant::state::U + k] = i[6 + k];
-            s.x[plant::state::P + k] = i[9 + k];
-        }
-        s
+        State::from_initial_condition(&self.initial)
     }
 
     /// The true state: the plant's, or the initial one before initialisation.
@@ -125,31 +117,13 @@ impl Model {
 
     /// Stores a measurement; a missing group keeps its last value and clears its flag.
     pub fn store(&mut self, m: &Measurement) {
-        if let Some(a) = m.attitude {
-            self.meas[0..3].copy_from_slice(&a);
-        }
-        if let Some(r) = m.rates {
-            self.meas[3..6].copy_from_slice(&r);
-        }
-        if let Some(h) = m.altitude {
-            self.meas[6] = h;
-        }
-        if let Some(p) = m.position {
-            self.meas[7..10].copy_from_slice(&p);
-        }
-        self.valid = [
-            m.attitude.is_some(),
-            m.rates.is_some(),
-            m.altitude.is_some(),
-            m.position.is_some(),
-        ];
+        m.store_into(&mut self.meas);
+        self.valid = m.validity();
     }
 
     /// Before initialisation the sensor outputs read the truth.
     fn preview_measurement(&mut self) {
-        let s = self.initial_state();
-        let x = &s.x;
-        self.meas = [x[6], x[7], x[8], x[9], x[10], x[11], -x[2], x[0], x[1], x[2]];
+        Measurement::noiseless(&self.initial_state()).store_into(&mut self.meas);
         self.valid = [true; 4];
     }
 }

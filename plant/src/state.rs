@@ -71,6 +71,28 @@ impl State {
         Self { x }
     }
 
+    /// The state in the order of the FMU's initial-condition parameters (`initial.*`): north, east,
+    /// altitude (up), φ, θ, ψ, u, v, w, p, q, r. One place for that layout, for the FMU and any host
+    /// that sets it.
+    pub fn initial_condition(&self) -> [f64; 12] {
+        let x = &self.x;
+        [
+            x[X], x[Y], -x[Z], x[PHI], x[THETA], x[PSI], x[U], x[V], x[W], x[P], x[Q], x[R],
+        ]
+    }
+
+    /// The state from the initial-condition order of [`State::initial_condition`].
+    pub fn from_initial_condition(i: &[f64; 12]) -> Self {
+        let mut s = Self::hover(i[0], i[1], i[2], i[5]);
+        s.x[PHI] = i[3];
+        s.x[THETA] = i[4];
+        for k in 0..3 {
+            s.x[U + k] = i[6 + k];
+            s.x[P + k] = i[9 + k];
+        }
+        s
+    }
+
     /// Position in the earth frame (NED), m.
     pub fn position(&self) -> Vector3<f64> {
         Vector3::new(self.x[X], self.x[Y], self.x[Z])

@@ -20,7 +20,16 @@ impl<'a> FmuHost<'a> {
         if let Some(d) = &m.disturbance {
             reals.push(vr(d)?);
         }
-        let valid = vrs(&m.valid)?;
+        let valid = match vrs(&m.valid)?.as_slice() {
+            [] => None,
+            [a, b, c, d] => Some([*a, *b, *c, *d]),
+            other => {
+                return Err(BridgeError::Config(format!(
+                    "the mapping names {} validity flags: 4 or none",
+                    other.len()
+                )));
+            }
+        };
         // (value reference, value) of each Integer that carries the seed.
         let seed: Vec<(u32, i32)> = match (&m.seed, &m.seed_high) {
             (Some(low), Some(high)) => {
@@ -69,11 +78,7 @@ impl<'a> FmuHost<'a> {
             }
         }
         if !m.initial.is_empty() {
-            let s = setup.scenario.initial_state();
-            let x = &s.x;
-            let values = [
-                x[0], x[1], -x[2], x[6], x[7], x[8], x[3], x[4], x[5], x[9], x[10], x[11],
-            ];
+            let values = setup.scenario.initial_state().initial_condition();
             for (name, v) in m.initial.iter().zip(values) {
                 reals_in.push((vr(name)?, v));
             }
@@ -137,22 +142,13 @@ impl<'a> FmuHost<'a> {
         self.inst
             .get_real(&self.reals, &mut self.values)
             .map_err(|e| BridgeError::fmu("", e))?;
-        let valid = if self.valid.is_empty() {
-            vec![true; 4]
-        } else {
-            self.inst
-                .get_boolean(&self.valid)
-                .map_err(|e| BridgeError::fmu("", e))?
+        let valid = match &self.valid {
+            None => [true; 4],
+            Some(vrs) => self.inst.get_booleans(vrs).map_err(|e| BridgeError::fmu("", e))?,
         };
         let v = &self.values;
-        let three = |i: usize| [v[i], v[i + 1], v[i + 2]];
-        let measurement = Measurement {
-            attitude: valid[0].then(|| three(0)),
-            rates: valid[1].then(|| three(3)),
-            altitude: valid[2].then_some(v[6]),
-            position: valid[3].then(|| three(7)),
-        };
-        let mut at = 10;
+        let measurement = Measurement::from_flat(&v[..Measurement::FLAT], valid);
+        let mut at = Measurement::FLAT;
         let truth = if self.n_truth == 12 {
             State {
                 x: StateVector::from_column_slice(&v[at..at + 12]),

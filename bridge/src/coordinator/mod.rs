@@ -122,7 +122,8 @@ struct FmuHost<'a> {
     /// measurement (10), then truth (12 or 0), applied (4 or 0), disturbance (1 or 0).
     reals: Vec<u32>,
     values: Vec<f64>,
-    valid: Vec<u32>,
+    /// The four validity flags (attitude, rates, altitude, position); none: every sample is valid.
+    valid: Option<[u32; 4]>,
     n_truth: usize,
     n_applied: usize,
     has_disturbance: bool,
