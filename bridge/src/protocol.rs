@@ -94,6 +94,46 @@ impl Keys {
     }
 }
 
+/// The four step channels of a run, by their key suffix (`r`, `y`, `xhat`, `u`): what the recorder
+/// and the replay name instead of bare strings.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Channel {
+    /// `r`: r_k, coordinator → controller.
+    #[serde(rename = "r")]
+    Reference,
+    /// `y`: y_k, coordinator → estimator.
+    #[serde(rename = "y")]
+    Measurement,
+    /// `xhat`: x̂_k, estimator → controller and coordinator.
+    #[serde(rename = "xhat")]
+    Estimate,
+    /// `u`: u_k, controller → coordinator.
+    #[serde(rename = "u")]
+    Control,
+}
+
+impl Channel {
+    /// The key suffix.
+    pub fn suffix(self) -> &'static str {
+        match self {
+            Self::Reference => "r",
+            Self::Measurement => "y",
+            Self::Estimate => "xhat",
+            Self::Control => "u",
+        }
+    }
+
+    /// The channel's key in run `keys`.
+    pub fn key(self, keys: &Keys) -> &String {
+        match self {
+            Self::Reference => &keys.reference,
+            Self::Measurement => &keys.measurement,
+            Self::Estimate => &keys.estimate,
+            Self::Control => &keys.control,
+        }
+    }
+}
+
 /// A run id must be one non-empty key chunk: letters, digits, `-`, `_`, `.`.
 pub fn check_run_id(run: &str) -> Result<(), String> {
     if run.is_empty() || run.len() > 64 {

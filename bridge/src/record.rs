@@ -20,8 +20,8 @@ use zenoh::qos::CongestionControl;
 use zenoh::sample::SampleKind;
 
 use crate::protocol::{
-    ControlMsg, EstimateMsg, Keys, Kind, MeasurementMsg, ReferenceMsg, Role, Setup, VERSION, Welcome, decode,
-    decode_in, encode,
+    Channel, ControlMsg, EstimateMsg, Keys, Kind, MeasurementMsg, ReferenceMsg, Role, Setup, VERSION,
+    Welcome, decode, decode_in, encode,
 };
 use crate::{BridgeError, zerr};
 
@@ -51,7 +51,8 @@ pub struct Header {
 #[derive(Serialize, Deserialize)]
 struct Line<'a> {
     k: u64,
-    key: String,
+    /// Only the four channels: any other key is refused when the line is read.
+    key: Channel,
     #[serde(borrow)]
     msg: &'a RawValue,
 }
@@ -93,12 +94,12 @@ impl Recorder {
     }
 
     /// Appends one message (the first I/O error is kept and reported by [`Recorder::finish`]).
-    pub fn message(&mut self, k: u64, key: &str, bytes: &[u8]) {
+    pub fn message(&mut self, k: u64, key: Channel, bytes: &[u8]) {
         if self.error.is_some() {
             return;
         }
         let r = (|| {
-            write!(self.out, "{{\"k\":{k},\"key\":\"{key}\",\"msg\":")?;
+            write!(self.out, "{{\"k\":{k},\"key\":\"{}\",\"msg\":", key.suffix())?;
             self.out.write_all(bytes)?;
             self.out.write_all(b"}\n")
         })();
@@ -125,11 +126,11 @@ impl Recorder {
 pub struct Recording {
     /// The header.
     pub header: Header,
-    /// (k, key, message bytes), in recorded order.
-    pub messages: Vec<(u64, String, Vec<u8>)>,
+    /// (k, channel, message bytes), in recorded order.
+    pub messages: Vec<(u64, Channel, Vec<u8>)>,
     /// The end line, if the recording was finished.
     pub end: Option<End>,
-    index: std::collections::HashMap<(u64, String), usize>,
+    index: std::collections::HashMap<(u64, Channel), usize>,
 }
 
 impl Recording {
@@ -193,12 +194,6 @@ impl Recording {
                 continue;
             }
             let l: Line<'_> = serde_json::from_str(&line).map_err(|e| bad(n, e.to_string()))?;
-            if !["r", "y", "xhat", "u"].contains(&l.key.as_str()) {
-                return Err(bad(
-                    n,
-                    format!("key `{}`: a recording holds r, y, xhat and u", l.key),
-                ));
-            }
             if l.k > header.setup.steps {
                 return Err(bad(
                     n,
@@ -210,7 +205,7 @@ impl Recording {
         let index = messages
             .iter()
             .enumerate()
-            .map(|(i, (k, key, _))| ((*k, key.clone()), i))
+            .map(|(i, (k, key, _))| ((*k, *key), i))
             .collect();
         Ok(Self {
             header,
@@ -221,10 +216,8 @@ impl Recording {
     }
 
     /// The recorded message of step `k` on `key`.
-    fn find(&self, k: u64, key: &str) -> Option<&[u8]> {
-        self.index
-            .get(&(k, key.to_owned()))
-            .map(|i| self.messages[*i].2.as_slice())
+    fn find(&self, k: u64, key: Channel) -> Option<&[u8]> {
+        self.index.get(&(k, key)).map(|i| self.messages[*i].2.as_slice())
     }
 }
 
@@ -284,13 +277,16 @@ pub fn replay(
     // The replay is the live peer's coordinator: a session of its own.
     let nonce = crate::protocol::new_nonce();
     let nonce = nonce.as_str();
-    let (out_key, inputs): (&str, Vec<(&str, &String)>) = match role {
-        Role::Estimator => (&keys.estimate, vec![("y", &keys.measurement)]),
+    // The replayed component's output, the channels it is fed, and the one its probe goes on.
+    let (output, inputs, probed): (Channel, &[Channel], Channel) = match role {
+        Role::Estimator => (Channel::Estimate, &[Channel::Measurement], Channel::Measurement),
         _ => (
-            &keys.control,
-            vec![("r", &keys.reference), ("xhat", &keys.estimate)],
+            Channel::Control,
+            &[Channel::Reference, Channel::Estimate],
+            Channel::Estimate,
         ),
     };
+    let out_key = output.key(&keys);
     let (tx, rx) = channel::<(bool, Vec<u8>)>();
     let t = tx.clone();
     let _out = session
@@ -311,11 +307,11 @@ pub fn replay(
         .wait()
         .map_err(zerr("watching the peer"))?;
     let mut pubs = Vec::new();
-    for (name, key) in &inputs {
+    for channel in inputs {
         pubs.push((
-            *name,
+            *channel,
             session
-                .declare_publisher((*key).clone())
+                .declare_publisher(channel.key(&keys).clone())
                 .congestion_control(CongestionControl::Block)
                 .wait()
                 .map_err(zerr("declaring a publisher"))?,
@@ -373,10 +369,9 @@ pub fn replay(
             .all(|(_, p)| p.matching_status().wait().map(|m| m.matching()).unwrap_or(false));
         if alive && matched {
             n += 1;
-            let probe_key = if role == Role::Estimator { "y" } else { "xhat" };
-            let bytes = probe(probe_key, run, nonce, n)?;
-            for (name, p) in &pubs {
-                if *name == probe_key {
+            let bytes = probe(probed, run, nonce, n)?;
+            for (channel, p) in &pubs {
+                if *channel == probed {
                     p.put(bytes.clone()).wait().map_err(zerr("probing"))?;
                 }
             }
@@ -404,14 +399,14 @@ pub fn replay(
     };
     let n_steps = rec.messages.iter().map(|(k, _, _)| *k).max().map_or(0, |k| k + 1);
     for k in 0..n_steps {
-        let Some(recorded) = rec.find(k, if role == Role::Estimator { "xhat" } else { "u" }) else {
+        let Some(recorded) = rec.find(k, output) else {
             break;
         };
-        for (name, p) in &pubs {
-            let bytes = rec
-                .find(k, name)
-                .ok_or_else(|| BridgeError::Config(format!("the recording has no `{name}` at step {k}")))?;
-            p.put(rerun(bytes, name, run, nonce)?)
+        for (channel, p) in &pubs {
+            let bytes = rec.find(k, *channel).ok_or_else(|| {
+                BridgeError::Config(format!("the recording has no `{}` at step {k}", channel.suffix()))
+            })?;
+            p.put(rerun(bytes, *channel, run, nonce)?)
                 .wait()
                 .map_err(zerr("publishing"))?;
         }
@@ -458,11 +453,12 @@ pub fn replay(
         }
     }
     // End the peer's run.
-    for (name, p) in &pubs {
-        let end = match *name {
-            "y" => encode(&MeasurementMsg::bare(run, nonce, Kind::End, report.steps, 0.0)),
-            "r" => encode(&ReferenceMsg::bare(run, nonce, Kind::End, report.steps, 0.0)),
-            _ => continue,
+    for (channel, p) in &pubs {
+        let end = match channel {
+            Channel::Measurement => encode(&MeasurementMsg::bare(run, nonce, Kind::End, report.steps, 0.0)),
+            Channel::Reference => encode(&ReferenceMsg::bare(run, nonce, Kind::End, report.steps, 0.0)),
+            // The coordinator ends a run on r and y only.
+            Channel::Estimate | Channel::Control => continue,
         }
         .map_err(|e| BridgeError::Encode(e.to_string()))?;
         p.put(end).wait().map_err(zerr("ending"))?;
@@ -479,10 +475,12 @@ pub fn replay(
     Ok(report)
 }
 
-fn probe(key: &str, run: &str, nonce: &str, n: u64) -> Result<Vec<u8>, BridgeError> {
-    let r = match key {
-        "y" => encode(&MeasurementMsg::bare(run, nonce, Kind::Probe, n, 0.0)),
-        _ => encode(&EstimateMsg::bare(run, nonce, Kind::Probe, n, 0.0)),
+fn probe(channel: Channel, run: &str, nonce: &str, n: u64) -> Result<Vec<u8>, BridgeError> {
+    let r = match channel {
+        Channel::Measurement => encode(&MeasurementMsg::bare(run, nonce, Kind::Probe, n, 0.0)),
+        Channel::Estimate => encode(&EstimateMsg::bare(run, nonce, Kind::Probe, n, 0.0)),
+        Channel::Reference => encode(&ReferenceMsg::bare(run, nonce, Kind::Probe, n, 0.0)),
+        Channel::Control => encode(&ControlMsg::bare(run, nonce, Kind::Probe, n, 0.0)),
     };
     r.map_err(|e| BridgeError::Encode(e.to_string()))
 }
@@ -502,24 +500,31 @@ fn kind_and_k(bytes: &[u8], run: &str, nonce: &str, role: Role) -> Result<(Kind,
 }
 
 /// A recorded message re-addressed to the replay's run and session.
-fn rerun(bytes: &[u8], key: &str, run: &str, nonce: &str) -> Result<Vec<u8>, BridgeError> {
-    let bad = |e: serde_json::Error| BridgeError::Config(format!("recorded `{key}` message: {e}"));
+fn rerun(bytes: &[u8], channel: Channel, run: &str, nonce: &str) -> Result<Vec<u8>, BridgeError> {
+    let bad =
+        |e: serde_json::Error| BridgeError::Config(format!("recorded `{}` message: {e}", channel.suffix()));
     let enc = |e: serde_json::Error| BridgeError::Encode(e.to_string());
-    match key {
-        "y" => {
+    match channel {
+        Channel::Measurement => {
             let mut m: MeasurementMsg = serde_json::from_slice(bytes).map_err(bad)?;
             m.run = run.to_owned();
             m.nonce = nonce.to_owned();
             encode(&m).map_err(enc)
         }
-        "r" => {
+        Channel::Reference => {
             let mut m: ReferenceMsg = serde_json::from_slice(bytes).map_err(bad)?;
             m.run = run.to_owned();
             m.nonce = nonce.to_owned();
             encode(&m).map_err(enc)
         }
-        _ => {
+        Channel::Estimate => {
             let mut m: EstimateMsg = serde_json::from_slice(bytes).map_err(bad)?;
+            m.run = run.to_owned();
+            m.nonce = nonce.to_owned();
+            encode(&m).map_err(enc)
+        }
+        Channel::Control => {
+            let mut m: ControlMsg = serde_json::from_slice(bytes).map_err(bad)?;
             m.run = run.to_owned();
             m.nonce = nonce.to_owned();
             encode(&m).map_err(enc)

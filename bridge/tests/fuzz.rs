@@ -299,8 +299,15 @@ fn recording() -> Vec<u8> {
         setup: setup(),
     };
     let mut rec = bridge::record::Recorder::create(&path, &header).unwrap();
-    for (key, bytes) in samples().into_iter().take(4) {
-        rec.message(3, key, &bytes);
+    use bridge::protocol::Channel;
+    let channels = [
+        Channel::Reference,
+        Channel::Measurement,
+        Channel::Estimate,
+        Channel::Control,
+    ];
+    for (channel, (_, bytes)) in channels.into_iter().zip(samples()) {
+        rec.message(3, channel, &bytes);
     }
     rec.finish(&bridge::record::End {
         samples: 4,

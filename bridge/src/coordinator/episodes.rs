@@ -1,6 +1,7 @@
 //! Episode mode: one whole episode per request of the tuner, until it asks to finish.
 
 use super::*;
+use crate::protocol::Channel;
 use crate::replies::between_episodes;
 
 /// Episode mode: waits for `episode` queries and answers each with a whole episode (FMU restored to
@@ -15,7 +16,7 @@ pub(super) fn serve_episodes(
     opts: &CoordinatorOptions,
     mut pending: Vec<zenoh::query::Query>,
     on_sample: &mut impl FnMut(&Sample),
-    on_message: &mut impl FnMut(u64, &str, &[u8]),
+    on_message: &mut impl FnMut(u64, Channel, &[u8]),
 ) -> Result<(u64, RunOutcome, u64, f64), BridgeError> {
     let (run, nonce) = (link.run.clone(), link.nonce.clone());
     let (mut samples, mut outcome, mut episodes) = (0u64, RunOutcome::Completed, 0u64);

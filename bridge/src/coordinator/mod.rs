@@ -21,6 +21,7 @@ use zenoh::qos::CongestionControl;
 use zenoh::sample::SampleKind;
 
 use crate::mapping::Mapping;
+use crate::protocol::Channel;
 use crate::protocol::{
     ControlMsg, EpisodeOp, EpisodeReply, EpisodeRequest, EstimateMsg, Join, Keys, Kind, MeasurementMsg,
     ReferenceMsg, Reject, Rejected, Role, Setup, TelemetryMsg, VERSION, Welcome, check_run_id, decode_in,
@@ -163,7 +164,7 @@ pub fn coordinate(
 }
 
 /// As [`coordinate`], also handing every step message (sent, or received and accepted) to
-/// `on_message` as (k, key suffix `r` | `y` | `xhat` | `u`, bytes as on the wire): what
+/// `on_message` as (k, channel, bytes as on the wire): what
 /// [`crate::record`] writes.
 pub fn coordinate_recorded(
     session: &Session,
@@ -172,7 +173,7 @@ pub fn coordinate_recorded(
     setup: &Setup,
     opts: &CoordinatorOptions,
     mut on_sample: impl FnMut(&Sample),
-    mut on_message: impl FnMut(u64, &str, &[u8]),
+    mut on_message: impl FnMut(u64, Channel, &[u8]),
 ) -> Result<Report, BridgeError> {
     check_run_id(&opts.run).map_err(BridgeError::Config)?;
     setup.validate().map_err(BridgeError::Config)?;
@@ -231,7 +232,7 @@ fn drive(
     setup: &Setup,
     opts: &CoordinatorOptions,
     on_sample: &mut impl FnMut(&Sample),
-    on_message: &mut impl FnMut(u64, &str, &[u8]),
+    on_message: &mut impl FnMut(u64, Channel, &[u8]),
 ) -> Result<Report, BridgeError> {
     let run = opts.run.as_str();
     let nonce = new_nonce();

@@ -2,6 +2,7 @@
 //! and the steps 0..=N of one episode (the only one outside episode mode).
 
 use super::*;
+use crate::protocol::Channel;
 
 impl Lockstep<'_> {
     /// An error if the owner asked the run to stop, at step `k`.
@@ -116,7 +117,7 @@ impl Lockstep<'_> {
         setup: &Setup,
         episode: Option<u64>,
         on_sample: &mut impl FnMut(&Sample),
-        on_message: &mut impl FnMut(u64, &str, &[u8]),
+        on_message: &mut impl FnMut(u64, Channel, &[u8]),
     ) -> Result<(u64, RunOutcome), BridgeError> {
         let (run, nonce) = (self.run.clone(), self.nonce.clone());
         let (run, nonce) = (run.as_str(), nonce.as_str());
@@ -147,8 +148,8 @@ impl Lockstep<'_> {
                 measurement: Some(out.measurement),
                 applied_thrust: Some(out.applied),
             })?;
-            on_message(k, "r", &r_bytes);
-            on_message(k, "y", &y_bytes);
+            on_message(k, Channel::Reference, &r_bytes);
+            on_message(k, Channel::Measurement, &y_bytes);
             put(&self.pub_r, r_bytes)?;
             put(&self.pub_y, y_bytes)?;
             let mut estimate: Option<[f64; 12]> = None;
@@ -181,7 +182,7 @@ impl Lockstep<'_> {
                     Event::Estimate(b) => {
                         match accept::<EstimateMsg>(&b, run, nonce, k, estimate.is_some()) {
                             Ok(Accepted::Step(m)) => {
-                                on_message(k, "xhat", &b);
+                                on_message(k, Channel::Estimate, &b);
                                 estimate = m.estimate;
                             }
                             Ok(Accepted::Ignored) => {}
@@ -191,7 +192,7 @@ impl Lockstep<'_> {
                     }
                     Event::Control(b) => match accept::<ControlMsg>(&b, run, nonce, k, control.is_some()) {
                         Ok(Accepted::Step(m)) => {
-                            on_message(k, "u", &b);
+                            on_message(k, Channel::Control, &b);
                             control = Some(m);
                         }
                         Ok(Accepted::Ignored) => {}
