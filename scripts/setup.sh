@@ -17,6 +17,13 @@ if ! ls /usr/lib/llvm-*/lib/libclang.so* /usr/lib/x86_64-linux-gnu/libclang-*.so
     DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq libclang-dev >/dev/null
 fi
 
+# iproute2 for the network-namespace test (three simulated hosts), where we are root and can install.
+if ! command -v ip >/dev/null && [ "$(id -u)" -eq 0 ]; then
+    echo "setup: installing iproute2 (apt)"
+    apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq iproute2 >/dev/null
+fi
+
 # The Python FMI hosts the tests use (fmpy, libcosimpy), in a venv of the project's own.
 PY_REQS="FMPy==0.3.32 libcosimpy==0.0.6 eclipse-zenoh==1.10.2 numpy"
 if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c "import fmpy, libcosimpy, zenoh" >/dev/null 2>&1; then

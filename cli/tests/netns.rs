@@ -26,16 +26,18 @@ impl Drop for Bed {
     }
 }
 
-/// Why this machine cannot make namespaces, when the reason is a missing privilege or tool (the only
-/// reasons to skip); `None` when it should be able to.
+/// Why this machine cannot make namespaces, when the reason is a missing privilege (the only reason
+/// to skip); `None` when it should be able to. A missing `ip` is not a reason: scripts/setup.sh
+/// installs iproute2 wherever it runs as root, so without it the test fails.
 fn missing_privilege() -> Option<String> {
     let uid = Command::new("id").arg("-u").output().ok()?;
     if String::from_utf8_lossy(&uid.stdout).trim() != "0" {
         return Some("not root (network namespaces need root)".into());
     }
-    if Command::new("ip").arg("-V").output().is_err() {
-        return Some("no `ip` command (iproute2 is not installed)".into());
-    }
+    assert!(
+        Command::new("ip").arg("-V").output().is_ok(),
+        "root but no `ip` command: run scripts/setup.sh (it installs iproute2)"
+    );
     None
 }
 
