@@ -50,6 +50,8 @@ pub struct Tuner {
     _sub: Subscriber<()>,
     _token: LivelinessToken,
     startup_timeout: Duration,
+    /// Longest wait for the controller's answer to a parameters query (the peers' reply time-out).
+    reply_timeout: Duration,
     episode_timeout: Duration,
     next: u64,
 }
@@ -94,6 +96,7 @@ impl Tuner {
             _sub: sub,
             _token: token,
             startup_timeout: opts.startup_timeout,
+            reply_timeout: opts.timeout,
             episode_timeout,
             next: 0,
         })
@@ -178,7 +181,7 @@ impl Tuner {
             ParamsOp::Set => "setting the controller's parameters",
         };
         let bytes =
-            Self::ask(&self.params, body, self.startup_timeout, what).map_err(|e| self.with_reason(e))?;
+            Self::ask(&self.params, body, self.reply_timeout, what).map_err(|e| self.with_reason(e))?;
         let r: ParamsReply =
             decode(&bytes, &self.run).map_err(|e| BridgeError::Peer(format!("{what}: bad reply: {e}")))?;
         Ok(r.params)

@@ -264,18 +264,12 @@ impl<E: EstimatorComponent, C: ControllerComponent> Episode<E, C> {
 
     /// Runs the scenario to its end, handing every sample to `on_sample`: steps 0..N−1 and a final
     /// sample at t_N (measured and decided, not applied), so the record ends at the final state.
-    pub fn run(&mut self, mut on_sample: impl FnMut(&Sample)) -> Outcome {
-        let n = self.scenario.steps();
-        while self.k < n {
-            let (s, result) = self.step();
-            on_sample(&s);
-            if let Err(reason) = result {
-                return Outcome::Stopped { t: s.t, reason };
-            }
+    pub fn run(&mut self, on_sample: impl FnMut(&Sample)) -> Outcome {
+        let never = std::sync::atomic::AtomicBool::new(false);
+        match self.run_unless(&never, on_sample) {
+            Some(outcome) => outcome,
+            None => unreachable!("a flag nobody sets never stops the run"),
         }
-        let last = self.sample();
-        on_sample(&last);
-        Outcome::Completed
     }
 
     /// As [`Episode::run`], but looks at `stop` before every step (one relaxed load: nothing next to
