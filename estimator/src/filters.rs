@@ -203,7 +203,10 @@ impl<M: Model + Send> Estimator for Particle<M> {
         self.recompute_mean();
     }
     fn update(&mut self, meas: Option<Meas<'_>>) {
-        let Some(meas) = meas else { return };
+        // Every component missing: predict only (resampling on equal weights only loses diversity).
+        let Some(meas) = meas.filter(|m| m.present.iter().any(|p| *p)) else {
+            return;
+        };
         let d = self.mean.len();
         let mut logw: Vec<f64> = (0..self.n)
             .map(|i| {
@@ -421,7 +424,11 @@ impl<M: Model + Send> Estimator for Genetic<M> {
         self.mean_of_population();
     }
     fn update(&mut self, meas: Option<Meas<'_>>) {
-        let Some(meas) = meas else { return };
+        // No measurement, or one with every component missing: predict only. Generations on the
+        // prior term alone would only shrink the population's spread without any information.
+        let Some(meas) = meas.filter(|m| m.present.iter().any(|p| *p)) else {
+            return;
+        };
         let (n, d) = (self.cfg.population, self.mean.len());
         // The prior: the propagated population's mean and spread (floored at Q).
         self.prior_mean.copy_from_slice(&self.mean);

@@ -126,6 +126,44 @@ fn without_measurements_the_estimate_propagates_and_its_spread_grows() {
 }
 
 #[test]
+fn a_measurement_with_every_component_missing_is_predict_only() {
+    // The same as no measurement at all, bit for bit, for every filter: in particular the GF runs no
+    // generations on its prior term alone (which would shrink its spread for no information).
+    let model = Linear {
+        f: vec![1.0, 0.1, 0.0, 1.0],
+        h: vec![1.0, 0.0],
+        q: vec![0.01, 0.05],
+        r: vec![0.1],
+    };
+    let (x0, s0) = ([0.0, 1.0], [0.1, 0.1]);
+    let make = |k: usize| -> Box<dyn Estimator> {
+        match k {
+            0 => Box::new(Kalman::new(model.clone(), "kf", &x0, &s0)),
+            1 => Box::new(Particle::new(model.clone(), 200, &x0, &s0, 5)),
+            _ => Box::new(Genetic::new(model.clone(), GfConfig::default(), &x0, &s0, 5)),
+        }
+    };
+    for k in 0..3 {
+        let (mut none, mut empty) = (make(k), make(k));
+        for step in 0..30 {
+            none.predict(&[]);
+            empty.predict(&[]);
+            none.update(None);
+            empty.update(Some(Meas {
+                z: &[123.0],
+                present: &[false],
+            }));
+            let bits = |f: &dyn Estimator| {
+                let mut v: Vec<u64> = f.estimate().iter().map(|x| x.to_bits()).collect();
+                v.extend(f.spread().iter().map(|x| x.to_bits()));
+                v
+            };
+            assert_eq!(bits(&*none), bits(&*empty), "{} step {step}", none.name());
+        }
+    }
+}
+
+#[test]
 fn the_same_seed_gives_bit_identical_estimates_and_another_seed_does_not() {
     let go = |seed: u64| {
         let mut gf = Genetic::new(random_walk(), GfConfig::default(), &[0.0], &[1.0], seed);

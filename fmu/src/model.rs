@@ -398,9 +398,34 @@ impl Instance {
                 return Status::Discard;
             }
         }
-        for (i, vr) in vrs.iter().enumerate() {
-            if let Some(set) = vars[*vr as usize].set {
-                set(&mut self.model, values(i));
+        // Each parameter's own range is checked on a copy, so a refused value changes nothing
+        // (relations between parameters are checked at fmi2ExitInitializationMode, when all are set).
+        if vrs.iter().any(|vr| vars[*vr as usize].is_parameter()) {
+            let mut scratch = self.model.clone();
+            for (i, vr) in vrs.iter().enumerate() {
+                if let Some(set) = vars[*vr as usize].set {
+                    set(&mut scratch, values(i));
+                }
+            }
+            for (i, vr) in vrs.iter().enumerate() {
+                if let Value::Integer(n) = values(i)
+                    && n < 0
+                    && vars[*vr as usize].name == "param.latency_periods"
+                {
+                    return self.error(&format!(
+                        "{func}: `param.latency_periods` = {n} refused: a latency cannot be negative; nothing was set"
+                    ));
+                }
+            }
+            if let Err(e) = scratch.params.check_ranges() {
+                return self.error(&format!("{func}: {e}; nothing was set"));
+            }
+            self.model = scratch;
+        } else {
+            for (i, vr) in vrs.iter().enumerate() {
+                if let Some(set) = vars[*vr as usize].set {
+                    set(&mut self.model, values(i));
+                }
             }
         }
         if let Some(p) = self.model.plant.as_mut() {

@@ -187,7 +187,12 @@ fn build() -> Vec<Var> {
         noise_rates: _,
         noise_altitude: _,
         noise_position: _,
-        dropout_probability: _,
+        dropout_attitude: _,
+        dropout_rates: _,
+        dropout_altitude: _,
+        dropout_position: _,
+        dropout_burst_length: _,
+        latency_periods: _,
         disturbance_std: _,
         disturbance_hold: _,
         disturbance_start: _,
@@ -237,9 +242,9 @@ fn build() -> Vec<Var> {
             "Position sensor noise standard deviation (our choice)"
         ),
         param!(
-            dropout_probability,
+            dropout_attitude,
             "1",
-            "Probability that a sensor group misses a sample (our choice: 0)"
+            "Long-run fraction of attitude samples missing, in [0, 1) (our choice: 0)"
         ),
         param!(
             disturbance_std,
@@ -448,6 +453,36 @@ fn build() -> Vec<Var> {
             description: "High 32 bits of the seed, read as unsigned (seed = high * 2^32 + low)",
             get: |m| Value::Integer(m.seed_high),
             set: Some(|m, v| m.seed_high = v.integer()),
+        },
+        param!(
+            dropout_rates,
+            "1",
+            "Long-run fraction of gyro samples missing, in [0, 1) (our choice: 0)"
+        ),
+        param!(
+            dropout_altitude,
+            "1",
+            "Long-run fraction of altitude samples missing, in [0, 1) (our choice: 0)"
+        ),
+        param!(
+            dropout_position,
+            "1",
+            "Long-run fraction of position samples missing, in [0, 1) (our choice: 0)"
+        ),
+        param!(
+            dropout_burst_length,
+            "1",
+            "Mean length of a run of missing samples, >= 1; each fraction must be <= L/(1+L) (our choice: 1)"
+        ),
+        Var {
+            name: "param.latency_periods",
+            ty: Ty::Integer,
+            causality: Causality::Parameter,
+            unit: "",
+            description: "Measurement latency in communication steps: meas.* are the sample taken that many steps earlier (our choice: 0)",
+            get: |m| Value::Integer(i32::try_from(m.params.latency_periods).unwrap_or(i32::MAX)),
+            // A negative value is kept as is (wrapped) and refused by the range check of `set`.
+            set: Some(|m, v| m.params.latency_periods = v.integer() as u32),
         },
     ]
 }

@@ -104,9 +104,19 @@ fn store(meas: &mut [f64; 10], m: &plant::Measurement) {
 fn started(name: &str) -> Instance<'static> {
     let mut inst = fmu().instantiate(name).unwrap();
     inst.initialize(0.0, None, |i| {
-        // A little dropout so the held-value logic is exercised too.
-        i.set_real(&vrs(&["param.dropout_probability"]), &[0.05])
-            .map(|_| ())
+        // Dropout in bursts and a latency, so the held-value logic and the samples in flight are
+        // exercised too.
+        i.set_real(
+            &vrs(&[
+                "param.dropout_attitude",
+                "param.dropout_rates",
+                "param.dropout_altitude",
+                "param.dropout_position",
+                "param.dropout_burst_length",
+            ]),
+            &[0.05, 0.05, 0.05, 0.05, 3.0],
+        )?;
+        i.set_integer(&vrs(&["param.latency_periods"]), &[2]).map(|_| ())
     })
     .unwrap();
     inst
@@ -114,12 +124,16 @@ fn started(name: &str) -> Instance<'static> {
 
 #[test]
 fn sixty_seconds_through_the_c_abi_match_the_native_plant_bit_for_bit() {
-    let params = Params {
-        dropout_probability: 0.05,
+    let mut params = Params {
+        dropout_burst_length: 3.0,
+        latency_periods: 2,
         ..Params::default()
     };
+    params.set_dropout(0.05);
     let mut plant = Plant::new(params, State::hover(0.0, 0.0, 50.0, 0.0), 1).unwrap();
+    // Before a sample arrives (the latency) the FMU's sensor outputs hold their initial reading.
     let mut meas = [0.0; 10];
+    plant::Measurement::noiseless(plant.state()).store_into(&mut meas);
     store(&mut meas, &plant.measure());
     let mut inst = started("bit-identity");
     let (out_vrs, in_vrs) = (vrs(&OUTPUTS), vrs(&["F1", "F2", "F3", "F4"]));

@@ -7,6 +7,18 @@ use serde::{Deserialize, Serialize};
 
 use crate::PlantError;
 
+/// The longest measurement latency, in sample periods: it bounds the samples the plant holds in
+/// flight (a value from a file or an FMU host is never an allocation size unchecked).
+pub const MAX_LATENCY_PERIODS: u32 = 100_000;
+
+/// The dropout fields, in the order of [`Params::dropout`].
+const DROPOUT_NAMES: [&str; 4] = [
+    "dropout_attitude",
+    "dropout_rates",
+    "dropout_altitude",
+    "dropout_position",
+];
+
 /// Parameters of the plant. `Params::default()` is the paper's airframe in the paper's noisy environment
 /// (roll disturbance from 1 s and noisy sensors); [`Params::noise_free`] switches the environment off.
 ///
@@ -58,10 +70,30 @@ pub struct Params {
     /// Standard deviation of the position sensor noise (each axis), m. Our choice: 0.02, RTK-GNSS or
     /// motion-capture class.
     pub noise_position: f64,
-    /// Probability that a sensor group (attitude, rates, altitude, position) misses a sample, each
-    /// group drawn independently per sample, in [0, 1]. Our choice: 0 (the paper's "missing
-    /// measurements" are selectable, not default).
-    pub dropout_probability: f64,
+    /// Long-run fraction of the attitude sensor's samples that are missing, in [0, 1). Our choice
+    /// for all four groups: 0 (the paper's "missing measurements" are selectable, not default; the
+    /// `step_dropout` experiment sweeps them). Each group runs its own two-state chain (see
+    /// [`Params::dropout_burst_length`]) on its own draws.
+    pub dropout_attitude: f64,
+    /// Long-run fraction of the gyro's samples that are missing, in [0, 1).
+    pub dropout_rates: f64,
+    /// Long-run fraction of the altitude sensor's samples that are missing, in [0, 1).
+    pub dropout_altitude: f64,
+    /// Long-run fraction of the position sensor's samples that are missing, in [0, 1).
+    pub dropout_position: f64,
+    /// Mean length of a run of consecutive missing samples (a burst), in samples, >= 1. Each group is
+    /// a two-state Markov chain (Gilbert's burst-loss model): a burst ends after each sample with
+    /// probability 1/L and starts with probability a = p / (L (1 − p)), which makes the long-run
+    /// missing fraction exactly p and the mean burst exactly L. That needs a <= 1, i.e.
+    /// p <= L / (1 + L). Our choice: 1 (no two consecutive samples of a group missing). Independent
+    /// draws are the special case L = 1 / (1 − p).
+    pub dropout_burst_length: f64,
+    /// Measurement latency in whole sample periods n: the sample [`crate::Plant::measure`] returns
+    /// was taken n calls earlier (noise and dropout drawn when it was taken); the first n calls
+    /// return every group missing (nothing has arrived yet). Our choice: 0. The paper names "the
+    /// delay time" as the cause of its missing measurements but gives no value. At most
+    /// [`MAX_LATENCY_PERIODS`].
+    pub latency_periods: u32,
     /// Standard deviation of the roll disturbance, rad/s² (an angular acceleration d_φ added to eq. (11);
     /// the torque is ixx times this). Paper: "white noise, μ = 0, σ = 1"; the paper calls d an
     /// "angular acceleration disturbance", so we read σ = 1 in rad/s². Zero switches it off.
@@ -95,7 +127,12 @@ impl Default for Params {
             noise_rates: 3e-3,
             noise_altitude: 5e-3,
             noise_position: 0.02,
-            dropout_probability: 0.0,
+            dropout_attitude: 0.0,
+            dropout_rates: 0.0,
+            dropout_altitude: 0.0,
+            dropout_position: 0.0,
+            dropout_burst_length: 1.0,
+            latency_periods: 0,
             disturbance_std: 1.0,
             disturbance_hold: 0.01,
             disturbance_start: 1.0,
@@ -111,14 +148,33 @@ impl Params {
         Self::default().without_sensor_noise().without_disturbance()
     }
 
-    /// The same parameters with every sensor noise level and the dropout probability set to zero.
+    /// The same parameters with every sensor noise level and every dropout probability set to zero
+    /// (the latency stays: a delay is not noise).
     pub fn without_sensor_noise(mut self) -> Self {
         self.noise_attitude = 0.0;
         self.noise_rates = 0.0;
         self.noise_altitude = 0.0;
         self.noise_position = 0.0;
-        self.dropout_probability = 0.0;
+        self.set_dropout(0.0);
         self
+    }
+
+    /// The same missing fraction `p` on every sensor group.
+    pub fn set_dropout(&mut self, p: f64) {
+        self.dropout_attitude = p;
+        self.dropout_rates = p;
+        self.dropout_altitude = p;
+        self.dropout_position = p;
+    }
+
+    /// The missing fractions in the order attitude, rates, altitude, position.
+    pub fn dropout(&self) -> [f64; 4] {
+        [
+            self.dropout_attitude,
+            self.dropout_rates,
+            self.dropout_altitude,
+            self.dropout_position,
+        ]
     }
 
     /// The same parameters with the roll disturbance switched off.
@@ -137,8 +193,17 @@ impl Params {
         crate::MAX_SUBSTEPS as f64 * self.max_internal_step
     }
 
-    /// Checks every parameter; the error names the first offending one.
+    /// Checks every parameter, each on its own and against the others; the error names the first
+    /// offending one.
     pub fn validate(&self) -> Result<(), PlantError> {
+        self.check_ranges()?;
+        self.check_consistency()
+    }
+
+    /// Checks each parameter against its own range only (finite, sign, [0, 1) for a fraction): what
+    /// can be refused the moment one value is set, e.g. by the FMU's fmi2SetReal, where the others
+    /// may not have their final values yet.
+    pub fn check_ranges(&self) -> Result<(), PlantError> {
         let positive = [
             ("mass", self.mass),
             ("arm_length", self.arm_length),
@@ -149,6 +214,7 @@ impl Params {
             ("max_thrust", self.max_thrust),
             ("disturbance_hold", self.disturbance_hold),
             ("max_internal_step", self.max_internal_step),
+            ("dropout_burst_length", self.dropout_burst_length),
         ];
         let non_negative = [
             ("gravity", self.gravity),
@@ -158,7 +224,10 @@ impl Params {
             ("noise_rates", self.noise_rates),
             ("noise_altitude", self.noise_altitude),
             ("noise_position", self.noise_position),
-            ("dropout_probability", self.dropout_probability),
+            ("dropout_attitude", self.dropout_attitude),
+            ("dropout_rates", self.dropout_rates),
+            ("dropout_altitude", self.dropout_altitude),
+            ("dropout_position", self.dropout_position),
             ("disturbance_std", self.disturbance_std),
             ("disturbance_start", self.disturbance_start),
         ];
@@ -177,12 +246,46 @@ impl Params {
                 return Err(invalid(name, value, "must be >= 0"));
             }
         }
-        if self.dropout_probability > 1.0 {
+        for (name, p) in DROPOUT_NAMES.into_iter().zip(self.dropout()) {
+            if p >= 1.0 {
+                return Err(invalid(
+                    name,
+                    p,
+                    "must be < 1 (a sensor that never delivers is not a sensor)",
+                ));
+            }
+        }
+        if self.dropout_burst_length < 1.0 {
             return Err(invalid(
-                "dropout_probability",
-                self.dropout_probability,
-                "must be <= 1",
+                "dropout_burst_length",
+                self.dropout_burst_length,
+                "must be >= 1 (a burst is at least one missing sample)",
             ));
+        }
+        if self.latency_periods > MAX_LATENCY_PERIODS {
+            return Err(invalid(
+                "latency_periods",
+                f64::from(self.latency_periods),
+                &format!("must be <= {MAX_LATENCY_PERIODS} (the plant keeps that many samples in flight)"),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The checks that involve several parameters.
+    fn check_consistency(&self) -> Result<(), PlantError> {
+        let l = self.dropout_burst_length;
+        for (name, p) in DROPOUT_NAMES.into_iter().zip(self.dropout()) {
+            if p > l / (1.0 + l) {
+                return Err(invalid(
+                    name,
+                    p,
+                    &format!(
+                        "with dropout_burst_length = {l} the missing fraction can be at most L/(1+L) = {:.4} (longer bursts allow more)",
+                        l / (1.0 + l)
+                    ),
+                ));
+            }
         }
         // A rigid body's principal inertias obey the triangle inequality; a violation is a typo.
         for (name, value, a, b) in [

@@ -1,5 +1,7 @@
 //! The stateful plant: true state, time, actuators, the seeded disturbance and sensor noise.
 
+use std::collections::VecDeque;
+
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
@@ -128,6 +130,13 @@ pub struct Plant {
     #[serde(default = "yes")]
     disturbance_active: bool,
     sensor_rng: ChaCha8Rng,
+    /// Which sensor groups are inside a dropout burst (attitude, rates, altitude, position); `None`
+    /// before the first sample, which is drawn from the chain's stationary distribution.
+    #[serde(default)]
+    missing: Option<[bool; 4]>,
+    /// Samples taken but not delivered yet (at most `latency_periods`), oldest first.
+    #[serde(default)]
+    in_flight: VecDeque<Measurement>,
 }
 
 fn yes() -> bool {
@@ -155,6 +164,8 @@ impl Plant {
             },
             disturbance_active: true,
             sensor_rng,
+            missing: None,
+            in_flight: VecDeque::new(),
         })
     }
 
@@ -266,10 +277,28 @@ impl Plant {
         }
     }
 
-    /// Samples every sensor from the current true state: true value plus zero-mean normal noise of the
-    /// configured level, each group missing with the dropout probability. The same number of draws is
-    /// made whatever the noise levels, so runs that differ only in noise level share random numbers.
+    /// Samples every sensor from the current true state and returns the sample taken
+    /// `latency_periods` calls ago (every group missing while nothing has arrived yet). A sample is
+    /// the true value plus zero-mean normal noise of the configured level, each group missing as its
+    /// burst chain says (see [`Params::dropout_burst_length`]). The same number of draws is made
+    /// whatever the noise levels and dropout settings, so runs that differ only in them share random
+    /// numbers.
     pub fn measure(&mut self) -> Measurement {
+        let sample = self.sample();
+        let n = self.params.latency_periods as usize;
+        if n == 0 {
+            return sample;
+        }
+        self.in_flight.push_back(sample);
+        if self.in_flight.len() > n {
+            self.in_flight.pop_front().unwrap_or(NOTHING)
+        } else {
+            NOTHING
+        }
+    }
+
+    /// One sample of every sensor, now.
+    fn sample(&mut self) -> Measurement {
         let p = &self.params;
         let x = &self.state.x;
         let rng = &mut self.sensor_rng;
@@ -293,16 +322,43 @@ impl Plant {
             noisy(x[Y], p.noise_position),
             noisy(x[Z], p.noise_position),
         ];
-        let mut present = || self.sensor_rng.random::<f64>() >= self.params.dropout_probability;
-        let (a, r, h, pos) = (present(), present(), present(), present());
+        let missing = self.next_missing();
         Measurement {
-            attitude: a.then_some(attitude),
-            rates: r.then_some(rates),
-            altitude: h.then_some(altitude),
-            position: pos.then_some(position),
+            attitude: (!missing[0]).then_some(attitude),
+            rates: (!missing[1]).then_some(rates),
+            altitude: (!missing[2]).then_some(altitude),
+            position: (!missing[3]).then_some(position),
         }
     }
+
+    /// Advances each group's two-state burst chain by one sample (one uniform draw per group).
+    fn next_missing(&mut self) -> [bool; 4] {
+        let fractions = self.params.dropout();
+        let l = self.params.dropout_burst_length;
+        let mut next = [false; 4];
+        for (i, p) in fractions.into_iter().enumerate() {
+            let u = self.sensor_rng.random::<f64>();
+            next[i] = match self.missing.map(|m| m[i]) {
+                // First sample: the stationary distribution.
+                None => u < p,
+                // Inside a burst: it goes on with probability 1 - 1/L.
+                Some(true) => u < 1.0 - 1.0 / l,
+                // Between bursts: one starts with probability p / (L (1 - p)).
+                Some(false) => u < p / (l * (1.0 - p)),
+            };
+        }
+        self.missing = Some(next);
+        next
+    }
 }
+
+/// What a sensor with latency delivers before its first sample arrives.
+const NOTHING: Measurement = Measurement {
+    attitude: None,
+    rates: None,
+    altitude: None,
+    position: None,
+};
 
 /// Integrates [t0, t0 + h] from `x0` with thrusts `f`: sub-steps no longer than max_internal_step,
 /// split where the disturbance sample changes.

@@ -400,10 +400,12 @@ fn the_same_seed_replays_bit_identically_and_another_seed_differs() {
 
 #[test]
 fn a_saved_plant_replays_bit_identically_from_a_clone_and_from_json() {
-    let params = Params {
-        dropout_probability: 0.2,
+    let mut params = Params {
+        dropout_burst_length: 2.5,
+        latency_periods: 3,
         ..Params::default()
     };
+    params.set_dropout(0.2);
     let thrust = hover_trim(&params);
     let mut plant = Plant::new(params, State::hover(0.0, 0.0, 50.0, 0.0), 5).unwrap();
     for _ in 0..1500 {
@@ -518,10 +520,39 @@ fn invalid_parameters_are_rejected_by_name() {
         ),
         (
             Params {
-                dropout_probability: 1.5,
+                dropout_rates: 1.0,
                 ..Params::default()
             },
-            "dropout_probability",
+            "dropout_rates",
+        ),
+        (
+            Params {
+                dropout_position: -0.1,
+                ..Params::default()
+            },
+            "dropout_position",
+        ),
+        (
+            Params {
+                dropout_burst_length: 0.5,
+                ..Params::default()
+            },
+            "dropout_burst_length",
+        ),
+        (
+            Params {
+                latency_periods: plant::params::MAX_LATENCY_PERIODS + 1,
+                ..Params::default()
+            },
+            "latency_periods",
+        ),
+        (
+            // 0.6 needs bursts of at least 1.5 samples on average.
+            Params {
+                dropout_altitude: 0.6,
+                ..Params::default()
+            },
+            "dropout_altitude",
         ),
         (
             Params {
@@ -556,10 +587,8 @@ fn invalid_parameters_are_rejected_by_name() {
 
 #[test]
 fn sensor_noise_and_dropout_have_the_configured_statistics() {
-    let params = Params {
-        dropout_probability: 0.25,
-        ..Params::default().without_disturbance()
-    };
+    let mut params = Params::default().without_disturbance();
+    params.set_dropout(0.25);
     let truth = State::hover(0.0, 0.0, 50.0, 0.0);
     let mut plant = Plant::new(params.clone(), truth, 4).unwrap();
     let n = 20_000;

@@ -127,7 +127,7 @@ pub struct Environment {
     /// `false` overrides `plant.disturbance_std` to zero.
     pub roll_disturbance: bool,
     /// Noise on every sensor (levels and dropout are plant parameters). `false` overrides every
-    /// `plant.noise_*` and `plant.dropout_probability` to zero.
+    /// `plant.noise_*` and `plant.dropout_*` to zero (the latency stays).
     pub sensor_noise: bool,
 }
 
@@ -502,6 +502,17 @@ impl Scenario {
                     ));
                 }
             }
+        }
+        if u64::from(self.plant.latency_periods) >= self.steps() {
+            return Err(bad(
+                "plant.latency_periods",
+                self.plant.latency_periods.to_string(),
+                &format!(
+                    "must be shorter than the run ({} periods of {} s): no measurement would ever arrive",
+                    self.steps(),
+                    self.period
+                ),
+            ));
         }
         match self.plant.validate() {
             Ok(()) => Ok(()),

@@ -150,6 +150,22 @@ fn a_bad_value_is_an_error_naming_file_key_and_reason() {
             "must be > 0",
         ),
         (
+            format!("{MINIMAL}[plant]\ndropout_attitude = 1.0\n"),
+            "`plant.dropout_attitude`",
+            "must be < 1",
+        ),
+        (
+            format!("{MINIMAL}[plant]\ndropout_burst_length = 0.5\n"),
+            "`plant.dropout_burst_length`",
+            "must be >= 1",
+        ),
+        (
+            // 1 s at 1 ms is 1000 periods.
+            format!("{MINIMAL}[plant]\nlatency_periods = 1000\n"),
+            "`plant.latency_periods`",
+            "shorter than the run",
+        ),
+        (
             format!("{MINIMAL}duration = nan\n").replace("duration = 1.0\n", ""),
             "`duration`",
             "finite",
@@ -165,6 +181,9 @@ fn a_bad_value_is_an_error_naming_file_key_and_reason() {
     // A value of the wrong type is the parser's error, which names the key.
     let e = parse_err(&MINIMAL.replace("duration = 1.0", "duration = \"ten\""));
     assert!(e.contains("bad.toml") && e.contains("duration"), "{e}");
+    // A negative latency is refused by the parser, naming the key.
+    let e = parse_err(&format!("{MINIMAL}[plant]\nlatency_periods = -2\n"));
+    assert!(e.contains("bad.toml") && e.contains("latency_periods"), "{e}");
     let e = parse_err(&MINIMAL.replace("\"none\"", "\"lqr\""));
     assert!(e.contains("lqr") && e.contains("control"), "{e}");
 }

@@ -153,7 +153,10 @@ impl EstimatorComponent for EstimatorSlot {
                     f.predict(u);
                 }
                 to_vector(m, &mut self.z, &mut self.present);
-                f.update(Some(Meas {
+                // Every sensor missing (a dropout on all of them, or nothing arrived yet through
+                // the latency): predict only, no update on the prior alone.
+                let any = self.present.iter().any(|p| *p);
+                f.update(any.then_some(Meas {
                     z: &self.z,
                     present: &self.present,
                 }));
