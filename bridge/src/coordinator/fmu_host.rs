@@ -56,13 +56,25 @@ impl<'a> FmuHost<'a> {
         };
         // Every plant parameter, by name, from the scenario's effective parameters.
         let mut reals_in: Vec<(u32, f64)> = Vec::new();
+        let mut ints_in: Vec<(u32, i32)> = Vec::new();
         let mut bools_in: Vec<(u32, bool)> = Vec::new();
         if let Some(prefix) = &m.parameter_prefix {
             let v = serde_json::to_value(&setup.params).map_err(|e| BridgeError::Config(e.to_string()))?;
             for (field, value) in v.as_object().into_iter().flatten() {
-                let r = vr(&format!("{prefix}{field}"))?;
+                let name = format!("{prefix}{field}");
+                let var = fmu.var(&name).map_err(|e| BridgeError::fmu("mapping", e))?;
+                let r = var.vr;
                 match value {
                     serde_json::Value::Bool(b) => bools_in.push((r, *b)),
+                    // The FMU's declared type decides: a whole number may be an Integer parameter.
+                    serde_json::Value::Number(n) if var.ty == "Integer" => {
+                        let i = n.as_i64().and_then(|i| i32::try_from(i).ok()).ok_or_else(|| {
+                            BridgeError::Config(format!(
+                                "plant parameter {field} = {n} does not fit the FMU's Integer `{name}`"
+                            ))
+                        })?;
+                        ints_in.push((r, i));
+                    }
                     serde_json::Value::Number(n) => {
                         let x = n
                             .as_f64()
@@ -96,6 +108,9 @@ impl<'a> FmuHost<'a> {
             }
             for (r, v) in &reals_in {
                 i.set_real(&[*r], &[*v])?;
+            }
+            for (r, v) in &ints_in {
+                i.set_integer(&[*r], &[*v])?;
             }
             for (r, b) in &bools_in {
                 i.set_boolean(&[*r], &[*b])?;
