@@ -9,11 +9,14 @@
 mod bench;
 mod bench_lockstep;
 mod bench_soak;
+mod claims;
 mod interrupt;
 mod lockstep;
+mod paper;
 mod plots;
 mod run;
 mod stability;
+mod sweep;
 mod tune;
 mod tune_zenoh;
 
@@ -21,7 +24,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
-use controller::{ControllerGains, ControllerKind, Gains};
+use controller::{ControllerGains, ControllerKind};
 use scenario::{BUILTIN, Scenario};
 use sim::EstimatorKind;
 use sim::report::RunMetrics;
@@ -36,19 +39,10 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Run the paper's experiments (hover, disturbance, step, spiral) and the derivative-mode
-    /// comparison; every result goes into one folder.
-    Paper {
-        /// Results folder (created if missing).
-        #[arg(long, default_value = "results")]
-        out: PathBuf,
-        /// Seed for every random draw (default: each scenario's own seed).
-        #[arg(long)]
-        seed: Option<u64>,
-        /// Transport and zenoh options.
-        #[command(flatten)]
-        lockstep: lockstep::LockstepArgs,
-    },
+    /// Run the paper's experiments (hover, disturbance, step, spiral, the missing-measurement
+    /// sweep) and ours; write every figure of the paper (fig02…fig12), ours, the metrics and the
+    /// claims table (paper.md) into one folder.
+    Paper(paper::PaperArgs),
     /// Package the plant as an FMI 2.0 Co-Simulation FMU (`cargo build --release -p fmu` first, or
     /// use scripts/fmu.sh which does both).
     Fmu {
@@ -265,93 +259,7 @@ pub(crate) fn load_controller(
 
 fn run_cli(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Paper { out, seed, lockstep } => {
-            // Every flight is flown once and written as it lands (an interrupted or aborted one leaves
-            // its `.incomplete.*` files); the overlays reuse the samples of the flights they compare.
-            let (gains, label) = load_controller(None, None)?;
-            let all: Vec<String> = BUILTIN.iter().map(|(n, _)| (*n).to_owned()).collect();
-            let closed: Vec<String> = vec!["step".into(), "spiral".into()];
-            let flights: Vec<String> = vec!["step".into(), "spiral".into(), "step-realistic-c".into()];
-            let paper = Who::new(&gains, &label);
-            let (mut metrics, mut raw) =
-                fly_many(&all, paper, seed, &out, EstimatorKind::None, &lockstep, &flights)?;
-            let (m, mut gf) = fly_many(&closed, paper, seed, &out, EstimatorKind::Gf, &lockstep, &closed)?;
-            metrics.extend(m);
-            let mut overlays = Vec::new();
-            for name in &closed {
-                // PIDA vs PIDA-GF (paper Figs. 7-11).
-                let (Some(a), Some(b)) = (raw.get(name), gf.remove(name)) else {
-                    continue;
-                };
-                let runs = [("PIDA", &a[..]), ("PIDA-GF", &b[..])];
-                overlays.extend(overlay_figures(&out, name, "gf", "PIDA vs PIDA-GF", &runs)?);
-            }
-            // The paper's literal law (derivative and acceleration on the error) against ours.
-            let literal_gains = ControllerGains::Pida(Gains::paper_literal());
-            let literal = Who {
-                gains: &literal_gains,
-                label: "paper-literal",
-                tag: Some("paper-literal"),
-            };
-            let step = vec!["step".to_owned()];
-            let (m, lit) = fly_many(&step, literal, seed, &out, EstimatorKind::None, &lockstep, &step)?;
-            metrics.extend(m);
-            if let (Some(ours), Some(literal)) = (raw.get("step"), lit.get("step")) {
-                let f = out.join("step_overlay_derivative_mode.png");
-                plots::overlay(
-                    &f,
-                    "step: D/A terms on the measurement (paper.toml) vs on the error (the paper's literal law)",
-                    &[("on the measurement", ours), ("on the error (literal)", literal)],
-                )?;
-                overlays.push(f);
-            }
-            drop(lit);
-            // The PIDA tuned for flight beside the paper's gains, and the step again on rotors with a
-            // realistic yaw coefficient (scenarios/step-realistic-c.toml) with both.
-            let tuned = ControllerGains::from_toml_str(
-                controller::lineup::PIDA_TUNED_GAINS,
-                "gains/pida-tuned.toml",
-            )?;
-            let who = Who {
-                gains: &tuned,
-                label: "pida-tuned",
-                tag: Some("pida-tuned"),
-            };
-            let (m, mut t) = fly_many(
-                &flights,
-                who,
-                seed,
-                &out,
-                EstimatorKind::None,
-                &lockstep,
-                &flights,
-            )?;
-            metrics.extend(m);
-            let (m, r) = fly_many(
-                &flights[2..],
-                paper,
-                seed,
-                &out,
-                EstimatorKind::None,
-                &lockstep,
-                &flights,
-            )?;
-            metrics.extend(m);
-            raw.extend(r);
-            for name in &flights {
-                let (Some(a), Some(b)) = (raw.remove(name), t.remove(name)) else {
-                    continue;
-                };
-                let runs = [("paper gains", &a[..]), ("PIDA tuned", &b[..])];
-                let title = "the paper's gains vs gains/pida-tuned.toml";
-                overlays.extend(overlay_figures(&out, name, "tuned", title, &runs)?);
-            }
-            write_metrics(&out, &metrics)?;
-            for f in overlays {
-                println!("overlay: {}", f.display());
-            }
-            println!("results written to {}", out.display());
-        }
+        Command::Paper(args) => paper::run(&args)?,
         Command::Stability {
             gains,
             controller,

@@ -245,6 +245,10 @@ pub struct TuneArgs {
     /// SDSA iterations (the paper's i_max).
     #[arg(long, default_value_t = 979)]
     pub iters: usize,
+    /// Algorithm 1's inner loop: single (one operator pass per iteration, the default: better on
+    /// `pida bench tuners`) or literal (reflect the new worst point again while it improves).
+    #[arg(long, default_value = "single")]
+    pub sdsa_inner: tuner::sdsa::InnerLoop,
     /// Seed of the run (SDSA's draws and every candidate's episode).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -359,6 +363,9 @@ fn canonical_command(a: &TuneArgs, scenarios: &[String], kind: ControllerKind) -
             c.push_str(&format!(" {flag} {v}"));
         }
     }
+    if a.sdsa_inner != tuner::sdsa::InnerLoop::Single {
+        c.push_str(&format!(" --sdsa-inner {}", a.sdsa_inner.name()));
+    }
     c
 }
 
@@ -472,6 +479,7 @@ pub fn run(a: TuneArgs) -> Result<()> {
             &problem,
             SdsaConfig {
                 max_iterations: a.iters,
+                inner: a.sdsa_inner,
                 ..SdsaConfig::default()
             },
             Some(&x0),
@@ -595,24 +603,17 @@ pub fn run(a: TuneArgs) -> Result<()> {
         let _ = writeln!(csv, "{},{v}", i + 1);
     }
     crate::write_atomic(&a.out.join("convergence_evaluations.csv"), csv)?;
-    let points: Vec<(f64, f64)> = sdsa
+    let record: Vec<(f64, f64)> = sdsa
         .history_iteration
         .iter()
         .enumerate()
-        .map(|(i, v)| ((i + 1) as f64, v.max(1e-300).log10()))
+        .map(|(i, v)| ((i + 1) as f64, *v))
         .collect();
-    crate::plots::panels(
+    crate::plots::convergence(
         &a.out.join("convergence.png"),
         "Performance of SDSA versus iteration",
-        "iteration",
-        &[crate::plots::Panel {
-            y_label: "log10 best objective".into(),
-            lines: vec![crate::plots::Line {
-                label: "SDSA".into(),
-                color: plotters::style::RGBColor(31, 119, 180),
-                points,
-            }],
-        }],
+        "SDSA",
+        &record,
     )?;
     // The tuner's own transport: the same in-process loop it scored the candidates with.
     let direct = crate::lockstep::LockstepArgs {

@@ -316,6 +316,7 @@ fn search(
         &obj,
         SdsaConfig {
             max_iterations: a.iters,
+            inner: a.sdsa_inner,
             ..SdsaConfig::default()
         },
         Some(&x0),

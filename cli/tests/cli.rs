@@ -144,6 +144,37 @@ fn paper_runs_the_open_loop_experiments_into_one_folder() {
         summary.contains("| hover |") && summary.contains("| disturbance |"),
         "{summary}"
     );
+    // Every figure of the paper, under its number (Fig. 1 is a drawing), as a PNG.
+    for name in [
+        "fig02_rates_initial.png",
+        "fig03_attitude_initial.png",
+        "fig04_rates_disturbed.png",
+        "fig05_attitude_disturbed.png",
+        "fig06_sdsa_convergence.png",
+        "fig07_attitude_step_pida_vs_gf.png",
+        "fig08_rates_step_pida_vs_gf.png",
+        "fig09_altitude_step_pida_vs_gf.png",
+        "fig10_trajectory_2d_spiral_pida_vs_gf.png",
+        "fig11_trajectory_3d_spiral_pida_vs_gf.png",
+        "fig12_spiral_responses_pida_vs_gf.png",
+    ] {
+        let bytes = std::fs::read(out.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert!(
+            bytes.starts_with(b"\x89PNG") && bytes.len() > 20_000,
+            "{name}: not a drawn PNG"
+        );
+    }
+    // The sweep: 2 latencies x 3 missing fractions x 3 estimators x 4 channels.
+    let sweep = std::fs::read_to_string(out.join("dropout_sweep.md")).unwrap();
+    assert_eq!(sweep.lines().count(), 2 + 2 * 3 * 3 * 4, "{sweep}");
+    // The committed claims table is what the command writes for the default seeds.
+    let claims = std::fs::read_to_string(out.join("paper.md")).unwrap();
+    let committed =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/paper.md")).unwrap();
+    assert!(
+        claims == committed,
+        "docs/paper.md is not what `pida paper` writes now; regenerate it with `pida paper --out results && cp results/paper.md docs/`\n--- written ---\n{claims}"
+    );
     // Paper Figs. 2-3: at hover trim without noise the vehicle does not move in 60 s.
     let mut reader = csv::Reader::from_path(out.join("hover.csv")).unwrap();
     let rows: Vec<csv::StringRecord> = reader.records().map(|r| r.unwrap()).collect();
@@ -430,5 +461,36 @@ fn bench_controllers_writes_one_finite_row_per_combination() {
             .filter(|l| l.starts_with("| ") && !l.starts_with("| controller"))
             .count(),
         90
+    );
+}
+
+#[test]
+fn the_shipped_convergence_record_belongs_to_the_shipped_tuned_gains() {
+    // Fig. 6 without --tune draws gains/pida-tuned.convergence.csv: its iterations are the ones the
+    // gains file says SDSA ran, and its last best value is the one the file records.
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+    let gains = std::fs::read_to_string(format!("{root}/gains/pida-tuned.toml")).unwrap();
+    let record = std::fs::read_to_string(format!("{root}/gains/pida-tuned.convergence.csv")).unwrap();
+    let rows: Vec<(u64, f64)> = record
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let (i, v) = l.split_once(',').unwrap();
+            (i.parse().unwrap(), v.parse().unwrap())
+        })
+        .collect();
+    assert!(
+        gains.contains(&format!("(SDSA, {} iterations,", rows.len())),
+        "{}",
+        &gains[..300]
+    );
+    let best = rows.last().unwrap().1;
+    assert!(
+        gains.contains(&format!("on its own episode seed: {best})")),
+        "last best {best} is not the gains file's SDSA best"
+    );
+    assert!(
+        rows.windows(2).all(|w| w[1].0 == w[0].0 + 1 && w[1].1 <= w[0].1),
+        "a best-so-far record"
     );
 }

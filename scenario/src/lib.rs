@@ -316,9 +316,11 @@ pub const BUILTIN: [(&str, &str); 4] = [
 pub const MAX_STEPS: u64 = 10_000_000;
 
 /// The controller benchmark's scenarios (`pida bench controllers`) and the step on a realistic yaw
-/// coefficient, also loadable by name; not part of `pida fly --all` (the paper's experiments).
-pub const BENCH: [(&str, &str); 3] = [
+/// coefficient and with missing measurements, also loadable by name; not part of `pida fly --all`
+/// (the paper's experiments).
+pub const BENCH: [(&str, &str); 4] = [
     ("hold-noise", include_str!("../../scenarios/hold-noise.toml")),
+    ("step_dropout", include_str!("../../scenarios/step_dropout.toml")),
     (
         "hold-disturbance",
         include_str!("../../scenarios/hold-disturbance.toml"),

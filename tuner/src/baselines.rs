@@ -14,8 +14,10 @@ use crate::sdsa::{Objective, Sdsa, SdsaConfig};
 /// Which optimiser.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Optimiser {
-    /// Ours.
+    /// Ours, one operator pass per iteration (the default).
     Sdsa,
+    /// Ours with Algorithm 1's inner loop read literally (`InnerLoop::Literal`).
+    SdsaLiteral,
     /// argmin's Nelder–Mead.
     NelderMead,
     /// CMA-ES.
@@ -25,12 +27,19 @@ pub enum Optimiser {
 }
 
 impl Optimiser {
-    /// All four.
-    pub const ALL: [Optimiser; 4] = [Self::Sdsa, Self::NelderMead, Self::CmaEs, Self::Random];
+    /// All of them.
+    pub const ALL: [Optimiser; 5] = [
+        Self::Sdsa,
+        Self::SdsaLiteral,
+        Self::NelderMead,
+        Self::CmaEs,
+        Self::Random,
+    ];
     /// Name.
     pub fn name(self) -> &'static str {
         match self {
             Self::Sdsa => "sdsa",
+            Self::SdsaLiteral => "sdsa-literal",
             Self::NelderMead => "nelder-mead",
             Self::CmaEs => "cma-es",
             Self::Random => "random",
@@ -117,11 +126,16 @@ pub fn run(opt: Optimiser, obj: &dyn Objective, budget: u64, target: f64, seed: 
             .collect()
     };
     match opt {
-        Optimiser::Sdsa => {
+        Optimiser::Sdsa | Optimiser::SdsaLiteral => {
             let cfg = SdsaConfig {
                 max_iterations: usize::MAX,
                 max_evaluations: budget as usize,
                 target: Some(target),
+                inner: if opt == Optimiser::SdsaLiteral {
+                    crate::sdsa::InnerLoop::Literal
+                } else {
+                    crate::sdsa::InnerLoop::Single
+                },
                 ..SdsaConfig::default()
             };
             struct Wrapped<'a>(&'a Tracker<'a>, usize);

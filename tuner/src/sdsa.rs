@@ -18,6 +18,16 @@
 //!   it is better, so it explores and re-inflates collapsed simplexes without undoing progress. Used
 //!   only as a fallback when contraction fails, it left SDSA far slower than Nelder–Mead (the 4-D
 //!   sphere: 1e-2 after 20 000 evaluations instead of 1e-6 after about 550).
+//! - **Two deviations from Algorithm 1, measured** (`pida bench tuners`, 20 seeds, 20 000
+//!   evaluations, success = f < 1e-6): its inner `while` loop ("the algorithm carries out the
+//!   reflection operation with the new worst point again") is collapsed to **one operator pass per
+//!   iteration**, and the stochastic move's joint centroid is **the one that pass reflected through**
+//!   (taken before the operators moved a vertex). The literal reading is [`InnerLoop::Literal`]
+//!   (`pida tune --sdsa-inner literal`): passes repeat while they improve (at most n + 1) and the
+//!   centroid is recomputed after them. One pass is the default because it was better on all but
+//!   one row: sphere 4-D solved 100 % in a median 597 evaluations vs 1 201; sphere 20-D 100 % vs 0 %
+//!   (best 6e-3); Rosenbrock 4-D 90 % vs 60 %; Ackley 4-D 50 % vs 40 %; only Rastrigin 4-D favoured
+//!   the literal loop (15 % vs 5 %).
 //! - **Shrink**: when the contraction fails, the simplex shrinks half way towards its best vertex, as
 //!   in Nelder–Mead.
 //! - **Bounds** by projection onto the box: no point outside the bounds is ever evaluated.
@@ -71,6 +81,47 @@ pub struct SdsaConfig {
     pub target: Option<f64>,
     /// Initial simplex size as a fraction of each bound's width, around the start point.
     pub initial_size: f64,
+    /// Algorithm 1's inner while-loop: one operator pass per iteration (ours, the default) or the
+    /// literal loop. Absent in checkpoints written before it existed: the default.
+    #[serde(default)]
+    pub inner: InnerLoop,
+}
+
+/// How many operator passes (reflection, expansion, contraction) an iteration makes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum InnerLoop {
+    /// One pass on each simplex's worst vertex, then the stochastic move, whose joint centroid is
+    /// the one the pass reflected through (taken before the operators moved a vertex).
+    #[default]
+    Single,
+    /// Algorithm 1 read literally: "while the reflection output is at least better than the
+    /// worst, the algorithm carries out the reflection operation with the new worst point again",
+    /// each pass with the centroid of the simplex as it now is, at most n + 1 passes (then every
+    /// vertex may have been renewed; the paper's loop has no bound); the stochastic move uses the
+    /// joint centroid after the operators.
+    Literal,
+}
+
+impl std::str::FromStr for InnerLoop {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "single" => Ok(Self::Single),
+            "literal" => Ok(Self::Literal),
+            other => Err(format!("`{other}`: single or literal")),
+        }
+    }
+}
+
+impl InnerLoop {
+    /// `single` or `literal`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Single => "single",
+            Self::Literal => "literal",
+        }
+    }
 }
 
 impl Default for SdsaConfig {
@@ -84,6 +135,7 @@ impl Default for SdsaConfig {
             max_evaluations: usize::MAX,
             target: None,
             initial_size: 0.2,
+            inner: InnerLoop::Single,
         }
     }
 }
@@ -214,23 +266,31 @@ impl Sdsa {
             || self.cfg.target.is_some_and(|t| self.best.1 <= t)
     }
 
-    /// One iteration of both simplexes.
-    pub fn step(&mut self, obj: &dyn Objective) {
-        let n = self.lo.len();
-        for s in self.simplexes.iter_mut() {
-            s.sort_by(|a, b| a.1.total_cmp(&b.1));
-        }
-        let centroid = |s: &[(Vec<f64>, f64)]| -> Vec<f64> {
-            let mut c = vec![0.0; n];
-            for (x, _) in &s[..n] {
-                for j in 0..n {
-                    c[j] += x[j] / n as f64;
-                }
+    /// The centroid of the n best vertices of a sorted simplex.
+    fn centroid(s: &[(Vec<f64>, f64)], n: usize) -> Vec<f64> {
+        let mut c = vec![0.0; n];
+        for (x, _) in &s[..n] {
+            for j in 0..n {
+                c[j] += x[j] / n as f64;
             }
-            c
-        };
-        let cents: Vec<Vec<f64>> = self.simplexes.iter().map(|s| centroid(s)).collect();
-        let coeffs: Vec<(f64, f64, f64)> = (0..self.simplexes.len())
+        }
+        c
+    }
+
+    /// One operator pass (reflection, then expansion or contraction) on the simplexes in `active`,
+    /// sorted first. Returns, for each active simplex in order, whether its worst vertex was
+    /// replaced, and the centroids the pass reflected through.
+    fn operators(&mut self, obj: &dyn Objective, active: &[usize]) -> (Vec<bool>, Vec<Vec<f64>>) {
+        let n = self.lo.len();
+        for &k in active {
+            self.simplexes[k].sort_by(|a, b| a.1.total_cmp(&b.1));
+        }
+        let cents: Vec<Vec<f64>> = active
+            .iter()
+            .map(|&k| Self::centroid(&self.simplexes[k], n))
+            .collect();
+        let coeffs: Vec<(f64, f64, f64)> = active
+            .iter()
             .map(|_| {
                 let alpha = self.cfg.alpha_max * (1.0 - self.rng.random::<f64>());
                 let gamma = 1.0 + (self.cfg.gamma_max - 1.0) * (1.0 - self.rng.random::<f64>());
@@ -239,13 +299,12 @@ impl Sdsa {
             })
             .collect();
         // Stage 1: reflections.
-        let refl: Vec<Vec<f64>> = self
-            .simplexes
+        let refl: Vec<Vec<f64>> = active
             .iter()
             .zip(&cents)
             .zip(&coeffs)
-            .map(|((s, c), (alpha, _, _))| {
-                let xh = &s[n].0;
+            .map(|((&k, c), (alpha, _, _))| {
+                let xh = &self.simplexes[k][n].0;
                 let mut x: Vec<f64> = (0..n).map(|j| (1.0 + alpha) * c[j] - alpha * xh[j]).collect();
                 project(&mut x, &self.lo, &self.hi);
                 x
@@ -258,17 +317,17 @@ impl Sdsa {
             Expand(Vec<f64>),
             Contract(Vec<f64>),
         }
-        let plans: Vec<Next> = (0..self.simplexes.len())
-            .map(|k| {
-                let s = &self.simplexes[k];
-                let (c, (_, gamma, beta)) = (&cents[k], coeffs[k]);
-                if f_refl[k] < s[0].1 {
+        let plans: Vec<Next> = (0..active.len())
+            .map(|i| {
+                let s = &self.simplexes[active[i]];
+                let (c, (_, gamma, beta)) = (&cents[i], coeffs[i]);
+                if f_refl[i] < s[0].1 {
                     let mut x: Vec<f64> = (0..n)
-                        .map(|j| gamma * refl[k][j] + (1.0 - gamma) * c[j])
+                        .map(|j| gamma * refl[i][j] + (1.0 - gamma) * c[j])
                         .collect();
                     project(&mut x, &self.lo, &self.hi);
                     Next::Expand(x)
-                } else if f_refl[k] < s[n - 1].1 {
+                } else if f_refl[i] < s[n - 1].1 {
                     Next::Accept
                 } else {
                     let xh = &s[n].0;
@@ -287,28 +346,60 @@ impl Sdsa {
             .collect();
         let f_second = self.evaluate(obj, &second);
         let mut it = f_second.into_iter();
-        let mut failed = Vec::new();
-        for (k, plan) in plans.into_iter().enumerate() {
-            let s = &mut self.simplexes[k];
+        let mut replaced = Vec::with_capacity(active.len());
+        for (i, plan) in plans.into_iter().enumerate() {
+            let s = &mut self.simplexes[active[i]];
             match plan {
-                Next::Accept => s[n] = (refl[k].clone(), f_refl[k]),
+                Next::Accept => {
+                    s[n] = (refl[i].clone(), f_refl[i]);
+                    replaced.push(true);
+                }
                 Next::Expand(x) => {
                     let fe = it.next().unwrap_or(f64::MAX);
-                    s[n] = if fe < f_refl[k] {
+                    s[n] = if fe < f_refl[i] {
                         (x, fe)
                     } else {
-                        (refl[k].clone(), f_refl[k])
+                        (refl[i].clone(), f_refl[i])
                     };
+                    replaced.push(true);
                 }
                 Next::Contract(x) => {
                     let fc = it.next().unwrap_or(f64::MAX);
                     if fc < s[n].1 {
                         s[n] = (x, fc);
+                        replaced.push(true);
                     } else {
-                        failed.push(k);
+                        replaced.push(false);
                     }
                 }
             }
+        }
+        (replaced, cents)
+    }
+
+    /// One iteration of both simplexes.
+    pub fn step(&mut self, obj: &dyn Objective) {
+        let n = self.lo.len();
+        let all: Vec<usize> = (0..self.simplexes.len()).collect();
+        let (replaced, first_cents) = self.operators(obj, &all);
+        let mut failed: Vec<usize> = all.iter().copied().filter(|&k| !replaced[k]).collect();
+        if self.cfg.inner == InnerLoop::Literal {
+            // Reflect the new worst point again while the operators keep improving it.
+            let mut active: Vec<usize> = all.iter().copied().filter(|&k| replaced[k]).collect();
+            for _ in 1..=n {
+                if active.is_empty() {
+                    break;
+                }
+                let (again, _) = self.operators(obj, &active);
+                active = active
+                    .into_iter()
+                    .zip(again)
+                    .filter_map(|(k, ok)| ok.then_some(k))
+                    .collect();
+            }
+            // A simplex whose later pass failed is not shrunk: its earlier passes improved it.
+            failed.clear();
+            failed.extend(all.iter().copied().filter(|&k| !replaced[k]));
         }
         // Nelder–Mead's last resort where the operators failed: shrink half way towards the best vertex.
         if !failed.is_empty() {
@@ -338,6 +429,10 @@ impl Sdsa {
         for s in self.simplexes.iter_mut() {
             s.sort_by(|a, b| a.1.total_cmp(&b.1));
         }
+        let cents = match self.cfg.inner {
+            InnerLoop::Single => first_cents,
+            InnerLoop::Literal => self.simplexes.iter().map(|s| Self::centroid(s, n)).collect(),
+        };
         let joint: Vec<f64> = (0..n)
             .map(|j| cents.iter().map(|c| c[j]).sum::<f64>() / cents.len() as f64)
             .collect();

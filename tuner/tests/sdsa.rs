@@ -131,3 +131,46 @@ fn a_checkpointed_run_resumes_to_the_same_result() {
     assert_eq!(resumed.best().1.to_bits(), whole.best().1.to_bits());
     assert_eq!(resumed.history_iteration, whole.history_iteration);
 }
+
+#[test]
+fn the_literal_inner_loop_reflects_again_while_it_improves_and_still_converges() {
+    use tuner::sdsa::InnerLoop;
+    let f = TestFunction {
+        kind: Kind::Sphere,
+        n: 4,
+    };
+    let run = |inner: InnerLoop, iterations: usize, seed: u64| {
+        let cfg = SdsaConfig {
+            max_iterations: iterations,
+            inner,
+            ..SdsaConfig::default()
+        };
+        let mut s = Sdsa::new(&f, cfg, None, seed);
+        let start = s.evaluations;
+        s.run(&f, |_| {}, || false);
+        (s.evaluations - start, s.best().1)
+    };
+    // One pass costs 2 simplexes x (reflection + at most one expansion or contraction) + 2 stochastic
+    // moves, and shrinks of 4 points; the literal loop repeats passes while they improve, so early
+    // on (when reflections succeed often) it evaluates more per iteration.
+    let (single, _) = run(InnerLoop::Single, 20, 3);
+    let (literal, _) = run(InnerLoop::Literal, 20, 3);
+    assert!(literal > single, "literal {literal} evaluations, single {single}");
+    // Passes are bounded: at most n + 1 = 5 per simplex per iteration, plus shrink and move.
+    assert!(
+        literal <= 20 * (2 * 5 * 2 + 2 * 4 + 2),
+        "{literal} evaluations in 20 iterations"
+    );
+    // And it still minimises.
+    let solved = (0..5)
+        .filter(|s| run(InnerLoop::Literal, 4_000, *s).1 <= 1e-6)
+        .count();
+    assert!(solved >= 4, "literal SDSA solved the 4-D sphere {solved}/5 times");
+    // A checkpoint written before the option existed reads as the default (one pass).
+    let old = serde_json::json!({
+        "a_max": 1.0, "alpha_max": 1.0, "gamma_max": 2.0, "beta_max": 0.5,
+        "max_iterations": 1, "max_evaluations": 10, "target": null, "initial_size": 0.2
+    });
+    let cfg: SdsaConfig = serde_json::from_value(old).unwrap();
+    assert_eq!(cfg.inner, InnerLoop::Single);
+}

@@ -1,0 +1,338 @@
+//! `pida paper`: the paper's experiments, every figure of the paper under its number
+//! (`fig02_…` … `fig12_…`) beside our own, the missing-measurement sweep, and the claims table
+//! (`paper.md`, committed as docs/paper.md for the default seed).
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use clap::Parser;
+use controller::{ControllerGains, Gains};
+use scenario::{BUILTIN, Scenario};
+use sim::report::RunMetrics;
+use sim::{EstimatorKind, Sample};
+
+use crate::{Who, fly_many, load_controller, lockstep, overlay_figures, plots, write_atomic, write_metrics};
+
+/// The convergence record of the SDSA run that produced gains/pida-tuned.toml (its command is the
+/// first line of that file), drawn as Fig. 6 when `pida paper` runs without `--tune`.
+pub const SHIPPED_CONVERGENCE: &str = include_str!("../../gains/pida-tuned.convergence.csv");
+
+/// The paper's figures, in order: file name and the paper's caption. Fig. 1 (the coordinate
+/// systems) is a drawing, not a result.
+pub const PAPER_FIGURES: [(&str, &str); 11] = [
+    (
+        "fig02_rates_initial.png",
+        "Fig. 2: Angular velocity at initial state",
+    ),
+    (
+        "fig03_attitude_initial.png",
+        "Fig. 3: Roll, Pitch and Yaw angle for initial state",
+    ),
+    (
+        "fig04_rates_disturbed.png",
+        "Fig. 4: Angular velocity in noisy environment without controller",
+    ),
+    (
+        "fig05_attitude_disturbed.png",
+        "Fig. 5: Roll, Pitch and Yaw angle for noisy environment without controller",
+    ),
+    (
+        "fig06_sdsa_convergence.png",
+        "Fig. 6: Performance of SDSA versus iteration",
+    ),
+    (
+        "fig07_attitude_step_pida_vs_gf.png",
+        "Fig. 7: Controller response to the change of Roll, Pitch and Yaw angle for PIDA and PIDA associated with GF",
+    ),
+    (
+        "fig08_rates_step_pida_vs_gf.png",
+        "Fig. 8: Controller response to the change of Angular velocity PIDA and PIDA associated with GF",
+    ),
+    (
+        "fig09_altitude_step_pida_vs_gf.png",
+        "Fig. 9: Controller response to the change of Altitude PIDA and PIDA associated with GF",
+    ),
+    (
+        "fig10_trajectory_2d_spiral_pida_vs_gf.png",
+        "Fig. 10: 2D trajectory of drone under uncertainties for PIDA and PIDA-GF (to scale)",
+    ),
+    (
+        "fig11_trajectory_3d_spiral_pida_vs_gf.png",
+        "Fig. 11: 3D trajectory of drone under uncertainties for PIDA and PIDA-GF (to scale)",
+    ),
+    (
+        "fig12_spiral_responses_pida_vs_gf.png",
+        "Fig. 12: Drone responses in the spiral trajectory",
+    ),
+];
+
+/// The `pida paper` options.
+#[derive(clap::Args)]
+pub struct PaperArgs {
+    /// Results folder (created if missing).
+    #[arg(long, default_value = "results")]
+    pub out: PathBuf,
+    /// Seed for every random draw (default: each scenario's own seed).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Also run SDSA with the paper's budget (979 iterations) on the step experiment with the
+    /// paper's objective, into `<out>/tune`, and draw Fig. 6 from it (several minutes); without it
+    /// Fig. 6 draws the convergence record shipped beside gains/pida-tuned.toml.
+    #[arg(long)]
+    pub tune: bool,
+    /// Transport and zenoh options.
+    #[command(flatten)]
+    pub lockstep: lockstep::LockstepArgs,
+}
+
+/// The flights the figures and claims are made of.
+pub struct Flown<'a> {
+    /// Open loop at trim, noise-free (Figs. 2-3).
+    pub hover: &'a [Sample],
+    /// Open loop with the roll disturbance (Figs. 4-5).
+    pub disturbance: &'a [Sample],
+    /// The step with PIDA and with PIDA-GF (Figs. 7-9).
+    pub step: [&'a [Sample]; 2],
+    /// The spiral with PIDA and with PIDA-GF (Figs. 10-12).
+    pub spiral: [&'a [Sample]; 2],
+}
+
+/// Runs everything `pida paper` does.
+pub fn run(a: &PaperArgs) -> Result<()> {
+    let (out, seed, lockstep) = (&a.out, a.seed, &a.lockstep);
+    // Every flight is flown once and written as it lands (an interrupted or aborted one leaves its
+    // `.incomplete.*` files); the overlays and figures reuse the samples of the flights they show.
+    let (gains, label) = load_controller(None, None)?;
+    let all: Vec<String> = BUILTIN.iter().map(|(n, _)| (*n).to_owned()).collect();
+    let closed: Vec<String> = vec!["step".into(), "spiral".into()];
+    let flights: Vec<String> = vec!["step".into(), "spiral".into(), "step-realistic-c".into()];
+    let paper = Who::new(&gains, &label);
+    let keep: Vec<String> = all.iter().chain(&flights).cloned().collect();
+    let (mut metrics, mut raw) = fly_many(&all, paper, seed, out, EstimatorKind::None, lockstep, &keep)?;
+    let (gf_metrics, mut gf) = fly_many(&closed, paper, seed, out, EstimatorKind::Gf, lockstep, &closed)?;
+    metrics.extend(gf_metrics.iter().cloned());
+
+    let convergence = convergence_record(a)?;
+    let (Some(hover), Some(disturbance), Some(step), Some(spiral), Some(step_gf), Some(spiral_gf)) = (
+        raw.get("hover"),
+        raw.get("disturbance"),
+        raw.get("step"),
+        raw.get("spiral"),
+        gf.get("step"),
+        gf.get("spiral"),
+    ) else {
+        anyhow::bail!("a flight the paper's figures need was not kept");
+    };
+    let flown = Flown {
+        hover,
+        disturbance,
+        step: [step, step_gf],
+        spiral: [spiral, spiral_gf],
+    };
+    let mut figures = paper_figures(out, &flown, &convergence)?;
+    let sweep = crate::sweep::run(out, seed, lockstep, &gains)?;
+    let claims = crate::claims::table(&crate::claims::Inputs {
+        flown: &flown,
+        metrics: &metrics,
+        convergence: &convergence,
+        sweep: &sweep,
+    });
+    write_atomic(&out.join("paper.md"), &claims)?;
+
+    for name in &closed {
+        // Our overlay of PIDA vs PIDA-GF with the reference, per scenario.
+        let (Some(a), Some(b)) = (raw.get(name), gf.remove(name)) else {
+            continue;
+        };
+        let runs = [("PIDA", &a[..]), ("PIDA-GF", &b[..])];
+        figures.extend(overlay_figures(out, name, "gf", "PIDA vs PIDA-GF", &runs)?);
+    }
+    // The paper's literal law (derivative and acceleration on the error) against ours.
+    let literal_gains = ControllerGains::Pida(Gains::paper_literal());
+    let literal = Who {
+        gains: &literal_gains,
+        label: "paper-literal",
+        tag: Some("paper-literal"),
+    };
+    let step_only = vec!["step".to_owned()];
+    let (m, lit) = fly_many(
+        &step_only,
+        literal,
+        seed,
+        out,
+        EstimatorKind::None,
+        lockstep,
+        &step_only,
+    )?;
+    metrics.extend(m);
+    if let (Some(ours), Some(literal)) = (raw.get("step"), lit.get("step")) {
+        let f = out.join("step_overlay_derivative_mode.png");
+        plots::overlay(
+            &f,
+            "step: D/A terms on the measurement (paper.toml) vs on the error (the paper's literal law)",
+            &[("on the measurement", ours), ("on the error (literal)", literal)],
+        )?;
+        figures.push(f);
+    }
+    drop(lit);
+    // The PIDA tuned for flight beside the paper's gains, and the step again on rotors with a
+    // realistic yaw coefficient (scenarios/step-realistic-c.toml) with both.
+    let tuned =
+        ControllerGains::from_toml_str(controller::lineup::PIDA_TUNED_GAINS, "gains/pida-tuned.toml")?;
+    let who = Who {
+        gains: &tuned,
+        label: "pida-tuned",
+        tag: Some("pida-tuned"),
+    };
+    let (m, mut t) = fly_many(&flights, who, seed, out, EstimatorKind::None, lockstep, &flights)?;
+    metrics.extend(m);
+    let (m, r) = fly_many(
+        &flights[2..],
+        paper,
+        seed,
+        out,
+        EstimatorKind::None,
+        lockstep,
+        &flights,
+    )?;
+    metrics.extend(m);
+    raw.extend(r);
+    for name in &flights {
+        let (Some(a), Some(b)) = (raw.remove(name), t.remove(name)) else {
+            continue;
+        };
+        let runs = [("paper gains", &a[..]), ("PIDA tuned", &b[..])];
+        let title = "the paper's gains vs gains/pida-tuned.toml";
+        figures.extend(overlay_figures(out, name, "tuned", title, &runs)?);
+    }
+    write_metrics(out, &metrics)?;
+    for f in figures {
+        println!("figure: {}", f.display());
+    }
+    println!("claims: {}", out.join("paper.md").display());
+    println!("results written to {}", out.display());
+    Ok(())
+}
+
+/// A convergence record: (iteration, best objective) and where it comes from.
+pub struct Convergence {
+    /// The points.
+    pub record: Vec<(f64, f64)>,
+    /// What produced it.
+    pub source: String,
+}
+
+/// Parses "iteration,best objective" rows (the format `pida tune` writes).
+pub fn parse_convergence(text: &str, source: &str) -> Result<Convergence> {
+    let mut record = Vec::new();
+    for (i, line) in text.lines().enumerate().skip(1) {
+        let parse = || -> Option<(f64, f64)> {
+            let (a, b) = line.split_once(',')?;
+            let (a, b) = (a.trim().parse::<f64>().ok()?, b.trim().parse::<f64>().ok()?);
+            (a.is_finite() && b.is_finite()).then_some((a, b))
+        };
+        record.push(parse().with_context(|| format!("{source}, line {}: `{line}`", i + 1))?);
+    }
+    if record.is_empty() {
+        anyhow::bail!("{source}: no iterations");
+    }
+    Ok(Convergence {
+        record,
+        source: source.to_owned(),
+    })
+}
+
+fn convergence_record(a: &PaperArgs) -> Result<Convergence> {
+    if !a.tune {
+        return parse_convergence(
+            SHIPPED_CONVERGENCE,
+            "gains/pida-tuned.convergence.csv (the SDSA run behind gains/pida-tuned.toml)",
+        );
+    }
+    // The paper's tuning experiment: the noisy step, the paper's objective, i_max = 979.
+    #[derive(Parser)]
+    struct Tune {
+        #[command(flatten)]
+        args: crate::tune::TuneArgs,
+    }
+    let dir = a.out.join("tune");
+    let mut argv = vec![
+        "tune".to_owned(),
+        "step".to_owned(),
+        "--iters".to_owned(),
+        "979".to_owned(),
+    ];
+    argv.extend(["--objective".to_owned(), "paper".to_owned(), "--out".to_owned()]);
+    argv.push(dir.display().to_string());
+    if let Some(s) = a.seed {
+        argv.extend(["--seed".to_owned(), s.to_string()]);
+    }
+    let t = Tune::try_parse_from(&argv).context("the tuning run's arguments")?;
+    crate::tune::run(t.args)?;
+    let path = dir.join("convergence.csv");
+    let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    parse_convergence(&text, &format!("{} (`pida {}`)", path.display(), argv.join(" ")))
+}
+
+/// Every figure of the paper, named in [`PAPER_FIGURES`]; returns the files written.
+pub fn paper_figures(out: &Path, f: &Flown<'_>, convergence: &Convergence) -> Result<Vec<PathBuf>> {
+    let [att0, att1, att2] = &plots::ATTITUDE;
+    let [p, q, r] = &plots::RATES;
+    let [north, east] = &plots::POSITION;
+    let path = |i: usize| out.join(PAPER_FIGURES[i].0);
+    let title = |i: usize| PAPER_FIGURES[i].1;
+    let one = |s| [("true", s)];
+    plots::runs_panels(&path(0), title(0), &one(f.hover), &[p, q, r])?;
+    plots::runs_panels(&path(1), title(1), &one(f.hover), &[att0, att1, att2])?;
+    plots::runs_panels(&path(2), title(2), &one(f.disturbance), &[p, q, r])?;
+    plots::runs_panels(&path(3), title(3), &one(f.disturbance), &[att0, att1, att2])?;
+    plots::convergence(
+        &path(4),
+        &format!("{} ({})", title(4), convergence.source),
+        "SDSA best",
+        &convergence.record,
+    )?;
+    let step = [("PIDA", f.step[0]), ("PIDA-GF", f.step[1])];
+    plots::runs_panels(&path(5), title(5), &step, &[att0, att1, att2])?;
+    plots::runs_panels(&path(6), title(6), &step, &[p, q, r])?;
+    plots::runs_panels(&path(7), title(7), &step, &[&plots::ALTITUDE])?;
+    let spiral = [("PIDA", f.spiral[0]), ("PIDA-GF", f.spiral[1])];
+    plots::trajectory_overlay(&path(8), title(8), &spiral)?;
+    plots::trajectory_3d_overlay(&path(9), title(9), &spiral)?;
+    plots::runs_panels(
+        &path(10),
+        title(10),
+        &spiral,
+        &[north, east, &plots::ALTITUDE, att0, att1, att2],
+    )?;
+    Ok((0..PAPER_FIGURES.len()).map(path).collect())
+}
+
+/// The metrics of `scenario` flown with `label`, if flown.
+pub fn find<'a>(metrics: &'a [RunMetrics], scenario: &str, label: &str) -> Option<&'a RunMetrics> {
+    metrics
+        .iter()
+        .find(|m| m.scenario == scenario && m.label == label)
+}
+
+/// Fixed-precision text for a table (or "–" for none).
+pub fn num(v: Option<f64>, digits: usize) -> String {
+    v.map_or_else(|| "–".to_owned(), |x| format!("{x:.digits$}"))
+}
+
+/// A markdown table row.
+pub fn row(cells: &[String]) -> String {
+    let mut s = String::from("|");
+    for c in cells {
+        // A `|` inside a cell (|φ|) would end it.
+        let _ = write!(s, " {} |", c.replace('|', "\\|"));
+    }
+    s.push('\n');
+    s
+}
+
+/// The scenario `name` with its own seed, or `seed`.
+pub fn seed_of(scenario: &Scenario, seed: Option<u64>) -> u64 {
+    seed.unwrap_or(scenario.seed)
+}

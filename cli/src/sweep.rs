@@ -1,0 +1,159 @@
+//! The missing-measurement sweep of `pida paper`: the `step_dropout` experiment at dropout 0 / 10 /
+//! 30 % and latency 0 / 20 ms, flown with PIDA alone, PIDA-GF and PIDA-EKF. The comparison the
+//! paper argues the GF from ("the delay time causes missing measurements in the noisy
+//! environment, so the robust heuristic filters is required"), which it never shows.
+
+use std::path::Path;
+
+use anyhow::{Result, bail};
+use controller::ControllerGains;
+use scenario::Scenario;
+use serde::Serialize;
+use sim::EstimatorKind;
+
+use crate::paper::{num, row};
+use crate::{lockstep, plots, run, write_atomic};
+
+/// Missing fractions swept.
+pub const DROPOUTS: [f64; 3] = [0.0, 0.1, 0.3];
+/// Latencies swept, s.
+pub const LATENCIES: [f64; 2] = [0.0, 0.02];
+/// Estimators compared, with their labels.
+pub const ESTIMATORS: [(EstimatorKind, &str); 3] = [
+    (EstimatorKind::None, "PIDA"),
+    (EstimatorKind::Gf, "PIDA-GF"),
+    (EstimatorKind::Ekf, "PIDA-EKF"),
+];
+
+/// One channel of one flight of the sweep.
+#[derive(Debug, Clone, Serialize)]
+pub struct Channel {
+    /// Channel name.
+    pub channel: &'static str,
+    /// Overshoot, %.
+    pub overshoot_pct: Option<f64>,
+    /// 2 % settling time, s (`None`: not settled).
+    pub settling_time: Option<f64>,
+    /// RMS of reference − response, rad or m.
+    pub rms_error: f64,
+}
+
+/// One flight of the sweep.
+#[derive(Debug, Clone, Serialize)]
+pub struct Row {
+    /// PIDA, PIDA-GF or PIDA-EKF.
+    pub estimator: &'static str,
+    /// Missing fraction of every sensor.
+    pub dropout: f64,
+    /// Latency, s.
+    pub latency: f64,
+    /// Where the flight ended early (the plant refused a step), s.
+    pub stopped_at: Option<f64>,
+    /// Time the mixer was saturated, s (one mixer for all channels).
+    pub time_saturated: f64,
+    /// Roll, pitch, yaw, altitude.
+    pub channels: Vec<Channel>,
+}
+
+impl Row {
+    /// Summed RMS error of the attitude channels, rad: the figure the GF is compared on (the
+    /// altitude is reported apart, in metres).
+    pub fn attitude_rms(&self) -> f64 {
+        self.channels[..3].iter().map(|c| c.rms_error).sum()
+    }
+}
+
+/// Flies the sweep; writes `dropout_sweep.md`, `dropout_sweep.json` and the overlay of the three
+/// estimators at the hardest point (`step_dropout_overlay.png`).
+pub fn run(
+    out: &Path,
+    seed: Option<u64>,
+    lockstep: &lockstep::LockstepArgs,
+    gains: &ControllerGains,
+) -> Result<Vec<Row>> {
+    let base = Scenario::load("step_dropout")?;
+    let seed = crate::paper::seed_of(&base, seed);
+    let mut rows = Vec::new();
+    let mut hardest = Vec::new();
+    for latency in LATENCIES {
+        for dropout in DROPOUTS {
+            let mut sc = base.clone();
+            sc.plant.set_dropout(dropout);
+            sc.plant.latency_periods = (latency / sc.period).round() as u32;
+            sc.name = format!("step_dropout_{:.0}pct_{:.0}ms", dropout * 100.0, latency * 1e3);
+            sc.validate("the dropout sweep")?;
+            for (kind, label) in ESTIMATORS {
+                let flight = run::fly(&sc, gains, label, seed, kind, lockstep)?;
+                let stopped_at = match &flight.end {
+                    run::End::Completed => None,
+                    run::End::Stopped { t, .. } => Some(*t),
+                    run::End::Aborted(e) => bail!("{} with {label}: {e}", sc.name),
+                };
+                let m = &flight.metrics;
+                println!(
+                    "{}: {label}: attitude rms {:.4} rad, altitude rms {:.3} m{}",
+                    sc.name,
+                    m.channels[..3].iter().map(|c| c.rms_error).sum::<f64>(),
+                    m.channels[3].rms_error,
+                    stopped_at.map_or(String::new(), |t| format!(", stopped at {t} s"))
+                );
+                rows.push(Row {
+                    estimator: label,
+                    dropout,
+                    latency,
+                    stopped_at,
+                    time_saturated: m.channels[0].time_saturated,
+                    channels: m
+                        .channels
+                        .iter()
+                        .map(|c| Channel {
+                            channel: c.channel,
+                            overshoot_pct: c.overshoot_pct,
+                            settling_time: c.settling_time,
+                            rms_error: c.rms_error,
+                        })
+                        .collect(),
+                });
+                if dropout == DROPOUTS[2] && latency == LATENCIES[1] {
+                    hardest.push((label, flight.samples));
+                }
+            }
+        }
+    }
+    let runs: Vec<(&str, &[sim::Sample])> = hardest.iter().map(|(l, s)| (*l, &s[..])).collect();
+    plots::overlay(
+        &out.join("step_dropout_overlay.png"),
+        "step_dropout: 30 % missing in 5 ms bursts, 20 ms latency: PIDA vs PIDA-GF vs PIDA-EKF",
+        &runs,
+    )?;
+    write_atomic(&out.join("dropout_sweep.md"), table(&rows))?;
+    write_atomic(
+        &out.join("dropout_sweep.json"),
+        serde_json::to_string_pretty(&rows)?,
+    )?;
+    Ok(rows)
+}
+
+/// The sweep as a markdown table.
+pub fn table(rows: &[Row]) -> String {
+    let mut s = String::from(
+        "| dropout | latency [ms] | estimator | channel | overshoot [%] | settling [s] | rms error | saturated [s] | ended |\n|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in rows {
+        for c in &r.channels {
+            s.push_str(&row(&[
+                format!("{:.0} %", r.dropout * 100.0),
+                format!("{:.0}", r.latency * 1e3),
+                r.estimator.to_owned(),
+                c.channel.to_owned(),
+                num(c.overshoot_pct, 1),
+                num(c.settling_time, 2),
+                format!("{:.4}", c.rms_error),
+                format!("{:.2}", r.time_saturated),
+                r.stopped_at
+                    .map_or("completed".to_owned(), |t| format!("stopped at {t:.2} s")),
+            ]));
+        }
+    }
+    s
+}
