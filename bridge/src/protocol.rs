@@ -318,6 +318,10 @@ pub struct EstimateMsg {
     /// x̂_k = (x, y, z, u, v, w, φ, θ, ψ, p, q, r) (steps only).
     #[serde(default)]
     pub estimate: Option<[f64; 12]>,
+    /// The parameters estimated with x̂_k, (mass kg, roll bias rad/s²), from an estimator that
+    /// estimates them (`gf-params`); absent otherwise. The controller adapts to them before u_k.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub parameters: Option<[f64; 2]>,
     /// A step the peer cannot answer (e.g. its estimate is not finite: JSON has no NaN), with why;
     /// then `estimate` is absent and the coordinator aborts the run naming the peer.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -534,7 +538,7 @@ macro_rules! bare {
 }
 bare!(ReferenceMsg, setpoint);
 bare!(MeasurementMsg, measurement, applied_thrust);
-bare!(EstimateMsg, estimate, error);
+bare!(EstimateMsg, estimate, parameters, error);
 bare!(ControlMsg, thrust, command, error);
 
 /// The first non-finite value of `values` with its index, for a sender's refusal.

@@ -76,7 +76,7 @@ pub fn estimators(out: &Path) -> Result<()> {
                     EstimatorKind::Kf => 1,
                     EstimatorKind::Ekf => 25,
                     EstimatorKind::Pf => LOOP_PARTICLES,
-                    EstimatorKind::Gf => estimator::GfConfig::default().population,
+                    EstimatorKind::Gf | EstimatorKind::GfParams => estimator::GfConfig::default().population,
                 },
                 rmse_altitude: rm(&|s| s.estimate.altitude() - s.truth.altitude()),
                 rmse_vertical_speed: rm(&|s| s.estimate.x[W] - s.truth.x[W]),

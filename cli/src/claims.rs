@@ -298,11 +298,44 @@ pub fn table(i: &Inputs<'_>) -> String {
             "PIDA-GF is not the best in most lossy conditions (results/dropout_sweep.md)",
         ),
     });
+    // The GF's parameters: the payload flight, and the step without a payload.
+    let late_mass = |s: &[Sample]| -> (f64, f64) {
+        let v: Vec<f64> = s
+            .iter()
+            .filter(|x| x.t >= 20.0)
+            .filter_map(|x| x.parameters.map(|p| p.mass))
+            .collect();
+        let mean = v.iter().sum::<f64>() / v.len().max(1) as f64;
+        let worst = v.iter().fold(0.0_f64, |m, x| m.max((x - mean).abs()));
+        (mean, worst)
+    };
+    let (pm, pw) = late_mass(f.payload[1]);
+    let (nm, nw) = late_mass(f.step_gf_params);
+    let ss = |scenario: &str, label: &str| {
+        find(i.metrics, scenario, label).map(|m| m.channels[3].steady_state_error)
+    };
+    let (a, b) = (
+        ss("step-payload", "paper+gf"),
+        ss("step-payload", "paper+gf-params"),
+    );
+    let (c, d) = (ss("step", "paper+gf"), ss("step", "paper+gf-params"));
+    let payload_ok = (pm / 0.92 - 1.0).abs() < 0.02 && b.zip(a).is_some_and(|(b, a)| b < a);
     claims.push(Claim {
         place: "§4, §5 (last paragraph)",
         claim: "GF performs integrated estimation of the observed states and parameters",
-        ours: "our GF estimates the 12 states; it does not estimate parameters".to_owned(),
-        verdict: "not reproduced: parameter estimation is not implemented yet".to_owned(),
+        ours: format!(
+            "`--estimator gf-params` (the GF with parameter individuals: mass and roll bias, fed to its model and to the controller). `step-payload` (plant 0.92 kg, modelled 0.8 kg): mass estimate over the last 20 s {pm:.3} kg (± {pw:.3}); altitude steady-state error {} m with it, {} m with the plain GF. `step` (plant 0.8 kg): estimate {nm:.3} kg (± {nw:.3}, {:+.1} %); altitude steady-state error {} m, plain GF {} m",
+            num(b, 3),
+            num(a, 3),
+            100.0 * (nm / 0.8 - 1.0),
+            num(d, 3),
+            num(c, 3),
+        ),
+        verdict: verdict(
+            payload_ok,
+            "the payload's mass is found within 2 % and the altitude error falls; but the GF tolerates little model error, so the few per cent the estimate wanders on a correctly modelled airframe can cost it the altitude late in a flight (the `step` numbers)",
+            "the payload's mass is not found within 2 %, or the altitude error does not fall",
+        ),
     });
     claims.push(Claim {
         place: "§2, Fig. 1",

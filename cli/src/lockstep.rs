@@ -375,7 +375,7 @@ pub fn fly_zenoh(
 /// Which component `pida peer` serves.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum PeerRole {
-    /// The estimator the run's setup asks for (none, kf, ekf, pf, gf).
+    /// The estimator the run's setup asks for (none, kf, ekf, pf, gf, gf-params).
     Estimator,
     /// Our controller: the run's (controller and gains), or the one chosen with --controller/--gains.
     Controller,

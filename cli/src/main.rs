@@ -86,7 +86,7 @@ enum Command {
         /// Seed for every random draw (default: the scenario's own seed).
         #[arg(long)]
         seed: Option<u64>,
-        /// The estimator between the sensors and the controller: none, kf, ekf, pf, gf.
+        /// The estimator between the sensors and the controller: none, kf, ekf, pf, gf, gf-params.
         #[arg(long, default_value = "none")]
         estimator: EstimatorKind,
         /// Results folder (created if missing).
@@ -110,7 +110,7 @@ enum Command {
         /// Seed for every random draw (default: the scenario's own seed).
         #[arg(long)]
         seed: Option<u64>,
-        /// The estimator the estimator peer is asked to run: none, kf, ekf, pf, gf.
+        /// The estimator the estimator peer is asked to run: none, kf, ekf, pf, gf, gf-params.
         #[arg(long, default_value = "none")]
         estimator: EstimatorKind,
         /// Results folder (created if missing).

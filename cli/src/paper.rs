@@ -12,7 +12,9 @@ use scenario::{BUILTIN, Scenario};
 use sim::report::RunMetrics;
 use sim::{EstimatorKind, Sample};
 
-use crate::{Who, fly_many, load_controller, lockstep, overlay_figures, plots, write_atomic, write_metrics};
+use crate::{
+    Kept, Who, fly_many, load_controller, lockstep, overlay_figures, plots, write_atomic, write_metrics,
+};
 
 /// The convergence record of the SDSA run that produced gains/pida-tuned.toml (its command is the
 /// first line of that file), drawn as Fig. 6 when `pida paper` runs without `--tune`.
@@ -96,6 +98,11 @@ pub struct Flown<'a> {
     pub step: [&'a [Sample]; 2],
     /// The spiral with PIDA and with PIDA-GF (Figs. 10-12).
     pub spiral: [&'a [Sample]; 2],
+    /// `step-payload` (the plant 15 % heavier than the model) with PIDA-GF and with PIDA-GF
+    /// estimating the parameters.
+    pub payload: [&'a [Sample]; 2],
+    /// `step` (no payload) with PIDA-GF estimating the parameters.
+    pub step_gf_params: &'a [Sample],
 }
 
 /// Runs everything `pida paper` does.
@@ -113,24 +120,51 @@ pub fn run(a: &PaperArgs) -> Result<()> {
     let (gf_metrics, mut gf) = fly_many(&closed, paper, seed, out, EstimatorKind::Gf, lockstep, &closed)?;
     metrics.extend(gf_metrics.iter().cloned());
 
+    // The GF's parameter estimation: an unmodelled payload, and the step without one.
+    let payload = vec!["step-payload".to_owned()];
+    let step_only = vec!["step".to_owned()];
+    let (m, payload_gf) = fly_many(&payload, paper, seed, out, EstimatorKind::Gf, lockstep, &payload)?;
+    metrics.extend(m);
+    let (m, payload_gfp) = fly_many(
+        &payload,
+        paper,
+        seed,
+        out,
+        EstimatorKind::GfParams,
+        lockstep,
+        &payload,
+    )?;
+    metrics.extend(m);
+    let (m, step_gfp) = fly_many(
+        &step_only,
+        paper,
+        seed,
+        out,
+        EstimatorKind::GfParams,
+        lockstep,
+        &step_only,
+    )?;
+    metrics.extend(m);
+
     let convergence = convergence_record(a)?;
-    let (Some(hover), Some(disturbance), Some(step), Some(spiral), Some(step_gf), Some(spiral_gf)) = (
-        raw.get("hover"),
-        raw.get("disturbance"),
-        raw.get("step"),
-        raw.get("spiral"),
-        gf.get("step"),
-        gf.get("spiral"),
-    ) else {
-        anyhow::bail!("a flight the paper's figures need was not kept");
-    };
+    fn got<'k>(k: &'k Kept, name: &str) -> Result<&'k [Sample]> {
+        k.get(name)
+            .map(Vec::as_slice)
+            .with_context(|| format!("the flight `{name}` the paper's figures need was not kept"))
+    }
     let flown = Flown {
-        hover,
-        disturbance,
-        step: [step, step_gf],
-        spiral: [spiral, spiral_gf],
+        hover: got(&raw, "hover")?,
+        disturbance: got(&raw, "disturbance")?,
+        step: [got(&raw, "step")?, got(&gf, "step")?],
+        spiral: [got(&raw, "spiral")?, got(&gf, "spiral")?],
+        payload: [
+            got(&payload_gf, "step-payload")?,
+            got(&payload_gfp, "step-payload")?,
+        ],
+        step_gf_params: got(&step_gfp, "step")?,
     };
     let mut figures = paper_figures(out, &flown, &convergence)?;
+    figures.extend(parameter_figures(out, &flown)?);
     let sweep = crate::sweep::run(out, seed, lockstep, &gains)?;
     let claims = crate::claims::table(&crate::claims::Inputs {
         flown: &flown,
@@ -155,7 +189,6 @@ pub fn run(a: &PaperArgs) -> Result<()> {
         label: "paper-literal",
         tag: Some("paper-literal"),
     };
-    let step_only = vec!["step".to_owned()];
     let (m, lit) = fly_many(
         &step_only,
         literal,
@@ -307,6 +340,57 @@ pub fn paper_figures(out: &Path, f: &Flown<'_>, convergence: &Convergence) -> Re
         &[north, east, &plots::ALTITUDE, att0, att1, att2],
     )?;
     Ok((0..PAPER_FIGURES.len()).map(path).collect())
+}
+
+/// The GF's parameter estimation: the mass estimate against time with and without a payload
+/// (`step-payload_mass.png`), and the payload flight with the plain GF and with `gf-params`
+/// (`step-payload_overlay_gf-params.png`).
+fn parameter_figures(out: &Path, f: &Flown<'_>) -> Result<Vec<PathBuf>> {
+    let mass = |s: &[Sample]| -> Vec<(f64, f64)> {
+        s.iter()
+            .filter_map(|x| x.parameters.map(|p| (x.t, p.mass)))
+            .collect()
+    };
+    let flat = |s: &[Sample], v: f64| -> Vec<(f64, f64)> { s.iter().map(|x| (x.t, v)).collect() };
+    let (payload, nominal) = (f.payload[1], f.step_gf_params);
+    let path = out.join("step-payload_mass.png");
+    plots::panels(
+        &path,
+        "gf-params: mass estimate (step-payload: plant 0.92 kg; step: plant 0.8 kg; both modelled as 0.8 kg)",
+        "t [s]",
+        &[plots::Panel {
+            y_label: "mass [kg]".into(),
+            lines: vec![
+                plots::Line {
+                    label: "estimate, step-payload".into(),
+                    color: plotters::style::RGBColor(31, 119, 180),
+                    points: mass(payload),
+                },
+                plots::Line {
+                    label: "estimate, step".into(),
+                    color: plotters::style::RGBColor(214, 39, 40),
+                    points: mass(nominal),
+                },
+                plots::Line {
+                    label: "0.92 kg".into(),
+                    color: plotters::style::RGBColor(0, 0, 0),
+                    points: flat(payload, 0.92),
+                },
+                plots::Line {
+                    label: "0.8 kg".into(),
+                    color: plotters::style::RGBColor(120, 120, 120),
+                    points: flat(payload, 0.8),
+                },
+            ],
+        }],
+    )?;
+    let overlay = out.join("step-payload_overlay_gf-params.png");
+    plots::overlay(
+        &overlay,
+        "step-payload (plant 15 % heavier than the model): PIDA-GF vs PIDA-GF estimating the mass",
+        &[("PIDA-GF", f.payload[0]), ("PIDA-GF (gf-params)", f.payload[1])],
+    )?;
+    Ok(vec![path, overlay])
 }
 
 /// The metrics of `scenario` flown with `label`, if flown.

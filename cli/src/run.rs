@@ -151,6 +151,8 @@ fn header() -> Vec<String> {
         "F4 [N]",
         "mixer saturated [0/1]",
         "roll disturbance [rad/s^2]",
+        "est mass [kg]",
+        "est roll bias [rad/s^2]",
     ] {
         h.push(s.into());
     }
@@ -218,6 +220,8 @@ fn write_csv_to(path: &Path, samples: &[Sample]) -> Result<()> {
         }
         field(s.command.map(|c| f64::from(u8::from(c.saturated))))?;
         field(Some(s.disturbance))?;
+        field(s.parameters.map(|p| p.mass))?;
+        field(s.parameters.map(|p| p.roll_bias))?;
         w.write_record(None::<&[u8]>)?;
     }
     w.flush().with_context(|| format!("writing {}", path.display()))?;

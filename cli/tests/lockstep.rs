@@ -14,7 +14,13 @@ use support::{bridge_and_peers, free_port, ok, pida, root, short, spawn, tempdir
 
 /// Flies `scenarios` with `args` over zenoh (the default) and in process, from the repository root,
 /// and asserts that every file of `csvs` is the same bytes (and a whole flight long).
-fn same_csv_over_both_transports(tag: &str, scenarios: &[&str], args: &[&str], csvs: &[&str]) {
+/// Returns the zenoh run's folder.
+fn same_csv_over_both_transports(
+    tag: &str,
+    scenarios: &[&str],
+    args: &[&str],
+    csvs: &[&str],
+) -> std::path::PathBuf {
     let (z, d) = (
         tempdir(&format!("{tag}-zenoh")),
         tempdir(&format!("{tag}-direct")),
@@ -39,11 +45,34 @@ fn same_csv_over_both_transports(tag: &str, scenarios: &[&str], args: &[&str], c
         assert!(a.len() > 1_000_000, "{tag} {name}: {} bytes", a.len());
         assert!(a == b, "{tag}: {name} differs between zenoh and in-process");
     }
+    z
 }
 
 #[test]
 fn zenoh_and_in_process_write_byte_identical_csv_for_step_and_spiral() {
     same_csv_over_both_transports("paper", &["step", "spiral"], &[], &["step.csv", "spiral.csv"]);
+}
+
+/// The GF estimating parameters: x̂ carries them to the controller over zenoh (the optional
+/// `parameters` field), and the CSV records them, so both transports write the same bytes only if
+/// they crossed intact and the controller adapted at the same step.
+#[test]
+fn gf_params_fly_byte_identically_over_both_transports() {
+    let dir = same_csv_over_both_transports(
+        "gf-params",
+        &["step-payload"],
+        &["--estimator", "gf-params"],
+        &["step-payload_gf-params.csv"],
+    );
+    let csv = std::fs::read_to_string(dir.join("step-payload_gf-params.csv")).unwrap();
+    let header = csv.lines().next().unwrap();
+    let col = header.split(',').position(|h| h == "est mass [kg]").unwrap();
+    let last = csv.lines().last().unwrap();
+    let mass: f64 = last.split(',').nth(col).unwrap().parse().unwrap();
+    assert!(
+        (mass / 0.92 - 1.0).abs() < 0.02,
+        "the recorded mass estimate is {mass} kg"
+    );
 }
 
 /// Both transports take every u64 seed (the FMU carries it in two Integers): 2^40 + 3 and

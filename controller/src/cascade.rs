@@ -110,6 +110,14 @@ pub struct Cascade {
 }
 
 impl Cascade {
+    /// The mass the thrust is computed with (an estimator's estimate); ignored unless finite and
+    /// positive.
+    pub fn adapt_mass(&mut self, mass: f64) {
+        if mass.is_finite() && mass > 0.0 {
+            self.af.mass = mass;
+        }
+    }
+
     /// A cascade for `params`' airframe, taking velocities from `source` (resolved: not `Auto`).
     pub fn new(gains: &CascadeGains, params: &Params, source: VelocitySource) -> Self {
         let af = Airframe::new(params, &gains.limits);

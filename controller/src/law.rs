@@ -122,6 +122,10 @@ pub struct Controller {
     izz: f64,
     tilt_filters: [crate::common::LowPass; 2],
     reference_lowpass: f64,
+    /// Roll inertia of the model, kg·m² (turns an estimated roll bias into a torque).
+    ixx: f64,
+    /// Roll torque fed forward against an estimated roll bias, N·m (0 until [`Controller::adapt`]).
+    roll_feedforward: f64,
 }
 
 /// Wraps an angle to (−π, π].
@@ -189,6 +193,22 @@ impl Controller {
             izz: params.izz,
             tilt_filters: [crate::common::LowPass::default(); 2],
             reference_lowpass: gains.position.reference_lowpass,
+            ixx: params.ixx,
+            roll_feedforward: 0.0,
+        }
+    }
+
+    /// Takes an estimator's parameter estimates: the mass the hover feed-forward carries, and a
+    /// roll angular acceleration bias, cancelled by a roll torque −Ixx·bias fed forward (the roll
+    /// integrator would otherwise have to build it up). Called before every step by the loop when
+    /// the estimator estimates them; a value that is not finite or a mass that is not positive is
+    /// ignored (the previous values stay).
+    pub fn adapt(&mut self, mass: f64, roll_bias: f64) {
+        if mass.is_finite() && mass > 0.0 {
+            self.mass = mass;
+        }
+        if roll_bias.is_finite() {
+            self.roll_feedforward = -self.ixx * roll_bias;
         }
     }
 
@@ -267,7 +287,10 @@ impl Controller {
                 att_ref[1] = self.tilt_filters[1].update(att_ref[1], self.reference_lowpass, h);
             }
         }
-        let roll = self.roll.update(att_ref[0], phi, h);
+        let mut roll = self.roll.update(att_ref[0], phi, h);
+        if self.roll_feedforward != 0.0 {
+            roll.u += self.roll_feedforward;
+        }
         let pitch = self.pitch.update(att_ref[1], theta, h);
         // Hover and tilt feed-forward; the tilt factor is capped at 60° so a tumbling estimate cannot
         // demand unbounded thrust.
@@ -297,7 +320,7 @@ impl Controller {
         if mixed.saturated {
             // Anti-windup on what the rotors really deliver.
             let w = self.mixer.wrench(&mixed.thrust);
-            self.roll.delivered(w[0], h);
+            self.roll.delivered(w[0] - self.roll_feedforward, h);
             self.pitch.delivered(w[1], h);
             self.yaw.delivered(w[2], h);
             self.altitude.delivered(w[3] - ff, h);

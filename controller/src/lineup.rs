@@ -446,6 +446,19 @@ impl FlightController {
         }
     }
 
+    /// Takes an estimator's parameter estimates (mass, roll angular acceleration bias): PIDA feeds
+    /// both forward ([`Controller::adapt`]); the cascade and SE(3) laws take the mass (their
+    /// thrust is mass times the demanded acceleration) and leave the roll bias to their integrators.
+    /// Not part of a snapshot: the loop adapts before every step, so a restored controller is
+    /// adapted again before it decides.
+    pub fn adapt(&mut self, mass: f64, roll_bias: f64) {
+        match self {
+            Self::Pida(c) => c.adapt(mass, roll_bias),
+            Self::Cascade(c) => c.adapt_mass(mass),
+            Self::Se3(c) => c.adapt_mass(mass),
+        }
+    }
+
     /// One control period: setpoint and estimate at t_k, period h.
     pub fn step(&mut self, sp: &Setpoint, est: &State, h: f64) -> Command {
         match self {

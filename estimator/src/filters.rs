@@ -369,6 +369,11 @@ impl<M: Model + Send> Genetic<M> {
         f
     }
 
+    /// The model the population is propagated with (e.g. to give it newly estimated parameters).
+    pub fn model_mut(&mut self) -> &mut M {
+        &mut self.model
+    }
+
     fn mean_of_population(&mut self) {
         let (n, d) = (self.cfg.population, self.mean.len());
         self.mean.iter_mut().for_each(|m| *m = 0.0);

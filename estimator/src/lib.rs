@@ -14,6 +14,7 @@
 pub mod bench;
 mod filters;
 pub mod model;
+pub mod parameters;
 pub mod quad;
 
 pub use filters::{Estimator, Genetic, GfConfig, Kalman, Particle};

@@ -16,6 +16,8 @@ pub struct QuadModel {
     h: f64,
     q: [f64; N_STATES],
     r: [f64; MEAS_DIM],
+    /// A constant roll angular acceleration the model adds (an estimated bias), rad/s².
+    roll_bias: f64,
 }
 
 impl QuadModel {
@@ -53,7 +55,40 @@ impl QuadModel {
             h,
             q,
             r,
+            roll_bias: 0.0,
         }
+    }
+
+    /// Propagates with `mass` and a constant roll angular acceleration `roll_bias` from now on (a
+    /// parameter estimator's latest estimates); a mass that is not finite and positive, or a bias
+    /// that is not finite, is ignored.
+    pub fn set_parameters(&mut self, mass: f64, roll_bias: f64) {
+        if mass.is_finite() && mass > 0.0 {
+            self.params.mass = mass;
+        }
+        if roll_bias.is_finite() {
+            self.roll_bias = roll_bias;
+        }
+    }
+
+    /// The same model with the process noise of the body velocities (u, v, w) set to `std` per
+    /// step: what a filter whose model may be wrong (a mass it is still estimating) needs to
+    /// follow an acceleration its model does not predict.
+    pub fn with_velocity_noise(mut self, std: f64) -> Self {
+        for i in [plant::state::U, plant::state::V, plant::state::W] {
+            self.q[i] = std;
+        }
+        self
+    }
+
+    /// The model's parameters (mass as last set).
+    pub fn params(&self) -> &Params {
+        &self.params
+    }
+
+    /// The period the model steps, s.
+    pub fn period(&self) -> f64 {
+        self.h
     }
 }
 
@@ -69,7 +104,7 @@ impl Model for QuadModel {
         let f = [u[0], u[1], u[2], u[3]];
         let n = (self.h / self.params.max_internal_step).ceil().max(1.0);
         for _ in 0..n as usize {
-            s = rk4_step(&self.params, &s, &f, 0.0, self.h / n);
+            s = rk4_step(&self.params, &s, &f, self.roll_bias, self.h / n);
         }
         x.copy_from_slice(s.as_slice());
     }

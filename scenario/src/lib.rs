@@ -291,6 +291,26 @@ pub struct Scenario {
     /// Plant parameter overrides; anything not given keeps the default of [`plant::Params`].
     #[serde(default)]
     pub plant: Params,
+    /// What the controller and the estimators believe of the airframe where it differs from the
+    /// plant (a payload they were not told about); absent: they know the plant.
+    #[serde(default, skip_serializing_if = "Model::is_exact")]
+    pub model: Model,
+}
+
+/// The controller's and estimators' model of the airframe, as differences from the plant.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Model {
+    /// The mass they assume, kg (default: the plant's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mass: Option<f64>,
+}
+
+impl Model {
+    /// True when the model is the plant.
+    pub fn is_exact(&self) -> bool {
+        self.mass.is_none()
+    }
 }
 
 fn default_period() -> f64 {
@@ -318,9 +338,10 @@ pub const MAX_STEPS: u64 = 10_000_000;
 /// The controller benchmark's scenarios (`pida bench controllers`) and the step on a realistic yaw
 /// coefficient and with missing measurements, also loadable by name; not part of `pida fly --all`
 /// (the paper's experiments).
-pub const BENCH: [(&str, &str); 4] = [
+pub const BENCH: [(&str, &str); 5] = [
     ("hold-noise", include_str!("../../scenarios/hold-noise.toml")),
     ("step_dropout", include_str!("../../scenarios/step_dropout.toml")),
+    ("step-payload", include_str!("../../scenarios/step-payload.toml")),
     (
         "hold-disturbance",
         include_str!("../../scenarios/hold-disturbance.toml"),
@@ -384,6 +405,16 @@ impl Scenario {
         }
         if !self.environment.sensor_noise {
             p = p.without_sensor_noise();
+        }
+        p
+    }
+
+    /// The parameters the controller and the estimators are built with: the plant's
+    /// ([`Scenario::plant_params`]) with the `[model]` differences.
+    pub fn model_params(&self) -> Params {
+        let mut p = self.plant_params();
+        if let Some(m) = self.model.mass {
+            p.mass = m;
         }
         p
     }
@@ -515,6 +546,14 @@ impl Scenario {
                     self.period
                 ),
             ));
+        }
+        if let Some(m) = self.model.mass
+            && !(m.is_finite() && m > 0.0)
+        {
+            return Err(bad("model.mass", m.to_string(), "must be finite and > 0 kg"));
+        }
+        if let Err(PlantError::InvalidParameter { name, value, reason }) = self.model_params().validate() {
+            return Err(bad(&format!("model.{name}"), value.to_string(), &reason));
         }
         match self.plant.validate() {
             Ok(()) => Ok(()),

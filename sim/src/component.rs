@@ -7,6 +7,7 @@
 //! the message carries.
 
 use controller::{ControllerGains, FlightController, Setpoint};
+use estimator::parameters::{ParameterConfig, ParameterIndividuals};
 use estimator::quad::{AltitudeModel, MEAS_DIM, QuadModel, to_state, to_vector};
 use estimator::{Estimator, Genetic, GfConfig, Kalman, Meas, Particle, PassThrough};
 use plant::{Measurement, Params, State, hover_trim};
@@ -19,12 +20,29 @@ use crate::{CommandRecord, EstimatorKind};
 pub trait EstimatorComponent: Send {
     /// x̂_k. Called once per step, k = 0, 1, 2, … in order.
     fn estimate(&mut self, k: u64, measurement: &Measurement, applied_thrust: &[f64; 4]) -> State;
+    /// The parameters estimated with the last x̂, if this estimator estimates any (they travel
+    /// with x̂ in the protocol's optional `parameters` field).
+    fn parameters(&self) -> Option<ParameterEstimate> {
+        None
+    }
 }
 
 /// The controller's side of step k: r_k and x̂_k in, the rotor thrust commands out.
 pub trait ControllerComponent: Send {
     /// u_k. Called once per step, k = 0, 1, 2, … in order, with t_k = k·h.
     fn control(&mut self, k: u64, t: f64, setpoint: &Setpoint, estimate: &State) -> Decision;
+    /// Takes the parameters the estimator estimated with x̂_k, before [`Self::control`] of the same
+    /// step; a controller that has no use for them ignores them.
+    fn adapt(&mut self, _parameters: &ParameterEstimate) {}
+}
+
+/// Plant parameters an estimator estimates with the states.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ParameterEstimate {
+    /// Mass, kg (what the thrust carries: a payload or a thrust-coefficient error shows here).
+    pub mass: f64,
+    /// Roll angular acceleration bias, rad/s² (a constant roll torque over Ixx).
+    pub roll_bias: f64,
 }
 
 /// What a controller decided at one step.
@@ -40,6 +58,11 @@ pub struct Decision {
 /// population, so the two compare at equal model evaluations.
 pub const LOOP_PARTICLES: usize = 40;
 
+/// Velocity process noise of the GF that estimates parameters, m/s per step (the plain GF's is
+/// 1e-3): its model is wrong until the mass has been found, and with 1e-3 its velocity estimate
+/// cannot follow even a 2 % mass error (measured: the altitude estimate drifted 20 m in 20 s).
+pub const GF_PARAMS_VELOCITY_NOISE: f64 = 1e-2;
+
 /// Standard deviation of the filters' initial estimate: position, velocity, attitude, rates.
 const INITIAL_STD: [f64; 12] = [
     0.05, 0.05, 0.05, 0.05, 0.05, 0.05, 0.005, 0.005, 0.005, 0.01, 0.01, 0.01,
@@ -52,6 +75,11 @@ enum Slot {
         raw: PassThrough,
     },
     Full(Box<dyn Estimator>),
+    /// The GF with its parameter individuals (mass, roll bias), which feed its model.
+    GfParams {
+        gf: Box<Genetic<QuadModel>>,
+        parameters: Box<ParameterIndividuals>,
+    },
 }
 
 /// Our estimators (pass-through, KF, EKF, PF, GF) as one [`EstimatorComponent`].
@@ -68,7 +96,9 @@ impl EstimatorSlot {
     /// `kind` for `scenario`. Its random draws come from a stream derived from `seed`, so they never
     /// disturb the plant's.
     pub fn new(scenario: &Scenario, seed: u64, kind: EstimatorKind) -> Self {
-        let params = scenario.plant_params();
+        // What the estimator believes: the scenario's model of the airframe (its plant unless the
+        // scenario says otherwise), not the plant's true parameters.
+        let params = scenario.model_params();
         let initial = scenario.initial_state();
         let est_seed = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(0xE57);
         let x0 = initial.x.as_slice();
@@ -99,6 +129,20 @@ impl EstimatorSlot {
                 &INITIAL_STD,
                 est_seed,
             ))),
+            EstimatorKind::GfParams => Slot::GfParams {
+                gf: Box::new(Genetic::new(
+                    model.clone().with_velocity_noise(GF_PARAMS_VELOCITY_NOISE),
+                    GfConfig::default(),
+                    x0,
+                    &INITIAL_STD,
+                    est_seed,
+                )),
+                parameters: Box::new(ParameterIndividuals::new(
+                    model,
+                    ParameterConfig::default(),
+                    est_seed ^ 0x5041_5241,
+                )),
+            },
         };
         Self {
             slot,
@@ -148,6 +192,21 @@ impl EstimatorComponent for EstimatorSlot {
                 s.x[plant::state::W] = -e[1];
                 s
             }
+            Slot::GfParams { gf, parameters } => {
+                if !first {
+                    gf.predict(u);
+                }
+                to_vector(m, &mut self.z, &mut self.present);
+                let any = self.present.iter().any(|p| *p);
+                gf.update(any.then_some(Meas {
+                    z: &self.z,
+                    present: &self.present,
+                }));
+                parameters.push(u, gf.estimate(), &self.z, &self.present);
+                let [mass, bias] = parameters.estimate();
+                gf.model_mut().set_parameters(mass, bias);
+                to_state(gf.estimate())
+            }
             Slot::Full(f) => {
                 if !first {
                     f.predict(u);
@@ -167,6 +226,16 @@ impl EstimatorComponent for EstimatorSlot {
         self.updates += 1;
         x
     }
+
+    fn parameters(&self) -> Option<ParameterEstimate> {
+        match &self.slot {
+            Slot::GfParams { parameters, .. } => {
+                let [mass, roll_bias] = parameters.estimate();
+                Some(ParameterEstimate { mass, roll_bias })
+            }
+            _ => None,
+        }
+    }
 }
 
 /// Our controllers (any of the line-up), or the hover trim when the scenario flies open loop, as
@@ -181,7 +250,8 @@ impl ControllerSlot {
     /// The scenario's controller flown with `gains`, beside estimator `estimator` (the cascade and
     /// SE(3) laws take the estimate's velocities only from an estimator that estimates them).
     pub fn new(scenario: &Scenario, gains: &ControllerGains, estimator: EstimatorKind) -> Self {
-        let params = scenario.plant_params();
+        // The controller's model of the airframe, which may differ from the plant (a payload).
+        let params = scenario.model_params();
         Self {
             law: match scenario.control {
                 Control::None => None,
@@ -203,6 +273,12 @@ impl ControllerSlot {
 }
 
 impl ControllerComponent for ControllerSlot {
+    fn adapt(&mut self, p: &ParameterEstimate) {
+        if let Some(law) = self.law.as_mut() {
+            law.adapt(p.mass, p.roll_bias);
+        }
+    }
+
     fn control(&mut self, _k: u64, _t: f64, setpoint: &Setpoint, estimate: &State) -> Decision {
         let command = self.law.as_mut().map(|c| c.step(setpoint, estimate, self.period));
         Decision {

@@ -22,6 +22,7 @@ pub mod tuning;
 
 pub use component::{
     ControllerComponent, ControllerSlot, Decision, EstimatorComponent, EstimatorSlot, LOOP_PARTICLES,
+    ParameterEstimate,
 };
 use controller::{Command, ControllerGains, Gains, Setpoint};
 use plant::{Measurement, Plant, PlantError, State};
@@ -41,16 +42,26 @@ pub enum EstimatorKind {
     Pf,
     /// The paper's Genetic Filter on the full model.
     Gf,
+    /// The Genetic Filter estimating the mass and a roll bias with the states (the paper's
+    /// "states and parameters"); the controller takes both ([`ControllerComponent::adapt`]).
+    GfParams,
 }
 
 impl EstimatorKind {
     /// All of them, in table order.
-    pub const ALL: [EstimatorKind; 5] = [Self::None, Self::Kf, Self::Ekf, Self::Pf, Self::Gf];
+    pub const ALL: [EstimatorKind; 6] = [
+        Self::None,
+        Self::Kf,
+        Self::Ekf,
+        Self::Pf,
+        Self::Gf,
+        Self::GfParams,
+    ];
 
     /// Whether it estimates the velocities (the full-state filters); `none` and `kf` leave the
     /// horizontal ones at zero.
     pub fn estimates_velocity(self) -> bool {
-        matches!(self, Self::Ekf | Self::Pf | Self::Gf)
+        matches!(self, Self::Ekf | Self::Pf | Self::Gf | Self::GfParams)
     }
 
     /// The command-line name.
@@ -61,6 +72,7 @@ impl EstimatorKind {
             Self::Ekf => "ekf",
             Self::Pf => "pf",
             Self::Gf => "gf",
+            Self::GfParams => "gf-params",
         }
     }
 }
@@ -71,7 +83,7 @@ impl std::str::FromStr for EstimatorKind {
         Self::ALL
             .into_iter()
             .find(|k| k.name() == s)
-            .ok_or_else(|| format!("unknown estimator `{s}`: one of none, kf, ekf, pf, gf"))
+            .ok_or_else(|| format!("unknown estimator `{s}`: one of none, kf, ekf, pf, gf, gf-params"))
     }
 }
 
@@ -103,6 +115,8 @@ pub struct Sample {
     pub measurement: Measurement,
     /// x̂_k.
     pub estimate: State,
+    /// The parameters estimated with x̂_k, when the estimator estimates them.
+    pub parameters: Option<ParameterEstimate>,
     /// What the controller reported of its law, when a controller flies.
     pub command: Option<CommandRecord>,
     /// The rotor thrusts commanded (before the plant's own saturation), N.
@@ -247,6 +261,10 @@ impl<E: EstimatorComponent, C: ControllerComponent> Episode<E, C> {
         let estimate = self
             .estimator
             .estimate(self.k, &measurement, &self.plant.applied_thrust());
+        let parameters = self.estimator.parameters();
+        if let Some(p) = &parameters {
+            self.controller.adapt(p);
+        }
         let setpoint = self.scenario.reference.setpoint(t, &self.scenario.initial);
         let decision = self.controller.control(self.k, t, &setpoint, &estimate);
         Sample {
@@ -256,6 +274,7 @@ impl<E: EstimatorComponent, C: ControllerComponent> Episode<E, C> {
             truth,
             measurement,
             estimate,
+            parameters,
             command: decision.command,
             thrust: decision.thrust,
             disturbance,

@@ -153,6 +153,7 @@ impl Lockstep<'_> {
             put(&self.pub_r, r_bytes)?;
             put(&self.pub_y, y_bytes)?;
             let mut estimate: Option<[f64; 12]> = None;
+            let mut parameters: Option<[f64; 2]> = None;
             let mut control: Option<ControlMsg> = None;
             let deadline = Instant::now() + self.timeout;
             while estimate.is_none() || control.is_none() {
@@ -184,6 +185,7 @@ impl Lockstep<'_> {
                             Ok(Accepted::Step(m)) => {
                                 on_message(k, Channel::Estimate, &b);
                                 estimate = m.estimate;
+                                parameters = m.parameters;
                             }
                             Ok(Accepted::Ignored) => {}
                             Ok(Accepted::Failed(why)) => return Err(self.failed(Role::Estimator, k, t, why)),
@@ -235,6 +237,7 @@ impl Lockstep<'_> {
                 estimate: State {
                     x: StateVector::from_column_slice(&estimate),
                 },
+                parameters: parameters.map(|[mass, roll_bias]| sim::ParameterEstimate { mass, roll_bias }),
                 command: control.command,
                 thrust,
                 disturbance: out.disturbance,

@@ -97,7 +97,7 @@ impl<F: ControllerFactory> ControllerCore<F> {
                         .rejected
                         .count(&Reject::Malformed(format!("step {} without its estimate", m.k)));
                 };
-                self.estimate = Some(x);
+                self.estimate = Some((x, m.parameters));
                 self.fire();
             }
         }
@@ -105,7 +105,7 @@ impl<F: ControllerFactory> ControllerCore<F> {
 
     /// Steps once both inputs of the awaited step are in (they arrive in either order).
     pub(super) fn fire(&mut self) {
-        let (Some((t, sp)), Some(x)) = (self.reference, self.estimate) else {
+        let (Some((t, sp)), Some((x, parameters))) = (self.reference, self.estimate) else {
             return;
         };
         let k = self.base.expected;
@@ -114,7 +114,12 @@ impl<F: ControllerFactory> ControllerCore<F> {
         };
         let comp = &mut self.component;
         let started = Instant::now();
-        let result = catch_unwind(AssertUnwindSafe(|| comp.control(k, t, &sp, &state)));
+        let result = catch_unwind(AssertUnwindSafe(|| {
+            if let Some([mass, roll_bias]) = parameters {
+                comp.adapt(&sim::ParameterEstimate { mass, roll_bias });
+            }
+            comp.control(k, t, &sp, &state)
+        }));
         self.base.busy += started.elapsed();
         match result {
             Ok(d) => {

@@ -2,6 +2,7 @@
 //! probes passed on.
 
 use super::*;
+use crate::protocol::first_non_finite;
 
 impl<E: EstimatorComponent> EstimatorCore<E> {
     pub(super) fn on_measurement(&mut self, bytes: &[u8]) {
@@ -9,7 +10,7 @@ impl<E: EstimatorComponent> EstimatorCore<E> {
             Ok(m) => m,
             Err(r) => return self.base.rejected.count(&r),
         };
-        let reply = |k: u64, t: f64, estimate: Option<[f64; 12]>| EstimateMsg {
+        let reply = |k: u64, t: f64, estimate: Option<[f64; 12]>, parameters: Option<[f64; 2]>| EstimateMsg {
             v: VERSION,
             run: self.base.run.clone(),
             nonce: self.base.nonce.clone(),
@@ -21,12 +22,13 @@ impl<E: EstimatorComponent> EstimatorCore<E> {
             k,
             t,
             estimate,
+            parameters,
             error: None,
         };
         match m.kind {
             Kind::Probe => {
                 self.base.alive();
-                send(&self.base.out, &reply(m.k, m.t, None), &self.base.tx)
+                send(&self.base.out, &reply(m.k, m.t, None, None), &self.base.tx)
             }
             Kind::End => {
                 let _ = self.base.tx.send(PeerEvent::End);
@@ -58,23 +60,28 @@ impl<E: EstimatorComponent> EstimatorCore<E> {
                 };
                 let comp = &mut self.component;
                 let started = Instant::now();
-                let result = catch_unwind(AssertUnwindSafe(|| comp.estimate(m.k, &y, &u)));
+                let result = catch_unwind(AssertUnwindSafe(|| {
+                    (comp.estimate(m.k, &y, &u), comp.parameters())
+                }));
                 self.base.busy += started.elapsed();
                 match result {
-                    Ok(x) => {
+                    Ok((x, parameters)) => {
                         let mut a = [0.0; 12];
                         a.copy_from_slice(x.x.as_slice());
-                        if let Some((i, v)) = crate::protocol::first_non_finite(&a) {
+                        let p = parameters.map(|p| [p.mass, p.roll_bias]);
+                        let bad = crate::protocol::first_non_finite(&a)
+                            .or_else(|| p.and_then(|p| first_non_finite(&p)).map(|(i, v)| (12 + i, v)));
+                        if let Some((i, v)) = bad {
                             // JSON has no NaN: say so to the coordinator instead of sending a null.
                             let why = format!("non-finite value in x̂_{} (element {i} = {v})", m.k);
-                            let mut msg = reply(m.k, m.t, None);
+                            let mut msg = reply(m.k, m.t, None, None);
                             msg.kind = Kind::Step;
                             msg.error = Some(why.clone());
                             send(&self.base.out, &msg, &self.base.tx);
                             let _ = self.base.tx.send(PeerEvent::Failed(why));
                             return;
                         }
-                        send(&self.base.out, &reply(m.k, m.t, Some(a)), &self.base.tx);
+                        send(&self.base.out, &reply(m.k, m.t, Some(a), p), &self.base.tx);
                         self.base.advance();
                     }
                     Err(_) => {

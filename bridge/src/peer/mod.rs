@@ -257,7 +257,8 @@ struct ControllerCore<F: ControllerFactory> {
     factory: F,
     base: PeerState,
     reference: Option<(f64, Setpoint)>,
-    estimate: Option<[f64; 12]>,
+    /// x̂ of the awaited step and the parameters estimated with it, if any.
+    estimate: Option<([f64; 12], Option<[f64; 2]>)>,
 }
 
 /// Serves an estimator for one run: joins, builds the component from the run's setup with `make`,

@@ -1,0 +1,253 @@
+//! The Genetic Filter's parameter individuals: the mass and a roll bias, estimated with the states
+//! (the paper's "integrated estimation of the observed states and parameters").
+//!
+//! Why a second population rather than two more genes on the state individuals: a state
+//! individual's fitness is one step's misfit, and over one 1 ms step a 15 % mass error moves the
+//! altitude by 1e-6 m against 5e-3 m of noise, so selection cannot see it. Measured: with the mass
+//! and bias appended to the state individuals, the mass estimate went to 0.952 kg within 2 s and
+//! stayed there whether the plant weighed 0.8 or 0.92 kg. Here an individual is (mass, roll bias)
+//! and its fitness is the output error over a window of the last measurements: the model is flown
+//! from the state filter's estimate at the window's start with the thrusts the plant applied, and
+//! the misfit of altitude, roll and roll rate is taken after removing what an error of the starting
+//! state explains (an offset and a slope of altitude and roll, an offset of the roll rate), so only
+//! the curvature the parameters cause is scored. Over a 0.2 s window the same 15 % is 3 cm.
+//! The population is carried from window to window (like the state GF's) and evolved by tournament
+//! selection, blend crossover, Gaussian mutation and elitism; its mean is the estimate, fed back
+//! into the state filter's model.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+
+use crate::model::Model;
+use crate::quad::{MEAS_DIM, QuadModel};
+
+/// Settings of the parameter individuals. Ours (the paper gives none).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ParameterConfig {
+    /// Individuals.
+    pub population: usize,
+    /// Generations per evaluation.
+    pub generations: usize,
+    /// Samples in the window.
+    pub window: usize,
+    /// Samples between evaluations.
+    pub every: usize,
+    /// Prior standard deviation of the mass, as a fraction of the model's.
+    pub mass_prior: f64,
+    /// Prior standard deviation of the roll bias, rad/s².
+    pub bias_prior: f64,
+}
+
+impl Default for ParameterConfig {
+    fn default() -> Self {
+        Self {
+            population: 16,
+            generations: 3,
+            window: 200,
+            every: 100,
+            mass_prior: 0.25,
+            bias_prior: 0.5,
+        }
+    }
+}
+
+/// One sample of the window: the state filter's estimate, the measurement, and the thrust applied
+/// over the period after it (known one step later).
+#[derive(Debug, Clone)]
+struct Entry {
+    x: [f64; 12],
+    z: [f64; MEAS_DIM],
+    present: [bool; MEAS_DIM],
+    u_after: Option<[f64; 4]>,
+}
+
+/// The parameter population and its window.
+#[derive(Debug, Clone)]
+pub struct ParameterIndividuals {
+    cfg: ParameterConfig,
+    model: QuadModel,
+    rng: ChaCha8Rng,
+    /// (mass, roll bias) per individual.
+    pop: Vec<[f64; 2]>,
+    cost: Vec<f64>,
+    mean: [f64; 2],
+    /// Smallest mutation per coordinate, so the population can follow a change (ours: 0.2 % of the
+    /// mass, 0.005 rad/s²).
+    floor: [f64; 2],
+    window: std::collections::VecDeque<Entry>,
+    since: usize,
+}
+
+/// Measurement components scored: roll (0), roll rate (3), altitude (6).
+const PHI: usize = 0;
+const P: usize = 3;
+const H: usize = 6;
+
+impl ParameterIndividuals {
+    /// A population around `model`'s mass and no bias, every draw from `seed`.
+    pub fn new(model: QuadModel, cfg: ParameterConfig, seed: u64) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let m0 = model.params().mass;
+        let n = cfg.population.max(4);
+        let pop: Vec<[f64; 2]> = (0..n)
+            .map(|_| {
+                let a: f64 = rng.sample(StandardNormal);
+                let b: f64 = rng.sample(StandardNormal);
+                [m0 * (1.0 + cfg.mass_prior * a).max(0.2), cfg.bias_prior * b]
+            })
+            .collect();
+        let mut s = Self {
+            cfg: ParameterConfig { population: n, ..cfg },
+            model,
+            rng,
+            cost: vec![0.0; n],
+            mean: [m0, 0.0],
+            floor: [2e-3 * m0, 5e-3],
+            pop,
+            window: std::collections::VecDeque::with_capacity(cfg.window + 1),
+            since: 0,
+        };
+        s.mean = s.population_mean();
+        s
+    }
+
+    /// The current estimate (mass kg, roll bias rad/s²): the population's mean.
+    pub fn estimate(&self) -> [f64; 2] {
+        self.mean
+    }
+
+    /// Takes step k: the thrust applied since the previous sample, the state filter's estimate and
+    /// the measurement of this one; evaluates and evolves the population every `every` samples
+    /// once the window is full.
+    pub fn push(&mut self, applied: &[f64; 4], x: &[f64], z: &[f64; MEAS_DIM], present: &[bool; MEAS_DIM]) {
+        if let Some(last) = self.window.back_mut() {
+            last.u_after = Some(*applied);
+        }
+        let mut xs = [0.0; 12];
+        xs.copy_from_slice(&x[..12]);
+        self.window.push_back(Entry {
+            x: xs,
+            z: *z,
+            present: *present,
+            u_after: None,
+        });
+        if self.window.len() > self.cfg.window {
+            self.window.pop_front();
+        }
+        self.since += 1;
+        if self.window.len() == self.cfg.window && self.since >= self.cfg.every {
+            self.since = 0;
+            self.evolve();
+        }
+    }
+
+    fn population_mean(&self) -> [f64; 2] {
+        let n = self.pop.len() as f64;
+        let mut m = [0.0; 2];
+        for p in &self.pop {
+            m[0] += p[0] / n;
+            m[1] += p[1] / n;
+        }
+        m
+    }
+
+    fn spread(&self) -> [f64; 2] {
+        let n = self.pop.len() as f64;
+        let m = self.population_mean();
+        let mut s = [0.0; 2];
+        for p in &self.pop {
+            s[0] += (p[0] - m[0]).powi(2) / n;
+            s[1] += (p[1] - m[1]).powi(2) / n;
+        }
+        [s[0].sqrt().max(self.floor[0]), s[1].sqrt().max(self.floor[1])]
+    }
+
+    /// The window's output error for (mass, bias), after removing what a wrong start explains.
+    fn fitness(&self, p: [f64; 2], series: &mut [Vec<(f64, f64)>; 3]) -> f64 {
+        let mut model = self.model.clone();
+        model.set_parameters(p[0], p[1]);
+        let r = model.r_std().to_vec();
+        let Some(first) = self.window.front() else {
+            return f64::INFINITY;
+        };
+        let mut x = first.x;
+        let mut zbuf = [0.0; MEAS_DIM];
+        for s in series.iter_mut() {
+            s.clear();
+        }
+        let h = model.period();
+        for (i, e) in self.window.iter().enumerate() {
+            if i > 0 {
+                let Some(u) = self.window[i - 1].u_after else {
+                    break;
+                };
+                model.propagate(0, &mut x, &u);
+            }
+            model.measure(&x, &mut zbuf);
+            let t = i as f64 * h;
+            for (slot, c) in [(0, H), (1, PHI), (2, P)] {
+                if e.present[c] {
+                    series[slot].push((t, (e.z[c] - zbuf[c]) / r[c]));
+                }
+            }
+        }
+        // Altitude and roll: remove an offset and a slope (a wrong start position and rate);
+        // roll rate: an offset.
+        detrended(&series[0], true) + detrended(&series[1], true) + detrended(&series[2], false)
+    }
+
+    fn evolve(&mut self) {
+        let n = self.pop.len();
+        let mut series: [Vec<(f64, f64)>; 3] = [Vec::new(), Vec::new(), Vec::new()];
+        for i in 0..n {
+            self.cost[i] = self.fitness(self.pop[i], &mut series);
+        }
+        for _ in 0..self.cfg.generations {
+            let spread = self.spread();
+            let mut order: Vec<usize> = (0..n).collect();
+            order.sort_by(|a, b| self.cost[*a].total_cmp(&self.cost[*b]));
+            let mut next: Vec<[f64; 2]> = order.iter().take(2).map(|&i| self.pop[i]).collect();
+            let mut next_cost: Vec<f64> = order.iter().take(2).map(|&i| self.cost[i]).collect();
+            while next.len() < n {
+                let pick = |rng: &mut ChaCha8Rng, cost: &[f64]| {
+                    let (a, b) = (rng.random_range(0..n), rng.random_range(0..n));
+                    if cost[a] <= cost[b] { a } else { b }
+                };
+                let (a, b) = (pick(&mut self.rng, &self.cost), pick(&mut self.rng, &self.cost));
+                let alpha: f64 = self.rng.random();
+                let mut child = [0.0; 2];
+                for j in 0..2 {
+                    let g: f64 = self.rng.sample(StandardNormal);
+                    child[j] = alpha * self.pop[a][j] + (1.0 - alpha) * self.pop[b][j] + 0.5 * spread[j] * g;
+                }
+                child[0] = child[0].max(0.1 * self.model.params().mass);
+                next_cost.push(self.fitness(child, &mut series));
+                next.push(child);
+            }
+            self.pop = next;
+            self.cost = next_cost;
+        }
+        self.mean = self.population_mean();
+    }
+}
+
+/// Sum of squares of the residuals left after a least-squares fit of an offset (and a slope).
+fn detrended(s: &[(f64, f64)], slope: bool) -> f64 {
+    let n = s.len() as f64;
+    if s.is_empty() {
+        return 0.0;
+    }
+    let (mt, my) = (
+        s.iter().map(|(t, _)| t).sum::<f64>() / n,
+        s.iter().map(|(_, y)| y).sum::<f64>() / n,
+    );
+    let b = if slope {
+        let stt: f64 = s.iter().map(|(t, _)| (t - mt).powi(2)).sum();
+        let sty: f64 = s.iter().map(|(t, y)| (t - mt) * (y - my)).sum();
+        if stt > 0.0 { sty / stt } else { 0.0 }
+    } else {
+        0.0
+    };
+    s.iter().map(|(t, y)| (y - my - b * (t - mt)).powi(2)).sum()
+}
