@@ -209,7 +209,7 @@ fn bench_estimators_writes_a_table_for_every_filter() {
     };
     assert!(rmse("gf") < rmse("ekf") && rmse("pf") < rmse("ekf"));
     let quad = json["quadcopter"].as_array().unwrap();
-    assert_eq!(quad.len(), 10, "5 estimators x 2 experiments");
+    assert_eq!(quad.len(), 12, "6 estimators x 2 experiments");
 }
 
 #[test]

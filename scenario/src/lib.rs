@@ -547,20 +547,23 @@ impl Scenario {
                 ),
             ));
         }
-        if let Some(m) = self.model.mass
-            && !(m.is_finite() && m > 0.0)
-        {
-            return Err(bad("model.mass", m.to_string(), "must be finite and > 0 kg"));
-        }
-        if let Err(PlantError::InvalidParameter { name, value, reason }) = self.model_params().validate() {
-            return Err(bad(&format!("model.{name}"), value.to_string(), &reason));
-        }
         match self.plant.validate() {
-            Ok(()) => Ok(()),
+            Ok(()) => {}
             Err(PlantError::InvalidParameter { name, value, reason }) => {
-                Err(bad(&format!("plant.{name}"), value.to_string(), &reason))
+                return Err(bad(&format!("plant.{name}"), value.to_string(), &reason));
             }
-            Err(other) => Err(bad("plant", String::new(), &other.to_string())),
+            Err(other) => return Err(bad("plant", String::new(), &other.to_string())),
         }
+        // The model: only what it changes (the plant's own values were checked above).
+        if let Some(m) = self.model.mass {
+            if !(m.is_finite() && m > 0.0) {
+                return Err(bad("model.mass", m.to_string(), "must be finite and > 0 kg"));
+            }
+            if let Err(PlantError::InvalidParameter { name, value, reason }) = self.model_params().validate()
+            {
+                return Err(bad(&format!("model.{name}"), value.to_string(), &reason));
+            }
+        }
+        Ok(())
     }
 }

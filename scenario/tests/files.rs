@@ -165,6 +165,13 @@ fn a_bad_value_is_an_error_naming_file_key_and_reason() {
             "`plant.latency_periods`",
             "shorter than the run",
         ),
+        (format!("{MINIMAL}[model]\nmass = -0.5\n"), "`model.mass`", "> 0"),
+        (
+            // A model so heavy the plant's rotors could not hold it.
+            format!("{MINIMAL}[model]\nmass = 2.0\n"),
+            "`model.max_thrust`",
+            "hover thrust",
+        ),
         (
             format!("{MINIMAL}duration = nan\n").replace("duration = 1.0\n", ""),
             "`duration`",
