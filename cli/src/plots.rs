@@ -78,6 +78,33 @@ fn drawn_atomically(path: &Path, draw: impl FnOnce(&Path) -> Result<()>) -> Resu
     result
 }
 
+/// A 2D chart of f64 ranges on a bitmap.
+type Chart2d<'a, 'b> = ChartContext<
+    'a,
+    BitMapBackend<'b>,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
+/// Draws `lines` (decimated) with their legend in the upper right.
+fn draw_lines<'a>(chart: &mut Chart2d<'a, 'a>, lines: &[Line]) -> Result<()> {
+    for line in lines {
+        let color = line.color;
+        chart
+            .draw_series(LineSeries::new(decimate(&line.points), color.stroke_width(2)))
+            .map_err(|e| anyhow!("{e}"))?
+            .label(line.label.as_str())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::UpperRight)
+        .draw()
+        .map_err(|e| anyhow!("{e}"))?;
+    Ok(())
+}
+
 /// Stacked panels sharing an x label.
 pub fn panels(path: &Path, title: &str, x_label: &str, panels: &[Panel]) -> Result<()> {
     drawn_atomically(path, |p| draw_panels(p, title, x_label, panels))
@@ -106,21 +133,7 @@ fn draw_panels(path: &Path, title: &str, x_label: &str, panels: &[Panel]) -> Res
             .y_desc(panel.y_label.as_str())
             .draw()
             .map_err(|e| anyhow!("{e}"))?;
-        for line in &panel.lines {
-            let color = line.color;
-            chart
-                .draw_series(LineSeries::new(decimate(&line.points), color.stroke_width(2)))
-                .map_err(|e| anyhow!("{e}"))?
-                .label(line.label.as_str())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
-        }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .position(SeriesLabelPosition::UpperRight)
-            .draw()
-            .map_err(|e| anyhow!("{e}"))?;
+        draw_lines(&mut chart, &panel.lines)?;
     }
     root.present().map_err(|e| anyhow!("{e}"))?;
     Ok(())
@@ -489,21 +502,7 @@ fn draw_plane(path: &Path, title: &str, x_label: &str, y_label: &str, lines: &[L
         .y_desc(y_label)
         .draw()
         .map_err(|e| anyhow!("{e}"))?;
-    for line in lines {
-        let color = line.color;
-        chart
-            .draw_series(LineSeries::new(decimate(&line.points), color.stroke_width(2)))
-            .map_err(|e| anyhow!("{e}"))?
-            .label(line.label.as_str())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
-    }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .position(SeriesLabelPosition::UpperRight)
-        .draw()
-        .map_err(|e| anyhow!("{e}"))?;
+    draw_lines(&mut chart, lines)?;
     root.present().map_err(|e| anyhow!("{e}"))?;
     Ok(())
 }

@@ -193,32 +193,14 @@ impl EstimatorComponent for EstimatorSlot {
                 s
             }
             Slot::GfParams { gf, parameters } => {
-                if !first {
-                    gf.predict(u);
-                }
-                to_vector(m, &mut self.z, &mut self.present);
-                let any = self.present.iter().any(|p| *p);
-                gf.update(any.then_some(Meas {
-                    z: &self.z,
-                    present: &self.present,
-                }));
+                filter_step(&mut **gf, first, u, m, &mut self.z, &mut self.present);
                 parameters.push(u, gf.estimate(), &self.z, &self.present);
                 let [mass, bias] = parameters.estimate();
                 gf.model_mut().set_parameters(mass, bias);
                 to_state(gf.estimate())
             }
             Slot::Full(f) => {
-                if !first {
-                    f.predict(u);
-                }
-                to_vector(m, &mut self.z, &mut self.present);
-                // Every sensor missing (a dropout on all of them, or nothing arrived yet through
-                // the latency): predict only, no update on the prior alone.
-                let any = self.present.iter().any(|p| *p);
-                f.update(any.then_some(Meas {
-                    z: &self.z,
-                    present: &self.present,
-                }));
+                filter_step(&mut **f, first, u, m, &mut self.z, &mut self.present);
                 to_state(f.estimate())
             }
         };
@@ -236,6 +218,26 @@ impl EstimatorComponent for EstimatorSlot {
             _ => None,
         }
     }
+}
+
+/// One step of a full-state filter: predict with the applied thrust (not before the first
+/// measurement), then update with y_k written into `z` and `present`.
+fn filter_step(
+    f: &mut dyn Estimator,
+    first: bool,
+    u: &[f64; 4],
+    m: &Measurement,
+    z: &mut [f64; MEAS_DIM],
+    present: &mut [bool; MEAS_DIM],
+) {
+    if !first {
+        f.predict(u);
+    }
+    to_vector(m, z, present);
+    // Every sensor missing (a dropout on all of them, or nothing arrived yet through the latency):
+    // predict only, no update on the prior alone.
+    let any = present.iter().any(|p| *p);
+    f.update(any.then_some(Meas { z, present }));
 }
 
 /// Our controllers (any of the line-up), or the hover trim when the scenario flies open loop, as
