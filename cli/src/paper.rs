@@ -254,10 +254,12 @@ pub struct Convergence {
     pub record: Vec<(f64, f64)>,
     /// What produced it.
     pub source: String,
+    /// The same, short enough for a figure title.
+    pub short: String,
 }
 
 /// Parses "iteration,best objective" rows (the format `pida tune` writes).
-pub fn parse_convergence(text: &str, source: &str) -> Result<Convergence> {
+pub fn parse_convergence(text: &str, source: &str, short: &str) -> Result<Convergence> {
     let mut record = Vec::new();
     for (i, line) in text.lines().enumerate().skip(1) {
         let parse = || -> Option<(f64, f64)> {
@@ -273,6 +275,7 @@ pub fn parse_convergence(text: &str, source: &str) -> Result<Convergence> {
     Ok(Convergence {
         record,
         source: source.to_owned(),
+        short: short.to_owned(),
     })
 }
 
@@ -281,6 +284,7 @@ fn convergence_record(a: &PaperArgs) -> Result<Convergence> {
         return parse_convergence(
             SHIPPED_CONVERGENCE,
             "gains/pida-tuned.convergence.csv (the SDSA run behind gains/pida-tuned.toml)",
+            "the run behind gains/pida-tuned.toml",
         );
     }
     // The paper's tuning experiment: the noisy step, the paper's objective, i_max = 979.
@@ -305,7 +309,11 @@ fn convergence_record(a: &PaperArgs) -> Result<Convergence> {
     crate::tune::run(t.args)?;
     let path = dir.join("convergence.csv");
     let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
-    parse_convergence(&text, &format!("{} (`pida {}`)", path.display(), argv.join(" ")))
+    parse_convergence(
+        &text,
+        &format!("{} (`pida {}`)", path.display(), argv.join(" ")),
+        "pida paper --tune: the step, the paper's objective",
+    )
 }
 
 /// Every figure of the paper, named in [`PAPER_FIGURES`]; returns the files written.
@@ -322,7 +330,7 @@ pub fn paper_figures(out: &Path, f: &Flown<'_>, convergence: &Convergence) -> Re
     plots::runs_panels(&path(3), title(3), &one(f.disturbance), &[att0, att1, att2])?;
     plots::convergence(
         &path(4),
-        &format!("{} ({})", title(4), convergence.source),
+        &format!("{} ({})", title(4), convergence.short),
         "SDSA best",
         &convergence.record,
     )?;
