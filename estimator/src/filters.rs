@@ -29,8 +29,13 @@ fn normal(rng: &mut ChaCha8Rng) -> f64 {
 
 /// Kalman filter on any [`Model`], with Jacobians by central differences. On a linear model the
 /// Jacobians are the model's matrices (to rounding), so this is the linear Kalman filter; on a
-/// nonlinear one it is the extended Kalman filter. The covariance update is Joseph's form, which stays
-/// symmetric positive semi-definite under rounding.
+/// nonlinear one it is the extended Kalman filter.
+///
+/// The update processes the present measurement components one at a time (R is diagonal, so this
+/// is the batch update, with H linearised once at the prior): no matrix inverse, a variable number
+/// of present components without resizing anything, and for one scalar component Joseph's form
+/// with the optimal gain is exactly P − p pᵀ / s (p = P hᵀ), symmetric by construction. Every matrix
+/// is allocated once, so a step allocates nothing.
 #[derive(Debug, Clone)]
 pub struct Kalman<M: Model> {
     model: M,
@@ -38,36 +43,65 @@ pub struct Kalman<M: Model> {
     k: u64,
     x: DVector<f64>,
     p: DMatrix<f64>,
+    /// Work space, sized at construction: the state Jacobian F, F·P, the
+    /// measurement Jacobian H, the predicted measurement, the finite-difference buffers, P·hᵀ and
+    /// the accumulated correction.
+    f: DMatrix<f64>,
+    fp: DMatrix<f64>,
+    h: DMatrix<f64>,
+    zhat: Vec<f64>,
+    xp: Vec<f64>,
+    plus: Vec<f64>,
+    minus: Vec<f64>,
+    ph: DVector<f64>,
+    dx: DVector<f64>,
 }
 
-fn jacobian(n_out: usize, x: &[f64], f: impl Fn(&[f64], &mut [f64])) -> DMatrix<f64> {
-    let n = x.len();
-    let mut j = DMatrix::zeros(n_out, n);
-    let (mut fp, mut fm) = (vec![0.0; n_out], vec![0.0; n_out]);
-    let mut xp = x.to_vec();
-    for c in 0..n {
+/// Writes the central-difference Jacobian of `f` at `x` into `j` (rows: outputs), with `xp`,
+/// `plus` and `minus` as work space (lengths: x's, and at least j's rows).
+fn jacobian_into(
+    j: &mut DMatrix<f64>,
+    x: &[f64],
+    xp: &mut [f64],
+    plus: &mut [f64],
+    minus: &mut [f64],
+    f: impl Fn(&[f64], &mut [f64]),
+) {
+    let n_out = j.nrows();
+    xp.copy_from_slice(x);
+    for c in 0..x.len() {
         let d = 1e-6 * x[c].abs().max(1.0);
         xp[c] = x[c] + d;
-        f(&xp, &mut fp);
+        f(xp, &mut plus[..n_out]);
         xp[c] = x[c] - d;
-        f(&xp, &mut fm);
+        f(xp, &mut minus[..n_out]);
         xp[c] = x[c];
         for r in 0..n_out {
-            j[(r, c)] = (fp[r] - fm[r]) / (2.0 * d);
+            j[(r, c)] = (plus[r] - minus[r]) / (2.0 * d);
         }
     }
-    j
 }
 
 impl<M: Model + Send> Kalman<M> {
     /// A filter at x0 with standard deviation std0; `name` is `kf` or `ekf`.
     pub fn new(model: M, name: &'static str, x0: &[f64], std0: &[f64]) -> Self {
+        let (n, nz) = (x0.len(), model.meas_dim());
+        let w = n.max(nz);
         let mut f = Self {
             model,
             name,
             k: 0,
-            x: DVector::zeros(x0.len()),
-            p: DMatrix::zeros(x0.len(), x0.len()),
+            x: DVector::zeros(n),
+            p: DMatrix::zeros(n, n),
+            f: DMatrix::zeros(n, n),
+            fp: DMatrix::zeros(n, n),
+            h: DMatrix::zeros(nz, n),
+            zhat: vec![0.0; nz],
+            xp: vec![0.0; n],
+            plus: vec![0.0; w],
+            minus: vec![0.0; w],
+            ph: DVector::zeros(n),
+            dx: DVector::zeros(n),
         };
         f.reset(x0, std0);
         f
@@ -85,38 +119,73 @@ impl<M: Model + Send> Estimator for Kalman<M> {
     }
     fn predict(&mut self, u: &[f64]) {
         self.k += 1;
-        let (m, k, n) = (&self.model, self.k, self.x.len());
-        let f = jacobian(n, self.x.as_slice(), |x, out| {
-            out.copy_from_slice(x);
-            m.propagate(k, out, u);
-        });
+        let (m, k) = (&self.model, self.k);
+        jacobian_into(
+            &mut self.f,
+            self.x.as_slice(),
+            &mut self.xp,
+            &mut self.plus,
+            &mut self.minus,
+            |x, out| {
+                out.copy_from_slice(x);
+                m.propagate(k, out, u);
+            },
+        );
         m.propagate(k, self.x.as_mut_slice(), u);
-        let q = DMatrix::from_diagonal(&DVector::from_iterator(n, m.q_std().iter().map(|s| s * s)));
-        self.p = &f * &self.p * f.transpose() + q;
+        // P ← F P Fᵀ + Q through the preallocated F·P, in plain loops: nalgebra's gemm hands
+        // matrices of this size to matrixmultiply, which allocates its packing buffers per call.
+        let n = self.x.len();
+        for r in 0..n {
+            for c in 0..n {
+                self.fp[(r, c)] = (0..n).map(|k| self.f[(r, k)] * self.p[(k, c)]).sum();
+            }
+        }
+        for r in 0..n {
+            for c in 0..n {
+                self.p[(r, c)] = (0..n).map(|k| self.fp[(r, k)] * self.f[(c, k)]).sum();
+            }
+        }
+        for (i, q) in m.q_std().iter().enumerate() {
+            self.p[(i, i)] += q * q;
+        }
     }
     fn update(&mut self, meas: Option<Meas<'_>>) {
         let Some(meas) = meas else { return };
         let m = &self.model;
-        let rows: Vec<usize> = (0..m.meas_dim()).filter(|i| meas.present[*i]).collect();
-        if rows.is_empty() {
+        if !meas.present.iter().any(|p| *p) {
             return;
         }
         let n = self.x.len();
-        let hfull = jacobian(m.meas_dim(), self.x.as_slice(), |x, out| m.measure(x, out));
-        let mut zhat = vec![0.0; m.meas_dim()];
-        m.measure(self.x.as_slice(), &mut zhat);
-        let h = DMatrix::from_fn(rows.len(), n, |r, c| hfull[(rows[r], c)]);
-        let innov = DVector::from_iterator(rows.len(), rows.iter().map(|&i| meas.z[i] - zhat[i]));
-        let r = DMatrix::from_diagonal(&DVector::from_iterator(
-            rows.len(),
-            rows.iter().map(|&i| m.r_std()[i].powi(2)),
-        ));
-        let s = &h * &self.p * h.transpose() + &r;
-        let Some(s_inv) = s.try_inverse() else { return };
-        let gain = &self.p * h.transpose() * s_inv;
-        self.x += &gain * innov;
-        let ikh = DMatrix::identity(n, n) - &gain * &h;
-        self.p = &ikh * &self.p * ikh.transpose() + &gain * r * gain.transpose();
+        jacobian_into(
+            &mut self.h,
+            self.x.as_slice(),
+            &mut self.xp,
+            &mut self.plus,
+            &mut self.minus,
+            |x, out| m.measure(x, out),
+        );
+        m.measure(self.x.as_slice(), &mut self.zhat);
+        self.dx.fill(0.0);
+        for i in (0..m.meas_dim()).filter(|i| meas.present[*i]) {
+            // The innovation of component i after the components before it moved the state.
+            // Plain loops: a row view's transpose would be a new matrix.
+            let predicted = self.zhat[i] + (0..n).map(|c| self.h[(i, c)] * self.dx[c]).sum::<f64>();
+            let innovation = meas.z[i] - predicted;
+            for r in 0..n {
+                self.ph[r] = (0..n).map(|c| self.p[(r, c)] * self.h[(i, c)]).sum();
+            }
+            let s = (0..n).map(|c| self.h[(i, c)] * self.ph[c]).sum::<f64>() + m.r_std()[i].powi(2);
+            if !(s.is_finite() && s > 0.0) {
+                continue;
+            }
+            self.dx.axpy(innovation / s, &self.ph, 1.0);
+            for r in 0..n {
+                for c in 0..n {
+                    self.p[(r, c)] -= self.ph[r] * self.ph[c] / s;
+                }
+            }
+        }
+        self.x += &self.dx;
     }
     fn estimate(&self) -> &[f64] {
         self.x.as_slice()
@@ -126,8 +195,11 @@ impl<M: Model + Send> Estimator for Kalman<M> {
     }
     fn reset(&mut self, x0: &[f64], std0: &[f64]) {
         self.k = 0;
-        self.x = DVector::from_column_slice(x0);
-        self.p = DMatrix::from_diagonal(&DVector::from_iterator(x0.len(), std0.iter().map(|s| s * s)));
+        self.x.copy_from_slice(x0);
+        self.p.fill(0.0);
+        for (i, s) in std0.iter().enumerate() {
+            self.p[(i, i)] = s * s;
+        }
     }
 }
 
@@ -153,6 +225,8 @@ pub struct Particle<M: Model> {
     rng: ChaCha8Rng,
     scratch: Vec<f64>,
     zbuf: Vec<f64>,
+    /// Log-weights of the update being made (kept: no allocation per step).
+    logw: Vec<f64>,
 }
 
 impl<M: Model + Send> Particle<M> {
@@ -169,6 +243,7 @@ impl<M: Model + Send> Particle<M> {
             mean: vec![0.0; dim],
             rng: ChaCha8Rng::seed_from_u64(seed),
             scratch: Vec::new(),
+            logw: vec![0.0; count.max(1)],
             zbuf: vec![0.0; zdim],
         };
         f.reset(x0, std0);
@@ -208,23 +283,19 @@ impl<M: Model + Send> Estimator for Particle<M> {
             return;
         };
         let d = self.mean.len();
-        let mut logw: Vec<f64> = (0..self.n)
-            .map(|i| {
-                -0.5 * misfit(
-                    &self.model,
-                    &self.particles[i * d..(i + 1) * d],
-                    &meas,
-                    &mut self.zbuf,
-                )
-            })
-            .collect();
+        let (model, particles, zbuf, logw) = (&self.model, &self.particles, &mut self.zbuf, &mut self.logw);
+        for (i, l) in logw.iter_mut().enumerate() {
+            *l = -0.5 * misfit(model, &particles[i * d..(i + 1) * d], &meas, zbuf);
+        }
         let max = logw.iter().fold(f64::NEG_INFINITY, |m, v| m.max(*v));
         logw.iter_mut().for_each(|v| *v = (*v - max).exp());
         let sum: f64 = logw.iter().sum();
         if !(sum > 0.0 && sum.is_finite()) {
             return;
         }
-        self.weights = logw.into_iter().map(|w| w / sum).collect();
+        for (w, l) in self.weights.iter_mut().zip(logw.iter()) {
+            *w = l / sum;
+        }
         self.recompute_mean();
         // Systematic resampling: one uniform draw, N evenly spaced pointers.
         let start: f64 = self.rng.random::<f64>() / self.n as f64;
@@ -256,6 +327,14 @@ impl<M: Model + Send> Estimator for Particle<M> {
             .collect();
         self.weights = vec![1.0 / self.n as f64; self.n];
         self.recompute_mean();
+    }
+}
+
+/// [`population_spread`] into `out` (no allocation).
+fn spread_into(pop: &[f64], mean: &[f64], n: usize, out: &mut [f64]) {
+    let d = mean.len();
+    for (j, o) in out.iter_mut().enumerate() {
+        *o = ((0..n).map(|i| (pop[i * d + j] - mean[j]).powi(2)).sum::<f64>() / n as f64).sqrt();
     }
 }
 
@@ -337,6 +416,8 @@ pub struct Genetic<M: Model> {
     rng: ChaCha8Rng,
     zbuf: Vec<f64>,
     order: Vec<usize>,
+    /// A child being bred (kept between updates: no allocation per step).
+    child: Vec<f64>,
 }
 
 impl<M: Model + Send> Genetic<M> {
@@ -364,6 +445,7 @@ impl<M: Model + Send> Genetic<M> {
             rng: ChaCha8Rng::seed_from_u64(seed),
             zbuf: vec![0.0; zdim],
             order: (0..cfg.population).collect(),
+            child: vec![0.0; d],
         };
         f.reset(x0, std0);
         f
@@ -437,13 +519,13 @@ impl<M: Model + Send> Estimator for Genetic<M> {
         let (n, d) = (self.cfg.population, self.mean.len());
         // The prior: the propagated population's mean and spread (floored at Q).
         self.prior_mean.copy_from_slice(&self.mean);
-        let spread = population_spread(&self.pop, &self.mean, n);
-        for ((p, s), q) in self.prior_std.iter_mut().zip(&spread).zip(self.model.q_std()) {
-            *p = s.max(*q).max(1e-12);
+        spread_into(&self.pop, &self.mean, n, &mut self.prior_std);
+        for (p, q) in self.prior_std.iter_mut().zip(self.model.q_std()) {
+            *p = p.max(*q).max(1e-12);
         }
         self.origin.clone_from(&self.pop);
         self.evaluate(&meas);
-        let mut child = vec![0.0; d];
+        let mut child = std::mem::take(&mut self.child);
         for _ in 0..self.cfg.generations {
             self.order.sort_by(|a, b| self.cost[*a].total_cmp(&self.cost[*b]));
             self.next.clear();
@@ -478,6 +560,7 @@ impl<M: Model + Send> Estimator for Genetic<M> {
             std::mem::swap(&mut self.origin, &mut self.next_origin);
             self.evaluate(&meas);
         }
+        self.child = child;
         self.mean_of_population();
     }
     fn estimate(&self) -> &[f64] {

@@ -77,6 +77,12 @@ pub struct ParameterIndividuals {
     floor: [f64; 2],
     window: std::collections::VecDeque<Entry>,
     since: usize,
+    /// Work space of an evaluation, kept so that a step allocates nothing: the residual series,
+    /// the ranking, the next generation and its costs.
+    series: [Vec<(f64, f64)>; 3],
+    order: Vec<usize>,
+    next: Vec<[f64; 2]>,
+    next_cost: Vec<f64>,
 }
 
 /// Measurement components scored: roll (0), roll rate (3), altitude (6).
@@ -107,6 +113,10 @@ impl ParameterIndividuals {
             pop,
             window: std::collections::VecDeque::with_capacity(cfg.window + 1),
             since: 0,
+            series: std::array::from_fn(|_| Vec::with_capacity(cfg.window)),
+            order: Vec::with_capacity(n),
+            next: Vec::with_capacity(n),
+            next_cost: Vec::with_capacity(n),
         };
         s.mean = s.population_mean();
         s
@@ -165,9 +175,10 @@ impl ParameterIndividuals {
 
     /// The window's output error for (mass, bias), after removing what a wrong start explains.
     fn fitness(&self, p: [f64; 2], series: &mut [Vec<(f64, f64)>; 3]) -> f64 {
+        // QuadModel holds no heap data: this copy allocates nothing.
         let mut model = self.model.clone();
         model.set_parameters(p[0], p[1]);
-        let r = model.r_std().to_vec();
+        let r = model.r_std();
         let Some(first) = self.window.front() else {
             return f64::INFINITY;
         };
@@ -199,16 +210,24 @@ impl ParameterIndividuals {
 
     fn evolve(&mut self) {
         let n = self.pop.len();
-        let mut series: [Vec<(f64, f64)>; 3] = [Vec::new(), Vec::new(), Vec::new()];
+        let mut series = std::mem::take(&mut self.series);
+        let (mut order, mut next, mut next_cost) = (
+            std::mem::take(&mut self.order),
+            std::mem::take(&mut self.next),
+            std::mem::take(&mut self.next_cost),
+        );
         for i in 0..n {
             self.cost[i] = self.fitness(self.pop[i], &mut series);
         }
         for _ in 0..self.cfg.generations {
             let spread = self.spread();
-            let mut order: Vec<usize> = (0..n).collect();
+            order.clear();
+            order.extend(0..n);
             order.sort_by(|a, b| self.cost[*a].total_cmp(&self.cost[*b]));
-            let mut next: Vec<[f64; 2]> = order.iter().take(2).map(|&i| self.pop[i]).collect();
-            let mut next_cost: Vec<f64> = order.iter().take(2).map(|&i| self.cost[i]).collect();
+            next.clear();
+            next_cost.clear();
+            next.extend(order.iter().take(2).map(|&i| self.pop[i]));
+            next_cost.extend(order.iter().take(2).map(|&i| self.cost[i]));
             while next.len() < n {
                 let pick = |rng: &mut ChaCha8Rng, cost: &[f64]| {
                     let (a, b) = (rng.random_range(0..n), rng.random_range(0..n));
@@ -225,9 +244,10 @@ impl ParameterIndividuals {
                 next_cost.push(self.fitness(child, &mut series));
                 next.push(child);
             }
-            self.pop = next;
-            self.cost = next_cost;
+            std::mem::swap(&mut self.pop, &mut next);
+            std::mem::swap(&mut self.cost, &mut next_cost);
         }
+        (self.series, self.order, self.next, self.next_cost) = (series, order, next, next_cost);
         self.mean = self.population_mean();
     }
 }
