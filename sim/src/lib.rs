@@ -1,8 +1,8 @@
 //! # sim: the in-process closed loop
 //!
 //! Job: step plant + estimator slot + controller + scenario reference at the scenario's period, with
-//! no allocation per step after warm-up (every estimator and controller; `tests/alloc.rs` counts), and hand each step's [`Sample`] to the caller. The CLI records samples to
-//! CSV, figures and metrics; the tuner runs thousands of episodes and keeps only what its objective
+//! no allocation per step after warm-up (every estimator and controller; `tests/alloc.rs` counts),
+//! and hand each step's [`Sample`] to the caller. The CLI records samples to CSV, figures and metrics; the tuner runs thousands of episodes and keeps only what its objective
 //! needs; the zenoh bridge runs the same components across processes and must match this loop bit
 //! for bit.
 //!
