@@ -2,9 +2,9 @@
 //!
 //! Job: step plant + estimator slot + controller + scenario reference at the scenario's period, with
 //! no allocation per step after warm-up (every estimator and controller; `tests/alloc.rs` counts),
-//! and hand each step's [`Sample`] to the caller. The CLI records samples to CSV, figures and metrics; the tuner runs thousands of episodes and keeps only what its objective
-//! needs; the zenoh bridge runs the same components across processes and must match this loop bit
-//! for bit.
+//! and hand each step's [`Sample`] to the caller. The CLI records samples to CSV, figures and
+//! metrics; the tuner runs thousands of episodes and keeps only what its objective needs; the zenoh
+//! bridge runs the same components across processes and must match this loop bit for bit.
 //!
 //! One step k (t_k = k·h): y_k = plant.measure(); x̂_k = estimator(y_k); r_k = reference(t_k);
 //! u_k = controller(r_k, x̂_k) (or hover trim when the scenario has no controller);
