@@ -187,6 +187,8 @@ fn paper_runs_the_open_loop_experiments_into_one_folder() {
         let want = if i == first + 2 { -50.0 } else { 0.0 };
         assert!((v - want).abs() < 1e-9, "{} ended at {v}", &header[i]);
     }
+    // Half a gigabyte of results: not left behind in the temporary folder once checked.
+    let _ = std::fs::remove_dir_all(&out);
 }
 
 #[test]
