@@ -21,7 +21,7 @@ mod replies;
 pub mod tuning;
 pub mod workers;
 
-pub use coordinator::{CoordinatorOptions, Report, RunOutcome, coordinate, coordinate_recorded};
+pub use coordinator::{CoordinatorOptions, Outcome, Report, coordinate, coordinate_recorded};
 pub use mapping::{Mapping, RunConfig};
 pub use net::ZenohOptions;
 pub use peer::{

@@ -299,10 +299,7 @@ fn coordinate(
     let end = match &result {
         Ok(r) => bridge::record::End {
             samples: r.samples,
-            status: match &r.outcome {
-                bridge::RunOutcome::Completed => "completed".into(),
-                bridge::RunOutcome::Stopped { t, reason } => format!("stopped at t = {t} s: {reason}"),
-            },
+            status: r.outcome.status(),
         },
         // The samples handed over before the failure: what the CSV beside it holds.
         Err(e) => bridge::record::End {

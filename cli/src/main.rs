@@ -427,7 +427,7 @@ fn fly_many(
         let csv = out.join(format!("{stem}.csv"));
         let partial = out.join(format!("{stem}.incomplete.csv"));
         let why = out.join(format!("{stem}.incomplete.txt"));
-        if let run::End::Aborted(e) = &flight.end {
+        if let sim::Outcome::Aborted(e) = &flight.end {
             // Keep what was recorded, under a name no one mistakes for a finished run. The rule for
             // an earlier complete result of the same name: it stays, whole (CSV, figures, metrics),
             // beside the incomplete one; a failure never destroys a good result.
@@ -475,20 +475,20 @@ fn fly_many(
             None => " (in-process)".to_owned(),
         };
         match &flight.end {
-            run::End::Completed => println!(
+            sim::Outcome::Completed => println!(
                 "{}: {} steps, seed {seed}{via}: {}",
                 scenario.name,
                 scenario.steps(),
                 csv.display()
             ),
-            run::End::Stopped { t, reason } => {
+            sim::Outcome::Stopped { t, reason } => {
                 println!(
                     "{}: stopped at t = {t} s ({reason}){via}; the record up to there is kept: {}",
                     scenario.name,
                     csv.display()
                 )
             }
-            run::End::Aborted(_) => {}
+            sim::Outcome::Aborted(_) => {}
         }
         println!("  figures: {}", figures.join(", "));
         all.push(flight.metrics);

@@ -6,7 +6,6 @@ use std::io::BufWriter;
 use std::path::Path;
 
 use anyhow::{Context, Result};
-use bridge::RunOutcome;
 use controller::ControllerGains;
 use plant::STATE_NAMES;
 use scenario::Scenario;
@@ -15,22 +14,6 @@ use sim::{Episode, EstimatorKind, Outcome, Sample};
 
 use crate::lockstep::{LockstepArgs, Transport};
 
-/// How a flight ended.
-#[derive(Debug, Clone, PartialEq)]
-pub enum End {
-    /// Every step ran.
-    Completed,
-    /// The plant refused a step (e.g. the Euler singularity); the record up to it is kept.
-    Stopped {
-        /// Time of the refused step, s.
-        t: f64,
-        /// Why.
-        reason: String,
-    },
-    /// The lockstep run failed (a peer died or fell silent); the record is incomplete.
-    Aborted(String),
-}
-
 /// A finished flight.
 pub struct Flight {
     /// Every sample, steps 0..=N (fewer when stopped or aborted).
@@ -38,7 +21,7 @@ pub struct Flight {
     /// Metrics.
     pub metrics: RunMetrics,
     /// How it ended.
-    pub end: End,
+    pub end: Outcome,
     /// The lockstep run's report (zenoh transport only).
     pub lockstep: Option<bridge::Report>,
 }
@@ -58,11 +41,7 @@ pub fn fly(
             let mut episode = Episode::flying(scenario, gains, seed, estimator)?;
             let stop = crate::interrupt::flag();
             let end = match episode.run_unless(&stop, |s| samples.push(*s)) {
-                Some(Outcome::Completed) => End::Completed,
-                Some(Outcome::Stopped { t, reason }) => End::Stopped {
-                    t,
-                    reason: reason.to_string(),
-                },
+                Some(outcome) => outcome,
                 // Before step 0 nothing ran: an error that touches nothing, as for any other failure
                 // before the first step.
                 None if samples.is_empty() => {
@@ -70,7 +49,7 @@ pub fn fly(
                         crate::interrupt::Interrupted(format!("before {} started", scenario.name)).into(),
                     );
                 }
-                None => End::Aborted(format!(
+                None => Outcome::Aborted(format!(
                     "interrupted (Ctrl-C) at step {} (t = {} s)",
                     samples.len(),
                     samples.len() as f64 * scenario.period
@@ -82,21 +61,12 @@ pub fn fly(
             let push = |s: &Sample| samples.push(*s);
             let r = crate::lockstep::fly_zenoh(scenario, gains, seed, estimator, lockstep, push);
             match r {
-                Ok((r, us)) => {
-                    let end = match &r.outcome {
-                        RunOutcome::Completed => End::Completed,
-                        RunOutcome::Stopped { t, reason } => End::Stopped {
-                            t: *t,
-                            reason: reason.clone(),
-                        },
-                    };
-                    (end, us, Some(r))
-                }
+                Ok((r, us)) => (r.outcome.clone(), us, Some(r)),
                 // A run that failed before its first step (no peers, a bad zenoh configuration, no FMU)
                 // is an error, not an aborted flight: there is nothing to keep, and nothing may be
                 // touched.
                 Err(e) if samples.is_empty() => return Err(e),
-                Err(e) => (End::Aborted(format!("{e:#}")), None, None),
+                Err(e) => (Outcome::Aborted(format!("{e:#}")), None, None),
             }
         }
     };

@@ -85,9 +85,9 @@ pub fn run(
             for (kind, label) in ESTIMATORS {
                 let flight = run::fly(&sc, gains, label, seed, kind, lockstep)?;
                 let stopped_at = match &flight.end {
-                    run::End::Completed => None,
-                    run::End::Stopped { t, .. } => Some(*t),
-                    run::End::Aborted(e) => bail!("{} with {label}: {e}", sc.name),
+                    sim::Outcome::Completed => None,
+                    sim::Outcome::Stopped { t, .. } => Some(*t),
+                    sim::Outcome::Aborted(e) => bail!("{} with {label}: {e}", sc.name),
                 };
                 let m = &flight.metrics;
                 println!(

@@ -147,19 +147,34 @@ impl From<&Command> for CommandRecord {
     }
 }
 
-/// How an episode ended.
+/// How a run ended, whatever ran it: this loop, the zenoh coordinator, or the command line around
+/// either (the one type for all three).
 #[derive(Debug, Clone, PartialEq)]
 pub enum Outcome {
     /// Every step ran.
     Completed,
-    /// The plant refused a step (e.g. the Euler singularity of a tumbling vehicle); what ran before is
-    /// kept.
+    /// The plant (native, or the FMU's fmi2Discard) refused a step, e.g. the Euler singularity of a
+    /// tumbling vehicle; what ran before is kept.
     Stopped {
         /// Time of the refused step, s.
         t: f64,
-        /// The plant's reason.
-        reason: PlantError,
+        /// The plant's reason (the FMU's log line over zenoh).
+        reason: String,
     },
+    /// The run could not go on (a peer died or fell silent, Ctrl-C); the record is incomplete.
+    Aborted(String),
+}
+
+impl Outcome {
+    /// One line for a summary or a recording's end: `completed`, `stopped at t = … s: …`,
+    /// `aborted: …`.
+    pub fn status(&self) -> String {
+        match self {
+            Self::Completed => "completed".to_owned(),
+            Self::Stopped { t, reason } => format!("stopped at t = {t} s: {reason}"),
+            Self::Aborted(why) => format!("aborted: {why}"),
+        }
+    }
 }
 
 /// One closed-loop run of a scenario, in process: the native plant and the two components called
@@ -307,7 +322,10 @@ impl<E: EstimatorComponent, C: ControllerComponent> Episode<E, C> {
             let (s, result) = self.step();
             on_sample(&s);
             if let Err(reason) = result {
-                return Some(Outcome::Stopped { t: s.t, reason });
+                return Some(Outcome::Stopped {
+                    t: s.t,
+                    reason: reason.to_string(),
+                });
             }
         }
         if stop.load(Ordering::Relaxed) {

@@ -17,9 +17,9 @@ pub(super) fn serve_episodes(
     mut pending: Vec<zenoh::query::Query>,
     on_sample: &mut impl FnMut(&Sample),
     on_message: &mut impl FnMut(u64, Channel, &[u8]),
-) -> Result<(u64, RunOutcome, u64, f64), BridgeError> {
+) -> Result<(u64, Outcome, u64, f64), BridgeError> {
     let (run, nonce) = (link.run.clone(), link.nonce.clone());
-    let (mut samples, mut outcome, mut episodes) = (0u64, RunOutcome::Completed, 0u64);
+    let (mut samples, mut outcome, mut episodes) = (0u64, Outcome::Completed, 0u64);
     pending.reverse();
     let mut idle_since = Instant::now();
     loop {
@@ -96,7 +96,7 @@ pub(super) fn serve_episodes(
             reply(&q, 0, format!("finished after {episodes} episodes"))?;
             return Ok((samples, outcome, episodes, setup.period));
         }
-        let mut episode = || -> Result<(u64, RunOutcome), BridgeError> {
+        let mut episode = || -> Result<(u64, Outcome), BridgeError> {
             hosted.restore()?;
             publish(
                 &link.pub_r,
@@ -112,7 +112,7 @@ pub(super) fn serve_episodes(
             link.probe(Instant::now() + opts.timeout, &mut pending)?;
             let (n, o) = link.steps(hosted, setup, Some(req.episode), on_sample, on_message)?;
             let last = n.saturating_sub(1);
-            link.telemetry_end(last, last as f64 * setup.period, status_of(&o), Some(req.episode))?;
+            link.telemetry_end(last, last as f64 * setup.period, o.status(), Some(req.episode))?;
             Ok((n, o))
         };
         let (n, o) = match episode() {
@@ -125,7 +125,7 @@ pub(super) fn serve_episodes(
                 return Err(e);
             }
         };
-        reply(&q, n, status_of(&o))?;
+        reply(&q, n, o.status())?;
         samples += n;
         outcome = o;
         episodes += 1;

@@ -70,19 +70,9 @@ impl CoordinatorOptions {
     }
 }
 
-/// How a run that did not fail ended.
-#[derive(Debug, Clone, PartialEq)]
-pub enum RunOutcome {
-    /// Every step ran.
-    Completed,
-    /// The FMU refused a step (fmi2Discard); what ran before is kept.
-    Stopped {
-        /// Time of the refused step, s.
-        t: f64,
-        /// What the FMU logged.
-        reason: String,
-    },
-}
+// How a run ended is `sim::Outcome`, the one type of every transport (the coordinator never
+// returns `Aborted`: it returns the error).
+pub use sim::Outcome;
 
 /// What a run did.
 #[derive(Debug, Clone)]
@@ -92,7 +82,7 @@ pub struct Report {
     /// Samples handed to the caller (steps 0..=N when completed).
     pub samples: u64,
     /// How it ended (in episode mode: how the last episode ended).
-    pub outcome: RunOutcome,
+    pub outcome: Outcome,
     /// Episodes run (episode mode; 0 otherwise).
     pub episodes: u64,
     /// Messages refused, by reason.
@@ -218,13 +208,6 @@ const REQUIRED: [Role; 2] = [Role::Estimator, Role::Controller];
 
 /// The longest a coordinator wait goes without looking at its cancel flag.
 const POLL: Duration = Duration::from_millis(50);
-
-fn status_of(outcome: &RunOutcome) -> String {
-    match outcome {
-        RunOutcome::Completed => "completed".to_owned(),
-        RunOutcome::Stopped { t, reason } => format!("stopped at t = {t} s: {reason}"),
-    }
-}
 
 fn drive(
     session: &Session,
@@ -426,7 +409,7 @@ fn drive(
     let status = if opts.episodes {
         format!("finished after {episodes} episodes")
     } else {
-        status_of(&outcome)
+        outcome.status()
     };
     let end_k = samples.saturating_sub(1);
     let end_t = if opts.episodes { 0.0 } else { end_k as f64 * last_h };

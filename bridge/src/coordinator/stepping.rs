@@ -118,7 +118,7 @@ impl Lockstep<'_> {
         episode: Option<u64>,
         on_sample: &mut impl FnMut(&Sample),
         on_message: &mut impl FnMut(u64, Channel, &[u8]),
-    ) -> Result<(u64, RunOutcome), BridgeError> {
+    ) -> Result<(u64, Outcome), BridgeError> {
         let (run, nonce) = (self.run.clone(), self.nonce.clone());
         let (run, nonce) = (run.as_str(), nonce.as_str());
         let h = setup.period;
@@ -272,10 +272,10 @@ impl Lockstep<'_> {
                 break;
             }
             if let Some(reason) = hosted.step(thrust, t, h)? {
-                return Ok((samples, RunOutcome::Stopped { t, reason }));
+                return Ok((samples, Outcome::Stopped { t, reason }));
             }
         }
-        Ok((samples, RunOutcome::Completed))
+        Ok((samples, Outcome::Completed))
     }
 
     /// The abort when the peer of `role` says (or shows) it cannot answer step k.
