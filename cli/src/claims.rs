@@ -319,15 +319,16 @@ pub fn table(i: &Inputs<'_>) -> String {
         ss("step-payload", "paper+gf-params"),
     );
     let (c, d) = (ss("step", "paper+gf"), ss("step", "paper+gf-params"));
-    let payload_ok = (pm / 0.92 - 1.0).abs() < 0.02 && b.zip(a).is_some_and(|(b, a)| b < a);
+    let (plant, model) = f.payload_masses;
+    let payload_ok = (pm / plant - 1.0).abs() < 0.02 && b.zip(a).is_some_and(|(b, a)| b < a);
     claims.push(Claim {
         place: "§4, §5 (last paragraph)",
         claim: "GF performs integrated estimation of the observed states and parameters",
         ours: format!(
-            "`--estimator gf-params` (the GF with parameter individuals: mass and roll bias, fed to its model and to the controller). `step-payload` (plant 0.92 kg, modelled 0.8 kg): mass estimate over the last 20 s {pm:.3} kg (± {pw:.3}); altitude steady-state error {} m with it, {} m with the plain GF. `step` (plant 0.8 kg): estimate {nm:.3} kg (± {nw:.3}, {:+.1} %); altitude steady-state error {} m, plain GF {} m",
+            "`--estimator gf-params` (the GF with parameter individuals: mass and roll bias, fed to its model and to the controller). `step-payload` (plant {plant} kg, modelled {model} kg): mass estimate over the last 20 s {pm:.3} kg (± {pw:.3}); altitude steady-state error {} m with it, {} m with the plain GF. `step` (plant {model} kg): estimate {nm:.3} kg (± {nw:.3}, {:+.1} %); altitude steady-state error {} m, plain GF {} m",
             num(b, 3),
             num(a, 3),
-            100.0 * (nm / 0.8 - 1.0),
+            100.0 * (nm / model - 1.0),
             num(d, 3),
             num(c, 3),
         ),

@@ -103,6 +103,9 @@ pub struct Flown<'a> {
     pub payload: [&'a [Sample]; 2],
     /// `step` (no payload) with PIDA-GF estimating the parameters.
     pub step_gf_params: &'a [Sample],
+    /// `step-payload`'s plant mass and the mass the flight stack is built with, kg (from the
+    /// scenario file, so no number of the table is typed in twice).
+    pub payload_masses: (f64, f64),
 }
 
 /// Runs everything `pida paper` does.
@@ -162,6 +165,10 @@ pub fn run(a: &PaperArgs) -> Result<()> {
             got(&payload_gfp, "step-payload")?,
         ],
         step_gf_params: got(&step_gfp, "step")?,
+        payload_masses: {
+            let sc = Scenario::load("step-payload")?;
+            (sc.plant_params().mass, sc.model_params().mass)
+        },
     };
     let mut figures = paper_figures(out, &flown, &convergence)?;
     figures.extend(parameter_figures(out, &flown)?);
@@ -361,10 +368,13 @@ fn parameter_figures(out: &Path, f: &Flown<'_>) -> Result<Vec<PathBuf>> {
     };
     let flat = |s: &[Sample], v: f64| -> Vec<(f64, f64)> { s.iter().map(|x| (x.t, v)).collect() };
     let (payload, nominal) = (f.payload[1], f.step_gf_params);
+    let (plant, model) = f.payload_masses;
     let path = out.join("step-payload_mass.png");
     plots::panels(
         &path,
-        "gf-params: mass estimate (step-payload: plant 0.92 kg; step: plant 0.8 kg; both modelled as 0.8 kg)",
+        &format!(
+            "gf-params: mass estimate (step-payload: plant {plant} kg; step: plant {model} kg; both modelled as {model} kg)"
+        ),
         "t [s]",
         &[plots::Panel {
             y_label: "mass [kg]".into(),
@@ -380,14 +390,14 @@ fn parameter_figures(out: &Path, f: &Flown<'_>) -> Result<Vec<PathBuf>> {
                     points: mass(nominal),
                 },
                 plots::Line {
-                    label: "0.92 kg".into(),
+                    label: format!("{plant} kg"),
                     color: plotters::style::RGBColor(0, 0, 0),
-                    points: flat(payload, 0.92),
+                    points: flat(payload, plant),
                 },
                 plots::Line {
-                    label: "0.8 kg".into(),
+                    label: format!("{model} kg"),
                     color: plotters::style::RGBColor(120, 120, 120),
-                    points: flat(payload, 0.8),
+                    points: flat(payload, model),
                 },
             ],
         }],
