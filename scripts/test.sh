@@ -9,4 +9,4 @@ cargo clippy --workspace --all-targets --release -- -D warnings
 cargo test --workspace --release
 # The FMU's panic guard, on a library built with test-only fault injection, in its own target directory
 # so that the libfmu.so the FMU is packaged from is never the instrumented one.
-cargo test -p fmu --release --features fault-injection --target-dir target/fault-injection --test panic
+cargo test -p fmu-host --release --features fault-injection --target-dir target/fault-injection --test panic

@@ -4,9 +4,10 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::binary::Binary;
 use crate::protocol::{
-    ControlMsg, EpisodeReply, EpisodeRequest, EstimateMsg, Join, MeasurementMsg, ParamsReply, ParamsRequest,
-    ReferenceMsg, TelemetryMsg, VERSION, Welcome,
+    ControlMsg, Encoding, EpisodeReply, EpisodeRequest, EstimateMsg, Join, MeasurementMsg, ParamsReply,
+    ParamsRequest, ReferenceMsg, TelemetryMsg, VERSION, Welcome,
 };
 
 /// Why a message was refused. Every refusal is counted; none is trusted.
@@ -96,32 +97,41 @@ struct Envelope {
     run: String,
 }
 
-/// Decodes a message of type `T` for run `run`, refusing (in this order) another version, another
-/// run and a wrong shape. The common case parses once; only a message that fails is parsed again
-/// (as an envelope) to say why.
+/// Decodes a message of type `T` for run `run`, JSON or (for a step message) binary, refusing (in
+/// this order) another version, another run and a wrong shape. The common case parses once; only a
+/// JSON message that fails is parsed again (as an envelope) to say why.
 pub fn decode<T: serde::de::DeserializeOwned + HasEnvelope>(bytes: &[u8], run: &str) -> Result<T, Reject> {
-    match serde_json::from_slice::<T>(bytes) {
-        Ok(m) => {
-            let (v, r) = m.envelope();
-            if v != VERSION {
-                Err(Reject::Version { theirs: v })
-            } else if r != run {
-                Err(Reject::ForeignRun {
-                    theirs: r.to_owned(),
-                    ours: run.to_owned(),
-                })
-            } else {
-                Ok(m)
+    let m = if crate::binary::is_binary(bytes) {
+        // A step message in the binary encoding negotiated at the join, told apart by its first
+        // byte; its layout fails as a whole, so a wrong shape is malformed whatever its envelope.
+        T::from_binary(bytes)
+            .unwrap_or_else(|| Err("a binary message on a key that carries JSON only".into()))
+            .map_err(Reject::Malformed)?
+    } else {
+        match serde_json::from_slice::<T>(bytes) {
+            Ok(m) => m,
+            Err(e) => {
+                return Err(match serde_json::from_slice::<Envelope>(bytes) {
+                    Ok(env) if env.v != VERSION => Reject::Version { theirs: env.v },
+                    Ok(env) if env.run != run => Reject::ForeignRun {
+                        theirs: env.run,
+                        ours: run.to_owned(),
+                    },
+                    _ => Reject::Malformed(e.to_string()),
+                });
             }
         }
-        Err(e) => match serde_json::from_slice::<Envelope>(bytes) {
-            Ok(env) if env.v != VERSION => Err(Reject::Version { theirs: env.v }),
-            Ok(env) if env.run != run => Err(Reject::ForeignRun {
-                theirs: env.run,
-                ours: run.to_owned(),
-            }),
-            _ => Err(Reject::Malformed(e.to_string())),
-        },
+    };
+    let (v, r) = m.envelope();
+    if v != VERSION {
+        Err(Reject::Version { theirs: v })
+    } else if r != run {
+        Err(Reject::ForeignRun {
+            theirs: r.to_owned(),
+            ours: run.to_owned(),
+        })
+    } else {
+        Ok(m)
     }
 }
 
@@ -205,6 +215,14 @@ nonce!(
 pub trait HasEnvelope {
     /// (v, run).
     fn envelope(&self) -> (u32, &str);
+    /// The message read from its binary form, for the step messages that have one
+    /// ([`crate::binary`]); `None` for a message that travels as JSON only.
+    fn from_binary(_bytes: &[u8]) -> Option<Result<Self, String>>
+    where
+        Self: Sized,
+    {
+        None
+    }
 }
 
 macro_rules! envelope {
@@ -219,10 +237,6 @@ macro_rules! envelope {
 envelope!(
     Join,
     Welcome,
-    ReferenceMsg,
-    MeasurementMsg,
-    EstimateMsg,
-    ControlMsg,
     TelemetryMsg,
     ParamsRequest,
     ParamsReply,
@@ -230,7 +244,34 @@ envelope!(
     EpisodeReply
 );
 
-/// Encodes a message. Only non-finite numbers can fail (JSON has no NaN); the caller reports them.
+macro_rules! step_envelope {
+    ($($t:ty),*) => {$(
+        impl HasEnvelope for $t {
+            fn envelope(&self) -> (u32, &str) {
+                (self.v, &self.run)
+            }
+            fn from_binary(bytes: &[u8]) -> Option<Result<Self, String>> {
+                Some(<$t as Binary>::read(bytes))
+            }
+        }
+    )*};
+}
+step_envelope!(ReferenceMsg, MeasurementMsg, EstimateMsg, ControlMsg);
+
+/// Encodes a message as JSON (every message has this form). Only non-finite numbers can fail (JSON
+/// has no NaN); the caller reports them.
 pub fn encode<T: Serialize>(msg: &T) -> Result<Vec<u8>, serde_json::Error> {
     serde_json::to_vec(msg)
+}
+
+/// Encodes a step message in the run's encoding (the one the welcome named).
+pub fn encode_step<T: Serialize + Binary>(msg: &T, encoding: Encoding) -> Result<Vec<u8>, String> {
+    match encoding {
+        Encoding::Json => encode(msg).map_err(|e| e.to_string()),
+        Encoding::Binary => {
+            let mut out = Vec::with_capacity(192);
+            msg.write(&mut out)?;
+            Ok(out)
+        }
+    }
 }

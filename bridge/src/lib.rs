@@ -2,14 +2,16 @@
 //!
 //! Job: the wire protocol (documented in `docs/protocol.md`), the coordinator that hosts any FMI 2.0
 //! CS FMU and drives step k in lockstep (y_k → estimator → controller → fmi2DoStep), and the generic
-//! peer runtime that serves any component implementing the in-process component traits of
-//! `sim::component`.
+//! peer runtime that serves any component implementing the component traits of crate `component`
+//! (the ones the in-process loop calls).
 //!
-//! May depend on: zenoh, the FMI host layer of `fmu` (the one crate with `unsafe`), serde, and `sim`
-//! for the component traits and the record type. It knows messages and FMI, not quadcopter maths:
+//! May depend on: zenoh, the FMI host layer of `fmu` (the one crate with `unsafe`), serde, and
+//! `component` for the component traits and the record type (not `sim`: none of its stability,
+//! tuning or reports, nor their dependencies). It knows messages and FMI, not quadcopter maths:
 //! the components come from the algorithm crates; the reference r_k comes from the scenario.
 #![forbid(unsafe_code)]
 
+pub mod binary;
 mod codec;
 pub mod coordinator;
 pub mod mapping;
@@ -47,7 +49,7 @@ pub enum BridgeError {
         what: String,
         /// The host's error.
         #[source]
-        source: fmu::host::HostError,
+        source: fmu_host::HostError,
     },
     /// The run could not start: a peer is missing or never reachable.
     #[error("start-up: {0}")]
@@ -100,7 +102,7 @@ impl BridgeError {
     }
 
     /// [`BridgeError::Fmu`] for `what`.
-    pub(crate) fn fmu(what: &str, source: fmu::host::HostError) -> Self {
+    pub(crate) fn fmu(what: &str, source: fmu_host::HostError) -> Self {
         Self::Fmu {
             what: what.to_owned(),
             source,

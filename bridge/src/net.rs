@@ -219,15 +219,18 @@ pub fn install_diagnostics() {
     for (t, level) in TARGETS {
         targets = targets.with_target(t, level);
     }
-    let log = std::env::var_os("RUST_LOG").map(|_| {
-        tracing_subscriber::fmt::layer()
+    let refusals = RefusalLayer.with_filter(targets);
+    // Two subscriber types rather than an `Option` layer: a `None` layer counts as interested in
+    // every callsite, so the registry then created and closed every zenoh span on the step path
+    // (perf: 8 % of a step in one process).
+    let _ = if std::env::var_os("RUST_LOG").is_some() {
+        let log = tracing_subscriber::fmt::layer()
             .with_writer(std::io::stderr)
-            .with_filter(tracing_subscriber::EnvFilter::from_default_env())
-    });
-    let subscriber = tracing_subscriber::registry()
-        .with(RefusalLayer.with_filter(targets))
-        .with(log);
-    let _ = tracing::subscriber::set_global_default(subscriber);
+            .with_filter(tracing_subscriber::EnvFilter::from_default_env());
+        tracing::subscriber::set_global_default(tracing_subscriber::registry().with(refusals).with(log))
+    } else {
+        tracing::subscriber::set_global_default(tracing_subscriber::registry().with(refusals))
+    };
 }
 
 /// The refusals seen so far in this process, each with how often it happened.

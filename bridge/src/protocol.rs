@@ -6,11 +6,11 @@
 //! encoding is a few percent of a step next to the zenoh hops. Why one key per signal: a key per step
 //! would make zenoh declare a new resource every step; the step index travels in the message.
 
+use component::CommandRecord;
 use controller::{ControllerGains, Setpoint};
 use plant::{Measurement, Params};
 use scenario::Scenario;
 use serde::{Deserialize, Serialize};
-use sim::CommandRecord;
 
 /// The protocol version this build speaks. Bumped on any change a peer could misread.
 /// Version 2 added the session nonce (`nonce`) that every data message and request must carry.
@@ -167,6 +167,39 @@ pub enum Kind {
     Reset,
 }
 
+/// How the step messages (`r`, `y`, `xhat`, `u` of kind `step`) travel. Every peer speaks JSON;
+/// a peer may offer the binary form at the join ([`crate::binary`], `docs/protocol.md`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Encoding {
+    /// JSON, as every other message.
+    #[default]
+    Json,
+    /// The fixed little-endian layout of [`crate::binary`].
+    Binary,
+}
+
+impl Encoding {
+    /// The name on the wire and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Json => "json",
+            Self::Binary => "binary",
+        }
+    }
+}
+
+impl std::str::FromStr for Encoding {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "json" => Ok(Self::Json),
+            "binary" => Ok(Self::Binary),
+            other => Err(format!("unknown encoding `{other}`: json or binary")),
+        }
+    }
+}
+
 /// `pida/<run>/join` query payload: a peer asks to take a role.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Join {
@@ -178,6 +211,9 @@ pub struct Join {
     pub role: Role,
     /// Free-form peer name, used in error messages.
     pub name: String,
+    /// Encodings of the step messages the peer speaks besides JSON (absent: JSON only).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub encodings: Vec<Encoding>,
 }
 
 /// The reply to an accepted [`Join`].
@@ -191,6 +227,10 @@ pub struct Welcome {
     pub role: Role,
     /// The session nonce of this run (see [`new_nonce`]): every message of the run carries it.
     pub nonce: String,
+    /// The encoding of the run's step messages (absent: JSON): the peer sends its steps in it, and
+    /// reads both.
+    #[serde(default)]
+    pub encoding: Encoding,
     /// What the run is.
     pub setup: Setup,
 }
@@ -248,7 +288,7 @@ impl Setup {
         self.params.validate().map_err(|e| format!("setup.params: {e}"))?;
         self.gains.validate("setup.gains").map_err(|e| e.to_string())?;
         self.estimator
-            .parse::<sim::EstimatorKind>()
+            .parse::<component::EstimatorKind>()
             .map_err(|e| format!("setup.estimator: {e}"))?;
         Ok(())
     }
@@ -547,7 +587,8 @@ pub fn first_non_finite(values: &[f64]) -> Option<(usize, f64)> {
 }
 
 pub use crate::codec::{
-    HasEnvelope, HasNonce, Reject, Rejected, decode, decode_in, decode_versioned, encode, new_nonce,
+    HasEnvelope, HasNonce, Reject, Rejected, decode, decode_in, decode_versioned, encode, encode_step,
+    new_nonce,
 };
 
 #[cfg(test)]

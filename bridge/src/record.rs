@@ -20,8 +20,8 @@ use zenoh::qos::CongestionControl;
 use zenoh::sample::SampleKind;
 
 use crate::protocol::{
-    Channel, ControlMsg, EstimateMsg, Keys, Kind, MeasurementMsg, ReferenceMsg, Role, Setup, VERSION,
-    Welcome, decode, decode_in, encode,
+    Channel, ControlMsg, EstimateMsg, Keys, Kind, MeasurementMsg, ReferenceMsg, Role, Setup, decode_in,
+    encode,
 };
 use crate::{BridgeError, zerr};
 
@@ -93,11 +93,29 @@ impl Recorder {
         })
     }
 
-    /// Appends one message (the first I/O error is kept and reported by [`Recorder::finish`]).
+    /// Appends one message (the first I/O error is kept and reported by [`Recorder::finish`]). A
+    /// message in the binary encoding is recorded as its JSON form: a recording reads the same
+    /// whatever the run's encoding, and a replay sends JSON.
     pub fn message(&mut self, k: u64, key: Channel, bytes: &[u8]) {
         if self.error.is_some() {
             return;
         }
+        let json;
+        let bytes = if crate::binary::is_binary(bytes) {
+            json = match as_json(key, bytes) {
+                Ok(j) => j,
+                Err(e) => {
+                    self.error = Some(std::io::Error::other(format!(
+                        "a binary `{}` message of step {k} that does not read: {e}",
+                        key.suffix()
+                    )));
+                    return;
+                }
+            };
+            json.as_slice()
+        } else {
+            bytes
+        };
         let r = (|| {
             write!(self.out, "{{\"k\":{k},\"key\":\"{}\",\"msg\":", key.suffix())?;
             self.out.write_all(bytes)?;
@@ -119,6 +137,18 @@ impl Recorder {
         writeln!(self.out, "{line}").map_err(io)?;
         self.out.flush().map_err(io)
     }
+}
+
+/// The JSON form of a binary step message on `channel`.
+fn as_json(channel: Channel, bytes: &[u8]) -> Result<Vec<u8>, String> {
+    use crate::binary::Binary;
+    let json = match channel {
+        Channel::Reference => encode(&ReferenceMsg::read(bytes)?),
+        Channel::Measurement => encode(&MeasurementMsg::read(bytes)?),
+        Channel::Estimate => encode(&EstimateMsg::read(bytes)?),
+        Channel::Control => encode(&ControlMsg::read(bytes)?),
+    };
+    json.map_err(|e| e.to_string())
 }
 
 /// A recording read back.
@@ -322,36 +352,19 @@ pub fn replay(
         .declare_token(keys.alive(Role::Bridge))
         .wait()
         .map_err(zerr("declaring the token"))?;
-    let (s2, r2, n2) = (setup.clone(), run.to_owned(), nonce.to_owned());
-    let _q = session
-        .declare_queryable(&keys.join)
-        .callback(move |q| {
-            let bytes = q.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
-            match decode::<crate::protocol::Join>(&bytes, &r2) {
-                Ok(j) if j.role == role => {
-                    let w = Welcome {
-                        v: VERSION,
-                        run: r2.clone(),
-                        role,
-                        nonce: n2.clone(),
-                        setup: s2.clone(),
-                    };
-                    let _ = q
-                        .reply(q.key_expr().clone(), encode(&w).unwrap_or_default())
-                        .wait();
-                }
-                Ok(j) => {
-                    let _ = q
-                        .reply_err(format!("this replay serves a {role}, not a {}", j.role))
-                        .wait();
-                }
-                Err(e) => {
-                    let _ = q.reply_err(format!("refused: {e}")).wait();
-                }
-            }
-        })
-        .wait()
-        .map_err(zerr("declaring the join queryable"))?;
+    // The handshake is the coordinator's, serving the replayed role only.
+    let _q = crate::coordinator::joins::JoinDesk {
+        joins: Default::default(),
+        setup: setup.clone(),
+        run: run.to_owned(),
+        nonce: nonce.to_owned(),
+        serves: vec![role],
+        // The recorded messages are JSON, and so is what the replayed peer sends back.
+        encoding: crate::protocol::Encoding::Json,
+        // Readiness is the peer's liveliness token and the matched publishers, as for the coordinator.
+        on_join: Box::new(|_, _| {}),
+    }
+    .declare(session, &keys)?;
     drop(tx);
 
     // Ready: the peer is alive and every input publisher matched; then one probe round trip.

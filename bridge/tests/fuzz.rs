@@ -9,7 +9,7 @@
 
 use bridge::protocol::{
     ControlMsg, EpisodeReply, EpisodeRequest, EstimateMsg, HasEnvelope, Join, MeasurementMsg, ParamsReply,
-    ParamsRequest, ReferenceMsg, TelemetryMsg, Welcome, decode, encode,
+    ParamsRequest, ReferenceMsg, TelemetryMsg, Welcome, decode, encode, encode_step,
 };
 use controller::{ControllerGains, Gains};
 use proptest::prelude::*;
@@ -115,10 +115,20 @@ fn samples() -> Vec<(&'static str, Vec<u8>)> {
         run: "run".into(),
         role: bridge::Role::Controller,
         nonce: "n0nce".into(),
+        encoding: bridge::protocol::Encoding::Binary,
         setup: st,
     };
     let e = |b: Result<Vec<u8>, serde_json::Error>| b.unwrap();
+    let bin = bridge::protocol::Encoding::Binary;
+    let mut u_err = u.clone();
+    u_err.error = Some("non-finite value in u_3 (thrust 0 = NaN)".into());
+    x.parameters = Some([0.8, 0.01]);
     vec![
+        ("r-binary", encode_step(&r, bin).unwrap()),
+        ("y-binary", encode_step(&y, bin).unwrap()),
+        ("xhat-binary", encode_step(&x, bin).unwrap()),
+        ("u-binary", encode_step(&u, bin).unwrap()),
+        ("u-error-binary", encode_step(&u_err, bin).unwrap()),
         ("r", e(encode(&r))),
         ("y", e(encode(&y))),
         ("xhat", e(encode(&x))),
@@ -169,12 +179,25 @@ where
     }
 }
 
+/// A step message accepted from either encoding re-encodes in the binary one to the same value.
+fn step_round_trip<T>(bytes: &[u8])
+where
+    T: DeserializeOwned + Serialize + HasEnvelope + bridge::binary::Binary + PartialEq + std::fmt::Debug,
+{
+    if round_trip::<T>(bytes) {
+        let m: T = decode(bytes, "run").unwrap();
+        if let Ok(again) = encode_step(&m, bridge::protocol::Encoding::Binary) {
+            assert_eq!(decode::<T>(&again, "run").unwrap(), m);
+        }
+    }
+}
+
 /// Every key's parser on `bytes`; the Welcome's setup is validated when it decodes.
 fn every_parser(bytes: &[u8]) {
-    round_trip::<ReferenceMsg>(bytes);
-    round_trip::<MeasurementMsg>(bytes);
-    round_trip::<EstimateMsg>(bytes);
-    round_trip::<ControlMsg>(bytes);
+    step_round_trip::<ReferenceMsg>(bytes);
+    step_round_trip::<MeasurementMsg>(bytes);
+    step_round_trip::<EstimateMsg>(bytes);
+    step_round_trip::<ControlMsg>(bytes);
     round_trip::<TelemetryMsg>(bytes);
     round_trip::<Join>(bytes);
     round_trip::<ParamsRequest>(bytes);
@@ -243,8 +266,18 @@ proptest! {
     }
 
     #[test]
+    fn arbitrary_binary_bodies_never_panic_a_decoder(
+        tag in proptest::sample::select(vec![b'r', b'y', b'x', b'u', b'z']),
+        body in proptest::collection::vec(any::<u8>(), 0..256),
+    ) {
+        let mut bytes = vec![bridge::binary::MAGIC, tag];
+        bytes.extend(body);
+        every_parser(&bytes);
+    }
+
+    #[test]
     fn mangled_messages_of_every_key_never_panic_and_what_decodes_round_trips(
-        which in 0usize..11, e in edits()
+        which in 0usize..64, e in edits()
     ) {
         let all = samples();
         let (_, good) = &all[which % all.len()];

@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 
 use std::collections::BTreeMap;
 
-use bridge::protocol::{ControlMsg, Keys, Kind, MeasurementMsg, ParamSpec, decode, encode};
+use bridge::protocol::{ControlMsg, Encoding, Keys, Kind, MeasurementMsg, ParamSpec, decode, encode};
 use bridge::tuning::{EpisodeTrace, Tuner};
 use bridge::{
     BridgeError, ControllerFactory, CoordinatorOptions, Mapping, PeerOptions, Role, Setup, ZenohOptions,
@@ -23,9 +23,9 @@ use zenoh::Wait;
 fn fmu_dir() -> &'static PathBuf {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
     DIR.get_or_init(|| {
-        let lib = fmu::package::built_library().expect("libfmu.so next to the test binary");
+        let lib = fmu_host::package::built_library().expect("libfmu.so next to the test binary");
         let dir = std::env::temp_dir().join(format!("pida-bridge-test-{}", std::process::id()));
-        fmu::package::write_dir(&lib, &dir).unwrap();
+        fmu_host::package::write_dir(&lib, &dir).unwrap();
         dir
     })
 }
@@ -83,9 +83,25 @@ fn lockstep(
     Vec<Sample>,
     [bridge::PeerReport; 2],
 ) {
+    lockstep_in(cs, ps, run, setup, Encoding::Json)
+}
+
+/// As [`lockstep`], the step messages in `encoding`.
+fn lockstep_in(
+    cs: &zenoh::Session,
+    ps: &zenoh::Session,
+    run: &str,
+    setup: &Setup,
+    encoding: Encoding,
+) -> (
+    Result<bridge::Report, BridgeError>,
+    Vec<Sample>,
+    [bridge::PeerReport; 2],
+) {
     let mut samples = Vec::new();
     let mut copts = CoordinatorOptions::new(run);
     copts.startup_timeout = Duration::from_secs(10);
+    copts.encoding = encoding;
     let o = peers_opts(run);
     let o = &o;
     std::thread::scope(|s| {
@@ -206,6 +222,52 @@ fn rogue_messages_are_refused_counted_and_change_nothing() {
         },
         "estimator"
     );
+}
+
+#[test]
+fn the_binary_encoding_gives_the_in_process_loop_bit_for_bit_with_every_optional_field() {
+    // gf-params sends x̂ with its parameters, PIDA reports its command record, the sensors of
+    // step_dropout drop out in bursts: every optional field of r, y, x̂ and u travels in the binary
+    // layout.
+    let sc = scenario("step_dropout", 1.0);
+    let s = local();
+    let st = setup(&sc, 5, EstimatorKind::GfParams);
+    let (r, got, peers) = lockstep_in(&s, &s, "eq-binary", &st, Encoding::Binary);
+    let r = r.unwrap();
+    let want = in_process(&sc, 5, EstimatorKind::GfParams);
+    assert!(want.iter().any(|x| x.measurement.attitude.is_none()));
+    assert!(want.iter().all(|x| x.parameters.is_some() && x.command.is_some()));
+    same(&got, &want);
+    assert_eq!(r.rejected.total(), 0);
+    assert_eq!(peers[0].steps, sc.steps() + 1);
+}
+
+#[test]
+fn a_binary_run_refuses_a_peer_that_speaks_json_only_saying_why() {
+    let sc = scenario("step", 0.5);
+    let s = local();
+    let run = "binary-joins";
+    let mut copts = CoordinatorOptions::new(run);
+    copts.startup_timeout = Duration::from_secs(3);
+    copts.encoding = Encoding::Binary;
+    let st = setup(&sc, 1, EstimatorKind::None);
+    std::thread::scope(|scope| {
+        let coord =
+            scope.spawn(|| bridge::coordinate(&s, fmu_dir(), &Mapping::default(), &st, &copts, |_| {}));
+        let mut o = peers_opts(run);
+        o.name = "json-only".into();
+        o.encodings.clear();
+        let e = bridge::join(&s, Role::Estimator, &o).unwrap_err().to_string();
+        assert!(
+            e.contains("binary encoding") && e.contains("json-only") && e.contains("--encoding json"),
+            "{e}"
+        );
+        // A peer that offers it is welcomed into the binary run.
+        let w = bridge::join(&s, Role::Controller, &peers_opts(run)).unwrap();
+        assert_eq!(w.encoding, Encoding::Binary);
+        let e = coord.join().unwrap().unwrap_err().to_string();
+        assert!(e.contains("no estimator"), "{e}");
+    });
 }
 
 #[test]

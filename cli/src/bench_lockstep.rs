@@ -11,6 +11,7 @@ use std::sync::mpsc::channel;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
+use bridge::protocol::Encoding;
 use controller::Gains;
 use scenario::Scenario;
 use serde::Serialize;
@@ -217,12 +218,20 @@ fn raw_remote(pin: bool, exe: &Path, tag: &str) -> Result<Vec<f64>> {
 }
 
 /// The spiral with bridge, estimator and controller as three processes.
-fn lockstep_remote(pin: bool, exe: &Path, dir: &Path, tag: &str) -> Result<LockstepSummary> {
+fn lockstep_remote(
+    pin: bool,
+    exe: &Path,
+    dir: &Path,
+    tag: &str,
+    encoding: Encoding,
+) -> Result<LockstepSummary> {
     let port = free_port()?;
     let ep = format!("tcp/127.0.0.1:{port}");
     let out = dir.join(tag);
     let mut bridge = command(pin, exe)
-        .args(["bridge", "spiral", "--run-id", tag, "--listen", &ep, "--out"])
+        .args(["bridge", "spiral", "--run-id", tag, "--listen", &ep, "--encoding"])
+        .arg(encoding.name())
+        .arg("--out")
         .arg(&out)
         .stdout(Stdio::null())
         .spawn()?;
@@ -261,27 +270,30 @@ pub fn run(out: &Path) -> Result<()> {
     e.run(|_| {});
     let direct = t0.elapsed().as_secs_f64();
 
-    // All in one process: one zenoh session.
-    let mut samples = 0u64;
-    let (report, _) = crate::lockstep::fly_zenoh(
-        &sc,
-        &gains,
-        sc.seed,
-        EstimatorKind::None,
-        &LockstepArgs {
-            transport: Transport::Zenoh,
-            ..Default::default()
-        },
-        |_| samples += 1,
-    )?;
-    let (mean, median) = stats(ping(None, "local")?);
-    rows.push(row(
-        "one process (one session)",
-        report.wall.as_secs_f64(),
-        samples,
-        mean,
-        median,
-    ));
+    // All in one process: one zenoh session; the step messages in either encoding.
+    for encoding in [Encoding::Json, Encoding::Binary] {
+        let mut samples = 0u64;
+        let (report, _) = crate::lockstep::fly_zenoh(
+            &sc,
+            &gains,
+            sc.seed,
+            EstimatorKind::None,
+            &LockstepArgs {
+                transport: Transport::Zenoh,
+                encoding,
+                ..Default::default()
+            },
+            |_| samples += 1,
+        )?;
+        let (mean, median) = stats(ping(None, "local")?);
+        rows.push(row(
+            &format!("one process (one session), {}", encoding.name()),
+            report.wall.as_secs_f64(),
+            samples,
+            mean,
+            median,
+        ));
+    }
 
     let have_taskset = Command::new("taskset").arg("-V").output().is_ok();
     for pin in [true, false] {
@@ -290,14 +302,17 @@ pub fn run(out: &Path) -> Result<()> {
             continue;
         }
         let tag = if pin { "pinned" } else { "unpinned" };
-        let s = lockstep_remote(pin, &exe, &work, &format!("bench-{tag}"))?;
         let (mean, median) = stats(raw_remote(pin, &exe, &format!("raw-{tag}"))?);
-        let place = if pin {
-            "3 processes, tcp/127.0.0.1, all on core 0 (taskset -c 0)"
-        } else {
-            "3 processes, tcp/127.0.0.1, unpinned"
-        };
-        rows.push(row(place, s.wall_s, s.samples, mean, median));
+        for encoding in [Encoding::Json, Encoding::Binary] {
+            let e = encoding.name();
+            let s = lockstep_remote(pin, &exe, &work, &format!("bench-{tag}-{e}"), encoding)?;
+            let place = if pin {
+                format!("3 processes, tcp/127.0.0.1, all on core 0 (taskset -c 0), {e}")
+            } else {
+                format!("3 processes, tcp/127.0.0.1, unpinned, {e}")
+            };
+            rows.push(row(&place, s.wall_s, s.samples, mean, median));
+        }
     }
     let _ = std::fs::remove_dir_all(&work);
 

@@ -75,6 +75,10 @@ pub struct LockstepArgs {
     /// docs/protocol.md), for `pida replay`.
     #[arg(long, value_name = "FILE")]
     pub record: Option<PathBuf>,
+    /// How the step messages travel: json (every peer speaks it) or binary (a fixed layout, see
+    /// docs/protocol.md; every peer must offer it at its join, as ours do).
+    #[arg(long, default_value = "json", value_name = "json|binary")]
+    pub encoding: bridge::protocol::Encoding,
     /// The peers run elsewhere (`pida bridge`): host the FMU and coordinate only.
     #[arg(skip)]
     pub external_peers: bool,
@@ -91,6 +95,7 @@ impl Default for LockstepArgs {
             startup_timeout: 30.0,
             zenoh: ZenohArgs::default(),
             record: None,
+            encoding: bridge::protocol::Encoding::Json,
             external_peers: false,
         }
     }
@@ -122,6 +127,7 @@ impl LockstepArgs {
             episodes: false,
             // Ctrl-C stops the run at its next step (the FMU terminated, the record kept).
             cancel: crate::interrupt::flag(),
+            encoding: self.encoding,
         })
     }
 
@@ -144,13 +150,13 @@ pub fn packaged_fmu() -> Result<PathBuf> {
     let exe = std::env::current_exe()?;
     let dir = exe.parent().context("the executable has no folder")?;
     let out = dir.parent().unwrap_or(dir).join("fmu").join("quadcopter.fmu");
-    let lib = fmu::package::built_library();
+    let lib = fmu_host::package::built_library();
     let mtime = |p: &Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
     match lib {
         Some(lib) if !out.is_file() || mtime(&lib) > mtime(&out) => {
             // Write beside and rename, so parallel runs never read a half-written archive.
             let tmp = out.with_extension(format!("fmu.tmp-{}", std::process::id()));
-            fmu::package::write_fmu(&lib, &tmp)?;
+            fmu_host::package::write_fmu(&lib, &tmp)?;
             std::fs::rename(&tmp, &out).with_context(|| format!("writing {}", out.display()))?;
             Ok(out)
         }
@@ -273,7 +279,7 @@ fn coordinate(
             session, fmu_path, mapping, setup, copts, on_sample,
         )?);
     };
-    let guid = fmu::host::Fmu::open(fmu_path)?.guid.clone();
+    let guid = fmu_host::Fmu::open(fmu_path)?.guid.clone();
     let header = bridge::record::Header {
         format: "pidarec".into(),
         version: bridge::record::FORMAT_VERSION,

@@ -147,7 +147,7 @@ enum Command {
     /// Tune the PIDA gains with SDSA on a step scenario (Ctrl-C writes a checkpoint; --resume
     /// continues it).
     Tune(tune::TuneArgs),
-    /// Benchmarks: `estimators`, `tuners`, `lockstep`, `controllers`.
+    /// Benchmarks: `estimators`, `tuners`, `lockstep`, `controllers`, `soak`.
     Bench {
         /// What to benchmark.
         what: BenchWhat,
@@ -274,7 +274,7 @@ fn run_cli(cli: Cli) -> Result<()> {
                 Some(l) => l,
                 None => std::env::current_exe()?.with_file_name("libfmu.so"),
             };
-            fmu::package::write_fmu(&lib, &out)?;
+            fmu_host::package::write_fmu(&lib, &out)?;
             println!("wrote {} (GUID {})", out.display(), fmu::xml::guid());
         }
         Command::Bench {

@@ -143,6 +143,7 @@ pub fn run(
         telemetry: true,
         episodes: true,
         cancel: std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false)),
+        encoding: bridge::protocol::Encoding::Json,
     };
     let episode_timeout = secs("--episode-timeout", a.episode_timeout)?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;

@@ -73,3 +73,68 @@ fn a_recorded_run_replays_identically_and_a_changed_gain_is_caught() {
     assert!(!o.status.success(), "{out}");
     assert!(out.contains("differs first at step 1 "), "{out}");
 }
+
+/// A recording made with protocol version 2 before the bridge redesign (issue 17), committed as a
+/// fixture: `pida fly` of the step cut to 0.1 s (101 steps), GF estimator, seed 1. Regenerate it only
+/// when a component's numbers change on purpose: `sed 's/duration = 40.0/duration = 0.1/'
+/// scenarios/step.toml > /tmp/step.toml && pida fly /tmp/step.toml --estimator gf --record FILE`.
+const FIXTURE: &str = "tests/fixtures/step-gf-protocol2.pidarec";
+
+fn replay(rec: &Path, component: &str) -> (bool, String) {
+    let o = pida()
+        .arg("replay")
+        .arg(rec)
+        .args(["--component", component])
+        .output()
+        .unwrap();
+    let out = format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    (o.status.success(), out)
+}
+
+#[test]
+fn a_recording_from_before_the_redesign_replays_identically_and_an_edited_one_does_not() {
+    let fixture = Path::new(env!("CARGO_MANIFEST_DIR")).join(FIXTURE);
+    for component in ["controller", "estimator"] {
+        let (ok, out) = replay(&fixture, component);
+        assert!(ok && out.contains("identical, 101 steps"), "{component}: {out}");
+    }
+    // The recorded roll estimate of step 60 moved by 1 µrad: the estimator's live answer now differs
+    // from the recording there, and the controller, fed the edited x̂, answers differently there
+    // (the step flies no position loop, so an edit of x would not reach u).
+    let text = std::fs::read_to_string(&fixture).unwrap();
+    let mut edited = 0;
+    let lines: Vec<String> = text
+        .lines()
+        .map(|l| {
+            if l.starts_with("{\"k\":60,\"key\":\"xhat\"") {
+                edited += 1;
+                let at = l.find("\"estimate\":[").unwrap() + "\"estimate\":[".len();
+                let (head, rest) = l.split_at(at);
+                let end = rest.find(']').unwrap();
+                let mut x: Vec<f64> = rest[..end].split(',').map(|v| v.parse().unwrap()).collect();
+                x[6] += 1e-6;
+                let x: Vec<String> = x.iter().map(|v| format!("{v:?}")).collect();
+                format!("{head}{}{}", x.join(","), &rest[end..])
+            } else {
+                l.to_owned()
+            }
+        })
+        .collect();
+    assert_eq!(edited, 1);
+    let dir = std::env::temp_dir().join(format!("pida-record-fixture-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let copy = dir.join("edited.pidarec");
+    std::fs::write(&copy, lines.join("\n") + "\n").unwrap();
+    for component in ["estimator", "controller"] {
+        let (ok, out) = replay(&copy, component);
+        assert!(
+            !ok && out.contains("differs first at step 60 "),
+            "{component}: {out}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

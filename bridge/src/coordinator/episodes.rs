@@ -11,7 +11,7 @@ use crate::replies::between_episodes;
 #[allow(clippy::too_many_arguments)]
 pub(super) fn serve_episodes(
     link: &mut Lockstep<'_>,
-    hosted: &mut FmuHost<'_>,
+    hosted: &mut PlantPort<'_>,
     setup: &Setup,
     opts: &CoordinatorOptions,
     mut pending: Vec<zenoh::query::Query>,

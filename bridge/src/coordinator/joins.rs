@@ -1,64 +1,99 @@
-//! The handshake: a peer's join checked (version, run, role free) and answered with the welcome.
+//! The handshake: a peer's join checked (version, run, a role this coordinator serves and that is
+//! still free) and answered with the welcome. The lockstep coordinator and the replay
+//! ([`crate::record::replay`], the coordinator of one replayed peer) both answer joins here.
 
 use super::*;
 use crate::protocol::decode_versioned;
 
-fn answer_join(
-    bytes: &[u8],
-    run: &str,
-    nonce: &str,
-    joins: &Mutex<Joins>,
-    setup: &Setup,
-) -> Result<(Welcome, Role, String), String> {
-    let j: Join = decode_versioned(bytes, "peer")?;
-    if j.run != run {
-        return Err(format!("join for run `{}` on run `{run}`", j.run));
-    }
-    if j.role == Role::Bridge {
-        return Err("a peer cannot join as the bridge".into());
-    }
-    let mut g = joins
-        .lock()
-        .map_err(|_| "coordinator state poisoned".to_owned())?;
-    if let Some(first) = g.by_role.get(&j.role) {
-        return Err(format!(
-            "run `{run}` already has a {} (`{first}`); refused `{}`",
-            j.role, j.name
-        ));
-    }
-    g.by_role.insert(j.role, j.name.clone());
-    Ok((
-        Welcome {
-            v: VERSION,
-            run: run.to_owned(),
-            role: j.role,
-            nonce: nonce.to_owned(),
-            setup: setup.clone(),
-        },
-        j.role,
-        j.name,
-    ))
+/// Joins seen so far, shared with the join queryable's callback.
+#[derive(Default)]
+pub(crate) struct Joins {
+    pub(crate) by_role: HashMap<Role, String>,
+    pub(crate) refused: Vec<String>,
 }
 
-/// What the join queryable's callback owns: the run it answers for and where it reports a join.
-pub(super) struct JoinDesk {
-    pub(super) joins: Arc<Mutex<Joins>>,
-    pub(super) setup: Setup,
-    pub(super) run: String,
-    pub(super) nonce: String,
-    /// The coordinator's event channel: an accepted join is reported as [`Event::Joined`].
-    pub(super) events: Sender<Event>,
+/// What the join queryable's callback owns: the run it answers for, the roles it grants and where
+/// it reports a join.
+pub(crate) struct JoinDesk {
+    pub(crate) joins: Arc<Mutex<Joins>>,
+    pub(crate) setup: Setup,
+    pub(crate) run: String,
+    pub(crate) nonce: String,
+    /// The roles a peer may take here (the coordinator: estimator, controller, tuner; a replay: the
+    /// replayed one).
+    pub(crate) serves: Vec<Role>,
+    /// The encoding of the run's step messages; with binary, a peer must offer it. (The tuner sends
+    /// no step messages: any tuner is welcome.)
+    pub(crate) encoding: Encoding,
+    /// Called with each accepted join (role, peer name), after the welcome went out.
+    pub(crate) on_join: Box<dyn Fn(Role, String) + Send + Sync>,
 }
 
 impl JoinDesk {
+    fn check(&self, bytes: &[u8]) -> Result<(Welcome, Role, String), String> {
+        let run = self.run.as_str();
+        let j: Join = decode_versioned(bytes, "peer")?;
+        if j.run != run {
+            return Err(format!("join for run `{}` on run `{run}`", j.run));
+        }
+        if j.role == Role::Bridge {
+            return Err("a peer cannot join as the bridge".into());
+        }
+        if !self.serves.contains(&j.role) {
+            let serves: Vec<&str> = self.serves.iter().map(|r| r.name()).collect();
+            return Err(format!(
+                "run `{run}` takes no {}: it serves {} only; refused `{}`",
+                j.role,
+                serves.join(" and "),
+                j.name
+            ));
+        }
+        if self.encoding != Encoding::Json && j.role != Role::Tuner && !j.encodings.contains(&self.encoding) {
+            return Err(format!(
+                "run `{run}` sends its steps in the {} encoding, which {} `{}` does not offer (it speaks \
+                 json only): start the coordinator with --encoding json",
+                self.encoding.name(),
+                j.role,
+                j.name
+            ));
+        }
+        let mut g = self
+            .joins
+            .lock()
+            .map_err(|_| "coordinator state poisoned".to_owned())?;
+        if let Some(first) = g.by_role.get(&j.role) {
+            return Err(format!(
+                "run `{run}` already has a {} (`{first}`); refused `{}`",
+                j.role, j.name
+            ));
+        }
+        g.by_role.insert(j.role, j.name.clone());
+        Ok((
+            Welcome {
+                v: VERSION,
+                run: run.to_owned(),
+                role: j.role,
+                nonce: self.nonce.clone(),
+                encoding: if j.role == Role::Tuner {
+                    Encoding::Json
+                } else {
+                    self.encoding
+                },
+                setup: self.setup.clone(),
+            },
+            j.role,
+            j.name,
+        ))
+    }
+
     /// Answers one join query: the welcome, or an error reply saying why (also kept for the report).
-    pub(super) fn answer(&self, q: &zenoh::query::Query) {
+    pub(crate) fn answer(&self, q: &zenoh::query::Query) {
         let bytes = q.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
-        match answer_join(&bytes, &self.run, &self.nonce, &self.joins, &self.setup) {
+        match self.check(&bytes) {
             Ok((w, role, name)) => {
                 let body = encode(&w).unwrap_or_default();
                 let _ = q.reply(q.key_expr().clone(), body).wait();
-                let _ = self.events.send(Event::Joined(role, name));
+                (self.on_join)(role, name);
             }
             Err(why) => {
                 if let Ok(mut g) = self.joins.lock() {
@@ -67,5 +102,18 @@ impl JoinDesk {
                 let _ = q.reply_err(why).wait();
             }
         }
+    }
+
+    /// Declares the run's join queryable on `session`, answered by this desk.
+    pub(crate) fn declare(
+        self,
+        session: &Session,
+        keys: &Keys,
+    ) -> Result<zenoh::query::Queryable<()>, BridgeError> {
+        session
+            .declare_queryable(&keys.join)
+            .callback(move |q| self.answer(&q))
+            .wait()
+            .map_err(zerr("declaring the join queryable"))
     }
 }

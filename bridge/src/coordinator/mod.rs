@@ -12,9 +12,9 @@ use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, channel};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use fmu::host::{Fmu, Instance};
+use component::Sample;
+use fmu_host::{Fmu, Instance};
 use plant::{Measurement, State, StateVector};
-use sim::Sample;
 use zenoh::Session;
 use zenoh::Wait;
 use zenoh::qos::CongestionControl;
@@ -23,16 +23,16 @@ use zenoh::sample::SampleKind;
 use crate::mapping::Mapping;
 use crate::protocol::Channel;
 use crate::protocol::{
-    ControlMsg, EpisodeOp, EpisodeReply, EpisodeRequest, EstimateMsg, Join, Keys, Kind, MeasurementMsg,
-    ReferenceMsg, Reject, Rejected, Role, Setup, TelemetryMsg, VERSION, Welcome, check_run_id, decode_in,
-    encode, new_nonce,
+    ControlMsg, Encoding, EpisodeOp, EpisodeReply, EpisodeRequest, EstimateMsg, Join, Keys, Kind,
+    MeasurementMsg, ReferenceMsg, Reject, Rejected, Role, Setup, TelemetryMsg, VERSION, Welcome,
+    check_run_id, decode_in, encode, new_nonce,
 };
 use crate::replies::{Accepted, accept};
 use crate::{BridgeError, zerr};
 
 mod episodes;
-mod fmu_host;
-mod joins;
+pub(crate) mod joins;
+mod plant_port;
 mod stepping;
 
 use episodes::serve_episodes;
@@ -54,6 +54,9 @@ pub struct CoordinatorOptions {
     /// Set by the owner (e.g. on Ctrl-C) to stop the run at the next step or within 50 ms of a wait:
     /// [`BridgeError::Interrupted`], the FMU terminated as on every path.
     pub cancel: Arc<std::sync::atomic::AtomicBool>,
+    /// The encoding of the step messages: JSON (the default, which every peer speaks) or binary,
+    /// which then every peer must offer at its join (a peer that does not is refused, saying so).
+    pub encoding: Encoding,
 }
 
 impl CoordinatorOptions {
@@ -66,13 +69,14 @@ impl CoordinatorOptions {
             telemetry: true,
             episodes: false,
             cancel: Arc::new(std::sync::atomic::AtomicBool::new(false)),
+            encoding: Encoding::Json,
         }
     }
 }
 
-// How a run ended is `sim::Outcome`, the one type of every transport (the coordinator never
+// How a run ended is `component::Outcome`, the one type of every transport (the coordinator never
 // returns `Aborted`: it returns the error).
-pub use sim::Outcome;
+pub use component::Outcome;
 
 /// What a run did.
 #[derive(Debug, Clone)]
@@ -107,7 +111,7 @@ enum Event {
 }
 
 /// The FMU and the value references of the mapped signals.
-struct FmuHost<'a> {
+struct PlantPort<'a> {
     inst: Instance<'a>,
     thrust: Vec<u32>,
     /// measurement (10), then truth (12 or 0), applied (4 or 0), disturbance (1 or 0).
@@ -120,7 +124,7 @@ struct FmuHost<'a> {
     has_disturbance: bool,
     last_thrust: [f64; 4],
     /// Episode mode: the state right after initialisation, restored before every episode.
-    initial: Option<fmu::host::FmuState>,
+    initial: Option<fmu_host::FmuState>,
 }
 
 /// Reads of one step.
@@ -129,13 +133,6 @@ struct Outputs {
     truth: State,
     applied: [f64; 4],
     disturbance: f64,
-}
-
-/// Joins seen so far, shared with the join queryable's callback.
-#[derive(Default)]
-struct Joins {
-    by_role: HashMap<Role, String>,
-    refused: Vec<String>,
 }
 
 /// Runs one lockstep episode: `setup` on the FMU at `fmu_path` (mapped by `mapping`), peers found
@@ -170,7 +167,7 @@ pub fn coordinate_recorded(
     mapping.check()?;
     let fmu = Fmu::open(fmu_path).map_err(|e| BridgeError::fmu("", e))?;
     let guid = fmu.guid.clone();
-    let mut hosted = FmuHost::start(&fmu, mapping, setup, &opts.run, opts.episodes)?;
+    let mut hosted = PlantPort::start(&fmu, mapping, setup, &opts.run, opts.episodes)?;
     let result = drive(session, &mut hosted, setup, opts, &mut on_sample, &mut on_message);
     if let Some(s) = hosted.initial.take() {
         let _ = hosted.inst.free_state(s);
@@ -202,6 +199,8 @@ struct Lockstep<'s> {
     startup_timeout: Duration,
     telemetry: bool,
     cancel: Arc<std::sync::atomic::AtomicBool>,
+    /// The encoding of the step messages on r and y.
+    encoding: Encoding,
 }
 
 const REQUIRED: [Role; 2] = [Role::Estimator, Role::Controller];
@@ -211,7 +210,7 @@ const POLL: Duration = Duration::from_millis(50);
 
 fn drive(
     session: &Session,
-    hosted: &mut FmuHost<'_>,
+    hosted: &mut PlantPort<'_>,
     setup: &Setup,
     opts: &CoordinatorOptions,
     on_sample: &mut impl FnMut(&Sample),
@@ -273,6 +272,7 @@ fn drive(
         startup_timeout: opts.startup_timeout,
         telemetry: opts.telemetry,
         cancel: opts.cancel.clone(),
+        encoding: opts.encoding,
     };
     let mut listeners = Vec::new();
     for p in [&link.pub_r, &link.pub_y] {
@@ -313,19 +313,20 @@ fn drive(
         .declare_token(keys.alive(Role::Bridge))
         .wait()
         .map_err(zerr("declaring the bridge's liveliness token"))?;
-    let joins = Arc::new(Mutex::new(Joins::default()));
-    let desk = joins::JoinDesk {
+    let joins = Arc::new(Mutex::new(joins::Joins::default()));
+    let t = tx.clone();
+    let _queryable = joins::JoinDesk {
         joins: joins.clone(),
         setup: setup.clone(),
         run: run.to_owned(),
         nonce: nonce.to_owned(),
-        events: tx.clone(),
-    };
-    let _queryable = session
-        .declare_queryable(&keys.join)
-        .callback(move |q| desk.answer(&q))
-        .wait()
-        .map_err(zerr("declaring the join queryable"))?;
+        serves: vec![Role::Estimator, Role::Controller, Role::Tuner],
+        encoding: opts.encoding,
+        on_join: Box::new(move |role, name| {
+            let _ = t.send(Event::Joined(role, name));
+        }),
+    }
+    .declare(session, &keys)?;
     drop(tx);
 
     // Wait for both peers: joined, alive, and matched by our publishers.

@@ -5,6 +5,14 @@ use super::*;
 use crate::protocol::Channel;
 
 impl Lockstep<'_> {
+    /// A step message in the run's encoding.
+    fn encode_step<T: serde::Serialize + crate::binary::Binary>(
+        &self,
+        msg: &T,
+    ) -> Result<Vec<u8>, BridgeError> {
+        crate::protocol::encode_step(msg, self.encoding).map_err(BridgeError::Encode)
+    }
+
     /// An error if the owner asked the run to stop, at step `k`.
     pub(super) fn check_cancel(&self, k: u64, t: f64) -> Result<(), BridgeError> {
         if self.cancel.load(std::sync::atomic::Ordering::Acquire) {
@@ -113,7 +121,7 @@ impl Lockstep<'_> {
     /// Steps 0..=N of one episode (the only one outside episode mode).
     pub(super) fn steps(
         &mut self,
-        hosted: &mut FmuHost<'_>,
+        hosted: &mut PlantPort<'_>,
         setup: &Setup,
         episode: Option<u64>,
         on_sample: &mut impl FnMut(&Sample),
@@ -129,7 +137,7 @@ impl Lockstep<'_> {
             self.check_cancel(k, t)?;
             let out = hosted.read()?;
             let setpoint = setup.scenario.reference.setpoint(t, &setup.scenario.initial);
-            let r_bytes = encode_msg(&ReferenceMsg {
+            let r_bytes = self.encode_step(&ReferenceMsg {
                 v: VERSION,
                 run: run.to_owned(),
                 nonce: nonce.to_owned(),
@@ -138,7 +146,7 @@ impl Lockstep<'_> {
                 t,
                 setpoint: Some(setpoint),
             })?;
-            let y_bytes = encode_msg(&MeasurementMsg {
+            let y_bytes = self.encode_step(&MeasurementMsg {
                 v: VERSION,
                 run: run.to_owned(),
                 nonce: nonce.to_owned(),
@@ -237,7 +245,8 @@ impl Lockstep<'_> {
                 estimate: State {
                     x: StateVector::from_column_slice(&estimate),
                 },
-                parameters: parameters.map(|[mass, roll_bias]| sim::ParameterEstimate { mass, roll_bias }),
+                parameters: parameters
+                    .map(|[mass, roll_bias]| component::ParameterEstimate { mass, roll_bias }),
                 command: control.command,
                 thrust,
                 disturbance: out.disturbance,

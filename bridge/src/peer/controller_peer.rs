@@ -116,7 +116,7 @@ impl<F: ControllerFactory> ControllerCore<F> {
         let started = Instant::now();
         let result = catch_unwind(AssertUnwindSafe(|| {
             if let Some([mass, roll_bias]) = parameters {
-                comp.adapt(&sim::ParameterEstimate { mass, roll_bias });
+                comp.adapt(&component::ParameterEstimate { mass, roll_bias });
             }
             comp.control(k, t, &sp, &state)
         }));
@@ -139,7 +139,7 @@ impl<F: ControllerFactory> ControllerCore<F> {
                     // JSON has no NaN: say so to the coordinator instead of sending a null.
                     let mut msg = ControlMsg::bare(&self.base.run, &self.base.nonce, Kind::Step, k, t);
                     msg.error = Some(why.clone());
-                    send(&self.base.out, &msg, &self.base.tx);
+                    self.base.send_step(&msg);
                     let _ = self.base.tx.send(PeerEvent::Failed(why));
                     return;
                 }
@@ -154,7 +154,7 @@ impl<F: ControllerFactory> ControllerCore<F> {
                     command: d.command,
                     error: None,
                 };
-                send(&self.base.out, &msg, &self.base.tx);
+                self.base.send_step(&msg);
                 self.reference = None;
                 self.estimate = None;
                 self.base.advance();

@@ -77,11 +77,11 @@ impl<E: EstimatorComponent> EstimatorCore<E> {
                             let mut msg = reply(m.k, m.t, None, None);
                             msg.kind = Kind::Step;
                             msg.error = Some(why.clone());
-                            send(&self.base.out, &msg, &self.base.tx);
+                            self.base.send_step(&msg);
                             let _ = self.base.tx.send(PeerEvent::Failed(why));
                             return;
                         }
-                        send(&self.base.out, &reply(m.k, m.t, Some(a), p), &self.base.tx);
+                        self.base.send_step(&reply(m.k, m.t, Some(a), p));
                         self.base.advance();
                     }
                     Err(_) => {

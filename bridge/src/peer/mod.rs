@@ -13,9 +13,9 @@ use std::sync::mpsc::{RecvTimeoutError, Sender, channel};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+use component::{ControllerComponent, EstimatorComponent};
 use controller::Setpoint;
 use plant::{State, StateVector};
-use sim::{ControllerComponent, EstimatorComponent};
 use zenoh::Session;
 use zenoh::Wait;
 use zenoh::pubsub::Publisher;
@@ -23,7 +23,7 @@ use zenoh::qos::CongestionControl;
 use zenoh::sample::SampleKind;
 
 use crate::protocol::{
-    ControlMsg, EstimateMsg, Join, Keys, Kind, MeasurementMsg, ParamSpec, ParamsOp, ParamsReply,
+    ControlMsg, Encoding, EstimateMsg, Join, Keys, Kind, MeasurementMsg, ParamSpec, ParamsOp, ParamsReply,
     ParamsRequest, ReferenceMsg, Reject, Rejected, Role, Setup, VERSION, Welcome, check_run_id, decode,
     decode_in, encode,
 };
@@ -49,6 +49,9 @@ pub struct PeerOptions {
     /// Set by the owner to make the peer give up at once (e.g. the coordinator of the same process
     /// failed before it could be seen).
     pub cancel: Arc<AtomicBool>,
+    /// The step encodings offered at the join besides JSON (default: binary); the welcome says
+    /// which one the run uses.
+    pub encodings: Vec<Encoding>,
 }
 
 impl PeerOptions {
@@ -61,6 +64,7 @@ impl PeerOptions {
             startup_timeout: Duration::from_secs(30),
             version: VERSION,
             cancel: Arc::new(AtomicBool::new(false)),
+            encodings: vec![Encoding::Binary],
         }
     }
 }
@@ -126,6 +130,7 @@ pub fn join(session: &Session, role: Role, opts: &PeerOptions) -> Result<Welcome
         run: opts.run.clone(),
         role,
         name: opts.name.clone(),
+        encodings: opts.encodings.clone(),
     };
     let body = encode(&body).map_err(|e| BridgeError::Encode(e.to_string()))?;
     let replies = querier
@@ -152,6 +157,12 @@ pub fn join(session: &Session, role: Role, opts: &PeerOptions) -> Result<Welcome
             w.setup
                 .validate()
                 .map_err(|e| BridgeError::Refused(format!("bad welcome: {e}")))?;
+            if w.encoding != Encoding::Json && !opts.encodings.contains(&w.encoding) {
+                return Err(BridgeError::Refused(format!(
+                    "bad welcome: the {} encoding, which this peer did not offer",
+                    w.encoding.name()
+                )));
+            }
             if w.nonce.is_empty() || w.nonce.len() > 64 {
                 return Err(BridgeError::Refused(format!(
                     "bad welcome: a session nonce of {} characters",
@@ -178,6 +189,8 @@ fn send<T: serde::Serialize>(p: &Publisher<'static>, msg: &T, tx: &Sender<PeerEv
 
 /// What every peer keeps: its output publisher and its bookkeeping.
 struct PeerState {
+    /// The run's step encoding, from the welcome.
+    encoding: Encoding,
     busy: Duration,
     expected: u64,
     rejected: Rejected,
@@ -193,6 +206,16 @@ struct PeerState {
 }
 
 impl PeerState {
+    /// Publishes a step answer in the run's encoding (probes and resets go as JSON with [`send`]).
+    fn send_step<T: serde::Serialize + crate::binary::Binary>(&self, msg: &T) {
+        let r = crate::protocol::encode_step(msg, self.encoding)
+            .map_err(|e| format!("encoding: {e}"))
+            .and_then(|b| self.out.put(b).wait().map_err(|e| format!("publishing: {e}")));
+        if let Err(e) = r {
+            let _ = self.tx.send(PeerEvent::Failed(e));
+        }
+    }
+
     /// Step `expected` was answered.
     fn advance(&mut self) {
         self.expected += 1;
@@ -347,13 +370,19 @@ fn serve<T: Send + 'static>(
     query: Option<(&String, Answer<T>)>,
     base_of: fn(&T) -> &PeerState,
 ) -> Result<PeerReport, BridgeError> {
-    let Welcome { setup, nonce, .. } = join(session, role, opts)?;
+    let Welcome {
+        setup,
+        nonce,
+        encoding,
+        ..
+    } = join(session, role, opts)?;
     let keys = Keys::new(&opts.run);
     let (tx, rx) = channel();
     let steps = Arc::new(AtomicU64::new(0));
     let progress = Arc::new(AtomicU64::new(0));
     let last_step = setup.steps;
     let base = PeerState {
+        encoding,
         busy: Duration::ZERO,
         expected: 0,
         rejected: Rejected::default(),

@@ -3,7 +3,7 @@
 
 use super::*;
 
-impl<'a> FmuHost<'a> {
+impl<'a> PlantPort<'a> {
     pub(super) fn start(
         fmu: &'a Fmu,
         m: &Mapping,

@@ -6,7 +6,7 @@ use std::path::Path;
 
 use zip::write::SimpleFileOptions;
 
-use crate::xml::{MODEL_IDENTIFIER, documentation, model_description};
+use fmu::xml::{MODEL_IDENTIFIER, documentation, model_description};
 
 /// Why packaging failed.
 #[derive(Debug, thiserror::Error)]

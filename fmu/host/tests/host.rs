@@ -5,17 +5,17 @@
 use std::path::PathBuf;
 use std::sync::OnceLock;
 
-use fmu::host::{Fmu, Instance};
 use fmu::sys::*;
+use fmu_host::{Fmu, Instance};
 use plant::{Params, Plant, State};
 
 /// The FMU unpacked once per test process.
 fn fmu() -> &'static Fmu {
     static FMU: OnceLock<Fmu> = OnceLock::new();
     FMU.get_or_init(|| {
-        let lib = fmu::package::built_library().expect("libfmu.so next to the test binary");
+        let lib = fmu_host::package::built_library().expect("libfmu.so next to the test binary");
         let dir: PathBuf = std::env::temp_dir().join(format!("pida-fmu-test-{}", std::process::id()));
-        fmu::package::write_dir(&lib, &dir).unwrap();
+        fmu_host::package::write_dir(&lib, &dir).unwrap();
         Fmu::open(&dir).unwrap()
     })
 }
@@ -495,7 +495,7 @@ fn the_model_description_is_generated_from_the_table() {
 
 #[test]
 fn only_fmi2_functions_are_exported() {
-    let lib = fmu::package::built_library().unwrap();
+    let lib = fmu_host::package::built_library().unwrap();
     let out = std::process::Command::new("nm")
         .args(["-D", "--defined-only"])
         .arg(&lib)

@@ -2,13 +2,13 @@
 #![allow(missing_docs, clippy::unwrap_used)]
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use fmu::host::Fmu;
+use fmu_host::Fmu;
 use plant::{Params, Plant, State, hover_trim};
 
 fn bench(c: &mut Criterion) {
-    let lib = fmu::package::built_library().expect("libfmu.so next to the bench binary");
+    let lib = fmu_host::package::built_library().expect("libfmu.so next to the bench binary");
     let dir = std::env::temp_dir().join(format!("pida-fmu-bench-{}", std::process::id()));
-    fmu::package::write_dir(&lib, &dir).unwrap();
+    fmu_host::package::write_dir(&lib, &dir).unwrap();
     let fmu = Fmu::open(&dir).unwrap();
     let params = Params::default();
     let thrust = hover_trim(&params);

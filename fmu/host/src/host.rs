@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicU64, Ordering};
 
-use crate::sys::*;
+use fmu::sys::*;
 
 /// Why a host operation failed.
 #[derive(Debug, thiserror::Error)]

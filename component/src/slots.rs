@@ -1,6 +1,6 @@
 //! The two components between the sensors and the rotors, behind the traits both transports use.
 //!
-//! Why traits: the in-process [`crate::Episode`] and the zenoh peer runtime (crate `bridge`) must run
+//! Why traits: the in-process episode (crate `sim`) and the zenoh peer runtime (crate `bridge`) must run
 //! the very same code for a run to be bit-identical across transports. Each trait method sees exactly
 //! what travels in one protocol message, nothing else (no plant handle, no wall clock), so anything
 //! that implements it can be served as a peer, and a peer written in another language only needs what
@@ -54,6 +54,9 @@ pub struct Decision {
     pub command: Option<CommandRecord>,
 }
 
+/// One update in this many is timed for [`EstimatorSlot::seconds_per_update`].
+const TIMED_EVERY: u64 = 16;
+
 /// Particles of the PF in the loop: as many model propagations per step as the GF's default
 /// population, so the two compare at equal model evaluations.
 pub const LOOP_PARTICLES: usize = 40;
@@ -88,6 +91,7 @@ pub struct EstimatorSlot {
     params: Params,
     z: [f64; MEAS_DIM],
     present: [bool; MEAS_DIM],
+    /// Wall time of the timed updates (every [`TIMED_EVERY`]-th) and how many were timed.
     time: std::time::Duration,
     updates: u64,
 }
@@ -154,7 +158,8 @@ impl EstimatorSlot {
         }
     }
 
-    /// Mean wall time per update, s (0 before the first). Wall time is only reported, never used.
+    /// Mean wall time per update, s (0 before the first), from every [`TIMED_EVERY`]-th update.
+    /// Wall time is only reported, never used.
     pub fn seconds_per_update(&self) -> f64 {
         if self.updates == 0 {
             0.0
@@ -167,7 +172,9 @@ impl EstimatorSlot {
 impl EstimatorComponent for EstimatorSlot {
     /// Predict with the thrust applied over the last period, then update with y_k.
     fn estimate(&mut self, k: u64, m: &Measurement, u: &[f64; 4]) -> State {
-        let started = std::time::Instant::now();
+        // Two clock reads per step were 4 % of a step without estimator (perf): a sample of the
+        // updates is enough for a mean.
+        let started = (k % TIMED_EVERY == 0).then(std::time::Instant::now);
         let first = k == 0;
         let x = match &mut self.slot {
             Slot::None(p) => p.update(m),
@@ -204,8 +211,10 @@ impl EstimatorComponent for EstimatorSlot {
                 to_state(f.estimate())
             }
         };
-        self.time += started.elapsed();
-        self.updates += 1;
+        if let Some(started) = started {
+            self.time += started.elapsed();
+            self.updates += 1;
+        }
         x
     }
 

@@ -43,7 +43,7 @@ fn native(plant: &Plant, m: &plant::Measurement) -> Vec<f64> {
 }
 
 fn python() -> PathBuf {
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
     let py = std::env::var_os("PIDA_PYTHON")
         .map(PathBuf::from)
         .unwrap_or_else(|| root.join(".venv/bin/python"));
@@ -61,12 +61,12 @@ fn close(a: f64, b: f64) -> bool {
 
 #[test]
 fn fmpy_and_libcosim_run_the_fmu_and_agree_with_the_native_plant() {
-    let lib = fmu::package::built_library().expect("libfmu.so next to the test binary");
+    let lib = fmu_host::package::built_library().expect("libfmu.so next to the test binary");
     let dir = std::env::temp_dir().join(format!("pida-fmu-hosts-{}", std::process::id()));
     let archive = dir.join("quadcopter.fmu");
-    fmu::package::write_fmu(&lib, &archive).unwrap();
+    fmu_host::package::write_fmu(&lib, &archive).unwrap();
     let out = dir.join("hosts.json");
-    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/python/check_fmu.py");
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/check_fmu.py");
     let run = Command::new(python())
         .arg(&script)
         .arg(&archive)

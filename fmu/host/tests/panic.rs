@@ -4,15 +4,15 @@
 //! directory). Without the feature the library must not contain the injection at all.
 #![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
 
-use fmu::host::Fmu;
 use fmu::sys::*;
+use fmu_host::Fmu;
 
 /// The library the packaged FMU is made of carries no fault injection: the variable's name is not in
 /// it, and setting the variable changes nothing.
 #[cfg(not(feature = "fault-injection"))]
 #[test]
 fn the_shipped_library_has_no_fault_injection() {
-    let lib = fmu::package::built_library().expect("libfmu.so next to the test binary");
+    let lib = fmu_host::package::built_library().expect("libfmu.so next to the test binary");
     let bytes = std::fs::read(&lib).unwrap();
     let needle = b"PIDA_FMU_INJECT_PANIC";
     assert!(
@@ -21,7 +21,7 @@ fn the_shipped_library_has_no_fault_injection() {
         lib.display()
     );
     let dir = std::env::temp_dir().join(format!("pida-fmu-nopanic-{}", std::process::id()));
-    fmu::package::write_dir(&lib, &dir).unwrap();
+    fmu_host::package::write_dir(&lib, &dir).unwrap();
     let fmu = Fmu::open(&dir).unwrap();
     // SAFETY: the only test of this binary in this configuration; nothing reads the environment
     // concurrently.
@@ -35,9 +35,9 @@ fn the_shipped_library_has_no_fault_injection() {
 #[cfg(feature = "fault-injection")]
 #[test]
 fn an_injected_panic_returns_an_error_and_the_process_survives() {
-    let lib = fmu::package::built_library().expect("libfmu.so next to the test binary");
+    let lib = fmu_host::package::built_library().expect("libfmu.so next to the test binary");
     let dir = std::env::temp_dir().join(format!("pida-fmu-panic-{}", std::process::id()));
-    fmu::package::write_dir(&lib, &dir).unwrap();
+    fmu_host::package::write_dir(&lib, &dir).unwrap();
     let fmu = Fmu::open(&dir).unwrap();
     // SAFETY: this test binary has a single test; nothing else reads the environment concurrently.
     unsafe { std::env::set_var("PIDA_FMU_INJECT_PANIC", "1") };

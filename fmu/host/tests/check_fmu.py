@@ -1,5 +1,5 @@
 """Runs quadcopter.fmu in two real FMI 2.0 hosts, fmpy and libcosim (libcosimpy), and writes what they
-saw to a JSON file for the Rust test (fmu/tests/python_hosts.rs) to compare with the native plant.
+saw to a JSON file for the Rust test (fmu/host/tests/python_hosts.rs) to compare with the native plant.
 
 usage: check_fmu.py FMU OUT.json STOP_TIME F1 F2 F3 F4
 

@@ -9,16 +9,16 @@
 use std::path::PathBuf;
 use std::sync::OnceLock;
 
-use fmu::host::Fmu;
 use fmu::sys::*;
+use fmu_host::Fmu;
 use proptest::prelude::*;
 
 fn fmu() -> &'static Fmu {
     static FMU: OnceLock<Fmu> = OnceLock::new();
     FMU.get_or_init(|| {
-        let lib = fmu::package::built_library().expect("libfmu.so next to the test binary");
+        let lib = fmu_host::package::built_library().expect("libfmu.so next to the test binary");
         let dir: PathBuf = std::env::temp_dir().join(format!("pida-fmu-fuzz-{}", std::process::id()));
-        fmu::package::write_dir(&lib, &dir).unwrap();
+        fmu_host::package::write_dir(&lib, &dir).unwrap();
         Fmu::open(&dir).unwrap()
     })
 }

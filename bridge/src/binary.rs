@@ -1,0 +1,636 @@
+//! The binary encoding of the four step messages (`r`, `y`, `xhat`, `u`), negotiated at the join
+//! (`docs/protocol.md`, "Encodings"); JSON stays the default every peer speaks.
+//!
+//! Why: in one process the lockstep step was mostly JSON (formatting and exactly parsing about 60
+//! floats per step, four encodes and five decodes: `pida bench lockstep` and `bench_codec` measure
+//! it). The layout is fixed and little-endian, one function per message type each way, so a peer in
+//! another language needs only `struct.pack`. Hand-written rather than a serde format (postcard,
+//! bincode): the messages' optional fields are skipped when absent in JSON
+//! (`skip_serializing_if`), which a non-self-describing serde format cannot read back, and the
+//! layout must be documented byte for byte for other languages anyway.
+//!
+//! Every message: [`MAGIC`], the channel's tag byte, the envelope (v as u32; run and nonce each as
+//! a u8 length and UTF-8; kind as u8; k as u64; t as f64), a presence byte (bit i: optional field i
+//! present), then the present fields in order (f64 arrays, a bool as u8, a string as a u16 length
+//! and UTF-8). Nothing may follow. A non-finite float is refused as JSON refuses its `null`.
+
+use controller::Setpoint;
+use plant::Measurement;
+
+use crate::protocol::{ControlMsg, EstimateMsg, Kind, MeasurementMsg, ReferenceMsg};
+use component::CommandRecord;
+
+/// The first byte of a binary message: never the first byte of a JSON message (`{` or white space).
+pub const MAGIC: u8 = 0xB1;
+
+/// The longest run id or nonce a binary message may carry (the run id's own limit is 64).
+const MAX_ID: usize = 64;
+/// The longest `error` text a binary message may carry, bytes.
+pub const MAX_ERROR: usize = 1024;
+
+/// A step message that has a binary form.
+pub trait Binary: Sized {
+    /// The tag byte after [`MAGIC`]: the channel's key suffix initial, so a message published on the
+    /// wrong key is refused.
+    const TAG: u8;
+    /// Appends the message to `out`; refuses a non-finite float or an over-long string.
+    fn write(&self, out: &mut Vec<u8>) -> Result<(), String>;
+    /// Reads one message; refuses a wrong tag, a short or long message, a non-finite float.
+    fn read(bytes: &[u8]) -> Result<Self, String>;
+}
+
+/// Whether `bytes` is a binary message (rather than JSON).
+pub fn is_binary(bytes: &[u8]) -> bool {
+    bytes.first() == Some(&MAGIC)
+}
+
+/// The fields every step message starts with.
+struct Envelope<'a> {
+    v: u32,
+    run: &'a str,
+    nonce: &'a str,
+    kind: Kind,
+    k: u64,
+    t: f64,
+}
+
+struct Writer<'a> {
+    out: &'a mut Vec<u8>,
+}
+
+impl Writer<'_> {
+    fn head(out: &mut Vec<u8>, tag: u8, e: &Envelope<'_>, present: u8) -> Result<(), String> {
+        let mut w = Writer { out };
+        w.out.extend_from_slice(&[MAGIC, tag]);
+        w.out.extend_from_slice(&e.v.to_le_bytes());
+        w.id(e.run, "run")?;
+        w.id(e.nonce, "nonce")?;
+        w.out.push(match e.kind {
+            Kind::Step => 0,
+            Kind::Probe => 1,
+            Kind::End => 2,
+            Kind::Reset => 3,
+        });
+        w.out.extend_from_slice(&e.k.to_le_bytes());
+        w.f64s(&[e.t], "t")?;
+        w.out.push(present);
+        Ok(())
+    }
+
+    fn id(&mut self, s: &str, what: &str) -> Result<(), String> {
+        if s.len() > MAX_ID {
+            return Err(format!("{what} longer than {MAX_ID} bytes"));
+        }
+        self.out.push(s.len() as u8);
+        self.out.extend_from_slice(s.as_bytes());
+        Ok(())
+    }
+
+    fn f64s(&mut self, v: &[f64], what: &str) -> Result<(), String> {
+        for (i, x) in v.iter().enumerate() {
+            if !x.is_finite() {
+                return Err(format!("non-finite value in {what}[{i}] ({x})"));
+            }
+            self.out.extend_from_slice(&x.to_le_bytes());
+        }
+        Ok(())
+    }
+
+    fn text(&mut self, s: &str) -> Result<(), String> {
+        if s.len() > MAX_ERROR {
+            return Err(format!("error text longer than {MAX_ERROR} bytes"));
+        }
+        self.out.extend_from_slice(&(s.len() as u16).to_le_bytes());
+        self.out.extend_from_slice(s.as_bytes());
+        Ok(())
+    }
+}
+
+struct Reader<'a> {
+    rest: &'a [u8],
+}
+
+impl<'a> Reader<'a> {
+    fn head(bytes: &'a [u8], tag: u8) -> Result<(Self, Envelope<'a>, u8), String> {
+        let mut r = Reader { rest: bytes };
+        let [magic, got] = r.array::<2>("the tag")?;
+        if magic != MAGIC {
+            return Err("not a binary message".into());
+        }
+        if got != tag {
+            return Err(format!(
+                "a binary `{}` message where `{}` belongs",
+                got as char, tag as char
+            ));
+        }
+        let v = u32::from_le_bytes(r.array("v")?);
+        let run = r.id("run")?;
+        let nonce = r.id("nonce")?;
+        let kind = match r.array::<1>("kind")?[0] {
+            0 => Kind::Step,
+            1 => Kind::Probe,
+            2 => Kind::End,
+            3 => Kind::Reset,
+            other => return Err(format!("unknown kind {other}")),
+        };
+        let k = u64::from_le_bytes(r.array("k")?);
+        let [t] = r.f64s::<1>("t")?;
+        let present = r.array::<1>("the presence byte")?[0];
+        Ok((
+            r,
+            Envelope {
+                v,
+                run,
+                nonce,
+                kind,
+                k,
+                t,
+            },
+            present,
+        ))
+    }
+
+    fn take(&mut self, n: usize, what: &str) -> Result<&'a [u8], String> {
+        if self.rest.len() < n {
+            return Err(format!("message ends inside {what}"));
+        }
+        let (a, b) = self.rest.split_at(n);
+        self.rest = b;
+        Ok(a)
+    }
+
+    fn array<const N: usize>(&mut self, what: &str) -> Result<[u8; N], String> {
+        let mut a = [0; N];
+        a.copy_from_slice(self.take(N, what)?);
+        Ok(a)
+    }
+
+    fn id(&mut self, what: &str) -> Result<&'a str, String> {
+        let n = self.array::<1>(what)?[0] as usize;
+        if n > MAX_ID {
+            return Err(format!("{what} longer than {MAX_ID} bytes"));
+        }
+        std::str::from_utf8(self.take(n, what)?).map_err(|_| format!("{what} is not UTF-8"))
+    }
+
+    fn f64s<const N: usize>(&mut self, what: &str) -> Result<[f64; N], String> {
+        let mut v = [0.0; N];
+        for (i, x) in v.iter_mut().enumerate() {
+            *x = f64::from_le_bytes(self.array(what)?);
+            if !x.is_finite() {
+                return Err(format!("non-finite value in {what}[{i}]"));
+            }
+        }
+        Ok(v)
+    }
+
+    fn text(&mut self) -> Result<String, String> {
+        let n = u16::from_le_bytes(self.array("error")?) as usize;
+        if n > MAX_ERROR {
+            return Err(format!("error text longer than {MAX_ERROR} bytes"));
+        }
+        std::str::from_utf8(self.take(n, "error")?)
+            .map(str::to_owned)
+            .map_err(|_| "error text is not UTF-8".into())
+    }
+
+    fn end(&self) -> Result<(), String> {
+        if self.rest.is_empty() {
+            Ok(())
+        } else {
+            Err(format!("{} bytes after the message", self.rest.len()))
+        }
+    }
+}
+
+fn bit(present: u8, i: u8) -> bool {
+    present & (1 << i) != 0
+}
+
+fn bits(flags: &[bool]) -> u8 {
+    flags
+        .iter()
+        .enumerate()
+        .fold(0, |acc, (i, &f)| acc | (u8::from(f) << i))
+}
+
+/// Presence bits other than the message's own fields are refused: a newer layout is not guessed at.
+fn only(present: u8, fields: u8) -> Result<(), String> {
+    if present >> fields != 0 {
+        Err(format!(
+            "presence byte {present:#04x} names fields this message does not have"
+        ))
+    } else {
+        Ok(())
+    }
+}
+
+macro_rules! envelope_of {
+    ($m:expr) => {
+        Envelope {
+            v: $m.v,
+            run: &$m.run,
+            nonce: &$m.nonce,
+            kind: $m.kind,
+            k: $m.k,
+            t: $m.t,
+        }
+    };
+}
+
+impl Binary for ReferenceMsg {
+    const TAG: u8 = b'r';
+
+    fn write(&self, out: &mut Vec<u8>) -> Result<(), String> {
+        Writer::head(
+            out,
+            Self::TAG,
+            &envelope_of!(self),
+            bits(&[self.setpoint.is_some()]),
+        )?;
+        let mut w = Writer { out };
+        if let Some(s) = &self.setpoint {
+            let flags = bits(&[
+                s.position.is_some(),
+                s.acceleration.is_some(),
+                s.velocity.is_some(),
+            ]);
+            w.out.push(flags);
+            w.f64s(&s.attitude, "setpoint.attitude")?;
+            w.f64s(&[s.altitude], "setpoint.altitude")?;
+            if let Some(p) = &s.position {
+                w.f64s(p, "setpoint.position")?;
+            }
+            if let Some(a) = &s.acceleration {
+                w.f64s(a, "setpoint.acceleration")?;
+            }
+            if let Some(v) = &s.velocity {
+                w.f64s(v, "setpoint.velocity")?;
+            }
+        }
+        Ok(())
+    }
+
+    fn read(bytes: &[u8]) -> Result<Self, String> {
+        let (mut r, e, present) = Reader::head(bytes, Self::TAG)?;
+        only(present, 1)?;
+        let setpoint = if bit(present, 0) {
+            let flags = r.array::<1>("setpoint flags")?[0];
+            only(flags, 3)?;
+            let attitude = r.f64s::<3>("setpoint.attitude")?;
+            let [altitude] = r.f64s::<1>("setpoint.altitude")?;
+            let position = bit(flags, 0)
+                .then(|| r.f64s::<2>("setpoint.position"))
+                .transpose()?;
+            let acceleration = bit(flags, 1)
+                .then(|| r.f64s::<2>("setpoint.acceleration"))
+                .transpose()?;
+            let velocity = bit(flags, 2)
+                .then(|| r.f64s::<3>("setpoint.velocity"))
+                .transpose()?;
+            Some(Setpoint {
+                attitude,
+                altitude,
+                position,
+                acceleration,
+                velocity,
+            })
+        } else {
+            None
+        };
+        r.end()?;
+        Ok(Self {
+            v: e.v,
+            run: e.run.to_owned(),
+            nonce: e.nonce.to_owned(),
+            kind: e.kind,
+            k: e.k,
+            t: e.t,
+            setpoint,
+        })
+    }
+}
+
+impl Binary for MeasurementMsg {
+    const TAG: u8 = b'y';
+
+    fn write(&self, out: &mut Vec<u8>) -> Result<(), String> {
+        let present = bits(&[self.measurement.is_some(), self.applied_thrust.is_some()]);
+        Writer::head(out, Self::TAG, &envelope_of!(self), present)?;
+        let mut w = Writer { out };
+        if let Some(m) = &self.measurement {
+            w.out.push(bits(&[
+                m.attitude.is_some(),
+                m.rates.is_some(),
+                m.altitude.is_some(),
+                m.position.is_some(),
+            ]));
+            if let Some(a) = &m.attitude {
+                w.f64s(a, "measurement.attitude")?;
+            }
+            if let Some(a) = &m.rates {
+                w.f64s(a, "measurement.rates")?;
+            }
+            if let Some(a) = m.altitude {
+                w.f64s(&[a], "measurement.altitude")?;
+            }
+            if let Some(a) = &m.position {
+                w.f64s(a, "measurement.position")?;
+            }
+        }
+        if let Some(f) = &self.applied_thrust {
+            w.f64s(f, "applied_thrust")?;
+        }
+        Ok(())
+    }
+
+    fn read(bytes: &[u8]) -> Result<Self, String> {
+        let (mut r, e, present) = Reader::head(bytes, Self::TAG)?;
+        only(present, 2)?;
+        let measurement = if bit(present, 0) {
+            let flags = r.array::<1>("measurement flags")?[0];
+            only(flags, 4)?;
+            Some(Measurement {
+                attitude: bit(flags, 0)
+                    .then(|| r.f64s::<3>("measurement.attitude"))
+                    .transpose()?,
+                rates: bit(flags, 1)
+                    .then(|| r.f64s::<3>("measurement.rates"))
+                    .transpose()?,
+                altitude: bit(flags, 2)
+                    .then(|| r.f64s::<1>("measurement.altitude").map(|[a]| a))
+                    .transpose()?,
+                position: bit(flags, 3)
+                    .then(|| r.f64s::<3>("measurement.position"))
+                    .transpose()?,
+            })
+        } else {
+            None
+        };
+        let applied_thrust = bit(present, 1)
+            .then(|| r.f64s::<4>("applied_thrust"))
+            .transpose()?;
+        r.end()?;
+        Ok(Self {
+            v: e.v,
+            run: e.run.to_owned(),
+            nonce: e.nonce.to_owned(),
+            kind: e.kind,
+            k: e.k,
+            t: e.t,
+            measurement,
+            applied_thrust,
+        })
+    }
+}
+
+impl Binary for EstimateMsg {
+    const TAG: u8 = b'x';
+
+    fn write(&self, out: &mut Vec<u8>) -> Result<(), String> {
+        let present = bits(&[
+            self.estimate.is_some(),
+            self.parameters.is_some(),
+            self.error.is_some(),
+        ]);
+        Writer::head(out, Self::TAG, &envelope_of!(self), present)?;
+        let mut w = Writer { out };
+        if let Some(x) = &self.estimate {
+            w.f64s(x, "estimate")?;
+        }
+        if let Some(p) = &self.parameters {
+            w.f64s(p, "parameters")?;
+        }
+        if let Some(e) = &self.error {
+            w.text(e)?;
+        }
+        Ok(())
+    }
+
+    fn read(bytes: &[u8]) -> Result<Self, String> {
+        let (mut r, e, present) = Reader::head(bytes, Self::TAG)?;
+        only(present, 3)?;
+        let estimate = bit(present, 0).then(|| r.f64s::<12>("estimate")).transpose()?;
+        let parameters = bit(present, 1).then(|| r.f64s::<2>("parameters")).transpose()?;
+        let error = bit(present, 2).then(|| r.text()).transpose()?;
+        r.end()?;
+        Ok(Self {
+            v: e.v,
+            run: e.run.to_owned(),
+            nonce: e.nonce.to_owned(),
+            kind: e.kind,
+            k: e.k,
+            t: e.t,
+            estimate,
+            parameters,
+            error,
+        })
+    }
+}
+
+impl Binary for ControlMsg {
+    const TAG: u8 = b'u';
+
+    fn write(&self, out: &mut Vec<u8>) -> Result<(), String> {
+        let present = bits(&[
+            self.thrust.is_some(),
+            self.command.is_some(),
+            self.error.is_some(),
+        ]);
+        Writer::head(out, Self::TAG, &envelope_of!(self), present)?;
+        let mut w = Writer { out };
+        if let Some(f) = &self.thrust {
+            w.f64s(f, "thrust")?;
+        }
+        if let Some(c) = &self.command {
+            w.f64s(&c.wrench, "command.wrench")?;
+            w.f64s(&c.attitude_ref, "command.attitude_ref")?;
+            w.out.push(u8::from(c.saturated));
+        }
+        if let Some(e) = &self.error {
+            w.text(e)?;
+        }
+        Ok(())
+    }
+
+    fn read(bytes: &[u8]) -> Result<Self, String> {
+        let (mut r, e, present) = Reader::head(bytes, Self::TAG)?;
+        only(present, 3)?;
+        let thrust = bit(present, 0).then(|| r.f64s::<4>("thrust")).transpose()?;
+        let command = if bit(present, 1) {
+            let wrench = r.f64s::<4>("command.wrench")?;
+            let attitude_ref = r.f64s::<3>("command.attitude_ref")?;
+            let saturated = match r.array::<1>("command.saturated")?[0] {
+                0 => false,
+                1 => true,
+                other => return Err(format!("command.saturated is {other}, not 0 or 1")),
+            };
+            Some(CommandRecord {
+                wrench,
+                attitude_ref,
+                saturated,
+            })
+        } else {
+            None
+        };
+        let error = bit(present, 2).then(|| r.text()).transpose()?;
+        r.end()?;
+        Ok(Self {
+            v: e.v,
+            run: e.run.to_owned(),
+            nonce: e.nonce.to_owned(),
+            kind: e.kind,
+            k: e.k,
+            t: e.t,
+            thrust,
+            command,
+            error,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use crate::protocol::{VERSION, decode, encode};
+    use proptest::prelude::*;
+
+    fn finite() -> impl Strategy<Value = f64> {
+        prop_oneof![
+            any::<f64>().prop_filter("finite", |x| x.is_finite()),
+            Just(-0.0),
+            Just(f64::MIN_POSITIVE),
+            Just(5e-324),
+        ]
+    }
+
+    fn control(thrust: [f64; 4], record: [f64; 7], error: Option<String>) -> ControlMsg {
+        ControlMsg {
+            v: VERSION,
+            run: "run-1".into(),
+            nonce: "0123456789abcdef".into(),
+            kind: Kind::Step,
+            k: 12_345,
+            t: 12.345,
+            thrust: Some(thrust),
+            command: Some(CommandRecord {
+                wrench: [record[0], record[1], record[2], record[3]],
+                attitude_ref: [record[4], record[5], record[6]],
+                saturated: true,
+            }),
+            error,
+        }
+    }
+
+    /// Every value read back is the one written, to the bit, and the same as through JSON.
+    fn both_ways<T: Binary + serde::Serialize + serde::de::DeserializeOwned + std::fmt::Debug>(m: &T) {
+        let mut b = Vec::new();
+        m.write(&mut b).unwrap();
+        let back = T::read(&b).unwrap();
+        assert_eq!(format!("{back:?}"), format!("{m:?}"));
+        let json: T = serde_json::from_slice(&encode(m).unwrap()).unwrap();
+        assert_eq!(format!("{json:?}"), format!("{back:?}"));
+        // Any truncation and any trailing byte are refused.
+        for n in 0..b.len() {
+            assert!(T::read(&b[..n]).is_err(), "read {n} of {} bytes", b.len());
+        }
+        b.push(0);
+        assert!(T::read(&b).unwrap_err().contains("after the message"));
+    }
+
+    proptest! {
+        #[test]
+        fn every_step_message_round_trips_to_the_bit(
+            v in proptest::collection::vec(finite(), 30),
+            flags in any::<[bool; 8]>(),
+            k in any::<u64>(),
+        ) {
+            let a = |i: usize| v[i];
+            let r = ReferenceMsg {
+                v: VERSION, run: "r".into(), nonce: "n".into(), kind: Kind::Step, k, t: a(0),
+                setpoint: flags[0].then(|| Setpoint {
+                    attitude: [a(1), a(2), a(3)],
+                    altitude: a(4),
+                    position: flags[1].then(|| [a(5), a(6)]),
+                    acceleration: flags[2].then(|| [a(7), a(8)]),
+                    velocity: flags[3].then(|| [a(9), a(10), a(11)]),
+                }),
+            };
+            both_ways(&r);
+            let y = MeasurementMsg {
+                v: VERSION, run: "r".into(), nonce: "n".into(), kind: Kind::Probe, k, t: a(0),
+                measurement: flags[0].then(|| Measurement {
+                    attitude: flags[1].then(|| [a(1), a(2), a(3)]),
+                    rates: flags[2].then(|| [a(4), a(5), a(6)]),
+                    altitude: flags[3].then(|| a(7)),
+                    position: flags[4].then(|| [a(8), a(9), a(10)]),
+                }),
+                applied_thrust: flags[5].then(|| [a(11), a(12), a(13), a(14)]),
+            };
+            both_ways(&y);
+            let mut x12 = [0.0; 12];
+            x12.copy_from_slice(&v[0..12]);
+            let x = EstimateMsg {
+                v: VERSION, run: "r".into(), nonce: "n".into(), kind: Kind::Reset, k, t: a(0),
+                estimate: flags[0].then_some(x12),
+                parameters: flags[1].then(|| [a(12), a(13)]),
+                error: flags[2].then(|| "non-finite value in x̂_3 (element 0 = NaN)".to_owned()),
+            };
+            both_ways(&x);
+            let mut u = control([a(0), a(1), a(2), a(3)], [a(4), a(5), a(6), a(7), a(8), a(9), a(10)], None);
+            u.kind = Kind::End;
+            if !flags[0] { u.thrust = None; }
+            if !flags[1] { u.command = None; }
+            both_ways(&u);
+        }
+    }
+
+    #[test]
+    fn what_json_refuses_binary_refuses_and_it_says_why() {
+        let m = control([1.0; 4], [0.0; 7], Some("why".into()));
+        let mut b = Vec::new();
+        m.write(&mut b).unwrap();
+        // Through the protocol's decode: the envelope is checked as for JSON.
+        assert_eq!(decode::<ControlMsg>(&b, "run-1").unwrap(), m);
+        assert!(matches!(
+            decode::<ControlMsg>(&b, "other"),
+            Err(crate::protocol::Reject::ForeignRun { .. })
+        ));
+        // On the wrong key.
+        let e = decode::<EstimateMsg>(&b, "run-1").unwrap_err().to_string();
+        assert!(e.contains("binary `u` message where `x` belongs"), "{e}");
+        // A non-finite float, written by a sender that did not check.
+        let at = b.len() - (2 + 3) - 1 - 7 * 8 - 4 * 8;
+        let mut nan = b.clone();
+        nan[at..at + 8].copy_from_slice(&f64::NAN.to_le_bytes());
+        assert!(
+            ControlMsg::read(&nan)
+                .unwrap_err()
+                .contains("non-finite value in thrust[0]")
+        );
+        // The writer refuses one too.
+        let bad = control([f64::INFINITY, 1.0, 1.0, 1.0], [0.0; 7], None);
+        assert!(bad.write(&mut Vec::new()).unwrap_err().contains("thrust[0]"));
+        // Presence bits this message does not have; a bool that is not 0 or 1; an unknown kind.
+        let mut p = b.clone();
+        let presence = 2 + 4 + 1 + 5 + 1 + 16 + 1 + 8 + 8;
+        p[presence] |= 0x80;
+        assert!(ControlMsg::read(&p).unwrap_err().contains("presence byte"));
+        let mut s = b.clone();
+        let saturated = b.len() - (2 + 3) - 1;
+        s[saturated] = 2;
+        assert!(ControlMsg::read(&s).unwrap_err().contains("saturated is 2"));
+        let mut k = b.clone();
+        k[presence - 17] = 9;
+        assert!(ControlMsg::read(&k).unwrap_err().contains("unknown kind 9"));
+        // A JSON message is not binary, and a binary message on a JSON-only key is refused.
+        assert!(!is_binary(&encode(&m).unwrap()));
+        assert!(
+            decode::<crate::protocol::TelemetryMsg>(&b, "run-1")
+                .unwrap_err()
+                .to_string()
+                .contains("JSON only")
+        );
+    }
+}

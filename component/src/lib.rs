@@ -1,0 +1,158 @@
+//! # component: what runs between the sensors and the rotors, whatever carries it
+//!
+//! Job: the two component traits ([`EstimatorComponent`], [`ControllerComponent`]) that the
+//! in-process loop (`sim`) and the zenoh peer runtime (`bridge`) both call, the slots that fill
+//! them with this workspace's estimators and controllers, and the types a step produces and a run
+//! ends with ([`Sample`], [`CommandRecord`], [`Outcome`]).
+//!
+//! Why a crate of its own: the zenoh bridge needs these and nothing else of `sim` (stability,
+//! tuning, reports and, through `tuner`, argmin, cmaes and rayon), so it depends on this small crate
+//! only; `sim` re-exports everything here.
+//!
+//! May depend on: the algorithm crates and `scenario`. No I/O, no zenoh, no FFI.
+#![forbid(unsafe_code)]
+
+mod slots;
+
+use controller::{Command, Setpoint};
+use plant::{Measurement, State};
+pub use slots::{
+    ControllerComponent, ControllerSlot, Decision, EstimatorComponent, EstimatorSlot, LOOP_PARTICLES,
+    ParameterEstimate,
+};
+
+/// Which estimator fills the slot between the sensors and the controller.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum EstimatorKind {
+    /// Raw measurements (last value held on dropout).
+    #[default]
+    None,
+    /// Linear Kalman filter on altitude and vertical speed; raw measurements elsewhere.
+    Kf,
+    /// Extended Kalman filter on the full 12-state model.
+    Ekf,
+    /// Bootstrap particle filter on the full model.
+    Pf,
+    /// The paper's Genetic Filter on the full model.
+    Gf,
+    /// The Genetic Filter estimating the mass and a roll bias with the states (the paper's
+    /// "states and parameters"); the controller takes both ([`ControllerComponent::adapt`]).
+    GfParams,
+}
+
+impl EstimatorKind {
+    /// All of them, in table order.
+    pub const ALL: [EstimatorKind; 6] = [
+        Self::None,
+        Self::Kf,
+        Self::Ekf,
+        Self::Pf,
+        Self::Gf,
+        Self::GfParams,
+    ];
+
+    /// Whether it estimates the velocities (the full-state filters); `none` and `kf` leave the
+    /// horizontal ones at zero.
+    pub fn estimates_velocity(self) -> bool {
+        matches!(self, Self::Ekf | Self::Pf | Self::Gf | Self::GfParams)
+    }
+
+    /// The command-line name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::None => "none",
+            Self::Kf => "kf",
+            Self::Ekf => "ekf",
+            Self::Pf => "pf",
+            Self::Gf => "gf",
+            Self::GfParams => "gf-params",
+        }
+    }
+}
+
+impl std::str::FromStr for EstimatorKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Self::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| format!("unknown estimator `{s}`: one of none, kf, ekf, pf, gf, gf-params"))
+    }
+}
+
+/// Everything about one step, at t_k before the plant advances.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sample {
+    /// Step index k.
+    pub k: u64,
+    /// t_k, s.
+    pub t: f64,
+    /// r_k.
+    pub setpoint: Setpoint,
+    /// The true state at t_k.
+    pub truth: State,
+    /// y_k.
+    pub measurement: Measurement,
+    /// x̂_k.
+    pub estimate: State,
+    /// The parameters estimated with x̂_k, when the estimator estimates them.
+    pub parameters: Option<ParameterEstimate>,
+    /// What the controller reported of its law, when a controller flies.
+    pub command: Option<CommandRecord>,
+    /// The rotor thrusts commanded (before the plant's own saturation), N.
+    pub thrust: [f64; 4],
+    /// The roll disturbance acting over the previous period, rad/s².
+    pub disturbance: f64,
+}
+
+/// The part of a controller's [`Command`] that is recorded (CSV, metrics, figures) and that travels
+/// in the lockstep protocol: the channel demands, the attitude references and whether the mixer cut.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct CommandRecord {
+    /// Channel demands (u_φ N·m, u_θ N·m, u_ψ N·m, u_T N) before the mixer.
+    pub wrench: [f64; 4],
+    /// The attitude references the channels tracked (after the position loop), rad.
+    pub attitude_ref: [f64; 3],
+    /// True if the mixer cut anything.
+    pub saturated: bool,
+}
+
+impl From<&Command> for CommandRecord {
+    fn from(c: &Command) -> Self {
+        Self {
+            wrench: c.wrench,
+            attitude_ref: c.attitude_ref,
+            saturated: c.mixed.saturated,
+        }
+    }
+}
+
+/// How a run ended, whatever ran it: this loop, the zenoh coordinator, or the command line around
+/// either (the one type for all three).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Outcome {
+    /// Every step ran.
+    Completed,
+    /// The plant (native, or the FMU's fmi2Discard) refused a step, e.g. the Euler singularity of a
+    /// tumbling vehicle; what ran before is kept.
+    Stopped {
+        /// Time of the refused step, s.
+        t: f64,
+        /// The plant's reason (the FMU's log line over zenoh).
+        reason: String,
+    },
+    /// The run could not go on (a peer died or fell silent, Ctrl-C); the record is incomplete.
+    Aborted(String),
+}
+
+impl Outcome {
+    /// One line for a summary or a recording's end: `completed`, `stopped at t = … s: …`,
+    /// `aborted: …`.
+    pub fn status(&self) -> String {
+        match self {
+            Self::Completed => "completed".to_owned(),
+            Self::Stopped { t, reason } => format!("stopped at t = {t} s: {reason}"),
+            Self::Aborted(why) => format!("aborted: {why}"),
+        }
+    }
+}

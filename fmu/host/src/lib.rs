@@ -1,0 +1,17 @@
+//! # fmu-host: the host side of the FMI 2.0 boundary
+//!
+//! Job: load any FMI 2.0 Co-Simulation FMU (an archive or an unpacked folder) and call it
+//! (`Fmu`, `Instance`: the bridge's coordinator and the tests), and package this workspace's own
+//! FMU as `quadcopter.fmu` ([`package`]).
+//!
+//! Why apart from `fmu`: the FMU's shared library is what FMI hosts load; it must not carry a host
+//! (libloading, zip, roxmltree, the C logger shim). The two crates are the two sides of one C
+//! boundary and the only crates of the workspace with `unsafe`; this one depends on `fmu` only for
+//! the FMI C types and, to package, the generated model description.
+//!
+//! May depend on: `fmu`, libloading, zip, roxmltree.
+
+mod host;
+pub mod package;
+
+pub use host::*;
