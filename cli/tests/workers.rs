@@ -79,16 +79,39 @@ fn tuning_over_workers_one_of_them_killed_gives_the_local_result() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    // Kill one worker while the tuning runs (it is evaluating nearly all the time).
-    std::thread::sleep(Duration::from_millis(4000));
+    // Kill one worker while the tuning runs (it is evaluating nearly all the time): a second after
+    // the tuner saw all three (a fixed delay from the spawn killed it before it was seen on a slow
+    // machine, and the tuner then waited for a third worker in vain).
+    let mut tune = tune;
+    let stdout = tune.stdout.take().unwrap();
+    let (seen_tx, seen_rx) = std::sync::mpsc::channel();
+    let reader = std::thread::spawn(move || {
+        use std::io::BufRead;
+        let mut text = String::new();
+        for line in std::io::BufReader::new(stdout).lines().map_while(Result::ok) {
+            if line.starts_with("workers present:") {
+                let _ = seen_tx.send(());
+            }
+            text.push_str(&line);
+            text.push('\n');
+        }
+        text
+    });
+    let seen = seen_rx.recv_timeout(Duration::from_secs(60)).is_ok();
+    std::thread::sleep(Duration::from_millis(1000));
     w2.kill().unwrap();
     let o = tune.wait_with_output().unwrap();
+    let text = reader.join().unwrap();
+    assert!(
+        seen,
+        "the tuner never saw its workers: {text}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let _ = w1.kill();
     let _ = w1.wait();
     let _ = w2.wait();
     let hole = hole.wait_with_output().unwrap();
     let hole = String::from_utf8_lossy(&hole.stdout);
-    let text = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{text}{}", String::from_utf8_lossy(&o.stderr));
     assert!(text.contains("by workers"), "{text}");
     // The black hole really took jobs (its own count, not the tuner's) and answered none.
