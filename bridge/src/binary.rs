@@ -238,6 +238,21 @@ macro_rules! envelope_of {
     };
 }
 
+/// A message of the type at hand from its envelope and its payload fields.
+macro_rules! from_envelope {
+    ($e:expr, $($field:ident),*) => {
+        Self {
+            v: $e.v,
+            run: $e.run.to_owned(),
+            nonce: $e.nonce.to_owned(),
+            kind: $e.kind,
+            k: $e.k,
+            t: $e.t,
+            $($field),*
+        }
+    };
+}
+
 impl Binary for ReferenceMsg {
     const TAG: u8 = b'r';
 
@@ -299,15 +314,7 @@ impl Binary for ReferenceMsg {
             None
         };
         r.end()?;
-        Ok(Self {
-            v: e.v,
-            run: e.run.to_owned(),
-            nonce: e.nonce.to_owned(),
-            kind: e.kind,
-            k: e.k,
-            t: e.t,
-            setpoint,
-        })
+        Ok(from_envelope!(e, setpoint))
     }
 }
 
@@ -371,16 +378,7 @@ impl Binary for MeasurementMsg {
             .then(|| r.f64s::<4>("applied_thrust"))
             .transpose()?;
         r.end()?;
-        Ok(Self {
-            v: e.v,
-            run: e.run.to_owned(),
-            nonce: e.nonce.to_owned(),
-            kind: e.kind,
-            k: e.k,
-            t: e.t,
-            measurement,
-            applied_thrust,
-        })
+        Ok(from_envelope!(e, measurement, applied_thrust))
     }
 }
 
@@ -414,17 +412,7 @@ impl Binary for EstimateMsg {
         let parameters = bit(present, 1).then(|| r.f64s::<2>("parameters")).transpose()?;
         let error = bit(present, 2).then(|| r.text()).transpose()?;
         r.end()?;
-        Ok(Self {
-            v: e.v,
-            run: e.run.to_owned(),
-            nonce: e.nonce.to_owned(),
-            kind: e.kind,
-            k: e.k,
-            t: e.t,
-            estimate,
-            parameters,
-            error,
-        })
+        Ok(from_envelope!(e, estimate, parameters, error))
     }
 }
 
@@ -475,17 +463,7 @@ impl Binary for ControlMsg {
         };
         let error = bit(present, 2).then(|| r.text()).transpose()?;
         r.end()?;
-        Ok(Self {
-            v: e.v,
-            run: e.run.to_owned(),
-            nonce: e.nonce.to_owned(),
-            kind: e.kind,
-            k: e.k,
-            t: e.t,
-            thrust,
-            command,
-            error,
-        })
+        Ok(from_envelope!(e, thrust, command, error))
     }
 }
 
