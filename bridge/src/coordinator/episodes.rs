@@ -26,7 +26,7 @@ pub(super) fn serve_episodes(
         link.check_cancel(0, 0.0)?;
         let q = match pending.pop() {
             Some(q) => q,
-            None => match link.rx.recv_timeout(Duration::from_millis(100)) {
+            None => match link.next_event(Duration::from_millis(100), false) {
                 Ok(Event::Episode(q)) => q,
                 Ok(Event::Alive(role, false)) => {
                     if let Some(r) = link.watched(&role, true) {

@@ -110,6 +110,53 @@ enum Event {
     Episode(zenoh::query::Query),
 }
 
+/// x̂ as it arrives, queued without waking the stepping thread unless that thread waits for x̂ alone
+/// (it has u_k already). Why: across processes x̂ and u arrive on different zenoh threads, and a
+/// wake-up per message was two thread switches per step where one suffices (the stepping thread
+/// needs both before it can go on); on one core that was a measurable part of a step. Read only
+/// through [`Lockstep::next_event`], which returns a queued x̂ before anything from the channel.
+#[derive(Default)]
+struct Estimates {
+    /// The queue, and whether the stepping thread blocks waiting for x̂ (then x̂ goes through the
+    /// channel to wake it). One lock for both, so that no x̂ is queued unseen while it blocks.
+    inner: Mutex<(std::collections::VecDeque<Vec<u8>>, bool)>,
+}
+
+impl Estimates {
+    fn lock(&self) -> std::sync::MutexGuard<'_, (std::collections::VecDeque<Vec<u8>>, bool)> {
+        // Nothing can panic while the lock is held, so a poisoned lock still holds a sound queue.
+        self.inner.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// From the x̂ subscriber's callback.
+    fn arrive(&self, bytes: Vec<u8>, wake: &Sender<Event>) {
+        let mut g = self.lock();
+        if g.1 {
+            let _ = wake.send(Event::Estimate(bytes));
+        } else {
+            g.0.push_back(bytes);
+        }
+    }
+}
+
+impl Lockstep<'_> {
+    /// The next event: a queued x̂ first, else whatever the channel brings within `timeout`; an x̂
+    /// arriving meanwhile ends the wait only if `wake_on_estimate` (else it is queued, and read at
+    /// the next call).
+    fn next_event(&self, timeout: Duration, wake_on_estimate: bool) -> Result<Event, RecvTimeoutError> {
+        {
+            let mut g = self.estimates.lock();
+            if let Some(b) = g.0.pop_front() {
+                return Ok(Event::Estimate(b));
+            }
+            g.1 = wake_on_estimate;
+        }
+        let r = self.rx.recv_timeout(timeout);
+        self.estimates.lock().1 = false;
+        r
+    }
+}
+
 /// The FMU and the value references of the mapped signals.
 struct PlantPort<'a> {
     inst: Instance<'a>,
@@ -191,6 +238,8 @@ struct Lockstep<'s> {
     pub_y: zenoh::pubsub::Publisher<'s>,
     pub_tel: zenoh::pubsub::Publisher<'s>,
     rx: Receiver<Event>,
+    /// x̂ as it arrives, queued beside `rx` (see [`Estimates`]).
+    estimates: Arc<Estimates>,
     /// Someone subscribes to the telemetry.
     observed: Arc<std::sync::atomic::AtomicBool>,
     names: HashMap<Role, String>,
@@ -223,12 +272,11 @@ fn drive(
     let (tx, rx): (Sender<Event>, Receiver<Event>) = channel();
 
     // Subscribers first, so the peers' outputs are matched as soon as they declare them.
-    let t = tx.clone();
+    let (t, estimates) = (tx.clone(), Arc::new(Estimates::default()));
+    let e = estimates.clone();
     let _sub_x = session
         .declare_subscriber(&keys.estimate)
-        .callback(move |s| {
-            let _ = t.send(Event::Estimate(s.payload().to_bytes().into_owned()));
-        })
+        .callback(move |s| e.arrive(s.payload().to_bytes().into_owned(), &t))
         .wait()
         .map_err(zerr("subscribing to x̂"))?;
     let t = tx.clone();
@@ -265,6 +313,7 @@ fn drive(
         pub_y: block(&keys.measurement)?,
         pub_tel: block(&keys.telemetry)?,
         rx,
+        estimates,
         observed: Arc::new(std::sync::atomic::AtomicBool::new(false)),
         names: HashMap::new(),
         rejected: Rejected::default(),
@@ -344,7 +393,7 @@ fn drive(
             break;
         }
         let left = deadline.saturating_duration_since(Instant::now());
-        match link.rx.recv_timeout(left.min(Duration::from_millis(50))) {
+        match link.next_event(left.min(Duration::from_millis(50)), false) {
             Ok(Event::Joined(role, name)) => {
                 link.names.insert(role, name);
             }
@@ -429,7 +478,7 @@ fn drive(
     let until = Instant::now() + opts.timeout.min(Duration::from_secs(2));
     while gone.len() < REQUIRED.len() {
         let left = until.saturating_duration_since(Instant::now());
-        match link.rx.recv_timeout(left) {
+        match link.next_event(left, false) {
             Ok(Event::Alive(role, false)) => {
                 if let Some(r) = REQUIRED.iter().find(|r| r.name() == role) {
                     if !gone.contains(r) {
@@ -455,7 +504,7 @@ fn drive(
         }
     }
     // Late duplicates that arrived after the last step are refusals too.
-    while let Ok(ev) = link.rx.try_recv() {
+    while let Ok(ev) = link.next_event(Duration::ZERO, false) {
         let r = match ev {
             Event::Estimate(b) => accept::<EstimateMsg>(&b, run, nonce, u64::MAX, true).err(),
             Event::Control(b) => accept::<ControlMsg>(&b, run, nonce, u64::MAX, true).err(),

@@ -49,7 +49,7 @@ impl Lockstep<'_> {
             )?;
             let until = Instant::now() + Duration::from_millis(100);
             while let Some(left) = until.checked_duration_since(Instant::now()) {
-                match self.rx.recv_timeout(left) {
+                match self.next_event(left, false) {
                     Ok(Event::Control(b)) => {
                         if let Ok(m) = decode_in::<ControlMsg>(&b, &run, &self.nonce) {
                             if m.kind == Kind::Probe && m.k == n {
@@ -82,7 +82,7 @@ impl Lockstep<'_> {
         loop {
             self.check_cancel(0, 0.0)?;
             let left = deadline.saturating_duration_since(Instant::now());
-            match self.rx.recv_timeout(left.min(POLL)) {
+            match self.next_event(left.min(POLL), false) {
                 Err(RecvTimeoutError::Timeout) if !left.is_zero() => {}
                 Ok(Event::Control(b)) => match decode_in::<ControlMsg>(&b, &run, &self.nonce) {
                     Ok(m) if m.kind == Kind::Reset => return Ok(()),
@@ -166,7 +166,8 @@ impl Lockstep<'_> {
             let deadline = Instant::now() + self.timeout;
             while estimate.is_none() || control.is_none() {
                 let left = deadline.saturating_duration_since(Instant::now());
-                let ev = match self.rx.recv_timeout(left.min(POLL)) {
+                // Woken by u; by x̂ only once u is in (one wake-up per step).
+                let ev = match self.next_event(left.min(POLL), estimate.is_none() && control.is_some()) {
                     Ok(ev) => ev,
                     Err(RecvTimeoutError::Timeout) if !left.is_zero() => {
                         self.check_cancel(k, t)?;
