@@ -27,7 +27,7 @@ pub use coordinator::{CoordinatorOptions, Outcome, Report, coordinate, coordinat
 pub use mapping::{Mapping, RunConfig};
 pub use net::ZenohOptions;
 pub use peer::{
-    ControllerFactory, PeerOptions, PeerReport, join, serve_controller, serve_estimator,
+    BuildError, ControllerFactory, PeerOptions, PeerReport, join, serve_controller, serve_estimator,
     serve_tunable_controller,
 };
 pub use protocol::{Rejected, Role, Setup, VERSION};
@@ -50,6 +50,16 @@ pub enum BridgeError {
         /// The host's error.
         #[source]
         source: fmu_host::HostError,
+    },
+    /// A peer could not build its component for the run's setup (the factory's error kept as the
+    /// source).
+    #[error("building the {role} for the run's setup")]
+    Build {
+        /// The role being built.
+        role: Role,
+        /// The factory's error.
+        #[source]
+        source: peer::BuildError,
     },
     /// The run could not start: a peer is missing or never reachable.
     #[error("start-up: {0}")]

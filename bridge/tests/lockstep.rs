@@ -64,11 +64,11 @@ fn peers_opts(run: &str) -> PeerOptions {
     o
 }
 
-fn make_est(s: &Setup) -> Result<EstimatorSlot, String> {
+fn make_est(s: &Setup) -> Result<EstimatorSlot, bridge::BuildError> {
     Ok(EstimatorSlot::new(&s.scenario, s.seed, s.estimator.parse()?))
 }
 
-fn make_ctl(s: &Setup) -> Result<ControllerSlot, String> {
+fn make_ctl(s: &Setup) -> Result<ControllerSlot, bridge::BuildError> {
     Ok(ControllerSlot::new(&s.scenario, &s.gains, s.estimator.parse()?))
 }
 
@@ -508,7 +508,7 @@ struct RollKp {
 
 impl ControllerFactory for RollKp {
     type Component = ControllerSlot;
-    fn build(&mut self, setup: &Setup) -> Result<ControllerSlot, String> {
+    fn build(&mut self, setup: &Setup) -> Result<ControllerSlot, bridge::BuildError> {
         let Some(mut g) = setup.gains.pida().cloned() else {
             return Err("this test's controller tunes PIDA gains".into());
         };

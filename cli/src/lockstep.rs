@@ -187,13 +187,13 @@ pub fn setup(scenario: &Scenario, gains: &ControllerGains, seed: u64, estimator:
 }
 
 /// Our estimator for a run's setup.
-pub fn make_estimator(s: &Setup) -> Result<EstimatorSlot, String> {
+pub fn make_estimator(s: &Setup) -> Result<EstimatorSlot, bridge::BuildError> {
     let kind: EstimatorKind = s.estimator.parse()?;
     Ok(EstimatorSlot::new(&s.scenario, s.seed, kind))
 }
 
 /// Our controller for a run's setup.
-pub fn make_controller(s: &Setup) -> Result<ControllerSlot, String> {
+pub fn make_controller(s: &Setup) -> Result<ControllerSlot, bridge::BuildError> {
     Ok(ControllerSlot::new(&s.scenario, &s.gains, s.estimator.parse()?))
 }
 
@@ -218,7 +218,7 @@ impl LineupFactory {
 impl bridge::ControllerFactory for LineupFactory {
     type Component = ControllerSlot;
 
-    fn build(&mut self, setup: &Setup) -> Result<ControllerSlot, String> {
+    fn build(&mut self, setup: &Setup) -> Result<ControllerSlot, bridge::BuildError> {
         let g = self.gains.get_or_insert_with(|| setup.gains.clone());
         Ok(ControllerSlot::new(&setup.scenario, g, setup.estimator.parse()?))
     }

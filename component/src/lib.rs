@@ -70,13 +70,18 @@ impl EstimatorKind {
     }
 }
 
+/// A name that is none of [`EstimatorKind::ALL`] (a run's setup, a command line, a scenario).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown estimator `{0}`: one of none, kf, ekf, pf, gf, gf-params")]
+pub struct UnknownEstimator(pub String);
+
 impl std::str::FromStr for EstimatorKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = UnknownEstimator;
+    fn from_str(s: &str) -> Result<Self, UnknownEstimator> {
         Self::ALL
             .into_iter()
             .find(|k| k.name() == s)
-            .ok_or_else(|| format!("unknown estimator `{s}`: one of none, kf, ekf, pf, gf, gf-params"))
+            .ok_or_else(|| UnknownEstimator(s.to_owned()))
     }
 }
 

@@ -23,7 +23,7 @@ pub mod tuning;
 // bridge can use them without this one; re-exported so every `sim::X` keeps working.
 pub use component::{
     CommandRecord, ControllerComponent, ControllerSlot, Decision, EstimatorComponent, EstimatorKind,
-    EstimatorSlot, LOOP_PARTICLES, Outcome, ParameterEstimate, Sample,
+    EstimatorSlot, LOOP_PARTICLES, Outcome, ParameterEstimate, Sample, UnknownEstimator,
 };
 use controller::{ControllerGains, Gains};
 use plant::{Plant, PlantError};

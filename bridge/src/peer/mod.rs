@@ -235,7 +235,11 @@ impl PeerState {
     }
 }
 
-type Make<E> = Box<dyn FnMut(&Setup) -> Result<E, String> + Send>;
+/// Why a factory could not build a component for a run's setup: any error, its source chain kept
+/// (a `String` converts with `.into()` or `?`).
+pub type BuildError = Box<dyn std::error::Error + Send + Sync + 'static>;
+
+type Make<E> = Box<dyn FnMut(&Setup) -> Result<E, BuildError> + Send>;
 
 struct EstimatorCore<E> {
     component: E,
@@ -249,7 +253,7 @@ pub trait ControllerFactory: Send + 'static {
     /// The controller built.
     type Component: ControllerComponent + 'static;
     /// A controller for the run, with the parameters in force.
-    fn build(&mut self, setup: &Setup) -> Result<Self::Component, String>;
+    fn build(&mut self, setup: &Setup) -> Result<Self::Component, BuildError>;
     /// The tunable parameters with their values and bounds; empty when there are none.
     fn parameters(&self) -> Vec<ParamSpec> {
         Vec::new()
@@ -267,10 +271,10 @@ struct FixedController<F>(F);
 impl<C, F> ControllerFactory for FixedController<F>
 where
     C: ControllerComponent + 'static,
-    F: FnMut(&Setup) -> Result<C, String> + Send + 'static,
+    F: FnMut(&Setup) -> Result<C, BuildError> + Send + 'static,
 {
     type Component = C;
-    fn build(&mut self, setup: &Setup) -> Result<C, String> {
+    fn build(&mut self, setup: &Setup) -> Result<C, BuildError> {
         (self.0)(setup)
     }
 }
@@ -291,7 +295,7 @@ struct ControllerCore<F: ControllerFactory> {
 pub fn serve_estimator<E: EstimatorComponent + 'static>(
     session: &Session,
     opts: &PeerOptions,
-    make: impl FnMut(&Setup) -> Result<E, String> + Send + 'static,
+    make: impl FnMut(&Setup) -> Result<E, BuildError> + Send + 'static,
 ) -> Result<PeerReport, BridgeError> {
     let keys = Keys::new(&opts.run);
     let mut make: Make<E> = Box::new(make);
@@ -302,7 +306,10 @@ pub fn serve_estimator<E: EstimatorComponent + 'static>(
         &keys.estimate,
         |base| {
             Ok(EstimatorCore {
-                component: make(&base.setup)?,
+                component: make(&base.setup).map_err(|source| BridgeError::Build {
+                    role: Role::Estimator,
+                    source,
+                })?,
                 make,
                 base,
             })
@@ -317,7 +324,7 @@ pub fn serve_estimator<E: EstimatorComponent + 'static>(
 pub fn serve_controller<C: ControllerComponent + 'static>(
     session: &Session,
     opts: &PeerOptions,
-    make: impl FnMut(&Setup) -> Result<C, String> + Send + 'static,
+    make: impl FnMut(&Setup) -> Result<C, BuildError> + Send + 'static,
 ) -> Result<PeerReport, BridgeError> {
     serve_tunable_controller(session, opts, FixedController(make))
 }
@@ -337,7 +344,10 @@ pub fn serve_tunable_controller<F: ControllerFactory>(
         &keys.control,
         |base| {
             Ok(ControllerCore {
-                component: factory.build(&base.setup)?,
+                component: factory.build(&base.setup).map_err(|source| BridgeError::Build {
+                    role: Role::Controller,
+                    source,
+                })?,
                 factory,
                 base,
                 reference: None,
@@ -365,7 +375,7 @@ fn serve<T: Send + 'static>(
     opts: &PeerOptions,
     role: Role,
     out_key: &str,
-    make: impl FnOnce(PeerState) -> Result<T, String>,
+    make: impl FnOnce(PeerState) -> Result<T, BridgeError>,
     inputs: &[(&String, Handler<T>)],
     query: Option<(&String, Answer<T>)>,
     base_of: fn(&T) -> &PeerState,
@@ -394,7 +404,7 @@ fn serve<T: Send + 'static>(
         progress: progress.clone(),
         setup,
     };
-    let core = Arc::new(Mutex::new(make(base).map_err(BridgeError::Config)?));
+    let core = Arc::new(Mutex::new(make(base)?));
     let _queryable = match query {
         Some((key, answer)) => {
             let c = core.clone();
