@@ -18,7 +18,7 @@ use controller::{Command, Setpoint};
 use plant::{Measurement, State};
 pub use slots::{
     ControllerComponent, ControllerSlot, Decision, EstimatorComponent, EstimatorSlot, LOOP_PARTICLES,
-    ParameterEstimate,
+    ParameterEstimate, RestoreError,
 };
 
 /// Which estimator fills the slot between the sensors and the controller.

@@ -14,6 +14,11 @@ use plant::{Measurement, Params, State, hover_trim};
 use scenario::{Control, Scenario};
 
 use crate::{CommandRecord, EstimatorKind};
+use estimator::snapshot::{Reader, Writer};
+
+/// The longest part of a snapshot accepted (a GF's is about 9 KB): a declared length is checked
+/// before it is read, and parts are borrowed from the input, never copied.
+const MAX_PART: usize = 16 << 20;
 
 /// The estimator's side of step k: y_k and the thrust the plant applied over the previous period
 /// (what the plant reports, after its own saturation) in, x̂_k out.
@@ -25,6 +30,15 @@ pub trait EstimatorComponent: Send {
     fn parameters(&self) -> Option<ParameterEstimate> {
         None
     }
+    /// The whole memory as bytes (a checkpoint a replacement restores to continue bit for bit), or
+    /// `None` when this component cannot snapshot itself (the default).
+    fn snapshot(&self) -> Option<Vec<u8>> {
+        None
+    }
+    /// Restores [`Self::snapshot`] of a component built from the same setup.
+    fn restore(&mut self, _bytes: &[u8]) -> Result<(), RestoreError> {
+        Err(RestoreError::Unsupported)
+    }
 }
 
 /// The controller's side of step k: r_k and x̂_k in, the rotor thrust commands out.
@@ -34,6 +48,37 @@ pub trait ControllerComponent: Send {
     /// Takes the parameters the estimator estimated with x̂_k, before [`Self::control`] of the same
     /// step; a controller that has no use for them ignores them.
     fn adapt(&mut self, _parameters: &ParameterEstimate) {}
+    /// As [`EstimatorComponent::snapshot`].
+    fn snapshot(&self) -> Option<Vec<u8>> {
+        None
+    }
+    /// As [`EstimatorComponent::restore`].
+    fn restore(&mut self, _bytes: &[u8]) -> Result<(), RestoreError> {
+        Err(RestoreError::Unsupported)
+    }
+}
+
+/// Why a component's snapshot could not be restored.
+#[derive(Debug, thiserror::Error)]
+pub enum RestoreError {
+    /// This component takes no snapshots.
+    #[error("this component does not restore snapshots")]
+    Unsupported,
+    /// Not a snapshot of this component, or of this component built differently.
+    #[error("not a snapshot of this component: {0}")]
+    Mismatch(String),
+    /// The estimator refused it.
+    #[error("the estimator refused the snapshot")]
+    Estimator(#[source] estimator::SnapshotError),
+    /// The controller refused it.
+    #[error("the controller refused the snapshot")]
+    Controller(#[source] controller::RestoreError),
+}
+
+impl From<estimator::SnapshotError> for RestoreError {
+    fn from(e: estimator::SnapshotError) -> Self {
+        Self::Estimator(e)
+    }
 }
 
 /// Plant parameters an estimator estimates with the states.
@@ -158,6 +203,17 @@ impl EstimatorSlot {
         }
     }
 
+    /// What a snapshot is tagged with: the slot's estimator.
+    fn tag(&self) -> String {
+        let name = match &self.slot {
+            Slot::None(_) => "none",
+            Slot::Altitude { .. } => "kf",
+            Slot::Full(f) => f.name(),
+            Slot::GfParams { .. } => "gf-params",
+        };
+        format!("estimator slot {name}")
+    }
+
     /// Mean wall time per update, s (0 before the first), from every [`TIMED_EVERY`]-th update.
     /// Wall time is only reported, never used.
     pub fn seconds_per_update(&self) -> f64 {
@@ -218,6 +274,45 @@ impl EstimatorComponent for EstimatorSlot {
         x
     }
 
+    // The slot's kind as the tag, then each filter's own snapshot, then the measurement buffer.
+    fn snapshot(&self) -> Option<Vec<u8>> {
+        let mut w = Writer::new(&self.tag());
+        match &self.slot {
+            Slot::None(p) => w.bytes(&p.snapshot()),
+            Slot::Altitude { kf, raw } => {
+                w.bytes(&kf.snapshot());
+                w.bytes(&raw.snapshot());
+            }
+            Slot::Full(f) => w.bytes(&f.snapshot()),
+            Slot::GfParams { gf, parameters } => {
+                w.bytes(&gf.snapshot());
+                w.bytes(&parameters.snapshot());
+            }
+        }
+        w.f64s(&self.z);
+        w.bools(&self.present);
+        Some(w.finish())
+    }
+
+    fn restore(&mut self, bytes: &[u8]) -> Result<(), RestoreError> {
+        let mut r = Reader::new(bytes, &self.tag())?;
+        match &mut self.slot {
+            Slot::None(p) => p.restore(r.bytes(MAX_PART)?)?,
+            Slot::Altitude { kf, raw } => {
+                kf.restore(r.bytes(MAX_PART)?)?;
+                raw.restore(r.bytes(MAX_PART)?)?;
+            }
+            Slot::Full(f) => f.restore(r.bytes(MAX_PART)?)?,
+            Slot::GfParams { gf, parameters } => {
+                gf.restore(r.bytes(MAX_PART)?)?;
+                parameters.restore(r.bytes(MAX_PART)?)?;
+            }
+        }
+        r.f64s("measurement buffer", &mut self.z)?;
+        r.bools("measurement flags", &mut self.present)?;
+        Ok(r.finish()?)
+    }
+
     fn parameters(&self) -> Option<ParameterEstimate> {
         match &self.slot {
             Slot::GfParams { parameters, .. } => {
@@ -255,6 +350,9 @@ pub struct ControllerSlot {
     law: Option<FlightController>,
     trim: [f64; 4],
     period: f64,
+    /// The parameters last taken ([`ControllerComponent::adapt`]): part of a snapshot, since the
+    /// law keeps them (the hover feed-forward's mass, the roll bias).
+    adapted: Option<ParameterEstimate>,
 }
 
 impl ControllerSlot {
@@ -274,6 +372,7 @@ impl ControllerSlot {
             },
             trim: hover_trim(&params),
             period: scenario.period,
+            adapted: None,
         }
     }
 
@@ -288,6 +387,54 @@ impl ControllerComponent for ControllerSlot {
         if let Some(law) = self.law.as_mut() {
             law.adapt(p.mass, p.roll_bias);
         }
+        self.adapted = Some(*p);
+    }
+
+    // The law's memory (its own JSON snapshot, every f64 exact) and the parameters last taken.
+    fn snapshot(&self) -> Option<Vec<u8>> {
+        let mut w = Writer::new("controller slot");
+        w.bytes(
+            &self
+                .law
+                .as_ref()
+                .map(FlightController::snapshot_bytes)
+                .unwrap_or_default(),
+        );
+        w.u64(u64::from(self.adapted.is_some()));
+        let a = self.adapted.map_or([0.0; 2], |p| [p.mass, p.roll_bias]);
+        w.f64s(&a);
+        Some(w.finish())
+    }
+
+    fn restore(&mut self, bytes: &[u8]) -> Result<(), RestoreError> {
+        let mut r = Reader::new(bytes, "controller slot")?;
+        let law = r.bytes(MAX_PART)?;
+        match (&mut self.law, law.is_empty()) {
+            (Some(c), false) => c.restore_bytes(law).map_err(RestoreError::Controller)?,
+            (None, true) => {}
+            (Some(_), true) => {
+                return Err(RestoreError::Mismatch(
+                    "a snapshot of the open-loop trim, restored into a control law".into(),
+                ));
+            }
+            (None, false) => {
+                return Err(RestoreError::Mismatch(
+                    "a snapshot of a control law, restored into the open-loop trim".into(),
+                ));
+            }
+        }
+        let has = r.u64()? == 1;
+        let mut a = [0.0; 2];
+        r.f64s("adapted parameters", &mut a)?;
+        r.finish()?;
+        self.adapted = None;
+        if has {
+            self.adapt(&ParameterEstimate {
+                mass: a[0],
+                roll_bias: a[1],
+            });
+        }
+        Ok(())
     }
 
     fn control(&mut self, _k: u64, _t: f64, setpoint: &Setpoint, estimate: &State) -> Decision {

@@ -6,6 +6,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
 use crate::model::{Meas, Model};
+use crate::snapshot::{Reader, SnapshotError, Writer};
 
 /// What every filter offers the closed loop and the benchmarks.
 pub trait Estimator: Send {
@@ -21,6 +22,12 @@ pub trait Estimator: Send {
     fn spread(&self) -> Vec<f64>;
     /// Restarts at x0 with standard deviation std0 per state.
     fn reset(&mut self, x0: &[f64], std0: &[f64]);
+    /// The whole memory as bytes (states, covariance or population, RNG stream, step counter,
+    /// the model's estimated parameters): an estimator built the same way and restored from it
+    /// continues bit for bit.
+    fn snapshot(&self) -> Vec<u8>;
+    /// Restores a [`Estimator::snapshot`]; refuses one of another estimator or size.
+    fn restore(&mut self, bytes: &[u8]) -> Result<(), SnapshotError>;
 }
 
 fn normal(rng: &mut ChaCha8Rng) -> f64 {
@@ -116,6 +123,22 @@ impl<M: Model + Send> Kalman<M> {
 impl<M: Model + Send> Estimator for Kalman<M> {
     fn name(&self) -> &'static str {
         self.name
+    }
+    fn snapshot(&self) -> Vec<u8> {
+        let mut w = Writer::new(self.name);
+        w.u64(self.k);
+        w.f64s(self.x.as_slice());
+        w.f64s(self.p.as_slice());
+        self.model.save(&mut w);
+        w.finish()
+    }
+    fn restore(&mut self, bytes: &[u8]) -> Result<(), SnapshotError> {
+        let mut r = Reader::new(bytes, self.name)?;
+        self.k = r.u64()?;
+        r.f64s("x", self.x.as_mut_slice())?;
+        r.f64s("P", self.p.as_mut_slice())?;
+        self.model.load(&mut r)?;
+        r.finish()
     }
     fn predict(&mut self, u: &[f64]) {
         self.k += 1;
@@ -264,6 +287,26 @@ impl<M: Model + Send> Particle<M> {
 impl<M: Model + Send> Estimator for Particle<M> {
     fn name(&self) -> &'static str {
         "pf"
+    }
+    fn snapshot(&self) -> Vec<u8> {
+        let mut w = Writer::new("pf");
+        w.u64(self.k);
+        w.f64s(&self.particles);
+        w.f64s(&self.weights);
+        w.f64s(&self.mean);
+        w.rng(&self.rng);
+        self.model.save(&mut w);
+        w.finish()
+    }
+    fn restore(&mut self, bytes: &[u8]) -> Result<(), SnapshotError> {
+        let mut r = Reader::new(bytes, "pf")?;
+        self.k = r.u64()?;
+        r.f64s("particles", &mut self.particles)?;
+        r.f64s("weights", &mut self.weights)?;
+        r.f64s("mean", &mut self.mean)?;
+        self.rng = r.rng()?;
+        self.model.load(&mut r)?;
+        r.finish()
     }
     fn predict(&mut self, u: &[f64]) {
         self.k += 1;
@@ -497,6 +540,37 @@ impl<M: Model + Send> Genetic<M> {
 impl<M: Model + Send> Estimator for Genetic<M> {
     fn name(&self) -> &'static str {
         "gf"
+    }
+    // Everything an update reads before writing it, and what the accessors report: the
+    // population, the ranking (sorted stably from the last one), the costs, the mean, the prior
+    // (`prior_mean`, `prior_std`), the RNG. `origin`, `next`, `next_origin`, `child` and `zbuf` are
+    // written before they are read in every update.
+    fn snapshot(&self) -> Vec<u8> {
+        let mut w = Writer::new("gf");
+        w.u64(self.k);
+        w.f64s(&self.pop);
+        w.f64s(&self.cost);
+        w.usizes(&self.order);
+        w.f64s(&self.mean);
+        w.f64s(&self.prior_mean);
+        w.f64s(&self.prior_std);
+        w.rng(&self.rng);
+        self.model.save(&mut w);
+        w.finish()
+    }
+    fn restore(&mut self, bytes: &[u8]) -> Result<(), SnapshotError> {
+        let mut r = Reader::new(bytes, "gf")?;
+        self.k = r.u64()?;
+        r.f64s("population", &mut self.pop)?;
+        r.f64s("cost", &mut self.cost)?;
+        let n = self.order.len();
+        r.usizes("order", &mut self.order, n)?;
+        r.f64s("mean", &mut self.mean)?;
+        r.f64s("prior_mean", &mut self.prior_mean)?;
+        r.f64s("prior_std", &mut self.prior_std)?;
+        self.rng = r.rng()?;
+        self.model.load(&mut r)?;
+        r.finish()
     }
     fn predict(&mut self, u: &[f64]) {
         self.k += 1;

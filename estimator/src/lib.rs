@@ -16,9 +16,11 @@ mod filters;
 pub mod model;
 pub mod parameters;
 pub mod quad;
+pub mod snapshot;
 
 pub use filters::{Estimator, Genetic, GfConfig, Kalman, Particle};
 pub use model::{Meas, Model};
+pub use snapshot::SnapshotError;
 
 use plant::state::{P, PHI, X, Z};
 use plant::{Measurement, State};
@@ -38,6 +40,20 @@ impl PassThrough {
             last.x[plant::state::U + k] = 0.0;
         }
         Self { last }
+    }
+
+    /// The held values as bytes (see [`snapshot`]).
+    pub fn snapshot(&self) -> Vec<u8> {
+        let mut w = snapshot::Writer::new("none");
+        w.f64s(self.last.x.as_slice());
+        w.finish()
+    }
+
+    /// Restores [`PassThrough::snapshot`].
+    pub fn restore(&mut self, bytes: &[u8]) -> Result<(), SnapshotError> {
+        let mut r = snapshot::Reader::new(bytes, "none")?;
+        r.f64s("held", self.last.x.as_mut_slice())?;
+        r.finish()
     }
 
     /// The "estimate" for one measurement.

@@ -14,6 +14,12 @@ pub trait Model {
     fn q_std(&self) -> &[f64];
     /// Standard deviation of each measurement component.
     fn r_std(&self) -> &[f64];
+    /// Writes what the model learns while it runs (none for a fixed model) into a filter's snapshot.
+    fn save(&self, _w: &mut crate::snapshot::Writer) {}
+    /// Reads what [`Model::save`] wrote.
+    fn load(&mut self, _r: &mut crate::snapshot::Reader<'_>) -> Result<(), crate::snapshot::SnapshotError> {
+        Ok(())
+    }
 }
 
 /// One measurement: values and which components are present (a dropped sensor is `false`).

@@ -122,6 +122,64 @@ impl ParameterIndividuals {
         s
     }
 
+    /// The population, its costs, its window of samples and its RNG as bytes (see
+    /// [`crate::snapshot`]).
+    pub fn snapshot(&self) -> Vec<u8> {
+        let mut w = crate::snapshot::Writer::new("gf-params individuals");
+        w.f64s(self.pop.as_flattened());
+        w.f64s(&self.cost);
+        w.f64s(&self.mean);
+        w.u64(self.since as u64);
+        w.u64(self.window.len() as u64);
+        for e in &self.window {
+            w.f64s(&e.x);
+            w.f64s(&e.z);
+            w.bools(&e.present);
+            w.u64(u64::from(e.u_after.is_some()));
+            w.f64s(&e.u_after.unwrap_or_default());
+        }
+        w.rng(&self.rng);
+        w.finish()
+    }
+
+    /// Restores [`ParameterIndividuals::snapshot`] of individuals built the same way.
+    pub fn restore(&mut self, bytes: &[u8]) -> Result<(), crate::snapshot::SnapshotError> {
+        use crate::snapshot::SnapshotError;
+        let mut r = crate::snapshot::Reader::new(bytes, "gf-params individuals")?;
+        r.f64s("population", self.pop.as_flattened_mut())?;
+        r.f64s("cost", &mut self.cost)?;
+        r.f64s("mean", &mut self.mean)?;
+        self.since =
+            usize::try_from(r.u64()?).map_err(|_| SnapshotError::Malformed("`since` too large".into()))?;
+        let n = r.u64()?;
+        if n > self.cfg.window as u64 {
+            return Err(SnapshotError::Size {
+                field: "window",
+                expected: self.cfg.window,
+                found: usize::try_from(n).unwrap_or(usize::MAX),
+            });
+        }
+        self.window.clear();
+        for _ in 0..n {
+            let mut e = Entry {
+                x: [0.0; 12],
+                z: [0.0; MEAS_DIM],
+                present: [false; MEAS_DIM],
+                u_after: None,
+            };
+            r.f64s("window x", &mut e.x)?;
+            r.f64s("window z", &mut e.z)?;
+            r.bools("window present", &mut e.present)?;
+            let has_u = r.u64()? == 1;
+            let mut u = [0.0; 4];
+            r.f64s("window u", &mut u)?;
+            e.u_after = has_u.then_some(u);
+            self.window.push_back(e);
+        }
+        self.rng = r.rng()?;
+        r.finish()
+    }
+
     /// The current estimate (mass kg, roll bias rad/s²): the population's mean.
     pub fn estimate(&self) -> [f64; 2] {
         self.mean

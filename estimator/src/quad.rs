@@ -119,6 +119,17 @@ impl Model for QuadModel {
     fn r_std(&self) -> &[f64] {
         &self.r
     }
+    // The mass and roll bias a parameter estimator sets (`set_parameters`).
+    fn save(&self, w: &mut crate::snapshot::Writer) {
+        w.f64s(&[self.params.mass, self.roll_bias]);
+    }
+    fn load(&mut self, r: &mut crate::snapshot::Reader<'_>) -> Result<(), crate::snapshot::SnapshotError> {
+        let mut v = [0.0; 2];
+        r.f64s("model parameters", &mut v)?;
+        self.params.mass = v[0];
+        self.roll_bias = v[1];
+        Ok(())
+    }
 }
 
 /// Writes a measurement into the filters' vector and presence mask.
