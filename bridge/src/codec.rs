@@ -208,7 +208,8 @@ nonce!(
     EstimateMsg,
     ControlMsg,
     ParamsRequest,
-    EpisodeRequest
+    EpisodeRequest,
+    crate::handover::CheckpointMsg
 );
 
 /// Messages that carry the protocol version and the run id.
@@ -241,7 +242,8 @@ envelope!(
     ParamsRequest,
     ParamsReply,
     EpisodeRequest,
-    EpisodeReply
+    EpisodeReply,
+    crate::handover::CheckpointMsg
 );
 
 macro_rules! step_envelope {

@@ -14,6 +14,7 @@
 pub mod binary;
 mod codec;
 pub mod coordinator;
+pub mod handover;
 pub mod mapping;
 pub mod net;
 pub mod peer;

@@ -69,6 +69,9 @@ pub struct Keys {
     pub params: String,
     /// `pida/<run>/episode`: the coordinator's queryable for episodes (episode mode only).
     pub episode: String,
+    /// `pida/<run>/checkpoint`: a peer's component memory every K steps, peer → coordinator
+    /// ([`crate::handover`]).
+    pub checkpoint: String,
 }
 
 impl Keys {
@@ -85,6 +88,7 @@ impl Keys {
             alive_all: format!("{p}/alive/*"),
             params: format!("{p}/params"),
             episode: format!("{p}/episode"),
+            checkpoint: format!("{p}/checkpoint"),
         }
     }
 
@@ -214,6 +218,10 @@ pub struct Join {
     /// Encodings of the step messages the peer speaks besides JSON (absent: JSON only).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub encodings: Vec<Encoding>,
+    /// The peer sends checkpoints and restores a handover's (absent: it does neither, and a
+    /// replacement of it starts without state).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub snapshots: bool,
 }
 
 /// The reply to an accepted [`Join`].
@@ -233,6 +241,9 @@ pub struct Welcome {
     pub encoding: Encoding,
     /// What the run is.
     pub setup: Setup,
+    /// For a replacement of a peer that died mid-run: where to start and how to get there.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub handover: Option<crate::handover::Handover>,
 }
 
 /// Everything a component needs to configure itself, sent by the coordinator at the handshake (so a

@@ -117,6 +117,7 @@ fn samples() -> Vec<(&'static str, Vec<u8>)> {
         nonce: "n0nce".into(),
         encoding: bridge::protocol::Encoding::Binary,
         setup: st,
+        handover: None,
     };
     let e = |b: Result<Vec<u8>, serde_json::Error>| b.unwrap();
     let bin = bridge::protocol::Encoding::Binary;

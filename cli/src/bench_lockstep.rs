@@ -54,6 +54,10 @@ pub struct LockstepSummary {
     pub peers: Vec<(String, String)>,
     /// The FMU's GUID.
     pub fmu_guid: String,
+    /// Peers replaced mid-run (step, time, old and new peer, with or without state, inputs
+    /// replayed, pause).
+    #[serde(default)]
+    pub handovers: Vec<bridge::handover::HandoverRecord>,
 }
 
 impl From<&bridge::Report> for LockstepSummary {
@@ -65,6 +69,7 @@ impl From<&bridge::Report> for LockstepSummary {
             rejected: r.rejected,
             peers: r.peers.iter().map(|(a, b)| (a.to_string(), b.clone())).collect(),
             fmu_guid: r.guid.clone(),
+            handovers: r.handovers.clone(),
         }
     }
 }

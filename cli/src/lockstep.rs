@@ -79,6 +79,10 @@ pub struct LockstepArgs {
     /// docs/protocol.md; every peer must offer it at its join, as ours do).
     #[arg(long, default_value = "json", value_name = "json|binary")]
     pub encoding: bridge::protocol::Encoding,
+    /// When a peer's liveliness token goes mid-run, hold the plant at the awaited step this long
+    /// for a replacement of the same role (`pida peer …` again), s; 0: abort at once.
+    #[arg(long, default_value_t = 10.0)]
+    pub grace: f64,
     /// The peers run elsewhere (`pida bridge`): host the FMU and coordinate only.
     #[arg(skip)]
     pub external_peers: bool,
@@ -96,6 +100,7 @@ impl Default for LockstepArgs {
             zenoh: ZenohArgs::default(),
             record: None,
             encoding: bridge::protocol::Encoding::Json,
+            grace: 10.0,
             external_peers: false,
         }
     }
@@ -128,6 +133,7 @@ impl LockstepArgs {
             // Ctrl-C stops the run at its next step (the FMU terminated, the record kept).
             cancel: crate::interrupt::flag(),
             encoding: self.encoding,
+            grace: secs("--grace", self.grace)?,
         })
     }
 
@@ -411,6 +417,10 @@ pub struct PeerArgs {
     /// Fly these gains (any controller's file) instead of the run's.
     #[arg(long, value_name = "FILE")]
     pub gains: Option<PathBuf>,
+    /// Send the component's snapshot to the coordinator every N steps, so that a replacement of
+    /// this peer continues it bit for bit; 0: never (a replacement then starts without state).
+    #[arg(long, value_name = "N", default_value_t = bridge::peer::DEFAULT_CHECKPOINT_EVERY)]
+    pub checkpoint_every: u64,
     /// zenoh configuration.
     #[command(flatten)]
     pub zenoh: ZenohArgs,
@@ -443,6 +453,7 @@ pub fn peer(a: &PeerArgs) -> Result<()> {
     opts.cancel = crate::interrupt::flag();
     opts.timeout = secs("--timeout", a.timeout)?;
     opts.startup_timeout = secs("--startup-timeout", a.startup_timeout)?;
+    opts.checkpoint_every = a.checkpoint_every;
     let session = a.zenoh.options().open()?;
     eprintln!(
         "peer: {role} `{name}` joining run `{}` (zenoh id {})",

@@ -459,6 +459,9 @@ fn fly_many(
         let json = out.join(format!("{stem}_metrics.json"));
         write_atomic(&json, serde_json::to_string_pretty(&flight.metrics)?)?;
         if let Some(r) = &flight.lockstep {
+            for h in &r.handovers {
+                eprintln!("bridge: {}", h.line());
+            }
             let summary = bench_lockstep::LockstepSummary::from(r);
             write_atomic(
                 &out.join(format!("{stem}_lockstep.json")),

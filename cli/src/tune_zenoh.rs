@@ -144,6 +144,8 @@ pub fn run(
         episodes: true,
         cancel: std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false)),
         encoding: bridge::protocol::Encoding::Json,
+        // Episodes are not continued across a peer's death.
+        grace: Duration::ZERO,
     };
     let episode_timeout = secs("--episode-timeout", a.episode_timeout)?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;

@@ -42,10 +42,12 @@ pub(super) fn serve_episodes(
                     }
                     continue;
                 }
-                Ok(Event::Joined(role, name)) => {
-                    link.names.insert(role, name);
+                Ok(Event::Joined(role, name, snapshots)) => {
+                    link.joined(role, name, snapshots);
                     continue;
                 }
+                // Episodes are not continued across a peer's death: checkpoints are not kept.
+                Ok(Event::Checkpoint(_)) => continue,
                 Ok(Event::Estimate(b)) => {
                     if let Some(r) = between_episodes::<EstimateMsg>(&b, &run, &nonce) {
                         link.rejected.count(&r);

@@ -10,6 +10,9 @@ use crate::protocol::decode_versioned;
 pub(crate) struct Joins {
     pub(crate) by_role: HashMap<Role, String>,
     pub(crate) refused: Vec<String>,
+    /// Roles whose peer died mid-run, with what their replacement is handed; the first join for
+    /// the role takes it (a second is refused as for a taken role).
+    pub(crate) vacant: HashMap<Role, crate::handover::Handover>,
 }
 
 /// What the join queryable's callback owns: the run it answers for, the roles it grants and where
@@ -25,12 +28,13 @@ pub(crate) struct JoinDesk {
     /// The encoding of the run's step messages; with binary, a peer must offer it. (The tuner sends
     /// no step messages: any tuner is welcome.)
     pub(crate) encoding: Encoding,
-    /// Called with each accepted join (role, peer name), after the welcome went out.
-    pub(crate) on_join: Box<dyn Fn(Role, String) + Send + Sync>,
+    /// Called with each accepted join (role, peer name, whether it offered snapshots), after the
+    /// welcome went out.
+    pub(crate) on_join: Box<dyn Fn(Role, String, bool) + Send + Sync>,
 }
 
 impl JoinDesk {
-    fn check(&self, bytes: &[u8]) -> Result<(Welcome, Role, String), String> {
+    fn check(&self, bytes: &[u8]) -> Result<(Welcome, Role, String, bool), String> {
         let run = self.run.as_str();
         let j: Join = decode_versioned(bytes, "peer")?;
         if j.run != run {
@@ -68,6 +72,7 @@ impl JoinDesk {
             ));
         }
         g.by_role.insert(j.role, j.name.clone());
+        let handover = g.vacant.remove(&j.role);
         Ok((
             Welcome {
                 v: VERSION,
@@ -80,9 +85,11 @@ impl JoinDesk {
                     self.encoding
                 },
                 setup: self.setup.clone(),
+                handover,
             },
             j.role,
             j.name,
+            j.snapshots,
         ))
     }
 
@@ -90,10 +97,10 @@ impl JoinDesk {
     pub(crate) fn answer(&self, q: &zenoh::query::Query) {
         let bytes = q.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
         match self.check(&bytes) {
-            Ok((w, role, name)) => {
+            Ok((w, role, name, snapshots)) => {
                 let body = encode(&w).unwrap_or_default();
                 let _ = q.reply(q.key_expr().clone(), body).wait();
-                (self.on_join)(role, name);
+                (self.on_join)(role, name, snapshots);
             }
             Err(why) => {
                 if let Ok(mut g) = self.joins.lock() {

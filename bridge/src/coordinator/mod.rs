@@ -31,6 +31,7 @@ use crate::replies::{Accepted, accept};
 use crate::{BridgeError, zerr};
 
 mod episodes;
+mod handover;
 pub(crate) mod joins;
 mod plant_port;
 mod stepping;
@@ -57,6 +58,9 @@ pub struct CoordinatorOptions {
     /// The encoding of the step messages: JSON (the default, which every peer speaks) or binary,
     /// which then every peer must offer at its join (a peer that does not is refused, saying so).
     pub encoding: Encoding,
+    /// How long a run waits for a replacement when a peer's liveliness token goes mid-run, the
+    /// plant held at the awaited step (zero: abort at once). Not in episode mode.
+    pub grace: Duration,
 }
 
 impl CoordinatorOptions {
@@ -70,6 +74,7 @@ impl CoordinatorOptions {
             episodes: false,
             cancel: Arc::new(std::sync::atomic::AtomicBool::new(false)),
             encoding: Encoding::Json,
+            grace: Duration::from_secs(10),
         }
     }
 }
@@ -99,13 +104,17 @@ pub struct Report {
     pub guid: String,
     /// Wall time of the stepping (after every peer was ready).
     pub wall: Duration,
+    /// Peers replaced mid-run, in order.
+    pub handovers: Vec<crate::handover::HandoverRecord>,
 }
 
 enum Event {
     Estimate(Vec<u8>),
     Control(Vec<u8>),
     Alive(String, bool),
-    Joined(Role, String),
+    /// A join accepted: role, peer name, whether it offered snapshots.
+    Joined(Role, String, bool),
+    Checkpoint(Vec<u8>),
     Matching,
     Episode(zenoh::query::Query),
 }
@@ -250,6 +259,36 @@ struct Lockstep<'s> {
     cancel: Arc<std::sync::atomic::AtomicBool>,
     /// The encoding of the step messages on r and y.
     encoding: Encoding,
+    /// See [`CoordinatorOptions::grace`].
+    grace: Duration,
+    /// Per role, what a replacement needs (see [`crate::handover`]).
+    held: HashMap<Role, crate::handover::Held>,
+    /// The joins, shared with the join desk (vacancies are posted there).
+    joins: Arc<Mutex<joins::Joins>>,
+    handovers: Vec<crate::handover::HandoverRecord>,
+    session: &'s Session,
+}
+
+impl Lockstep<'_> {
+    /// A join accepted.
+    fn joined(&mut self, role: Role, name: String, snapshots: bool) {
+        let replacing = self.names.insert(role, name).is_some();
+        let h = self.held.entry(role).or_default();
+        if !replacing {
+            *h = crate::handover::Held {
+                snapshots,
+                ..Default::default()
+            };
+        } else if !(snapshots && h.snapshots && !h.lost) {
+            // A replacement restores the held checkpoint and replays the held inputs, so both stay
+            // valid for it; one that started without state (or takes no snapshots) has none to
+            // hand on.
+            h.snapshots = snapshots;
+            h.lost = true;
+            h.checkpoint = None;
+            h.inputs.clear();
+        }
+    }
 }
 
 const REQUIRED: [Role; 2] = [Role::Estimator, Role::Controller];
@@ -288,6 +327,14 @@ fn drive(
         .wait()
         .map_err(zerr("subscribing to u"))?;
     let t = tx.clone();
+    let _sub_checkpoint = session
+        .declare_subscriber(&keys.checkpoint)
+        .callback(move |s| {
+            let _ = t.send(Event::Checkpoint(s.payload().to_bytes().into_owned()));
+        })
+        .wait()
+        .map_err(zerr("subscribing to checkpoints"))?;
+    let t = tx.clone();
     let _alive = session
         .liveliness()
         .declare_subscriber(&keys.alive_all)
@@ -305,6 +352,7 @@ fn drive(
             .wait()
             .map_err(zerr("declaring a publisher"))
     };
+    let joins = Arc::new(Mutex::new(joins::Joins::default()));
     let mut link = Lockstep {
         run: run.to_owned(),
         nonce: nonce.to_owned(),
@@ -322,6 +370,11 @@ fn drive(
         telemetry: opts.telemetry,
         cancel: opts.cancel.clone(),
         encoding: opts.encoding,
+        grace: opts.grace,
+        held: HashMap::new(),
+        joins: joins.clone(),
+        handovers: Vec::new(),
+        session,
     };
     let mut listeners = Vec::new();
     for p in [&link.pub_r, &link.pub_y] {
@@ -362,7 +415,6 @@ fn drive(
         .declare_token(keys.alive(Role::Bridge))
         .wait()
         .map_err(zerr("declaring the bridge's liveliness token"))?;
-    let joins = Arc::new(Mutex::new(joins::Joins::default()));
     let t = tx.clone();
     let _queryable = joins::JoinDesk {
         joins: joins.clone(),
@@ -371,8 +423,8 @@ fn drive(
         nonce: nonce.to_owned(),
         serves: vec![Role::Estimator, Role::Controller, Role::Tuner],
         encoding: opts.encoding,
-        on_join: Box::new(move |role, name| {
-            let _ = t.send(Event::Joined(role, name));
+        on_join: Box::new(move |role, name, snapshots| {
+            let _ = t.send(Event::Joined(role, name, snapshots));
         }),
     }
     .declare(session, &keys)?;
@@ -394,15 +446,13 @@ fn drive(
         }
         let left = deadline.saturating_duration_since(Instant::now());
         match link.next_event(left.min(Duration::from_millis(50)), false) {
-            Ok(Event::Joined(role, name)) => {
-                link.names.insert(role, name);
-            }
+            Ok(Event::Joined(role, name, snapshots)) => link.joined(role, name, snapshots),
             Ok(Event::Alive(role, up)) => {
                 alive.insert(role, up);
             }
             Ok(Event::Episode(q)) => pending.push(q),
-            // Nothing was sent yet: an x̂ or u now is a leftover or a stranger's, answered by nobody.
-            Ok(Event::Estimate(_) | Event::Control(_)) => {}
+            // Nothing was sent yet: an x̂, u or checkpoint now is a leftover or a stranger's.
+            Ok(Event::Estimate(_) | Event::Control(_) | Event::Checkpoint(_)) => {}
             // Matching is re-read at the top of the loop.
             Ok(Event::Matching) => {}
             Err(RecvTimeoutError::Timeout) if left.is_zero() => {
@@ -499,7 +549,7 @@ fn drive(
             Ok(Event::Episode(q)) => {
                 let _ = q.reply_err("the run is over").wait();
             }
-            Ok(Event::Alive(_, true) | Event::Joined(..) | Event::Matching) => {}
+            Ok(Event::Alive(_, true) | Event::Joined(..) | Event::Matching | Event::Checkpoint(_)) => {}
             Err(_) => break,
         }
     }
@@ -512,7 +562,7 @@ fn drive(
                 let _ = q.reply_err("the run is over").wait();
                 None
             }
-            Event::Alive(..) | Event::Joined(..) | Event::Matching => None,
+            Event::Alive(..) | Event::Joined(..) | Event::Matching | Event::Checkpoint(_) => None,
         };
         if let Some(r) = r {
             link.rejected.count(&r);
@@ -531,6 +581,7 @@ fn drive(
         refused_joins,
         guid: String::new(),
         wall,
+        handovers: link.handovers,
     })
 }
 

@@ -4,9 +4,109 @@
 use super::*;
 use crate::protocol::Channel;
 
+/// The step being completed: what was sent for it and what came back so far.
+pub(super) struct Awaited {
+    pub(super) k: u64,
+    pub(super) t: f64,
+    pub(super) setpoint: controller::Setpoint,
+    pub(super) measurement: Measurement,
+    pub(super) applied: [f64; 4],
+    pub(super) estimate: Option<[f64; 12]>,
+    pub(super) parameters: Option<[f64; 2]>,
+    pub(super) control: Option<ControlMsg>,
+    /// x̂_k as it came (re-sent to a controller that replaces a dead one).
+    pub(super) x_bytes: Option<Vec<u8>>,
+    /// A dead peer may be replaced (not in episode mode, a grace period set): inputs are kept.
+    pub(super) continuable: bool,
+}
+
+impl Awaited {
+    /// The estimator's inputs of this step, as a replacement replays them.
+    pub(super) fn estimator_input(&self) -> crate::handover::ReplayInput {
+        crate::handover::ReplayInput {
+            k: self.k,
+            t: self.t,
+            measurement: Some(self.measurement),
+            applied_thrust: Some(self.applied),
+            setpoint: None,
+            estimate: None,
+            parameters: None,
+        }
+    }
+
+    /// The controller's inputs of this step (once x̂_k is in).
+    pub(super) fn controller_input(&self) -> Option<crate::handover::ReplayInput> {
+        Some(crate::handover::ReplayInput {
+            k: self.k,
+            t: self.t,
+            measurement: None,
+            applied_thrust: None,
+            setpoint: Some(self.setpoint),
+            estimate: Some(self.estimate?),
+            parameters: self.parameters,
+        })
+    }
+}
+
 impl Lockstep<'_> {
+    /// Keeps a role's input for a replacement.
+    pub(super) fn hold(&mut self, role: Role, input: crate::handover::ReplayInput) {
+        if let Some(h) = self.held.get_mut(&role) {
+            h.push(input);
+        }
+    }
+
+    /// Handles what completes step `aw.k` (x̂, u), a checkpoint or a join; returns any other event.
+    pub(super) fn take(
+        &mut self,
+        ev: Event,
+        aw: &mut Awaited,
+        on_message: &mut impl FnMut(u64, Channel, &[u8]),
+    ) -> Result<Option<Event>, BridgeError> {
+        let (k, t) = (aw.k, aw.t);
+        match ev {
+            Event::Estimate(b) => {
+                match accept::<EstimateMsg>(&b, &self.run, &self.nonce, k, aw.estimate.is_some()) {
+                    Ok(Accepted::Step(m)) => {
+                        on_message(k, Channel::Estimate, &b);
+                        aw.estimate = m.estimate;
+                        aw.parameters = m.parameters;
+                        if aw.continuable {
+                            if let Some(i) = aw.controller_input() {
+                                self.hold(Role::Controller, i);
+                            }
+                            aw.x_bytes = Some(b);
+                        }
+                    }
+                    Ok(Accepted::Ignored) => {}
+                    Ok(Accepted::Failed(why)) => return Err(self.failed(Role::Estimator, k, t, why)),
+                    Err(r) => self.rejected.count(&r),
+                }
+            }
+            Event::Control(b) => {
+                match accept::<ControlMsg>(&b, &self.run, &self.nonce, k, aw.control.is_some()) {
+                    Ok(Accepted::Step(m)) => {
+                        on_message(k, Channel::Control, &b);
+                        aw.control = Some(m);
+                    }
+                    Ok(Accepted::Ignored) => {}
+                    Ok(Accepted::Failed(why)) => return Err(self.failed(Role::Controller, k, t, why)),
+                    Err(r) => self.rejected.count(&r),
+                }
+            }
+            Event::Checkpoint(b) => {
+                if aw.continuable {
+                    self.on_checkpoint(&b, k);
+                }
+            }
+            Event::Joined(role, name, snapshots) => self.joined(role, name, snapshots),
+            other => return Ok(Some(other)),
+        }
+        Ok(None)
+    }
+
     /// A step message in the run's encoding.
-    fn encode_step<T: serde::Serialize + crate::binary::Binary>(
+    pub(super) fn encode_step<T: serde::Serialize + crate::binary::Binary>(
         &self,
         msg: &T,
     ) -> Result<Vec<u8>, BridgeError> {
@@ -61,11 +161,9 @@ impl Lockstep<'_> {
                         return Err(BridgeError::Startup(format!("the {role} left before step 0")));
                     }
                     Ok(Event::Episode(q)) => pending.push(q),
-                    Ok(Event::Joined(role, name)) => {
-                        self.names.insert(role, name);
-                    }
+                    Ok(Event::Joined(role, name, snapshots)) => self.joined(role, name, snapshots),
                     // x̂ probe answers (the controller passes them on as u), and events that change nothing here.
-                    Ok(Event::Estimate(_) | Event::Alive(..) | Event::Matching) => {}
+                    Ok(Event::Estimate(_) | Event::Alive(..) | Event::Matching | Event::Checkpoint(_)) => {}
                     Err(_) => break,
                 }
             }
@@ -97,11 +195,9 @@ impl Lockstep<'_> {
                     return Err(BridgeError::Startup(format!("the {role} left at a reset")));
                 }
                 Ok(Event::Episode(q)) => pending.push(q),
-                Ok(Event::Joined(role, name)) => {
-                    self.names.insert(role, name);
-                }
+                Ok(Event::Joined(role, name, snapshots)) => self.joined(role, name, snapshots),
                 // The estimator's answer to the reset is its next probe answer; copies are harmless.
-                Ok(Event::Estimate(_) | Event::Alive(..) | Event::Matching) => {}
+                Ok(Event::Estimate(_) | Event::Alive(..) | Event::Matching | Event::Checkpoint(_)) => {}
                 Err(_) => {
                     return Err(BridgeError::Aborted {
                         role: Role::Controller,
@@ -160,21 +256,34 @@ impl Lockstep<'_> {
             on_message(k, Channel::Measurement, &y_bytes);
             put(&self.pub_r, r_bytes)?;
             put(&self.pub_y, y_bytes)?;
-            let mut estimate: Option<[f64; 12]> = None;
-            let mut parameters: Option<[f64; 2]> = None;
-            let mut control: Option<ControlMsg> = None;
-            let deadline = Instant::now() + self.timeout;
-            while estimate.is_none() || control.is_none() {
+            let mut aw = Awaited {
+                k,
+                t,
+                setpoint,
+                measurement: out.measurement,
+                applied: out.applied,
+                estimate: None,
+                parameters: None,
+                control: None,
+                x_bytes: None,
+                continuable: episode.is_none() && !self.grace.is_zero(),
+            };
+            if aw.continuable {
+                self.hold(Role::Estimator, aw.estimator_input());
+            }
+            let mut deadline = Instant::now() + self.timeout;
+            while aw.estimate.is_none() || aw.control.is_none() {
                 let left = deadline.saturating_duration_since(Instant::now());
                 // Woken by u; by x̂ only once u is in (one wake-up per step).
-                let ev = match self.next_event(left.min(POLL), estimate.is_none() && control.is_some()) {
+                let ev = match self.next_event(left.min(POLL), aw.estimate.is_none() && aw.control.is_some())
+                {
                     Ok(ev) => ev,
                     Err(RecvTimeoutError::Timeout) if !left.is_zero() => {
                         self.check_cancel(k, t)?;
                         continue;
                     }
                     Err(_) => {
-                        let (role, what) = if estimate.is_none() {
+                        let (role, what) = if aw.estimate.is_none() {
                             (Role::Estimator, "x̂")
                         } else {
                             (Role::Controller, "u")
@@ -188,53 +297,36 @@ impl Lockstep<'_> {
                         });
                     }
                 };
-                match ev {
-                    Event::Estimate(b) => {
-                        match accept::<EstimateMsg>(&b, run, nonce, k, estimate.is_some()) {
-                            Ok(Accepted::Step(m)) => {
-                                on_message(k, Channel::Estimate, &b);
-                                estimate = m.estimate;
-                                parameters = m.parameters;
-                            }
-                            Ok(Accepted::Ignored) => {}
-                            Ok(Accepted::Failed(why)) => return Err(self.failed(Role::Estimator, k, t, why)),
-                            Err(r) => self.rejected.count(&r),
-                        }
-                    }
-                    Event::Control(b) => match accept::<ControlMsg>(&b, run, nonce, k, control.is_some()) {
-                        Ok(Accepted::Step(m)) => {
-                            on_message(k, Channel::Control, &b);
-                            control = Some(m);
-                        }
-                        Ok(Accepted::Ignored) => {}
-                        Ok(Accepted::Failed(why)) => return Err(self.failed(Role::Controller, k, t, why)),
-                        Err(r) => self.rejected.count(&r),
-                    },
-                    Event::Alive(role, false) => {
+                match self.take(ev, &mut aw, on_message)? {
+                    None => {}
+                    Some(Event::Alive(role, false)) => {
                         if let Some(r) = self.watched(&role, episode.is_some()) {
-                            return Err(BridgeError::Aborted {
-                                role: r,
-                                name: self.names.get(&r).cloned().unwrap_or_default(),
-                                k,
-                                t,
-                                why: "its liveliness token went away (the peer died or disconnected)".into(),
-                            });
+                            if !aw.continuable {
+                                return Err(BridgeError::Aborted {
+                                    role: r,
+                                    name: self.names.get(&r).cloned().unwrap_or_default(),
+                                    k,
+                                    t,
+                                    why: "its liveliness token went away (the peer died or disconnected)"
+                                        .into(),
+                                });
+                            }
+                            self.replace(r, &mut aw, on_message)?;
+                            deadline = Instant::now() + self.timeout;
                         }
                     }
-                    Event::Episode(q) => {
+                    Some(Event::Episode(q)) => {
                         let _ = q
                             .reply_err(format!("episode running (step {k}): ask again when it ends"))
                             .wait();
                     }
-                    Event::Joined(role, name) => {
-                        self.names.insert(role, name);
-                    }
-                    Event::Alive(..) | Event::Matching => {}
+                    Some(_) => {}
                 }
             }
-            let (Some(estimate), Some(control)) = (estimate, control) else {
+            let (Some(estimate), Some(control)) = (aw.estimate, aw.control.take()) else {
                 unreachable!("the loop above exits only with both")
             };
+            let parameters = aw.parameters;
             let thrust = control.thrust.unwrap_or(out.applied);
             let saturated = control.command.map(|c| c.saturated);
             let sample = Sample {

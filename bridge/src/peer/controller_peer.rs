@@ -4,6 +4,32 @@
 use super::*;
 
 impl<F: ControllerFactory> ControllerCore<F> {
+    /// As [`super::EstimatorCore::resume`], for the controller.
+    pub(super) fn resume(&mut self, h: &crate::handover::Handover) -> Result<(), String> {
+        let state = h.check(Role::Controller)?;
+        if let Some(bytes) = state {
+            self.component.restore(&bytes).map_err(|e| error_chain(&e))?;
+        }
+        for i in &h.inputs {
+            let (Some(sp), Some(x)) = (i.setpoint, i.estimate) else {
+                unreachable!("checked by Handover::check")
+            };
+            let state = State {
+                x: StateVector::from_column_slice(&x),
+            };
+            let comp = &mut self.component;
+            catch_unwind(AssertUnwindSafe(|| {
+                if let Some([mass, roll_bias]) = i.parameters {
+                    comp.adapt(&component::ParameterEstimate { mass, roll_bias });
+                }
+                comp.control(i.k, i.t, &sp, &state)
+            }))
+            .map_err(|_| format!("the controller panicked replaying step {}", i.k))?;
+        }
+        self.base.resume_at(h.next);
+        Ok(())
+    }
+
     /// A `pida/<run>/params` query: describe, or set (kept for the next reset).
     pub(super) fn on_params(&mut self, bytes: &[u8]) -> Result<Vec<u8>, String> {
         let req: ParamsRequest =
@@ -25,7 +51,8 @@ impl<F: ControllerFactory> ControllerCore<F> {
             Err(r) => return self.base.rejected.count(&r),
         };
         match m.kind {
-            Kind::Probe => {}
+            // A keep-alive while the run waits for a replacement of another peer.
+            Kind::Probe => self.base.alive(),
             Kind::End => {
                 let _ = self.base.tx.send(PeerEvent::End);
             }
@@ -113,16 +140,18 @@ impl<F: ControllerFactory> ControllerCore<F> {
             x: StateVector::from_column_slice(&x),
         };
         let comp = &mut self.component;
+        let due = self.base.checkpoint_due(k);
         let started = Instant::now();
         let result = catch_unwind(AssertUnwindSafe(|| {
+            let snapshot = if due { comp.snapshot() } else { None };
             if let Some([mass, roll_bias]) = parameters {
                 comp.adapt(&component::ParameterEstimate { mass, roll_bias });
             }
-            comp.control(k, t, &sp, &state)
+            (comp.control(k, t, &sp, &state), snapshot)
         }));
         self.base.busy += started.elapsed();
         match result {
-            Ok(d) => {
+            Ok((d, snapshot)) => {
                 let record_bad = d.command.as_ref().and_then(|c| {
                     crate::protocol::first_non_finite(&c.wrench).or_else(|| {
                         crate::protocol::first_non_finite(&c.attitude_ref).map(|(i, v)| (i + 4, v))
@@ -155,6 +184,7 @@ impl<F: ControllerFactory> ControllerCore<F> {
                     error: None,
                 };
                 self.base.send_step(&msg);
+                self.base.send_checkpoint(k, snapshot);
                 self.reference = None;
                 self.estimate = None;
                 self.base.advance();

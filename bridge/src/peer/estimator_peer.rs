@@ -5,6 +5,25 @@ use super::*;
 use crate::protocol::first_non_finite;
 
 impl<E: EstimatorComponent> EstimatorCore<E> {
+    /// A replacement's start: the dead peer's memory restored and its inputs since replayed,
+    /// publishing nothing (or, handed over without state, the fresh component at step `next`).
+    pub(super) fn resume(&mut self, h: &crate::handover::Handover) -> Result<(), String> {
+        let state = h.check(Role::Estimator)?;
+        if let Some(bytes) = state {
+            self.component.restore(&bytes).map_err(|e| error_chain(&e))?;
+        }
+        for i in &h.inputs {
+            let (Some(y), Some(u)) = (i.measurement, i.applied_thrust) else {
+                unreachable!("checked by Handover::check")
+            };
+            let comp = &mut self.component;
+            catch_unwind(AssertUnwindSafe(|| comp.estimate(i.k, &y, &u)))
+                .map_err(|_| format!("the estimator panicked replaying step {}", i.k))?;
+        }
+        self.base.resume_at(h.next);
+        Ok(())
+    }
+
     pub(super) fn on_measurement(&mut self, bytes: &[u8]) {
         let m: MeasurementMsg = match decode_in(bytes, &self.base.run, &self.base.nonce) {
             Ok(m) => m,
@@ -59,13 +78,15 @@ impl<E: EstimatorComponent> EstimatorCore<E> {
                     )));
                 };
                 let comp = &mut self.component;
+                let due = self.base.checkpoint_due(m.k);
                 let started = Instant::now();
                 let result = catch_unwind(AssertUnwindSafe(|| {
-                    (comp.estimate(m.k, &y, &u), comp.parameters())
+                    let snapshot = if due { comp.snapshot() } else { None };
+                    (comp.estimate(m.k, &y, &u), comp.parameters(), snapshot)
                 }));
                 self.base.busy += started.elapsed();
                 match result {
-                    Ok((x, parameters)) => {
+                    Ok((x, parameters, snapshot)) => {
                         let mut a = [0.0; 12];
                         a.copy_from_slice(x.x.as_slice());
                         let p = parameters.map(|p| [p.mass, p.roll_bias]);
@@ -82,6 +103,7 @@ impl<E: EstimatorComponent> EstimatorCore<E> {
                             return;
                         }
                         self.base.send_step(&reply(m.k, m.t, Some(a), p));
+                        self.base.send_checkpoint(m.k, snapshot);
                         self.base.advance();
                     }
                     Err(_) => {

@@ -52,6 +52,9 @@ pub struct PeerOptions {
     /// The step encodings offered at the join besides JSON (default: binary); the welcome says
     /// which one the run uses.
     pub encodings: Vec<Encoding>,
+    /// Send the component's snapshot to the coordinator every this many steps (0: never, and
+    /// offer no snapshots at the join: a replacement of this peer then starts without state).
+    pub checkpoint_every: u64,
 }
 
 impl PeerOptions {
@@ -65,9 +68,14 @@ impl PeerOptions {
             version: VERSION,
             cancel: Arc::new(AtomicBool::new(false)),
             encodings: vec![Encoding::Binary],
+            checkpoint_every: DEFAULT_CHECKPOINT_EVERY,
         }
     }
 }
+
+/// Steps between two checkpoints by default: 1 s of flight at 1 kHz. Measured (`pida bench
+/// checkpoint`): see the README.
+pub const DEFAULT_CHECKPOINT_EVERY: u64 = 1000;
 
 /// What a peer did.
 #[derive(Debug, Clone)]
@@ -131,6 +139,7 @@ pub fn join(session: &Session, role: Role, opts: &PeerOptions) -> Result<Welcome
         role,
         name: opts.name.clone(),
         encodings: opts.encodings.clone(),
+        snapshots: opts.checkpoint_every > 0,
     };
     let body = encode(&body).map_err(|e| BridgeError::Encode(e.to_string()))?;
     let replies = querier
@@ -177,6 +186,18 @@ pub fn join(session: &Session, role: Role, opts: &PeerOptions) -> Result<Welcome
     }
 }
 
+/// An error and its sources, one line.
+fn error_chain(e: &dyn std::error::Error) -> String {
+    let mut text = e.to_string();
+    let mut next = e.source();
+    while let Some(s) = next {
+        text.push_str(": ");
+        text.push_str(&s.to_string());
+        next = s.source();
+    }
+    text
+}
+
 /// Publishes for a callback: a failure goes to the peer's main loop.
 fn send<T: serde::Serialize>(p: &Publisher<'static>, msg: &T, tx: &Sender<PeerEvent>) {
     let r = encode(msg)
@@ -203,6 +224,11 @@ struct PeerState {
     /// Every message handled (steps, resets, probes): the peer's sign of life from the coordinator.
     progress: Arc<AtomicU64>,
     setup: Setup,
+    /// See [`PeerOptions::checkpoint_every`].
+    checkpoint_every: u64,
+    /// The publisher of checkpoints (when they are sent).
+    checkpoints: Option<Publisher<'static>>,
+    role: Role,
 }
 
 impl PeerState {
@@ -214,6 +240,34 @@ impl PeerState {
         if let Err(e) = r {
             let _ = self.tx.send(PeerEvent::Failed(e));
         }
+    }
+
+    /// Whether to take a checkpoint before step `k`.
+    fn checkpoint_due(&self, k: u64) -> bool {
+        self.checkpoint_every > 0 && k > 0 && k % self.checkpoint_every == 0
+    }
+
+    /// Sends a snapshot taken before step `k` (a failure ends the peer: its checkpoints are how
+    /// the run survives it).
+    fn send_checkpoint(&self, k: u64, snapshot: Option<Vec<u8>>) {
+        let (Some(p), Some(bytes)) = (&self.checkpoints, snapshot) else {
+            return;
+        };
+        let msg = crate::handover::CheckpointMsg {
+            v: VERSION,
+            run: self.run.clone(),
+            nonce: self.nonce.clone(),
+            role: self.role,
+            k,
+            state: crate::handover::encode_state(&bytes),
+        };
+        send(p, &msg, &self.tx);
+    }
+
+    /// The replacement's bookkeeping after a handover: the next step is `next`.
+    fn resume_at(&mut self, next: u64) {
+        self.expected = next;
+        self.steps.store(next, Ordering::Release);
     }
 
     /// Step `expected` was answered.
@@ -314,6 +368,7 @@ pub fn serve_estimator<E: EstimatorComponent + 'static>(
                 base,
             })
         },
+        EstimatorCore::resume,
         &[(&keys.measurement, EstimatorCore::on_measurement)],
         None,
         |c| &c.base,
@@ -354,6 +409,7 @@ pub fn serve_tunable_controller<F: ControllerFactory>(
                 estimate: None,
             })
         },
+        ControllerCore::resume,
         &[
             (&keys.reference, ControllerCore::on_reference),
             (&keys.estimate, ControllerCore::on_estimate),
@@ -376,6 +432,7 @@ fn serve<T: Send + 'static>(
     role: Role,
     out_key: &str,
     make: impl FnOnce(PeerState) -> Result<T, BridgeError>,
+    resume: fn(&mut T, &crate::handover::Handover) -> Result<(), String>,
     inputs: &[(&String, Handler<T>)],
     query: Option<(&String, Answer<T>)>,
     base_of: fn(&T) -> &PeerState,
@@ -384,6 +441,7 @@ fn serve<T: Send + 'static>(
         setup,
         nonce,
         encoding,
+        handover,
         ..
     } = join(session, role, opts)?;
     let keys = Keys::new(&opts.run);
@@ -403,8 +461,19 @@ fn serve<T: Send + 'static>(
         steps: steps.clone(),
         progress: progress.clone(),
         setup,
+        checkpoint_every: opts.checkpoint_every,
+        checkpoints: if opts.checkpoint_every > 0 {
+            Some(block_publisher(session, &keys.checkpoint)?)
+        } else {
+            None
+        },
+        role,
     };
-    let core = Arc::new(Mutex::new(make(base)?));
+    let mut core = make(base)?;
+    if let Some(h) = &handover {
+        resume(&mut core, h).map_err(|why| BridgeError::Refused(format!("the handover: {why}")))?;
+    }
+    let core = Arc::new(Mutex::new(core));
     let _queryable = match query {
         Some((key, answer)) => {
             let c = core.clone();

@@ -1,0 +1,263 @@
+//! Checkpoints and handovers: what lets a run go on when a peer dies.
+//!
+//! A peer that offered `"snapshots": true` at its join sends its component's whole memory every K
+//! steps on `pida/<run>/checkpoint` ([`CheckpointMsg`]); the coordinator keeps the last one per role
+//! and the inputs it has given that role since ([`Held`]). When the peer's liveliness token goes,
+//! the coordinator holds the plant at the awaited step and welcomes a replacement for the role with
+//! a [`Handover`]: the checkpoint and those inputs, which the replacement restores and replays
+//! without publishing, so that it answers the awaited step exactly as the dead peer would have. A
+//! peer that offered no snapshots is replaced by one built afresh from the setup (marked "without
+//! state"). See `docs/protocol.md`, "Checkpoints and handover".
+
+use std::collections::VecDeque;
+
+use base64::Engine as _;
+use controller::Setpoint;
+use plant::Measurement;
+use serde::{Deserialize, Serialize};
+
+use crate::protocol::Role;
+
+/// `pida/<run>/checkpoint`: a peer's component memory before step `k` (after step k − 1).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CheckpointMsg {
+    /// Protocol version.
+    pub v: u32,
+    /// Run id.
+    pub run: String,
+    /// The session nonce from the welcome.
+    pub nonce: String,
+    /// Whose memory.
+    pub role: Role,
+    /// The step the memory is ready for.
+    pub k: u64,
+    /// The component's snapshot, base64 (standard alphabet, padded).
+    pub state: String,
+}
+
+/// One step's inputs to a role, as the coordinator gave them (replayed by a replacement).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ReplayInput {
+    /// Step index.
+    pub k: u64,
+    /// t_k, s.
+    pub t: f64,
+    /// Estimator: y_k.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub measurement: Option<Measurement>,
+    /// Estimator: the thrust applied over the previous period.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub applied_thrust: Option<[f64; 4]>,
+    /// Controller: r_k.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub setpoint: Option<Setpoint>,
+    /// Controller: x̂_k.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub estimate: Option<[f64; 12]>,
+    /// Controller: the parameters estimated with x̂_k.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub parameters: Option<[f64; 2]>,
+}
+
+/// What a replacement gets in its welcome: where to start and how to get there.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Handover {
+    /// Whether the dead peer's memory is handed over (its checkpoint, or its start when it died
+    /// before its first checkpoint). False: the replacement starts afresh from the setup at `next`.
+    pub with_state: bool,
+    /// The snapshot to restore, base64; absent with `with_state`: build from the setup (the memory
+    /// at step 0) and replay from there.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub state: Option<String>,
+    /// The step the state is ready for (0 without a snapshot: the start).
+    pub from: u64,
+    /// The inputs of steps `from` ..< `next`, in order, to replay without publishing.
+    pub inputs: Vec<ReplayInput>,
+    /// The step the replacement answers first.
+    pub next: u64,
+}
+
+impl Handover {
+    /// A replacement built afresh from the setup that answers step `next` first.
+    pub fn fresh(next: u64) -> Self {
+        Self {
+            with_state: false,
+            state: None,
+            from: next,
+            inputs: Vec::new(),
+            next,
+        }
+    }
+
+    /// Checks the handover is whole for `role`: inputs of steps `from` ..< `next` in order, each
+    /// with what the role needs, and a state that decodes; returns the snapshot's bytes.
+    pub fn check(&self, role: Role) -> Result<Option<Vec<u8>>, String> {
+        if self.next < self.from || self.next - self.from != self.inputs.len() as u64 {
+            return Err(format!(
+                "{} inputs for steps {} ..< {}",
+                self.inputs.len(),
+                self.from,
+                self.next
+            ));
+        }
+        for (j, i) in self.inputs.iter().enumerate() {
+            if i.k != self.from + j as u64 {
+                return Err(format!(
+                    "replay input {j} is of step {} (expected {})",
+                    i.k,
+                    self.from + j as u64
+                ));
+            }
+            check_input(role, i)?;
+        }
+        if !self.with_state && !self.inputs.is_empty() {
+            return Err("inputs to replay without a state to replay them on".into());
+        }
+        self.state.as_deref().map(decode_state).transpose()
+    }
+}
+
+/// Encodes a snapshot for [`CheckpointMsg::state`] (base64: JSON has no byte strings).
+pub fn encode_state(bytes: &[u8]) -> String {
+    base64::engine::general_purpose::STANDARD.encode(bytes)
+}
+
+/// The longest snapshot accepted, in bytes (a GF's is about 9 KB).
+pub const MAX_STATE: usize = 4 << 20;
+
+/// Decodes [`CheckpointMsg::state`], bounded before decoding.
+pub fn decode_state(text: &str) -> Result<Vec<u8>, String> {
+    if text.len() > MAX_STATE / 3 * 4 + 4 {
+        return Err(format!(
+            "a snapshot of {} base64 characters (at most {MAX_STATE} bytes)",
+            text.len()
+        ));
+    }
+    base64::engine::general_purpose::STANDARD
+        .decode(text)
+        .map_err(|e| format!("snapshot is not base64: {e}"))
+}
+
+/// The most inputs kept for one role: past this without a checkpoint, the role's memory is given
+/// up (a replacement then starts without state) rather than memory growing without bound.
+pub const MAX_HELD: usize = 1 << 20;
+
+/// What the coordinator holds for one role so that a replacement can continue it.
+#[derive(Debug, Default)]
+pub struct Held {
+    /// The peer offered snapshots at its join.
+    pub snapshots: bool,
+    /// The last checkpoint: (step it is ready for, base64 snapshot); none: the start (step 0).
+    pub checkpoint: Option<(u64, String)>,
+    /// Inputs since the checkpoint (or the start), oldest first.
+    pub inputs: VecDeque<ReplayInput>,
+    /// The memory was given up ([`MAX_HELD`]).
+    pub lost: bool,
+}
+
+impl Held {
+    /// Keeps step `input.k`'s input, when the peer can be continued.
+    pub fn push(&mut self, input: ReplayInput) {
+        if !self.snapshots || self.lost {
+            return;
+        }
+        if self.inputs.len() >= MAX_HELD {
+            self.lost = true;
+            self.inputs = VecDeque::new();
+            self.checkpoint = None;
+            return;
+        }
+        self.inputs.push_back(input);
+    }
+
+    /// Takes a checkpoint for step `k` (a later one replaces an earlier one; an older one than
+    /// held, or one past `awaited`, is refused).
+    pub fn checkpoint(&mut self, k: u64, state: String, awaited: u64) -> Result<(), String> {
+        if !self.snapshots {
+            return Err("a checkpoint from a peer that offered no snapshots".into());
+        }
+        if k > awaited {
+            return Err(format!(
+                "a checkpoint for step {k}, ahead of the awaited step {awaited}"
+            ));
+        }
+        if self.checkpoint.as_ref().is_some_and(|(held, _)| *held > k) {
+            return Err(format!("a checkpoint for step {k}, older than the one held"));
+        }
+        while self.inputs.front().is_some_and(|i| i.k < k) {
+            self.inputs.pop_front();
+        }
+        self.checkpoint = Some((k, state));
+        Ok(())
+    }
+
+    /// The handover to a replacement that answers step `next` first.
+    pub fn handover(&self, next: u64) -> Handover {
+        if !self.snapshots || self.lost {
+            return Handover::fresh(next);
+        }
+        Handover {
+            with_state: true,
+            state: self.checkpoint.as_ref().map(|(_, s)| s.clone()),
+            from: self.checkpoint.as_ref().map_or(0, |(k, _)| *k),
+            inputs: self.inputs.iter().filter(|i| i.k < next).copied().collect(),
+            next,
+        }
+    }
+}
+
+/// A handover that happened, for the report, the `_lockstep.json` and the recording.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HandoverRecord {
+    /// The role replaced.
+    pub role: Role,
+    /// The step the replacement answered first.
+    pub k: u64,
+    /// Its time, s.
+    pub t: f64,
+    /// The peer that died.
+    pub old: String,
+    /// The one that took over.
+    pub new: String,
+    /// With the dead peer's memory (false: "handed over without state").
+    pub with_state: bool,
+    /// Inputs the replacement replayed.
+    pub replayed: usize,
+    /// From the death seen to the run going on, s (wall time: reported, never used).
+    pub pause_s: f64,
+}
+
+impl HandoverRecord {
+    /// One line: `handover at step k (t = … s): controller `a` → `b`, with state, 312 inputs replayed, paused 1.2 s`.
+    pub fn line(&self) -> String {
+        format!(
+            "handover at step {} (t = {} s): {} `{}` -> `{}`, {}, {} inputs replayed, paused {:.3} s",
+            self.k,
+            self.t,
+            self.role,
+            self.old,
+            self.new,
+            if self.with_state {
+                "with state"
+            } else {
+                "without state"
+            },
+            self.replayed,
+            self.pause_s
+        )
+    }
+}
+
+/// Checks a replay input has what the role needs (a handover is a network input too).
+pub fn check_input(role: Role, i: &ReplayInput) -> Result<(), String> {
+    let ok = match role {
+        Role::Estimator => i.measurement.is_some() && i.applied_thrust.is_some(),
+        Role::Controller => i.setpoint.is_some() && i.estimate.is_some(),
+        _ => false,
+    };
+    if ok {
+        Ok(())
+    } else {
+        Err(format!("replay input of step {} lacks what a {role} needs", i.k))
+    }
+}
