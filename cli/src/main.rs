@@ -459,8 +459,22 @@ fn fly_many(
         let json = out.join(format!("{stem}_metrics.json"));
         write_atomic(&json, serde_json::to_string_pretty(&flight.metrics)?)?;
         if let Some(r) = &flight.lockstep {
-            for h in &r.handovers {
-                eprintln!("bridge: {}", h.line());
+            // The CSV's companion: which steps came from a replacement, and whether with the dead
+            // peer's memory ("handed over without state at step k" otherwise).
+            let handovers = out.join(format!("{stem}_handovers.txt"));
+            if r.handovers.is_empty() {
+                let _ = std::fs::remove_file(&handovers);
+            } else {
+                let mut text = String::new();
+                for h in &r.handovers {
+                    eprintln!("bridge: {}", h.line());
+                    if !h.with_state {
+                        text.push_str(&format!("handed over without state at step {}: ", h.k));
+                    }
+                    text.push_str(&h.line());
+                    text.push('\n');
+                }
+                write_atomic(&handovers, text)?;
             }
             let summary = bench_lockstep::LockstepSummary::from(r);
             write_atomic(

@@ -255,6 +255,9 @@ fn a_peer_killed_mid_run_aborts_within_the_timeout_and_the_partial_csv_is_kept_a
                 "kill",
                 "--timeout",
                 "2",
+                // Abort at once, as before replacements existed (tests/handover.rs waits for one).
+                "--grace",
+                "0",
                 "--listen",
                 &ep,
                 "--out",

@@ -66,6 +66,11 @@ class Peer:
         self.refused = {"malformed": 0, "version": 0, "foreign_run": 0, "stale": 0}
         welcome = self._join()
         self.setup, self.nonce = welcome["setup"], welcome["nonce"]
+        # A replacement of a peer that died mid-run: this peer offers no snapshots, so it is handed
+        # over without state and answers from the step the handover names.
+        handover = welcome.get("handover")
+        if handover is not None:
+            self.expected = int(handover["next"])
 
     def _join(self):
         body = json.dumps({"v": VERSION, "run": self.run, "role": self.role, "name": f"python-{self.role}"})

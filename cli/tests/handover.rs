@@ -1,0 +1,254 @@
+//! Hot swap, unplanned: a peer killed (SIGKILL) mid-run is replaced by a new `pida peer` process,
+//! the coordinator hands it the dead peer's last checkpoint and the inputs since, and the run goes
+//! on. With the state handed over, the final CSV must equal the uninterrupted in-process run's byte
+//! for byte: any step answered from a wrong state (a checkpoint restored wrongly, an input missed or
+//! replayed twice, a step answered twice) changes the flight after it. Kills land 3 s after the peers
+//! start (a few thousand steps into the 30 s spiral here); each test checks from the bridge's report
+//! that a handover did happen mid-run.
+#![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
+
+mod support;
+
+use std::path::PathBuf;
+use std::process::{Child, Command};
+use std::time::{Duration, Instant};
+
+use support::{free_port, ok, pida, root, short, spawn, tempdir, wait};
+
+const LIMIT: Duration = Duration::from_secs(180);
+
+struct Run {
+    dir: PathBuf,
+    ep: String,
+    id: String,
+    sc: PathBuf,
+}
+
+impl Run {
+    fn new(tag: &str) -> Self {
+        let dir = tempdir(tag);
+        let sc = short("spiral", 30.0, &dir);
+        Self {
+            ep: format!("tcp/127.0.0.1:{}", free_port()),
+            id: format!("hs-{tag}"),
+            dir,
+            sc,
+        }
+    }
+
+    fn bridge(&self, extra: &[&str]) -> Child {
+        spawn(
+            pida()
+                .arg("bridge")
+                .arg(&self.sc)
+                .args(["--estimator", "gf", "--run-id", &self.id, "--listen", &self.ep])
+                .args(extra)
+                .arg("--out")
+                .arg(self.dir.join("zenoh")),
+        )
+    }
+
+    fn peer(&self, role: &str, extra: &[&str]) -> Child {
+        spawn(
+            pida()
+                .args(["peer", role, "--run-id", &self.id, "--connect", &self.ep])
+                .args(extra),
+        )
+    }
+
+    /// The uninterrupted run, in process.
+    fn direct(&self) -> Vec<u8> {
+        ok(pida()
+            .arg("fly")
+            .arg(&self.sc)
+            .args(["--estimator", "gf", "--transport", "in-process", "--out"])
+            .arg(self.dir.join("direct"))
+            .output()
+            .unwrap());
+        std::fs::read(self.dir.join("direct").join("spiral_gf.csv")).unwrap()
+    }
+
+    fn zenoh_csv(&self) -> Vec<u8> {
+        std::fs::read(self.dir.join("zenoh").join("spiral_gf.csv")).unwrap()
+    }
+
+    fn handovers(&self) -> Vec<serde_json::Value> {
+        let j: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(self.dir.join("zenoh").join("spiral_gf_lockstep.json")).unwrap(),
+        )
+        .unwrap();
+        j["handovers"].as_array().cloned().unwrap_or_default()
+    }
+}
+
+fn kill9(c: &mut Child) {
+    // SIGKILL: no goodbye, the liveliness token goes when zenoh notices the dead link.
+    c.kill().unwrap();
+    let _ = c.wait();
+}
+
+/// Kills `who` 3 s after the start, starts the replacements at once, and checks the CSV.
+fn replaced_bit_for_bit(tag: &str, who: &[&str]) {
+    let r = Run::new(tag);
+    let bridge = r.bridge(&[]);
+    let mut first: Vec<(&str, Child)> = ["estimator", "controller"]
+        .into_iter()
+        .map(|role| (role, r.peer(role, &[])))
+        .collect();
+    std::thread::sleep(Duration::from_secs(3));
+    for (role, c) in first.iter_mut() {
+        if who.contains(role) {
+            kill9(c);
+        }
+    }
+    let mut peers: Vec<Child> = who.iter().map(|w| r.peer(w, &[])).collect();
+    peers.extend(
+        first
+            .into_iter()
+            .filter(|(role, _)| !who.contains(role))
+            .map(|(_, c)| c),
+    );
+    let (b_ok, b) = wait(bridge, LIMIT, "bridge");
+    let peers: Vec<(bool, String)> = peers.into_iter().map(|c| wait(c, LIMIT, "peer")).collect();
+    assert!(b_ok && peers.iter().all(|p| p.0), "bridge: {b}\npeers: {peers:?}");
+    let h = r.handovers();
+    assert_eq!(h.len(), who.len(), "{b}");
+    for rec in &h {
+        let k = rec["k"].as_u64().unwrap();
+        assert!(k > 100 && k < 30_000, "the handover was not mid-run: {rec}");
+        assert_eq!(rec["with_state"], true, "{rec}");
+    }
+    let roles: std::collections::BTreeSet<&str> = h.iter().map(|x| x["role"].as_str().unwrap()).collect();
+    assert_eq!(roles, who.iter().copied().collect(), "{b}");
+    assert!(b.contains("handover at step"), "{b}");
+    assert!(
+        r.zenoh_csv() == r.direct(),
+        "the run with the {who:?} replaced differs from the uninterrupted in-process run\n{b}"
+    );
+}
+
+#[test]
+fn a_killed_controller_replaced_mid_run_gives_the_uninterrupted_csv_byte_for_byte() {
+    replaced_bit_for_bit("ctl", &["controller"]);
+}
+
+#[test]
+fn a_killed_gf_estimator_replaced_mid_run_gives_the_uninterrupted_csv_byte_for_byte() {
+    replaced_bit_for_bit("est", &["estimator"]);
+}
+
+#[test]
+fn both_peers_killed_at_once_and_replaced_give_the_uninterrupted_csv_byte_for_byte() {
+    replaced_bit_for_bit("both", &["estimator", "controller"]);
+}
+
+/// A replacement that cannot restore the checkpoint (here the SE(3) controller offered the PIDA
+/// law's memory) is refused with the reason and the role posted again; of two replacements that
+/// then come at once the first wins and the second is refused; the run completes bit for bit.
+#[test]
+fn a_replacement_that_cannot_restore_is_refused_the_next_one_wins_and_a_second_is_refused() {
+    let r = Run::new("refuse");
+    let bridge = r.bridge(&["--timeout", "2"]);
+    let est = r.peer("estimator", &[]);
+    let mut ctl = r.peer("controller", &[]);
+    std::thread::sleep(Duration::from_secs(3));
+    kill9(&mut ctl);
+    let (bad_ok, bad) = wait(
+        r.peer("controller", &["--controller", "se3"]),
+        LIMIT,
+        "wrong replacement",
+    );
+    assert!(!bad_ok, "{bad}");
+    assert!(
+        bad.contains("handover") && bad.contains("se3") && bad.contains("pida"),
+        "{bad}"
+    );
+    // The coordinator posts the role again once the wrong one has not become ready within --timeout.
+    std::thread::sleep(Duration::from_secs(3));
+    let a = r.peer("controller", &[]);
+    let b2 = r.peer("controller", &[]);
+    let (b_ok, b) = wait(bridge, LIMIT, "bridge");
+    let (a_ok, a_out) = wait(a, LIMIT, "replacement a");
+    let (c_ok, c_out) = wait(b2, LIMIT, "replacement b");
+    let (e_ok, e) = wait(est, LIMIT, "estimator");
+    assert!(b_ok && e_ok, "bridge: {b}\nestimator: {e}");
+    assert!(a_ok != c_ok, "exactly one replacement wins:\n{a_out}\n{c_out}");
+    let loser = if a_ok { &c_out } else { &a_out };
+    assert!(loser.contains("already has a controller"), "{loser}");
+    assert_eq!(r.handovers().len(), 1, "{b}");
+    assert!(r.zenoh_csv() == r.direct(), "{b}");
+}
+
+/// Without a replacement the run waits the grace period and aborts as before, naming the role;
+/// the samples so far are kept and marked.
+#[test]
+fn without_a_replacement_the_run_aborts_after_the_grace_period_and_keeps_its_partial_csv() {
+    let r = Run::new("grace");
+    let bridge = r.bridge(&["--grace", "2"]);
+    let est = r.peer("estimator", &[]);
+    let mut ctl = r.peer("controller", &[]);
+    std::thread::sleep(Duration::from_secs(3));
+    kill9(&mut ctl);
+    let killed = Instant::now();
+    let (b_ok, b) = wait(bridge, LIMIT, "bridge");
+    let took = killed.elapsed();
+    let _ = wait(est, LIMIT, "estimator");
+    assert!(!b_ok, "{b}");
+    assert!(b.contains("no replacement joined within the grace period"), "{b}");
+    assert!(
+        took >= Duration::from_secs(2) && took < Duration::from_secs(15),
+        "{took:?}\n{b}"
+    );
+    let why = std::fs::read_to_string(r.dir.join("zenoh").join("spiral_gf.incomplete.txt")).unwrap();
+    assert!(why.contains("controller"), "{why}");
+    assert!(r.dir.join("zenoh").join("spiral_gf.incomplete.csv").is_file());
+}
+
+fn python() -> PathBuf {
+    let p = root().join(".venv").join("bin").join("python");
+    assert!(p.is_file(), "{} missing: scripts/test.sh creates it", p.display());
+    p
+}
+
+fn python_controller(r: &Run) -> Child {
+    spawn(
+        Command::new(python())
+            .arg(root().join("examples/python/controller.py"))
+            .args(["--run-id", &r.id, "--connect", &r.ep]),
+    )
+}
+
+/// A Python controller (no snapshots) replaced by another Python controller: the run completes,
+/// and the handover is marked "without state" in the `_lockstep.json` and the CSV's companion.
+#[test]
+fn a_python_controller_without_snapshots_is_replaced_and_the_run_is_marked_without_state() {
+    let r = Run::new("py");
+    let bridge = r.bridge(&[]);
+    let est = r.peer("estimator", &[]);
+    let mut ctl = python_controller(&r);
+    std::thread::sleep(Duration::from_secs(4));
+    kill9(&mut ctl);
+    let next = python_controller(&r);
+    let (b_ok, b) = wait(bridge, LIMIT, "bridge");
+    let (n_ok, n) = wait(next, LIMIT, "python replacement");
+    let (e_ok, e) = wait(est, LIMIT, "estimator");
+    assert!(
+        b_ok && n_ok && e_ok,
+        "bridge: {b}\nreplacement: {n}\nestimator: {e}"
+    );
+    let h = r.handovers();
+    assert_eq!(h.len(), 1, "{b}");
+    assert_eq!(h[0]["with_state"], false, "{h:?}");
+    assert_eq!(h[0]["replayed"], 0, "{h:?}");
+    let k = h[0]["k"].as_u64().unwrap();
+    let marked = std::fs::read_to_string(r.dir.join("zenoh").join("spiral_gf_handovers.txt")).unwrap();
+    assert!(
+        marked.contains(&format!("handed over without state at step {k}")),
+        "{marked}"
+    );
+    let rows = csv::Reader::from_path(r.dir.join("zenoh").join("spiral_gf.csv"))
+        .unwrap()
+        .records()
+        .count();
+    assert_eq!(rows, 30_001);
+}
