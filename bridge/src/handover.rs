@@ -225,6 +225,10 @@ pub struct HandoverRecord {
     pub replayed: usize,
     /// From the death seen to the run going on, s (wall time: reported, never used).
     pub pause_s: f64,
+    /// When the run went on, s since the Unix epoch (wall time, for a benchmark that knows when it
+    /// killed the peer: the pause as a user sees it, start-up of the replacement included).
+    #[serde(default)]
+    pub resumed_unix_s: f64,
 }
 
 impl HandoverRecord {
@@ -259,5 +263,91 @@ pub fn check_input(role: Role, i: &ReplayInput) -> Result<(), String> {
         Ok(())
     } else {
         Err(format!("replay input of step {} lacks what a {role} needs", i.k))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    fn input(k: u64) -> ReplayInput {
+        ReplayInput {
+            k,
+            t: k as f64 * 1e-3,
+            measurement: Some(Measurement {
+                attitude: None,
+                rates: None,
+                altitude: Some(1.0),
+                position: None,
+            }),
+            applied_thrust: Some([1.0; 4]),
+            setpoint: None,
+            estimate: None,
+            parameters: None,
+        }
+    }
+
+    #[test]
+    fn a_checkpoint_drops_the_inputs_before_it_and_the_handover_replays_the_rest() {
+        let mut h = Held {
+            snapshots: true,
+            ..Default::default()
+        };
+        for k in 0..25 {
+            h.push(input(k));
+        }
+        // Before any checkpoint: from the start.
+        let s = h.handover(25);
+        assert_eq!((s.from, s.inputs.len(), s.state.is_none()), (0, 25, true));
+        assert!(s.check(Role::Estimator).unwrap().is_none());
+        h.checkpoint(20, encode_state(b"memory at 20"), 25).unwrap();
+        let s = h.handover(24);
+        assert_eq!(s.from, 20);
+        assert_eq!(
+            s.inputs.iter().map(|i| i.k).collect::<Vec<_>>(),
+            vec![20, 21, 22, 23]
+        );
+        assert_eq!(s.check(Role::Estimator).unwrap().unwrap(), b"memory at 20");
+        // An older checkpoint, or one ahead of the awaited step, is refused.
+        assert!(h.checkpoint(10, encode_state(b"old"), 25).is_err());
+        assert!(h.checkpoint(30, encode_state(b"future"), 25).is_err());
+        // The estimator's inputs are not a controller's.
+        assert!(s.check(Role::Controller).is_err());
+    }
+
+    #[test]
+    fn a_peer_without_snapshots_is_handed_over_without_state() {
+        let mut h = Held::default();
+        h.push(input(0));
+        assert!(h.inputs.is_empty());
+        assert!(h.checkpoint(0, String::new(), 5).is_err());
+        let s = h.handover(7);
+        assert_eq!(s, Handover::fresh(7));
+        assert!(!s.with_state);
+    }
+
+    #[test]
+    fn a_forged_handover_is_refused() {
+        let mut h = Handover {
+            with_state: true,
+            state: Some("not base64 !".into()),
+            from: 3,
+            inputs: vec![input(3), input(4)],
+            next: 5,
+        };
+        assert!(h.check(Role::Estimator).unwrap_err().contains("base64"));
+        h.state = None;
+        h.inputs[1].k = 9;
+        assert!(h.check(Role::Estimator).is_err(), "a gap in the inputs");
+        h.inputs.pop();
+        assert!(h.check(Role::Estimator).is_err(), "fewer inputs than steps");
+        let fresh_with_inputs = Handover {
+            with_state: false,
+            inputs: vec![input(5)],
+            ..Handover::fresh(5)
+        };
+        assert!(fresh_with_inputs.check(Role::Estimator).is_err());
+        assert!(decode_state(&"A".repeat(MAX_STATE * 2)).is_err());
     }
 }

@@ -86,6 +86,9 @@ pub struct LockstepArgs {
     /// The peers run elsewhere (`pida bridge`): host the FMU and coordinate only.
     #[arg(skip)]
     pub external_peers: bool,
+    /// The checkpoint interval of the peers this process runs (`pida bench handover` varies it).
+    #[arg(skip = bridge::peer::DEFAULT_CHECKPOINT_EVERY)]
+    pub checkpoint_every: u64,
 }
 
 impl Default for LockstepArgs {
@@ -102,6 +105,7 @@ impl Default for LockstepArgs {
             encoding: bridge::protocol::Encoding::Json,
             grace: 10.0,
             external_peers: false,
+            checkpoint_every: bridge::peer::DEFAULT_CHECKPOINT_EVERY,
         }
     }
 }
@@ -355,6 +359,7 @@ pub fn fly_zenoh(
     let mut popts = PeerOptions::new(&copts.run, "in-process");
     popts.timeout = copts.timeout;
     popts.startup_timeout = copts.startup_timeout;
+    popts.checkpoint_every = args.checkpoint_every;
     let (report, peers) = std::thread::scope(|scope| {
         let (s1, o1) = (session.clone(), popts.clone());
         let est = scope.spawn(move || bridge::serve_estimator(&s1, &o1, make_estimator));

@@ -7,6 +7,7 @@
 //! May depend on: every workspace crate. Nothing depends on it.
 
 mod bench;
+mod bench_handover;
 mod bench_lockstep;
 mod bench_soak;
 mod claims;
@@ -147,7 +148,7 @@ enum Command {
     /// Tune the PIDA gains with SDSA on a step scenario (Ctrl-C writes a checkpoint; --resume
     /// continues it).
     Tune(tune::TuneArgs),
-    /// Benchmarks: `estimators`, `tuners`, `lockstep`, `controllers`, `soak`.
+    /// Benchmarks: `estimators`, `tuners`, `lockstep`, `controllers`, `soak`, `handover`.
     Bench {
         /// What to benchmark.
         what: BenchWhat,
@@ -160,6 +161,9 @@ enum Command {
         /// `soak`: steps of the run (the spiral, lengthened).
         #[arg(long, default_value_t = 1_000_000)]
         steps: u64,
+        /// `handover`: how many kills (and replacements) to time.
+        #[arg(long, default_value_t = 10)]
+        kills: usize,
     },
 }
 
@@ -177,6 +181,10 @@ enum BenchWhat {
     /// Three processes over TCP for --steps steps with a rogue publishing garbage on every key at
     /// 1 kHz: CSV against the in-process run, refusals, RSS of each process at start and end.
     Soak,
+    /// Checkpoints' cost per step (one process, GF, every 1,000 steps against never) and the pause
+    /// of --kills handovers (three processes, the controller killed at a different step each time,
+    /// every CSV checked against the in-process run).
+    Handover,
 }
 
 fn main() -> std::process::ExitCode {
@@ -282,12 +290,14 @@ fn run_cli(cli: Cli) -> Result<()> {
             out,
             seeds,
             steps,
+            kills,
         } => match what {
             BenchWhat::Estimators => bench::estimators(&out)?,
             BenchWhat::Tuners => bench::tuners(&out)?,
             BenchWhat::Lockstep => bench_lockstep::run(&out)?,
             BenchWhat::Controllers => bench::controllers(&out, seeds)?,
             BenchWhat::Soak => bench_soak::run(&out, steps)?,
+            BenchWhat::Handover => bench_handover::run(&out, kills)?,
         },
         Command::BenchPong {
             listen,

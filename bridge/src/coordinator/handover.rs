@@ -253,6 +253,9 @@ impl Lockstep<'_> {
                 with_state: h.with_state,
                 replayed: h.inputs.len(),
                 pause_s: pause,
+                resumed_unix_s: std::time::SystemTime::now()
+                    .duration_since(std::time::UNIX_EPOCH)
+                    .map_or(0.0, |d| d.as_secs_f64()),
             };
             tracing::info!("{}", rec.line());
             self.handovers.push(rec);
