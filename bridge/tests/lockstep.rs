@@ -394,6 +394,8 @@ fn a_silent_or_dead_peer_aborts_the_run_within_the_timeout_naming_it() {
         let st = setup(&sc, 1, EstimatorKind::None);
         let mut copts = CoordinatorOptions::new(run);
         copts.timeout = Duration::from_millis(500);
+        // No replacement is waited for (tests/handover.rs in the CLI covers that).
+        copts.grace = Duration::ZERO;
         let mut n = 0u64;
         let started = Instant::now();
         let o = peers_opts(run);
