@@ -229,13 +229,17 @@ pub struct HandoverRecord {
     /// killed the peer: the pause as a user sees it, start-up of the replacement included).
     #[serde(default)]
     pub resumed_unix_s: f64,
+    /// A planned swap (the scenario's `swap`), not a death.
+    #[serde(default)]
+    pub planned: bool,
 }
 
 impl HandoverRecord {
     /// One line: `handover at step k (t = … s): controller `a` → `b`, with state, 312 inputs replayed, paused 1.2 s`.
     pub fn line(&self) -> String {
         format!(
-            "handover at step {} (t = {} s): {} `{}` -> `{}`, {}, {} inputs replayed, paused {:.3} s",
+            "{} at step {} (t = {} s): {} `{}` -> `{}`, {}, {} inputs replayed, paused {:.3} s",
+            if self.planned { "planned swap" } else { "handover" },
             self.k,
             self.t,
             self.role,

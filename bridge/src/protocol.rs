@@ -222,6 +222,14 @@ pub struct Join {
     /// replacement of it starts without state).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub snapshots: bool,
+    /// A standby for a planned swap (a scenario's `swap`): the coordinator answers this join only
+    /// at the swap, with a handover; until then the peer waits for the welcome.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub standby: bool,
+    /// What the peer runs (a controller: `pida`, `cascade`, `se3`); absent: what the run's setup
+    /// asks for. A planned swap hands the state over only between equal implementations.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub implementation: Option<String>,
 }
 
 /// The reply to an accepted [`Join`].

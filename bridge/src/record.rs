@@ -362,7 +362,8 @@ pub fn replay(
         // The recorded messages are JSON, and so is what the replayed peer sends back.
         encoding: crate::protocol::Encoding::Json,
         // Readiness is the peer's liveliness token and the matched publishers, as for the coordinator.
-        on_join: Box::new(|_, _, _| {}),
+        on_join: Box::new(|_, _, _, _| {}),
+        on_standby: None,
     }
     .declare(session, &keys)?;
     drop(tx);

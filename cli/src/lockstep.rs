@@ -365,10 +365,39 @@ pub fn fly_zenoh(
         let est = scope.spawn(move || bridge::serve_estimator(&s1, &o1, make_estimator));
         let (s2, o2) = (session.clone(), popts.clone());
         let ctl = scope.spawn(move || bridge::serve_controller(&s2, &o2, make_controller));
+        // The scenario's planned swaps: one standby per swap, each with the controller it names
+        // and its shipped gains (as the in-process loop swaps), joining after the previous one
+        // took over (a run takes one standby at a time).
+        let swaps: Vec<controller::ControllerKind> = scenario.swap.iter().map(|s| s.controller).collect();
+        let (s3, mut o3) = (session.clone(), popts.clone());
+        let standbys = scope.spawn(move || -> Result<(), bridge::BridgeError> {
+            o3.standby = true;
+            o3.startup_timeout = o3.startup_timeout.max(Duration::from_secs(3600));
+            let mut running = Vec::new();
+            for (i, kind) in swaps.into_iter().enumerate() {
+                let mut o = o3.clone();
+                o.name = format!("in-process standby {}", i + 1);
+                o.implementation = Some(kind.name().to_owned());
+                let gains = ControllerGains::shipped(kind);
+                let s = s3.clone();
+                // Each asks again while another standby is waiting (see bridge::peer::join).
+                running.push(std::thread::spawn(move || {
+                    bridge::serve_controller(&s, &o, move |st: &Setup| {
+                        Ok(ControllerSlot::new(&st.scenario, &gains, st.estimator.parse()?))
+                    })
+                }));
+            }
+            for t in running {
+                t.join()
+                    .map_err(|_| bridge::BridgeError::Peer("a standby panicked".into()))??;
+            }
+            Ok(())
+        });
         let report = coordinate(&session, &fmu_path, &mapping, &setup, &copts, record, on_sample);
         if report.is_err() {
             popts.cancel.store(true, std::sync::atomic::Ordering::Release);
         }
+        let _ = standbys.join();
         (report, [est.join(), ctl.join()])
     });
     let report = report?;
@@ -426,6 +455,11 @@ pub struct PeerArgs {
     /// this peer continues it bit for bit; 0: never (a replacement then starts without state).
     #[arg(long, value_name = "N", default_value_t = bridge::peer::DEFAULT_CHECKPOINT_EVERY)]
     pub checkpoint_every: u64,
+    /// Wait as the standby of the run's planned swap (the scenario's `swap`): the coordinator
+    /// welcomes this peer at the swap and the old controller leaves. Give it the controller the
+    /// swap names (`--controller`) and a `--startup-timeout` that covers the wait.
+    #[arg(long)]
+    pub standby: bool,
     /// zenoh configuration.
     #[command(flatten)]
     pub zenoh: ZenohArgs,
@@ -459,6 +493,10 @@ pub fn peer(a: &PeerArgs) -> Result<()> {
     opts.timeout = secs("--timeout", a.timeout)?;
     opts.startup_timeout = secs("--startup-timeout", a.startup_timeout)?;
     opts.checkpoint_every = a.checkpoint_every;
+    opts.standby = a.standby;
+    if a.standby && a.role != PeerRole::Controller {
+        bail!("--standby: only the controller can be swapped");
+    }
     let session = a.zenoh.options().open()?;
     eprintln!(
         "peer: {role} `{name}` joining run `{}` (zenoh id {})",
@@ -472,6 +510,7 @@ pub fn peer(a: &PeerArgs) -> Result<()> {
                 (None, None) => None,
                 (kind, path) => Some(crate::load_controller(kind, path.as_deref())?.0),
             };
+            opts.implementation = chosen.as_ref().map(|g| g.kind().name().to_owned());
             let factory = LineupFactory::new(load_bounds(a.bounds.as_deref())?, chosen);
             bridge::serve_tunable_controller(&session, &opts, factory)?
         }

@@ -353,6 +353,11 @@ pub struct ControllerSlot {
     /// The parameters last taken ([`ControllerComponent::adapt`]): part of a snapshot, since the
     /// law keeps them (the hover feed-forward's mass, the roll bias).
     adapted: Option<ParameterEstimate>,
+    /// Planned swaps not made yet (time, controller), earliest first; see [`Self::with_planned_swaps`].
+    swaps: Vec<(f64, controller::ControllerKind)>,
+    /// What a swapped-in law is built with.
+    params: Params,
+    estimates_velocity: bool,
 }
 
 impl ControllerSlot {
@@ -373,7 +378,19 @@ impl ControllerSlot {
             trim: hover_trim(&params),
             period: scenario.period,
             adapted: None,
+            swaps: Vec::new(),
+            params,
+            estimates_velocity: estimator.estimates_velocity(),
         }
+    }
+
+    /// Also makes the scenario's planned swaps (`swap = [...]`): at the first step with t ≥ `at` the
+    /// law becomes that controller with its shipped gains, built afresh (the same controller goes
+    /// on with its memory). The in-process loop's way; over zenoh the coordinator swaps peers
+    /// instead, so a peer's slot never swaps itself.
+    pub fn with_planned_swaps(mut self, scenario: &Scenario) -> Self {
+        self.swaps = scenario.swap.iter().map(|s| (s.at, s.controller)).collect();
+        self
     }
 
     /// The law flying, if the scenario has one (snapshot, restore, reset).
@@ -437,7 +454,19 @@ impl ControllerComponent for ControllerSlot {
         Ok(())
     }
 
-    fn control(&mut self, _k: u64, _t: f64, setpoint: &Setpoint, estimate: &State) -> Decision {
+    fn control(&mut self, _k: u64, t: f64, setpoint: &Setpoint, estimate: &State) -> Decision {
+        if let Some(&(at, kind)) = self.swaps.first() {
+            if t >= at {
+                self.swaps.remove(0);
+                if self.law.as_ref().is_some_and(|l| l.kind() != kind) {
+                    self.law = Some(FlightController::new(
+                        &ControllerGains::shipped(kind),
+                        &self.params,
+                        self.estimates_velocity,
+                    ));
+                }
+            }
+        }
         let command = self.law.as_mut().map(|c| c.step(setpoint, estimate, self.period));
         Decision {
             thrust: command.map_or(self.trim, |c| c.thrust),

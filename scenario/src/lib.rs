@@ -295,6 +295,24 @@ pub struct Scenario {
     /// plant (a payload they were not told about); absent: they know the plant.
     #[serde(default, skip_serializing_if = "Model::is_exact")]
     pub model: Model,
+    /// Planned swaps of a component mid-flight (the component-swap experiment), in time order.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub swap: Vec<Swap>,
+}
+
+/// `swap = [{ at = 30.0, role = "controller", controller = "se3" }]`: at the first step with
+/// t ≥ `at`, the controller is replaced by `controller` with its shipped gains, built afresh; by
+/// the same controller, its memory carries over (the flight is then the one without a swap). Over
+/// zenoh a standby peer takes the role (`pida peer controller --standby`), the old one leaves.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Swap {
+    /// Time of the swap, s.
+    pub at: f64,
+    /// The role swapped: `controller` (the only one for now).
+    pub role: String,
+    /// The controller that takes over.
+    pub controller: controller::ControllerKind,
 }
 
 /// The controller's and estimators' model of the airframe, as differences from the plant.
@@ -562,6 +580,39 @@ impl Scenario {
             if let Err(PlantError::InvalidParameter { name, value, reason }) = self.model_params().validate()
             {
                 return Err(bad(&format!("model.{name}"), value.to_string(), &reason));
+            }
+        }
+        let mut last = f64::NEG_INFINITY;
+        for (i, sw) in self.swap.iter().enumerate() {
+            let key = format!("swap[{i}]");
+            if sw.role != "controller" {
+                return Err(bad(
+                    &format!("{key}.role"),
+                    format!("{:?}", sw.role),
+                    "only the controller can be swapped (\"controller\")",
+                ));
+            }
+            if !(sw.at.is_finite() && sw.at > 0.0 && sw.at < self.duration) {
+                return Err(bad(
+                    &format!("{key}.at"),
+                    sw.at.to_string(),
+                    "must be within (0, duration) s",
+                ));
+            }
+            if sw.at <= last {
+                return Err(bad(
+                    &format!("{key}.at"),
+                    sw.at.to_string(),
+                    "swaps must be in time order",
+                ));
+            }
+            last = sw.at;
+            if self.control != Control::Pida {
+                return Err(bad(
+                    &key,
+                    String::new(),
+                    "a swap needs a controller (control = \"pida\")",
+                ));
             }
         }
         Ok(())

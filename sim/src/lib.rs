@@ -82,7 +82,7 @@ impl Episode {
             scenario,
             seed,
             EstimatorSlot::new(scenario, seed, kind),
-            ControllerSlot::new(scenario, gains, kind),
+            ControllerSlot::new(scenario, gains, kind).with_planned_swaps(scenario),
         )
     }
 

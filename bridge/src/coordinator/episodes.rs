@@ -42,8 +42,8 @@ pub(super) fn serve_episodes(
                     }
                     continue;
                 }
-                Ok(Event::Joined(role, name, snapshots)) => {
-                    link.joined(role, name, snapshots);
+                Ok(Event::Joined(role, name, snapshots, imp)) => {
+                    link.joined(role, name, snapshots, imp);
                     continue;
                 }
                 // Episodes are not continued across a peer's death: checkpoints are not kept.

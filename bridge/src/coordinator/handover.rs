@@ -256,6 +256,7 @@ impl Lockstep<'_> {
                 resumed_unix_s: std::time::SystemTime::now()
                     .duration_since(std::time::UNIX_EPOCH)
                     .map_or(0.0, |d| d.as_secs_f64()),
+                planned: false,
             };
             tracing::info!("{}", rec.line());
             self.handovers.push(rec);

@@ -13,6 +13,8 @@ pub(crate) struct Joins {
     /// Roles whose peer died mid-run, with what their replacement is handed; the first join for
     /// the role takes it (a second is refused as for a taken role).
     pub(crate) vacant: HashMap<Role, crate::handover::Handover>,
+    /// The standby waiting for a planned swap (its name), if any.
+    pub(crate) standby: Option<String>,
 }
 
 /// What the join queryable's callback owns: the run it answers for, the roles it grants and where
@@ -30,11 +32,21 @@ pub(crate) struct JoinDesk {
     pub(crate) encoding: Encoding,
     /// Called with each accepted join (role, peer name, whether it offered snapshots), after the
     /// welcome went out.
-    pub(crate) on_join: Box<dyn Fn(Role, String, bool) + Send + Sync>,
+    pub(crate) on_join: Box<dyn Fn(Role, String, bool, Option<String>) + Send + Sync>,
+    /// Takes a standby's join (answered at the swap); none: standbys are refused.
+    pub(crate) on_standby: Option<Box<dyn Fn(Join, zenoh::query::Query) + Send + Sync>>,
+}
+
+/// What a join asks for.
+enum Checked {
+    /// Welcome it now.
+    Now(Welcome, Role, String, bool, Option<String>),
+    /// A standby: answered at the swap.
+    Standby(Join),
 }
 
 impl JoinDesk {
-    fn check(&self, bytes: &[u8]) -> Result<(Welcome, Role, String, bool), String> {
+    fn check(&self, bytes: &[u8]) -> Result<Checked, String> {
         let run = self.run.as_str();
         let j: Join = decode_versioned(bytes, "peer")?;
         if j.run != run {
@@ -65,6 +77,22 @@ impl JoinDesk {
             .joins
             .lock()
             .map_err(|_| "coordinator state poisoned".to_owned())?;
+        if j.standby {
+            if self.on_standby.is_none() || j.role != Role::Controller {
+                return Err(format!(
+                    "run `{run}` takes no standby {}; refused `{}`",
+                    j.role, j.name
+                ));
+            }
+            if g.standby.is_some() {
+                return Err(format!(
+                    "run `{run}` already has a standby {}; refused `{}`",
+                    j.role, j.name
+                ));
+            }
+            g.standby = Some(j.name.clone());
+            return Ok(Checked::Standby(j));
+        }
         if let Some(first) = g.by_role.get(&j.role) {
             return Err(format!(
                 "run `{run}` already has a {} (`{first}`); refused `{}`",
@@ -73,7 +101,7 @@ impl JoinDesk {
         }
         g.by_role.insert(j.role, j.name.clone());
         let handover = g.vacant.remove(&j.role);
-        Ok((
+        Ok(Checked::Now(
             Welcome {
                 v: VERSION,
                 run: run.to_owned(),
@@ -90,17 +118,23 @@ impl JoinDesk {
             j.role,
             j.name,
             j.snapshots,
+            j.implementation,
         ))
     }
 
     /// Answers one join query: the welcome, or an error reply saying why (also kept for the report).
-    pub(crate) fn answer(&self, q: &zenoh::query::Query) {
+    pub(crate) fn answer(&self, q: zenoh::query::Query) {
         let bytes = q.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
         match self.check(&bytes) {
-            Ok((w, role, name, snapshots)) => {
+            Ok(Checked::Standby(j)) => {
+                if let Some(f) = &self.on_standby {
+                    f(j, q);
+                }
+            }
+            Ok(Checked::Now(w, role, name, snapshots, implementation)) => {
                 let body = encode(&w).unwrap_or_default();
                 let _ = q.reply(q.key_expr().clone(), body).wait();
-                (self.on_join)(role, name, snapshots);
+                (self.on_join)(role, name, snapshots, implementation);
             }
             Err(why) => {
                 if let Ok(mut g) = self.joins.lock() {
@@ -119,7 +153,7 @@ impl JoinDesk {
     ) -> Result<zenoh::query::Queryable<()>, BridgeError> {
         session
             .declare_queryable(&keys.join)
-            .callback(move |q| self.answer(&q))
+            .callback(move |q| self.answer(q))
             .wait()
             .map_err(zerr("declaring the join queryable"))
     }

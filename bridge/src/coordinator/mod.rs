@@ -35,6 +35,7 @@ mod handover;
 pub(crate) mod joins;
 mod plant_port;
 mod stepping;
+mod swap;
 
 use episodes::serve_episodes;
 
@@ -112,8 +113,10 @@ enum Event {
     Estimate(Vec<u8>),
     Control(Vec<u8>),
     Alive(String, bool),
-    /// A join accepted: role, peer name, whether it offered snapshots.
-    Joined(Role, String, bool),
+    /// A join accepted: role, peer name, whether it offered snapshots, its implementation.
+    Joined(Role, String, bool, Option<String>),
+    /// A standby's join, answered at its swap.
+    Standby(Join, zenoh::query::Query),
     Checkpoint(Vec<u8>),
     Matching,
     Episode(zenoh::query::Query),
@@ -267,12 +270,32 @@ struct Lockstep<'s> {
     joins: Arc<Mutex<joins::Joins>>,
     handovers: Vec<crate::handover::HandoverRecord>,
     session: &'s Session,
+    /// What each role's peer runs (its join's `implementation`, else the setup's controller).
+    implementations: HashMap<Role, String>,
+    /// The setup's controller (`pida`, `cascade`, `se3`).
+    setup_controller: String,
+    /// The standby waiting for the next planned swap: its join and the query to answer.
+    standby: Option<(Join, zenoh::query::Query)>,
+    /// The scenario's planned swaps not made yet: (time, controller).
+    swaps: std::collections::VecDeque<(f64, controller::ControllerKind)>,
 }
 
 impl Lockstep<'_> {
     /// A join accepted.
-    fn joined(&mut self, role: Role, name: String, snapshots: bool) {
+    fn joined(&mut self, role: Role, name: String, snapshots: bool, implementation: Option<String>) {
         let replacing = self.names.insert(role, name).is_some();
+        let imp = implementation.unwrap_or_else(|| self.setup_controller.clone());
+        if replacing && self.implementations.get(&role).is_some_and(|old| *old != imp) {
+            // Another implementation cannot continue this one's memory.
+            let h = self.held.entry(role).or_default();
+            h.snapshots = snapshots;
+            h.lost = true;
+            h.checkpoint = None;
+            h.inputs.clear();
+            self.implementations.insert(role, imp);
+            return;
+        }
+        self.implementations.insert(role, imp);
         let h = self.held.entry(role).or_default();
         if !replacing {
             *h = crate::handover::Held {
@@ -375,6 +398,10 @@ fn drive(
         joins: joins.clone(),
         handovers: Vec::new(),
         session,
+        implementations: HashMap::new(),
+        setup_controller: setup.gains.kind().name().to_owned(),
+        standby: None,
+        swaps: setup.scenario.swap.iter().map(|s| (s.at, s.controller)).collect(),
     };
     let mut listeners = Vec::new();
     for p in [&link.pub_r, &link.pub_y] {
@@ -423,9 +450,17 @@ fn drive(
         nonce: nonce.to_owned(),
         serves: vec![Role::Estimator, Role::Controller, Role::Tuner],
         encoding: opts.encoding,
-        on_join: Box::new(move |role, name, snapshots| {
-            let _ = t.send(Event::Joined(role, name, snapshots));
+        on_join: Box::new(move |role, name, snapshots, imp| {
+            let _ = t.send(Event::Joined(role, name, snapshots, imp));
         }),
+        on_standby: if opts.episodes {
+            None
+        } else {
+            let t = tx.clone();
+            Some(Box::new(move |j, q| {
+                let _ = t.send(Event::Standby(j, q));
+            }))
+        },
     }
     .declare(session, &keys)?;
     drop(tx);
@@ -446,11 +481,12 @@ fn drive(
         }
         let left = deadline.saturating_duration_since(Instant::now());
         match link.next_event(left.min(Duration::from_millis(50)), false) {
-            Ok(Event::Joined(role, name, snapshots)) => link.joined(role, name, snapshots),
+            Ok(Event::Joined(role, name, snapshots, imp)) => link.joined(role, name, snapshots, imp),
             Ok(Event::Alive(role, up)) => {
                 alive.insert(role, up);
             }
             Ok(Event::Episode(q)) => pending.push(q),
+            Ok(Event::Standby(j, q)) => link.standby_joined(j, q),
             // Nothing was sent yet: an x̂, u or checkpoint now is a leftover or a stranger's.
             Ok(Event::Estimate(_) | Event::Control(_) | Event::Checkpoint(_)) => {}
             // Matching is re-read at the top of the loop.
@@ -549,6 +585,9 @@ fn drive(
             Ok(Event::Episode(q)) => {
                 let _ = q.reply_err("the run is over").wait();
             }
+            Ok(Event::Standby(_, q)) => {
+                let _ = q.reply_err("the run is over").wait();
+            }
             Ok(Event::Alive(_, true) | Event::Joined(..) | Event::Matching | Event::Checkpoint(_)) => {}
             Err(_) => break,
         }
@@ -559,6 +598,10 @@ fn drive(
             Event::Estimate(b) => accept::<EstimateMsg>(&b, run, nonce, u64::MAX, true).err(),
             Event::Control(b) => accept::<ControlMsg>(&b, run, nonce, u64::MAX, true).err(),
             Event::Episode(q) => {
+                let _ = q.reply_err("the run is over").wait();
+                None
+            }
+            Event::Standby(_, q) => {
                 let _ = q.reply_err("the run is over").wait();
                 None
             }

@@ -99,7 +99,8 @@ impl Lockstep<'_> {
                     self.on_checkpoint(&b, k);
                 }
             }
-            Event::Joined(role, name, snapshots) => self.joined(role, name, snapshots),
+            Event::Joined(role, name, snapshots, imp) => self.joined(role, name, snapshots, imp),
+            Event::Standby(j, q) => self.standby_joined(j, q),
             other => return Ok(Some(other)),
         }
         Ok(None)
@@ -161,7 +162,8 @@ impl Lockstep<'_> {
                         return Err(BridgeError::Startup(format!("the {role} left before step 0")));
                     }
                     Ok(Event::Episode(q)) => pending.push(q),
-                    Ok(Event::Joined(role, name, snapshots)) => self.joined(role, name, snapshots),
+                    Ok(Event::Joined(role, name, snapshots, imp)) => self.joined(role, name, snapshots, imp),
+                    Ok(Event::Standby(j, q)) => self.standby_joined(j, q),
                     // x̂ probe answers (the controller passes them on as u), and events that change nothing here.
                     Ok(Event::Estimate(_) | Event::Alive(..) | Event::Matching | Event::Checkpoint(_)) => {}
                     Err(_) => break,
@@ -195,7 +197,8 @@ impl Lockstep<'_> {
                     return Err(BridgeError::Startup(format!("the {role} left at a reset")));
                 }
                 Ok(Event::Episode(q)) => pending.push(q),
-                Ok(Event::Joined(role, name, snapshots)) => self.joined(role, name, snapshots),
+                Ok(Event::Joined(role, name, snapshots, imp)) => self.joined(role, name, snapshots, imp),
+                Ok(Event::Standby(j, q)) => self.standby_joined(j, q),
                 // The estimator's answer to the reset is its next probe answer; copies are harmless.
                 Ok(Event::Estimate(_) | Event::Alive(..) | Event::Matching | Event::Checkpoint(_)) => {}
                 Err(_) => {
@@ -231,6 +234,9 @@ impl Lockstep<'_> {
         for k in 0..=n_steps {
             let t = k as f64 * h;
             self.check_cancel(k, t)?;
+            if episode.is_none() {
+                self.planned_swaps(k, t, setup)?;
+            }
             let out = hosted.read()?;
             let setpoint = setup.scenario.reference.setpoint(t, &setup.scenario.initial);
             let r_bytes = self.encode_step(&ReferenceMsg {

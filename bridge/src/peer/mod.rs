@@ -55,6 +55,11 @@ pub struct PeerOptions {
     /// Send the component's snapshot to the coordinator every this many steps (0: never, and
     /// offer no snapshots at the join: a replacement of this peer then starts without state).
     pub checkpoint_every: u64,
+    /// Join as the standby of a planned swap: the welcome (with the handover) comes at the swap,
+    /// so `startup_timeout` must cover the wait.
+    pub standby: bool,
+    /// What this peer runs (a controller's kind name), told at the join; none: the run's own.
+    pub implementation: Option<String>,
 }
 
 impl PeerOptions {
@@ -69,6 +74,8 @@ impl PeerOptions {
             cancel: Arc::new(AtomicBool::new(false)),
             encodings: vec![Encoding::Binary],
             checkpoint_every: DEFAULT_CHECKPOINT_EVERY,
+            standby: false,
+            implementation: None,
         }
     }
 }
@@ -140,19 +147,32 @@ pub fn join(session: &Session, role: Role, opts: &PeerOptions) -> Result<Welcome
         name: opts.name.clone(),
         encodings: opts.encodings.clone(),
         snapshots: opts.checkpoint_every > 0,
+        standby: opts.standby,
+        implementation: opts.implementation.clone(),
     };
     let body = encode(&body).map_err(|e| BridgeError::Encode(e.to_string()))?;
-    let replies = querier
-        .get()
-        .payload(body)
-        .wait()
-        .map_err(zerr("sending the join query"))?;
-    let reply = replies
-        .recv_timeout(opts.startup_timeout)
-        .map_err(zerr("waiting for the join reply"))?
-        .ok_or_else(|| {
-            BridgeError::Startup(format!("the coordinator of run `{}` did not answer", opts.run))
-        })?;
+    let reply = loop {
+        let replies = querier
+            .get()
+            .payload(body.clone())
+            .wait()
+            .map_err(zerr("sending the join query"))?;
+        let reply = replies
+            .recv_timeout(opts.startup_timeout)
+            .map_err(zerr("waiting for the join reply"))?
+            .ok_or_else(|| {
+                BridgeError::Startup(format!("the coordinator of run `{}` did not answer", opts.run))
+            })?;
+        // A standby behind another one (the run takes one at a time) asks again until its turn.
+        let busy = opts.standby
+            && reply.result().err().is_some_and(|e| {
+                String::from_utf8_lossy(&e.payload().to_bytes()).contains("already has a standby")
+            });
+        if !busy || Instant::now() > deadline || opts.cancel.load(Ordering::Acquire) {
+            break reply;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    };
     match reply.result() {
         Ok(s) => {
             let w: Welcome = decode(&s.payload().to_bytes(), &opts.run)

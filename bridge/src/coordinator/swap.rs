@@ -1,0 +1,238 @@
+//! Planned swaps (a scenario's `swap = [...]`): at the first step with t ≥ `at` the controller's
+//! role goes to a standby peer (joined with `"standby": true`, its join answered only now): the old
+//! controller is told to leave (`end` on `r`, which only the controller reads), the standby is
+//! welcomed with a handover (the old one's checkpoint and the inputs since when both run the same
+//! controller, a fresh start otherwise), the chain is probed, and step k goes out as usual.
+
+use super::*;
+use crate::handover::{Handover, HandoverRecord};
+
+impl Lockstep<'_> {
+    /// A standby's join: kept until its swap (or refused: another is waiting, or it does not speak
+    /// the run's encoding).
+    pub(super) fn standby_joined(&mut self, j: Join, q: zenoh::query::Query) {
+        let refuse = if self.standby.is_some() {
+            Some(format!(
+                "run `{}` already has a standby {}; refused `{}`",
+                self.run, j.role, j.name
+            ))
+        } else if self.encoding != Encoding::Json && !j.encodings.contains(&self.encoding) {
+            Some(format!(
+                "run `{}` sends its steps in the {} encoding, which standby `{}` does not offer",
+                self.run,
+                self.encoding.name(),
+                j.name
+            ))
+        } else {
+            None
+        };
+        if let Some(why) = refuse {
+            if let Ok(mut g) = self.joins.lock() {
+                g.refused.push(why.clone());
+                if self.standby.is_none() {
+                    g.standby = None;
+                }
+            }
+            let _ = q.reply_err(why).wait();
+            return;
+        }
+        tracing::info!("standby {} `{}` waits for its swap", j.role, j.name);
+        self.standby = Some((j, q));
+    }
+
+    /// Makes the planned swaps due at step k, before its inputs go out.
+    pub(super) fn planned_swaps(&mut self, k: u64, t: f64, setup: &Setup) -> Result<(), BridgeError> {
+        while let Some(&(at, kind)) = self.swaps.front() {
+            if t < at {
+                break;
+            }
+            self.swaps.pop_front();
+            self.swap_controller(k, t, kind, setup)?;
+        }
+        Ok(())
+    }
+
+    /// Waits for the next event up to `POLL`, keeping the peers alive meanwhile; handles what needs
+    /// no decision here and returns the rest.
+    fn wait_swap_event(
+        &mut self,
+        k: u64,
+        last_keep_alive: &mut Instant,
+    ) -> Result<Option<Event>, BridgeError> {
+        if last_keep_alive.elapsed() > Duration::from_millis(500) {
+            *last_keep_alive = Instant::now();
+            publish(
+                &self.pub_r,
+                &ReferenceMsg::bare(&self.run, &self.nonce, Kind::Probe, 0, 0.0),
+            )?;
+            publish(
+                &self.pub_y,
+                &MeasurementMsg::bare(&self.run, &self.nonce, Kind::Probe, 0, 0.0),
+            )?;
+        }
+        self.check_cancel(k, k as f64)?;
+        let ev = match self.next_event(POLL, true) {
+            Ok(ev) => ev,
+            Err(RecvTimeoutError::Timeout) => return Ok(None),
+            Err(RecvTimeoutError::Disconnected) => {
+                return Err(BridgeError::Zenoh("the session's callbacks went away".into()));
+            }
+        };
+        let (run, nonce) = (self.run.clone(), self.nonce.clone());
+        match ev {
+            Event::Standby(j, q) => self.standby_joined(j, q),
+            Event::Joined(role, name, snapshots, imp) => self.joined(role, name, snapshots, imp),
+            Event::Checkpoint(b) => self.on_checkpoint(&b, k),
+            // Nothing is awaited: late copies and the keep-alives' probe answers.
+            Event::Estimate(b) => {
+                if let Err(r) = accept::<EstimateMsg>(&b, &run, &nonce, u64::MAX, true) {
+                    self.rejected.count(&r);
+                }
+            }
+            Event::Control(b) => {
+                if let Err(r) = accept::<ControlMsg>(&b, &run, &nonce, u64::MAX, true) {
+                    self.rejected.count(&r);
+                }
+            }
+            Event::Episode(q) => {
+                let _ = q.reply_err("the run is swapping a peer").wait();
+            }
+            Event::Matching | Event::Alive(_, true) => {}
+            other @ Event::Alive(_, false) => return Ok(Some(other)),
+        }
+        Ok(None)
+    }
+
+    fn swap_controller(
+        &mut self,
+        k: u64,
+        t: f64,
+        kind: controller::ControllerKind,
+        setup: &Setup,
+    ) -> Result<(), BridgeError> {
+        let role = Role::Controller;
+        let started = Instant::now();
+        let old = self.names.get(&role).cloned().unwrap_or_default();
+        let abort = |why: String| BridgeError::Aborted {
+            role,
+            name: old.clone(),
+            k,
+            t,
+            why,
+        };
+        let mut keep_alive = Instant::now();
+        // A standby of the controller the scenario names.
+        let deadline = started + self.grace.max(self.timeout);
+        loop {
+            if let Some((j, _)) = &self.standby {
+                let imp = j
+                    .implementation
+                    .clone()
+                    .unwrap_or_else(|| self.setup_controller.clone());
+                if imp == kind.name() {
+                    break;
+                }
+                if let Some((j, q)) = self.standby.take() {
+                    let why = format!(
+                        "the swap at t = {t} s is to the {} controller; standby `{}` runs {imp}",
+                        kind.name(),
+                        j.name
+                    );
+                    if let Ok(mut g) = self.joins.lock() {
+                        g.standby = None;
+                        g.refused.push(why.clone());
+                    }
+                    let _ = q.reply_err(why).wait();
+                }
+            }
+            if Instant::now() > deadline {
+                return Err(abort(format!(
+                    "the scenario swaps the controller to {0} at t = {t} s, but no standby (`pida peer controller \
+                     --standby --controller {0}`) joined within {1:?}",
+                    kind.name(),
+                    self.grace.max(self.timeout)
+                )));
+            }
+            if let Some(Event::Alive(r, false)) = self.wait_swap_event(k, &mut keep_alive)? {
+                if self.watched(&r, false).is_some() {
+                    return Err(abort(format!("the {r} left while the run waited for a standby")));
+                }
+            }
+        }
+        let Some((j, q)) = self.standby.take() else {
+            unreachable!("the loop above exits only with a standby")
+        };
+        let old_imp = self
+            .implementations
+            .get(&role)
+            .cloned()
+            .unwrap_or_else(|| self.setup_controller.clone());
+        let handover = match self.held.get(&role) {
+            Some(h) if old_imp == kind.name() && j.snapshots => h.handover(k),
+            _ => Handover::fresh(k),
+        };
+        // The old controller leaves (`end` on r reaches only the controller).
+        publish(
+            &self.pub_r,
+            &ReferenceMsg::bare(&self.run, &self.nonce, Kind::End, k, t),
+        )?;
+        let until = Instant::now() + self.timeout;
+        loop {
+            if Instant::now() > until {
+                let _ = q.reply_err("the old controller did not leave").wait();
+                return Err(abort(format!(
+                    "told to leave for the swap, it did not within {:?}",
+                    self.timeout
+                )));
+            }
+            if let Some(Event::Alive(r, false)) = self.wait_swap_event(k, &mut keep_alive)? {
+                if r == role.name() {
+                    break;
+                }
+                if self.watched(&r, false).is_some() {
+                    return Err(abort(format!("the {r} left during the swap")));
+                }
+            }
+        }
+        if let Ok(mut g) = self.joins.lock() {
+            g.standby = None;
+            g.by_role.insert(role, j.name.clone());
+        }
+        let welcome = Welcome {
+            v: VERSION,
+            run: self.run.clone(),
+            role,
+            nonce: self.nonce.clone(),
+            encoding: self.encoding,
+            setup: setup.clone(),
+            handover: Some(handover.clone()),
+        };
+        q.reply(q.key_expr().clone(), encode_msg(&welcome)?)
+            .wait()
+            .map_err(zerr("welcoming the standby"))?;
+        drop(q);
+        self.joined(role, j.name.clone(), j.snapshots, j.implementation.clone());
+        let mut pending = Vec::new();
+        self.probe(Instant::now() + self.startup_timeout, &mut pending)?;
+        for q in pending {
+            let _ = q.reply_err("not in episode mode").wait();
+        }
+        let rec = HandoverRecord {
+            role,
+            k,
+            t,
+            old,
+            new: j.name,
+            with_state: handover.with_state,
+            replayed: handover.inputs.len(),
+            pause_s: started.elapsed().as_secs_f64(),
+            resumed_unix_s: std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0.0, |d| d.as_secs_f64()),
+            planned: true,
+        };
+        tracing::info!("{}", rec.line());
+        self.handovers.push(rec);
+        Ok(())
+    }
+}
