@@ -366,8 +366,8 @@ pub fn fly_zenoh(
         let (s2, o2) = (session.clone(), popts.clone());
         let ctl = scope.spawn(move || bridge::serve_controller(&s2, &o2, make_controller));
         // The scenario's planned swaps: one standby per swap, each with the controller it names
-        // and its shipped gains (as the in-process loop swaps), joining after the previous one
-        // took over (a run takes one standby at a time).
+        // and its shipped gains (as the in-process loop swaps); the coordinator gives each swap
+        // the first standby of its controller.
         let swaps: Vec<controller::ControllerKind> = scenario.swap.iter().map(|s| s.controller).collect();
         let (s3, mut o3) = (session.clone(), popts.clone());
         let standbys = scope.spawn(move || -> Result<(), bridge::BridgeError> {
@@ -380,7 +380,6 @@ pub fn fly_zenoh(
                 o.implementation = Some(kind.name().to_owned());
                 let gains = ControllerGains::shipped(kind);
                 let s = s3.clone();
-                // Each asks again while another standby is waiting (see bridge::peer::join).
                 running.push(std::thread::spawn(move || {
                     bridge::serve_controller(&s, &o, move |st: &Setup| {
                         Ok(ControllerSlot::new(&st.scenario, &gains, st.estimator.parse()?))

@@ -252,3 +252,136 @@ fn a_python_controller_without_snapshots_is_replaced_and_the_run_is_marked_witho
         .count();
     assert_eq!(rows, 30_001);
 }
+
+/// A copy of the spiral of `duration` s with `swap` (TOML array items) at the top level.
+fn swap_scenario(dir: &std::path::Path, name: &str, duration: f64, swap: &str) -> PathBuf {
+    let text = std::fs::read_to_string(root().join("scenarios/spiral.toml")).unwrap();
+    let text = text.replacen(
+        "duration = 60.0",
+        &format!("duration = {duration}\nswap = [{swap}]"),
+        1,
+    );
+    let p = dir.join(format!("{name}.toml"));
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn fly_in_process(sc: &std::path::Path, out: &std::path::Path) -> Vec<u8> {
+    ok(pida()
+        .arg("fly")
+        .arg(sc)
+        .args(["--estimator", "gf", "--transport", "in-process", "--out"])
+        .arg(out)
+        .output()
+        .unwrap());
+    std::fs::read(out.join("spiral_gf.csv")).unwrap()
+}
+
+/// The CSV's rows of the steps before `k` (header included).
+fn rows_before(csv: &[u8], k: usize) -> Vec<u8> {
+    let text = String::from_utf8_lossy(csv);
+    text.lines()
+        .take(k + 1)
+        .collect::<Vec<_>>()
+        .join("\n")
+        .into_bytes()
+}
+
+/// The component-swap experiment across processes: the PIDA controller peer hands over to a standby
+/// SE(3) peer at t = 5 s. The zenoh CSV equals the in-process run with the same `swap` field bit for
+/// bit, and its rows before 5 s equal the run without a swap.
+#[test]
+fn a_planned_swap_pida_to_se3_across_processes_equals_the_in_process_swap_bit_for_bit() {
+    let dir = tempdir("swap3");
+    let sc = swap_scenario(
+        &dir,
+        "spiral",
+        10.0,
+        r#"{ at = 5.0, role = "controller", controller = "se3" }"#,
+    );
+    let plain = swap_scenario(&dir, "plain", 10.0, "");
+    let ep = format!("tcp/127.0.0.1:{}", free_port());
+    let bridge = spawn(
+        pida()
+            .arg("bridge")
+            .arg(&sc)
+            .args(["--estimator", "gf", "--run-id", "swap3", "--listen", &ep, "--out"])
+            .arg(dir.join("zenoh")),
+    );
+    let peer = |extra: &[&str]| {
+        spawn(
+            pida()
+                .args([
+                    "peer",
+                    "--run-id",
+                    "swap3",
+                    "--connect",
+                    &ep,
+                    "--startup-timeout",
+                    "120",
+                ])
+                .args(extra),
+        )
+    };
+    let est = peer(&["estimator"]);
+    let ctl = peer(&["controller"]);
+    let standby = peer(&["controller", "--standby", "--controller", "se3"]);
+    let (b_ok, b) = wait(bridge, LIMIT, "bridge");
+    let (e_ok, e) = wait(est, LIMIT, "estimator");
+    let (c_ok, c) = wait(ctl, LIMIT, "controller");
+    let (s_ok, s) = wait(standby, LIMIT, "standby");
+    assert!(
+        b_ok && e_ok && c_ok && s_ok,
+        "bridge: {b}\nestimator: {e}\nold: {c}\nstandby: {s}"
+    );
+    assert!(b.contains("planned swap at step 5000"), "{b}");
+    // The old controller left at the swap; the standby answered the rest.
+    assert!(c.contains("ended after 5000 steps"), "{c}");
+    assert!(s.contains("ended after 10001 steps"), "{s}");
+    let zenoh = std::fs::read(dir.join("zenoh").join("spiral_gf.csv")).unwrap();
+    let swapped = fly_in_process(&sc, &dir.join("direct"));
+    assert!(
+        zenoh == swapped,
+        "the zenoh swap differs from the in-process swap"
+    );
+    let unswapped = fly_in_process(&plain, &dir.join("plain"));
+    assert_eq!(rows_before(&zenoh, 5000), rows_before(&unswapped, 5000));
+    assert!(
+        zenoh != unswapped,
+        "the swap to SE(3) changed nothing: the test proves nothing"
+    );
+}
+
+/// In one process (`pida fly`, standbys in process): a swap to the same controller carries its
+/// memory over, so the flight is the one without a swap, then a swap to the cascade starts it afresh;
+/// both equal the in-process loop's swaps.
+#[test]
+fn planned_swaps_in_one_process_carry_the_state_to_the_same_controller_and_equal_the_in_process_loop() {
+    let dir = tempdir("swap1");
+    let sc = swap_scenario(
+        &dir,
+        "spiral",
+        6.0,
+        r#"{ at = 2.5, role = "controller", controller = "pida" }, { at = 4.0, role = "controller", controller = "cascade" }"#,
+    );
+    let plain = swap_scenario(&dir, "plain", 6.0, "");
+    let out = ok(pida()
+        .arg("fly")
+        .arg(&sc)
+        .args(["--estimator", "gf", "--out"])
+        .arg(dir.join("zenoh"))
+        .output()
+        .unwrap());
+    assert!(
+        out.contains("planned swap at step 2500") && out.contains("with state"),
+        "{out}"
+    );
+    assert!(
+        out.contains("planned swap at step 4000") && out.contains("without state"),
+        "{out}"
+    );
+    let zenoh = std::fs::read(dir.join("zenoh").join("spiral_gf.csv")).unwrap();
+    assert!(zenoh == fly_in_process(&sc, &dir.join("direct")));
+    let unswapped = fly_in_process(&plain, &dir.join("plain"));
+    assert_eq!(rows_before(&zenoh, 4000), rows_before(&unswapped, 4000));
+}

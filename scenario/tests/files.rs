@@ -280,3 +280,48 @@ fn a_scenario_longer_than_the_step_limit_is_refused_naming_duration() {
     s.period = 0.0;
     assert!(s.validate("setup").unwrap_err().to_string().contains("period"));
 }
+
+#[test]
+fn a_planned_swap_is_read_and_a_bad_one_is_refused_naming_its_key() {
+    let base = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/spiral.toml"),
+    )
+    .unwrap();
+    let with = |swap: &str| base.replacen("duration = 60.0", &format!("duration = 60.0\nswap = [{swap}]"), 1);
+    let s = Scenario::from_toml_str(
+        &with(r#"{ at = 30.0, role = "controller", controller = "se3" }"#),
+        "s.toml",
+    )
+    .unwrap();
+    assert_eq!(s.swap.len(), 1);
+    assert_eq!(
+        (s.swap[0].at, s.swap[0].controller),
+        (30.0, controller::ControllerKind::Se3)
+    );
+    for (swap, key) in [
+        (
+            r#"{ at = 30.0, role = "estimator", controller = "se3" }"#,
+            "swap[0].role",
+        ),
+        (
+            r#"{ at = 90.0, role = "controller", controller = "se3" }"#,
+            "swap[0].at",
+        ),
+        (
+            r#"{ at = 30.0, role = "controller", controller = "se3" }, { at = 20.0, role = "controller", controller = "pida" }"#,
+            "swap[1].at",
+        ),
+    ] {
+        let e = Scenario::from_toml_str(&with(swap), "s.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(key), "{swap}: {e}");
+    }
+    assert!(
+        Scenario::from_toml_str(
+            &with(r#"{ at = 1.0, role = "controller", controller = "lqr" }"#),
+            "s.toml"
+        )
+        .is_err()
+    );
+}

@@ -196,11 +196,15 @@ impl Lockstep<'_> {
                 }
             }
         }
-        // The awaited step again, for the roles that had not answered it.
+        // The awaited step again, for the replacements that answer it (their handover's `next`):
+        // decided by what had arrived when the role was posted, not by what came since (the dead
+        // peer's last answer may have been queued behind its departure; sent again, it is
+        // recomputed to the same bits and its copy refused as stale).
         let (k, t) = (aw.k, aw.t);
+        let answers_k = |v: &Vacancy| v.posted.as_ref().is_some_and(|h| h.next == k);
         for v in &vacant {
             match v.role {
-                Role::Estimator if aw.estimate.is_none() => {
+                Role::Estimator if answers_k(v) => {
                     let y = self.encode_step(&MeasurementMsg {
                         v: VERSION,
                         run: self.run.clone(),
@@ -213,7 +217,7 @@ impl Lockstep<'_> {
                     })?;
                     put(&self.pub_y, y)?;
                 }
-                Role::Controller if aw.control.is_none() => {
+                Role::Controller if answers_k(v) => {
                     let r = self.encode_step(&ReferenceMsg {
                         v: VERSION,
                         run: self.run.clone(),

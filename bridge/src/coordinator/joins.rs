@@ -13,8 +13,6 @@ pub(crate) struct Joins {
     /// Roles whose peer died mid-run, with what their replacement is handed; the first join for
     /// the role takes it (a second is refused as for a taken role).
     pub(crate) vacant: HashMap<Role, crate::handover::Handover>,
-    /// The standby waiting for a planned swap (its name), if any.
-    pub(crate) standby: Option<String>,
 }
 
 /// What the join queryable's callback owns: the run it answers for, the roles it grants and where
@@ -78,19 +76,13 @@ impl JoinDesk {
             .lock()
             .map_err(|_| "coordinator state poisoned".to_owned())?;
         if j.standby {
+            drop(g);
             if self.on_standby.is_none() || j.role != Role::Controller {
                 return Err(format!(
                     "run `{run}` takes no standby {}; refused `{}`",
                     j.role, j.name
                 ));
             }
-            if g.standby.is_some() {
-                return Err(format!(
-                    "run `{run}` already has a standby {}; refused `{}`",
-                    j.role, j.name
-                ));
-            }
-            g.standby = Some(j.name.clone());
             return Ok(Checked::Standby(j));
         }
         if let Some(first) = g.by_role.get(&j.role) {

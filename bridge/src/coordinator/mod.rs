@@ -274,8 +274,9 @@ struct Lockstep<'s> {
     implementations: HashMap<Role, String>,
     /// The setup's controller (`pida`, `cascade`, `se3`).
     setup_controller: String,
-    /// The standby waiting for the next planned swap: its join and the query to answer.
-    standby: Option<(Join, zenoh::query::Query)>,
+    /// The standbys waiting for planned swaps, in the order they joined: each join and the query
+    /// to answer at its swap.
+    standby: Vec<(Join, zenoh::query::Query)>,
     /// The scenario's planned swaps not made yet: (time, controller).
     swaps: std::collections::VecDeque<(f64, controller::ControllerKind)>,
 }
@@ -284,18 +285,12 @@ impl Lockstep<'_> {
     /// A join accepted.
     fn joined(&mut self, role: Role, name: String, snapshots: bool, implementation: Option<String>) {
         let replacing = self.names.insert(role, name).is_some();
-        let imp = implementation.unwrap_or_else(|| self.setup_controller.clone());
-        if replacing && self.implementations.get(&role).is_some_and(|old| *old != imp) {
-            // Another implementation cannot continue this one's memory.
-            let h = self.held.entry(role).or_default();
-            h.snapshots = snapshots;
-            h.lost = true;
-            h.checkpoint = None;
-            h.inputs.clear();
+        if !replacing {
+            // A replacement of a dead peer restores its memory, so it runs the same implementation
+            // or is refused; a planned swap records what took over itself.
+            let imp = implementation.unwrap_or_else(|| self.setup_controller.clone());
             self.implementations.insert(role, imp);
-            return;
         }
-        self.implementations.insert(role, imp);
         let h = self.held.entry(role).or_default();
         if !replacing {
             *h = crate::handover::Held {
@@ -400,7 +395,7 @@ fn drive(
         session,
         implementations: HashMap::new(),
         setup_controller: setup.gains.kind().name().to_owned(),
-        standby: None,
+        standby: Vec::new(),
         swaps: setup.scenario.swap.iter().map(|s| (s.at, s.controller)).collect(),
     };
     let mut listeners = Vec::new();
@@ -610,6 +605,9 @@ fn drive(
         if let Some(r) = r {
             link.rejected.count(&r);
         }
+    }
+    for (_, q) in link.standby.drain(..) {
+        let _ = q.reply_err("the run is over: no swap took this standby").wait();
     }
     let refused_joins = joins.lock().map(|g| g.refused.clone()).unwrap_or_default();
     let mut peers: Vec<(Role, String)> = link.names.into_iter().collect();

@@ -8,13 +8,13 @@ use super::*;
 use crate::handover::{Handover, HandoverRecord};
 
 impl Lockstep<'_> {
-    /// A standby's join: kept until its swap (or refused: another is waiting, or it does not speak
-    /// the run's encoding).
+    /// A standby's join: kept until a swap to what it runs (or refused: no swap is left, or it
+    /// does not speak the run's encoding).
     pub(super) fn standby_joined(&mut self, j: Join, q: zenoh::query::Query) {
-        let refuse = if self.standby.is_some() {
+        let refuse = if self.swaps.is_empty() {
             Some(format!(
-                "run `{}` already has a standby {}; refused `{}`",
-                self.run, j.role, j.name
+                "run `{}` has no planned swap left; refused standby `{}`",
+                self.run, j.name
             ))
         } else if self.encoding != Encoding::Json && !j.encodings.contains(&self.encoding) {
             Some(format!(
@@ -29,15 +29,12 @@ impl Lockstep<'_> {
         if let Some(why) = refuse {
             if let Ok(mut g) = self.joins.lock() {
                 g.refused.push(why.clone());
-                if self.standby.is_none() {
-                    g.standby = None;
-                }
             }
             let _ = q.reply_err(why).wait();
             return;
         }
         tracing::info!("standby {} `{}` waits for its swap", j.role, j.name);
-        self.standby = Some((j, q));
+        self.standby.push((j, q));
     }
 
     /// Makes the planned swaps due at step k, before its inputs go out.
@@ -123,27 +120,14 @@ impl Lockstep<'_> {
         let mut keep_alive = Instant::now();
         // A standby of the controller the scenario names.
         let deadline = started + self.grace.max(self.timeout);
-        loop {
-            if let Some((j, _)) = &self.standby {
-                let imp = j
-                    .implementation
-                    .clone()
-                    .unwrap_or_else(|| self.setup_controller.clone());
-                if imp == kind.name() {
-                    break;
-                }
-                if let Some((j, q)) = self.standby.take() {
-                    let why = format!(
-                        "the swap at t = {t} s is to the {} controller; standby `{}` runs {imp}",
-                        kind.name(),
-                        j.name
-                    );
-                    if let Ok(mut g) = self.joins.lock() {
-                        g.standby = None;
-                        g.refused.push(why.clone());
-                    }
-                    let _ = q.reply_err(why).wait();
-                }
+        let chosen = loop {
+            let setup_controller = &self.setup_controller;
+            if let Some(i) = self
+                .standby
+                .iter()
+                .position(|(j, _)| j.implementation.as_deref().unwrap_or(setup_controller) == kind.name())
+            {
+                break self.standby.remove(i);
             }
             if Instant::now() > deadline {
                 return Err(abort(format!(
@@ -158,10 +142,8 @@ impl Lockstep<'_> {
                     return Err(abort(format!("the {r} left while the run waited for a standby")));
                 }
             }
-        }
-        let Some((j, q)) = self.standby.take() else {
-            unreachable!("the loop above exits only with a standby")
         };
+        let (j, q) = chosen;
         let old_imp = self
             .implementations
             .get(&role)
@@ -195,7 +177,6 @@ impl Lockstep<'_> {
             }
         }
         if let Ok(mut g) = self.joins.lock() {
-            g.standby = None;
             g.by_role.insert(role, j.name.clone());
         }
         let welcome = Welcome {
@@ -212,6 +193,39 @@ impl Lockstep<'_> {
             .map_err(zerr("welcoming the standby"))?;
         drop(q);
         self.joined(role, j.name.clone(), j.snapshots, j.implementation.clone());
+        self.implementations.insert(role, kind.name().to_owned());
+        // The new token (the old one's removal was seen: a token now is the standby's, declared
+        // after its subscribers), then the chain through it.
+        let until = Instant::now() + self.startup_timeout;
+        loop {
+            if Instant::now() > until {
+                return Err(abort(format!(
+                    "standby `{}` was welcomed but never became ready",
+                    j.name
+                )));
+            }
+            match self.next_event(POLL, false) {
+                Ok(Event::Alive(r, true)) if r == role.name() => break,
+                Ok(Event::Alive(r, false)) if self.watched(&r, false).is_some() => {
+                    return Err(abort(format!("the {r} left during the swap")));
+                }
+                Ok(Event::Standby(j, q)) => self.standby_joined(j, q),
+                Ok(Event::Joined(r, n, s, i)) => self.joined(r, n, s, i),
+                Ok(Event::Checkpoint(b)) => self.on_checkpoint(&b, k),
+                Ok(_) | Err(RecvTimeoutError::Timeout) => {}
+                Err(RecvTimeoutError::Disconnected) => {
+                    return Err(BridgeError::Zenoh("the session's callbacks went away".into()));
+                }
+            }
+        }
+        if !handover.with_state {
+            // The new controller's memory starts afresh at k: nothing held continues it.
+            if let Some(h) = self.held.get_mut(&role) {
+                h.lost = true;
+                h.checkpoint = None;
+                h.inputs.clear();
+            }
+        }
         let mut pending = Vec::new();
         self.probe(Instant::now() + self.startup_timeout, &mut pending)?;
         for q in pending {

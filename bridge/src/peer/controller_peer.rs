@@ -46,6 +46,9 @@ impl<F: ControllerFactory> ControllerCore<F> {
     }
 
     pub(super) fn on_reference(&mut self, bytes: &[u8]) {
+        if self.base.ended {
+            return;
+        }
         let m: ReferenceMsg = match decode_in(bytes, &self.base.run, &self.base.nonce) {
             Ok(m) => m,
             Err(r) => return self.base.rejected.count(&r),
@@ -54,6 +57,9 @@ impl<F: ControllerFactory> ControllerCore<F> {
             // A keep-alive while the run waits for a replacement of another peer.
             Kind::Probe => self.base.alive(),
             Kind::End => {
+                // Done: nothing more is answered (a successor may take the role at once, and a
+                // probe answered from here would vouch for a route to a peer that is leaving).
+                self.base.ended = true;
                 let _ = self.base.tx.send(PeerEvent::End);
             }
             Kind::Reset => match self.factory.build(&self.base.setup) {
@@ -97,6 +103,9 @@ impl<F: ControllerFactory> ControllerCore<F> {
     }
 
     pub(super) fn on_estimate(&mut self, bytes: &[u8]) {
+        if self.base.ended {
+            return;
+        }
         let m: EstimateMsg = match decode_in(bytes, &self.base.run, &self.base.nonce) {
             Ok(m) => m,
             Err(r) => return self.base.rejected.count(&r),

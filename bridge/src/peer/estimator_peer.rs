@@ -25,6 +25,9 @@ impl<E: EstimatorComponent> EstimatorCore<E> {
     }
 
     pub(super) fn on_measurement(&mut self, bytes: &[u8]) {
+        if self.base.ended {
+            return;
+        }
         let m: MeasurementMsg = match decode_in(bytes, &self.base.run, &self.base.nonce) {
             Ok(m) => m,
             Err(r) => return self.base.rejected.count(&r),
@@ -50,6 +53,7 @@ impl<E: EstimatorComponent> EstimatorCore<E> {
                 send(&self.base.out, &reply(m.k, m.t, None, None), &self.base.tx)
             }
             Kind::End => {
+                self.base.ended = true;
                 let _ = self.base.tx.send(PeerEvent::End);
             }
             Kind::Reset => match (self.make)(&self.base.setup) {

@@ -151,28 +151,17 @@ pub fn join(session: &Session, role: Role, opts: &PeerOptions) -> Result<Welcome
         implementation: opts.implementation.clone(),
     };
     let body = encode(&body).map_err(|e| BridgeError::Encode(e.to_string()))?;
-    let reply = loop {
-        let replies = querier
-            .get()
-            .payload(body.clone())
-            .wait()
-            .map_err(zerr("sending the join query"))?;
-        let reply = replies
-            .recv_timeout(opts.startup_timeout)
-            .map_err(zerr("waiting for the join reply"))?
-            .ok_or_else(|| {
-                BridgeError::Startup(format!("the coordinator of run `{}` did not answer", opts.run))
-            })?;
-        // A standby behind another one (the run takes one at a time) asks again until its turn.
-        let busy = opts.standby
-            && reply.result().err().is_some_and(|e| {
-                String::from_utf8_lossy(&e.payload().to_bytes()).contains("already has a standby")
-            });
-        if !busy || Instant::now() > deadline || opts.cancel.load(Ordering::Acquire) {
-            break reply;
-        }
-        std::thread::sleep(Duration::from_millis(100));
-    };
+    let replies = querier
+        .get()
+        .payload(body)
+        .wait()
+        .map_err(zerr("sending the join query"))?;
+    let reply = replies
+        .recv_timeout(opts.startup_timeout)
+        .map_err(zerr("waiting for the join reply"))?
+        .ok_or_else(|| {
+            BridgeError::Startup(format!("the coordinator of run `{}` did not answer", opts.run))
+        })?;
     match reply.result() {
         Ok(s) => {
             let w: Welcome = decode(&s.payload().to_bytes(), &opts.run)
@@ -246,6 +235,8 @@ struct PeerState {
     setup: Setup,
     /// See [`PeerOptions::checkpoint_every`].
     checkpoint_every: u64,
+    /// `end` was read: nothing more is answered.
+    ended: bool,
     /// The publisher of checkpoints (when they are sent).
     checkpoints: Option<Publisher<'static>>,
     role: Role,
@@ -482,6 +473,7 @@ fn serve<T: Send + 'static>(
         progress: progress.clone(),
         setup,
         checkpoint_every: opts.checkpoint_every,
+        ended: false,
         checkpoints: if opts.checkpoint_every > 0 {
             Some(block_publisher(session, &keys.checkpoint)?)
         } else {
