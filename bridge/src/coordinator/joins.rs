@@ -38,7 +38,7 @@ pub(crate) struct JoinDesk {
 /// What a join asks for.
 enum Checked {
     /// Welcome it now.
-    Now(Welcome, Role, String, bool, Option<String>),
+    Now(Box<Welcome>, Role, String, bool, Option<String>),
     /// A standby: answered at the swap.
     Standby(Join),
 }
@@ -94,7 +94,7 @@ impl JoinDesk {
         g.by_role.insert(j.role, j.name.clone());
         let handover = g.vacant.remove(&j.role);
         Ok(Checked::Now(
-            Welcome {
+            Box::new(Welcome {
                 v: VERSION,
                 run: run.to_owned(),
                 role: j.role,
@@ -106,7 +106,7 @@ impl JoinDesk {
                 },
                 setup: self.setup.clone(),
                 handover,
-            },
+            }),
             j.role,
             j.name,
             j.snapshots,
