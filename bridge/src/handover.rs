@@ -234,6 +234,13 @@ pub struct HandoverRecord {
     pub planned: bool,
 }
 
+/// Now, s since the Unix epoch ([`HandoverRecord::resumed_unix_s`]; wall time, reported only).
+pub fn unix_now() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64())
+}
+
 impl HandoverRecord {
     /// One line: `handover at step k (t = … s): controller `a` → `b`, with state, 312 inputs replayed, paused 1.2 s`.
     pub fn line(&self) -> String {

@@ -218,16 +218,14 @@ pub struct Join {
     /// Encodings of the step messages the peer speaks besides JSON (absent: JSON only).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub encodings: Vec<Encoding>,
-    /// The peer sends checkpoints and restores a handover's (absent: it does neither, and a
-    /// replacement of it starts without state).
+    /// The peer sends checkpoints and restores a handover's (absent: neither).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub snapshots: bool,
-    /// A standby for a planned swap (a scenario's `swap`): the coordinator answers this join only
-    /// at the swap, with a handover; until then the peer waits for the welcome.
+    /// A standby for a planned swap: the coordinator answers this join only at the swap.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub standby: bool,
-    /// What the peer runs (a controller: `pida`, `cascade`, `se3`); absent: what the run's setup
-    /// asks for. A planned swap hands the state over only between equal implementations.
+    /// What the peer runs (`pida`, `cascade`, `se3`); absent: the setup's. A planned swap hands the
+    /// state over only between equal implementations.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub implementation: Option<String>,
 }

@@ -69,6 +69,10 @@ pub struct End {
     pub samples: u64,
     /// `completed`, or why it stopped.
     pub status: String,
+    /// Peers replaced mid-run and planned swaps (absent: none), each "with state" or not: a
+    /// replay of a role handed over without state differs from the recording from that step.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub handovers: Vec<crate::handover::HandoverRecord>,
 }
 
 /// Writes a recording as the run goes.

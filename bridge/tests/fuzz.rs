@@ -346,6 +346,7 @@ fn recording() -> Vec<u8> {
     rec.finish(&bridge::record::End {
         samples: 4,
         status: "completed".into(),
+        handovers: Vec::new(),
     })
     .unwrap();
     let bytes = std::fs::read(&path).unwrap();

@@ -316,11 +316,13 @@ fn coordinate(
         Ok(r) => bridge::record::End {
             samples: r.samples,
             status: r.outcome.status(),
+            handovers: r.handovers.clone(),
         },
         // The samples handed over before the failure: what the CSV beside it holds.
         Err(e) => bridge::record::End {
             samples: handed,
             status: format!("aborted: {e}"),
+            handovers: Vec::new(),
         },
     };
     rec.finish(&end)?;

@@ -56,10 +56,7 @@ impl ProblemSpec {
         }
         self.base.validate("problem").map_err(|e| e.to_string())?;
         Ok(TuningProblem {
-            estimator: self
-                .estimator
-                .parse()
-                .map_err(|e: sim::UnknownEstimator| e.to_string())?,
+            estimator: self.estimator.parse()?,
             scenario: self.scenario,
             extra: self.extra,
             weights: self.weights,

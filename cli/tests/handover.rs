@@ -223,7 +223,8 @@ fn python_controller(r: &Run) -> Child {
 #[test]
 fn a_python_controller_without_snapshots_is_replaced_and_the_run_is_marked_without_state() {
     let r = Run::new("py");
-    let bridge = r.bridge(&[]);
+    let rec = r.dir.join("run.pidarec");
+    let bridge = r.bridge(&["--record", rec.to_str().unwrap()]);
     let est = r.peer("estimator", &[]);
     let mut ctl = python_controller(&r);
     std::thread::sleep(Duration::from_secs(4));
@@ -246,6 +247,11 @@ fn a_python_controller_without_snapshots_is_replaced_and_the_run_is_marked_witho
         marked.contains(&format!("handed over without state at step {k}")),
         "{marked}"
     );
+    // The recording's end line says so too.
+    let text = std::fs::read_to_string(&rec).unwrap();
+    let end: serde_json::Value = serde_json::from_str(text.lines().last().unwrap()).unwrap();
+    assert_eq!(end["end"]["handovers"][0]["with_state"], false, "{end}");
+    assert_eq!(end["end"]["handovers"][0]["k"], k, "{end}");
     let rows = csv::Reader::from_path(r.dir.join("zenoh").join("spiral_gf.csv"))
         .unwrap()
         .records()

@@ -75,6 +75,13 @@ impl EstimatorKind {
 #[error("unknown estimator `{0}`: one of none, kf, ekf, pf, gf, gf-params")]
 pub struct UnknownEstimator(pub String);
 
+/// For the validation functions that report a sentence.
+impl From<UnknownEstimator> for String {
+    fn from(e: UnknownEstimator) -> Self {
+        e.to_string()
+    }
+}
+
 impl std::str::FromStr for EstimatorKind {
     type Err = UnknownEstimator;
     fn from_str(s: &str) -> Result<Self, UnknownEstimator> {

@@ -257,9 +257,7 @@ impl Lockstep<'_> {
                 with_state: h.with_state,
                 replayed: h.inputs.len(),
                 pause_s: pause,
-                resumed_unix_s: std::time::SystemTime::now()
-                    .duration_since(std::time::UNIX_EPOCH)
-                    .map_or(0.0, |d| d.as_secs_f64()),
+                resumed_unix_s: crate::handover::unix_now(),
                 planned: false,
             };
             tracing::info!("{}", rec.line());

@@ -240,9 +240,7 @@ impl Lockstep<'_> {
             with_state: handover.with_state,
             replayed: handover.inputs.len(),
             pause_s: started.elapsed().as_secs_f64(),
-            resumed_unix_s: std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .map_or(0.0, |d| d.as_secs_f64()),
+            resumed_unix_s: crate::handover::unix_now(),
             planned: true,
         };
         tracing::info!("{}", rec.line());
