@@ -69,8 +69,7 @@ pub struct Keys {
     pub params: String,
     /// `pida/<run>/episode`: the coordinator's queryable for episodes (episode mode only).
     pub episode: String,
-    /// `pida/<run>/checkpoint`: a peer's component memory every K steps, peer → coordinator
-    /// ([`crate::handover`]).
+    /// `pida/<run>/checkpoint`: a peer's memory every K steps, peer → coordinator.
     pub checkpoint: String,
 }
 
@@ -224,8 +223,10 @@ pub struct Join {
     /// A standby for a planned swap: the coordinator answers this join only at the swap.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub standby: bool,
-    /// What the peer runs (`pida`, `cascade`, `se3`); absent: the setup's. A planned swap hands the
-    /// state over only between equal implementations.
+    /// A standby asking for its own swap at this time, s (`pida swap`; past: the next step).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub swap_at: Option<f64>,
+    /// What the peer runs (`pida`, `cascade`, `se3`; absent: the setup's): swaps keep equal ones' state.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub implementation: Option<String>,
 }

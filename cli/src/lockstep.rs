@@ -431,6 +431,19 @@ pub struct PeerArgs {
     /// The component to serve.
     #[arg(value_enum)]
     pub role: PeerRole,
+    /// Wait as the standby of the run's planned swap (the scenario's `swap`): the coordinator
+    /// welcomes this peer at the swap and the old controller leaves. Give it the controller the
+    /// swap names (`--controller`) and a `--startup-timeout` that covers the wait.
+    #[arg(long)]
+    pub standby: bool,
+    /// Everything else.
+    #[command(flatten)]
+    pub common: PeerCommon,
+}
+
+/// What `pida peer` and `pida swap` share.
+#[derive(Debug, Clone, clap::Args)]
+pub struct PeerCommon {
     /// Run id of the coordinator to join.
     #[arg(long)]
     pub run_id: String,
@@ -456,14 +469,32 @@ pub struct PeerArgs {
     /// this peer continues it bit for bit; 0: never (a replacement then starts without state).
     #[arg(long, value_name = "N", default_value_t = bridge::peer::DEFAULT_CHECKPOINT_EVERY)]
     pub checkpoint_every: u64,
-    /// Wait as the standby of the run's planned swap (the scenario's `swap`): the coordinator
-    /// welcomes this peer at the swap and the old controller leaves. Give it the controller the
-    /// swap names (`--controller`) and a `--startup-timeout` that covers the wait.
-    #[arg(long)]
-    pub standby: bool,
     /// zenoh configuration.
     #[command(flatten)]
     pub zenoh: ZenohArgs,
+}
+
+/// `pida swap`'s options: a standby that asks the run for its own swap.
+#[derive(Debug, Clone, clap::Args)]
+pub struct SwapArgs {
+    /// The role to swap (the controller: the only one).
+    #[arg(long, value_enum, default_value = "controller")]
+    pub role: PeerRole,
+    /// Simulation time of the swap, s (default, or a time already past: the next step).
+    #[arg(long)]
+    pub at: Option<f64>,
+    /// The peer that takes over (`--controller`, `--gains`, time-outs, zenoh options as `pida peer`).
+    #[command(flatten)]
+    pub peer: PeerCommon,
+}
+
+/// Joins run `--run-id` as a standby and takes the role at the swap it asks for, then serves it
+/// until the run ends (the old peer leaves at the swap).
+pub fn swap(a: &SwapArgs) -> Result<()> {
+    if a.role != PeerRole::Controller {
+        bail!("--role: only the controller can be swapped");
+    }
+    peer_at(PeerRole::Controller, true, &a.peer, Some(a.at.unwrap_or(0.0)))
 }
 
 /// The bounds file, or the shipped one.
@@ -480,7 +511,12 @@ pub fn load_bounds(path: Option<&Path>) -> Result<sim::tuning::Bounds> {
 
 /// Serves one component until the run ends.
 pub fn peer(a: &PeerArgs) -> Result<()> {
-    let role = match a.role {
+    peer_at(a.role, a.standby, &a.common, None)
+}
+
+/// As [`peer`]; a standby with `swap_at` asks for its swap at that time.
+fn peer_at(role_served: PeerRole, standby: bool, a: &PeerCommon, swap_at: Option<f64>) -> Result<()> {
+    let role = match role_served {
         PeerRole::Estimator => "estimator",
         PeerRole::Controller => "controller",
     };
@@ -494,8 +530,9 @@ pub fn peer(a: &PeerArgs) -> Result<()> {
     opts.timeout = secs("--timeout", a.timeout)?;
     opts.startup_timeout = secs("--startup-timeout", a.startup_timeout)?;
     opts.checkpoint_every = a.checkpoint_every;
-    opts.standby = a.standby;
-    if a.standby && a.role != PeerRole::Controller {
+    opts.standby = standby;
+    opts.swap_at = swap_at;
+    if standby && role_served != PeerRole::Controller {
         bail!("--standby: only the controller can be swapped");
     }
     let session = a.zenoh.options().open()?;
@@ -504,7 +541,7 @@ pub fn peer(a: &PeerArgs) -> Result<()> {
         a.run_id,
         session.zid()
     );
-    let report = match a.role {
+    let report = match role_served {
         PeerRole::Estimator => bridge::serve_estimator(&session, &opts, make_estimator)?,
         PeerRole::Controller => {
             let chosen = match (a.controller, &a.gains) {

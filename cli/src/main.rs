@@ -127,6 +127,10 @@ enum Command {
     },
     /// Serve one component (estimator or controller) of a lockstep run as a zenoh peer.
     Peer(lockstep::PeerArgs),
+    /// Swap a running run's controller: this process joins as a standby, asks for the swap at
+    /// `--at` (simulation time), takes the role there (with the old one's state when it runs the
+    /// same controller), and serves it to the end.
+    Swap(lockstep::SwapArgs),
     /// Serve tuning evaluations to `pida tune --workers` over zenoh (until Ctrl-C).
     Worker(tune::WorkerArgs),
     /// Feed a recording's inputs to a live component and report the first step where its outputs
@@ -306,6 +310,7 @@ fn run_cli(cli: Cli) -> Result<()> {
         } => bench_lockstep::pong(&listen, &run_id, rounds)?,
         Command::Tune(args) => tune::run(args)?,
         Command::Peer(args) => lockstep::peer(&args)?,
+        Command::Swap(args) => lockstep::swap(&args)?,
         Command::Replay(args) => lockstep::replay(&args)?,
         Command::Worker(args) => tune::worker(&args)?,
         Command::Bridge {

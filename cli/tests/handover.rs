@@ -391,3 +391,46 @@ fn planned_swaps_in_one_process_carry_the_state_to_the_same_controller_and_equal
     let unswapped = fly_in_process(&plain, &dir.join("plain"));
     assert_eq!(rows_before(&zenoh, 4000), rows_before(&unswapped, 4000));
 }
+
+/// `pida swap` asks a running run (whose scenario has no `swap`) for the same swap at run time:
+/// the CSV equals the in-process run of the scenario with the `swap` field.
+#[test]
+fn pida_swap_at_run_time_equals_the_scenario_swap_in_process() {
+    let dir = tempdir("swaprt");
+    let plain = swap_scenario(&dir, "plain", 10.0, "");
+    let sc = swap_scenario(
+        &dir,
+        "spiral",
+        10.0,
+        r#"{ at = 5.0, role = "controller", controller = "se3" }"#,
+    );
+    let ep = format!("tcp/127.0.0.1:{}", free_port());
+    let bridge = spawn(
+        pida()
+            .arg("bridge")
+            .arg(&plain)
+            .args([
+                "--estimator",
+                "gf",
+                "--run-id",
+                "swaprt",
+                "--listen",
+                &ep,
+                "--out",
+            ])
+            .arg(dir.join("zenoh")),
+    );
+    let join = |cmd: &[&str]| spawn(pida().args(cmd).args(["--run-id", "swaprt", "--connect", &ep]));
+    let est = join(&["peer", "estimator"]);
+    let ctl = join(&["peer", "controller"]);
+    let swap = join(&["swap", "--role", "controller", "--at", "5", "--controller", "se3"]);
+    let (b_ok, b) = wait(bridge, LIMIT, "bridge");
+    let outs: Vec<(bool, String)> = [est, ctl, swap]
+        .into_iter()
+        .map(|c| wait(c, LIMIT, "peer"))
+        .collect();
+    assert!(b_ok && outs.iter().all(|o| o.0), "bridge: {b}\npeers: {outs:?}");
+    assert!(b.contains("planned swap at step 5000"), "{b}");
+    let zenoh = std::fs::read(dir.join("zenoh").join("spiral_gf.csv")).unwrap();
+    assert!(zenoh == fly_in_process(&sc, &dir.join("direct")));
+}

@@ -11,12 +11,12 @@ impl Lockstep<'_> {
     /// A standby's join: kept until a swap to what it runs (or refused: no swap is left, or it
     /// does not speak the run's encoding).
     pub(super) fn standby_joined(&mut self, j: Join, q: zenoh::query::Query) {
-        let refuse = if self.swaps.is_empty() {
-            Some(format!(
-                "run `{}` has no planned swap left; refused standby `{}`",
-                self.run, j.name
-            ))
-        } else if self.encoding != Encoding::Json && !j.encodings.contains(&self.encoding) {
+        // `pida swap`: the standby asks for its own swap (a past time: at the next step).
+        let asked = j.swap_at.map(|at| {
+            let imp = j.implementation.as_deref().unwrap_or(&self.setup_controller);
+            (at, imp.parse::<controller::ControllerKind>())
+        });
+        let refuse = if self.encoding != Encoding::Json && !j.encodings.contains(&self.encoding) {
             Some(format!(
                 "run `{}` sends its steps in the {} encoding, which standby `{}` does not offer",
                 self.run,
@@ -24,7 +24,26 @@ impl Lockstep<'_> {
                 j.name
             ))
         } else {
-            None
+            match asked {
+                Some((at, _)) if !at.is_finite() => {
+                    Some(format!("standby `{}` asks for a swap at t = {at} s", j.name))
+                }
+                Some((_, Err(e))) => Some(format!("standby `{}`: {e}", j.name)),
+                Some((at, Ok(kind))) => {
+                    let i = self
+                        .swaps
+                        .iter()
+                        .position(|(a, _)| *a > at)
+                        .unwrap_or(self.swaps.len());
+                    self.swaps.insert(i, (at, kind));
+                    None
+                }
+                None if self.swaps.is_empty() => Some(format!(
+                    "run `{}` has no planned swap left; refused standby `{}`",
+                    self.run, j.name
+                )),
+                None => None,
+            }
         };
         if let Some(why) = refuse {
             if let Ok(mut g) = self.joins.lock() {

@@ -60,6 +60,8 @@ pub struct PeerOptions {
     pub standby: bool,
     /// What this peer runs (a controller's kind name), told at the join; none: the run's own.
     pub implementation: Option<String>,
+    /// A standby that asks for its own swap at this time, s (`pida swap`).
+    pub swap_at: Option<f64>,
 }
 
 impl PeerOptions {
@@ -76,6 +78,7 @@ impl PeerOptions {
             checkpoint_every: DEFAULT_CHECKPOINT_EVERY,
             standby: false,
             implementation: None,
+            swap_at: None,
         }
     }
 }
@@ -148,6 +151,7 @@ pub fn join(session: &Session, role: Role, opts: &PeerOptions) -> Result<Welcome
         encodings: opts.encodings.clone(),
         snapshots: opts.checkpoint_every > 0,
         standby: opts.standby,
+        swap_at: opts.swap_at,
         implementation: opts.implementation.clone(),
     };
     let body = encode(&body).map_err(|e| BridgeError::Encode(e.to_string()))?;
