@@ -2,9 +2,9 @@
 //! the coordinator hands it the dead peer's last checkpoint and the inputs since, and the run goes
 //! on. With the state handed over, the final CSV must equal the uninterrupted in-process run's byte
 //! for byte: any step answered from a wrong state (a checkpoint restored wrongly, an input missed or
-//! replayed twice, a step answered twice) changes the flight after it. Kills land 3 s after the peers
-//! start (a few thousand steps into the 30 s spiral here); each test checks from the bridge's report
-//! that a handover did happen mid-run.
+//! replayed twice, a step answered twice) changes the flight after it. Kills land mid-run:
+//! once the run's telemetry shows step 4,000 of the 30 s spiral (`support/wait_step.py`);
+//! each test checks from the bridge's report that a handover did happen mid-run.
 #![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
 
 mod support;
@@ -72,6 +72,17 @@ impl Run {
         std::fs::read(self.dir.join("zenoh").join("spiral_gf.csv")).unwrap()
     }
 
+    /// Returns once the run's telemetry shows step `k` (so a kill lands mid-run on any machine).
+    fn wait_step(&self, k: u64) {
+        let w = spawn(
+            Command::new(python())
+                .arg(root().join("cli/tests/support/wait_step.py"))
+                .args([&self.id, &self.ep, &k.to_string()]),
+        );
+        let (ok, out) = wait(w, LIMIT, "wait_step");
+        assert!(ok, "{out}");
+    }
+
     fn handovers(&self) -> Vec<serde_json::Value> {
         let j: serde_json::Value = serde_json::from_str(
             &std::fs::read_to_string(self.dir.join("zenoh").join("spiral_gf_lockstep.json")).unwrap(),
@@ -95,7 +106,7 @@ fn replaced_bit_for_bit(tag: &str, who: &[&str]) {
         .into_iter()
         .map(|role| (role, r.peer(role, &[])))
         .collect();
-    std::thread::sleep(Duration::from_secs(3));
+    r.wait_step(4000);
     for (role, c) in first.iter_mut() {
         if who.contains(role) {
             kill9(c);
@@ -151,7 +162,7 @@ fn a_replacement_that_cannot_restore_is_refused_the_next_one_wins_and_a_second_i
     let bridge = r.bridge(&["--timeout", "2"]);
     let est = r.peer("estimator", &[]);
     let mut ctl = r.peer("controller", &[]);
-    std::thread::sleep(Duration::from_secs(3));
+    r.wait_step(4000);
     kill9(&mut ctl);
     let (bad_ok, bad) = wait(
         r.peer("controller", &["--controller", "se3"]),
@@ -187,7 +198,7 @@ fn without_a_replacement_the_run_aborts_after_the_grace_period_and_keeps_its_par
     let bridge = r.bridge(&["--grace", "2"]);
     let est = r.peer("estimator", &[]);
     let mut ctl = r.peer("controller", &[]);
-    std::thread::sleep(Duration::from_secs(3));
+    r.wait_step(4000);
     kill9(&mut ctl);
     let killed = Instant::now();
     let (b_ok, b) = wait(bridge, LIMIT, "bridge");
@@ -227,7 +238,7 @@ fn a_python_controller_without_snapshots_is_replaced_and_the_run_is_marked_witho
     let bridge = r.bridge(&["--record", rec.to_str().unwrap()]);
     let est = r.peer("estimator", &[]);
     let mut ctl = python_controller(&r);
-    std::thread::sleep(Duration::from_secs(4));
+    r.wait_step(3000);
     kill9(&mut ctl);
     let next = python_controller(&r);
     let (b_ok, b) = wait(bridge, LIMIT, "bridge");
