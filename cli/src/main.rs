@@ -13,6 +13,7 @@ mod bench_soak;
 mod claims;
 mod interrupt;
 mod lockstep;
+mod mcap_out;
 mod paper;
 mod plots;
 mod run;
@@ -422,6 +423,9 @@ fn fly_many(
     {
         bail!("--record records one scenario flown over zenoh");
     }
+    if lockstep.mcap.is_some() && scenarios.len() != 1 {
+        bail!("--mcap writes one scenario's flight");
+    }
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let (mut all, mut kept) = (Vec::new(), Kept::new());
     for scenario in &scenarios {
@@ -470,6 +474,20 @@ fn fly_many(
         let _ = std::fs::remove_file(&partial);
         let _ = std::fs::remove_file(&why);
         run::write_csv(&csv, &flight.samples)?;
+        if let Some(path) = &lockstep.mcap {
+            let mut setup = std::collections::BTreeMap::new();
+            setup.insert("scenario".to_owned(), scenario.name.clone());
+            setup.insert("seed".to_owned(), seed.to_string());
+            setup.insert("controller".to_owned(), variant.clone());
+            setup.insert("estimator".to_owned(), estimator.name().to_owned());
+            setup.insert("period_s".to_owned(), scenario.period.to_string());
+            setup.insert("csv".to_owned(), csv.display().to_string());
+            if let Some(r) = &flight.lockstep {
+                setup.insert("fmu_guid".to_owned(), r.guid.clone());
+                setup.insert("run".to_owned(), r.run.clone());
+            }
+            mcap_out::write(path, &flight.samples, scenario.period, &setup)?;
+        }
         let figures = plots::flight_figures(out, &stem, &stem, &flight.samples)?;
         let json = out.join(format!("{stem}_metrics.json"));
         write_atomic(&json, serde_json::to_string_pretty(&flight.metrics)?)?;

@@ -1,0 +1,68 @@
+"""Test helper: reads an MCAP written by `pida ... --mcap` with the independent Python `mcap` reader
+and checks it against the flight's CSV: the channels and their schemas, one message per CSV row on
+every channel in step order with log time = t, and every value of the truth, the estimate, the
+commanded thrusts, the channel demands, the saturation flag and the disturbance equal to the CSV's
+(both are shortest round-trip decimal forms of the same f64, so equal floats mean equal bits).
+
+    python read_mcap.py FILE.mcap FILE.csv
+Prints `mcap: ok, N messages per channel` or fails with the first difference.
+"""
+import csv
+import json
+import sys
+
+from mcap.reader import make_reader
+
+path, csv_path = sys.argv[1], sys.argv[2]
+rows = list(csv.DictReader(open(csv_path, newline="")))
+STATES = ["x", "y", "z", "u", "v", "w", "phi", "theta", "psi", "p", "q", "r"]
+UNITS = ["m", "m", "m", "m/s", "m/s", "m/s", "rad", "rad", "rad", "rad/s", "rad/s", "rad/s"]
+TOPICS = {
+    "/pose": "foxglove.PoseInFrame",
+    "/truth": "pida.State",
+    "/estimate": "pida.State",
+    "/setpoint": "pida.Setpoint",
+    "/measurement": "pida.Measurement",
+    "/thrust": "pida.Thrust",
+    "/disturbance": "pida.Disturbance",
+}
+seen = {t: 0 for t in TOPICS}
+with open(path, "rb") as f:
+    reader = make_reader(f)
+    summary = reader.get_summary()
+    topics = {c.topic: summary.schemas[c.schema_id].name for c in summary.channels.values()}
+    assert topics == TOPICS, topics
+    for c in summary.channels.values():
+        assert c.message_encoding == "json", c
+        assert summary.schemas[c.schema_id].encoding == "jsonschema"
+        json.loads(summary.schemas[c.schema_id].data)
+    meta = {m.name: m.metadata for m in reader.iter_metadata()}
+    assert "scenario" in meta["pida.setup"], meta
+    for schema, channel, message in reader.iter_messages(log_time_order=True):
+        topic = channel.topic
+        i = seen[topic]
+        seen[topic] += 1
+        row = rows[i]
+        m = json.loads(message.data)
+        t = float(row["t [s]"])
+        assert abs(message.log_time - round(t * 1e9)) <= 1, (topic, i, message.log_time, t)
+        if topic in ("/truth", "/estimate"):
+            prefix = "true" if topic == "/truth" else "est"
+            assert m["t"] == t, (topic, i)
+            for s, u in zip(STATES, UNITS):
+                assert m[s] == float(row[f"{prefix} {s} [{u}]"]), (topic, i, s, m[s], row[f"{prefix} {s} [{u}]"])
+        elif topic == "/thrust":
+            for j in range(4):
+                assert m["commanded"][j] == float(row[f"F{j + 1} [N]"]), (i, j)
+            for j, name in enumerate(["u_phi [N*m]", "u_theta [N*m]", "u_psi [N*m]", "u_T [N]"]):
+                assert m["wrench"][j] == float(row[name]), (i, name)
+            assert int(m["saturated"]) == int(float(row["mixer saturated [0/1]"])), i
+        elif topic == "/disturbance":
+            assert m["value"] == float(row["roll disturbance [rad/s^2]"]), i
+        elif topic == "/pose":
+            p = m["pose"]["position"]
+            assert [p["x"], p["y"], p["z"]] == [float(row[f"true {a} [m]"]) for a in "xyz"], i
+            q = m["pose"]["orientation"]
+            assert abs(q["x"] ** 2 + q["y"] ** 2 + q["z"] ** 2 + q["w"] ** 2 - 1) < 1e-12, i
+assert all(n == len(rows) for n in seen.values()), (seen, len(rows))
+print(f"mcap: ok, {len(rows)} messages per channel")
