@@ -73,6 +73,7 @@ impl Lockstep<'_> {
     fn wait_swap_event(
         &mut self,
         k: u64,
+        t: f64,
         last_keep_alive: &mut Instant,
     ) -> Result<Option<Event>, BridgeError> {
         if last_keep_alive.elapsed() > Duration::from_millis(500) {
@@ -86,7 +87,7 @@ impl Lockstep<'_> {
                 &MeasurementMsg::bare(&self.run, &self.nonce, Kind::Probe, 0, 0.0),
             )?;
         }
-        self.check_cancel(k, k as f64)?;
+        self.check_cancel(k, t)?;
         let ev = match self.next_event(POLL, true) {
             Ok(ev) => ev,
             Err(RecvTimeoutError::Timeout) => return Ok(None),
@@ -156,7 +157,7 @@ impl Lockstep<'_> {
                     self.grace.max(self.timeout)
                 )));
             }
-            if let Some(Event::Alive(r, false)) = self.wait_swap_event(k, &mut keep_alive)? {
+            if let Some(Event::Alive(r, false)) = self.wait_swap_event(k, t, &mut keep_alive)? {
                 if self.watched(&r, false).is_some() {
                     return Err(abort(format!("the {r} left while the run waited for a standby")));
                 }
@@ -186,7 +187,7 @@ impl Lockstep<'_> {
                     self.timeout
                 )));
             }
-            if let Some(Event::Alive(r, false)) = self.wait_swap_event(k, &mut keep_alive)? {
+            if let Some(Event::Alive(r, false)) = self.wait_swap_event(k, t, &mut keep_alive)? {
                 if r == role.name() {
                     break;
                 }
