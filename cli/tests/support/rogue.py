@@ -14,15 +14,10 @@ import threading
 import time
 
 import zenoh
+from session import open_session
 
 run, endpoint = sys.argv[1], sys.argv[2]
-conf = zenoh.Config()
-conf.insert_json5("mode", '"peer"')
-conf.insert_json5("scouting/multicast/enabled", "false")
-conf.insert_json5("scouting/gossip/autoconnect_strategy", '"greater-zid"')
-conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
-conf.insert_json5("listen/endpoints", json.dumps(["tcp/127.0.0.1:0"]))
-session = zenoh.open(conf)
+session = open_session(endpoint)
 key = f"pida/{run}/y"
 pub = session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK)
 fired = threading.Event()

@@ -11,17 +11,11 @@ import json
 import sys
 import threading
 
-import zenoh
+from session import open_session
 
 run, endpoint, target = sys.argv[1], sys.argv[2], int(sys.argv[3])
 timeout = float(sys.argv[4]) if len(sys.argv) > 4 else 120.0
-conf = zenoh.Config()
-conf.insert_json5("mode", '"peer"')
-conf.insert_json5("scouting/multicast/enabled", "false")
-conf.insert_json5("scouting/gossip/autoconnect_strategy", '"greater-zid"')
-conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
-conf.insert_json5("listen/endpoints", json.dumps(["tcp/127.0.0.1:0"]))
-session = zenoh.open(conf)
+session = open_session(endpoint)
 done = threading.Event()
 result = {"code": 2, "why": f"no telemetry of step {target} within {timeout} s"}
 
