@@ -75,10 +75,9 @@ pub struct LockstepArgs {
     /// docs/protocol.md), for `pida replay`.
     #[arg(long, value_name = "FILE")]
     pub record: Option<PathBuf>,
-    /// Write the flight (one scenario) as an MCAP file too (Foxglove, PlotJuggler): one channel per
-    /// signal group, JSON with schemas, zstd chunks, log time = simulation time.
-    #[arg(long, value_name = "FILE")]
-    pub mcap: Option<PathBuf>,
+    /// CSV, MCAP, live view and pace.
+    #[command(flatten)]
+    pub output: crate::output::OutputArgs,
     /// How the step messages travel: json (every peer speaks it) or binary (a fixed layout, see
     /// docs/protocol.md; every peer must offer it at its join, as ours do).
     #[arg(long, default_value = "json", value_name = "json|binary")]
@@ -106,7 +105,7 @@ impl Default for LockstepArgs {
             startup_timeout: 30.0,
             zenoh: ZenohArgs::default(),
             record: None,
-            mcap: None,
+            output: crate::output::OutputArgs::default(),
             encoding: bridge::protocol::Encoding::Json,
             grace: 10.0,
             external_peers: false,

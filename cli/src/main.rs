@@ -12,8 +12,10 @@ mod bench_lockstep;
 mod bench_soak;
 mod claims;
 mod interrupt;
+mod live;
 mod lockstep;
 mod mcap_out;
+mod output;
 mod paper;
 mod plots;
 mod run;
@@ -423,10 +425,14 @@ fn fly_many(
     {
         bail!("--record records one scenario flown over zenoh");
     }
-    if lockstep.mcap.is_some() && scenarios.len() != 1 {
+    if lockstep.output.mcap.is_some() && scenarios.len() != 1 {
         bail!("--mcap writes one scenario's flight");
     }
+    let files = lockstep.output.files();
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    lockstep
+        .output
+        .start_live(lockstep::secs("--startup-timeout", lockstep.startup_timeout)?)?;
     let (mut all, mut kept) = (Vec::new(), Kept::new());
     for scenario in &scenarios {
         let seed = seed.unwrap_or(scenario.seed);
@@ -443,14 +449,15 @@ fn fly_many(
             e => (format!("{base}_{}", e.name()), format!("{label}+{}", e.name())),
         };
         let flight = run::fly(scenario, gains, &variant, seed, estimator, lockstep)?;
-        let csv = out.join(format!("{stem}.csv"));
-        let partial = out.join(format!("{stem}.incomplete.csv"));
+        let (csv_name, other) = files.csv_names(&stem);
+        let csv = out.join(csv_name);
+        let partial = out.join(files.csv_names(&format!("{stem}.incomplete")).0);
         let why = out.join(format!("{stem}.incomplete.txt"));
         if let sim::Outcome::Aborted(e) = &flight.end {
             // Keep what was recorded, under a name no one mistakes for a finished run. The rule for
             // an earlier complete result of the same name: it stays, whole (CSV, figures, metrics),
             // beside the incomplete one; a failure never destroys a good result.
-            run::write_csv(&partial, &flight.samples)?;
+            run::write_csv(&partial, &flight.samples, files)?;
             write_atomic(
                 &why,
                 format!(
@@ -473,8 +480,13 @@ fn fly_many(
         }
         let _ = std::fs::remove_file(&partial);
         let _ = std::fs::remove_file(&why);
-        run::write_csv(&csv, &flight.samples)?;
-        if let Some(path) = &lockstep.mcap {
+        run::write_csv(&csv, &flight.samples, files)?;
+        let _ = std::fs::remove_file(out.join(other));
+        let mcap = match &lockstep.output.mcap {
+            Some(p) => Some(p.clone()),
+            None => files.mcap_per_flight.then(|| out.join(format!("{stem}.mcap"))),
+        };
+        if let Some(path) = &mcap {
             let mut setup = std::collections::BTreeMap::new();
             setup.insert("scenario".to_owned(), scenario.name.clone());
             setup.insert("seed".to_owned(), seed.to_string());
@@ -482,11 +494,12 @@ fn fly_many(
             setup.insert("estimator".to_owned(), estimator.name().to_owned());
             setup.insert("period_s".to_owned(), scenario.period.to_string());
             setup.insert("csv".to_owned(), csv.display().to_string());
+            setup.insert("every".to_owned(), files.every.to_string());
             if let Some(r) = &flight.lockstep {
                 setup.insert("fmu_guid".to_owned(), r.guid.clone());
                 setup.insert("run".to_owned(), r.run.clone());
             }
-            mcap_out::write(path, &flight.samples, scenario.period, &setup)?;
+            mcap_out::write(path, &flight.samples, scenario.period, files.every, &setup)?;
         }
         let figures = plots::flight_figures(out, &stem, &stem, &flight.samples)?;
         let json = out.join(format!("{stem}_metrics.json"));
@@ -560,6 +573,7 @@ fn fly_and_report(
 ) -> Result<()> {
     let (metrics, _) = fly_many(names, who, seed, out, estimator, lockstep, &[])?;
     write_metrics(out, &metrics)?;
+    live::report();
     println!("results written to {}", out.display());
     Ok(())
 }

@@ -1,8 +1,9 @@
-//! `--mcap FILE`: a flight as an MCAP file, the container Foxglove, PlotJuggler and ROS 2 tools open.
+//! `--mcap FILE`: a flight as an MCAP file, the container Foxglove, PlotJuggler and ROS 2 tools open;
+//! and the messages and schemas the live view (`--live`, [`crate::live`]) serves, which are the same.
 //!
 //! Why the `mcap` crate (Foxglove's own, the reference writer): chunking, zstd compression, the
-//! summary and indexes a viewer seeks with are the format's details, not ours. The `foxglove` SDK
-//! would add a WebSocket server and protobuf schemas we do not need for a file.
+//! summary and indexes a viewer seeks with are the format's details, not ours. (The `foxglove` SDK
+//! that serves the live view writes MCAP through this same crate.)
 //!
 //! One channel per signal group, JSON messages with a JSON Schema each: `/pose` as Foxglove's
 //! well-known `foxglove.PoseInFrame` (NED position, body-to-NED quaternion, so the 3D panel shows
@@ -10,19 +11,143 @@
 //! `/measurement` (a dropped sensor group is `null`), `/thrust` (commanded rotor thrusts, the channel
 //! demands and whether the mixer cut) and `/disturbance`. Log and publish time = simulation time
 //! (t_k = k·h, in ns), so a viewer's timeline is the flight's. The run's setup (scenario, seed,
-//! controller, estimator, and the FMU's GUID over zenoh) is a metadata record. Every f64 is written
-//! in its shortest exact form, so the values equal the CSV's bit for bit.
+//! controller, estimator, and the FMU's GUID over zenoh) is a metadata record; the GUID is also an
+//! attachment (`fmu-guid.txt`), where tools that list a recording's provenance look. Every f64 is
+//! written in its shortest exact form, so the values equal the CSV's bit for bit.
 
 use std::collections::BTreeMap;
-use std::io::Cursor;
-use std::path::Path;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
+use bridge::protocol::TelemetryMsg;
+use controller::Setpoint;
+use plant::Measurement;
 use serde_json::json;
 use sim::Sample;
 
 /// The 12 states in the order of `plant::State`.
 const STATE_NAMES: [&str; 12] = ["x", "y", "z", "u", "v", "w", "phi", "theta", "psi", "p", "q", "r"];
+
+/// The channels, in the order [`Frame::messages`] gives their messages.
+pub const TOPICS: [&str; 7] = [
+    "/pose",
+    "/truth",
+    "/estimate",
+    "/setpoint",
+    "/measurement",
+    "/thrust",
+    "/disturbance",
+];
+
+/// What one step shows, from a whole [`Sample`] (a flight of this process) or from a telemetry
+/// record (an observer's, which carries no measurement, no channel demands).
+#[derive(Debug, Clone, Copy)]
+pub struct Frame {
+    /// Step index.
+    pub k: u64,
+    /// t_k, s.
+    pub t: f64,
+    /// The true state.
+    pub truth: [f64; 12],
+    /// x̂_k.
+    pub estimate: [f64; 12],
+    /// r_k.
+    pub setpoint: Setpoint,
+    /// y_k (not in telemetry).
+    pub measurement: Option<Measurement>,
+    /// Commanded rotor thrusts, N.
+    pub thrust: [f64; 4],
+    /// Channel demands before the mixer (not in telemetry).
+    pub wrench: Option<[f64; 4]>,
+    /// Whether the mixer cut, when the controller says.
+    pub saturated: Option<bool>,
+    /// Roll disturbance, rad/s².
+    pub disturbance: f64,
+}
+
+impl Frame {
+    /// Everything of a sample.
+    pub fn of(s: &Sample) -> Self {
+        let arr = |x: &plant::State| {
+            let mut a = [0.0; 12];
+            a.copy_from_slice(x.x.as_slice());
+            a
+        };
+        Self {
+            k: s.k,
+            t: s.t,
+            truth: arr(&s.truth),
+            estimate: arr(&s.estimate),
+            setpoint: s.setpoint,
+            measurement: Some(s.measurement),
+            thrust: s.thrust,
+            wrench: s.command.map(|c| c.wrench),
+            saturated: s.command.map(|c| c.saturated),
+            disturbance: s.disturbance,
+        }
+    }
+
+    /// A telemetry step record's frame (`None` for an `end` record or one missing a field).
+    pub fn of_telemetry(m: &TelemetryMsg) -> Option<Self> {
+        Some(Self {
+            k: m.k,
+            t: m.t,
+            truth: m.truth?,
+            estimate: m.estimate?,
+            setpoint: m.setpoint?,
+            measurement: None,
+            thrust: m.thrust?,
+            wrench: None,
+            saturated: m.saturated,
+            disturbance: m.disturbance?,
+        })
+    }
+
+    /// Simulation time in ns for a step `period` s long.
+    pub fn ns(&self, period: f64) -> u64 {
+        self.k.saturating_mul((period * 1e9).round() as u64)
+    }
+
+    /// One JSON message per channel of [`TOPICS`] (`None` for the measurement a telemetry frame
+    /// lacks), `ns` being the frame's time.
+    pub fn messages(&self, ns: u64) -> Result<[Option<Vec<u8>>; 7]> {
+        let x = &self.truth;
+        let q = quaternion(x[6], x[7], x[8]);
+        let mut setpoint = serde_json::to_value(self.setpoint)?;
+        setpoint["t"] = json!(self.t);
+        let measurement = match &self.measurement {
+            Some(m) => {
+                let mut v = serde_json::to_value(m)?;
+                v["t"] = json!(self.t);
+                Some(v)
+            }
+            None => None,
+        };
+        let values = [
+            Some(
+                json!({"timestamp": {"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000}, "frame_id": "ned",
+                   "pose": {"position": {"x": x[0], "y": x[1], "z": x[2]},
+                            "orientation": {"x": q[0], "y": q[1], "z": q[2], "w": q[3]}}}),
+            ),
+            Some(state(self.t, &self.truth)),
+            Some(state(self.t, &self.estimate)),
+            Some(setpoint),
+            measurement,
+            Some(
+                json!({"t": self.t, "commanded": self.thrust, "wrench": self.wrench,
+                   "saturated": self.saturated}),
+            ),
+            Some(json!({"t": self.t, "value": self.disturbance})),
+        ];
+        let mut out: [Option<Vec<u8>>; 7] = Default::default();
+        for (o, v) in out.iter_mut().zip(values) {
+            *o = v.map(|v| serde_json::to_vec(&v)).transpose()?;
+        }
+        Ok(out)
+    }
+}
 
 fn object_schema(title: &str, props: serde_json::Value) -> Vec<u8> {
     json!({"$schema": "https://json-schema.org/draft/2020-12/schema", "title": title, "type": "object", "properties": props})
@@ -38,6 +163,61 @@ fn numbers(names: &[&str]) -> serde_json::Value {
     serde_json::Value::Object(m)
 }
 
+/// The schema (name, JSON Schema) of each channel of [`TOPICS`].
+pub fn schemas() -> [(&'static str, Vec<u8>); 7] {
+    let mut state_props = numbers(&STATE_NAMES);
+    state_props["t"] = json!({"type": "number"});
+    let state_schema = object_schema("pida.State", state_props);
+    let vec3 = json!({"type": "object", "properties": numbers(&["x", "y", "z"])});
+    let array = |n: usize| json!({"type": ["array", "null"], "items": {"type": "number"}, "minItems": n, "maxItems": n});
+    [
+        (
+            "foxglove.PoseInFrame",
+            object_schema(
+                "foxglove.PoseInFrame",
+                json!({
+                    "timestamp": {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}},
+                    "frame_id": {"type": "string"},
+                    "pose": {"type": "object", "properties": {
+                        "position": vec3,
+                        "orientation": {"type": "object", "properties": numbers(&["x", "y", "z", "w"])}
+                    }}
+                }),
+            ),
+        ),
+        ("pida.State", state_schema.clone()),
+        ("pida.State", state_schema),
+        (
+            "pida.Setpoint",
+            object_schema(
+                "pida.Setpoint",
+                json!({"t": {"type": "number"}, "attitude": array(3), "altitude": {"type": "number"},
+                       "position": array(2), "acceleration": array(2), "velocity": array(3)}),
+            ),
+        ),
+        (
+            "pida.Measurement",
+            object_schema(
+                "pida.Measurement",
+                json!({"t": {"type": "number"}, "attitude": array(3), "rates": array(3),
+                       "altitude": {"type": ["number", "null"]}, "position": array(3)}),
+            ),
+        ),
+        (
+            "pida.Thrust",
+            object_schema(
+                "pida.Thrust",
+                json!({"t": {"type": "number"}, "commanded": array(4), "wrench": array(4),
+                       "saturated": {"type": ["boolean", "null"]}}),
+            ),
+        ),
+        (
+            "pida.Disturbance",
+            object_schema("pida.Disturbance", numbers(&["t", "value"])),
+        ),
+    ]
+}
+
 /// Body-to-NED quaternion (x, y, z, w) of ZYX Euler angles.
 fn quaternion(phi: f64, theta: f64, psi: f64) -> [f64; 4] {
     let (sr, cr) = (phi / 2.0).sin_cos();
@@ -51,133 +231,177 @@ fn quaternion(phi: f64, theta: f64, psi: f64) -> [f64; 4] {
     ]
 }
 
-fn state(t: f64, x: &plant::State) -> serde_json::Value {
+fn state(t: f64, x: &[f64; 12]) -> serde_json::Value {
     let mut m = serde_json::Map::new();
     m.insert("t".into(), json!(t));
-    for (name, v) in STATE_NAMES.iter().zip(x.x.iter()) {
+    for (name, v) in STATE_NAMES.iter().zip(x.iter()) {
         m.insert((*name).to_owned(), json!(v));
     }
     serde_json::Value::Object(m)
 }
 
-/// Writes `samples` (steps 0..=N of one flight, `period` apart) to `path` (a temporary name, renamed
-/// when complete), with `setup` as the run's metadata.
-pub fn write(path: &Path, samples: &[Sample], period: f64, setup: &BTreeMap<String, String>) -> Result<()> {
-    let bytes = encode(samples, period, setup).with_context(|| format!("writing MCAP {}", path.display()))?;
-    crate::write_atomic(path, bytes)
+/// An MCAP file being written, frame by frame, under a temporary name that [`McapOut::finish`]
+/// renames (a run that fails or is interrupted leaves no half file, and never replaces a good one).
+pub struct McapOut {
+    /// `None` once finished.
+    writer: Option<mcap::Writer<BufWriter<File>>>,
+    channels: [Option<u16>; 7],
+    period: f64,
+    every: u64,
+    written: u64,
+    path: PathBuf,
+    tmp: PathBuf,
 }
 
-fn encode(samples: &[Sample], period: f64, setup: &BTreeMap<String, String>) -> Result<Vec<u8>> {
-    let opts = mcap::WriteOptions::new()
-        .compression(Some(mcap::Compression::Zstd))
-        .profile("")
-        .library(concat!("pida-cosim ", env!("CARGO_PKG_VERSION")));
-    let mut w = opts.create(Cursor::new(Vec::new()))?;
-    let none = BTreeMap::new();
-    let mut state_props = numbers(&STATE_NAMES);
-    state_props["t"] = json!({"type": "number"});
-    let state_schema = w.add_schema(
-        "pida.State",
-        "jsonschema",
-        &object_schema("pida.State", state_props),
-    )?;
-    let vec3 = json!({"type": "object", "properties": numbers(&["x", "y", "z"])});
-    let pose_schema = w.add_schema(
-        "foxglove.PoseInFrame",
-        "jsonschema",
-        &object_schema(
-            "foxglove.PoseInFrame",
-            json!({
-                "timestamp": {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}},
-                "frame_id": {"type": "string"},
-                "pose": {"type": "object", "properties": {
-                    "position": vec3,
-                    "orientation": {"type": "object", "properties": numbers(&["x", "y", "z", "w"])}
-                }}
+impl McapOut {
+    /// Starts `path` for a flight of `period` s steps, keeping every `every`-th step (1: all);
+    /// `measurements` false leaves out the `/measurement` channel (an observer has none).
+    pub fn create(
+        path: &Path,
+        setup: &BTreeMap<String, String>,
+        period: f64,
+        every: u64,
+        measurements: bool,
+    ) -> Result<Self> {
+        let tmp = crate::temporary_beside(path);
+        let file = File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+        match Self::start(BufWriter::new(file), setup, measurements) {
+            Ok((writer, channels)) => Ok(Self {
+                writer: Some(writer),
+                channels,
+                period,
+                every: every.max(1),
+                written: 0,
+                path: path.to_owned(),
+                tmp,
             }),
-        ),
-    )?;
-    let array = |n: usize| json!({"type": ["array", "null"], "items": {"type": "number"}, "minItems": n, "maxItems": n});
-    let setpoint_schema = w.add_schema(
-        "pida.Setpoint",
-        "jsonschema",
-        &object_schema(
-            "pida.Setpoint",
-            json!({"t": {"type": "number"}, "attitude": array(3), "altitude": {"type": "number"},
-                   "position": array(2), "acceleration": array(2), "velocity": array(3)}),
-        ),
-    )?;
-    let measurement_schema = w.add_schema(
-        "pida.Measurement",
-        "jsonschema",
-        &object_schema(
-            "pida.Measurement",
-            json!({"t": {"type": "number"}, "attitude": array(3), "rates": array(3),
-                   "altitude": {"type": ["number", "null"]}, "position": array(3)}),
-        ),
-    )?;
-    let thrust_schema = w.add_schema(
-        "pida.Thrust",
-        "jsonschema",
-        &object_schema(
-            "pida.Thrust",
-            json!({"t": {"type": "number"}, "commanded": array(4), "wrench": array(4),
-                   "saturated": {"type": ["boolean", "null"]}}),
-        ),
-    )?;
-    let scalar_schema = w.add_schema(
-        "pida.Disturbance",
-        "jsonschema",
-        &object_schema("pida.Disturbance", numbers(&["t", "value"])),
-    )?;
-    let channels = [
-        w.add_channel(pose_schema, "/pose", "json", &none)?,
-        w.add_channel(state_schema, "/truth", "json", &none)?,
-        w.add_channel(state_schema, "/estimate", "json", &none)?,
-        w.add_channel(setpoint_schema, "/setpoint", "json", &none)?,
-        w.add_channel(measurement_schema, "/measurement", "json", &none)?,
-        w.add_channel(thrust_schema, "/thrust", "json", &none)?,
-        w.add_channel(scalar_schema, "/disturbance", "json", &none)?,
-    ];
-    w.write_metadata(&mcap::records::Metadata {
-        name: "pida.setup".into(),
-        metadata: setup.clone(),
-    })?;
-    let period_ns = (period * 1e9).round() as u64;
-    for (seq, s) in samples.iter().enumerate() {
-        let ns = s.k * period_ns;
-        let x = &s.truth.x;
-        let q = quaternion(x[6], x[7], x[8]);
-        let messages = [
-            json!({"timestamp": {"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000}, "frame_id": "ned",
-                   "pose": {"position": {"x": x[0], "y": x[1], "z": x[2]},
-                            "orientation": {"x": q[0], "y": q[1], "z": q[2], "w": q[3]}}}),
-            state(s.t, &s.truth),
-            state(s.t, &s.estimate),
-            {
-                let mut v = serde_json::to_value(s.setpoint)?;
-                v["t"] = json!(s.t);
-                v
-            },
-            {
-                let mut v = serde_json::to_value(s.measurement)?;
-                v["t"] = json!(s.t);
-                v
-            },
-            json!({"t": s.t, "commanded": s.thrust, "wrench": s.command.map(|c| c.wrench),
-                   "saturated": s.command.map(|c| c.saturated)}),
-            json!({"t": s.t, "value": s.disturbance}),
-        ];
-        for (id, m) in channels.iter().zip(messages) {
-            let header = mcap::records::MessageHeader {
-                channel_id: *id,
-                sequence: u32::try_from(seq).unwrap_or(u32::MAX),
-                log_time: ns,
-                publish_time: ns,
-            };
-            w.write_to_known_channel(&header, &serde_json::to_vec(&m)?)?;
+            Err(e) => {
+                let _ = std::fs::remove_file(&tmp);
+                Err(e)
+            }
         }
     }
-    w.finish()?;
-    Ok(w.into_inner().into_inner())
+
+    fn start(
+        file: BufWriter<File>,
+        setup: &BTreeMap<String, String>,
+        measurements: bool,
+    ) -> Result<(mcap::Writer<BufWriter<File>>, [Option<u16>; 7])> {
+        let opts = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .profile("")
+            .library(concat!("pida-cosim ", env!("CARGO_PKG_VERSION")));
+        let mut w = opts.create(file)?;
+        let none = BTreeMap::new();
+        let mut channels = [None; 7];
+        let mut ids: BTreeMap<&str, u16> = BTreeMap::new();
+        for (i, (topic, (name, schema))) in TOPICS.iter().zip(schemas()).enumerate() {
+            if *topic == "/measurement" && !measurements {
+                continue;
+            }
+            let sid = match ids.get(name) {
+                Some(id) => *id,
+                None => {
+                    let id = w.add_schema(name, "jsonschema", &schema)?;
+                    ids.insert(name, id);
+                    id
+                }
+            };
+            channels[i] = Some(w.add_channel(sid, topic, "json", &none)?);
+        }
+        w.write_metadata(&mcap::records::Metadata {
+            name: "pida.setup".into(),
+            metadata: setup.clone(),
+        })?;
+        if let Some(guid) = setup.get("fmu_guid") {
+            w.attach(&mcap::Attachment {
+                log_time: 0,
+                create_time: 0,
+                name: "fmu-guid.txt".into(),
+                media_type: "text/plain".into(),
+                data: std::borrow::Cow::Borrowed(guid.as_bytes()),
+            })?;
+        }
+        Ok((w, channels))
+    }
+
+    /// Writes `f` if its step is one this file keeps.
+    pub fn push(&mut self, f: &Frame) -> Result<()> {
+        if f.k % self.every != 0 {
+            return Ok(());
+        }
+        let ns = f.ns(self.period);
+        let Some(w) = self.writer.as_mut() else {
+            return Ok(());
+        };
+        for (id, m) in self.channels.iter().zip(f.messages(ns)?) {
+            if let (Some(id), Some(m)) = (id, m) {
+                let header = mcap::records::MessageHeader {
+                    channel_id: *id,
+                    sequence: u32::try_from(self.written).unwrap_or(u32::MAX),
+                    log_time: ns,
+                    publish_time: ns,
+                };
+                w.write_to_known_channel(&header, &m)?;
+            }
+        }
+        self.written += 1;
+        Ok(())
+    }
+
+    /// Adds a metadata record (e.g. the observer's `pida.observed`: partial or not, steps seen).
+    pub fn metadata(&mut self, name: &str, values: BTreeMap<String, String>) -> Result<()> {
+        if let Some(w) = self.writer.as_mut() {
+            w.write_metadata(&mcap::records::Metadata {
+                name: name.to_owned(),
+                metadata: values,
+            })?;
+        }
+        Ok(())
+    }
+
+    /// Steps written.
+    pub fn written(&self) -> u64 {
+        self.written
+    }
+
+    /// Completes the file and gives it its name.
+    pub fn finish(mut self) -> Result<()> {
+        let Some(mut w) = self.writer.take() else {
+            return Ok(());
+        };
+        w.finish()?;
+        w.into_inner()
+            .into_inner()
+            .map_err(|e| e.into_error())
+            .with_context(|| format!("writing {}", self.tmp.display()))?;
+        // Drop removes the temporary file if this fails.
+        std::fs::rename(&self.tmp, &self.path).with_context(|| format!("writing {}", self.path.display()))
+    }
+}
+
+impl Drop for McapOut {
+    fn drop(&mut self) {
+        // Not finished (an error, an interrupt): the temporary file goes; the name was never taken.
+        if self.tmp.exists() {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+    }
+}
+
+/// Writes `samples` (steps 0..=N of one flight, `period` apart, every `every`-th kept) to `path`,
+/// with `setup` as the run's metadata.
+pub fn write(
+    path: &Path,
+    samples: &[Sample],
+    period: f64,
+    every: u64,
+    setup: &BTreeMap<String, String>,
+) -> Result<()> {
+    let mut out = McapOut::create(path, setup, period, every, true)
+        .with_context(|| format!("writing MCAP {}", path.display()))?;
+    for s in samples {
+        out.push(&Frame::of(s))?;
+    }
+    out.finish()
 }

@@ -110,7 +110,14 @@ pub struct Flown<'a> {
 
 /// Runs everything `pida paper` does.
 pub fn run(a: &PaperArgs) -> Result<()> {
-    let (out, seed, lockstep) = (&a.out, a.seed, &a.lockstep);
+    if a.lockstep.output.mcap.is_some() {
+        anyhow::bail!(
+            "pida paper writes an MCAP per flight (<name>.mcap beside its CSV); --mcap FILE is for one flight (pida fly)"
+        );
+    }
+    let mut paper_lockstep = a.lockstep.clone();
+    paper_lockstep.output.paper = true;
+    let (out, seed, lockstep) = (&a.out, a.seed, &paper_lockstep);
     // Every flight is flown once and written as it lands (an interrupted or aborted one leaves its
     // `.incomplete.*` files); the overlays and figures reuse the samples of the flights they show.
     let (gains, label) = load_controller(None, None)?;

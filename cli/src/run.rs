@@ -36,11 +36,21 @@ pub fn fly(
     lockstep: &LockstepArgs,
 ) -> Result<Flight> {
     let mut samples = Vec::with_capacity(scenario.steps() as usize + 1);
+    let (live, mut pacer) = (crate::live::get(), crate::live::Pacer::new(lockstep.output.pace));
+    let period = scenario.period;
+    // What every step does here besides being kept: offered to the live view, and paced.
+    let mut keep = |s: &Sample| {
+        samples.push(*s);
+        if let Some(l) = live {
+            l.offer(crate::mcap_out::Frame::of(s), period);
+        }
+        pacer.wait(s.t);
+    };
     let (end, us, report) = match lockstep.transport {
         Transport::InProcess => {
             let mut episode = Episode::flying(scenario, gains, seed, estimator)?;
             let stop = crate::interrupt::flag();
-            let end = match episode.run_unless(&stop, |s| samples.push(*s)) {
+            let end = match episode.run_unless(&stop, &mut keep) {
                 Some(outcome) => outcome,
                 // Before step 0 nothing ran: an error that touches nothing, as for any other failure
                 // before the first step.
@@ -58,8 +68,7 @@ pub fn fly(
             (end, Some(episode.estimator_seconds_per_update() * 1e6), None)
         }
         Transport::Zenoh => {
-            let push = |s: &Sample| samples.push(*s);
-            let r = crate::lockstep::fly_zenoh(scenario, gains, seed, estimator, lockstep, push);
+            let r = crate::lockstep::fly_zenoh(scenario, gains, seed, estimator, lockstep, &mut keep);
             match r {
                 Ok((r, us)) => (r.outcome.clone(), us, Some(r)),
                 // A run that failed before its first step (no peers, a bad zenoh configuration, no FMU)
@@ -133,19 +142,35 @@ fn header() -> Vec<String> {
 /// controller) are empty fields. Numbers are Rust's shortest round-trip form: the file is exact.
 /// Writes the CSV of `samples` to `path`, through a temporary file renamed into place when complete
 /// (a failure never leaves half a CSV, nor destroys an earlier complete one).
-pub fn write_csv(path: &Path, samples: &[Sample]) -> Result<()> {
+/// Every `files.every`-th step is kept; `files.gzip` compresses it (the caller names it `.csv.gz`).
+pub fn write_csv(path: &Path, samples: &[Sample], files: crate::output::Files) -> Result<()> {
     let tmp = crate::temporary_beside(path);
-    let result = write_csv_to(&tmp, samples)
-        .and_then(|()| std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display())));
+    let every = files.every.max(1);
+    let kept = samples.iter().filter(|s| s.k % every == 0);
+    let result = (if files.gzip {
+        let file = File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+        let gz = flate2::write::GzEncoder::new(BufWriter::new(file), flate2::Compression::default());
+        write_csv_to(gz, kept).and_then(|gz| {
+            gz.finish()?.into_inner().map_err(|e| e.into_error())?;
+            Ok(())
+        })
+    } else {
+        let file = File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+        write_csv_to(BufWriter::new(file), kept).and_then(|w| {
+            w.into_inner().map_err(|e| e.into_error())?;
+            Ok(())
+        })
+    })
+    .with_context(|| format!("writing {}", tmp.display()))
+    .and_then(|()| std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display())));
     if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
     }
     result
 }
 
-fn write_csv_to(path: &Path, samples: &[Sample]) -> Result<()> {
-    let file = File::create(path).with_context(|| format!("creating {}", path.display()))?;
-    let mut w = csv::Writer::from_writer(BufWriter::new(file));
+fn write_csv_to<'a, W: std::io::Write>(out: W, samples: impl Iterator<Item = &'a Sample>) -> Result<W> {
+    let mut w = csv::Writer::from_writer(out);
     w.write_record(header())?;
     let mut buf = String::new();
     for s in samples {
@@ -194,8 +219,7 @@ fn write_csv_to(path: &Path, samples: &[Sample]) -> Result<()> {
         field(s.parameters.map(|p| p.roll_bias))?;
         w.write_record(None::<&[u8]>)?;
     }
-    w.flush().with_context(|| format!("writing {}", path.display()))?;
-    Ok(())
+    w.into_inner().map_err(|e| anyhow::anyhow!("{}", e.error()))
 }
 
 fn opt(v: Option<f64>, digits: usize) -> String {

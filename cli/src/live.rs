@@ -1,0 +1,310 @@
+//! `--live [ADDR]`: the run served to Foxglove (or any client of its WebSocket protocol) while it
+//! flies: the channels of the MCAP output ([`crate::mcap_out::TOPICS`], same schemas, same JSON),
+//! and during tuning `/tuning` (iteration, evaluations, best objective, the episode being shown).
+//!
+//! Why the `foxglove` SDK: the protocol's handshake, channel advertisements, subscriptions and a
+//! bounded per-client queue that drops the oldest message instead of blocking are its job, kept in
+//! step with the Foxglove app by Foxglove; hand-writing them would add nothing.
+//!
+//! The run must not feel the view. The stepping thread only offers each step's frame to a one-slot
+//! mailbox (`try_lock`, never a wait: if the publisher holds it, the frame is dropped) and goes on;
+//! a publisher thread takes the newest frame at most `rate` times per second of wall time, encodes it
+//! and logs it to the server, whose queue drops what a slow client cannot take. A flight running
+//! 250× real time is therefore shown at `rate` frames per second, each one whole and in order; with
+//! `--pace 1` the flight runs at real time and a viewer sees it as it would fly.
+//!
+//! One server per process, started before the first flight and reached from the sample callbacks of
+//! `fly`, `bridge`, `paper`, `tune` and `observe` (a global, so that the sample path of every command
+//! does not grow a parameter for a view most runs do not have).
+
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, OnceLock};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context as _, Result, anyhow};
+use foxglove::{Context, RawChannel, Schema, WebSocketServerHandle};
+
+use crate::mcap_out::{Frame, TOPICS, schemas};
+
+/// The address `--live` serves on when none is given.
+pub const DEFAULT_ADDR: &str = "127.0.0.1:8765";
+
+/// What the stepping thread leaves for the publisher.
+#[derive(Default)]
+struct Mailbox {
+    frame: Option<(Frame, f64)>,
+    tuning: Option<serde_json::Value>,
+}
+
+/// The live view of this process.
+pub struct Live {
+    /// Held: the channels close when their context goes.
+    _context: Arc<Context>,
+    server: WebSocketServerHandle,
+    mailbox: Arc<Mutex<Mailbox>>,
+    /// Frames offered and frames published, for the closing line.
+    offered: AtomicU64,
+    published: Arc<AtomicU64>,
+    /// Log time = wall clock instead of simulation time (tuning: episodes overlap in time).
+    wall_clock: AtomicBool,
+    /// Claimed by the tuning episode being shown.
+    showing: AtomicBool,
+}
+
+static LIVE: OnceLock<Live> = OnceLock::new();
+
+/// Starts the view on `addr` (`host:port`; port 0 picks a free one), publishing at most `rate`
+/// frames per second (and `/tuning` if `tuning`); prints where it serves.
+pub fn start(addr: &str, rate: f64, tuning: bool) -> Result<&'static Live> {
+    if LIVE.get().is_some() {
+        return Err(anyhow!("the live view is already running"));
+    }
+    if !(rate.is_finite() && rate > 0.0 && rate <= 10_000.0) {
+        return Err(anyhow!(
+            "--live-rate must be in (0, 10000] frames per second, not {rate}"
+        ));
+    }
+    let (host, port) = addr
+        .rsplit_once(':')
+        .and_then(|(h, p)| {
+            Some((
+                h.trim_start_matches('[').trim_end_matches(']'),
+                p.parse::<u16>().ok()?,
+            ))
+        })
+        .with_context(|| format!("--live {addr}: not HOST:PORT"))?;
+    let ctx = Context::new();
+    let mut channels = Vec::new();
+    for (topic, (name, schema)) in TOPICS.iter().zip(schemas()) {
+        channels.push(channel(&ctx, topic, name, schema)?);
+    }
+    let tuning = match tuning {
+        true => Some(channel(&ctx, "/tuning", "pida.Tuning", tuning_schema())?),
+        false => None,
+    };
+    let server = ctx
+        .websocket_server()
+        .name("pida-cosim")
+        .bind(host, port)
+        // A few seconds of frames at most; a client that falls further behind loses the oldest.
+        .message_backlog_size(1024)
+        .start_blocking()
+        .map_err(|e| anyhow!("--live {addr}: cannot serve: {e}"))?;
+    let mailbox = Arc::new(Mutex::new(Mailbox::default()));
+    let published = Arc::new(AtomicU64::new(0));
+    let live = Live {
+        _context: ctx,
+        server,
+        mailbox: mailbox.clone(),
+        offered: AtomicU64::new(0),
+        published: published.clone(),
+        wall_clock: AtomicBool::new(false),
+        showing: AtomicBool::new(false),
+    };
+    let live = LIVE.get_or_init(|| live);
+    let period = Duration::from_secs_f64(1.0 / rate);
+    std::thread::Builder::new()
+        .name("live-view".into())
+        .spawn(move || publish_loop(&mailbox, &channels, tuning.as_deref(), period, &published))
+        .context("starting the live view's publisher")?;
+    eprintln!(
+        "live view: ws://{host}:{} (Foxglove: Open connection, Foxglove WebSocket; layout examples/foxglove/pida.json)",
+        live.port()
+    );
+    Ok(live)
+}
+
+fn channel(ctx: &Arc<Context>, topic: &str, name: &str, schema: Vec<u8>) -> Result<Arc<RawChannel>> {
+    ctx.channel_builder(topic)
+        .message_encoding("json")
+        .schema(Schema::new(name, "jsonschema", schema))
+        .build_raw()
+        .map_err(|e| anyhow!("live view channel {topic}: {e}"))
+}
+
+fn tuning_schema() -> Vec<u8> {
+    serde_json::json!({"$schema": "https://json-schema.org/draft/2020-12/schema", "title": "pida.Tuning",
+        "type": "object", "properties": {
+            "iteration": {"type": "integer"}, "evaluations": {"type": "integer"},
+            "best": {"type": "number"}, "episode_seed": {"type": ["integer", "null"]}}})
+    .to_string()
+    .into_bytes()
+}
+
+fn publish_loop(
+    mailbox: &Mutex<Mailbox>,
+    channels: &[Arc<RawChannel>],
+    tuning: Option<&RawChannel>,
+    period: Duration,
+    published: &AtomicU64,
+) {
+    let mut next = Instant::now();
+    loop {
+        next += period;
+        if let Some(wait) = next.checked_duration_since(Instant::now()) {
+            std::thread::sleep(wait);
+        } else {
+            next = Instant::now();
+        }
+        let (frame, tune) = match mailbox.lock() {
+            Ok(mut m) => (m.frame.take(), m.tuning.take()),
+            Err(_) => return,
+        };
+        if let (Some(t), Some(c)) = (tune, tuning)
+            && let Ok(bytes) = serde_json::to_vec(&t)
+        {
+            c.log(&bytes);
+        }
+        let Some((frame, period_s)) = frame else {
+            continue;
+        };
+        let wall = LIVE.get().is_some_and(|l| l.wall_clock.load(Ordering::Relaxed));
+        let ns = frame.ns(period_s);
+        let Ok(messages) = frame.messages(ns) else {
+            continue;
+        };
+        let meta = foxglove::PartialMetadata {
+            log_time: (!wall).then_some(ns),
+        };
+        for (c, m) in channels.iter().zip(messages) {
+            if let Some(m) = m {
+                c.log_with_meta(&m, meta);
+            }
+        }
+        published.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
+impl Live {
+    /// The port served on.
+    pub fn port(&self) -> u16 {
+        self.server.port()
+    }
+
+    /// Viewers connected now.
+    pub fn clients(&self) -> usize {
+        self.server.client_count()
+    }
+
+    /// Leaves `frame` for the publisher unless it is busy (then the frame is dropped: the run never
+    /// waits for the view).
+    pub fn offer(&self, frame: Frame, period: f64) {
+        self.offered.fetch_add(1, Ordering::Relaxed);
+        if let Ok(mut m) = self.mailbox.try_lock() {
+            m.frame = Some((frame, period));
+        }
+    }
+
+    /// Frames offered, and frames published.
+    pub fn counts(&self) -> (u64, u64) {
+        (
+            self.offered.load(Ordering::Relaxed),
+            self.published.load(Ordering::Relaxed),
+        )
+    }
+
+    /// Waits up to `limit` for a first viewer (`--live-wait`).
+    pub fn wait_for_viewer(&self, limit: Duration) -> Result<()> {
+        let start = Instant::now();
+        eprintln!(
+            "live view: waiting for a viewer (up to {:.0} s)",
+            limit.as_secs_f64()
+        );
+        while self.clients() == 0 {
+            if start.elapsed() > limit {
+                return Err(anyhow!(
+                    "--live-wait: no viewer connected to port {} within {:.0} s",
+                    self.port(),
+                    limit.as_secs_f64()
+                ));
+            }
+            if crate::interrupt::requested() {
+                return Err(crate::interrupt::Interrupted("waiting for a viewer".into()).into());
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        // The client subscribes right after its connection: give it that moment.
+        std::thread::sleep(Duration::from_millis(300));
+        Ok(())
+    }
+
+    /// Tuning: log time becomes wall-clock time (episodes flown in parallel each start at t = 0).
+    pub fn tuning_mode(&self) {
+        self.wall_clock.store(true, Ordering::Relaxed);
+    }
+
+    /// Tuning progress for `/tuning`.
+    pub fn tuning(&self, iteration: usize, evaluations: usize, best: f64, episode_seed: Option<u64>) {
+        if let Ok(mut m) = self.mailbox.lock() {
+            m.tuning = Some(
+                serde_json::json!({"iteration": iteration, "evaluations": evaluations,
+                "best": best, "episode_seed": episode_seed}),
+            );
+        }
+    }
+
+    /// Claims the view for one tuning episode (the one being shown); `false` if another has it.
+    pub fn claim(&self) -> bool {
+        self.showing
+            .compare_exchange(false, true, Ordering::AcqRel, Ordering::Relaxed)
+            .is_ok()
+    }
+
+    /// Releases what [`Live::claim`] took.
+    pub fn release(&self) {
+        self.showing.store(false, Ordering::Release);
+    }
+}
+
+/// The view of this process, when `--live` started one.
+pub fn get() -> Option<&'static Live> {
+    LIVE.get()
+}
+
+/// `--pace X`: holds the flight to at most X× real time (0: as fast as it goes).
+#[derive(Debug, Clone, Copy)]
+pub struct Pacer {
+    /// Set at the first step (a run's start-up is not flight time).
+    start: Option<(Instant, f64)>,
+    pace: f64,
+}
+
+impl Pacer {
+    /// A pacer; `pace` is validated by the option's parser.
+    pub fn new(pace: f64) -> Self {
+        Self { start: None, pace }
+    }
+
+    /// Sleeps until t (simulation seconds) is due.
+    pub fn wait(&mut self, t: f64) {
+        if self.pace > 0.0 {
+            let (start, t0) = *self.start.get_or_insert((Instant::now(), t));
+            let due = Duration::try_from_secs_f64((t - t0) / self.pace).unwrap_or_default();
+            if let Some(left) = due.checked_sub(start.elapsed()) {
+                std::thread::sleep(left);
+            }
+        }
+    }
+}
+
+/// The closing line of a command that served a live view, once its last frame went out (so a
+/// viewer's last frame is the flight's last step).
+pub fn report() {
+    if let Some(l) = get() {
+        let start = Instant::now();
+        while start.elapsed() < Duration::from_millis(500)
+            && l.mailbox
+                .lock()
+                .is_ok_and(|m| m.frame.is_some() || m.tuning.is_some())
+        {
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        // The server's queue goes out on its own threads.
+        std::thread::sleep(Duration::from_millis(100));
+        let (offered, published) = l.counts();
+        eprintln!(
+            "live view: {published} of {offered} frames published ({} viewer(s) connected at the end)",
+            l.clients()
+        );
+    }
+}

@@ -1,0 +1,127 @@
+//! What a flight leaves besides its figures and metrics, and how it is shown while it flies: the CSV's
+//! decimation and compression, the MCAP file, the live view and the pace. One set of options for
+//! `fly`, `bridge` and `paper` (flattened into [`crate::lockstep::LockstepArgs`]).
+
+use std::path::PathBuf;
+
+/// The output options.
+#[derive(Debug, Clone, clap::Args)]
+pub struct OutputArgs {
+    /// Write the flight (one scenario) as an MCAP file too (Foxglove, PlotJuggler): one channel per
+    /// signal group, JSON with schemas, zstd chunks, log time = simulation time. (`pida paper` writes
+    /// one per flight, `<name>.mcap`, without this option.)
+    #[arg(long, value_name = "FILE")]
+    pub mcap: Option<PathBuf>,
+    /// Keep every N-th step in the CSV and MCAP files (1: every step; `pida paper` defaults to
+    /// 10, i.e. 100 Hz). Figures and metrics always use every step.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+    pub csv_every: Option<u64>,
+    /// Write the CSV gzip-compressed (`<name>.csv.gz`; pandas, R and zcat read it as is).
+    /// `pida paper` does by default; `--csv-plain` turns it off.
+    #[arg(long, conflicts_with = "csv_plain")]
+    pub csv_gzip: bool,
+    /// `pida paper`: plain CSV files (`<name>.csv`) instead of gzip-compressed ones.
+    #[arg(long)]
+    pub csv_plain: bool,
+    /// Serve the run live over the Foxglove WebSocket protocol (default address 127.0.0.1:8765;
+    /// port 0 picks a free one, printed): the MCAP's channels, at most --live-rate frames a second.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, require_equals = true,
+          default_missing_value = crate::live::DEFAULT_ADDR)]
+    pub live: Option<String>,
+    /// Frames a second the live view publishes at most (the run is never slowed by it).
+    #[arg(long, default_value_t = 100.0, value_name = "HZ")]
+    pub live_rate: f64,
+    /// With --live: fly only once a viewer has connected (bounded by --startup-timeout).
+    #[arg(long, requires = "live")]
+    pub live_wait: bool,
+    /// Fly at most X times real time (1: real time, to watch it live; 0: as fast as it goes). The
+    /// results do not depend on it.
+    #[arg(long, default_value_t = 0.0, value_name = "X", value_parser = parse_pace)]
+    pub pace: f64,
+    /// Set by `pida paper`: its defaults ([`OutputArgs::paper_files`]).
+    #[arg(skip)]
+    pub paper: bool,
+}
+
+impl Default for OutputArgs {
+    fn default() -> Self {
+        Self {
+            mcap: None,
+            csv_every: None,
+            csv_gzip: false,
+            csv_plain: false,
+            live: None,
+            live_rate: 100.0,
+            live_wait: false,
+            pace: 0.0,
+            paper: false,
+        }
+    }
+}
+
+fn parse_pace(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(x) if x.is_finite() && x >= 0.0 => Ok(x),
+        _ => Err(format!("a non-negative number (times real time), not `{s}`")),
+    }
+}
+
+/// How the CSV and MCAP files of a command are written.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Files {
+    /// Every N-th step.
+    pub every: u64,
+    /// gzip the CSV.
+    pub gzip: bool,
+    /// An MCAP per flight beside its CSV (`pida paper`).
+    pub mcap_per_flight: bool,
+}
+
+impl OutputArgs {
+    /// The files of `pida fly` / `pida bridge`: every step, plain CSV, unless asked; `pida
+    /// paper`'s own defaults for it.
+    pub fn files(&self) -> Files {
+        if self.paper {
+            return self.paper_files();
+        }
+        Files {
+            every: self.csv_every.unwrap_or(1),
+            gzip: self.csv_gzip,
+            mcap_per_flight: false,
+        }
+    }
+
+    /// The files of `pida paper`: results a user can keep (100 Hz, gzip, an MCAP per flight).
+    fn paper_files(&self) -> Files {
+        Files {
+            every: self.csv_every.unwrap_or(PAPER_EVERY),
+            gzip: !self.csv_plain,
+            mcap_per_flight: true,
+        }
+    }
+
+    /// Starts the live view if asked (once per process).
+    pub fn start_live(&self, startup: std::time::Duration) -> anyhow::Result<()> {
+        if let Some(addr) = &self.live
+            && crate::live::get().is_none()
+        {
+            let live = crate::live::start(addr, self.live_rate, false)?;
+            if self.live_wait {
+                live.wait_for_viewer(startup)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// `pida paper`'s default decimation: 100 Hz rows, enough for every figure's resolution.
+pub const PAPER_EVERY: u64 = 10;
+
+impl Files {
+    /// The CSV's name for the stem `stem` (`.csv`, or `.csv.gz`), and the other format's name (a
+    /// complete run removes it, so a folder never holds two different results of one name).
+    pub fn csv_names(&self, stem: &str) -> (String, String) {
+        let (plain, gz) = (format!("{stem}.csv"), format!("{stem}.csv.gz"));
+        if self.gzip { (gz, plain) } else { (plain, gz) }
+    }
+}

@@ -1,0 +1,179 @@
+//! `--live`: the run served over the Foxglove WebSocket protocol, seen by an independent client (the
+//! Python `websockets` package, `support/live_client.py`): the advertised channels and schemas,
+//! messages in order up to the flight's last step, and a lockstep CSV that is byte-identical with
+//! a viewer connected (a fast one, and one too slow to keep up) and without.
+#![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
+
+mod support;
+
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+use support::{free_port, ok, pida, root, short, tempdir, wait};
+
+fn python() -> std::path::PathBuf {
+    let p = root().join(".venv").join("bin").join("python");
+    assert!(p.is_file(), "{} missing: scripts/test.sh creates it", p.display());
+    p
+}
+
+/// The viewer, connecting to `port` (retrying until the server is up) for at most `seconds`.
+fn viewer(port: u16, seconds: u32, slow: bool) -> Child {
+    let mut c = Command::new(python());
+    c.arg(root().join("cli/tests/support/live_client.py"))
+        .arg(format!("ws://127.0.0.1:{port}"))
+        .arg(seconds.to_string());
+    if slow {
+        c.arg("--slow");
+    }
+    c.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap()
+}
+
+fn seen(c: Child) -> serde_json::Value {
+    let (good, text) = wait(c, Duration::from_secs(90), "live viewer");
+    assert!(good, "{text}");
+    let line = text
+        .lines()
+        .find(|l| l.starts_with('{'))
+        .unwrap_or_else(|| panic!("{text}"));
+    serde_json::from_str(line).unwrap()
+}
+
+const TOPICS: [(&str, &str); 7] = [
+    ("/pose", "foxglove.PoseInFrame"),
+    ("/truth", "pida.State"),
+    ("/estimate", "pida.State"),
+    ("/setpoint", "pida.Setpoint"),
+    ("/measurement", "pida.Measurement"),
+    ("/thrust", "pida.Thrust"),
+    ("/disturbance", "pida.Disturbance"),
+];
+
+#[test]
+fn a_viewer_sees_the_flight_in_order_and_the_lockstep_csv_does_not_change() {
+    let dir = tempdir("live");
+    let sc = short("spiral", 3.0, &dir);
+    let fly = |out: &str, live: Option<u16>| {
+        let mut c = pida();
+        c.arg("fly")
+            .arg(&sc)
+            .args(["--estimator", "gf", "--encoding", "binary", "--out"])
+            .arg(dir.join(out));
+        if let Some(port) = live {
+            // Waits for the viewer, then flies at twice real time: about 1.5 s to watch.
+            c.arg(format!("--live=127.0.0.1:{port}")).args([
+                "--live-wait",
+                "--pace",
+                "2",
+                "--live-rate",
+                "200",
+            ]);
+        }
+        c.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap()
+    };
+    let (good, text) = wait(fly("plain", None), Duration::from_secs(120), "fly");
+    assert!(good, "{text}");
+    let plain = std::fs::read(dir.join("plain").join("spiral_gf.csv")).unwrap();
+
+    for (out, slow) in [("viewed", false), ("slow", true)] {
+        let port = free_port();
+        let flight = fly(out, Some(port));
+        // The slow viewer would read its backlog long after the run: it stops after 15 s.
+        let v = viewer(port, if slow { 15 } else { 60 }, slow);
+        let (good, text) = wait(flight, Duration::from_secs(120), "fly --live");
+        assert!(good, "{text}");
+        assert!(text.contains("frames published"), "{text}");
+        let seen = seen(v);
+        let csv = std::fs::read(dir.join(out).join("spiral_gf.csv")).unwrap();
+        assert!(
+            csv == plain,
+            "{out}: the CSV with a viewer differs from the one without"
+        );
+        if slow {
+            // Too slow to take everything: it got some frames, in order, and the run did not wait.
+            assert!(seen["counts"]["/truth"].as_u64().unwrap() >= 1, "{seen}");
+            assert!(
+                seen["ordered"].as_object().unwrap().values().all(|o| o == true),
+                "{seen}"
+            );
+            continue;
+        }
+        let channels = seen["channels"].as_object().unwrap();
+        assert_eq!(channels.len(), TOPICS.len(), "{seen}");
+        for (topic, schema) in TOPICS {
+            assert_eq!(channels[topic]["schema"], schema, "{topic}: {seen}");
+            assert_eq!(channels[topic]["encoding"], "json");
+            assert_eq!(channels[topic]["schemaEncoding"], "jsonschema");
+            // 1.5 s at up to 200 frames a second: well over 50 each (the steps are 3,001).
+            let n = seen["counts"][topic].as_u64().unwrap_or(0);
+            assert!((50..=3001).contains(&n), "{topic}: {n} messages: {seen}");
+            assert_eq!(seen["ordered"][topic], true, "{topic} out of order: {seen}");
+        }
+        // The last frame shown is the flight's last step.
+        assert_eq!(seen["last_truth"].as_f64(), Some(3.0), "{seen}");
+    }
+}
+
+#[test]
+fn the_shipped_foxglove_layout_plots_fields_the_channels_have() {
+    let text = std::fs::read_to_string(root().join("examples/foxglove/pida.json")).unwrap();
+    let layout: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let mut paths = Vec::new();
+    fn walk(v: &serde_json::Value, out: &mut Vec<String>) {
+        match v {
+            serde_json::Value::Object(o) => {
+                for (k, x) in o {
+                    match (k.as_str(), x) {
+                        ("value", serde_json::Value::String(s)) if s.starts_with('/') => out.push(s.clone()),
+                        _ => walk(x, out),
+                    }
+                }
+            }
+            serde_json::Value::Array(a) => a.iter().for_each(|x| walk(x, out)),
+            _ => {}
+        }
+    }
+    walk(&layout["configById"], &mut paths);
+    assert!(paths.len() >= 10, "{paths:?}");
+    // One message of every channel, from a real flight's MCAP (read by the Python reader).
+    let dir = tempdir("layout");
+    let sc = short("spiral", 0.5, &dir);
+    let mcap = dir.join("f.mcap");
+    ok(pida()
+        .arg("fly")
+        .arg(&sc)
+        .args(["--transport", "in-process", "--mcap"])
+        .arg(&mcap)
+        .arg("--out")
+        .arg(&dir)
+        .output()
+        .unwrap());
+    let script = "import json,sys\nfrom mcap.reader import make_reader\nseen={}\nfor s,c,m in make_reader(open(sys.argv[1],'rb')).iter_messages():\n    seen.setdefault(c.topic, json.loads(m.data))\nprint(json.dumps(seen))";
+    let first: serde_json::Value = serde_json::from_str(
+        ok(Command::new(python())
+            .args(["-c", script])
+            .arg(&mcap)
+            .output()
+            .unwrap())
+        .trim(),
+    )
+    .unwrap();
+    for p in &paths {
+        // `/topic.field.sub[2]`: the topic is a channel, and the path leads to a number.
+        let (topic, rest) = p.split_once('.').unwrap_or_else(|| panic!("{p}: no field"));
+        let mut v = first
+            .get(topic)
+            .unwrap_or_else(|| panic!("{p}: no channel {topic}"));
+        for part in rest.split('.') {
+            let (name, index) = match part.split_once('[') {
+                Some((n, i)) => (n, Some(i.trim_end_matches(']').parse::<usize>().unwrap())),
+                None => (part, None),
+            };
+            v = v.get(name).unwrap_or_else(|| panic!("{p}: no field {name}"));
+            if let Some(i) = index {
+                v = v.get(i).unwrap_or_else(|| panic!("{p}: no element {i}"));
+            }
+        }
+        assert!(v.is_number() || v.is_boolean(), "{p}: {v}");
+    }
+}
