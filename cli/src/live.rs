@@ -26,6 +26,90 @@ use foxglove::{Context, RawChannel, Schema, WebSocketServerHandle};
 
 use crate::mcap_out::{Frame, TOPICS, schemas};
 
+/// The live view's options (`fly`, `bridge`, `paper`, `tune`, `observe`).
+#[derive(Debug, Clone, clap::Args)]
+pub struct LiveArgs {
+    /// Serve the run live over the Foxglove WebSocket protocol (default address 127.0.0.1:8765;
+    /// port 0 picks a free one, printed): the MCAP's channels, at most --live-rate frames a second.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, require_equals = true,
+          default_missing_value = DEFAULT_ADDR)]
+    pub live: Option<String>,
+    /// Frames a second the live view publishes at most (the run is never slowed by it).
+    #[arg(long, default_value_t = 100.0, value_name = "HZ")]
+    pub live_rate: f64,
+    /// With --live: start only once a viewer has connected (bounded by --startup-timeout, or 60 s).
+    #[arg(long, requires = "live")]
+    pub live_wait: bool,
+}
+
+impl Default for LiveArgs {
+    fn default() -> Self {
+        Self {
+            live: None,
+            live_rate: 100.0,
+            live_wait: false,
+        }
+    }
+}
+
+impl LiveArgs {
+    /// Starts the live view if asked (once per process; `tuning` adds `/tuning`), and waits for a
+    /// viewer with --live-wait, at most `wait`.
+    pub fn start(&self, tuning: bool, wait: Duration) -> Result<()> {
+        if let Some(addr) = &self.live
+            && get().is_none()
+        {
+            let live = start(addr, self.live_rate, tuning)?;
+            if tuning {
+                live.tuning_mode();
+            }
+            if self.live_wait {
+                live.wait_for_viewer(wait)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A tuning problem whose evaluations are shown live, one episode at a time: an evaluation that
+/// finds the view free flies with its samples offered to it (the same cost: watching changes no
+/// bit), the others fly unseen. With workers, only the local evaluations can be shown.
+pub struct Watched<'a> {
+    /// The problem.
+    pub problem: &'a sim::tuning::TuningProblem,
+    /// Where batches go when not on this process's rayon pool (`--workers`).
+    pub batches: Option<&'a dyn tuner::Objective>,
+    /// The view.
+    pub live: &'static Live,
+}
+
+impl tuner::Objective for Watched<'_> {
+    fn dim(&self) -> usize {
+        self.problem.dim()
+    }
+    fn bounds(&self) -> (Vec<f64>, Vec<f64>) {
+        self.problem.bounds()
+    }
+    fn eval(&self, x: &[f64], seed: u64) -> f64 {
+        let p = self.problem;
+        if !self.live.claim() {
+            return p.eval(x, seed);
+        }
+        let period = p.scenario.period;
+        let gains = sim::tuning::with_values(&p.base, &p.bounds, x);
+        let cost = p.cost_watched(&gains, seed, &mut |s| self.live.offer(Frame::of(s), period));
+        self.live.release();
+        cost
+    }
+    fn eval_batch(&self, jobs: &[(&[f64], u64)]) -> Vec<f64> {
+        use rayon::prelude::*;
+        match self.batches {
+            Some(b) => b.eval_batch(jobs),
+            None => jobs.par_iter().map(|(x, seed)| self.eval(x, *seed)).collect(),
+        }
+    }
+}
+
 /// The address `--live` serves on when none is given.
 pub const DEFAULT_ADDR: &str = "127.0.0.1:8765";
 
@@ -126,7 +210,7 @@ fn tuning_schema() -> Vec<u8> {
     serde_json::json!({"$schema": "https://json-schema.org/draft/2020-12/schema", "title": "pida.Tuning",
         "type": "object", "properties": {
             "iteration": {"type": "integer"}, "evaluations": {"type": "integer"},
-            "best": {"type": "number"}, "episode_seed": {"type": ["integer", "null"]}}})
+            "best": {"type": "number"}}})
     .to_string()
     .into_bytes()
 }
@@ -234,11 +318,11 @@ impl Live {
     }
 
     /// Tuning progress for `/tuning`.
-    pub fn tuning(&self, iteration: usize, evaluations: usize, best: f64, episode_seed: Option<u64>) {
+    pub fn tuning(&self, iteration: usize, evaluations: u64, best: f64) {
         if let Ok(mut m) = self.mailbox.lock() {
             m.tuning = Some(
                 serde_json::json!({"iteration": iteration, "evaluations": evaluations,
-                "best": best, "episode_seed": episode_seed}),
+                "best": best}),
             );
         }
     }

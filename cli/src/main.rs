@@ -23,6 +23,7 @@ mod stability;
 mod sweep;
 mod tune;
 mod tune_zenoh;
+mod worker;
 
 use std::path::{Path, PathBuf};
 
@@ -135,7 +136,7 @@ enum Command {
     /// same controller), and serves it to the end.
     Swap(lockstep::SwapArgs),
     /// Serve tuning evaluations to `pida tune --workers` over zenoh (until Ctrl-C).
-    Worker(tune::WorkerArgs),
+    Worker(worker::WorkerArgs),
     /// Feed a recording's inputs to a live component and report the first step where its outputs
     /// differ from the recorded ones (or "identical, N steps").
     Replay(lockstep::ReplayArgs),
@@ -315,7 +316,7 @@ fn run_cli(cli: Cli) -> Result<()> {
         Command::Peer(args) => lockstep::peer(&args)?,
         Command::Swap(args) => lockstep::swap(&args)?,
         Command::Replay(args) => lockstep::replay(&args)?,
-        Command::Worker(args) => tune::worker(&args)?,
+        Command::Worker(args) => worker::worker(&args)?,
         Command::Bridge {
             scenario,
             gains,
@@ -430,9 +431,10 @@ fn fly_many(
     }
     let files = lockstep.output.files();
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    lockstep
-        .output
-        .start_live(lockstep::secs("--startup-timeout", lockstep.startup_timeout)?)?;
+    lockstep.output.view.start(
+        false,
+        lockstep::secs("--startup-timeout", lockstep.startup_timeout)?,
+    )?;
     let (mut all, mut kept) = (Vec::new(), Kept::new());
     for scenario in &scenarios {
         let seed = seed.unwrap_or(scenario.seed);

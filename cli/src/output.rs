@@ -23,17 +23,9 @@ pub struct OutputArgs {
     /// `pida paper`: plain CSV files (`<name>.csv`) instead of gzip-compressed ones.
     #[arg(long)]
     pub csv_plain: bool,
-    /// Serve the run live over the Foxglove WebSocket protocol (default address 127.0.0.1:8765;
-    /// port 0 picks a free one, printed): the MCAP's channels, at most --live-rate frames a second.
-    #[arg(long, value_name = "ADDR", num_args = 0..=1, require_equals = true,
-          default_missing_value = crate::live::DEFAULT_ADDR)]
-    pub live: Option<String>,
-    /// Frames a second the live view publishes at most (the run is never slowed by it).
-    #[arg(long, default_value_t = 100.0, value_name = "HZ")]
-    pub live_rate: f64,
-    /// With --live: fly only once a viewer has connected (bounded by --startup-timeout).
-    #[arg(long, requires = "live")]
-    pub live_wait: bool,
+    /// The live view.
+    #[command(flatten)]
+    pub view: crate::live::LiveArgs,
     /// Fly at most X times real time (1: real time, to watch it live; 0: as fast as it goes). The
     /// results do not depend on it.
     #[arg(long, default_value_t = 0.0, value_name = "X", value_parser = parse_pace)]
@@ -50,9 +42,7 @@ impl Default for OutputArgs {
             csv_every: None,
             csv_gzip: false,
             csv_plain: false,
-            live: None,
-            live_rate: 100.0,
-            live_wait: false,
+            view: crate::live::LiveArgs::default(),
             pace: 0.0,
             paper: false,
         }
@@ -98,19 +88,6 @@ impl OutputArgs {
             gzip: !self.csv_plain,
             mcap_per_flight: true,
         }
-    }
-
-    /// Starts the live view if asked (once per process).
-    pub fn start_live(&self, startup: std::time::Duration) -> anyhow::Result<()> {
-        if let Some(addr) = &self.live
-            && crate::live::get().is_none()
-        {
-            let live = crate::live::start(addr, self.live_rate, false)?;
-            if self.live_wait {
-                live.wait_for_viewer(startup)?;
-            }
-        }
-        Ok(())
     }
 }
 

@@ -88,46 +88,6 @@ impl Objective for Distributed<'_> {
     }
 }
 
-/// `pida worker`'s options.
-#[derive(Debug, Clone, clap::Args)]
-pub struct WorkerArgs {
-    /// Worker id (default: worker-<host pid>).
-    #[arg(long)]
-    pub name: Option<String>,
-    /// Evaluations at once (default: the number of cores).
-    #[arg(long)]
-    pub threads: Option<usize>,
-    /// zenoh configuration.
-    #[command(flatten)]
-    pub zenoh: crate::lockstep::ZenohArgs,
-}
-
-/// Serves tuning evaluations until Ctrl-C.
-pub fn worker(a: &WorkerArgs) -> Result<()> {
-    let stop = crate::interrupt::flag();
-    let id = a
-        .name
-        .clone()
-        .unwrap_or_else(|| format!("worker-{}", std::process::id()));
-    let threads = a
-        .threads
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    let session = a.zenoh.options().open()?;
-    eprintln!("worker `{id}`: {threads} threads, zenoh id {}", session.zid());
-    let served = bridge::workers::serve_worker(&session, &id, threads, &stop, |problem, x, seed| {
-        let spec: ProblemSpec =
-            serde_json::from_value(problem.clone()).map_err(|e| format!("problem: {e}"))?;
-        let p = spec.problem()?;
-        if x.len() != p.dim() {
-            return Err(format!("a point of {} values for {} variables", x.len(), p.dim()));
-        }
-        Ok(p.eval(x, seed))
-    })?;
-    println!("worker `{id}`: {served} evaluations");
-    // The worker serves until Ctrl-C: that is how it ends, and it says so with exit code 130.
-    Err(crate::interrupt::Interrupted(format!("worker `{id}` stopped after {served} evaluations")).into())
-}
-
 /// What `--resume` needs to continue exactly where a run stopped.
 #[derive(Serialize, Deserialize)]
 struct Checkpoint {
@@ -236,6 +196,9 @@ pub struct TuneArgs {
     /// More scenarios (the same as listing them in the first argument).
     #[arg(long, value_delimiter = ',')]
     pub scenarios: Vec<String>,
+    /// The live view: the best objective (`/tuning`) and one episode at a time as it flies.
+    #[command(flatten)]
+    pub view: crate::live::LiveArgs,
     /// The controller to tune: pida (default), cascade, se3 (start gains: --gains, or its shipped ones).
     #[arg(long)]
     pub controller: Option<ControllerKind>,
@@ -521,11 +484,19 @@ pub fn run(a: TuneArgs) -> Result<()> {
         Some(d) => d,
         None => &problem,
     };
+    a.view.start(true, std::time::Duration::from_secs(60))?;
+    let watched = crate::live::get().map(|live| crate::live::Watched {
+        problem: &problem,
+        batches: distributed.as_ref().map(|d| d as &dyn Objective),
+        live,
+    });
+    let objective: &dyn Objective = watched.as_ref().map_or(objective, |w| w as &dyn Objective);
     sdsa.run(
         objective,
         |s| {
             pb.set_position(s.iteration as u64);
             pb.set_message(format!("{:.4}", s.best().1));
+            crate::live::get().inspect(|l| l.tuning(s.iteration, s.evaluations, s.best().1));
             if s.iteration % 25 == 0
                 && let Err(e) = write_checkpoint(&ckpt_path, &checkpoint(s))
             {
@@ -535,6 +506,7 @@ pub fn run(a: TuneArgs) -> Result<()> {
         || stop.load(Ordering::SeqCst),
     );
     pb.finish();
+    crate::live::report();
     if let Some(d) = &distributed {
         if let Ok(st) = d.pool.stats.lock() {
             println!(

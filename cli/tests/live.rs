@@ -177,3 +177,58 @@ fn the_shipped_foxglove_layout_plots_fields_the_channels_have() {
         assert!(v.is_number() || v.is_boolean(), "{p}: {v}");
     }
 }
+
+#[test]
+fn tuning_shows_its_progress_and_episodes_and_tunes_the_same_gains() {
+    let dir = tempdir("live-tune");
+    let sc = short("step", 4.0, &dir);
+    let tune = |out: &str, live: Option<u16>| {
+        let mut c = pida();
+        c.arg("tune")
+            .arg(&sc)
+            .args(["--iters", "6", "--out"])
+            .arg(dir.join(out));
+        if let Some(port) = live {
+            c.arg(format!("--live=127.0.0.1:{port}")).arg("--live-wait");
+        }
+        c.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap()
+    };
+    let port = free_port();
+    let watched = tune("watched", Some(port));
+    let v = viewer(port, 60, false);
+    let (good, text) = wait(watched, Duration::from_secs(300), "tune --live");
+    assert!(good, "{text}");
+    let seen = seen(v);
+    let (good, text) = wait(tune("plain", None), Duration::from_secs(300), "tune");
+    assert!(good, "{text}");
+    // Watching changes no bit of the search: the same tuned gains.
+    let gains = |out: &str| {
+        std::fs::read_to_string(dir.join(out).join("tuned.toml"))
+            .unwrap()
+            .lines()
+            .filter(|l| !l.starts_with('#'))
+            .collect::<Vec<_>>()
+            .join("\n")
+    };
+    assert_eq!(gains("watched"), gains("plain"));
+    assert_eq!(seen["channels"]["/tuning"]["schema"], "pida.Tuning", "{seen}");
+    let iterations: Vec<u64> = seen["iterations"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|i| i.as_u64().unwrap())
+        .collect();
+    assert_eq!(iterations.last(), Some(&6), "{seen}");
+    let bests: Vec<f64> = seen["bests"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|b| b.as_f64().unwrap())
+        .collect();
+    assert!(
+        bests.windows(2).all(|w| w[1] <= w[0]),
+        "the best objective rose: {bests:?}"
+    );
+    // Episodes were shown as they flew.
+    assert!(seen["counts"]["/truth"].as_u64().unwrap_or(0) >= 1, "{seen}");
+}

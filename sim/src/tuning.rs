@@ -10,7 +10,7 @@ use tuner::Objective;
 use tuner::metrics::{overshoot_pct, settling_time};
 use tuner::objective::{ChannelResult, ObjectiveKind, itae, run_cost};
 
-use crate::{Episode, EstimatorKind, Outcome};
+use crate::{Episode, EstimatorKind, Outcome, Sample};
 
 /// Names of the tuned variables, in vector order.
 pub fn variable_names() -> Vec<String> {
@@ -367,6 +367,17 @@ pub struct TuningProblem {
 impl TuningProblem {
     /// The cost of `gains` with episode seed `seed`: the sum over the scenarios.
     pub fn cost(&self, gains: &ControllerGains, seed: u64) -> f64 {
+        self.cost_watched(gains, seed, &mut |_| {})
+    }
+
+    /// [`TuningProblem::cost`], showing every sample of the flights to `on_sample` (a live view);
+    /// the cost is the same.
+    pub fn cost_watched(
+        &self,
+        gains: &ControllerGains,
+        seed: u64,
+        on_sample: &mut dyn FnMut(&Sample),
+    ) -> f64 {
         if gains.validate("candidate").is_err() {
             return tuner::objective::DIVERGED_PENALTY;
         }
@@ -376,7 +387,10 @@ impl TuningProblem {
                 return tuner::objective::DIVERGED_PENALTY;
             };
             let mut trace = StepTrace::with_capacity(sc.steps() as usize + 1);
-            let outcome = ep.run(|s| trace.push_sample(s));
+            let outcome = ep.run(|s| {
+                trace.push_sample(s);
+                on_sample(s);
+            });
             trace.diverged = !matches!(outcome, Outcome::Completed);
             total += self.score_for(sc, &trace);
         }

@@ -6,7 +6,7 @@ LE, the JSON payload) until the server goes away or SECONDS pass.
     python live_client.py ws://HOST:PORT SECONDS [--slow]
 Prints one JSON line: the advertised channels (topic -> schema name, encoding), the messages per
 topic, whether each topic's log times and `t` values only increased, the first and last `t` of
-/truth, and the set of `/tuning` iterations seen. `--slow` sleeps 50 ms after each frame: a viewer
+/truth, and the `/tuning` iterations seen and their best values in arrival order. `--slow` sleeps 50 ms after each frame: a viewer
 that cannot keep up.
 """
 import json
@@ -30,7 +30,7 @@ while ws is None:
 
 channels, subs = {}, {}
 counts, ordered, last_time, last_t = {}, {}, {}, {}
-first_truth, last_truth, iterations = None, None, set()
+first_truth, last_truth, iterations, bests = None, None, set(), []
 try:
     while time.time() < deadline:
         try:
@@ -70,6 +70,7 @@ try:
             last_truth = body["t"]
         if topic == "/tuning":
             iterations.add(body["iteration"])
+            bests.append(body["best"])
         if slow:
             time.sleep(0.05)
 except Exception as e:  # the server going away ends the viewing
@@ -77,4 +78,4 @@ except Exception as e:  # the server going away ends the viewing
         raise
 print(json.dumps({"channels": channels, "counts": counts, "ordered": ordered,
                   "first_truth": first_truth, "last_truth": last_truth,
-                  "iterations": sorted(iterations)}))
+                  "iterations": sorted(iterations), "bests": bests}))

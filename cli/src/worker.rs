@@ -1,0 +1,46 @@
+//! `pida worker`: serves tuning evaluations to `pida tune --workers` over zenoh.
+
+use anyhow::Result;
+use tuner::Objective;
+
+use crate::tune::ProblemSpec;
+
+/// `pida worker`'s options.
+#[derive(Debug, Clone, clap::Args)]
+pub struct WorkerArgs {
+    /// Worker id (default: worker-<host pid>).
+    #[arg(long)]
+    pub name: Option<String>,
+    /// Evaluations at once (default: the number of cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// zenoh configuration.
+    #[command(flatten)]
+    pub zenoh: crate::lockstep::ZenohArgs,
+}
+
+/// Serves tuning evaluations until Ctrl-C.
+pub fn worker(a: &WorkerArgs) -> Result<()> {
+    let stop = crate::interrupt::flag();
+    let id = a
+        .name
+        .clone()
+        .unwrap_or_else(|| format!("worker-{}", std::process::id()));
+    let threads = a
+        .threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let session = a.zenoh.options().open()?;
+    eprintln!("worker `{id}`: {threads} threads, zenoh id {}", session.zid());
+    let served = bridge::workers::serve_worker(&session, &id, threads, &stop, |problem, x, seed| {
+        let spec: ProblemSpec =
+            serde_json::from_value(problem.clone()).map_err(|e| format!("problem: {e}"))?;
+        let p = spec.problem()?;
+        if x.len() != p.dim() {
+            return Err(format!("a point of {} values for {} variables", x.len(), p.dim()));
+        }
+        Ok(p.eval(x, seed))
+    })?;
+    println!("worker `{id}`: {served} evaluations");
+    // The worker serves until Ctrl-C: that is how it ends, and it says so with exit code 130.
+    Err(crate::interrupt::Interrupted(format!("worker `{id}` stopped after {served} evaluations")).into())
+}
