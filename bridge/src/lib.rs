@@ -17,6 +17,7 @@ pub mod coordinator;
 pub mod handover;
 pub mod mapping;
 pub mod net;
+pub mod observer;
 pub mod peer;
 pub mod protocol;
 pub mod record;

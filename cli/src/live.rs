@@ -97,7 +97,10 @@ impl tuner::Objective for Watched<'_> {
         }
         let period = p.scenario.period;
         let gains = sim::tuning::with_values(&p.base, &p.bounds, x);
-        let cost = p.cost_watched(&gains, seed, &mut |s| self.live.offer(Frame::of(s), period));
+        let cost = p.cost_watched(&gains, seed, &mut |s| {
+            let f = Frame::of(s);
+            self.live.offer(f, f.ns(period));
+        });
         self.live.release();
         cost
     }
@@ -116,7 +119,7 @@ pub const DEFAULT_ADDR: &str = "127.0.0.1:8765";
 /// What the stepping thread leaves for the publisher.
 #[derive(Default)]
 struct Mailbox {
-    frame: Option<(Frame, f64)>,
+    frame: Option<(Frame, u64)>,
     tuning: Option<serde_json::Value>,
 }
 
@@ -239,11 +242,10 @@ fn publish_loop(
         {
             c.log(&bytes);
         }
-        let Some((frame, period_s)) = frame else {
+        let Some((frame, ns)) = frame else {
             continue;
         };
         let wall = LIVE.get().is_some_and(|l| l.wall_clock.load(Ordering::Relaxed));
-        let ns = frame.ns(period_s);
         let Ok(messages) = frame.messages(ns) else {
             continue;
         };
@@ -270,12 +272,12 @@ impl Live {
         self.server.client_count()
     }
 
-    /// Leaves `frame` for the publisher unless it is busy (then the frame is dropped: the run never
-    /// waits for the view).
-    pub fn offer(&self, frame: Frame, period: f64) {
+    /// Leaves `frame` (at `ns`, simulation time) for the publisher unless it is busy (then the frame
+    /// is dropped: the run never waits for the view).
+    pub fn offer(&self, frame: Frame, ns: u64) {
         self.offered.fetch_add(1, Ordering::Relaxed);
         if let Ok(mut m) = self.mailbox.try_lock() {
-            m.frame = Some((frame, period));
+            m.frame = Some((frame, ns));
         }
     }
 

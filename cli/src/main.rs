@@ -15,6 +15,7 @@ mod interrupt;
 mod live;
 mod lockstep;
 mod mcap_out;
+mod observe;
 mod output;
 mod paper;
 mod plots;
@@ -135,6 +136,9 @@ enum Command {
     /// `--at` (simulation time), takes the role there (with the old one's state when it runs the
     /// same controller), and serves it to the end.
     Swap(lockstep::SwapArgs),
+    /// Watch a running run from anywhere on the zenoh network: its telemetry as MCAP (--mcap) and/or
+    /// live (--live); marked partial when started mid-run.
+    Observe(observe::ObserveArgs),
     /// Serve tuning evaluations to `pida tune --workers` over zenoh (until Ctrl-C).
     Worker(worker::WorkerArgs),
     /// Feed a recording's inputs to a live component and report the first step where its outputs
@@ -316,6 +320,7 @@ fn run_cli(cli: Cli) -> Result<()> {
         Command::Peer(args) => lockstep::peer(&args)?,
         Command::Swap(args) => lockstep::swap(&args)?,
         Command::Replay(args) => lockstep::replay(&args)?,
+        Command::Observe(args) => observe::run(&args)?,
         Command::Worker(args) => worker::worker(&args)?,
         Command::Bridge {
             scenario,

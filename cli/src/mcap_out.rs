@@ -246,7 +246,8 @@ pub struct McapOut {
     /// `None` once finished.
     writer: Option<mcap::Writer<BufWriter<File>>>,
     channels: [Option<u16>; 7],
-    period: f64,
+    /// `None`: the log time is t itself (an observer does not know the period).
+    period: Option<f64>,
     every: u64,
     written: u64,
     path: PathBuf,
@@ -254,12 +255,13 @@ pub struct McapOut {
 }
 
 impl McapOut {
-    /// Starts `path` for a flight of `period` s steps, keeping every `every`-th step (1: all);
+    /// Starts `path` for a flight of `period` s steps (`None`: unknown, the log time is t rounded
+    /// to the ns), keeping every `every`-th step (1: all);
     /// `measurements` false leaves out the `/measurement` channel (an observer has none).
     pub fn create(
         path: &Path,
         setup: &BTreeMap<String, String>,
-        period: f64,
+        period: Option<f64>,
         every: u64,
         measurements: bool,
     ) -> Result<Self> {
@@ -330,7 +332,10 @@ impl McapOut {
         if f.k % self.every != 0 {
             return Ok(());
         }
-        let ns = f.ns(self.period);
+        let ns = match self.period {
+            Some(p) => f.ns(p),
+            None => (f.t * 1e9).round() as u64,
+        };
         let Some(w) = self.writer.as_mut() else {
             return Ok(());
         };
@@ -358,11 +363,6 @@ impl McapOut {
             })?;
         }
         Ok(())
-    }
-
-    /// Steps written.
-    pub fn written(&self) -> u64 {
-        self.written
     }
 
     /// Completes the file and gives it its name.
@@ -398,7 +398,7 @@ pub fn write(
     every: u64,
     setup: &BTreeMap<String, String>,
 ) -> Result<()> {
-    let mut out = McapOut::create(path, setup, period, every, true)
+    let mut out = McapOut::create(path, setup, Some(period), every, true)
         .with_context(|| format!("writing MCAP {}", path.display()))?;
     for s in samples {
         out.push(&Frame::of(s))?;

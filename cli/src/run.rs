@@ -42,7 +42,8 @@ pub fn fly(
     let mut keep = |s: &Sample| {
         samples.push(*s);
         if let Some(l) = live {
-            l.offer(crate::mcap_out::Frame::of(s), period);
+            let f = crate::mcap_out::Frame::of(s);
+            l.offer(f, f.ns(period));
         }
         pacer.wait(s.t);
     };

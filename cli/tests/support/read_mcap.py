@@ -5,7 +5,10 @@ commanded thrusts, the channel demands, the saturation flag and the disturbance 
 (both are shortest round-trip decimal forms of the same f64, so equal floats mean equal bits).
 
     python read_mcap.py FILE.mcap FILE.csv
-Prints `mcap: ok, N messages per channel` or fails with the first difference.
+Prints `mcap: ok, N messages per channel` or fails with the first difference. An observer's file
+(`pida observe`: a `pida.observed` metadata record) has no /measurement and no channel demands, and
+starts at its `first_step`: it is checked against the CSV rows from there, and its marking printed
+(`observed: partial=…, first=…, last=…`).
 """
 import csv
 import json
@@ -26,23 +29,29 @@ TOPICS = {
     "/thrust": "pida.Thrust",
     "/disturbance": "pida.Disturbance",
 }
-seen = {t: 0 for t in TOPICS}
 with open(path, "rb") as f:
     reader = make_reader(f)
     summary = reader.get_summary()
+    meta = {m.name: m.metadata for m in reader.iter_metadata()}
+    observed = meta.get("pida.observed")
+    offset = 0
+    if observed is not None:
+        del TOPICS["/measurement"]
+        offset = int(observed["first_step"])
+        print(f"observed: partial={observed['partial']}, first={observed['first_step']}, last={observed['last_step']}, missing={observed['steps_missing']}")
+    seen = {t: 0 for t in TOPICS}
     topics = {c.topic: summary.schemas[c.schema_id].name for c in summary.channels.values()}
     assert topics == TOPICS, topics
     for c in summary.channels.values():
         assert c.message_encoding == "json", c
         assert summary.schemas[c.schema_id].encoding == "jsonschema"
         json.loads(summary.schemas[c.schema_id].data)
-    meta = {m.name: m.metadata for m in reader.iter_metadata()}
-    assert "scenario" in meta["pida.setup"], meta
+    assert "scenario" in meta["pida.setup"] or observed is not None, meta
     for schema, channel, message in reader.iter_messages(log_time_order=True):
         topic = channel.topic
         i = seen[topic]
         seen[topic] += 1
-        row = rows[i]
+        row = rows[offset + i]
         m = json.loads(message.data)
         t = float(row["t [s]"])
         assert abs(message.log_time - round(t * 1e9)) <= 1, (topic, i, message.log_time, t)
@@ -55,7 +64,10 @@ with open(path, "rb") as f:
             for j in range(4):
                 assert m["commanded"][j] == float(row[f"F{j + 1} [N]"]), (i, j)
             for j, name in enumerate(["u_phi [N*m]", "u_theta [N*m]", "u_psi [N*m]", "u_T [N]"]):
-                assert m["wrench"][j] == float(row[name]), (i, name)
+                if observed is not None:
+                    assert m["wrench"] is None, i
+                else:
+                    assert m["wrench"][j] == float(row[name]), (i, name)
             assert int(m["saturated"]) == int(float(row["mixer saturated [0/1]"])), i
         elif topic == "/disturbance":
             assert m["value"] == float(row["roll disturbance [rad/s^2]"]), i
@@ -64,5 +76,6 @@ with open(path, "rb") as f:
             assert [p["x"], p["y"], p["z"]] == [float(row[f"true {a} [m]"]) for a in "xyz"], i
             q = m["pose"]["orientation"]
             assert abs(q["x"] ** 2 + q["y"] ** 2 + q["z"] ** 2 + q["w"] ** 2 - 1) < 1e-12, i
-assert all(n == len(rows) for n in seen.values()), (seen, len(rows))
-print(f"mcap: ok, {len(rows)} messages per channel")
+expected = len(rows) - offset
+assert all(n == expected for n in seen.values()), (seen, expected)
+print(f"mcap: ok, {expected} messages per channel")

@@ -1,0 +1,135 @@
+//! An observer of a run from anywhere on the zenoh network: the run's telemetry
+//! (`pida/<run>/telemetry`), every record validated before it is believed.
+//!
+//! The observer does not join (the run owes it nothing and cannot be slowed by it: the coordinator
+//! encodes telemetry only while someone subscribes, and publishes without waiting). It learns the
+//! session nonce from the first valid record and then refuses records of another nonce as a
+//! stranger's; a forger that speaks first is the limit of that rule, which authentication and access
+//! control close (`docs/security.md`).
+
+use std::sync::mpsc::{Receiver, RecvTimeoutError, channel};
+use std::time::Duration;
+
+use zenoh::Session;
+use zenoh::Wait;
+use zenoh::pubsub::Subscriber;
+
+use crate::protocol::{Keys, Rejected, TelemetryMsg, decode};
+use crate::{BridgeError, zerr};
+
+/// A telemetry record is about a kilobyte; anything far larger is refused unread.
+pub const MAX_RECORD_BYTES: usize = 64 * 1024;
+
+/// A subscription to one run's telemetry.
+pub struct Observer {
+    run: String,
+    nonce: Option<String>,
+    rx: Receiver<Vec<u8>>,
+    _sub: Subscriber<()>,
+    /// Records refused, by reason.
+    pub rejected: Rejected,
+    /// Records refused for their size.
+    pub oversized: u64,
+}
+
+/// What [`Observer::next`] saw.
+#[derive(Debug)]
+pub enum Seen {
+    /// A valid record of the run.
+    Record(Box<TelemetryMsg>),
+    /// Nothing within the time given.
+    Quiet,
+}
+
+impl Observer {
+    /// Subscribes to run `run`'s telemetry on `session`.
+    pub fn subscribe(session: &Session, run: &str) -> Result<Self, BridgeError> {
+        let keys = Keys::new(run);
+        let (tx, rx) = channel();
+        let sub = session
+            .declare_subscriber(&keys.telemetry)
+            .callback(move |s| {
+                let _ = tx.send(s.payload().to_bytes().into_owned());
+            })
+            .wait()
+            .map_err(zerr("subscribing to the telemetry"))?;
+        Ok(Self {
+            run: run.to_owned(),
+            nonce: None,
+            rx,
+            _sub: sub,
+            rejected: Rejected::default(),
+            oversized: 0,
+        })
+    }
+
+    /// The next valid record, waiting at most `wait`.
+    pub fn next(&mut self, wait: Duration) -> Seen {
+        let deadline = std::time::Instant::now() + wait;
+        loop {
+            let left = deadline.saturating_duration_since(std::time::Instant::now());
+            let bytes = match self.rx.recv_timeout(left) {
+                Ok(b) => b,
+                Err(RecvTimeoutError::Timeout | RecvTimeoutError::Disconnected) => return Seen::Quiet,
+            };
+            if bytes.len() > MAX_RECORD_BYTES {
+                self.oversized += 1;
+                continue;
+            }
+            match self.accept(&bytes) {
+                Some(m) => return Seen::Record(Box::new(m)),
+                None => continue,
+            }
+        }
+    }
+
+    fn accept(&mut self, bytes: &[u8]) -> Option<TelemetryMsg> {
+        let m: TelemetryMsg = match decode(bytes, &self.run) {
+            Ok(m) => m,
+            Err(e) => {
+                self.rejected.count(&e);
+                return None;
+            }
+        };
+        if let Err(why) = validate(&m) {
+            self.rejected.count(&crate::protocol::Reject::Malformed(why));
+            return None;
+        }
+        match &self.nonce {
+            None => self.nonce = Some(m.nonce.clone()),
+            Some(n) if *n != m.nonce => {
+                self.rejected.count(&crate::protocol::Reject::Stranger {
+                    run: self.run.clone(),
+                });
+                return None;
+            }
+            Some(_) => {}
+        }
+        Some(m)
+    }
+}
+
+/// A step record whose numbers are all finite and whose time is not negative: what an observer can
+/// write down (the coordinator never sends anything else).
+pub fn validate(m: &TelemetryMsg) -> Result<(), String> {
+    if !(m.t.is_finite() && m.t >= 0.0) {
+        return Err(format!("time {}", m.t));
+    }
+    let finite = |what: &str, v: &[f64]| match v.iter().find(|x| !x.is_finite()) {
+        Some(x) => Err(format!("{what} holds {x}")),
+        None => Ok(()),
+    };
+    if let Some(x) = &m.truth {
+        finite("truth", x)?;
+    }
+    if let Some(x) = &m.estimate {
+        finite("estimate", x)?;
+    }
+    if let Some(x) = &m.thrust {
+        finite("thrust", x)?;
+    }
+    if let Some(d) = m.disturbance {
+        finite("disturbance", &[d])?;
+    }
+    Ok(())
+}
