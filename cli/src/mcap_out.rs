@@ -291,6 +291,7 @@ impl McapOut {
     ) -> Result<(mcap::Writer<BufWriter<File>>, [Option<u16>; 7])> {
         let opts = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
+            .compression_level(9)
             .profile("")
             .library(concat!("pida-cosim ", env!("CARGO_PKG_VERSION")));
         let mut w = opts.create(file)?;

@@ -78,6 +78,28 @@ fn drawn_atomically(path: &Path, draw: impl FnOnce(&Path) -> Result<()>) -> Resu
     result
 }
 
+/// An RGB canvas of `size` pixels.
+fn canvas(size: (u32, u32)) -> Vec<u8> {
+    vec![0; size.0 as usize * size.1 as usize * 3]
+}
+
+/// Writes the canvas as PNG with the best deflate compression. Why not plotters' own file output: it
+/// saves with the `image` crate's fast setting, five times larger for these line drawings (24 MB of
+/// figures per `pida paper` against under 5 MB), which is what puts its results past 60 MB.
+fn save_png(path: &Path, pixels: &[u8], size: (u32, u32)) -> Result<()> {
+    use image::ImageEncoder as _;
+    let file = std::fs::File::create(path).map_err(|e| anyhow!("creating {}: {e}", path.display()))?;
+    let mut out = std::io::BufWriter::new(file);
+    image::codecs::png::PngEncoder::new_with_quality(
+        &mut out,
+        image::codecs::png::CompressionType::Default,
+        image::codecs::png::FilterType::Adaptive,
+    )
+    .write_image(pixels, size.0, size.1, image::ColorType::Rgb8)
+    .map_err(|e| anyhow!("writing {}: {e}", path.display()))?;
+    std::io::Write::flush(&mut out).map_err(|e| anyhow!("writing {}: {e}", path.display()))
+}
+
 /// A 2D chart of f64 ranges on a bitmap.
 type Chart2d<'a, 'b> = ChartContext<
     'a,
@@ -113,7 +135,20 @@ pub fn panels(path: &Path, title: &str, x_label: &str, panels: &[Panel]) -> Resu
 fn draw_panels(path: &Path, title: &str, x_label: &str, panels: &[Panel]) -> Result<()> {
     register_font();
     let height = 280 * panels.len() as u32 + 40;
-    let root = BitMapBackend::new(path, (1100, height)).into_drawing_area();
+    let size = (1100, height);
+    let mut pixels = canvas(size);
+    paint_panels(&mut pixels, size, title, x_label, panels)?;
+    save_png(path, &pixels, size)
+}
+
+fn paint_panels(
+    pixels: &mut [u8],
+    size: (u32, u32),
+    title: &str,
+    x_label: &str,
+    panels: &[Panel],
+) -> Result<()> {
+    let root = BitMapBackend::with_buffer(pixels, size).into_drawing_area();
     root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
     let root = root
         .titled(title, ("sans-serif", 22))
@@ -146,7 +181,14 @@ pub fn trajectory_3d(path: &Path, title: &str, lines: &[Line3]) -> Result<()> {
 
 fn draw_trajectory_3d(path: &Path, title: &str, lines: &[Line3]) -> Result<()> {
     register_font();
-    let root = BitMapBackend::new(path, (1000, 900)).into_drawing_area();
+    let size = (1000, 900);
+    let mut pixels = canvas(size);
+    paint_trajectory_3d(&mut pixels, size, title, lines)?;
+    save_png(path, &pixels, size)
+}
+
+fn paint_trajectory_3d(pixels: &mut [u8], size: (u32, u32), title: &str, lines: &[Line3]) -> Result<()> {
+    let root = BitMapBackend::with_buffer(pixels, size).into_drawing_area();
     root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
     let all = lines.iter().flat_map(|l| l.2.iter().copied());
     let (x, y) = bounds(all.clone().map(|(x, y, _)| (x, y)));
@@ -483,7 +525,21 @@ pub fn equal_scale(x: (f64, f64), y: (f64, f64), w: f64, h: f64) -> ((f64, f64),
 
 fn draw_plane(path: &Path, title: &str, x_label: &str, y_label: &str, lines: &[Line]) -> Result<()> {
     register_font();
-    let root = BitMapBackend::new(path, PLANE_SIZE).into_drawing_area();
+    let size = PLANE_SIZE;
+    let mut pixels = canvas(size);
+    paint_plane(&mut pixels, size, title, x_label, y_label, lines)?;
+    save_png(path, &pixels, size)
+}
+
+fn paint_plane(
+    pixels: &mut [u8],
+    size: (u32, u32),
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    lines: &[Line],
+) -> Result<()> {
+    let root = BitMapBackend::with_buffer(pixels, size).into_drawing_area();
     root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
     let w = f64::from(PLANE_SIZE.0 - 2 * PLANE_MARGIN - PLANE_Y_LABELS);
     let h = f64::from(PLANE_SIZE.1 - PLANE_TITLE - 2 * PLANE_MARGIN - PLANE_X_LABELS);

@@ -175,19 +175,44 @@ fn paper_runs_the_open_loop_experiments_into_one_folder() {
         claims == committed,
         "docs/paper.md is not what `pida paper` writes now; regenerate it with `pida paper --out results && cp results/paper.md docs/`\n--- written ---\n{claims}"
     );
-    // Paper Figs. 2-3: at hover trim without noise the vehicle does not move in 60 s.
-    let mut reader = csv::Reader::from_path(out.join("hover.csv")).unwrap();
+    // Paper Figs. 2-3: at hover trim without noise the vehicle does not move in 60 s. The paper's CSVs
+    // are gzip-compressed and keep every 10th step (100 Hz) by default.
+    let gz = flate2::read::GzDecoder::new(std::fs::File::open(out.join("hover.csv.gz")).unwrap());
+    let mut reader = csv::Reader::from_reader(gz);
     let rows: Vec<csv::StringRecord> = reader.records().map(|r| r.unwrap()).collect();
-    assert_eq!(rows.len(), 60_001);
+    assert_eq!(rows.len(), 6_001);
     let header = reader.headers().unwrap().clone();
     let first = header.iter().position(|h| h == "true x [m]").unwrap();
-    let last = &rows[60_000];
+    assert_eq!(&rows[1][0], "0.01", "the second row is step 10");
+    let last = &rows[6_000];
+    assert_eq!(&last[0], "60");
     for (i, field) in last.iter().enumerate().skip(first).take(12) {
         let v: f64 = field.parse().unwrap();
         let want = if i == first + 2 { -50.0 } else { 0.0 };
         assert!((v - want).abs() < 1e-9, "{} ended at {v}", &header[i]);
     }
-    // Half a gigabyte of results: not left behind in the temporary folder once checked.
+    // An MCAP beside every CSV, and results a user can keep: at most 60 MB in all.
+    let (mut csvs, mut mcaps, mut bytes) = (Vec::new(), Vec::new(), 0);
+    for e in std::fs::read_dir(&out).unwrap() {
+        let e = e.unwrap();
+        let name = e.file_name().to_string_lossy().into_owned();
+        bytes += e.metadata().unwrap().len();
+        if let Some(stem) = name.strip_suffix(".csv.gz") {
+            csvs.push(stem.to_owned());
+        } else if let Some(stem) = name.strip_suffix(".mcap") {
+            mcaps.push(stem.to_owned());
+        }
+        assert!(
+            !name.ends_with(".csv"),
+            "{name}: a plain CSV in the paper's default results"
+        );
+    }
+    csvs.sort();
+    mcaps.sort();
+    assert!(csvs.len() >= 14, "{csvs:?}");
+    assert_eq!(csvs, mcaps);
+    assert!(bytes <= 60_000_000, "the paper's results are {bytes} bytes");
+    // Not left behind in the temporary folder once checked.
     let _ = std::fs::remove_dir_all(&out);
 }
 

@@ -154,7 +154,7 @@ fn ctrl_c_in_paper_and_in_a_worker_exits_130() {
     let dir = tempdir("int-paper");
     let out = dir.join("out");
     let mut c = spawn(pida().args(["paper", "--out"]).arg(&out));
-    grown(&out.join("hover.csv"), 1, &mut c);
+    grown(&out.join("hover.csv.gz"), 1, &mut c);
     sigint(&c);
     let (code, text) = finish(c, Duration::from_secs(10), "pida paper");
     assert_eq!(code, Some(130), "{text}");

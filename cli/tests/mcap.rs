@@ -173,3 +173,54 @@ fn observers_write_what_they_saw_and_a_late_one_is_marked_partial() {
     assert!(String::from_utf8_lossy(&none.stderr).contains("no telemetry of run `nobody`"));
     assert!(!dir.join("none.mcap").exists());
 }
+
+/// `--csv-every N --csv-gzip`: the CSV keeps the rows of steps 0, N, 2N, … of the full CSV, byte for
+/// byte once decompressed, and so does the MCAP; the full plain CSV of an earlier run under the
+/// same name goes once the compressed one is complete (one result per name).
+#[test]
+fn decimated_compressed_csv_and_mcap_keep_every_nth_row_of_the_full_one() {
+    use std::io::Read as _;
+    let dir = tempdir("every");
+    let sc = short("spiral", 2.0, &dir);
+    let fly = |args: &[&str]| {
+        ok(pida()
+            .arg("fly")
+            .arg(&sc)
+            .args(["--transport", "in-process", "--estimator", "ekf"])
+            .args(args)
+            .arg("--out")
+            .arg(dir.join("out"))
+            .output()
+            .unwrap())
+    };
+    fly(&[]);
+    let full = std::fs::read_to_string(dir.join("out").join("spiral_ekf.csv")).unwrap();
+    let mcap = dir.join("every7.mcap");
+    fly(&["--csv-every", "7", "--csv-gzip", "--mcap", mcap.to_str().unwrap()]);
+    assert!(
+        !dir.join("out").join("spiral_ekf.csv").exists(),
+        "the plain CSV of the earlier run stayed"
+    );
+    let mut text = String::new();
+    flate2::read::GzDecoder::new(std::fs::File::open(dir.join("out").join("spiral_ekf.csv.gz")).unwrap())
+        .read_to_string(&mut text)
+        .unwrap();
+    let lines: Vec<&str> = full.lines().collect();
+    let mut want: Vec<&str> = vec![lines[0]];
+    want.extend(lines[1..].iter().step_by(7));
+    assert_eq!(text.lines().collect::<Vec<_>>(), want);
+    assert_eq!(want.len(), 1 + 2001usize.div_ceil(7));
+    let plain = dir.join("every7.csv");
+    std::fs::write(&plain, &text).unwrap();
+    let said = check(&mcap, &plain);
+    assert!(
+        said.contains(&format!("mcap: ok, {} messages per channel", want.len() - 1)),
+        "{said}"
+    );
+    // N = 0 is refused by the parser.
+    let bad = pida()
+        .args(["fly", "hover", "--csv-every", "0"])
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+}
