@@ -112,10 +112,10 @@ impl RunConfig {
             .map_err(|e| BridgeError::Config(format!("reading {}: {e}", path.display())))?;
         let mut c: RunConfig =
             toml::from_str(&text).map_err(|e| BridgeError::Config(format!("{}: {e}", path.display())))?;
-        if let (Some(p), Some(dir)) = (&c.fmu.path, path.parent()) {
-            if p.is_relative() {
-                c.fmu.path = Some(dir.join(p));
-            }
+        if let (Some(p), Some(dir)) = (&c.fmu.path, path.parent())
+            && p.is_relative()
+        {
+            c.fmu.path = Some(dir.join(p));
         }
         c.fmu.check()?;
         Ok(c)

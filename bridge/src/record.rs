@@ -399,10 +399,10 @@ pub fn replay(
             match rx.recv_timeout(left) {
                 Ok((false, up)) => alive = up == [1],
                 Ok((true, b)) => {
-                    if let Ok((Kind::Probe, k)) = kind_and_k(&b, run, nonce, role) {
-                        if k == n {
-                            break 'ready;
-                        }
+                    if let Ok((Kind::Probe, k)) = kind_and_k(&b, run, nonce, role)
+                        && k == n
+                    {
+                        break 'ready;
                     }
                 }
                 Err(_) => break,

@@ -162,10 +162,10 @@ impl Pool {
             .map_err(zerr("listing workers"))?;
         let mut ids = Vec::new();
         while let Ok(r) = replies.recv() {
-            if let Ok(s) = r.result() {
-                if let Some(id) = s.key_expr().as_str().rsplit('/').next() {
-                    ids.push(id.to_owned());
-                }
+            if let Ok(s) = r.result()
+                && let Some(id) = s.key_expr().as_str().rsplit('/').next()
+            {
+                ids.push(id.to_owned());
             }
         }
         ids.sort();
@@ -201,11 +201,11 @@ impl Pool {
             }
         };
         let done = |i: usize, v: f64| {
-            if let Ok(mut g) = q.lock() {
-                if g.results[i].is_none() {
-                    g.results[i] = Some(v);
-                    g.left -= 1;
-                }
+            if let Ok(mut g) = q.lock()
+                && g.results[i].is_none()
+            {
+                g.results[i] = Some(v);
+                g.left -= 1;
             }
             cv.notify_all();
         };

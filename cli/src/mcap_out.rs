@@ -240,11 +240,13 @@ fn state(t: f64, x: &[f64; 12]) -> serde_json::Value {
     serde_json::Value::Object(m)
 }
 
+type Writer = mcap::Writer<BufWriter<File>>;
+
 /// An MCAP file being written, frame by frame, under a temporary name that [`McapOut::finish`]
 /// renames (a run that fails or is interrupted leaves no half file, and never replaces a good one).
 pub struct McapOut {
     /// `None` once finished.
-    writer: Option<mcap::Writer<BufWriter<File>>>,
+    writer: Option<Writer>,
     channels: [Option<u16>; 7],
     /// `None`: the log time is t itself (an observer does not know the period).
     period: Option<f64>,
@@ -288,7 +290,7 @@ impl McapOut {
         file: BufWriter<File>,
         setup: &BTreeMap<String, String>,
         measurements: bool,
-    ) -> Result<(mcap::Writer<BufWriter<File>>, [Option<u16>; 7])> {
+    ) -> Result<(Writer, [Option<u16>; 7])> {
         let opts = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
             .compression_level(9)
@@ -330,7 +332,7 @@ impl McapOut {
 
     /// Writes `f` if its step is one this file keeps.
     pub fn push(&mut self, f: &Frame) -> Result<()> {
-        if f.k % self.every != 0 {
+        if !f.k.is_multiple_of(self.every) {
             return Ok(());
         }
         let ns = match self.period {

@@ -507,13 +507,13 @@ pub fn run(a: TuneArgs) -> Result<()> {
     );
     pb.finish();
     crate::live::report();
-    if let Some(d) = &distributed {
-        if let Ok(st) = d.pool.stats.lock() {
-            println!(
-                "evaluations: {} local, {} by workers, {} re-dispatched after a worker failed",
-                st.local, st.remote, st.redispatched
-            );
-        }
+    if let Some(d) = &distributed
+        && let Ok(st) = d.pool.stats.lock()
+    {
+        println!(
+            "evaluations: {} local, {} by workers, {} re-dispatched after a worker failed",
+            st.local, st.remote, st.redispatched
+        );
     }
     if let Some(e) = io_error {
         return Err(e);

@@ -230,7 +230,7 @@ impl EstimatorComponent for EstimatorSlot {
     fn estimate(&mut self, k: u64, m: &Measurement, u: &[f64; 4]) -> State {
         // Two clock reads per step were 4 % of a step without estimator (perf): a sample of the
         // updates is enough for a mean.
-        let started = (k % TIMED_EVERY == 0).then(std::time::Instant::now);
+        let started = k.is_multiple_of(TIMED_EVERY).then(std::time::Instant::now);
         let first = k == 0;
         let x = match &mut self.slot {
             Slot::None(p) => p.update(m),
@@ -455,16 +455,16 @@ impl ControllerComponent for ControllerSlot {
     }
 
     fn control(&mut self, _k: u64, t: f64, setpoint: &Setpoint, estimate: &State) -> Decision {
-        if let Some(&(at, kind)) = self.swaps.first() {
-            if t >= at {
-                self.swaps.remove(0);
-                if self.law.as_ref().is_some_and(|l| l.kind() != kind) {
-                    self.law = Some(FlightController::new(
-                        &ControllerGains::shipped(kind),
-                        &self.params,
-                        self.estimates_velocity,
-                    ));
-                }
+        if let Some(&(at, kind)) = self.swaps.first()
+            && t >= at
+        {
+            self.swaps.remove(0);
+            if self.law.as_ref().is_some_and(|l| l.kind() != kind) {
+                self.law = Some(FlightController::new(
+                    &ControllerGains::shipped(kind),
+                    &self.params,
+                    self.estimates_velocity,
+                ));
             }
         }
         let command = self.law.as_mut().map(|c| c.step(setpoint, estimate, self.period));

@@ -75,15 +75,15 @@ impl Tracker<'_> {
             .map(|((v, l), h)| v.clamp(*l, *h))
             .collect();
         let f = self.obj.eval(&p, 0);
-        if let Ok(mut s) = self.state.lock() {
-            if s.0 < self.budget {
-                s.0 += 1;
-                if f < s.1 {
-                    s.1 = f;
-                }
-                if s.2.is_none() && f <= self.target {
-                    s.2 = Some(s.0);
-                }
+        if let Ok(mut s) = self.state.lock()
+            && s.0 < self.budget
+        {
+            s.0 += 1;
+            if f < s.1 {
+                s.1 = f;
+            }
+            if s.2.is_none() && f <= self.target {
+                s.2 = Some(s.0);
             }
         }
         f

@@ -117,22 +117,23 @@ impl Lockstep<'_> {
             // A replacement that joined but never became ready (its restore failed, it died):
             // the role is posted again.
             for v in vacant.iter_mut() {
-                if let Some((name, at)) = &v.joined {
-                    if !v.alive && at.elapsed() > self.timeout {
-                        tracing::warn!(
-                            "replacement `{name}` for the {} never became ready: role posted again",
-                            v.role
-                        );
-                        if let Ok(mut g) = self.joins.lock() {
-                            g.refused.push(format!(
-                                "replacement `{name}` for the {} joined but never became ready within {:?}",
-                                v.role, self.timeout
-                            ));
-                        }
-                        v.joined = None;
-                        v.alive = false;
-                        v.posted = None;
+                if let Some((name, at)) = &v.joined
+                    && !v.alive
+                    && at.elapsed() > self.timeout
+                {
+                    tracing::warn!(
+                        "replacement `{name}` for the {} never became ready: role posted again",
+                        v.role
+                    );
+                    if let Ok(mut g) = self.joins.lock() {
+                        g.refused.push(format!(
+                            "replacement `{name}` for the {} joined but never became ready within {:?}",
+                            v.role, self.timeout
+                        ));
                     }
+                    v.joined = None;
+                    v.alive = false;
+                    v.posted = None;
                 }
             }
             self.check_cancel(aw.k, aw.t)?;
@@ -144,17 +145,16 @@ impl Lockstep<'_> {
                 }
             };
             // A probe answer through the whole chain: every route is there again.
-            if let Event::Control(b) = &ev {
-                if let Ok(m) = decode_in::<ControlMsg>(b, &self.run, &self.nonce) {
-                    if m.kind == Kind::Probe {
-                        if probe.is_some_and(|(n, _)| n == m.k)
-                            && vacant.iter().all(|v| v.alive && v.joined.is_some())
-                        {
-                            break;
-                        }
-                        continue;
-                    }
+            if let Event::Control(b) = &ev
+                && let Ok(m) = decode_in::<ControlMsg>(b, &self.run, &self.nonce)
+                && m.kind == Kind::Probe
+            {
+                if probe.is_some_and(|(n, _)| n == m.k)
+                    && vacant.iter().all(|v| v.alive && v.joined.is_some())
+                {
+                    break;
                 }
+                continue;
             }
             match self.take(ev, aw, on_message)? {
                 None => {}

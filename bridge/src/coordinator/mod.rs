@@ -561,10 +561,10 @@ fn drive(
         let left = until.saturating_duration_since(Instant::now());
         match link.next_event(left, false) {
             Ok(Event::Alive(role, false)) => {
-                if let Some(r) = REQUIRED.iter().find(|r| r.name() == role) {
-                    if !gone.contains(r) {
-                        gone.push(*r);
-                    }
+                if let Some(r) = REQUIRED.iter().find(|r| r.name() == role)
+                    && !gone.contains(r)
+                {
+                    gone.push(*r);
                 }
             }
             Ok(Event::Estimate(b)) => {

@@ -152,10 +152,11 @@ impl Lockstep<'_> {
             while let Some(left) = until.checked_duration_since(Instant::now()) {
                 match self.next_event(left, false) {
                     Ok(Event::Control(b)) => {
-                        if let Ok(m) = decode_in::<ControlMsg>(&b, &run, &self.nonce) {
-                            if m.kind == Kind::Probe && m.k == n {
-                                return Ok(());
-                            }
+                        if let Ok(m) = decode_in::<ControlMsg>(&b, &run, &self.nonce)
+                            && m.kind == Kind::Probe
+                            && m.k == n
+                        {
+                            return Ok(());
                         }
                     }
                     Ok(Event::Alive(role, false)) if REQUIRED.iter().any(|r| r.name() == role) => {

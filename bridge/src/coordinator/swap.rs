@@ -157,10 +157,10 @@ impl Lockstep<'_> {
                     self.grace.max(self.timeout)
                 )));
             }
-            if let Some(Event::Alive(r, false)) = self.wait_swap_event(k, t, &mut keep_alive)? {
-                if self.watched(&r, false).is_some() {
-                    return Err(abort(format!("the {r} left while the run waited for a standby")));
-                }
+            if let Some(Event::Alive(r, false)) = self.wait_swap_event(k, t, &mut keep_alive)?
+                && self.watched(&r, false).is_some()
+            {
+                return Err(abort(format!("the {r} left while the run waited for a standby")));
             }
         };
         let (j, q) = chosen;

@@ -259,7 +259,7 @@ impl PeerState {
 
     /// Whether to take a checkpoint before step `k`.
     fn checkpoint_due(&self, k: u64) -> bool {
-        self.checkpoint_every > 0 && k > 0 && k % self.checkpoint_every == 0
+        self.checkpoint_every > 0 && k > 0 && k.is_multiple_of(self.checkpoint_every)
     }
 
     /// Sends a snapshot taken before step `k` (a failure ends the peer: its checkpoints are how
