@@ -8,6 +8,7 @@
 
 mod bench;
 mod bench_handover;
+mod bench_live;
 mod bench_lockstep;
 mod bench_soak;
 mod claims;
@@ -160,7 +161,7 @@ enum Command {
     /// Tune the PIDA gains with SDSA on a step scenario (Ctrl-C writes a checkpoint; --resume
     /// continues it).
     Tune(tune::TuneArgs),
-    /// Benchmarks: `estimators`, `tuners`, `lockstep`, `controllers`, `soak`, `handover`.
+    /// Benchmarks: `estimators`, `tuners`, `lockstep`, `controllers`, `soak`, `handover`, `live`.
     Bench {
         /// What to benchmark.
         what: BenchWhat,
@@ -176,6 +177,9 @@ enum Command {
         /// `handover`: how many kills (and replacements) to time.
         #[arg(long, default_value_t = 10)]
         kills: usize,
+        /// `live`: flights with and without the viewer, alternated (medians).
+        #[arg(long, default_value_t = 3)]
+        rounds: usize,
     },
 }
 
@@ -197,6 +201,9 @@ enum BenchWhat {
     /// of --kills handovers (three processes, the controller killed at a different step each time,
     /// every CSV checked against the in-process run).
     Handover,
+    /// The step time with the live view and one viewer connected against without (the 60 s
+    /// spiral with the GF, in process and over zenoh), samples checked identical.
+    Live,
 }
 
 fn main() -> std::process::ExitCode {
@@ -303,6 +310,7 @@ fn run_cli(cli: Cli) -> Result<()> {
             seeds,
             steps,
             kills,
+            rounds,
         } => match what {
             BenchWhat::Estimators => bench::estimators(&out)?,
             BenchWhat::Tuners => bench::tuners(&out)?,
@@ -310,6 +318,7 @@ fn run_cli(cli: Cli) -> Result<()> {
             BenchWhat::Controllers => bench::controllers(&out, seeds)?,
             BenchWhat::Soak => bench_soak::run(&out, steps)?,
             BenchWhat::Handover => bench_handover::run(&out, kills)?,
+            BenchWhat::Live => bench_live::run(&out, rounds)?,
         },
         Command::BenchPong {
             listen,
