@@ -191,3 +191,32 @@ pub fn run(a: &ObserveArgs) -> Result<()> {
     }
     Ok(())
 }
+
+/// Feeds run `run`'s telemetry to the live view from a thread of its own, until the guard drops:
+/// `pida tune --transport zenoh --live` shows the episodes the bridge flies this way.
+pub fn feed_live(session: &zenoh::Session, run: &str, live: &'static crate::live::Live) -> Result<FeedGuard> {
+    let mut obs = Observer::subscribe(session, run)?;
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let flag = stop.clone();
+    std::thread::Builder::new()
+        .name("live-feed".into())
+        .spawn(move || {
+            while !flag.load(std::sync::atomic::Ordering::Relaxed) {
+                if let Seen::Record(m) = obs.next(Duration::from_millis(200))
+                    && let Some(f) = Frame::of_telemetry(&m)
+                {
+                    live.offer(f, (f.t * 1e9).round() as u64);
+                }
+            }
+        })?;
+    Ok(FeedGuard(stop))
+}
+
+/// Stops [`feed_live`]'s thread when dropped.
+pub struct FeedGuard(std::sync::Arc<std::sync::atomic::AtomicBool>);
+
+impl Drop for FeedGuard {
+    fn drop(&mut self) {
+        self.0.store(true, std::sync::atomic::Ordering::Relaxed);
+    }
+}

@@ -263,6 +263,12 @@ fn search(
     a: &TuneArgs,
     stop: &AtomicBool,
 ) -> Result<Found> {
+    // The live view: the episodes from the telemetry (a subscriber of this process beside the
+    // tuner's), the progress from SDSA.
+    a.view.start(true, opts.startup_timeout)?;
+    let _feed = crate::live::get()
+        .map(|l| crate::observe::feed_live(session, &opts.run, l))
+        .transpose()?;
     let tuner = Tuner::join(session, opts, episode_timeout)?;
     // Scored on what the bridge flies, which must be the scenario asked for.
     let setup = tuner.setup().clone();
@@ -331,10 +337,12 @@ fn search(
         |s| {
             pb.set_position(s.iteration as u64);
             pb.set_message(format!("{:.4}", s.best().1));
+            crate::live::get().inspect(|l| l.tuning(s.iteration, s.evaluations, s.best().1));
         },
         || stop.load(Ordering::SeqCst) || obj.failed(),
     );
     pb.finish();
+    crate::live::report();
     if let Some(e) = obj
         .error
         .lock()

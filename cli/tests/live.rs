@@ -232,3 +232,32 @@ fn tuning_shows_its_progress_and_episodes_and_tunes_the_same_gains() {
     // Episodes were shown as they flew.
     assert!(seen["counts"]["/truth"].as_u64().unwrap_or(0) >= 1, "{seen}");
 }
+
+/// Tuning over zenoh: the episodes the bridge flies reach the view from the telemetry, the progress
+/// from SDSA.
+#[test]
+fn tuning_over_zenoh_shows_the_bridges_episodes() {
+    let dir = tempdir("live-tune-zenoh");
+    let sc = short("step", 3.0, &dir);
+    let port = free_port();
+    let tune = pida()
+        .arg("tune")
+        .arg(&sc)
+        .args(["--transport", "zenoh", "--iters", "2", "--out"])
+        .arg(dir.join("out"))
+        .arg(format!("--live=127.0.0.1:{port}"))
+        .arg("--live-wait")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let v = viewer(port, 120, false);
+    let (good, text) = wait(tune, Duration::from_secs(300), "tune --transport zenoh --live");
+    assert!(good, "{text}");
+    let seen = seen(v);
+    let iterations = seen["iterations"].as_array().unwrap();
+    assert_eq!(iterations.last().and_then(|i| i.as_u64()), Some(2), "{seen}");
+    assert!(seen["counts"]["/truth"].as_u64().unwrap_or(0) >= 1, "{seen}");
+    // Telemetry has no measurement: its channel is advertised but carries nothing.
+    assert_eq!(seen["counts"].get("/measurement"), None, "{seen}");
+}
