@@ -21,6 +21,7 @@ pub mod observer;
 pub mod peer;
 pub mod protocol;
 pub mod record;
+pub mod record_mcap;
 mod replies;
 pub mod tuning;
 pub mod workers;

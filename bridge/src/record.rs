@@ -6,6 +6,7 @@
 //! setup holds the scenario, seed, gains and estimator); then one line per message
 //! `{"k":K,"key":"r"|"y"|"xhat"|"u","msg":{…}}` with the message exactly as it travelled; last
 //! `{"end":{"samples":N,"status":"…"}}`. A file without the end line is an interrupted recording.
+//! A path ending in `.mcap` records the same content as MCAP ([`crate::record_mcap`]); both load.
 
 use std::io::{BufRead, BufWriter, Write};
 use std::path::Path;
@@ -75,23 +76,36 @@ pub struct End {
     pub handovers: Vec<crate::handover::HandoverRecord>,
 }
 
+/// Where a recording goes.
+enum Sink {
+    Lines(BufWriter<std::fs::File>),
+    Mcap(Box<crate::record_mcap::McapRecorder>),
+}
+
 /// Writes a recording as the run goes.
 pub struct Recorder {
-    out: BufWriter<std::fs::File>,
+    out: Sink,
     path: String,
     error: Option<std::io::Error>,
 }
 
 impl Recorder {
-    /// Creates `path` and writes the header.
+    /// Creates `path` and writes the header (MCAP when the name ends in `.mcap`).
     pub fn create(path: &Path, header: &Header) -> Result<Self, BridgeError> {
+        if path.extension().is_some_and(|e| e == "mcap") {
+            return Ok(Self {
+                out: Sink::Mcap(Box::new(crate::record_mcap::McapRecorder::create(path, header)?)),
+                path: path.display().to_string(),
+                error: None,
+            });
+        }
         let io = |e: std::io::Error| BridgeError::Config(format!("{}: {e}", path.display()));
         let f = std::fs::File::create(path).map_err(io)?;
         let mut out = BufWriter::new(f);
         let h = serde_json::to_string(header).map_err(|e| BridgeError::Encode(e.to_string()))?;
         writeln!(out, "{h}").map_err(io)?;
         Ok(Self {
-            out,
+            out: Sink::Lines(out),
             path: path.display().to_string(),
             error: None,
         })
@@ -120,11 +134,14 @@ impl Recorder {
         } else {
             bytes
         };
-        let r = (|| {
-            write!(self.out, "{{\"k\":{k},\"key\":\"{}\",\"msg\":", key.suffix())?;
-            self.out.write_all(bytes)?;
-            self.out.write_all(b"}\n")
-        })();
+        let r = match &mut self.out {
+            Sink::Lines(out) => (|| {
+                write!(out, "{{\"k\":{k},\"key\":\"{}\",\"msg\":", key.suffix())?;
+                out.write_all(bytes)?;
+                out.write_all(b"}\n")
+            })(),
+            Sink::Mcap(m) => m.message(k, key, bytes),
+        };
         if let Err(e) = r {
             self.error = Some(e);
         }
@@ -136,10 +153,15 @@ impl Recorder {
         if let Some(e) = self.error.take() {
             return Err(io(e));
         }
-        let line = serde_json::to_string(&EndLine { end: end.clone() })
-            .map_err(|e| BridgeError::Encode(e.to_string()))?;
-        writeln!(self.out, "{line}").map_err(io)?;
-        self.out.flush().map_err(io)
+        match self.out {
+            Sink::Lines(mut out) => {
+                let line = serde_json::to_string(&EndLine { end: end.clone() })
+                    .map_err(|e| BridgeError::Encode(e.to_string()))?;
+                writeln!(out, "{line}").map_err(io)?;
+                out.flush().map_err(io)
+            }
+            Sink::Mcap(m) => m.finish(end).map_err(io),
+        }
     }
 }
 
@@ -153,6 +175,29 @@ fn as_json(channel: Channel, bytes: &[u8]) -> Result<Vec<u8>, String> {
         Channel::Control => encode(&ControlMsg::read(bytes)?),
     };
     json.map_err(|e| e.to_string())
+}
+
+/// The header line (or the MCAP form's `pidarec.header`): format `pidarec`, this build's version, a
+/// valid setup.
+pub(crate) fn parse_header(first: &str) -> Result<Header, String> {
+    #[derive(Deserialize)]
+    struct Probe {
+        format: String,
+        version: u32,
+    }
+    let p: Probe = serde_json::from_str(first).map_err(|e| format!("not a pidarec header: {e}"))?;
+    if p.format != "pidarec" {
+        return Err(format!("format `{}`, expected `pidarec`", p.format));
+    }
+    if p.version != FORMAT_VERSION {
+        return Err(format!(
+            "pidarec version {}, this build reads version {FORMAT_VERSION}",
+            p.version
+        ));
+    }
+    let header: Header = serde_json::from_str(first).map_err(|e| e.to_string())?;
+    header.setup.validate()?;
+    Ok(header)
 }
 
 /// A recording read back.
@@ -170,6 +215,14 @@ pub struct Recording {
 impl Recording {
     /// Reads and checks a `.pidarec` file.
     pub fn load(path: &Path) -> Result<Self, BridgeError> {
+        let mut magic = [0u8; 8];
+        let is_mcap = std::fs::File::open(path)
+            .and_then(|mut f| std::io::Read::read_exact(&mut f, &mut magic))
+            .is_ok_and(|()| magic == crate::record_mcap::MAGIC);
+        if is_mcap {
+            let (header, messages, end) = crate::record_mcap::load(path)?;
+            return Ok(Self::indexed(header, messages, end));
+        }
         let bad =
             |line: usize, what: String| BridgeError::Config(format!("{}:{line}: {what}", path.display()));
         let f = std::fs::File::open(path).map_err(|e| bad(0, e.to_string()))?;
@@ -194,27 +247,7 @@ impl Recording {
                 .map_err(|e| bad(n, e.to_string()))
         };
         let first = read(1)?.ok_or_else(|| bad(1, "empty file".into()))?;
-        #[derive(Deserialize)]
-        struct Probe {
-            format: String,
-            version: u32,
-        }
-        let p: Probe =
-            serde_json::from_str(&first).map_err(|e| bad(1, format!("not a pidarec header: {e}")))?;
-        if p.format != "pidarec" {
-            return Err(bad(1, format!("format `{}`, expected `pidarec`", p.format)));
-        }
-        if p.version != FORMAT_VERSION {
-            return Err(bad(
-                1,
-                format!(
-                    "pidarec version {}, this build reads version {FORMAT_VERSION}",
-                    p.version
-                ),
-            ));
-        }
-        let header: Header = serde_json::from_str(&first).map_err(|e| bad(1, e.to_string()))?;
-        header.setup.validate().map_err(|e| bad(1, e))?;
+        let header = parse_header(&first).map_err(|e| bad(1, e))?;
         let mut messages = Vec::new();
         let mut end = None;
         let mut n = 1;
@@ -236,17 +269,21 @@ impl Recording {
             }
             messages.push((l.k, l.key, l.msg.get().as_bytes().to_vec()));
         }
+        Ok(Self::indexed(header, messages, end))
+    }
+
+    fn indexed(header: Header, messages: Vec<(u64, Channel, Vec<u8>)>, end: Option<End>) -> Self {
         let index = messages
             .iter()
             .enumerate()
             .map(|(i, (k, key, _))| ((*k, *key), i))
             .collect();
-        Ok(Self {
+        Self {
             header,
             messages,
             end,
             index,
-        })
+        }
     }
 
     /// The recorded message of step `k` on `key`.

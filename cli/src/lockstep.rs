@@ -72,7 +72,7 @@ pub struct LockstepArgs {
     #[command(flatten)]
     pub zenoh: ZenohArgs,
     /// Record every protocol message of the run (one scenario only) in FILE (.pidarec, see
-    /// docs/protocol.md), for `pida replay`.
+    /// docs/protocol.md; or the same as MCAP when FILE ends in .mcap), for `pida replay`.
     #[arg(long, value_name = "FILE")]
     pub record: Option<PathBuf>,
     /// CSV, MCAP, live view and pace.

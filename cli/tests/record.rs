@@ -138,3 +138,87 @@ fn a_recording_from_before_the_redesign_replays_identically_and_an_edited_one_do
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `--record FILE.mcap`: the same recording as MCAP. `pida replay` reads it like a `.pidarec` (both
+/// components identical), the independent Python reader finds the four step channels with exactly the
+/// `.pidarec`'s messages of the same run (flown again, with binary steps: recorded in their JSON
+/// form) in the same order, and a cut file is refused with the reason.
+#[test]
+fn a_recording_in_mcap_holds_the_pidarecs_messages_and_replays_identically() {
+    let dir = std::env::temp_dir().join(format!("pida-record-mcap-test-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
+    let text = std::fs::read_to_string(root.join("scenarios/step.toml")).unwrap();
+    let sc = dir.join("step.toml");
+    std::fs::write(&sc, text.replace("duration = 40.0", "duration = 2.0")).unwrap();
+    for (rec, encoding) in [("run.pidarec", "json"), ("run.mcap", "binary")] {
+        let o = pida()
+            .arg("fly")
+            .arg(&sc)
+            .args([
+                "--estimator",
+                "gf",
+                "--encoding",
+                encoding,
+                "--run-id",
+                "recmcap",
+                "--record",
+            ])
+            .arg(dir.join(rec))
+            .arg("--out")
+            .arg(dir.join(encoding))
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let mcap = dir.join("run.mcap");
+    for component in ["controller", "estimator"] {
+        let (good, out) = replay(&mcap, component);
+        assert!(
+            good && out.contains("identical, 2001 steps"),
+            "{component}: {out}"
+        );
+    }
+    let script = r#"
+import json, sys
+from mcap.reader import make_reader
+def same(m):
+    m.pop("nonce", None)  # each run's session nonce is its own
+    return json.dumps(m, sort_keys=True)
+lines = open(sys.argv[2]).read().splitlines()
+want = {}
+for l in lines[1:]:
+    m = json.loads(l)
+    if "key" in m:
+        want.setdefault("pida/recmcap-step/" + m["key"], []).append(same(m["msg"]))
+with open(sys.argv[1], "rb") as f:
+    r = make_reader(f)
+    meta = {m.name: json.loads(m.metadata["json"]) for m in r.iter_metadata()}
+    assert meta["pidarec.header"]["format"] == "pidarec", meta
+    assert meta["pidarec.end"]["status"] == "completed", meta
+    got = {}
+    for _, c, m in r.iter_messages(log_time_order=False):
+        got.setdefault(c.topic, []).append(same(json.loads(m.data)))
+assert sorted(got) == sorted(want), (sorted(got), sorted(want))
+for k in want:
+    assert got[k] == want[k], k
+print("same", sum(len(v) for v in got.values()))
+"#;
+    let python = root.join(".venv").join("bin").join("python");
+    let o = Command::new(python)
+        .args(["-c", script])
+        .arg(&mcap)
+        .arg(dir.join("run.pidarec"))
+        .output()
+        .unwrap();
+    let said = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{said}{}", String::from_utf8_lossy(&o.stderr));
+    assert!(said.starts_with("same "), "{said}");
+    // Cut in half: refused, saying why.
+    let bytes = std::fs::read(&mcap).unwrap();
+    let cut = dir.join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let (good, out) = replay(&cut, "controller");
+    assert!(!good && out.contains("not a complete MCAP file"), "{out}");
+}
