@@ -231,6 +231,11 @@ pub fn bridge_episodes(setup: &bridge::Setup, args: &LockstepArgs) -> Result<()>
     if args.record.is_some() {
         bail!("--record keeps one run's messages for `pida replay`: not with --episodes");
     }
+    if args.output.mcap.is_some() {
+        bail!(
+            "--mcap writes one flight: with --episodes the tuner keeps the episodes (watch them with --live)"
+        );
+    }
     let (fmu_path, mapping) = args.plant()?;
     let mut copts = args.coordinator(&setup.scenario.name)?;
     copts.episodes = true;
@@ -241,7 +246,15 @@ pub fn bridge_episodes(setup: &bridge::Setup, args: &LockstepArgs) -> Result<()>
         session.zid(),
         copts.startup_timeout
     );
-    let r = bridge::coordinate(&session, &fmu_path, &mapping, setup, &copts, |_| {})?;
+    args.output.view.start(false, copts.startup_timeout)?;
+    let (live, period) = (crate::live::get(), setup.scenario.period);
+    let r = bridge::coordinate(&session, &fmu_path, &mapping, setup, &copts, |s| {
+        if let Some(l) = live {
+            let f = crate::mcap_out::Frame::of(s);
+            l.offer(f, f.ns(period));
+        }
+    })?;
+    crate::live::report();
     println!(
         "bridge: run `{}`: {} episodes, {} samples in {:.1} s; peers {:?}; refused {}",
         r.run,
