@@ -44,15 +44,7 @@ pub enum Seen {
 impl Observer {
     /// Subscribes to run `run`'s telemetry on `session`.
     pub fn subscribe(session: &Session, run: &str) -> Result<Self, BridgeError> {
-        let keys = Keys::new(run);
-        let (tx, rx) = channel();
-        let sub = session
-            .declare_subscriber(&keys.telemetry)
-            .callback(move |s| {
-                let _ = tx.send(s.payload().to_bytes().into_owned());
-            })
-            .wait()
-            .map_err(zerr("subscribing to the telemetry"))?;
+        let (sub, rx) = telemetry(session, run)?;
         Ok(Self {
             run: run.to_owned(),
             nonce: None,
@@ -107,6 +99,23 @@ impl Observer {
         }
         Some(m)
     }
+}
+
+/// Run `run`'s telemetry records as they arrive, unread, for whoever decodes them (the observer, the
+/// tuner of episode mode): the subscription, and where its records go.
+pub(crate) fn telemetry(
+    session: &Session,
+    run: &str,
+) -> Result<(Subscriber<()>, Receiver<Vec<u8>>), BridgeError> {
+    let (tx, rx) = channel();
+    let sub = session
+        .declare_subscriber(&Keys::new(run).telemetry)
+        .callback(move |s| {
+            let _ = tx.send(s.payload().to_bytes().into_owned());
+        })
+        .wait()
+        .map_err(zerr("subscribing to the telemetry"))?;
+    Ok((sub, rx))
 }
 
 /// A step record whose numbers are all finite and whose time is not negative: what an observer can

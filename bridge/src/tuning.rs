@@ -4,7 +4,7 @@
 //! What it scores and how it searches is the caller's business (the CLI runs SDSA).
 
 use std::collections::BTreeMap;
-use std::sync::mpsc::{Receiver, channel};
+use std::sync::mpsc::Receiver;
 use std::time::{Duration, Instant};
 
 use zenoh::Session;
@@ -65,14 +65,7 @@ impl Tuner {
     ) -> Result<Self, BridgeError> {
         let keys = Keys::new(&opts.run);
         // Telemetry first, so the coordinator knows this subscriber before the first episode.
-        let (tx, telemetry) = channel();
-        let sub = session
-            .declare_subscriber(&keys.telemetry)
-            .callback(move |s| {
-                let _ = tx.send(s.payload().to_bytes().into_owned());
-            })
-            .wait()
-            .map_err(zerr("subscribing to the telemetry"))?;
+        let (sub, telemetry) = crate::observer::telemetry(session, &opts.run)?;
         let Welcome { setup, nonce, .. } = join(session, Role::Tuner, opts)?;
         let token = session
             .liveliness()

@@ -9,15 +9,26 @@ fn pida() -> Command {
     Command::new(env!("CARGO_BIN_EXE_pida"))
 }
 
-#[test]
-fn a_recorded_run_replays_identically_and_a_changed_gain_is_caught() {
-    let dir = std::env::temp_dir().join(format!("pida-record-test-{}", std::process::id()));
+/// A fresh folder, and in it the step cut to `duration` s.
+fn short_step(tag: &str, duration: f64) -> (std::path::PathBuf, std::path::PathBuf) {
+    let dir = std::env::temp_dir().join(format!("pida-{tag}-test-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
     let text = std::fs::read_to_string(root.join("scenarios/step.toml")).unwrap();
     let sc = dir.join("step.toml");
-    std::fs::write(&sc, text.replace("duration = 40.0", "duration = 3.0")).unwrap();
+    std::fs::write(
+        &sc,
+        text.replace("duration = 40.0", &format!("duration = {duration:?}")),
+    )
+    .unwrap();
+    (dir, sc)
+}
+
+#[test]
+fn a_recorded_run_replays_identically_and_a_changed_gain_is_caught() {
+    let (dir, sc) = short_step("record", 3.0);
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
     let rec = dir.join("run.pidarec");
     let o = pida()
         .arg("fly")
@@ -145,13 +156,8 @@ fn a_recording_from_before_the_redesign_replays_identically_and_an_edited_one_do
 /// form) in the same order, and a cut file is refused with the reason.
 #[test]
 fn a_recording_in_mcap_holds_the_pidarecs_messages_and_replays_identically() {
-    let dir = std::env::temp_dir().join(format!("pida-record-mcap-test-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let (dir, sc) = short_step("record-mcap", 2.0);
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
-    let text = std::fs::read_to_string(root.join("scenarios/step.toml")).unwrap();
-    let sc = dir.join("step.toml");
-    std::fs::write(&sc, text.replace("duration = 40.0", "duration = 2.0")).unwrap();
     for (rec, encoding) in [("run.pidarec", "json"), ("run.mcap", "binary")] {
         let o = pida()
             .arg("fly")
