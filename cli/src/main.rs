@@ -59,6 +59,11 @@ enum Command {
         /// The archive to write.
         #[arg(long, default_value = "quadcopter.fmu")]
         out: PathBuf,
+        /// Write instead the fmi-cross-check layout under DIR: fmus/2.0/cs/linux64/pida-cosim/<version>/quadcopter/
+        /// with the FMU, an input signal, the reference result produced by running the FMU, the
+        /// experiment (_ref.opt) and a ReadMe.
+        #[arg(long, value_name = "DIR")]
+        cross_check: Option<PathBuf>,
     },
     /// Linearise about hover (or a state file), and report closed-loop eigenvalues, per-channel margins
     /// and the Lyapunov certificate AᵀP + PA = −I.
@@ -296,11 +301,24 @@ fn run_cli(cli: Cli) -> Result<()> {
             let (gains, _) = load_controller(controller, gains.as_deref())?;
             stability::run(&gains, &at, &out)?;
         }
-        Command::Fmu { lib, out } => {
+        Command::Fmu {
+            lib,
+            out,
+            cross_check,
+        } => {
             let lib = match lib {
                 Some(l) => l,
                 None => std::env::current_exe()?.with_file_name("libfmu.so"),
             };
+            if let Some(dir) = cross_check {
+                let model = fmu_host::cross_check::write_layout(&lib, &dir)?;
+                println!(
+                    "wrote the cross-check layout {} (GUID {})",
+                    model.display(),
+                    fmu::xml::guid()
+                );
+                return Ok(());
+            }
             fmu_host::package::write_fmu(&lib, &out)?;
             println!("wrote {} (GUID {})", out.display(), fmu::xml::guid());
         }

@@ -2,7 +2,7 @@
 //!
 //! Job: load any FMI 2.0 Co-Simulation FMU (an archive or an unpacked folder) and call it
 //! (`Fmu`, `Instance`: the bridge's coordinator and the tests), and package this workspace's own
-//! FMU as `quadcopter.fmu` ([`package`]).
+//! FMU as `quadcopter.fmu` ([`package`]), also in the fmi-cross-check layout ([`cross_check`]).
 //!
 //! Why apart from `fmu`: the FMU's shared library is what FMI hosts load; it must not carry a host
 //! (libloading, zip, roxmltree, the C logger shim). The two crates are the two sides of one C
@@ -11,6 +11,7 @@
 //!
 //! May depend on: `fmu`, libloading, zip, roxmltree.
 
+pub mod cross_check;
 mod host;
 pub mod package;
 
