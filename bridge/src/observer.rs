@@ -22,10 +22,17 @@ pub const MAX_RECORD_BYTES: usize = 64 * 1024;
 
 /// A subscription to one run's telemetry.
 pub struct Observer {
-    run: String,
-    nonce: Option<String>,
+    gate: Gate,
     rx: Receiver<Vec<u8>>,
     _sub: Subscriber<()>,
+}
+
+/// What decides whether a record is believed: its size, the run's envelope, finite numbers, and
+/// the nonce learnt from the first valid record.
+#[derive(Debug)]
+pub struct Gate {
+    run: String,
+    nonce: Option<String>,
     /// Records refused, by reason.
     pub rejected: Rejected,
     /// Records refused for their size.
@@ -46,13 +53,15 @@ impl Observer {
     pub fn subscribe(session: &Session, run: &str) -> Result<Self, BridgeError> {
         let (sub, rx) = telemetry(session, run)?;
         Ok(Self {
-            run: run.to_owned(),
-            nonce: None,
+            gate: Gate::new(run),
             rx,
             _sub: sub,
-            rejected: Rejected::default(),
-            oversized: 0,
         })
+    }
+
+    /// Records refused so far, by reason, and for their size.
+    pub fn refused(&self) -> (Rejected, u64) {
+        (self.gate.rejected, self.gate.oversized)
     }
 
     /// The next valid record, waiting at most `wait`.
@@ -64,18 +73,30 @@ impl Observer {
                 Ok(b) => b,
                 Err(RecvTimeoutError::Timeout | RecvTimeoutError::Disconnected) => return Seen::Quiet,
             };
-            if bytes.len() > MAX_RECORD_BYTES {
-                self.oversized += 1;
-                continue;
-            }
-            match self.accept(&bytes) {
-                Some(m) => return Seen::Record(Box::new(m)),
-                None => continue,
+            if let Some(m) = self.gate.accept(&bytes) {
+                return Seen::Record(Box::new(m));
             }
         }
     }
+}
 
-    fn accept(&mut self, bytes: &[u8]) -> Option<TelemetryMsg> {
+impl Gate {
+    /// A gate for run `run`, with no nonce learnt yet.
+    pub fn new(run: &str) -> Self {
+        Self {
+            run: run.to_owned(),
+            nonce: None,
+            rejected: Rejected::default(),
+            oversized: 0,
+        }
+    }
+
+    /// The record in `bytes` if it is to be believed; counts the refusal otherwise.
+    pub fn accept(&mut self, bytes: &[u8]) -> Option<TelemetryMsg> {
+        if bytes.len() > MAX_RECORD_BYTES {
+            self.oversized += 1;
+            return None;
+        }
         let m: TelemetryMsg = match decode(bytes, &self.run) {
             Ok(m) => m,
             Err(e) => {
@@ -141,4 +162,53 @@ pub fn validate(m: &TelemetryMsg) -> Result<(), String> {
         finite("disturbance", &[d])?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use crate::protocol::{Kind, VERSION, encode};
+
+    fn record(run: &str, nonce: &str, k: u64, truth0: f64) -> Vec<u8> {
+        let mut truth = [0.0; 12];
+        truth[0] = truth0;
+        encode(&TelemetryMsg {
+            v: VERSION,
+            run: run.into(),
+            nonce: nonce.into(),
+            kind: Kind::Step,
+            k,
+            t: k as f64 * 1e-3,
+            truth: Some(truth),
+            setpoint: None,
+            estimate: Some([0.0; 12]),
+            thrust: Some([1.0; 4]),
+            disturbance: Some(0.0),
+            status: None,
+            saturated: None,
+            episode: None,
+        })
+        .unwrap()
+    }
+
+    #[test]
+    fn the_gate_learns_the_nonce_and_refuses_strangers_garbage_and_giants() {
+        let mut g = Gate::new("r1");
+        assert_eq!(g.accept(&record("r1", "n1", 0, 1.0)).map(|m| m.k), Some(0));
+        // Another nonce after the first: a stranger (a leftover run with the same id, a forger).
+        assert!(g.accept(&record("r1", "n2", 1, 1.0)).is_none());
+        // Another run, garbage, a non-finite state, an oversized payload.
+        assert!(g.accept(&record("r2", "n1", 1, 1.0)).is_none());
+        assert!(g.accept(b"{not json").is_none());
+        let nan = String::from_utf8(record("r1", "n1", 1, 1.0))
+            .unwrap()
+            .replacen("[1.0,", "[1e999,", 1);
+        assert!(g.accept(nan.as_bytes()).is_none());
+        assert!(g.accept(&vec![b' '; MAX_RECORD_BYTES + 1]).is_none());
+        assert_eq!(g.oversized, 1);
+        assert_eq!(g.rejected.total(), 4, "{:?}", g.rejected);
+        // The run's own records still pass.
+        assert_eq!(g.accept(&record("r1", "n1", 1, 2.0)).map(|m| m.k), Some(1));
+    }
 }

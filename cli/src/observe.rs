@@ -129,7 +129,7 @@ pub fn run(a: &ObserveArgs) -> Result<()> {
         bail!(
             "no telemetry of run `{}`: {why_stopped} (a `pida fly --run-id ID` run is named ID-<scenario>; {} refused)",
             a.run_id,
-            obs.rejected.total()
+            obs.refused().0.total()
         );
     }
     let partial = tally.first != Some(0) || tally.missing > 0 || tally.end.is_none();
@@ -174,8 +174,8 @@ pub fn run(a: &ObserveArgs) -> Result<()> {
     println!(
         "observed run `{}`: {range}, end: {status}{marked}; {} refused, {} oversized{}",
         a.run_id,
-        obs.rejected.total(),
-        obs.oversized,
+        obs.refused().0.total(),
+        obs.refused().1,
         if tally.episodes > 0 {
             format!(", {} episodes shown live", tally.episodes)
         } else {

@@ -195,7 +195,9 @@ pub fn exact_jacobians(
         let sign = [-1.0, 1.0, -1.0, 1.0];
         (
             crate::dynamics::residual_rotor_speed(params, thrust),
-            std::array::from_fn::<f64, N_INPUTS, _>(|j| sign[j] / (2.0 * params.thrust_coefficient * speeds[j])),
+            std::array::from_fn::<f64, N_INPUTS, _>(|j| {
+                sign[j] / (2.0 * params.thrust_coefficient * speeds[j])
+            }),
         )
     } else {
         (0.0, [0.0; N_INPUTS])

@@ -19,7 +19,11 @@ fn numeric(params: &Params, s: &State, f: &[f64; 4]) -> (Vec<[f64; 12]>, Vec<[f6
         let (mut xp, mut xm) = (s.x, s.x);
         xp[j] += d;
         xm[j] -= d;
-        a.push(col(derivatives(params, &xp, f, 0.0), derivatives(params, &xm, f, 0.0), d));
+        a.push(col(
+            derivatives(params, &xp, f, 0.0),
+            derivatives(params, &xm, f, 0.0),
+            d,
+        ));
     }
     let mut b = Vec::new();
     for j in 0..4 {
@@ -27,7 +31,11 @@ fn numeric(params: &Params, s: &State, f: &[f64; 4]) -> (Vec<[f64; 12]>, Vec<[f6
         let (mut fp, mut fm) = (*f, *f);
         fp[j] += d;
         fm[j] -= d;
-        b.push(col(derivatives(params, &s.x, &fp, 0.0), derivatives(params, &s.x, &fm, 0.0), d));
+        b.push(col(
+            derivatives(params, &s.x, &fp, 0.0),
+            derivatives(params, &s.x, &fm, 0.0),
+            d,
+        ));
     }
     (a, b)
 }
@@ -40,14 +48,20 @@ fn agree(params: &Params, s: &State, f: &[f64; 4], what: &str) {
         let scale = col.iter().fold(1.0f64, |m, v| m.max(v.abs()));
         for (i, want) in col.iter().enumerate() {
             let got = a[(i, j)];
-            assert!((got - want).abs() <= 1e-6 * scale, "{what}: A[{i},{j}] = {got}, differences {want}");
+            assert!(
+                (got - want).abs() <= 1e-6 * scale,
+                "{what}: A[{i},{j}] = {got}, differences {want}"
+            );
         }
     }
     for (j, col) in nb.iter().enumerate() {
         let scale = col.iter().fold(1.0f64, |m, v| m.max(v.abs()));
         for (i, want) in col.iter().enumerate() {
             let got = b[(i, j)];
-            assert!((got - want).abs() <= 1e-6 * scale, "{what}: B[{i},{j}] = {got}, differences {want}");
+            assert!(
+                (got - want).abs() <= 1e-6 * scale,
+                "{what}: B[{i},{j}] = {got}, differences {want}"
+            );
         }
     }
 }
@@ -69,7 +83,12 @@ fn exact_jacobians_equal_central_differences_at_hover_and_a_tilted_spinning_stat
         let trim = hover_trim(&params);
         agree(&params, &State::hover(0.0, 0.0, 50.0, 0.0), &trim, "hover");
         let f = [trim[0] * 1.1, trim[1] * 0.9, trim[2] * 1.05, trim[3] * 0.97];
-        agree(&params, &tilted_spinning(), &f, &format!("tilted, gyroscopic {gyroscopic}"));
+        agree(
+            &params,
+            &tilted_spinning(),
+            &f,
+            &format!("tilted, gyroscopic {gyroscopic}"),
+        );
     }
 }
 
