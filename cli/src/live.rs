@@ -1,6 +1,7 @@
-//! `--live [ADDR]`: the run served to Foxglove (or any client of its WebSocket protocol) while it
+//! `--live[=ADDR]`: the run served to Foxglove (or any client of its WebSocket protocol) while it
 //! flies: the channels of the MCAP output ([`crate::mcap_out::TOPICS`], same schemas, same JSON),
-//! and during tuning `/tuning` (iteration, evaluations, best objective, the episode being shown).
+//! and during tuning `/tuning` (iteration, evaluations, best objective) with the episode being flown
+//! on the flight's channels. (`--live=ADDR` with the `=`: a bare word after `--live` is a scenario.)
 //!
 //! Why the `foxglove` SDK: the protocol's handshake, channel advertisements, subscriptions and a
 //! bounded per-client queue that drops the oldest message instead of blocking are its job, kept in
