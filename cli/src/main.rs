@@ -533,7 +533,13 @@ fn fly_many(
                 setup.insert("fmu_guid".to_owned(), r.guid.clone());
                 setup.insert("run".to_owned(), r.run.clone());
             }
-            mcap_out::write(path, &flight.samples, scenario.period, files.every, &setup)?;
+            mcap_out::write(
+                path,
+                &flight.samples,
+                scenario.period,
+                (files.every, files.mcap_per_flight),
+                &setup,
+            )?;
         }
         let figures = plots::flight_figures(out, &stem, &stem, &flight.samples)?;
         let json = out.join(format!("{stem}_metrics.json"));

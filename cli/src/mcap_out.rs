@@ -113,40 +113,154 @@ impl Frame {
     /// One JSON message per channel of [`TOPICS`] (`None` for the measurement a telemetry frame
     /// lacks), `ns` being the frame's time.
     pub fn messages(&self, ns: u64) -> Result<[Option<Vec<u8>>; 7]> {
+        // Typed messages serialised straight to bytes: no JSON tree per message (that tree was a
+        // third of the time a 60 s flight's MCAP took to write).
         let x = &self.truth;
         let q = quaternion(x[6], x[7], x[8]);
-        let mut setpoint = serde_json::to_value(self.setpoint)?;
-        setpoint["t"] = json!(self.t);
-        let measurement = match &self.measurement {
-            Some(m) => {
-                let mut v = serde_json::to_value(m)?;
-                v["t"] = json!(self.t);
-                Some(v)
-            }
-            None => None,
+        let t = self.t;
+        let pose = PoseMsg {
+            timestamp: Stamp {
+                sec: ns / 1_000_000_000,
+                nsec: ns % 1_000_000_000,
+            },
+            frame_id: "ned",
+            pose: Pose {
+                position: Xyz {
+                    x: x[0],
+                    y: x[1],
+                    z: x[2],
+                },
+                orientation: Xyzw {
+                    x: q[0],
+                    y: q[1],
+                    z: q[2],
+                    w: q[3],
+                },
+            },
         };
-        let values = [
-            Some(
-                json!({"timestamp": {"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000}, "frame_id": "ned",
-                   "pose": {"position": {"x": x[0], "y": x[1], "z": x[2]},
-                            "orientation": {"x": q[0], "y": q[1], "z": q[2], "w": q[3]}}}),
-            ),
-            Some(state(self.t, &self.truth)),
-            Some(state(self.t, &self.estimate)),
-            Some(setpoint),
-            measurement,
-            Some(
-                json!({"t": self.t, "commanded": self.thrust, "wrench": self.wrench,
-                   "saturated": self.saturated}),
-            ),
-            Some(json!({"t": self.t, "value": self.disturbance})),
-        ];
-        let mut out: [Option<Vec<u8>>; 7] = Default::default();
-        for (o, v) in out.iter_mut().zip(values) {
-            *o = v.map(|v| serde_json::to_vec(&v)).transpose()?;
-        }
-        Ok(out)
+        let thrust = ThrustMsg {
+            t,
+            commanded: self.thrust,
+            wrench: self.wrench,
+            saturated: self.saturated,
+        };
+        Ok([
+            Some(serde_json::to_vec(&pose)?),
+            Some(serde_json::to_vec(&StateMsg::of(t, &self.truth))?),
+            Some(serde_json::to_vec(&StateMsg::of(t, &self.estimate))?),
+            Some(serde_json::to_vec(&WithT {
+                t,
+                inner: &self.setpoint,
+            })?),
+            self.measurement
+                .as_ref()
+                .map(|m| serde_json::to_vec(&WithT { t, inner: m }))
+                .transpose()?,
+            Some(serde_json::to_vec(&thrust)?),
+            Some(serde_json::to_vec(&DisturbanceMsg {
+                t,
+                value: self.disturbance,
+            })?),
+        ])
     }
+}
+
+#[derive(serde::Serialize)]
+struct Stamp {
+    sec: u64,
+    nsec: u64,
+}
+
+#[derive(serde::Serialize)]
+struct Xyz {
+    x: f64,
+    y: f64,
+    z: f64,
+}
+
+#[derive(serde::Serialize)]
+struct Xyzw {
+    x: f64,
+    y: f64,
+    z: f64,
+    w: f64,
+}
+
+#[derive(serde::Serialize)]
+struct Pose {
+    position: Xyz,
+    orientation: Xyzw,
+}
+
+/// `foxglove.PoseInFrame`.
+#[derive(serde::Serialize)]
+struct PoseMsg {
+    timestamp: Stamp,
+    frame_id: &'static str,
+    pose: Pose,
+}
+
+/// `pida.State`: the 12 states by name (the names of [`STATE_NAMES`]).
+#[derive(serde::Serialize)]
+struct StateMsg {
+    t: f64,
+    x: f64,
+    y: f64,
+    z: f64,
+    u: f64,
+    v: f64,
+    w: f64,
+    phi: f64,
+    theta: f64,
+    psi: f64,
+    p: f64,
+    q: f64,
+    r: f64,
+}
+
+impl StateMsg {
+    fn of(t: f64, s: &[f64; 12]) -> Self {
+        let [x, y, z, u, v, w, phi, theta, psi, p, q, r] = *s;
+        Self {
+            t,
+            x,
+            y,
+            z,
+            u,
+            v,
+            w,
+            phi,
+            theta,
+            psi,
+            p,
+            q,
+            r,
+        }
+    }
+}
+
+/// A record of the flight stack with the step's time beside its own fields.
+#[derive(serde::Serialize)]
+struct WithT<'a, T: serde::Serialize> {
+    t: f64,
+    #[serde(flatten)]
+    inner: &'a T,
+}
+
+/// `pida.Thrust`.
+#[derive(serde::Serialize)]
+struct ThrustMsg {
+    t: f64,
+    commanded: [f64; 4],
+    wrench: Option<[f64; 4]>,
+    saturated: Option<bool>,
+}
+
+/// `pida.Disturbance`.
+#[derive(serde::Serialize)]
+struct DisturbanceMsg {
+    t: f64,
+    value: f64,
 }
 
 fn object_schema(title: &str, props: serde_json::Value) -> Vec<u8> {
@@ -231,15 +345,6 @@ fn quaternion(phi: f64, theta: f64, psi: f64) -> [f64; 4] {
     ]
 }
 
-fn state(t: f64, x: &[f64; 12]) -> serde_json::Value {
-    let mut m = serde_json::Map::new();
-    m.insert("t".into(), json!(t));
-    for (name, v) in STATE_NAMES.iter().zip(x.iter()) {
-        m.insert((*name).to_owned(), json!(v));
-    }
-    serde_json::Value::Object(m)
-}
-
 type Writer = mcap::Writer<BufWriter<File>>;
 
 /// An MCAP file being written, frame by frame, under a temporary name that [`McapOut::finish`]
@@ -256,25 +361,31 @@ pub struct McapOut {
     tmp: PathBuf,
 }
 
+/// How an MCAP file is laid out.
+#[derive(Debug, Clone, Copy)]
+pub struct Shape {
+    /// The step, s (`None`: unknown, the log time is t rounded to the ns).
+    pub period: Option<f64>,
+    /// Every `every`-th step is kept (1: all).
+    pub every: u64,
+    /// With the `/measurement` channel (an observer has none).
+    pub measurements: bool,
+    /// zstd level 9 instead of the default: 6 % smaller, and on a flight written whole about
+    /// 2.5 times the writing time (what `pida paper`'s kept results pay; a `--mcap` file does not).
+    pub compact: bool,
+}
+
 impl McapOut {
-    /// Starts `path` for a flight of `period` s steps (`None`: unknown, the log time is t rounded
-    /// to the ns), keeping every `every`-th step (1: all);
-    /// `measurements` false leaves out the `/measurement` channel (an observer has none).
-    pub fn create(
-        path: &Path,
-        setup: &BTreeMap<String, String>,
-        period: Option<f64>,
-        every: u64,
-        measurements: bool,
-    ) -> Result<Self> {
+    /// Starts `path` for a flight of the given shape.
+    pub fn create(path: &Path, setup: &BTreeMap<String, String>, shape: Shape) -> Result<Self> {
         let tmp = crate::temporary_beside(path);
         let file = File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
-        match Self::start(BufWriter::new(file), setup, measurements) {
+        match Self::start(BufWriter::new(file), setup, shape) {
             Ok((writer, channels)) => Ok(Self {
                 writer: Some(writer),
                 channels,
-                period,
-                every: every.max(1),
+                period: shape.period,
+                every: shape.every.max(1),
                 written: 0,
                 path: path.to_owned(),
                 tmp,
@@ -289,11 +400,13 @@ impl McapOut {
     fn start(
         file: BufWriter<File>,
         setup: &BTreeMap<String, String>,
-        measurements: bool,
+        shape: Shape,
     ) -> Result<(Writer, [Option<u16>; 7])> {
+        let measurements = shape.measurements;
         let opts = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
-            .compression_level(9)
+            // 0: the zstd default.
+            .compression_level(if shape.compact { 9 } else { 0 })
             .profile("")
             .library(concat!("pida-cosim ", env!("CARGO_PKG_VERSION")));
         let mut w = opts.create(file)?;
@@ -392,17 +505,23 @@ impl Drop for McapOut {
     }
 }
 
-/// Writes `samples` (steps 0..=N of one flight, `period` apart, every `every`-th kept) to `path`,
-/// with `setup` as the run's metadata.
+/// Writes `samples` (steps 0..=N of one flight, `period` apart, every `every`-th kept, level 9 if
+/// `compact`) to `path`, with `setup` as the run's metadata.
 pub fn write(
     path: &Path,
     samples: &[Sample],
     period: f64,
-    every: u64,
+    (every, compact): (u64, bool),
     setup: &BTreeMap<String, String>,
 ) -> Result<()> {
-    let mut out = McapOut::create(path, setup, Some(period), every, true)
-        .with_context(|| format!("writing MCAP {}", path.display()))?;
+    let shape = Shape {
+        period: Some(period),
+        every,
+        measurements: true,
+        compact,
+    };
+    let mut out =
+        McapOut::create(path, setup, shape).with_context(|| format!("writing MCAP {}", path.display()))?;
     for s in samples {
         out.push(&Frame::of(s))?;
     }

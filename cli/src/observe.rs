@@ -71,7 +71,16 @@ pub fn run(a: &ObserveArgs) -> Result<()> {
     setup.insert("run".to_owned(), a.run_id.clone());
     setup.insert("source".to_owned(), "telemetry (pida observe)".to_owned());
     let mut out = match &a.mcap {
-        Some(p) => Some(McapOut::create(p, &setup, None, 1, false)?),
+        Some(p) => Some(McapOut::create(
+            p,
+            &setup,
+            crate::mcap_out::Shape {
+                period: None,
+                every: 1,
+                measurements: false,
+                compact: false,
+            },
+        )?),
         None => None,
     };
     let mut tally = Tally::default();
