@@ -269,21 +269,48 @@ fn object_schema(title: &str, props: serde_json::Value) -> Vec<u8> {
         .into_bytes()
 }
 
-fn numbers(names: &[&str]) -> serde_json::Value {
-    let mut m = serde_json::Map::new();
-    for n in names {
-        m.insert((*n).to_owned(), json!({"type": "number"}));
-    }
-    serde_json::Value::Object(m)
+/// A number property with its meaning and unit.
+fn num(description: &str) -> serde_json::Value {
+    json!({"type": "number", "description": description})
 }
 
-/// The schema (name, JSON Schema) of each channel of [`TOPICS`].
+/// A fixed-length array of numbers, or null where the flight has none.
+fn arr(n: usize, description: &str) -> serde_json::Value {
+    json!({"type": ["array", "null"], "items": {"type": "number"}, "minItems": n, "maxItems": n,
+           "description": description})
+}
+
+const T: &str = "simulation time t_k = k·h, s";
+
+/// The schema (name, JSON Schema) of each channel of [`TOPICS`]; every field says its unit
+/// (docs/mcap.md lists them too).
 pub fn schemas() -> [(&'static str, Vec<u8>); 7] {
-    let mut state_props = numbers(&STATE_NAMES);
-    state_props["t"] = json!({"type": "number"});
-    let state_schema = object_schema("pida.State", state_props);
-    let vec3 = json!({"type": "object", "properties": numbers(&["x", "y", "z"])});
-    let array = |n: usize| json!({"type": ["array", "null"], "items": {"type": "number"}, "minItems": n, "maxItems": n});
+    let units = [
+        "m", "m", "m", "m/s", "m/s", "m/s", "rad", "rad", "rad", "rad/s", "rad/s", "rad/s",
+    ];
+    let what = [
+        "north position (NED)",
+        "east position",
+        "down position (altitude = -z)",
+        "body velocity u (forward)",
+        "body velocity v (right)",
+        "body velocity w (down)",
+        "roll φ",
+        "pitch θ",
+        "yaw ψ",
+        "body roll rate p",
+        "body pitch rate q",
+        "body yaw rate r",
+    ];
+    let mut state_props = serde_json::Map::new();
+    state_props.insert("t".into(), num(T));
+    for ((name, unit), w) in STATE_NAMES.iter().zip(units).zip(what) {
+        state_props.insert((*name).to_owned(), num(&format!("{w}, {unit}")));
+    }
+    let state_schema = object_schema("pida.State", serde_json::Value::Object(state_props));
+    let vec3 = json!({"type": "object", "properties": {"x": num("north, m"), "y": num("east, m"), "z": num("down, m")}});
+    let quat = json!({"type": "object", "description": "body-to-NED rotation",
+        "properties": {"x": num("x"), "y": num("y"), "z": num("z"), "w": num("w")}});
     [
         (
             "foxglove.PoseInFrame",
@@ -292,10 +319,7 @@ pub fn schemas() -> [(&'static str, Vec<u8>); 7] {
                 json!({
                     "timestamp": {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}},
                     "frame_id": {"type": "string"},
-                    "pose": {"type": "object", "properties": {
-                        "position": vec3,
-                        "orientation": {"type": "object", "properties": numbers(&["x", "y", "z", "w"])}
-                    }}
+                    "pose": {"type": "object", "properties": {"position": vec3, "orientation": quat}}
                 }),
             ),
         ),
@@ -305,29 +329,38 @@ pub fn schemas() -> [(&'static str, Vec<u8>); 7] {
             "pida.Setpoint",
             object_schema(
                 "pida.Setpoint",
-                json!({"t": {"type": "number"}, "attitude": array(3), "altitude": {"type": "number"},
-                       "position": array(2), "acceleration": array(2), "velocity": array(3)}),
+                json!({"t": num(T), "attitude": arr(3, "roll, pitch, yaw references, rad"),
+                       "altitude": num("altitude reference, m"),
+                       "position": arr(2, "north, east position reference, m"),
+                       "acceleration": arr(2, "north, east acceleration of the trajectory, m/s²"),
+                       "velocity": arr(3, "north, east, climb velocity of the trajectory, m/s")}),
             ),
         ),
         (
             "pida.Measurement",
             object_schema(
                 "pida.Measurement",
-                json!({"t": {"type": "number"}, "attitude": array(3), "rates": array(3),
-                       "altitude": {"type": ["number", "null"]}, "position": array(3)}),
+                json!({"t": num(T), "attitude": arr(3, "measured roll, pitch, yaw, rad (null: dropped)"),
+                       "rates": arr(3, "measured p, q, r, rad/s (null: dropped)"),
+                       "altitude": {"type": ["number", "null"], "description": "measured altitude, m (null: dropped)"},
+                       "position": arr(3, "measured NED position, m (null: dropped)")}),
             ),
         ),
         (
             "pida.Thrust",
             object_schema(
                 "pida.Thrust",
-                json!({"t": {"type": "number"}, "commanded": array(4), "wrench": array(4),
-                       "saturated": {"type": ["boolean", "null"]}}),
+                json!({"t": num(T), "commanded": arr(4, "rotor thrusts F1..F4 commanded, N (the plant clamps to [0, F_max])"),
+                       "wrench": arr(4, "channel demands u_φ, u_θ, u_ψ (N·m) and u_T (N) before the mixer"),
+                       "saturated": {"type": ["boolean", "null"], "description": "whether the mixer cut anything"}}),
             ),
         ),
         (
             "pida.Disturbance",
-            object_schema("pida.Disturbance", numbers(&["t", "value"])),
+            object_schema(
+                "pida.Disturbance",
+                json!({"t": num(T), "value": num("roll disturbance over the previous period, rad/s²")}),
+            ),
         ),
     ]
 }
