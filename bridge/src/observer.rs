@@ -188,6 +188,8 @@ mod tests {
             status: None,
             saturated: None,
             episode: None,
+            measurement: None,
+            command: None,
         })
         .unwrap()
     }

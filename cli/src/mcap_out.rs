@@ -42,7 +42,8 @@ pub const TOPICS: [&str; 7] = [
 ];
 
 /// What one step shows, from a whole [`Sample`] (a flight of this process) or from a telemetry
-/// record (an observer's, which carries no measurement, no channel demands).
+/// record (an observer's; a coordinator from before telemetry carried the measurement and the
+/// controller's record leaves those out).
 #[derive(Debug, Clone, Copy)]
 pub struct Frame {
     /// Step index.
@@ -55,11 +56,11 @@ pub struct Frame {
     pub estimate: [f64; 12],
     /// r_k.
     pub setpoint: Setpoint,
-    /// y_k (not in telemetry).
+    /// y_k (not in telemetry of older coordinators).
     pub measurement: Option<Measurement>,
     /// Commanded rotor thrusts, N.
     pub thrust: [f64; 4],
-    /// Channel demands before the mixer (not in telemetry).
+    /// Channel demands before the mixer (none without a controller's record).
     pub wrench: Option<[f64; 4]>,
     /// Whether the mixer cut, when the controller says.
     pub saturated: Option<bool>,
@@ -97,10 +98,10 @@ impl Frame {
             truth: m.truth?,
             estimate: m.estimate?,
             setpoint: m.setpoint?,
-            measurement: None,
+            measurement: m.measurement,
             thrust: m.thrust?,
-            wrench: None,
-            saturated: m.saturated,
+            wrench: m.command.map(|c| c.wrench),
+            saturated: m.saturated.or(m.command.map(|c| c.saturated)),
             disturbance: m.disturbance?,
         })
     }

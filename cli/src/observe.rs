@@ -1,9 +1,9 @@
 //! `pida observe --run-id ID [--mcap FILE] [--live]`: a running run's telemetry, from anywhere on the
 //! zenoh network, written as MCAP and/or served live. The run does not know or wait for it.
 //!
-//! Telemetry carries the truth, the estimate, the setpoint, the thrusts, the saturation and the
-//! disturbance of each step (not the measurement nor the channel demands): the MCAP has those
-//! channels, the values of the run's CSV bit for bit. An observer that starts mid-run, misses records
+//! Telemetry carries every step's truth, estimate, setpoint, measurement, thrusts, the controller's
+//! record (channel demands, saturation) and disturbance: the MCAP has the channels of `pida fly
+//! --mcap`, the values of the run's CSV bit for bit. An observer that starts mid-run, misses records
 //! or never sees the run's end writes what it saw, marked partial (`pida.observed` metadata: first and
 //! last step, steps seen and missing, why). Episode records (tuning over zenoh) are shown live only.
 
@@ -77,7 +77,7 @@ pub fn run(a: &ObserveArgs) -> Result<()> {
             crate::mcap_out::Shape {
                 period: None,
                 every: 1,
-                measurements: false,
+                measurements: true,
                 compact: false,
             },
         )?),

@@ -258,6 +258,9 @@ fn tuning_over_zenoh_shows_the_bridges_episodes() {
     let iterations = seen["iterations"].as_array().unwrap();
     assert_eq!(iterations.last().and_then(|i| i.as_u64()), Some(2), "{seen}");
     assert!(seen["counts"]["/truth"].as_u64().unwrap_or(0) >= 1, "{seen}");
-    // Telemetry has no measurement: its channel is advertised but carries nothing.
-    assert_eq!(seen["counts"].get("/measurement"), None, "{seen}");
+    // Telemetry carries the measurement too.
+    assert!(
+        seen["counts"]["/measurement"].as_u64().unwrap_or(0) >= 1,
+        "{seen}"
+    );
 }

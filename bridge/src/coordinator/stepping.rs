@@ -374,6 +374,8 @@ impl Lockstep<'_> {
                         status: None,
                         saturated,
                         episode,
+                        measurement: Some(out.measurement),
+                        command: control.command,
                     },
                 )?;
             }
@@ -433,6 +435,8 @@ impl Lockstep<'_> {
                 status: Some(status),
                 saturated: None,
                 episode,
+                measurement: None,
+                command: None,
             },
         )
     }

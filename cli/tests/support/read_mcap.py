@@ -1,14 +1,14 @@
 """Test helper: reads an MCAP written by `pida ... --mcap` with the independent Python `mcap` reader
 and checks it against the flight's CSV: the channels and their schemas, one message per CSV row on
 every channel in step order with log time = t, and every value of the truth, the estimate, the
-commanded thrusts, the channel demands, the saturation flag and the disturbance equal to the CSV's
+measurement (a dropped group null where the CSV is empty), the commanded thrusts, the channel demands,
+the saturation flag and the disturbance equal to the CSV's
 (both are shortest round-trip decimal forms of the same f64, so equal floats mean equal bits).
 
     python read_mcap.py FILE.mcap FILE.csv
 Prints `mcap: ok, N messages per channel` or fails with the first difference. An observer's file
-(`pida observe`: a `pida.observed` metadata record) has no /measurement and no channel demands, and
-starts at its `first_step`: it is checked against the CSV rows from there, and its marking printed
-(`observed: partial=…, first=…, last=…`).
+(`pida observe`: a `pida.observed` metadata record) starts at its `first_step`: it is checked against
+the CSV rows from there, and its marking printed (`observed: partial=…, first=…, last=…`).
 """
 import csv
 import json
@@ -36,7 +36,6 @@ with open(path, "rb") as f:
     observed = meta.get("pida.observed")
     offset = 0
     if observed is not None:
-        del TOPICS["/measurement"]
         offset = int(observed["first_step"])
         print(f"observed: partial={observed['partial']}, first={observed['first_step']}, last={observed['last_step']}, missing={observed['steps_missing']}")
     seen = {t: 0 for t in TOPICS}
@@ -64,11 +63,17 @@ with open(path, "rb") as f:
             for j in range(4):
                 assert m["commanded"][j] == float(row[f"F{j + 1} [N]"]), (i, j)
             for j, name in enumerate(["u_phi [N*m]", "u_theta [N*m]", "u_psi [N*m]", "u_T [N]"]):
-                if observed is not None:
-                    assert m["wrench"] is None, i
-                else:
-                    assert m["wrench"][j] == float(row[name]), (i, name)
+                assert m["wrench"][j] == float(row[name]), (i, name)
             assert int(m["saturated"]) == int(float(row["mixer saturated [0/1]"])), i
+        elif topic == "/measurement":
+            groups = [("attitude", ["meas phi [rad]", "meas theta [rad]", "meas psi [rad]"]),
+                      ("rates", ["meas p [rad/s]", "meas q [rad/s]", "meas r [rad/s]"]),
+                      ("position", ["meas x [m]", "meas y [m]", "meas z [m]"])]
+            for group, cols in groups:
+                want = None if row[cols[0]] == "" else [float(row[c]) for c in cols]
+                assert m[group] == want, (i, group, m[group], want)
+            want = None if row["meas altitude [m]"] == "" else float(row["meas altitude [m]"])
+            assert m["altitude"] == want, (i, "altitude", m["altitude"], want)
         elif topic == "/disturbance":
             assert m["value"] == float(row["roll disturbance [rad/s^2]"]), i
         elif topic == "/pose":
