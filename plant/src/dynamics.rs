@@ -52,7 +52,7 @@ pub fn body_to_earth(phi: f64, theta: f64, psi: f64) -> Matrix3<f64> {
 }
 
 /// The rotation from the sines and cosines, which the derivative function has already.
-fn rotation((sf, cf): (f64, f64), (st, ct): (f64, f64), (sp, cp): (f64, f64)) -> Matrix3<f64> {
+pub(crate) fn rotation((sf, cf): (f64, f64), (st, ct): (f64, f64), (sp, cp): (f64, f64)) -> Matrix3<f64> {
     Matrix3::new(
         ct * cp,
         sf * st * cp - cf * sp,

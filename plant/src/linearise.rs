@@ -96,17 +96,7 @@ pub fn exact_jacobians(
 
     // Position rates R(φ, θ, ψ)·(u, v, w): the rotation's columns, and its angle derivatives times
     // the velocity.
-    let rot = Matrix3::new(
-        ct * cp,
-        sf * st * cp - cf * sp,
-        cf * st * cp + sf * sp,
-        ct * sp,
-        sf * st * sp + cf * cp,
-        cf * st * sp - sf * cp,
-        -st,
-        sf * ct,
-        cf * ct,
-    );
+    let rot = crate::dynamics::rotation((sf, cf), (st, ct), (sp, cp));
     let d_phi = Matrix3::new(
         0.0,
         cf * st * cp + sf * sp,
