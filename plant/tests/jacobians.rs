@@ -44,26 +44,20 @@ fn numeric(params: &Params, s: &State, f: &[f64; 4]) -> (Vec<[f64; 12]>, Vec<[f6
 fn agree(params: &Params, s: &State, f: &[f64; 4], what: &str) {
     let (a, b) = exact_jacobians(params, s, f).unwrap();
     let (na, nb) = numeric(params, s, f);
-    for (j, col) in na.iter().enumerate() {
-        let scale = col.iter().fold(1.0f64, |m, v| m.max(v.abs()));
-        for (i, want) in col.iter().enumerate() {
-            let got = a[(i, j)];
-            assert!(
-                (got - want).abs() <= 1e-6 * scale,
-                "{what}: A[{i},{j}] = {got}, differences {want}"
-            );
+    let check = |name: &str, cols: &[[f64; 12]], got: &dyn Fn(usize, usize) -> f64| {
+        for (j, col) in cols.iter().enumerate() {
+            let scale = col.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+            for (i, want) in col.iter().enumerate() {
+                let got = got(i, j);
+                assert!(
+                    (got - want).abs() <= 1e-6 * scale,
+                    "{what}: {name}[{i},{j}] = {got}, differences {want}"
+                );
+            }
         }
-    }
-    for (j, col) in nb.iter().enumerate() {
-        let scale = col.iter().fold(1.0f64, |m, v| m.max(v.abs()));
-        for (i, want) in col.iter().enumerate() {
-            let got = b[(i, j)];
-            assert!(
-                (got - want).abs() <= 1e-6 * scale,
-                "{what}: B[{i},{j}] = {got}, differences {want}"
-            );
-        }
-    }
+    };
+    check("A", &na, &|i, j| a[(i, j)]);
+    check("B", &nb, &|i, j| b[(i, j)]);
 }
 
 fn tilted_spinning() -> State {
