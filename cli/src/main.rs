@@ -308,7 +308,10 @@ fn run_cli(cli: Cli) -> Result<()> {
         } => {
             let lib = match lib {
                 Some(l) => l,
-                None => std::env::current_exe()?.with_file_name("libfmu.so"),
+                // Where `cargo build` puts it (beside `pida`) or, under `cargo test`, in deps.
+                None => fmu_host::package::built_library().context(
+                    "no built libfmu.so beside this executable: build it with `cargo build --release -p fmu` or pass --lib",
+                )?,
             };
             if let Some(dir) = cross_check {
                 let model = fmu_host::cross_check::write_layout(&lib, &dir)?;
