@@ -24,7 +24,7 @@ mod plant;
 pub mod state;
 
 pub use dynamics::{Wrench, derivatives, hover_trim, mix, rk4_step, rotor_speeds, saturate};
-pub use linearise::{InputJacobian, StateJacobian, exact_jacobians, jacobians};
+pub use linearise::{InputJacobian, StateJacobian, exact_jacobians, jacobians, saturated_jacobians};
 pub use params::Params;
 pub use plant::{Measurement, Plant};
 pub use state::{N_INPUTS, N_STATES, STATE_NAMES, State, StateVector};

@@ -84,6 +84,50 @@ pub fn exact_jacobians(
     thrust: &[f64; N_INPUTS],
 ) -> Result<(StateJacobian, InputJacobian), PlantError> {
     check_point(params, state, thrust)?;
+    Ok(exact_at(params, state, thrust, [true; N_INPUTS]))
+}
+
+/// The Jacobians of the dynamics as a plant applies them, through the saturation of the commands:
+/// the derivatives [`crate::Plant::derivative`] has at `state` and rotor commands `command` with
+/// the disturbance held. A rotor commanded outside [0, F_max] is saturated, so its column of ∂ẋ/∂F
+/// is zero; one commanded exactly at 0 or F_max sits on a corner of the saturation, where the
+/// derivative does not exist, and is refused, as are non-finite commands and states at θ = ±90°.
+pub fn saturated_jacobians(
+    params: &Params,
+    state: &State,
+    command: &[f64; N_INPUTS],
+) -> Result<(StateJacobian, InputJacobian), PlantError> {
+    params.validate()?;
+    if !state.is_finite() || state.x[THETA].cos().abs() < 1e-3 {
+        return Err(PlantError::LinearisationPoint {
+            reason: "the state is not finite or too close to θ = ±90°".into(),
+        });
+    }
+    let mut inside = [true; N_INPUTS];
+    for (i, f) in command.iter().enumerate() {
+        if !f.is_finite() || *f == 0.0 || *f == params.max_thrust {
+            return Err(PlantError::LinearisationPoint {
+                reason: format!(
+                    "rotor {} command {f} N is not finite or on a corner of the saturation [0, F_max]",
+                    i + 1
+                ),
+            });
+        }
+        inside[i] = *f > 0.0 && *f < params.max_thrust;
+    }
+    let applied = crate::dynamics::saturate(params, command);
+    Ok(exact_at(params, state, &applied, inside))
+}
+
+/// The exact Jacobians at applied thrusts `thrust` (each in [0, F_max]); the column of ∂ẋ/∂F of a
+/// rotor with `columns[j]` false is left zero (a saturated rotor, whose speed derivative may be
+/// infinite at F = 0).
+fn exact_at(
+    params: &Params,
+    state: &State,
+    thrust: &[f64; N_INPUTS],
+    columns: [bool; N_INPUTS],
+) -> (StateJacobian, InputJacobian) {
     let x = &state.x;
     let (u, v, w) = (x[U], x[V], x[W]);
     let (p, q, r) = (x[P], x[Q], x[R]);
@@ -201,7 +245,7 @@ pub fn exact_jacobians(
 
     // Inputs: the wrench of eq. (7) is linear in F (its columns are the mix of unit thrusts).
     let mut b = InputJacobian::zeros();
-    for j in 0..N_INPUTS {
+    for j in (0..N_INPUTS).filter(|j| columns[*j]) {
         let mut e = [0.0; N_INPUTS];
         e[j] = 1.0;
         let m = crate::dynamics::mix(params, &e);
@@ -210,5 +254,5 @@ pub fn exact_jacobians(
         b[(Q, j)] = (m.pitch - p * jr * d_omega[j]) / iyy;
         b[(R, j)] = m.yaw / izz;
     }
-    Ok((a, b))
+    (a, b)
 }

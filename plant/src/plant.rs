@@ -277,6 +277,46 @@ impl Plant {
         }
     }
 
+    /// Sets the simulation time (a Model Exchange host's `fmi2SetTime`); the state is not moved.
+    pub fn set_time(&mut self, t: f64) -> Result<(), PlantError> {
+        if !t.is_finite() {
+            return Err(PlantError::InvalidState {
+                reason: format!("time {t} is not finite"),
+            });
+        }
+        self.time = t;
+        Ok(())
+    }
+
+    /// Makes the roll disturbance the sample that acts just after time `t` (right-continuous: at a
+    /// boundary, the new interval's), drawing every interval up to it. For hosts that integrate
+    /// the dynamics themselves (Model Exchange): the disturbance is a discrete state that changes at
+    /// the times [`Plant::next_disturbance_change`] gives, the same sample [`Plant::step`] uses on
+    /// that interval. Before the disturbance starts, none acts.
+    pub fn hold_disturbance_at(&mut self, t: f64) {
+        let p = &self.params;
+        if p.disturbance_std > 0.0 && t >= p.disturbance_start - boundary_tol(p) {
+            let j = ((t - p.disturbance_start) / p.disturbance_hold + 1e-9)
+                .floor()
+                .max(0.0) as u64;
+            self.disturbance.value_on_interval(j, p.disturbance_std);
+        }
+    }
+
+    /// The first time after `t` at which the roll disturbance changes (`None` without one).
+    pub fn next_disturbance_change(&self, t: f64) -> Option<f64> {
+        (self.params.disturbance_std > 0.0)
+            .then(|| next_disturbance_change(&self.params, t))
+            .flatten()
+    }
+
+    /// The state derivative now, for rotor thrust commands `command` (saturated as [`Plant::step`]
+    /// does) and the disturbance [`Plant::roll_disturbance`] reports.
+    pub fn derivative(&self, command: &[f64; N_INPUTS]) -> crate::state::StateVector {
+        let f = saturate(&self.params, command);
+        crate::dynamics::derivatives(&self.params, &self.state.x, &f, self.roll_disturbance())
+    }
+
     /// Samples every sensor from the current true state and returns the sample taken
     /// `latency_periods` calls ago (every group missing while nothing has arrived yet). A sample is
     /// the true value plus zero-mean normal noise of the configured level, each group missing as its

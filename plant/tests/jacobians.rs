@@ -113,3 +113,52 @@ fn the_exact_jacobians_refuse_what_the_differences_refuse() {
     assert!(exact_jacobians(&params, &hover, &[0.0, trim[1], trim[2], trim[3]]).is_err());
     assert!(exact_jacobians(&params, &hover, &[f64::NAN, trim[1], trim[2], trim[3]]).is_err());
 }
+
+/// Through the saturation, as a plant applies the commands: a rotor commanded above F_max and one
+/// below 0 have zero input columns (the differences of the saturated dynamics say so too), the
+/// others and the state Jacobian equal the differences of `derivatives(saturate(F))`; a command on
+/// a corner of the saturation is refused.
+#[test]
+fn saturated_jacobians_follow_the_saturation() {
+    let params = Params::default();
+    let trim = hover_trim(&params);
+    let command = [params.max_thrust * 1.2, -0.3, trim[2] * 1.1, trim[3] * 0.8];
+    let s = tilted_spinning();
+    let (a, b) = plant::saturated_jacobians(&params, &s, &command).unwrap();
+    let sat = |f: &[f64; 4]| plant::saturate(&params, f);
+    for j in 0..4 {
+        let d = 1e-5 * command[j].abs().max(1.0);
+        let (mut fp, mut fm) = (command, command);
+        fp[j] += d;
+        fm[j] -= d;
+        let plus = derivatives(&params, &s.x, &sat(&fp), 0.0);
+        let minus = derivatives(&params, &s.x, &sat(&fm), 0.0);
+        for i in 0..12 {
+            let want = (plus[i] - minus[i]) / (2.0 * d);
+            assert!(
+                (b[(i, j)] - want).abs() <= 1e-6 * want.abs().max(1.0),
+                "B[{i},{j}] = {} vs {want}",
+                b[(i, j)]
+            );
+        }
+        if j < 2 {
+            assert!(
+                (0..12).all(|i| b[(i, j)] == 0.0),
+                "saturated rotor {j} has a nonzero column"
+            );
+        }
+    }
+    let (na, _) = numeric(&params, &s, &sat(&command));
+    for (j, col) in na.iter().enumerate() {
+        for (i, want) in col.iter().enumerate() {
+            assert!(
+                (a[(i, j)] - want).abs() <= 1e-6 * want.abs().max(1.0),
+                "A[{i},{j}]"
+            );
+        }
+    }
+    for corner in [0.0, params.max_thrust] {
+        let c = [corner, trim[1], trim[2], trim[3]];
+        assert!(plant::saturated_jacobians(&params, &s, &c).is_err());
+    }
+}
