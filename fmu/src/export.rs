@@ -1,5 +1,6 @@
-//! The FMI 2.0 Co-Simulation C API. Every function of the common and CS interfaces exists (hosts
-//! refuse an FMU that lacks any); unsupported ones log why and return fmi2Error.
+//! The FMI 2.0 C API: the common and Co-Simulation functions here, the Model Exchange ones and the
+//! directional derivatives in [`me`]. Every function of the three exists (hosts refuse an FMU that
+//! lacks any); unsupported ones log why and return fmi2Error.
 //!
 //! Every body runs under `catch_unwind`: a panic becomes fmi2Error (the instance is then only good
 //! for reset or free) and a log message, never an unwind across the C boundary. Pointers are checked
@@ -15,6 +16,9 @@ use crate::model::{Instance, Snapshot, Status};
 use crate::sys::*;
 use crate::vars::Value;
 use crate::xml::guid;
+
+mod me;
+pub use me::*;
 
 fn to_c(s: Status) -> fmi2Status {
     match s {
@@ -34,7 +38,11 @@ fn panic_text(p: &(dyn std::any::Any + Send)) -> String {
 }
 
 /// Runs `f` on the instance behind `c`, with NULL check and panic guard.
-unsafe fn with(c: fmi2Component, func: &str, f: impl FnOnce(&mut Instance) -> Status) -> fmi2Status {
+pub(crate) unsafe fn with(
+    c: fmi2Component,
+    func: &str,
+    f: impl FnOnce(&mut Instance) -> Status,
+) -> fmi2Status {
     if c.is_null() {
         return fmi2Error;
     }
@@ -54,7 +62,7 @@ unsafe fn with(c: fmi2Component, func: &str, f: impl FnOnce(&mut Instance) -> St
 }
 
 /// A slice from a C array, or None if the pointer is NULL while n > 0.
-unsafe fn slice<'a, T>(p: *const T, n: usize) -> Option<&'a [T]> {
+pub(crate) unsafe fn slice<'a, T>(p: *const T, n: usize) -> Option<&'a [T]> {
     if n == 0 {
         Some(&[])
     } else if p.is_null() {
@@ -65,7 +73,7 @@ unsafe fn slice<'a, T>(p: *const T, n: usize) -> Option<&'a [T]> {
     }
 }
 
-unsafe fn slice_mut<'a, T>(p: *mut T, n: usize) -> Option<&'a mut [T]> {
+pub(crate) unsafe fn slice_mut<'a, T>(p: *mut T, n: usize) -> Option<&'a mut [T]> {
     if n == 0 {
         Some(&mut [])
     } else if p.is_null() {
@@ -159,11 +167,13 @@ pub unsafe extern "C" fn fmi2Instantiate(
             );
             return std::ptr::null_mut();
         }
-        if fmu_type != fmi2CoSimulation {
+        if fmu_type != fmi2CoSimulation && fmu_type != fmi2ModelExchange {
             log_raw(
                 Status::Error,
                 "logStatusError",
-                "fmi2Instantiate: this FMU supports Co-Simulation only, not Model Exchange",
+                &format!(
+                    "fmi2Instantiate: unknown interface type {fmu_type} (0 is Model Exchange, 1 Co-Simulation)"
+                ),
                 name,
             );
             return std::ptr::null_mut();
@@ -184,7 +194,12 @@ pub unsafe extern "C" fn fmi2Instantiate(
         let res = unsafe { str_arg(fmu_resource_location) };
         let owned = name.to_owned();
         let logger: crate::model::Logger = Box::new(move |s, c, m| log_raw(s, c, m, &owned));
-        let inst = Instance::new(name, logger, logging_on != fmi2False);
+        let inst = Instance::new(
+            name,
+            logger,
+            logging_on != fmi2False,
+            fmu_type == fmi2ModelExchange,
+        );
         if let Some(r) = res
             && resource_path(r).is_none()
         {
@@ -507,23 +522,6 @@ pub unsafe extern "C" fn fmi2DeSerializeFMUstate(
 }
 
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi2GetDirectionalDerivative(
-    c: fmi2Component,
-    _v_unknown: *const fmi2ValueReference,
-    _n_unknown: usize,
-    _v_known: *const fmi2ValueReference,
-    _n_known: usize,
-    _dv_known: *const fmi2Real,
-    _dv_unknown: *mut fmi2Real,
-) -> fmi2Status {
-    unsafe {
-        with(c, "fmi2GetDirectionalDerivative", |inst| {
-            inst.error("fmi2GetDirectionalDerivative is not supported (providesDirectionalDerivative=\"false\"); linearise with plant::jacobians")
-        })
-    }
-}
-
-#[unsafe(no_mangle)]
 pub unsafe extern "C" fn fmi2SetRealInputDerivatives(
     c: fmi2Component,
     _vr: *const fmi2ValueReference,
@@ -578,6 +576,11 @@ pub unsafe extern "C" fn fmi2CancelStep(c: fmi2Component) -> fmi2Status {
 
 fn status_phase_ok(inst: &Instance, func: &str) -> Result<(), Status> {
     use crate::model::Phase::*;
+    if inst.model_exchange() {
+        return Err(inst.error(&format!(
+            "{func} is a Co-Simulation function; this instance was instantiated for Model Exchange"
+        )));
+    }
     if matches!(inst.phase(), StepComplete | StepFailed | Terminated) {
         Ok(())
     } else {

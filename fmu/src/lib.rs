@@ -12,6 +12,7 @@
 //! `extern "C"` and `unsafe`; no panic crosses the C boundary.
 
 pub mod export;
+pub mod me;
 pub mod model;
 pub mod sys;
 pub mod vars;

@@ -36,6 +36,10 @@ pub enum Phase {
     Terminated,
     /// After an error the instance cannot recover from (e.g. a panic): only reset or free.
     Error,
+    /// Model Exchange: at an event (after initialisation, or fmi2EnterEventMode).
+    EventMode,
+    /// Model Exchange: the host integrates the states between events.
+    ContinuousTimeMode,
 }
 
 /// Log categories declared in modelDescription.xml.
@@ -70,6 +74,20 @@ pub struct Model {
     pub meas: [f64; 10],
     /// Attitude, rates, altitude, position validity.
     pub valid: [bool; 4],
+    /// Model Exchange: sensor samples taken so far (the next is due at start + samples · period).
+    #[serde(default)]
+    pub samples: u64,
+    /// Model Exchange: the sensor sampling period, s (absent in older FMU states: 0.001).
+    #[serde(default = "default_sample_period")]
+    pub sample_period: f64,
+    /// True for a Model Exchange instance: the applied thrusts are the inputs saturated now, not
+    /// those of the last step.
+    #[serde(default)]
+    pub model_exchange: bool,
+}
+
+fn default_sample_period() -> f64 {
+    0.001
 }
 
 /// The plant's u64 seed from the two FMI Integers that carry it: `high:low`, each half read as an
@@ -98,6 +116,9 @@ impl Default for Model {
             plant: None,
             meas: [0.0; 10],
             valid: [true; 4],
+            samples: 0,
+            sample_period: default_sample_period(),
+            model_exchange: false,
         }
     }
 }
@@ -113,6 +134,28 @@ impl Model {
         self.plant
             .as_ref()
             .map_or_else(|| self.initial_state(), |p| *p.state())
+    }
+
+    /// The state derivative at the current state, inputs and disturbance (before initialisation: at
+    /// the initial state, without disturbance).
+    pub fn derivative(&self) -> plant::StateVector {
+        match &self.plant {
+            Some(p) => p.derivative(&self.thrust),
+            None => {
+                let f = plant::saturate(&self.params, &self.thrust);
+                plant::derivatives(&self.params, &self.initial_state().x, &f, 0.0)
+            }
+        }
+    }
+
+    /// The rotor thrusts applied: in Co-Simulation those of the last step; in Model Exchange the
+    /// inputs as saturated now.
+    pub fn applied_thrust(&self) -> [f64; 4] {
+        match &self.plant {
+            Some(_) if self.model_exchange => plant::saturate(&self.params, &self.thrust),
+            Some(p) => p.applied_thrust(),
+            None => [0.0; 4],
+        }
     }
 
     /// Stores a measurement; a missing group keeps its last value and clears its flag.
@@ -151,11 +194,11 @@ pub struct Instance {
     logger: Logger,
     logging_on: bool,
     categories: Vec<bool>,
-    phase: Phase,
-    model: Model,
-    start_time: f64,
+    pub(crate) phase: Phase,
+    pub(crate) model: Model,
+    pub(crate) start_time: f64,
     stop_time: Option<f64>,
-    time: f64,
+    pub(crate) time: f64,
     terminated: bool,
     /// Test builds only (`--features fault-injection`): panic in fmi2DoStep, to prove a panic never
     /// crosses the FFI boundary. The packaged FMU is built without it and has no such code.
@@ -167,15 +210,36 @@ fn allowed(phase: Phase, allowed: &[Phase]) -> bool {
     allowed.contains(&phase)
 }
 
-use Phase::{Error as PhError, InitializationMode, Instantiated, StepComplete, StepFailed, Terminated};
+use Phase::{
+    ContinuousTimeMode, Error as PhError, EventMode, InitializationMode, Instantiated, StepComplete,
+    StepFailed, Terminated,
+};
 
-const SET_PHASES: [Phase; 3] = [Instantiated, InitializationMode, StepComplete];
-const GET_PHASES: [Phase; 5] = [InitializationMode, StepComplete, StepFailed, Terminated, PhError];
+const SET_PHASES: [Phase; 5] = [
+    Instantiated,
+    InitializationMode,
+    StepComplete,
+    EventMode,
+    ContinuousTimeMode,
+];
+const GET_PHASES: [Phase; 7] = [
+    InitializationMode,
+    StepComplete,
+    StepFailed,
+    Terminated,
+    PhError,
+    EventMode,
+    ContinuousTimeMode,
+];
 
 impl Instance {
-    /// A fresh instance with every variable at its start value.
-    pub fn new(name: &str, logger: Logger, logging_on: bool) -> Self {
-        let mut model = Model::default();
+    /// A fresh instance with every variable at its start value, for Co-Simulation or (with
+    /// `model_exchange`) Model Exchange.
+    pub fn new(name: &str, logger: Logger, logging_on: bool, model_exchange: bool) -> Self {
+        let mut model = Model {
+            model_exchange,
+            ..Model::default()
+        };
         model.preview_measurement();
         Self {
             name: name.to_owned(),
@@ -203,6 +267,11 @@ impl Instance {
         self.phase
     }
 
+    /// True for an instance of the Model Exchange interface.
+    pub fn model_exchange(&self) -> bool {
+        self.model.model_exchange
+    }
+
     /// Logs `msg` under `category` if logging is on for it; discards and errors always (they refuse
     /// something the host asked for, and the host must be able to see why).
     pub fn log(&self, status: Status, category: &str, msg: &str) {
@@ -223,7 +292,7 @@ impl Instance {
         Status::Error
     }
 
-    fn check(&self, func: &str, phases: &[Phase]) -> Result<(), Status> {
+    pub(crate) fn check(&self, func: &str, phases: &[Phase]) -> Result<(), Status> {
         if allowed(self.phase, phases) {
             self.log(Status::Ok, "logFmiCall", func);
             Ok(())
@@ -298,11 +367,17 @@ impl Instance {
         match plant {
             Ok(mut p) => {
                 p.set_disturbance_active(m.disturbance_on);
+                if m.model_exchange {
+                    // The disturbance is a discrete state from here; the first sample is taken
+                    // now, the next at the time event start + sample_period.
+                    p.hold_disturbance_at(self.start_time);
+                    m.samples = 1;
+                }
                 let meas = p.measure();
                 m.store(&meas);
                 m.plant = Some(p);
                 self.time = self.start_time;
-                self.phase = StepComplete;
+                self.phase = if m.model_exchange { EventMode } else { StepComplete };
                 Status::Ok
             }
             Err(e) => self.error(&format!("cannot initialise: {e}")),
@@ -311,7 +386,10 @@ impl Instance {
 
     /// fmi2Terminate.
     pub fn terminate(&mut self) -> Status {
-        if let Err(s) = self.check("fmi2Terminate", &[StepComplete, StepFailed]) {
+        if let Err(s) = self.check(
+            "fmi2Terminate",
+            &[StepComplete, StepFailed, EventMode, ContinuousTimeMode],
+        ) {
             return s;
         }
         self.phase = Terminated;
@@ -321,7 +399,10 @@ impl Instance {
     /// fmi2Reset: back to the state after instantiation, every variable at its start value.
     pub fn reset(&mut self) -> Status {
         self.log(Status::Ok, "logFmiCall", "fmi2Reset");
-        self.model = Model::default();
+        self.model = Model {
+            model_exchange: self.model.model_exchange,
+            ..Model::default()
+        };
         self.model.preview_measurement();
         self.phase = Instantiated;
         self.start_time = 0.0;
@@ -378,9 +459,15 @@ impl Instance {
             if var.set.is_none() {
                 return self.error(&format!("{func}: `{}` is an output and cannot be set", var.name));
             }
-            if var.is_parameter() && self.phase == StepComplete {
+            if var.is_parameter() && matches!(self.phase, StepComplete | EventMode | ContinuousTimeMode) {
                 return self.error(&format!(
                     "{func}: parameter `{}` is fixed after initialisation",
+                    var.name
+                ));
+            }
+            if self.phase == ContinuousTimeMode && var.ty != crate::vars::Ty::Real {
+                return self.error(&format!(
+                    "{func}: `{}` is a discrete input: set it in event mode (fmi2EnterEventMode first)",
                     var.name
                 ));
             }
@@ -419,6 +506,12 @@ impl Instance {
             }
             if let Err(e) = scratch.params.check_ranges() {
                 return self.error(&format!("{func}: {e}; nothing was set"));
+            }
+            if !(scratch.sample_period > 0.0 && scratch.sample_period.is_finite()) {
+                return self.error(&format!(
+                    "{func}: `param.sample_period` = {} refused: a sampling period must be positive; nothing was set",
+                    scratch.sample_period
+                ));
             }
             self.model = scratch;
         } else {

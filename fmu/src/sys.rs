@@ -93,3 +93,21 @@ pub struct fmi2CallbackFunctions {
     /// Passed back to the logger.
     pub componentEnvironment: fmi2ComponentEnvironment,
 }
+
+/// `fmi2EventInfo` (Model Exchange).
+#[repr(C)]
+#[derive(Debug, Clone, Copy)]
+pub struct fmi2EventInfo {
+    /// Another event iteration is needed.
+    pub newDiscreteStatesNeeded: fmi2Boolean,
+    /// The model asks the host to stop.
+    pub terminateSimulation: fmi2Boolean,
+    /// The nominals of the states changed.
+    pub nominalsOfContinuousStatesChanged: fmi2Boolean,
+    /// The states were re-initialised at the event.
+    pub valuesOfContinuousStatesChanged: fmi2Boolean,
+    /// `nextEventTime` holds a time event.
+    pub nextEventTimeDefined: fmi2Boolean,
+    /// The next time event.
+    pub nextEventTime: fmi2Real,
+}

@@ -58,6 +58,8 @@ pub enum Causality {
     Input,
     /// Output, computed.
     Output,
+    /// Computed, not an output: the state derivatives `der(…)` (Model Exchange's unknowns).
+    Local,
 }
 
 /// One row of the table.
@@ -76,6 +78,9 @@ pub struct Var {
     pub get: fn(&Model) -> Value,
     /// Writes the value (parameters and inputs only).
     pub set: Option<fn(&mut Model, Value)>,
+    /// A Real that changes only at events (a sensor sample, a disturbance hold): variability
+    /// "discrete", so a Model Exchange host reads it as constant between events.
+    pub sampled: bool,
 }
 
 impl Var {
@@ -86,7 +91,13 @@ impl Var {
 
     /// The start value (parameters and inputs), from a default model.
     pub fn start(&self) -> Option<Value> {
-        (self.causality != Causality::Output).then(|| (self.get)(default_model()))
+        matches!(self.causality, Causality::Parameter | Causality::Input).then(|| (self.get)(default_model()))
+    }
+
+    /// For `der(NAME)`: the value reference of the state NAME it is the derivative of.
+    pub fn derivative_of(&self) -> Option<u32> {
+        let state = self.name.strip_prefix("der(")?.strip_suffix(')')?;
+        vr(state)
     }
 }
 
@@ -105,6 +116,7 @@ macro_rules! param {
             description: $desc,
             get: |m| Value::Real(m.params.$field),
             set: Some(|m, v| m.params.$field = v.real()),
+            sampled: false,
         }
     };
 }
@@ -119,6 +131,7 @@ macro_rules! real {
             description: $desc,
             get: $get,
             set: $set,
+            sampled: false,
         }
     };
 }
@@ -151,12 +164,32 @@ macro_rules! truth {
 
 macro_rules! meas {
     ($name:expr, $i:expr, $unit:expr, $desc:expr) => {
+        Var {
+            sampled: true,
+            ..real!(
+                concat!("meas.", $name),
+                Causality::Output,
+                $unit,
+                $desc,
+                |m| Value::Real(m.meas[$i]),
+                None
+            )
+        }
+    };
+}
+
+macro_rules! der {
+    ($name:expr, $i:expr, $unit:expr) => {
         real!(
-            concat!("meas.", $name),
-            Causality::Output,
+            concat!("der(", $name, ")"),
+            Causality::Local,
             $unit,
-            $desc,
-            |m| Value::Real(m.meas[$i]),
+            concat!(
+                "Time derivative of ",
+                $name,
+                " (Model Exchange: the dynamics at the current state, inputs and disturbance)"
+            ),
+            |m| Value::Real(m.derivative()[$i]),
             None
         )
     };
@@ -346,7 +379,7 @@ fn build() -> Vec<Var> {
             Causality::Output,
             "N",
             "Rotor 1 thrust applied in the last step (after saturation)",
-            |m| Value::Real(m.plant.as_ref().map_or(0.0, |p| p.applied_thrust()[0])),
+            |m| Value::Real(m.applied_thrust()[0]),
             None
         ),
         real!(
@@ -354,7 +387,7 @@ fn build() -> Vec<Var> {
             Causality::Output,
             "N",
             "Rotor 2 thrust applied",
-            |m| Value::Real(m.plant.as_ref().map_or(0.0, |p| p.applied_thrust()[1])),
+            |m| Value::Real(m.applied_thrust()[1]),
             None
         ),
         real!(
@@ -362,7 +395,7 @@ fn build() -> Vec<Var> {
             Causality::Output,
             "N",
             "Rotor 3 thrust applied",
-            |m| Value::Real(m.plant.as_ref().map_or(0.0, |p| p.applied_thrust()[2])),
+            |m| Value::Real(m.applied_thrust()[2]),
             None
         ),
         real!(
@@ -370,17 +403,20 @@ fn build() -> Vec<Var> {
             Causality::Output,
             "N",
             "Rotor 4 thrust applied",
-            |m| Value::Real(m.plant.as_ref().map_or(0.0, |p| p.applied_thrust()[3])),
+            |m| Value::Real(m.applied_thrust()[3]),
             None
         ),
-        real!(
-            "roll_disturbance",
-            Causality::Output,
-            "rad/s2",
-            "Roll disturbance acting in the last step",
-            |m| Value::Real(m.plant.as_ref().map_or(0.0, |p| p.roll_disturbance())),
-            None
-        ),
+        Var {
+            sampled: true,
+            ..real!(
+                "roll_disturbance",
+                Causality::Output,
+                "rad/s2",
+                "Roll disturbance acting in the last step (Model Exchange: now; it changes at time events)",
+                |m| Value::Real(m.plant.as_ref().map_or(0.0, |p| p.roll_disturbance())),
+                None
+            )
+        },
         Var {
             name: "param.seed",
             ty: Ty::Integer,
@@ -389,6 +425,7 @@ fn build() -> Vec<Var> {
             description: "Seed of every random draw (disturbance and sensor noise): its low 32 bits, read as unsigned (param.seed_high holds the high ones)",
             get: |m| Value::Integer(m.seed),
             set: Some(|m, v| m.seed = v.integer()),
+            sampled: false,
         },
         Var {
             name: "param.gyroscopic",
@@ -398,6 +435,7 @@ fn build() -> Vec<Var> {
             description: "Whether the propeller gyroscopic torque of eq. (14) acts",
             get: |m| Value::Boolean(m.params.gyroscopic),
             set: Some(|m, v| m.params.gyroscopic = v.boolean()),
+            sampled: false,
         },
         Var {
             name: "disturbance_enabled",
@@ -407,6 +445,7 @@ fn build() -> Vec<Var> {
             description: "Roll disturbance switch",
             get: |m| Value::Boolean(m.disturbance_on),
             set: Some(|m, v| m.disturbance_on = v.boolean()),
+            sampled: false,
         },
         Var {
             name: "meas.attitude_valid",
@@ -416,6 +455,7 @@ fn build() -> Vec<Var> {
             description: "False when the attitude sensor dropped out this sample",
             get: |m| Value::Boolean(m.valid[0]),
             set: None,
+            sampled: false,
         },
         Var {
             name: "meas.rates_valid",
@@ -425,6 +465,7 @@ fn build() -> Vec<Var> {
             description: "False when the gyro dropped out",
             get: |m| Value::Boolean(m.valid[1]),
             set: None,
+            sampled: false,
         },
         Var {
             name: "meas.altitude_valid",
@@ -434,6 +475,7 @@ fn build() -> Vec<Var> {
             description: "False when the altitude sensor dropped out",
             get: |m| Value::Boolean(m.valid[2]),
             set: None,
+            sampled: false,
         },
         Var {
             name: "meas.position_valid",
@@ -443,6 +485,7 @@ fn build() -> Vec<Var> {
             description: "False when the position sensor dropped out",
             get: |m| Value::Boolean(m.valid[3]),
             set: None,
+            sampled: false,
         },
         // Last, so that every earlier value reference stays what it was.
         Var {
@@ -453,6 +496,7 @@ fn build() -> Vec<Var> {
             description: "High 32 bits of the seed, read as unsigned (seed = high * 2^32 + low)",
             get: |m| Value::Integer(m.seed_high),
             set: Some(|m, v| m.seed_high = v.integer()),
+            sampled: false,
         },
         param!(
             dropout_rates,
@@ -483,8 +527,53 @@ fn build() -> Vec<Var> {
             get: |m| Value::Integer(i32::try_from(m.params.latency_periods).unwrap_or(i32::MAX)),
             // A negative value is kept as is (wrapped) and refused by the range check of `set`.
             set: Some(|m, v| m.params.latency_periods = v.integer() as u32),
+            sampled: false,
         },
+        // Model Exchange (after the rest, so every earlier value reference stays what it was).
+        real!(
+            "param.sample_period",
+            Causality::Parameter,
+            "s",
+            "Model Exchange only: the sensors are sampled at time events every this many seconds from the start time (Co-Simulation samples them at every communication point) (our choice: 0.001, the paper's step)",
+            |m| Value::Real(m.sample_period),
+            Some(|m, v| m.sample_period = v.real())
+        ),
+        der!("x", 0, "m/s"),
+        der!("y", 1, "m/s"),
+        der!("z", 2, "m/s"),
+        der!("u", 3, "m/s2"),
+        der!("v", 4, "m/s2"),
+        der!("w", 5, "m/s2"),
+        der!("phi", 6, "rad/s"),
+        der!("theta", 7, "rad/s"),
+        der!("psi", 8, "rad/s"),
+        der!("p", 9, "rad/s2"),
+        der!("q", 10, "rad/s2"),
+        der!("r", 11, "rad/s2"),
     ]
+}
+
+/// The value references of the 12 continuous states (the truth outputs x … r, in state order).
+pub fn states() -> [u32; 12] {
+    static STATES: OnceLock<[u32; 12]> = OnceLock::new();
+    *STATES.get_or_init(|| {
+        let names = ["x", "y", "z", "u", "v", "w", "phi", "theta", "psi", "p", "q", "r"];
+        names.map(|n| vr(n).unwrap_or(u32::MAX))
+    })
+}
+
+/// The value references of the 12 state derivatives `der(x)` … `der(r)`, in state order.
+pub fn derivatives() -> [u32; 12] {
+    static DERS: OnceLock<[u32; 12]> = OnceLock::new();
+    *DERS.get_or_init(|| {
+        let s = states();
+        std::array::from_fn(|i| {
+            variables()
+                .iter()
+                .position(|v| v.derivative_of() == Some(s[i]))
+                .map_or(u32::MAX, |p| p as u32)
+        })
+    })
 }
 
 /// The value reference of a variable by name.

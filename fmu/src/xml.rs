@@ -69,8 +69,9 @@ fn scalar(v: &Var, vr: usize) -> String {
         (Causality::Parameter, _) => ("parameter", "fixed", Some("exact")),
         (Causality::Input, Ty::Real) => ("input", "continuous", None),
         (Causality::Input, _) => ("input", "discrete", None),
-        (Causality::Output, Ty::Real) => ("output", "continuous", Some("calculated")),
+        (Causality::Output, Ty::Real) if !v.sampled => ("output", "continuous", Some("calculated")),
         (Causality::Output, _) => ("output", "discrete", Some("calculated")),
+        (Causality::Local, _) => ("local", "continuous", Some("calculated")),
     };
     let mut s = format!(
         "    <ScalarVariable name=\"{}\" valueReference=\"{vr}\" description=\"{}\" causality=\"{causality}\" variability=\"{variability}\"",
@@ -88,6 +89,9 @@ fn scalar(v: &Var, vr: usize) -> String {
     });
     if v.ty == Ty::Real && !v.unit.is_empty() {
         let _ = write!(s, " unit=\"{}\"", escape(v.unit));
+    }
+    if let Some(state) = v.derivative_of() {
+        let _ = write!(s, " derivative=\"{}\"", state + 1);
     }
     if let Some(start) = v.start() {
         let _ = write!(s, " start=\"{}\"", value_text(start));
@@ -111,6 +115,7 @@ pub fn model_description() -> String {
         s,
         r#"<?xml version="1.0" encoding="UTF-8"?>
 <fmiModelDescription fmiVersion="2.0" modelName="quadcopter" guid="{guid}" description="6-DOF quadcopter of the PIDA paper (pida-cosim plant)" author="pida-cosim" version="{version}" generationTool="pida-cosim fmu crate" variableNamingConvention="structured" numberOfEventIndicators="0">
+  <ModelExchange modelIdentifier="{MODEL_IDENTIFIER}" completedIntegratorStepNotNeeded="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" canNotUseMemoryManagementFunctions="true" providesDirectionalDerivative="true"/>
   <CoSimulation modelIdentifier="{MODEL_IDENTIFIER}" canHandleVariableCommunicationStepSize="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" canNotUseMemoryManagementFunctions="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
 "#,
@@ -128,21 +133,83 @@ pub fn model_description() -> String {
     for (i, v) in vars.iter().enumerate() {
         s.push_str(&scalar(v, i));
     }
-    s.push_str("  </ModelVariables>\n  <ModelStructure>\n    <Outputs>\n");
-    let outputs: Vec<usize> = vars
-        .iter()
-        .enumerate()
-        .filter(|(_, v)| v.causality == Causality::Output)
-        .map(|(i, _)| i + 1)
-        .collect();
-    for i in &outputs {
-        let _ = writeln!(s, "      <Unknown index=\"{i}\"/>");
+    s.push_str("  </ModelVariables>\n");
+    s.push_str(&model_structure());
+    s.push_str("</fmiModelDescription>\n");
+    s
+}
+
+/// `ModelStructure`: the outputs with their dependencies (a state output none: it is a known; the
+/// altitude on z; an applied thrust on its input; the sampled outputs, left without the attribute,
+/// on anything), the 12 derivatives with the exact structure of the Jacobians, and the initial
+/// unknowns (every output and derivative is calculated at initialisation from the parameters, so
+/// they are listed without dependencies: on every parameter and input).
+fn model_structure() -> String {
+    let vars = variables();
+    let index = |vr: u32| vr as usize + 1;
+    let list = |d: &[usize]| d.iter().map(usize::to_string).collect::<Vec<_>>().join(" ");
+    let states = crate::vars::states();
+    let inputs = crate::me::input_refs();
+    let mut s = String::from("  <ModelStructure>\n    <Outputs>\n");
+    for (i, v) in vars.iter().enumerate() {
+        if v.causality != Causality::Output {
+            continue;
+        }
+        let deps: Option<Vec<usize>> = if states.contains(&(i as u32)) {
+            Some(vec![])
+        } else if v.name == "altitude" {
+            Some(vec![index(states[2])])
+        } else if let Some(k) = (0..4).find(|k| v.name == format!("applied.F{}", k + 1)) {
+            Some(vec![index(inputs[k])])
+        } else {
+            None
+        };
+        match deps {
+            Some(d) => {
+                let _ = writeln!(
+                    s,
+                    "      <Unknown index=\"{}\" dependencies=\"{}\"/>",
+                    i + 1,
+                    list(&d)
+                );
+            }
+            None => {
+                let _ = writeln!(s, "      <Unknown index=\"{}\"/>", i + 1);
+            }
+        }
     }
-    s.push_str("    </Outputs>\n    <InitialUnknowns>\n");
-    for i in &outputs {
-        let _ = writeln!(s, "      <Unknown index=\"{i}\"/>");
+    s.push_str("    </Outputs>\n    <Derivatives>\n");
+    let structure = crate::me::derivative_structure();
+    let switch = crate::vars::vr("disturbance_enabled").map(index);
+    for (i, der) in crate::vars::derivatives().iter().enumerate() {
+        let mut deps: Vec<usize> = (0..16)
+            .filter(|j| structure[i][*j])
+            .map(|j| {
+                if j < 12 {
+                    index(states[j])
+                } else {
+                    index(inputs[j - 12])
+                }
+            })
+            .collect();
+        if i == plant::state::P {
+            deps.extend(switch);
+        }
+        deps.sort_unstable();
+        let _ = writeln!(
+            s,
+            "      <Unknown index=\"{}\" dependencies=\"{}\"/>",
+            index(*der),
+            list(&deps)
+        );
     }
-    s.push_str("    </InitialUnknowns>\n  </ModelStructure>\n</fmiModelDescription>\n");
+    s.push_str("    </Derivatives>\n    <InitialUnknowns>\n");
+    for (i, v) in vars.iter().enumerate() {
+        if matches!(v.causality, Causality::Output | Causality::Local) {
+            let _ = writeln!(s, "      <Unknown index=\"{}\"/>", i + 1);
+        }
+    }
+    s.push_str("    </InitialUnknowns>\n  </ModelStructure>\n");
     s
 }
 

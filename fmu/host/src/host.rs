@@ -74,13 +74,13 @@ pub struct HostVar {
 }
 
 macro_rules! fns {
-    ($($name:ident: $ty:ty,)*) => {
-        /// Every FMI 2 common and CS function, resolved at load time.
+    ($(#[$doc:meta])* $table:ident; $($name:ident: $ty:ty,)*) => {
+        $(#[$doc])*
         #[allow(non_snake_case, missing_docs)]
-        pub struct Fns { $(pub $name: $ty,)* }
+        pub struct $table { $(pub $name: $ty,)* }
 
-        impl Fns {
-            fn load(lib: &libloading::Library, path: &str) -> Result<Self, HostError> {
+        impl $table {
+            pub(crate) fn load(lib: &libloading::Library, path: &str) -> Result<Self, HostError> {
                 Ok(Self { $($name: {
                     // SAFETY: the symbol is an FMI 2 function of the declared C signature (the standard).
                     let sym: libloading::Symbol<$ty> = unsafe { lib.get(concat!(stringify!($name), "\0").as_bytes()) }
@@ -92,9 +92,13 @@ macro_rules! fns {
     };
 }
 
-type C = fmi2Component;
+pub(crate) use fns;
+
+pub(crate) type C = fmi2Component;
 type Vr = *const fmi2ValueReference;
 fns! {
+    /// Every FMI 2 common and CS function, resolved at load time.
+    Fns;
     fmi2GetTypesPlatform: unsafe extern "C" fn() -> *const c_char,
     fmi2GetVersion: unsafe extern "C" fn() -> *const c_char,
     fmi2SetDebugLogging: unsafe extern "C" fn(C, fmi2Boolean, usize, *const fmi2String) -> fmi2Status,
@@ -189,7 +193,9 @@ pub struct Fmu {
     /// Every variable.
     pub variables: Vec<HostVar>,
     by_name: HashMap<String, usize>,
-    fns: Fns,
+    pub(crate) fns: Fns,
+    /// The Model Exchange functions, when the model description has a ModelExchange element.
+    pub(crate) me: Option<crate::me::MeFns>,
     _lib: libloading::Library,
 }
 
@@ -269,6 +275,10 @@ impl Fmu {
         // SAFETY: loading a shared library runs its initialisers; an FMU's are the FMU vendor's.
         let lib = unsafe { libloading::Library::new(&so) }.map_err(|e| io(&so, e))?;
         let fns = Fns::load(&lib, &so.display().to_string())?;
+        let me = match root.children().any(|n| n.has_tag_name("ModelExchange")) {
+            true => Some(crate::me::MeFns::load(&lib, &so.display().to_string())?),
+            false => None,
+        };
         Ok(Self {
             dir,
             guid,
@@ -276,6 +286,7 @@ impl Fmu {
             variables,
             by_name,
             fns,
+            me,
             _lib: lib,
         })
     }
@@ -360,8 +371,8 @@ pub struct FmuState(fmi2FMUstate);
 
 /// One instance of an FMU. Freed (fmi2FreeInstance) on drop.
 pub struct Instance<'a> {
-    fmu: &'a Fmu,
-    c: fmi2Component,
+    pub(crate) fmu: &'a Fmu,
+    pub(crate) c: fmi2Component,
     env: Box<LogEnv>,
     _callbacks: Box<fmi2CallbackFunctions>,
 }
@@ -385,7 +396,7 @@ impl Instance<'_> {
         self.log_lines().join("; ")
     }
 
-    fn check(&self, function: &'static str, status: fmi2Status) -> Result<fmi2Status, HostError> {
+    pub(crate) fn check(&self, function: &'static str, status: fmi2Status) -> Result<fmi2Status, HostError> {
         if status > fmi2Warning {
             Err(HostError::Call {
                 function,

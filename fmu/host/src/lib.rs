@@ -1,7 +1,8 @@
 //! # fmu-host: the host side of the FMI 2.0 boundary
 //!
 //! Job: load any FMI 2.0 Co-Simulation FMU (an archive or an unpacked folder) and call it
-//! (`Fmu`, `Instance`: the bridge's coordinator and the tests), and package this workspace's own
+//! (`Fmu`, `Instance`: the bridge's coordinator and the tests), and its Model Exchange interface
+//! when it has one ([`me`]: states, derivatives, events, directional derivatives), and package this workspace's own
 //! FMU as `quadcopter.fmu` ([`package`]), also in the fmi-cross-check layout ([`cross_check`]).
 //!
 //! Why apart from `fmu`: the FMU's shared library is what FMI hosts load; it must not carry a host
@@ -13,6 +14,7 @@
 
 pub mod cross_check;
 mod host;
+pub mod me;
 pub mod package;
 
 pub use host::*;

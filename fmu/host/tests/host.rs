@@ -267,7 +267,7 @@ fn illegal_call_orders_return_errors_and_never_crash() {
 }
 
 #[test]
-fn instantiate_refuses_wrong_guid_null_logger_empty_name_and_model_exchange() {
+fn instantiate_refuses_wrong_guid_null_logger_empty_name_and_unknown_interface_types() {
     let fmu = fmu();
     let e = fmu
         .instantiate_with("x", "{00000000-0000-0000-0000-000000000000}", fmi2CoSimulation)
@@ -279,11 +279,9 @@ fn instantiate_refuses_wrong_guid_null_logger_empty_name_and_model_exchange() {
         .err()
         .unwrap();
     assert!(e.to_string().contains("name"), "{e}");
-    let e = fmu
-        .instantiate_with("me", &fmu.guid, fmi2ModelExchange)
-        .err()
-        .unwrap();
-    assert!(e.to_string().contains("Co-Simulation only"), "{e}");
+    let e = fmu.instantiate_with("me", &fmu.guid, 7).err().unwrap();
+    assert!(e.to_string().contains("unknown interface type 7"), "{e}");
+    assert!(fmu.instantiate_with("me", &fmu.guid, fmi2ModelExchange).is_ok());
     // NULL logger and NULL callbacks: NULL, and no crash (there is nobody to log to).
     let f = fmu.fns();
     let cb = fmi2CallbackFunctions {
@@ -475,10 +473,11 @@ fn the_model_description_is_generated_from_the_table() {
         .filter(|v| v.causality == fmu::vars::Causality::Output)
         .count();
     let structure = &md[md.find("<ModelStructure>").unwrap()..];
+    // Outputs and InitialUnknowns list every output, Derivatives and InitialUnknowns the 12 der(…).
     assert_eq!(
         structure.matches("<Unknown ").count(),
-        2 * outputs,
-        "Outputs and InitialUnknowns list every output"
+        2 * outputs + 2 * 12,
+        "Outputs, Derivatives, InitialUnknowns"
     );
     // Every plant parameter is a parameter of the FMU.
     for p in [
