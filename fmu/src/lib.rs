@@ -1,7 +1,8 @@
-//! # fmu: the quadcopter as an FMI 2.0 Co-Simulation FMU
+//! # fmu: the quadcopter as an FMI 2.0 Co-Simulation and Model Exchange FMU
 //!
-//! Job: export the complete FMI 2.0 CS API for [`plant`] as a cdylib ([`export`]), with the
-//! standard's instance state machine ([`model`]), one variable table ([`vars`]) from which
+//! Job: export the complete FMI 2.0 CS and ME APIs for [`plant`] as a cdylib ([`export`]), with the
+//! standard's instance state machines ([`model`]; Model Exchange's states, events and exact
+//! directional derivatives in [`me`]), one variable table ([`vars`]) from which
 //! `modelDescription.xml`, the documentation page and the GUID are generated ([`xml`]), and FMU
 //! state get/set/serialise. The FMI 2.0 C types ([`sys`]) serve both sides of the boundary.
 //!

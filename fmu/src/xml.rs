@@ -159,10 +159,10 @@ fn model_structure() -> String {
             Some(vec![])
         } else if v.name == "altitude" {
             Some(vec![index(states[2])])
-        } else if let Some(k) = (0..4).find(|k| v.name == format!("applied.F{}", k + 1)) {
-            Some(vec![index(inputs[k])])
         } else {
-            None
+            (0..4)
+                .find(|k| v.name == format!("applied.F{}", k + 1))
+                .map(|k| vec![index(inputs[k])])
         };
         match deps {
             Some(d) => {
@@ -216,7 +216,7 @@ fn model_structure() -> String {
 /// documentation/index.html: every variable with its unit, default and description.
 pub fn documentation() -> String {
     let mut s = format!(
-        "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>quadcopter.fmu</title></head><body>\n<h1>quadcopter.fmu</h1>\n<p>FMI 2.0 Co-Simulation FMU of the 6-DOF quadcopter of the PIDA paper, exported by pida-cosim. GUID {}.</p>\n<p>Inputs are the four rotor thrusts (N) and the disturbance switch; outputs are the true state, every sensor reading (held while a sensor drops out, with a validity flag) and the applied thrusts. Parameters are fixed once initialisation ends. Non-finite inputs are refused with fmi2Discard; a step that would leave the state non-finite or reach the Euler singularity returns fmi2Discard and the state of its start is kept.</p>\n<table border=\"1\"><tr><th>value reference</th><th>name</th><th>type</th><th>causality</th><th>unit</th><th>default</th><th>description</th></tr>\n",
+        "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>quadcopter.fmu</title></head><body>\n<h1>quadcopter.fmu</h1>\n<p>FMI 2.0 Co-Simulation and Model Exchange FMU of the 6-DOF quadcopter of the PIDA paper, exported by pida-cosim. GUID {}.</p><p>Model Exchange: the states are x … r with der(x) … der(r); the disturbance holds and the sensor samples (every param.sample_period) are time events; fmi2GetDirectionalDerivative gives the exact derivatives of der(…), the state outputs, altitude and applied.F* with respect to the states and F1 … F4.</p>\n<p>Inputs are the four rotor thrusts (N) and the disturbance switch; outputs are the true state, every sensor reading (held while a sensor drops out, with a validity flag) and the applied thrusts. Parameters are fixed once initialisation ends. Non-finite inputs are refused with fmi2Discard; a step that would leave the state non-finite or reach the Euler singularity returns fmi2Discard and the state of its start is kept.</p>\n<table border=\"1\"><tr><th>value reference</th><th>name</th><th>type</th><th>causality</th><th>unit</th><th>default</th><th>description</th></tr>\n",
         escape(guid())
     );
     for (i, v) in variables().iter().enumerate() {

@@ -39,6 +39,37 @@ fn exported_functions_have_the_standard_signatures() {
     let _: b::fmi2GetIntegerStatusTYPE = Some(fmi2GetIntegerStatus);
     let _: b::fmi2GetBooleanStatusTYPE = Some(fmi2GetBooleanStatus);
     let _: b::fmi2GetStringStatusTYPE = Some(fmi2GetStringStatus);
+    // Model Exchange.
+    let _: b::fmi2EnterEventModeTYPE = Some(fmi2EnterEventMode);
+    // Its argument is our own fmi2EventInfo, whose layout the next test checks against the header's.
+    let _: unsafe extern "C" fn(b::fmi2Component, *mut fmu::sys::fmi2EventInfo) -> b::fmi2Status =
+        fmi2NewDiscreteStates;
+    let _: b::fmi2EnterContinuousTimeModeTYPE = Some(fmi2EnterContinuousTimeMode);
+    let _: b::fmi2CompletedIntegratorStepTYPE = Some(fmi2CompletedIntegratorStep);
+    let _: b::fmi2SetTimeTYPE = Some(fmi2SetTime);
+    let _: b::fmi2SetContinuousStatesTYPE = Some(fmi2SetContinuousStates);
+    let _: b::fmi2GetDerivativesTYPE = Some(fmi2GetDerivatives);
+    let _: b::fmi2GetEventIndicatorsTYPE = Some(fmi2GetEventIndicators);
+    let _: b::fmi2GetContinuousStatesTYPE = Some(fmi2GetContinuousStates);
+    let _: b::fmi2GetNominalsOfContinuousStatesTYPE = Some(fmi2GetNominalsOfContinuousStates);
+}
+
+#[test]
+fn the_event_info_struct_matches_the_header() {
+    use fmu::sys as s;
+    assert_eq!(
+        std::mem::size_of::<s::fmi2EventInfo>(),
+        std::mem::size_of::<b::fmi2EventInfo>()
+    );
+    assert_eq!(
+        std::mem::offset_of!(s::fmi2EventInfo, nextEventTime),
+        std::mem::offset_of!(b::fmi2EventInfo, nextEventTime)
+    );
+    assert_eq!(
+        std::mem::offset_of!(s::fmi2EventInfo, nextEventTimeDefined),
+        std::mem::offset_of!(b::fmi2EventInfo, nextEventTimeDefined)
+    );
+    assert_eq!(s::fmi2ModelExchange, b::fmi2Type_fmi2ModelExchange);
 }
 
 #[test]

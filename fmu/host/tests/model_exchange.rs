@@ -81,7 +81,7 @@ fn by_directional_derivatives(inst: &Instance<'_>) -> (Vec<Vec<f64>>, Vec<Vec<f6
 /// Central differences of the FMU's own derivatives, moving its states and inputs.
 fn by_differences(inst: &mut Instance<'_>, x: &[f64; 12], f: &[f64; 4]) -> (Vec<Vec<f64>>, Vec<Vec<f64>>) {
     let inputs = vrs(&["F1", "F2", "F3", "F4"]);
-    let mut eval = |inst: &mut Instance<'_>, x: &[f64; 12], f: &[f64; 4]| {
+    let eval = |inst: &mut Instance<'_>, x: &[f64; 12], f: &[f64; 4]| {
         inst.set_continuous_states(x).unwrap();
         inst.set_real(&inputs, f).unwrap();
         let mut dx = [0.0; 12];
@@ -320,4 +320,44 @@ fn bad_requests_are_refused_with_a_reason() {
     // An ME instance refuses Co-Simulation's step.
     let e = inst.do_step(0.0, 0.001).unwrap_err();
     assert!(e.to_string().contains("illegal call sequence"), "{e}");
+}
+
+/// FMPy (a host we did not write): its validation, its own ME simulation with CVode against the
+/// Co-Simulation run, and the directional derivatives through its low-level ME API
+/// (`tests/me_fmpy.py`). Fails, never skips, when the venv is missing.
+#[test]
+fn fmpy_validates_simulates_and_differentiates_the_model_exchange_interface() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let python = std::env::var_os("PIDA_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root.join(".venv/bin/python"));
+    assert!(
+        python.is_file(),
+        "{} not found: run `bash scripts/setup.sh`",
+        python.display()
+    );
+    let lib = fmu_host::package::built_library().unwrap();
+    let archive = std::env::temp_dir().join(format!("pida-fmu-me-fmpy-{}.fmu", std::process::id()));
+    fmu_host::package::write_fmu(&lib, &archive).unwrap();
+    let out = std::process::Command::new(python)
+        .arg(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/me_fmpy.py"))
+        .arg(&archive)
+        .output()
+        .unwrap();
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let _ = std::fs::remove_file(&archive);
+    assert!(out.status.success(), "me_fmpy.py failed:\n{text}");
+    for line in [
+        "validate: ok",
+        "simulate: ok",
+        "directional derivatives at hover: ok",
+        "directional derivatives at tilted spinning: ok",
+    ] {
+        assert!(text.contains(line), "{line} missing:\n{text}");
+    }
+    println!("{text}");
 }
