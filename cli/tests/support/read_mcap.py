@@ -46,14 +46,20 @@ with open(path, "rb") as f:
         assert summary.schemas[c.schema_id].encoding == "jsonschema"
         json.loads(summary.schemas[c.schema_id].data)
     assert "scenario" in meta["pida.setup"] or observed is not None, meta
+    # Each message is matched to the CSV row of its log time (t in ns, ±1 ns for the rounding of t):
+    # an observer's telemetry is best effort, so it may lack steps, which it must then count.
+    by_ns = {round(float(r["t [s]"]) * 1e9): n for n, r in enumerate(rows)}
+    steps = {t: [] for t in TOPICS}
     for schema, channel, message in reader.iter_messages(log_time_order=True):
         topic = channel.topic
         i = seen[topic]
         seen[topic] += 1
-        row = rows[offset + i]
+        k = next((by_ns[n] for n in (message.log_time, message.log_time - 1, message.log_time + 1) if n in by_ns), None)
+        assert k is not None, (topic, i, message.log_time, "no CSV row at this time")
+        steps[topic].append(k)
+        row = rows[k]
         m = json.loads(message.data)
         t = float(row["t [s]"])
-        assert abs(message.log_time - round(t * 1e9)) <= 1, (topic, i, message.log_time, t)
         if topic in ("/truth", "/estimate"):
             prefix = "true" if topic == "/truth" else "est"
             assert m["t"] == t, (topic, i)
@@ -81,6 +87,16 @@ with open(path, "rb") as f:
             assert [p["x"], p["y"], p["z"]] == [float(row[f"true {a} [m]"]) for a in "xyz"], i
             q = m["pose"]["orientation"]
             assert abs(q["x"] ** 2 + q["y"] ** 2 + q["z"] ** 2 + q["w"] ** 2 - 1) < 1e-12, i
-expected = len(rows) - offset
-assert all(n == expected for n in seen.values()), (seen, expected)
+first = steps["/truth"][0]
+assert all(s == steps["/truth"] for s in steps.values()), "the channels hold different steps"
+seq = steps["/truth"]
+assert all(b > a for a, b in zip(seq, seq[1:])), "steps out of order or repeated"
+if observed is None:
+    assert steps["/truth"] == list(range(len(rows))), "a step is missing or repeated"
+else:
+    # The marking is honest: first and last as seen, every gap counted.
+    last = steps["/truth"][-1]
+    assert first == offset and last == int(observed["last_step"]), (first, last, observed)
+    assert len(steps["/truth"]) == last - first + 1 - int(observed["steps_missing"]), observed
+expected = len(steps["/truth"])
 print(f"mcap: ok, {expected} messages per channel")
