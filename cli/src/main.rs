@@ -50,19 +50,24 @@ enum Command {
     /// sweep) and ours; write every figure of the paper (fig02…fig12), ours, the metrics and the
     /// claims table (paper.md) into one folder.
     Paper(paper::PaperArgs),
-    /// Package the plant as an FMI 2.0 Co-Simulation FMU (`cargo build --release -p fmu` first, or
-    /// use scripts/fmu.sh which does both).
+    /// Package the plant as an FMU: FMI 2.0 Co-Simulation and Model Exchange (`--fmi 2`, the
+    /// default) or FMI 3.0 Co-Simulation (`--fmi 3`), from the same library
+    /// (`cargo build --release -p fmu` first, or use scripts/fmu.sh which does both).
     Fmu {
         /// The built cdylib (default: libfmu.so next to this executable).
         #[arg(long)]
         lib: Option<PathBuf>,
-        /// The archive to write.
-        #[arg(long, default_value = "quadcopter.fmu")]
-        out: PathBuf,
-        /// Write instead the fmi-cross-check layout under DIR: fmus/2.0/cs/linux64/pida-cosim/<version>/quadcopter/
-        /// with the FMU, an input signal, the reference result produced by running the FMU, the
-        /// experiment (_ref.opt) and a ReadMe.
-        #[arg(long, value_name = "DIR")]
+        /// The archive to write (default: quadcopter.fmu, or quadcopter-fmi3.fmu with --fmi 3).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// The FMI version: 2 or 3.
+        #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u8).range(2..=3))]
+        fmi: u8,
+        /// Write instead the fmi-cross-check layouts under DIR, fmus/2.0/cs/linux64/… and
+        /// fmus/3.0/cs/x86_64-linux/… (pida-cosim/<version>/quadcopter/), each with the FMU, an input
+        /// signal, the reference result produced by running the FMU, the experiment (_ref.opt) and a
+        /// ReadMe.
+        #[arg(long, value_name = "DIR", conflicts_with_all = ["out", "fmi"])]
         cross_check: Option<PathBuf>,
     },
     /// Linearise about hover (or a state file), and report closed-loop eigenvalues, per-channel margins
@@ -304,6 +309,7 @@ fn run_cli(cli: Cli) -> Result<()> {
         Command::Fmu {
             lib,
             out,
+            fmi,
             cross_check,
         } => {
             let lib = match lib {
@@ -314,16 +320,23 @@ fn run_cli(cli: Cli) -> Result<()> {
                 )?,
             };
             if let Some(dir) = cross_check {
-                let model = fmu_host::cross_check::write_layout(&lib, &dir)?;
-                println!(
-                    "wrote the cross-check layout {} (GUID {})",
-                    model.display(),
-                    fmu::xml::guid()
-                );
+                for model in fmu_host::cross_check::write_layouts(&lib, &dir)? {
+                    println!(
+                        "wrote the cross-check layout {} (GUID {})",
+                        model.display(),
+                        fmu::xml::guid()
+                    );
+                }
                 return Ok(());
             }
-            fmu_host::package::write_fmu(&lib, &out)?;
-            println!("wrote {} (GUID {})", out.display(), fmu::xml::guid());
+            let (version, default) = if fmi == 3 {
+                (fmu_host::package::FmiVersion::Three, fmu::fmi3::xml::ARCHIVE)
+            } else {
+                (fmu_host::package::FmiVersion::Two, "quadcopter.fmu")
+            };
+            let out = out.unwrap_or_else(|| PathBuf::from(default));
+            fmu_host::package::write_fmu_version(&lib, &out, version)?;
+            println!("wrote {} (FMI {fmi}, GUID {})", out.display(), fmu::xml::guid());
         }
         Command::Bench {
             what,

@@ -20,7 +20,7 @@ use crate::xml::guid;
 mod me;
 pub use me::*;
 
-fn to_c(s: Status) -> fmi2Status {
+pub(crate) fn to_c(s: Status) -> fmi2Status {
     match s {
         Status::Ok => fmi2OK,
         Status::Warning => fmi2Warning,

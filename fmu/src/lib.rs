@@ -13,6 +13,7 @@
 //! `extern "C"` and `unsafe`; no panic crosses the C boundary.
 
 pub mod export;
+pub mod fmi3;
 pub mod me;
 pub mod model;
 pub mod sys;

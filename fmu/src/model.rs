@@ -200,6 +200,9 @@ pub struct Instance {
     stop_time: Option<f64>,
     pub(crate) time: f64,
     terminated: bool,
+    /// An FMI 3.0 instance (the same model and state machine; the function names in its log
+    /// messages are fmi3's).
+    pub(crate) fmi3: bool,
     /// Test builds only (`--features fault-injection`): panic in fmi2DoStep, to prove a panic never
     /// crosses the FFI boundary. The packaged FMU is built without it and has no such code.
     #[cfg(feature = "fault-injection")]
@@ -252,6 +255,7 @@ impl Instance {
             stop_time: None,
             time: 0.0,
             terminated: false,
+            fmi3: false,
             #[cfg(feature = "fault-injection")]
             inject_panic: std::env::var_os("PIDA_FMU_INJECT_PANIC").is_some(),
         }
@@ -265,6 +269,11 @@ impl Instance {
     /// The current phase.
     pub fn phase(&self) -> Phase {
         self.phase
+    }
+
+    /// The C name of function `f` in this instance's FMI version (`DoStep`: fmi2DoStep or fmi3DoStep).
+    pub(crate) fn c_name(&self, f: &str) -> String {
+        format!("{}{f}", if self.fmi3 { "fmi3" } else { "fmi2" })
     }
 
     /// True for an instance of the Model Exchange interface.
@@ -334,6 +343,11 @@ impl Instance {
         if let Err(s) = self.check("fmi2SetupExperiment", &[Instantiated]) {
             return s;
         }
+        self.experiment(start, stop)
+    }
+
+    /// The experiment's start and stop times (FMI 3 passes them to fmi3EnterInitializationMode).
+    pub(crate) fn experiment(&mut self, start: f64, stop: Option<f64>) -> Status {
         if !start.is_finite() || stop.is_some_and(|t| !t.is_finite() || t < start) {
             return self.error(&format!("invalid experiment: start {start}, stop {stop:?}"));
         }
@@ -345,7 +359,7 @@ impl Instance {
 
     /// fmi2EnterInitializationMode.
     pub fn enter_initialization_mode(&mut self) -> Status {
-        if let Err(s) = self.check("fmi2EnterInitializationMode", &[Instantiated]) {
+        if let Err(s) = self.check(&self.c_name("EnterInitializationMode"), &[Instantiated]) {
             return s;
         }
         self.phase = InitializationMode;
@@ -354,7 +368,7 @@ impl Instance {
 
     /// fmi2ExitInitializationMode: validates the parameters, builds the plant, samples the sensors.
     pub fn exit_initialization_mode(&mut self) -> Status {
-        if let Err(s) = self.check("fmi2ExitInitializationMode", &[InitializationMode]) {
+        if let Err(s) = self.check(&self.c_name("ExitInitializationMode"), &[InitializationMode]) {
             return s;
         }
         let m = &mut self.model;
@@ -387,7 +401,7 @@ impl Instance {
     /// fmi2Terminate.
     pub fn terminate(&mut self) -> Status {
         if let Err(s) = self.check(
-            "fmi2Terminate",
+            &self.c_name("Terminate"),
             &[StepComplete, StepFailed, EventMode, ContinuousTimeMode],
         ) {
             return s;
@@ -398,7 +412,7 @@ impl Instance {
 
     /// fmi2Reset: back to the state after instantiation, every variable at its start value.
     pub fn reset(&mut self) -> Status {
-        self.log(Status::Ok, "logFmiCall", "fmi2Reset");
+        self.log(Status::Ok, "logFmiCall", &self.c_name("Reset"));
         self.model = Model {
             model_exchange: self.model.model_exchange,
             ..Model::default()
@@ -424,6 +438,12 @@ impl Instance {
             return s;
         }
         for (i, vr) in vrs.iter().enumerate() {
+            if self.fmi3 && *vr == crate::fmi3::time_vr() {
+                if !out(i, Value::Real(self.time)) {
+                    return self.error(&format!("{func}: value reference {vr} (`time`) is a Float64"));
+                }
+                continue;
+            }
             let v = match self.var(*vr) {
                 Ok(v) => v,
                 Err(s) => return s,
@@ -446,6 +466,11 @@ impl Instance {
         // Check everything first, so a refused call changes nothing.
         let vars = variables();
         for (i, vr) in vrs.iter().enumerate() {
+            if self.fmi3 && *vr == crate::fmi3::time_vr() {
+                return self.error(&format!(
+                    "{func}: `time` is the independent variable and cannot be set"
+                ));
+            }
             let Some(var) = vars.get(*vr as usize) else {
                 return self.error(&format!("unknown value reference {vr}"));
             };
@@ -532,26 +557,24 @@ impl Instance {
 
     /// fmi2DoStep.
     pub fn do_step(&mut self, t: f64, h: f64) -> Status {
-        if let Err(s) = self.check("fmi2DoStep", &[StepComplete]) {
+        let func = self.c_name("DoStep");
+        if let Err(s) = self.check(&func, &[StepComplete]) {
             return s;
         }
         if !(h.is_finite() && h > 0.0 && t.is_finite()) {
-            return self.error(&format!("fmi2DoStep: invalid step t = {t}, h = {h}"));
+            return self.error(&format!("{func}: invalid step t = {t}, h = {h}"));
         }
         let tol = 1e-9 * self.time.abs().max(1.0);
         if (t - self.time).abs() > tol {
             return self.error(&format!(
-                "fmi2DoStep: communication point {t} does not match the FMU's time {}",
+                "{func}: communication point {t} does not match the FMU's time {}",
                 self.time
             ));
         }
         if let Some(stop) = self.stop_time
             && t + h > stop + tol
         {
-            return self.error(&format!(
-                "fmi2DoStep: step to {} passes the stop time {stop}",
-                t + h
-            ));
+            return self.error(&format!("{func}: step to {} passes the stop time {stop}", t + h));
         }
         #[cfg(feature = "fault-injection")]
         if self.inject_panic {
@@ -559,14 +582,14 @@ impl Instance {
         }
         let thrust = self.model.thrust;
         let Some(plant) = self.model.plant.as_mut() else {
-            return self.error("fmi2DoStep: the plant is not initialised");
+            return self.error(&format!("{func}: the plant is not initialised"));
         };
         // A step the plant would take seconds (or forever) over is the host's error, not a model
         // failure: refused, and the instance stays where it was.
         let limit = plant.params().max_step();
         if h > limit {
             return self.error(&format!(
-                "fmi2DoStep: step size {h} s is longer than the {limit} s this FMU integrates in one call"
+                "{func}: step size {h} s is longer than the {limit} s this FMU integrates in one call"
             ));
         }
         match plant.step(thrust, h) {
@@ -583,7 +606,7 @@ impl Instance {
                     Status::Discard,
                     "logStatusDiscard",
                     &format!(
-                        "fmi2DoStep from t = {t} discarded: {e}; the state at t = {} is kept",
+                        "{func} from t = {t} discarded: {e}; the state at t = {} is kept",
                         self.time
                     ),
                 );

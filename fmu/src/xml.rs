@@ -14,14 +14,14 @@ use crate::vars::{Causality, Ty, Value, Var, variables};
 /// The modelIdentifier: the shared library's base name inside the .fmu.
 pub const MODEL_IDENTIFIER: &str = "quadcopter";
 
-fn escape(s: &str) -> String {
+pub(crate) fn escape(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
         .replace('>', "&gt;")
         .replace('"', "&quot;")
 }
 
-fn value_text(v: Value) -> String {
+pub(crate) fn value_text(v: Value) -> String {
     match v {
         // `{:?}` prints the shortest round-trip form, always with a decimal point or exponent.
         Value::Real(x) => format!("{x:?}"),

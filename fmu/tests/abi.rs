@@ -104,3 +104,328 @@ fn constants_and_the_callback_struct_match_the_headers() {
         s::fmi2Boolean,
     ) -> s::fmi2Component = fmi2Instantiate;
 }
+
+/// The FMI 3 exports against the bindings of fmi3Functions.h: all 75 functions of the standard,
+/// each with the header's signature (a mismatch is a compile error here).
+#[test]
+fn fmi3_exported_functions_have_the_standard_signatures() {
+    use fmi_sys::fmi3 as b3;
+    use fmu::fmi3::export::*;
+    macro_rules! same {
+        ($($f:ident),* $(,)?) => {
+            $( paste_type!($f); )*
+        };
+    }
+    macro_rules! paste_type {
+        ($f:ident) => {{
+            let _: concat_type!($f) = Some($f);
+        }};
+    }
+    // `concat_idents!` is unstable: the TYPE names are spelled out by a second macro.
+    macro_rules! concat_type {
+        (fmi3GetVersion) => {
+            b3::fmi3GetVersionTYPE
+        };
+        (fmi3SetDebugLogging) => {
+            b3::fmi3SetDebugLoggingTYPE
+        };
+        (fmi3InstantiateModelExchange) => {
+            b3::fmi3InstantiateModelExchangeTYPE
+        };
+        (fmi3InstantiateCoSimulation) => {
+            b3::fmi3InstantiateCoSimulationTYPE
+        };
+        (fmi3InstantiateScheduledExecution) => {
+            b3::fmi3InstantiateScheduledExecutionTYPE
+        };
+        (fmi3FreeInstance) => {
+            b3::fmi3FreeInstanceTYPE
+        };
+        (fmi3EnterInitializationMode) => {
+            b3::fmi3EnterInitializationModeTYPE
+        };
+        (fmi3ExitInitializationMode) => {
+            b3::fmi3ExitInitializationModeTYPE
+        };
+        (fmi3EnterEventMode) => {
+            b3::fmi3EnterEventModeTYPE
+        };
+        (fmi3Terminate) => {
+            b3::fmi3TerminateTYPE
+        };
+        (fmi3Reset) => {
+            b3::fmi3ResetTYPE
+        };
+        (fmi3GetFloat32) => {
+            b3::fmi3GetFloat32TYPE
+        };
+        (fmi3GetFloat64) => {
+            b3::fmi3GetFloat64TYPE
+        };
+        (fmi3GetInt8) => {
+            b3::fmi3GetInt8TYPE
+        };
+        (fmi3GetUInt8) => {
+            b3::fmi3GetUInt8TYPE
+        };
+        (fmi3GetInt16) => {
+            b3::fmi3GetInt16TYPE
+        };
+        (fmi3GetUInt16) => {
+            b3::fmi3GetUInt16TYPE
+        };
+        (fmi3GetInt32) => {
+            b3::fmi3GetInt32TYPE
+        };
+        (fmi3GetUInt32) => {
+            b3::fmi3GetUInt32TYPE
+        };
+        (fmi3GetInt64) => {
+            b3::fmi3GetInt64TYPE
+        };
+        (fmi3GetUInt64) => {
+            b3::fmi3GetUInt64TYPE
+        };
+        (fmi3GetBoolean) => {
+            b3::fmi3GetBooleanTYPE
+        };
+        (fmi3GetString) => {
+            b3::fmi3GetStringTYPE
+        };
+        (fmi3GetBinary) => {
+            b3::fmi3GetBinaryTYPE
+        };
+        (fmi3GetClock) => {
+            b3::fmi3GetClockTYPE
+        };
+        (fmi3SetFloat32) => {
+            b3::fmi3SetFloat32TYPE
+        };
+        (fmi3SetFloat64) => {
+            b3::fmi3SetFloat64TYPE
+        };
+        (fmi3SetInt8) => {
+            b3::fmi3SetInt8TYPE
+        };
+        (fmi3SetUInt8) => {
+            b3::fmi3SetUInt8TYPE
+        };
+        (fmi3SetInt16) => {
+            b3::fmi3SetInt16TYPE
+        };
+        (fmi3SetUInt16) => {
+            b3::fmi3SetUInt16TYPE
+        };
+        (fmi3SetInt32) => {
+            b3::fmi3SetInt32TYPE
+        };
+        (fmi3SetUInt32) => {
+            b3::fmi3SetUInt32TYPE
+        };
+        (fmi3SetInt64) => {
+            b3::fmi3SetInt64TYPE
+        };
+        (fmi3SetUInt64) => {
+            b3::fmi3SetUInt64TYPE
+        };
+        (fmi3SetBoolean) => {
+            b3::fmi3SetBooleanTYPE
+        };
+        (fmi3SetString) => {
+            b3::fmi3SetStringTYPE
+        };
+        (fmi3SetBinary) => {
+            b3::fmi3SetBinaryTYPE
+        };
+        (fmi3SetClock) => {
+            b3::fmi3SetClockTYPE
+        };
+        (fmi3GetNumberOfVariableDependencies) => {
+            b3::fmi3GetNumberOfVariableDependenciesTYPE
+        };
+        (fmi3GetVariableDependencies) => {
+            b3::fmi3GetVariableDependenciesTYPE
+        };
+        (fmi3GetFMUState) => {
+            b3::fmi3GetFMUStateTYPE
+        };
+        (fmi3SetFMUState) => {
+            b3::fmi3SetFMUStateTYPE
+        };
+        (fmi3FreeFMUState) => {
+            b3::fmi3FreeFMUStateTYPE
+        };
+        (fmi3SerializedFMUStateSize) => {
+            b3::fmi3SerializedFMUStateSizeTYPE
+        };
+        (fmi3SerializeFMUState) => {
+            b3::fmi3SerializeFMUStateTYPE
+        };
+        (fmi3DeserializeFMUState) => {
+            b3::fmi3DeserializeFMUStateTYPE
+        };
+        (fmi3GetDirectionalDerivative) => {
+            b3::fmi3GetDirectionalDerivativeTYPE
+        };
+        (fmi3GetAdjointDerivative) => {
+            b3::fmi3GetAdjointDerivativeTYPE
+        };
+        (fmi3EnterConfigurationMode) => {
+            b3::fmi3EnterConfigurationModeTYPE
+        };
+        (fmi3ExitConfigurationMode) => {
+            b3::fmi3ExitConfigurationModeTYPE
+        };
+        (fmi3GetIntervalDecimal) => {
+            b3::fmi3GetIntervalDecimalTYPE
+        };
+        (fmi3GetIntervalFraction) => {
+            b3::fmi3GetIntervalFractionTYPE
+        };
+        (fmi3GetShiftDecimal) => {
+            b3::fmi3GetShiftDecimalTYPE
+        };
+        (fmi3GetShiftFraction) => {
+            b3::fmi3GetShiftFractionTYPE
+        };
+        (fmi3SetIntervalDecimal) => {
+            b3::fmi3SetIntervalDecimalTYPE
+        };
+        (fmi3SetIntervalFraction) => {
+            b3::fmi3SetIntervalFractionTYPE
+        };
+        (fmi3SetShiftDecimal) => {
+            b3::fmi3SetShiftDecimalTYPE
+        };
+        (fmi3SetShiftFraction) => {
+            b3::fmi3SetShiftFractionTYPE
+        };
+        (fmi3EvaluateDiscreteStates) => {
+            b3::fmi3EvaluateDiscreteStatesTYPE
+        };
+        (fmi3UpdateDiscreteStates) => {
+            b3::fmi3UpdateDiscreteStatesTYPE
+        };
+        (fmi3EnterContinuousTimeMode) => {
+            b3::fmi3EnterContinuousTimeModeTYPE
+        };
+        (fmi3CompletedIntegratorStep) => {
+            b3::fmi3CompletedIntegratorStepTYPE
+        };
+        (fmi3SetTime) => {
+            b3::fmi3SetTimeTYPE
+        };
+        (fmi3SetContinuousStates) => {
+            b3::fmi3SetContinuousStatesTYPE
+        };
+        (fmi3GetContinuousStateDerivatives) => {
+            b3::fmi3GetContinuousStateDerivativesTYPE
+        };
+        (fmi3GetEventIndicators) => {
+            b3::fmi3GetEventIndicatorsTYPE
+        };
+        (fmi3GetContinuousStates) => {
+            b3::fmi3GetContinuousStatesTYPE
+        };
+        (fmi3GetNominalsOfContinuousStates) => {
+            b3::fmi3GetNominalsOfContinuousStatesTYPE
+        };
+        (fmi3GetNumberOfEventIndicators) => {
+            b3::fmi3GetNumberOfEventIndicatorsTYPE
+        };
+        (fmi3GetNumberOfContinuousStates) => {
+            b3::fmi3GetNumberOfContinuousStatesTYPE
+        };
+        (fmi3EnterStepMode) => {
+            b3::fmi3EnterStepModeTYPE
+        };
+        (fmi3GetOutputDerivatives) => {
+            b3::fmi3GetOutputDerivativesTYPE
+        };
+        (fmi3DoStep) => {
+            b3::fmi3DoStepTYPE
+        };
+        (fmi3ActivateModelPartition) => {
+            b3::fmi3ActivateModelPartitionTYPE
+        };
+    }
+    same!(
+        fmi3GetVersion,
+        fmi3SetDebugLogging,
+        fmi3InstantiateModelExchange,
+        fmi3InstantiateCoSimulation,
+        fmi3InstantiateScheduledExecution,
+        fmi3FreeInstance,
+        fmi3EnterInitializationMode,
+        fmi3ExitInitializationMode,
+        fmi3EnterEventMode,
+        fmi3Terminate,
+        fmi3Reset,
+        fmi3GetFloat32,
+        fmi3GetFloat64,
+        fmi3GetInt8,
+        fmi3GetUInt8,
+        fmi3GetInt16,
+        fmi3GetUInt16,
+        fmi3GetInt32,
+        fmi3GetUInt32,
+        fmi3GetInt64,
+        fmi3GetUInt64,
+        fmi3GetBoolean,
+        fmi3GetString,
+        fmi3GetBinary,
+        fmi3GetClock,
+        fmi3SetFloat32,
+        fmi3SetFloat64,
+        fmi3SetInt8,
+        fmi3SetUInt8,
+        fmi3SetInt16,
+        fmi3SetUInt16,
+        fmi3SetInt32,
+        fmi3SetUInt32,
+        fmi3SetInt64,
+        fmi3SetUInt64,
+        fmi3SetBoolean,
+        fmi3SetString,
+        fmi3SetBinary,
+        fmi3SetClock,
+        fmi3GetNumberOfVariableDependencies,
+        fmi3GetVariableDependencies,
+        fmi3GetFMUState,
+        fmi3SetFMUState,
+        fmi3FreeFMUState,
+        fmi3SerializedFMUStateSize,
+        fmi3SerializeFMUState,
+        fmi3DeserializeFMUState,
+        fmi3GetDirectionalDerivative,
+        fmi3GetAdjointDerivative,
+        fmi3EnterConfigurationMode,
+        fmi3ExitConfigurationMode,
+        fmi3GetIntervalDecimal,
+        fmi3GetIntervalFraction,
+        fmi3GetShiftDecimal,
+        fmi3GetShiftFraction,
+        fmi3SetIntervalDecimal,
+        fmi3SetIntervalFraction,
+        fmi3SetShiftDecimal,
+        fmi3SetShiftFraction,
+        fmi3EvaluateDiscreteStates,
+        fmi3UpdateDiscreteStates,
+        fmi3EnterContinuousTimeMode,
+        fmi3CompletedIntegratorStep,
+        fmi3SetTime,
+        fmi3SetContinuousStates,
+        fmi3GetContinuousStateDerivatives,
+        fmi3GetEventIndicators,
+        fmi3GetContinuousStates,
+        fmi3GetNominalsOfContinuousStates,
+        fmi3GetNumberOfEventIndicators,
+        fmi3GetNumberOfContinuousStates,
+        fmi3EnterStepMode,
+        fmi3GetOutputDerivatives,
+        fmi3DoStep,
+        fmi3ActivateModelPartition,
+    );
+    assert_eq!(fmu::fmi3::sys::fmi3Discard, b3::fmi3Status_fmi3Discard);
+    assert_eq!(fmu::fmi3::sys::fmi3Error, b3::fmi3Status_fmi3Error);
+}

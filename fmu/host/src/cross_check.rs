@@ -1,5 +1,6 @@
 //! The FMU in the fmi-cross-check layout: what an exporting tool publishes so that importing tools
-//! can check they run it right (`fmus/2.0/cs/linux64/<tool>/<version>/<model>/`: the FMU, an input
+//! can check they run it right (`fmus/2.0/cs/linux64/<tool>/<version>/<model>/`, and the FMI 3
+//! twin in `fmus/3.0/cs/x86_64-linux/…`: the FMU, an input
 //! signal `_in.csv`, the reference result `_ref.csv`, the experiment `_ref.opt`, a README).
 //!
 //! The reference is produced by running the FMU itself through this crate's host with the input
@@ -11,6 +12,7 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
+use crate::package::FmiVersion;
 use crate::{Fmu, HostError};
 
 /// The exporting tool's name in the layout.
@@ -76,20 +78,29 @@ fn write(path: &Path, text: &str) -> Result<(), CrossCheckError> {
     })
 }
 
-/// Writes the layout under `dir` for the FMU built from `library`; returns the model folder.
-pub fn write_layout(library: &Path, dir: &Path) -> Result<PathBuf, CrossCheckError> {
+/// Writes the layouts of both FMI versions under `dir` for the FMUs built from `library`
+/// (`fmus/2.0/cs/linux64/…` and `fmus/3.0/cs/x86_64-linux/…`); returns the two model folders.
+pub fn write_layouts(library: &Path, dir: &Path) -> Result<[PathBuf; 2], CrossCheckError> {
+    Ok([
+        write_layout(library, dir, FmiVersion::Two)?,
+        write_layout(library, dir, FmiVersion::Three)?,
+    ])
+}
+
+/// Writes the layout of one FMI version under `dir`; returns the model folder.
+pub fn write_layout(library: &Path, dir: &Path, fmi: FmiVersion) -> Result<PathBuf, CrossCheckError> {
     let version = env!("CARGO_PKG_VERSION");
-    let model_dir = dir
-        .join("fmus/2.0/cs/linux64")
-        .join(TOOL)
-        .join(version)
-        .join(MODEL);
+    let (tree, standard) = match fmi {
+        FmiVersion::Two => ("fmus/2.0/cs/linux64", "FMI 2.0 Co-Simulation, linux64"),
+        FmiVersion::Three => ("fmus/3.0/cs/x86_64-linux", "FMI 3.0 Co-Simulation, x86_64-linux"),
+    };
+    let model_dir = dir.join(tree).join(TOOL).join(version).join(MODEL);
     std::fs::create_dir_all(&model_dir).map_err(|source| CrossCheckError::Io {
         path: model_dir.display().to_string(),
         source,
     })?;
     let fmu_path = model_dir.join(format!("{MODEL}.fmu"));
-    crate::package::write_fmu(library, &fmu_path)?;
+    crate::package::write_fmu_version(library, &fmu_path, fmi)?;
     let fmu = Fmu::open(&fmu_path)?;
     // The FMU's own start values of the thrusts are its hover trim.
     let mut trim = [0.0; 4];
@@ -149,13 +160,13 @@ pub fn write_layout(library: &Path, dir: &Path) -> Result<PathBuf, CrossCheckErr
     write(
         &model_dir.join("ReadMe.txt"),
         &format!(
-            "quadcopter {version}: the 6-DOF quadcopter plant of pida-cosim (FMI 2.0 Co-Simulation, linux64).\n\
+            "quadcopter {version}: the 6-DOF quadcopter plant of pida-cosim ({standard}).\n\
              Inputs: rotor thrusts F1..F4 [N] and the roll disturbance switch (off here); outputs: the true\n\
              state (NED position, altitude, body velocities, Euler angles, body rates) and noisy sensors.\n\n\
              Experiment: {STOP} s, communication step {STEP} s (the plant integrates with RK4 on its own\n\
              1 ms sub-steps), inputs from {MODEL}_in.csv set at each communication point: hover trim, then\n\
              2 % roll, pitch and yaw differentials for 0.5 s each and a 5 % climb from 7 s.\n\
-             The reference {MODEL}_ref.csv was produced by running this FMU with the FMI 2.0 host of\n\
+             The reference {MODEL}_ref.csv was produced by running this FMU with the FMI host of\n\
              pida-cosim (`pida fmu --cross-check DIR`), values in shortest round-trip form.\n"
         ),
     )?;

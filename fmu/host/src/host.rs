@@ -149,9 +149,9 @@ unsafe extern "C" {
 
 /// The component environment: the C shim calls `sink` with the formatted message.
 #[repr(C)]
-struct LogEnv {
+pub(crate) struct LogEnv {
     sink: extern "C" fn(*mut c_void, *const c_char, c_int, *const c_char, *const c_char),
-    records: Mutex<Vec<String>>,
+    pub(crate) records: Mutex<Vec<String>>,
 }
 
 extern "C" fn log_sink(
@@ -183,6 +183,14 @@ extern "C" fn log_sink(
     }
 }
 
+/// The function table of the FMU's FMI version.
+pub(crate) enum Api {
+    /// FMI 2.0.
+    Two(Box<Fns>),
+    /// FMI 3.0 (Co-Simulation).
+    Three(Box<crate::fmi3::Fns3>),
+}
+
 /// An FMU on disk: its model description and its loaded library.
 pub struct Fmu {
     dir: PathBuf,
@@ -193,7 +201,7 @@ pub struct Fmu {
     /// Every variable.
     pub variables: Vec<HostVar>,
     by_name: HashMap<String, usize>,
-    pub(crate) fns: Fns,
+    pub(crate) api: Api,
     /// The Model Exchange functions, when the model description has a ModelExchange element.
     pub(crate) me: Option<crate::me::MeFns>,
     _lib: libloading::Library,
@@ -229,10 +237,16 @@ impl Fmu {
         };
         let doc = roxmltree::Document::parse(&text).map_err(|e| bad(&e.to_string()))?;
         let root = doc.root_element();
-        if root.attribute("fmiVersion") != Some("2.0") {
-            return Err(bad("fmiVersion is not 2.0"));
-        }
-        let guid = root.attribute("guid").ok_or_else(|| bad("no guid"))?.to_owned();
+        let three = match root.attribute("fmiVersion") {
+            Some("2.0") => false,
+            Some(v) if v.starts_with("3.") => true,
+            v => return Err(bad(&format!("fmiVersion {v:?} is neither 2.0 nor 3.x"))),
+        };
+        let token = if three { "instantiationToken" } else { "guid" };
+        let guid = root
+            .attribute(token)
+            .ok_or_else(|| bad(&format!("no {token}")))?
+            .to_owned();
         let cs = root
             .children()
             .find(|n| n.has_tag_name("CoSimulation"))
@@ -243,11 +257,17 @@ impl Fmu {
             .to_owned();
         let mut variables = Vec::new();
         if let Some(mv) = root.children().find(|n| n.has_tag_name("ModelVariables")) {
-            for sv in mv.children().filter(|n| n.has_tag_name("ScalarVariable")) {
-                let ty = sv
-                    .children()
-                    .find(|n| n.is_element())
-                    .ok_or_else(|| bad("a ScalarVariable has no type"))?;
+            for sv in mv.children().filter(|n| n.is_element()) {
+                // FMI 2: <ScalarVariable> with a type child; FMI 3: the element is the type.
+                let ty = if three {
+                    sv
+                } else if sv.has_tag_name("ScalarVariable") {
+                    sv.children()
+                        .find(|n| n.is_element())
+                        .ok_or_else(|| bad("a ScalarVariable has no type"))?
+                } else {
+                    continue;
+                };
                 variables.push(HostVar {
                     name: sv
                         .attribute("name")
@@ -257,7 +277,11 @@ impl Fmu {
                         .attribute("valueReference")
                         .and_then(|v| v.parse().ok())
                         .ok_or_else(|| bad("a ScalarVariable has no valid valueReference"))?,
-                    ty: ty.tag_name().name().to_owned(),
+                    ty: match ty.tag_name().name() {
+                        "Float64" => "Real".to_owned(),
+                        "Int32" => "Integer".to_owned(),
+                        other => other.to_owned(),
+                    },
                     causality: sv.attribute("causality").unwrap_or("local").to_owned(),
                     start: ty.attribute("start").map(str::to_owned),
                 });
@@ -270,12 +294,17 @@ impl Fmu {
             .collect();
         let so = dir
             .join("binaries")
-            .join("linux64")
+            .join(if three { "x86_64-linux" } else { "linux64" })
             .join(format!("{model_identifier}.so"));
         // SAFETY: loading a shared library runs its initialisers; an FMU's are the FMU vendor's.
         let lib = unsafe { libloading::Library::new(&so) }.map_err(|e| io(&so, e))?;
-        let fns = Fns::load(&lib, &so.display().to_string())?;
-        let me = match root.children().any(|n| n.has_tag_name("ModelExchange")) {
+        let name = so.display().to_string();
+        let api = if three {
+            Api::Three(Box::new(crate::fmi3::Fns3::load(&lib, &name)?))
+        } else {
+            Api::Two(Box::new(Fns::load(&lib, &name)?))
+        };
+        let me = match !three && root.children().any(|n| n.has_tag_name("ModelExchange")) {
             true => Some(crate::me::MeFns::load(&lib, &so.display().to_string())?),
             false => None,
         };
@@ -285,7 +314,7 @@ impl Fmu {
             model_identifier,
             variables,
             by_name,
-            fns,
+            api,
             me,
             _lib: lib,
         })
@@ -296,9 +325,20 @@ impl Fmu {
         &self.dir
     }
 
-    /// The raw function table, for tests that call the C API directly.
-    pub fn fns(&self) -> &Fns {
-        &self.fns
+    /// The raw FMI 2 function table, for tests that call the C API directly (None for FMI 3).
+    pub fn fns(&self) -> Option<&Fns> {
+        match &self.api {
+            Api::Two(f) => Some(f),
+            Api::Three(_) => None,
+        }
+    }
+
+    /// The FMI version's major number (2 or 3).
+    pub fn fmi_version(&self) -> u32 {
+        match self.api {
+            Api::Two(_) => 2,
+            Api::Three(_) => 3,
+        }
     }
 
     /// A variable by name.
@@ -341,9 +381,27 @@ impl Fmu {
         };
         let (n, g) = (cstr(name)?, cstr(guid)?);
         let uri = cstr(&format!("file://{}", self.dir.join("resources").display()))?;
+        let fns = match &self.api {
+            Api::Two(f) => f,
+            Api::Three(f3) => {
+                let path = cstr(&format!("{}/", self.dir.join("resources").display()))?;
+                // SAFETY: valid strings; the environment outlives the instance (kept in it).
+                let c = unsafe { crate::fmi3::instantiate(f3, &n, &g, &path, env_ptr.cast_mut().cast()) };
+                let inst = Instance {
+                    fmu: self,
+                    c,
+                    env,
+                    _callbacks: callbacks,
+                };
+                if c.is_null() {
+                    return Err(HostError::Instantiate { log: inst.log_text() });
+                }
+                return Ok(inst);
+            }
+        };
         // SAFETY: valid strings and callbacks that outlive the instance (kept in the Instance).
         let c = unsafe {
-            (self.fns.fmi2Instantiate)(
+            (fns.fmi2Instantiate)(
                 n.as_ptr(),
                 ty,
                 g.as_ptr(),
@@ -367,7 +425,7 @@ impl Fmu {
 }
 
 /// A saved FMU state, freed with its instance.
-pub struct FmuState(fmi2FMUstate);
+pub struct FmuState(pub(crate) fmi2FMUstate);
 
 /// One instance of an FMU. Freed (fmi2FreeInstance) on drop.
 pub struct Instance<'a> {
@@ -392,7 +450,7 @@ impl Instance<'_> {
         self.env.records.lock().map(|r| r.clone()).unwrap_or_default()
     }
 
-    fn log_text(&self) -> String {
+    pub(crate) fn log_text(&self) -> String {
         self.log_lines().join("; ")
     }
 
@@ -416,7 +474,11 @@ impl Instance<'_> {
         stop: Option<f64>,
         init: impl FnOnce(&mut Self) -> Result<(), HostError>,
     ) -> Result<(), HostError> {
-        let f = &self.fmu.fns;
+        let fmu: &Fmu = self.fmu;
+        let f = match &fmu.api {
+            Api::Two(f) => f,
+            Api::Three(f3) => return crate::fmi3::initialize(self, f3, start, stop, init),
+        };
         // SAFETY: a live component; plain values.
         let s = unsafe {
             (f.fmi2SetupExperiment)(
@@ -440,9 +502,14 @@ impl Instance<'_> {
 
     /// fmi2SetReal; Ok(status) for OK, Warning or Discard (a refused value is reported, not fatal).
     pub fn set_real(&mut self, vrs: &[u32], values: &[f64]) -> Result<fmi2Status, HostError> {
+        let fmu: &Fmu = self.fmu;
+        let f = match &fmu.api {
+            Api::Two(f) => f,
+            Api::Three(f3) => return crate::fmi3::set_real(self, f3, vrs, values),
+        };
         assert_eq!(vrs.len(), values.len(), "one value per reference");
         // SAFETY: arrays of the given length.
-        let s = unsafe { (self.fmu.fns.fmi2SetReal)(self.c, vrs.as_ptr(), vrs.len(), values.as_ptr()) };
+        let s = unsafe { (f.fmi2SetReal)(self.c, vrs.as_ptr(), vrs.len(), values.as_ptr()) };
         if s == fmi2Discard {
             Ok(s)
         } else {
@@ -452,35 +519,53 @@ impl Instance<'_> {
 
     /// fmi2GetReal.
     pub fn get_real(&self, vrs: &[u32], out: &mut [f64]) -> Result<(), HostError> {
+        let fmu: &Fmu = self.fmu;
+        let f = match &fmu.api {
+            Api::Two(f) => f,
+            Api::Three(f3) => return crate::fmi3::get_real(self, f3, vrs, out),
+        };
         assert_eq!(vrs.len(), out.len(), "one value per reference");
         // SAFETY: arrays of the given length.
-        let s = unsafe { (self.fmu.fns.fmi2GetReal)(self.c, vrs.as_ptr(), vrs.len(), out.as_mut_ptr()) };
+        let s = unsafe { (f.fmi2GetReal)(self.c, vrs.as_ptr(), vrs.len(), out.as_mut_ptr()) };
         self.check("fmi2GetReal", s).map(|_| ())
     }
 
     /// fmi2SetInteger.
     pub fn set_integer(&mut self, vrs: &[u32], values: &[i32]) -> Result<(), HostError> {
+        let fmu: &Fmu = self.fmu;
+        let f = match &fmu.api {
+            Api::Two(f) => f,
+            Api::Three(f3) => return crate::fmi3::set_integer(self, f3, vrs, values),
+        };
         assert_eq!(vrs.len(), values.len(), "one value per reference");
         // SAFETY: arrays of the given length.
-        let s = unsafe { (self.fmu.fns.fmi2SetInteger)(self.c, vrs.as_ptr(), vrs.len(), values.as_ptr()) };
+        let s = unsafe { (f.fmi2SetInteger)(self.c, vrs.as_ptr(), vrs.len(), values.as_ptr()) };
         self.check("fmi2SetInteger", s).map(|_| ())
     }
 
     /// fmi2SetBoolean.
     pub fn set_boolean(&mut self, vrs: &[u32], values: &[bool]) -> Result<(), HostError> {
+        let fmu: &Fmu = self.fmu;
+        let f = match &fmu.api {
+            Api::Two(f) => f,
+            Api::Three(f3) => return crate::fmi3::set_boolean(self, f3, vrs, values),
+        };
         let v: Vec<fmi2Boolean> = values.iter().map(|b| i32::from(*b)).collect();
         // SAFETY: arrays of the given length.
-        let s = unsafe {
-            (self.fmu.fns.fmi2SetBoolean)(self.c, vrs.as_ptr(), vrs.len().min(v.len()), v.as_ptr())
-        };
+        let s = unsafe { (f.fmi2SetBoolean)(self.c, vrs.as_ptr(), vrs.len().min(v.len()), v.as_ptr()) };
         self.check("fmi2SetBoolean", s).map(|_| ())
     }
 
     /// fmi2GetBoolean.
     pub fn get_boolean(&self, vrs: &[u32]) -> Result<Vec<bool>, HostError> {
+        let fmu: &Fmu = self.fmu;
+        let f = match &fmu.api {
+            Api::Two(f) => f,
+            Api::Three(f3) => return crate::fmi3::get_boolean(self, f3, vrs),
+        };
         let mut v = vec![0; vrs.len()];
         // SAFETY: arrays of the given length.
-        let s = unsafe { (self.fmu.fns.fmi2GetBoolean)(self.c, vrs.as_ptr(), vrs.len(), v.as_mut_ptr()) };
+        let s = unsafe { (f.fmi2GetBoolean)(self.c, vrs.as_ptr(), vrs.len(), v.as_mut_ptr()) };
         self.check("fmi2GetBoolean", s)?;
         Ok(v.into_iter().map(|b| b != 0).collect())
     }
@@ -488,17 +573,27 @@ impl Instance<'_> {
     /// fmi2GetBoolean of a fixed number of variables, into an array: nothing allocated (the
     /// coordinator reads the validity flags every step).
     pub fn get_booleans<const N: usize>(&self, vrs: &[u32; N]) -> Result<[bool; N], HostError> {
+        let fmu: &Fmu = self.fmu;
+        let f = match &fmu.api {
+            Api::Two(f) => f,
+            Api::Three(f3) => return crate::fmi3::get_booleans(self, f3, vrs),
+        };
         let mut v = [0; N];
         // SAFETY: arrays of length N.
-        let s = unsafe { (self.fmu.fns.fmi2GetBoolean)(self.c, vrs.as_ptr(), N, v.as_mut_ptr()) };
+        let s = unsafe { (f.fmi2GetBoolean)(self.c, vrs.as_ptr(), N, v.as_mut_ptr()) };
         self.check("fmi2GetBoolean", s)?;
         Ok(v.map(|b| b != 0))
     }
 
     /// fmi2DoStep; Ok(status) for OK, Warning or Discard (a discarded step is not a host error).
     pub fn do_step(&mut self, t: f64, h: f64) -> Result<fmi2Status, HostError> {
+        let fmu: &Fmu = self.fmu;
+        let f = match &fmu.api {
+            Api::Two(f) => f,
+            Api::Three(f3) => return crate::fmi3::do_step(self, f3, t, h),
+        };
         // SAFETY: a live component; plain values.
-        let s = unsafe { (self.fmu.fns.fmi2DoStep)(self.c, t, h, fmi2True) };
+        let s = unsafe { (f.fmi2DoStep)(self.c, t, h, fmi2True) };
         if s == fmi2Discard {
             Ok(s)
         } else {
@@ -508,55 +603,114 @@ impl Instance<'_> {
 
     /// fmi2Terminate.
     pub fn terminate(&mut self) -> Result<(), HostError> {
+        let fmu: &Fmu = self.fmu;
+        let f = match &fmu.api {
+            Api::Two(f) => f,
+            Api::Three(f3) => {
+                return crate::fmi3::check(self, "fmi3Terminate", unsafe { (f3.fmi3Terminate)(self.c) });
+            }
+        };
         // SAFETY: a live component.
-        let s = unsafe { (self.fmu.fns.fmi2Terminate)(self.c) };
+        let s = unsafe { (f.fmi2Terminate)(self.c) };
         self.check("fmi2Terminate", s).map(|_| ())
+    }
+
+    /// fmi2Reset / fmi3Reset: back to the state after instantiation.
+    pub fn reset(&mut self) -> Result<(), HostError> {
+        let (name, s) = match &self.fmu.api {
+            // SAFETY: a live component.
+            Api::Two(f) => ("fmi2Reset", unsafe { (f.fmi2Reset)(self.c) }),
+            // SAFETY: as above.
+            Api::Three(f) => ("fmi3Reset", unsafe { (f.fmi3Reset)(self.c) }),
+        };
+        self.check(name, s).map(|_| ())
+    }
+
+    /// fmi3EnterEventMode (FMI 3 only; for tests of the FMU's refusals).
+    pub fn enter_event_mode3(&mut self) -> Result<(), HostError> {
+        match &self.fmu.api {
+            // SAFETY: a live component.
+            Api::Three(f) => {
+                let s = unsafe { (f.fmi3EnterEventMode)(self.c) };
+                self.check("fmi3EnterEventMode", s).map(|_| ())
+            }
+            Api::Two(_) => Err(HostError::MissingFunction {
+                library: self.fmu.dir().display().to_string(),
+                function: "fmi3EnterEventMode (an FMI 2 FMU)",
+            }),
+        }
     }
 
     /// fmi2GetFMUstate into a new state.
     pub fn get_state(&mut self) -> Result<FmuState, HostError> {
+        let fmu: &Fmu = self.fmu;
+        let f = match &fmu.api {
+            Api::Two(f) => f,
+            Api::Three(f3) => return crate::fmi3::get_state(self, f3),
+        };
         let mut st: fmi2FMUstate = std::ptr::null_mut();
         // SAFETY: a live component and a pointer to a NULL state (allocate a new one).
-        let s = unsafe { (self.fmu.fns.fmi2GetFMUstate)(self.c, &mut st) };
+        let s = unsafe { (f.fmi2GetFMUstate)(self.c, &mut st) };
         self.check("fmi2GetFMUstate", s)?;
         Ok(FmuState(st))
     }
 
     /// fmi2SetFMUstate.
     pub fn set_state(&mut self, state: &FmuState) -> Result<(), HostError> {
+        let fmu: &Fmu = self.fmu;
+        let f = match &fmu.api {
+            Api::Two(f) => f,
+            Api::Three(f3) => {
+                return crate::fmi3::check(self, "fmi3SetFMUState", unsafe {
+                    (f3.fmi3SetFMUState)(self.c, state.0)
+                });
+            }
+        };
         // SAFETY: a state from this FMU.
-        let s = unsafe { (self.fmu.fns.fmi2SetFMUstate)(self.c, state.0) };
+        let s = unsafe { (f.fmi2SetFMUstate)(self.c, state.0) };
         self.check("fmi2SetFMUstate", s).map(|_| ())
     }
 
     /// fmi2FreeFMUstate.
     pub fn free_state(&mut self, mut state: FmuState) -> Result<(), HostError> {
+        let fmu: &Fmu = self.fmu;
+        let f = match &fmu.api {
+            Api::Two(f) => f,
+            Api::Three(f3) => return crate::fmi3::free_state(self, f3, state),
+        };
         // SAFETY: a state from this FMU, freed once.
-        let s = unsafe { (self.fmu.fns.fmi2FreeFMUstate)(self.c, &mut state.0) };
+        let s = unsafe { (f.fmi2FreeFMUstate)(self.c, &mut state.0) };
         self.check("fmi2FreeFMUstate", s).map(|_| ())
     }
 
     /// fmi2SerializedFMUstateSize + fmi2SerializeFMUstate.
     pub fn serialize_state(&mut self, state: &FmuState) -> Result<Vec<u8>, HostError> {
+        let fmu: &Fmu = self.fmu;
+        let f = match &fmu.api {
+            Api::Two(f) => f,
+            Api::Three(f3) => return crate::fmi3::serialize_state(self, f3, state),
+        };
         let mut size = 0usize;
         // SAFETY: a state from this FMU and a valid out pointer.
-        let s = unsafe { (self.fmu.fns.fmi2SerializedFMUstateSize)(self.c, state.0, &mut size) };
+        let s = unsafe { (f.fmi2SerializedFMUstateSize)(self.c, state.0, &mut size) };
         self.check("fmi2SerializedFMUstateSize", s)?;
         let mut buf = vec![0u8; size];
         // SAFETY: a buffer of `size` bytes.
-        let s =
-            unsafe { (self.fmu.fns.fmi2SerializeFMUstate)(self.c, state.0, buf.as_mut_ptr().cast(), size) };
+        let s = unsafe { (f.fmi2SerializeFMUstate)(self.c, state.0, buf.as_mut_ptr().cast(), size) };
         self.check("fmi2SerializeFMUstate", s)?;
         Ok(buf)
     }
 
     /// fmi2DeSerializeFMUstate into a new state.
     pub fn deserialize_state(&mut self, bytes: &[u8]) -> Result<FmuState, HostError> {
+        let fmu: &Fmu = self.fmu;
+        let f = match &fmu.api {
+            Api::Two(f) => f,
+            Api::Three(f3) => return crate::fmi3::deserialize_state(self, f3, bytes),
+        };
         let mut st: fmi2FMUstate = std::ptr::null_mut();
         // SAFETY: `bytes.len()` bytes and a pointer to a NULL state.
-        let s = unsafe {
-            (self.fmu.fns.fmi2DeSerializeFMUstate)(self.c, bytes.as_ptr().cast(), bytes.len(), &mut st)
-        };
+        let s = unsafe { (f.fmi2DeSerializeFMUstate)(self.c, bytes.as_ptr().cast(), bytes.len(), &mut st) };
         self.check("fmi2DeSerializeFMUstate", s)?;
         Ok(FmuState(st))
     }
@@ -566,7 +720,12 @@ impl Drop for Instance<'_> {
     fn drop(&mut self) {
         if !self.c.is_null() {
             // SAFETY: a live component, freed once.
-            unsafe { (self.fmu.fns.fmi2FreeInstance)(self.c) };
+            match &self.fmu.api {
+                // SAFETY: a live component, freed once.
+                Api::Two(f) => unsafe { (f.fmi2FreeInstance)(self.c) },
+                // SAFETY: as above.
+                Api::Three(f) => unsafe { (f.fmi3FreeInstance)(self.c) },
+            }
         }
     }
 }

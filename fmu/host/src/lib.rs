@@ -13,6 +13,7 @@
 //! May depend on: `fmu`, libloading, zip, roxmltree.
 
 pub mod cross_check;
+mod fmi3;
 mod host;
 pub mod me;
 pub mod package;

@@ -123,9 +123,15 @@ impl Instance<'_> {
     ) -> Result<Vec<f64>, HostError> {
         assert_eq!(knowns.len(), dv_known.len(), "one seed per known");
         let mut out = vec![0.0; unknowns.len()];
+        let Some(fns) = self.fmu.fns() else {
+            return Err(HostError::MissingFunction {
+                library: self.fmu.dir().display().to_string(),
+                function: "fmi2GetDirectionalDerivative (an FMI 3 FMU)",
+            });
+        };
         // SAFETY: arrays of the stated lengths.
         let s = unsafe {
-            (self.fmu.fns.fmi2GetDirectionalDerivative)(
+            (fns.fmi2GetDirectionalDerivative)(
                 self.c,
                 unknowns.as_ptr(),
                 unknowns.len(),

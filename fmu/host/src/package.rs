@@ -1,5 +1,6 @@
 //! Builds `quadcopter.fmu`: modelDescription.xml, binaries/linux64/quadcopter.so (the cdylib,
-//! renamed: FMI wants no `lib` prefix), documentation/index.html.
+//! renamed: FMI wants no `lib` prefix), documentation/index.html; and its FMI 3.0 twin
+//! `quadcopter-fmi3.fmu` from the same library (binaries/x86_64-linux/, the FMI 3 description).
 
 use std::io::Write;
 use std::path::Path;
@@ -24,8 +25,36 @@ pub enum PackageError {
     },
 }
 
-/// Writes the `.fmu` archive at `out` from the built cdylib at `library`.
+/// Which FMI version's archive to write.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FmiVersion {
+    /// FMI 2.0 (Co-Simulation and Model Exchange): `quadcopter.fmu`.
+    Two,
+    /// FMI 3.0 (Co-Simulation): `quadcopter-fmi3.fmu`.
+    Three,
+}
+
+impl FmiVersion {
+    /// The model description, the binaries folder (the platform tuple) and the documentation.
+    fn content(self) -> (String, &'static str, String) {
+        match self {
+            FmiVersion::Two => (model_description(), "linux64", documentation()),
+            FmiVersion::Three => (
+                fmu::fmi3::xml::model_description(),
+                "x86_64-linux",
+                documentation(),
+            ),
+        }
+    }
+}
+
+/// Writes the FMI 2 `.fmu` archive at `out` from the built cdylib at `library`.
 pub fn write_fmu(library: &Path, out: &Path) -> Result<(), PackageError> {
+    write_fmu_version(library, out, FmiVersion::Two)
+}
+
+/// Writes the `.fmu` archive of `version` at `out` from the built cdylib at `library`.
+pub fn write_fmu_version(library: &Path, out: &Path, version: FmiVersion) -> Result<(), PackageError> {
     let so =
         std::fs::read(library).map_err(|_| PackageError::MissingLibrary(library.display().to_string()))?;
     let err = |e: &dyn std::fmt::Display| PackageError::Write {
@@ -38,10 +67,10 @@ pub fn write_fmu(library: &Path, out: &Path) -> Result<(), PackageError> {
     let file = std::fs::File::create(out).map_err(|e| err(&e))?;
     let mut zip = zip::ZipWriter::new(file);
     let opts = SimpleFileOptions::default().compression_method(zip::CompressionMethod::Deflated);
-    let (md, doc) = (model_description(), documentation());
+    let (md, platform, doc) = version.content();
     let entries: [(String, &[u8]); 3] = [
         ("modelDescription.xml".into(), md.as_bytes()),
-        (format!("binaries/linux64/{MODEL_IDENTIFIER}.so"), &so),
+        (format!("binaries/{platform}/{MODEL_IDENTIFIER}.so"), &so),
         ("documentation/index.html".into(), doc.as_bytes()),
     ];
     for (name, data) in entries {
@@ -55,6 +84,11 @@ pub fn write_fmu(library: &Path, out: &Path) -> Result<(), PackageError> {
 /// Writes the same content unpacked into the folder `dir` (what a host extracts), for tests and
 /// benchmarks that load the FMU without a zip round trip.
 pub fn write_dir(library: &Path, dir: &Path) -> Result<(), PackageError> {
+    write_dir_version(library, dir, FmiVersion::Two)
+}
+
+/// [`write_dir`] for either version.
+pub fn write_dir_version(library: &Path, dir: &Path, version: FmiVersion) -> Result<(), PackageError> {
     let err = |e: &dyn std::fmt::Display| PackageError::Write {
         path: dir.display().to_string(),
         message: e.to_string(),
@@ -62,11 +96,12 @@ pub fn write_dir(library: &Path, dir: &Path) -> Result<(), PackageError> {
     if !library.is_file() {
         return Err(PackageError::MissingLibrary(library.display().to_string()));
     }
-    let bin = dir.join("binaries").join("linux64");
+    let (md, platform, doc) = version.content();
+    let bin = dir.join("binaries").join(platform);
     std::fs::create_dir_all(&bin).map_err(|e| err(&e))?;
     std::fs::create_dir_all(dir.join("documentation")).map_err(|e| err(&e))?;
-    std::fs::write(dir.join("modelDescription.xml"), model_description()).map_err(|e| err(&e))?;
-    std::fs::write(dir.join("documentation").join("index.html"), documentation()).map_err(|e| err(&e))?;
+    std::fs::write(dir.join("modelDescription.xml"), md).map_err(|e| err(&e))?;
+    std::fs::write(dir.join("documentation").join("index.html"), doc).map_err(|e| err(&e))?;
     std::fs::copy(library, bin.join(format!("{MODEL_IDENTIFIER}.so"))).map_err(|e| err(&e))?;
     Ok(())
 }

@@ -122,7 +122,7 @@ fn defined(s: fmi2Status) -> bool {
 /// Runs `calls` on a fresh instance; panics (fails the case) on an undefined status or an instance
 /// that cannot be brought back by fmi2Reset.
 fn run(calls: &[Call]) {
-    let f = fmu().fns();
+    let f = fmu().fns().unwrap();
     let inst = fmu().instantiate("fuzz").unwrap();
     let c = inst.component();
     let mut states: Vec<fmi2FMUstate> = Vec::new();

@@ -176,7 +176,7 @@ fn sixty_seconds_through_the_c_abi_match_the_native_plant_bit_for_bit() {
 /// Calls through the raw C table; each row: what to do, the status it must return.
 #[test]
 fn illegal_call_orders_return_errors_and_never_crash() {
-    let f = fmu().fns();
+    let f = fmu().fns().unwrap();
     let vr_f1 = fmu().vr("F1").unwrap();
     let vr_mass = fmu().vr("param.mass").unwrap();
     let one = [1.0f64];
@@ -283,7 +283,7 @@ fn instantiate_refuses_wrong_guid_null_logger_empty_name_and_unknown_interface_t
     assert!(e.to_string().contains("unknown interface type 7"), "{e}");
     assert!(fmu.instantiate_with("me", &fmu.guid, fmi2ModelExchange).is_ok());
     // NULL logger and NULL callbacks: NULL, and no crash (there is nobody to log to).
-    let f = fmu.fns();
+    let f = fmu.fns().unwrap();
     let cb = fmi2CallbackFunctions {
         logger: None,
         allocateMemory: None,
@@ -440,7 +440,7 @@ fn a_step_into_the_euler_singularity_is_discarded_and_reported() {
     })
     .unwrap();
     assert_eq!(inst.do_step(0.0, 0.1).unwrap(), fmi2Discard);
-    let f = fmu().fns();
+    let f = fmu().fns().unwrap();
     let (mut term, mut last) = (0, -1.0);
     unsafe {
         assert_eq!(
@@ -493,7 +493,7 @@ fn the_model_description_is_generated_from_the_table() {
 }
 
 #[test]
-fn only_fmi2_functions_are_exported() {
+fn only_fmi_functions_are_exported() {
     let lib = fmu_host::package::built_library().unwrap();
     let out = std::process::Command::new("nm")
         .args(["-D", "--defined-only"])
@@ -504,14 +504,24 @@ fn only_fmi2_functions_are_exported() {
     let text = String::from_utf8_lossy(&out.stdout);
     let symbols: Vec<&str> = text.lines().filter_map(|l| l.split_whitespace().nth(2)).collect();
     assert!(symbols.len() >= 33, "too few exports: {symbols:?}");
-    let foreign: Vec<&&str> = symbols.iter().filter(|s| !s.starts_with("fmi2")).collect();
-    assert!(foreign.is_empty(), "exported besides fmi2*: {foreign:?}");
+    let foreign: Vec<&&str> = symbols
+        .iter()
+        .filter(|s| !s.starts_with("fmi2") && !s.starts_with("fmi3"))
+        .collect();
+    assert!(
+        foreign.is_empty(),
+        "exported besides fmi2* and fmi3*: {foreign:?}"
+    );
+    // FMI 2: the 33 common and CS functions and the 10 ME ones; FMI 3: all 75 of the standard (each
+    // checked against the header's signature in fmu/tests/abi.rs).
+    let count = |p: &str| symbols.iter().filter(|s| s.starts_with(p)).count();
+    assert_eq!((count("fmi2"), count("fmi3")), (43, 75), "{symbols:?}");
 }
 
 #[test]
 fn log_messages_reach_the_host_verbatim_through_printf() {
     let mut inst = fmu().instantiate("percent").unwrap();
-    let f = fmu().fns();
+    let f = fmu().fns().unwrap();
     // An unknown category name with printf directives in it: the FMU must escape them.
     let cat = c"100%s%d%n";
     let cats = [cat.as_ptr()];

@@ -35,22 +35,28 @@ fn the_shipped_library_has_no_fault_injection() {
 #[cfg(feature = "fault-injection")]
 #[test]
 fn an_injected_panic_returns_an_error_and_the_process_survives() {
+    use fmu_host::package::FmiVersion;
     let lib = fmu_host::package::built_library().expect("libfmu.so next to the test binary");
-    let dir = std::env::temp_dir().join(format!("pida-fmu-panic-{}", std::process::id()));
-    fmu_host::package::write_dir(&lib, &dir).unwrap();
-    let fmu = Fmu::open(&dir).unwrap();
-    // SAFETY: this test binary has a single test; nothing else reads the environment concurrently.
-    unsafe { std::env::set_var("PIDA_FMU_INJECT_PANIC", "1") };
-    let mut inst = fmu.instantiate("panicky").unwrap();
-    unsafe { std::env::remove_var("PIDA_FMU_INJECT_PANIC") };
-    inst.initialize(0.0, None, |_| Ok(())).unwrap();
-    let e = inst.do_step(0.0, 1e-3).unwrap_err();
-    assert!(e.to_string().contains("panic"), "{e}");
-    // The instance is poisoned (only reset or free), the process and other instances are fine.
-    assert!(inst.do_step(0.0, 1e-3).is_err());
-    let f = fmu.fns();
-    assert_eq!(unsafe { (f.fmi2Reset)(inst.component()) }, fmi2OK);
-    let mut other = fmu.instantiate("healthy").unwrap();
-    other.initialize(0.0, None, |_| Ok(())).unwrap();
-    assert_eq!(other.do_step(0.0, 1e-3).unwrap(), fmi2OK);
+    // The FMI 2 and the FMI 3 functions share the guard: both versions of the archive.
+    for (version, fn_name) in [(FmiVersion::Two, "fmi2DoStep"), (FmiVersion::Three, "fmi3DoStep")] {
+        let dir = std::env::temp_dir().join(format!("pida-fmu-panic-{}-{version:?}", std::process::id()));
+        fmu_host::package::write_dir_version(&lib, &dir, version).unwrap();
+        let fmu = Fmu::open(&dir).unwrap();
+        // SAFETY: this test binary has a single test; nothing else reads the environment concurrently.
+        unsafe { std::env::set_var("PIDA_FMU_INJECT_PANIC", "1") };
+        let mut inst = fmu.instantiate("panicky").unwrap();
+        unsafe { std::env::remove_var("PIDA_FMU_INJECT_PANIC") };
+        inst.initialize(0.0, None, |_| Ok(())).unwrap();
+        let e = inst.do_step(0.0, 1e-3).unwrap_err();
+        assert!(
+            e.to_string().contains("panic") && e.to_string().contains(fn_name),
+            "{e}"
+        );
+        // The instance is poisoned (only reset or free), the process and other instances are fine.
+        assert!(inst.do_step(0.0, 1e-3).is_err());
+        inst.reset().unwrap();
+        let mut other = fmu.instantiate("healthy").unwrap();
+        other.initialize(0.0, None, |_| Ok(())).unwrap();
+        assert_eq!(other.do_step(0.0, 1e-3).unwrap(), fmi2OK);
+    }
 }

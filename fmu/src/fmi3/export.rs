@@ -1,0 +1,619 @@
+//! The FMI 3.0 C API. Every function of the standard exists (hosts resolve them at load time);
+//! those of interfaces or features this FMU does not declare (Model Exchange, Scheduled Execution,
+//! event mode, clocks, configuration mode, directional and adjoint derivatives, types without
+//! variables) log why and return fmi3Error. The body of each runs under the same NULL checks and
+//! panic guard as the FMI 2 functions ([`crate::export`]): a panic becomes fmi3Error and poisons
+//! the instance, never an unwind across the C boundary.
+#![allow(
+    clippy::missing_safety_doc,
+    non_upper_case_globals,
+    missing_docs,
+    clippy::too_many_arguments
+)]
+
+use std::ffi::{CString, c_char};
+use std::panic::catch_unwind;
+
+use super::sys::*;
+use crate::export::{resource_path, slice, slice_mut, with};
+use crate::model::{Instance, Status};
+use crate::vars::Value;
+use crate::xml::guid;
+
+#[unsafe(no_mangle)]
+pub extern "C" fn fmi3GetVersion() -> *const c_char {
+    c"3.0".as_ptr()
+}
+
+/// Reads a C string, None for NULL or invalid UTF-8.
+unsafe fn str_arg<'a>(s: fmi3String) -> Option<&'a str> {
+    if s.is_null() {
+        None
+    } else {
+        // SAFETY: a non-NULL fmi3String is NUL-terminated (the standard's contract).
+        unsafe { std::ffi::CStr::from_ptr(s) }.to_str().ok()
+    }
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3InstantiateCoSimulation(
+    instance_name: fmi3String,
+    instantiation_token: fmi3String,
+    resource_path_arg: fmi3String,
+    _visible: fmi3Boolean,
+    logging_on: fmi3Boolean,
+    event_mode_used: fmi3Boolean,
+    _early_return_allowed: fmi3Boolean,
+    _required_intermediate: *const fmi3ValueReference,
+    n_required_intermediate: usize,
+    env: fmi3InstanceEnvironment,
+    log_message: fmi3LogMessageCallback,
+    _intermediate_update: fmi3IntermediateUpdateCallback,
+) -> fmi3Instance {
+    let result = catch_unwind(|| {
+        let Some(logger) = log_message else {
+            return std::ptr::null_mut();
+        };
+        let log_raw = move |status: Status, category: &str, msg: &str| {
+            let clean = |s: &str| CString::new(s.replace('\0', " ")).unwrap_or_default();
+            let (c, m) = (clean(category), clean(msg));
+            // SAFETY: the host's callback, with NUL-terminated strings that outlive the call.
+            unsafe { logger(env, crate::export::to_c(status), c.as_ptr(), m.as_ptr()) };
+        };
+        // SAFETY: strings from the host, NULL-checked by str_arg.
+        let name = unsafe { str_arg(instance_name) }.unwrap_or("");
+        let refuse = |msg: &str| {
+            log_raw(
+                Status::Error,
+                "logStatusError",
+                &format!("fmi3InstantiateCoSimulation: {msg}"),
+            );
+            std::ptr::null_mut()
+        };
+        if name.is_empty() {
+            return refuse("the instance name is NULL or empty");
+        }
+        // SAFETY: as above.
+        let token = unsafe { str_arg(instantiation_token) };
+        if token != Some(guid()) {
+            return refuse(&format!(
+                "wrong instantiation token {token:?}, this FMU is {}",
+                guid()
+            ));
+        }
+        if event_mode_used {
+            return refuse("event mode was requested, but this FMU has none (hasEventMode=\"false\")");
+        }
+        if n_required_intermediate > 0 {
+            return refuse(
+                "intermediate variables were requested, but this FMU provides no intermediate update",
+            );
+        }
+        let logger: crate::model::Logger = Box::new(move |s, c, m| log_raw(s, c, m));
+        let mut inst = Instance::new(name, logger, logging_on, false);
+        inst.fmi3 = true;
+        // FMI 3 passes a path (with a trailing separator), not a URI; it is not needed either way.
+        // SAFETY: as above.
+        if let Some(r) = unsafe { str_arg(resource_path_arg) }
+            && !r.starts_with('/')
+            && resource_path(r).is_none()
+        {
+            inst.log(
+                Status::Warning,
+                "logStatusWarning",
+                &format!("resource path {r:?} is not an absolute path (not needed)"),
+            );
+        }
+        Box::into_raw(Box::new(inst)).cast()
+    });
+    result.unwrap_or(std::ptr::null_mut())
+}
+
+/// Instantiating an interface this FMU does not declare: NULL, after a log line.
+unsafe fn refuse_interface(
+    log_message: fmi3LogMessageCallback,
+    env: fmi3InstanceEnvironment,
+    what: &str,
+) -> fmi3Instance {
+    let _ = catch_unwind(|| {
+        if let Some(logger) = log_message {
+            let msg = CString::new(format!("{what}: this FMI 3 FMU is Co-Simulation only (quadcopter.fmu, FMI 2, also offers Model Exchange)")).unwrap_or_default();
+            // SAFETY: the host's callback with NUL-terminated strings.
+            unsafe { logger(env, fmi3Error, c"logStatusError".as_ptr(), msg.as_ptr()) };
+        }
+    });
+    std::ptr::null_mut()
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3InstantiateModelExchange(
+    _instance_name: fmi3String,
+    _instantiation_token: fmi3String,
+    _resource_path: fmi3String,
+    _visible: fmi3Boolean,
+    _logging_on: fmi3Boolean,
+    env: fmi3InstanceEnvironment,
+    log_message: fmi3LogMessageCallback,
+) -> fmi3Instance {
+    unsafe { refuse_interface(log_message, env, "fmi3InstantiateModelExchange") }
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3InstantiateScheduledExecution(
+    _instance_name: fmi3String,
+    _instantiation_token: fmi3String,
+    _resource_path: fmi3String,
+    _visible: fmi3Boolean,
+    _logging_on: fmi3Boolean,
+    env: fmi3InstanceEnvironment,
+    log_message: fmi3LogMessageCallback,
+    _clock_update: fmi3ClockUpdateCallback,
+    _lock: fmi3LockPreemptionCallback,
+    _unlock: fmi3UnlockPreemptionCallback,
+) -> fmi3Instance {
+    unsafe { refuse_interface(log_message, env, "fmi3InstantiateScheduledExecution") }
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3FreeInstance(instance: fmi3Instance) {
+    unsafe { crate::export::fmi2FreeInstance(instance) }
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3SetDebugLogging(
+    instance: fmi3Instance,
+    logging_on: fmi3Boolean,
+    n: usize,
+    categories: *const fmi3String,
+) -> fmi3Status {
+    let on = logging_on;
+    unsafe {
+        with(instance, "fmi3SetDebugLogging", |inst| {
+            let Some(cats) = slice(categories, n) else {
+                return inst.error("fmi3SetDebugLogging: categories is NULL");
+            };
+            let names: Option<Vec<&str>> = cats.iter().map(|s| str_arg(*s)).collect();
+            match names {
+                Some(names) => inst.set_debug_logging(on, &names),
+                None => inst.error("fmi3SetDebugLogging: a category name is NULL or not UTF-8"),
+            }
+        })
+    }
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3EnterInitializationMode(
+    instance: fmi3Instance,
+    _tolerance_defined: fmi3Boolean,
+    _tolerance: fmi3Float64,
+    start_time: fmi3Float64,
+    stop_time_defined: fmi3Boolean,
+    stop_time: fmi3Float64,
+) -> fmi3Status {
+    let stop = stop_time_defined.then_some(stop_time);
+    unsafe {
+        with(instance, "fmi3EnterInitializationMode", |inst| {
+            if inst.phase() != crate::model::Phase::Instantiated {
+                return inst.enter_initialization_mode(); // reports the illegal call
+            }
+            match inst.experiment(start_time, stop) {
+                Status::Ok => inst.enter_initialization_mode(),
+                s => s,
+            }
+        })
+    }
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3ExitInitializationMode(instance: fmi3Instance) -> fmi3Status {
+    unsafe {
+        with(
+            instance,
+            "fmi3ExitInitializationMode",
+            Instance::exit_initialization_mode,
+        )
+    }
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3Terminate(instance: fmi3Instance) -> fmi3Status {
+    unsafe { with(instance, "fmi3Terminate", Instance::terminate) }
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3Reset(instance: fmi3Instance) -> fmi3Status {
+    unsafe { with(instance, "fmi3Reset", Instance::reset) }
+}
+
+/// nValues must equal nValueReferences: every variable is a scalar.
+fn scalars(inst: &Instance, func: &str, nvr: usize, n_values: usize) -> Result<(), Status> {
+    if nvr == n_values {
+        Ok(())
+    } else {
+        Err(inst.error(&format!(
+            "{func}: {n_values} values for {nvr} value references; every variable of this FMU is a scalar"
+        )))
+    }
+}
+
+macro_rules! getter3 {
+    ($fn:ident, $ty:ty, $variant:ident, $conv:expr) => {
+        #[unsafe(no_mangle)]
+        pub unsafe extern "C" fn $fn(
+            instance: fmi3Instance,
+            vr: *const fmi3ValueReference,
+            nvr: usize,
+            values: *mut $ty,
+            n_values: usize,
+        ) -> fmi3Status {
+            unsafe {
+                with(instance, stringify!($fn), |inst| {
+                    if let Err(s) = scalars(inst, stringify!($fn), nvr, n_values) {
+                        return s;
+                    }
+                    let (Some(vrs), Some(out)) = (slice(vr, nvr), slice_mut(values, n_values)) else {
+                        return inst.error(concat!(stringify!($fn), ": NULL array"));
+                    };
+                    inst.get(stringify!($fn), vrs, &mut |i, v| match v {
+                        Value::$variant(x) => {
+                            out[i] = $conv(x);
+                            true
+                        }
+                        _ => false,
+                    })
+                })
+            }
+        }
+    };
+}
+
+macro_rules! setter3 {
+    ($fn:ident, $ty:ty, $variant:ident, $conv:expr) => {
+        #[unsafe(no_mangle)]
+        pub unsafe extern "C" fn $fn(
+            instance: fmi3Instance,
+            vr: *const fmi3ValueReference,
+            nvr: usize,
+            values: *const $ty,
+            n_values: usize,
+        ) -> fmi3Status {
+            unsafe {
+                with(instance, stringify!($fn), |inst| {
+                    if let Err(s) = scalars(inst, stringify!($fn), nvr, n_values) {
+                        return s;
+                    }
+                    let (Some(vrs), Some(vals)) = (slice(vr, nvr), slice(values, n_values)) else {
+                        return inst.error(concat!(stringify!($fn), ": NULL array"));
+                    };
+                    inst.set(stringify!($fn), vrs, &|i| Value::$variant($conv(vals[i])))
+                })
+            }
+        }
+    };
+}
+
+getter3!(fmi3GetFloat64, fmi3Float64, Real, |x: f64| x);
+getter3!(fmi3GetInt32, fmi3Int32, Integer, |x: i32| x);
+getter3!(fmi3GetBoolean, fmi3Boolean, Boolean, |x: bool| x);
+setter3!(fmi3SetFloat64, fmi3Float64, Real, |x: f64| x);
+setter3!(fmi3SetInt32, fmi3Int32, Integer, |x: i32| x);
+setter3!(fmi3SetBoolean, fmi3Boolean, Boolean, |x: bool| x);
+
+/// Get/Set for a type this FMU has no variables of: OK for none, an error naming the first.
+macro_rules! no_variables {
+    ($fn:ident, $ty:ty, $what:expr) => {
+        #[unsafe(no_mangle)]
+        pub unsafe extern "C" fn $fn(
+            instance: fmi3Instance,
+            vr: *const fmi3ValueReference,
+            nvr: usize,
+            _values: $ty,
+            _n_values: usize,
+        ) -> fmi3Status {
+            unsafe {
+                with(instance, stringify!($fn), |inst| match slice(vr, nvr) {
+                    Some([]) => inst.get(stringify!($fn), &[], &mut |_, _| true),
+                    Some(v) => inst.error(&format!(
+                        "{}: unknown value reference {} (this FMU has no {} variables)",
+                        stringify!($fn),
+                        v[0],
+                        $what
+                    )),
+                    None => inst.error(concat!(stringify!($fn), ": NULL array")),
+                })
+            }
+        }
+    };
+}
+
+no_variables!(fmi3GetFloat32, *mut fmi3Float32, "Float32");
+no_variables!(fmi3GetInt8, *mut fmi3Int8, "Int8");
+no_variables!(fmi3GetUInt8, *mut fmi3UInt8, "UInt8");
+no_variables!(fmi3GetInt16, *mut fmi3Int16, "Int16");
+no_variables!(fmi3GetUInt16, *mut fmi3UInt16, "UInt16");
+no_variables!(fmi3GetUInt32, *mut fmi3UInt32, "UInt32");
+no_variables!(fmi3GetInt64, *mut fmi3Int64, "Int64");
+no_variables!(fmi3GetUInt64, *mut fmi3UInt64, "UInt64");
+no_variables!(fmi3GetString, *mut fmi3String, "String");
+no_variables!(fmi3SetFloat32, *const fmi3Float32, "Float32");
+no_variables!(fmi3SetInt8, *const fmi3Int8, "Int8");
+no_variables!(fmi3SetUInt8, *const fmi3UInt8, "UInt8");
+no_variables!(fmi3SetInt16, *const fmi3Int16, "Int16");
+no_variables!(fmi3SetUInt16, *const fmi3UInt16, "UInt16");
+no_variables!(fmi3SetUInt32, *const fmi3UInt32, "UInt32");
+no_variables!(fmi3SetInt64, *const fmi3Int64, "Int64");
+no_variables!(fmi3SetUInt64, *const fmi3UInt64, "UInt64");
+no_variables!(fmi3SetString, *const fmi3String, "String");
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3GetBinary(
+    instance: fmi3Instance,
+    vr: *const fmi3ValueReference,
+    nvr: usize,
+    _sizes: *mut usize,
+    values: *mut fmi3Binary,
+    n_values: usize,
+) -> fmi3Status {
+    unsafe { fmi3GetString(instance, vr, nvr, values.cast(), n_values) }
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3SetBinary(
+    instance: fmi3Instance,
+    vr: *const fmi3ValueReference,
+    nvr: usize,
+    _sizes: *const usize,
+    values: *const fmi3Binary,
+    n_values: usize,
+) -> fmi3Status {
+    unsafe { fmi3SetString(instance, vr, nvr, values.cast(), n_values) }
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3GetClock(
+    instance: fmi3Instance,
+    vr: *const fmi3ValueReference,
+    nvr: usize,
+    values: *mut fmi3Clock,
+) -> fmi3Status {
+    unsafe { fmi3GetString(instance, vr, nvr, values.cast(), nvr) }
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3SetClock(
+    instance: fmi3Instance,
+    vr: *const fmi3ValueReference,
+    nvr: usize,
+    values: *const fmi3Clock,
+) -> fmi3Status {
+    unsafe { fmi3SetString(instance, vr, nvr, values.cast(), nvr) }
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3GetFMUState(instance: fmi3Instance, state: *mut fmi3FMUState) -> fmi3Status {
+    unsafe { crate::export::fmi2GetFMUstate(instance, state) }
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3SetFMUState(instance: fmi3Instance, state: fmi3FMUState) -> fmi3Status {
+    unsafe { crate::export::fmi2SetFMUstate(instance, state) }
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3FreeFMUState(instance: fmi3Instance, state: *mut fmi3FMUState) -> fmi3Status {
+    unsafe { crate::export::fmi2FreeFMUstate(instance, state) }
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3SerializedFMUStateSize(
+    instance: fmi3Instance,
+    state: fmi3FMUState,
+    size: *mut usize,
+) -> fmi3Status {
+    unsafe { crate::export::fmi2SerializedFMUstateSize(instance, state, size) }
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3SerializeFMUState(
+    instance: fmi3Instance,
+    state: fmi3FMUState,
+    bytes: *mut fmi3Byte,
+    size: usize,
+) -> fmi3Status {
+    unsafe { crate::export::fmi2SerializeFMUstate(instance, state, bytes.cast(), size) }
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3DeserializeFMUState(
+    instance: fmi3Instance,
+    bytes: *const fmi3Byte,
+    size: usize,
+    state: *mut fmi3FMUState,
+) -> fmi3Status {
+    unsafe { crate::export::fmi2DeSerializeFMUstate(instance, bytes.cast(), size, state) }
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3EnterStepMode(instance: fmi3Instance) -> fmi3Status {
+    unsafe {
+        with(instance, "fmi3EnterStepMode", |inst| {
+            inst.error("fmi3EnterStepMode: this FMU has no event mode; it is in step mode after fmi3ExitInitializationMode")
+        })
+    }
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3DoStep(
+    instance: fmi3Instance,
+    current_communication_point: fmi3Float64,
+    communication_step_size: fmi3Float64,
+    _no_set_fmu_state_prior: fmi3Boolean,
+    event_handling_needed: *mut fmi3Boolean,
+    terminate_simulation: *mut fmi3Boolean,
+    early_return: *mut fmi3Boolean,
+    last_successful_time: *mut fmi3Float64,
+) -> fmi3Status {
+    unsafe {
+        with(instance, "fmi3DoStep", |inst| {
+            if event_handling_needed.is_null()
+                || terminate_simulation.is_null()
+                || early_return.is_null()
+                || last_successful_time.is_null()
+            {
+                return inst.error("fmi3DoStep: NULL output argument");
+            }
+            let s = inst.do_step(current_communication_point, communication_step_size);
+            *event_handling_needed = false;
+            *early_return = false;
+            *terminate_simulation = inst.terminated();
+            *last_successful_time = inst.last_successful_time();
+            s
+        })
+    }
+}
+
+/// Functions of features this FMU does not declare: fmi3Error and a log line saying which.
+macro_rules! unsupported {
+    ($fn:ident ( $($arg:ident : $ty:ty),* ), $why:expr) => {
+        #[unsafe(no_mangle)]
+        pub unsafe extern "C" fn $fn(instance: fmi3Instance $(, $arg: $ty)*) -> fmi3Status {
+            $(let _ = $arg;)*
+            unsafe {
+                with(instance, stringify!($fn), |inst| {
+                    inst.error(&format!("{} is not supported: {}", stringify!($fn), $why))
+                })
+            }
+        }
+    };
+}
+
+const NO_ME: &str = "this FMI 3 FMU is Co-Simulation only (quadcopter.fmu, FMI 2, offers Model Exchange)";
+const NO_CLOCKS: &str = "this FMU has no clocks";
+
+unsupported!(
+    fmi3EnterEventMode(),
+    "this FMU has no event mode (hasEventMode=\"false\")"
+);
+unsupported!(
+    fmi3EnterConfigurationMode(),
+    "this FMU has no structural parameters"
+);
+unsupported!(
+    fmi3ExitConfigurationMode(),
+    "this FMU has no structural parameters"
+);
+unsupported!(fmi3EvaluateDiscreteStates(), "this FMU has no event mode");
+unsupported!(
+    fmi3UpdateDiscreteStates(
+        a: *mut fmi3Boolean,
+        b: *mut fmi3Boolean,
+        c: *mut fmi3Boolean,
+        d: *mut fmi3Boolean,
+        e: *mut fmi3Boolean,
+        f: *mut fmi3Float64
+    ),
+    "this FMU has no event mode"
+);
+unsupported!(
+    fmi3GetNumberOfVariableDependencies(vr: fmi3ValueReference, n: *mut usize),
+    "the dependencies are in modelDescription.xml (providesPerElementDependencies=\"false\")"
+);
+unsupported!(
+    fmi3GetVariableDependencies(
+        dependent: fmi3ValueReference,
+        a: *mut usize,
+        b: *mut fmi3ValueReference,
+        c: *mut usize,
+        d: *mut fmi3DependencyKind,
+        n: usize
+    ),
+    "the dependencies are in modelDescription.xml (providesPerElementDependencies=\"false\")"
+);
+unsupported!(
+    fmi3GetDirectionalDerivative(
+        a: *const fmi3ValueReference,
+        b: usize,
+        c: *const fmi3ValueReference,
+        d: usize,
+        e: *const fmi3Float64,
+        f: usize,
+        g: *mut fmi3Float64,
+        h: usize
+    ),
+    "in Co-Simulation the outputs (states) do not depend on the inputs at the same instant; quadcopter.fmu's Model Exchange interface (FMI 2) offers exact directional derivatives"
+);
+unsupported!(
+    fmi3GetAdjointDerivative(
+        a: *const fmi3ValueReference,
+        b: usize,
+        c: *const fmi3ValueReference,
+        d: usize,
+        e: *const fmi3Float64,
+        f: usize,
+        g: *mut fmi3Float64,
+        h: usize
+    ),
+    "providesAdjointDerivatives=\"false\""
+);
+unsupported!(
+    fmi3GetOutputDerivatives(
+        a: *const fmi3ValueReference,
+        b: usize,
+        c: *const fmi3Int32,
+        d: *mut fmi3Float64,
+        e: usize
+    ),
+    "maxOutputDerivativeOrder=\"0\""
+);
+unsupported!(
+    fmi3GetIntervalDecimal(a: *const fmi3ValueReference, b: usize, c: *mut fmi3Float64, d: *mut fmi3IntervalQualifier),
+    NO_CLOCKS
+);
+unsupported!(
+    fmi3GetIntervalFraction(
+        a: *const fmi3ValueReference,
+        b: usize,
+        c: *mut fmi3UInt64,
+        d: *mut fmi3UInt64,
+        e: *mut fmi3IntervalQualifier
+    ),
+    NO_CLOCKS
+);
+unsupported!(
+    fmi3GetShiftDecimal(a: *const fmi3ValueReference, b: usize, c: *mut fmi3Float64),
+    NO_CLOCKS
+);
+unsupported!(
+    fmi3GetShiftFraction(a: *const fmi3ValueReference, b: usize, c: *mut fmi3UInt64, d: *mut fmi3UInt64),
+    NO_CLOCKS
+);
+unsupported!(
+    fmi3SetIntervalDecimal(a: *const fmi3ValueReference, b: usize, c: *const fmi3Float64),
+    NO_CLOCKS
+);
+unsupported!(
+    fmi3SetIntervalFraction(a: *const fmi3ValueReference, b: usize, c: *const fmi3UInt64, d: *const fmi3UInt64),
+    NO_CLOCKS
+);
+unsupported!(
+    fmi3SetShiftDecimal(a: *const fmi3ValueReference, b: usize, c: *const fmi3Float64),
+    NO_CLOCKS
+);
+unsupported!(
+    fmi3SetShiftFraction(a: *const fmi3ValueReference, b: usize, c: *const fmi3UInt64, d: *const fmi3UInt64),
+    NO_CLOCKS
+);
+unsupported!(fmi3ActivateModelPartition(clock: fmi3ValueReference, t: fmi3Float64), "this FMU has no Scheduled Execution interface");
+unsupported!(fmi3EnterContinuousTimeMode(), NO_ME);
+unsupported!(
+    fmi3CompletedIntegratorStep(a: fmi3Boolean, b: *mut fmi3Boolean, c: *mut fmi3Boolean),
+    NO_ME
+);
+unsupported!(fmi3SetTime(t: fmi3Float64), NO_ME);
+unsupported!(fmi3SetContinuousStates(x: *const fmi3Float64, n: usize), NO_ME);
+unsupported!(fmi3GetContinuousStateDerivatives(x: *mut fmi3Float64, n: usize), NO_ME);
+unsupported!(fmi3GetEventIndicators(x: *mut fmi3Float64, n: usize), NO_ME);
+unsupported!(fmi3GetContinuousStates(x: *mut fmi3Float64, n: usize), NO_ME);
+unsupported!(fmi3GetNominalsOfContinuousStates(x: *mut fmi3Float64, n: usize), NO_ME);
+unsupported!(fmi3GetNumberOfEventIndicators(n: *mut usize), NO_ME);
+unsupported!(fmi3GetNumberOfContinuousStates(n: *mut usize), NO_ME);

@@ -1,0 +1,106 @@
+//! The FMI 3.0 modelDescription.xml, from the same variable table as the FMI 2 one: Float64,
+//! Int32 and Boolean elements with the same value references, the independent variable `time`
+//! after them ([`super::time_vr`]), the instantiation token = the FMI 2 GUID (the interface is the
+//! same table), and a CoSimulation element only.
+
+use std::fmt::Write as _;
+
+use crate::model::LOG_CATEGORIES;
+use crate::vars::{Causality, Ty, variables};
+use crate::xml::{MODEL_IDENTIFIER, escape, guid, value_text};
+
+/// The archive's name beside `quadcopter.fmu`.
+pub const ARCHIVE: &str = "quadcopter-fmi3.fmu";
+
+/// modelDescription.xml of `quadcopter-fmi3.fmu`.
+pub fn model_description() -> String {
+    let vars = variables();
+    let mut units: Vec<&str> = vars
+        .iter()
+        .filter(|v| v.ty == Ty::Real && !v.unit.is_empty())
+        .map(|v| v.unit)
+        .collect();
+    units.push("s");
+    units.sort_unstable();
+    units.dedup();
+    let mut s = String::new();
+    let _ = write!(
+        s,
+        r#"<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="3.0" modelName="quadcopter" instantiationToken="{token}" description="6-DOF quadcopter of the PIDA paper (pida-cosim plant), FMI 3.0 Co-Simulation" author="pida-cosim" version="{version}" generationTool="pida-cosim fmu crate" variableNamingConvention="structured">
+  <CoSimulation modelIdentifier="{MODEL_IDENTIFIER}" canHandleVariableCommunicationStepSize="true" canGetAndSetFMUState="true" canSerializeFMUState="true" canBeInstantiatedOnlyOncePerProcess="false" providesDirectionalDerivatives="false" providesAdjointDerivatives="false" providesPerElementDependencies="false" maxOutputDerivativeOrder="0" providesIntermediateUpdate="false" mightReturnEarlyFromDoStep="false" canReturnEarlyAfterIntermediateUpdate="false" hasEventMode="false" providesEvaluateDiscreteStates="false"/>
+  <UnitDefinitions>
+"#,
+        token = guid(),
+        version = env!("CARGO_PKG_VERSION"),
+    );
+    for u in &units {
+        let _ = writeln!(s, "    <Unit name=\"{}\"/>", escape(u));
+    }
+    s.push_str("  </UnitDefinitions>\n  <LogCategories>\n");
+    for (n, d) in LOG_CATEGORIES {
+        let _ = writeln!(s, "    <Category name=\"{n}\" description=\"{}\"/>", escape(d));
+    }
+    s.push_str("  </LogCategories>\n  <DefaultExperiment startTime=\"0.0\" stopTime=\"10.0\" stepSize=\"0.001\"/>\n  <ModelVariables>\n");
+    for (vr, v) in vars.iter().enumerate() {
+        let (element, causality, variability, initial) = match (v.causality, v.ty) {
+            (_, Ty::Real) if v.causality == Causality::Parameter => {
+                ("Float64", "parameter", "fixed", Some("exact"))
+            }
+            (_, Ty::Integer) if v.causality == Causality::Parameter => {
+                ("Int32", "parameter", "fixed", Some("exact"))
+            }
+            (_, Ty::Boolean) if v.causality == Causality::Parameter => {
+                ("Boolean", "parameter", "fixed", Some("exact"))
+            }
+            (Causality::Input, Ty::Real) => ("Float64", "input", "continuous", None),
+            (Causality::Input, Ty::Integer) => ("Int32", "input", "discrete", None),
+            (Causality::Input, Ty::Boolean) => ("Boolean", "input", "discrete", None),
+            (Causality::Output, Ty::Real) if !v.sampled => {
+                ("Float64", "output", "continuous", Some("calculated"))
+            }
+            (Causality::Output, Ty::Real) => ("Float64", "output", "discrete", Some("calculated")),
+            (Causality::Output, Ty::Integer) => ("Int32", "output", "discrete", Some("calculated")),
+            (Causality::Output, Ty::Boolean) => ("Boolean", "output", "discrete", Some("calculated")),
+            (_, Ty::Real) => ("Float64", "local", "continuous", Some("calculated")),
+            (_, Ty::Integer) => ("Int32", "local", "discrete", Some("calculated")),
+            (_, Ty::Boolean) => ("Boolean", "local", "discrete", Some("calculated")),
+        };
+        let _ = write!(
+            s,
+            "    <{element} name=\"{}\" valueReference=\"{vr}\" description=\"{}\" causality=\"{causality}\" variability=\"{variability}\"",
+            escape(v.name),
+            escape(v.description)
+        );
+        if let Some(i) = initial {
+            let _ = write!(s, " initial=\"{i}\"");
+        }
+        if v.ty == Ty::Real && !v.unit.is_empty() {
+            let _ = write!(s, " unit=\"{}\"", escape(v.unit));
+        }
+        if let Some(start) = v.start() {
+            let _ = write!(s, " start=\"{}\"", value_text(start));
+        }
+        s.push_str("/>\n");
+    }
+    let _ = writeln!(
+        s,
+        "    <Float64 name=\"time\" valueReference=\"{}\" description=\"Simulation time\" causality=\"independent\" variability=\"continuous\" unit=\"s\"/>",
+        super::time_vr()
+    );
+    s.push_str("  </ModelVariables>\n  <ModelStructure>\n");
+    let outputs: Vec<usize> = vars
+        .iter()
+        .enumerate()
+        .filter(|(_, v)| v.causality == Causality::Output)
+        .map(|(i, _)| i)
+        .collect();
+    for vr in &outputs {
+        let _ = writeln!(s, "    <Output valueReference=\"{vr}\"/>");
+    }
+    for vr in &outputs {
+        let _ = writeln!(s, "    <InitialUnknown valueReference=\"{vr}\"/>");
+    }
+    s.push_str("  </ModelStructure>\n</fmiModelDescription>\n");
+    s
+}
