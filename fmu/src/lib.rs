@@ -2,7 +2,7 @@
 //!
 //! Job: export the complete FMI 2.0 CS and ME APIs for [`plant`] as a cdylib ([`export`]), with the
 //! standard's instance state machines ([`model`]; Model Exchange's states, events and exact
-//! directional derivatives in [`me`]), one variable table ([`vars`]) from which
+//! directional derivatives in [`me`]), and the FMI 3.0 Co-Simulation twin ([`fmi3`]), one variable table ([`vars`]) from which
 //! `modelDescription.xml`, the documentation page and the GUID are generated ([`xml`]), and FMU
 //! state get/set/serialise. The FMI 2.0 C types ([`sys`]) serve both sides of the boundary.
 //!

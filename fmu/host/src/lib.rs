@@ -1,6 +1,7 @@
-//! # fmu-host: the host side of the FMI 2.0 boundary
+//! # fmu-host: the host side of the FMI boundary
 //!
-//! Job: load any FMI 2.0 Co-Simulation FMU (an archive or an unpacked folder) and call it
+//! Job: load any FMI 2.0 or 3.0 Co-Simulation FMU (an archive or an unpacked folder) and call it
+//! with the same methods for both versions
 //! (`Fmu`, `Instance`: the bridge's coordinator and the tests), and its Model Exchange interface
 //! when it has one ([`me`]: states, derivatives, events, directional derivatives), and package this workspace's own
 //! FMU as `quadcopter.fmu` ([`package`]), also in the fmi-cross-check layout ([`cross_check`]).
@@ -14,8 +15,10 @@
 
 pub mod cross_check;
 mod fmi3;
+mod fns;
 mod host;
 pub mod me;
 pub mod package;
 
+pub use fns::Fns;
 pub use host::*;
