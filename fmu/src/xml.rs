@@ -100,16 +100,38 @@ fn scalar(v: &Var, vr: usize) -> String {
     s
 }
 
-/// modelDescription.xml.
-pub fn model_description() -> String {
-    let vars = variables();
-    let mut units: Vec<&str> = vars
+/// Every unit of the table's Reals and of `extra`, sorted, once each.
+pub(crate) fn units(extra: &[&'static str]) -> Vec<&'static str> {
+    let mut units: Vec<&str> = variables()
         .iter()
         .filter(|v| v.ty == Ty::Real && !v.unit.is_empty())
         .map(|v| v.unit)
+        .chain(extra.iter().copied())
         .collect();
     units.sort_unstable();
     units.dedup();
+    units
+}
+
+/// The unit definitions' entries, the log categories, the default experiment and the opening of
+/// ModelVariables: the same in both versions' descriptions (after the UnitDefinitions tag).
+pub(crate) fn units_categories_experiment(units: &[&str]) -> String {
+    let mut s = String::new();
+    for u in units {
+        let _ = writeln!(s, "    <Unit name=\"{}\"/>", escape(u));
+    }
+    s.push_str("  </UnitDefinitions>\n  <LogCategories>\n");
+    for (n, d) in LOG_CATEGORIES {
+        let _ = writeln!(s, "    <Category name=\"{n}\" description=\"{}\"/>", escape(d));
+    }
+    s.push_str("  </LogCategories>\n  <DefaultExperiment startTime=\"0.0\" stopTime=\"10.0\" stepSize=\"0.001\"/>\n  <ModelVariables>\n");
+    s
+}
+
+/// modelDescription.xml.
+pub fn model_description() -> String {
+    let vars = variables();
+    let units = units(&[]);
     let mut s = String::new();
     let _ = write!(
         s,
@@ -122,14 +144,7 @@ pub fn model_description() -> String {
         guid = guid(),
         version = env!("CARGO_PKG_VERSION"),
     );
-    for u in &units {
-        let _ = writeln!(s, "    <Unit name=\"{}\"/>", escape(u));
-    }
-    s.push_str("  </UnitDefinitions>\n  <LogCategories>\n");
-    for (n, d) in LOG_CATEGORIES {
-        let _ = writeln!(s, "    <Category name=\"{n}\" description=\"{}\"/>", escape(d));
-    }
-    s.push_str("  </LogCategories>\n  <DefaultExperiment startTime=\"0.0\" stopTime=\"10.0\" stepSize=\"0.001\"/>\n  <ModelVariables>\n");
+    s.push_str(&units_categories_experiment(&units));
     for (i, v) in vars.iter().enumerate() {
         s.push_str(&scalar(v, i));
     }

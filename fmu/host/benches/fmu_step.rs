@@ -1,4 +1,5 @@
-//! Our FMU's doStep through the C ABI vs the native plant step: 60 s at 1 ms each, in one run.
+//! Our FMU's doStep through the C ABI vs the native plant step, and the FMI 3 twin's: 60 s at 1 ms
+//! each, in one run.
 #![allow(missing_docs, clippy::unwrap_used)]
 
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -53,6 +54,25 @@ fn bench(c: &mut Criterion) {
             inst.set_real(&vr_f, &thrust).unwrap();
             let mut t = 0.0;
             for k in 0..60_000 {
+                if inst.do_step(t, 1e-3).unwrap() != 0 {
+                    break;
+                }
+                t = (k + 1) as f64 * 1e-3;
+            }
+            std::hint::black_box(t)
+        })
+    });
+    // The FMI 3 twin: the same library and model behind fmi3SetFloat64 + fmi3DoStep.
+    let dir3 = std::env::temp_dir().join(format!("pida-fmu-bench3-{}", std::process::id()));
+    fmu_host::package::write_dir_version(&lib, &dir3, fmu_host::package::FmiVersion::Three).unwrap();
+    let fmu3 = Fmu::open(&dir3).unwrap();
+    g.bench_function("FMU fmi3SetFloat64 + fmi3DoStep through the C ABI", |b| {
+        b.iter(|| {
+            let mut inst = fmu3.instantiate("bench").unwrap();
+            inst.initialize(0.0, None, |_| Ok(())).unwrap();
+            let mut t = 0.0;
+            for k in 0..60_000 {
+                inst.set_real(&vr_f, &thrust).unwrap();
                 if inst.do_step(t, 1e-3).unwrap() != 0 {
                     break;
                 }

@@ -8,6 +8,8 @@ use std::sync::OnceLock;
 use fmu_host::package::FmiVersion;
 use fmu_host::{Fmu, Instance};
 
+mod common;
+
 fn open(version: FmiVersion) -> Fmu {
     let lib = fmu_host::package::built_library().expect("libfmu.so next to the test binary");
     let dir = std::env::temp_dir().join(format!("pida-fmu-fmi3-test-{}-{version:?}", std::process::id()));
@@ -202,33 +204,13 @@ fn fmi3_calls_out_of_order_and_bad_arguments_are_errors_with_a_reason() {
 /// (`tests/fmi3_fmpy.py`). Fails, never skips, when the venv is missing.
 #[test]
 fn fmpy_validates_the_fmi3_fmu_and_simulates_it_as_the_fmi2_one() {
-    let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let python = std::env::var_os("PIDA_PYTHON")
-        .map(std::path::PathBuf::from)
-        .unwrap_or_else(|| root.join(".venv/bin/python"));
-    assert!(
-        python.is_file(),
-        "{} not found: run `bash scripts/setup.sh`",
-        python.display()
-    );
     let lib = fmu_host::package::built_library().unwrap();
     let dir = std::env::temp_dir().join(format!("pida-fmu-fmi3-fmpy-{}", std::process::id()));
     let (a, b) = (dir.join("quadcopter.fmu"), dir.join("quadcopter-fmi3.fmu"));
     fmu_host::package::write_fmu_version(&lib, &a, FmiVersion::Two).unwrap();
     fmu_host::package::write_fmu_version(&lib, &b, FmiVersion::Three).unwrap();
-    let out = std::process::Command::new(python)
-        .arg(std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fmi3_fmpy.py"))
-        .arg(&a)
-        .arg(&b)
-        .output()
-        .unwrap();
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let text = common::run_script("fmi3_fmpy.py", &[&a, &b]);
     let _ = std::fs::remove_dir_all(&dir);
-    assert!(out.status.success(), "fmi3_fmpy.py failed:\n{text}");
     assert!(
         text.contains("validate fmi3: ok") && text.contains("simulate fmi3 = fmi2: ok"),
         "{text}"

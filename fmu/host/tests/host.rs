@@ -512,10 +512,10 @@ fn only_fmi_functions_are_exported() {
         foreign.is_empty(),
         "exported besides fmi2* and fmi3*: {foreign:?}"
     );
-    // FMI 2: the 33 common and CS functions and the 10 ME ones; FMI 3: all 75 of the standard (each
-    // checked against the header's signature in fmu/tests/abi.rs).
+    // FMI 2: the 25 common, 9 CS and 10 ME functions; FMI 3: all 75 of the standard (each checked
+    // against the header's signature in fmu/tests/abi.rs).
     let count = |p: &str| symbols.iter().filter(|s| s.starts_with(p)).count();
-    assert_eq!((count("fmi2"), count("fmi3")), (43, 75), "{symbols:?}");
+    assert_eq!((count("fmi2"), count("fmi3")), (44, 75), "{symbols:?}");
 }
 
 #[test]

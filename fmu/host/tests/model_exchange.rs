@@ -8,6 +8,8 @@ use std::path::PathBuf;
 use std::sync::OnceLock;
 
 use fmu_host::{Fmu, Instance};
+
+mod common;
 use plant::{Params, State, hover_trim};
 
 fn fmu() -> &'static Fmu {
@@ -141,14 +143,16 @@ fn directional_derivatives_equal_differences_and_the_plants_jacobian() {
         agree(&format!("{name}: B vs the FMU's differences"), &b, &nb);
         let mut s = State::hover(0.0, 0.0, 0.0, 0.0);
         s.x.copy_from_slice(&x);
-        let (pa, pb) = plant::jacobians(&params, &s, &f).unwrap();
+        let (_, pb) = plant::jacobians(&params, &s, &f).unwrap();
         let cols = |m: &dyn Fn(usize, usize) -> f64, n: usize| -> Vec<Vec<f64>> {
             (0..n).map(|j| (0..12).map(|i| m(i, j)).collect()).collect()
         };
+        // `pida stability`'s open loop (central differences of the plant).
+        let open = sim::stability::open_loop(&params, &s, &f).unwrap();
         agree(
-            &format!("{name}: A vs plant::jacobians"),
+            &format!("{name}: A vs pida stability's open loop"),
             &a,
-            &cols(&|i, j| pa[(i, j)], 12),
+            &cols(&|i, j| open[(i, j)], 12),
         );
         agree(
             &format!("{name}: B vs plant::jacobians"),
@@ -327,30 +331,11 @@ fn bad_requests_are_refused_with_a_reason() {
 /// (`tests/me_fmpy.py`). Fails, never skips, when the venv is missing.
 #[test]
 fn fmpy_validates_simulates_and_differentiates_the_model_exchange_interface() {
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let python = std::env::var_os("PIDA_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| root.join(".venv/bin/python"));
-    assert!(
-        python.is_file(),
-        "{} not found: run `bash scripts/setup.sh`",
-        python.display()
-    );
     let lib = fmu_host::package::built_library().unwrap();
     let archive = std::env::temp_dir().join(format!("pida-fmu-me-fmpy-{}.fmu", std::process::id()));
     fmu_host::package::write_fmu(&lib, &archive).unwrap();
-    let out = std::process::Command::new(python)
-        .arg(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/me_fmpy.py"))
-        .arg(&archive)
-        .output()
-        .unwrap();
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let text = common::run_script("me_fmpy.py", &[&archive]);
     let _ = std::fs::remove_file(&archive);
-    assert!(out.status.success(), "me_fmpy.py failed:\n{text}");
     for line in [
         "validate: ok",
         "simulate: ok",

@@ -8,6 +8,8 @@ use std::process::Command;
 
 use plant::{Params, Plant, State};
 
+mod common;
+
 const OUTPUTS: [&str; 18] = [
     "x",
     "y",
@@ -42,18 +44,7 @@ fn native(plant: &Plant, m: &plant::Measurement) -> Vec<f64> {
     v
 }
 
-fn python() -> PathBuf {
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let py = std::env::var_os("PIDA_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| root.join(".venv/bin/python"));
-    assert!(
-        py.is_file(),
-        "{} not found: run `bash scripts/setup.sh` (it creates the venv with fmpy and libcosimpy)",
-        py.display()
-    );
-    py
-}
+use common::python;
 
 fn close(a: f64, b: f64) -> bool {
     (a - b).abs() <= 1e-12 * b.abs().max(1.0)

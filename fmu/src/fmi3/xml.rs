@@ -5,7 +5,6 @@
 
 use std::fmt::Write as _;
 
-use crate::model::LOG_CATEGORIES;
 use crate::vars::{Causality, Ty, variables};
 use crate::xml::{MODEL_IDENTIFIER, escape, guid, value_text};
 
@@ -15,14 +14,7 @@ pub const ARCHIVE: &str = "quadcopter-fmi3.fmu";
 /// modelDescription.xml of `quadcopter-fmi3.fmu`.
 pub fn model_description() -> String {
     let vars = variables();
-    let mut units: Vec<&str> = vars
-        .iter()
-        .filter(|v| v.ty == Ty::Real && !v.unit.is_empty())
-        .map(|v| v.unit)
-        .collect();
-    units.push("s");
-    units.sort_unstable();
-    units.dedup();
+    let units = crate::xml::units(&["s"]);
     let mut s = String::new();
     let _ = write!(
         s,
@@ -34,14 +26,7 @@ pub fn model_description() -> String {
         token = guid(),
         version = env!("CARGO_PKG_VERSION"),
     );
-    for u in &units {
-        let _ = writeln!(s, "    <Unit name=\"{}\"/>", escape(u));
-    }
-    s.push_str("  </UnitDefinitions>\n  <LogCategories>\n");
-    for (n, d) in LOG_CATEGORIES {
-        let _ = writeln!(s, "    <Category name=\"{n}\" description=\"{}\"/>", escape(d));
-    }
-    s.push_str("  </LogCategories>\n  <DefaultExperiment startTime=\"0.0\" stopTime=\"10.0\" stepSize=\"0.001\"/>\n  <ModelVariables>\n");
+    s.push_str(&crate::xml::units_categories_experiment(&units));
     for (vr, v) in vars.iter().enumerate() {
         let (element, causality, variability, initial) = match (v.causality, v.ty) {
             (_, Ty::Real) if v.causality == Causality::Parameter => {
