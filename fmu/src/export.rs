@@ -400,13 +400,57 @@ fn state_allowed(inst: &Instance, func: &str) -> Result<(), Status> {
 
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn fmi2GetFMUstate(c: fmi2Component, state: *mut fmi2FMUstate) -> fmi2Status {
+    unsafe { get_fmu_state(c, state, "fmi2GetFMUstate") }
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi2SetFMUstate(c: fmi2Component, state: fmi2FMUstate) -> fmi2Status {
+    unsafe { set_fmu_state(c, state, "fmi2SetFMUstate") }
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi2FreeFMUstate(c: fmi2Component, state: *mut fmi2FMUstate) -> fmi2Status {
+    unsafe { free_fmu_state(c, state, "fmi2FreeFMUstate") }
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi2SerializedFMUstateSize(
+    c: fmi2Component,
+    state: fmi2FMUstate,
+    size: *mut usize,
+) -> fmi2Status {
+    unsafe { serialized_fmu_state_size(c, state, size, "fmi2SerializedFMUstateSize") }
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi2SerializeFMUstate(
+    c: fmi2Component,
+    state: fmi2FMUstate,
+    bytes: *mut fmi2Byte,
+    size: usize,
+) -> fmi2Status {
+    unsafe { serialize_fmu_state(c, state, bytes, size, "fmi2SerializeFMUstate") }
+}
+
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi2DeSerializeFMUstate(
+    c: fmi2Component,
+    bytes: *const fmi2Byte,
+    size: usize,
+    state: *mut fmi2FMUstate,
+) -> fmi2Status {
+    unsafe { deserialize_fmu_state(c, bytes, size, state, "fmi2DeSerializeFMUstate") }
+}
+
+/// The body of fmi2GetFMUstate and its FMI 3 twin; `func` names the C function in log lines.
+pub(crate) unsafe fn get_fmu_state(c: fmi2Component, state: *mut fmi2FMUstate, func: &str) -> fmi2Status {
     unsafe {
-        with(c, "fmi2GetFMUstate", |inst| {
-            if let Err(s) = state_allowed(inst, "fmi2GetFMUstate") {
+        with(c, func, |inst| {
+            if let Err(s) = state_allowed(inst, func) {
                 return s;
             }
             if state.is_null() {
-                return inst.error("fmi2GetFMUstate: NULL state pointer");
+                return inst.error(&format!("{func}: NULL state pointer"));
             }
             let snap = inst.snapshot();
             if (*state).is_null() {
@@ -420,12 +464,12 @@ pub unsafe extern "C" fn fmi2GetFMUstate(c: fmi2Component, state: *mut fmi2FMUst
     }
 }
 
-#[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi2SetFMUstate(c: fmi2Component, state: fmi2FMUstate) -> fmi2Status {
+/// The body of fmi2SetFMUstate and its FMI 3 twin; `func` names the C function in log lines.
+pub(crate) unsafe fn set_fmu_state(c: fmi2Component, state: fmi2FMUstate, func: &str) -> fmi2Status {
     unsafe {
-        with(c, "fmi2SetFMUstate", |inst| {
+        with(c, func, |inst| {
             if state.is_null() {
-                return inst.error("fmi2SetFMUstate: NULL state");
+                return inst.error(&format!("{func}: NULL state"));
             }
             inst.restore(&*state.cast::<Snapshot>());
             Status::Ok
@@ -433,12 +477,12 @@ pub unsafe extern "C" fn fmi2SetFMUstate(c: fmi2Component, state: fmi2FMUstate) 
     }
 }
 
-#[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi2FreeFMUstate(c: fmi2Component, state: *mut fmi2FMUstate) -> fmi2Status {
+/// The body of fmi2FreeFMUstate and its FMI 3 twin; `func` names the C function in log lines.
+pub(crate) unsafe fn free_fmu_state(c: fmi2Component, state: *mut fmi2FMUstate, func: &str) -> fmi2Status {
     unsafe {
-        with(c, "fmi2FreeFMUstate", |inst| {
+        with(c, func, |inst| {
             if state.is_null() {
-                return inst.error("fmi2FreeFMUstate: NULL state pointer");
+                return inst.error(&format!("{func}: NULL state pointer"));
             }
             if !(*state).is_null() {
                 drop(Box::from_raw((*state).cast::<Snapshot>()));
@@ -449,16 +493,17 @@ pub unsafe extern "C" fn fmi2FreeFMUstate(c: fmi2Component, state: *mut fmi2FMUs
     }
 }
 
-#[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi2SerializedFMUstateSize(
+/// The body of fmi2SerializedFMUstateSize and its FMI 3 twin; `func` names the C function in log lines.
+pub(crate) unsafe fn serialized_fmu_state_size(
     c: fmi2Component,
     state: fmi2FMUstate,
     size: *mut usize,
+    func: &str,
 ) -> fmi2Status {
     unsafe {
-        with(c, "fmi2SerializedFMUstateSize", |inst| {
+        with(c, func, |inst| {
             if state.is_null() || size.is_null() {
-                return inst.error("fmi2SerializedFMUstateSize: NULL argument");
+                return inst.error(&format!("{func}: NULL argument"));
             }
             *size = (*state.cast::<Snapshot>()).to_bytes().len();
             Status::Ok
@@ -466,24 +511,22 @@ pub unsafe extern "C" fn fmi2SerializedFMUstateSize(
     }
 }
 
-#[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi2SerializeFMUstate(
+/// The body of fmi2SerializeFMUstate and its FMI 3 twin; `func` names the C function in log lines.
+pub(crate) unsafe fn serialize_fmu_state(
     c: fmi2Component,
     state: fmi2FMUstate,
     bytes: *mut fmi2Byte,
     size: usize,
+    func: &str,
 ) -> fmi2Status {
     unsafe {
-        with(c, "fmi2SerializeFMUstate", |inst| {
+        with(c, func, |inst| {
             if state.is_null() || bytes.is_null() {
-                return inst.error("fmi2SerializeFMUstate: NULL argument");
+                return inst.error(&format!("{func}: NULL argument"));
             }
             let data = (*state.cast::<Snapshot>()).to_bytes();
             if size < data.len() {
-                return inst.error(&format!(
-                    "fmi2SerializeFMUstate: buffer of {size} bytes, {} needed",
-                    data.len()
-                ));
+                return inst.error(&format!("{func}: buffer of {size} bytes, {} needed", data.len()));
             }
             std::ptr::copy_nonoverlapping(data.as_ptr(), bytes.cast::<u8>(), data.len());
             Status::Ok
@@ -491,20 +534,21 @@ pub unsafe extern "C" fn fmi2SerializeFMUstate(
     }
 }
 
-#[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi2DeSerializeFMUstate(
+/// The body of fmi2DeSerializeFMUstate and its FMI 3 twin; `func` names the C function in log lines.
+pub(crate) unsafe fn deserialize_fmu_state(
     c: fmi2Component,
     bytes: *const fmi2Byte,
     size: usize,
     state: *mut fmi2FMUstate,
+    func: &str,
 ) -> fmi2Status {
     unsafe {
-        with(c, "fmi2DeSerializeFMUstate", |inst| {
+        with(c, func, |inst| {
             if state.is_null() {
-                return inst.error("fmi2DeSerializeFMUstate: NULL state pointer");
+                return inst.error(&format!("{func}: NULL state pointer"));
             }
             let Some(data) = slice(bytes.cast::<u8>(), size) else {
-                return inst.error("fmi2DeSerializeFMUstate: NULL bytes");
+                return inst.error(&format!("{func}: NULL bytes"));
             };
             match Snapshot::from_bytes(data) {
                 Ok(snap) => {
@@ -515,7 +559,7 @@ pub unsafe extern "C" fn fmi2DeSerializeFMUstate(
                     }
                     Status::Ok
                 }
-                Err(e) => inst.error(&format!("fmi2DeSerializeFMUstate: {e}")),
+                Err(e) => inst.error(&format!("{func}: {e}")),
             }
         })
     }

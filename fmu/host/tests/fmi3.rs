@@ -131,7 +131,12 @@ fn fmi3_state_rolls_back_and_serialises_bit_identically() {
     assert_eq!(run(&mut other, fmu3(), 1000, 1500), ahead);
     // Garbage is refused with a reason.
     let e = other.deserialize_state(b"not a state").err().unwrap();
-    assert!(e.to_string().contains("fmi3DeserializeFMUState"), "{e}");
+    // The FMU's own log line names the FMI 3 function (the FMU-state bodies are shared with FMI 2).
+    assert!(
+        e.to_string()
+            .contains("fmi3DeserializeFMUState: serialized FMU state"),
+        "{e}"
+    );
 }
 
 #[test]

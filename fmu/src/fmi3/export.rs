@@ -300,6 +300,25 @@ setter3!(fmi3SetInt32, fmi3Int32, Integer, |x: i32| x);
 setter3!(fmi3SetBoolean, fmi3Boolean, Boolean, |x: bool| x);
 
 /// Get/Set for a type this FMU has no variables of: OK for none, an error naming the first.
+unsafe fn no_variables_of(
+    instance: fmi3Instance,
+    vr: *const fmi3ValueReference,
+    nvr: usize,
+    func: &str,
+    what: &str,
+) -> fmi3Status {
+    unsafe {
+        with(instance, func, |inst| match slice(vr, nvr) {
+            Some([]) => inst.get(func, &[], &mut |_, _| true),
+            Some(v) => inst.error(&format!(
+                "{func}: unknown value reference {} (this FMU has no {what} variables)",
+                v[0]
+            )),
+            None => inst.error(&format!("{func}: NULL array")),
+        })
+    }
+}
+
 macro_rules! no_variables {
     ($fn:ident, $ty:ty, $what:expr) => {
         #[unsafe(no_mangle)]
@@ -310,18 +329,7 @@ macro_rules! no_variables {
             _values: $ty,
             _n_values: usize,
         ) -> fmi3Status {
-            unsafe {
-                with(instance, stringify!($fn), |inst| match slice(vr, nvr) {
-                    Some([]) => inst.get(stringify!($fn), &[], &mut |_, _| true),
-                    Some(v) => inst.error(&format!(
-                        "{}: unknown value reference {} (this FMU has no {} variables)",
-                        stringify!($fn),
-                        v[0],
-                        $what
-                    )),
-                    None => inst.error(concat!(stringify!($fn), ": NULL array")),
-                })
-            }
+            unsafe { no_variables_of(instance, vr, nvr, stringify!($fn), $what) }
         }
     };
 }
@@ -354,7 +362,8 @@ pub unsafe extern "C" fn fmi3GetBinary(
     values: *mut fmi3Binary,
     n_values: usize,
 ) -> fmi3Status {
-    unsafe { fmi3GetString(instance, vr, nvr, values.cast(), n_values) }
+    let _ = (values, n_values);
+    unsafe { no_variables_of(instance, vr, nvr, "fmi3GetBinary", "Binary") }
 }
 
 #[unsafe(no_mangle)]
@@ -366,7 +375,8 @@ pub unsafe extern "C" fn fmi3SetBinary(
     values: *const fmi3Binary,
     n_values: usize,
 ) -> fmi3Status {
-    unsafe { fmi3SetString(instance, vr, nvr, values.cast(), n_values) }
+    let _ = (values, n_values);
+    unsafe { no_variables_of(instance, vr, nvr, "fmi3SetBinary", "Binary") }
 }
 
 #[unsafe(no_mangle)]
@@ -376,7 +386,8 @@ pub unsafe extern "C" fn fmi3GetClock(
     nvr: usize,
     values: *mut fmi3Clock,
 ) -> fmi3Status {
-    unsafe { fmi3GetString(instance, vr, nvr, values.cast(), nvr) }
+    let _ = values;
+    unsafe { no_variables_of(instance, vr, nvr, "fmi3GetClock", "Clock") }
 }
 
 #[unsafe(no_mangle)]
@@ -386,22 +397,23 @@ pub unsafe extern "C" fn fmi3SetClock(
     nvr: usize,
     values: *const fmi3Clock,
 ) -> fmi3Status {
-    unsafe { fmi3SetString(instance, vr, nvr, values.cast(), nvr) }
+    let _ = values;
+    unsafe { no_variables_of(instance, vr, nvr, "fmi3SetClock", "Clock") }
 }
 
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn fmi3GetFMUState(instance: fmi3Instance, state: *mut fmi3FMUState) -> fmi3Status {
-    unsafe { crate::export::fmi2GetFMUstate(instance, state) }
+    unsafe { crate::export::get_fmu_state(instance, state, "fmi3GetFMUState") }
 }
 
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn fmi3SetFMUState(instance: fmi3Instance, state: fmi3FMUState) -> fmi3Status {
-    unsafe { crate::export::fmi2SetFMUstate(instance, state) }
+    unsafe { crate::export::set_fmu_state(instance, state, "fmi3SetFMUState") }
 }
 
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn fmi3FreeFMUState(instance: fmi3Instance, state: *mut fmi3FMUState) -> fmi3Status {
-    unsafe { crate::export::fmi2FreeFMUstate(instance, state) }
+    unsafe { crate::export::free_fmu_state(instance, state, "fmi3FreeFMUState") }
 }
 
 #[unsafe(no_mangle)]
@@ -410,7 +422,7 @@ pub unsafe extern "C" fn fmi3SerializedFMUStateSize(
     state: fmi3FMUState,
     size: *mut usize,
 ) -> fmi3Status {
-    unsafe { crate::export::fmi2SerializedFMUstateSize(instance, state, size) }
+    unsafe { crate::export::serialized_fmu_state_size(instance, state, size, "fmi3SerializedFMUStateSize") }
 }
 
 #[unsafe(no_mangle)]
@@ -420,7 +432,9 @@ pub unsafe extern "C" fn fmi3SerializeFMUState(
     bytes: *mut fmi3Byte,
     size: usize,
 ) -> fmi3Status {
-    unsafe { crate::export::fmi2SerializeFMUstate(instance, state, bytes.cast(), size) }
+    unsafe {
+        crate::export::serialize_fmu_state(instance, state, bytes.cast(), size, "fmi3SerializeFMUState")
+    }
 }
 
 #[unsafe(no_mangle)]
@@ -430,7 +444,9 @@ pub unsafe extern "C" fn fmi3DeserializeFMUState(
     size: usize,
     state: *mut fmi3FMUState,
 ) -> fmi3Status {
-    unsafe { crate::export::fmi2DeSerializeFMUstate(instance, bytes.cast(), size, state) }
+    unsafe {
+        crate::export::deserialize_fmu_state(instance, bytes.cast(), size, state, "fmi3DeserializeFMUState")
+    }
 }
 
 #[unsafe(no_mangle)]
