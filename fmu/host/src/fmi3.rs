@@ -24,6 +24,7 @@ fns! {
     fmi3GetFloat64: unsafe extern "C" fn(C, Vr, usize, *mut fmi3Float64, usize) -> fmi3Status,
     fmi3SetFloat64: unsafe extern "C" fn(C, Vr, usize, *const fmi3Float64, usize) -> fmi3Status,
     fmi3SetInt32: unsafe extern "C" fn(C, Vr, usize, *const fmi3Int32, usize) -> fmi3Status,
+    fmi3GetInt32: unsafe extern "C" fn(C, Vr, usize, *mut fmi3Int32, usize) -> fmi3Status,
     fmi3GetBoolean: unsafe extern "C" fn(C, Vr, usize, *mut fmi3Boolean, usize) -> fmi3Status,
     fmi3SetBoolean: unsafe extern "C" fn(C, Vr, usize, *const fmi3Boolean, usize) -> fmi3Status,
     fmi3DoStep: unsafe extern "C" fn(C, fmi3Float64, fmi3Float64, fmi3Boolean, *mut fmi3Boolean, *mut fmi3Boolean, *mut fmi3Boolean, *mut fmi3Float64) -> fmi3Status,

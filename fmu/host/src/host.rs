@@ -273,6 +273,14 @@ impl Fmu {
         }
     }
 
+    /// The raw FMI 3 function table, for tests that call the C API directly (None for FMI 2).
+    pub fn fns3(&self) -> Option<&crate::fmi3::Fns3> {
+        match &self.api {
+            Api::Three(f) => Some(f),
+            Api::Two(_) => None,
+        }
+    }
+
     /// The FMI version's major number (2 or 3).
     pub fn fmi_version(&self) -> u32 {
         match self.api {

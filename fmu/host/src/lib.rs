@@ -14,7 +14,7 @@
 //! May depend on: `fmu`, libloading, zip, roxmltree.
 
 pub mod cross_check;
-mod fmi3;
+pub mod fmi3;
 mod fns;
 mod host;
 pub mod me;

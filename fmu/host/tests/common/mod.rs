@@ -4,6 +4,8 @@
 
 use std::path::PathBuf;
 
+pub mod fuzz;
+
 /// The venv's python (or `PIDA_PYTHON`).
 pub fn python() -> PathBuf {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
