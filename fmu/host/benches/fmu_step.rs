@@ -32,20 +32,22 @@ fn bench(c: &mut Criterion) {
         .iter()
         .map(|n| fmu.vr(n).unwrap())
         .collect();
-    g.bench_function("FMU fmi2SetReal + fmi2DoStep through the C ABI", |b| {
-        b.iter(|| {
-            let mut inst = fmu.instantiate("bench").unwrap();
-            inst.initialize(0.0, None, |_| Ok(())).unwrap();
-            let mut t = 0.0;
-            for k in 0..60_000 {
-                inst.set_real(&vr_f, &thrust).unwrap();
-                if inst.do_step(t, 1e-3).unwrap() != 0 {
-                    break;
-                }
-                t = (k + 1) as f64 * 1e-3;
+    // 60 s of set-thrusts-then-step through one FMU's C ABI (either version: the host dispatches).
+    let set_and_step = |fmu: &Fmu| {
+        let mut inst = fmu.instantiate("bench").unwrap();
+        inst.initialize(0.0, None, |_| Ok(())).unwrap();
+        let mut t = 0.0;
+        for k in 0..60_000 {
+            inst.set_real(&vr_f, &thrust).unwrap();
+            if inst.do_step(t, 1e-3).unwrap() != 0 {
+                break;
             }
-            std::hint::black_box(t)
-        })
+            t = (k + 1) as f64 * 1e-3;
+        }
+        std::hint::black_box(t)
+    };
+    g.bench_function("FMU fmi2SetReal + fmi2DoStep through the C ABI", |b| {
+        b.iter(|| set_and_step(&fmu))
     });
     g.bench_function("FMU fmi2DoStep only (inputs set once)", |b| {
         b.iter(|| {
@@ -67,19 +69,7 @@ fn bench(c: &mut Criterion) {
     fmu_host::package::write_dir_version(&lib, &dir3, fmu_host::package::FmiVersion::Three).unwrap();
     let fmu3 = Fmu::open(&dir3).unwrap();
     g.bench_function("FMU fmi3SetFloat64 + fmi3DoStep through the C ABI", |b| {
-        b.iter(|| {
-            let mut inst = fmu3.instantiate("bench").unwrap();
-            inst.initialize(0.0, None, |_| Ok(())).unwrap();
-            let mut t = 0.0;
-            for k in 0..60_000 {
-                inst.set_real(&vr_f, &thrust).unwrap();
-                if inst.do_step(t, 1e-3).unwrap() != 0 {
-                    break;
-                }
-                t = (k + 1) as f64 * 1e-3;
-            }
-            std::hint::black_box(t)
-        })
+        b.iter(|| set_and_step(&fmu3))
     });
     g.finish();
 }

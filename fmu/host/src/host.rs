@@ -328,36 +328,29 @@ impl Fmu {
             })
         };
         let (n, g) = (cstr(name)?, cstr(guid)?);
-        let uri = cstr(&format!("file://{}", self.dir.join("resources").display()))?;
-        let fns = match &self.api {
-            Api::Two(f) => f,
-            Api::Three(f3) => {
-                let path = cstr(&format!("{}/", self.dir.join("resources").display()))?;
-                // SAFETY: valid strings; the environment outlives the instance (kept in it).
-                let c = unsafe { crate::fmi3::instantiate(f3, &n, &g, &path, env_ptr.cast_mut().cast()) };
-                let inst = Instance {
-                    fmu: self,
-                    c,
-                    env,
-                    _callbacks: callbacks,
-                };
-                if c.is_null() {
-                    return Err(HostError::Instantiate { log: inst.log_text() });
+        let resources = self.dir.join("resources");
+        let c = match &self.api {
+            Api::Two(f) => {
+                let uri = cstr(&format!("file://{}", resources.display()))?;
+                // SAFETY: valid strings and callbacks that outlive the instance (kept in the Instance).
+                unsafe {
+                    (f.fmi2Instantiate)(
+                        n.as_ptr(),
+                        ty,
+                        g.as_ptr(),
+                        uri.as_ptr(),
+                        &*callbacks,
+                        fmi2False,
+                        fmi2False,
+                    )
                 }
-                return Ok(inst);
             }
-        };
-        // SAFETY: valid strings and callbacks that outlive the instance (kept in the Instance).
-        let c = unsafe {
-            (fns.fmi2Instantiate)(
-                n.as_ptr(),
-                ty,
-                g.as_ptr(),
-                uri.as_ptr(),
-                &*callbacks,
-                fmi2False,
-                fmi2False,
-            )
+            Api::Three(f3) => {
+                // FMI 3 takes a path with a trailing separator, not a URI.
+                let path = cstr(&format!("{}/", resources.display()))?;
+                // SAFETY: valid strings; the environment outlives the instance (kept in it).
+                unsafe { crate::fmi3::instantiate(f3, &n, &g, &path, env_ptr.cast_mut().cast()) }
+            }
         };
         let inst = Instance {
             fmu: self,
