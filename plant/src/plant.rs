@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 use crate::PlantError;
 use crate::dynamics::{Actuation, rk4_step_with, saturate};
 use crate::params::Params;
-use crate::state::{N_INPUTS, P, PHI, PSI, Q, R, State, THETA, X, Y, Z};
+use crate::state::{N_INPUTS, P, PHI, PSI, Q, R, State, StateVector, THETA, X, Y, Z};
 
 /// Smallest |cos θ| the Euler-angle kinematics accept; beyond it the inverse of eq. (1) blows up.
 const MIN_COS_THETA: f64 = 1e-6;
@@ -231,6 +231,29 @@ impl Plant {
     ///
     /// On error nothing changes: the state, time and random streams are those before the call.
     pub fn step(&mut self, thrust_command: [f64; N_INPUTS], h: f64) -> Result<(), PlantError> {
+        self.step_inner(thrust_command, h, None).map(|_| ())
+    }
+
+    /// [`Plant::step`], calling `observe(t, x)` after every internal RK4 sub-step with its end time
+    /// and state (an FMI 3 FMU's intermediate update). When `observe` returns true the step ends
+    /// there: the plant is left at that sub-step's time and state and `Ok(Some(t))` says where (an
+    /// early return); otherwise `Ok(None)` and the plant is exactly where [`Plant::step`] leaves it.
+    /// The sub-steps are the same with or without an observer, so the results are too.
+    pub fn step_observed(
+        &mut self,
+        thrust_command: [f64; N_INPUTS],
+        h: f64,
+        observe: &mut dyn FnMut(f64, &StateVector) -> bool,
+    ) -> Result<Option<f64>, PlantError> {
+        self.step_inner(thrust_command, h, Some(observe))
+    }
+
+    fn step_inner(
+        &mut self,
+        thrust_command: [f64; N_INPUTS],
+        h: f64,
+        observe: Option<&mut dyn FnMut(f64, &StateVector) -> bool>,
+    ) -> Result<Option<f64>, PlantError> {
         if !(h.is_finite() && h > 0.0) {
             return Err(PlantError::InvalidStepSize { h });
         }
@@ -260,13 +283,17 @@ impl Plant {
             self.time,
             h,
             &f,
+            observe,
         );
         match result {
-            Ok(x) => {
+            Ok((x, early)) => {
                 self.state.x = x;
-                self.time += h;
+                match early {
+                    Some(t) => self.time = t,
+                    None => self.time += h,
+                }
                 self.thrust = f;
-                Ok(())
+                Ok(early)
             }
             Err(e) => {
                 self.disturbance.interval = saved.0;
@@ -312,7 +339,7 @@ impl Plant {
 
     /// The state derivative now, for rotor thrust commands `command` (saturated as [`Plant::step`]
     /// does) and the disturbance [`Plant::roll_disturbance`] reports.
-    pub fn derivative(&self, command: &[f64; N_INPUTS]) -> crate::state::StateVector {
+    pub fn derivative(&self, command: &[f64; N_INPUTS]) -> StateVector {
         let f = saturate(&self.params, command);
         crate::dynamics::derivatives(&self.params, &self.state.x, &f, self.roll_disturbance())
     }
@@ -406,11 +433,12 @@ fn integrate(
     p: &Params,
     disturbance: &mut Disturbance,
     active: bool,
-    x0: &crate::state::StateVector,
+    x0: &StateVector,
     t0: f64,
     h: f64,
     f: &[f64; N_INPUTS],
-) -> Result<crate::state::StateVector, PlantError> {
+    mut observe: Option<&mut dyn FnMut(f64, &StateVector) -> bool>,
+) -> Result<(StateVector, Option<f64>), PlantError> {
     let act = Actuation::new(p, f);
     let mut x = *x0;
     let t_end = t0 + h;
@@ -452,10 +480,17 @@ fn integrate(
                     time: t + (i + 1) as f64 * hs,
                 });
             }
+            if let Some(obs) = observe.as_mut() {
+                let last = seg_end >= t_end && i + 1 == n as u64;
+                let now = if last { t_end } else { t + (i + 1) as f64 * hs };
+                if obs(now, &x) && !last {
+                    return Ok((x, Some(now)));
+                }
+            }
         }
         t = seg_end;
     }
-    Ok(x)
+    Ok((x, None))
 }
 
 /// Tolerance for "this time is on a disturbance boundary", so that accumulated rounding in t never
