@@ -393,7 +393,13 @@ pub unsafe extern "C" fn fmi2SetString(
 }
 
 fn state_allowed(inst: &Instance, func: &str) -> Result<(), Status> {
-    // Every state of an instance allows the FMU-state functions (StartAndEnd has no instance).
+    // Every state of an instance allows the FMU-state functions (StartAndEnd has no instance),
+    // except the middle of a step (FMI 3's intermediate update).
+    if inst.phase() == crate::model::Phase::IntermediateUpdate {
+        return Err(inst.error(&format!(
+            "illegal call sequence: {func} inside the intermediate update of a step"
+        )));
+    }
     inst.log(Status::Ok, "logFmiCall", func);
     Ok(())
 }
@@ -468,6 +474,9 @@ pub(crate) unsafe fn get_fmu_state(c: fmi2Component, state: *mut fmi2FMUstate, f
 pub(crate) unsafe fn set_fmu_state(c: fmi2Component, state: fmi2FMUstate, func: &str) -> fmi2Status {
     unsafe {
         with(c, func, |inst| {
+            if let Err(s) = state_allowed(inst, func) {
+                return s;
+            }
             if state.is_null() {
                 return inst.error(&format!("{func}: NULL state"));
             }
@@ -481,6 +490,9 @@ pub(crate) unsafe fn set_fmu_state(c: fmi2Component, state: fmi2FMUstate, func: 
 pub(crate) unsafe fn free_fmu_state(c: fmi2Component, state: *mut fmi2FMUstate, func: &str) -> fmi2Status {
     unsafe {
         with(c, func, |inst| {
+            if let Err(s) = state_allowed(inst, func) {
+                return s;
+            }
             if state.is_null() {
                 return inst.error(&format!("{func}: NULL state pointer"));
             }
@@ -502,6 +514,9 @@ pub(crate) unsafe fn serialized_fmu_state_size(
 ) -> fmi2Status {
     unsafe {
         with(c, func, |inst| {
+            if let Err(s) = state_allowed(inst, func) {
+                return s;
+            }
             if state.is_null() || size.is_null() {
                 return inst.error(&format!("{func}: NULL argument"));
             }
@@ -521,6 +536,9 @@ pub(crate) unsafe fn serialize_fmu_state(
 ) -> fmi2Status {
     unsafe {
         with(c, func, |inst| {
+            if let Err(s) = state_allowed(inst, func) {
+                return s;
+            }
             if state.is_null() || bytes.is_null() {
                 return inst.error(&format!("{func}: NULL argument"));
             }
@@ -544,6 +562,9 @@ pub(crate) unsafe fn deserialize_fmu_state(
 ) -> fmi2Status {
     unsafe {
         with(c, func, |inst| {
+            if let Err(s) = state_allowed(inst, func) {
+                return s;
+            }
             if state.is_null() {
                 return inst.error(&format!("{func}: NULL state pointer"));
             }

@@ -40,6 +40,9 @@ pub enum Phase {
     EventMode,
     /// Model Exchange: the host integrates the states between events.
     ContinuousTimeMode,
+    /// FMI 3 Co-Simulation: inside the intermediate-update callback of a step; only the
+    /// intermediate variables may be read.
+    IntermediateUpdate,
 }
 
 /// Log categories declared in modelDescription.xml.
@@ -84,6 +87,10 @@ pub struct Model {
     /// those of the last step.
     #[serde(default)]
     pub model_exchange: bool,
+    /// FMI 3 intermediate update: the state at the sub-step being reported, while a step is under way
+    /// (never part of an FMU state: a step is never under way when one is taken).
+    #[serde(skip)]
+    pub intermediate: Option<State>,
 }
 
 fn default_sample_period() -> f64 {
@@ -119,6 +126,7 @@ impl Default for Model {
             samples: 0,
             sample_period: default_sample_period(),
             model_exchange: false,
+            intermediate: None,
         }
     }
 }
@@ -131,6 +139,9 @@ impl Model {
 
     /// The true state: the plant's, or the initial one before initialisation.
     pub fn truth(&self) -> State {
+        if let Some(x) = self.intermediate {
+            return x;
+        }
         self.plant
             .as_ref()
             .map_or_else(|| self.initial_state(), |p| *p.state())
@@ -203,6 +214,8 @@ pub struct Instance {
     /// An FMI 3.0 instance (the same model and state machine; the function names in its log
     /// messages are fmi3's).
     pub(crate) fmi3: bool,
+    /// FMI 3: the importer's intermediate-update callback, called after every RK4 sub-step.
+    pub(crate) intermediate_hook: Option<crate::fmi3::intermediate::Hook>,
     /// Test builds only (`--features fault-injection`): panic in fmi2DoStep, to prove a panic never
     /// crosses the FFI boundary. The packaged FMU is built without it and has no such code.
     #[cfg(feature = "fault-injection")]
@@ -225,7 +238,7 @@ const SET_PHASES: [Phase; 5] = [
     EventMode,
     ContinuousTimeMode,
 ];
-const GET_PHASES: [Phase; 7] = [
+const GET_PHASES: [Phase; 8] = [
     InitializationMode,
     StepComplete,
     StepFailed,
@@ -233,6 +246,7 @@ const GET_PHASES: [Phase; 7] = [
     PhError,
     EventMode,
     ContinuousTimeMode,
+    Phase::IntermediateUpdate,
 ];
 
 impl Instance {
@@ -256,6 +270,7 @@ impl Instance {
             time: 0.0,
             terminated: false,
             fmi3: false,
+            intermediate_hook: None,
             #[cfg(feature = "fault-injection")]
             inject_panic: std::env::var_os("PIDA_FMU_INJECT_PANIC").is_some(),
         }
@@ -412,6 +427,12 @@ impl Instance {
 
     /// fmi2Reset: back to the state after instantiation, every variable at its start value.
     pub fn reset(&mut self) -> Status {
+        if self.phase == Phase::IntermediateUpdate {
+            return self.error(&format!(
+                "illegal call sequence: {} inside the intermediate update of a step",
+                self.c_name("Reset")
+            ));
+        }
         self.log(Status::Ok, "logFmiCall", &self.c_name("Reset"));
         self.model = Model {
             model_exchange: self.model.model_exchange,
@@ -436,6 +457,13 @@ impl Instance {
     pub fn get(&self, func: &str, vrs: &[u32], out: &mut dyn FnMut(usize, Value) -> bool) -> Status {
         if let Err(s) = self.check(func, &GET_PHASES) {
             return s;
+        }
+        if self.phase == Phase::IntermediateUpdate
+            && let Some(vr) = vrs.iter().find(|vr| !crate::fmi3::intermediate::readable(**vr))
+        {
+            return self.error(&format!(
+                "{func}: value reference {vr} is not an intermediate variable (intermediateUpdate=\"true\": the states, altitude and time)"
+            ));
         }
         for (i, vr) in vrs.iter().enumerate() {
             if self.fmi3 && *vr == crate::fmi3::time_vr() {
@@ -465,6 +493,13 @@ impl Instance {
         }
         // Check everything first, so a refused call changes nothing.
         let vars = variables();
+        if self.phase == Phase::IntermediateUpdate
+            && let Some(vr) = vrs.iter().find(|vr| !crate::fmi3::intermediate::readable(**vr))
+        {
+            return self.error(&format!(
+                "{func}: value reference {vr} is not an intermediate variable (intermediateUpdate=\"true\": the states, altitude and time)"
+            ));
+        }
         for (i, vr) in vrs.iter().enumerate() {
             if self.fmi3 && *vr == crate::fmi3::time_vr() {
                 return self.error(&format!(
@@ -557,43 +592,67 @@ impl Instance {
 
     /// fmi2DoStep.
     pub fn do_step(&mut self, t: f64, h: f64) -> Status {
+        let (func, thrust) = match self.prepare_step(t, h) {
+            Ok(p) => p,
+            Err(s) => return s,
+        };
+        let result = match self.model.plant.as_mut() {
+            Some(plant) => plant.step(thrust, h).map(|()| None),
+            None => return self.error(&format!("{func}: the plant is not initialised")),
+        };
+        self.finish_step(&func, t, result)
+    }
+
+    /// The checks of a step from `t` of `h`: its name in this version and the thrusts to apply.
+    pub(crate) fn prepare_step(&mut self, t: f64, h: f64) -> Result<(String, [f64; 4]), Status> {
         let func = self.c_name("DoStep");
-        if let Err(s) = self.check(&func, &[StepComplete]) {
-            return s;
-        }
+        self.check(&func, &[StepComplete])?;
         if !(h.is_finite() && h > 0.0 && t.is_finite()) {
-            return self.error(&format!("{func}: invalid step t = {t}, h = {h}"));
+            return Err(self.error(&format!("{func}: invalid step t = {t}, h = {h}")));
         }
         let tol = 1e-9 * self.time.abs().max(1.0);
         if (t - self.time).abs() > tol {
-            return self.error(&format!(
+            return Err(self.error(&format!(
                 "{func}: communication point {t} does not match the FMU's time {}",
                 self.time
-            ));
+            )));
         }
         if let Some(stop) = self.stop_time
             && t + h > stop + tol
         {
-            return self.error(&format!("{func}: step to {} passes the stop time {stop}", t + h));
+            return Err(self.error(&format!("{func}: step to {} passes the stop time {stop}", t + h)));
         }
         #[cfg(feature = "fault-injection")]
         if self.inject_panic {
             panic!("injected panic (PIDA_FMU_INJECT_PANIC is set)");
         }
-        let thrust = self.model.thrust;
-        let Some(plant) = self.model.plant.as_mut() else {
-            return self.error(&format!("{func}: the plant is not initialised"));
+        let Some(plant) = self.model.plant.as_ref() else {
+            return Err(self.error(&format!("{func}: the plant is not initialised")));
         };
         // A step the plant would take seconds (or forever) over is the host's error, not a model
         // failure: refused, and the instance stays where it was.
         let limit = plant.params().max_step();
         if h > limit {
-            return self.error(&format!(
+            return Err(self.error(&format!(
                 "{func}: step size {h} s is longer than the {limit} s this FMU integrates in one call"
-            ));
+            )));
         }
-        match plant.step(thrust, h) {
-            Ok(()) => {
+        Ok((func, self.model.thrust))
+    }
+
+    /// After the plant stepped (to its end, or to an early return): sample the sensors, or on a
+    /// failed step (nothing moved) report it and stop.
+    pub(crate) fn finish_step(
+        &mut self,
+        func: &str,
+        t: f64,
+        result: Result<Option<f64>, plant::PlantError>,
+    ) -> Status {
+        let Some(plant) = self.model.plant.as_mut() else {
+            return self.error(&format!("{func}: the plant is not initialised"));
+        };
+        match result {
+            Ok(_) => {
                 let meas = plant.measure();
                 self.time = plant.time();
                 self.model.store(&meas);

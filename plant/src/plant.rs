@@ -252,7 +252,7 @@ impl Plant {
         &mut self,
         thrust_command: [f64; N_INPUTS],
         h: f64,
-        observe: Option<&mut dyn FnMut(f64, &StateVector) -> bool>,
+        observe: Option<SubStepObserver<'_>>,
     ) -> Result<Option<f64>, PlantError> {
         if !(h.is_finite() && h > 0.0) {
             return Err(PlantError::InvalidStepSize { h });
@@ -275,16 +275,7 @@ impl Plant {
             self.disturbance.value,
             self.disturbance.rng.get_word_pos(),
         );
-        let result = integrate(
-            &self.params,
-            &mut self.disturbance,
-            self.disturbance_active,
-            &self.state.x,
-            self.time,
-            h,
-            &f,
-            observe,
-        );
+        let result = integrate(self, h, &f, observe);
         match result {
             Ok((x, early)) => {
                 self.state.x = x;
@@ -419,6 +410,9 @@ impl Plant {
     }
 }
 
+/// Called after every RK4 sub-step with its end time and state; true ends the step there.
+pub type SubStepObserver<'a> = &'a mut dyn FnMut(f64, &StateVector) -> bool;
+
 /// What a sensor with latency delivers before its first sample arrives.
 const NOTHING: Measurement = Measurement {
     attitude: None,
@@ -430,15 +424,13 @@ const NOTHING: Measurement = Measurement {
 /// Integrates [t0, t0 + h] from `x0` with thrusts `f`: sub-steps no longer than max_internal_step,
 /// split where the disturbance sample changes.
 fn integrate(
-    p: &Params,
-    disturbance: &mut Disturbance,
-    active: bool,
-    x0: &StateVector,
-    t0: f64,
+    plant: &mut Plant,
     h: f64,
     f: &[f64; N_INPUTS],
-    mut observe: Option<&mut dyn FnMut(f64, &StateVector) -> bool>,
+    mut observe: Option<SubStepObserver<'_>>,
 ) -> Result<(StateVector, Option<f64>), PlantError> {
+    let (p, disturbance, active) = (&plant.params, &mut plant.disturbance, plant.disturbance_active);
+    let (x0, t0) = (&plant.state.x, plant.time);
     let act = Actuation::new(p, f);
     let mut x = *x0;
     let t_end = t0 + h;

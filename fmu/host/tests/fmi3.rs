@@ -222,3 +222,25 @@ fn fmpy_validates_the_fmi3_fmu_and_simulates_it_as_the_fmi2_one() {
     );
     println!("{text}");
 }
+
+/// FMI 3 intermediate update and early return through FMPy's FMI 3 API
+/// (`tests/fmi3_intermediate.py`): the sub-steps reported equal 1 ms steps bit for bit and change
+/// nothing; inside the callback only the intermediate variables can be read; an early return ends
+/// the step at the first sub-step from the time asked for.
+#[test]
+fn fmi3_intermediate_update_reports_every_sub_step_and_an_early_return_stops_there() {
+    let lib = fmu_host::package::built_library().unwrap();
+    let dir = std::env::temp_dir().join(format!("pida-fmu-fmi3-iu-{}", std::process::id()));
+    let archive = dir.join("quadcopter-fmi3.fmu");
+    fmu_host::package::write_fmu_version(&lib, &archive, FmiVersion::Three).unwrap();
+    let text = common::run_script("fmi3_intermediate.py", &[&archive]);
+    let _ = std::fs::remove_dir_all(&dir);
+    for line in [
+        "intermediate update: ok, 1536 sub-steps",
+        "intermediate update refusals: ok",
+        "early return: ok",
+    ] {
+        assert!(text.contains(line), "{line} missing:\n{text}");
+    }
+    println!("{text}");
+}

@@ -43,12 +43,12 @@ pub unsafe extern "C" fn fmi3InstantiateCoSimulation(
     _visible: fmi3Boolean,
     logging_on: fmi3Boolean,
     event_mode_used: fmi3Boolean,
-    _early_return_allowed: fmi3Boolean,
-    _required_intermediate: *const fmi3ValueReference,
+    early_return_allowed: fmi3Boolean,
+    required_intermediate: *const fmi3ValueReference,
     n_required_intermediate: usize,
     env: fmi3InstanceEnvironment,
     log_message: fmi3LogMessageCallback,
-    _intermediate_update: fmi3IntermediateUpdateCallback,
+    intermediate_update: fmi3IntermediateUpdateCallback,
 ) -> fmi3Instance {
     let result = catch_unwind(|| {
         let Some(logger) = log_message else {
@@ -84,14 +84,23 @@ pub unsafe extern "C" fn fmi3InstantiateCoSimulation(
         if event_mode_used {
             return refuse("event mode was requested, but this FMU has none (hasEventMode=\"false\")");
         }
-        if n_required_intermediate > 0 {
-            return refuse(
-                "intermediate variables were requested, but this FMU provides no intermediate update",
-            );
+        // SAFETY: an array of n values from the host (the standard's contract), NULL-checked.
+        let Some(required) = (unsafe { slice(required_intermediate, n_required_intermediate) }) else {
+            return refuse("requiredIntermediateVariables is NULL");
+        };
+        if let Some(r) = required.iter().find(|r| !super::intermediate::readable(**r)) {
+            return refuse(&format!(
+                "value reference {r} is not an intermediate variable (intermediateUpdate=\"true\": the states and altitude, or time)"
+            ));
         }
         let logger: crate::model::Logger = Box::new(move |s, c, m| log_raw(s, c, m));
         let mut inst = Instance::new(name, logger, logging_on, false);
         inst.fmi3 = true;
+        inst.intermediate_hook = intermediate_update.map(|callback| super::intermediate::Hook {
+            callback,
+            env,
+            early_return_allowed,
+        });
         // FMI 3 passes a path (with a trailing separator), not a URI; it is not needed either way.
         // SAFETY: as above.
         if let Some(r) = unsafe { str_arg(resource_path_arg) }
@@ -469,8 +478,11 @@ pub unsafe extern "C" fn fmi3DoStep(
     early_return: *mut fmi3Boolean,
     last_successful_time: *mut fmi3Float64,
 ) -> fmi3Status {
-    unsafe {
-        with(instance, "fmi3DoStep", |inst| {
+    let (t, h) = (current_communication_point, communication_step_size);
+    // Without an intermediate-update callback: the plain step, under the usual guard.
+    let hook = unsafe {
+        let mut hook = None;
+        let s = with(instance, "fmi3DoStep", |inst| {
             if event_handling_needed.is_null()
                 || terminate_simulation.is_null()
                 || early_return.is_null()
@@ -478,13 +490,32 @@ pub unsafe extern "C" fn fmi3DoStep(
             {
                 return inst.error("fmi3DoStep: NULL output argument");
             }
-            let s = inst.do_step(current_communication_point, communication_step_size);
+            hook = inst.intermediate_hook;
+            if hook.is_some() {
+                return Status::Ok;
+            }
+            let s = inst.do_step(t, h);
             *event_handling_needed = false;
             *early_return = false;
             *terminate_simulation = inst.terminated();
             *last_successful_time = inst.last_successful_time();
             s
-        })
+        });
+        match hook {
+            Some(hook) if s == fmi3OK => hook,
+            _ => return s,
+        }
+    };
+    // With one: the step reports its sub-steps (no reference to the instance is held meanwhile).
+    // SAFETY: a live instance (checked non-NULL by `with` above) and valid out pointers.
+    unsafe {
+        let raw = instance.cast::<Instance>();
+        let (s, outcome) = super::intermediate::observed_step(raw, hook, t, h);
+        *event_handling_needed = false;
+        *early_return = outcome.early_return;
+        *terminate_simulation = (*raw).terminated();
+        *last_successful_time = (*raw).last_successful_time();
+        crate::export::to_c(s)
     }
 }
 

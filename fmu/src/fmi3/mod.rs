@@ -4,6 +4,7 @@
 //! (it exports both the fmi2* and the fmi3* symbols).
 
 pub mod export;
+pub mod intermediate;
 pub mod sys;
 pub mod xml;
 

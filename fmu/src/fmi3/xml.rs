@@ -20,7 +20,7 @@ pub fn model_description() -> String {
         s,
         r#"<?xml version="1.0" encoding="UTF-8"?>
 <fmiModelDescription fmiVersion="3.0" modelName="quadcopter" instantiationToken="{token}" description="6-DOF quadcopter of the PIDA paper (pida-cosim plant), FMI 3.0 Co-Simulation" author="pida-cosim" version="{version}" generationTool="pida-cosim fmu crate" variableNamingConvention="structured">
-  <CoSimulation modelIdentifier="{MODEL_IDENTIFIER}" canHandleVariableCommunicationStepSize="true" canGetAndSetFMUState="true" canSerializeFMUState="true" canBeInstantiatedOnlyOncePerProcess="false" providesDirectionalDerivatives="false" providesAdjointDerivatives="false" providesPerElementDependencies="false" maxOutputDerivativeOrder="0" providesIntermediateUpdate="false" mightReturnEarlyFromDoStep="false" canReturnEarlyAfterIntermediateUpdate="false" hasEventMode="false" providesEvaluateDiscreteStates="false"/>
+  <CoSimulation modelIdentifier="{MODEL_IDENTIFIER}" canHandleVariableCommunicationStepSize="true" canGetAndSetFMUState="true" canSerializeFMUState="true" canBeInstantiatedOnlyOncePerProcess="false" providesDirectionalDerivatives="false" providesAdjointDerivatives="false" providesPerElementDependencies="false" maxOutputDerivativeOrder="0" providesIntermediateUpdate="true" mightReturnEarlyFromDoStep="true" canReturnEarlyAfterIntermediateUpdate="true" hasEventMode="false" providesEvaluateDiscreteStates="false"/>
   <UnitDefinitions>
 "#,
         token = guid(),
@@ -62,6 +62,9 @@ pub fn model_description() -> String {
         }
         if v.ty == Ty::Real && !v.unit.is_empty() {
             let _ = write!(s, " unit=\"{}\"", escape(v.unit));
+        }
+        if super::intermediate::readable(vr as u32) {
+            s.push_str(" intermediateUpdate=\"true\"");
         }
         if let Some(start) = v.start() {
             let _ = write!(s, " start=\"{}\"", value_text(start));
