@@ -16,6 +16,7 @@ pub mod export;
 pub mod fmi3;
 pub mod me;
 pub mod model;
+pub mod snapshot;
 pub mod sys;
 pub mod vars;
 pub mod xml;

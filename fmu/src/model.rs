@@ -6,6 +6,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::vars::{Value, Var, variables};
 
+pub use crate::snapshot::Snapshot;
+
 /// FMI status, in Rust.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
 pub enum Status {
@@ -184,20 +186,6 @@ impl Model {
 
 /// Where log messages go: (status, category, message). Set by the C layer to the host's logger.
 pub type Logger = Box<dyn Fn(Status, &str, &str)>;
-
-/// Everything an FMU state snapshot restores.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Snapshot {
-    phase: Phase,
-    model: Model,
-    start_time: f64,
-    stop_time: Option<f64>,
-    time: f64,
-    terminated: bool,
-}
-
-/// Prefix of serialised FMU states; the GUID follows, then JSON.
-const STATE_MAGIC: &str = "pida-quadcopter-fmu-state/1";
 
 /// One FMU instance.
 pub struct Instance {
@@ -704,29 +692,5 @@ impl Instance {
         self.stop_time = s.stop_time;
         self.time = s.time;
         self.terminated = s.terminated;
-    }
-}
-
-impl Snapshot {
-    /// Self-contained bytes: magic, GUID, JSON (f64 exact), so another process can restore them.
-    pub fn to_bytes(&self) -> Vec<u8> {
-        let json = serde_json::to_string(self).unwrap_or_default();
-        format!("{STATE_MAGIC}\n{}\n{json}", crate::xml::guid()).into_bytes()
-    }
-
-    /// Parses bytes from [`Snapshot::to_bytes`], refusing another FMU's or version's.
-    pub fn from_bytes(bytes: &[u8]) -> Result<Self, String> {
-        let text = std::str::from_utf8(bytes).map_err(|_| "serialized FMU state is not UTF-8".to_owned())?;
-        let mut parts = text.splitn(3, '\n');
-        let (magic, guid, json) = (parts.next(), parts.next(), parts.next());
-        if magic != Some(STATE_MAGIC) {
-            return Err(format!("serialized FMU state has no `{STATE_MAGIC}` header"));
-        }
-        if guid != Some(crate::xml::guid()) {
-            return Err(format!(
-                "serialized FMU state is from another FMU (GUID {guid:?})"
-            ));
-        }
-        serde_json::from_str(json.unwrap_or("")).map_err(|e| format!("serialized FMU state is corrupt: {e}"))
     }
 }
