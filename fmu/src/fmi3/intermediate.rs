@@ -20,16 +20,7 @@ use crate::vars::{states, vr};
 #[derive(Debug, Clone, Copy)]
 pub struct Hook {
     /// fmi3IntermediateUpdateCallback (non-NULL).
-    pub callback: unsafe extern "C" fn(
-        fmi3InstanceEnvironment,
-        fmi3Float64,
-        fmi3Boolean,
-        fmi3Boolean,
-        fmi3Boolean,
-        fmi3Boolean,
-        *mut fmi3Boolean,
-        *mut fmi3Float64,
-    ),
+    pub callback: fmi3IntermediateUpdateFn,
     /// The instance environment passed back to it.
     pub env: fmi3InstanceEnvironment,
     /// earlyReturnAllowed at instantiation.

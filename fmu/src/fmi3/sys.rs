@@ -67,19 +67,19 @@ pub type fmi3IntervalQualifier = c_uint;
 /// `fmi3LogMessageCallback` (not variadic: the message is plain text).
 pub type fmi3LogMessageCallback =
     Option<unsafe extern "C" fn(fmi3InstanceEnvironment, fmi3Status, fmi3String, fmi3String)>;
+/// The function behind a non-NULL `fmi3IntermediateUpdateCallback`.
+pub type fmi3IntermediateUpdateFn = unsafe extern "C" fn(
+    fmi3InstanceEnvironment,
+    fmi3Float64,
+    fmi3Boolean,
+    fmi3Boolean,
+    fmi3Boolean,
+    fmi3Boolean,
+    *mut fmi3Boolean,
+    *mut fmi3Float64,
+);
 /// `fmi3IntermediateUpdateCallback`.
-pub type fmi3IntermediateUpdateCallback = Option<
-    unsafe extern "C" fn(
-        fmi3InstanceEnvironment,
-        fmi3Float64,
-        fmi3Boolean,
-        fmi3Boolean,
-        fmi3Boolean,
-        fmi3Boolean,
-        *mut fmi3Boolean,
-        *mut fmi3Float64,
-    ),
->;
+pub type fmi3IntermediateUpdateCallback = Option<fmi3IntermediateUpdateFn>;
 /// `fmi3ClockUpdateCallback`.
 pub type fmi3ClockUpdateCallback = Option<unsafe extern "C" fn(fmi3InstanceEnvironment)>;
 /// `fmi3LockPreemptionCallback`.
