@@ -588,13 +588,14 @@ impl Instance {
             Some(plant) => plant.step(thrust, h).map(|()| None),
             None => return self.error(&format!("{func}: the plant is not initialised")),
         };
-        self.finish_step(&func, t, result)
+        self.finish_step(func, t, result)
     }
 
     /// The checks of a step from `t` of `h`: its name in this version and the thrusts to apply.
-    pub(crate) fn prepare_step(&mut self, t: f64, h: f64) -> Result<(String, [f64; 4]), Status> {
-        let func = self.c_name("DoStep");
-        self.check(&func, &[StepComplete])?;
+    pub(crate) fn prepare_step(&mut self, t: f64, h: f64) -> Result<(&'static str, [f64; 4]), Status> {
+        // A static name: this runs every step, and must not allocate.
+        let func = if self.fmi3 { "fmi3DoStep" } else { "fmi2DoStep" };
+        self.check(func, &[StepComplete])?;
         if !(h.is_finite() && h > 0.0 && t.is_finite()) {
             return Err(self.error(&format!("{func}: invalid step t = {t}, h = {h}")));
         }

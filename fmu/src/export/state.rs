@@ -19,6 +19,29 @@ fn state_allowed(inst: &Instance, func: &str) -> Result<(), Status> {
     Ok(())
 }
 
+/// [`with`] for the FMU-state functions: refused inside FMI 3's intermediate update.
+unsafe fn with_state(c: fmi2Component, func: &str, f: impl FnOnce(&mut Instance) -> Status) -> fmi2Status {
+    unsafe {
+        with(c, func, |inst| match state_allowed(inst, func) {
+            Ok(()) => f(inst),
+            Err(s) => s,
+        })
+    }
+}
+
+/// Puts `snap` in the host's state slot: a new state when it is NULL, overwritten in place
+/// otherwise (the standard: an existing state is reused).
+unsafe fn store(state: *mut fmi2FMUstate, snap: Snapshot) {
+    // SAFETY: the caller checked `state`; a non-NULL `*state` is a Snapshot this FMU allocated.
+    unsafe {
+        if (*state).is_null() {
+            *state = Box::into_raw(Box::new(snap)).cast();
+        } else {
+            *(*state).cast::<Snapshot>() = snap;
+        }
+    }
+}
+
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn fmi2GetFMUstate(c: fmi2Component, state: *mut fmi2FMUstate) -> fmi2Status {
     unsafe { get_fmu_state(c, state, "fmi2GetFMUstate") }
@@ -66,20 +89,11 @@ pub unsafe extern "C" fn fmi2DeSerializeFMUstate(
 /// The body of fmi2GetFMUstate and its FMI 3 twin; `func` names the C function in log lines.
 pub(crate) unsafe fn get_fmu_state(c: fmi2Component, state: *mut fmi2FMUstate, func: &str) -> fmi2Status {
     unsafe {
-        with(c, func, |inst| {
-            if let Err(s) = state_allowed(inst, func) {
-                return s;
-            }
+        with_state(c, func, |inst| {
             if state.is_null() {
                 return inst.error(&format!("{func}: NULL state pointer"));
             }
-            let snap = inst.snapshot();
-            if (*state).is_null() {
-                *state = Box::into_raw(Box::new(snap)).cast();
-            } else {
-                // The standard: an existing state is overwritten in place.
-                *(*state).cast::<Snapshot>() = snap;
-            }
+            store(state, inst.snapshot());
             Status::Ok
         })
     }
@@ -88,10 +102,7 @@ pub(crate) unsafe fn get_fmu_state(c: fmi2Component, state: *mut fmi2FMUstate, f
 /// The body of fmi2SetFMUstate and its FMI 3 twin; `func` names the C function in log lines.
 pub(crate) unsafe fn set_fmu_state(c: fmi2Component, state: fmi2FMUstate, func: &str) -> fmi2Status {
     unsafe {
-        with(c, func, |inst| {
-            if let Err(s) = state_allowed(inst, func) {
-                return s;
-            }
+        with_state(c, func, |inst| {
             if state.is_null() {
                 return inst.error(&format!("{func}: NULL state"));
             }
@@ -104,10 +115,7 @@ pub(crate) unsafe fn set_fmu_state(c: fmi2Component, state: fmi2FMUstate, func: 
 /// The body of fmi2FreeFMUstate and its FMI 3 twin; `func` names the C function in log lines.
 pub(crate) unsafe fn free_fmu_state(c: fmi2Component, state: *mut fmi2FMUstate, func: &str) -> fmi2Status {
     unsafe {
-        with(c, func, |inst| {
-            if let Err(s) = state_allowed(inst, func) {
-                return s;
-            }
+        with_state(c, func, |inst| {
             if state.is_null() {
                 return inst.error(&format!("{func}: NULL state pointer"));
             }
@@ -128,10 +136,7 @@ pub(crate) unsafe fn serialized_fmu_state_size(
     func: &str,
 ) -> fmi2Status {
     unsafe {
-        with(c, func, |inst| {
-            if let Err(s) = state_allowed(inst, func) {
-                return s;
-            }
+        with_state(c, func, |inst| {
             if state.is_null() || size.is_null() {
                 return inst.error(&format!("{func}: NULL argument"));
             }
@@ -150,10 +155,7 @@ pub(crate) unsafe fn serialize_fmu_state(
     func: &str,
 ) -> fmi2Status {
     unsafe {
-        with(c, func, |inst| {
-            if let Err(s) = state_allowed(inst, func) {
-                return s;
-            }
+        with_state(c, func, |inst| {
             if state.is_null() || bytes.is_null() {
                 return inst.error(&format!("{func}: NULL argument"));
             }
@@ -176,10 +178,7 @@ pub(crate) unsafe fn deserialize_fmu_state(
     func: &str,
 ) -> fmi2Status {
     unsafe {
-        with(c, func, |inst| {
-            if let Err(s) = state_allowed(inst, func) {
-                return s;
-            }
+        with_state(c, func, |inst| {
             if state.is_null() {
                 return inst.error(&format!("{func}: NULL state pointer"));
             }
@@ -188,11 +187,7 @@ pub(crate) unsafe fn deserialize_fmu_state(
             };
             match Snapshot::from_bytes(data) {
                 Ok(snap) => {
-                    if (*state).is_null() {
-                        *state = Box::into_raw(Box::new(snap)).cast();
-                    } else {
-                        *(*state).cast::<Snapshot>() = snap;
-                    }
+                    store(state, snap);
                     Status::Ok
                 }
                 Err(e) => inst.error(&format!("{func}: {e}")),

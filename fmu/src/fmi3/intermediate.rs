@@ -129,7 +129,7 @@ pub unsafe fn observed_step(raw: *mut Instance, hook: Hook, t: f64, h: f64) -> (
         return (s, StepOutcome::default());
     };
     let early_return = matches!(result, Ok(Some(_)));
-    let status = catch_unwind(AssertUnwindSafe(|| inst.finish_step(&func, t, result))).unwrap_or_else(|_| {
+    let status = catch_unwind(AssertUnwindSafe(|| inst.finish_step(func, t, result))).unwrap_or_else(|_| {
         inst.poison();
         inst.error("fmi3DoStep: internal error (panic); the instance must be reset or freed")
     });
