@@ -63,12 +63,21 @@ pub enum PlantError {
     },
     /// The step would take more internal RK4 sub-steps than [`MAX_SUBSTEPS`]: seconds of work for
     /// one call, and without a bound a huge step length is a hang.
-    #[error("step length {h} s needs more than {MAX_SUBSTEPS} internal steps; at most {limit} s per step")]
+    #[error(
+        "step length {h} s needs more than {MAX_SUBSTEPS} internal steps (or disturbance holds); at most {limit} s per step"
+    )]
     StepTooLong {
         /// The offending step length, s.
         h: f64,
         /// The longest step allowed with these parameters, s.
         limit: f64,
+    },
+    /// The disturbance's hold is below the time resolution at this time (t + hold == t): the
+    /// integration cannot advance.
+    #[error("at t = {time} s the disturbance hold is below the time resolution: the step cannot advance")]
+    NoProgress {
+        /// Where the integration stood, s.
+        time: f64,
     },
     /// Integration produced a non-finite state.
     #[error("the state became non-finite at t = {time} s; the step was rejected and nothing changed")]

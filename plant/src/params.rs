@@ -189,8 +189,15 @@ impl Params {
     }
 
     /// The longest step [`crate::Plant::step`] takes: [`crate::MAX_SUBSTEPS`] internal steps, s.
+    /// Each disturbance hold is at least one internal step, so with the disturbance on, a hold
+    /// shorter than `max_internal_step` bounds it too (without that a tiny hold is a hang).
     pub fn max_step(&self) -> f64 {
-        crate::MAX_SUBSTEPS as f64 * self.max_internal_step
+        let sub = if self.disturbance_std > 0.0 {
+            self.max_internal_step.min(self.disturbance_hold)
+        } else {
+            self.max_internal_step
+        };
+        crate::MAX_SUBSTEPS as f64 * sub
     }
 
     /// Checks every parameter, each on its own and against the others; the error names the first

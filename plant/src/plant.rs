@@ -441,6 +441,9 @@ fn integrate(
             let seg_end = next_disturbance_change(p, t)
                 .filter(|b| *b < t_end - boundary_tol(p))
                 .unwrap_or(t_end);
+            if seg_end <= t {
+                return Err(PlantError::NoProgress { time: t });
+            }
             let mid = 0.5 * (t + seg_end);
             let d = if mid < p.disturbance_start {
                 0.0

@@ -77,3 +77,32 @@ fn an_early_return_leaves_the_plant_where_the_sub_steps_reached() {
     let mut c = plant();
     assert_eq!(c.step_observed(f, SUB, &mut |_, _| true).unwrap(), None);
 }
+
+/// Found by the FMU's call-sequence fuzzer: a disturbance hold far shorter than the internal step
+/// made one step take unbounded work (each hold is a sub-step), and one below the time resolution
+/// never advanced. Both are refused at once and change nothing.
+#[test]
+fn a_tiny_disturbance_hold_is_refused_not_a_hang() {
+    let f = hover_trim(&Params::default());
+    for hold in [f64::MIN_POSITIVE, 1e-20] {
+        let params = Params {
+            disturbance_hold: hold,
+            ..Params::default()
+        };
+        let mut p = Plant::new(params, State::hover(0.0, 0.0, 50.0, 0.0), 1)
+            .unwrap()
+            .starting_at(10.0)
+            .unwrap();
+        let before = p.clone();
+        let started = std::time::Instant::now();
+        assert!(p.step(f, 1e-3).is_err(), "hold {hold}");
+        assert_eq!(p, before);
+        // Within the bound on work: it ends, whatever it says (a hold below the time resolution
+        // at t = 10 s is refused as no progress).
+        let r = p.step(f, p.params().max_step().min(1e-14));
+        if hold == 1e-20 {
+            assert!(matches!(r, Err(plant::PlantError::NoProgress { .. })), "{r:?}");
+        }
+        assert!(started.elapsed().as_secs() < 5, "took {:?}", started.elapsed());
+    }
+}
