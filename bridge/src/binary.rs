@@ -331,6 +331,7 @@ impl Binary for MeasurementMsg {
                 m.rates.is_some(),
                 m.altitude.is_some(),
                 m.position.is_some(),
+                m.taken.is_some(),
             ]));
             if let Some(a) = &m.attitude {
                 w.f64s(a, "measurement.attitude")?;
@@ -344,6 +345,9 @@ impl Binary for MeasurementMsg {
             if let Some(a) = &m.position {
                 w.f64s(a, "measurement.position")?;
             }
+            if let Some(t) = m.taken {
+                w.f64s(&[t], "measurement.taken")?;
+            }
         }
         if let Some(f) = &self.applied_thrust {
             w.f64s(f, "applied_thrust")?;
@@ -356,7 +360,7 @@ impl Binary for MeasurementMsg {
         only(present, 2)?;
         let measurement = if bit(present, 0) {
             let flags = r.array::<1>("measurement flags")?[0];
-            only(flags, 4)?;
+            only(flags, 5)?;
             Some(Measurement {
                 attitude: bit(flags, 0)
                     .then(|| r.f64s::<3>("measurement.attitude"))
@@ -369,6 +373,9 @@ impl Binary for MeasurementMsg {
                     .transpose()?,
                 position: bit(flags, 3)
                     .then(|| r.f64s::<3>("measurement.position"))
+                    .transpose()?,
+                taken: bit(flags, 4)
+                    .then(|| r.f64s::<1>("measurement.taken").map(|[t]| t))
                     .transpose()?,
             })
         } else {
@@ -390,6 +397,9 @@ impl Binary for EstimateMsg {
             self.estimate.is_some(),
             self.parameters.is_some(),
             self.error.is_some(),
+            self.sigma.is_some(),
+            self.health.is_some(),
+            self.health == Some(component::Health::Diverged),
         ]);
         Writer::head(out, Self::TAG, &envelope_of!(self), present)?;
         let mut w = Writer { out };
@@ -402,17 +412,31 @@ impl Binary for EstimateMsg {
         if let Some(e) = &self.error {
             w.text(e)?;
         }
+        if let Some(s) = &self.sigma {
+            w.f64s(s, "sigma")?;
+        }
         Ok(())
     }
 
     fn read(bytes: &[u8]) -> Result<Self, String> {
         let (mut r, e, present) = Reader::head(bytes, Self::TAG)?;
-        only(present, 3)?;
+        only(present, 6)?;
+        if bit(present, 5) && !bit(present, 4) {
+            return Err("a health value without its presence bit".into());
+        }
         let estimate = bit(present, 0).then(|| r.f64s::<12>("estimate")).transpose()?;
         let parameters = bit(present, 1).then(|| r.f64s::<2>("parameters")).transpose()?;
         let error = bit(present, 2).then(|| r.text()).transpose()?;
+        let sigma = bit(present, 3).then(|| r.f64s::<12>("sigma")).transpose()?;
+        let health = bit(present, 4).then(|| {
+            if bit(present, 5) {
+                component::Health::Diverged
+            } else {
+                component::Health::Consistent
+            }
+        });
         r.end()?;
-        Ok(from_envelope!(e, estimate, parameters, error))
+        Ok(from_envelope!(e, estimate, parameters, sigma, health, error))
     }
 }
 
@@ -543,6 +567,7 @@ mod tests {
                     rates: flags[2].then(|| [a(4), a(5), a(6)]),
                     altitude: flags[3].then(|| a(7)),
                     position: flags[4].then(|| [a(8), a(9), a(10)]),
+                    taken: flags[6].then(|| a(15)),
                 }),
                 applied_thrust: flags[5].then(|| [a(11), a(12), a(13), a(14)]),
             };
@@ -553,6 +578,8 @@ mod tests {
                 v: VERSION, run: "r".into(), nonce: "n".into(), kind: Kind::Reset, k, t: a(0),
                 estimate: flags[0].then_some(x12),
                 parameters: flags[1].then(|| [a(12), a(13)]),
+                sigma: flags[3].then(|| std::array::from_fn(|i| v[i + 14].abs())),
+                health: flags[4].then_some(if flags[5] { component::Health::Diverged } else { component::Health::Consistent }),
                 error: flags[2].then(|| "non-finite value in x̂_3 (element 0 = NaN)".to_owned()),
             };
             both_ways(&x);

@@ -291,6 +291,7 @@ mod tests {
                 rates: None,
                 altitude: Some(1.0),
                 position: None,
+                taken: Some(k as f64 * 1e-3),
             }),
             applied_thrust: Some([1.0; 4]),
             setpoint: None,

@@ -26,6 +26,9 @@ pub struct Mapping {
     pub applied_thrust: Vec<String>,
     /// Roll disturbance (Real output), for the record; empty: recorded as 0.
     pub disturbance: Option<String>,
+    /// When the sample was taken, s (Real output): the stamp the estimator fuses the sample at;
+    /// none: the sample is stamped with the communication time (a plant without latency).
+    pub taken: Option<String>,
     /// Integer parameter that seeds the FMU's random draws; none: the FMU's own seeding. Alone, it
     /// takes seeds up to i32::MAX.
     pub seed: Option<String>,
@@ -75,6 +78,7 @@ impl Default for Mapping {
             truth: list(&["x", "y", "z", "u", "v", "w", "phi", "theta", "psi", "p", "q", "r"]),
             applied_thrust: list(&["applied.F1", "applied.F2", "applied.F3", "applied.F4"]),
             disturbance: Some("roll_disturbance".into()),
+            taken: Some("meas.taken".into()),
             seed: Some("param.seed".into()),
             seed_high: Some("param.seed_high".into()),
             parameter_prefix: Some("param.".into()),

@@ -380,6 +380,15 @@ pub struct EstimateMsg {
     /// estimates them (`gf-params`); absent otherwise. The controller adapts to them before u_k.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub parameters: Option<[f64; 2]>,
+    /// Optional: the standard deviation of each state of x̂_k (same order and units), from an
+    /// estimator that states its uncertainty; each finite and ≥ 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sigma: Option<[f64; 12]>,
+    /// Optional: the estimator's health at k (`consistent`, or `diverged` once its normalised
+    /// innovations have left their band for longer than the set time), from an estimator that
+    /// watches them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub health: Option<component::Health>,
     /// A step the peer cannot answer (e.g. its estimate is not finite: JSON has no NaN), with why;
     /// then `estimate` is absent and the coordinator aborts the run naming the peer.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -602,8 +611,31 @@ macro_rules! bare {
 }
 bare!(ReferenceMsg, setpoint);
 bare!(MeasurementMsg, measurement, applied_thrust);
-bare!(EstimateMsg, estimate, parameters, error);
+bare!(EstimateMsg, estimate, parameters, sigma, health, error);
 bare!(ControlMsg, thrust, command, error);
+
+/// σ of x̂ as a receiver takes it: every element finite and ≥ 0.
+pub fn check_sigma(sigma: &[f64; 12], k: u64) -> Result<(), String> {
+    match sigma.iter().position(|s| !(s.is_finite() && *s >= 0.0)) {
+        Some(i) => Err(format!(
+            "σ of x̂_{k} element {i} = {} is not a finite, non-negative standard deviation",
+            sigma[i]
+        )),
+        None => Ok(()),
+    }
+}
+
+/// A sample's stamp as the estimator takes it: finite and not after the step's time t (a small
+/// tolerance for the rounding of t = k·h).
+pub fn check_taken(m: &Measurement, t: f64) -> Result<(), String> {
+    match m.taken {
+        Some(s) if !s.is_finite() => Err(format!("y at t = {t} s: its stamp {s} is not finite")),
+        Some(s) if s > t + 1e-9 * t.abs().max(1.0) => {
+            Err(format!("y at t = {t} s: taken at t = {s} s, in the future"))
+        }
+        _ => Ok(()),
+    }
+}
 
 /// The first non-finite value of `values` with its index, for a sender's refusal.
 pub fn first_non_finite(values: &[f64]) -> Option<(usize, f64)> {

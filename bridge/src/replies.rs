@@ -10,6 +10,11 @@ pub(crate) trait StepReply {
     fn k(&self) -> u64;
     fn has_payload(&self) -> bool;
     fn error(&self) -> Option<&str>;
+    /// What is wrong with an optional field of the payload, if anything (the payload itself is
+    /// checked by its decoder).
+    fn invalid(&self) -> Option<String> {
+        None
+    }
 }
 
 impl StepReply for EstimateMsg {
@@ -24,6 +29,9 @@ impl StepReply for EstimateMsg {
     }
     fn error(&self) -> Option<&str> {
         self.error.as_deref()
+    }
+    fn invalid(&self) -> Option<String> {
+        crate::protocol::check_sigma(self.sigma.as_ref()?, self.k).err()
     }
 }
 
@@ -78,7 +86,10 @@ pub(crate) fn accept<
         Kind::Step => match m.error() {
             Some(why) => Ok(Accepted::Failed(why.to_owned())),
             None if !m.has_payload() => Err(Reject::Malformed(format!("step {got} without its payload"))),
-            None => Ok(Accepted::Step(m)),
+            None => match m.invalid() {
+                Some(why) => Ok(Accepted::Failed(why)),
+                None => Ok(Accepted::Step(m)),
+            },
         },
     }
 }

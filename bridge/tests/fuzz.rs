@@ -99,10 +99,13 @@ fn samples() -> Vec<(&'static str, Vec<u8>)> {
         rates: None,
         altitude: Some(50.0),
         position: Some([1.0, 2.0, -50.0]),
+        taken: Some(0.002),
     });
     y.applied_thrust = Some([1.9; 4]);
     let mut x = EstimateMsg::bare("run", "n0nce", bridge::protocol::Kind::Step, 3, 0.003);
     x.estimate = Some([0.5; 12]);
+    x.sigma = Some([0.01; 12]);
+    x.health = Some(component::Health::Consistent);
     let mut u = ControlMsg::bare("run", "n0nce", bridge::protocol::Kind::Step, 3, 0.003);
     u.thrust = Some([1.9, 2.0, 1.95, 2.01]);
     u.command = Some(sim::CommandRecord {

@@ -74,7 +74,8 @@ pub fn estimators(out: &Path) -> Result<()> {
                 model_evaluations_per_step: match kind {
                     EstimatorKind::None => 0,
                     EstimatorKind::Kf => 1,
-                    EstimatorKind::Ekf => 25,
+                    EstimatorKind::EkfClassic => 25,
+                    EstimatorKind::Ekf | EstimatorKind::EkfParams => 1,
                     EstimatorKind::Pf => LOOP_PARTICLES,
                     EstimatorKind::Gf | EstimatorKind::GfParams => estimator::GfConfig::default().population,
                 },

@@ -136,6 +136,8 @@ fn header() -> Vec<String> {
     ] {
         h.push(s.into());
     }
+    h.extend(STATE_NAMES.iter().map(|s| format!("sigma {s}")));
+    h.push("estimator diverged [0/1]".into());
     h
 }
 
@@ -218,6 +220,10 @@ fn write_csv_to<'a, W: std::io::Write>(out: W, samples: impl Iterator<Item = &'a
         field(Some(s.disturbance))?;
         field(s.parameters.map(|p| p.mass))?;
         field(s.parameters.map(|p| p.roll_bias))?;
+        for i in 0..12 {
+            field(s.sigma.map(|v| v[i]))?;
+        }
+        field(s.health.map(|h| f64::from(u8::from(h == sim::Health::Diverged))))?;
         w.write_record(None::<&[u8]>)?;
     }
     w.into_inner().map_err(|e| anyhow::anyhow!("{}", e.error()))
@@ -258,9 +264,16 @@ pub fn metrics_table(runs: &[&RunMetrics]) -> String {
             .iter()
             .map(|(n, v)| format!("{n} {v:.2e}"))
             .collect();
+        let mut consistency = String::new();
+        if let Some(nees) = r.estimator_nees {
+            let _ = write!(consistency, "; NEES {nees:.1} (12 if its σ are honest)");
+        }
+        if let Some(d) = r.estimator_diverged_s {
+            let _ = write!(consistency, "; diverged {d:.3} s");
+        }
         let _ = writeln!(
             s,
-            "| {} | {} | estimation RMSE | {} ({:.1} µs/update) | | | | | | | | | |",
+            "| {} | {} | estimation RMSE | {} ({:.1} µs/update{consistency}) | | | | | | | | | |",
             r.scenario,
             r.label,
             est.join(", "),

@@ -15,6 +15,7 @@
 mod slots;
 
 use controller::{Command, Setpoint};
+pub use estimator::Health;
 use plant::{Measurement, State};
 pub use slots::{
     ControllerComponent, ControllerSlot, Decision, EstimatorComponent, EstimatorSlot, LOOP_PARTICLES,
@@ -29,8 +30,15 @@ pub enum EstimatorKind {
     None,
     /// Linear Kalman filter on altitude and vertical speed; raw measurements elsewhere.
     Kf,
-    /// Extended Kalman filter on the full 12-state model.
+    /// The delayed-horizon extended Kalman filter on the full 12-state model: each sample fused at
+    /// its stamp, the estimate brought forward to now through the buffered thrusts.
     Ekf,
+    /// As [`Self::Ekf`] with the mass and a roll bias as slowly varying states; the controller takes
+    /// both ([`ControllerComponent::adapt`]).
+    EkfParams,
+    /// The generic EKF of earlier releases (central-difference Jacobians, process noise on every
+    /// state, each sample fused on arrival as if taken now).
+    EkfClassic,
     /// Bootstrap particle filter on the full model.
     Pf,
     /// The paper's Genetic Filter on the full model.
@@ -42,10 +50,12 @@ pub enum EstimatorKind {
 
 impl EstimatorKind {
     /// All of them, in table order.
-    pub const ALL: [EstimatorKind; 6] = [
+    pub const ALL: [EstimatorKind; 8] = [
         Self::None,
         Self::Kf,
         Self::Ekf,
+        Self::EkfParams,
+        Self::EkfClassic,
         Self::Pf,
         Self::Gf,
         Self::GfParams,
@@ -54,7 +64,7 @@ impl EstimatorKind {
     /// Whether it estimates the velocities (the full-state filters); `none` and `kf` leave the
     /// horizontal ones at zero.
     pub fn estimates_velocity(self) -> bool {
-        matches!(self, Self::Ekf | Self::Pf | Self::Gf | Self::GfParams)
+        !matches!(self, Self::None | Self::Kf)
     }
 
     /// The command-line name.
@@ -63,6 +73,8 @@ impl EstimatorKind {
             Self::None => "none",
             Self::Kf => "kf",
             Self::Ekf => "ekf",
+            Self::EkfParams => "ekf-params",
+            Self::EkfClassic => "ekf-classic",
             Self::Pf => "pf",
             Self::Gf => "gf",
             Self::GfParams => "gf-params",
@@ -72,7 +84,7 @@ impl EstimatorKind {
 
 /// A name that is none of [`EstimatorKind::ALL`] (a run's setup, a command line, a scenario).
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("unknown estimator `{0}`: one of none, kf, ekf, pf, gf, gf-params")]
+#[error("unknown estimator `{0}`: one of none, kf, ekf, ekf-params, ekf-classic, pf, gf, gf-params")]
 pub struct UnknownEstimator(pub String);
 
 /// For the validation functions that report a sentence.
@@ -109,6 +121,10 @@ pub struct Sample {
     pub estimate: State,
     /// The parameters estimated with x̂_k, when the estimator estimates them.
     pub parameters: Option<ParameterEstimate>,
+    /// Standard deviation of each state of x̂_k, when the estimator states it.
+    pub sigma: Option<[f64; 12]>,
+    /// The estimator's health at k, when it watches its innovations.
+    pub health: Option<Health>,
     /// What the controller reported of its law, when a controller flies.
     pub command: Option<CommandRecord>,
     /// The rotor thrusts commanded (before the plant's own saturation), N.

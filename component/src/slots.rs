@@ -9,7 +9,9 @@
 use controller::{ControllerGains, FlightController, Setpoint};
 use estimator::parameters::{ParameterConfig, ParameterIndividuals};
 use estimator::quad::{AltitudeModel, MEAS_DIM, QuadModel, to_state, to_vector};
-use estimator::{Estimator, Genetic, GfConfig, Kalman, Meas, Particle, PassThrough};
+use estimator::{
+    DelayedEkf, EkfConfig, Estimator, GeneticConfig, GeneticFilter, Health, Kalman, Meas, Particle, PassThrough,
+};
 use plant::{Measurement, Params, State, hover_trim};
 use scenario::{Control, Scenario};
 
@@ -28,6 +30,15 @@ pub trait EstimatorComponent: Send {
     /// The parameters estimated with the last x̂, if this estimator estimates any (they travel
     /// with x̂ in the protocol's optional `parameters` field).
     fn parameters(&self) -> Option<ParameterEstimate> {
+        None
+    }
+    /// The standard deviation of each state of the last x̂ (x … r, in the state's unit), when this
+    /// estimator states its uncertainty (they travel with x̂ in the protocol's optional `sigma`).
+    fn sigma(&self) -> Option<[f64; 12]> {
+        None
+    }
+    /// Whether the last x̂ is to be trusted, when this estimator watches its innovations.
+    fn health(&self) -> Option<Health> {
         None
     }
     /// The whole memory as bytes (a checkpoint a replacement restores to continue bit for bit), or
@@ -106,10 +117,10 @@ const TIMED_EVERY: u64 = 16;
 /// population, so the two compare at equal model evaluations.
 pub const LOOP_PARTICLES: usize = 40;
 
-/// Velocity process noise of the GF that estimates parameters, m/s per step (the plain GF's is
-/// 1e-3): its model is wrong until the mass has been found, and with 1e-3 its velocity estimate
-/// cannot follow even a 2 % mass error (measured: the altitude estimate drifted 20 m in 20 s).
-pub const GF_PARAMS_VELOCITY_NOISE: f64 = 1e-2;
+/// White acceleration of the GF's model on the body velocities, m/s² per √Hz (the EKF's is 3e-4):
+/// the GA's search error is a process noise of its own, and with the EKF's value the GF's position
+/// NEES per state was 6; with 1e-3 it is 3.5 and the velocity error 1.5× the EKF's (step, seed 1).
+pub const GF_ACCEL_NOISE: f64 = 1e-3;
 
 /// Standard deviation of the filters' initial estimate: position, velocity, attitude, rates.
 const INITIAL_STD: [f64; 12] = [
@@ -123,9 +134,11 @@ enum Slot {
         raw: PassThrough,
     },
     Full(Box<dyn Estimator>),
+    /// The delayed-horizon EKF (with or without parameter states).
+    Ekf(Box<DelayedEkf>),
     /// The GF with its parameter individuals (mass, roll bias), which feed its model.
     GfParams {
-        gf: Box<Genetic<QuadModel>>,
+        gf: Box<GeneticFilter<QuadModel>>,
         parameters: Box<ParameterIndividuals>,
     },
 }
@@ -163,7 +176,17 @@ impl EstimatorSlot {
                 )),
                 raw: PassThrough::new(initial),
             },
-            EstimatorKind::Ekf => Slot::Full(Box::new(Kalman::new(model, "ekf", x0, &INITIAL_STD))),
+            EstimatorKind::EkfClassic => Slot::Full(Box::new(Kalman::new(model, "ekf", x0, &INITIAL_STD))),
+            EstimatorKind::Ekf | EstimatorKind::EkfParams => Slot::Ekf(Box::new(DelayedEkf::new(
+                &params,
+                scenario.period,
+                x0,
+                &INITIAL_STD,
+                EkfConfig {
+                    parameters: kind == EstimatorKind::EkfParams,
+                    ..EkfConfig::default()
+                },
+            ))),
             EstimatorKind::Pf => Slot::Full(Box::new(Particle::new(
                 model,
                 LOOP_PARTICLES,
@@ -171,19 +194,21 @@ impl EstimatorSlot {
                 &INITIAL_STD,
                 est_seed,
             ))),
-            EstimatorKind::Gf => Slot::Full(Box::new(Genetic::new(
-                model,
-                GfConfig::default(),
+            EstimatorKind::Gf => Slot::Full(Box::new(GeneticFilter::new(
+                model.with_consistent_noise(GF_ACCEL_NOISE),
+                GeneticConfig::default(),
                 x0,
                 &INITIAL_STD,
+                scenario.period,
                 est_seed,
             ))),
             EstimatorKind::GfParams => Slot::GfParams {
-                gf: Box::new(Genetic::new(
-                    model.clone().with_velocity_noise(GF_PARAMS_VELOCITY_NOISE),
-                    GfConfig::default(),
+                gf: Box::new(GeneticFilter::new(
+                    model.clone().with_consistent_noise(GF_ACCEL_NOISE),
+                    GeneticConfig::default(),
                     x0,
                     &INITIAL_STD,
+                    scenario.period,
                     est_seed,
                 )),
                 parameters: Box::new(ParameterIndividuals::new(
@@ -209,6 +234,7 @@ impl EstimatorSlot {
             Slot::None(_) => "none",
             Slot::Altitude { .. } => "kf",
             Slot::Full(f) => f.name(),
+            Slot::Ekf(_) => "ekf",
             Slot::GfParams { .. } => "gf-params",
         };
         format!("estimator slot {name}")
@@ -266,6 +292,12 @@ impl EstimatorComponent for EstimatorSlot {
                 filter_step(&mut **f, first, u, m, &mut self.z, &mut self.present);
                 to_state(f.estimate())
             }
+            Slot::Ekf(f) => {
+                // A refused sample (a stamp in the future or going backwards) is counted by the
+                // filter and not fused; the run goes on on the prediction.
+                let _ = f.step(k, m, u);
+                to_state(&f.estimate())
+            }
         };
         if let Some(started) = started {
             self.time += started.elapsed();
@@ -284,6 +316,7 @@ impl EstimatorComponent for EstimatorSlot {
                 w.bytes(&raw.snapshot());
             }
             Slot::Full(f) => w.bytes(&f.snapshot()),
+            Slot::Ekf(f) => w.bytes(&f.snapshot()),
             Slot::GfParams { gf, parameters } => {
                 w.bytes(&gf.snapshot());
                 w.bytes(&parameters.snapshot());
@@ -303,6 +336,7 @@ impl EstimatorComponent for EstimatorSlot {
                 raw.restore(r.bytes(MAX_PART)?)?;
             }
             Slot::Full(f) => f.restore(r.bytes(MAX_PART)?)?,
+            Slot::Ekf(f) => f.restore(r.bytes(MAX_PART)?)?,
             Slot::GfParams { gf, parameters } => {
                 gf.restore(r.bytes(MAX_PART)?)?;
                 parameters.restore(r.bytes(MAX_PART)?)?;
@@ -319,7 +353,28 @@ impl EstimatorComponent for EstimatorSlot {
                 let [mass, roll_bias] = parameters.estimate();
                 Some(ParameterEstimate { mass, roll_bias })
             }
+            Slot::Ekf(f) => f.parameters().map(|([mass, roll_bias], _)| ParameterEstimate { mass, roll_bias }),
             _ => None,
+        }
+    }
+
+    fn sigma(&self) -> Option<[f64; 12]> {
+        let mut out = [0.0; 12];
+        match &self.slot {
+            Slot::None(_) | Slot::Altitude { .. } => return None,
+            Slot::Ekf(f) => return Some(f.sigma()),
+            Slot::Full(f) => f.spread_into(&mut out),
+            Slot::GfParams { gf, .. } => gf.spread_into(&mut out),
+        }
+        Some(out)
+    }
+
+    fn health(&self) -> Option<Health> {
+        match &self.slot {
+            Slot::None(_) | Slot::Altitude { .. } => None,
+            Slot::Ekf(f) => Some(f.health()),
+            Slot::Full(f) => f.health(),
+            Slot::GfParams { gf, .. } => gf.health(),
         }
     }
 }

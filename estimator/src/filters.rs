@@ -20,6 +20,13 @@ pub trait Estimator: Send {
     fn estimate(&self) -> &[f64];
     /// Standard deviation of the estimate per state (covariance diagonal or population spread).
     fn spread(&self) -> Vec<f64>;
+    /// [`Estimator::spread`] into `out` (one per state), allocating nothing: what the loop reports
+    /// every step.
+    fn spread_into(&self, out: &mut [f64]);
+    /// Whether the innovations stay in their band, for a filter that watches them.
+    fn health(&self) -> Option<crate::Health> {
+        None
+    }
     /// Restarts at x0 with standard deviation std0 per state.
     fn reset(&mut self, x0: &[f64], std0: &[f64]);
     /// The whole memory as bytes (states, covariance or population, RNG stream, step counter,
@@ -216,6 +223,11 @@ impl<M: Model + Send> Estimator for Kalman<M> {
     fn spread(&self) -> Vec<f64> {
         self.p.diagonal().iter().map(|v| v.max(0.0).sqrt()).collect()
     }
+    fn spread_into(&self, out: &mut [f64]) {
+        for (i, o) in out.iter_mut().enumerate() {
+            *o = self.p[(i, i)].max(0.0).sqrt();
+        }
+    }
     fn reset(&mut self, x0: &[f64], std0: &[f64]) {
         self.k = 0;
         self.x.copy_from_slice(x0);
@@ -361,6 +373,9 @@ impl<M: Model + Send> Estimator for Particle<M> {
     }
     fn spread(&self) -> Vec<f64> {
         population_spread(&self.particles, &self.mean, self.n)
+    }
+    fn spread_into(&self, out: &mut [f64]) {
+        spread_into(&self.particles, &self.mean, self.n, out);
     }
     fn reset(&mut self, x0: &[f64], std0: &[f64]) {
         let d = x0.len();
@@ -642,6 +657,9 @@ impl<M: Model + Send> Estimator for Genetic<M> {
     }
     fn spread(&self) -> Vec<f64> {
         population_spread(&self.pop, &self.mean, self.cfg.population)
+    }
+    fn spread_into(&self, out: &mut [f64]) {
+        spread_into(&self.pop, &self.mean, self.cfg.population, out);
     }
     fn reset(&mut self, x0: &[f64], std0: &[f64]) {
         let d = x0.len();

@@ -12,13 +12,19 @@
 #![forbid(unsafe_code)]
 
 pub mod bench;
+pub mod ekf;
 mod filters;
+pub mod gf;
+pub mod health;
 pub mod model;
 pub mod parameters;
 pub mod quad;
 pub mod snapshot;
 
+pub use ekf::{DelayedEkf, EkfConfig, SampleError};
 pub use filters::{Estimator, Genetic, GfConfig, Kalman, Particle};
+pub use gf::{GeneticConfig, GeneticFilter, Regeneration};
+pub use health::{Health, HealthMonitor};
 pub use model::{Meas, Model};
 pub use snapshot::SnapshotError;
 

@@ -81,6 +81,21 @@ impl QuadModel {
         self
     }
 
+    /// The same model with the process noise of a consistent filter: the delayed EKF's shape
+    /// (white accelerations on velocities and rates, the roll disturbance on p, none on position)
+    /// with white accelerations of `accel` m/s² per √Hz on the body velocities.
+    pub fn with_consistent_noise(mut self, accel: f64) -> Self {
+        let cfg = crate::EkfConfig {
+            accel_noise: accel,
+            ..crate::EkfConfig::default()
+        };
+        let qd = crate::ekf::process_noise(&self.params, self.h, &cfg);
+        for (q, v) in self.q.iter_mut().zip(qd) {
+            *q = v.sqrt();
+        }
+        self
+    }
+
     /// The model's parameters (mass as last set).
     pub fn params(&self) -> &Params {
         &self.params

@@ -79,6 +79,9 @@ pub struct Model {
     pub meas: [f64; 10],
     /// Attitude, rates, altitude, position validity.
     pub valid: [bool; 4],
+    /// When the sample in `meas` was taken, s (absent in older FMU states: 0).
+    #[serde(default)]
+    pub taken: f64,
     /// Model Exchange: sensor samples taken so far (the next is due at start + samples · period).
     #[serde(default)]
     pub samples: u64,
@@ -125,6 +128,7 @@ impl Default for Model {
             plant: None,
             meas: [0.0; 10],
             valid: [true; 4],
+            taken: 0.0,
             samples: 0,
             sample_period: default_sample_period(),
             model_exchange: false,
@@ -175,6 +179,10 @@ impl Model {
     pub fn store(&mut self, m: &Measurement) {
         m.store_into(&mut self.meas);
         self.valid = m.validity();
+        // The stamp of the last sample that delivered anything, held like the values.
+        if let (Some(t), true) = (m.taken, m.any()) {
+            self.taken = t;
+        }
     }
 
     /// Before initialisation the sensor outputs read the truth.

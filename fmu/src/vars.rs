@@ -550,6 +550,18 @@ fn build() -> Vec<Var> {
         der!("p", 9, "rad/s2"),
         der!("q", 10, "rad/s2"),
         der!("r", 11, "rad/s2"),
+        // After the rest, so every earlier value reference stays what it was.
+        Var {
+            sampled: true,
+            ..real!(
+                "meas.taken",
+                Causality::Output,
+                "s",
+                "When the sample in meas.* was taken (simulation time): the communication time minus the latency, held while every sensor group is missing",
+                |m| Value::Real(m.taken),
+                None
+            )
+        },
     ]
 }
 

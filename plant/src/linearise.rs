@@ -119,6 +119,14 @@ pub fn saturated_jacobians(
     Ok(exact_at(params, state, &applied, inside))
 }
 
+/// The exact state Jacobian ∂ẋ/∂x at `x` with the thrusts `applied` held (already saturated, each in
+/// [0, F_max]), without any check: what a filter linearises its prediction with at every step, where
+/// a refusal would leave it with no covariance and the input columns are not needed (so a rotor at
+/// F = 0, whose speed derivative is infinite, is harmless here).
+pub fn state_jacobian(params: &Params, x: &crate::state::StateVector, applied: &[f64; N_INPUTS]) -> StateJacobian {
+    exact_at(params, &State { x: *x }, applied, [false; N_INPUTS]).0
+}
+
 /// The exact Jacobians at applied thrusts `thrust` (each in [0, F_max]); the column of ∂ẋ/∂F of a
 /// rotor with `columns[j]` false is left zero (a saturated rotor, whose speed derivative may be
 /// infinite at F = 0).

@@ -32,6 +32,11 @@ pub struct Measurement {
     pub altitude: Option<f64>,
     /// Measured NED position (x, y, z), m.
     pub position: Option<[f64; 3]>,
+    /// When the sample was taken, s (simulation time): a latency delays the sample's arrival, not
+    /// its stamp, so a filter can fuse it at its own time. `None` where no sample arrived, or where
+    /// the source does not say (a host that reads an FMU without the stamp output).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub taken: Option<f64>,
 }
 
 /// The sensor outputs in one flat order, as the FMU publishes them (`meas.*`) and hosts read them:
@@ -49,7 +54,19 @@ impl Measurement {
             rates: Some([x[9], x[10], x[11]]),
             altitude: Some(-x[2]),
             position: Some([x[0], x[1], x[2]]),
+            taken: None,
         }
+    }
+
+    /// The same sample stamped with the time it was taken.
+    pub fn taken_at(mut self, taken: Option<f64>) -> Self {
+        self.taken = taken;
+        self
+    }
+
+    /// Whether any sensor group delivered.
+    pub fn any(&self) -> bool {
+        self.validity().iter().any(|v| *v)
     }
 
     /// Which groups delivered: attitude, rates, altitude, position.
@@ -87,6 +104,7 @@ impl Measurement {
             rates: valid[1].then(|| three(3)),
             altitude: valid[2].then_some(flat[6]),
             position: valid[3].then(|| three(7)),
+            taken: None,
         }
     }
 }
@@ -386,6 +404,7 @@ impl Plant {
             rates: (!missing[1]).then_some(rates),
             altitude: (!missing[2]).then_some(altitude),
             position: (!missing[3]).then_some(position),
+            taken: Some(self.time),
         }
     }
 
@@ -419,6 +438,7 @@ const NOTHING: Measurement = Measurement {
     rates: None,
     altitude: None,
     position: None,
+    taken: None,
 };
 
 /// Integrates [t0, t0 + h] from `x0` with thrusts `f`: sub-steps no longer than max_internal_step,

@@ -14,6 +14,7 @@
 #![forbid(unsafe_code)]
 
 pub mod axis;
+pub mod consistency;
 pub mod lineup;
 pub mod report;
 pub mod stability;
@@ -23,7 +24,7 @@ pub mod tuning;
 // bridge can use them without this one; re-exported so every `sim::X` keeps working.
 pub use component::{
     CommandRecord, ControllerComponent, ControllerSlot, Decision, EstimatorComponent, EstimatorKind,
-    EstimatorSlot, LOOP_PARTICLES, Outcome, ParameterEstimate, Sample, UnknownEstimator,
+    EstimatorSlot, Health, LOOP_PARTICLES, Outcome, ParameterEstimate, Sample, UnknownEstimator,
 };
 use controller::{ControllerGains, Gains};
 use plant::{Plant, PlantError};
@@ -142,6 +143,7 @@ impl<E: EstimatorComponent, C: ControllerComponent> Episode<E, C> {
             .estimator
             .estimate(self.k, &measurement, &self.plant.applied_thrust());
         let parameters = self.estimator.parameters();
+        let (sigma, health) = (self.estimator.sigma(), self.estimator.health());
         if let Some(p) = &parameters {
             self.controller.adapt(p);
         }
@@ -155,6 +157,8 @@ impl<E: EstimatorComponent, C: ControllerComponent> Episode<E, C> {
             measurement,
             estimate,
             parameters,
+            sigma,
+            health,
             command: decision.command,
             thrust: decision.thrust,
             disturbance,

@@ -35,6 +35,12 @@ pub struct RunMetrics {
     pub estimation_rmse: Vec<(String, f64)>,
     /// Mean wall time per estimator update, µs (filled in by the caller, who timed the run).
     pub estimator_us_per_update: Option<f64>,
+    /// Time-averaged diagonal NEES Σ((estimate − truth)/σ)² from t = 1 s (12 when the stated σ are
+    /// honest), for an estimator that states σ.
+    pub estimator_nees: Option<f64>,
+    /// How long the estimator's health flag said `diverged`, s, for an estimator that watches its
+    /// innovations (0 for a healthy run).
+    pub estimator_diverged_s: Option<f64>,
 }
 
 /// The response of channel `c` (true roll, pitch, yaw in rad; altitude in m).
@@ -158,9 +164,21 @@ pub fn metrics(scenario: &Scenario, label: &str, seed: u64, samples: &[Sample]) 
         est("altitude", &|s| s.estimate.altitude() - s.truth.altitude()),
         est("w", &|s| s.estimate.x[W] - s.truth.x[W]),
     ];
+    let mut consistency = crate::consistency::Consistency::new(1.0);
+    for s in samples {
+        consistency.push(s);
+    }
+    let period = samples.get(1).map_or(0.0, |s| s.t) - samples.first().map_or(0.0, |s| s.t);
+    let watched = samples.iter().any(|s| s.health.is_some());
+    let diverged = samples
+        .iter()
+        .filter(|s| s.health == Some(crate::Health::Diverged))
+        .count();
     RunMetrics {
         estimation_rmse,
         estimator_us_per_update: None,
+        estimator_nees: consistency.report().nees,
+        estimator_diverged_s: watched.then(|| diverged as f64 * period),
         scenario: scenario.name.clone(),
         label: label.to_owned(),
         seed,

@@ -181,6 +181,8 @@ struct PlantPort<'a> {
     n_truth: usize,
     n_applied: usize,
     has_disturbance: bool,
+    /// Whether the mapping names the sample stamp output (read after the disturbance).
+    has_taken: bool,
     last_thrust: [f64; 4],
     /// Episode mode: the state right after initialisation, restored before every episode.
     initial: Option<fmu_host::FmuState>,

@@ -20,6 +20,9 @@ impl<'a> PlantPort<'a> {
         if let Some(d) = &m.disturbance {
             reals.push(vr(d)?);
         }
+        if let Some(t) = &m.taken {
+            reals.push(vr(t)?);
+        }
         let valid = match vrs(&m.valid)?.as_slice() {
             [] => None,
             [a, b, c, d] => Some([*a, *b, *c, *d]),
@@ -136,6 +139,7 @@ impl<'a> PlantPort<'a> {
             n_truth: m.truth.len(),
             n_applied: m.applied_thrust.len(),
             has_disturbance: m.disturbance.is_some(),
+            has_taken: m.taken.is_some(),
             last_thrust: [0.0; 4],
             initial,
         })
@@ -181,6 +185,9 @@ impl<'a> PlantPort<'a> {
         };
         at += self.n_applied;
         let disturbance = if self.has_disturbance { v[at] } else { 0.0 };
+        at += usize::from(self.has_disturbance);
+        // Without a stamp output the sample is taken to be now (the caller knows t_k).
+        let measurement = measurement.taken_at(self.has_taken.then(|| v[at]));
         Ok(Outputs {
             measurement,
             truth,

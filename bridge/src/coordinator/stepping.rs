@@ -13,6 +13,9 @@ pub(super) struct Awaited {
     pub(super) applied: [f64; 4],
     pub(super) estimate: Option<[f64; 12]>,
     pub(super) parameters: Option<[f64; 2]>,
+    /// σ of x̂_k and the estimator's health, when it states them.
+    pub(super) sigma: Option<[f64; 12]>,
+    pub(super) health: Option<component::Health>,
     pub(super) control: Option<ControlMsg>,
     /// x̂_k as it came (re-sent to a controller that replaces a dead one).
     pub(super) x_bytes: Option<Vec<u8>>,
@@ -71,6 +74,8 @@ impl Lockstep<'_> {
                         on_message(k, Channel::Estimate, &b);
                         aw.estimate = m.estimate;
                         aw.parameters = m.parameters;
+                        aw.sigma = m.sigma;
+                        aw.health = m.health;
                         if aw.continuable {
                             if let Some(i) = aw.controller_input() {
                                 self.hold(Role::Controller, i);
@@ -271,6 +276,8 @@ impl Lockstep<'_> {
                 applied: out.applied,
                 estimate: None,
                 parameters: None,
+                sigma: None,
+                health: None,
                 control: None,
                 x_bytes: None,
                 continuable: episode.is_none() && !self.grace.is_zero(),
@@ -347,6 +354,8 @@ impl Lockstep<'_> {
                 },
                 parameters: parameters
                     .map(|[mass, roll_bias]| component::ParameterEstimate { mass, roll_bias }),
+                sigma: aw.sigma,
+                health: aw.health,
                 command: control.command,
                 thrust,
                 disturbance: out.disturbance,

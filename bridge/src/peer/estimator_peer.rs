@@ -32,7 +32,8 @@ impl<E: EstimatorComponent> EstimatorCore<E> {
             Ok(m) => m,
             Err(r) => return self.base.rejected.count(&r),
         };
-        let reply = |k: u64, t: f64, estimate: Option<[f64; 12]>, parameters: Option<[f64; 2]>| EstimateMsg {
+        type Extra = (Option<[f64; 12]>, Option<component::Health>);
+        let reply = |k: u64, t: f64, estimate: Option<[f64; 12]>, parameters: Option<[f64; 2]>, (sigma, health): Extra| EstimateMsg {
             v: VERSION,
             run: self.base.run.clone(),
             nonce: self.base.nonce.clone(),
@@ -45,12 +46,14 @@ impl<E: EstimatorComponent> EstimatorCore<E> {
             t,
             estimate,
             parameters,
+            sigma,
+            health,
             error: None,
         };
         match m.kind {
             Kind::Probe => {
                 self.base.alive();
-                send(&self.base.out, &reply(m.k, m.t, None, None), &self.base.tx)
+                send(&self.base.out, &reply(m.k, m.t, None, None, (None, None)), &self.base.tx)
             }
             Kind::End => {
                 self.base.ended = true;
@@ -81,32 +84,37 @@ impl<E: EstimatorComponent> EstimatorCore<E> {
                         m.k
                     )));
                 };
+                if let Err(why) = crate::protocol::check_taken(&y, m.t) {
+                    return self.base.rejected.count(&Reject::Malformed(why));
+                }
                 let comp = &mut self.component;
                 let due = self.base.checkpoint_due(m.k);
                 let started = Instant::now();
                 let result = catch_unwind(AssertUnwindSafe(|| {
                     let snapshot = if due { comp.snapshot() } else { None };
-                    (comp.estimate(m.k, &y, &u), comp.parameters(), snapshot)
+                    let x = comp.estimate(m.k, &y, &u);
+                    (x, comp.parameters(), (comp.sigma(), comp.health()), snapshot)
                 }));
                 self.base.busy += started.elapsed();
                 match result {
-                    Ok((x, parameters, snapshot)) => {
+                    Ok((x, parameters, extra, snapshot)) => {
                         let mut a = [0.0; 12];
                         a.copy_from_slice(x.x.as_slice());
                         let p = parameters.map(|p| [p.mass, p.roll_bias]);
                         let bad = crate::protocol::first_non_finite(&a)
-                            .or_else(|| p.and_then(|p| first_non_finite(&p)).map(|(i, v)| (12 + i, v)));
+                            .or_else(|| p.and_then(|p| first_non_finite(&p)).map(|(i, v)| (12 + i, v)))
+                            .or_else(|| extra.0.and_then(|s| first_non_finite(&s)).map(|(i, v)| (14 + i, v)));
                         if let Some((i, v)) = bad {
                             // JSON has no NaN: say so to the coordinator instead of sending a null.
                             let why = format!("non-finite value in x̂_{} (element {i} = {v})", m.k);
-                            let mut msg = reply(m.k, m.t, None, None);
+                            let mut msg = reply(m.k, m.t, None, None, (None, None));
                             msg.kind = Kind::Step;
                             msg.error = Some(why.clone());
                             self.base.send_step(&msg);
                             let _ = self.base.tx.send(PeerEvent::Failed(why));
                             return;
                         }
-                        self.base.send_step(&reply(m.k, m.t, Some(a), p));
+                        self.base.send_step(&reply(m.k, m.t, Some(a), p, extra));
                         self.base.send_checkpoint(m.k, snapshot);
                         self.base.advance();
                     }
