@@ -149,9 +149,154 @@ pub struct EstimatorSlot {
     params: Params,
     z: [f64; MEAS_DIM],
     present: [bool; MEAS_DIM],
+    /// Where a filter that knows no latency fuses (the full-state filters but the delayed EKF).
+    horizon: Horizon,
     /// Wall time of the timed updates (every [`TIMED_EVERY`]-th) and how many were timed.
     time: std::time::Duration,
     updates: u64,
+}
+
+/// The fusion horizon of a filter that knows no latency (PF, GF, the classic EKF): the filter is
+/// kept at the time of the last sample it fused, with the thrusts applied since; each sample is
+/// fused at its stamp (the filter predicted up to it with the buffered thrusts), and the estimate
+/// handed on is the filter's mean brought forward through the buffer by the model (the delayed
+/// EKF's output predictor, for any filter). Without latency the buffer is empty after every
+/// sample and this is the filter's own estimate.
+#[derive(Debug, Clone)]
+struct Horizon {
+    model: QuadModel,
+    /// Thrusts applied over the periods since the filter's step, oldest first.
+    inputs: std::collections::VecDeque<[f64; 4]>,
+    /// The filter's step, and the last step fused.
+    at: u64,
+    fused: Option<u64>,
+    /// The thrust of the period before the filter's step (what a parameter window takes with it).
+    before: [f64; 4],
+    /// The present: the mean brought forward and σ grown by the process noise of the lag.
+    now: [f64; 12],
+    sigma: [f64; 12],
+    /// Samples refused (stamp in the future, going backwards or older than the buffer).
+    rejected: u64,
+}
+
+/// The most periods a sample may be late for the filters behind a [`Horizon`].
+const HORIZON: usize = 256;
+
+impl Horizon {
+    fn new(model: QuadModel) -> Self {
+        Self {
+            model,
+            inputs: std::collections::VecDeque::with_capacity(HORIZON + 1),
+            at: 0,
+            fused: None,
+            before: [0.0; 4],
+            now: [0.0; 12],
+            sigma: [0.0; 12],
+            rejected: 0,
+        }
+    }
+
+    /// Step `k` of filter `f`: the thrust in, the sample fused at its stamp, the present brought
+    /// forward. Returns whether a sample was fused (then `z`, `present` hold it).
+    fn step(
+        &mut self,
+        f: &mut dyn Estimator,
+        k: u64,
+        u: &[f64; 4],
+        m: &Measurement,
+        z: &mut [f64; MEAS_DIM],
+        present: &mut [bool; MEAS_DIM],
+    ) -> bool {
+        use estimator::model::Model;
+        if k > 0 {
+            self.inputs.push_back(*u);
+        }
+        let h = self.model.period();
+        let at = m.any().then(|| m.taken.map_or(Some(k), |t| stamp_step(t, h, k))).flatten();
+        let fused = match at {
+            Some(j) if j >= self.at && self.fused.is_none_or(|f| j > f) && (k - j) as usize <= HORIZON => {
+                while self.at < j {
+                    let v = self.inputs.pop_front().unwrap_or(*u);
+                    f.predict(&v);
+                    self.before = v;
+                    self.at += 1;
+                }
+                to_vector(m, z, present);
+                f.update(Some(Meas { z, present }));
+                self.fused = Some(j);
+                true
+            }
+            Some(_) => {
+                self.rejected += 1;
+                false
+            }
+            None => {
+                if m.any() {
+                    self.rejected += 1;
+                }
+                false
+            }
+        };
+        while self.inputs.len() > HORIZON {
+            let v = self.inputs.pop_front().unwrap_or(*u);
+            f.predict(&v);
+            self.before = v;
+            self.at += 1;
+        }
+        self.now.copy_from_slice(f.estimate());
+        for (i, v) in self.inputs.iter().enumerate() {
+            self.model.propagate(self.at + i as u64 + 1, &mut self.now, v);
+        }
+        f.spread_into(&mut self.sigma);
+        let lag = self.inputs.len() as f64;
+        for (s, q) in self.sigma.iter_mut().zip(self.model.q_std()) {
+            *s = (*s * *s + lag * q * q).sqrt();
+        }
+        fused
+    }
+
+    fn save(&self, w: &mut Writer) {
+        use estimator::model::Model;
+        w.u64(self.at);
+        w.u64(self.fused.map_or(0, |f| f + 1));
+        w.f64s(&self.before);
+        w.f64s(&self.now);
+        w.f64s(&self.sigma);
+        w.u64(self.rejected);
+        w.u64(self.inputs.len() as u64);
+        for u in &self.inputs {
+            w.f64s(u);
+        }
+        self.model.save(w);
+    }
+
+    fn load(&mut self, r: &mut Reader<'_>) -> Result<(), RestoreError> {
+        use estimator::model::Model;
+        self.at = r.u64()?;
+        self.fused = r.u64()?.checked_sub(1);
+        r.f64s("horizon thrust", &mut self.before)?;
+        r.f64s("horizon estimate", &mut self.now)?;
+        r.f64s("horizon sigma", &mut self.sigma)?;
+        self.rejected = r.u64()?;
+        let n = r.u64()? as usize;
+        if n > HORIZON + 1 {
+            return Err(RestoreError::Mismatch(format!("{n} buffered thrusts, at most {}", HORIZON + 1)));
+        }
+        self.inputs.clear();
+        for _ in 0..n {
+            let mut u = [0.0; 4];
+            r.f64s("buffered thrust", &mut u)?;
+            self.inputs.push_back(u);
+        }
+        self.model.load(r)?;
+        Ok(())
+    }
+}
+
+/// The step a sample stamped `taken` was taken at, if it is not after step `k` (period `h`).
+fn stamp_step(taken: f64, h: f64, k: u64) -> Option<u64> {
+    let j = (taken / h).round();
+    (taken.is_finite() && j <= k as f64).then_some(j.max(0.0) as u64)
 }
 
 impl EstimatorSlot {
@@ -220,6 +365,7 @@ impl EstimatorSlot {
         };
         Self {
             slot,
+            horizon: Horizon::new(QuadModel::new(&params, scenario.period)),
             params,
             z: [0.0; MEAS_DIM],
             present: [false; MEAS_DIM],
@@ -282,15 +428,17 @@ impl EstimatorComponent for EstimatorSlot {
                 s
             }
             Slot::GfParams { gf, parameters } => {
-                filter_step(&mut **gf, first, u, m, &mut self.z, &mut self.present);
-                parameters.push(u, gf.estimate(), &self.z, &self.present);
-                let [mass, bias] = parameters.estimate();
-                gf.model_mut().set_parameters(mass, bias);
-                to_state(gf.estimate())
+                if self.horizon.step(&mut **gf, k, u, m, &mut self.z, &mut self.present) {
+                    parameters.push(&self.horizon.before, gf.estimate(), &self.z, &self.present);
+                    let [mass, bias] = parameters.estimate();
+                    gf.model_mut().set_parameters(mass, bias);
+                    self.horizon.model.set_parameters(mass, bias);
+                }
+                to_state(&self.horizon.now)
             }
             Slot::Full(f) => {
-                filter_step(&mut **f, first, u, m, &mut self.z, &mut self.present);
-                to_state(f.estimate())
+                self.horizon.step(&mut **f, k, u, m, &mut self.z, &mut self.present);
+                to_state(&self.horizon.now)
             }
             Slot::Ekf(f) => {
                 // A refused sample (a stamp in the future or going backwards) is counted by the
@@ -324,6 +472,7 @@ impl EstimatorComponent for EstimatorSlot {
         }
         w.f64s(&self.z);
         w.bools(&self.present);
+        self.horizon.save(&mut w);
         Some(w.finish())
     }
 
@@ -344,6 +493,7 @@ impl EstimatorComponent for EstimatorSlot {
         }
         r.f64s("measurement buffer", &mut self.z)?;
         r.bools("measurement flags", &mut self.present)?;
+        self.horizon.load(&mut r)?;
         Ok(r.finish()?)
     }
 
@@ -359,14 +509,11 @@ impl EstimatorComponent for EstimatorSlot {
     }
 
     fn sigma(&self) -> Option<[f64; 12]> {
-        let mut out = [0.0; 12];
         match &self.slot {
-            Slot::None(_) | Slot::Altitude { .. } => return None,
-            Slot::Ekf(f) => return Some(f.sigma()),
-            Slot::Full(f) => f.spread_into(&mut out),
-            Slot::GfParams { gf, .. } => gf.spread_into(&mut out),
+            Slot::None(_) | Slot::Altitude { .. } => None,
+            Slot::Ekf(f) => Some(f.sigma()),
+            Slot::Full(_) | Slot::GfParams { .. } => Some(self.horizon.sigma),
         }
-        Some(out)
     }
 
     fn health(&self) -> Option<Health> {
@@ -377,26 +524,6 @@ impl EstimatorComponent for EstimatorSlot {
             Slot::GfParams { gf, .. } => gf.health(),
         }
     }
-}
-
-/// One step of a full-state filter: predict with the applied thrust (not before the first
-/// measurement), then update with y_k written into `z` and `present`.
-fn filter_step(
-    f: &mut dyn Estimator,
-    first: bool,
-    u: &[f64; 4],
-    m: &Measurement,
-    z: &mut [f64; MEAS_DIM],
-    present: &mut [bool; MEAS_DIM],
-) {
-    if !first {
-        f.predict(u);
-    }
-    to_vector(m, z, present);
-    // Every sensor missing (a dropout on all of them, or nothing arrived yet through the latency):
-    // predict only, no update on the prior alone.
-    let any = present.iter().any(|p| *p);
-    f.update(any.then_some(Meas { z, present }));
 }
 
 /// Our controllers (any of the line-up), or the hover trim when the scenario flies open loop, as

@@ -78,6 +78,12 @@ pub struct EkfConfig {
     pub bias_walk: f64,
     /// The most periods a sample may be late (the thrust buffer's length); older ones are refused.
     pub horizon: usize,
+    /// Gain of the process noise's inflation per step (on log λ, per unit of excess of the largest
+    /// windowed normalised innovation over 1.5): a model error (a mass it does not estimate) shows
+    /// as innovations larger than stated, and λ widens Q until the filter follows.
+    pub inflation_gain: f64,
+    /// Largest inflation of Q.
+    pub max_inflation: f64,
 }
 
 impl Default for EkfConfig {
@@ -92,6 +98,8 @@ impl Default for EkfConfig {
             bias_prior: 0.5,
             bias_walk: 0.02,
             horizon: 256,
+            inflation_gain: 2e-3,
+            max_inflation: 1e6,
         }
     }
 }
@@ -187,6 +195,8 @@ pub struct DelayedEkf {
     /// The transition of the horizon's last prediction, for bringing P forward.
     f_last: Mat,
     health: HealthMonitor,
+    /// The process noise's inflation factor λ (1 while the innovations are consistent).
+    inflation: f64,
     rejected: u64,
 }
 
@@ -223,6 +233,7 @@ impl DelayedEkf {
             p_now: Mat::zeros(),
             f_last: Mat::identity(),
             health: HealthMonitor::new(h),
+            inflation: 1.0,
             rejected: 0,
         };
         f.reset(x0, std0);
@@ -250,6 +261,7 @@ impl DelayedEkf {
         self.p_now = self.p;
         self.f_last = Mat::identity();
         self.health = HealthMonitor::new(self.h);
+        self.inflation = 1.0;
         self.rejected = 0;
     }
 
@@ -299,7 +311,7 @@ impl DelayedEkf {
         self.x = x;
         self.p = f * self.p * f.transpose();
         for i in 0..N {
-            self.p[(i, i)] += self.qd[i];
+            self.p[(i, i)] += self.qd[i] * self.inflation;
         }
         self.f_last = f;
         self.at += 1;
@@ -311,7 +323,6 @@ impl DelayedEkf {
         let mut z = [0.0; 10];
         let mut present = [false; 10];
         crate::quad::to_vector(m, &mut z, &mut present);
-        let (mut nis, mut count) = (0.0, 0usize);
         for i in (0..10).filter(|i| present[*i]) {
             let (s_idx, sign) = READS[i];
             let mut innovation = z[i] - sign * self.x[s_idx];
@@ -325,8 +336,7 @@ impl DelayedEkf {
             if !(s.is_finite() && s > 0.0 && innovation.is_finite()) {
                 continue;
             }
-            nis += innovation * innovation / s;
-            count += 1;
+            self.health.observe(i, innovation * innovation / s);
             self.x += ph * (innovation / s);
             // P − p pᵀ / s, kept symmetric by construction.
             for c in 0..N {
@@ -338,9 +348,10 @@ impl DelayedEkf {
         if self.cfg.parameters {
             self.x[MASS] = self.x[MASS].max(0.2 * self.mass0);
         }
-        if count > 0 {
-            self.health.observe(nis / count as f64);
-        }
+        self.health.end_step();
+        self.inflation = self
+            .health
+            .inflate(self.inflation, self.cfg.inflation_gain, self.cfg.max_inflation);
     }
 
     /// Step `k`: the thrust applied over the last period in, then the sample `m` fused at its stamp
@@ -389,7 +400,7 @@ impl DelayedEkf {
             self.x_now = x;
             self.p_now = f * self.p_now * f.transpose();
             for i in 0..N {
-                self.p_now[(i, i)] += self.qd[i];
+                self.p_now[(i, i)] += self.qd[i] * self.inflation;
             }
         }
         result.map(|_| ())
@@ -446,7 +457,7 @@ impl DelayedEkf {
         }
         self.p_now = phi * self.p * phi.transpose();
         for i in 0..N {
-            self.p_now[(i, i)] += self.qd[i] * lag as f64;
+            self.p_now[(i, i)] += self.qd[i] * self.inflation * lag as f64;
         }
     }
 
@@ -484,6 +495,11 @@ impl DelayedEkf {
         self.health.health()
     }
 
+    /// The process noise's inflation factor now.
+    pub fn inflation(&self) -> f64 {
+        self.inflation
+    }
+
     /// Samples refused so far.
     pub fn rejected(&self) -> u64 {
         self.rejected
@@ -505,6 +521,7 @@ impl DelayedEkf {
             w.f64s(u);
         }
         self.health.save(&mut w);
+        w.f64s(&[self.inflation]);
         w.u64(self.rejected);
         w.finish()
     }
@@ -535,6 +552,9 @@ impl DelayedEkf {
             self.inputs.push_back(u);
         }
         self.health.load(&mut r)?;
+        let mut l = [0.0];
+        r.f64s("inflation", &mut l)?;
+        self.inflation = l[0];
         self.rejected = r.u64()?;
         r.finish()
     }

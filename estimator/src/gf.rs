@@ -13,7 +13,7 @@
 //!   second order with no sampling noise; [`Regeneration::Random`] draws N individuals from
 //!   N(m, P⁺), the literal reading;
 //! - **propagate** every individual through the model; their mean and covariance, plus the process
-//!   noise Q, are the prior (m⁻, P⁻), scaled by the inflation factor λ;
+//!   noise Q scaled by the inflation factor λ, are the prior (m⁻, P⁻);
 //! - **inner loop, the GA**, in the prior's whitened coordinates ξ (x = m⁻ + L⁻ξ, so a mutation
 //!   isotropic in ξ is correlated in x along the prior's covariance): the cost of an individual is
 //!   the negative log-posterior |ξ|² + Σ((z − h(x))/r)²; tournament selection, blend crossover,
@@ -21,9 +21,9 @@
 //!   elitism, for `generations` rounds; the estimate is the mean of the last generation;
 //! - **the stated covariance** is the posterior's Laplace approximation at the estimate,
 //!   P⁺ = L⁻(I + GᵀG)⁻¹L⁻ᵀ with G = R^{-1/2}·∂h/∂x·L⁻ (the curvature of the cost the GA minimised);
-//! - **inflation**: λ follows the windowed normalised innovation squared (1 when consistent): a
-//!   model error (a wrong mass) or the GA's own search error shows as innovations larger than the
-//!   prior says, and λ widens the prior until they are not.
+//! - **inflation**: λ follows the largest windowed normalised innovation squared (1 when
+//!   consistent): a model error (a wrong mass) shows as innovations larger than the prior says, and
+//!   λ widens the process noise until they are not.
 //!
 //! Every draw comes from the seeded RNG; every buffer is allocated at construction.
 
@@ -66,7 +66,8 @@ pub struct GeneticConfig {
     /// The search region of generation 0, in units of how far the measurement can move the mode
     /// per whitened coordinate.
     pub search_scale: f64,
-    /// Largest inflation factor of the prior covariance.
+    /// Largest inflation factor of Q (ours: 3e3; at a 5 % mass error 3e2 held altitude to 2.7 cm,
+    /// 3e3 to 2.3 cm, 1e6 lost it: the GA's search noise grows with the prior it searches).
     pub max_inflation: f64,
     /// Gain of the inflation's integrator per step (on log λ, per unit of excess NIS).
     pub inflation_gain: f64,
@@ -83,7 +84,7 @@ impl Default for GeneticConfig {
             tournament: 3,
             regeneration: Regeneration::Symmetric,
             search_scale: 3.0,
-            max_inflation: 1e4,
+            max_inflation: 3e3,
             inflation_gain: 2e-3,
         }
     }
@@ -262,7 +263,6 @@ impl<M: Model + Send> GeneticFilter<M> {
         // Innovation variance per component: (H P⁻ Hᵀ)_ii + r_i², H by central differences.
         self.jacobian_into_g(false);
         let rs = self.model.r_std();
-        let (mut nis, mut count) = (0.0, 0usize);
         for i in (0..self.zbuf.len()).filter(|i| meas.present[*i]) {
             let mut s = 0.0;
             for a in 0..n {
@@ -272,20 +272,15 @@ impl<M: Model + Send> GeneticFilter<M> {
             }
             s += rs[i] * rs[i];
             let nu = meas.z[i] - self.zbuf[i];
-            if s > 0.0 && s.is_finite() && nu.is_finite() {
-                nis += nu * nu / s;
-                count += 1;
+            if s > 0.0 && s.is_finite() {
+                self.health.observe(i, nu * nu / s);
             }
         }
-        if count > 0 {
-            let nis = nis / count as f64;
-            self.health.observe(nis);
-            // log λ integrates the windowed excess over 1; λ never goes below 1 (the prior the
-            // population states is the least it can be).
-            let excess = self.health.average() - 1.0;
-            self.inflation = (self.inflation * (self.cfg.inflation_gain * excess).exp())
-                .clamp(1.0, self.cfg.max_inflation);
-        }
+        self.health.end_step();
+        // λ never goes below 1: the prior the population states is the least it can be.
+        self.inflation = self
+            .health
+            .inflate(self.inflation, self.cfg.inflation_gain, self.cfg.max_inflation);
     }
 
     /// ∂h/∂x at `prior` (whiten: false) or ∂h/∂x·L⁻ scaled by 1/r at `mean` (whiten: true) into g.
@@ -368,11 +363,11 @@ impl<M: Model + Send> Estimator for GeneticFilter<M> {
             }
         }
         let q = self.model.q_std();
+        // λ on Q, not on the whole prior: multiplying the prior at every step compounds (a λ of
+        // 10 for a second of late samples is 10^1000) and let the GA's search noise into the
+        // velocities (0.6 m/s RMS at a 5 % mass error).
         for a in 0..n {
-            self.prior_cov[a * n + a] += q[a] * q[a];
-        }
-        for v in &mut self.prior_cov {
-            *v *= self.inflation;
+            self.prior_cov[a * n + a] += q[a] * q[a] * self.inflation;
         }
         self.mean.copy_from_slice(&self.prior);
         self.cov.copy_from_slice(&self.prior_cov);

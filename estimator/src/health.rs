@@ -3,8 +3,9 @@
 //! Why: a filter that has lost the vehicle goes on producing numbers (a GF flew 592 m off in
 //! altitude without a word). A consistent filter's normalised innovation squared (ν²/s per scalar
 //! component) averages 1; one whose model or covariance is wrong sees it grow. The monitor keeps an
-//! exponential average of the per-step mean over a window, and raises the flag once the average has
-//! stayed above its limit for longer than a set time; it clears once the average falls back under.
+//! exponential average per component over a window, and raises the flag once the largest has
+//! stayed above its limit for longer than a set time; it clears once it falls back under. The same
+//! averages drive the filters' covariance inflation ([`HealthMonitor::inflate`]).
 
 use crate::snapshot::{Reader, SnapshotError, Writer};
 
@@ -38,13 +39,19 @@ impl Health {
     }
 }
 
-/// The windowed average and how long it has been out of band.
+/// The most measurement components watched.
+pub const MAX_COMPONENTS: usize = 16;
+
+/// The windowed averages per measurement component and how long the largest has been out of band.
+///
+/// Per component, not pooled: a model error shows in one channel (a wrong mass in the altitude),
+/// and pooled with nine healthy ones its excess would be diluted tenfold.
 #[derive(Debug, Clone, PartialEq)]
 pub struct HealthMonitor {
     h: f64,
-    average: f64,
+    averages: [f64; MAX_COMPONENTS],
+    seen: [bool; MAX_COMPONENTS],
     out_for: f64,
-    seen: bool,
 }
 
 impl HealthMonitor {
@@ -52,23 +59,26 @@ impl HealthMonitor {
     pub fn new(h: f64) -> Self {
         Self {
             h,
-            average: 1.0,
+            averages: [1.0; MAX_COMPONENTS],
+            seen: [false; MAX_COMPONENTS],
             out_for: 0.0,
-            seen: false,
         }
     }
 
-    /// One update's mean normalised innovation squared over its components.
-    pub fn observe(&mut self, nis: f64) {
+    /// The normalised innovation squared ν²/s of measurement component `i` (components beyond
+    /// [`MAX_COMPONENTS`] are not watched).
+    pub fn observe(&mut self, i: usize, nis: f64) {
+        let Some(avg) = self.averages.get_mut(i) else { return };
         let nis = if nis.is_finite() { nis } else { 1e12 };
         let alpha = (self.h / WINDOW).min(1.0);
-        self.average = if self.seen {
-            self.average + alpha * (nis - self.average)
-        } else {
-            nis
-        };
-        self.seen = true;
-        if self.average > LIMIT {
+        *avg = if self.seen[i] { *avg + alpha * (nis - *avg) } else { nis };
+        self.seen[i] = true;
+    }
+
+    /// Ends a step's observations: the flag's clock advances while the largest average is out of
+    /// band.
+    pub fn end_step(&mut self) {
+        if self.largest() > LIMIT {
             self.out_for += self.h;
         } else {
             self.out_for = 0.0;
@@ -80,9 +90,21 @@ impl HealthMonitor {
         self.h
     }
 
-    /// The windowed average (1 for a consistent filter).
-    pub fn average(&self) -> f64 {
-        self.average
+    /// The largest windowed average over the components seen (1 for a consistent filter, a little
+    /// more as the largest of several).
+    pub fn largest(&self) -> f64 {
+        self.averages
+            .iter()
+            .zip(&self.seen)
+            .filter(|(_, s)| **s)
+            .fold(0.0_f64, |m, (a, _)| m.max(*a))
+    }
+
+    /// The inflation factor `lambda` after one step: log λ integrates the excess of the largest
+    /// windowed average over 1.5 (about what the largest of ten consistent channels reads), at
+    /// `gain` per step and unit of excess, within [1, `max`].
+    pub fn inflate(&self, lambda: f64, gain: f64, max: f64) -> f64 {
+        (lambda * (gain * (self.largest() - 1.5)).exp()).clamp(1.0, max)
     }
 
     /// The flag.
@@ -96,16 +118,18 @@ impl HealthMonitor {
 
     /// Into a snapshot.
     pub fn save(&self, w: &mut Writer) {
-        w.f64s(&[self.average, self.out_for, if self.seen { 1.0 } else { 0.0 }]);
+        w.f64s(&self.averages);
+        w.bools(&self.seen);
+        w.f64s(&[self.out_for]);
     }
 
     /// From [`HealthMonitor::save`].
     pub fn load(&mut self, r: &mut Reader<'_>) -> Result<(), SnapshotError> {
-        let mut v = [0.0; 3];
-        r.f64s("health", &mut v)?;
-        self.average = v[0];
-        self.out_for = v[1];
-        self.seen = v[2] == 1.0;
+        r.f64s("health averages", &mut self.averages)?;
+        r.bools("health components", &mut self.seen)?;
+        let mut v = [0.0; 1];
+        r.f64s("health clock", &mut v)?;
+        self.out_for = v[0];
         Ok(())
     }
 }

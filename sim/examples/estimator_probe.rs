@@ -11,7 +11,14 @@ fn main() {
     let seed: u64 = args.get(4).map_or(1, |s| s.parse().unwrap());
     let text = std::fs::read_to_string(gains_file).unwrap();
     let gains = controller::ControllerGains::from_toml_str(&text, gains_file).unwrap();
-    let sc = scenario::Scenario::load(scen).unwrap();
+    let mut sc = scenario::Scenario::load(scen).unwrap();
+    if let Ok(f) = std::env::var("PROBE_MASS") {
+        // The plant heavier than the model by the factor.
+        let f: f64 = f.parse().unwrap();
+        let m = sc.model_params().mass;
+        sc.model.mass = Some(m);
+        sc.plant.mass = m * f;
+    }
     let mut ep = Episode::flying(&sc, &gains, seed, est).unwrap();
     let mut c = Consistency::new(1.0);
     let (mut maxpos, mut sat, mut mass, mut diverged) = (0.0f64, 0u64, f64::NAN, 0u64);
