@@ -248,7 +248,12 @@ fn misfit<M: Model>(m: &M, x: &[f64], meas: &Meas<'_>, zbuf: &mut [f64]) -> f64 
         .sum()
 }
 
-/// Bootstrap particle filter with systematic resampling after every update.
+/// The PF's regularisation kernel width, a fraction of the posterior's spread (ours: on the noisy
+/// step, 0.2 left a diagonal NEES of 1.3e4, 0.5 of 5.7e3).
+pub const PF_KERNEL: f64 = 0.5;
+
+/// Bootstrap particle filter: systematic resampling when the effective sample size falls below
+/// half the particles, regularised by a Gaussian kernel shaped by the weighted spread.
 #[derive(Debug, Clone)]
 pub struct Particle<M: Model> {
     model: M,
@@ -262,6 +267,8 @@ pub struct Particle<M: Model> {
     zbuf: Vec<f64>,
     /// Log-weights of the update being made (kept: no allocation per step).
     logw: Vec<f64>,
+    /// The regularisation kernel's standard deviation per state.
+    kernel: Vec<f64>,
 }
 
 impl<M: Model + Send> Particle<M> {
@@ -280,6 +287,7 @@ impl<M: Model + Send> Particle<M> {
             scratch: Vec::new(),
             logw: vec![0.0; count.max(1)],
             zbuf: vec![0.0; zdim],
+            kernel: vec![0.0; dim],
         };
         f.reset(x0, std0);
         f
@@ -339,8 +347,10 @@ impl<M: Model + Send> Estimator for Particle<M> {
         };
         let d = self.mean.len();
         let (model, particles, zbuf, logw) = (&self.model, &self.particles, &mut self.zbuf, &mut self.logw);
+        // The weights carry over between resamplings: w ∝ w_prev · likelihood.
+        let prev = &self.weights;
         for (i, l) in logw.iter_mut().enumerate() {
-            *l = -0.5 * misfit(model, &particles[i * d..(i + 1) * d], &meas, zbuf);
+            *l = prev[i].max(1e-300).ln() - 0.5 * misfit(model, &particles[i * d..(i + 1) * d], &meas, zbuf);
         }
         let max = logw.iter().fold(f64::NEG_INFINITY, |m, v| m.max(*v));
         logw.iter_mut().for_each(|v| *v = (*v - max).exp());
@@ -352,6 +362,20 @@ impl<M: Model + Send> Estimator for Particle<M> {
             *w = l / sum;
         }
         self.recompute_mean();
+        // Resample only when the effective sample size falls below half the particles: resampling
+        // every step throws away diversity the weights still hold.
+        let ess = 1.0 / self.weights.iter().map(|w| w * w).sum::<f64>();
+        if ess >= 0.5 * self.n as f64 {
+            return;
+        }
+        // The weighted spread per state before resampling: the regularisation kernel's shape,
+        // floored at the process noise (a posterior on one particle has no spread to copy).
+        for j in 0..d {
+            let var: f64 = (0..self.n)
+                .map(|i| self.weights[i] * (self.particles[i * d + j] - self.mean[j]).powi(2))
+                .sum();
+            self.kernel[j] = var.max(0.0).sqrt().max(self.model.q_std()[j]);
+        }
         // Systematic resampling: one uniform draw, N evenly spaced pointers.
         let start: f64 = self.rng.random::<f64>() / self.n as f64;
         self.scratch.clear();
@@ -367,15 +391,39 @@ impl<M: Model + Send> Estimator for Particle<M> {
         }
         std::mem::swap(&mut self.particles, &mut self.scratch);
         self.weights.iter_mut().for_each(|w| *w = 1.0 / self.n as f64);
+        // Regularised resampling with a variance-preserving kernel (Liu & West's shrinkage): each
+        // copy is pulled towards the mean by a = √(1 − h²) and moved by h times the posterior's
+        // spread, so mean and variance stay what the weights said while copies of one particle
+        // part. A plain kernel of the Gaussian-optimal bandwidth (0.73 here, 12 states, 40
+        // particles) at every 1 ms resampling inflated the cloud without bound (measured).
+        let hb = PF_KERNEL;
+        let a = (1.0 - hb * hb).max(0.0).sqrt();
+        let mean = &self.mean;
+        for k in 0..self.n {
+            for j in 0..d {
+                let x = &mut self.particles[k * d + j];
+                *x = a * *x + (1.0 - a) * mean[j] + hb * self.kernel[j] * normal(&mut self.rng);
+            }
+        }
+        self.recompute_mean();
     }
     fn estimate(&self) -> &[f64] {
         &self.mean
     }
     fn spread(&self) -> Vec<f64> {
-        population_spread(&self.particles, &self.mean, self.n)
+        let mut out = vec![0.0; self.mean.len()];
+        self.spread_into(&mut out);
+        out
     }
     fn spread_into(&self, out: &mut [f64]) {
-        spread_into(&self.particles, &self.mean, self.n, out);
+        // Weighted: between resamplings the weights are not equal.
+        let d = self.mean.len();
+        for (j, o) in out.iter_mut().enumerate() {
+            let var: f64 = (0..self.n)
+                .map(|i| self.weights[i] * (self.particles[i * d + j] - self.mean[j]).powi(2))
+                .sum();
+            *o = var.max(0.0).sqrt();
+        }
     }
     fn reset(&mut self, x0: &[f64], std0: &[f64]) {
         let d = x0.len();
