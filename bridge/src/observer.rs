@@ -161,6 +161,9 @@ pub fn validate(m: &TelemetryMsg) -> Result<(), String> {
     if let Some(d) = m.disturbance {
         finite("disturbance", &[d])?;
     }
+    if let Some(s) = &m.sigma {
+        crate::protocol::check_sigma(s, m.k)?;
+    }
     Ok(())
 }
 
@@ -190,6 +193,8 @@ mod tests {
             episode: None,
             measurement: None,
             command: None,
+            sigma: None,
+            health: None,
         })
         .unwrap()
     }

@@ -470,6 +470,12 @@ pub struct TelemetryMsg {
     /// What the controller reported of its law: channel demands, attitude references, saturation.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub command: Option<CommandRecord>,
+    /// σ of x̂_k, when the estimator states it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sigma: Option<[f64; 12]>,
+    /// The estimator's health at k, when it watches its innovations.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub health: Option<component::Health>,
 }
 
 /// One tunable parameter of a controller: its name, the value in force and its bounds.

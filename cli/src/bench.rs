@@ -1,4 +1,5 @@
-//! `pida bench estimators`: every estimator on UNGM and on the noisy quadcopter experiments.
+//! The benchmarks of `pida bench`: the estimators on UNGM (the in-loop quadcopter grid is
+//! `bench_estimators`), the tuners, the controllers.
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -9,7 +10,7 @@ use controller::Gains;
 use estimator::bench::{Kind, UNGM_GF, UNGM_PARTICLES, ungm_rmse};
 use scenario::Scenario;
 use serde::Serialize;
-use sim::{EstimatorKind, LOOP_PARTICLES};
+use sim::EstimatorKind;
 
 #[derive(Serialize)]
 struct UngmRow {
@@ -20,19 +21,7 @@ struct UngmRow {
     us_per_step: f64,
 }
 
-#[derive(Serialize)]
-struct QuadRow {
-    scenario: String,
-    estimator: &'static str,
-    model_evaluations_per_step: usize,
-    rmse_altitude: f64,
-    rmse_vertical_speed: f64,
-    rmse_attitude: f64,
-    us_per_update: f64,
-    realtime_factor_at_1khz: f64,
-}
-
-/// Runs the benchmark, prints the tables, writes `<out>/bench_estimators.json`.
+/// The estimators on UNGM: prints the table, writes `<out>/bench_estimators.json` and `.md`.
 pub fn estimators(out: &Path) -> Result<()> {
     let runs = 50;
     let mut ungm = Vec::new();
@@ -53,45 +42,6 @@ pub fn estimators(out: &Path) -> Result<()> {
             us_per_step: elapsed / (runs as f64 * 100.0) * 1e6,
         });
     }
-    let gains = controller::ControllerGains::Pida(Gains::paper());
-    let in_process = crate::lockstep::LockstepArgs {
-        transport: crate::lockstep::Transport::InProcess,
-        ..Default::default()
-    };
-    let mut quad = Vec::new();
-    for name in ["step", "spiral"] {
-        let sc = Scenario::load(name)?;
-        for kind in EstimatorKind::ALL {
-            let f = crate::run::fly(&sc, &gains, kind.name(), sc.seed, kind, &in_process)?;
-            let rm = |g: &dyn Fn(&sim::Sample) -> f64| {
-                (f.samples.iter().map(|s| g(s).powi(2)).sum::<f64>() / f.samples.len() as f64).sqrt()
-            };
-            use plant::state::{PHI, PSI, THETA, W};
-            let us = f.metrics.estimator_us_per_update.unwrap_or(0.0);
-            quad.push(QuadRow {
-                scenario: name.to_owned(),
-                estimator: kind.name(),
-                model_evaluations_per_step: match kind {
-                    EstimatorKind::None => 0,
-                    EstimatorKind::Kf => 1,
-                    EstimatorKind::EkfClassic => 25,
-                    EstimatorKind::Ekf | EstimatorKind::EkfParams => 1,
-                    EstimatorKind::Pf => LOOP_PARTICLES,
-                    EstimatorKind::Gf | EstimatorKind::GfParams => estimator::GfConfig::default().population,
-                },
-                rmse_altitude: rm(&|s| s.estimate.altitude() - s.truth.altitude()),
-                rmse_vertical_speed: rm(&|s| s.estimate.x[W] - s.truth.x[W]),
-                rmse_attitude: rm(&|s| {
-                    ((s.estimate.x[PHI] - s.truth.x[PHI]).powi(2)
-                        + (s.estimate.x[THETA] - s.truth.x[THETA]).powi(2)
-                        + (s.estimate.x[PSI] - s.truth.x[PSI]).powi(2))
-                    .sqrt()
-                }),
-                us_per_update: us,
-                realtime_factor_at_1khz: if us > 0.0 { 1000.0 / us } else { f64::INFINITY },
-            });
-        }
-    }
     let mut s = String::from(
         "## UNGM (100 steps, 50 runs, seeds 0..49)\n\n| estimator | model evaluations / step | mean RMSE | median RMSE | µs / step |\n|---|---|---|---|---|\n",
     );
@@ -102,36 +52,14 @@ pub fn estimators(out: &Path) -> Result<()> {
             r.estimator, r.model_evaluations_per_step, r.mean_rmse, r.median_rmse, r.us_per_step
         );
     }
-    s.push_str("\n## Quadcopter, noisy experiments, in the loop\n\n| scenario | estimator | model evaluations / step | RMSE altitude [m] | RMSE w [m/s] | RMSE attitude [rad] | µs / update | real-time factor at 1 kHz |\n|---|---|---|---|---|---|---|---|\n");
-    for r in &quad {
-        let _ = writeln!(
-            s,
-            "| {} | {} | {} | {:.3e} | {:.3e} | {:.3e} | {:.2} | {:.0} |",
-            r.scenario,
-            r.estimator,
-            r.model_evaluations_per_step,
-            r.rmse_altitude,
-            r.rmse_vertical_speed,
-            r.rmse_attitude,
-            r.us_per_update,
-            r.realtime_factor_at_1khz
-        );
-    }
     println!("{s}");
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     #[derive(Serialize)]
     struct All<'a> {
         ungm: &'a [UngmRow],
-        quadcopter: &'a [QuadRow],
     }
     let json = out.join("bench_estimators.json");
-    crate::write_atomic(
-        &json,
-        serde_json::to_string_pretty(&All {
-            ungm: &ungm,
-            quadcopter: &quad,
-        })?,
-    )?;
+    crate::write_atomic(&json, serde_json::to_string_pretty(&All { ungm: &ungm })?)?;
     crate::write_atomic(&out.join("bench_estimators.md"), &s)?;
     println!("written: {}", json.display());
     Ok(())

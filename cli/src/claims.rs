@@ -332,11 +332,21 @@ pub fn table(i: &Inputs<'_>) -> String {
             num(d, 3),
             num(c, 3),
         ),
-        verdict: verdict(
-            payload_ok,
-            "the payload's mass is found within 2 % and the altitude error falls; but the GF tolerates little model error, so the few per cent the estimate wanders on a correctly modelled airframe can cost it the altitude late in a flight (the `step` numbers)",
-            "the payload's mass is not found within 2 %, or the altitude error does not fall",
-        ),
+        verdict: {
+            // On a correctly modelled airframe the estimate must do no harm: the altitude held
+            // within 0.1 m, the mass within 2 %.
+            let harmless = d.is_some_and(|d| d.abs() < 0.1) && (nm / model - 1.0).abs() < 0.02;
+            let base = verdict(
+                payload_ok,
+                "the payload's mass is found within 2 % and the altitude error falls",
+                "the payload's mass is not found within 2 %, or the altitude error does not fall",
+            );
+            if harmless {
+                format!("{base}; on the correctly modelled `step` the estimate does no harm (altitude within 0.1 m, mass within 2 %)")
+            } else {
+                format!("{base}; but on the correctly modelled `step` the estimate wanders (mass off by more than 2 %, or the altitude by more than 0.1 m): see the `step` numbers")
+            }
+        },
     });
     claims.push(Claim {
         place: "§2, Fig. 1",

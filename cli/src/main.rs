@@ -7,6 +7,7 @@
 //! May depend on: every workspace crate. Nothing depends on it.
 
 mod bench;
+mod bench_estimators;
 mod bench_handover;
 mod bench_live;
 mod bench_lockstep;
@@ -178,7 +179,7 @@ enum Command {
         /// Folder for the JSON (created if missing).
         #[arg(long, default_value = "results")]
         out: PathBuf,
-        /// `controllers`: seeds 1..=N per row (medians).
+        /// `controllers`, `estimators`: seeds 1..=N per row.
         #[arg(long, default_value_t = 5)]
         seeds: u64,
         /// `soak`: steps of the run (the spiral, lengthened).
@@ -190,12 +191,24 @@ enum Command {
         /// `live`: flights with and without the viewer, alternated (medians).
         #[arg(long, default_value_t = 3)]
         rounds: usize,
+        /// `estimators`: the estimators of the in-loop grid (comma-separated).
+        #[arg(long, value_delimiter = ',', default_value = "none,kf,ekf,ekf-params,ekf-classic,pf,gf,gf-params")]
+        estimators: Vec<sim::EstimatorKind>,
+        /// `estimators`: the controllers of the in-loop grid (pida-tuned, cascade, se3; the tuned gains).
+        #[arg(long, value_delimiter = ',', default_value = "pida-tuned,cascade,se3")]
+        controllers: Vec<String>,
+        /// `estimators`: the axes of the in-loop grid: scenarios (step, spiral, step-payload,
+        /// step_dropout), latency (step at 0/20/50/100 ms), mass (step, plant ±0.5/1/2/5/15 % off).
+        #[arg(long, value_delimiter = ',', default_value = "scenarios,latency,mass")]
+        axes: Vec<String>,
     },
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
 enum BenchWhat {
-    /// Every estimator on UNGM (50 runs) and on the noisy step and spiral experiments.
+    /// Every estimator on UNGM (50 runs), then in the loop: every estimator × {step, spiral,
+    /// step-payload, step_dropout, latency 0/20/50/100 ms, model mass ±0.5/1/2/5/15 %} ×
+    /// controllers × seeds 1..=--seeds, against the truth and its own σ (NEES).
     Estimators,
     /// SDSA, Nelder-Mead, CMA-ES and random search on Sphere, Rosenbrock, Rastrigin and Ackley.
     Tuners,
@@ -345,8 +358,22 @@ fn run_cli(cli: Cli) -> Result<()> {
             steps,
             kills,
             rounds,
+            estimators,
+            controllers,
+            axes,
         } => match what {
-            BenchWhat::Estimators => bench::estimators(&out)?,
+            BenchWhat::Estimators => {
+                bench::estimators(&out)?;
+                bench_estimators::run(
+                    &out,
+                    &bench_estimators::Grid {
+                        estimators,
+                        controllers,
+                        seeds,
+                        axes,
+                    },
+                )?;
+            }
             BenchWhat::Tuners => bench::tuners(&out)?,
             BenchWhat::Lockstep => bench_lockstep::run(&out)?,
             BenchWhat::Controllers => bench::controllers(&out, seeds)?,

@@ -66,6 +66,10 @@ pub struct Frame {
     pub saturated: Option<bool>,
     /// Roll disturbance, rad/s².
     pub disturbance: f64,
+    /// σ of x̂_k, when the estimator states it.
+    pub sigma: Option<[f64; 12]>,
+    /// Whether the estimator's health flag says diverged, when it watches its innovations.
+    pub diverged: Option<bool>,
 }
 
 impl Frame {
@@ -87,6 +91,8 @@ impl Frame {
             wrench: s.command.map(|c| c.wrench),
             saturated: s.command.map(|c| c.saturated),
             disturbance: s.disturbance,
+            sigma: s.sigma,
+            diverged: s.health.map(|h| h == sim::Health::Diverged),
         }
     }
 
@@ -103,6 +109,8 @@ impl Frame {
             wrench: m.command.map(|c| c.wrench),
             saturated: m.saturated.or(m.command.map(|c| c.saturated)),
             disturbance: m.disturbance?,
+            sigma: m.sigma,
+            diverged: m.health.map(|h| h == sim::Health::Diverged),
         })
     }
 
@@ -148,7 +156,11 @@ impl Frame {
         Ok([
             Some(serde_json::to_vec(&pose)?),
             Some(serde_json::to_vec(&StateMsg::of(t, &self.truth))?),
-            Some(serde_json::to_vec(&StateMsg::of(t, &self.estimate))?),
+            Some(serde_json::to_vec(&EstimateMsg {
+                state: StateMsg::of(t, &self.estimate),
+                sigma: self.sigma.map(|s| StateMsg::of(t, &s).without_t()),
+                diverged: self.diverged,
+            })?),
             Some(serde_json::to_vec(&WithT {
                 t,
                 inner: &self.setpoint,
@@ -201,6 +213,35 @@ struct PoseMsg {
     pose: Pose,
 }
 
+/// `pida.Estimate`: the estimate as a `pida.State`, with the σ of each state and the health flag
+/// when the estimator states them.
+#[derive(serde::Serialize)]
+struct EstimateMsg {
+    #[serde(flatten)]
+    state: StateMsg,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    sigma: Option<Sigma>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    diverged: Option<bool>,
+}
+
+/// The 12 states' σ by name.
+#[derive(serde::Serialize)]
+struct Sigma {
+    x: f64,
+    y: f64,
+    z: f64,
+    u: f64,
+    v: f64,
+    w: f64,
+    phi: f64,
+    theta: f64,
+    psi: f64,
+    p: f64,
+    q: f64,
+    r: f64,
+}
+
 /// `pida.State`: the 12 states by name (the names of [`STATE_NAMES`]).
 #[derive(serde::Serialize)]
 struct StateMsg {
@@ -220,6 +261,11 @@ struct StateMsg {
 }
 
 impl StateMsg {
+    fn without_t(self) -> Sigma {
+        let Self { t: _, x, y, z, u, v, w, phi, theta, psi, p, q, r } = self;
+        Sigma { x, y, z, u, v, w, phi, theta, psi, p, q, r }
+    }
+
     fn of(t: f64, s: &[f64; 12]) -> Self {
         let [x, y, z, u, v, w, phi, theta, psi, p, q, r] = *s;
         Self {
@@ -308,7 +354,21 @@ pub fn schemas() -> [(&'static str, Vec<u8>); 7] {
     for ((name, unit), w) in STATE_NAMES.iter().zip(units).zip(what) {
         state_props.insert((*name).to_owned(), num(&format!("{w}, {unit}")));
     }
-    let state_schema = object_schema("pida.State", serde_json::Value::Object(state_props));
+    let state_schema = object_schema("pida.State", serde_json::Value::Object(state_props.clone()));
+    let mut sigma_props = serde_json::Map::new();
+    for ((name, unit), w) in STATE_NAMES.iter().zip(units).zip(what) {
+        sigma_props.insert((*name).to_owned(), num(&format!("standard deviation of the estimate of {w}, {unit}")));
+    }
+    let mut estimate_props = state_props;
+    estimate_props.insert(
+        "sigma".into(),
+        json!({"type": "object", "description": "the estimator's stated standard deviation per state (absent: it states none)", "properties": serde_json::Value::Object(sigma_props)}),
+    );
+    estimate_props.insert(
+        "diverged".into(),
+        json!({"type": "boolean", "description": "the estimator's health flag: its normalised innovations out of their band for longer than 0.5 s (absent: it watches none)"}),
+    );
+    let estimate_schema = object_schema("pida.Estimate", serde_json::Value::Object(estimate_props));
     let vec3 = json!({"type": "object", "properties": {"x": num("north, m"), "y": num("east, m"), "z": num("down, m")}});
     let quat = json!({"type": "object", "description": "body-to-NED rotation",
         "properties": {"x": num("x"), "y": num("y"), "z": num("z"), "w": num("w")}});
@@ -325,7 +385,7 @@ pub fn schemas() -> [(&'static str, Vec<u8>); 7] {
             ),
         ),
         ("pida.State", state_schema.clone()),
-        ("pida.State", state_schema),
+        ("pida.Estimate", estimate_schema),
         (
             "pida.Setpoint",
             object_schema(
@@ -344,7 +404,8 @@ pub fn schemas() -> [(&'static str, Vec<u8>); 7] {
                 json!({"t": num(T), "attitude": arr(3, "measured roll, pitch, yaw, rad (null: dropped)"),
                        "rates": arr(3, "measured p, q, r, rad/s (null: dropped)"),
                        "altitude": {"type": ["number", "null"], "description": "measured altitude, m (null: dropped)"},
-                       "position": arr(3, "measured NED position, m (null: dropped)")}),
+                       "position": arr(3, "measured NED position, m (null: dropped)"),
+                       "taken": num("when the sample was taken (its stamp), s: t minus the latency (absent: nothing delivered)")}),
             ),
         ),
         (

@@ -52,6 +52,19 @@ impl Default for ParameterConfig {
     }
 }
 
+/// The largest standard deviation of the accumulated mass, as a fraction of the model's, at which
+/// it reaches the model and the controller (ours: 2 %).
+pub const MASS_GATE: f64 = 0.02;
+/// The same for the roll bias, rad/s² (ours).
+pub const BIAS_GATE: f64 = 0.05;
+/// A window's result further from the belief than this many standard deviations is refused.
+pub const GATE_SIGMAS: f64 = 3.0;
+/// Random walk of the mass between windows, fraction of the model's (ours: a payload changes
+/// rarely; 0.1 % a window lets the belief follow a change over a few seconds).
+pub const MASS_WALK: f64 = 1e-3;
+/// Random walk of the roll bias between windows, rad/s² (ours).
+pub const BIAS_WALK: f64 = 5e-3;
+
 /// One sample of the window: the state filter's estimate, the measurement, and the thrust applied
 /// over the period after it (known one step later).
 #[derive(Debug, Clone)]
@@ -77,6 +90,11 @@ pub struct ParameterIndividuals {
     floor: [f64; 2],
     window: std::collections::VecDeque<Entry>,
     since: usize,
+    /// The evidence accumulated over the windows: mean and variance per parameter (the prior
+    /// until the first window), and how many window results the gate refused.
+    belief: [f64; 2],
+    belief_var: [f64; 2],
+    gated: u64,
     /// Work space of an evaluation, kept so that a step allocates nothing: the residual series,
     /// the ranking, the next generation and its costs.
     series: [Vec<(f64, f64)>; 3],
@@ -113,6 +131,9 @@ impl ParameterIndividuals {
             pop,
             window: std::collections::VecDeque::with_capacity(cfg.window + 1),
             since: 0,
+            belief: [m0, 0.0],
+            belief_var: [(cfg.mass_prior * m0).powi(2), cfg.bias_prior.powi(2)],
+            gated: 0,
             series: std::array::from_fn(|_| Vec::with_capacity(cfg.window)),
             order: Vec::with_capacity(n),
             next: Vec::with_capacity(n),
@@ -130,6 +151,9 @@ impl ParameterIndividuals {
         w.f64s(&self.cost);
         w.f64s(&self.mean);
         w.u64(self.since as u64);
+        w.f64s(&self.belief);
+        w.f64s(&self.belief_var);
+        w.u64(self.gated);
         w.u64(self.window.len() as u64);
         for e in &self.window {
             w.f64s(&e.x);
@@ -151,6 +175,9 @@ impl ParameterIndividuals {
         r.f64s("mean", &mut self.mean)?;
         self.since =
             usize::try_from(r.u64()?).map_err(|_| SnapshotError::Malformed("`since` too large".into()))?;
+        r.f64s("belief", &mut self.belief)?;
+        r.f64s("belief variance", &mut self.belief_var)?;
+        self.gated = r.u64()?;
         let n = r.u64()?;
         if n > self.cfg.window as u64 {
             return Err(SnapshotError::Size {
@@ -180,9 +207,50 @@ impl ParameterIndividuals {
         r.finish()
     }
 
-    /// The current estimate (mass kg, roll bias rad/s²): the population's mean.
+    /// The estimate that reaches the model and the controller (mass kg, roll bias rad/s²): the
+    /// evidence accumulated over the windows, each parameter once its standard deviation is below
+    /// its gate ([`MASS_GATE`] of the model's mass, [`BIAS_GATE`]), the model's value until then.
     pub fn estimate(&self) -> [f64; 2] {
-        self.mean
+        let m0 = self.model.params().mass;
+        let sd = self.belief_var.map(f64::sqrt);
+        [
+            if sd[0] < MASS_GATE * m0 { self.belief[0] } else { m0 },
+            if sd[1] < BIAS_GATE { self.belief[1] } else { 0.0 },
+        ]
+    }
+
+    /// The accumulated evidence: mean and standard deviation per parameter.
+    pub fn belief(&self) -> ([f64; 2], [f64; 2]) {
+        (self.belief, self.belief_var.map(f64::sqrt))
+    }
+
+    /// Window results the innovation gate refused.
+    pub fn gated(&self) -> u64 {
+        self.gated
+    }
+
+    /// Fuses one window's result (the population's mean and spread) into the belief: a random walk
+    /// between windows, then a scalar Kalman update per parameter, refused when the innovation is
+    /// beyond [`GATE_SIGMAS`] of its spread.
+    fn accumulate(&mut self) {
+        let m0 = self.model.params().mass;
+        let walk = [MASS_WALK * m0, BIAS_WALK];
+        let spread = self.spread();
+        for j in 0..2 {
+            self.belief_var[j] += walk[j] * walk[j];
+            // Windows overlap by half and the population's spread understates what a window
+            // knows: its variance is counted twice.
+            let r = 2.0 * spread[j] * spread[j];
+            let nu = self.mean[j] - self.belief[j];
+            let s = self.belief_var[j] + r;
+            if !(s > 0.0 && nu.is_finite()) || nu * nu > GATE_SIGMAS * GATE_SIGMAS * s {
+                self.gated += 1;
+                continue;
+            }
+            let k = self.belief_var[j] / s;
+            self.belief[j] += k * nu;
+            self.belief_var[j] *= 1.0 - k;
+        }
     }
 
     /// Takes step k: the thrust applied since the previous sample, the state filter's estimate and
@@ -307,6 +375,7 @@ impl ParameterIndividuals {
         }
         (self.series, self.order, self.next, self.next_cost) = (series, order, next, next_cost);
         self.mean = self.population_mean();
+        self.accumulate();
     }
 }
 

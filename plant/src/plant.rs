@@ -404,7 +404,8 @@ impl Plant {
             rates: (!missing[1]).then_some(rates),
             altitude: (!missing[2]).then_some(altitude),
             position: (!missing[3]).then_some(position),
-            taken: Some(self.time),
+            // A sample with every group missing delivers nothing, not even a time.
+            taken: missing.iter().any(|m| !m).then_some(self.time),
         }
     }
 

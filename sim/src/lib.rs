@@ -15,6 +15,7 @@
 
 pub mod axis;
 pub mod consistency;
+pub mod estimation;
 pub mod lineup;
 pub mod report;
 pub mod stability;

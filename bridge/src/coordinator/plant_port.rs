@@ -187,7 +187,7 @@ impl<'a> PlantPort<'a> {
         let disturbance = if self.has_disturbance { v[at] } else { 0.0 };
         at += usize::from(self.has_disturbance);
         // Without a stamp output the sample is taken to be now (the caller knows t_k).
-        let measurement = measurement.taken_at(self.has_taken.then(|| v[at]));
+        let measurement = measurement.taken_at((self.has_taken && measurement.any()).then(|| v[at]));
         Ok(Outputs {
             measurement,
             truth,

@@ -385,6 +385,8 @@ impl Lockstep<'_> {
                         episode,
                         measurement: Some(out.measurement),
                         command: control.command,
+                        sigma: aw.sigma,
+                        health: aw.health,
                     },
                 )?;
             }
@@ -446,6 +448,8 @@ impl Lockstep<'_> {
                 episode,
                 measurement: None,
                 command: None,
+                sigma: None,
+                health: None,
             },
         )
     }
