@@ -30,8 +30,14 @@ pub struct Grid {
 /// The controllers the bench flies: the tuned gains of each law.
 fn controller(name: &str) -> Result<ControllerGains> {
     let (text, file) = match name {
-        "pida-tuned" => (include_str!("../../gains/pida-tuned.toml"), "gains/pida-tuned.toml"),
-        "cascade" => (include_str!("../../gains/cascade-tuned.toml"), "gains/cascade-tuned.toml"),
+        "pida-tuned" => (
+            include_str!("../../gains/pida-tuned.toml"),
+            "gains/pida-tuned.toml",
+        ),
+        "cascade" => (
+            include_str!("../../gains/cascade-tuned.toml"),
+            "gains/cascade-tuned.toml",
+        ),
         "se3" => (include_str!("../../gains/se3-tuned.toml"), "gains/se3-tuned.toml"),
         other => bail!("unknown controller `{other}` for the bench: one of pida-tuned, cascade, se3"),
     };
@@ -97,7 +103,11 @@ pub fn run(out: &Path, grid: &Grid) -> Result<()> {
             }
         }
     }
-    eprintln!("bench estimators: {} flights on {} threads", jobs.len(), rayon::current_num_threads());
+    eprintln!(
+        "bench estimators: {} flights on {} threads",
+        jobs.len(),
+        rayon::current_num_threads()
+    );
     let rows: Vec<Row> = jobs
         .into_par_iter()
         .map(|(case, sc, controller, gains, e, seed)| {
@@ -142,29 +152,52 @@ fn markdown(rows: &[Row]) -> String {
     let worst = |v: &[&Row], f: &dyn Fn(&Row) -> f64| v.iter().map(|r| f(r)).fold(f64::NAN, f64::max);
     for ((case, controller, est), v) in &groups {
         let held = v.iter().filter(|r| r.flight.held).count();
-        let nees = v.iter().filter_map(|r| r.flight.consistency.nees).fold(f64::NAN, f64::max);
+        let nees = v
+            .iter()
+            .filter_map(|r| r.flight.consistency.nees)
+            .fold(f64::NAN, f64::max);
         let band = v[0].flight.consistency.nees_band;
         let norm: Vec<f64> = v
             .iter()
             .filter_map(|r| r.flight.consistency.normalised)
             .flat_map(|n| n.into_iter())
             .collect();
-        let (lo, hi) = norm.iter().fold((f64::NAN, f64::NAN), |(a, b), x| (a.min(*x), b.max(*x)));
+        let (lo, hi) = norm
+            .iter()
+            .fold((f64::NAN, f64::NAN), |(a, b), x| (a.min(*x), b.max(*x)));
         let rm = |i: usize| worst(v, &|r: &Row| r.flight.consistency.rmse[i]);
         let vel = worst(v, &|r: &Row| {
             let e = &r.flight.consistency.rmse;
             (e[3].powi(2) + e[4].powi(2) + e[5].powi(2)).sqrt()
         });
-        let lag = v.iter().map(|r| r.flight.roll_lag).fold(0.0_f64, |m, x| if x.abs() > m.abs() { x } else { m });
-        let diverged = v.iter().filter_map(|r| r.flight.diverged).fold(f64::NAN, f64::max);
+        let lag = v
+            .iter()
+            .map(|r| r.flight.roll_lag)
+            .fold(0.0_f64, |m, x| if x.abs() > m.abs() { x } else { m });
+        let diverged = v
+            .iter()
+            .filter_map(|r| r.flight.diverged)
+            .fold(f64::NAN, f64::max);
         let mass = v
             .iter()
             .filter_map(|r| r.flight.mass.map(|(_, avg)| avg))
             .map(|m| format!("{m:.4}"))
             .collect::<Vec<_>>()
             .join(", ");
-        let num = |x: f64, p: usize| if x.is_nan() { "–".to_owned() } else { format!("{x:.p$}") };
-        let sci = |x: f64| if x.is_nan() { "–".to_owned() } else { format!("{x:.2e}") };
+        let num = |x: f64, p: usize| {
+            if x.is_nan() {
+                "–".to_owned()
+            } else {
+                format!("{x:.p$}")
+            }
+        };
+        let sci = |x: f64| {
+            if x.is_nan() {
+                "–".to_owned()
+            } else {
+                format!("{x:.2e}")
+            }
+        };
         let _ = writeln!(
             s,
             "| {case} | {controller} | {est} | {held}/{} | {} [{:.2}, {:.2}] | {}–{} | {} | {} | {} | {} | {:.0} | {:.3} | {} | {} | {:.1} |",

@@ -192,7 +192,11 @@ enum Command {
         #[arg(long, default_value_t = 3)]
         rounds: usize,
         /// `estimators`: the estimators of the in-loop grid (comma-separated).
-        #[arg(long, value_delimiter = ',', default_value = "none,kf,ekf,ekf-params,ekf-classic,pf,gf,gf-params")]
+        #[arg(
+            long,
+            value_delimiter = ',',
+            default_value = "none,kf,ekf,ekf-params,ekf-classic,pf,gf,gf-params"
+        )]
         estimators: Vec<sim::EstimatorKind>,
         /// `estimators`: the controllers of the in-loop grid (pida-tuned, cascade, se3; the tuned gains).
         #[arg(long, value_delimiter = ',', default_value = "pida-tuned,cascade,se3")]

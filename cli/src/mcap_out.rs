@@ -262,8 +262,35 @@ struct StateMsg {
 
 impl StateMsg {
     fn without_t(self) -> Sigma {
-        let Self { t: _, x, y, z, u, v, w, phi, theta, psi, p, q, r } = self;
-        Sigma { x, y, z, u, v, w, phi, theta, psi, p, q, r }
+        let Self {
+            t: _,
+            x,
+            y,
+            z,
+            u,
+            v,
+            w,
+            phi,
+            theta,
+            psi,
+            p,
+            q,
+            r,
+        } = self;
+        Sigma {
+            x,
+            y,
+            z,
+            u,
+            v,
+            w,
+            phi,
+            theta,
+            psi,
+            p,
+            q,
+            r,
+        }
     }
 
     fn of(t: f64, s: &[f64; 12]) -> Self {
@@ -357,7 +384,10 @@ pub fn schemas() -> [(&'static str, Vec<u8>); 7] {
     let state_schema = object_schema("pida.State", serde_json::Value::Object(state_props.clone()));
     let mut sigma_props = serde_json::Map::new();
     for ((name, unit), w) in STATE_NAMES.iter().zip(units).zip(what) {
-        sigma_props.insert((*name).to_owned(), num(&format!("standard deviation of the estimate of {w}, {unit}")));
+        sigma_props.insert(
+            (*name).to_owned(),
+            num(&format!("standard deviation of the estimate of {w}, {unit}")),
+        );
     }
     let mut estimate_props = state_props;
     estimate_props.insert(

@@ -30,11 +30,12 @@ pub enum EstimatorKind {
     None,
     /// Linear Kalman filter on altitude and vertical speed; raw measurements elsewhere.
     Kf,
-    /// The delayed-horizon extended Kalman filter on the full 12-state model: each sample fused at
-    /// its stamp, the estimate brought forward to now through the buffered thrusts.
+    /// The delayed-horizon extended Kalman filter on the full 12-state model with the mass and a
+    /// roll bias as slowly varying states of its model: each sample fused at its stamp, the
+    /// estimate brought forward to now through the buffered thrusts.
     Ekf,
-    /// As [`Self::Ekf`] with the mass and a roll bias as slowly varying states; the controller takes
-    /// both ([`ControllerComponent::adapt`]).
+    /// As [`Self::Ekf`], and the mass and roll bias are handed to the controller
+    /// ([`ControllerComponent::adapt`]) and recorded.
     EkfParams,
     /// The generic EKF of earlier releases (central-difference Jacobians, process noise on every
     /// state, each sample fused on arrival as if taken now).

@@ -10,7 +10,8 @@ use controller::{ControllerGains, FlightController, Setpoint};
 use estimator::parameters::{ParameterConfig, ParameterIndividuals};
 use estimator::quad::{AltitudeModel, MEAS_DIM, QuadModel, to_state, to_vector};
 use estimator::{
-    DelayedEkf, EkfConfig, Estimator, GeneticConfig, GeneticFilter, Health, Kalman, Meas, Particle, PassThrough,
+    DelayedEkf, EkfConfig, Estimator, GeneticConfig, GeneticFilter, Health, Kalman, Meas, Particle,
+    PassThrough,
 };
 use plant::{Measurement, Params, State, hover_trim};
 use scenario::{Control, Scenario};
@@ -134,8 +135,8 @@ enum Slot {
         raw: PassThrough,
     },
     Full(Box<dyn Estimator>),
-    /// The delayed-horizon EKF (with or without parameter states).
-    Ekf(Box<DelayedEkf>),
+    /// The delayed-horizon EKF with its parameter states, and whether it reports them.
+    Ekf(Box<DelayedEkf>, bool),
     /// The GF with its parameter individuals (mass, roll bias), which feed its model.
     GfParams {
         gf: Box<GeneticFilter<QuadModel>>,
@@ -212,7 +213,10 @@ impl Horizon {
             self.inputs.push_back(*u);
         }
         let h = self.model.period();
-        let at = m.any().then(|| m.taken.map_or(Some(k), |t| stamp_step(t, h, k))).flatten();
+        let at = m
+            .any()
+            .then(|| m.taken.map_or(Some(k), |t| stamp_step(t, h, k)))
+            .flatten();
         let fused = match at {
             Some(j) if j >= self.at && self.fused.is_none_or(|f| j > f) && (k - j) as usize <= HORIZON => {
                 while self.at < j {
@@ -280,7 +284,10 @@ impl Horizon {
         self.rejected = r.u64()?;
         let n = r.u64()? as usize;
         if n > HORIZON + 1 {
-            return Err(RestoreError::Mismatch(format!("{n} buffered thrusts, at most {}", HORIZON + 1)));
+            return Err(RestoreError::Mismatch(format!(
+                "{n} buffered thrusts, at most {}",
+                HORIZON + 1
+            )));
         }
         self.inputs.clear();
         for _ in 0..n {
@@ -322,16 +329,22 @@ impl EstimatorSlot {
                 raw: PassThrough::new(initial),
             },
             EstimatorKind::EkfClassic => Slot::Full(Box::new(Kalman::new(model, "ekf", x0, &INITIAL_STD))),
-            EstimatorKind::Ekf | EstimatorKind::EkfParams => Slot::Ekf(Box::new(DelayedEkf::new(
-                &params,
-                scenario.period,
-                x0,
-                &INITIAL_STD,
-                EkfConfig {
-                    parameters: kind == EstimatorKind::EkfParams,
-                    ..EkfConfig::default()
-                },
-            ))),
+            EstimatorKind::Ekf | EstimatorKind::EkfParams => Slot::Ekf(
+                Box::new(DelayedEkf::new(
+                    &params,
+                    scenario.period,
+                    x0,
+                    &INITIAL_STD,
+                    // Both estimate the mass and the roll bias (the model is only as good as they are:
+                    // without them a 0.5 % mass error left a 3.5 mm altitude bias inside the sensor's
+                    // noise); only `ekf-params` hands them to the controller.
+                    EkfConfig {
+                        parameters: true,
+                        ..EkfConfig::default()
+                    },
+                )),
+                kind == EstimatorKind::EkfParams,
+            ),
             EstimatorKind::Pf => Slot::Full(Box::new(Particle::new(
                 model,
                 LOOP_PARTICLES,
@@ -380,7 +393,8 @@ impl EstimatorSlot {
             Slot::None(_) => "none",
             Slot::Altitude { .. } => "kf",
             Slot::Full(f) => f.name(),
-            Slot::Ekf(_) => "ekf",
+            Slot::Ekf(_, false) => "ekf",
+            Slot::Ekf(_, true) => "ekf-params",
             Slot::GfParams { .. } => "gf-params",
         };
         format!("estimator slot {name}")
@@ -428,7 +442,10 @@ impl EstimatorComponent for EstimatorSlot {
                 s
             }
             Slot::GfParams { gf, parameters } => {
-                if self.horizon.step(&mut **gf, k, u, m, &mut self.z, &mut self.present) {
+                if self
+                    .horizon
+                    .step(&mut **gf, k, u, m, &mut self.z, &mut self.present)
+                {
                     parameters.push(&self.horizon.before, gf.estimate(), &self.z, &self.present);
                     let [mass, bias] = parameters.estimate();
                     gf.model_mut().set_parameters(mass, bias);
@@ -437,10 +454,11 @@ impl EstimatorComponent for EstimatorSlot {
                 to_state(&self.horizon.now)
             }
             Slot::Full(f) => {
-                self.horizon.step(&mut **f, k, u, m, &mut self.z, &mut self.present);
+                self.horizon
+                    .step(&mut **f, k, u, m, &mut self.z, &mut self.present);
                 to_state(&self.horizon.now)
             }
-            Slot::Ekf(f) => {
+            Slot::Ekf(f, _) => {
                 // A refused sample (a stamp in the future or going backwards) is counted by the
                 // filter and not fused; the run goes on on the prediction.
                 let _ = f.step(k, m, u);
@@ -464,7 +482,7 @@ impl EstimatorComponent for EstimatorSlot {
                 w.bytes(&raw.snapshot());
             }
             Slot::Full(f) => w.bytes(&f.snapshot()),
-            Slot::Ekf(f) => w.bytes(&f.snapshot()),
+            Slot::Ekf(f, _) => w.bytes(&f.snapshot()),
             Slot::GfParams { gf, parameters } => {
                 w.bytes(&gf.snapshot());
                 w.bytes(&parameters.snapshot());
@@ -485,7 +503,7 @@ impl EstimatorComponent for EstimatorSlot {
                 raw.restore(r.bytes(MAX_PART)?)?;
             }
             Slot::Full(f) => f.restore(r.bytes(MAX_PART)?)?,
-            Slot::Ekf(f) => f.restore(r.bytes(MAX_PART)?)?,
+            Slot::Ekf(f, _) => f.restore(r.bytes(MAX_PART)?)?,
             Slot::GfParams { gf, parameters } => {
                 gf.restore(r.bytes(MAX_PART)?)?;
                 parameters.restore(r.bytes(MAX_PART)?)?;
@@ -503,7 +521,9 @@ impl EstimatorComponent for EstimatorSlot {
                 let [mass, roll_bias] = parameters.estimate();
                 Some(ParameterEstimate { mass, roll_bias })
             }
-            Slot::Ekf(f) => f.parameters().map(|([mass, roll_bias], _)| ParameterEstimate { mass, roll_bias }),
+            Slot::Ekf(f, true) => f
+                .parameters()
+                .map(|([mass, roll_bias], _)| ParameterEstimate { mass, roll_bias }),
             _ => None,
         }
     }
@@ -511,7 +531,7 @@ impl EstimatorComponent for EstimatorSlot {
     fn sigma(&self) -> Option<[f64; 12]> {
         match &self.slot {
             Slot::None(_) | Slot::Altitude { .. } => None,
-            Slot::Ekf(f) => Some(f.sigma()),
+            Slot::Ekf(f, _) => Some(f.sigma()),
             Slot::Full(_) | Slot::GfParams { .. } => Some(self.horizon.sigma),
         }
     }
@@ -519,7 +539,7 @@ impl EstimatorComponent for EstimatorSlot {
     fn health(&self) -> Option<Health> {
         match &self.slot {
             Slot::None(_) | Slot::Altitude { .. } => None,
-            Slot::Ekf(f) => Some(f.health()),
+            Slot::Ekf(f, _) => Some(f.health()),
             Slot::Full(f) => f.health(),
             Slot::GfParams { gf, .. } => gf.health(),
         }

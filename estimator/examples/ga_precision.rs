@@ -14,19 +14,35 @@ fn main() {
             for i in 0..n {
                 f[i * n + i] = 1.0;
             }
-            let m = Linear { f: f.clone(), h: f.clone(), q: vec![1e-9; n], r: vec![r; n] };
+            let m = Linear {
+                f: f.clone(),
+                h: f.clone(),
+                q: vec![1e-9; n],
+                r: vec![r; n],
+            };
             let (mut err, mut kerr) = (0.0, 0.0);
             let trials = 200;
             for t in 0..trials {
-                let cfg = GeneticConfig { generations: gens, ..GeneticConfig::default() };
+                let cfg = GeneticConfig {
+                    generations: gens,
+                    ..GeneticConfig::default()
+                };
                 let mut gf = GeneticFilter::new(m.clone(), cfg, &vec![0.0; n], &vec![p; n], 1e-3, t);
                 let mut kf = Kalman::new(m.clone(), "kf", &vec![0.0; n], &vec![p; n]);
-                let z: Vec<f64> = (0..n).map(|i| ((t * 31 + i as u64 * 7) % 13) as f64 / 6.0 - 1.0).collect();
+                let z: Vec<f64> = (0..n)
+                    .map(|i| ((t * 31 + i as u64 * 7) % 13) as f64 / 6.0 - 1.0)
+                    .collect();
                 let present = vec![true; n];
                 gf.predict(&[]);
                 kf.predict(&[]);
-                gf.update(Some(Meas { z: &z, present: &present }));
-                kf.update(Some(Meas { z: &z, present: &present }));
+                gf.update(Some(Meas {
+                    z: &z,
+                    present: &present,
+                }));
+                kf.update(Some(Meas {
+                    z: &z,
+                    present: &present,
+                }));
                 let post = kf.spread()[0];
                 for i in 0..n {
                     err += ((gf.estimate()[i] - kf.estimate()[i]) / post).powi(2);

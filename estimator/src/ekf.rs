@@ -142,7 +142,9 @@ pub enum SampleError {
         now: f64,
     },
     /// Not after the last sample fused.
-    #[error("sample taken at t = {taken} s is not after the last one fused (t = {last} s): a stamp going backwards")]
+    #[error(
+        "sample taken at t = {taken} s is not after the last one fused (t = {last} s): a stamp going backwards"
+    )]
     Backwards {
         /// Its stamp, s.
         taken: f64,
@@ -446,19 +448,28 @@ impl DelayedEkf {
             self.p_now = self.p;
             return;
         }
-        // Φ = F^lag by repeated squaring.
-        let (mut phi, mut base, mut e) = (Mat::identity(), self.f_last, lag);
+        // Φ = F^lag and the process noise the lag adds, Σ_{i<lag} Fⁱ Q Fⁱᵀ, by doubling: a pair
+        // (Φ_a, Q_a) for a periods composes with (Φ_b, Q_b) as (Φ_b Φ_a, Φ_b Q_a Φ_bᵀ + Q_b), so
+        // log₂(lag) steps; adding lag·Q unpropagated understated the attitude's σ at 100 ms (the
+        // disturbance's effect on the roll grows as t³).
+        let mut q1 = Mat::zeros();
+        for i in 0..N {
+            q1[(i, i)] = self.qd[i] * self.inflation;
+        }
+        let (mut phi, mut qacc) = (Mat::identity(), Mat::zeros());
+        let (mut base, mut qbase, mut e) = (self.f_last, q1, lag);
         while e > 0 {
             if e & 1 == 1 {
-                phi *= base;
+                qacc = base * qacc * base.transpose() + qbase;
+                phi = base * phi;
             }
-            base = base * base;
             e >>= 1;
+            if e > 0 {
+                qbase = base * qbase * base.transpose() + qbase;
+                base = base * base;
+            }
         }
-        self.p_now = phi * self.p * phi.transpose();
-        for i in 0..N {
-            self.p_now[(i, i)] += self.qd[i] * self.inflation * lag as f64;
-        }
+        self.p_now = phi * self.p * phi.transpose() + qacc;
     }
 
     /// The present estimate of the plant's 12 states.

@@ -355,7 +355,9 @@ impl<M: Model + Send> Estimator for GeneticFilter<M> {
         for a in 0..n {
             for b in 0..=a {
                 let c = (0..m)
-                    .map(|i| (self.states[i * n + a] - self.prior[a]) * (self.states[i * n + b] - self.prior[b]))
+                    .map(|i| {
+                        (self.states[i * n + a] - self.prior[a]) * (self.states[i * n + b] - self.prior[b])
+                    })
                     .sum::<f64>()
                     / denom;
                 self.prior_cov[a * n + b] = c;
@@ -393,8 +395,11 @@ impl<M: Model + Send> Estimator for GeneticFilter<M> {
             // The literal reading: generation 0 is the propagated draws (whitened: L⁻ξ = x − m⁻).
             for i in 0..np {
                 for r in 0..n {
-                    let s: f64 = (0..r).map(|c| self.prior_chol[r * n + c] * self.xi[i * n + c]).sum();
-                    self.xi[i * n + r] = (self.states[i * n + r] - self.prior[r] - s) / self.prior_chol[r * n + r];
+                    let s: f64 = (0..r)
+                        .map(|c| self.prior_chol[r * n + c] * self.xi[i * n + c])
+                        .sum();
+                    self.xi[i * n + r] =
+                        (self.states[i * n + r] - self.prior[r] - s) / self.prior_chol[r * n + r];
                 }
             }
         } else {
@@ -407,7 +412,10 @@ impl<M: Model + Send> Estimator for GeneticFilter<M> {
             self.jacobian_into_g(true);
             let nz = self.zbuf.len();
             for j in 0..n {
-                let d: f64 = (0..nz).filter(|r| meas.present[*r]).map(|r| self.g[r * n + j].powi(2)).sum();
+                let d: f64 = (0..nz)
+                    .filter(|r| meas.present[*r])
+                    .map(|r| self.g[r * n + j].powi(2))
+                    .sum();
                 self.scale[j] = self.cfg.search_scale * (d / (1.0 + d)).sqrt();
             }
             // Generation 0, regenerated for this measurement: mirrored pairs around the prior mean
@@ -465,7 +473,11 @@ impl<M: Model + Send> Estimator for GeneticFilter<M> {
                 let alpha: f64 = self.rng.random();
                 for (j, c) in child.iter_mut().enumerate() {
                     let (xa, xb) = (self.xi[a * n + j], self.xi[b * n + j]);
-                    *c = if blend { alpha * xa + (1.0 - alpha) * xb } else { xa };
+                    *c = if blend {
+                        alpha * xa + (1.0 - alpha) * xb
+                    } else {
+                        xa
+                    };
                     *c += self.mutation[j] * self.rng.sample::<f64, _>(StandardNormal);
                 }
                 self.next[slot * n..(slot + 1) * n].copy_from_slice(&child);
@@ -491,7 +503,10 @@ impl<M: Model + Send> Estimator for GeneticFilter<M> {
             }
         }
         for r in 0..n {
-            self.mean[r] = self.prior[r] + (0..=r).map(|c| self.prior_chol[r * n + c] * child[c]).sum::<f64>();
+            self.mean[r] = self.prior[r]
+                + (0..=r)
+                    .map(|c| self.prior_chol[r * n + c] * child[c])
+                    .sum::<f64>();
         }
         self.child = child;
         // The stated covariance: P⁺ = L⁻ (I + GᵀG)⁻¹ L⁻ᵀ, the curvature of the cost at the estimate.
@@ -512,13 +527,17 @@ impl<M: Model + Send> Estimator for GeneticFilter<M> {
         // row w of W, C w = (row of L⁻) — forward substitution; `states` is free work space now.
         for r in 0..n {
             for c in 0..n {
-                let s: f64 = (0..c).map(|k| self.info_chol[c * n + k] * self.states[r * n + k]).sum();
+                let s: f64 = (0..c)
+                    .map(|k| self.info_chol[c * n + k] * self.states[r * n + k])
+                    .sum();
                 self.states[r * n + c] = (self.prior_chol[r * n + c] - s) / self.info_chol[c * n + c];
             }
         }
         for a in 0..n {
             for b in 0..=a {
-                let v: f64 = (0..n).map(|k| self.states[a * n + k] * self.states[b * n + k]).sum();
+                let v: f64 = (0..n)
+                    .map(|k| self.states[a * n + k] * self.states[b * n + k])
+                    .sum();
                 self.cov[a * n + b] = v;
                 self.cov[b * n + a] = v;
             }
@@ -556,12 +575,16 @@ impl<M: Model + Send> Estimator for GeneticFilter<M> {
         // states ← L⁻ D (row r: Σ_k L⁻_rk D_kc), then cov += states · L⁻ᵀ.
         for r in 0..n {
             for c in 0..n {
-                self.states[r * n + c] = (0..=r).map(|k| self.prior_chol[r * n + k] * self.info[k * n + c]).sum();
+                self.states[r * n + c] = (0..=r)
+                    .map(|k| self.prior_chol[r * n + k] * self.info[k * n + c])
+                    .sum();
             }
         }
         for a in 0..n {
             for b in 0..=a {
-                let v: f64 = (0..=b).map(|k| self.states[a * n + k] * self.prior_chol[b * n + k]).sum();
+                let v: f64 = (0..=b)
+                    .map(|k| self.states[a * n + k] * self.prior_chol[b * n + k])
+                    .sum();
                 self.cov[a * n + b] += v;
                 if a != b {
                     self.cov[b * n + a] += v;

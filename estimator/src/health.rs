@@ -68,10 +68,16 @@ impl HealthMonitor {
     /// The normalised innovation squared ν²/s of measurement component `i` (components beyond
     /// [`MAX_COMPONENTS`] are not watched).
     pub fn observe(&mut self, i: usize, nis: f64) {
-        let Some(avg) = self.averages.get_mut(i) else { return };
+        let Some(avg) = self.averages.get_mut(i) else {
+            return;
+        };
         let nis = if nis.is_finite() { nis } else { 1e12 };
         let alpha = (self.h / WINDOW).min(1.0);
-        *avg = if self.seen[i] { *avg + alpha * (nis - *avg) } else { nis };
+        *avg = if self.seen[i] {
+            *avg + alpha * (nis - *avg)
+        } else {
+            nis
+        };
         self.seen[i] = true;
     }
 

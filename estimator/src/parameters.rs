@@ -214,7 +214,11 @@ impl ParameterIndividuals {
         let m0 = self.model.params().mass;
         let sd = self.belief_var.map(f64::sqrt);
         [
-            if sd[0] < MASS_GATE * m0 { self.belief[0] } else { m0 },
+            if sd[0] < MASS_GATE * m0 {
+                self.belief[0]
+            } else {
+                m0
+            },
             if sd[1] < BIAS_GATE { self.belief[1] } else { 0.0 },
         ]
     }

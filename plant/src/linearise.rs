@@ -123,7 +123,11 @@ pub fn saturated_jacobians(
 /// [0, F_max]), without any check: what a filter linearises its prediction with at every step, where
 /// a refusal would leave it with no covariance and the input columns are not needed (so a rotor at
 /// F = 0, whose speed derivative is infinite, is harmless here).
-pub fn state_jacobian(params: &Params, x: &crate::state::StateVector, applied: &[f64; N_INPUTS]) -> StateJacobian {
+pub fn state_jacobian(
+    params: &Params,
+    x: &crate::state::StateVector,
+    applied: &[f64; N_INPUTS],
+) -> StateJacobian {
     exact_at(params, &State { x: *x }, applied, [false; N_INPUTS]).0
 }
 

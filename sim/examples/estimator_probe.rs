@@ -1,7 +1,7 @@
 //! Development probe: fly scenarios with an estimator and print its consistency.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 use sim::consistency::Consistency;
-use sim::{EstimatorKind, Episode};
+use sim::{Episode, EstimatorKind};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -27,7 +27,17 @@ fn main() {
         c.push(s);
         if std::env::var("PROBE_TRACE").is_ok() && s.k % 2000 == 0 {
             let sg = s.sigma.unwrap_or([f64::NAN; 12]);
-            println!("t {:.1} e_u {:.2e} s_u {:.2e} e_v {:.2e} s_v {:.2e} e_x {:.2e} s_x {:.2e} th {:.3}", s.t, s.estimate.x[3]-s.truth.x[3], sg[3], s.estimate.x[4]-s.truth.x[4], sg[4], s.estimate.x[0]-s.truth.x[0], sg[0], s.truth.x[7]);
+            println!(
+                "t {:.1} e_u {:.2e} s_u {:.2e} e_v {:.2e} s_v {:.2e} e_x {:.2e} s_x {:.2e} th {:.3}",
+                s.t,
+                s.estimate.x[3] - s.truth.x[3],
+                sg[3],
+                s.estimate.x[4] - s.truth.x[4],
+                sg[4],
+                s.estimate.x[0] - s.truth.x[0],
+                sg[0],
+                s.truth.x[7]
+            );
         }
         let e = (s.truth.x.fixed_rows::<3>(0) - s.estimate.x.fixed_rows::<3>(0)).norm();
         maxpos = maxpos.max(e);

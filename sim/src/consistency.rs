@@ -113,9 +113,15 @@ mod tests {
     fn the_band_matches_tabulated_chi_square_quantiles() {
         // χ²(12): 2.5 % 4.404, 97.5 % 23.337 (tables).
         let (lo, hi) = chi2_band(12.0, 1.0);
-        assert!((lo - 4.404).abs() < 0.05 && (hi - 23.337).abs() < 0.1, "{lo} {hi}");
+        assert!(
+            (lo - 4.404).abs() < 0.05 && (hi - 23.337).abs() < 0.1,
+            "{lo} {hi}"
+        );
         // χ²(120)/10: 2.5 % 91.573, 97.5 % 152.211.
         let (lo, hi) = chi2_band(12.0, 10.0);
-        assert!((lo - 9.157).abs() < 0.01 && (hi - 15.221).abs() < 0.01, "{lo} {hi}");
+        assert!(
+            (lo - 9.157).abs() < 0.01 && (hi - 15.221).abs() < 0.01,
+            "{lo} {hi}"
+        );
     }
 }

@@ -57,7 +57,8 @@ pub fn fly(
     let mut ep = Episode::flying(scenario, gains, seed, kind)?;
     let h = scenario.period;
     let mut c = Consistency::new(1.0);
-    let (mut max_pos, mut max_alt, mut sat, mut diverged, mut watched) = (0.0_f64, 0.0_f64, 0u64, 0u64, false);
+    let (mut max_pos, mut max_alt, mut sat, mut diverged, mut watched) =
+        (0.0_f64, 0.0_f64, 0u64, 0u64, false);
     let (mut mass, mut mass_at_2s, mut mass_sum, mut mass_n) = (None, None, 0.0, 0u64);
     let half = scenario.duration / 2.0;
     let (mut roll_est, mut roll_true) = (Vec::new(), Vec::new());
@@ -138,7 +139,10 @@ mod tests {
         let truth: Vec<f64> = (0..3000).map(|i| (i as f64 * h * 7.0).sin()).collect();
         for d in [0usize, 5, 20, 50] {
             let est: Vec<f64> = (0..3000usize).map(|i| truth[i.saturating_sub(d)]).collect();
-            assert!((best_lag(&est, &truth, h) - d as f64 * h).abs() < 1e-12, "delay {d}");
+            assert!(
+                (best_lag(&est, &truth, h) - d as f64 * h).abs() < 1e-12,
+                "delay {d}"
+            );
         }
     }
 }

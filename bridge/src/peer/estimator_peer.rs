@@ -33,7 +33,11 @@ impl<E: EstimatorComponent> EstimatorCore<E> {
             Err(r) => return self.base.rejected.count(&r),
         };
         type Extra = (Option<[f64; 12]>, Option<component::Health>);
-        let reply = |k: u64, t: f64, estimate: Option<[f64; 12]>, parameters: Option<[f64; 2]>, (sigma, health): Extra| EstimateMsg {
+        let reply = |k: u64,
+                     t: f64,
+                     estimate: Option<[f64; 12]>,
+                     parameters: Option<[f64; 2]>,
+                     (sigma, health): Extra| EstimateMsg {
             v: VERSION,
             run: self.base.run.clone(),
             nonce: self.base.nonce.clone(),
@@ -53,7 +57,11 @@ impl<E: EstimatorComponent> EstimatorCore<E> {
         match m.kind {
             Kind::Probe => {
                 self.base.alive();
-                send(&self.base.out, &reply(m.k, m.t, None, None, (None, None)), &self.base.tx)
+                send(
+                    &self.base.out,
+                    &reply(m.k, m.t, None, None, (None, None)),
+                    &self.base.tx,
+                )
             }
             Kind::End => {
                 self.base.ended = true;
@@ -103,7 +111,12 @@ impl<E: EstimatorComponent> EstimatorCore<E> {
                         let p = parameters.map(|p| [p.mass, p.roll_bias]);
                         let bad = crate::protocol::first_non_finite(&a)
                             .or_else(|| p.and_then(|p| first_non_finite(&p)).map(|(i, v)| (12 + i, v)))
-                            .or_else(|| extra.0.and_then(|s| first_non_finite(&s)).map(|(i, v)| (14 + i, v)));
+                            .or_else(|| {
+                                extra
+                                    .0
+                                    .and_then(|s| first_non_finite(&s))
+                                    .map(|(i, v)| (14 + i, v))
+                            });
                         if let Some((i, v)) = bad {
                             // JSON has no NaN: say so to the coordinator instead of sending a null.
                             let why = format!("non-finite value in x̂_{} (element {i} = {v})", m.k);
