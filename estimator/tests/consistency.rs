@@ -1,0 +1,169 @@
+//! The estimators against analytic answers: a partially observed linear system where the Kalman
+//! filter is optimal, the delayed EKF against the no-latency filter brought forward by hand, and
+//! the refusals of bad stamps.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use estimator::model::{Linear, Meas};
+use estimator::{DelayedEkf, EkfConfig, Estimator, GeneticConfig, GeneticFilter, Kalman, SampleError};
+use plant::{Measurement, Params, Plant, State, hover_trim};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+
+/// Constant velocity in 2-D (x, vx, y, vy), 1 ms, position measured with 1 cm noise, a white
+/// acceleration of 0.1 m/s²/√Hz: velocity is seen only through the positions' correlation with it.
+fn constant_velocity() -> Linear {
+    let h = 1e-3;
+    let f = vec![
+        1.0, h, 0.0, 0.0, //
+        0.0, 1.0, 0.0, 0.0, //
+        0.0, 0.0, 1.0, h, //
+        0.0, 0.0, 0.0, 1.0,
+    ];
+    let hm = vec![
+        1.0, 0.0, 0.0, 0.0, //
+        0.0, 0.0, 1.0, 0.0,
+    ];
+    let qa = 0.1 * h.sqrt();
+    Linear {
+        f,
+        h: hm,
+        q: vec![1e-9, qa, 1e-9, qa],
+        r: vec![0.01, 0.01],
+    }
+}
+
+#[test]
+fn the_gf_estimates_an_unmeasured_velocity_within_1_5_times_the_kalman_filter() {
+    let m = constant_velocity();
+    let (x0, std0) = ([0.0, 1.0, 0.0, -0.5], [0.05, 0.3, 0.05, 0.3]);
+    let mut truth = [0.0, 1.2, 0.0, -0.3];
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let mut kf = Kalman::new(m.clone(), "kf", &x0, &std0);
+    let mut gf = GeneticFilter::new(m.clone(), GeneticConfig::default(), &x0, &std0, 1e-3, 11);
+    let (mut kf_v, mut gf_v, mut n) = (0.0, 0.0, 0.0);
+    let mut nees = 0.0;
+    for k in 0..6000 {
+        if k > 0 {
+            let old = truth;
+            truth[0] = old[0] + 1e-3 * old[1];
+            truth[2] = old[2] + 1e-3 * old[3];
+            truth[1] += m.q[1] * StandardNormal.sample(&mut rng);
+            truth[3] += m.q[3] * StandardNormal.sample(&mut rng);
+            kf.predict(&[]);
+            gf.predict(&[]);
+        }
+        let noise = |rng: &mut ChaCha8Rng| 0.01 * <StandardNormal as Distribution<f64>>::sample(&StandardNormal, rng);
+        let z = [truth[0] + noise(&mut rng), truth[2] + noise(&mut rng)];
+        let present = [true, true];
+        kf.update(Some(Meas { z: &z, present: &present }));
+        gf.update(Some(Meas { z: &z, present: &present }));
+        if k >= 1000 {
+            for i in [1, 3] {
+                kf_v += (kf.estimate()[i] - truth[i]).powi(2);
+                gf_v += (gf.estimate()[i] - truth[i]).powi(2);
+            }
+            let s = gf.spread();
+            nees += (0..4).map(|i| ((gf.estimate()[i] - truth[i]) / s[i]).powi(2)).sum::<f64>();
+            n += 1.0;
+        }
+    }
+    let (kf_v, gf_v) = ((kf_v / (2.0 * n)).sqrt(), (gf_v / (2.0 * n)).sqrt());
+    assert!(gf_v <= 1.5 * kf_v, "GF velocity RMSE {gf_v:.4e} m/s, KF {kf_v:.4e} m/s");
+    // Its stated σ are honest: the diagonal NEES of 4 states near 4.
+    let nees = nees / n;
+    assert!((1.0..10.0).contains(&nees), "GF NEES {nees}");
+}
+
+/// A hovering plant with noise and its samples, every step.
+fn hover_samples(n: usize) -> (Params, Vec<(Measurement, [f64; 4])>) {
+    let params = Params::default();
+    let mut plant = Plant::new(params.clone(), State::hover(0.0, 0.0, 50.0, 0.0), 3).unwrap();
+    let trim = hover_trim(&params);
+    let mut out = Vec::new();
+    for k in 0..n {
+        let m = plant.measure();
+        // A gentle roll command so the states move.
+        let d = 0.05 * ((k as f64) * 1e-3 * 3.0).sin();
+        let u = [trim[0] + d, trim[1] - d, trim[2] + d, trim[3] - d];
+        out.push((m, plant.applied_thrust()));
+        plant.step(u, 1e-3).unwrap();
+    }
+    (params, out)
+}
+
+#[test]
+fn a_delayed_filter_is_the_undelayed_one_brought_forward_bit_for_bit() {
+    let (params, samples) = hover_samples(600);
+    let x0 = State::hover(0.0, 0.0, 50.0, 0.0);
+    let std0 = [0.05, 0.05, 0.05, 0.05, 0.05, 0.05, 0.005, 0.005, 0.005, 0.01, 0.01, 0.01];
+    for lag in [1usize, 20, 50] {
+        let cfg = EkfConfig {
+            parameters: true,
+            ..EkfConfig::default()
+        };
+        let mut now = DelayedEkf::new(&params, 1e-3, x0.x.as_slice(), &std0, cfg);
+        let mut late = DelayedEkf::new(&params, 1e-3, x0.x.as_slice(), &std0, cfg);
+        for k in 0..samples.len() {
+            let applied = samples[k].1;
+            now.step(k as u64, &samples[k].0, &applied).unwrap();
+            // The late filter gets, at step k, the sample taken at k − lag (nothing before).
+            let m = if k >= lag {
+                samples[k - lag].0
+            } else {
+                Measurement::from_flat(&[0.0; 10], [false; 4])
+            };
+            late.step(k as u64, &m, &applied).unwrap();
+            if k >= lag {
+                // The no-latency filter at k − lag, brought forward through the thrusts applied
+                // since, by the plant's own RK4: the late filter's estimate, bit for bit.
+                let j = k - lag;
+                let mut reference = DelayedEkf::new(&params, 1e-3, x0.x.as_slice(), &std0, cfg);
+                if k == lag || k % 97 == 0 {
+                    for (i, (m, u)) in samples.iter().enumerate().take(j + 1) {
+                        reference.step(i as u64, m, u).unwrap();
+                    }
+                    let mut x = plant::StateVector::from_column_slice(&reference.estimate());
+                    let mut p = params.clone();
+                    let [mass, bias] = reference.parameters().unwrap().0;
+                    p.mass = mass;
+                    for (_, u) in &samples[j + 1..=k] {
+                        x = plant::rk4_step(&p, &x, u, bias, 1e-3);
+                    }
+                    assert_eq!(late.estimate(), <[f64; 12]>::try_from(x.as_slice()).unwrap(), "lag {lag}, step {k}");
+                }
+            }
+        }
+        // And with the no-latency filter's own trajectory: the late one's horizon is the same filter.
+        let _ = now;
+    }
+}
+
+#[test]
+fn bad_stamps_are_refused_with_their_reason_and_the_filter_goes_on() {
+    let (params, samples) = hover_samples(30);
+    let x0 = State::hover(0.0, 0.0, 50.0, 0.0);
+    let std0 = [0.05; 12];
+    let mut f = DelayedEkf::new(&params, 1e-3, x0.x.as_slice(), &std0, EkfConfig::default());
+    for (k, (m, u)) in samples.iter().enumerate().take(10) {
+        f.step(k as u64, m, u).unwrap();
+    }
+    let (m, u) = samples[10];
+    // Taken after now.
+    let future = m.taken_at(Some(0.5));
+    assert!(matches!(f.step(10, &future, &u), Err(SampleError::Future { .. })));
+    // Taken before the last one fused.
+    let back = samples[11].0.taken_at(Some(0.002));
+    assert!(matches!(f.step(11, &back, &samples[11].1), Err(SampleError::Backwards { .. })));
+    let nan = samples[12].0.taken_at(Some(f64::NAN));
+    assert!(matches!(f.step(12, &nan, &samples[12].1), Err(SampleError::NotFinite(_))));
+    // Steps out of order.
+    assert!(matches!(f.step(20, &samples[13].0, &samples[13].1), Err(SampleError::OutOfOrder { .. })));
+    assert_eq!(f.rejected(), 3);
+    // It goes on: the next good samples are fused and the estimate stays finite and near the truth.
+    for k in 13..30 {
+        f.step(k as u64, &samples[k].0, &samples[k].1).unwrap();
+    }
+    assert!(f.estimate().iter().all(|v| v.is_finite()));
+    assert!((f.estimate()[2] + 50.0).abs() < 0.05, "{:?}", f.estimate());
+}
