@@ -220,7 +220,19 @@ fn paper_runs_the_open_loop_experiments_into_one_folder() {
 fn bench_estimators_writes_a_table_for_every_filter() {
     let out = tempdir("bench");
     let status = pida()
-        .args(["bench", "estimators", "--out"])
+        .args([
+            "bench",
+            "estimators",
+            "--seeds",
+            "1",
+            "--controllers",
+            "pida-tuned",
+            "--estimators",
+            "ekf,none",
+            "--axes",
+            "latency",
+            "--out",
+        ])
         .arg(&out)
         .status()
         .unwrap();
@@ -235,8 +247,37 @@ fn bench_estimators_writes_a_table_for_every_filter() {
             .unwrap()
     };
     assert!(rmse("gf") < rmse("ekf") && rmse("pf") < rmse("ekf"));
-    let quad = json["quadcopter"].as_array().unwrap();
-    assert_eq!(quad.len(), 12, "6 estimators x 2 experiments");
+    // In the loop: 4 latencies x 2 estimators x 1 controller x 1 seed, each against the truth.
+    let rows: Vec<serde_json::Value> =
+        serde_json::from_slice(&std::fs::read(out.join("bench_estimators_loop.json")).unwrap()).unwrap();
+    assert_eq!(rows.len(), 8);
+    let row = |case: &str, est: &str| {
+        rows.iter()
+            .find(|r| r["case"] == case && r["estimator"] == est)
+            .unwrap_or_else(|| panic!("no row {case} {est}"))
+    };
+    // The EKF fuses late samples at their stamps: it holds every latency, no lag at 20 ms, and its
+    // NEES is a number; the raw measurements lag by the latency and the flight is lost at 100 ms.
+    for ms in [0, 20, 50, 100] {
+        let r = row(&format!("step latency {ms} ms"), "ekf");
+        assert_eq!(r["held"], true, "{r}");
+        assert!(r["consistency"]["nees"].as_f64().unwrap() < 24.0, "{r}");
+    }
+    assert!(
+        row("step latency 20 ms", "ekf")["roll_lag"]
+            .as_f64()
+            .unwrap()
+            .abs()
+            <= 0.001 + 1e-12
+    );
+    let raw = row("step latency 100 ms", "none");
+    assert_eq!(raw["held"], false, "{raw}");
+    assert!((raw["roll_lag"].as_f64().unwrap() - 0.1).abs() < 0.003, "{raw}");
+    assert!(
+        std::fs::read_to_string(out.join("bench_estimators_loop.md"))
+            .unwrap()
+            .contains("| step latency 20 ms | pida-tuned | ekf | 1/1 |")
+    );
 }
 
 #[test]

@@ -398,11 +398,9 @@ impl<M: Model + Send> Estimator for Particle<M> {
         // particles) at every 1 ms resampling inflated the cloud without bound (measured).
         let hb = PF_KERNEL;
         let a = (1.0 - hb * hb).max(0.0).sqrt();
-        let mean = &self.mean;
-        for k in 0..self.n {
-            for j in 0..d {
-                let x = &mut self.particles[k * d + j];
-                *x = a * *x + (1.0 - a) * mean[j] + hb * self.kernel[j] * normal(&mut self.rng);
+        for particle in self.particles.chunks_exact_mut(d) {
+            for ((x, m), k) in particle.iter_mut().zip(&self.mean).zip(&self.kernel) {
+                *x = a * *x + (1.0 - a) * m + hb * k * normal(&mut self.rng);
             }
         }
         self.recompute_mean();

@@ -27,6 +27,10 @@
 //!
 //! Every draw comes from the seeded RNG; every buffer is allocated at construction.
 
+// The update is dense linear algebra on row-major buffers allocated once (a step allocates
+// nothing); written with indices, as the formulas are, rather than zipped iterators.
+#![allow(clippy::needless_range_loop)]
+
 use nalgebra::{DMatrix, DVector};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -445,6 +449,10 @@ impl<M: Model + Send> Estimator for GeneticFilter<M> {
         }
         let mut child = std::mem::take(&mut self.child);
         for _ in 0..self.cfg.generations {
+            // The ranking from scratch each time (a stable sort of the last one would make ties
+            // depend on memory a snapshot does not keep).
+            self.order.clear();
+            self.order.extend(0..np);
             self.order.sort_by(|a, b| self.cost[*a].total_cmp(&self.cost[*b]));
             // The generation's spread per whitened coordinate sets that coordinate's mutation
             // (one pass over the individuals, contiguous: `scale` holds the sums, `mutation` the

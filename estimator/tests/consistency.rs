@@ -13,7 +13,7 @@ use rand_distr::{Distribution, StandardNormal};
 /// Constant velocity in 2-D (x, vx, y, vy), 1 ms, position measured with 1 cm noise, a white
 /// acceleration of 0.1 m/s²/√Hz: velocity is seen only through the positions' correlation with it.
 fn constant_velocity() -> Linear {
-    let h = 1e-3;
+    let h: f64 = 1e-3;
     let f = vec![
         1.0, h, 0.0, 0.0, //
         0.0, 1.0, 0.0, 0.0, //
@@ -48,28 +48,40 @@ fn the_gf_estimates_an_unmeasured_velocity_within_1_5_times_the_kalman_filter() 
             let old = truth;
             truth[0] = old[0] + 1e-3 * old[1];
             truth[2] = old[2] + 1e-3 * old[3];
-            truth[1] += m.q[1] * StandardNormal.sample(&mut rng);
-            truth[3] += m.q[3] * StandardNormal.sample(&mut rng);
+            truth[1] += m.q[1] * <StandardNormal as Distribution<f64>>::sample(&StandardNormal, &mut rng);
+            truth[3] += m.q[3] * <StandardNormal as Distribution<f64>>::sample(&StandardNormal, &mut rng);
             kf.predict(&[]);
             gf.predict(&[]);
         }
-        let noise = |rng: &mut ChaCha8Rng| 0.01 * <StandardNormal as Distribution<f64>>::sample(&StandardNormal, rng);
+        let noise =
+            |rng: &mut ChaCha8Rng| 0.01 * <StandardNormal as Distribution<f64>>::sample(&StandardNormal, rng);
         let z = [truth[0] + noise(&mut rng), truth[2] + noise(&mut rng)];
         let present = [true, true];
-        kf.update(Some(Meas { z: &z, present: &present }));
-        gf.update(Some(Meas { z: &z, present: &present }));
+        kf.update(Some(Meas {
+            z: &z,
+            present: &present,
+        }));
+        gf.update(Some(Meas {
+            z: &z,
+            present: &present,
+        }));
         if k >= 1000 {
             for i in [1, 3] {
                 kf_v += (kf.estimate()[i] - truth[i]).powi(2);
                 gf_v += (gf.estimate()[i] - truth[i]).powi(2);
             }
             let s = gf.spread();
-            nees += (0..4).map(|i| ((gf.estimate()[i] - truth[i]) / s[i]).powi(2)).sum::<f64>();
+            nees += (0..4)
+                .map(|i| ((gf.estimate()[i] - truth[i]) / s[i]).powi(2))
+                .sum::<f64>();
             n += 1.0;
         }
     }
     let (kf_v, gf_v) = ((kf_v / (2.0 * n)).sqrt(), (gf_v / (2.0 * n)).sqrt());
-    assert!(gf_v <= 1.5 * kf_v, "GF velocity RMSE {gf_v:.4e} m/s, KF {kf_v:.4e} m/s");
+    assert!(
+        gf_v <= 1.5 * kf_v,
+        "GF velocity RMSE {gf_v:.4e} m/s, KF {kf_v:.4e} m/s"
+    );
     // Its stated σ are honest: the diagonal NEES of 4 states near 4.
     let nees = nees / n;
     assert!((1.0..10.0).contains(&nees), "GF NEES {nees}");
@@ -96,7 +108,9 @@ fn hover_samples(n: usize) -> (Params, Vec<(Measurement, [f64; 4])>) {
 fn a_delayed_filter_is_the_undelayed_one_brought_forward_bit_for_bit() {
     let (params, samples) = hover_samples(600);
     let x0 = State::hover(0.0, 0.0, 50.0, 0.0);
-    let std0 = [0.05, 0.05, 0.05, 0.05, 0.05, 0.05, 0.005, 0.005, 0.005, 0.01, 0.01, 0.01];
+    let std0 = [
+        0.05, 0.05, 0.05, 0.05, 0.05, 0.05, 0.005, 0.005, 0.005, 0.01, 0.01, 0.01,
+    ];
     for lag in [1usize, 20, 50] {
         let cfg = EkfConfig {
             parameters: true,
@@ -130,7 +144,11 @@ fn a_delayed_filter_is_the_undelayed_one_brought_forward_bit_for_bit() {
                     for (_, u) in &samples[j + 1..=k] {
                         x = plant::rk4_step(&p, &x, u, bias, 1e-3);
                     }
-                    assert_eq!(late.estimate(), <[f64; 12]>::try_from(x.as_slice()).unwrap(), "lag {lag}, step {k}");
+                    assert_eq!(
+                        late.estimate(),
+                        <[f64; 12]>::try_from(x.as_slice()).unwrap(),
+                        "lag {lag}, step {k}"
+                    );
                 }
             }
         }
@@ -154,15 +172,24 @@ fn bad_stamps_are_refused_with_their_reason_and_the_filter_goes_on() {
     assert!(matches!(f.step(10, &future, &u), Err(SampleError::Future { .. })));
     // Taken before the last one fused.
     let back = samples[11].0.taken_at(Some(0.002));
-    assert!(matches!(f.step(11, &back, &samples[11].1), Err(SampleError::Backwards { .. })));
+    assert!(matches!(
+        f.step(11, &back, &samples[11].1),
+        Err(SampleError::Backwards { .. })
+    ));
     let nan = samples[12].0.taken_at(Some(f64::NAN));
-    assert!(matches!(f.step(12, &nan, &samples[12].1), Err(SampleError::NotFinite(_))));
+    assert!(matches!(
+        f.step(12, &nan, &samples[12].1),
+        Err(SampleError::NotFinite(_))
+    ));
     // Steps out of order.
-    assert!(matches!(f.step(20, &samples[13].0, &samples[13].1), Err(SampleError::OutOfOrder { .. })));
+    assert!(matches!(
+        f.step(20, &samples[13].0, &samples[13].1),
+        Err(SampleError::OutOfOrder { .. })
+    ));
     assert_eq!(f.rejected(), 3);
     // It goes on: the next good samples are fused and the estimate stays finite and near the truth.
-    for k in 13..30 {
-        f.step(k as u64, &samples[k].0, &samples[k].1).unwrap();
+    for (k, (m, u)) in samples.iter().enumerate().skip(13) {
+        f.step(k as u64, m, u).unwrap();
     }
     assert!(f.estimate().iter().all(|v| v.is_finite()));
     assert!((f.estimate()[2] + 50.0).abs() < 0.05, "{:?}", f.estimate());

@@ -100,7 +100,7 @@ pub fn fly(
         max_altitude_error: max_alt,
         roll_lag: best_lag(&roll_est, &roll_true, h),
         saturated: sat as f64 * h,
-        diverged: watched.then(|| diverged as f64 * h),
+        diverged: watched.then_some(diverged as f64 * h),
         mass: mass.map(|m| (m, if mass_n > 0 { mass_sum / mass_n as f64 } else { m })),
         mass_at_2s,
         us_per_update: ep.estimator_seconds_per_update() * 1e6,
@@ -117,11 +117,12 @@ pub fn best_lag(est: &[f64], truth: &[f64], h: f64) -> f64 {
     }
     let mut best = (f64::INFINITY, 0i64);
     for lag in -range..=range {
-        let mut sum = 0.0;
-        for i in range as usize..n - range as usize {
-            let j = (i as i64 - lag) as usize;
-            sum += (est[i] - truth[j]).powi(2);
-        }
+        let r = range as usize;
+        let sum: f64 = est[r..n - r]
+            .iter()
+            .enumerate()
+            .map(|(i, e)| (e - truth[((i + r) as i64 - lag) as usize]).powi(2))
+            .sum();
         if sum < best.0 {
             best = (sum, lag);
         }

@@ -178,7 +178,7 @@ pub fn metrics(scenario: &Scenario, label: &str, seed: u64, samples: &[Sample]) 
         estimation_rmse,
         estimator_us_per_update: None,
         estimator_nees: consistency.report().nees,
-        estimator_diverged_s: watched.then(|| diverged as f64 * period),
+        estimator_diverged_s: watched.then_some(diverged as f64 * period),
         scenario: scenario.name.clone(),
         label: label.to_owned(),
         seed,

@@ -19,7 +19,12 @@ fn pida_tuned() -> ControllerGains {
 
 fn flight(scenario: &Scenario, kind: EstimatorKind, seed: u64) -> EstimatorFlight {
     let f = fly(scenario, &pida_tuned(), kind, seed).unwrap();
-    assert!(f.held, "{} with {} (seed {seed}) lost the vehicle: {f:?}", scenario.name, kind.name());
+    assert!(
+        f.held,
+        "{} with {} (seed {seed}) lost the vehicle: {f:?}",
+        scenario.name,
+        kind.name()
+    );
     f
 }
 
@@ -47,9 +52,17 @@ fn the_ekf_is_consistent_and_accurate_on_step_and_spiral() {
                 assert!((0.2..3.0).contains(v), "{name} seed {seed}: state {i} (e/σ)² {v}");
             }
             // Accuracy: altitude and roll well below the sensors' 5 mm and 3e-4 rad.
-            assert!(c.rmse[2] < 5e-4, "{name} seed {seed}: altitude RMSE {}", c.rmse[2]);
+            assert!(
+                c.rmse[2] < 5e-4,
+                "{name} seed {seed}: altitude RMSE {}",
+                c.rmse[2]
+            );
             assert!(c.rmse[6] < 4e-5, "{name} seed {seed}: roll RMSE {}", c.rmse[6]);
-            assert_eq!(f.diverged, Some(0.0), "{name} seed {seed}: a healthy flight flagged");
+            assert_eq!(
+                f.diverged,
+                Some(0.0),
+                "{name} seed {seed}: a healthy flight flagged"
+            );
         }
     }
 }
@@ -69,7 +82,11 @@ fn the_ekf_fuses_late_samples_at_their_stamp() {
             assert!(f.roll_lag.abs() <= 0.001 + 1e-12, "20 ms: lag {} s", f.roll_lag);
         }
         // The mixer saturates no longer than without latency (39.9 s of 40 at 20 ms before).
-        assert!(f.saturated <= on_time.saturated + 0.02, "{ms} ms: saturated {} s", f.saturated);
+        assert!(
+            f.saturated <= on_time.saturated + 0.02,
+            "{ms} ms: saturated {} s",
+            f.saturated
+        );
         // And the present's σ stay honest.
         let nees = f.consistency.nees.unwrap();
         assert!(nees < 24.0, "{ms} ms: NEES {nees}");
@@ -79,18 +96,28 @@ fn the_ekf_fuses_late_samples_at_their_stamp() {
 #[test]
 fn ekf_params_finds_the_mass_and_leaves_a_correct_one_alone() {
     // The 15 % payload: within 1 % by 2 s, within 0.2 % over the last half.
-    let f = flight(&Scenario::load("step-payload").unwrap(), EstimatorKind::EkfParams, 1);
+    let f = flight(
+        &Scenario::load("step-payload").unwrap(),
+        EstimatorKind::EkfParams,
+        1,
+    );
     let plant = 0.92;
     let at2 = f.mass_at_2s.unwrap();
     assert!((at2 / plant - 1.0).abs() < 0.01, "mass at 2 s {at2}");
     let (_, late) = f.mass.unwrap();
-    assert!((late / plant - 1.0).abs() < 0.002, "mass over the last half {late}");
+    assert!(
+        (late / plant - 1.0).abs() < 0.002,
+        "mass over the last half {late}"
+    );
     // Correctly modelled airframes: the estimate stays within 0.2 % of 0.8 kg.
     for name in ["step", "spiral"] {
         for seed in 1..=3 {
             let f = flight(&Scenario::load(name).unwrap(), EstimatorKind::EkfParams, seed);
             let (_, late) = f.mass.unwrap();
-            assert!((late / 0.8 - 1.0).abs() < 0.002, "{name} seed {seed}: mass {late}");
+            assert!(
+                (late / 0.8 - 1.0).abs() < 0.002,
+                "{name} seed {seed}: mass {late}"
+            );
         }
     }
 }
@@ -106,14 +133,27 @@ fn the_gf_is_consistent_estimates_velocity_and_holds_a_5_percent_mass_error() {
         let e = &f.consistency.rmse;
         (e[3].powi(2) + e[4].powi(2) + e[5].powi(2)).sqrt()
     };
-    assert!(vel(&gf) <= 2.0 * vel(&ekf), "GF velocity RMSE {} vs EKF {}", vel(&gf), vel(&ekf));
+    assert!(
+        vel(&gf) <= 2.0 * vel(&ekf),
+        "GF velocity RMSE {} vs EKF {}",
+        vel(&gf),
+        vel(&ekf)
+    );
     // Roll rate better than the raw gyro's 3e-3 rad/s.
-    assert!(gf.consistency.rmse[9] < 3e-3, "GF roll-rate RMSE {}", gf.consistency.rmse[9]);
+    assert!(
+        gf.consistency.rmse[9] < 3e-3,
+        "GF roll-rate RMSE {}",
+        gf.consistency.rmse[9]
+    );
     // Model error: the previous GF lost the altitude at +0.5 %; this one holds +5 % (the flight
     // held, the altitude estimate within centimetres) and says it is out of its band.
     for pct in [0.5, 5.0] {
         let f = flight(&mass_error("step", pct), EstimatorKind::Gf, 1);
-        assert!(f.consistency.rmse[2] < 0.05, "+{pct} %: altitude RMSE {}", f.consistency.rmse[2]);
+        assert!(
+            f.consistency.rmse[2] < 0.05,
+            "+{pct} %: altitude RMSE {}",
+            f.consistency.rmse[2]
+        );
     }
 }
 
@@ -122,7 +162,11 @@ fn gf_params_holds_every_flight_on_correct_and_wrong_airframes() {
     for name in ["step", "spiral", "step-payload", "step_dropout"] {
         let f = flight(&Scenario::load(name).unwrap(), EstimatorKind::GfParams, 1);
         // Before: 30.7 m (step) and 137 m (spiral) of altitude error on correct airframes.
-        assert!(f.consistency.rmse[2] < 0.05, "{name}: altitude RMSE {}", f.consistency.rmse[2]);
+        assert!(
+            f.consistency.rmse[2] < 0.05,
+            "{name}: altitude RMSE {}",
+            f.consistency.rmse[2]
+        );
     }
 }
 
@@ -131,7 +175,17 @@ fn a_diverging_estimator_says_so() {
     // The GF on a 15 % payload it does not know of (it has no mass state) flies on a model that
     // is wrong; its flag must rise, and stay down on the correctly modelled flight.
     let f = fly(&mass_error("step", 15.0), &pida_tuned(), EstimatorKind::Gf, 1).unwrap();
-    assert!(f.diverged.unwrap() > 1.0, "GF at +15 %: flagged {:?} s", f.diverged);
-    let healthy = fly(&Scenario::load("step").unwrap(), &pida_tuned(), EstimatorKind::Gf, 1).unwrap();
+    assert!(
+        f.diverged.unwrap() > 1.0,
+        "GF at +15 %: flagged {:?} s",
+        f.diverged
+    );
+    let healthy = fly(
+        &Scenario::load("step").unwrap(),
+        &pida_tuned(),
+        EstimatorKind::Gf,
+        1,
+    )
+    .unwrap();
     assert_eq!(healthy.diverged, Some(0.0), "a healthy GF flight flagged");
 }

@@ -23,7 +23,7 @@ UNITS = ["m", "m", "m", "m/s", "m/s", "m/s", "rad", "rad", "rad", "rad/s", "rad/
 TOPICS = {
     "/pose": "foxglove.PoseInFrame",
     "/truth": "pida.State",
-    "/estimate": "pida.State",
+    "/estimate": "pida.Estimate",
     "/setpoint": "pida.Setpoint",
     "/measurement": "pida.Measurement",
     "/thrust": "pida.Thrust",
@@ -65,6 +65,15 @@ with open(path, "rb") as f:
             assert m["t"] == t, (topic, i)
             for s, u in zip(STATES, UNITS):
                 assert m[s] == float(row[f"{prefix} {s} [{u}]"]), (topic, i, s, m[s], row[f"{prefix} {s} [{u}]"])
+            if topic == "/estimate":
+                # σ and the health flag where the CSV has them, absent where it is empty.
+                if row["sigma x [m]"] == "":
+                    assert "sigma" not in m, (i, m)
+                else:
+                    for s, u in zip(STATES, UNITS):
+                        assert m["sigma"][s] == float(row[f"sigma {s} [{u}]"]), (i, s)
+                flag = row["estimator diverged [0/1]"]
+                assert m.get("diverged") == (None if flag == "" else flag == "1"), (i, m.get("diverged"), flag)
         elif topic == "/thrust":
             for j in range(4):
                 assert m["commanded"][j] == float(row[f"F{j + 1} [N]"]), (i, j)
