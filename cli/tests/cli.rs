@@ -191,7 +191,7 @@ fn paper_runs_the_open_loop_experiments_into_one_folder() {
         let want = if i == first + 2 { -50.0 } else { 0.0 };
         assert!((v - want).abs() < 1e-9, "{} ended at {v}", &header[i]);
     }
-    // An MCAP beside every CSV, and results a user can keep: at most 60 MB in all.
+    // An MCAP beside every CSV, and results a user can keep: at most 70 MB in all.
     let (mut csvs, mut mcaps, mut bytes) = (Vec::new(), Vec::new(), 0);
     for e in std::fs::read_dir(&out).unwrap() {
         let e = e.unwrap();
@@ -211,7 +211,9 @@ fn paper_runs_the_open_loop_experiments_into_one_folder() {
     mcaps.sort();
     assert!(csvs.len() >= 14, "{csvs:?}");
     assert_eq!(csvs, mcaps);
-    assert!(bytes <= 60_000_000, "the paper's results are {bytes} bytes");
+    // 60 MB until the estimates carried their σ (12 more numbers a row in the CSVs and the MCAPs'
+    // `/estimate`: 62.8 MB measured); the bound is against runaway growth (a default once wrote 516 MB).
+    assert!(bytes <= 70_000_000, "the paper's results are {bytes} bytes");
     // Not left behind in the temporary folder once checked.
     let _ = std::fs::remove_dir_all(&out);
 }

@@ -206,14 +206,7 @@ impl DelayedEkf {
     /// A filter at `x0` (the plant's 12 states) with standard deviation `std0`, on `params`' airframe
     /// stepped at period `h`.
     pub fn new(params: &Params, h: f64, x0: &[f64], std0: &[f64], cfg: EkfConfig) -> Self {
-        let floor = |s: f64| s.max(1e-6);
-        let (a, g, hn, pn) = (
-            params.noise_attitude,
-            params.noise_rates,
-            params.noise_altitude,
-            params.noise_position,
-        );
-        let r = [a, a, a, g, g, g, hn, pn, pn, pn].map(floor);
+        let r = crate::quad::measurement_noise(params);
         let qd = process_noise(params, h, &cfg);
         let mut f = Self {
             cfg: EkfConfig {

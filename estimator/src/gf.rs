@@ -248,6 +248,22 @@ impl<M: Model + Send> GeneticFilter<M> {
         xi.iter().map(|v| v * v).sum::<f64>() + misfit
     }
 
+    /// The costs of every individual of the generation in `xi`.
+    fn evaluate(&mut self, meas: &Meas<'_>) {
+        let n = self.dim();
+        for (i, c) in self.cost.iter_mut().enumerate() {
+            *c = Self::cost_of(
+                &self.model,
+                &self.prior,
+                &self.prior_chol,
+                &self.xi[i * n..(i + 1) * n],
+                meas,
+                &mut self.xbuf,
+                &mut self.zbuf,
+            );
+        }
+    }
+
     fn select(&mut self) -> usize {
         let np = self.cfg.population;
         let mut best = self.rng.random_range(0..np);
@@ -436,17 +452,7 @@ impl<M: Model + Send> Estimator for GeneticFilter<M> {
         }
         // And the prior mean itself as the last individual.
         self.xi[(np - 1) * n..].fill(0.0);
-        for i in 0..np {
-            self.cost[i] = Self::cost_of(
-                &self.model,
-                &self.prior,
-                &self.prior_chol,
-                &self.xi[i * n..(i + 1) * n],
-                &meas,
-                &mut self.xbuf,
-                &mut self.zbuf,
-            );
-        }
+        self.evaluate(&meas);
         let mut child = std::mem::take(&mut self.child);
         for _ in 0..self.cfg.generations {
             // The ranking from scratch each time (a stable sort of the last one would make ties
@@ -491,17 +497,7 @@ impl<M: Model + Send> Estimator for GeneticFilter<M> {
                 self.next[slot * n..(slot + 1) * n].copy_from_slice(&child);
             }
             std::mem::swap(&mut self.xi, &mut self.next);
-            for i in 0..np {
-                self.cost[i] = Self::cost_of(
-                    &self.model,
-                    &self.prior,
-                    &self.prior_chol,
-                    &self.xi[i * n..(i + 1) * n],
-                    &meas,
-                    &mut self.xbuf,
-                    &mut self.zbuf,
-                );
-            }
+            self.evaluate(&meas);
         }
         // The estimate: the mean of the last generation, back in state space.
         child.fill(0.0);

@@ -25,7 +25,6 @@ impl QuadModel {
     /// body), at least the roll disturbance's per-step effect on p (σ·h); the measurement noise is the
     /// plant's sensor noise (floored so that a noise-free sensor does not give an infinite weight).
     pub fn new(params: &Params, h: f64) -> Self {
-        let floor = |s: f64| s.max(1e-6);
         let dist = (params.disturbance_std * h).max(1e-5);
         // Per-step process noise, our choice, tuned on the noisy step experiment (attitude RMSE and
         // jitter with the GF): position 1e-3 m, velocity 1e-3 m/s, attitude 3e-5 rad, rates 1e-3 rad/s
@@ -43,13 +42,7 @@ impl QuadModel {
         q[P] = dist.max(qr);
         q[Q] = qr;
         q[R] = qr;
-        let (a, g, hn, pn) = (
-            params.noise_attitude,
-            params.noise_rates,
-            params.noise_altitude,
-            params.noise_position,
-        );
-        let r = [a, a, a, g, g, g, hn, pn, pn, pn].map(floor);
+        let r = measurement_noise(params);
         Self {
             params: params.clone(),
             h,
@@ -145,6 +138,18 @@ impl Model for QuadModel {
         self.roll_bias = v[1];
         Ok(())
     }
+}
+
+/// The sensors' standard deviations in the measurement layout (φ, θ, ψ, p, q, r, h, x, y, z),
+/// floored so that a noise-free sensor does not get an infinite weight.
+pub fn measurement_noise(params: &Params) -> [f64; MEAS_DIM] {
+    let (a, g, hn, pn) = (
+        params.noise_attitude,
+        params.noise_rates,
+        params.noise_altitude,
+        params.noise_position,
+    );
+    [a, a, a, g, g, g, hn, pn, pn, pn].map(|s: f64| s.max(1e-6))
 }
 
 /// Writes a measurement into the filters' vector and presence mask.
