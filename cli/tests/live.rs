@@ -42,7 +42,7 @@ fn seen(c: Child) -> serde_json::Value {
 const TOPICS: [(&str, &str); 7] = [
     ("/pose", "foxglove.PoseInFrame"),
     ("/truth", "pida.State"),
-    ("/estimate", "pida.State"),
+    ("/estimate", "pida.Estimate"),
     ("/setpoint", "pida.Setpoint"),
     ("/measurement", "pida.Measurement"),
     ("/thrust", "pida.Thrust"),

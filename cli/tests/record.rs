@@ -109,13 +109,19 @@ fn replay(rec: &Path, component: &str) -> (bool, String) {
 #[test]
 fn a_recording_from_before_the_redesign_replays_identically_and_an_edited_one_does_not() {
     let fixture = Path::new(env!("CARGO_MANIFEST_DIR")).join(FIXTURE);
-    for component in ["controller", "estimator"] {
-        let (ok, out) = replay(&fixture, component);
-        assert!(ok && out.contains("identical, 101 steps"), "{component}: {out}");
-    }
-    // The recorded roll estimate of step 60 moved by 1 µrad: the estimator's live answer now differs
-    // from the recording there, and the controller, fed the edited x̂, answers differently there
-    // (the step flies no position loop, so an edit of x would not reach u).
+    let (ok, out) = replay(&fixture, "controller");
+    assert!(ok && out.contains("identical, 101 steps"), "controller: {out}");
+    // The GF of the recording is the carried-population GF, replaced on purpose by the consistent
+    // one (issue 28): the recording keeps the old file's layout for the controller, and the
+    // estimator's replay says where the new GF parts from it (from its first answer). A fresh
+    // recording's estimator replays identically (`a_recorded_run_replays_identically…`).
+    let (ok, out) = replay(&fixture, "estimator");
+    assert!(
+        !ok && out.contains("differs first at step 0 "),
+        "estimator: {out}"
+    );
+    // The recorded roll estimate of step 60 moved by 1 µrad: the controller, fed the edited x̂,
+    // answers differently there (the step flies no position loop, so an edit of x would not reach u).
     let text = std::fs::read_to_string(&fixture).unwrap();
     let mut edited = 0;
     let lines: Vec<String> = text
@@ -140,13 +146,11 @@ fn a_recording_from_before_the_redesign_replays_identically_and_an_edited_one_do
     std::fs::create_dir_all(&dir).unwrap();
     let copy = dir.join("edited.pidarec");
     std::fs::write(&copy, lines.join("\n") + "\n").unwrap();
-    for component in ["estimator", "controller"] {
-        let (ok, out) = replay(&copy, component);
-        assert!(
-            !ok && out.contains("differs first at step 60 "),
-            "{component}: {out}"
-        );
-    }
+    let (ok, out) = replay(&copy, "controller");
+    assert!(
+        !ok && out.contains("differs first at step 60 "),
+        "controller: {out}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -112,15 +112,24 @@ fn a_latency_of_n_periods_delivers_the_true_state_of_n_periods_earlier() {
         let mut plant = Plant::new(params.clone(), State::hover(0.0, 0.0, 50.0, 0.0), 1).expect("valid");
         let trim = hover_trim(&params);
         let mut truth = Vec::new();
+        let mut times = Vec::new();
         for k in 0..300u32 {
             truth.push(*plant.state());
+            times.push(plant.time());
             let m = plant.measure();
             if k < n {
                 assert_eq!(m.validity(), [false; 4], "n = {n}, call {k}: nothing arrived yet");
+                assert_eq!(m.taken, None, "n = {n}, call {k}: nothing arrived, no stamp");
             } else {
-                // Noise-free: exactly what the sensors read n calls ago, bit for bit.
-                let want = Measurement::noiseless(&truth[(k - n) as usize]);
+                // Noise-free: exactly what the sensors read n calls ago, bit for bit, stamped with
+                // the time it was taken then (the latency delays the arrival, not the stamp).
+                let j = (k - n) as usize;
+                let want = Measurement::noiseless(&truth[j]).taken_at(Some(times[j]));
                 assert_eq!(m, want, "n = {n}, call {k}");
+                assert!(
+                    (m.taken.unwrap() - f64::from(k - n) * 1e-3).abs() < 1e-12,
+                    "n = {n}, call {k}"
+                );
                 assert_ne!(
                     m,
                     Measurement::noiseless(plant.state()),
