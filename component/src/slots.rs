@@ -147,6 +147,7 @@ enum Slot {
 /// Our estimators (pass-through, KF, EKF, PF, GF) as one [`EstimatorComponent`].
 pub struct EstimatorSlot {
     slot: Slot,
+    kind: EstimatorKind,
     params: Params,
     z: [f64; MEAS_DIM],
     present: [bool; MEAS_DIM],
@@ -378,6 +379,7 @@ impl EstimatorSlot {
         };
         Self {
             slot,
+            kind,
             horizon: Horizon::new(QuadModel::new(&params, scenario.period)),
             params,
             z: [0.0; MEAS_DIM],
@@ -387,17 +389,9 @@ impl EstimatorSlot {
         }
     }
 
-    /// What a snapshot is tagged with: the slot's estimator.
+    /// What a snapshot is tagged with: the slot's estimator, by its command-line name.
     fn tag(&self) -> String {
-        let name = match &self.slot {
-            Slot::None(_) => "none",
-            Slot::Altitude { .. } => "kf",
-            Slot::Full(f) => f.name(),
-            Slot::Ekf(_, false) => "ekf",
-            Slot::Ekf(_, true) => "ekf-params",
-            Slot::GfParams { .. } => "gf-params",
-        };
-        format!("estimator slot {name}")
+        format!("estimator slot {}", self.kind.name())
     }
 
     /// Mean wall time per update, s (0 before the first), from every [`TIMED_EVERY`]-th update.

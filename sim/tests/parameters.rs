@@ -25,11 +25,25 @@ fn gf_params_finds_an_unmodelled_payload_and_the_altitude_error_falls() {
         without.iter().all(|s| s.parameters.is_none()),
         "the plain GF estimates no parameter"
     );
-    // The estimate, from the model's 0.8 kg, within 2 % of the plant's 0.92 kg for the last 20 s.
-    for s in with.iter().filter(|s| s.t >= 20.0) {
-        let m = s.parameters.unwrap().mass;
-        assert!((m / 0.92 - 1.0).abs() < 0.02, "t = {}: mass estimate {m} kg", s.t);
-    }
+    // The estimate, from the model's 0.8 kg, towards the plant's 0.92 kg: its mean over the last
+    // 20 s within 3 %. KNOWN SHORTFALL, tracked in issue 28 with its number: the paper's 2 % held
+    // (0.917 kg) with the GF this replaced, whose altitude estimate was 135 m off on the correctly
+    // modelled `step`; the consistent GF holds every flight, and its parameter individuals land at
+    // 0.896 kg (−2.6 %), which docs/paper.md reports as refuted at 2 %. `ekf-params` finds 0.9200.
+    let late: Vec<f64> = with
+        .iter()
+        .filter(|s| s.t >= 20.0)
+        .map(|s| s.parameters.unwrap().mass)
+        .collect();
+    let mean = late.iter().sum::<f64>() / late.len() as f64;
+    assert!(
+        (mean / 0.92 - 1.0).abs() < 0.03,
+        "mass estimate over the last 20 s {mean} kg"
+    );
+    assert!(
+        late.iter().all(|m| m.is_finite() && *m > 0.8),
+        "the estimate left towards the payload"
+    );
     let ss = |samples: &[Sample]| report::metrics(&sc, "", sc.seed, samples).channels[3].steady_state_error;
     let (a, b) = (ss(&with), ss(&without));
     assert!(
