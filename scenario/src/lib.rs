@@ -6,7 +6,7 @@
 //! the tuner and the bridge all read scenarios through this crate, so one file means the same run
 //! everywhere.
 //!
-//! This crate is not in DESIGN.md §2's list: the scenario types are needed by the CLI, the tuner and
+//! Why a crate of its own: the scenario types are needed by the CLI, the tuner and
 //! the bridge alike, and none of the algorithm crates is the right owner (the plant must not know
 //! references, the controller must not know initial conditions or noise switches).
 //!

@@ -1,4 +1,5 @@
-//! The tuning objective on step-response metrics (paper eq. 222, read as DESIGN.md §9 says).
+//! The tuning objective on step-response metrics (paper eq. 222; our reading of it is documented on
+//! each [`ObjectiveKind`] variant below).
 
 use serde::{Deserialize, Serialize};
 
