@@ -12,6 +12,7 @@
 //! May depend on: the algorithm crates and `scenario`. No I/O, no zenoh, no FFI.
 #![forbid(unsafe_code)]
 
+mod horizon;
 mod slots;
 
 use controller::{Command, Setpoint};
