@@ -74,7 +74,7 @@ enum Command {
     /// Linearise about hover (or a state file), and report closed-loop eigenvalues, per-channel margins
     /// and the Lyapunov certificate AᵀP + PA = −I.
     Stability {
-        /// Gains file of any controller (default: the shipped gains of --controller).
+        /// Gains file of any controller (default: the shipped gains of --controller: the paper's for pida, gains/<controller>-tuned.toml for cascade and se3).
         #[arg(long)]
         gains: Option<PathBuf>,
         /// The controller: pida (default, the paper's gains), cascade, se3.
@@ -95,7 +95,7 @@ enum Command {
         /// Fly all four built-in experiments.
         #[arg(long)]
         all: bool,
-        /// Gains file of any controller (default: the shipped gains of --controller).
+        /// Gains file of any controller (default: the shipped gains of --controller: the paper's for pida, gains/<controller>-tuned.toml for cascade and se3).
         #[arg(long)]
         gains: Option<PathBuf>,
         /// The controller: pida (default, with the paper's gains), cascade, se3.
@@ -119,7 +119,7 @@ enum Command {
     Bridge {
         /// Scenario name or file.
         scenario: String,
-        /// Gains file handed to the controller (default: the shipped gains of --controller).
+        /// Gains file handed to the controller (default: the shipped gains of --controller: the paper's for pida, gains/<controller>-tuned.toml for cascade and se3).
         #[arg(long)]
         gains: Option<PathBuf>,
         /// The controller the run asks for: pida (default, the paper's gains), cascade, se3.
@@ -275,8 +275,8 @@ pub(crate) fn write_atomic(path: &Path, bytes: impl AsRef<[u8]>) -> Result<()> {
 }
 
 /// The controller and gains a command flies: a gains file (of any controller: its `controller` key
-/// says which), or the shipped gains of `kind` (default PIDA with the paper's gains). Both given:
-/// the file must be for that controller. Returns them with a label for output names.
+/// says which), or the shipped gains of `kind` (default PIDA with the paper's gains; the tuned files
+/// for the cascade and SE(3)). Both given: the file must be for that controller. Returns them with a label for output names.
 pub(crate) fn load_controller(
     kind: Option<ControllerKind>,
     path: Option<&Path>,

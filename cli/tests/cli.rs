@@ -564,3 +564,43 @@ fn the_shipped_convergence_record_belongs_to_the_shipped_tuned_gains() {
         "a best-so-far record"
     );
 }
+
+/// What a user flies without `--gains` is the best gains shipped for the law: the tuned cascade
+/// and SE(3) (0.0177 m each on seed 1), not their hand-designed starts (0.0369 m and 0.0276 m).
+/// The RMSE is recomputed from the CSV's truth and reference columns, as the metrics define it
+/// (horizontal distance).
+#[test]
+fn the_default_cascade_and_se3_fly_the_tuned_gains_on_the_spiral() {
+    let out = tempdir("defaults");
+    for controller in ["cascade", "se3"] {
+        let o = pida()
+            .args(["fly", "spiral", "--controller", controller])
+            .args(["--transport", "in-process", "--seed", "1", "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        support::ok(o);
+        let mut reader = csv::Reader::from_path(out.join(format!("spiral_{controller}.csv"))).unwrap();
+        let header = reader.headers().unwrap().clone();
+        let col = |name: &str| header.iter().position(|h| h == name).unwrap();
+        let (x, y, rx, ry) = (
+            col("true x [m]"),
+            col("true y [m]"),
+            col("ref x [m]"),
+            col("ref y [m]"),
+        );
+        let (mut sum, mut n) = (0.0, 0.0);
+        for r in reader.records() {
+            let r = r.unwrap();
+            let v = |i: usize| r[i].parse::<f64>().unwrap();
+            sum += (v(x) - v(rx)).powi(2) + (v(y) - v(ry)).powi(2);
+            n += 1.0;
+        }
+        let rmse = (sum / n).sqrt();
+        eprintln!("{controller}: default spiral RMSE {rmse:.4} m");
+        assert!(
+            rmse <= 0.02,
+            "{controller}: the default flies {rmse} m on the spiral"
+        );
+    }
+}

@@ -253,17 +253,18 @@ impl ControllerGains {
         Ok(g)
     }
 
-    /// The shipped gains of `kind`: the paper's table for PIDA, `gains/<kind>.toml` otherwise.
+    /// The shipped gains of `kind`, what a user flies without `--gains`: the paper's table for PIDA
+    /// (the law this product reproduces, so `pida fly step` is the paper's experiment), the tuned
+    /// `gains/<kind>-tuned.toml` for the cascade and SE(3) (the best gains we ship for those laws;
+    /// their hand-designed starts stay in `gains/<kind>.toml`, flown by file).
     pub fn shipped(kind: ControllerKind) -> Self {
         // The shipped files are checked by a test; failing here is a build defect, not user input.
         match kind {
             ControllerKind::Pida => Self::Pida(Gains::paper()),
-            ControllerKind::Cascade => {
-                Self::from_toml_str(CASCADE_GAINS, "gains/cascade.toml").expect("gains/cascade.toml is valid")
-            }
-            ControllerKind::Se3 => {
-                Self::from_toml_str(SE3_GAINS, "gains/se3.toml").expect("gains/se3.toml is valid")
-            }
+            ControllerKind::Cascade => Self::from_toml_str(CASCADE_TUNED_GAINS, "gains/cascade-tuned.toml")
+                .expect("gains/cascade-tuned.toml is valid"),
+            ControllerKind::Se3 => Self::from_toml_str(SE3_TUNED_GAINS, "gains/se3-tuned.toml")
+                .expect("gains/se3-tuned.toml is valid"),
         }
     }
 

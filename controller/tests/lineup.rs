@@ -141,27 +141,49 @@ fn a_snapshot_of_another_controller_or_garbage_is_refused() {
 }
 
 /// The roll-rate loop's closed-loop bandwidth, measured with sinusoidal rate setpoints on the full
-/// plant, matches its design within 20 %: the −3 dB frequency of the continuous loop the gains
-/// describe, T = CP/(1 + CPF) with C = kp + ki/s (per unit inertia), P = 1/s and the gyro low-pass
-/// with the half-period hold delay F = e^(−sh/2)/(1 + τs).
+/// plant, matches its design within 20 %, for the default (tuned) gains and the hand-designed ones:
+/// the −3 dB frequency of the continuous loop the gains describe. Per unit inertia the plant is
+/// P = 1/s; the PI acts on the error, the filtered derivative D = kd·s/(1 + tf·s) on the measurement,
+/// both on the gyro through its low-pass with the half-period hold delay F = e^(−sh/2)/(1 + τs):
+/// T = P·C/(1 + P·(C + D)·F), C = kp + ki/s.
 #[test]
 fn the_cascade_rate_loop_bandwidth_is_its_design_value() {
+    for (file, text) in [
+        ("cascade-tuned (default)", controller::lineup::CASCADE_TUNED_GAINS),
+        ("cascade hand-designed", CASCADE_GAINS),
+    ] {
+        let ControllerGains::Cascade(gains) = ControllerGains::from_toml_str(text, file).unwrap() else {
+            panic!("{file}: cascade gains")
+        };
+        rate_loop_bandwidth_matches_design(file, &gains);
+    }
+    // The default is the tuned file, so the test above covers what a user flies.
+    assert_eq!(
+        ControllerGains::shipped(ControllerKind::Cascade),
+        ControllerGains::from_toml_str(controller::lineup::CASCADE_TUNED_GAINS, "t").unwrap()
+    );
+}
+
+fn rate_loop_bandwidth_matches_design(file: &str, gains: &CascadeGains) {
     let params = Params::noise_free();
-    let ControllerGains::Cascade(gains) = ControllerGains::shipped(ControllerKind::Cascade) else {
-        panic!("shipped cascade gains")
-    };
-    let gains: CascadeGains = gains;
     let h = 1e-3;
-    let (kp, ki, tau) = (gains.rate.kp, gains.rate.ki, gains.rate.lowpass);
+    let r = gains.rate;
+    let (kp, ki, kd, tf, tau) = (r.kp, r.ki, r.kd, r.tf, r.lowpass);
+    // Complex numbers as (re, im).
+    let mul = |a: (f64, f64), b: (f64, f64)| (a.0 * b.0 - a.1 * b.1, a.0 * b.1 + a.1 * b.0);
+    let div = |a: (f64, f64), b: (f64, f64)| {
+        let d = b.0 * b.0 + b.1 * b.1;
+        ((a.0 * b.0 + a.1 * b.1) / d, (a.1 * b.0 - a.0 * b.1) / d)
+    };
     let design_gain = |w: f64| -> f64 {
-        // Complex numbers as (re, im): C·P(jw) = kp/(jw) + ki/(jw)² = (−ki/w², −kp/w).
-        let cp = (-ki / (w * w), -kp / w);
-        // F(jw) = (cos − j·sin)(1 − jτw)/(1 + τ²w²), the delay angle being w·h/2.
+        // P·C(jw) = kp/(jw) + ki/(jw)² = (−ki/w², −kp/w); P·D(jw) = kd/(1 + j·tf·w).
+        let pc = (-ki / (w * w), -kp / w);
+        let pd = div((kd, 0.0), (1.0, tf * w));
         let (sn, cs) = (w * h / 2.0).sin_cos();
-        let d = 1.0 + tau * tau * w * w;
-        let f = ((cs - tau * w * sn) / d, (-sn - tau * w * cs) / d);
-        let den = (1.0 + cp.0 * f.0 - cp.1 * f.1, cp.0 * f.1 + cp.1 * f.0);
-        cp.0.hypot(cp.1) / den.0.hypot(den.1)
+        let f = div((cs, -sn), (1.0, tau * w));
+        let loop_ = mul((pc.0 + pd.0, pc.1 + pd.1), f);
+        let t = div(pc, (1.0 + loop_.0, loop_.1));
+        t.0.hypot(t.1)
     };
     let (mut lo, mut hi) = (1.0_f64, 1e4_f64);
     for _ in 0..60 {
@@ -173,6 +195,7 @@ fn the_cascade_rate_loop_bandwidth_is_its_design_value() {
         }
     }
     let design = (lo * hi).sqrt();
+    let gains = gains.clone();
     let hover = params.mass * params.gravity;
     // |T(jω)| for the roll-rate loop at ω, by a least-squares fit of the steady-state response.
     let gain_at = |w: f64| -> f64 {
@@ -211,10 +234,10 @@ fn the_cascade_rate_loop_bandwidth_is_its_design_value() {
         }
     }
     let measured = (lo * hi).sqrt();
-    eprintln!("roll-rate loop: design {design} rad/s, measured -3 dB at {measured:.1} rad/s");
+    eprintln!("{file}: roll-rate loop design {design:.1} rad/s, measured -3 dB at {measured:.1} rad/s");
     assert!(
         (measured / design - 1.0).abs() <= 0.2,
-        "measured bandwidth {measured:.1} rad/s against the design {design} rad/s"
+        "{file}: measured bandwidth {measured:.1} rad/s against the design {design:.1} rad/s"
     );
 }
 

@@ -2,7 +2,10 @@
 //! controller at hover, the shipped gains against the flight targets, the tuned gains' provenance.
 #![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
 
-use controller::lineup::{CASCADE_TUNED_GAINS, PIDA_TUNED_GAINS, SE3_TUNED_GAINS};
+use controller::lineup::{CASCADE_GAINS, CASCADE_TUNED_GAINS, PIDA_TUNED_GAINS, SE3_GAINS, SE3_TUNED_GAINS};
+
+/// `gains/pida-flight-start.toml`: the hand-designed start of the PIDA tuning.
+const PIDA_FLIGHT_START: &str = include_str!("../../gains/pida-flight-start.toml");
 use controller::{ControllerGains, ControllerKind, Setpoint};
 use plant::{Params, State};
 use scenario::Scenario;
@@ -29,14 +32,21 @@ impl ControllerComponent for Shifted {
 /// Lee et al.'s tracking error converges exponentially: noise-free, started 0.3 m off the spiral,
 /// log |e| falls on a straight line (R² > 0.98) at the rate of the design's slowest translational
 /// mode, Re of s² + k_v s + k_x = 0 (within 25 %: the attitude loop and the command low-pass lag it).
+/// The hand-designed gains, Lee et al.'s law as published (no integral): the tuned default adds an
+/// integral (ki > 0), whose slow pole the second-order design rate does not describe.
 #[test]
 fn se3_tracking_error_decays_exponentially_at_its_design_rate() {
     let mut sc = Scenario::load("spiral").unwrap();
     sc.environment.roll_disturbance = false;
     sc.environment.sensor_noise = false;
     sc.duration = 6.0;
-    let gains = ControllerGains::shipped(ControllerKind::Se3);
+    let gains = ControllerGains::from_toml_str(SE3_GAINS, "se3").unwrap();
     let ControllerGains::Se3(g) = &gains else { panic!() };
+    assert_eq!(
+        (g.ki, g.ki_z),
+        (0.0, 0.0),
+        "the design rate is for the law without integral"
+    );
     let disc = g.kv * g.kv - 4.0 * g.kx;
     let design = if disc >= 0.0 {
         (g.kv - disc.sqrt()) / 2.0
@@ -85,17 +95,21 @@ fn se3_tracking_error_decays_exponentially_at_its_design_rate() {
 fn every_shipped_controller_is_stable_at_hover_and_the_paper_gains_only_in_continuous_time() {
     let params = Params::default();
     let at = State::hover(0.0, 0.0, 50.0, 0.0);
-    let tuned = ControllerGains::from_toml_str(PIDA_TUNED_GAINS, "pida-tuned").unwrap();
-    for g in [
-        ControllerGains::shipped(ControllerKind::Cascade),
-        ControllerGains::shipped(ControllerKind::Se3),
-        tuned,
+    // Every gains file but the paper's: the defaults (tuned), their hand-designed starts, the
+    // tuned PIDA.
+    for (file, text) in [
+        ("cascade-tuned", CASCADE_TUNED_GAINS),
+        ("se3-tuned", SE3_TUNED_GAINS),
+        ("pida-tuned", PIDA_TUNED_GAINS),
+        ("cascade", CASCADE_GAINS),
+        ("se3", SE3_GAINS),
+        ("pida-flight-start", PIDA_FLIGHT_START),
     ] {
+        let g = ControllerGains::from_toml_str(text, file).unwrap();
         let r = sim::stability::sampled_loop(&params, &g, &at, 1e-3).unwrap();
         assert!(
             r.spectral_radius < 1.0,
-            "{}: spectral radius {}",
-            r.controller,
+            "{file}: spectral radius {}",
             r.spectral_radius
         );
     }
@@ -109,26 +123,45 @@ fn every_shipped_controller_is_stable_at_hover_and_the_paper_gains_only_in_conti
     assert!(sampled.spectral_radius > 1.0, "{}", sampled.spectral_radius);
 }
 
-/// Every controller with its shipped gains against the flight targets, on seed 1, estimator
-/// `none` (the benchmark has the medians over five seeds).
+/// Every gains file against the flight targets, on seed 1, estimator `none` (the benchmark has the
+/// medians over five seeds). The defaults a user flies (`shipped`) must be the tuned files; each
+/// file's spiral bound sits about 15 % above what it measures on this seed (the flight is
+/// deterministic: the margin is for a change elsewhere that should move it, e.g. the plant's
+/// integrator, not for noise), so a regression of a fifth fails.
 #[test]
 fn the_shipped_gains_fly_the_step_and_the_spiral_within_the_targets() {
     let step = Scenario::load("step").unwrap();
     let spiral = Scenario::load("spiral").unwrap();
-    let tuned = ControllerGains::from_toml_str(PIDA_TUNED_GAINS, "pida-tuned").unwrap();
-    let hand = |t: &str| ControllerGains::from_toml_str(t, "hand-designed").unwrap();
-    for (g, rmse_target) in [
-        (ControllerGains::shipped(ControllerKind::Cascade), 0.05),
-        (ControllerGains::shipped(ControllerKind::Se3), 0.05),
-        (hand(controller::lineup::CASCADE_GAINS), 0.05),
-        (hand(controller::lineup::SE3_GAINS), 0.05),
-        (tuned, 0.08),
+    let file = |t: &str, name: &str| ControllerGains::from_toml_str(t, name).unwrap();
+    // What `pida fly --controller cascade|se3` flies without --gains is the tuned file.
+    assert_eq!(
+        ControllerGains::shipped(ControllerKind::Cascade),
+        file(CASCADE_TUNED_GAINS, "cascade-tuned")
+    );
+    assert_eq!(
+        ControllerGains::shipped(ControllerKind::Se3),
+        file(SE3_TUNED_GAINS, "se3-tuned")
+    );
+    for (name, g, rmse_target) in [
+        (
+            "cascade (default, tuned)",
+            ControllerGains::shipped(ControllerKind::Cascade),
+            0.020,
+        ),
+        (
+            "se3 (default, tuned)",
+            ControllerGains::shipped(ControllerKind::Se3),
+            0.020,
+        ),
+        ("cascade hand-designed", file(CASCADE_GAINS, "cascade"), 0.043),
+        ("se3 hand-designed", file(SE3_GAINS, "se3"), 0.032),
+        ("pida-tuned", file(PIDA_TUNED_GAINS, "pida-tuned"), 0.036),
     ] {
-        let name = g.kind().name();
         let f = sim::lineup::fly(&spiral, &g, 1, EstimatorKind::None).unwrap();
         let (m, done) = (f.metrics, f.completed);
         assert!(done);
         let rmse = m.position_rmse.unwrap();
+        eprintln!("{name}: spiral RMSE {rmse:.4} m (bound {rmse_target} m)");
         assert!(rmse <= rmse_target, "{name}: spiral RMSE {rmse}");
         let sat = m.channels[0].time_saturated / spiral.duration;
         assert!(sat <= 0.02, "{name}: spiral saturated {sat}");
