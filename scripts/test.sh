@@ -6,7 +6,14 @@ cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 cargo fmt --all -- --check
 cargo clippy --workspace --all-targets --release -- -D warnings
+# Skipped tests (only for a named missing privilege) leave their reason here; counted at the end.
+rm -rf target/tmp/skips
 cargo test --workspace --release
 # The FMU's panic guard, on a library built with test-only fault injection, in its own target directory
 # so that the libfmu.so the FMU is packaged from is never the instrumented one.
 cargo test -p fmu-host --release --features fault-injection --target-dir target/fault-injection --test panic
+# The skips, by reason, so a run that skipped never looks like one that ran everything.
+skips=$(cat target/tmp/skips/* 2>/dev/null | sort | uniq -c || true)
+echo "skipped tests: $(ls target/tmp/skips 2>/dev/null | wc -l)${skips:+ (by reason:)}"
+[ -n "$skips" ] && echo "$skips"
+exit 0

@@ -196,7 +196,37 @@ where
     }
 }
 
-/// Every key's parser on `bytes`; the Welcome's setup is validated when it decodes.
+/// What an accepted scenario and gains must be good for, checked by using them rather than by the
+/// validator that accepted them: the step count is what duration and period say, within the
+/// bound; a plant built from the scenario, flown 20 steps of its reference by the gains' law, gets
+/// finite commands and stays finite.
+fn usable(sc: &Scenario, gains: &ControllerGains) -> Result<(), String> {
+    let (h, d) = (sc.period, sc.duration);
+    if !(h.is_finite() && h > 0.0 && d.is_finite() && d >= h) {
+        return Err(format!("period {h}, duration {d}"));
+    }
+    if sc.steps() > scenario::MAX_STEPS || sc.steps() != (d / h).round() as u64 {
+        return Err(format!("{} steps for {d} s at {h} s", sc.steps()));
+    }
+    let mut plant = plant::Plant::new(sc.plant_params(), sc.initial_state(), 1).map_err(|e| e.to_string())?;
+    let mut law = controller::FlightController::new(gains, &sc.model_params(), true);
+    for k in 0..20 {
+        let t = k as f64 * h;
+        let sp = sc.reference.setpoint(t, &sc.initial);
+        let cmd = law.step(&sp, plant.state(), h);
+        if !cmd.thrust.iter().all(|f| f.is_finite()) {
+            return Err(format!("step {k}: thrust {:?}", cmd.thrust));
+        }
+        plant.step(cmd.thrust, h).map_err(|e| format!("step {k}: {e}"))?;
+        if !plant.state().x.iter().all(|v| v.is_finite()) {
+            return Err(format!("step {k}: state {:?}", plant.state().x));
+        }
+    }
+    Ok(())
+}
+
+/// Every key's parser on `bytes`; a Welcome that decodes has a setup that validates or is refused
+/// with a reason, and a setup that validates can be flown.
 fn every_parser(bytes: &[u8]) {
     step_round_trip::<ReferenceMsg>(bytes);
     step_round_trip::<MeasurementMsg>(bytes);
@@ -209,7 +239,14 @@ fn every_parser(bytes: &[u8]) {
     round_trip::<EpisodeRequest>(bytes);
     round_trip::<EpisodeReply>(bytes);
     if let Ok(w) = decode::<Welcome>(bytes, "run") {
-        let _ = w.setup.validate();
+        match w.setup.validate() {
+            Ok(()) => {
+                if let Err(e) = usable(&w.setup.scenario, &w.setup.gains) {
+                    panic!("a Welcome's setup validated but cannot be flown: {e}");
+                }
+            }
+            Err(e) => assert!(!e.is_empty(), "a refusal without a reason"),
+        }
     }
     let _ = bridge::protocol::decode_in::<ControlMsg>(bytes, "run", "n0nce");
     let _ = bridge::protocol::decode_in::<MeasurementMsg>(bytes, "run", "n0nce");
@@ -302,22 +339,26 @@ proptest! {
         let (name, text) = scenario::BUILTIN[which];
         let bad = String::from_utf8_lossy(&mangle(text.as_bytes(), &e)).into_owned();
         if let Ok(sc) = Scenario::from_toml_str(&bad, name) {
-            prop_assert!(sc.validate(name).is_ok());
-            prop_assert!(sc.steps() <= scenario::MAX_STEPS);
+            let flown = usable(&sc, &ControllerGains::Pida(Gains::paper()));
+            prop_assert!(flown.is_ok(), "accepted but not usable: {:?}\n{}", flown, bad);
         }
     }
 
     #[test]
-    fn mangled_gains_files_are_refused_or_valid(which in 0usize..4, e in edits()) {
+    fn mangled_gains_files_are_refused_or_valid(which in 0usize..6, e in edits()) {
         let texts = [
             controller::lineup::PIDA_TUNED_GAINS,
             controller::lineup::CASCADE_GAINS,
             controller::lineup::SE3_GAINS,
+            controller::lineup::CASCADE_TUNED_GAINS,
+            controller::lineup::SE3_TUNED_GAINS,
             include_str!("../../gains/paper.toml"),
         ];
         let bad = String::from_utf8_lossy(&mangle(texts[which].as_bytes(), &e)).into_owned();
         if let Ok(g) = ControllerGains::from_toml_str(&bad, "fuzz") {
-            prop_assert!(g.validate("fuzz").is_ok());
+            let hover = Scenario::load("hover").unwrap();
+            let flown = usable(&hover, &g);
+            prop_assert!(flown.is_ok(), "accepted but not usable: {:?}\n{}", flown, bad);
         }
     }
 }

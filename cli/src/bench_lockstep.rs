@@ -54,6 +54,10 @@ pub struct LockstepSummary {
     pub peers: Vec<(String, String)>,
     /// The FMU's GUID.
     pub fmu_guid: String,
+    /// The FMI version of the FMU the coordinator hosted (2 or 3; 0 in summaries written before
+    /// it was reported).
+    #[serde(default)]
+    pub fmi_version: u32,
     /// Peers replaced mid-run (step, time, old and new peer, with or without state, inputs
     /// replayed, pause).
     #[serde(default)]
@@ -69,6 +73,7 @@ impl From<&bridge::Report> for LockstepSummary {
             rejected: r.rejected,
             peers: r.peers.iter().map(|(a, b)| (a.to_string(), b.clone())).collect(),
             fmu_guid: r.guid.clone(),
+            fmi_version: r.fmi_version,
             handovers: r.handovers.clone(),
         }
     }

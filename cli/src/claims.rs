@@ -8,6 +8,7 @@ use std::fmt::Write as _;
 use plant::{Params, State, hover_trim, jacobians};
 use sim::Sample;
 use sim::report::RunMetrics;
+use sim::verdict::{self as rule, SweepEntry, Verdict};
 
 use crate::paper::{Convergence, Flown, find, num, row};
 use crate::sweep;
@@ -38,12 +39,13 @@ fn largest(samples: &[Sample], f: impl Fn(&Sample) -> [f64; 3]) -> f64 {
         .fold(0.0_f64, |m, v| m.max(v.abs()))
 }
 
-fn verdict(ok: bool, yes: &str, no: &str) -> String {
-    if ok {
-        format!("reproduced: {yes}")
-    } else {
-        format!("refuted: {no}")
-    }
+/// The verdict cell: the rule's word, then the reason for it.
+fn verdict(v: Verdict, yes: &str, no: &str) -> String {
+    format!(
+        "{}: {}",
+        v.word(),
+        if v == Verdict::Reproduced { yes } else { no }
+    )
 }
 
 /// The table, as markdown.
@@ -59,7 +61,7 @@ pub fn table(i: &Inputs<'_>) -> String {
         claim: "the initial state is stable at zero (no noise, no controller)",
         ours: format!("largest |φ|, |θ|, |ψ| over 60 s: {att:.2e}°; largest |p|, |q|, |r|: {rates:.2e}°/s"),
         verdict: verdict(
-            att < 1e-9 && rates < 1e-9,
+            rule::trim_holds(att, rates),
             "the trim holds exactly",
             "the trim drifts",
         ),
@@ -81,7 +83,7 @@ pub fn table(i: &Inputs<'_>) -> String {
         claim: "the roll disturbance (white noise, σ = 1, from 1 s) renders the system unstable",
         ours: format!("|φ| reaches {roll_at_5:.2}° by 5 s and {:.1}° at the end", end_roll.abs()),
         verdict: verdict(
-            end_roll.abs() > 10.0,
+            rule::disturbance_destabilises(end_roll),
             "the uncontrolled attitude leaves level flight (|φ| > 10°); it drifts (a random walk through a double integrator), it does not diverge exponentially",
             "the attitude stays within 10°",
         ),
@@ -102,10 +104,10 @@ pub fn table(i: &Inputs<'_>) -> String {
             Ok(re) => format!("largest real part of the hover Jacobian's eigenvalues: {re:.1e}"),
             Err(e) => format!("the Jacobian failed: {e}"),
         },
-        verdict: match max_re {
-            Ok(re) if re.abs() < 1e-9 => "refuted: every eigenvalue of A is at 0 (double integrators); an additive disturbance does not enter A, so it cannot move them".to_owned(),
-            Ok(re) => format!("not reproducible: eigenvalues at Re = {re:.1e} without any disturbance"),
-            Err(_) => "not reproducible: no Jacobian".to_owned(),
+        verdict: match (rule::eigenvalues_moved(max_re.as_ref().ok().copied()), max_re) {
+            (Verdict::Refuted, _) => "refuted: every eigenvalue of A is at 0 (double integrators); an additive disturbance does not enter A, so it cannot move them".to_owned(),
+            (_, Ok(re)) => format!("not reproducible: eigenvalues at Re = {re:.1e} without any disturbance"),
+            (_, Err(_)) => "not reproducible: no Jacobian".to_owned(),
         },
     });
 
@@ -113,9 +115,6 @@ pub fn table(i: &Inputs<'_>) -> String {
     if let Some(m) = find(i.metrics, "step", "paper") {
         for c in &m.channels {
             let (os, ts) = (c.overshoot_pct, c.settling_time);
-            // The paper's objective is a squared penalty about 5 % and 2 s, not a hard limit: within
-            // a tenth of either target counts as met.
-            let ok = os.is_some_and(|o| o <= 5.5) && ts.is_some_and(|t| t <= 2.2);
             let ours = format!(
                 "{}: overshoot {} %, 2 % settling {} s (time-optimal bound {} s), mixer saturated {:.1} s of 40",
                 c.channel,
@@ -124,17 +123,16 @@ pub fn table(i: &Inputs<'_>) -> String {
                 num(c.settling_bound, 2),
                 c.time_saturated
             );
-            let verdict = if ok {
-                "reproduced: within a tenth of the objective's 5 % and 2 s".to_owned()
-            } else if c.settling_bound.is_some_and(|b| b > 2.0) {
-                format!(
+            let verdict = match rule::step_channel(os, ts, c.settling_bound) {
+                Verdict::Reproduced => "reproduced: within a tenth of the objective's 5 % and 2 s".to_owned(),
+                Verdict::NotReproducible => format!(
                     "not reproducible: no controller can settle in 2 s, the actuators' bang-bang bound is {} s",
                     num(c.settling_bound, 1)
-                )
-            } else if ts.is_some() {
-                "refuted: settles, but not within a tenth of the objective's 5 % / 2 s".to_owned()
-            } else {
-                "refuted: does not settle within the run".to_owned()
+                ),
+                Verdict::Refuted if ts.is_some() => {
+                    "refuted: settles, but not within a tenth of the objective's 5 % / 2 s".to_owned()
+                }
+                Verdict::Refuted => "refuted: does not settle within the run".to_owned(),
             };
             claims.push(Claim {
                 place: "§5, Table 3, conclusion",
@@ -156,7 +154,7 @@ pub fn table(i: &Inputs<'_>) -> String {
                 num(c.settling_bound, 2)
             ),
             verdict: verdict(
-                c.settling_time.is_some_and(|t| t <= 2.0) && c.overshoot_pct.is_some_and(|o| o <= 5.0),
+                rule::yaw_realistic(c.overshoot_pct, c.settling_time),
                 "within 5 % and 2 s",
                 "the paper's yaw gains do not meet 5 % / 2 s even with realistic rotors",
             ),
@@ -178,7 +176,7 @@ pub fn table(i: &Inputs<'_>) -> String {
             rec[rec.len() - 1].0,
             i.convergence.source
         ),
-        verdict: verdict(last < first, "the shape: fast early descent, then a plateau", "no descent"),
+        verdict: verdict(rule::sdsa_converges(first, last), "the shape: fast early descent, then a plateau", "no descent"),
     });
 
     // Figs. 7-9.
@@ -205,7 +203,7 @@ pub fn table(i: &Inputs<'_>) -> String {
                 ss(a)
             ),
             verdict: verdict(
-                settled(b) >= settled(a) && ss(b) < 0.5,
+                rule::gf_tracks_step(settled(b), settled(a), ss(b)),
                 "PIDA-GF tracks as PIDA does",
                 "PIDA-GF tracks worse than PIDA",
             ),
@@ -226,13 +224,13 @@ pub fn table(i: &Inputs<'_>) -> String {
             claim: "PIDA associated with GF boosts the performance on the spiral",
             ours: format!("horizontal position RMSE: PIDA-GF {rb:.3} m, PIDA {ra:.3} m"),
             verdict: verdict(
-                rb < ra,
+                rule::gf_spiral_closer(rb, ra),
                 "PIDA-GF tracks the spiral more closely",
                 "PIDA-GF tracks the spiral less closely than PIDA",
             ),
         });
         let jitter = |m: &RunMetrics, c: usize| m.channels[c].jitter.to_degrees();
-        let smoother = jitter(b, 0) < jitter(a, 0) && jitter(b, 1) < jitter(a, 1);
+        let smoother = rule::gf_smoother([jitter(b, 0), jitter(b, 1)], [jitter(a, 0), jitter(a, 1)]);
         claims.push(Claim {
             place: "§5, Fig. 12",
             claim: "PIDA's responses fluctuate where the drone turns; GF reduces the effect of the noise, PIDA-GF flies smoothly",
@@ -258,12 +256,15 @@ pub fn table(i: &Inputs<'_>) -> String {
                 .iter()
                 .filter(|r| r.dropout == dropout && r.latency == latency)
                 .collect();
-            let best = here.iter().min_by(|a, b| {
-                // A flight that ended early loses to one that completed.
-                (a.stopped_at.is_some(), a.attitude_rms())
-                    .partial_cmp(&(b.stopped_at.is_some(), b.attitude_rms()))
-                    .unwrap_or(std::cmp::Ordering::Equal)
-            });
+            let entries: Vec<SweepEntry<'_>> = here
+                .iter()
+                .map(|r| SweepEntry {
+                    estimator: r.estimator,
+                    stopped: r.stopped_at.is_some(),
+                    attitude_rms: r.attitude_rms(),
+                })
+                .collect();
+            let best = rule::sweep_best(&entries);
             let Some(best) = best else { continue };
             if dropout > 0.0 || latency > 0.0 {
                 lossy += 1;
@@ -293,7 +294,7 @@ pub fn table(i: &Inputs<'_>) -> String {
             detail.join("; ")
         ),
         verdict: verdict(
-            lossy > 0 && 2 * gf_wins > lossy,
+            rule::gf_best_when_lossy(gf_wins, lossy),
             "PIDA-GF is best in most lossy conditions",
             "PIDA-GF is not the best in most lossy conditions (results/dropout_sweep.md)",
         ),
@@ -320,7 +321,7 @@ pub fn table(i: &Inputs<'_>) -> String {
     );
     let (c, d) = (ss("step", "paper+gf"), ss("step", "paper+gf-params"));
     let (plant, model) = f.payload_masses;
-    let payload_ok = (pm / plant - 1.0).abs() < 0.02 && b.zip(a).is_some_and(|(b, a)| b < a);
+    let payload_ok = rule::payload_found(pm, plant, b, a);
     claims.push(Claim {
         place: "§4, §5 (last paragraph)",
         claim: "GF performs integrated estimation of the observed states and parameters",
@@ -335,7 +336,7 @@ pub fn table(i: &Inputs<'_>) -> String {
         verdict: {
             // On a correctly modelled airframe the estimate must do no harm: the altitude held
             // within 0.1 m, the mass within 2 %.
-            let harmless = d.is_some_and(|d| d.abs() < 0.1) && (nm / model - 1.0).abs() < 0.02;
+            let harmless = rule::parameters_harmless(d, nm, model);
             let base = verdict(
                 payload_ok,
                 "the payload's mass is found within 2 % and the altitude error falls",

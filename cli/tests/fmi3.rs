@@ -16,9 +16,27 @@ fn the_lockstep_with_the_fmi3_plant_writes_the_fmi2_plants_csv() {
         .arg(&fmu3)
         .output()
         .unwrap());
-    assert!(said.contains("FMI 3"), "{said}");
     let fmu2 = dir.join("quadcopter.fmu");
     ok(pida().args(["fmu", "--out"]).arg(&fmu2).output().unwrap());
+    // The archives say which standard they are, read with Python's zipfile rather than our host.
+    for (fmu, version) in [(&fmu3, "3.0"), (&fmu2, "2.0")] {
+        let xml = std::process::Command::new("python3")
+            .args([
+                "-c",
+                "import sys, zipfile; sys.stdout.write(zipfile.ZipFile(sys.argv[1]).read('modelDescription.xml').decode())",
+            ])
+            .arg(fmu)
+            .output()
+            .unwrap();
+        let xml = ok(xml);
+        let root = &xml[xml.find("<fmiModelDescription").unwrap()..];
+        let root = &root[..root.find('>').unwrap()];
+        assert!(
+            root.contains(&format!("fmiVersion=\"{version}\"")),
+            "{}: {root}",
+            fmu.display()
+        );
+    }
     let sc = short("disturbance", 3.0, &dir);
     let fly = |out: &str, extra: &[&str]| {
         ok(pida()
@@ -37,6 +55,14 @@ fn the_lockstep_with_the_fmi3_plant_writes_the_fmi2_plants_csv() {
     let three = fly("three", &["--fmu", &f3]);
     let two = fly("two", &["--fmu", &f2]);
     let native = fly("native", &["--transport", "in-process"]);
+    // The coordinator says which FMI it hosted in each run's summary.
+    for (out, version) in [("three", 3), ("two", 2)] {
+        let summary: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.join(out).join("disturbance_gf_lockstep.json")).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(summary["fmi_version"], version, "{out}: {summary}");
+    }
     assert!(three.len() > 100_000, "{} bytes", three.len());
     assert!(
         three == two,

@@ -4,6 +4,8 @@
 //! other failure to build the test bed fails the test.
 #![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
 
+mod support;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -44,7 +46,7 @@ fn missing_privilege() -> Option<String> {
 #[test]
 fn bridge_controller_and_estimator_in_three_namespaces_equal_the_in_process_run() {
     if let Some(why) = missing_privilege() {
-        eprintln!("SKIPPED: {why}");
+        support::skip("netns", &why);
         return;
     }
     let tag = format!("n{}", std::process::id() % 10_000_000);
@@ -59,7 +61,10 @@ fn bridge_controller_and_estimator_in_three_namespaces_equal_the_in_process_run(
         // Root without CAP_SYS_ADMIN (an unprivileged container) is a missing privilege too; any
         // other failure of the test bed is a failure.
         if err.contains("Operation not permitted") {
-            eprintln!("SKIPPED: root lacks CAP_SYS_ADMIN here (`ip netns add`: Operation not permitted)");
+            support::skip(
+                "netns",
+                "root lacks CAP_SYS_ADMIN here (`ip netns add`: Operation not permitted)",
+            );
             return;
         }
         panic!(

@@ -20,6 +20,7 @@ pub mod lineup;
 pub mod report;
 pub mod stability;
 pub mod tuning;
+pub mod verdict;
 
 // The component traits, the slots and the record types live in their own crate so that the zenoh
 // bridge can use them without this one; re-exported so every `sim::X` keeps working.

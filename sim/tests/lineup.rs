@@ -227,6 +227,44 @@ fn the_tuned_gains_objective_is_the_recorded_number() {
             "{file}: {f} against the recorded {}",
             prov.objective
         );
-        assert!(prov.command.starts_with("pida tune "), "{}", prov.command);
+        command_is_the_documented_one_and_says_what_the_provenance_says(file, &prov);
     }
+}
+
+/// The provenance's command is, word for word, the one the README documents for that file, and
+/// its flags are the provenance's fields (so the command reproduces what the table describes).
+fn command_is_the_documented_one_and_says_what_the_provenance_says(file: &str, prov: &Provenance) {
+    let readme = include_str!("../../README.md");
+    // The README's block joins each command's two lines with `\` and ends it with `# <file>`.
+    let documented = readme
+        .replace("\\\n", " ")
+        .lines()
+        .find(|l| l.trim_end().ends_with(&format!("# {file}")))
+        .map(|l| {
+            l.split('#')
+                .next()
+                .unwrap()
+                .split_whitespace()
+                .collect::<Vec<_>>()
+                .join(" ")
+        })
+        .unwrap_or_else(|| panic!("README documents no command for {file}"));
+    assert_eq!(prov.command, documented, "{file}");
+    let words: Vec<&str> = prov.command.split_whitespace().collect();
+    assert_eq!(&words[..2], ["pida", "tune"], "{file}");
+    let flag = |name: &str| -> &str {
+        let i = words
+            .iter()
+            .position(|w| *w == name)
+            .unwrap_or_else(|| panic!("{file}: no {name}"));
+        words[i + 1]
+    };
+    assert_eq!(words[2], prov.scenarios.join(","), "{file}");
+    assert_eq!(flag("--controller"), prov.controller, "{file}");
+    assert_eq!(flag("--iters").parse::<u64>().unwrap(), prov.iterations, "{file}");
+    assert_eq!(flag("--seed").parse::<u64>().unwrap(), prov.tuning_seed, "{file}");
+    assert_eq!(flag("--estimator"), prov.estimator, "{file}");
+    let objective: tuner::objective::ObjectiveKind =
+        serde_json::from_value(serde_json::Value::String(flag("--objective").to_owned())).unwrap();
+    assert_eq!(objective, prov.objective_kind, "{file}");
 }

@@ -103,6 +103,8 @@ pub struct Report {
     pub refused_joins: Vec<String>,
     /// The hosted FMU's GUID.
     pub guid: String,
+    /// The FMI version of the FMU the coordinator loaded (2 or 3), from its modelDescription.xml.
+    pub fmi_version: u32,
     /// Wall time of the stepping (after every peer was ready).
     pub wall: Duration,
     /// Peers replaced mid-run, in order.
@@ -227,7 +229,7 @@ pub fn coordinate_recorded(
     setup.validate().map_err(BridgeError::Config)?;
     mapping.check()?;
     let fmu = Fmu::open(fmu_path).map_err(|e| BridgeError::fmu("", e))?;
-    let guid = fmu.guid.clone();
+    let (guid, fmi_version) = (fmu.guid.clone(), fmu.fmi_version());
     let mut hosted = PlantPort::start(&fmu, mapping, setup, &opts.run, opts.episodes)?;
     let result = drive(session, &mut hosted, setup, opts, &mut on_sample, &mut on_message);
     if let Some(s) = hosted.initial.take() {
@@ -238,6 +240,7 @@ pub fn coordinate_recorded(
     let mut report = result?;
     terminated.map_err(|e| BridgeError::fmu("fmi2Terminate", e))?;
     report.guid = guid;
+    report.fmi_version = fmi_version;
     Ok(report)
 }
 
@@ -623,6 +626,7 @@ fn drive(
         peers,
         refused_joins,
         guid: String::new(),
+        fmi_version: 0,
         wall,
         handovers: link.handovers,
     })

@@ -127,3 +127,20 @@ pub fn bridge_and_peers(
     );
     (b, e, c)
 }
+
+/// Where skipped tests leave their reason, one file per test; `scripts/test.sh` empties it before
+/// the tests and counts it, by reason, after them.
+pub fn skip_dir() -> PathBuf {
+    Path::new(env!("CARGO_TARGET_TMPDIR")).join("skips")
+}
+
+/// Records that `test` is skipped for `reason` (a named missing privilege, the only reason to skip):
+/// on the process's stdout directly, which the test harness does not capture (it captures only
+/// `print!`), so the CI log shows it for a passing test; and in [`skip_dir`], for the count.
+pub fn skip(test: &str, reason: &str) {
+    use std::io::Write as _;
+    let _ = writeln!(std::io::stdout(), "SKIPPED {test}: {reason}");
+    let dir = skip_dir();
+    let _ = std::fs::create_dir_all(&dir);
+    let _ = std::fs::write(dir.join(test), format!("{reason}\n"));
+}
