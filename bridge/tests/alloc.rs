@@ -167,10 +167,13 @@ fn allocations_per_lockstep_step_over_zenoh_ours_and_zenohs() {
         // coordinator: run id and nonce of r and y (4), their encode buffers (2), x̂ and u copied
         // out of their callbacks (2), x̂ and u decoded (run and nonce each: 4); estimator: y decoded
         // (2), x̂ built and encoded (3); controller: r and x̂ decoded (4), u built and encoded (3);
-        // the put payloads' ZBytes (4). 28 in all; a new one on the path fails here.
+        // the put payloads' ZBytes (4). 28 by hand; 29.0 measured in binary (the 29th not yet
+        // identified), 36.9 in JSON. The bounds are those counts plus half an allocation (the
+        // difference of two runs is not always a whole number: zenoh's background tasks), so one
+        // new allocation per step on the path fails here.
         let bound = match encoding {
-            Encoding::Json => 40.0,
-            Encoding::Binary => 30.0,
+            Encoding::Json => 37.5,
+            Encoding::Binary => 29.5,
         };
         assert!(ours <= bound, "{}", lines.join("\n"));
     }

@@ -11,7 +11,7 @@ use support::{ok, pida, short, tempdir};
 fn the_lockstep_with_the_fmi3_plant_writes_the_fmi2_plants_csv() {
     let dir = tempdir("fmi3-lockstep");
     let fmu3 = dir.join("quadcopter-fmi3.fmu");
-    let said = ok(pida()
+    ok(pida()
         .args(["fmu", "--fmi", "3", "--out"])
         .arg(&fmu3)
         .output()

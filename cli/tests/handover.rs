@@ -13,7 +13,7 @@ use std::path::PathBuf;
 use std::process::{Child, Command};
 use std::time::{Duration, Instant};
 
-use support::{free_port, ok, pida, root, short, spawn, tempdir, wait};
+use support::{free_port, ok, pida, python, root, short, spawn, tempdir, wait};
 
 const LIMIT: Duration = Duration::from_secs(180);
 
@@ -74,13 +74,7 @@ impl Run {
 
     /// Returns once the run's telemetry shows step `k` (so a kill lands mid-run on any machine).
     fn wait_step(&self, k: u64) {
-        let w = spawn(
-            Command::new(python())
-                .arg(root().join("cli/tests/support/wait_step.py"))
-                .args([&self.id, &self.ep, &k.to_string()]),
-        );
-        let (ok, out) = wait(w, LIMIT, "wait_step");
-        assert!(ok, "{out}");
+        support::wait_step(&self.id, &self.ep, k, LIMIT);
     }
 
     fn handovers(&self) -> Vec<serde_json::Value> {
@@ -126,8 +120,24 @@ fn replaced_bit_for_bit(tag: &str, who: &[&str]) {
     assert_eq!(h.len(), who.len(), "{b}");
     for rec in &h {
         let k = rec["k"].as_u64().unwrap();
-        assert!(k > 100 && k < 30_000, "the handover was not mid-run: {rec}");
+        // The kill came after the telemetry showed step 4,000: the handover is at or after it.
+        assert!(
+            (4000..30_000).contains(&k),
+            "the handover was not after the kill: {rec}"
+        );
         assert_eq!(rec["with_state"], true, "{rec}");
+        // The replacement restored the dead peer's last checkpoint, taken before a step that is a
+        // multiple of the peer's interval (1,000) and no earlier than the kill's step, and replayed
+        // exactly the inputs since (a replacement that replayed none would start at k, which is a
+        // multiple of 1,000 for one kill in 1,000).
+        let replayed = rec["replayed"].as_u64().unwrap();
+        let from = k
+            .checked_sub(replayed)
+            .unwrap_or_else(|| panic!("replayed more than k: {rec}"));
+        assert!(
+            from % bridge::peer::DEFAULT_CHECKPOINT_EVERY == 0 && from >= 4000,
+            "the replay does not start at a checkpoint after the kill: {rec}"
+        );
     }
     let roles: std::collections::BTreeSet<&str> = h.iter().map(|x| x["role"].as_str().unwrap()).collect();
     assert_eq!(roles, who.iter().copied().collect(), "{b}");
@@ -213,12 +223,6 @@ fn without_a_replacement_the_run_aborts_after_the_grace_period_and_keeps_its_par
     let why = std::fs::read_to_string(r.dir.join("zenoh").join("spiral_gf.incomplete.txt")).unwrap();
     assert!(why.contains("controller"), "{why}");
     assert!(r.dir.join("zenoh").join("spiral_gf.incomplete.csv").is_file());
-}
-
-fn python() -> PathBuf {
-    let p = root().join(".venv").join("bin").join("python");
-    assert!(p.is_file(), "{} missing: scripts/test.sh creates it", p.display());
-    p
 }
 
 fn python_controller(r: &Run) -> Child {

@@ -266,8 +266,8 @@ fn a_peer_killed_mid_run_aborts_within_the_timeout_and_the_partial_csv_is_kept_a
     );
     let est = spawn(pida().args(["peer", "estimator", "--run-id", "kill", "--connect", &ep]));
     let mut ctl = spawn(pida().args(["peer", "controller", "--run-id", "kill", "--connect", &ep]));
-    // The 60 s spiral takes several seconds over TCP; kill the controller once stepping began.
-    std::thread::sleep(Duration::from_secs(3));
+    // Kill the controller once stepping began: the run's telemetry shows step 1,000.
+    support::wait_step("kill", &ep, 1000, Duration::from_secs(60));
     ctl.kill().unwrap();
     let killed = Instant::now();
     let (b_ok, b) = wait(bridge, Duration::from_secs(30), "bridge");
@@ -543,7 +543,8 @@ fn tuning_across_four_processes_fails_fast_and_clearly_when_the_controller_dies(
             .args(["--iters", "500", "--out"])
             .arg(dir.join("out")),
     );
-    std::thread::sleep(Duration::from_secs(4));
+    // Kill the controller once an episode is under way: its telemetry shows step 500.
+    support::wait_step(run, &ep, 500, Duration::from_secs(60));
     ctl.kill().unwrap();
     let killed = Instant::now();
     let limit = Duration::from_secs(30);

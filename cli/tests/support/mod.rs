@@ -144,3 +144,22 @@ pub fn skip(test: &str, reason: &str) {
     let _ = std::fs::create_dir_all(&dir);
     let _ = std::fs::write(dir.join(test), format!("{reason}\n"));
 }
+
+/// The project venv's Python (scripts/setup.sh makes it; a missing one fails the test).
+pub fn python() -> PathBuf {
+    let p = root().join(".venv").join("bin").join("python");
+    assert!(p.is_file(), "{} missing: scripts/test.sh creates it", p.display());
+    p
+}
+
+/// Returns once run `run`'s telemetry on `ep` shows step `k` (`support/wait_step.py`), so that a
+/// test acts mid-run on a machine of any speed instead of after a fixed sleep.
+pub fn wait_step(run: &str, ep: &str, k: u64, limit: Duration) {
+    let w = spawn(
+        Command::new(python())
+            .arg(root().join("cli/tests/support/wait_step.py"))
+            .args([run, ep, &k.to_string(), &limit.as_secs().to_string()]),
+    );
+    let (ok, out) = wait(w, limit + Duration::from_secs(10), "wait_step");
+    assert!(ok, "{out}");
+}

@@ -2,7 +2,8 @@
 and checks it against the flight's CSV: the channels and their schemas, one message per CSV row on
 every channel in step order with log time = t, and every value of the truth, the estimate, the
 measurement (a dropped group null where the CSV is empty), the commanded thrusts, the channel demands,
-the saturation flag and the disturbance equal to the CSV's
+the saturation flag, the disturbance and the setpoint equal to the CSV's, the pose's orientation the
+quaternion of the CSV's Euler angles
 (both are shortest round-trip decimal forms of the same f64, so equal floats mean equal bits).
 
     python read_mcap.py FILE.mcap FILE.csv
@@ -12,9 +13,25 @@ the CSV rows from there, and its marking printed (`observed: partial=…, first=
 """
 import csv
 import json
+import math
 import sys
 
 from mcap.reader import make_reader
+
+
+
+def zyx_quaternion(phi, theta, psi):
+    """(x, y, z, w) of the rotation Rz(psi) Ry(theta) Rx(phi), body to NED."""
+    cf, sf = math.cos(phi / 2), math.sin(phi / 2)
+    ct, st = math.cos(theta / 2), math.sin(theta / 2)
+    cp, sp = math.cos(psi / 2), math.sin(psi / 2)
+    return [
+        sf * ct * cp - cf * st * sp,
+        cf * st * cp + sf * ct * sp,
+        cf * ct * sp - sf * st * cp,
+        cf * ct * cp + sf * st * sp,
+    ]
+
 
 path, csv_path = sys.argv[1], sys.argv[2]
 rows = list(csv.DictReader(open(csv_path, newline="")))
@@ -96,6 +113,22 @@ with open(path, "rb") as f:
             assert [p["x"], p["y"], p["z"]] == [float(row[f"true {a} [m]"]) for a in "xyz"], i
             q = m["pose"]["orientation"]
             assert abs(q["x"] ** 2 + q["y"] ** 2 + q["z"] ** 2 + q["w"] ** 2 - 1) < 1e-12, i
+            # The body-to-NED quaternion of the CSV's ZYX Euler angles, computed here (q and -q are
+            # the same rotation).
+            want = zyx_quaternion(*(float(row[f"true {a} [rad]"]) for a in ("phi", "theta", "psi")))
+            got = [q["x"], q["y"], q["z"], q["w"]]
+            sign = 1.0 if sum(g * w for g, w in zip(got, want)) >= 0 else -1.0
+            assert max(abs(g - sign * w) for g, w in zip(got, want)) < 1e-12, (i, got, want)
+        elif topic == "/setpoint":
+            assert m["t"] == t, (topic, i)
+            assert m["altitude"] == float(row["ref altitude [m]"]), (i, m["altitude"], row["ref altitude [m]"])
+            want = None if row["ref x [m]"] == "" else [float(row["ref x [m]"]), float(row["ref y [m]"])]
+            assert m.get("position") == want, (i, m.get("position"), want)
+            # The CSV's attitude reference is the law's (its position loop's output) when a command
+            # was made, the setpoint's otherwise: compared where it is the setpoint's.
+            if row["u_phi [N*m]"] == "":
+                want = [float(row[f"ref {a} [rad]"]) for a in ("phi", "theta", "psi")]
+                assert m["attitude"] == want, (i, m["attitude"], want)
 first = steps["/truth"][0]
 assert all(s == steps["/truth"] for s in steps.values()), "the channels hold different steps"
 seq = steps["/truth"]

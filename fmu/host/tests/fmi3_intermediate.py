@@ -15,7 +15,8 @@ Prints one line per check; exits non-zero on any failure.
 import sys
 
 from fmpy import extract, read_model_description
-from fmpy.fmi3 import FMU3Slave, fmi3OK
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi3 import FMU3Slave, fmi3Error, fmi3OK
 
 fmu = sys.argv[1]
 md = read_model_description(fmu)
@@ -82,27 +83,35 @@ refusals = []
 
 def meddle(env, t, set_requested, get_allowed, finished, can_return_early, early_requested, early_time):
     s = inside["slave"]
-    for attempt in (lambda: s.getFloat64([vr["meas.phi"]]), lambda: s.doStep(t, 0.001),
-                    lambda: s.getFMUState(), lambda: s.setFloat64([vr["F1"]], [2.0])):
+    for name, attempt in (("fmi3GetFloat64", lambda: s.getFloat64([vr["meas.phi"]])),
+                          ("fmi3DoStep", lambda: s.doStep(t, 0.001)),
+                          ("fmi3GetFMUState", lambda: s.getFMUState()),
+                          ("fmi3SetFloat64", lambda: s.setFloat64([vr["F1"]], [2.0]))):
+        # A refusal is the FMU's own: that call returning fmi3Error (a Python error of ours, e.g.
+        # a wrong argument, would be something else and is recorded as such).
         try:
             attempt()
-            refusals.append(False)
-        except Exception:
-            refusals.append(True)
+            refusals.append((name, "accepted"))
+        except FMICallException as e:
+            refusals.append((name, "refused" if e.function == name and e.status == fmi3Error else repr(e)))
+        except Exception as e:
+            refusals.append((name, repr(e)))
 
 
 meddler = slave("meddler", intermediateUpdate=meddle, requiredIntermediateVariables=[vr["x"]])
 inside["slave"] = meddler
 meddler.doStep(0.0, 2 * SUB)
-assert refusals == [True] * 8, refusals
+want = [(n, "refused") for n in ("fmi3GetFloat64", "fmi3DoStep", "fmi3GetFMUState", "fmi3SetFloat64")]
+assert refusals == want * 2, refusals
 _, _, _, last = meddler.doStep(2 * SUB, SUB)
 assert last == 3 * SUB
 # A required intermediate variable that is not one: the instantiation is refused.
 try:
     slave("greedy", intermediateUpdate=meddle, requiredIntermediateVariables=[vr["meas.phi"]])
     refused = False
-except Exception:
-    refused = True
+except Exception as e:
+    # fmpy's word for fmi3InstantiateCoSimulation returning NULL, nothing else.
+    refused = str(e) == "Failed to instantiate FMU"
 assert refused, "a non-intermediate required variable was accepted"
 print("intermediate update refusals: ok")
 
