@@ -83,12 +83,10 @@ fn ctrl_c_in_fly_stops_the_lockstep_keeps_the_record_and_the_earlier_result_and_
     let pressed = Instant::now();
     sigint(&c);
     let (code, text) = finish(c, Duration::from_secs(10), "pida fly");
+    let took = pressed.elapsed();
+    println!("pida fly stopped {took:?} after Ctrl-C");
     assert_eq!(code, Some(130), "{text}");
-    assert!(
-        pressed.elapsed() < Duration::from_secs(5),
-        "{:?}",
-        pressed.elapsed()
-    );
+    assert!(took < Duration::from_secs(1), "{took:?} from Ctrl-C to the exit");
     assert!(text.contains("interrupted"), "{text}");
     assert_eq!(
         std::fs::read_to_string(out.join("spiral.csv")).unwrap(),
@@ -171,7 +169,13 @@ fn ctrl_c_in_paper_and_in_a_worker_exits_130() {
         "--listen",
         &ep,
     ]));
-    std::thread::sleep(Duration::from_secs(2));
+    // Once it serves (its zenoh endpoint accepts a connection), not after a fixed sleep.
+    let port: u16 = ep.rsplit(':').next().unwrap().parse().unwrap();
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
+        assert!(Instant::now() < deadline, "the worker never listened on {ep}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
     sigint(&w);
     let (code, text) = finish(w, Duration::from_secs(5), "pida worker");
     assert_eq!(code, Some(130), "{text}");
