@@ -167,15 +167,17 @@ fn paper_runs_the_open_loop_experiments_into_one_folder() {
     // The sweep: 2 latencies x 3 missing fractions x 3 estimators x 4 channels.
     let sweep = std::fs::read_to_string(out.join("dropout_sweep.md")).unwrap();
     assert_eq!(sweep.lines().count(), 2 + 2 * 3 * 3 * 4, "{sweep}");
-    // The committed claims table is what the command writes for the default seeds.
+    // The claims table states facts: each verdict is its rule applied to numbers recomputed here.
     let claims = std::fs::read_to_string(out.join("paper.md")).unwrap();
+    claims_are_the_rules_applied_to_numbers_recomputed_from_the_files(&out, &claims);
+    // And the committed claims table is what the command writes for the default seeds (the
+    // "did anything change" check).
     let committed =
         std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/paper.md")).unwrap();
     assert!(
         claims == committed,
         "docs/paper.md is not what `pida paper` writes now; regenerate it with `pida paper --out results && cp results/paper.md docs/`\n--- written ---\n{claims}"
     );
-    claims_are_the_rules_applied_to_numbers_recomputed_from_the_files(&out, &claims);
     // Paper Figs. 2-3: at hover trim without noise the vehicle does not move in 60 s. The paper's CSVs
     // are gzip-compressed and keep every 10th step (100 Hz) by default.
     let gz = flate2::read::GzDecoder::new(std::fs::File::open(out.join("hover.csv.gz")).unwrap());
