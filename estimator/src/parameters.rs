@@ -61,7 +61,7 @@ pub const BIAS_GATE: f64 = 0.05;
 pub const GATE_SIGMAS: f64 = 3.0;
 /// Random walk of the mass between windows, fraction of the model's (ours: a payload changes
 /// rarely; 0.1 % a window lets the belief follow a change over a few seconds).
-pub const MASS_WALK: f64 = 1e-3;
+pub const MASS_WALK: f64 = 3e-4;
 /// Random walk of the roll bias between windows, rad/s² (ours).
 pub const BIAS_WALK: f64 = 5e-3;
 
@@ -83,7 +83,9 @@ pub struct ParameterIndividuals {
     rng: ChaCha8Rng,
     /// (mass, roll bias) per individual.
     pop: Vec<[f64; 2]>,
-    cost: Vec<f64>,
+    /// Per individual: the altitude misfit (what selects the mass) and the roll misfit (what
+    /// selects the bias).
+    cost: Vec<[f64; 2]>,
     mean: [f64; 2],
     /// Smallest mutation per coordinate, so the population can follow a change (ours: 0.2 % of the
     /// mass, 0.005 rad/s²).
@@ -98,9 +100,9 @@ pub struct ParameterIndividuals {
     /// Work space of an evaluation, kept so that a step allocates nothing: the residual series,
     /// the ranking, the next generation and its costs.
     series: [Vec<(f64, f64)>; 3],
-    order: Vec<usize>,
+    order: [Vec<usize>; 2],
     next: Vec<[f64; 2]>,
-    next_cost: Vec<f64>,
+    next_cost: Vec<[f64; 2]>,
 }
 
 /// Measurement components scored: roll (0), roll rate (3), altitude (6).
@@ -125,7 +127,7 @@ impl ParameterIndividuals {
             cfg: ParameterConfig { population: n, ..cfg },
             model,
             rng,
-            cost: vec![0.0; n],
+            cost: vec![[0.0; 2]; n],
             mean: [m0, 0.0],
             floor: [2e-3 * m0, 5e-3],
             pop,
@@ -135,7 +137,7 @@ impl ParameterIndividuals {
             belief_var: [(cfg.mass_prior * m0).powi(2), cfg.bias_prior.powi(2)],
             gated: 0,
             series: std::array::from_fn(|_| Vec::with_capacity(cfg.window)),
-            order: Vec::with_capacity(n),
+            order: [Vec::with_capacity(n), Vec::with_capacity(n)],
             next: Vec::with_capacity(n),
             next_cost: Vec::with_capacity(n),
         };
@@ -148,7 +150,7 @@ impl ParameterIndividuals {
     pub fn snapshot(&self) -> Vec<u8> {
         let mut w = crate::snapshot::Writer::new("gf-params individuals");
         w.f64s(self.pop.as_flattened());
-        w.f64s(&self.cost);
+        w.f64s(self.cost.as_flattened());
         w.f64s(&self.mean);
         w.u64(self.since as u64);
         w.f64s(&self.belief);
@@ -171,7 +173,7 @@ impl ParameterIndividuals {
         use crate::snapshot::SnapshotError;
         let mut r = crate::snapshot::Reader::new(bytes, "gf-params individuals")?;
         r.f64s("population", self.pop.as_flattened_mut())?;
-        r.f64s("cost", &mut self.cost)?;
+        r.f64s("cost", self.cost.as_flattened_mut())?;
         r.f64s("mean", &mut self.mean)?;
         self.since =
             usize::try_from(r.u64()?).map_err(|_| SnapshotError::Malformed("`since` too large".into()))?;
@@ -303,14 +305,15 @@ impl ParameterIndividuals {
         [s[0].sqrt().max(self.floor[0]), s[1].sqrt().max(self.floor[1])]
     }
 
-    /// The window's output error for (mass, bias), after removing what a wrong start explains.
-    fn fitness(&self, p: [f64; 2], series: &mut [Vec<(f64, f64)>; 3]) -> f64 {
+    /// The window's output error for (mass, bias), after removing what a wrong start explains: the
+    /// altitude's, which the mass moves, and the roll's and roll rate's, which the bias moves.
+    fn fitness(&self, p: [f64; 2], series: &mut [Vec<(f64, f64)>; 3]) -> [f64; 2] {
         // QuadModel holds no heap data: this copy allocates nothing.
         let mut model = self.model.clone();
         model.set_parameters(p[0], p[1]);
         let r = model.r_std();
         let Some(first) = self.window.front() else {
-            return f64::INFINITY;
+            return [f64::INFINITY; 2];
         };
         let mut x = first.x;
         let mut zbuf = [0.0; MEAS_DIM];
@@ -335,9 +338,19 @@ impl ParameterIndividuals {
         }
         // Altitude and roll: remove an offset and a slope (a wrong start position and rate);
         // roll rate: an offset.
-        detrended(&series[0], true) + detrended(&series[1], true) + detrended(&series[2], false)
+        [
+            detrended(&series[0], true),
+            detrended(&series[1], true) + detrended(&series[2], false),
+        ]
     }
 
+    /// Evaluates the population on the window and evolves it. Each gene is selected on the output
+    /// it moves: the mass on the altitude misfit, the bias on the roll misfit. Why: selected on
+    /// their sum, the roll's misfit (the white roll disturbance leaves a curvature no constant bias
+    /// fits) decides which individuals survive and their mass genes ride along unselected: fed the
+    /// true state on the noisy step, the mass so drifted to 0.786 kg for a 0.8 kg plant (exact
+    /// without noise, 0.8015 at hover); selected apart, the two do not disturb each other (the
+    /// mass hardly moves the roll, the bias hardly the altitude).
     fn evolve(&mut self) {
         let n = self.pop.len();
         let mut series = std::mem::take(&mut self.series);
@@ -351,24 +364,31 @@ impl ParameterIndividuals {
         }
         for _ in 0..self.cfg.generations {
             let spread = self.spread();
-            order.clear();
-            order.extend(0..n);
-            order.sort_by(|a, b| self.cost[*a].total_cmp(&self.cost[*b]));
+            for (j, o) in order.iter_mut().enumerate() {
+                o.clear();
+                o.extend(0..n);
+                o.sort_by(|a, b| self.cost[*a][j].total_cmp(&self.cost[*b][j]));
+            }
             next.clear();
             next_cost.clear();
-            next.extend(order.iter().take(2).map(|&i| self.pop[i]));
-            next_cost.extend(order.iter().take(2).map(|&i| self.cost[i]));
+            // Elitism per gene: the best mass with the best bias, the second with the second.
+            for e in 0..2 {
+                let child = [self.pop[order[0][e]][0], self.pop[order[1][e]][1]];
+                next_cost.push(self.fitness(child, &mut series));
+                next.push(child);
+            }
             while next.len() < n {
-                let pick = |rng: &mut ChaCha8Rng, cost: &[f64]| {
-                    let (a, b) = (rng.random_range(0..n), rng.random_range(0..n));
-                    if cost[a] <= cost[b] { a } else { b }
-                };
-                let (a, b) = (pick(&mut self.rng, &self.cost), pick(&mut self.rng, &self.cost));
-                let alpha: f64 = self.rng.random();
                 let mut child = [0.0; 2];
-                for j in 0..2 {
+                for (j, c) in child.iter_mut().enumerate() {
+                    let cost = &self.cost;
+                    let mut pick = |rng: &mut ChaCha8Rng| {
+                        let (a, b) = (rng.random_range(0..n), rng.random_range(0..n));
+                        if cost[a][j] <= cost[b][j] { a } else { b }
+                    };
+                    let (a, b) = (pick(&mut self.rng), pick(&mut self.rng));
+                    let alpha: f64 = self.rng.random();
                     let g: f64 = self.rng.sample(StandardNormal);
-                    child[j] = alpha * self.pop[a][j] + (1.0 - alpha) * self.pop[b][j] + 0.5 * spread[j] * g;
+                    *c = alpha * self.pop[a][j] + (1.0 - alpha) * self.pop[b][j] + 0.5 * spread[j] * g;
                 }
                 child[0] = child[0].max(0.1 * self.model.params().mass);
                 next_cost.push(self.fitness(child, &mut series));

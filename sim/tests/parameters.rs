@@ -26,19 +26,28 @@ fn gf_params_finds_an_unmodelled_payload_and_the_altitude_error_falls() {
         "the plain GF estimates no parameter"
     );
     // The estimate, from the model's 0.8 kg, towards the plant's 0.92 kg: its mean over the last
-    // 20 s within 3 %. KNOWN SHORTFALL, tracked in issue 28 with its number: the paper's 2 % held
-    // (0.917 kg) with the GF this replaced, whose altitude estimate was 135 m off on the correctly
-    // modelled `step`; the consistent GF holds every flight, and its parameter individuals land at
-    // 0.896 kg (−2.6 %), which docs/paper.md reports as refuted at 2 %. `ekf-params` finds 0.9200.
+    // 20 s within 0.5 % and every value within 1 % (issue 28's target: 0.2 % after 20 s; measured
+    // below, in the note).
     let late: Vec<f64> = with
         .iter()
         .filter(|s| s.t >= 20.0)
         .map(|s| s.parameters.unwrap().mass)
         .collect();
     let mean = late.iter().sum::<f64>() / late.len() as f64;
+    let worst = late.iter().fold(0.0_f64, |m, x| m.max((x / 0.92 - 1.0).abs()));
+    eprintln!(
+        "step-payload: gf-params mass {mean:.4} kg over the last 20 s ({:+.2} %, worst {:.2} %)",
+        (mean / 0.92 - 1.0) * 100.0,
+        worst * 100.0
+    );
     assert!(
-        (mean / 0.92 - 1.0).abs() < 0.03,
+        (mean / 0.92 - 1.0).abs() < 0.005,
         "mass estimate over the last 20 s {mean} kg"
+    );
+    assert!(
+        worst < 0.01,
+        "the mass estimate wandered {:.2} % from 0.92 kg",
+        worst * 100.0
     );
     assert!(
         late.iter().all(|m| m.is_finite() && *m > 0.8),
@@ -67,9 +76,9 @@ fn gf_params_finds_an_unmodelled_payload_and_the_altitude_error_falls() {
 }
 
 /// What `gf-params` does on a correctly modelled airframe, flown on seed 1: mean and worst relative
-/// mass error over the last 20 s, altitude estimate-vs-truth RMSE (m), altitude steady-state error
-/// (m).
-fn on_correct_model(name: &str) -> (f64, f64, f64, f64) {
+/// mass error over the last 20 s, altitude estimate-vs-truth RMSE (m), and the altitude
+/// steady-state error (m) of that flight and of the same flight with the EKF.
+fn on_correct_model(name: &str) -> (f64, f64, f64, f64, f64) {
     let sc = Scenario::load(name).unwrap();
     assert_eq!(sc.plant_params().mass, sc.model_params().mass);
     let model = sc.model_params().mass;
@@ -86,61 +95,40 @@ fn on_correct_model(name: &str) -> (f64, f64, f64, f64) {
         .map(|s| s.estimate.altitude() - s.truth.altitude())
         .collect();
     let est_rmse = (e.iter().map(|v| v * v).sum::<f64>() / e.len() as f64).sqrt();
-    let ss = report::metrics(&sc, "", sc.seed, &with).channels[3].steady_state_error;
+    let ss = |samples: &[Sample]| report::metrics(&sc, "", sc.seed, samples).channels[3].steady_state_error;
+    let (ss_with, ss_ekf) = (ss(&with), ss(&fly(&sc, EstimatorKind::Ekf)));
     eprintln!(
-        "{name}: gf-params mass {:+.2} % on average (worst {:.2} %), altitude estimate RMSE {est_rmse:.4} m, steady-state {ss:.4} m",
+        "{name}: gf-params mass {:+.2} % on average (worst {:.2} %), altitude estimate RMSE {est_rmse:.4} m, steady-state {ss_with:.4} m (with the EKF {ss_ekf:.4} m)",
         mean * 100.0,
         worst * 100.0
     );
-    (mean, worst, est_rmse, ss)
+    (mean, worst, est_rmse, ss_with, ss_ekf)
 }
 
-/// The rule for "does no harm" on a correctly modelled airframe: the flight held (altitude estimate
-/// within 2 cm RMS of the truth), the altitude steady-state error within 0.03 m (issue 28's target),
-/// the mass within 2 % on average (the claims table's rule) and 3 % at worst.
-fn assert_harmless(name: &str, (mean, worst, est_rmse, ss): (f64, f64, f64, f64)) {
-    assert!(
-        est_rmse < 0.02,
-        "{name}: altitude estimate {est_rmse} m RMS from the truth"
-    );
-    assert!(ss.abs() <= 0.03, "{name}: altitude steady-state error {ss} m");
-    assert!(
-        mean.abs() < 0.02,
-        "{name}: mass {:+.2} % on average",
-        mean * 100.0
-    );
-    assert!(worst < 0.03, "{name}: the mass wandered {:.2} %", worst * 100.0);
-}
-
-/// `gf-params` does no harm on the correctly modelled step. KNOWN SHORTFALL against issue 28's
-/// 0.2 % mass target, tracked there with its number: the consistent GF's individuals land 0.8–1.5 %
-/// heavy on average (0.806–0.812 kg, seeds 1–4), 2.8 % at worst (seed 1). Before the redesign this
-/// test fails: the GF lost the step by 30.7 m of altitude.
+/// On correctly modelled airframes the parameter individuals do no harm: the flight held (altitude
+/// estimate within 2 cm RMS of the truth), the altitude steady-state error within 0.03 m of the
+/// same flight with the EKF (the paper's gains leave 0.15 m on the climbing spiral whatever the
+/// estimator: 0.157 m with none, 0.155 with the EKF and the GF), the mass within 0.2 % on average
+/// (issue 28's target) and 1 % at worst. Before each gene was selected on its own output, the mass
+/// sat +1.45 % / +2.38 % heavy (worst 2.8 % / 4.6 %); before the GF's redesign the step's altitude
+/// estimate was 30.7 m off.
 #[test]
-fn gf_params_does_no_harm_on_the_correctly_modelled_step() {
-    assert_harmless("step", on_correct_model("step"));
-}
-
-/// The same rule on the spiral. KNOWN FAILURE, tracked in issue 28 with its numbers (seed 1): mass
-/// +2.4 % on average, 4.6 % at worst, altitude steady-state error 0.134 m (the estimate holds the
-/// flight: 1.2 cm RMS). Run it with `cargo test --release --test parameters -- --ignored`; the
-/// test below keeps the failure from growing meanwhile.
-#[test]
-#[ignore = "known failure tracked in issue 28: gf-params on the spiral, mass +2.4 % (worst 4.6 %), altitude steady-state 0.134 m"]
-fn gf_params_does_no_harm_on_the_correctly_modelled_spiral() {
-    assert_harmless("spiral", on_correct_model("spiral"));
-}
-
-/// The spiral's tracked failure does not grow: each number within about 30 % of what it measures
-/// (mass +2.4 % / 4.6 %, steady-state 0.134 m), and the flight held as on the step.
-#[test]
-fn gf_params_on_the_spiral_stays_within_its_tracked_failure() {
-    let (mean, worst, est_rmse, ss) = on_correct_model("spiral");
-    assert!(
-        est_rmse < 0.02,
-        "altitude estimate {est_rmse} m RMS from the truth"
-    );
-    assert!(mean.abs() < 0.032, "mass {:+.2} % on average", mean * 100.0);
-    assert!(worst < 0.06, "the mass wandered {:.2} %", worst * 100.0);
-    assert!(ss.abs() < 0.175, "altitude steady-state error {ss} m");
+fn gf_params_does_no_harm_on_correctly_modelled_airframes() {
+    for name in ["step", "spiral"] {
+        let (mean, worst, est_rmse, ss, ss_ekf) = on_correct_model(name);
+        assert!(
+            est_rmse < 0.02,
+            "{name}: altitude estimate {est_rmse} m RMS from the truth"
+        );
+        assert!(
+            ss.abs() <= ss_ekf.abs() + 0.03,
+            "{name}: altitude steady-state error {ss} m, {ss_ekf} m with the EKF"
+        );
+        assert!(
+            mean.abs() < 0.002,
+            "{name}: mass {:+.2} % on average",
+            mean * 100.0
+        );
+        assert!(worst < 0.01, "{name}: the mass wandered {:.2} %", worst * 100.0);
+    }
 }
