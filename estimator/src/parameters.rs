@@ -381,7 +381,7 @@ impl ParameterIndividuals {
                 let mut child = [0.0; 2];
                 for (j, c) in child.iter_mut().enumerate() {
                     let cost = &self.cost;
-                    let mut pick = |rng: &mut ChaCha8Rng| {
+                    let pick = |rng: &mut ChaCha8Rng| {
                         let (a, b) = (rng.random_range(0..n), rng.random_range(0..n));
                         if cost[a][j] <= cost[b][j] { a } else { b }
                     };
