@@ -368,7 +368,8 @@ fn claims_are_the_rules_applied_to_numbers_recomputed_from_the_files(out: &std::
         verdict_of(claims, "§5 (before Fig. 7)"),
         rule::gf_best_when_lossy(wins, lossy).word()
     );
-    // §4: the payload's mass from gf-params' CSV over the last 20 s.
+    // §4: the payload's mass from gf-params' CSV over the last 20 s, and the altitude steady-state
+    // error (mean |final reference − altitude| over the last second) with it and with the plain GF.
     let c = gz_columns(
         &out.join("step-payload_gf-params.csv.gz"),
         &["t [s]", "est mass [kg]"],
@@ -378,12 +379,25 @@ fn claims_are_the_rules_applied_to_numbers_recomputed_from_the_files(out: &std::
         .map(|k| c[1][k])
         .collect();
     let mean = late.iter().sum::<f64>() / late.len() as f64;
-    let plant_mass = 0.92;
-    let found = (mean / plant_mass - 1.0).abs() < 0.02;
-    let said = verdict_of(claims, "§4, §5 (last paragraph)");
-    if !found {
-        assert_eq!(said, "refuted", "the mass from the CSV is {mean} kg");
-    }
+    let ss = |file: &str| {
+        let c = gz_columns(
+            &out.join(file),
+            &["t [s]", "ref altitude [m]", "true altitude [m]"],
+        );
+        let (end, target) = (*c[0].last().unwrap(), *c[1].last().unwrap());
+        let tail: Vec<f64> = (0..c[0].len())
+            .filter(|&k| c[0][k] >= end - 1.0)
+            .map(|k| (target - c[2][k]).abs())
+            .collect();
+        tail.iter().sum::<f64>() / tail.len() as f64
+    };
+    let (with, plain) = (ss("step-payload_gf-params.csv.gz"), ss("step-payload_gf.csv.gz"));
+    eprintln!(
+        "step-payload from the CSVs: mass {mean:.4} kg, altitude steady-state {with:.4} m, plain GF {plain:.4} m"
+    );
+    // scenarios/step-payload.toml: the plant 15 % over the 0.8 kg model.
+    let want = rule::payload_found(mean, 0.92, Some(with), Some(plain));
+    assert_eq!(verdict_of(claims, "§4, §5 (last paragraph)"), want.word());
 }
 
 #[test]
