@@ -56,10 +56,11 @@ const READS: [(usize, f64); 10] = [
 /// Settings of [`DelayedEkf`]. The defaults are ours, chosen on the noisy step and spiral (seed 1)
 /// for consistency rather than for the smallest error of one run: the model is exact up to the
 /// roll disturbance and the attitude errors, so the white accelerations are small (with 0.05 the
-/// velocity's stated σ was 10× its error; with 3e-4 the per-state (error/σ)² sit in 0.25–1.2).
+/// velocity's stated σ was 10× its error; with 3e-4 the per-state (error/σ)² sat in 0.25–1.2, the
+/// spiral's u at 0.26; with 2e-4 in 0.37–1.16 on step and spiral, seed 1).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EkfConfig {
-    /// White acceleration on u, v, w, m/s² per √Hz (ours: 3e-4).
+    /// White acceleration on u, v, w, m/s² per √Hz (ours: 2e-4).
     pub accel_noise: f64,
     /// White angular acceleration on q and r, rad/s² per √Hz.
     pub angular_accel_noise: f64,
@@ -89,7 +90,7 @@ pub struct EkfConfig {
 impl Default for EkfConfig {
     fn default() -> Self {
         Self {
-            accel_noise: 3e-4,
+            accel_noise: 2e-4,
             angular_accel_noise: 3e-3,
             attitude_noise: 3e-5,
             parameters: false,

@@ -46,10 +46,10 @@ fn the_ekf_is_consistent_and_accurate_on_step_and_spiral() {
             let c = &f.consistency;
             let nees = c.nees.unwrap();
             // Honest σ: a time-averaged NEES between half and twice its dimension, every state's
-            // (error/σ)² within 0.2–3 (a filter claiming 3× too little spread reads 9).
+            // (error/σ)² within 0.3–3, issue 28's band (a filter claiming 3× too little spread reads 9).
             assert!((6.0..24.0).contains(&nees), "{name} seed {seed}: NEES {nees}");
             for (i, v) in c.normalised.unwrap().iter().enumerate() {
-                assert!((0.2..3.0).contains(v), "{name} seed {seed}: state {i} (e/σ)² {v}");
+                assert!((0.3..3.0).contains(v), "{name} seed {seed}: state {i} (e/σ)² {v}");
             }
             // Accuracy: altitude and roll well below the sensors' 5 mm and 3e-4 rad.
             assert!(

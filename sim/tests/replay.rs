@@ -102,6 +102,8 @@ fn replayed_on_recorded_flights_the_ekf_and_the_gf_are_accurate_and_consistent()
             velocity_rmse(g),
             g.rmse[P],
         );
+        eprintln!("{name}: ekf (e/σ)² per state {:.2?}", e.normalised.unwrap());
+        eprintln!("{name}: gf (e/σ)² per state {:.2?}", g.normalised.unwrap());
         assert!(e.rmse[Z] <= 5e-4, "{name}: ekf altitude {}", e.rmse[Z]);
         assert!(e.rmse[PHI] <= 4e-5, "{name}: ekf roll {}", e.rmse[PHI]);
         assert!((6.0..=24.0).contains(&en), "{name}: ekf NEES {en}");
