@@ -119,10 +119,16 @@ const TIMED_EVERY: u64 = 16;
 /// population, so the two compare at equal model evaluations.
 pub const LOOP_PARTICLES: usize = 40;
 
-/// White acceleration of the GF's model on the body velocities, m/s² per √Hz (the EKF's is 3e-4):
+/// White acceleration of the GF's model on the body velocities, m/s² per √Hz (the EKF's is 2e-4):
 /// the GA's search error is a process noise of its own, and with the EKF's value the GF's position
 /// NEES per state was 6; with 1e-3 it is 3.5 and the velocity error 1.5× the EKF's (step, seed 1).
 pub const GF_ACCEL_NOISE: f64 = 1e-3;
+/// The same for `gf-params`' state GF, whose model takes a mass still being estimated: its white
+/// acceleration also covers what the mass estimate's error leaves unexplained (its belief wanders
+/// by 0.5 %, 0.05 m/s² of unmodelled acceleration). Measured (seed 1, pida-tuned): with 1e-3 its
+/// NEES was 155 on the correct step and 402 on the payload, altitude 3.5e-3 / 5.5e-3 m; with 1e-2,
+/// 11.6 and 11.5, altitude 7.3e-4 / 7.4e-4 m.
+pub const GF_PARAMS_ACCEL_NOISE: f64 = 1e-2;
 
 /// Standard deviation of the filters' initial estimate: position, velocity, attitude, rates.
 const INITIAL_STD: [f64; 12] = [
@@ -215,7 +221,7 @@ impl EstimatorSlot {
             ))),
             EstimatorKind::GfParams => Slot::GfParams {
                 gf: Box::new(GeneticFilter::new(
-                    model.clone().with_consistent_noise(GF_ACCEL_NOISE),
+                    model.clone().with_consistent_noise(GF_PARAMS_ACCEL_NOISE),
                     GeneticConfig::default(),
                     x0,
                     &INITIAL_STD,

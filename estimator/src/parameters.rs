@@ -59,9 +59,11 @@ pub const MASS_GATE: f64 = 0.02;
 pub const BIAS_GATE: f64 = 0.05;
 /// A window's result further from the belief than this many standard deviations is refused.
 pub const GATE_SIGMAS: f64 = 3.0;
-/// Random walk of the mass between windows, fraction of the model's (ours: a payload changes
-/// rarely; 0.1 % a window lets the belief follow a change over a few seconds).
-pub const MASS_WALK: f64 = 3e-4;
+/// Random walk of the mass between windows, fraction of the model's (ours: the mass of a flight
+/// is constant; at 0.1 % a window the belief wandered 0.9 % on the correct step, at 0.01 % 0.5 %,
+/// and the payload is still found by 2 s, from the prior). A mass that changes in flight by more
+/// than the gate allows (a dropped payload) is refused window after window (`gated`): not handled.
+pub const MASS_WALK: f64 = 1e-4;
 /// Random walk of the roll bias between windows, rad/s² (ours).
 pub const BIAS_WALK: f64 = 5e-3;
 

@@ -106,7 +106,8 @@ fn on_correct_model(name: &str) -> (f64, f64, f64, f64, f64) {
 }
 
 /// On correctly modelled airframes the parameter individuals do no harm: the flight held (altitude
-/// estimate within 2 cm RMS of the truth), the altitude steady-state error within 0.03 m of the
+/// estimate within 3 mm RMS of the truth: 0.8 / 0.7 mm measured, 4.8 mm before its GF's process
+/// noise covered the mass estimate's error), the altitude steady-state error within 0.03 m of the
 /// same flight with the EKF (the paper's gains leave 0.15 m on the climbing spiral whatever the
 /// estimator: 0.157 m with none, 0.155 with the EKF and the GF), the mass within 0.2 % on average
 /// (issue 28's target) and 1 % at worst. Before each gene was selected on its own output, the mass
@@ -117,7 +118,7 @@ fn gf_params_does_no_harm_on_correctly_modelled_airframes() {
     for name in ["step", "spiral"] {
         let (mean, worst, est_rmse, ss, ss_ekf) = on_correct_model(name);
         assert!(
-            est_rmse < 0.02,
+            est_rmse < 0.003,
             "{name}: altitude estimate {est_rmse} m RMS from the truth"
         );
         assert!(

@@ -128,8 +128,10 @@ fn replayed_on_recorded_flights_the_ekf_and_the_gf_are_accurate_and_consistent()
 /// runs to 1e4 and beyond; the plain GF with the 15 % payload in the loop: 1.5e4). The GF this one
 /// replaced lost the altitude at 0.5 %. Measured (seed 1): the EKFs estimate the mass as a state,
 /// altitude within 7 mm and NEES 8.6 at every error; the GF 2.3–8.0 cm, gf-params 4.1–4.7 cm.
-/// KNOWN SHORTFALL, tracked in issue 28: the GFs' σ do not follow a model error (NEES 334 at
-/// +0.5 %, 1,330 at +5 % for the GF; 407–595 for gf-params), although they hold lock.
+/// The filters that estimate the mass (ekf, ekf-params, gf-params) also keep honest σ: NEES ≤ 24
+/// at every error (measured 8.6 and 11.4–11.5). KNOWN SHORTFALL, tracked in issue 28: the plain
+/// GF's σ do not follow a model error it has no state for (NEES 334 at +0.5 %, 1,330 at +5 %),
+/// although it holds lock.
 #[test]
 fn replayed_with_the_plant_heavier_than_the_model_every_filter_keeps_lock() {
     for pct in [0.5, 1.0, 2.0, 5.0] {
@@ -160,6 +162,10 @@ fn replayed_with_the_plant_heavier_than_the_model_every_filter_keeps_lock() {
                 r.max_position_error
             );
             assert!(nees <= 2000.0, "+{pct} %: {} NEES {nees}", kind.name());
+            // The filters that estimate the mass also state honest σ whatever the error.
+            if kind != EstimatorKind::Gf {
+                assert!(nees <= 24.0, "+{pct} %: {} NEES {nees}", kind.name());
+            }
         }
     }
 }
