@@ -10,43 +10,9 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use support::{bridge_and_peers, free_port, ok, pida, root, short, spawn, tempdir, wait};
-
-/// Flies `scenarios` with `args` over zenoh (the default) and in process, from the repository root,
-/// and asserts that every file of `csvs` is the same bytes (and a whole flight long).
-/// Returns the zenoh run's folder.
-fn same_csv_over_both_transports(
-    tag: &str,
-    scenarios: &[&str],
-    args: &[&str],
-    csvs: &[&str],
-) -> std::path::PathBuf {
-    let (z, d) = (
-        tempdir(&format!("{tag}-zenoh")),
-        tempdir(&format!("{tag}-direct")),
-    );
-    for (dir, transport) in [(&z, "zenoh"), (&d, "in-process")] {
-        let text = ok(pida()
-            .current_dir(root())
-            .arg("fly")
-            .args(scenarios)
-            .args(args)
-            .args(["--transport", transport, "--out"])
-            .arg(dir)
-            .output()
-            .unwrap());
-        assert_eq!(text.contains("zenoh lockstep"), transport == "zenoh", "{text}");
-    }
-    for name in csvs {
-        let (a, b) = (
-            std::fs::read(z.join(name)).unwrap(),
-            std::fs::read(d.join(name)).unwrap(),
-        );
-        assert!(a.len() > 1_000_000, "{tag} {name}: {} bytes", a.len());
-        assert!(a == b, "{tag}: {name} differs between zenoh and in-process");
-    }
-    z
-}
+use support::{
+    bridge_and_peers, free_port, ok, pida, root, same_csv_over_both_transports, short, spawn, tempdir, wait,
+};
 
 #[test]
 fn zenoh_and_in_process_write_byte_identical_csv_for_step_and_spiral() {
@@ -87,35 +53,6 @@ fn seeds_beyond_32_bits_fly_byte_identically_over_both_transports() {
             &["step.csv"],
         );
     }
-}
-
-/// Every estimator of `pida bench estimators`, over zenoh, gives the in-process CSV byte for byte
-/// (seed 1) on the bench's hard cases, shortened to 5 s: missing samples with 20 ms of latency
-/// (`step_dropout`: the samples' stamps cross the protocol), the unmodelled payload (`step-payload`:
-/// the parameter estimates cross it), and a controller other than PIDA (SE(3) on the payload).
-#[test]
-fn every_estimator_flies_over_zenoh_byte_identically_to_in_process() {
-    let dir = tempdir("every-estimator");
-    let dropout = short("step_dropout", 5.0, &dir);
-    let payload = short("step-payload", 5.0, &dir);
-    let (d, p) = (dropout.to_str().unwrap(), payload.to_str().unwrap());
-    for est in ["kf", "ekf", "ekf-params", "ekf-classic", "pf", "gf", "gf-params"] {
-        same_csv_over_both_transports(
-            &format!("est-{est}"),
-            &[d, p],
-            &["--estimator", est, "--seed", "1"],
-            &[
-                &format!("step_dropout_{est}.csv"),
-                &format!("step-payload_{est}.csv"),
-            ],
-        );
-    }
-    same_csv_over_both_transports(
-        "est-se3",
-        &[p],
-        &["--controller", "se3", "--estimator", "ekf-params", "--seed", "1"],
-        &["step-payload_se3_ekf-params.csv"],
-    );
 }
 
 #[test]

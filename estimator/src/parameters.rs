@@ -374,8 +374,8 @@ impl ParameterIndividuals {
             next.clear();
             next_cost.clear();
             // Elitism per gene: the best mass with the best bias, the second with the second.
-            for e in 0..2 {
-                let child = [self.pop[order[0][e]][0], self.pop[order[1][e]][1]];
+            for (&a, &b) in order[0].iter().zip(&order[1]).take(2) {
+                let child = [self.pop[a][0], self.pop[b][1]];
                 next_cost.push(self.fitness(child, &mut series));
                 next.push(child);
             }
