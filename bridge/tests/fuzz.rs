@@ -199,7 +199,7 @@ where
 /// What an accepted scenario and gains must be good for, checked by using them rather than by the
 /// validator that accepted them: the step count is what duration and period say, within the
 /// bound; a plant built from the scenario, flown 20 steps of its reference by the gains' law, gets
-/// finite commands and stays finite.
+/// finite commands and stays finite, or refuses a step saying why.
 fn usable(sc: &Scenario, gains: &ControllerGains) -> Result<(), String> {
     let (h, d) = (sc.period, sc.duration);
     if !(h.is_finite() && h > 0.0 && d.is_finite() && d >= h) {
@@ -217,9 +217,18 @@ fn usable(sc: &Scenario, gains: &ControllerGains) -> Result<(), String> {
         if !cmd.thrust.iter().all(|f| f.is_finite()) {
             return Err(format!("step {k}: thrust {:?}", cmd.thrust));
         }
-        plant.step(cmd.thrust, h).map_err(|e| format!("step {k}: {e}"))?;
+        // A step the plant refuses (a 10 s control period lets the vehicle pitch through 90°) is
+        // its designed answer, a named error with nothing changed: valid, not silently wrong.
+        let refused = plant.step(cmd.thrust, h).err();
         if !plant.state().x.iter().all(|v| v.is_finite()) {
             return Err(format!("step {k}: state {:?}", plant.state().x));
+        }
+        if let Some(e) = refused {
+            return if e.to_string().is_empty() {
+                Err(format!("step {k}: refused without a reason"))
+            } else {
+                Ok(())
+            };
         }
     }
     Ok(())
