@@ -158,7 +158,7 @@ impl Frame {
             Some(serde_json::to_vec(&StateMsg::of(t, &self.truth))?),
             Some(serde_json::to_vec(&EstimateMsg {
                 state: StateMsg::of(t, &self.estimate),
-                sigma: self.sigma.map(|s| StateMsg::of(t, &s).without_t()),
+                sigma: self.sigma.as_ref().map(States::of),
                 diverged: self.diverged,
             })?),
             Some(serde_json::to_vec(&WithT {
@@ -220,14 +220,14 @@ struct EstimateMsg {
     #[serde(flatten)]
     state: StateMsg,
     #[serde(skip_serializing_if = "Option::is_none")]
-    sigma: Option<Sigma>,
+    sigma: Option<States>,
     #[serde(skip_serializing_if = "Option::is_none")]
     diverged: Option<bool>,
 }
 
-/// The 12 states' σ by name.
+/// The 12 states by name (the names of [`STATE_NAMES`]): a state, or the σ of each.
 #[derive(serde::Serialize)]
-struct Sigma {
+struct States {
     x: f64,
     y: f64,
     z: f64,
@@ -242,42 +242,10 @@ struct Sigma {
     r: f64,
 }
 
-/// `pida.State`: the 12 states by name (the names of [`STATE_NAMES`]).
-#[derive(serde::Serialize)]
-struct StateMsg {
-    t: f64,
-    x: f64,
-    y: f64,
-    z: f64,
-    u: f64,
-    v: f64,
-    w: f64,
-    phi: f64,
-    theta: f64,
-    psi: f64,
-    p: f64,
-    q: f64,
-    r: f64,
-}
-
-impl StateMsg {
-    fn without_t(self) -> Sigma {
-        let Self {
-            t: _,
-            x,
-            y,
-            z,
-            u,
-            v,
-            w,
-            phi,
-            theta,
-            psi,
-            p,
-            q,
-            r,
-        } = self;
-        Sigma {
+impl States {
+    fn of(s: &[f64; 12]) -> Self {
+        let [x, y, z, u, v, w, phi, theta, psi, p, q, r] = *s;
+        Self {
             x,
             y,
             z,
@@ -292,23 +260,21 @@ impl StateMsg {
             r,
         }
     }
+}
 
+/// `pida.State`: the time and the 12 states by name.
+#[derive(serde::Serialize)]
+struct StateMsg {
+    t: f64,
+    #[serde(flatten)]
+    states: States,
+}
+
+impl StateMsg {
     fn of(t: f64, s: &[f64; 12]) -> Self {
-        let [x, y, z, u, v, w, phi, theta, psi, p, q, r] = *s;
         Self {
             t,
-            x,
-            y,
-            z,
-            u,
-            v,
-            w,
-            phi,
-            theta,
-            psi,
-            p,
-            q,
-            r,
+            states: States::of(s),
         }
     }
 }

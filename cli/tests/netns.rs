@@ -31,10 +31,10 @@ impl Drop for Bed {
 /// Why this machine cannot make namespaces, when the reason is a missing privilege (the only reason
 /// to skip); `None` when it should be able to. A missing `ip` is not a reason: scripts/setup.sh
 /// installs iproute2 wherever it runs as root, so without it the test fails.
-fn missing_privilege() -> Option<String> {
+fn missing_privilege() -> Option<support::MissingPrivilege> {
     let uid = Command::new("id").arg("-u").output().ok()?;
     if String::from_utf8_lossy(&uid.stdout).trim() != "0" {
-        return Some("not root (network namespaces need root)".into());
+        return Some(support::MissingPrivilege::NotRoot);
     }
     assert!(
         Command::new("ip").arg("-V").output().is_ok(),
@@ -46,7 +46,7 @@ fn missing_privilege() -> Option<String> {
 #[test]
 fn bridge_controller_and_estimator_in_three_namespaces_equal_the_in_process_run() {
     if let Some(why) = missing_privilege() {
-        support::skip("netns", &why);
+        support::skip("netns", why);
         return;
     }
     let tag = format!("n{}", std::process::id() % 10_000_000);
@@ -61,10 +61,7 @@ fn bridge_controller_and_estimator_in_three_namespaces_equal_the_in_process_run(
         // Root without CAP_SYS_ADMIN (an unprivileged container) is a missing privilege too; any
         // other failure of the test bed is a failure.
         if err.contains("Operation not permitted") {
-            support::skip(
-                "netns",
-                "root lacks CAP_SYS_ADMIN here (`ip netns add`: Operation not permitted)",
-            );
+            support::skip("netns", support::MissingPrivilege::NoCapSysAdmin);
             return;
         }
         panic!(

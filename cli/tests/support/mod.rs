@@ -136,11 +136,30 @@ pub fn skip_dir() -> PathBuf {
     Path::new(env!("CARGO_TARGET_TMPDIR")).join("skips")
 }
 
-/// Records that `test` is skipped for `reason` (a named missing privilege, the only reason to skip):
-/// on the process's stdout directly, which the test harness does not capture (it captures only
+/// The only reasons a test may skip: a privilege this machine does not grant.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MissingPrivilege {
+    /// Network namespaces need root.
+    NotRoot,
+    /// Root in an unprivileged container: `ip netns add` is not permitted.
+    NoCapSysAdmin,
+}
+
+impl MissingPrivilege {
+    fn reason(self) -> &'static str {
+        match self {
+            Self::NotRoot => "not root (network namespaces need root)",
+            Self::NoCapSysAdmin => "root lacks CAP_SYS_ADMIN here (`ip netns add`: Operation not permitted)",
+        }
+    }
+}
+
+/// Records that `test` is skipped for a missing privilege (the type admits no other reason): on
+/// the process's stdout directly, which the test harness does not capture (it captures only
 /// `print!`), so the CI log shows it for a passing test; and in [`skip_dir`], for the count.
-pub fn skip(test: &str, reason: &str) {
+pub fn skip(test: &str, why: MissingPrivilege) {
     use std::io::Write as _;
+    let reason = why.reason();
     let _ = writeln!(std::io::stdout(), "SKIPPED {test}: {reason}");
     let dir = skip_dir();
     let _ = std::fs::create_dir_all(&dir);
