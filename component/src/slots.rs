@@ -115,8 +115,12 @@ pub struct Decision {
 /// One update in this many is timed for [`EstimatorSlot::seconds_per_update`].
 const TIMED_EVERY: u64 = 16;
 
-/// Particles of the PF in the loop: as many model propagations per step as the GF's default
-/// population, so the two compare at equal model evaluations.
+/// Particles of the PF in the loop: as many model propagations per step as the GF's symmetric
+/// points and a few more, a tenth of the GF's cost (22 µs an update against 210–260). The PF is the
+/// line-up's baseline, not a filter to fly on: measured on the step (pida-tuned, seed 1), its
+/// velocity σ are far too small at any count we can afford (diagonal NEES 5.7e3 with 40 particles,
+/// 794 with 400 at 220 µs, 285 with 2,000 at 1.1 ms), and with no mass state it loses the vehicle
+/// from about 1 % mass error, which its health flag then says.
 pub const LOOP_PARTICLES: usize = 40;
 
 /// White acceleration of the GF's model on the body velocities, m/s² per √Hz (the EKF's is 2e-4):
@@ -204,13 +208,9 @@ impl EstimatorSlot {
                 )),
                 kind == EstimatorKind::EkfParams,
             ),
-            EstimatorKind::Pf => Slot::Full(Box::new(Particle::new(
-                model,
-                LOOP_PARTICLES,
-                x0,
-                &INITIAL_STD,
-                est_seed,
-            ))),
+            EstimatorKind::Pf => Slot::Full(Box::new(
+                Particle::new(model, LOOP_PARTICLES, x0, &INITIAL_STD, est_seed).watching(scenario.period),
+            )),
             EstimatorKind::Gf => Slot::Full(Box::new(GeneticFilter::new(
                 model.with_consistent_noise(GF_ACCEL_NOISE),
                 GeneticConfig::default(),

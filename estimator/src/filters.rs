@@ -5,6 +5,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
+use crate::health::HealthMonitor;
 use crate::model::{Meas, Model};
 use crate::snapshot::{Reader, SnapshotError, Writer};
 
@@ -269,6 +270,11 @@ pub struct Particle<M: Model> {
     logw: Vec<f64>,
     /// The regularisation kernel's standard deviation per state.
     kernel: Vec<f64>,
+    /// The innovations' monitor, from [`Particle::watching`].
+    watch: Option<HealthMonitor>,
+    /// The predicted measurement's weighted mean and second moment per component (work space).
+    zmean: Vec<f64>,
+    zsq: Vec<f64>,
 }
 
 impl<M: Model + Send> Particle<M> {
@@ -288,9 +294,52 @@ impl<M: Model + Send> Particle<M> {
             logw: vec![0.0; count.max(1)],
             zbuf: vec![0.0; zdim],
             kernel: vec![0.0; dim],
+            watch: None,
+            zmean: vec![0.0; zdim],
+            zsq: vec![0.0; zdim],
         };
         f.reset(x0, std0);
         f
+    }
+
+    /// The same filter watching its innovations (stepped at period `h`, s), so that it says when it
+    /// has lost the vehicle (the health flag), as the EKF and the GF do. It watches only: the
+    /// innovation-driven inflation of the EKF and the GF was tried here and masked the loss
+    /// (measured, step, 400 particles: the positions followed the measurements through a ×100
+    /// process noise, the velocities were 12 m/s off at a 5 % mass error, and at 15 % the estimate
+    /// was lost with the flag never raised: the inflated prior called every innovation normal).
+    pub fn watching(mut self, h: f64) -> Self {
+        self.watch = Some(HealthMonitor::new(h));
+        self
+    }
+
+    /// The prior's normalised innovation per present component (ν² over the cloud's predicted
+    /// variance plus r²) into the monitor.
+    fn watch_innovations(&mut self, meas: &Meas<'_>) {
+        let Some(health) = self.watch.as_mut() else {
+            return;
+        };
+        let d = self.mean.len();
+        self.zmean.fill(0.0);
+        self.zsq.fill(0.0);
+        for (i, w) in self.weights.iter().enumerate() {
+            self.model
+                .measure(&self.particles[i * d..(i + 1) * d], &mut self.zbuf);
+            for (c, z) in self.zbuf.iter().enumerate() {
+                self.zmean[c] += w * z;
+                self.zsq[c] += w * z * z;
+            }
+        }
+        let r = self.model.r_std();
+        for c in (0..self.zbuf.len()).filter(|c| meas.present[*c]) {
+            let var = (self.zsq[c] - self.zmean[c] * self.zmean[c]).max(0.0);
+            let s = var + r[c] * r[c];
+            let nu = meas.z[c] - self.zmean[c];
+            if s > 0.0 && s.is_finite() {
+                health.observe(c, nu * nu / s);
+            }
+        }
+        health.end_step();
     }
 
     fn recompute_mean(&mut self) {
@@ -316,6 +365,9 @@ impl<M: Model + Send> Estimator for Particle<M> {
         w.f64s(&self.mean);
         w.rng(&self.rng);
         self.model.save(&mut w);
+        if let Some(health) = &self.watch {
+            health.save(&mut w);
+        }
         w.finish()
     }
     fn restore(&mut self, bytes: &[u8]) -> Result<(), SnapshotError> {
@@ -326,7 +378,13 @@ impl<M: Model + Send> Estimator for Particle<M> {
         r.f64s("mean", &mut self.mean)?;
         self.rng = r.rng()?;
         self.model.load(&mut r)?;
+        if let Some(health) = self.watch.as_mut() {
+            health.load(&mut r)?;
+        }
         r.finish()
+    }
+    fn health(&self) -> Option<crate::Health> {
+        self.watch.as_ref().map(HealthMonitor::health)
     }
     fn predict(&mut self, u: &[f64]) {
         self.k += 1;
@@ -345,6 +403,7 @@ impl<M: Model + Send> Estimator for Particle<M> {
         let Some(meas) = meas.filter(|m| m.present.iter().any(|p| *p)) else {
             return;
         };
+        self.watch_innovations(&meas);
         let d = self.mean.len();
         let (model, particles, zbuf, logw) = (&self.model, &self.particles, &mut self.zbuf, &mut self.logw);
         // The weights carry over between resamplings: w ∝ w_prev · likelihood.
@@ -431,6 +490,9 @@ impl<M: Model + Send> Estimator for Particle<M> {
             .collect();
         self.weights = vec![1.0 / self.n as f64; self.n];
         self.recompute_mean();
+        if let Some(health) = self.watch.as_mut() {
+            *health = HealthMonitor::new(health.period());
+        }
     }
 }
 

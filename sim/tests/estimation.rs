@@ -93,6 +93,33 @@ fn the_ekf_fuses_late_samples_at_their_stamp() {
     }
 }
 
+/// What is left of the lag at 100 ms is the roll disturbance, no estimator's: with it off, the
+/// delayed EKF's roll estimate has no lag (0 ± 1 ms) and an error near the on-time filter's with
+/// every controller of the line-up. With it on, the shift that fits best is 19–20 ms behind the
+/// cascade and SE(3) laws (4 ms behind PIDA): the last 100 ms of a white torque, which no sample
+/// has told yet, is not predictable from anything the filter has, and the stiff laws answer the
+/// told part of it quickly, so the best fit leans on the past.
+#[test]
+fn at_100_ms_of_latency_the_ekf_has_no_lag_but_the_untold_disturbance() {
+    for file in ["pida-tuned", "cascade-tuned", "se3-tuned"] {
+        let path = format!("{}/../gains/{file}.toml", env!("CARGO_MANIFEST_DIR"));
+        let gains = ControllerGains::from_toml_str(&std::fs::read_to_string(&path).unwrap(), &path).unwrap();
+        let mut sc = Scenario::load("step").unwrap();
+        sc.plant.latency_periods = 100;
+        sc.environment.roll_disturbance = false;
+        let f = fly(&sc, &gains, EstimatorKind::Ekf, 1).unwrap();
+        assert!(f.held, "{file}: lost the vehicle");
+        assert!(f.roll_lag.abs() <= 0.001 + 1e-12, "{file}: lag {} s", f.roll_lag);
+        // On time with the disturbance: 3.3e-5 rad; measured here 7.6e-5 (a late sample's noise
+        // is brought forward through 100 ms of the model); with the disturbance 1.8e-3.
+        assert!(
+            f.consistency.rmse[6] < 1e-4,
+            "{file}: roll RMSE {}",
+            f.consistency.rmse[6]
+        );
+    }
+}
+
 #[test]
 fn ekf_params_finds_the_mass_and_leaves_a_correct_one_alone() {
     // The 15 % payload: within 1 % by 2 s, within 0.2 % over the last half.
@@ -172,20 +199,23 @@ fn gf_params_holds_every_flight_on_correct_and_wrong_airframes() {
 
 #[test]
 fn a_diverging_estimator_says_so() {
-    // The GF on a 15 % payload it does not know of (it has no mass state) flies on a model that
-    // is wrong; its flag must rise, and stay down on the correctly modelled flight.
-    let f = fly(&mass_error("step", 15.0), &pida_tuned(), EstimatorKind::Gf, 1).unwrap();
-    assert!(
-        f.diverged.unwrap() > 1.0,
-        "GF at +15 %: flagged {:?} s",
-        f.diverged
-    );
-    let healthy = fly(
-        &Scenario::load("step").unwrap(),
-        &pida_tuned(),
-        EstimatorKind::Gf,
-        1,
-    )
-    .unwrap();
-    assert_eq!(healthy.diverged, Some(0.0), "a healthy GF flight flagged");
+    // The GF and the PF on a 15 % payload they do not know of (neither has a mass state) fly on a
+    // model that is wrong; their flags must rise, and stay down on the correctly modelled flight.
+    // The PF watched nothing before (a flight 600 m off in altitude said nothing).
+    for kind in [EstimatorKind::Gf, EstimatorKind::Pf] {
+        let f = fly(&mass_error("step", 15.0), &pida_tuned(), kind, 1).unwrap();
+        assert!(
+            f.diverged.unwrap() > 1.0,
+            "{} at +15 %: flagged {:?} s",
+            kind.name(),
+            f.diverged
+        );
+        let healthy = fly(&Scenario::load("step").unwrap(), &pida_tuned(), kind, 1).unwrap();
+        assert_eq!(
+            healthy.diverged,
+            Some(0.0),
+            "a healthy {} flight flagged",
+            kind.name()
+        );
+    }
 }
