@@ -194,3 +194,58 @@ fn bad_stamps_are_refused_with_their_reason_and_the_filter_goes_on() {
     assert!(f.estimate().iter().all(|v| v.is_finite()));
     assert!((f.estimate()[2] + 50.0).abs() < 0.05, "{:?}", f.estimate());
 }
+
+/// Why the default EKF states σ larger than its errors on the channels the plant drives with no
+/// noise (yaw rate, pitch rate, x, u: (error/σ)² 0.45–0.5 in the loop, NEES 8.5 rather than 12):
+/// a Kalman filter designed with process noise Q on a state whose truth has none reports a
+/// covariance about twice its error's. Scalar random walk model (x⁺ = x + w, z = x + v, R = 1):
+/// the steady prior P⁻ = (Q + √(Q² + 4QR))/2, the gain K = P⁻/(P⁻ + R), the stated posterior
+/// P⁺ = K·R; on a constant truth the error e⁺ = (1 − K)e⁻ − K·v has variance K·R/(2 − K), so the
+/// time-averaged (e/σ)² is 1/(2 − K), → 1/2 for a small K. On a truth that does have the noise Q
+/// the same filter reads 1 (the control: the statistic can tell the two apart). A filter made
+/// consistent on our exact model by Q → 0 loses its margin for the model errors a real airframe
+/// has (measured, the EKF with every white noise at 1e-6: NEES 10–12 on step and spiral, but the
+/// pitch rate's (error/σ)² 6.5 at 100 ms of latency); ours keeps the margin and says so.
+#[test]
+fn a_filter_with_process_noise_on_a_noiseless_truth_states_twice_its_error() {
+    let (q, r): (f64, f64) = (1e-3, 1.0);
+    let model = Linear {
+        f: vec![1.0],
+        h: vec![1.0],
+        q: vec![q.sqrt()],
+        r: vec![r.sqrt()],
+    };
+    let p_prior = (q + (q * q + 4.0 * q * r).sqrt()) / 2.0;
+    let k = p_prior / (p_prior + r);
+    let analytic = 1.0 / (2.0 - k);
+    for (truth_noise, expected) in [(0.0, analytic), (q.sqrt(), 1.0)] {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut normal = || <StandardNormal as Distribution<f64>>::sample(&StandardNormal, &mut rng);
+        let mut kf = Kalman::new(model.clone(), "kf", &[0.0], &[1.0]);
+        let mut truth = 0.3;
+        let (mut sum, mut n) = (0.0, 0.0);
+        for step in 0..300_000 {
+            if step > 0 {
+                truth += truth_noise * normal();
+                kf.predict(&[]);
+            }
+            let z = [truth + r.sqrt() * normal()];
+            kf.update(Some(Meas {
+                z: &z,
+                present: &[true],
+            }));
+            // From well past the filter's time constant 1/K (32 steps).
+            if step >= 2_000 {
+                let e = kf.estimate()[0] - truth;
+                sum += e * e / kf.spread()[0].powi(2);
+                n += 1.0;
+            }
+        }
+        let measured = sum / n;
+        eprintln!("truth noise {truth_noise}: (e/σ)² {measured:.4}, expected {expected:.4} (K = {k:.4})");
+        assert!(
+            (measured / expected - 1.0).abs() < 0.05,
+            "truth noise {truth_noise}: (e/σ)² {measured}, expected {expected}"
+        );
+    }
+}

@@ -75,9 +75,9 @@ fn velocity_rmse(r: &ConsistencyReport) -> f64 {
 /// The default EKF and the GF on the recorded step and spiral, seed 1: per-state accuracy and the
 /// consistency of their σ. Bounds: the estimator issue's targets where it sets one (EKF altitude
 /// ≤ 5e-4 m, roll ≤ 4e-5 rad; GF NEES ≤ 24, velocity ≤ 2× the EKF's, roll rate below the raw
-/// gyro's 3e-3 rad/s); NEES within [6, 24] for the EKF (12 when consistent; the χ² band of a white
-/// error is far narrower, and a filter's error is correlated in time: the strict band is a tracked
-/// shortfall, the in-loop numbers are 8.2–8.6).
+/// gyro's 3e-3 rad/s); NEES within [6, 24] for the EKF (12 when every σ is exact; ours are about
+/// √2 too large on the channels the plant drives with no noise, the price of a process-noise
+/// margin, as `estimator/tests/consistency.rs` derives: in the loop 8.2–8.8).
 #[test]
 fn replayed_on_recorded_flights_the_ekf_and_the_gf_are_accurate_and_consistent() {
     for name in ["step", "spiral"] {
