@@ -2,8 +2,7 @@
 //! (`docs/protocol.md`, "Encodings"); JSON stays the default every peer speaks.
 //!
 //! Why: in one process the lockstep step was mostly JSON (formatting and exactly parsing about 60
-//! floats per step, four encodes and five decodes: `pida bench lockstep` and `bench_codec` measure
-//! it). The layout is fixed and little-endian, one function per message type each way, so a peer in
+//! floats per step, four encodes and five decodes: `pida bench lockstep` measures it). The layout is fixed and little-endian, one function per message type each way, so a peer in
 //! another language needs only `struct.pack`. Hand-written rather than a serde format (postcard,
 //! bincode): the messages' optional fields are skipped when absent in JSON
 //! (`skip_serializing_if`), which a non-self-describing serde format cannot read back, and the

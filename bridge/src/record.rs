@@ -9,7 +9,7 @@
 //! A path ending in `.mcap` records the same content as MCAP ([`crate::record_mcap`]); both load.
 
 use std::io::{BufRead, BufWriter, Write};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::mpsc::channel;
 use std::time::{Duration, Instant};
 
@@ -82,31 +82,62 @@ enum Sink {
     Mcap(Box<crate::record_mcap::McapRecorder>),
 }
 
-/// Writes a recording as the run goes.
+/// Writes a recording as the run goes, to a temporary name beside its own (`<stem>.tmp-<pid>.<ext>`),
+/// renamed when it ends: to its name when the run completed, to `<stem>.incomplete.<ext>` when it did
+/// not. Why: like every other result, a reader never sees half a recording under its name, and an
+/// aborted run never destroys an earlier complete recording of the same name.
 pub struct Recorder {
     out: Sink,
-    path: String,
+    path: PathBuf,
+    tmp: PathBuf,
     error: Option<std::io::Error>,
 }
 
+/// `path` with `.<tag>` before its extension (`run.pidarec` → `run.<tag>.pidarec`).
+fn beside(path: &Path, tag: &str) -> PathBuf {
+    let stem = path
+        .file_stem()
+        .map_or_else(|| "recording".into(), |s| s.to_string_lossy().into_owned());
+    let name = match path.extension() {
+        Some(ext) => format!("{stem}.{tag}.{}", ext.to_string_lossy()),
+        None => format!("{stem}.{tag}"),
+    };
+    path.with_file_name(name)
+}
+
+/// Where the recording of a run that did not complete goes: `<stem>.incomplete.<ext>` beside `path`.
+pub fn incomplete_path(path: &Path) -> PathBuf {
+    beside(path, "incomplete")
+}
+
+/// Where a recording is written while its run goes on: `<stem>.tmp-<pid>.<ext>` beside `path`.
+pub fn temporary_path(path: &Path) -> PathBuf {
+    beside(path, &format!("tmp-{}", std::process::id()))
+}
+
 impl Recorder {
-    /// Creates `path` and writes the header (MCAP when the name ends in `.mcap`).
+    /// Starts the recording of `path` (under its temporary name) with the header (MCAP when the
+    /// name ends in `.mcap`).
     pub fn create(path: &Path, header: &Header) -> Result<Self, BridgeError> {
-        if path.extension().is_some_and(|e| e == "mcap") {
-            return Ok(Self {
-                out: Sink::Mcap(Box::new(crate::record_mcap::McapRecorder::create(path, header)?)),
-                path: path.display().to_string(),
-                error: None,
-            });
-        }
-        let io = |e: std::io::Error| BridgeError::Config(format!("{}: {e}", path.display()));
-        let f = std::fs::File::create(path).map_err(io)?;
-        let mut out = BufWriter::new(f);
-        let h = serde_json::to_string(header).map_err(|e| BridgeError::Encode(e.to_string()))?;
-        writeln!(out, "{h}").map_err(io)?;
+        let tmp = temporary_path(path);
+        let out = if path.extension().is_some_and(|e| e == "mcap") {
+            Sink::Mcap(Box::new(crate::record_mcap::McapRecorder::create(&tmp, header)?))
+        } else {
+            let io = |e: std::io::Error| BridgeError::Config(format!("{}: {e}", tmp.display()));
+            let f = std::fs::File::create(&tmp).map_err(io)?;
+            let mut out = BufWriter::new(f);
+            let h = serde_json::to_string(header).map_err(|e| BridgeError::Encode(e.to_string()));
+            let written = h.and_then(|h| writeln!(out, "{h}").map_err(io));
+            if let Err(e) = written {
+                let _ = std::fs::remove_file(&tmp);
+                return Err(e);
+            }
+            Sink::Lines(out)
+        };
         Ok(Self {
-            out: Sink::Lines(out),
-            path: path.display().to_string(),
+            out,
+            path: path.to_path_buf(),
+            tmp,
             error: None,
         })
     }
@@ -147,20 +178,37 @@ impl Recorder {
         }
     }
 
-    /// Writes the end line and flushes.
-    pub fn finish(mut self, end: &End) -> Result<(), BridgeError> {
-        let io = |e: std::io::Error| BridgeError::Config(format!("{}: {e}", self.path));
-        if let Some(e) = self.error.take() {
-            return Err(io(e));
-        }
-        match self.out {
-            Sink::Lines(mut out) => {
-                let line = serde_json::to_string(&EndLine { end: end.clone() })
-                    .map_err(|e| BridgeError::Encode(e.to_string()))?;
-                writeln!(out, "{line}").map_err(io)?;
-                out.flush().map_err(io)
+    /// Writes the end line, flushes, and renames the recording to its name (`complete`) or to
+    /// [`incomplete_path`] (a run that did not complete: what it recorded, under a name no one
+    /// mistakes for a finished run). Returns where it is. On an error the temporary file is removed.
+    pub fn finish(mut self, end: &End, complete: bool) -> Result<PathBuf, BridgeError> {
+        let tmp = self.tmp.clone();
+        let io = |e: std::io::Error| BridgeError::Config(format!("{}: {e}", tmp.display()));
+        let written = match self.error.take() {
+            Some(e) => Err(io(e)),
+            None => match self.out {
+                Sink::Lines(mut out) => serde_json::to_string(&EndLine { end: end.clone() })
+                    .map_err(|e| BridgeError::Encode(e.to_string()))
+                    .and_then(|line| writeln!(out, "{line}").map_err(io))
+                    .and_then(|()| out.into_inner().map_err(|e| io(e.into_error())))
+                    .and_then(|f| f.sync_all().map_err(io)),
+                Sink::Mcap(m) => m.finish(end).map_err(io),
+            },
+        };
+        let to = if complete {
+            self.path.clone()
+        } else {
+            incomplete_path(&self.path)
+        };
+        let renamed = written.and_then(|()| {
+            std::fs::rename(&tmp, &to).map_err(|e| BridgeError::Config(format!("{}: {e}", to.display())))
+        });
+        match renamed {
+            Ok(()) => Ok(to),
+            Err(e) => {
+                let _ = std::fs::remove_file(&tmp);
+                Err(e)
             }
-            Sink::Mcap(m) => m.finish(end).map_err(io),
         }
     }
 }

@@ -396,11 +396,14 @@ fn recording() -> Vec<u8> {
     for (channel, (_, bytes)) in channels.into_iter().zip(samples()) {
         rec.message(3, channel, &bytes);
     }
-    rec.finish(&bridge::record::End {
-        samples: 4,
-        status: "completed".into(),
-        handovers: Vec::new(),
-    })
+    rec.finish(
+        &bridge::record::End {
+            samples: 4,
+            status: "completed".into(),
+            handovers: Vec::new(),
+        },
+        true,
+    )
     .unwrap();
     let bytes = std::fs::read(&path).unwrap();
     assert!(

@@ -329,7 +329,15 @@ fn coordinate(
             handovers: Vec::new(),
         },
     };
-    rec.finish(&end)?;
+    // Complete as the CSV is: an aborted run's recording goes beside it as `.incomplete`.
+    let complete = matches!(&result, Ok(r) if !matches!(r.outcome, sim::Outcome::Aborted(_)));
+    let written = rec.finish(&end, complete)?;
+    if !complete {
+        eprintln!(
+            "the recording of the steps flown is in {} (marked incomplete)",
+            written.display()
+        );
+    }
     Ok(result?)
 }
 

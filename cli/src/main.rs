@@ -169,8 +169,8 @@ enum Command {
         #[arg(long)]
         rounds: usize,
     },
-    /// Tune the PIDA gains with SDSA on a step scenario (Ctrl-C writes a checkpoint; --resume
-    /// continues it).
+    /// Tune any controller's gains (PIDA, cascade, SE(3)) with SDSA on one or more scenarios, in
+    /// process or over zenoh workers (Ctrl-C writes a checkpoint; --resume continues it).
     Tune(tune::TuneArgs),
     /// Benchmarks: `estimators`, `tuners`, `lockstep`, `controllers`, `soak`, `handover`, `live`.
     Bench {

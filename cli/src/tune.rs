@@ -1,4 +1,5 @@
-//! `pida tune`: SDSA on a step scenario with a progress bar, Ctrl-C checkpoints and `--resume`.
+//! `pida tune`: SDSA on any controller's gains over one or more scenarios, with a progress bar,
+//! Ctrl-C checkpoints and `--resume`.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};

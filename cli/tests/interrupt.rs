@@ -6,7 +6,7 @@
 
 mod support;
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command};
 use std::time::{Duration, Instant};
 
@@ -44,6 +44,14 @@ fn finish(mut c: Child, limit: Duration, what: &str) -> (Option<i32>, String) {
     (o.status.code(), text)
 }
 
+/// Where child `c` writes the recording of `rec` while its run goes on (`run.tmp-<pid>.pidarec`: a
+/// recording is renamed into place when it ends, like every result).
+fn recording(rec: &Path, c: &Child) -> PathBuf {
+    let stem = rec.file_stem().unwrap().to_string_lossy();
+    let ext = rec.extension().unwrap().to_string_lossy();
+    rec.with_file_name(format!("{stem}.tmp-{}.{ext}", c.id()))
+}
+
 /// Waits until `path` holds at least `bytes` (the run is well under way).
 fn grown(path: &Path, bytes: u64, c: &mut Child) {
     let deadline = Instant::now() + Duration::from_secs(60);
@@ -70,6 +78,7 @@ fn ctrl_c_in_fly_stops_the_lockstep_keeps_the_record_and_the_earlier_result_and_
     std::fs::create_dir_all(&out).unwrap();
     std::fs::write(out.join("spiral.csv"), "an earlier complete result\n").unwrap();
     let rec = dir.join("run.pidarec");
+    std::fs::write(&rec, "an earlier complete recording\n").unwrap();
     let mut c = spawn(
         pida()
             .arg("fly")
@@ -79,7 +88,7 @@ fn ctrl_c_in_fly_stops_the_lockstep_keeps_the_record_and_the_earlier_result_and_
             .arg("--out")
             .arg(&out),
     );
-    grown(&rec, 2_000_000, &mut c);
+    grown(&recording(&rec, &c), 2_000_000, &mut c);
     let pressed = Instant::now();
     sigint(&c);
     let (code, text) = finish(c, Duration::from_secs(10), "pida fly");
@@ -99,8 +108,13 @@ fn ctrl_c_in_fly_stops_the_lockstep_keeps_the_record_and_the_earlier_result_and_
         why.contains(&format!("{partial} of 600001")) && why.contains("interrupted"),
         "{why}"
     );
-    // The recording ends with the samples the CSV holds (it said 0 before).
-    let text = std::fs::read_to_string(&rec).unwrap();
+    // The recording, beside the earlier complete one and marked incomplete like the CSV, ends with
+    // the samples the CSV holds (it said 0 before).
+    assert_eq!(
+        std::fs::read_to_string(&rec).unwrap(),
+        "an earlier complete recording\n"
+    );
+    let text = std::fs::read_to_string(dir.join("run.incomplete.pidarec")).unwrap();
     let end: serde_json::Value = serde_json::from_str(text.lines().last().unwrap()).unwrap();
     assert_eq!(end["end"]["samples"].as_u64(), Some(partial as u64), "{end}");
     assert!(
@@ -108,7 +122,10 @@ fn ctrl_c_in_fly_stops_the_lockstep_keeps_the_record_and_the_earlier_result_and_
         "{end}"
     );
     // No temporary file is left behind.
-    for e in std::fs::read_dir(&out).unwrap() {
+    for e in std::fs::read_dir(&out)
+        .unwrap()
+        .chain(std::fs::read_dir(&dir).unwrap())
+    {
         let name = e.unwrap().file_name().to_string_lossy().into_owned();
         assert!(!name.contains(".tmp-"), "{name}");
     }
@@ -133,7 +150,7 @@ fn ctrl_c_in_a_peer_makes_it_leave_with_130_and_the_bridge_names_it() {
     let est = spawn(pida().args(["peer", "estimator", "--run-id", "intpeer", "--connect", &ep]));
     let ctl = spawn(pida().args(["peer", "controller", "--run-id", "intpeer", "--connect", &ep]));
     // Once the run is well under way (its recording grows), interrupt the controller.
-    grown(&rec, 1_000_000, &mut bridge);
+    grown(&recording(&rec, &bridge), 1_000_000, &mut bridge);
     sigint(&ctl);
     let (c_code, c) = finish(ctl, Duration::from_secs(5), "controller peer");
     let (b_code, b) = finish(bridge, Duration::from_secs(15), "bridge");
