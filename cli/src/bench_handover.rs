@@ -16,13 +16,9 @@ use bridge::protocol::Encoding;
 use controller::{ControllerGains, Gains};
 use scenario::Scenario;
 use sim::EstimatorKind;
+use sim::lineup::median;
 
 use crate::lockstep::{LockstepArgs, fly_zenoh};
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
 
 /// Runs the benchmark, prints it, writes `<out>/bench_handover.json`.
 pub fn run(out: &Path, kills: usize) -> Result<()> {

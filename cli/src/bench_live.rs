@@ -14,6 +14,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, anyhow, bail};
 use bridge::protocol::Encoding;
 use scenario::Scenario;
+use sim::lineup::median;
 use sim::{EstimatorKind, Sample};
 
 use crate::lockstep::{LockstepArgs, Transport};
@@ -100,11 +101,6 @@ fn fly(sc: &Scenario, transport: Transport, watched: bool) -> Result<(Vec<Sample
     };
     let us = wall.as_secs_f64() * 1e6 / samples.len().max(1) as f64;
     Ok((samples, us))
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
 }
 
 /// Runs the benchmark, writes `bench_live.json` and prints the table.

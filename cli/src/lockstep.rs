@@ -168,10 +168,8 @@ pub fn packaged_fmu() -> Result<PathBuf> {
     let mtime = |p: &Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
     match lib {
         Some(lib) if !out.is_file() || mtime(&lib) > mtime(&out) => {
-            // Write beside and rename, so parallel runs never read a half-written archive.
-            let tmp = out.with_extension(format!("fmu.tmp-{}", std::process::id()));
-            fmu_host::package::write_fmu(&lib, &tmp)?;
-            std::fs::rename(&tmp, &out).with_context(|| format!("writing {}", out.display()))?;
+            // Atomically, so parallel runs never read a half-written archive.
+            crate::written_atomically(&out, |tmp| Ok(fmu_host::package::write_fmu(&lib, tmp)?))?;
             Ok(out)
         }
         _ if out.is_file() => Ok(out),

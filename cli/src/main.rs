@@ -263,15 +263,25 @@ pub(crate) fn temporary_beside(path: &Path) -> PathBuf {
     path.with_file_name(name)
 }
 
-/// Writes `bytes` to `path` through a temporary file beside it and a rename, so that a reader never
-/// sees half a file and a failure never destroys an earlier complete one.
-pub(crate) fn write_atomic(path: &Path, bytes: impl AsRef<[u8]>) -> Result<()> {
+/// The one atomic write of every whole result file (CSV, JSON, Markdown, figures, the packaged FMU):
+/// `write` fills a temporary file beside `path` ([`temporary_beside`]), which is renamed into place
+/// when it succeeded and removed when not, so that a reader never sees half a file and a failure
+/// never destroys an earlier complete one. (The recordings and the MCAP, written while a run goes,
+/// keep their temporary file open for the run and rename it the same way when it ends.)
+pub(crate) fn written_atomically(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
     let tmp = temporary_beside(path);
-    if let Err(e) = std::fs::write(&tmp, bytes) {
+    let result = write(&tmp)
+        .with_context(|| format!("writing {}", tmp.display()))
+        .and_then(|()| std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display())));
+    if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
-        return Err(e).with_context(|| format!("writing {}", tmp.display()));
     }
-    std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))
+    result
+}
+
+/// Writes `bytes` to `path` atomically ([`written_atomically`]).
+pub(crate) fn write_atomic(path: &Path, bytes: impl AsRef<[u8]>) -> Result<()> {
+    written_atomically(path, |tmp| Ok(std::fs::write(tmp, bytes)?))
 }
 
 /// The controller and gains a command flies: a gains file (of any controller: its `controller` key

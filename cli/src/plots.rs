@@ -66,16 +66,10 @@ fn bounds(points: impl Iterator<Item = (f64, f64)>) -> ((f64, f64), (f64, f64)) 
     (pad(b.0), pad(b.1))
 }
 
-/// Draws a figure into a temporary file beside `path` and renames it into place when complete, so a
-/// failed drawing never leaves half an image nor destroys an earlier one.
+/// Draws a figure atomically ([`crate::written_atomically`]): a failed drawing never leaves half an
+/// image nor destroys an earlier one.
 fn drawn_atomically(path: &Path, draw: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
-    let tmp = crate::temporary_beside(path);
-    let result = draw(&tmp)
-        .and_then(|()| std::fs::rename(&tmp, path).map_err(|e| anyhow!("writing {}: {e}", path.display())));
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
+    crate::written_atomically(path, draw)
 }
 
 /// An RGB canvas of `size` pixels.

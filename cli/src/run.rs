@@ -147,29 +147,20 @@ fn header() -> Vec<String> {
 /// (a failure never leaves half a CSV, nor destroys an earlier complete one).
 /// Every `files.every`-th step is kept; `files.gzip` compresses it (the caller names it `.csv.gz`).
 pub fn write_csv(path: &Path, samples: &[Sample], files: crate::output::Files) -> Result<()> {
-    let tmp = crate::temporary_beside(path);
     let every = files.every.max(1);
     let kept = samples.iter().filter(|s| s.k % every == 0);
-    let result = (if files.gzip {
-        let file = File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
-        let gz = flate2::write::GzEncoder::new(BufWriter::new(file), flate2::Compression::default());
-        write_csv_to(gz, kept).and_then(|gz| {
+    crate::written_atomically(path, |tmp| {
+        let file = File::create(tmp).with_context(|| format!("creating {}", tmp.display()))?;
+        if files.gzip {
+            let gz = flate2::write::GzEncoder::new(BufWriter::new(file), flate2::Compression::default());
+            let gz = write_csv_to(gz, kept)?;
             gz.finish()?.into_inner().map_err(|e| e.into_error())?;
-            Ok(())
-        })
-    } else {
-        let file = File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
-        write_csv_to(BufWriter::new(file), kept).and_then(|w| {
+        } else {
+            let w = write_csv_to(BufWriter::new(file), kept)?;
             w.into_inner().map_err(|e| e.into_error())?;
-            Ok(())
-        })
+        }
+        Ok(())
     })
-    .with_context(|| format!("writing {}", tmp.display()))
-    .and_then(|()| std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display())));
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
 }
 
 fn write_csv_to<'a, W: std::io::Write>(out: W, samples: impl Iterator<Item = &'a Sample>) -> Result<W> {
