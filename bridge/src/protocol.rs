@@ -264,8 +264,9 @@ pub struct Setup {
     /// The controller and its gains: a JSON object tagged by `controller` (`pida`, `cascade`, `se3`)
     /// with the fields of the gains file (`gains/*.toml`).
     pub gains: ControllerGains,
-    /// The estimator kind asked for (`none`, `kf`, `ekf`, `pf`, `gf`).
-    pub estimator: String,
+    /// The estimator kind asked for, by its name on the wire (`none`, `kf`, `ekf`, `ekf-params`,
+    /// `ekf-classic`, `pf`, `gf`, `gf-params`; another name is refused when the setup is read).
+    pub estimator: component::EstimatorKind,
     /// The scenario's effective plant parameters (defaults, overrides and switches applied), for
     /// peers that build their own models.
     pub params: Params,
@@ -305,10 +306,29 @@ impl Setup {
         }
         self.params.validate().map_err(|e| format!("setup.params: {e}"))?;
         self.gains.validate("setup.gains").map_err(|e| e.to_string())?;
-        self.estimator
-            .parse::<component::EstimatorKind>()
-            .map_err(|e| format!("setup.estimator: {e}"))?;
         Ok(())
+    }
+
+    /// The setup of a flight of `scenario` by `gains` with `estimator`, from `seed`: the plant's
+    /// parameters, x₀, period and steps as the scenario says (so it validates).
+    pub fn new(
+        scenario: &scenario::Scenario,
+        gains: &ControllerGains,
+        seed: u64,
+        estimator: component::EstimatorKind,
+    ) -> Self {
+        let mut initial_state = [0.0; 12];
+        initial_state.copy_from_slice(scenario.initial_state().x.as_slice());
+        Self {
+            scenario: scenario.clone(),
+            seed,
+            gains: gains.clone(),
+            estimator,
+            params: scenario.plant_params(),
+            initial_state,
+            period: scenario.period,
+            steps: scenario.steps(),
+        }
     }
 }
 

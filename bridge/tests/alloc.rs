@@ -53,18 +53,7 @@ fn fmu_dir() -> PathBuf {
 }
 
 fn setup(sc: &Scenario) -> Setup {
-    let mut x0 = [0.0; 12];
-    x0.copy_from_slice(sc.initial_state().x.as_slice());
-    Setup {
-        scenario: sc.clone(),
-        seed: 1,
-        gains: Gains::paper().into(),
-        estimator: "none".into(),
-        params: sc.plant_params(),
-        initial_state: x0,
-        period: sc.period,
-        steps: sc.steps(),
-    }
+    Setup::new(sc, &Gains::paper().into(), 1, sim::EstimatorKind::None)
 }
 
 /// Allocations of one whole lockstep run of the spiral cut to `seconds` (start-up included).
@@ -81,12 +70,12 @@ fn run(s: &zenoh::Session, fmu: &std::path::Path, seconds: f64, encoding: Encodi
         let (o1, o2) = (o.clone(), o.clone());
         let e = scope.spawn(move || {
             bridge::serve_estimator(s, &o1, |s: &Setup| {
-                Ok(EstimatorSlot::new(&s.scenario, s.seed, s.estimator.parse()?))
+                Ok(EstimatorSlot::new(&s.scenario, s.seed, s.estimator))
             })
         });
         let c = scope.spawn(move || {
             bridge::serve_controller(s, &o2, |s: &Setup| {
-                Ok(ControllerSlot::new(&s.scenario, &s.gains, s.estimator.parse()?))
+                Ok(ControllerSlot::new(&s.scenario, &s.gains, s.estimator))
             })
         });
         let r = bridge::coordinate(s, fmu, &Mapping::default(), &st, &copts, |_| {}).unwrap();

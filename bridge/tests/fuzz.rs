@@ -73,18 +73,7 @@ fn mangle(bytes: &[u8], edits: &[Edit]) -> Vec<u8> {
 
 fn setup() -> bridge::Setup {
     let sc = Scenario::load("step").unwrap();
-    let mut x0 = [0.0; 12];
-    x0.copy_from_slice(sc.initial_state().x.as_slice());
-    bridge::Setup {
-        params: sc.plant_params(),
-        initial_state: x0,
-        period: sc.period,
-        steps: sc.steps(),
-        seed: 7,
-        gains: Gains::paper().into(),
-        estimator: "gf".into(),
-        scenario: sc,
-    }
+    bridge::Setup::new(&sc, &Gains::paper().into(), 7, sim::EstimatorKind::Gf)
 }
 
 /// One valid message of every key, as on the wire.

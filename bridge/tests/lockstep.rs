@@ -37,18 +37,7 @@ fn scenario(name: &str, duration: f64) -> Scenario {
 }
 
 fn setup(sc: &Scenario, seed: u64, kind: EstimatorKind) -> Setup {
-    let mut x0 = [0.0; 12];
-    x0.copy_from_slice(sc.initial_state().x.as_slice());
-    Setup {
-        scenario: sc.clone(),
-        seed,
-        gains: Gains::paper().into(),
-        estimator: kind.name().into(),
-        params: sc.plant_params(),
-        initial_state: x0,
-        period: sc.period,
-        steps: sc.steps(),
-    }
+    Setup::new(sc, &Gains::paper().into(), seed, kind)
 }
 
 fn in_process(sc: &Scenario, seed: u64, kind: EstimatorKind) -> Vec<Sample> {
@@ -65,11 +54,11 @@ fn peers_opts(run: &str) -> PeerOptions {
 }
 
 fn make_est(s: &Setup) -> Result<EstimatorSlot, bridge::BuildError> {
-    Ok(EstimatorSlot::new(&s.scenario, s.seed, s.estimator.parse()?))
+    Ok(EstimatorSlot::new(&s.scenario, s.seed, s.estimator))
 }
 
 fn make_ctl(s: &Setup) -> Result<ControllerSlot, bridge::BuildError> {
-    Ok(ControllerSlot::new(&s.scenario, &s.gains, s.estimator.parse()?))
+    Ok(ControllerSlot::new(&s.scenario, &s.gains, s.estimator))
 }
 
 /// Runs coordinator + both peers of `run`: coordinator on `cs`, peers on `ps`.
@@ -515,11 +504,7 @@ impl ControllerFactory for RollKp {
             return Err("this test's controller tunes PIDA gains".into());
         };
         g.roll.kp = *self.kp.get_or_insert(g.roll.kp);
-        Ok(ControllerSlot::new(
-            &setup.scenario,
-            &g.into(),
-            setup.estimator.parse()?,
-        ))
+        Ok(ControllerSlot::new(&setup.scenario, &g.into(), setup.estimator))
     }
     fn parameters(&self) -> Vec<ParamSpec> {
         vec![ParamSpec {
@@ -575,7 +560,7 @@ fn episodes_replay_bit_for_bit_and_the_tuners_parameters_reach_the_controller() 
         let (s, o) = (session.clone(), popts.clone());
         let est = scope.spawn(move || {
             bridge::serve_estimator(&s, &o, |st: &Setup| {
-                Ok(EstimatorSlot::new(&st.scenario, st.seed, st.estimator.parse()?))
+                Ok(EstimatorSlot::new(&st.scenario, st.seed, st.estimator))
             })
         });
         let (s, o) = (session.clone(), popts.clone());

@@ -182,31 +182,17 @@ pub fn packaged_fmu() -> Result<PathBuf> {
 
 /// The run's setup as the coordinator hands it to the peers.
 pub fn setup(scenario: &Scenario, gains: &ControllerGains, seed: u64, estimator: EstimatorKind) -> Setup {
-    Setup {
-        scenario: scenario.clone(),
-        seed,
-        gains: gains.clone(),
-        estimator: estimator.name().to_owned(),
-        params: scenario.plant_params(),
-        initial_state: {
-            let mut a = [0.0; 12];
-            a.copy_from_slice(scenario.initial_state().x.as_slice());
-            a
-        },
-        period: scenario.period,
-        steps: scenario.steps(),
-    }
+    Setup::new(scenario, gains, seed, estimator)
 }
 
 /// Our estimator for a run's setup.
 pub fn make_estimator(s: &Setup) -> Result<EstimatorSlot, bridge::BuildError> {
-    let kind: EstimatorKind = s.estimator.parse()?;
-    Ok(EstimatorSlot::new(&s.scenario, s.seed, kind))
+    Ok(EstimatorSlot::new(&s.scenario, s.seed, s.estimator))
 }
 
 /// Our controller for a run's setup.
 pub fn make_controller(s: &Setup) -> Result<ControllerSlot, bridge::BuildError> {
-    Ok(ControllerSlot::new(&s.scenario, &s.gains, s.estimator.parse()?))
+    Ok(ControllerSlot::new(&s.scenario, &s.gains, s.estimator))
 }
 
 /// Our controller (any of the line-up) as a tunable peer: its parameters are the tuner's variables
@@ -232,7 +218,7 @@ impl bridge::ControllerFactory for LineupFactory {
 
     fn build(&mut self, setup: &Setup) -> Result<ControllerSlot, bridge::BuildError> {
         let g = self.gains.get_or_insert_with(|| setup.gains.clone());
-        Ok(ControllerSlot::new(&setup.scenario, g, setup.estimator.parse()?))
+        Ok(ControllerSlot::new(&setup.scenario, g, setup.estimator))
     }
 
     fn parameters(&self) -> Vec<bridge::protocol::ParamSpec> {
@@ -394,7 +380,7 @@ pub fn fly_zenoh(
                 let s = s3.clone();
                 running.push(std::thread::spawn(move || {
                     bridge::serve_controller(&s, &o, move |st: &Setup| {
-                        Ok(ControllerSlot::new(&st.scenario, &gains, st.estimator.parse()?))
+                        Ok(ControllerSlot::new(&st.scenario, &gains, st.estimator))
                     })
                 }));
             }
@@ -612,7 +598,7 @@ pub fn replay(a: &ReplayArgs) -> Result<()> {
         setup.gains = crate::load_controller(None, Some(g))?.0;
     }
     if let Some(e) = a.estimator {
-        setup.estimator = e.name().to_owned();
+        setup.estimator = e;
     }
     let run = a
         .run_id

@@ -300,7 +300,7 @@ fn search(
         base: setup.gains.clone(),
         bounds: crate::lockstep::load_bounds(a.bounds.as_deref())?,
         kind: a.objective,
-        estimator: setup.estimator.parse().map_err(anyhow::Error::msg)?,
+        estimator: setup.estimator,
     };
     let problem = &problem;
     let specs = tuner.describe()?;

@@ -96,6 +96,22 @@ impl From<UnknownEstimator> for String {
     }
 }
 
+/// As its command-line name (what a run's setup carries on the wire: `"ekf"`), so that a setup
+/// holds a kind, not a string parsed at every use.
+impl serde::Serialize for EstimatorKind {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.name())
+    }
+}
+
+/// From its command-line name; any other string is refused with [`UnknownEstimator`]'s sentence.
+impl<'de> serde::Deserialize<'de> for EstimatorKind {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let name = <std::borrow::Cow<'de, str> as serde::Deserialize>::deserialize(d)?;
+        name.parse().map_err(serde::de::Error::custom)
+    }
+}
+
 impl std::str::FromStr for EstimatorKind {
     type Err = UnknownEstimator;
     fn from_str(s: &str) -> Result<Self, UnknownEstimator> {

@@ -85,3 +85,18 @@ fn run_ids_are_single_key_chunks() {
     assert_eq!(k.alive(Role::Controller), "pida/r1/alive/controller");
     assert_eq!(k.control, "pida/r1/u");
 }
+
+#[test]
+fn a_setup_carries_its_estimator_by_name_and_refuses_an_unknown_one() {
+    let sc = scenario::Scenario::load("step").unwrap();
+    let gains = ControllerGains::shipped(controller::ControllerKind::Pida);
+    let setup = Setup::new(&sc, &gains, 3, component::EstimatorKind::GfParams);
+    setup.validate().unwrap();
+    let json = serde_json::to_string(&setup).unwrap();
+    assert!(json.contains(r#""estimator":"gf-params""#), "{json}");
+    let back: Setup = serde_json::from_str(&json).unwrap();
+    assert_eq!(back.estimator, component::EstimatorKind::GfParams);
+    let forged = json.replace(r#""estimator":"gf-params""#, r#""estimator":"magic""#);
+    let err = serde_json::from_str::<Setup>(&forged).unwrap_err().to_string();
+    assert!(err.contains("unknown estimator `magic`"), "{err}");
+}
