@@ -28,7 +28,7 @@ use crate::lockstep::{LineupFactory, LockstepArgs, make_estimator, secs};
 use crate::tune::TuneArgs;
 
 /// The controller peer's parameters as an objective: one lockstep episode per evaluation.
-struct Lockstep<'a> {
+struct TuningRun<'a> {
     tuner: Mutex<Tuner>,
     specs: Vec<ParamSpec>,
     problem: &'a TuningProblem,
@@ -36,7 +36,7 @@ struct Lockstep<'a> {
     error: Mutex<Option<String>>,
 }
 
-impl Lockstep<'_> {
+impl TuningRun<'_> {
     fn episode(&self, x: &[f64]) -> Result<f64, String> {
         let mut tuner = self.tuner.lock().map_err(|_| "tuner state poisoned".to_owned())?;
         let values: BTreeMap<String, f64> = self
@@ -66,7 +66,7 @@ impl Lockstep<'_> {
     }
 }
 
-impl Objective for Lockstep<'_> {
+impl Objective for TuningRun<'_> {
     fn dim(&self) -> usize {
         self.specs.len()
     }
@@ -326,7 +326,7 @@ fn search(
             .collect::<Vec<_>>()
             .join(", ")
     );
-    let obj = Lockstep {
+    let obj = TuningRun {
         tuner: Mutex::new(tuner),
         specs: specs.clone(),
         problem,

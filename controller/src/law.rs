@@ -43,7 +43,7 @@ pub struct Command {
 
 /// The memory of the whole law, for snapshot/restore.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct ControllerState {
+pub struct PidaLawState {
     /// Roll, pitch, yaw, altitude, north, east channels.
     pub channels: [ChannelState; 6],
     /// The yaw and altitude reference generators.
@@ -99,7 +99,7 @@ impl Generator {
 
 /// The PIDA flight controller.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Controller {
+pub struct PidaLaw {
     roll: Pida,
     pitch: Pida,
     yaw: Pida,
@@ -124,7 +124,7 @@ pub struct Controller {
     reference_lowpass: f64,
     /// Roll inertia of the model, kg·m² (turns an estimated roll bias into a torque).
     ixx: f64,
-    /// Roll torque fed forward against an estimated roll bias, N·m (0 until [`Controller::adapt`]).
+    /// Roll torque fed forward against an estimated roll bias, N·m (0 until [`PidaLaw::adapt`]).
     roll_feedforward: f64,
 }
 
@@ -135,7 +135,7 @@ pub fn wrap_angle(a: f64) -> f64 {
     if w <= -std::f64::consts::PI { w + two_pi } else { w }
 }
 
-impl Controller {
+impl PidaLaw {
     /// A controller for `params`' airframe with validated `gains`.
     pub fn new(gains: &Gains, params: &Params) -> Self {
         let mixer = Mixer::new(params);
@@ -233,8 +233,8 @@ impl Controller {
     }
 
     /// The law's memory.
-    pub fn snapshot(&self) -> ControllerState {
-        ControllerState {
+    pub fn snapshot(&self) -> PidaLawState {
+        PidaLawState {
             channels: [
                 self.roll.snapshot(),
                 self.pitch.snapshot(),
@@ -248,8 +248,8 @@ impl Controller {
         }
     }
 
-    /// Restores a memory taken by [`Controller::snapshot`].
-    pub fn restore(&mut self, s: &ControllerState) {
+    /// Restores a memory taken by [`PidaLaw::snapshot`].
+    pub fn restore(&mut self, s: &PidaLawState) {
         for (c, st) in self.channels_mut().into_iter().zip(s.channels.iter()) {
             c.restore(*st);
         }

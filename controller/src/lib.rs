@@ -29,7 +29,7 @@ pub use cascade::{Cascade, CascadeGains};
 pub use channel::{AntiWindup, ChannelGains, ChannelOutput, ChannelState, DerivativeOn, Pida};
 pub use common::VelocitySource;
 pub use gains::{Gains, GainsError, Limits, PositionGains};
-pub use law::{Command, Controller, ControllerState, Setpoint, wrap_angle};
+pub use law::{Command, PidaLaw, PidaLawState, Setpoint, wrap_angle};
 pub use lineup::{ControllerGains, ControllerKind, FlightController, FlightState, RestoreError};
 pub use mixer::{Mixed, Mixer};
 pub use se3::{Se3, Se3Gains};

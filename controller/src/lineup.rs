@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use crate::cascade::{Cascade, CascadeGains, CascadeState};
 use crate::common::VelocitySource;
 use crate::gains::{Gains, GainsError};
-use crate::law::{Command, Controller, ControllerState, Setpoint};
+use crate::law::{Command, PidaLaw, PidaLawState, Setpoint};
 use crate::se3::{Se3, Se3Gains, Se3State};
 
 /// Which controller.
@@ -395,7 +395,7 @@ fn check_gain(name: &str, v: f64) -> Result<(), (String, f64, &'static str)> {
 #[serde(tag = "controller", rename_all = "lowercase")]
 pub enum FlightState {
     /// PIDA.
-    Pida(ControllerState),
+    Pida(PidaLawState),
     /// Cascade.
     Cascade(CascadeState),
     /// SE(3).
@@ -422,7 +422,7 @@ pub enum RestoreError {
 #[derive(Debug, Clone, PartialEq)]
 pub enum FlightController {
     /// PIDA.
-    Pida(Box<Controller>),
+    Pida(Box<PidaLaw>),
     /// Cascade.
     Cascade(Box<Cascade>),
     /// SE(3).
@@ -439,7 +439,7 @@ impl FlightController {
             other => other,
         };
         match gains {
-            ControllerGains::Pida(g) => Self::Pida(Box::new(Controller::new(g, params))),
+            ControllerGains::Pida(g) => Self::Pida(Box::new(PidaLaw::new(g, params))),
             ControllerGains::Cascade(g) => {
                 Self::Cascade(Box::new(Cascade::new(g, params, resolve(g.velocity_source))))
             }
@@ -448,7 +448,7 @@ impl FlightController {
     }
 
     /// Takes an estimator's parameter estimates (mass, roll angular acceleration bias): PIDA feeds
-    /// both forward ([`Controller::adapt`]); the cascade and SE(3) laws take the mass (their
+    /// both forward ([`PidaLaw::adapt`]); the cascade and SE(3) laws take the mass (their
     /// thrust is mass times the demanded acceleration) and leave the roll bias to their integrators.
     /// Not part of a snapshot: the loop adapts before every step, so a restored controller is
     /// adapted again before it decides.

@@ -31,9 +31,9 @@ use crate::replies::{Accepted, accept};
 use crate::{BridgeError, zerr};
 
 mod episodes;
-mod handover;
 pub(crate) mod joins;
 mod plant_port;
+mod replacement;
 mod stepping;
 mod swap;
 
