@@ -4,7 +4,8 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
-use crate::filters::{Estimator, Genetic, GfConfig, Kalman, Particle};
+use crate::Particle;
+use crate::filters::{Estimator, Genetic, GfConfig, Kalman};
 use crate::model::{Meas, Model, Ungm};
 
 /// Which filter to build.

@@ -18,14 +18,16 @@ pub mod gf;
 pub mod health;
 pub mod model;
 pub mod parameters;
+mod particle;
 pub mod quad;
 pub mod snapshot;
 
 pub use ekf::{DelayedEkf, EkfConfig, SampleError};
-pub use filters::{Estimator, Genetic, GfConfig, Kalman, Particle};
+pub use filters::{Estimator, Genetic, GfConfig, Kalman};
 pub use gf::{GeneticConfig, GeneticFilter, Regeneration};
 pub use health::{Health, HealthMonitor};
 pub use model::{Meas, Model};
+pub use particle::{PF_KERNEL, Particle};
 pub use snapshot::SnapshotError;
 
 use plant::state::{P, PHI, X, Z};
