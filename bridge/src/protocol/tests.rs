@@ -89,7 +89,7 @@ fn run_ids_are_single_key_chunks() {
 #[test]
 fn a_setup_carries_its_estimator_by_name_and_refuses_an_unknown_one() {
     let sc = scenario::Scenario::load("step").unwrap();
-    let gains = ControllerGains::shipped(controller::ControllerKind::Pida);
+    let gains = controller::ControllerGains::shipped(controller::ControllerKind::Pida);
     let setup = Setup::new(&sc, &gains, 3, component::EstimatorKind::GfParams);
     setup.validate().unwrap();
     let json = serde_json::to_string(&setup).unwrap();
