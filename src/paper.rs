@@ -18,7 +18,7 @@ use crate::{
 
 /// The convergence record of the SDSA run that produced gains/pida-tuned.toml (its command is the
 /// first line of that file), drawn as Fig. 6 when `pida paper` runs without `--tune`.
-pub const SHIPPED_CONVERGENCE: &str = include_str!("../../gains/pida-tuned.convergence.csv");
+pub const SHIPPED_CONVERGENCE: &str = include_str!("../gains/pida-tuned.convergence.csv");
 
 /// The paper's figures, in order: file name and the paper's caption. Fig. 1 (the coordinate
 /// systems) is a drawing, not a result.

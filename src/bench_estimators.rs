@@ -31,14 +31,14 @@ pub struct Grid {
 fn controller(name: &str) -> Result<ControllerGains> {
     let (text, file) = match name {
         "pida-tuned" => (
-            include_str!("../../gains/pida-tuned.toml"),
+            include_str!("../gains/pida-tuned.toml"),
             "gains/pida-tuned.toml",
         ),
         "cascade" => (
-            include_str!("../../gains/cascade-tuned.toml"),
+            include_str!("../gains/cascade-tuned.toml"),
             "gains/cascade-tuned.toml",
         ),
-        "se3" => (include_str!("../../gains/se3-tuned.toml"), "gains/se3-tuned.toml"),
+        "se3" => (include_str!("../gains/se3-tuned.toml"), "gains/se3-tuned.toml"),
         other => bail!("unknown controller `{other}` for the bench: one of pida-tuned, cascade, se3"),
     };
     Ok(ControllerGains::from_toml_str(text, file)?)

@@ -66,7 +66,7 @@ fn tuning_over_workers_one_of_them_killed_gives_the_local_result() {
     let mut w2 = spawn_worker("w2");
     // A third that takes jobs, never answers them, and dies: the lost jobs must be re-done
     // elsewhere, or the result would differ (or the tuning fail).
-    let python = Path::new(env!("CARGO_MANIFEST_DIR")).join("../.venv/bin/python");
+    let python = Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
     assert!(
         python.is_file(),
         "{}: scripts/test.sh creates it",

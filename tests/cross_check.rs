@@ -39,7 +39,7 @@ fn the_cross_check_layout_passes_fmpys_validation_and_fmpy_reproduces_the_refere
     );
     let python = root().join(".venv").join("bin").join("python");
     let said = ok(Command::new(&python)
-        .arg(root().join("cli/tests/support/cross_check.py"))
+        .arg(root().join("tests/support/cross_check.py"))
         .arg(&dir)
         .output()
         .unwrap());
@@ -60,7 +60,7 @@ fn the_cross_check_layout_passes_fmpys_validation_and_fmpy_reproduces_the_refere
     shifted.push('\n');
     std::fs::write(&ref_csv, &shifted).unwrap();
     let o = Command::new(&python)
-        .arg(root().join("cli/tests/support/cross_check.py"))
+        .arg(root().join("tests/support/cross_check.py"))
         .arg(&dir)
         .output()
         .unwrap();

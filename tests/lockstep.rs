@@ -276,7 +276,7 @@ fn python() -> PathBuf {
     p
 }
 
-/// The Python estimator stands in for ours while a rogue (cli/tests/support/rogue.py) injects five bad
+/// The Python estimator stands in for ours while a rogue (tests/support/rogue.py) injects five bad
 /// messages on its input: it refuses and counts them exactly as the Rust peers do (the same four
 /// reasons; a stranger's `end` without the session nonce ends nothing), and the run stays
 /// byte-identical to the in-process one.
@@ -294,7 +294,7 @@ fn the_python_estimator_stands_in_refuses_a_rogue_and_the_run_stays_byte_identic
     );
     let rogue = spawn(
         Command::new(python())
-            .arg(root().join("cli/tests/support/rogue.py"))
+            .arg(root().join("tests/support/rogue.py"))
             .args(["pyest", &ep]),
     );
     let est = spawn(

@@ -14,7 +14,7 @@ fn short_step(tag: &str, duration: f64) -> (std::path::PathBuf, std::path::PathB
     let dir = std::env::temp_dir().join(format!("pida-{tag}-test-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let text = std::fs::read_to_string(root.join("scenarios/step.toml")).unwrap();
     let sc = dir.join("step.toml");
     std::fs::write(
@@ -28,7 +28,7 @@ fn short_step(tag: &str, duration: f64) -> (std::path::PathBuf, std::path::PathB
 #[test]
 fn a_recorded_run_replays_identically_and_a_changed_gain_is_caught() {
     let (dir, sc) = short_step("record", 3.0);
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let rec = dir.join("run.pidarec");
     let o = pida()
         .arg("fly")
@@ -161,7 +161,7 @@ fn a_recording_from_before_the_redesign_replays_identically_and_an_edited_one_do
 #[test]
 fn a_recording_in_mcap_holds_the_pidarecs_messages_and_replays_identically() {
     let (dir, sc) = short_step("record-mcap", 2.0);
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     for (rec, encoding) in [("run.pidarec", "json"), ("run.mcap", "binary")] {
         let o = pida()
             .arg("fly")

@@ -20,7 +20,7 @@ fn python() -> std::path::PathBuf {
 /// The viewer, connecting to `port` (retrying until the server is up) for at most `seconds`.
 fn viewer(port: u16, seconds: u32, slow: bool) -> Child {
     let mut c = Command::new(python());
-    c.arg(root().join("cli/tests/support/live_client.py"))
+    c.arg(root().join("tests/support/live_client.py"))
         .arg(format!("ws://127.0.0.1:{port}"))
         .arg(seconds.to_string());
     if slow {

@@ -18,7 +18,7 @@ fn check(mcap: &std::path::Path, csv: &std::path::Path) -> String {
         python.display()
     );
     ok(Command::new(python)
-        .arg(root().join("cli/tests/support/read_mcap.py"))
+        .arg(root().join("tests/support/read_mcap.py"))
         .arg(mcap)
         .arg(csv)
         .output()
@@ -55,7 +55,7 @@ fn the_mcap_of_a_flight_holds_every_step_on_every_channel_equal_to_the_csv() {
         .unwrap());
     let python = root().join(".venv").join("bin").join("python");
     let o = Command::new(python)
-        .arg(root().join("cli/tests/support/read_mcap.py"))
+        .arg(root().join("tests/support/read_mcap.py"))
         .arg(dir.join("zenoh").join("flight.mcap"))
         .arg(dir.join("other").join("step_gf.csv"))
         .output()
@@ -119,7 +119,7 @@ fn observers_write_what_they_saw_and_a_late_one_is_marked_partial() {
     let python = root().join(".venv").join("bin").join("python");
     let w = spawn(
         Command::new(&python)
-            .arg(root().join("cli/tests/support/wait_step.py"))
+            .arg(root().join("tests/support/wait_step.py"))
             .args(["watched-spiral", &ep, "1500"]),
     );
     let (good, text) = wait(w, limit, "wait_step");

@@ -82,7 +82,7 @@ fn a_bad_scenario_file_fails_with_a_message_naming_file_and_key() {
 #[test]
 fn fly_step_with_a_gains_file_writes_csv_figures_and_metrics() {
     let out = tempdir("step");
-    let gains = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../gains/paper-literal.toml");
+    let gains = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("gains/paper-literal.toml");
     let status = pida()
         .args(["fly", "step", "--gains"])
         .arg(&gains)
@@ -118,7 +118,7 @@ fn a_bad_gains_file_fails_before_anything_is_written() {
     std::fs::create_dir_all(&dir).unwrap();
     let file = dir.join("g.toml");
     let text =
-        std::fs::read_to_string(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../gains/paper.toml"))
+        std::fs::read_to_string(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("gains/paper.toml"))
             .unwrap();
     std::fs::write(&file, text.replace("tf = 0.0437", "tf = -1.0")).unwrap();
     let out = pida()
@@ -173,7 +173,7 @@ fn paper_runs_the_open_loop_experiments_into_one_folder() {
     // And the committed claims table is what the command writes for the default seeds (the
     // "did anything change" check).
     let committed =
-        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/paper.md")).unwrap();
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/paper.md")).unwrap();
     assert!(
         claims == committed,
         "docs/paper.md is not what `pida paper` writes now; regenerate it with `pida paper --out results && cp results/paper.md docs/`\n--- written ---\n{claims}"
@@ -541,7 +541,7 @@ fn bench_controllers_writes_one_finite_row_per_combination() {
 fn the_shipped_convergence_record_belongs_to_the_shipped_tuned_gains() {
     // Fig. 6 without --tune draws gains/pida-tuned.convergence.csv: its iterations are the ones the
     // gains file says SDSA ran, and its last best value is the one the file records.
-    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+    let root = env!("CARGO_MANIFEST_DIR");
     let gains = std::fs::read_to_string(format!("{root}/gains/pida-tuned.toml")).unwrap();
     let record = std::fs::read_to_string(format!("{root}/gains/pida-tuned.convergence.csv")).unwrap();
     let rows: Vec<(u64, f64)> = record

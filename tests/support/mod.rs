@@ -14,10 +14,7 @@ pub fn pida() -> Command {
 }
 
 pub fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap()
-        .to_path_buf()
+    Path::new(env!("CARGO_MANIFEST_DIR")).to_path_buf()
 }
 
 pub fn tempdir(tag: &str) -> PathBuf {
@@ -178,7 +175,7 @@ pub fn python() -> PathBuf {
 pub fn wait_step(run: &str, ep: &str, k: u64, limit: Duration) {
     let w = spawn(
         Command::new(python())
-            .arg(root().join("cli/tests/support/wait_step.py"))
+            .arg(root().join("tests/support/wait_step.py"))
             .args([run, ep, &k.to_string(), &limit.as_secs().to_string()]),
     );
     let (ok, out) = wait(w, limit + Duration::from_secs(10), "wait_step");
