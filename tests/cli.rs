@@ -172,8 +172,7 @@ fn paper_runs_the_open_loop_experiments_into_one_folder() {
     support::facts::claims_are_the_rules_applied_to_numbers_recomputed_from_the_files(&out, &claims);
     // And the committed claims table is what the command writes for the default seeds (the
     // "did anything change" check).
-    let committed =
-        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/paper.md")).unwrap();
+    let committed = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/paper.md")).unwrap();
     assert!(
         claims == committed,
         "docs/paper.md is not what `pida paper` writes now; regenerate it with `pida paper --out results && cp results/paper.md docs/`\n--- written ---\n{claims}"

@@ -1,21 +1,22 @@
 //! `pida worker`: serves tuning evaluations to `pida tune --workers` over zenoh.
 
-use anyhow::Result;
+use crate::Result;
 use tuner::Objective;
 
 use crate::tune::ProblemSpec;
 
 /// `pida worker`'s options.
-#[derive(Debug, Clone, clap::Args)]
+#[derive(Debug, Clone)]
+#[cfg_attr(feature = "cli", derive(clap::Args))]
 pub struct WorkerArgs {
     /// Worker id (default: worker-<host pid>).
-    #[arg(long)]
+    #[cfg_attr(feature = "cli", arg(long))]
     pub name: Option<String>,
     /// Evaluations at once (default: the number of cores).
-    #[arg(long)]
+    #[cfg_attr(feature = "cli", arg(long))]
     pub threads: Option<usize>,
     /// zenoh configuration.
-    #[command(flatten)]
+    #[cfg_attr(feature = "cli", command(flatten))]
     pub zenoh: crate::lockstep::ZenohArgs,
 }
 
@@ -42,5 +43,7 @@ pub fn worker(a: &WorkerArgs) -> Result<()> {
     })?;
     println!("worker `{id}`: {served} evaluations");
     // The worker serves until Ctrl-C: that is how it ends, and it says so with exit code 130.
-    Err(crate::interrupt::Interrupted(format!("worker `{id}` stopped after {served} evaluations")).into())
+    Err(crate::Error::Interrupted(format!(
+        "worker `{id}` stopped after {served} evaluations"
+    )))
 }

@@ -5,7 +5,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering;
 
-use anyhow::{Context, Result, bail};
+use crate::{Context, Result, bail};
 use controller::{ControllerGains, ControllerKind};
 use indicatif::{ProgressBar, ProgressStyle};
 use scenario::{Reference, Scenario};
@@ -187,96 +187,132 @@ impl RunIdentity {
 }
 
 /// The options of one tuning run (the `pida tune` arguments).
-#[derive(clap::Args)]
+#[derive(Debug)]
+#[cfg_attr(feature = "cli", derive(clap::Args))]
 pub struct TuneArgs {
     /// Scenario name or file, or several separated by commas (e.g. `step,spiral`): the costs are
     /// summed (the step objective on steps, position RMSE on trajectories, a saturation penalty on
     /// both; see --weights).
-    #[arg(value_delimiter = ',')]
+    #[cfg_attr(feature = "cli", arg(value_delimiter = ','))]
     pub scenario: Vec<String>,
     /// More scenarios (the same as listing them in the first argument).
-    #[arg(long, value_delimiter = ',')]
+    #[cfg_attr(feature = "cli", arg(long, value_delimiter = ','))]
     pub scenarios: Vec<String>,
     /// The live view: the best objective (`/tuning`) and one episode at a time as it flies.
-    #[command(flatten)]
+    #[cfg_attr(feature = "cli", command(flatten))]
     pub view: crate::live::LiveArgs,
     /// The controller to tune: pida (default), cascade, se3 (start gains: --gains, or its shipped ones).
-    #[arg(long)]
+    #[cfg_attr(feature = "cli", arg(long))]
     pub controller: Option<ControllerKind>,
     /// Weights of the scenarios' costs (default: the shipped gains/weights.toml).
-    #[arg(long, value_name = "FILE")]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "FILE"))]
     pub weights: Option<PathBuf>,
     /// SDSA iterations (the paper's i_max).
-    #[arg(long, default_value_t = 979)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = 979))]
     pub iters: usize,
     /// Algorithm 1's inner loop: single (one operator pass per iteration, the default: better on
     /// `pida bench tuners`) or literal (reflect the new worst point again while it improves).
-    #[arg(long, default_value = "single")]
+    #[cfg_attr(feature = "cli", arg(long, default_value = "single"))]
     pub sdsa_inner: tuner::sdsa::InnerLoop,
     /// Seed of the run (SDSA's draws and every candidate's episode).
-    #[arg(long, default_value_t = 1)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = 1))]
     pub seed: u64,
     /// Output folder.
-    #[arg(long, default_value = "results/tune")]
+    #[cfg_attr(feature = "cli", arg(long, default_value = "results/tune"))]
     pub out: PathBuf,
     /// Bounds file (default: the shipped gains/bounds.toml).
-    #[arg(long)]
+    #[cfg_attr(feature = "cli", arg(long))]
     pub bounds: Option<PathBuf>,
     /// Step objective: paper, one-sided, itae, targets (the flight targets: 2 s for roll and pitch,
     /// 1.5× and 2× the bang-bang bound for yaw and altitude).
-    #[arg(long, default_value = "paper", value_parser = parse_objective)]
+    #[cfg_attr(feature = "cli", arg(long, default_value = "paper", value_parser = parse_objective))]
     pub objective: ObjectiveKind,
     /// Estimator in the loop: none, kf, ekf, pf, gf.
-    #[arg(long, default_value = "none")]
+    #[cfg_attr(feature = "cli", arg(long, default_value = "none"))]
     pub estimator: EstimatorKind,
     /// Start gains (default: the shipped gains/paper.toml).
-    #[arg(long)]
+    #[cfg_attr(feature = "cli", arg(long))]
     pub gains: Option<PathBuf>,
     /// Continue from the checkpoint in the output folder.
-    #[arg(long)]
+    #[cfg_attr(feature = "cli", arg(long))]
     pub resume: bool,
     /// Spread each iteration's candidates over the local threads and the `pida worker`s on the zenoh
     /// network: `auto` (whoever is present at each iteration) or N (wait for N first). The result is
     /// bit-identical to a local run.
-    #[arg(long)]
+    #[cfg_attr(feature = "cli", arg(long))]
     pub workers: Option<bridge::workers::Workers>,
     /// Longest wait for one remote evaluation before it is given to someone else, s.
-    #[arg(long, default_value_t = 30.0)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = 30.0))]
     pub worker_timeout: f64,
     /// zenoh configuration (with --workers or --transport zenoh).
-    #[command(flatten)]
+    #[cfg_attr(feature = "cli", command(flatten))]
     pub zenoh: crate::lockstep::ZenohArgs,
     /// in-process (default: the native loop, candidates in parallel) or zenoh: the tuner is a
     /// lockstep peer that sets the controller peer's parameters and asks the coordinator (hosting
     /// the FMU, restored to its initial state before every episode) for one episode per candidate.
-    #[arg(long, value_enum, default_value = "in-process")]
+    #[cfg_attr(feature = "cli", arg(long, value_enum, default_value = "in-process"))]
     pub transport: crate::lockstep::Transport,
     /// With --transport zenoh: wait for an external controller peer (`pida peer controller`, the
     /// Python controller) instead of starting ours.
-    #[arg(long)]
+    #[cfg_attr(feature = "cli", arg(long))]
     pub external_controller: bool,
     /// With --transport zenoh: wait for an external estimator peer instead of starting ours.
-    #[arg(long)]
+    #[cfg_attr(feature = "cli", arg(long))]
     pub external_estimator: bool,
     /// With --transport zenoh: the coordinator runs elsewhere (`pida bridge --episodes`, with the
     /// estimator and controller peers): only the tuner runs here and joins run --run-id.
-    #[arg(long)]
+    #[cfg_attr(feature = "cli", arg(long))]
     pub external_bridge: bool,
     /// With --transport zenoh: run id (default: tune-<process id>).
-    #[arg(long)]
+    #[cfg_attr(feature = "cli", arg(long))]
     pub run_id: Option<String>,
     /// With --transport zenoh: the plant FMU (default: the packaged quadcopter.fmu).
-    #[arg(long, value_name = "FMU")]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "FMU"))]
     pub fmu: Option<PathBuf>,
     /// With --transport zenoh: longest wait for any reply, s.
-    #[arg(long, default_value_t = 5.0)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = 5.0))]
     pub timeout: f64,
     /// With --transport zenoh: longest wait for the peers to join, s.
-    #[arg(long, default_value_t = 30.0)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = 30.0))]
     pub startup_timeout: f64,
     /// With --transport zenoh: longest wall time of one episode, s.
-    #[arg(long, default_value_t = 600.0)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = 600.0))]
     pub episode_timeout: f64,
+}
+
+impl Default for TuneArgs {
+    /// The command line's defaults (`pida tune` with nothing but a scenario; the binary's tests
+    /// check that the two agree).
+    fn default() -> Self {
+        Self {
+            scenario: Vec::new(),
+            scenarios: Vec::new(),
+            view: crate::live::LiveArgs::default(),
+            controller: None,
+            weights: None,
+            iters: 979,
+            sdsa_inner: tuner::sdsa::InnerLoop::Single,
+            seed: 1,
+            out: PathBuf::from("results/tune"),
+            bounds: None,
+            objective: ObjectiveKind::Paper,
+            estimator: EstimatorKind::None,
+            gains: None,
+            resume: false,
+            workers: None,
+            worker_timeout: 30.0,
+            zenoh: crate::lockstep::ZenohArgs::default(),
+            transport: crate::lockstep::Transport::InProcess,
+            external_controller: false,
+            external_estimator: false,
+            external_bridge: false,
+            run_id: None,
+            fmu: None,
+            timeout: 5.0,
+            startup_timeout: 30.0,
+            episode_timeout: 600.0,
+        }
+    }
 }
 
 /// The tuning progress bar: iterations, best value, ETA.
@@ -292,6 +328,7 @@ pub fn progress_bar(iters: usize) -> ProgressBar {
 }
 
 /// The objective by its serde (kebab-case) name, so the CLI and checkpoints spell it the same way.
+#[cfg(feature = "cli")]
 fn parse_objective(s: &str) -> Result<ObjectiveKind, String> {
     serde_json::from_value(serde_json::Value::String(s.to_owned()))
         .map_err(|_| format!("unknown objective `{s}`: one of paper, one-sided, itae, targets"))
@@ -338,10 +375,10 @@ pub fn load_weights(path: Option<&Path>) -> Result<Weights> {
     match path {
         Some(p) => {
             let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-            Weights::from_toml_str(&text, &p.display().to_string()).map_err(anyhow::Error::msg)
+            Weights::from_toml_str(&text, &p.display().to_string()).map_err(crate::Error::msg)
         }
         None => Weights::from_toml_str(sim::tuning::DEFAULT_WEIGHTS, "gains/weights.toml")
-            .map_err(anyhow::Error::msg),
+            .map_err(crate::Error::msg),
     }
 }
 
@@ -381,7 +418,9 @@ pub fn run(a: TuneArgs) -> Result<()> {
         }
         crate::tune_zenoh::run(&a, &scenario, bounds, &start_gains, &stop)?;
         if stop.load(Ordering::SeqCst) {
-            return Err(crate::interrupt::Interrupted("tuning over zenoh stopped early".into()).into());
+            return Err(crate::Error::Interrupted(
+                "tuning over zenoh stopped early".into(),
+            ));
         }
         return Ok(());
     }
@@ -466,7 +505,7 @@ pub fn run(a: TuneArgs) -> Result<()> {
         Some(w) => {
             let session = a.zenoh.options().open()?;
             let timeout = std::time::Duration::try_from_secs_f64(a.worker_timeout)
-                .map_err(|_| anyhow::anyhow!("--worker-timeout must be a non-negative number of seconds"))?;
+                .map_err(|_| crate::msg!("--worker-timeout must be a non-negative number of seconds"))?;
             let pool = bridge::workers::Pool::new(
                 session,
                 serde_json::to_value(ProblemSpec::of(&problem))?,
@@ -582,7 +621,7 @@ pub fn run(a: TuneArgs) -> Result<()> {
         .enumerate()
         .map(|(i, v)| ((i + 1) as f64, *v))
         .collect();
-    crate::plots::convergence(
+    crate::figures::convergence(
         &a.out.join("convergence.png"),
         "Performance of SDSA versus iteration",
         "SDSA",
@@ -593,7 +632,7 @@ pub fn run(a: TuneArgs) -> Result<()> {
         transport: crate::lockstep::Transport::InProcess,
         ..Default::default()
     };
-    let before = crate::run::fly(
+    let before = crate::fly::fly(
         &scenario,
         &start_gains,
         &label,
@@ -601,12 +640,12 @@ pub fn run(a: TuneArgs) -> Result<()> {
         a.estimator,
         &direct,
     )?;
-    let after = crate::run::fly(&scenario, &tuned, "tuned", scenario.seed, a.estimator, &direct)?;
+    let after = crate::fly::fly(&scenario, &tuned, "tuned", scenario.seed, a.estimator, &direct)?;
     let f_before = problem.cost(&start_gains, scenario.seed);
     let f_after = problem.cost(&tuned, scenario.seed);
     let mut table =
         format!("Objective on the scenario's own seed: {label} {f_before:.4}, tuned {f_after:.4}\n\n");
-    table.push_str(&crate::run::metrics_table(&[&before.metrics, &after.metrics]));
+    table.push_str(&crate::fly::metrics_table(&[&before.metrics, &after.metrics]));
     let names = names_of(&start_gains, &bounds);
     table.push_str("\n| variable | before | tuned |\n|---|---|---|\n");
     for ((n, b), t) in names.iter().zip(values_of(&start_gains, &bounds)).zip(best_x) {
@@ -623,11 +662,10 @@ pub fn run(a: TuneArgs) -> Result<()> {
     if stop.load(Ordering::SeqCst) {
         // Everything above was written (the best so far, its provenance says how many iterations):
         // the exit code still tells a script that the search did not run its course.
-        return Err(crate::interrupt::Interrupted(format!(
+        return Err(crate::Error::Interrupted(format!(
             "tuning stopped at iteration {} (continue with --resume)",
             sdsa.iteration
-        ))
-        .into());
+        )));
     }
     Ok(())
 }

@@ -11,7 +11,7 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::Duration;
 
-use anyhow::{Result, bail};
+use crate::{Result, bail};
 use bridge::observer::{Observer, Seen};
 use bridge::protocol::Kind;
 
@@ -19,25 +19,26 @@ use crate::lockstep::{ZenohArgs, secs};
 use crate::mcap_out::{Frame, McapOut};
 
 /// `pida observe`'s options.
-#[derive(Debug, Clone, clap::Args)]
+#[derive(Debug, Clone)]
+#[cfg_attr(feature = "cli", derive(clap::Args))]
 pub struct ObserveArgs {
     /// The run to observe (its keys lie under pida/<run-id>/).
-    #[arg(long)]
+    #[cfg_attr(feature = "cli", arg(long))]
     pub run_id: String,
     /// Write what is seen as MCAP (renamed into place when the run ends or the observer stops).
-    #[arg(long, value_name = "FILE")]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "FILE"))]
     pub mcap: Option<PathBuf>,
     /// The live view.
-    #[command(flatten)]
+    #[cfg_attr(feature = "cli", command(flatten))]
     pub view: crate::live::LiveArgs,
     /// Longest wait for the first record, s.
-    #[arg(long, default_value_t = 60.0)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = 60.0))]
     pub startup_timeout: f64,
     /// Longest silence after a record before the observer gives up (the file is then partial), s.
-    #[arg(long, default_value_t = 10.0)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = 10.0))]
     pub timeout: f64,
     /// zenoh configuration.
-    #[command(flatten)]
+    #[cfg_attr(feature = "cli", command(flatten))]
     pub zenoh: ZenohArgs,
 }
 
@@ -196,7 +197,7 @@ pub fn run(a: &ObserveArgs) -> Result<()> {
     }
     crate::live::report();
     if stop.load(std::sync::atomic::Ordering::SeqCst) {
-        return Err(crate::interrupt::Interrupted(format!("observing run `{}`", a.run_id)).into());
+        return Err(crate::Error::Interrupted(format!("observing run `{}`", a.run_id)));
     }
     Ok(())
 }

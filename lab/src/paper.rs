@@ -5,20 +5,18 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result};
-use clap::Parser;
 use controller::{ControllerGains, Gains};
+use flight::{Context, Result};
 use scenario::{BUILTIN, Scenario};
 use sim::report::RunMetrics;
 use sim::{EstimatorKind, Sample};
 
-use crate::{
-    Kept, Who, fly_many, load_controller, lockstep, overlay_figures, plots, write_atomic, write_metrics,
-};
+use flight::results::{Kept, Who, fly_many, overlay_figures, write_metrics};
+use flight::{figures as plots, load_controller, lockstep, write_atomic};
 
 /// The convergence record of the SDSA run that produced gains/pida-tuned.toml (its command is the
 /// first line of that file), drawn as Fig. 6 when `pida paper` runs without `--tune`.
-pub const SHIPPED_CONVERGENCE: &str = include_str!("../gains/pida-tuned.convergence.csv");
+pub const SHIPPED_CONVERGENCE: &str = include_str!("../../gains/pida-tuned.convergence.csv");
 
 /// The paper's figures, in order: file name and the paper's caption. Fig. 1 (the coordinate
 /// systems) is a drawing, not a result.
@@ -70,21 +68,21 @@ pub const PAPER_FIGURES: [(&str, &str); 11] = [
 ];
 
 /// The `pida paper` options.
-#[derive(clap::Args)]
+#[cfg_attr(feature = "cli", derive(clap::Args))]
 pub struct PaperArgs {
     /// Results folder (created if missing).
-    #[arg(long, default_value = "results")]
+    #[cfg_attr(feature = "cli", arg(long, default_value = "results"))]
     pub out: PathBuf,
     /// Seed for every random draw (default: each scenario's own seed).
-    #[arg(long)]
+    #[cfg_attr(feature = "cli", arg(long))]
     pub seed: Option<u64>,
     /// Also run SDSA with the paper's budget (979 iterations) on the step experiment with the
     /// paper's objective, into `<out>/tune`, and draw Fig. 6 from it (several minutes); without it
     /// Fig. 6 draws the convergence record shipped beside gains/pida-tuned.toml.
-    #[arg(long)]
+    #[cfg_attr(feature = "cli", arg(long))]
     pub tune: bool,
     /// Transport and zenoh options.
-    #[command(flatten)]
+    #[cfg_attr(feature = "cli", command(flatten))]
     pub lockstep: lockstep::LockstepArgs,
 }
 
@@ -111,7 +109,7 @@ pub struct Flown<'a> {
 /// Runs everything `pida paper` does.
 pub fn run(a: &PaperArgs) -> Result<()> {
     if a.lockstep.output.mcap.is_some() {
-        anyhow::bail!(
+        flight::bail!(
             "pida paper writes an MCAP per flight (<name>.mcap beside its CSV); --mcap FILE is for one flight (pida fly)"
         );
     }
@@ -284,7 +282,7 @@ pub fn parse_convergence(text: &str, source: &str, short: &str) -> Result<Conver
         record.push(parse().with_context(|| format!("{source}, line {}: `{line}`", i + 1))?);
     }
     if record.is_empty() {
-        anyhow::bail!("{source}: no iterations");
+        flight::bail!("{source}: no iterations");
     }
     Ok(Convergence {
         record,
@@ -302,11 +300,6 @@ fn convergence_record(a: &PaperArgs) -> Result<Convergence> {
         );
     }
     // The paper's tuning experiment: the noisy step, the paper's objective, i_max = 979.
-    #[derive(Parser)]
-    struct Tune {
-        #[command(flatten)]
-        args: crate::tune::TuneArgs,
-    }
     let dir = a.out.join("tune");
     let mut argv = vec![
         "tune".to_owned(),
@@ -319,8 +312,15 @@ fn convergence_record(a: &PaperArgs) -> Result<Convergence> {
     if let Some(s) = a.seed {
         argv.extend(["--seed".to_owned(), s.to_string()]);
     }
-    let t = Tune::try_parse_from(&argv).context("the tuning run's arguments")?;
-    crate::tune::run(t.args)?;
+    let defaults = flight::tune::TuneArgs::default();
+    flight::tune::run(flight::tune::TuneArgs {
+        scenario: vec!["step".to_owned()],
+        iters: 979,
+        objective: tuner::objective::ObjectiveKind::Paper,
+        out: dir.clone(),
+        seed: a.seed.unwrap_or(defaults.seed),
+        ..defaults
+    })?;
     let path = dir.join("convergence.csv");
     let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
     parse_convergence(

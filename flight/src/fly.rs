@@ -5,7 +5,7 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::Path;
 
-use anyhow::{Context, Result};
+use crate::{Context, Result};
 use controller::ControllerGains;
 use plant::STATE_NAMES;
 use scenario::Scenario;
@@ -56,9 +56,10 @@ pub fn fly(
                 // Before step 0 nothing ran: an error that touches nothing, as for any other failure
                 // before the first step.
                 None if samples.is_empty() => {
-                    return Err(
-                        crate::interrupt::Interrupted(format!("before {} started", scenario.name)).into(),
-                    );
+                    return Err(crate::Error::Interrupted(format!(
+                        "before {} started",
+                        scenario.name
+                    )));
                 }
                 None => Outcome::Aborted(format!(
                     "interrupted (Ctrl-C) at step {} (t = {} s)",
@@ -217,7 +218,7 @@ fn write_csv_to<'a, W: std::io::Write>(out: W, samples: impl Iterator<Item = &'a
         field(s.health.map(|h| f64::from(u8::from(h == sim::Health::Diverged))))?;
         w.write_record(None::<&[u8]>)?;
     }
-    w.into_inner().map_err(|e| anyhow::anyhow!("{}", e.error()))
+    w.into_inner().map_err(|e| crate::msg!("{}", e.error()))
 }
 
 fn opt(v: Option<f64>, digits: usize) -> String {

@@ -1,5 +1,5 @@
 //! Ctrl-C for the long commands (`fly`, `bridge`, `peer`, `paper`, `worker`, `tune`): one handler per
-//! process (the `ctrlc` crate allows one), one flag the work polls, and one error that `main` turns
+//! process (the `ctrlc` crate allows one), one flag the work polls; [`crate::Error::Interrupted`] is what `main` turns
 //! into exit code 130 (128 + SIGINT, what a shell reports for a job ended by Ctrl-C).
 //!
 //! The first Ctrl-C asks for a clean stop: the running flight stops at its next step, what it
@@ -40,15 +40,3 @@ pub fn flag() -> Arc<AtomicBool> {
 pub fn requested() -> bool {
     FLAG.get().is_some_and(|f| f.load(Ordering::SeqCst))
 }
-
-/// The error of a command that stopped because of Ctrl-C; `main` exits with [`EXIT_CODE`].
-#[derive(Debug)]
-pub struct Interrupted(pub String);
-
-impl std::fmt::Display for Interrupted {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "interrupted (Ctrl-C): {}", self.0)
-    }
-}
-
-impl std::error::Error for Interrupted {}

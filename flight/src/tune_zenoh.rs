@@ -14,7 +14,7 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use anyhow::{Context, Result, anyhow, bail};
+use crate::{Context, Result, bail, msg};
 use bridge::protocol::ParamSpec;
 use bridge::tuning::Tuner;
 use bridge::{CoordinatorOptions, PeerOptions};
@@ -130,7 +130,7 @@ pub fn run(
         .run_id
         .clone()
         .unwrap_or_else(|| format!("tune-{}", std::process::id()));
-    bridge::protocol::check_run_id(&run_id).map_err(anyhow::Error::msg)?;
+    bridge::protocol::check_run_id(&run_id).map_err(crate::Error::msg)?;
     let largs = LockstepArgs {
         fmu: a.fmu.clone(),
         ..Default::default()
@@ -210,7 +210,7 @@ pub fn run(
     let report = match coord {
         Ok(Ok(r)) => r,
         Ok(Err(e)) => {
-            return Err(anyhow!("coordinator: {e}"))
+            return Err(msg!("coordinator: {e}"))
                 .context(found.err().map(|e| e.to_string()).unwrap_or_default());
         }
         Err(_) => bail!("the coordinator thread panicked"),
@@ -356,12 +356,7 @@ fn search(
     );
     pb.finish();
     crate::live::report();
-    if let Some(e) = obj
-        .error
-        .lock()
-        .map_err(|_| anyhow!("tuner state poisoned"))?
-        .take()
-    {
+    if let Some(e) = obj.error.lock().map_err(|_| msg!("tuner state poisoned"))?.take() {
         bail!(
             "tuning over zenoh failed after {} evaluations: {e}",
             sdsa.evaluations
@@ -370,10 +365,7 @@ fn search(
     let (best, best_f) = sdsa.best();
     let best = best.to_vec();
     let initial_f = sdsa.history_evaluation.first().copied().unwrap_or(f64::NAN);
-    let tuner = obj
-        .tuner
-        .into_inner()
-        .map_err(|_| anyhow!("tuner state poisoned"))?;
+    let tuner = obj.tuner.into_inner().map_err(|_| msg!("tuner state poisoned"))?;
     // Leave the controller holding the best parameters, then end the run.
     tuner.set(
         specs

@@ -5,33 +5,34 @@
 use std::path::PathBuf;
 
 /// The output options.
-#[derive(Debug, Clone, clap::Args)]
+#[derive(Debug, Clone)]
+#[cfg_attr(feature = "cli", derive(clap::Args))]
 pub struct OutputArgs {
     /// Write the flight (one scenario) as an MCAP file too (Foxglove, PlotJuggler): one channel per
     /// signal group, JSON with schemas, zstd chunks, log time = simulation time. (`pida paper` writes
     /// one per flight, `<name>.mcap`, without this option.)
-    #[arg(long, value_name = "FILE")]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "FILE"))]
     pub mcap: Option<PathBuf>,
     /// Keep every N-th step in the CSV and MCAP files (1: every step; `pida paper` defaults to
     /// 10, i.e. 100 Hz). Figures and metrics always use every step.
-    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..)))]
     pub csv_every: Option<u64>,
     /// Write the CSV gzip-compressed (`<name>.csv.gz`; pandas, R and zcat read it as is).
     /// `pida paper` does by default; `--csv-plain` turns it off.
-    #[arg(long, conflicts_with = "csv_plain")]
+    #[cfg_attr(feature = "cli", arg(long, conflicts_with = "csv_plain"))]
     pub csv_gzip: bool,
     /// `pida paper`: plain CSV files (`<name>.csv`) instead of gzip-compressed ones.
-    #[arg(long)]
+    #[cfg_attr(feature = "cli", arg(long))]
     pub csv_plain: bool,
     /// The live view.
-    #[command(flatten)]
+    #[cfg_attr(feature = "cli", command(flatten))]
     pub view: crate::live::LiveArgs,
     /// Fly at most X times real time (1: real time, to watch it live; 0: as fast as it goes). The
     /// results do not depend on it.
-    #[arg(long, default_value_t = 0.0, value_name = "X", value_parser = parse_pace)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = 0.0, value_name = "X", value_parser = parse_pace))]
     pub pace: f64,
     /// Set by `pida paper`: its defaults ([`OutputArgs::paper_files`]).
-    #[arg(skip)]
+    #[cfg_attr(feature = "cli", arg(skip))]
     pub paper: bool,
 }
 
@@ -49,6 +50,7 @@ impl Default for OutputArgs {
     }
 }
 
+#[cfg(feature = "cli")]
 fn parse_pace(s: &str) -> Result<f64, String> {
     match s.parse::<f64>() {
         Ok(x) if x.is_finite() && x >= 0.0 => Ok(x),

@@ -5,14 +5,14 @@
 
 use std::path::Path;
 
-use anyhow::{Result, bail};
 use controller::ControllerGains;
+use flight::{Result, bail};
 use scenario::Scenario;
 use serde::Serialize;
 use sim::EstimatorKind;
 
 use crate::paper::{num, row};
-use crate::{lockstep, plots, run, write_atomic};
+use flight::{figures as plots, lockstep, write_atomic};
 
 /// Missing fractions swept.
 pub const DROPOUTS: [f64; 3] = [0.0, 0.1, 0.3];
@@ -83,7 +83,7 @@ pub fn run(
             sc.name = format!("step_dropout_{:.0}pct_{:.0}ms", dropout * 100.0, latency * 1e3);
             sc.validate("the dropout sweep")?;
             for (kind, label) in ESTIMATORS {
-                let flight = run::fly(&sc, gains, label, seed, kind, lockstep)?;
+                let flight = flight::fly(&sc, gains, label, seed, kind, lockstep)?;
                 let stopped_at = match &flight.end {
                     sim::Outcome::Completed => None,
                     sim::Outcome::Stopped { t, .. } => Some(*t),

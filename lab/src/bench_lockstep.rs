@@ -10,16 +10,17 @@ use std::process::{Command, Stdio};
 use std::sync::mpsc::channel;
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result, bail};
 use bridge::protocol::Encoding;
 use controller::Gains;
+use flight::{Result, bail};
 use scenario::Scenario;
 use serde::Serialize;
 use sim::EstimatorKind;
 use zenoh::Wait;
 use zenoh::qos::CongestionControl;
 
-use crate::lockstep::{LockstepArgs, Transport, ZenohArgs};
+use flight::lockstep::{LockstepArgs, Transport, ZenohArgs};
+use flight::results::LockstepSummary;
 
 /// A step message's size: the measurement message of the spiral is about this long.
 const PAYLOAD: usize = 320;
@@ -37,46 +38,6 @@ struct Row {
     raw_rtt_us_median: f64,
     sequential_hops: f64,
     ratio_to_raw_hops: f64,
-}
-
-/// What `pida bridge` writes next to the CSV: the lockstep run's report.
-#[derive(Serialize, serde::Deserialize)]
-pub struct LockstepSummary {
-    /// Run id.
-    pub run: String,
-    /// Samples recorded.
-    pub samples: u64,
-    /// Wall time of the stepping, s.
-    pub wall_s: f64,
-    /// Refusals by reason.
-    pub rejected: bridge::Rejected,
-    /// The peers: role and name.
-    pub peers: Vec<(String, String)>,
-    /// The FMU's GUID.
-    pub fmu_guid: String,
-    /// The FMI version of the FMU the coordinator hosted (2 or 3; 0 in summaries written before
-    /// it was reported).
-    #[serde(default)]
-    pub fmi_version: u32,
-    /// Peers replaced mid-run (step, time, old and new peer, with or without state, inputs
-    /// replayed, pause).
-    #[serde(default)]
-    pub handovers: Vec<bridge::handover::HandoverRecord>,
-}
-
-impl From<&bridge::Report> for LockstepSummary {
-    fn from(r: &bridge::Report) -> Self {
-        Self {
-            run: r.run.clone(),
-            samples: r.samples,
-            wall_s: r.wall.as_secs_f64(),
-            rejected: r.rejected,
-            peers: r.peers.iter().map(|(a, b)| (a.to_string(), b.clone())).collect(),
-            fmu_guid: r.guid.clone(),
-            fmi_version: r.fmi_version,
-            handovers: r.handovers.clone(),
-        }
-    }
 }
 
 fn stats(mut v: Vec<f64>) -> (f64, f64) {
@@ -106,7 +67,7 @@ fn ping(connect: Option<&str>, run: &str) -> Result<Vec<f64>> {
                         .wait();
                 })
                 .wait()
-                .map_err(|e| anyhow::anyhow!("{e}"))?,
+                .map_err(|e| flight::msg!("{e}"))?,
         )
     } else {
         None
@@ -118,12 +79,12 @@ fn ping(connect: Option<&str>, run: &str) -> Result<Vec<f64>> {
             let _ = tx.send(Instant::now());
         })
         .wait()
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+        .map_err(|e| flight::msg!("{e}"))?;
     let publisher = session
         .declare_publisher(ping_key)
         .congestion_control(CongestionControl::Block)
         .wait()
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+        .map_err(|e| flight::msg!("{e}"))?;
     let deadline = Instant::now() + Duration::from_secs(20);
     // Matched, and one round made it (the pong side's own publisher is matched too).
     loop {
@@ -139,7 +100,7 @@ fn ping(connect: Option<&str>, run: &str) -> Result<Vec<f64>> {
             publisher
                 .put(vec![0u8; PAYLOAD])
                 .wait()
-                .map_err(|e| anyhow::anyhow!("{e}"))?;
+                .map_err(|e| flight::msg!("{e}"))?;
             if rx.recv_timeout(Duration::from_millis(100)).is_ok() {
                 break;
             }
@@ -155,10 +116,10 @@ fn ping(connect: Option<&str>, run: &str) -> Result<Vec<f64>> {
         publisher
             .put(payload.clone())
             .wait()
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
+            .map_err(|e| flight::msg!("{e}"))?;
         let t1 = rx
             .recv_timeout(Duration::from_secs(5))
-            .context("a pong was lost")?;
+            .map_err(|_| flight::msg!("a pong was lost"))?;
         rtts.push((t1 - t0).as_secs_f64() * 1e6);
     }
     Ok(rtts)
@@ -176,7 +137,7 @@ pub fn pong(listen: &str, run: &str, rounds: usize) -> Result<()> {
         .declare_publisher(pong_key)
         .congestion_control(CongestionControl::Block)
         .wait()
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+        .map_err(|e| flight::msg!("{e}"))?;
     let (tx, rx) = channel();
     let _sub = session
         .declare_subscriber(format!("pida-bench/{run}/ping"))
@@ -184,12 +145,12 @@ pub fn pong(listen: &str, run: &str, rounds: usize) -> Result<()> {
             let _ = tx.send(s.payload().clone());
         })
         .wait()
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+        .map_err(|e| flight::msg!("{e}"))?;
     let mut n = 0;
     while n < rounds + 1_000 {
         match rx.recv_timeout(Duration::from_secs(20)) {
             Ok(p) => {
-                publisher.put(p).wait().map_err(|e| anyhow::anyhow!("{e}"))?;
+                publisher.put(p).wait().map_err(|e| flight::msg!("{e}"))?;
                 n += 1;
             }
             Err(_) => break,
@@ -283,7 +244,7 @@ pub fn run(out: &Path) -> Result<()> {
     // All in one process: one zenoh session; the step messages in either encoding.
     for encoding in [Encoding::Json, Encoding::Binary] {
         let mut samples = 0u64;
-        let (report, _) = crate::lockstep::fly_zenoh(
+        let (report, _) = flight::lockstep::fly_zenoh(
             &sc,
             &gains,
             sc.seed,
@@ -349,7 +310,7 @@ pub fn run(out: &Path) -> Result<()> {
         );
     }
     let json = out.join("bench_lockstep.json");
-    crate::write_atomic(
+    flight::write_atomic(
         &json,
         serde_json::to_string_pretty(&serde_json::json!({
             "payload_bytes": PAYLOAD,

@@ -11,14 +11,14 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-use anyhow::{Result, bail};
 use bridge::protocol::Encoding;
 use controller::{ControllerGains, Gains};
+use flight::{Result, bail};
 use scenario::Scenario;
 use sim::EstimatorKind;
 use sim::lineup::median;
 
-use crate::lockstep::{LockstepArgs, fly_zenoh};
+use flight::lockstep::{LockstepArgs, fly_zenoh};
 
 /// Runs the benchmark, prints it, writes `<out>/bench_handover.json`.
 pub fn run(out: &Path, kills: usize) -> Result<()> {
@@ -154,7 +154,7 @@ pub fn run(out: &Path, kills: usize) -> Result<()> {
         "kill_to_resume_median_s": outage_med,
     });
     let path = out.join("bench_handover.json");
-    crate::write_atomic(&path, serde_json::to_string_pretty(&json)?)?;
+    flight::write_atomic(&path, serde_json::to_string_pretty(&json)?)?;
     println!("wrote {}", path.display());
     Ok(())
 }

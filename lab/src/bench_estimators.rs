@@ -5,8 +5,8 @@ use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
 
-use anyhow::{Context, Result, bail};
 use controller::ControllerGains;
+use flight::{Context, Result, bail};
 use rayon::prelude::*;
 use scenario::Scenario;
 use serde::Serialize;
@@ -31,14 +31,14 @@ pub struct Grid {
 fn controller(name: &str) -> Result<ControllerGains> {
     let (text, file) = match name {
         "pida-tuned" => (
-            include_str!("../gains/pida-tuned.toml"),
+            include_str!("../../gains/pida-tuned.toml"),
             "gains/pida-tuned.toml",
         ),
         "cascade" => (
-            include_str!("../gains/cascade-tuned.toml"),
+            include_str!("../../gains/cascade-tuned.toml"),
             "gains/cascade-tuned.toml",
         ),
-        "se3" => (include_str!("../gains/se3-tuned.toml"), "gains/se3-tuned.toml"),
+        "se3" => (include_str!("../../gains/se3-tuned.toml"), "gains/se3-tuned.toml"),
         other => bail!("unknown controller `{other}` for the bench: one of pida-tuned, cascade, se3"),
     };
     Ok(ControllerGains::from_toml_str(text, file)?)
@@ -126,8 +126,8 @@ pub fn run(out: &Path, grid: &Grid) -> Result<()> {
     println!("{md}");
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let json = out.join("bench_estimators_loop.json");
-    crate::write_atomic(&json, serde_json::to_string_pretty(&rows)?)?;
-    crate::write_atomic(&out.join("bench_estimators_loop.md"), &md)?;
+    flight::write_atomic(&json, serde_json::to_string_pretty(&rows)?)?;
+    flight::write_atomic(&out.join("bench_estimators_loop.md"), &md)?;
     println!("written: {}", json.display());
     Ok(())
 }

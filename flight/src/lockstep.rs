@@ -4,14 +4,15 @@
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use anyhow::{Context, Result, anyhow, bail};
+use crate::{Context, Result, bail, msg};
 use bridge::{CoordinatorOptions, Mapping, PeerOptions, Report, Setup, ZenohOptions};
 use controller::ControllerGains;
 use scenario::Scenario;
 use sim::{ControllerSlot, EstimatorKind, EstimatorSlot, Sample};
 
 /// How the loop's components talk.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum Transport {
     /// Every component a zenoh peer of this process, the plant the packaged quadcopter.fmu hosted by
     /// the coordinator.
@@ -22,16 +23,17 @@ pub enum Transport {
 }
 
 /// zenoh's own configuration, passed through.
-#[derive(Debug, Clone, Default, clap::Args)]
+#[derive(Debug, Clone, Default)]
+#[cfg_attr(feature = "cli", derive(clap::Args))]
 pub struct ZenohArgs {
     /// zenoh configuration file (JSON5): endpoints, TLS, user/password, access control.
-    #[arg(long = "zenoh-config", value_name = "FILE")]
+    #[cfg_attr(feature = "cli", arg(long = "zenoh-config", value_name = "FILE"))]
     pub zenoh_config: Option<PathBuf>,
     /// Endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable).
-    #[arg(long, value_name = "ENDPOINT")]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "ENDPOINT"))]
     pub connect: Vec<String>,
     /// Endpoint to listen on, e.g. tcp/127.0.0.1:7447 (repeatable).
-    #[arg(long, value_name = "ENDPOINT")]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "ENDPOINT"))]
     pub listen: Vec<String>,
 }
 
@@ -47,50 +49,54 @@ impl ZenohArgs {
 }
 
 /// Options of a lockstep run.
-#[derive(Debug, Clone, clap::Args)]
+#[derive(Debug, Clone)]
+#[cfg_attr(feature = "cli", derive(clap::Args))]
 pub struct LockstepArgs {
     /// zenoh lockstep (default) or the direct in-process loop.
-    #[arg(long, value_enum, default_value = "zenoh")]
+    #[cfg_attr(feature = "cli", arg(long, value_enum, default_value = "zenoh"))]
     pub transport: Transport,
     /// The plant FMU (default: target/fmu/quadcopter.fmu, packaged from the built libfmu.so when
     /// missing or older than it).
-    #[arg(long, value_name = "FMU")]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "FMU"))]
     pub fmu: Option<PathBuf>,
     /// Run config (TOML, an `[fmu]` table) mapping another FMU's variables to the protocol's signals.
-    #[arg(long, value_name = "FILE")]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "FILE"))]
     pub run_config: Option<PathBuf>,
     /// Run id: every key of the run lies under pida/<run-id>/ (default: pida-<process id>).
-    #[arg(long)]
+    #[cfg_attr(feature = "cli", arg(long))]
     pub run_id: Option<String>,
     /// Longest wait for any reply, s.
-    #[arg(long, default_value_t = 5.0)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = 5.0))]
     pub timeout: f64,
     /// Longest wait for the peers to join, s.
-    #[arg(long, default_value_t = 30.0)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = 30.0))]
     pub startup_timeout: f64,
     /// zenoh configuration.
-    #[command(flatten)]
+    #[cfg_attr(feature = "cli", command(flatten))]
     pub zenoh: ZenohArgs,
     /// Record every protocol message of the run (one scenario only) in FILE (.pidarec, see
     /// docs/protocol.md; or the same as MCAP when FILE ends in .mcap), for `pida replay`.
-    #[arg(long, value_name = "FILE")]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "FILE"))]
     pub record: Option<PathBuf>,
     /// CSV, MCAP, live view and pace.
-    #[command(flatten)]
+    #[cfg_attr(feature = "cli", command(flatten))]
     pub output: crate::output::OutputArgs,
     /// How the step messages travel: json (every peer speaks it) or binary (a fixed layout, see
     /// docs/protocol.md; every peer must offer it at its join, as ours do).
-    #[arg(long, default_value = "json", value_name = "json|binary")]
+    #[cfg_attr(
+        feature = "cli",
+        arg(long, default_value = "json", value_name = "json|binary")
+    )]
     pub encoding: bridge::protocol::Encoding,
     /// When a peer's liveliness token goes mid-run, hold the plant at the awaited step this long
     /// for a replacement of the same role (`pida peer …` again), s; 0: abort at once.
-    #[arg(long, default_value_t = 10.0)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = 10.0))]
     pub grace: f64,
     /// The peers run elsewhere (`pida bridge`): host the FMU and coordinate only.
-    #[arg(skip)]
+    #[cfg_attr(feature = "cli", arg(skip))]
     pub external_peers: bool,
     /// The checkpoint interval of the peers this process runs (`pida bench handover` varies it).
-    #[arg(skip = bridge::peer::DEFAULT_CHECKPOINT_EVERY)]
+    #[cfg_attr(feature = "cli", arg(skip = bridge::peer::DEFAULT_CHECKPOINT_EVERY))]
     pub checkpoint_every: u64,
 }
 
@@ -114,9 +120,10 @@ impl Default for LockstepArgs {
     }
 }
 
+/// `s` seconds as a duration, or an error naming the option `what` (negative, NaN, too large).
 pub fn secs(what: &str, s: f64) -> Result<Duration> {
     Duration::try_from_secs_f64(s)
-        .map_err(|_| anyhow!("{what} must be a non-negative number of seconds, not {s}"))
+        .map_err(|_| msg!("{what} must be a non-negative number of seconds, not {s}"))
 }
 
 impl LockstepArgs {
@@ -413,7 +420,8 @@ pub fn fly_zenoh(
 }
 
 /// Which component `pida peer` serves.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum PeerRole {
     /// The estimator the run's setup asks for (none, kf, ekf, pf, gf, gf-params).
     Estimator,
@@ -422,65 +430,68 @@ pub enum PeerRole {
 }
 
 /// `pida peer`'s options.
-#[derive(Debug, Clone, clap::Args)]
+#[derive(Debug, Clone)]
+#[cfg_attr(feature = "cli", derive(clap::Args))]
 pub struct PeerArgs {
     /// The component to serve.
-    #[arg(value_enum)]
+    #[cfg_attr(feature = "cli", arg(value_enum))]
     pub role: PeerRole,
     /// Wait as the standby of the run's planned swap (the scenario's `swap`): the coordinator
     /// welcomes this peer at the swap and the old controller leaves. Give it the controller the
     /// swap names (`--controller`) and a `--startup-timeout` that covers the wait.
-    #[arg(long)]
+    #[cfg_attr(feature = "cli", arg(long))]
     pub standby: bool,
     /// Everything else.
-    #[command(flatten)]
+    #[cfg_attr(feature = "cli", command(flatten))]
     pub common: PeerCommon,
 }
 
 /// What `pida peer` and `pida swap` share.
-#[derive(Debug, Clone, clap::Args)]
+#[derive(Debug, Clone)]
+#[cfg_attr(feature = "cli", derive(clap::Args))]
 pub struct PeerCommon {
     /// Run id of the coordinator to join.
-    #[arg(long)]
+    #[cfg_attr(feature = "cli", arg(long))]
     pub run_id: String,
     /// Name shown in the coordinator's messages (default: role@host-pid).
-    #[arg(long)]
+    #[cfg_attr(feature = "cli", arg(long))]
     pub name: Option<String>,
     /// Longest wait for the next step, s.
-    #[arg(long, default_value_t = 5.0)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = 5.0))]
     pub timeout: f64,
     /// Longest wait for the coordinator, s.
-    #[arg(long, default_value_t = 30.0)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = 30.0))]
     pub startup_timeout: f64,
     /// Bounds of the PIDA controller's tunable parameters (default: the shipped gains/bounds.toml).
-    #[arg(long, value_name = "FILE")]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "FILE"))]
     pub bounds: Option<PathBuf>,
     /// Fly this controller (pida, cascade, se3) with its shipped gains instead of the run's.
-    #[arg(long)]
+    #[cfg_attr(feature = "cli", arg(long))]
     pub controller: Option<controller::ControllerKind>,
     /// Fly these gains (any controller's file) instead of the run's.
-    #[arg(long, value_name = "FILE")]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "FILE"))]
     pub gains: Option<PathBuf>,
     /// Send the component's snapshot to the coordinator every N steps, so that a replacement of
     /// this peer continues it bit for bit; 0: never (a replacement then starts without state).
-    #[arg(long, value_name = "N", default_value_t = bridge::peer::DEFAULT_CHECKPOINT_EVERY)]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "N", default_value_t = bridge::peer::DEFAULT_CHECKPOINT_EVERY))]
     pub checkpoint_every: u64,
     /// zenoh configuration.
-    #[command(flatten)]
+    #[cfg_attr(feature = "cli", command(flatten))]
     pub zenoh: ZenohArgs,
 }
 
 /// `pida swap`'s options: a standby that asks the run for its own swap.
-#[derive(Debug, Clone, clap::Args)]
+#[derive(Debug, Clone)]
+#[cfg_attr(feature = "cli", derive(clap::Args))]
 pub struct SwapArgs {
     /// The role to swap (the controller: the only one).
-    #[arg(long, value_enum, default_value = "controller")]
+    #[cfg_attr(feature = "cli", arg(long, value_enum, default_value = "controller"))]
     pub role: PeerRole,
     /// Simulation time of the swap, s (default, or a time already past: the next step).
-    #[arg(long)]
+    #[cfg_attr(feature = "cli", arg(long))]
     pub at: Option<f64>,
     /// The peer that takes over (`--controller`, `--gains`, time-outs, zenoh options as `pida peer`).
-    #[command(flatten)]
+    #[cfg_attr(feature = "cli", command(flatten))]
     pub peer: PeerCommon,
 }
 
@@ -498,10 +509,10 @@ pub fn load_bounds(path: Option<&Path>) -> Result<sim::tuning::Bounds> {
     match path {
         Some(p) => {
             let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-            sim::tuning::Bounds::from_toml_str(&text, &p.display().to_string()).map_err(anyhow::Error::msg)
+            sim::tuning::Bounds::from_toml_str(&text, &p.display().to_string()).map_err(crate::Error::msg)
         }
         None => sim::tuning::Bounds::from_toml_str(sim::tuning::DEFAULT_BOUNDS, "gains/bounds.toml")
-            .map_err(anyhow::Error::msg),
+            .map_err(crate::Error::msg),
     }
 }
 
@@ -557,30 +568,31 @@ fn peer_at(role_served: PeerRole, standby: bool, a: &PeerCommon, swap_at: Option
 }
 
 /// `pida replay`'s options.
-#[derive(Debug, Clone, clap::Args)]
+#[derive(Debug, Clone)]
+#[cfg_attr(feature = "cli", derive(clap::Args))]
 pub struct ReplayArgs {
     /// The recording (.pidarec).
     pub recording: PathBuf,
     /// The component to replay.
-    #[arg(long, value_enum)]
+    #[cfg_attr(feature = "cli", arg(long, value_enum))]
     pub component: PeerRole,
     /// Gains handed to the controller instead of the recorded ones.
-    #[arg(long)]
+    #[cfg_attr(feature = "cli", arg(long))]
     pub gains: Option<PathBuf>,
     /// Estimator kind asked for instead of the recorded one.
-    #[arg(long)]
+    #[cfg_attr(feature = "cli", arg(long))]
     pub estimator: Option<EstimatorKind>,
     /// Wait for an external peer (`pida peer`, a Python peer) to join instead of starting ours.
-    #[arg(long)]
+    #[cfg_attr(feature = "cli", arg(long))]
     pub external: bool,
     /// Run id of the replay (default: replay-<process id>).
-    #[arg(long)]
+    #[cfg_attr(feature = "cli", arg(long))]
     pub run_id: Option<String>,
     /// Longest wait for each answer, s.
-    #[arg(long, default_value_t = 5.0)]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = 5.0))]
     pub timeout: f64,
     /// zenoh configuration.
-    #[command(flatten)]
+    #[cfg_attr(feature = "cli", command(flatten))]
     pub zenoh: ZenohArgs,
 }
 

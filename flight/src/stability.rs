@@ -3,7 +3,7 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use anyhow::{Context, Result};
+use crate::{Context, Result};
 use controller::ControllerGains;
 use plant::{Params, State};
 use sim::stability::{NoCertificate, Pole, analyse};
@@ -20,7 +20,7 @@ fn state_at(at: &str) -> Result<State> {
     let text = std::fs::read_to_string(at).with_context(|| format!("reading {at}"))?;
     let f: File = toml::from_str(&text).with_context(|| format!("{at}: expected an [initial] table"))?;
     let s = f.initial.to_state();
-    anyhow::ensure!(s.is_finite(), "{at}: the state is not finite");
+    crate::ensure!(s.is_finite(), "{at}: the state is not finite");
     Ok(s)
 }
 

@@ -20,7 +20,7 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result};
+use crate::{Context, Result};
 use bridge::protocol::TelemetryMsg;
 use controller::Setpoint;
 use plant::Measurement;

@@ -11,14 +11,14 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result, anyhow, bail};
 use bridge::protocol::Encoding;
+use flight::{Context, Result, bail};
 use scenario::Scenario;
 use sim::lineup::median;
 use sim::{EstimatorKind, Sample};
 
-use crate::lockstep::{LockstepArgs, Transport};
-use crate::mcap_out::Frame;
+use flight::lockstep::{LockstepArgs, Transport};
+use flight::mcap_out::Frame;
 
 /// A Foxglove WebSocket client that subscribes to every advertised channel and counts the message
 /// frames it reads, until `stop`.
@@ -26,12 +26,12 @@ fn viewer(port: u16, stop: Arc<AtomicBool>, frames: Arc<AtomicU64>) -> Result<st
     use tungstenite::client::IntoClientRequest as _;
     let mut req = format!("ws://127.0.0.1:{port}")
         .into_client_request()
-        .map_err(|e| anyhow!("viewer request: {e}"))?;
+        .map_err(|e| flight::msg!("viewer request: {e}"))?;
     req.headers_mut().insert(
         "Sec-WebSocket-Protocol",
         tungstenite::http::HeaderValue::from_static("foxglove.sdk.v1"),
     );
-    let (mut ws, _) = tungstenite::connect(req).map_err(|e| anyhow!("viewer: cannot connect: {e}"))?;
+    let (mut ws, _) = tungstenite::connect(req).map_err(|e| flight::msg!("viewer: cannot connect: {e}"))?;
     if let tungstenite::stream::MaybeTlsStream::Plain(s) = ws.get_ref() {
         s.set_read_timeout(Some(Duration::from_millis(50)))?;
     }
@@ -72,7 +72,7 @@ fn viewer(port: u16, stop: Arc<AtomicBool>, frames: Arc<AtomicU64>) -> Result<st
 /// One flight: its samples and the stepping's wall time per step, µs.
 fn fly(sc: &Scenario, transport: Transport, watched: bool) -> Result<(Vec<Sample>, f64)> {
     let gains = controller::ControllerGains::Pida(controller::Gains::paper());
-    let live = crate::live::get().filter(|_| watched);
+    let live = flight::live::get().filter(|_| watched);
     let mut samples = Vec::with_capacity(sc.steps() as usize + 1);
     let mut keep = |s: &Sample| {
         samples.push(*s);
@@ -95,7 +95,7 @@ fn fly(sc: &Scenario, transport: Transport, watched: bool) -> Result<(Vec<Sample
                 ..Default::default()
             };
             let (r, _) =
-                crate::lockstep::fly_zenoh(sc, &gains, sc.seed, EstimatorKind::Gf, &args, &mut keep)?;
+                flight::lockstep::fly_zenoh(sc, &gains, sc.seed, EstimatorKind::Gf, &args, &mut keep)?;
             r.wall
         }
     };
@@ -107,7 +107,7 @@ fn fly(sc: &Scenario, transport: Transport, watched: bool) -> Result<(Vec<Sample
 pub fn run(out: &Path, rounds: usize) -> Result<()> {
     std::fs::create_dir_all(out)?;
     let sc = Scenario::load("spiral")?;
-    let live = crate::live::start("127.0.0.1:0", 100.0, false)?;
+    let live = flight::live::start("127.0.0.1:0", 100.0, false)?;
     let (stop, frames) = (Arc::new(AtomicBool::new(false)), Arc::new(AtomicU64::new(0)));
     let client = viewer(live.port(), stop.clone(), frames.clone())?;
     let start = Instant::now();
@@ -153,8 +153,8 @@ pub fn run(out: &Path, rounds: usize) -> Result<()> {
     stop.store(true, Ordering::Relaxed);
     let _ = client.join();
     println!("{text}");
-    crate::write_atomic(&out.join("bench_live.md"), &text)?;
-    crate::write_atomic(
+    flight::write_atomic(&out.join("bench_live.md"), &text)?;
+    flight::write_atomic(
         &out.join("bench_live.json"),
         serde_json::to_string_pretty(&serde_json::json!({"scenario": "spiral", "estimator": "gf",
             "rounds": rounds, "live_rate_hz": 100.0, "rows": rows}))

@@ -4,7 +4,7 @@
 use std::path::Path;
 use std::sync::Once;
 
-use anyhow::{Result, anyhow};
+use crate::{Result, msg};
 use plotters::prelude::*;
 use sim::Sample;
 
@@ -82,7 +82,7 @@ fn canvas(size: (u32, u32)) -> Vec<u8> {
 /// figures per `pida paper` against under 5 MB), which is what puts its results past 60 MB.
 fn save_png(path: &Path, pixels: &[u8], size: (u32, u32)) -> Result<()> {
     use image::ImageEncoder as _;
-    let file = std::fs::File::create(path).map_err(|e| anyhow!("creating {}: {e}", path.display()))?;
+    let file = std::fs::File::create(path).map_err(|e| msg!("creating {}: {e}", path.display()))?;
     let mut out = std::io::BufWriter::new(file);
     image::codecs::png::PngEncoder::new_with_quality(
         &mut out,
@@ -90,8 +90,8 @@ fn save_png(path: &Path, pixels: &[u8], size: (u32, u32)) -> Result<()> {
         image::codecs::png::FilterType::Adaptive,
     )
     .write_image(pixels, size.0, size.1, image::ColorType::Rgb8)
-    .map_err(|e| anyhow!("writing {}: {e}", path.display()))?;
-    std::io::Write::flush(&mut out).map_err(|e| anyhow!("writing {}: {e}", path.display()))
+    .map_err(|e| msg!("writing {}: {e}", path.display()))?;
+    std::io::Write::flush(&mut out).map_err(|e| msg!("writing {}: {e}", path.display()))
 }
 
 /// A 2D chart of f64 ranges on a bitmap.
@@ -107,7 +107,7 @@ fn draw_lines<'a>(chart: &mut Chart2d<'a, 'a>, lines: &[Line]) -> Result<()> {
         let color = line.color;
         chart
             .draw_series(LineSeries::new(decimate(&line.points), color.stroke_width(2)))
-            .map_err(|e| anyhow!("{e}"))?
+            .map_err(|e| msg!("{e}"))?
             .label(line.label.as_str())
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
     }
@@ -117,7 +117,7 @@ fn draw_lines<'a>(chart: &mut Chart2d<'a, 'a>, lines: &[Line]) -> Result<()> {
         .border_style(BLACK)
         .position(SeriesLabelPosition::UpperRight)
         .draw()
-        .map_err(|e| anyhow!("{e}"))?;
+        .map_err(|e| msg!("{e}"))?;
     Ok(())
 }
 
@@ -143,10 +143,8 @@ fn paint_panels(
     panels: &[Panel],
 ) -> Result<()> {
     let root = BitMapBackend::with_buffer(pixels, size).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
-    let root = root
-        .titled(title, ("sans-serif", 22))
-        .map_err(|e| anyhow!("{e}"))?;
+    root.fill(&WHITE).map_err(|e| msg!("{e}"))?;
+    let root = root.titled(title, ("sans-serif", 22)).map_err(|e| msg!("{e}"))?;
     let areas = root.split_evenly((panels.len(), 1));
     for (area, panel) in areas.iter().zip(panels) {
         let ((x0, x1), (y0, y1)) = bounds(panel.lines.iter().flat_map(|l| l.points.iter().copied()));
@@ -155,16 +153,16 @@ fn paint_panels(
             .x_label_area_size(35)
             .y_label_area_size(70)
             .build_cartesian_2d(x0..x1, y0..y1)
-            .map_err(|e| anyhow!("{e}"))?;
+            .map_err(|e| msg!("{e}"))?;
         chart
             .configure_mesh()
             .x_desc(x_label)
             .y_desc(panel.y_label.as_str())
             .draw()
-            .map_err(|e| anyhow!("{e}"))?;
+            .map_err(|e| msg!("{e}"))?;
         draw_lines(&mut chart, &panel.lines)?;
     }
-    root.present().map_err(|e| anyhow!("{e}"))?;
+    root.present().map_err(|e| msg!("{e}"))?;
     Ok(())
 }
 
@@ -183,7 +181,7 @@ fn draw_trajectory_3d(path: &Path, title: &str, lines: &[Line3]) -> Result<()> {
 
 fn paint_trajectory_3d(pixels: &mut [u8], size: (u32, u32), title: &str, lines: &[Line3]) -> Result<()> {
     let root = BitMapBackend::with_buffer(pixels, size).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
+    root.fill(&WHITE).map_err(|e| msg!("{e}"))?;
     let all = lines.iter().flat_map(|l| l.2.iter().copied());
     let (x, y) = bounds(all.clone().map(|(x, y, _)| (x, y)));
     let (z, _) = bounds(all.map(|(_, _, z)| (z, 0.0)));
@@ -196,20 +194,20 @@ fn paint_trajectory_3d(pixels: &mut [u8], size: (u32, u32), title: &str, lines: 
         .caption(title, ("sans-serif", 22))
         .margin(20)
         .build_cartesian_3d(x0..x1, z0..z1, y0..y1)
-        .map_err(|e| anyhow!("{e}"))?;
+        .map_err(|e| msg!("{e}"))?;
     chart.with_projection(|mut p| {
         p.yaw = 0.6;
         p.pitch = 0.35;
         p.scale = 0.85;
         p.into_matrix()
     });
-    chart.configure_axes().draw().map_err(|e| anyhow!("{e}"))?;
+    chart.configure_axes().draw().map_err(|e| msg!("{e}"))?;
     for (label, color, pts) in lines {
         let color = *color;
         let pts: Vec<(f64, f64, f64)> = decimate(pts).into_iter().map(|(x, y, z)| (x, z, y)).collect();
         chart
             .draw_series(LineSeries::new(pts, color.stroke_width(2)))
-            .map_err(|e| anyhow!("{e}"))?
+            .map_err(|e| msg!("{e}"))?
             .label(label.as_str())
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
     }
@@ -218,8 +216,8 @@ fn paint_trajectory_3d(pixels: &mut [u8], size: (u32, u32), title: &str, lines: 
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .draw()
-        .map_err(|e| anyhow!("{e}"))?;
-    root.present().map_err(|e| anyhow!("{e}"))?;
+        .map_err(|e| msg!("{e}"))?;
+    root.present().map_err(|e| msg!("{e}"))?;
     Ok(())
 }
 
@@ -534,7 +532,7 @@ fn paint_plane(
     lines: &[Line],
 ) -> Result<()> {
     let root = BitMapBackend::with_buffer(pixels, size).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
+    root.fill(&WHITE).map_err(|e| msg!("{e}"))?;
     let w = f64::from(PLANE_SIZE.0 - 2 * PLANE_MARGIN - PLANE_Y_LABELS);
     let h = f64::from(PLANE_SIZE.1 - PLANE_TITLE - 2 * PLANE_MARGIN - PLANE_X_LABELS);
     let (x, y) = bounds(lines.iter().flat_map(|l| l.points.iter().copied()));
@@ -545,15 +543,15 @@ fn paint_plane(
         .x_label_area_size(PLANE_X_LABELS)
         .y_label_area_size(PLANE_Y_LABELS)
         .build_cartesian_2d(x0..x1, y0..y1)
-        .map_err(|e| anyhow!("{e}"))?;
+        .map_err(|e| msg!("{e}"))?;
     chart
         .configure_mesh()
         .x_desc(x_label)
         .y_desc(y_label)
         .draw()
-        .map_err(|e| anyhow!("{e}"))?;
+        .map_err(|e| msg!("{e}"))?;
     draw_lines(&mut chart, lines)?;
-    root.present().map_err(|e| anyhow!("{e}"))?;
+    root.present().map_err(|e| msg!("{e}"))?;
     Ok(())
 }
 

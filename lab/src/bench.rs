@@ -5,9 +5,9 @@ use std::fmt::Write as _;
 use std::path::Path;
 use std::time::Instant;
 
-use anyhow::{Context, Result};
 use controller::Gains;
 use estimator::bench::{Kind, UNGM_GF, UNGM_PARTICLES, ungm_rmse};
+use flight::{Context, Result};
 use scenario::Scenario;
 use serde::Serialize;
 use sim::EstimatorKind;
@@ -59,8 +59,8 @@ pub fn estimators(out: &Path) -> Result<()> {
         ungm: &'a [UngmRow],
     }
     let json = out.join("bench_estimators.json");
-    crate::write_atomic(&json, serde_json::to_string_pretty(&All { ungm: &ungm })?)?;
-    crate::write_atomic(&out.join("bench_estimators.md"), &s)?;
+    flight::write_atomic(&json, serde_json::to_string_pretty(&All { ungm: &ungm })?)?;
+    flight::write_atomic(&out.join("bench_estimators.md"), &s)?;
     println!("written: {}", json.display());
     Ok(())
 }
@@ -120,11 +120,11 @@ pub fn tuners(out: &Path) -> Result<()> {
     }
     println!("{s}");
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    crate::write_atomic(
+    flight::write_atomic(
         &out.join("bench_tuners.json"),
         serde_json::to_string_pretty(&rows)?,
     )?;
-    crate::write_atomic(&out.join("bench_tuners.md"), &s)?;
+    flight::write_atomic(&out.join("bench_tuners.md"), &s)?;
     Ok(())
 }
 
@@ -156,7 +156,7 @@ pub fn lineup() -> Result<Vec<(String, controller::ControllerGains)>> {
 /// estimator {none, ekf, gf}, seeds 1..=`seeds`, medians; `<out>/bench_controllers.{json,md}`.
 /// Flights run one after the other so that µs/step is measured on an otherwise idle loop.
 pub fn controllers(out: &Path, seeds: u64) -> Result<()> {
-    anyhow::ensure!((1..=1000).contains(&seeds), "--seeds must be in 1..=1000");
+    flight::ensure!((1..=1000).contains(&seeds), "--seeds must be in 1..=1000");
     let scenarios = [
         "step",
         "spiral",
@@ -192,7 +192,7 @@ pub fn controllers(out: &Path, seeds: u64) -> Result<()> {
         ("bench_controllers.json", serde_json::to_string_pretty(&rows)?),
         ("bench_controllers.md", md),
     ] {
-        crate::write_atomic(&out.join(file), body)?;
+        flight::write_atomic(&out.join(file), body)?;
     }
     Ok(())
 }

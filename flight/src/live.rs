@@ -22,24 +22,25 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
 use std::time::{Duration, Instant};
 
-use anyhow::{Context as _, Result, anyhow};
+use crate::{Context as _, Result, msg};
 use foxglove::{Context, RawChannel, Schema, WebSocketServerHandle};
 
 use crate::mcap_out::{Frame, TOPICS, schemas};
 
 /// The live view's options (`fly`, `bridge`, `paper`, `tune`, `observe`).
-#[derive(Debug, Clone, clap::Args)]
+#[derive(Debug, Clone)]
+#[cfg_attr(feature = "cli", derive(clap::Args))]
 pub struct LiveArgs {
     /// Serve the run live over the Foxglove WebSocket protocol (default address 127.0.0.1:8765;
     /// port 0 picks a free one, printed): the MCAP's channels, at most --live-rate frames a second.
-    #[arg(long, value_name = "ADDR", num_args = 0..=1, require_equals = true,
-          default_missing_value = DEFAULT_ADDR)]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "ADDR", num_args = 0..=1, require_equals = true,
+          default_missing_value = DEFAULT_ADDR))]
     pub live: Option<String>,
     /// Frames a second the live view publishes at most (the run is never slowed by it).
-    #[arg(long, default_value_t = 100.0, value_name = "HZ")]
+    #[cfg_attr(feature = "cli", arg(long, default_value_t = 100.0, value_name = "HZ"))]
     pub live_rate: f64,
     /// With --live: start only once a viewer has connected (bounded by --startup-timeout, or 60 s).
-    #[arg(long, requires = "live")]
+    #[cfg_attr(feature = "cli", arg(long, requires = "live"))]
     pub live_wait: bool,
 }
 
@@ -145,10 +146,10 @@ static LIVE: OnceLock<Live> = OnceLock::new();
 /// frames per second (and `/tuning` if `tuning`); prints where it serves.
 pub fn start(addr: &str, rate: f64, tuning: bool) -> Result<&'static Live> {
     if LIVE.get().is_some() {
-        return Err(anyhow!("the live view is already running"));
+        return Err(msg!("the live view is already running"));
     }
     if !(rate.is_finite() && rate > 0.0 && rate <= 10_000.0) {
-        return Err(anyhow!(
+        return Err(msg!(
             "--live-rate must be in (0, 10000] frames per second, not {rate}"
         ));
     }
@@ -177,7 +178,7 @@ pub fn start(addr: &str, rate: f64, tuning: bool) -> Result<&'static Live> {
         // A few seconds of frames at most; a client that falls further behind loses the oldest.
         .message_backlog_size(1024)
         .start_blocking()
-        .map_err(|e| anyhow!("--live {addr}: cannot serve: {e}"))?;
+        .map_err(|e| msg!("--live {addr}: cannot serve: {e}"))?;
     let mailbox = Arc::new(Mutex::new(Mailbox::default()));
     let published = Arc::new(AtomicU64::new(0));
     let live = Live {
@@ -207,7 +208,7 @@ fn channel(ctx: &Arc<Context>, topic: &str, name: &str, schema: Vec<u8>) -> Resu
         .message_encoding("json")
         .schema(Schema::new(name, "jsonschema", schema))
         .build_raw()
-        .map_err(|e| anyhow!("live view channel {topic}: {e}"))
+        .map_err(|e| msg!("live view channel {topic}: {e}"))
 }
 
 fn tuning_schema() -> Vec<u8> {
@@ -299,14 +300,14 @@ impl Live {
         );
         while self.clients() == 0 {
             if start.elapsed() > limit {
-                return Err(anyhow!(
+                return Err(msg!(
                     "--live-wait: no viewer connected to port {} within {:.0} s",
                     self.port(),
                     limit.as_secs_f64()
                 ));
             }
             if crate::interrupt::requested() {
-                return Err(crate::interrupt::Interrupted("waiting for a viewer".into()).into());
+                return Err(crate::Error::Interrupted("waiting for a viewer".into()));
             }
             std::thread::sleep(Duration::from_millis(20));
         }

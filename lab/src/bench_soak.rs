@@ -14,7 +14,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result, bail};
+use flight::{Context, Result, bail};
 use serde::Serialize;
 use sha2::Digest;
 use zenoh::Wait;
@@ -89,7 +89,7 @@ fn rogue(session: &zenoh::Session, run: &str, stop: &AtomicBool, sent: &AtomicU6
         .iter()
         .map(|k| session.declare_publisher((*k).clone()).wait())
         .collect::<Result<Vec<_>, _>>()
-        .map_err(|e| anyhow::anyhow!("rogue publishers: {e}"))?;
+        .map_err(|e| flight::msg!("rogue publishers: {e}"))?;
     // The nonce, overheard from the coordinator's own messages on y.
     let nonce = Arc::new(std::sync::Mutex::new(String::new()));
     let n2 = nonce.clone();
@@ -105,7 +105,7 @@ fn rogue(session: &zenoh::Session, run: &str, stop: &AtomicBool, sent: &AtomicU6
             }
         })
         .wait()
-        .map_err(|e| anyhow::anyhow!("rogue subscriber: {e}"))?;
+        .map_err(|e| flight::msg!("rogue subscriber: {e}"))?;
     let v = bridge::VERSION;
     let mut i = 0u64;
     let start = Instant::now();
@@ -123,9 +123,7 @@ fn rogue(session: &zenoh::Session, run: &str, stop: &AtomicBool, sent: &AtomicU6
             _ => format!(r#"{{"v":{v},"run":"{run}","nonce":"{n}","kind":"step","k":0,"t":0}}"#).into_bytes(),
         };
         let p = &pubs[(i / 5) as usize % pubs.len()];
-        p.put(body)
-            .wait()
-            .map_err(|e| anyhow::anyhow!("rogue put: {e}"))?;
+        p.put(body).wait().map_err(|e| flight::msg!("rogue put: {e}"))?;
         sent.fetch_add(1, Ordering::Relaxed);
         i += 1;
         // 1 kHz on average, whatever the scheduling jitter.
@@ -312,7 +310,7 @@ pub fn run(out: &Path, steps: u64) -> Result<()> {
         report.bridge_growth_bytes_per_step, report.sample_bytes
     );
     let json = out.join("bench_soak.json");
-    crate::write_atomic(&json, serde_json::to_string_pretty(&report)?)?;
+    flight::write_atomic(&json, serde_json::to_string_pretty(&report)?)?;
     println!("wrote {}", json.display());
     let _ = std::fs::remove_dir_all(&work);
     if !report.csv_identical_to_in_process {

@@ -1,0 +1,107 @@
+//! `pida bench`: the benchmarks, each writing its JSON and Markdown into a folder.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use lab::{bench, bench_estimators, bench_handover, bench_live, bench_lockstep, bench_soak};
+
+/// `pida bench`'s arguments.
+#[derive(clap::Args)]
+pub struct BenchArgs {
+    /// What to benchmark.
+    pub what: BenchWhat,
+    /// Folder for the JSON (created if missing).
+    #[arg(long, default_value = "results")]
+    pub out: PathBuf,
+    /// `controllers`, `estimators`: seeds 1..=N per row.
+    #[arg(long, default_value_t = 5)]
+    pub seeds: u64,
+    /// `soak`: steps of the run (the spiral, lengthened).
+    #[arg(long, default_value_t = 1_000_000)]
+    pub steps: u64,
+    /// `handover`: how many kills (and replacements) to time.
+    #[arg(long, default_value_t = 10)]
+    pub kills: usize,
+    /// `live`: flights with and without the viewer, alternated (medians).
+    #[arg(long, default_value_t = 3)]
+    pub rounds: usize,
+    /// `estimators`: the estimators of the in-loop grid (comma-separated).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "none,kf,ekf,ekf-params,ekf-classic,pf,gf,gf-params"
+    )]
+    pub estimators: Vec<sim::EstimatorKind>,
+    /// `estimators`: the controllers of the in-loop grid (pida-tuned, cascade, se3; the tuned gains).
+    #[arg(long, value_delimiter = ',', default_value = "pida-tuned,cascade,se3")]
+    pub controllers: Vec<String>,
+    /// `estimators`: the axes of the in-loop grid: scenarios (step, spiral, step-payload,
+    /// step_dropout), latency (step at 0/20/50/100 ms), mass (step, plant ±0.5/1/2/5/15 % off).
+    #[arg(long, value_delimiter = ',', default_value = "scenarios,latency,mass")]
+    pub axes: Vec<String>,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum BenchWhat {
+    /// Every estimator on UNGM (50 runs), then in the loop: every estimator × {step, spiral,
+    /// step-payload, step_dropout, latency 0/20/50/100 ms, model mass ±0.5/1/2/5/15 %} ×
+    /// controllers × seeds 1..=--seeds, against the truth and its own σ (NEES).
+    Estimators,
+    /// SDSA, Nelder-Mead, CMA-ES and random search on Sphere, Rosenbrock, Rastrigin and Ackley.
+    Tuners,
+    /// The 60 s spiral over zenoh (one process; three processes pinned and unpinned) against
+    /// zenoh's raw round trip.
+    Lockstep,
+    /// Every controller × {step, spiral, hold-disturbance, hold-noise} × estimator {none, ekf, gf}.
+    Controllers,
+    /// Three processes over TCP for --steps steps with a rogue publishing garbage on every key at
+    /// 1 kHz: CSV against the in-process run, refusals, RSS of each process at start and end.
+    Soak,
+    /// Checkpoints' cost per step (one process, GF, every 1,000 steps against never) and the pause
+    /// of --kills handovers (three processes, the controller killed at a different step each time,
+    /// every CSV checked against the in-process run).
+    Handover,
+    /// The step time with the live view and one viewer connected against without (the 60 s
+    /// spiral with the GF, in process and over zenoh), samples checked identical.
+    Live,
+}
+
+/// `pida bench-pong`'s arguments.
+#[derive(clap::Args)]
+pub struct PongArgs {
+    /// Endpoint to listen on.
+    #[arg(long)]
+    pub listen: String,
+    /// Key namespace.
+    #[arg(long)]
+    pub run_id: String,
+    /// Pings to answer before leaving.
+    #[arg(long)]
+    pub rounds: usize,
+}
+
+/// Runs one benchmark.
+pub fn run(a: BenchArgs) -> Result<()> {
+    let out = &a.out;
+    match a.what {
+        BenchWhat::Estimators => {
+            bench::estimators(out)?;
+            bench_estimators::run(
+                out,
+                &bench_estimators::Grid {
+                    estimators: a.estimators,
+                    controllers: a.controllers,
+                    seeds: a.seeds,
+                    axes: a.axes,
+                },
+            )?;
+        }
+        BenchWhat::Tuners => bench::tuners(out)?,
+        BenchWhat::Lockstep => bench_lockstep::run(out)?,
+        BenchWhat::Controllers => bench::controllers(out, a.seeds)?,
+        BenchWhat::Soak => bench_soak::run(out, a.steps)?,
+        BenchWhat::Handover => bench_handover::run(out, a.kills)?,
+        BenchWhat::Live => bench_live::run(out, a.rounds)?,
+    }
+    Ok(())
+}

@@ -1,0 +1,104 @@
+//! `pida fly` (every component in this process, over zenoh or the direct loop) and `pida bridge`
+//! (the coordinator alone, the peers elsewhere): the flights into a results folder.
+
+use std::path::PathBuf;
+
+use anyhow::{Result, bail};
+use controller::ControllerKind;
+use flight::lockstep::{self, Transport};
+use flight::results::{Who, fly_and_report};
+use scenario::BUILTIN;
+use sim::EstimatorKind;
+
+/// `pida fly`'s arguments.
+#[derive(clap::Args)]
+pub struct FlyArgs {
+    /// Scenario names or files.
+    pub scenarios: Vec<String>,
+    /// Fly all four built-in experiments.
+    #[arg(long)]
+    pub all: bool,
+    /// Gains file of any controller (default: the shipped gains of --controller: the paper's for pida, gains/<controller>-tuned.toml for cascade and se3).
+    #[arg(long)]
+    pub gains: Option<PathBuf>,
+    /// The controller: pida (default, with the paper's gains), cascade, se3.
+    #[arg(long)]
+    pub controller: Option<ControllerKind>,
+    /// Seed for every random draw (default: the scenario's own seed).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// The estimator between the sensors and the controller: none, kf, ekf, pf, gf, gf-params.
+    #[arg(long, default_value = "none")]
+    pub estimator: EstimatorKind,
+    /// Results folder (created if missing).
+    #[arg(long, default_value = "results")]
+    pub out: PathBuf,
+    /// Transport and zenoh options.
+    #[command(flatten)]
+    pub lockstep: lockstep::LockstepArgs,
+}
+
+/// `pida bridge`'s arguments.
+#[derive(clap::Args)]
+pub struct BridgeArgs {
+    /// Scenario name or file.
+    pub scenario: String,
+    /// Gains file handed to the controller (default: the shipped gains of --controller: the paper's for pida, gains/<controller>-tuned.toml for cascade and se3).
+    #[arg(long)]
+    pub gains: Option<PathBuf>,
+    /// The controller the run asks for: pida (default, the paper's gains), cascade, se3.
+    #[arg(long)]
+    pub controller: Option<ControllerKind>,
+    /// Seed for every random draw (default: the scenario's own seed).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// The estimator the estimator peer is asked to run: none, kf, ekf, pf, gf, gf-params.
+    #[arg(long, default_value = "none")]
+    pub estimator: EstimatorKind,
+    /// Results folder (created if missing).
+    #[arg(long, default_value = "results")]
+    pub out: PathBuf,
+    /// FMU, time-outs and zenoh options (--transport is ignored: always zenoh).
+    #[command(flatten)]
+    pub lockstep: lockstep::LockstepArgs,
+    /// Episode mode: after the start-up, run one episode per request of a tuner
+    /// (`pida tune --transport zenoh --external-bridge`), restoring the FMU state each time.
+    #[arg(long)]
+    pub episodes: bool,
+}
+
+/// Flies the scenarios named (or all four built-in ones) and writes their results.
+pub fn fly(a: FlyArgs) -> Result<()> {
+    let (gains, label) = flight::load_controller(a.controller, a.gains.as_deref())?;
+    let names: Vec<String> = if a.all {
+        BUILTIN.iter().map(|(n, _)| (*n).to_owned()).collect()
+    } else if a.scenarios.is_empty() {
+        bail!("name a scenario (hover, disturbance, step, spiral or a TOML file), or pass --all");
+    } else {
+        a.scenarios
+    };
+    let who = Who::new(&gains, &label);
+    fly_and_report(&names, who, a.seed, &a.out, a.estimator, &a.lockstep)?;
+    Ok(())
+}
+
+/// Hosts the FMU and coordinates one run whose peers join from elsewhere (or, with --episodes,
+/// one episode per request of a tuner).
+pub fn bridge(a: BridgeArgs) -> Result<()> {
+    let (gains, label) = flight::load_controller(a.controller, a.gains.as_deref())?;
+    let mut lockstep = a.lockstep;
+    if lockstep.run_id.is_none() {
+        bail!("pida bridge needs --run-id: the peers join by it");
+    }
+    lockstep.transport = Transport::Zenoh;
+    lockstep.external_peers = true;
+    if a.episodes {
+        let sc = scenario::Scenario::load(&a.scenario)?;
+        let setup = bridge::Setup::new(&sc, &gains, a.seed.unwrap_or(sc.seed), a.estimator);
+        flight::tune_zenoh::bridge_episodes(&setup, &lockstep)?;
+        return Ok(());
+    }
+    let who = Who::new(&gains, &label);
+    fly_and_report(&[a.scenario], who, a.seed, &a.out, a.estimator, &lockstep)?;
+    Ok(())
+}

@@ -1,0 +1,61 @@
+//! `pida fmu`: the plant packaged as an FMU (FMI 2 CS+ME or FMI 3 CS), or the cross-check layouts.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+
+/// `pida fmu`'s arguments.
+#[derive(clap::Args)]
+pub struct FmuArgs {
+    /// The built cdylib (default: libfmu.so next to this executable).
+    #[arg(long)]
+    pub lib: Option<PathBuf>,
+    /// The archive to write (default: quadcopter.fmu, or quadcopter-fmi3.fmu with --fmi 3).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// The FMI version: 2 or 3.
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u8).range(2..=3))]
+    pub fmi: u8,
+    /// Write instead the fmi-cross-check layouts under DIR, fmus/2.0/cs/linux64/… and
+    /// fmus/3.0/cs/x86_64-linux/… (pida-cosim/<version>/quadcopter/), each with the FMU, an input
+    /// signal, the reference result produced by running the FMU, the experiment (_ref.opt) and a
+    /// ReadMe.
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["out", "fmi"])]
+    pub cross_check: Option<PathBuf>,
+}
+
+/// Packages the FMU (or writes the cross-check layouts).
+pub fn run(a: FmuArgs) -> Result<()> {
+    let FmuArgs {
+        lib,
+        out,
+        fmi,
+        cross_check,
+    } = a;
+    let lib = match lib {
+        Some(l) => l,
+        // Where `cargo build` puts it (beside `pida`) or, under `cargo test`, in deps.
+        None => fmu_host::package::built_library().context(
+            "no built libfmu.so beside this executable: build it with `cargo build --release -p fmu` or pass --lib",
+        )?,
+    };
+    if let Some(dir) = cross_check {
+        for model in fmu_host::cross_check::write_layouts(&lib, &dir)? {
+            println!(
+                "wrote the cross-check layout {} (GUID {})",
+                model.display(),
+                fmu::xml::guid()
+            );
+        }
+        return Ok(());
+    }
+    let (version, default) = if fmi == 3 {
+        (fmu_host::package::FmiVersion::Three, fmu::fmi3::xml::ARCHIVE)
+    } else {
+        (fmu_host::package::FmiVersion::Two, "quadcopter.fmu")
+    };
+    let out = out.unwrap_or_else(|| PathBuf::from(default));
+    fmu_host::package::write_fmu_version(&lib, &out, version)?;
+    println!("wrote {} (FMI {fmi}, GUID {})", out.display(), fmu::xml::guid());
+    Ok(())
+}

@@ -1,0 +1,73 @@
+//! One module per verb whose arguments are the binary's own; the others take the library's option
+//! types as they are (their clap form is the libraries' `cli` feature).
+
+pub mod bench;
+pub mod fly;
+pub mod fmu;
+pub mod stability;
+
+use anyhow::Result;
+use clap::Subcommand;
+
+/// The verbs.
+#[derive(Subcommand)]
+pub enum Command {
+    /// Run the paper's experiments (hover, disturbance, step, spiral, the missing-measurement
+    /// sweep) and ours; write every figure of the paper (fig02…fig12), ours, the metrics and the
+    /// claims table (paper.md) into one folder.
+    Paper(lab::paper::PaperArgs),
+    /// Package the plant as an FMU: FMI 2.0 Co-Simulation and Model Exchange (`--fmi 2`, the
+    /// default) or FMI 3.0 Co-Simulation (`--fmi 3`), from the same library
+    /// (`cargo build --release -p fmu` first, or use scripts/fmu.sh which does both).
+    Fmu(fmu::FmuArgs),
+    /// Linearise about hover (or a state file), and report closed-loop eigenvalues, per-channel margins
+    /// and the Lyapunov certificate AᵀP + PA = −I.
+    Stability(stability::StabilityArgs),
+    /// Fly scenarios: built-in names (hover, disturbance, step, spiral) or TOML files.
+    Fly(fly::FlyArgs),
+    /// Host the plant FMU and coordinate one lockstep run whose estimator and controller are zenoh
+    /// peers elsewhere (`pida peer`, a Python peer, another machine). Writes what `fly` writes.
+    Bridge(fly::BridgeArgs),
+    /// Serve one component (estimator or controller) of a lockstep run as a zenoh peer.
+    Peer(flight::lockstep::PeerArgs),
+    /// Swap a running run's controller: this process joins as a standby, asks for the swap at
+    /// `--at` (simulation time), takes the role there (with the old one's state when it runs the
+    /// same controller), and serves it to the end.
+    Swap(flight::lockstep::SwapArgs),
+    /// Watch a running run from anywhere on the zenoh network: its telemetry as MCAP (--mcap) and/or
+    /// live (--live); marked partial when started mid-run.
+    Observe(flight::observe::ObserveArgs),
+    /// Serve tuning evaluations to `pida tune --workers` over zenoh (until Ctrl-C).
+    Worker(flight::worker::WorkerArgs),
+    /// Feed a recording's inputs to a live component and report the first step where its outputs
+    /// differ from the recorded ones (or "identical, N steps").
+    Replay(flight::lockstep::ReplayArgs),
+    /// The far end of `pida bench lockstep`'s raw round trip (echoes pings).
+    #[command(hide = true)]
+    BenchPong(bench::PongArgs),
+    /// Tune any controller's gains (PIDA, cascade, SE(3)) with SDSA on one or more scenarios, in
+    /// process or over zenoh workers (Ctrl-C writes a checkpoint; --resume continues it).
+    Tune(flight::tune::TuneArgs),
+    /// Benchmarks: `estimators`, `tuners`, `lockstep`, `controllers`, `soak`, `handover`, `live`.
+    Bench(bench::BenchArgs),
+}
+
+/// Runs one verb.
+pub fn run(command: Command) -> Result<()> {
+    match command {
+        Command::Paper(a) => lab::paper::run(&a)?,
+        Command::Fmu(a) => fmu::run(a)?,
+        Command::Stability(a) => stability::run(a)?,
+        Command::Fly(a) => fly::fly(a)?,
+        Command::Bridge(a) => fly::bridge(a)?,
+        Command::Peer(a) => flight::lockstep::peer(&a)?,
+        Command::Swap(a) => flight::lockstep::swap(&a)?,
+        Command::Observe(a) => flight::observe::run(&a)?,
+        Command::Worker(a) => flight::worker::worker(&a)?,
+        Command::Replay(a) => flight::lockstep::replay(&a)?,
+        Command::BenchPong(a) => lab::bench_lockstep::pong(&a.listen, &a.run_id, a.rounds)?,
+        Command::Tune(a) => flight::tune::run(a)?,
+        Command::Bench(a) => bench::run(a)?,
+    }
+    Ok(())
+}
