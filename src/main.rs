@@ -7,6 +7,7 @@
 //! May depend on: every workspace crate. Nothing depends on it.
 
 mod cmd;
+mod interrupt;
 
 use clap::Parser;
 
@@ -30,8 +31,8 @@ fn main() -> std::process::ExitCode {
                 c.downcast_ref::<flight::Error>()
                     .is_some_and(flight::Error::is_interrupted)
             });
-            if interrupted || flight::interrupt::requested() {
-                std::process::ExitCode::from(flight::interrupt::EXIT_CODE)
+            if interrupted || interrupt::requested() {
+                std::process::ExitCode::from(interrupt::EXIT_CODE)
             } else {
                 std::process::ExitCode::FAILURE
             }

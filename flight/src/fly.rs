@@ -26,17 +26,46 @@ pub struct Flight {
     pub lockstep: Option<bridge::Report>,
 }
 
-/// Flies `scenario` with `gains`, `seed` and `estimator` in the slot, over `transport`.
-pub fn fly(
-    scenario: &Scenario,
-    gains: &ControllerGains,
-    label: &str,
-    seed: u64,
-    estimator: EstimatorKind,
-    lockstep: &LockstepArgs,
-) -> Result<Flight> {
+/// A flight described as a value: what flies, with what, and how its components talk.
+#[derive(Clone, Copy)]
+pub struct FlightSpec<'a> {
+    /// The scenario.
+    pub scenario: &'a Scenario,
+    /// The controller and its gains.
+    pub gains: &'a ControllerGains,
+    /// The label its metrics carry (`paper`, `se3+gf`).
+    pub label: &'a str,
+    /// The seed of every random draw.
+    pub seed: u64,
+    /// The estimator between the sensors and the controller.
+    pub estimator: EstimatorKind,
+    /// Transport (in process or a zenoh lockstep), encoding, FMU, zenoh, recording, cancel flag.
+    pub lockstep: &'a LockstepArgs,
+}
+
+/// What watches a flight while it flies, besides its results: neither changes a bit of it.
+#[derive(Clone, Copy, Default)]
+pub struct Sinks<'a> {
+    /// The live view its steps are offered to.
+    pub live: Option<&'a crate::live::Live>,
+    /// At most this many times real time (0: as fast as it goes).
+    pub pace: f64,
+}
+
+/// Flies `spec`, its steps offered to `sinks` as they come. The lockstep options' cancel flag
+/// stops it at its next step (an aborted flight that keeps what it flew, or, before step 0,
+/// [`crate::Error::Interrupted`]).
+pub fn fly(spec: &FlightSpec<'_>, sinks: Sinks<'_>) -> Result<Flight> {
+    let FlightSpec {
+        scenario,
+        gains,
+        label,
+        seed,
+        estimator,
+        lockstep,
+    } = *spec;
     let mut samples = Vec::with_capacity(scenario.steps() as usize + 1);
-    let (live, mut pacer) = (crate::live::get(), crate::live::Pacer::new(lockstep.output.pace));
+    let (live, mut pacer) = (sinks.live, crate::live::Pacer::new(sinks.pace));
     let period = scenario.period;
     // What every step does here besides being kept: offered to the live view, and paced.
     let mut keep = |s: &Sample| {
@@ -50,7 +79,7 @@ pub fn fly(
     let (end, us, report) = match lockstep.transport {
         Transport::InProcess => {
             let mut episode = Episode::flying(scenario, gains, seed, estimator)?;
-            let stop = crate::interrupt::flag();
+            let stop = lockstep.cancel.clone();
             let end = match episode.run_unless(&stop, &mut keep) {
                 Some(outcome) => outcome,
                 // Before step 0 nothing ran: an error that touches nothing, as for any other failure

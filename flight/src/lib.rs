@@ -15,7 +15,6 @@
 mod error;
 pub mod figures;
 pub mod fly;
-pub mod interrupt;
 pub mod live;
 pub mod lockstep;
 pub mod mcap_out;
@@ -32,9 +31,9 @@ use std::path::{Path, PathBuf};
 use controller::{ControllerGains, ControllerKind};
 
 pub use error::{Context, Error, Result};
-pub use fly::{Flight, fly};
+pub use fly::{Flight, FlightSpec, Sinks, fly};
 pub use lockstep::{LockstepArgs, Transport};
-pub use results::{Who, fly_many};
+pub use results::{ResultsFolder, Who};
 
 /// A temporary name beside `path` that keeps its extension (`step.tmp-123.csv`: plotters picks the
 /// image format from it), unique to this process.

@@ -14,12 +14,12 @@
 //! 250× real time is therefore shown at `rate` frames per second, each one whole and in order; with
 //! `--pace 1` the flight runs at real time and a viewer sees it as it would fly.
 //!
-//! One server per process, started before the first flight and reached from the sample callbacks of
-//! `fly`, `bridge`, `paper`, `tune` and `observe` (a global, so that the sample path of every command
-//! does not grow a parameter for a view most runs do not have).
+//! A [`Live`] is a value: the command that wants a view starts one ([`LiveArgs::start`]) and hands
+//! it to its flights as a sink ([`crate::fly::Sinks`]); dropping it stops the publisher and the
+//! server.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::{Arc, Mutex, OnceLock};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use crate::{Context as _, Result, msg};
@@ -55,21 +55,20 @@ impl Default for LiveArgs {
 }
 
 impl LiveArgs {
-    /// Starts the live view if asked (once per process; `tuning` adds `/tuning`), and waits for a
-    /// viewer with --live-wait, at most `wait`.
-    pub fn start(&self, tuning: bool, wait: Duration) -> Result<()> {
-        if let Some(addr) = &self.live
-            && get().is_none()
-        {
-            let live = start(addr, self.live_rate, tuning)?;
-            if tuning {
-                live.tuning_mode();
-            }
-            if self.live_wait {
-                live.wait_for_viewer(wait)?;
-            }
+    /// The live view if asked (`tuning` adds `/tuning`), once a viewer is there with --live-wait
+    /// (at most `wait`).
+    pub fn start(&self, tuning: bool, wait: Duration, cancel: &AtomicBool) -> Result<Option<Live>> {
+        let Some(addr) = &self.live else {
+            return Ok(None);
+        };
+        let live = Live::start(addr, self.live_rate, tuning)?;
+        if tuning {
+            live.tuning_mode();
         }
-        Ok(())
+        if self.live_wait {
+            live.wait_for_viewer(wait, cancel)?;
+        }
+        Ok(Some(live))
     }
 }
 
@@ -82,7 +81,7 @@ pub struct Watched<'a> {
     /// Where batches go when not on this process's rayon pool (`--workers`).
     pub batches: Option<&'a dyn tuner::Objective>,
     /// The view.
-    pub live: &'static Live,
+    pub live: &'a Live,
 }
 
 impl tuner::Objective for Watched<'_> {
@@ -125,82 +124,107 @@ struct Mailbox {
     tuning: Option<serde_json::Value>,
 }
 
-/// The live view of this process.
+/// A live view: a WebSocket server and its publisher thread, both stopped when it is dropped.
 pub struct Live {
     /// Held: the channels close when their context goes.
     _context: Arc<Context>,
-    server: WebSocketServerHandle,
+    /// `None` once stopped.
+    server: Option<WebSocketServerHandle>,
+    /// Asks the publisher to end; joined on drop.
+    stop: Arc<AtomicBool>,
+    publisher: Option<std::thread::JoinHandle<()>>,
     mailbox: Arc<Mutex<Mailbox>>,
     /// Frames offered and frames published, for the closing line.
-    offered: AtomicU64,
+    offered: Arc<AtomicU64>,
     published: Arc<AtomicU64>,
     /// Log time = wall clock instead of simulation time (tuning: episodes overlap in time).
-    wall_clock: AtomicBool,
+    wall_clock: Arc<AtomicBool>,
     /// Claimed by the tuning episode being shown.
     showing: AtomicBool,
 }
 
-static LIVE: OnceLock<Live> = OnceLock::new();
+impl Drop for Live {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Release);
+        if let Some(p) = self.publisher.take() {
+            let _ = p.join();
+        }
+        if let Some(server) = self.server.take() {
+            drop(server.stop());
+        }
+    }
+}
 
-/// Starts the view on `addr` (`host:port`; port 0 picks a free one), publishing at most `rate`
-/// frames per second (and `/tuning` if `tuning`); prints where it serves.
-pub fn start(addr: &str, rate: f64, tuning: bool) -> Result<&'static Live> {
-    if LIVE.get().is_some() {
-        return Err(msg!("the live view is already running"));
+impl Live {
+    /// Starts a view on `addr` (`host:port`; port 0 picks a free one), publishing at most `rate`
+    /// frames per second (and `/tuning` if `tuning`); prints where it serves.
+    pub fn start(addr: &str, rate: f64, tuning: bool) -> Result<Live> {
+        if !(rate.is_finite() && rate > 0.0 && rate <= 10_000.0) {
+            return Err(msg!(
+                "--live-rate must be in (0, 10000] frames per second, not {rate}"
+            ));
+        }
+        let (host, port) = addr
+            .rsplit_once(':')
+            .and_then(|(h, p)| {
+                Some((
+                    h.trim_start_matches('[').trim_end_matches(']'),
+                    p.parse::<u16>().ok()?,
+                ))
+            })
+            .with_context(|| format!("--live {addr}: not HOST:PORT"))?;
+        let ctx = Context::new();
+        let mut channels = Vec::new();
+        for (topic, (name, schema)) in TOPICS.iter().zip(schemas()) {
+            channels.push(channel(&ctx, topic, name, schema)?);
+        }
+        let tuning = match tuning {
+            true => Some(channel(&ctx, "/tuning", "pida.Tuning", tuning_schema())?),
+            false => None,
+        };
+        let server = ctx
+            .websocket_server()
+            .name("pida-cosim")
+            .bind(host, port)
+            // A few seconds of frames at most; a client that falls further behind loses the oldest.
+            .message_backlog_size(1024)
+            .start_blocking()
+            .map_err(|e| msg!("--live {addr}: cannot serve: {e}"))?;
+        let mailbox = Arc::new(Mutex::new(Mailbox::default()));
+        let published = Arc::new(AtomicU64::new(0));
+        let (stop, wall_clock) = (Arc::new(AtomicBool::new(false)), Arc::new(AtomicBool::new(false)));
+        let period = Duration::from_secs_f64(1.0 / rate);
+        let publisher = {
+            let publisher = Publisher {
+                mailbox: mailbox.clone(),
+                channels,
+                tuning,
+                wall: wall_clock.clone(),
+                stop: stop.clone(),
+                published: published.clone(),
+            };
+            std::thread::Builder::new()
+                .name("live-view".into())
+                .spawn(move || publisher.run(period))
+                .context("starting the live view's publisher")?
+        };
+        let live = Live {
+            _context: ctx,
+            server: Some(server),
+            stop,
+            publisher: Some(publisher),
+            mailbox,
+            offered: Arc::default(),
+            published,
+            wall_clock,
+            showing: AtomicBool::new(false),
+        };
+        eprintln!(
+            "live view: ws://{host}:{} (Foxglove: Open connection, Foxglove WebSocket; layout examples/foxglove/pida.json)",
+            live.port()
+        );
+        Ok(live)
     }
-    if !(rate.is_finite() && rate > 0.0 && rate <= 10_000.0) {
-        return Err(msg!(
-            "--live-rate must be in (0, 10000] frames per second, not {rate}"
-        ));
-    }
-    let (host, port) = addr
-        .rsplit_once(':')
-        .and_then(|(h, p)| {
-            Some((
-                h.trim_start_matches('[').trim_end_matches(']'),
-                p.parse::<u16>().ok()?,
-            ))
-        })
-        .with_context(|| format!("--live {addr}: not HOST:PORT"))?;
-    let ctx = Context::new();
-    let mut channels = Vec::new();
-    for (topic, (name, schema)) in TOPICS.iter().zip(schemas()) {
-        channels.push(channel(&ctx, topic, name, schema)?);
-    }
-    let tuning = match tuning {
-        true => Some(channel(&ctx, "/tuning", "pida.Tuning", tuning_schema())?),
-        false => None,
-    };
-    let server = ctx
-        .websocket_server()
-        .name("pida-cosim")
-        .bind(host, port)
-        // A few seconds of frames at most; a client that falls further behind loses the oldest.
-        .message_backlog_size(1024)
-        .start_blocking()
-        .map_err(|e| msg!("--live {addr}: cannot serve: {e}"))?;
-    let mailbox = Arc::new(Mutex::new(Mailbox::default()));
-    let published = Arc::new(AtomicU64::new(0));
-    let live = Live {
-        _context: ctx,
-        server,
-        mailbox: mailbox.clone(),
-        offered: AtomicU64::new(0),
-        published: published.clone(),
-        wall_clock: AtomicBool::new(false),
-        showing: AtomicBool::new(false),
-    };
-    let live = LIVE.get_or_init(|| live);
-    let period = Duration::from_secs_f64(1.0 / rate);
-    std::thread::Builder::new()
-        .name("live-view".into())
-        .spawn(move || publish_loop(&mailbox, &channels, tuning.as_deref(), period, &published))
-        .context("starting the live view's publisher")?;
-    eprintln!(
-        "live view: ws://{host}:{} (Foxglove: Open connection, Foxglove WebSocket; layout examples/foxglove/pida.json)",
-        live.port()
-    );
-    Ok(live)
 }
 
 fn channel(ctx: &Arc<Context>, topic: &str, name: &str, schema: Vec<u8>) -> Result<Arc<RawChannel>> {
@@ -220,66 +244,87 @@ fn tuning_schema() -> Vec<u8> {
     .into_bytes()
 }
 
-fn publish_loop(
-    mailbox: &Mutex<Mailbox>,
-    channels: &[Arc<RawChannel>],
-    tuning: Option<&RawChannel>,
-    period: Duration,
-    published: &AtomicU64,
-) {
-    let mut next = Instant::now();
-    loop {
-        next += period;
-        if let Some(wait) = next.checked_duration_since(Instant::now()) {
-            std::thread::sleep(wait);
-        } else {
-            next = Instant::now();
-        }
-        let (frame, tune) = match mailbox.lock() {
-            Ok(mut m) => (m.frame.take(), m.tuning.take()),
-            Err(_) => return,
-        };
-        if let (Some(t), Some(c)) = (tune, tuning)
-            && let Ok(bytes) = serde_json::to_vec(&t)
-        {
-            c.log(&bytes);
-        }
-        let Some((frame, ns)) = frame else {
-            continue;
-        };
-        let wall = LIVE.get().is_some_and(|l| l.wall_clock.load(Ordering::Relaxed));
-        let Ok(messages) = frame.messages(ns) else {
-            continue;
-        };
-        let meta = foxglove::PartialMetadata {
-            log_time: (!wall).then_some(ns),
-        };
-        for (c, m) in channels.iter().zip(messages) {
-            if let Some(m) = m {
-                c.log_with_meta(&m, meta);
+/// The publisher thread's side of a [`Live`].
+struct Publisher {
+    mailbox: Arc<Mutex<Mailbox>>,
+    channels: Vec<Arc<RawChannel>>,
+    tuning: Option<Arc<RawChannel>>,
+    wall: Arc<AtomicBool>,
+    stop: Arc<AtomicBool>,
+    published: Arc<AtomicU64>,
+}
+
+impl Publisher {
+    fn run(self, period: Duration) {
+        let Self {
+            mailbox,
+            channels,
+            tuning,
+            wall,
+            stop,
+            published,
+        } = self;
+        let mut next = Instant::now();
+        while !stop.load(Ordering::Acquire) {
+            next += period;
+            if let Some(wait) = next.checked_duration_since(Instant::now()) {
+                std::thread::sleep(wait);
+            } else {
+                next = Instant::now();
             }
+            let (frame, tune) = match mailbox.lock() {
+                Ok(mut m) => (m.frame.take(), m.tuning.take()),
+                Err(_) => return,
+            };
+            if let (Some(t), Some(c)) = (tune, &tuning)
+                && let Ok(bytes) = serde_json::to_vec(&t)
+            {
+                c.log(&bytes);
+            }
+            let Some((frame, ns)) = frame else {
+                continue;
+            };
+            let wall = wall.load(Ordering::Relaxed);
+            let Ok(messages) = frame.messages(ns) else {
+                continue;
+            };
+            let meta = foxglove::PartialMetadata {
+                log_time: (!wall).then_some(ns),
+            };
+            for (c, m) in channels.iter().zip(messages) {
+                if let Some(m) = m {
+                    c.log_with_meta(&m, meta);
+                }
+            }
+            published.fetch_add(1, Ordering::Relaxed);
         }
-        published.fetch_add(1, Ordering::Relaxed);
     }
 }
 
 impl Live {
     /// The port served on.
     pub fn port(&self) -> u16 {
-        self.server.port()
+        self.server.as_ref().map_or(0, WebSocketServerHandle::port)
     }
 
     /// Viewers connected now.
     pub fn clients(&self) -> usize {
-        self.server.client_count()
+        self.server
+            .as_ref()
+            .map_or(0, WebSocketServerHandle::client_count)
     }
 
     /// Leaves `frame` (at `ns`, simulation time) for the publisher unless it is busy (then the frame
     /// is dropped: the run never waits for the view).
     pub fn offer(&self, frame: Frame, ns: u64) {
-        self.offered.fetch_add(1, Ordering::Relaxed);
-        if let Ok(mut m) = self.mailbox.try_lock() {
-            m.frame = Some((frame, ns));
+        offer(&self.mailbox, &self.offered, frame, ns);
+    }
+
+    /// What another thread offers frames through (an observer's telemetry feed).
+    pub fn feeder(&self) -> Feeder {
+        Feeder {
+            mailbox: self.mailbox.clone(),
+            offered: self.offered.clone(),
         }
     }
 
@@ -292,7 +337,8 @@ impl Live {
     }
 
     /// Waits up to `limit` for a first viewer (`--live-wait`).
-    pub fn wait_for_viewer(&self, limit: Duration) -> Result<()> {
+    /// `cancel` ends the wait as [`crate::Error::Interrupted`].
+    pub fn wait_for_viewer(&self, limit: Duration, cancel: &AtomicBool) -> Result<()> {
         let start = Instant::now();
         eprintln!(
             "live view: waiting for a viewer (up to {:.0} s)",
@@ -306,7 +352,7 @@ impl Live {
                     limit.as_secs_f64()
                 ));
             }
-            if crate::interrupt::requested() {
+            if cancel.load(Ordering::SeqCst) {
                 return Err(crate::Error::Interrupted("waiting for a viewer".into()));
             }
             std::thread::sleep(Duration::from_millis(20));
@@ -344,9 +390,25 @@ impl Live {
     }
 }
 
-/// The view of this process, when `--live` started one.
-pub fn get() -> Option<&'static Live> {
-    LIVE.get()
+fn offer(mailbox: &Mutex<Mailbox>, offered: &AtomicU64, frame: Frame, ns: u64) {
+    offered.fetch_add(1, Ordering::Relaxed);
+    if let Ok(mut m) = mailbox.try_lock() {
+        m.frame = Some((frame, ns));
+    }
+}
+
+/// A [`Live`]'s mailbox for a thread of its own: frames it offers count as the view's.
+#[derive(Clone)]
+pub struct Feeder {
+    mailbox: Arc<Mutex<Mailbox>>,
+    offered: Arc<AtomicU64>,
+}
+
+impl Feeder {
+    /// As [`Live::offer`].
+    pub fn offer(&self, frame: Frame, ns: u64) {
+        offer(&self.mailbox, &self.offered, frame, ns);
+    }
 }
 
 /// `--pace X`: holds the flight to at most X× real time (0: as fast as it goes).
@@ -377,8 +439,8 @@ impl Pacer {
 
 /// The closing line of a command that served a live view, once its last frame went out (so a
 /// viewer's last frame is the flight's last step).
-pub fn report() {
-    if let Some(l) = get() {
+pub fn report(live: Option<&Live>) {
+    if let Some(l) = live {
         let start = Instant::now();
         while start.elapsed() < Duration::from_millis(500)
             && l.mailbox

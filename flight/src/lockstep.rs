@@ -2,6 +2,8 @@
 //! process), `pida bridge` (the coordinator alone) and `pida peer` (one component alone).
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 use crate::{Context, Result, bail, msg};
@@ -98,6 +100,9 @@ pub struct LockstepArgs {
     /// The checkpoint interval of the peers this process runs (`pida bench handover` varies it).
     #[cfg_attr(feature = "cli", arg(skip = bridge::peer::DEFAULT_CHECKPOINT_EVERY))]
     pub checkpoint_every: u64,
+    /// Set to stop the flight at its next step (the binary gives its Ctrl-C flag).
+    #[cfg_attr(feature = "cli", arg(skip))]
+    pub cancel: Arc<AtomicBool>,
 }
 
 impl Default for LockstepArgs {
@@ -116,6 +121,7 @@ impl Default for LockstepArgs {
             grace: 10.0,
             external_peers: false,
             checkpoint_every: bridge::peer::DEFAULT_CHECKPOINT_EVERY,
+            cancel: Arc::default(),
         }
     }
 }
@@ -146,7 +152,7 @@ impl LockstepArgs {
             telemetry: true,
             episodes: false,
             // Ctrl-C stops the run at its next step (the FMU terminated, the record kept).
-            cancel: crate::interrupt::flag(),
+            cancel: self.cancel.clone(),
             encoding: self.encoding,
             grace: secs("--grace", self.grace)?,
         })
@@ -478,6 +484,9 @@ pub struct PeerCommon {
     /// zenoh configuration.
     #[cfg_attr(feature = "cli", command(flatten))]
     pub zenoh: ZenohArgs,
+    /// Set to stop (the binary gives its Ctrl-C flag).
+    #[cfg_attr(feature = "cli", arg(skip))]
+    pub cancel: std::sync::Arc<std::sync::atomic::AtomicBool>,
 }
 
 /// `pida swap`'s options: a standby that asks the run for its own swap.
@@ -533,7 +542,7 @@ fn peer_at(role_served: PeerRole, standby: bool, a: &PeerCommon, swap_at: Option
         .unwrap_or_else(|| format!("{role}@pid{}", std::process::id()));
     let mut opts = PeerOptions::new(&a.run_id, &name);
     // Ctrl-C: the peer leaves within 50 ms (its token goes, so the coordinator names it).
-    opts.cancel = crate::interrupt::flag();
+    opts.cancel = a.cancel.clone();
     opts.timeout = secs("--timeout", a.timeout)?;
     opts.startup_timeout = secs("--startup-timeout", a.startup_timeout)?;
     opts.checkpoint_every = a.checkpoint_every;

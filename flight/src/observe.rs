@@ -40,6 +40,9 @@ pub struct ObserveArgs {
     /// zenoh configuration.
     #[cfg_attr(feature = "cli", command(flatten))]
     pub zenoh: ZenohArgs,
+    /// Set to stop (the binary gives its Ctrl-C flag).
+    #[cfg_attr(feature = "cli", arg(skip))]
+    pub cancel: std::sync::Arc<std::sync::atomic::AtomicBool>,
 }
 
 /// What was seen of the run.
@@ -58,15 +61,15 @@ pub fn run(a: &ObserveArgs) -> Result<()> {
     if a.mcap.is_none() && a.view.live.is_none() {
         bail!("pida observe: nothing to do; pass --mcap FILE, --live, or both");
     }
-    let stop = crate::interrupt::flag();
+    let stop = a.cancel.clone();
     let (startup, silence) = (
         secs("--startup-timeout", a.startup_timeout)?,
         secs("--timeout", a.timeout)?,
     );
     let session = a.zenoh.options().open()?;
     let mut obs = Observer::subscribe(&session, &a.run_id)?;
-    a.view.start(false, startup)?;
-    let live = crate::live::get();
+    let view = a.view.start(false, startup, &a.cancel)?;
+    let live = view.as_ref();
     eprintln!("observing run `{}` (zenoh id {})", a.run_id, session.zid());
     let mut setup = BTreeMap::new();
     setup.insert("run".to_owned(), a.run_id.clone());
@@ -195,7 +198,7 @@ pub fn run(a: &ObserveArgs) -> Result<()> {
     if let Some(p) = &a.mcap {
         println!("  mcap: {}", p.display());
     }
-    crate::live::report();
+    crate::live::report(live);
     if stop.load(std::sync::atomic::Ordering::SeqCst) {
         return Err(crate::Error::Interrupted(format!("observing run `{}`", a.run_id)));
     }
@@ -204,7 +207,8 @@ pub fn run(a: &ObserveArgs) -> Result<()> {
 
 /// Feeds run `run`'s telemetry to the live view from a thread of its own, until the guard drops:
 /// `pida tune --transport zenoh --live` shows the episodes the bridge flies this way.
-pub fn feed_live(session: &zenoh::Session, run: &str, live: &'static crate::live::Live) -> Result<FeedGuard> {
+pub fn feed_live(session: &zenoh::Session, run: &str, live: &crate::live::Live) -> Result<FeedGuard> {
+    let live = live.feeder();
     let mut obs = Observer::subscribe(session, run)?;
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let flag = stop.clone();

@@ -9,7 +9,11 @@ use scenario::Scenario;
 use sim::EstimatorKind;
 use sim::report::RunMetrics;
 
-use crate::{Context, Result, bail, figures as plots, fly as run, live, lockstep, mcap_out, write_atomic};
+use crate::fly::{FlightSpec, Sinks};
+use crate::live::Live;
+use crate::{
+    Context, Flight, Result, bail, figures as plots, fly as run, live, lockstep, mcap_out, write_atomic,
+};
 
 /// `<name>_overlay_<tag>.png` of `runs`, and for the spiral also the 2D trajectory overlay.
 pub fn overlay_figures(
@@ -52,44 +56,103 @@ impl<'a> Who<'a> {
     }
 }
 
-/// The samples of the flights a caller asked [`fly_many`] to keep, by scenario name.
+/// The samples of the flights a caller asked [`ResultsFolder::fly`] to keep, by scenario name.
 pub type Kept = std::collections::HashMap<String, Vec<sim::Sample>>;
 
-/// Loads every scenario first (so a bad file fails before anything is written), then flies each,
-/// writing its results as it lands; returns the metrics, and the samples of the scenarios in `keep`.
-pub fn fly_many(
-    names: &[String],
-    who: Who<'_>,
-    seed: Option<u64>,
-    out: &Path,
-    estimator: EstimatorKind,
-    lockstep: &lockstep::LockstepArgs,
-    keep: &[String],
-) -> Result<(Vec<RunMetrics>, Kept)> {
-    let Who { gains, label, tag } = who;
-    let scenarios = names
-        .iter()
-        .map(|n| Scenario::load(n))
-        .collect::<Result<Vec<_>, _>>()?;
-    if lockstep.record.is_some() && (scenarios.len() != 1 || lockstep.transport != lockstep::Transport::Zenoh)
-    {
-        bail!("--record records one scenario flown over zenoh");
+/// A results folder: it owns the output names (`<scenario>[_<label>|_<tag>][_<estimator>]`), the
+/// files of each flight, their `.incomplete` variants and the metrics table.
+pub struct ResultsFolder<'a> {
+    out: PathBuf,
+    lockstep: &'a lockstep::LockstepArgs,
+    sinks: Sinks<'a>,
+}
+
+/// One flight's names in the folder: the file stem and the label its metrics carry.
+struct Names {
+    stem: String,
+    variant: String,
+}
+
+impl<'a> ResultsFolder<'a> {
+    /// The folder `out` (created if missing) for flights over `lockstep`, each offered to `live`.
+    pub fn create(out: &Path, lockstep: &'a lockstep::LockstepArgs, live: Option<&'a Live>) -> Result<Self> {
+        std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+        Ok(Self {
+            out: out.to_path_buf(),
+            lockstep,
+            sinks: Sinks {
+                live,
+                pace: lockstep.output.pace,
+            },
+        })
     }
-    if lockstep.output.mcap.is_some() && scenarios.len() != 1 {
-        bail!("--mcap writes one scenario's flight");
+
+    /// Where it is.
+    pub fn path(&self) -> &Path {
+        &self.out
     }
-    let files = lockstep.output.files();
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    lockstep.output.view.start(
-        false,
-        lockstep::secs("--startup-timeout", lockstep.startup_timeout)?,
-    )?;
-    let (mut all, mut kept) = (Vec::new(), Kept::new());
-    for scenario in &scenarios {
-        let seed = seed.unwrap_or(scenario.seed);
-        // Runs with an estimator are named after it too (step_gf.csv next to step.csv), and so are
-        // runs of another controller than PIDA (spiral_se3.csv, after its gains' label) and tagged
-        // runs (step_pida-tuned.csv), so that a comparison in one folder overwrites nothing.
+
+    /// The transport and output options its flights fly with.
+    pub fn lockstep(&self) -> &'a lockstep::LockstepArgs {
+        self.lockstep
+    }
+
+    /// What watches its flights.
+    pub fn sinks(&self) -> Sinks<'a> {
+        self.sinks
+    }
+
+    /// Loads every scenario first (so a bad file fails before anything is written), then flies
+    /// each, writing its results as it lands; returns the metrics, and the samples of the scenarios
+    /// in `keep`.
+    pub fn fly(
+        &self,
+        names: &[String],
+        who: Who<'_>,
+        seed: Option<u64>,
+        estimator: EstimatorKind,
+        keep: &[String],
+    ) -> Result<(Vec<RunMetrics>, Kept)> {
+        let lockstep = self.lockstep;
+        let scenarios = names
+            .iter()
+            .map(|n| Scenario::load(n))
+            .collect::<Result<Vec<_>, _>>()?;
+        if lockstep.record.is_some()
+            && (scenarios.len() != 1 || lockstep.transport != lockstep::Transport::Zenoh)
+        {
+            bail!("--record records one scenario flown over zenoh");
+        }
+        if lockstep.output.mcap.is_some() && scenarios.len() != 1 {
+            bail!("--mcap writes one scenario's flight");
+        }
+        let (mut all, mut kept) = (Vec::new(), Kept::new());
+        for scenario in &scenarios {
+            let seed = seed.unwrap_or(scenario.seed);
+            let n = Self::names(scenario, who, estimator);
+            let spec = FlightSpec {
+                scenario,
+                gains: who.gains,
+                label: &n.variant,
+                seed,
+                estimator,
+                lockstep,
+            };
+            let flight = run::fly(&spec, self.sinks)?;
+            self.write(&spec, &n.stem, &flight)?;
+            all.push(flight.metrics);
+            if keep.contains(&scenario.name) {
+                kept.insert(scenario.name.clone(), flight.samples);
+            }
+        }
+        Ok((all, kept))
+    }
+
+    /// Runs with an estimator are named after it too (step_gf.csv next to step.csv), and so are runs
+    /// of another controller than PIDA (spiral_se3.csv, after its gains' label) and tagged runs
+    /// (step_pida-tuned.csv), so that a comparison in one folder overwrites nothing.
+    fn names(scenario: &Scenario, who: Who<'_>, estimator: EstimatorKind) -> Names {
+        let Who { gains, label, tag } = who;
         let base = match tag {
             Some(t) => format!("{}_{t}", scenario.name),
             None if gains.kind() == ControllerKind::Pida => scenario.name.clone(),
@@ -99,8 +162,14 @@ pub fn fly_many(
             EstimatorKind::None => (base, label.to_owned()),
             e => (format!("{base}_{}", e.name()), format!("{label}+{}", e.name())),
         };
-        let flight = run::fly(scenario, gains, &variant, seed, estimator, lockstep)?;
-        let (csv_name, other) = files.csv_names(&stem);
+        Names { stem, variant }
+    }
+
+    /// Writes one flight's files: an aborted one's record as `.incomplete` (and an error), a
+    /// finished one's CSV, MCAP, figures, metrics and, over zenoh, its handovers and lockstep report.
+    fn write(&self, spec: &FlightSpec<'_>, stem: &str, flight: &Flight) -> Result<()> {
+        let (out, scenario, files) = (&self.out, spec.scenario, self.lockstep.output.files());
+        let (csv_name, other) = files.csv_names(stem);
         let csv = out.join(csv_name);
         let partial = out.join(files.csv_names(&format!("{stem}.incomplete")).0);
         let why = out.join(format!("{stem}.incomplete.txt"));
@@ -133,93 +202,115 @@ pub fn fly_many(
         let _ = std::fs::remove_file(&why);
         run::write_csv(&csv, &flight.samples, files)?;
         let _ = std::fs::remove_file(out.join(other));
-        let mcap = match &lockstep.output.mcap {
-            Some(p) => Some(p.clone()),
-            None => files.mcap_per_flight.then(|| out.join(format!("{stem}.mcap"))),
-        };
-        if let Some(path) = &mcap {
-            let mut setup = std::collections::BTreeMap::new();
-            setup.insert("scenario".to_owned(), scenario.name.clone());
-            setup.insert("seed".to_owned(), seed.to_string());
-            setup.insert("controller".to_owned(), variant.clone());
-            setup.insert("estimator".to_owned(), estimator.name().to_owned());
-            setup.insert("period_s".to_owned(), scenario.period.to_string());
-            setup.insert("csv".to_owned(), csv.display().to_string());
-            setup.insert("every".to_owned(), files.every.to_string());
-            if let Some(r) = &flight.lockstep {
-                setup.insert("fmu_guid".to_owned(), r.guid.clone());
-                setup.insert("run".to_owned(), r.run.clone());
-            }
-            mcap_out::write(
-                path,
-                &flight.samples,
-                scenario.period,
-                (files.every, files.mcap_per_flight),
-                &setup,
-            )?;
-        }
-        let figures = plots::flight_figures(out, &stem, &stem, &flight.samples)?;
+        self.write_mcap(spec, stem, &csv, flight)?;
+        let figures = plots::flight_figures(out, stem, stem, &flight.samples)?;
         let json = out.join(format!("{stem}_metrics.json"));
         write_atomic(&json, serde_json::to_string_pretty(&flight.metrics)?)?;
         if let Some(r) = &flight.lockstep {
-            // The CSV's companion: which steps came from a replacement, and whether with the dead
-            // peer's memory ("handed over without state at step k" otherwise).
-            let handovers = out.join(format!("{stem}_handovers.txt"));
-            if r.handovers.is_empty() {
-                let _ = std::fs::remove_file(&handovers);
-            } else {
-                let mut text = String::new();
-                for h in &r.handovers {
-                    eprintln!("bridge: {}", h.line());
-                    if !h.with_state {
-                        text.push_str(&format!("handed over without state at step {}: ", h.k));
-                    }
-                    text.push_str(&h.line());
-                    text.push('\n');
-                }
-                write_atomic(&handovers, text)?;
-            }
-            let summary = LockstepSummary::from(r);
-            write_atomic(
-                &out.join(format!("{stem}_lockstep.json")),
-                serde_json::to_string_pretty(&summary)?,
-            )?;
+            self.write_lockstep(stem, r)?;
         }
-        let via = match &flight.lockstep {
-            Some(r) => format!(
-                " (zenoh lockstep, run {}, {:.2} s wall, {} refused)",
-                r.run,
-                r.wall.as_secs_f64(),
-                r.rejected.total()
-            ),
-            None => " (in-process)".to_owned(),
-        };
-        match &flight.end {
-            sim::Outcome::Completed => println!(
-                "{}: {} steps, seed {seed}{via}: {}",
-                scenario.name,
-                scenario.steps(),
-                csv.display()
-            ),
-            sim::Outcome::Stopped { t, reason } => {
-                println!(
-                    "{}: stopped at t = {t} s ({reason}){via}; the record up to there is kept: {}",
-                    scenario.name,
-                    csv.display()
-                )
-            }
-            sim::Outcome::Aborted(_) => {}
-        }
+        say_flown(spec, &csv, flight);
         println!("  figures: {}", figures.join(", "));
-        all.push(flight.metrics);
-        if keep.contains(&scenario.name) {
-            kept.insert(scenario.name.clone(), flight.samples);
-        }
+        Ok(())
     }
-    Ok((all, kept))
+
+    /// The flight as MCAP (`--mcap FILE`, or `<stem>.mcap` for `pida paper`), the setup as metadata.
+    fn write_mcap(&self, spec: &FlightSpec<'_>, stem: &str, csv: &Path, flight: &Flight) -> Result<()> {
+        let (scenario, files) = (spec.scenario, self.lockstep.output.files());
+        let path = match &self.lockstep.output.mcap {
+            Some(p) => p.clone(),
+            None if files.mcap_per_flight => self.out.join(format!("{stem}.mcap")),
+            None => return Ok(()),
+        };
+        let mut setup = std::collections::BTreeMap::new();
+        setup.insert("scenario".to_owned(), scenario.name.clone());
+        setup.insert("seed".to_owned(), spec.seed.to_string());
+        setup.insert("controller".to_owned(), spec.label.to_owned());
+        setup.insert("estimator".to_owned(), spec.estimator.name().to_owned());
+        setup.insert("period_s".to_owned(), scenario.period.to_string());
+        setup.insert("csv".to_owned(), csv.display().to_string());
+        setup.insert("every".to_owned(), files.every.to_string());
+        if let Some(r) = &flight.lockstep {
+            setup.insert("fmu_guid".to_owned(), r.guid.clone());
+            setup.insert("run".to_owned(), r.run.clone());
+        }
+        mcap_out::write(
+            &path,
+            &flight.samples,
+            scenario.period,
+            (files.every, files.mcap_per_flight),
+            &setup,
+        )
+    }
+
+    /// The CSV's companions over zenoh: which steps came from a replacement, and whether with the
+    /// dead peer's memory ("handed over without state at step k" otherwise); the run's report.
+    fn write_lockstep(&self, stem: &str, r: &bridge::Report) -> Result<()> {
+        let handovers = self.out.join(format!("{stem}_handovers.txt"));
+        if r.handovers.is_empty() {
+            let _ = std::fs::remove_file(&handovers);
+        } else {
+            let mut text = String::new();
+            for h in &r.handovers {
+                eprintln!("bridge: {}", h.line());
+                if !h.with_state {
+                    text.push_str(&format!("handed over without state at step {}: ", h.k));
+                }
+                text.push_str(&h.line());
+                text.push('\n');
+            }
+            write_atomic(&handovers, text)?;
+        }
+        write_atomic(
+            &self.out.join(format!("{stem}_lockstep.json")),
+            serde_json::to_string_pretty(&LockstepSummary::from(r))?,
+        )
+    }
+
+    /// Prints the metrics table of `metrics` and writes it as metrics.md and metrics.json.
+    pub fn write_metrics(&self, metrics: &[RunMetrics]) -> Result<()> {
+        let refs: Vec<&RunMetrics> = metrics.iter().collect();
+        let table = run::metrics_table(&refs);
+        println!("{table}");
+        write_atomic(&self.out.join("metrics.md"), &table)?;
+        write_atomic(
+            &self.out.join("metrics.json"),
+            serde_json::to_string_pretty(metrics)?,
+        )?;
+        Ok(())
+    }
 }
 
-/// `pida fly` and `pida bridge`: the flights, then the metrics table of all of them.
+/// The line a finished flight prints.
+fn say_flown(spec: &FlightSpec<'_>, csv: &Path, flight: &Flight) {
+    let (scenario, seed) = (spec.scenario, spec.seed);
+    let via = match &flight.lockstep {
+        Some(r) => format!(
+            " (zenoh lockstep, run {}, {:.2} s wall, {} refused)",
+            r.run,
+            r.wall.as_secs_f64(),
+            r.rejected.total()
+        ),
+        None => " (in-process)".to_owned(),
+    };
+    match &flight.end {
+        sim::Outcome::Completed => println!(
+            "{}: {} steps, seed {seed}{via}: {}",
+            scenario.name,
+            scenario.steps(),
+            csv.display()
+        ),
+        sim::Outcome::Stopped { t, reason } => println!(
+            "{}: stopped at t = {t} s ({reason}){via}; the record up to there is kept: {}",
+            scenario.name,
+            csv.display()
+        ),
+        sim::Outcome::Aborted(_) => {}
+    }
+}
+
+/// `pida fly` and `pida bridge`: the live view if asked, the flights, then the metrics table of all
+/// of them.
 pub fn fly_and_report(
     names: &[String],
     who: Who<'_>,
@@ -228,20 +319,13 @@ pub fn fly_and_report(
     estimator: EstimatorKind,
     lockstep: &lockstep::LockstepArgs,
 ) -> Result<()> {
-    let (metrics, _) = fly_many(names, who, seed, out, estimator, lockstep, &[])?;
-    write_metrics(out, &metrics)?;
-    live::report();
+    let wait = lockstep::secs("--startup-timeout", lockstep.startup_timeout)?;
+    let live = lockstep.output.view.start(false, wait, &lockstep.cancel)?;
+    let folder = ResultsFolder::create(out, lockstep, live.as_ref())?;
+    let (metrics, _) = folder.fly(names, who, seed, estimator, &[])?;
+    folder.write_metrics(&metrics)?;
+    live::report(live.as_ref());
     println!("results written to {}", out.display());
-    Ok(())
-}
-
-/// Prints the metrics table of `metrics` and writes it as metrics.md and metrics.json in `out`.
-pub fn write_metrics(out: &Path, metrics: &[RunMetrics]) -> Result<()> {
-    let refs: Vec<&RunMetrics> = metrics.iter().collect();
-    let table = run::metrics_table(&refs);
-    println!("{table}");
-    write_atomic(&out.join("metrics.md"), &table)?;
-    write_atomic(&out.join("metrics.json"), serde_json::to_string_pretty(metrics)?)?;
     Ok(())
 }
 

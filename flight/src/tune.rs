@@ -278,6 +278,9 @@ pub struct TuneArgs {
     /// With --transport zenoh: longest wall time of one episode, s.
     #[cfg_attr(feature = "cli", arg(long, default_value_t = 600.0))]
     pub episode_timeout: f64,
+    /// Set to stop (the binary gives its Ctrl-C flag).
+    #[cfg_attr(feature = "cli", arg(skip))]
+    pub cancel: std::sync::Arc<std::sync::atomic::AtomicBool>,
 }
 
 impl Default for TuneArgs {
@@ -311,6 +314,7 @@ impl Default for TuneArgs {
             timeout: 5.0,
             startup_timeout: 30.0,
             episode_timeout: 600.0,
+            cancel: std::sync::Arc::default(),
         }
     }
 }
@@ -385,7 +389,7 @@ pub fn load_weights(path: Option<&Path>) -> Result<Weights> {
 /// Runs the tuning.
 pub fn run(a: TuneArgs) -> Result<()> {
     // First of all, so that Ctrl-C during the set-up also ends cleanly.
-    let stop = crate::interrupt::flag();
+    let stop = a.cancel.clone();
     let names: Vec<&String> = a.scenario.iter().chain(&a.scenarios).collect();
     let Some((first, more)) = names.split_first() else {
         bail!("name a scenario to tune on (e.g. `step`, or `step,spiral`)");
@@ -524,8 +528,10 @@ pub fn run(a: TuneArgs) -> Result<()> {
         Some(d) => d,
         None => &problem,
     };
-    a.view.start(true, std::time::Duration::from_secs(60))?;
-    let watched = crate::live::get().map(|live| crate::live::Watched {
+    let view = a
+        .view
+        .start(true, std::time::Duration::from_secs(60), &a.cancel)?;
+    let watched = view.as_ref().map(|live| crate::live::Watched {
         problem: &problem,
         batches: distributed.as_ref().map(|d| d as &dyn Objective),
         live,
@@ -536,7 +542,8 @@ pub fn run(a: TuneArgs) -> Result<()> {
         |s| {
             pb.set_position(s.iteration as u64);
             pb.set_message(format!("{:.4}", s.best().1));
-            crate::live::get().inspect(|l| l.tuning(s.iteration, s.evaluations, s.best().1));
+            view.as_ref()
+                .inspect(|l| l.tuning(s.iteration, s.evaluations, s.best().1));
             if s.iteration % 25 == 0
                 && let Err(e) = write_checkpoint(&ckpt_path, &checkpoint(s))
             {
@@ -546,7 +553,7 @@ pub fn run(a: TuneArgs) -> Result<()> {
         || stop.load(Ordering::SeqCst),
     );
     pb.finish();
-    crate::live::report();
+    crate::live::report(view.as_ref());
     if let Some(d) = &distributed
         && let Ok(st) = d.pool.stats.lock()
     {
@@ -632,15 +639,16 @@ pub fn run(a: TuneArgs) -> Result<()> {
         transport: crate::lockstep::Transport::InProcess,
         ..Default::default()
     };
-    let before = crate::fly::fly(
-        &scenario,
-        &start_gains,
-        &label,
-        scenario.seed,
-        a.estimator,
-        &direct,
-    )?;
-    let after = crate::fly::fly(&scenario, &tuned, "tuned", scenario.seed, a.estimator, &direct)?;
+    let spec = |gains, label| crate::FlightSpec {
+        scenario: &scenario,
+        gains,
+        label,
+        seed: scenario.seed,
+        estimator: a.estimator,
+        lockstep: &direct,
+    };
+    let before = crate::fly(&spec(&start_gains, &label), crate::Sinks::default())?;
+    let after = crate::fly(&spec(&tuned, "tuned"), crate::Sinks::default())?;
     let f_before = problem.cost(&start_gains, scenario.seed);
     let f_after = problem.cost(&tuned, scenario.seed);
     let mut table =

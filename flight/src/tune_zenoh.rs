@@ -246,15 +246,18 @@ pub fn bridge_episodes(setup: &bridge::Setup, args: &LockstepArgs) -> Result<()>
         session.zid(),
         copts.startup_timeout
     );
-    args.output.view.start(false, copts.startup_timeout)?;
-    let (live, period) = (crate::live::get(), setup.scenario.period);
+    let view = args
+        .output
+        .view
+        .start(false, copts.startup_timeout, &args.cancel)?;
+    let (live, period) = (view.as_ref(), setup.scenario.period);
     let r = bridge::coordinate(&session, &fmu_path, &mapping, setup, &copts, |s| {
         if let Some(l) = live {
             let f = crate::mcap_out::Frame::of(s);
             l.offer(f, f.ns(period));
         }
     })?;
-    crate::live::report();
+    crate::live::report(live);
     println!(
         "bridge: run `{}`: {} episodes, {} samples in {:.1} s; peers {:?}; refused {}",
         r.run,
@@ -278,8 +281,9 @@ fn search(
 ) -> Result<Found> {
     // The live view: the episodes from the telemetry (a subscriber of this process beside the
     // tuner's), the progress from SDSA.
-    a.view.start(true, opts.startup_timeout)?;
-    let _feed = crate::live::get()
+    let view = a.view.start(true, opts.startup_timeout, &a.cancel)?;
+    let _feed = view
+        .as_ref()
         .map(|l| crate::observe::feed_live(session, &opts.run, l))
         .transpose()?;
     let tuner = Tuner::join(session, opts, episode_timeout)?;
@@ -350,12 +354,13 @@ fn search(
         |s| {
             pb.set_position(s.iteration as u64);
             pb.set_message(format!("{:.4}", s.best().1));
-            crate::live::get().inspect(|l| l.tuning(s.iteration, s.evaluations, s.best().1));
+            view.as_ref()
+                .inspect(|l| l.tuning(s.iteration, s.evaluations, s.best().1));
         },
         || stop.load(Ordering::SeqCst) || obj.failed(),
     );
     pb.finish();
-    crate::live::report();
+    crate::live::report(view.as_ref());
     if let Some(e) = obj.error.lock().map_err(|_| msg!("tuner state poisoned"))?.take() {
         bail!(
             "tuning over zenoh failed after {} evaluations: {e}",

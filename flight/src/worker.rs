@@ -18,11 +18,14 @@ pub struct WorkerArgs {
     /// zenoh configuration.
     #[cfg_attr(feature = "cli", command(flatten))]
     pub zenoh: crate::lockstep::ZenohArgs,
+    /// Set to stop (the binary gives its Ctrl-C flag).
+    #[cfg_attr(feature = "cli", arg(skip))]
+    pub cancel: std::sync::Arc<std::sync::atomic::AtomicBool>,
 }
 
 /// Serves tuning evaluations until Ctrl-C.
 pub fn worker(a: &WorkerArgs) -> Result<()> {
-    let stop = crate::interrupt::flag();
+    let stop = a.cancel.clone();
     let id = a
         .name
         .clone()

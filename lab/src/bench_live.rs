@@ -17,6 +17,7 @@ use scenario::Scenario;
 use sim::lineup::median;
 use sim::{EstimatorKind, Sample};
 
+use flight::live::Live;
 use flight::lockstep::{LockstepArgs, Transport};
 use flight::mcap_out::Frame;
 
@@ -70,9 +71,8 @@ fn viewer(port: u16, stop: Arc<AtomicBool>, frames: Arc<AtomicU64>) -> Result<st
 }
 
 /// One flight: its samples and the stepping's wall time per step, µs.
-fn fly(sc: &Scenario, transport: Transport, watched: bool) -> Result<(Vec<Sample>, f64)> {
+fn fly(sc: &Scenario, transport: Transport, live: Option<&Live>) -> Result<(Vec<Sample>, f64)> {
     let gains = controller::ControllerGains::Pida(controller::Gains::paper());
-    let live = flight::live::get().filter(|_| watched);
     let mut samples = Vec::with_capacity(sc.steps() as usize + 1);
     let mut keep = |s: &Sample| {
         samples.push(*s);
@@ -107,7 +107,7 @@ fn fly(sc: &Scenario, transport: Transport, watched: bool) -> Result<(Vec<Sample
 pub fn run(out: &Path, rounds: usize) -> Result<()> {
     std::fs::create_dir_all(out)?;
     let sc = Scenario::load("spiral")?;
-    let live = flight::live::start("127.0.0.1:0", 100.0, false)?;
+    let live = Live::start("127.0.0.1:0", 100.0, false)?;
     let (stop, frames) = (Arc::new(AtomicBool::new(false)), Arc::new(AtomicU64::new(0)));
     let client = viewer(live.port(), stop.clone(), frames.clone())?;
     let start = Instant::now();
@@ -129,8 +129,8 @@ pub fn run(out: &Path, rounds: usize) -> Result<()> {
         let (mut plain, mut seen) = (Vec::new(), Vec::new());
         let before = frames.load(Ordering::Relaxed);
         for _ in 0..rounds.max(1) {
-            let (a, us_a) = fly(&sc, transport, false)?;
-            let (b, us_b) = fly(&sc, transport, true)?;
+            let (a, us_a) = fly(&sc, transport, None)?;
+            let (b, us_b) = fly(&sc, transport, Some(&live))?;
             if a != b {
                 bail!("{name}: the flight with the viewer differs from the one without");
             }

@@ -11,7 +11,7 @@ use scenario::{BUILTIN, Scenario};
 use sim::report::RunMetrics;
 use sim::{EstimatorKind, Sample};
 
-use flight::results::{Kept, Who, fly_many, overlay_figures, write_metrics};
+use flight::results::{Kept, ResultsFolder, Who, overlay_figures};
 use flight::{figures as plots, load_controller, lockstep, write_atomic};
 
 /// The convergence record of the SDSA run that produced gains/pida-tuned.toml (its command is the
@@ -116,6 +116,9 @@ pub fn run(a: &PaperArgs) -> Result<()> {
     let mut paper_lockstep = a.lockstep.clone();
     paper_lockstep.output.paper = true;
     let (out, seed, lockstep) = (&a.out, a.seed, &paper_lockstep);
+    let wait = flight::lockstep::secs("--startup-timeout", lockstep.startup_timeout)?;
+    let live = lockstep.output.view.start(false, wait, &lockstep.cancel)?;
+    let folder = ResultsFolder::create(out, lockstep, live.as_ref())?;
     // Every flight is flown once and written as it lands (an interrupted or aborted one leaves its
     // `.incomplete.*` files); the overlays and figures reuse the samples of the flights they show.
     let (gains, label) = load_controller(None, None)?;
@@ -124,34 +127,18 @@ pub fn run(a: &PaperArgs) -> Result<()> {
     let flights: Vec<String> = vec!["step".into(), "spiral".into(), "step-realistic-c".into()];
     let paper = Who::new(&gains, &label);
     let keep: Vec<String> = all.iter().chain(&flights).cloned().collect();
-    let (mut metrics, mut raw) = fly_many(&all, paper, seed, out, EstimatorKind::None, lockstep, &keep)?;
-    let (gf_metrics, mut gf) = fly_many(&closed, paper, seed, out, EstimatorKind::Gf, lockstep, &closed)?;
+    let (mut metrics, mut raw) = folder.fly(&all, paper, seed, EstimatorKind::None, &keep)?;
+    let (gf_metrics, mut gf) = folder.fly(&closed, paper, seed, EstimatorKind::Gf, &closed)?;
     metrics.extend(gf_metrics.iter().cloned());
 
     // The GF's parameter estimation: an unmodelled payload, and the step without one.
     let payload = vec!["step-payload".to_owned()];
     let step_only = vec!["step".to_owned()];
-    let (m, payload_gf) = fly_many(&payload, paper, seed, out, EstimatorKind::Gf, lockstep, &payload)?;
+    let (m, payload_gf) = folder.fly(&payload, paper, seed, EstimatorKind::Gf, &payload)?;
     metrics.extend(m);
-    let (m, payload_gfp) = fly_many(
-        &payload,
-        paper,
-        seed,
-        out,
-        EstimatorKind::GfParams,
-        lockstep,
-        &payload,
-    )?;
+    let (m, payload_gfp) = folder.fly(&payload, paper, seed, EstimatorKind::GfParams, &payload)?;
     metrics.extend(m);
-    let (m, step_gfp) = fly_many(
-        &step_only,
-        paper,
-        seed,
-        out,
-        EstimatorKind::GfParams,
-        lockstep,
-        &step_only,
-    )?;
+    let (m, step_gfp) = folder.fly(&step_only, paper, seed, EstimatorKind::GfParams, &step_only)?;
     metrics.extend(m);
 
     let convergence = convergence_record(a)?;
@@ -177,7 +164,7 @@ pub fn run(a: &PaperArgs) -> Result<()> {
     };
     let mut figures = paper_figures(out, &flown, &convergence)?;
     figures.extend(parameter_figures(out, &flown)?);
-    let sweep = crate::sweep::run(out, seed, lockstep, &gains)?;
+    let sweep = crate::sweep::run(&folder, seed, &gains)?;
     let claims = crate::claims::table(&crate::claims::Inputs {
         flown: &flown,
         metrics: &metrics,
@@ -201,15 +188,7 @@ pub fn run(a: &PaperArgs) -> Result<()> {
         label: "paper-literal",
         tag: Some("paper-literal"),
     };
-    let (m, lit) = fly_many(
-        &step_only,
-        literal,
-        seed,
-        out,
-        EstimatorKind::None,
-        lockstep,
-        &step_only,
-    )?;
+    let (m, lit) = folder.fly(&step_only, literal, seed, EstimatorKind::None, &step_only)?;
     metrics.extend(m);
     if let (Some(ours), Some(literal)) = (raw.get("step"), lit.get("step")) {
         let f = out.join("step_overlay_derivative_mode.png");
@@ -230,17 +209,9 @@ pub fn run(a: &PaperArgs) -> Result<()> {
         label: "pida-tuned",
         tag: Some("pida-tuned"),
     };
-    let (m, mut t) = fly_many(&flights, who, seed, out, EstimatorKind::None, lockstep, &flights)?;
+    let (m, mut t) = folder.fly(&flights, who, seed, EstimatorKind::None, &flights)?;
     metrics.extend(m);
-    let (m, r) = fly_many(
-        &flights[2..],
-        paper,
-        seed,
-        out,
-        EstimatorKind::None,
-        lockstep,
-        &flights,
-    )?;
+    let (m, r) = folder.fly(&flights[2..], paper, seed, EstimatorKind::None, &flights)?;
     metrics.extend(m);
     raw.extend(r);
     for name in &flights {
@@ -251,7 +222,8 @@ pub fn run(a: &PaperArgs) -> Result<()> {
         let title = "the paper's gains vs gains/pida-tuned.toml";
         figures.extend(overlay_figures(out, name, "tuned", title, &runs)?);
     }
-    write_metrics(out, &metrics)?;
+    folder.write_metrics(&metrics)?;
+    flight::live::report(live.as_ref());
     for f in figures {
         println!("figure: {}", f.display());
     }

@@ -3,8 +3,6 @@
 //! paper argues the GF from ("the delay time causes missing measurements in the noisy
 //! environment, so the robust heuristic filters is required"), which it never shows.
 
-use std::path::Path;
-
 use controller::ControllerGains;
 use flight::{Result, bail};
 use scenario::Scenario;
@@ -12,7 +10,8 @@ use serde::Serialize;
 use sim::EstimatorKind;
 
 use crate::paper::{num, row};
-use flight::{figures as plots, lockstep, write_atomic};
+use flight::results::ResultsFolder;
+use flight::{figures as plots, write_atomic};
 
 /// Missing fractions swept.
 pub const DROPOUTS: [f64; 3] = [0.0, 0.1, 0.3];
@@ -65,12 +64,8 @@ impl Row {
 
 /// Flies the sweep; writes `dropout_sweep.md`, `dropout_sweep.json` and the overlay of the three
 /// estimators at the hardest point (`step_dropout_overlay.png`).
-pub fn run(
-    out: &Path,
-    seed: Option<u64>,
-    lockstep: &lockstep::LockstepArgs,
-    gains: &ControllerGains,
-) -> Result<Vec<Row>> {
+pub fn run(folder: &ResultsFolder<'_>, seed: Option<u64>, gains: &ControllerGains) -> Result<Vec<Row>> {
+    let (out, lockstep) = (folder.path(), folder.lockstep());
     let base = Scenario::load("step_dropout")?;
     let seed = crate::paper::seed_of(&base, seed);
     let mut rows = Vec::new();
@@ -83,7 +78,15 @@ pub fn run(
             sc.name = format!("step_dropout_{:.0}pct_{:.0}ms", dropout * 100.0, latency * 1e3);
             sc.validate("the dropout sweep")?;
             for (kind, label) in ESTIMATORS {
-                let flight = flight::fly(&sc, gains, label, seed, kind, lockstep)?;
+                let spec = flight::FlightSpec {
+                    scenario: &sc,
+                    gains,
+                    label,
+                    seed,
+                    estimator: kind,
+                    lockstep,
+                };
+                let flight = flight::fly(&spec, folder.sinks())?;
                 let stopped_at = match &flight.end {
                     sim::Outcome::Completed => None,
                     sim::Outcome::Stopped { t, .. } => Some(*t),

@@ -77,8 +77,10 @@ pub fn fly(a: FlyArgs) -> Result<()> {
     } else {
         a.scenarios
     };
+    let mut lockstep = a.lockstep;
+    lockstep.cancel = crate::interrupt::flag();
     let who = Who::new(&gains, &label);
-    fly_and_report(&names, who, a.seed, &a.out, a.estimator, &a.lockstep)?;
+    fly_and_report(&names, who, a.seed, &a.out, a.estimator, &lockstep)?;
     Ok(())
 }
 
@@ -92,6 +94,7 @@ pub fn bridge(a: BridgeArgs) -> Result<()> {
     }
     lockstep.transport = Transport::Zenoh;
     lockstep.external_peers = true;
+    lockstep.cancel = crate::interrupt::flag();
     if a.episodes {
         let sc = scenario::Scenario::load(&a.scenario)?;
         let setup = bridge::Setup::new(&sc, &gains, a.seed.unwrap_or(sc.seed), a.estimator);

@@ -7,6 +7,8 @@ pub mod fmu;
 pub mod stability;
 
 use anyhow::Result;
+
+use crate::interrupt;
 use clap::Subcommand;
 
 /// The verbs.
@@ -52,21 +54,39 @@ pub enum Command {
     Bench(bench::BenchArgs),
 }
 
-/// Runs one verb.
+/// Runs one verb; the long ones stop cleanly at Ctrl-C (their cancel flag is the handler's).
 pub fn run(command: Command) -> Result<()> {
     match command {
-        Command::Paper(a) => lab::paper::run(&a)?,
+        Command::Paper(mut a) => {
+            a.lockstep.cancel = interrupt::flag();
+            lab::paper::run(&a)?
+        }
         Command::Fmu(a) => fmu::run(a)?,
         Command::Stability(a) => stability::run(a)?,
         Command::Fly(a) => fly::fly(a)?,
         Command::Bridge(a) => fly::bridge(a)?,
-        Command::Peer(a) => flight::lockstep::peer(&a)?,
-        Command::Swap(a) => flight::lockstep::swap(&a)?,
-        Command::Observe(a) => flight::observe::run(&a)?,
-        Command::Worker(a) => flight::worker::worker(&a)?,
+        Command::Peer(mut a) => {
+            a.common.cancel = interrupt::flag();
+            flight::lockstep::peer(&a)?
+        }
+        Command::Swap(mut a) => {
+            a.peer.cancel = interrupt::flag();
+            flight::lockstep::swap(&a)?
+        }
+        Command::Observe(mut a) => {
+            a.cancel = interrupt::flag();
+            flight::observe::run(&a)?
+        }
+        Command::Worker(mut a) => {
+            a.cancel = interrupt::flag();
+            flight::worker::worker(&a)?
+        }
         Command::Replay(a) => flight::lockstep::replay(&a)?,
         Command::BenchPong(a) => lab::bench_lockstep::pong(&a.listen, &a.run_id, a.rounds)?,
-        Command::Tune(a) => flight::tune::run(a)?,
+        Command::Tune(mut a) => {
+            a.cancel = interrupt::flag();
+            flight::tune::run(a)?
+        }
         Command::Bench(a) => bench::run(a)?,
     }
     Ok(())
