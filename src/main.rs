@@ -19,6 +19,11 @@ struct Cli {
     command: cmd::Command,
 }
 
+/// The command line's definitions (what `--help` and docs/commands.md say).
+fn cli() -> clap::Command {
+    <Cli as clap::CommandFactory>::command()
+}
+
 fn main() -> std::process::ExitCode {
     // zenoh tells refused connections (authentication, TLS, access control) only in its log.
     bridge::net::install_diagnostics();

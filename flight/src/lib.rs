@@ -20,6 +20,7 @@ pub mod lockstep;
 pub mod mcap_out;
 pub mod observe;
 pub mod output;
+pub mod peers;
 pub mod results;
 pub mod stability;
 pub mod tune;

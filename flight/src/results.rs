@@ -74,9 +74,10 @@ struct Names {
 }
 
 impl<'a> ResultsFolder<'a> {
-    /// The folder `out` (created if missing) for flights over `lockstep`, each offered to `live`.
+    /// The folder `out` for flights over `lockstep`, each offered to `live`. It is created (if
+    /// missing) by the first flight, once its scenarios are known good: a refused input writes
+    /// nothing.
     pub fn create(out: &Path, lockstep: &'a lockstep::LockstepArgs, live: Option<&'a Live>) -> Result<Self> {
-        std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
         Ok(Self {
             out: out.to_path_buf(),
             lockstep,
@@ -126,6 +127,7 @@ impl<'a> ResultsFolder<'a> {
         if lockstep.output.mcap.is_some() && scenarios.len() != 1 {
             bail!("--mcap writes one scenario's flight");
         }
+        std::fs::create_dir_all(&self.out).with_context(|| format!("creating {}", self.out.display()))?;
         let (mut all, mut kept) = (Vec::new(), Kept::new());
         for scenario in &scenarios {
             let seed = seed.unwrap_or(scenario.seed);
@@ -269,6 +271,7 @@ impl<'a> ResultsFolder<'a> {
 
     /// Prints the metrics table of `metrics` and writes it as metrics.md and metrics.json.
     pub fn write_metrics(&self, metrics: &[RunMetrics]) -> Result<()> {
+        std::fs::create_dir_all(&self.out).with_context(|| format!("creating {}", self.out.display()))?;
         let refs: Vec<&RunMetrics> = metrics.iter().collect();
         let table = run::metrics_table(&refs);
         println!("{table}");

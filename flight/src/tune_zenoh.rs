@@ -302,7 +302,7 @@ fn search(
         extra: Vec::new(),
         weights: crate::tune::load_weights(a.weights.as_deref())?,
         base: setup.gains.clone(),
-        bounds: crate::lockstep::load_bounds(a.bounds.as_deref())?,
+        bounds: crate::peers::load_bounds(a.bounds.as_deref())?,
         kind: a.objective,
         estimator: setup.estimator,
     };

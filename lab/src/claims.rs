@@ -51,8 +51,37 @@ fn verdict(v: Verdict, yes: &str, no: &str) -> String {
 /// The table, as markdown.
 pub fn table(i: &Inputs<'_>) -> String {
     let mut claims = Vec::new();
-    let f = i.flown;
+    open_loop(i, &mut claims);
+    step_response(i, &mut claims);
+    closed_loop(i, &mut claims);
+    estimation(i, &mut claims);
+    claims.push(Claim {
+        place: "§2, Fig. 1",
+        claim: "Earth-fixed and body-fixed coordinate systems",
+        ours: "a drawing; our frames are NED and ZYX Euler angles (plant crate docs)".to_owned(),
+        verdict: "not a result".to_owned(),
+    });
 
+    let mut s = String::from(
+        "# The paper's claims, reproduced\n\n\
+         Written by `pida paper` (results/paper.md); docs/paper.md is this file for the default seeds, and\n\
+         `cargo test -p pida --test cli` checks that they are equal. Every number below comes from the run.\n\
+         The figures are `fig02_…` to `fig12_…` in the results folder.\n\n\
+         | where | the paper's claim | our number | verdict |\n|---|---|---|---|\n",
+    );
+    for c in claims {
+        s.push_str(&row(&[c.place.to_owned(), c.claim.to_owned(), c.ours, c.verdict]));
+    }
+    let _ = writeln!(
+        s,
+        "\nThe sweep behind the missing-measurement row is results/dropout_sweep.md."
+    );
+    s
+}
+
+/// The open-loop claims: the trimmed hover, the disturbed open loop, the eigenvalues at hover.
+fn open_loop(i: &Inputs<'_>, claims: &mut Vec<Claim>) {
+    let f = i.flown;
     // Figs. 2-3: the trimmed hover.
     let att = largest(f.hover, |s| s.truth.euler().into()).to_degrees();
     let rates = largest(f.hover, |s| s.truth.rates().into()).to_degrees();
@@ -110,7 +139,10 @@ pub fn table(i: &Inputs<'_>) -> String {
             (_, Err(_)) => "not reproducible: no Jacobian".to_owned(),
         },
     });
+}
 
+/// Table 3, the conclusion and Fig. 6: overshoot and settling with the paper's gains, the tuning's convergence.
+fn step_response(i: &Inputs<'_>, claims: &mut Vec<Claim>) {
     // Table 3 and the conclusion: overshoot and settling with the paper's gains.
     if let Some(m) = find(i.metrics, "step", "paper") {
         for c in &m.channels {
@@ -178,7 +210,10 @@ pub fn table(i: &Inputs<'_>) -> String {
         ),
         verdict: verdict(rule::sdsa_converges(first, last), "the shape: fast early descent, then a plateau", "no descent"),
     });
+}
 
+/// Figs. 7–12: the step and the spiral with PIDA and PIDA-GF.
+fn closed_loop(i: &Inputs<'_>, claims: &mut Vec<Claim>) {
     // Figs. 7-9.
     if let (Some(a), Some(b)) = (
         find(i.metrics, "step", "paper"),
@@ -244,7 +279,11 @@ pub fn table(i: &Inputs<'_>) -> String {
             verdict: verdict(smoother, "PIDA-GF's attitude is smoother", "PIDA-GF's attitude is not smoother"),
         });
     }
+}
 
+/// The GF: the missing-measurement case and the parameter estimation (the payload flight, the step without one).
+fn estimation(i: &Inputs<'_>, claims: &mut Vec<Claim>) {
+    let f = i.flown;
     // The missing-measurement case for the GF.
     let mut lossy = 0;
     let mut gf_wins = 0;
@@ -349,26 +388,4 @@ pub fn table(i: &Inputs<'_>) -> String {
             }
         },
     });
-    claims.push(Claim {
-        place: "§2, Fig. 1",
-        claim: "Earth-fixed and body-fixed coordinate systems",
-        ours: "a drawing; our frames are NED and ZYX Euler angles (plant crate docs)".to_owned(),
-        verdict: "not a result".to_owned(),
-    });
-
-    let mut s = String::from(
-        "# The paper's claims, reproduced\n\n\
-         Written by `pida paper` (results/paper.md); docs/paper.md is this file for the default seeds, and\n\
-         `cargo test -p pida --test cli` checks that they are equal. Every number below comes from the run.\n\
-         The figures are `fig02_…` to `fig12_…` in the results folder.\n\n\
-         | where | the paper's claim | our number | verdict |\n|---|---|---|---|\n",
-    );
-    for c in claims {
-        s.push_str(&row(&[c.place.to_owned(), c.claim.to_owned(), c.ours, c.verdict]));
-    }
-    let _ = writeln!(
-        s,
-        "\nThe sweep behind the missing-measurement row is results/dropout_sweep.md."
-    );
-    s
 }

@@ -2,6 +2,7 @@
 //! types as they are (their clap form is the libraries' `cli` feature).
 
 pub mod bench;
+pub mod docs;
 pub mod fly;
 pub mod fmu;
 pub mod stability;
@@ -31,11 +32,11 @@ pub enum Command {
     /// peers elsewhere (`pida peer`, a Python peer, another machine). Writes what `fly` writes.
     Bridge(fly::BridgeArgs),
     /// Serve one component (estimator or controller) of a lockstep run as a zenoh peer.
-    Peer(flight::lockstep::PeerArgs),
+    Peer(flight::peers::PeerArgs),
     /// Swap a running run's controller: this process joins as a standby, asks for the swap at
     /// `--at` (simulation time), takes the role there (with the old one's state when it runs the
     /// same controller), and serves it to the end.
-    Swap(flight::lockstep::SwapArgs),
+    Swap(flight::peers::SwapArgs),
     /// Watch a running run from anywhere on the zenoh network: its telemetry as MCAP (--mcap) and/or
     /// live (--live); marked partial when started mid-run.
     Observe(flight::observe::ObserveArgs),
@@ -43,7 +44,7 @@ pub enum Command {
     Worker(flight::worker::WorkerArgs),
     /// Feed a recording's inputs to a live component and report the first step where its outputs
     /// differ from the recorded ones (or "identical, N steps").
-    Replay(flight::lockstep::ReplayArgs),
+    Replay(flight::peers::ReplayArgs),
     /// The far end of `pida bench lockstep`'s raw round trip (echoes pings).
     #[command(hide = true)]
     BenchPong(bench::PongArgs),
@@ -52,6 +53,8 @@ pub enum Command {
     Tune(flight::tune::TuneArgs),
     /// Benchmarks: `estimators`, `tuners`, `lockstep`, `controllers`, `soak`, `handover`, `live`.
     Bench(bench::BenchArgs),
+    /// Print docs/commands.md: every verb and option, from these definitions.
+    CommandsMd,
 }
 
 /// Runs one verb; the long ones stop cleanly at Ctrl-C (their cancel flag is the handler's).
@@ -67,11 +70,11 @@ pub fn run(command: Command) -> Result<()> {
         Command::Bridge(a) => fly::bridge(a)?,
         Command::Peer(mut a) => {
             a.common.cancel = interrupt::flag();
-            flight::lockstep::peer(&a)?
+            flight::peers::peer(&a)?
         }
         Command::Swap(mut a) => {
             a.peer.cancel = interrupt::flag();
-            flight::lockstep::swap(&a)?
+            flight::peers::swap(&a)?
         }
         Command::Observe(mut a) => {
             a.cancel = interrupt::flag();
@@ -81,13 +84,14 @@ pub fn run(command: Command) -> Result<()> {
             a.cancel = interrupt::flag();
             flight::worker::worker(&a)?
         }
-        Command::Replay(a) => flight::lockstep::replay(&a)?,
+        Command::Replay(a) => flight::peers::replay(&a)?,
         Command::BenchPong(a) => lab::bench_lockstep::pong(&a.listen, &a.run_id, a.rounds)?,
         Command::Tune(mut a) => {
             a.cancel = interrupt::flag();
             flight::tune::run(a)?
         }
         Command::Bench(a) => bench::run(a)?,
+        Command::CommandsMd => print!("{}", docs::markdown(&crate::cli())),
     }
     Ok(())
 }

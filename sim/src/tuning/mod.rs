@@ -12,6 +12,8 @@ use tuner::objective::{ChannelResult, ObjectiveKind, itae, run_cost};
 
 use crate::{Episode, EstimatorKind, Outcome, Sample};
 
+pub mod checkpoint;
+
 /// Names of the tuned variables, in vector order.
 pub fn variable_names() -> Vec<String> {
     let mut v = Vec::new();
@@ -72,7 +74,7 @@ pub struct Bounds {
 }
 
 /// `gains/bounds.toml`, compiled in.
-pub const DEFAULT_BOUNDS: &str = include_str!("../../gains/bounds.toml");
+pub const DEFAULT_BOUNDS: &str = include_str!("../../../gains/bounds.toml");
 
 impl Bounds {
     /// Parses and checks a bounds file; errors name the key.
@@ -267,7 +269,7 @@ impl Default for Weights {
 }
 
 /// `gains/weights.toml`, compiled in.
-pub const DEFAULT_WEIGHTS: &str = include_str!("../../gains/weights.toml");
+pub const DEFAULT_WEIGHTS: &str = include_str!("../../../gains/weights.toml");
 
 impl Weights {
     /// Parses and checks a weights file; errors name the key.
