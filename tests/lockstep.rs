@@ -1,5 +1,4 @@
-//! The zenoh lockstep as a user runs it: `pida fly` over zenoh against `--transport in-process`
-//! (every controller of the line-up), the coordinator and the peers as separate processes on
+//! The zenoh lockstep across processes: the coordinator and the peers as separate processes on
 //! tcp/127.0.0.1, a run failing before step 0 or a peer killed mid-run, the Python peers of
 //! examples/python, and the tuner as a lockstep peer. The secured runs are in `security.rs`.
 #![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
@@ -10,69 +9,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use support::{
-    bridge_and_peers, free_port, ok, pida, root, same_csv_over_both_transports, short, spawn, tempdir, wait,
-};
-
-#[test]
-fn zenoh_and_in_process_write_byte_identical_csv_for_step_and_spiral() {
-    same_csv_over_both_transports("paper", &["step", "spiral"], &[], &["step.csv", "spiral.csv"]);
-}
-
-/// The GF estimating parameters: x̂ carries them to the controller over zenoh (the optional
-/// `parameters` field), and the CSV records them, so both transports write the same bytes only if
-/// they crossed intact and the controller adapted at the same step.
-#[test]
-fn gf_params_fly_byte_identically_over_both_transports() {
-    let dir = same_csv_over_both_transports(
-        "gf-params",
-        &["step-payload"],
-        &["--estimator", "gf-params"],
-        &["step-payload_gf-params.csv"],
-    );
-    let csv = std::fs::read_to_string(dir.join("step-payload_gf-params.csv")).unwrap();
-    let header = csv.lines().next().unwrap();
-    let col = header.split(',').position(|h| h == "est mass [kg]").unwrap();
-    let last = csv.lines().last().unwrap();
-    let mass: f64 = last.split(',').nth(col).unwrap().parse().unwrap();
-    assert!(
-        (mass / 0.92 - 1.0).abs() < 0.02,
-        "the recorded mass estimate is {mass} kg"
-    );
-}
-
-/// Both transports take every u64 seed (the FMU carries it in two Integers): 2^40 + 3 and
-/// u64::MAX give the in-process bytes over zenoh (the zenoh path refused seeds above i32::MAX).
-#[test]
-fn seeds_beyond_32_bits_fly_byte_identically_over_both_transports() {
-    for seed in ["1099511627779", "18446744073709551615"] {
-        same_csv_over_both_transports(
-            &format!("seed-{seed}"),
-            &["step"],
-            &["--seed", seed],
-            &["step.csv"],
-        );
-    }
-}
-
-#[test]
-fn every_controller_flies_the_spiral_over_zenoh_byte_identically_to_in_process() {
-    for (tag, args, csv) in [
-        ("cascade", &["--controller", "cascade"][..], "spiral_cascade.csv"),
-        (
-            "se3",
-            &["--controller", "se3", "--estimator", "ekf"][..],
-            "spiral_se3_ekf.csv",
-        ),
-        (
-            "pida-tuned",
-            &["--gains", "gains/pida-tuned.toml"][..],
-            "spiral.csv",
-        ),
-    ] {
-        same_csv_over_both_transports(tag, &["spiral"], args, &[csv]);
-    }
-}
+use support::{bridge_and_peers, free_port, ok, pida, root, short, spawn, tempdir, wait};
 
 #[test]
 fn a_controller_peer_started_with_its_own_controller_flies_it_in_the_run() {

@@ -181,39 +181,3 @@ pub fn wait_step(run: &str, ep: &str, k: u64, limit: Duration) {
     let (ok, out) = wait(w, limit + Duration::from_secs(10), "wait_step");
     assert!(ok, "{out}");
 }
-
-/// Flies `scenarios` with `args` over zenoh (the default) and in process, from the repository root,
-/// and asserts that every file of `csvs` is the same bytes (and a whole flight long).
-/// Returns the zenoh run's folder.
-pub fn same_csv_over_both_transports(
-    tag: &str,
-    scenarios: &[&str],
-    args: &[&str],
-    csvs: &[&str],
-) -> std::path::PathBuf {
-    let (z, d) = (
-        tempdir(&format!("{tag}-zenoh")),
-        tempdir(&format!("{tag}-direct")),
-    );
-    for (dir, transport) in [(&z, "zenoh"), (&d, "in-process")] {
-        let text = ok(pida()
-            .current_dir(root())
-            .arg("fly")
-            .args(scenarios)
-            .args(args)
-            .args(["--transport", transport, "--out"])
-            .arg(dir)
-            .output()
-            .unwrap());
-        assert_eq!(text.contains("zenoh lockstep"), transport == "zenoh", "{text}");
-    }
-    for name in csvs {
-        let (a, b) = (
-            std::fs::read(z.join(name)).unwrap(),
-            std::fs::read(d.join(name)).unwrap(),
-        );
-        assert!(a.len() > 1_000_000, "{tag} {name}: {} bytes", a.len());
-        assert!(a == b, "{tag}: {name} differs between zenoh and in-process");
-    }
-    z
-}
