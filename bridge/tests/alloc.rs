@@ -15,7 +15,7 @@ use std::time::Duration;
 
 use bridge::protocol::Encoding;
 use bridge::{CoordinatorOptions, Mapping, PeerOptions, Setup, ZenohOptions};
-use controller::Gains;
+use controller::PidaGains;
 use scenario::Scenario;
 use sim::{ControllerSlot, EstimatorSlot};
 use zenoh::Wait;
@@ -53,7 +53,7 @@ fn fmu_dir() -> PathBuf {
 }
 
 fn setup(sc: &Scenario) -> Setup {
-    Setup::new(sc, &Gains::paper().into(), 1, sim::EstimatorKind::None)
+    Setup::new(sc, &PidaGains::paper().into(), 1, sim::EstimatorKind::None)
 }
 
 /// Allocations of one whole lockstep run of the spiral cut to `seconds` (start-up included).

@@ -11,7 +11,7 @@ use bridge::protocol::{
     ControlMsg, EpisodeReply, EpisodeRequest, EstimateMsg, HasEnvelope, Join, MeasurementMsg, ParamsReply,
     ParamsRequest, ReferenceMsg, TelemetryMsg, Welcome, decode, encode, encode_step,
 };
-use controller::{ControllerGains, Gains};
+use controller::{ControllerGains, PidaGains};
 use proptest::prelude::*;
 use scenario::Scenario;
 use serde::Serialize;
@@ -73,7 +73,7 @@ fn mangle(bytes: &[u8], edits: &[Edit]) -> Vec<u8> {
 
 fn setup() -> bridge::Setup {
     let sc = Scenario::load("step").unwrap();
-    bridge::Setup::new(&sc, &Gains::paper().into(), 7, sim::EstimatorKind::Gf)
+    bridge::Setup::new(&sc, &PidaGains::paper().into(), 7, sim::EstimatorKind::Gf)
 }
 
 /// One valid message of every key, as on the wire.
@@ -337,7 +337,7 @@ proptest! {
         let (name, text) = scenario::BUILTIN[which];
         let bad = String::from_utf8_lossy(&mangle(text.as_bytes(), &e)).into_owned();
         if let Ok(sc) = Scenario::from_toml_str(&bad, name) {
-            let flown = usable(&sc, &ControllerGains::Pida(Gains::paper()));
+            let flown = usable(&sc, &ControllerGains::Pida(PidaGains::paper()));
             prop_assert!(flown.is_ok(), "accepted but not usable: {:?}\n{}", flown, bad);
         }
     }

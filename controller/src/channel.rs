@@ -106,7 +106,7 @@ pub struct Pida {
 }
 
 impl Pida {
-    /// A channel at rest. Gains are expected to be validated (see [`crate::Gains`]); limits default
+    /// A channel at rest. Gains are expected to be validated (see [`crate::PidaGains`]); limits default
     /// to none.
     pub fn new(gains: ChannelGains, derivative_on: DerivativeOn, anti_windup: AntiWindup) -> Self {
         Self {

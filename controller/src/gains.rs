@@ -141,7 +141,7 @@ pub struct Prefilter {
 /// A complete gains set.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct Gains {
+pub struct PidaGains {
     /// What the derivative and acceleration terms act on (default: the measurement).
     #[serde(default)]
     pub derivative_on: DerivativeOn,
@@ -172,10 +172,10 @@ pub const PAPER_GAINS: &str = include_str!("../../gains/paper.toml");
 /// `gains/paper-literal.toml`: the paper's literal law (derivative and acceleration on the error).
 pub const PAPER_LITERAL_GAINS: &str = include_str!("../../gains/paper-literal.toml");
 
-impl Gains {
+impl PidaGains {
     /// Parses and validates gains; `origin` names the source in errors.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, GainsError> {
-        let gains: Gains = toml::from_str(text).map_err(|e| GainsError::Parse {
+        let gains: PidaGains = toml::from_str(text).map_err(|e| GainsError::Parse {
             file: origin.to_owned(),
             message: e.to_string(),
         })?;
@@ -276,7 +276,7 @@ impl Gains {
         Ok(())
     }
 
-    /// The gains as TOML text that [`Gains::from_toml_str`] reads back.
+    /// The gains as TOML text that [`PidaGains::from_toml_str`] reads back.
     pub fn to_toml_string(&self) -> String {
         // Serialising plain structs of f64/bool/enums cannot fail.
         toml::to_string(self).unwrap_or_default()

@@ -4,7 +4,7 @@ use plant::{Params, State};
 use serde::{Deserialize, Serialize};
 
 use crate::channel::{ChannelOutput, ChannelState, DerivativeOn, Pida};
-use crate::gains::Gains;
+use crate::gains::PidaGains;
 use crate::mixer::{Mixed, Mixer};
 
 /// What the reference asks for at one instant.
@@ -137,7 +137,7 @@ pub fn wrap_angle(a: f64) -> f64 {
 
 impl PidaLaw {
     /// A controller for `params`' airframe with validated `gains`.
-    pub fn new(gains: &Gains, params: &Params) -> Self {
+    pub fn new(gains: &PidaGains, params: &Params) -> Self {
         let mixer = Mixer::new(params);
         let mk = |g| Pida::new(g, gains.derivative_on, gains.anti_windup);
         let mut roll = mk(gains.roll);

@@ -28,7 +28,7 @@ pub mod se3;
 pub use cascade::{Cascade, CascadeGains};
 pub use channel::{AntiWindup, ChannelGains, ChannelOutput, ChannelState, DerivativeOn, Pida};
 pub use common::VelocitySource;
-pub use gains::{Gains, GainsError, Limits, PositionGains};
+pub use gains::{GainsError, Limits, PidaGains, PositionGains};
 pub use law::{Command, PidaLaw, PidaLawState, Setpoint, wrap_angle};
 pub use lineup::{ControllerGains, ControllerKind, FlightController, FlightState, RestoreError};
 pub use mixer::{Mixed, Mixer};

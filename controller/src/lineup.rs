@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::cascade::{Cascade, CascadeGains, CascadeState};
 use crate::common::VelocitySource;
-use crate::gains::{Gains, GainsError};
+use crate::gains::{GainsError, PidaGains};
 use crate::law::{Command, PidaLaw, PidaLawState, Setpoint};
 use crate::se3::{Se3, Se3Gains, Se3State};
 
@@ -67,7 +67,7 @@ pub const SE3_TUNED_GAINS: &str = include_str!("../../gains/se3-tuned.toml");
 #[serde(try_from = "WireGains")]
 pub enum ControllerGains {
     /// PIDA gains.
-    Pida(Gains),
+    Pida(PidaGains),
     /// Cascade gains.
     Cascade(CascadeGains),
     /// SE(3) gains.
@@ -81,14 +81,14 @@ enum WireGains {
     /// Tagged by `controller`.
     Tagged(TaggedGains),
     /// Untagged: PIDA gains as before the line-up.
-    Legacy(Gains),
+    Legacy(PidaGains),
 }
 
 /// The tagged form (the one written).
 #[derive(Deserialize)]
 #[serde(tag = "controller", rename_all = "lowercase")]
 enum TaggedGains {
-    Pida(Gains),
+    Pida(PidaGains),
     Cascade(CascadeGains),
     Se3(Se3Gains),
 }
@@ -106,8 +106,8 @@ impl TryFrom<WireGains> for ControllerGains {
     }
 }
 
-impl From<Gains> for ControllerGains {
-    fn from(g: Gains) -> Self {
+impl From<PidaGains> for ControllerGains {
+    fn from(g: PidaGains) -> Self {
         Self::Pida(g)
     }
 }
@@ -243,7 +243,7 @@ impl ControllerGains {
         };
         let rest = toml::to_string(&table).map_err(|e| parse(e.to_string()))?;
         let g = match kind {
-            ControllerKind::Pida => return Ok(Self::Pida(Gains::from_toml_str(&rest, origin)?)),
+            ControllerKind::Pida => return Ok(Self::Pida(PidaGains::from_toml_str(&rest, origin)?)),
             ControllerKind::Cascade => {
                 Self::Cascade(toml::from_str(&rest).map_err(|e| parse(e.to_string()))?)
             }
@@ -260,7 +260,7 @@ impl ControllerGains {
     pub fn shipped(kind: ControllerKind) -> Self {
         // The shipped files are checked by a test; failing here is a build defect, not user input.
         match kind {
-            ControllerKind::Pida => Self::Pida(Gains::paper()),
+            ControllerKind::Pida => Self::Pida(PidaGains::paper()),
             ControllerKind::Cascade => Self::from_toml_str(CASCADE_TUNED_GAINS, "gains/cascade-tuned.toml")
                 .expect("gains/cascade-tuned.toml is valid"),
             ControllerKind::Se3 => Self::from_toml_str(SE3_TUNED_GAINS, "gains/se3-tuned.toml")
@@ -278,7 +278,7 @@ impl ControllerGains {
     }
 
     /// The PIDA gains, if these are.
-    pub fn pida(&self) -> Option<&Gains> {
+    pub fn pida(&self) -> Option<&PidaGains> {
         match self {
             Self::Pida(g) => Some(g),
             _ => None,

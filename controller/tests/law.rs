@@ -1,7 +1,7 @@
 //! The PIDA channel against the continuous law, anti-windup, the mixer, and gains files.
 #![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
 
-use controller::{AntiWindup, ChannelGains, DerivativeOn, Gains, Mixer, Pida};
+use controller::{AntiWindup, ChannelGains, DerivativeOn, Mixer, Pida, PidaGains};
 use plant::Params;
 
 const G: ChannelGains = ChannelGains {
@@ -216,7 +216,7 @@ fn a_saturated_yaw_never_takes_roll_pitch_or_thrust_authority() {
 }
 
 fn gains_err(text: &str) -> String {
-    match Gains::from_toml_str(text, "g.toml") {
+    match PidaGains::from_toml_str(text, "g.toml") {
         Ok(g) => panic!("accepted bad gains: {g:?}"),
         Err(e) => e.to_string(),
     }
@@ -225,7 +225,7 @@ fn gains_err(text: &str) -> String {
 #[test]
 fn bad_gains_files_are_errors_naming_the_key() {
     let good = controller::gains::PAPER_GAINS;
-    assert!(Gains::from_toml_str(good, "paper").is_ok());
+    assert!(PidaGains::from_toml_str(good, "paper").is_ok());
     let e = gains_err(&good.replace("[roll]\nkp", "[roll]\nkpp = 1.0\nkp"));
     assert!(e.contains("g.toml") && e.contains("kpp"), "{e}");
     let start = good.find("[yaw]").unwrap();
@@ -242,7 +242,7 @@ fn bad_gains_files_are_errors_naming_the_key() {
 
 #[test]
 fn the_shipped_gains_hold_the_papers_table() {
-    for g in [Gains::paper(), Gains::paper_literal()] {
+    for g in [PidaGains::paper(), PidaGains::paper_literal()] {
         let table = [
             (g.roll, [0.1436, 6.5097, 0.5772, 0.0437]),
             (g.pitch, [3.6869, 21.2743, 0.3429, 0.0331]),
@@ -253,11 +253,11 @@ fn the_shipped_gains_hold_the_papers_table() {
             assert_eq!((c.ki, c.kd, c.ka, c.tf), (ki, kd, ka, tf));
         }
     }
-    assert_eq!(Gains::paper().derivative_on, DerivativeOn::Measurement);
-    assert_eq!(Gains::paper_literal().derivative_on, DerivativeOn::Error);
+    assert_eq!(PidaGains::paper().derivative_on, DerivativeOn::Measurement);
+    assert_eq!(PidaGains::paper_literal().derivative_on, DerivativeOn::Error);
     // A round trip through TOML text keeps every value.
-    let g = Gains::paper();
-    assert_eq!(Gains::from_toml_str(&g.to_toml_string(), "rt").unwrap(), g);
+    let g = PidaGains::paper();
+    assert_eq!(PidaGains::from_toml_str(&g.to_toml_string(), "rt").unwrap(), g);
 }
 
 #[test]

@@ -252,10 +252,10 @@ fn gains_travel_as_tagged_json_and_untagged_pida_gains_still_read() {
         assert_eq!(serde_json::from_str::<ControllerGains>(&json).unwrap(), g);
     }
     // A setup or recording written before the line-up: PIDA gains without the tag.
-    let legacy = serde_json::to_string(&controller::Gains::paper()).unwrap();
+    let legacy = serde_json::to_string(&controller::PidaGains::paper()).unwrap();
     assert!(!legacy.contains("controller"));
     let g: ControllerGains = serde_json::from_str(&legacy).unwrap();
-    assert_eq!(g, ControllerGains::Pida(controller::Gains::paper()));
+    assert_eq!(g, ControllerGains::Pida(controller::PidaGains::paper()));
     // Values are validated on the way in.
     let bad = legacy.replacen("\"tf\":0.0437", "\"tf\":-1.0", 1);
     assert_ne!(bad, legacy);

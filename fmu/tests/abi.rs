@@ -111,6 +111,7 @@ fn constants_and_the_callback_struct_match_the_headers() {
 fn fmi3_exported_functions_have_the_standard_signatures() {
     use fmi_sys::fmi3 as b3;
     use fmu::fmi3::export::*;
+    use fmu::fmi3::unsupported::*;
     macro_rules! same {
         ($($f:ident),* $(,)?) => {
             $( paste_type!($f); )*

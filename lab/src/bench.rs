@@ -5,7 +5,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 use std::time::Instant;
 
-use controller::Gains;
+use controller::PidaGains;
 use estimator::bench::{Kind, UNGM_GF, UNGM_PARTICLES, ungm_rmse};
 use flight::{Context, Result};
 use scenario::Scenario;
@@ -135,7 +135,7 @@ pub fn lineup() -> Result<Vec<(String, controller::ControllerGains)>> {
     use controller::lineup::{
         CASCADE_GAINS, CASCADE_TUNED_GAINS, PIDA_TUNED_GAINS, SE3_GAINS, SE3_TUNED_GAINS,
     };
-    let mut v = vec![("paper.toml".to_owned(), ControllerGains::Pida(Gains::paper()))];
+    let mut v = vec![("paper.toml".to_owned(), ControllerGains::Pida(PidaGains::paper()))];
     for (name, text) in [
         ("pida-tuned.toml", PIDA_TUNED_GAINS),
         ("cascade.toml", CASCADE_GAINS),

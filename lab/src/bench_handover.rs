@@ -12,7 +12,7 @@ use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use bridge::protocol::Encoding;
-use controller::{ControllerGains, Gains};
+use controller::{ControllerGains, PidaGains};
 use flight::{Result, bail};
 use scenario::Scenario;
 use sim::EstimatorKind;
@@ -27,7 +27,7 @@ pub fn run(out: &Path, kills: usize) -> Result<()> {
     }
     std::fs::create_dir_all(out)?;
     let sc = Scenario::load("spiral")?;
-    let gains = ControllerGains::Pida(Gains::paper());
+    let gains = ControllerGains::Pida(PidaGains::paper());
     let (mut on, mut off) = (Vec::new(), Vec::new());
     for _ in 0..3 {
         for (every, into) in [(bridge::peer::DEFAULT_CHECKPOINT_EVERY, &mut on), (0, &mut off)] {

@@ -72,7 +72,7 @@ fn viewer(port: u16, stop: Arc<AtomicBool>, frames: Arc<AtomicU64>) -> Result<st
 
 /// One flight: its samples and the stepping's wall time per step, µs.
 fn fly(sc: &Scenario, transport: Transport, live: Option<&Live>) -> Result<(Vec<Sample>, f64)> {
-    let gains = controller::ControllerGains::Pida(controller::Gains::paper());
+    let gains = controller::ControllerGains::Pida(controller::PidaGains::paper());
     let mut samples = Vec::with_capacity(sc.steps() as usize + 1);
     let mut keep = |s: &Sample| {
         samples.push(*s);

@@ -11,7 +11,7 @@ use std::sync::mpsc::channel;
 use std::time::{Duration, Instant};
 
 use bridge::protocol::Encoding;
-use controller::Gains;
+use controller::PidaGains;
 use flight::{Result, bail};
 use scenario::Scenario;
 use serde::Serialize;
@@ -231,7 +231,7 @@ pub fn run(out: &Path) -> Result<()> {
     std::fs::create_dir_all(out)?;
     let exe = std::env::current_exe()?;
     let sc = Scenario::load("spiral")?;
-    let gains = controller::ControllerGains::Pida(Gains::paper());
+    let gains = controller::ControllerGains::Pida(PidaGains::paper());
     let work: PathBuf = std::env::temp_dir().join(format!("pida-bench-lockstep-{}", std::process::id()));
     let mut rows = Vec::new();
 

@@ -200,40 +200,11 @@ pub fn run(out: &Path, steps: u64) -> Result<()> {
     .open()?;
     let stop = AtomicBool::new(false);
     let sent = AtomicU64::new(0);
-    let mut rss: Vec<Rss> = pids
-        .iter()
-        .map(|(n, _)| Rss {
-            process: (*n).into(),
-            start_kb: 0,
-            end_kb: 0,
-            max_kb: 0,
-            samples: 0,
-        })
-        .collect();
-    let (bridge_out, rogue_result) = std::thread::scope(|s| {
+    let (rss, bridge_out, rogue_result) = std::thread::scope(|s| {
         let r = s.spawn(|| rogue(&session, run_id, &stop, &sent));
-        let mut bridge = bridge;
-        loop {
-            if bridge.try_wait().ok().flatten().is_some() {
-                break;
-            }
-            // The first sample 2 s in (start-up over), then once a second.
-            if started.elapsed() > Duration::from_secs(2) {
-                for (row, (_, pid)) in rss.iter_mut().zip(&pids) {
-                    if let Some(kb) = rss_kb(*pid) {
-                        if row.samples == 0 {
-                            row.start_kb = kb;
-                        }
-                        row.end_kb = kb;
-                        row.max_kb = row.max_kb.max(kb);
-                        row.samples += 1;
-                    }
-                }
-            }
-            std::thread::sleep(Duration::from_secs(1));
-        }
+        let (rss, bridge) = watch(bridge, &pids, started);
         stop.store(true, Ordering::Release);
-        (output(bridge), r.join())
+        (rss, output(bridge), r.join())
     });
     let wall = started.elapsed().as_secs_f64();
     match rogue_result {
@@ -283,6 +254,50 @@ pub fn run(out: &Path, steps: u64) -> Result<()> {
         bridge_growth_bytes_per_step: (rss[0].max_kb as f64 - rss[0].start_kb as f64) * 1024.0 / steps as f64,
         rss,
     };
+    say(&report);
+    let json = out.join("bench_soak.json");
+    flight::write_atomic(&json, serde_json::to_string_pretty(&report)?)?;
+    println!("wrote {}", json.display());
+    let _ = std::fs::remove_dir_all(&work);
+    if !report.csv_identical_to_in_process {
+        bail!("the soak's CSV differs from the in-process run");
+    }
+    Ok(())
+}
+
+/// Samples each process's resident memory once a second from 2 s in (the start-up over) until the
+/// bridge exits; the samples and the exited bridge.
+fn watch(mut bridge: Child, pids: &[(&str, u32); 3], started: Instant) -> (Vec<Rss>, Child) {
+    let mut rss: Vec<Rss> = pids
+        .iter()
+        .map(|(n, _)| Rss {
+            process: (*n).into(),
+            start_kb: 0,
+            end_kb: 0,
+            max_kb: 0,
+            samples: 0,
+        })
+        .collect();
+    while bridge.try_wait().ok().flatten().is_none() {
+        if started.elapsed() > Duration::from_secs(2) {
+            for (row, (_, pid)) in rss.iter_mut().zip(pids) {
+                if let Some(kb) = rss_kb(*pid) {
+                    if row.samples == 0 {
+                        row.start_kb = kb;
+                    }
+                    row.end_kb = kb;
+                    row.max_kb = row.max_kb.max(kb);
+                    row.samples += 1;
+                }
+            }
+        }
+        std::thread::sleep(Duration::from_secs(1));
+    }
+    (rss, bridge)
+}
+
+/// The benchmark's lines.
+fn say(report: &Soak) {
     println!(
         "soak: {} steps in {:.1} s ({:.1} µs/step); CSV {} the in-process run; rogue sent {}",
         report.steps,
@@ -309,12 +324,4 @@ pub fn run(out: &Path, steps: u64) -> Result<()> {
         "the bridge grew {:.0} bytes per step; one kept sample is {} bytes",
         report.bridge_growth_bytes_per_step, report.sample_bytes
     );
-    let json = out.join("bench_soak.json");
-    flight::write_atomic(&json, serde_json::to_string_pretty(&report)?)?;
-    println!("wrote {}", json.display());
-    let _ = std::fs::remove_dir_all(&work);
-    if !report.csv_identical_to_in_process {
-        bail!("the soak's CSV differs from the in-process run");
-    }
-    Ok(())
 }

@@ -5,7 +5,7 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use controller::{ControllerGains, Gains};
+use controller::{ControllerGains, PidaGains};
 use flight::{Context, Result};
 use scenario::{BUILTIN, Scenario};
 use sim::report::RunMetrics;
@@ -182,7 +182,7 @@ pub fn run(a: &PaperArgs) -> Result<()> {
         figures.extend(overlay_figures(out, name, "gf", "PIDA vs PIDA-GF", &runs)?);
     }
     // The paper's literal law (derivative and acceleration on the error) against ours.
-    let literal_gains = ControllerGains::Pida(Gains::paper_literal());
+    let literal_gains = ControllerGains::Pida(PidaGains::paper_literal());
     let literal = Who {
         gains: &literal_gains,
         label: "paper-literal",

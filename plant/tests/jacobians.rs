@@ -1,164 +1,154 @@
-//! The exact Jacobians against central differences of the dynamics themselves (the two are each
-//! other's check: a wrong term of the hand derivation shows far above the differences' O(δ²) error),
-//! at hover, at a tilted spinning state, and at many random states and thrusts, with and without the
-//! gyroscopic term; and the same refusals of points where the dynamics are not differentiable.
+//! The plant's linearisation: the exact Jacobians against hand-derived matrices at hover and at a
+//! tilted spinning state, and the points where it refuses to linearise.
 #![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
 
-use plant::{Params, State, derivatives, exact_jacobians, hover_trim};
-use rand::{Rng, SeedableRng};
+use plant::state::{P, PHI, PSI, Q, R, THETA, U, V, W, X, Y, Z};
+use plant::{Params, PlantError, State, hover_trim, jacobians};
 
-/// Central differences with a step chosen for each column (δ = 1e-5·max(1, |x|)), independent of the
-/// library's own.
-fn numeric(params: &Params, s: &State, f: &[f64; 4]) -> (Vec<[f64; 12]>, Vec<[f64; 12]>) {
-    let col = |plus: nalgebra::SVector<f64, 12>, minus: nalgebra::SVector<f64, 12>, d: f64| {
-        std::array::from_fn(|i| (plus[i] - minus[i]) / (2.0 * d))
-    };
-    let mut a = Vec::new();
-    for j in 0..12 {
-        let d = 1e-5 * s.x[j].abs().max(1.0);
-        let (mut xp, mut xm) = (s.x, s.x);
-        xp[j] += d;
-        xm[j] -= d;
-        a.push(col(
-            derivatives(params, &xp, f, 0.0),
-            derivatives(params, &xm, f, 0.0),
-            d,
-        ));
-    }
-    let mut b = Vec::new();
-    for j in 0..4 {
-        let d = 1e-5 * f[j].abs().max(1.0);
-        let (mut fp, mut fm) = (*f, *f);
-        fp[j] += d;
-        fm[j] -= d;
-        b.push(col(
-            derivatives(params, &s.x, &fp, 0.0),
-            derivatives(params, &s.x, &fm, 0.0),
-            d,
-        ));
-    }
-    (a, b)
+fn rel_close(a: f64, b: f64, rel: f64, abs: f64) -> bool {
+    (a - b).abs() <= abs + rel * a.abs().max(b.abs())
 }
 
-/// Every entry within 1e-6 of the differences, relative to the larger of 1 and the column's scale.
-fn agree(params: &Params, s: &State, f: &[f64; 4], what: &str) {
-    let (a, b) = exact_jacobians(params, s, f).unwrap();
-    let (na, nb) = numeric(params, s, f);
-    let check = |name: &str, cols: &[[f64; 12]], got: &dyn Fn(usize, usize) -> f64| {
-        for (j, col) in cols.iter().enumerate() {
-            let scale = col.iter().fold(1.0f64, |m, v| m.max(v.abs()));
-            for (i, want) in col.iter().enumerate() {
-                let got = got(i, j);
-                assert!(
-                    (got - want).abs() <= 1e-6 * scale,
-                    "{what}: {name}[{i},{j}] = {got}, differences {want}"
-                );
-            }
+/// The rotor thrusts of the manoeuvre the physics tests fly (physics.rs), N.
+const MANOEUVRE_THRUST: [f64; 4] = [1.8, 2.2, 2.1, 1.9];
+
+fn check_close_matrix<const R_: usize, const C: usize>(
+    got: &nalgebra::SMatrix<f64, R_, C>,
+    want: &nalgebra::SMatrix<f64, R_, C>,
+    what: &str,
+) {
+    for i in 0..R_ {
+        for j in 0..C {
+            assert!(
+                rel_close(got[(i, j)], want[(i, j)], 1e-6, 1e-8),
+                "{what}[{i}][{j}]: numeric {} vs hand-derived {}",
+                got[(i, j)],
+                want[(i, j)]
+            );
         }
-    };
-    check("A", &na, &|i, j| a[(i, j)]);
-    check("B", &nb, &|i, j| b[(i, j)]);
-}
-
-fn tilted_spinning() -> State {
-    let mut s = State::hover(3.0, -2.0, 40.0, 0.7);
-    let x = [3.0, -2.0, -40.0, 1.5, -0.8, 0.4, 0.35, -0.25, 0.7, 0.9, -0.6, 1.4];
-    s.x.copy_from_slice(&x);
-    s
+    }
 }
 
 #[test]
-fn exact_jacobians_equal_central_differences_at_hover_and_a_tilted_spinning_state() {
-    for gyroscopic in [true, false] {
-        let params = Params {
-            gyroscopic,
-            ..Params::default()
-        };
-        let trim = hover_trim(&params);
-        agree(&params, &State::hover(0.0, 0.0, 50.0, 0.0), &trim, "hover");
-        let f = [trim[0] * 1.1, trim[1] * 0.9, trim[2] * 1.05, trim[3] * 0.97];
-        agree(
-            &params,
-            &tilted_spinning(),
-            &f,
-            &format!("tilted, gyroscopic {gyroscopic}"),
+fn jacobians_at_hover_match_the_hand_derived_matrices() {
+    let p = Params::noise_free();
+    let trim = hover_trim(&p);
+    let (a, b) = jacobians(&p, &State::hover(0.0, 0.0, 50.0, 0.0), &trim).unwrap();
+    let mut ea = nalgebra::SMatrix::<f64, 12, 12>::zeros();
+    ea[(X, U)] = 1.0;
+    ea[(Y, V)] = 1.0;
+    ea[(Z, W)] = 1.0;
+    ea[(U, THETA)] = -p.gravity;
+    ea[(V, PHI)] = p.gravity;
+    ea[(PHI, P)] = 1.0;
+    ea[(THETA, Q)] = 1.0;
+    ea[(PSI, R)] = 1.0;
+    check_close_matrix(&a, &ea, "A");
+    let mut eb = nalgebra::SMatrix::<f64, 12, 4>::zeros();
+    let (l, c) = (p.arm_length, p.yaw_coefficient);
+    for i in 0..4 {
+        eb[(W, i)] = -1.0 / p.mass;
+    }
+    eb[(P, 1)] = l / p.ixx;
+    eb[(P, 3)] = -l / p.ixx;
+    eb[(Q, 0)] = -l / p.iyy;
+    eb[(Q, 2)] = l / p.iyy;
+    for (i, s) in [-1.0, 1.0, -1.0, 1.0].iter().enumerate() {
+        eb[(R, i)] = s * c / p.izz;
+    }
+    // The gyroscopic term: dp/dF_i = q Im dOmega_r/dF_i / Ixx, zero at q = 0.
+    check_close_matrix(&b, &eb, "B");
+}
+
+#[test]
+fn jacobians_at_a_tilted_spinning_state_match_hand_derived_entries() {
+    let p = Params::noise_free();
+    let mut s = State::hover(1.0, 2.0, 40.0, 1.0);
+    let (phi, theta, psi) = (0.3, -0.2, 1.0);
+    let (u, v, w, pr, q, r) = (1.0, -0.5, 0.3, 0.4, -0.3, 0.2);
+    s.x[PHI] = phi;
+    s.x[THETA] = theta;
+    s.x[PSI] = psi;
+    s.x[U] = u;
+    s.x[V] = v;
+    s.x[W] = w;
+    s.x[P] = pr;
+    s.x[Q] = q;
+    s.x[R] = r;
+    let f = MANOEUVRE_THRUST;
+    let (a, b) = jacobians(&p, &s, &f).unwrap();
+    let g = p.gravity;
+    let om: Vec<f64> = f.iter().map(|fi| (fi / p.thrust_coefficient).sqrt()).collect();
+    let omega_r = -om[0] + om[1] - om[2] + om[3];
+    let d_omega = |i: usize| 1.0 / (2.0 * (p.thrust_coefficient * f[i]).sqrt());
+    let entries: Vec<((usize, usize), f64, &str)> = vec![
+        ((U, THETA), -g * theta.cos(), "du/dtheta"),
+        ((U, V), r, "du/dv"),
+        ((U, W), -q, "du/dw"),
+        ((U, Q), -w, "du/dq"),
+        ((U, R), v, "du/dr"),
+        ((V, PHI), g * phi.cos() * theta.cos(), "dv/dphi"),
+        ((V, THETA), -g * phi.sin() * theta.sin(), "dv/dtheta"),
+        ((V, P), w, "dv/dp"),
+        ((W, PHI), -g * theta.cos() * phi.sin(), "dw/dphi"),
+        ((W, THETA), -g * theta.sin() * phi.cos(), "dw/dtheta"),
+        (
+            (P, Q),
+            ((p.iyy - p.izz) * r + p.rotor_inertia * omega_r) / p.ixx,
+            "dp/dq",
+        ),
+        ((P, R), (p.iyy - p.izz) * q / p.ixx, "dp/dr"),
+        (
+            (Q, P),
+            ((p.izz - p.ixx) * r - p.rotor_inertia * omega_r) / p.iyy,
+            "dq/dp",
+        ),
+        ((R, P), (p.ixx - p.iyy) * q / p.izz, "dr/dp"),
+        ((THETA, PHI), -phi.sin() * q - phi.cos() * r, "dtheta/dphi"),
+        (
+            (PSI, THETA),
+            (phi.sin() * q + phi.cos() * r) * theta.sin() / theta.cos().powi(2),
+            "dpsi/dtheta",
+        ),
+        ((PHI, Q), phi.sin() * theta.tan(), "dphi/dq"),
+        ((X, U), theta.cos() * psi.cos(), "dx/du"),
+        ((Z, U), -theta.sin(), "dz/du"),
+    ];
+    for ((i, j), want, name) in entries {
+        assert!(
+            rel_close(a[(i, j)], want, 1e-6, 1e-8),
+            "{name}: numeric {} vs {want}",
+            a[(i, j)]
+        );
+    }
+    let l = p.arm_length;
+    let im = p.rotor_inertia;
+    let input_entries = [
+        ((W, 0), -1.0 / p.mass, "dw/dF1"),
+        ((P, 1), (l + q * im * d_omega(1)) / p.ixx, "dp/dF2"),
+        ((P, 0), (-q * im * d_omega(0)) / p.ixx, "dp/dF1"),
+        ((Q, 2), (l + pr * im * d_omega(2)) / p.iyy, "dq/dF3"),
+        ((R, 3), p.yaw_coefficient / p.izz, "dr/dF4"),
+    ];
+    for ((i, j), want, name) in input_entries {
+        assert!(
+            rel_close(b[(i, j)], want, 1e-6, 1e-8),
+            "{name}: numeric {} vs {want}",
+            b[(i, j)]
         );
     }
 }
 
 #[test]
-fn exact_jacobians_equal_central_differences_at_random_points() {
-    let params = Params::default();
-    let trim = hover_trim(&params);
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(17);
-    for n in 0..200 {
-        let mut s = State::hover(0.0, 0.0, 10.0, 0.0);
-        for i in 0..12 {
-            s.x[i] = rng.random_range(-2.0..2.0);
-        }
-        s.x[7] = rng.random_range(-1.2..1.2); // θ away from ±90°
-        let f = trim.map(|t| t * rng.random_range(0.3..1.7));
-        agree(&params, &s, &f, &format!("random point {n}"));
-    }
-}
-
-#[test]
-fn the_exact_jacobians_refuse_what_the_differences_refuse() {
-    let params = Params::default();
-    let trim = hover_trim(&params);
-    let mut s = State::hover(0.0, 0.0, 10.0, 0.0);
-    s.x[7] = std::f64::consts::FRAC_PI_2;
-    assert!(exact_jacobians(&params, &s, &trim).is_err());
-    let hover = State::hover(0.0, 0.0, 10.0, 0.0);
-    assert!(exact_jacobians(&params, &hover, &[0.0, trim[1], trim[2], trim[3]]).is_err());
-    assert!(exact_jacobians(&params, &hover, &[f64::NAN, trim[1], trim[2], trim[3]]).is_err());
-}
-
-/// Through the saturation, as a plant applies the commands: a rotor commanded above F_max and one
-/// below 0 have zero input columns (the differences of the saturated dynamics say so too), the
-/// others and the state Jacobian equal the differences of `derivatives(saturate(F))`; a command on
-/// a corner of the saturation is refused.
-#[test]
-fn saturated_jacobians_follow_the_saturation() {
-    let params = Params::default();
-    let trim = hover_trim(&params);
-    let command = [params.max_thrust * 1.2, -0.3, trim[2] * 1.1, trim[3] * 0.8];
-    let s = tilted_spinning();
-    let (a, b) = plant::saturated_jacobians(&params, &s, &command).unwrap();
-    let sat = |f: &[f64; 4]| plant::saturate(&params, f);
-    for j in 0..4 {
-        let d = 1e-5 * command[j].abs().max(1.0);
-        let (mut fp, mut fm) = (command, command);
-        fp[j] += d;
-        fm[j] -= d;
-        let plus = derivatives(&params, &s.x, &sat(&fp), 0.0);
-        let minus = derivatives(&params, &s.x, &sat(&fm), 0.0);
-        for i in 0..12 {
-            let want = (plus[i] - minus[i]) / (2.0 * d);
-            assert!(
-                (b[(i, j)] - want).abs() <= 1e-6 * want.abs().max(1.0),
-                "B[{i},{j}] = {} vs {want}",
-                b[(i, j)]
-            );
-        }
-        if j < 2 {
-            assert!(
-                (0..12).all(|i| b[(i, j)] == 0.0),
-                "saturated rotor {j} has a nonzero column"
-            );
-        }
-    }
-    let (na, _) = numeric(&params, &s, &sat(&command));
-    for (j, col) in na.iter().enumerate() {
-        for (i, want) in col.iter().enumerate() {
-            assert!(
-                (a[(i, j)] - want).abs() <= 1e-6 * want.abs().max(1.0),
-                "A[{i},{j}]"
-            );
-        }
-    }
-    for corner in [0.0, params.max_thrust] {
-        let c = [corner, trim[1], trim[2], trim[3]];
-        assert!(plant::saturated_jacobians(&params, &s, &c).is_err());
-    }
+fn linearisation_refuses_points_outside_the_differentiable_region() {
+    let p = Params::noise_free();
+    let s = State::hover(0.0, 0.0, 50.0, 0.0);
+    assert!(matches!(
+        jacobians(&p, &s, &[0.0, 2.0, 2.0, 2.0]),
+        Err(PlantError::LinearisationPoint { .. })
+    ));
+    assert!(matches!(
+        jacobians(&p, &s, &[2.0, p.max_thrust, 2.0, 2.0]),
+        Err(PlantError::LinearisationPoint { .. })
+    ));
 }

@@ -1,7 +1,7 @@
 //! The 60 s spiral in the in-process loop, N times (default 20), with nothing else in the process:
 //! what to point a profiler at (`perf record -g target/release/examples/spiral_loop`), since
 //! `pida fly` spends most of its time writing the CSV and the figures.
-use controller::{ControllerGains, Gains};
+use controller::{ControllerGains, PidaGains};
 use scenario::Scenario;
 use sim::{Episode, EstimatorKind};
 
@@ -12,7 +12,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .transpose()?
         .unwrap_or(20);
     let sc = Scenario::load("spiral")?;
-    let gains = ControllerGains::Pida(Gains::paper());
+    let gains = ControllerGains::Pida(PidaGains::paper());
     let t0 = std::time::Instant::now();
     let mut steps = 0u64;
     for _ in 0..n {

@@ -99,7 +99,7 @@ pub fn choose_kp(
 /// paper's step command on it (φ −5°, θ 10°, ψ 30°, altitude −30 m).
 pub fn paper_axes(
     params: &plant::Params,
-    gains: &controller::Gains,
+    gains: &controller::PidaGains,
 ) -> [(&'static str, Axis, ChannelGains, f64); 4] {
     let mg = params.mass * params.gravity;
     let rp = gains.limits.roll_pitch * params.arm_length * params.max_thrust;

@@ -28,7 +28,7 @@ pub use component::{
     CommandRecord, ControllerComponent, ControllerSlot, Decision, EstimatorComponent, EstimatorKind,
     EstimatorSlot, Health, LOOP_PARTICLES, Outcome, ParameterEstimate, Sample, UnknownEstimator,
 };
-use controller::{ControllerGains, Gains};
+use controller::{ControllerGains, PidaGains};
 use plant::{Plant, PlantError};
 use scenario::Scenario;
 
@@ -58,7 +58,7 @@ pub struct Episode<E = EstimatorSlot, C = ControllerSlot> {
 impl Episode {
     /// An episode of `scenario` flown with `gains`, every random draw from `seed`, the controller
     /// seeing raw measurements.
-    pub fn new(scenario: &Scenario, gains: &Gains, seed: u64) -> Result<Self, SimError> {
+    pub fn new(scenario: &Scenario, gains: &PidaGains, seed: u64) -> Result<Self, SimError> {
         Self::with_estimator(scenario, gains, seed, EstimatorKind::None)
     }
 
@@ -66,7 +66,7 @@ impl Episode {
     /// stream derived from `seed`, so they never disturb the plant's.
     pub fn with_estimator(
         scenario: &Scenario,
-        gains: &Gains,
+        gains: &PidaGains,
         seed: u64,
         kind: EstimatorKind,
     ) -> Result<Self, SimError> {

@@ -1,13 +1,13 @@
 //! The closed loop on the paper's experiments.
 #![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
 
-use controller::{DerivativeOn, Gains};
+use controller::{DerivativeOn, PidaGains};
 use plant::Params;
 use scenario::{Control, Scenario};
 use sim::report::{RunMetrics, metrics};
 use sim::{Episode, Outcome, Sample};
 
-fn fly(scenario: &Scenario, gains: &Gains, seed: u64) -> (Vec<Sample>, Outcome, RunMetrics) {
+fn fly(scenario: &Scenario, gains: &PidaGains, seed: u64) -> (Vec<Sample>, Outcome, RunMetrics) {
     let mut ep = Episode::new(scenario, gains, seed).unwrap();
     let mut samples = Vec::new();
     let outcome = ep.run(|s| samples.push(*s));
@@ -19,7 +19,7 @@ fn fly(scenario: &Scenario, gains: &Gains, seed: u64) -> (Vec<Sample>, Outcome, 
 fn controlled_hover_without_noise_holds_within_a_millimetre_for_60_s() {
     let mut hover = Scenario::load("hover").unwrap();
     hover.control = Control::Pida;
-    let (samples, outcome, _) = fly(&hover, &Gains::paper(), 1);
+    let (samples, outcome, _) = fly(&hover, &PidaGains::paper(), 1);
     assert_eq!(outcome, Outcome::Completed);
     assert_eq!(samples.len(), 60_001);
     for s in &samples {
@@ -40,8 +40,8 @@ fn the_controller_keeps_the_disturbed_attitude_bounded_where_it_diverges_without
             .fold(0.0, f64::max)
     };
     for seed in 1..=3 {
-        let (a, _, _) = fly(&open, &Gains::paper(), seed);
-        let (b, outcome, _) = fly(&closed, &Gains::paper(), seed);
+        let (a, _, _) = fly(&open, &PidaGains::paper(), seed);
+        let (b, outcome, _) = fly(&closed, &PidaGains::paper(), seed);
         assert_eq!(outcome, Outcome::Completed);
         let (open_roll, closed_roll) = (max_roll(&a), max_roll(&b));
         assert!(
@@ -69,7 +69,7 @@ fn the_noise_free_step_settles_in_every_channel_no_faster_than_physics_allows() 
     let mut step = Scenario::load("step").unwrap();
     step.environment.sensor_noise = false;
     step.environment.roll_disturbance = false;
-    let (_, outcome, m) = fly(&step, &Gains::paper(), 1);
+    let (_, outcome, m) = fly(&step, &PidaGains::paper(), 1);
     assert_eq!(outcome, Outcome::Completed);
     for ch in ["roll", "pitch", "yaw", "altitude"] {
         let (ts, bound) = settled(&m, ch);
@@ -85,7 +85,7 @@ fn the_noise_free_step_settles_in_every_channel_no_faster_than_physics_allows() 
 #[test]
 fn the_noisy_step_settles_in_roll_pitch_and_altitude_and_moves_yaw() {
     let step = Scenario::load("step").unwrap();
-    let (samples, outcome, m) = fly(&step, &Gains::paper(), 1);
+    let (samples, outcome, m) = fly(&step, &PidaGains::paper(), 1);
     assert_eq!(outcome, Outcome::Completed);
     for ch in ["roll", "pitch", "altitude"] {
         settled(&m, ch);
@@ -102,7 +102,7 @@ fn the_noisy_step_settles_in_roll_pitch_and_altitude_and_moves_yaw() {
 #[test]
 fn the_spiral_is_tracked_with_a_bounded_position_error() {
     let spiral = Scenario::load("spiral").unwrap();
-    let (samples, outcome, m) = fly(&spiral, &Gains::paper(), 1);
+    let (samples, outcome, m) = fly(&spiral, &PidaGains::paper(), 1);
     assert_eq!(outcome, Outcome::Completed);
     let rmse = m.position_rmse.unwrap();
     assert!(rmse < 0.3, "position RMSE {rmse} m");
@@ -117,9 +117,9 @@ fn the_spiral_is_tracked_with_a_bounded_position_error() {
 #[test]
 fn the_same_seed_gives_bit_identical_runs_and_another_seed_does_not() {
     let step = Scenario::load("step").unwrap();
-    let (a, _, _) = fly(&step, &Gains::paper(), 7);
-    let (b, _, _) = fly(&step, &Gains::paper(), 7);
-    let (c, _, _) = fly(&step, &Gains::paper(), 8);
+    let (a, _, _) = fly(&step, &PidaGains::paper(), 7);
+    let (b, _, _) = fly(&step, &PidaGains::paper(), 7);
+    let (c, _, _) = fly(&step, &PidaGains::paper(), 8);
     assert_eq!(a, b);
     assert_ne!(a, c);
 }
@@ -128,8 +128,8 @@ fn the_same_seed_gives_bit_identical_runs_and_another_seed_does_not() {
 fn the_shipped_kp_values_are_what_the_documented_search_finds() {
     let params = Params::default();
     for (gains, mode) in [
-        (Gains::paper(), DerivativeOn::Measurement),
-        (Gains::paper_literal(), DerivativeOn::Error),
+        (PidaGains::paper(), DerivativeOn::Measurement),
+        (PidaGains::paper_literal(), DerivativeOn::Error),
     ] {
         assert_eq!(gains.derivative_on, mode);
         for (name, axis, channel, size) in sim::axis::paper_axes(&params, &gains) {
@@ -147,7 +147,7 @@ fn the_shipped_kp_values_are_what_the_documented_search_finds() {
 fn in_the_noisy_step_pida_gf_flies_with_less_attitude_jitter_than_raw_measurements() {
     use sim::EstimatorKind;
     let step = Scenario::load("step").unwrap();
-    let g = Gains::paper();
+    let g = PidaGains::paper();
     let run = |k: EstimatorKind| {
         let mut ep = Episode::with_estimator(&step, &g, 1, k).unwrap();
         let mut samples = Vec::new();
@@ -180,7 +180,7 @@ fn in_the_noisy_step_pida_gf_flies_with_less_attitude_jitter_than_raw_measuremen
 fn every_estimator_flies_the_noisy_step_without_losing_the_vehicle() {
     use sim::EstimatorKind;
     let step = Scenario::load("step").unwrap();
-    let g = Gains::paper();
+    let g = PidaGains::paper();
     for k in EstimatorKind::ALL {
         let mut ep = Episode::with_estimator(&step, &g, 2, k).unwrap();
         let mut last = None;
@@ -214,13 +214,13 @@ fn the_tuning_objective_penalises_an_unstable_gain_set() {
         scenario: step,
         extra: Vec::new(),
         weights: sim::tuning::Weights::default(),
-        base: Gains::paper().into(),
+        base: PidaGains::paper().into(),
         bounds: Bounds::from_toml_str(DEFAULT_BOUNDS, "bounds").unwrap(),
         kind: tuner::objective::ObjectiveKind::Paper,
         estimator: sim::EstimatorKind::None,
     };
-    let good = p.cost(&Gains::paper().into(), 1);
-    let mut bad = Gains::paper();
+    let good = p.cost(&PidaGains::paper().into(), 1);
+    let mut bad = PidaGains::paper();
     bad.roll.kd = 0.0;
     bad.roll.ka = 0.0;
     let unstable = p.cost(&bad.into(), 1);
@@ -230,7 +230,11 @@ fn the_tuning_objective_penalises_an_unstable_gain_set() {
     );
     // The shipped bounds hold the shipped gains.
     let (lo, hi) = p.bounds.vectors();
-    for ((v, l), h) in sim::tuning::to_vector(&Gains::paper()).iter().zip(&lo).zip(&hi) {
+    for ((v, l), h) in sim::tuning::to_vector(&PidaGains::paper())
+        .iter()
+        .zip(&lo)
+        .zip(&hi)
+    {
         assert!(v >= l && v <= h);
     }
 }

@@ -4,12 +4,12 @@
 //! estimate, must hold the altitude better than with the plain GF.
 #![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
 
-use controller::{ControllerGains, Gains};
+use controller::{ControllerGains, PidaGains};
 use scenario::Scenario;
 use sim::{Episode, EstimatorKind, Sample, report};
 
 fn fly(sc: &Scenario, kind: EstimatorKind) -> Vec<Sample> {
-    let mut e = Episode::flying(sc, &ControllerGains::Pida(Gains::paper()), sc.seed, kind).unwrap();
+    let mut e = Episode::flying(sc, &ControllerGains::Pida(PidaGains::paper()), sc.seed, kind).unwrap();
     let mut samples = Vec::new();
     e.run(|s| samples.push(*s));
     samples

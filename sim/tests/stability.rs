@@ -2,7 +2,7 @@
 //! full closed loop checked against nonlinear simulation.
 #![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
 
-use controller::{ChannelGains, DerivativeOn, Gains};
+use controller::{ChannelGains, DerivativeOn, PidaGains};
 use nalgebra::DMatrix;
 use plant::{Params, State};
 use rand::{Rng, SeedableRng};
@@ -58,7 +58,7 @@ fn lyapunov_solver_on_random_stable_matrices_has_tiny_residuals() {
 #[test]
 fn roll_alone_with_the_papers_gains_is_stable_at_kp_2_and_not_at_kp_0() {
     let p = Params::default();
-    let roll = Gains::paper().roll;
+    let roll = PidaGains::paper().roll;
     let stable = poles(&single_axis(
         p.ixx,
         ChannelGains { kp: 2.0, ..roll },
@@ -77,7 +77,7 @@ fn roll_alone_with_the_papers_gains_is_stable_at_kp_2_and_not_at_kp_0() {
     );
 }
 
-fn perturbed_hover(gains: &Gains, seconds: f64) -> (f64, f64) {
+fn perturbed_hover(gains: &PidaGains, seconds: f64) -> (f64, f64) {
     let mut s = Scenario::load("hover").unwrap();
     s.control = Control::Pida;
     // Level at 50 m from t = 0, while the vehicle starts off it.
@@ -107,7 +107,7 @@ fn perturbed_hover(gains: &Gains, seconds: f64) -> (f64, f64) {
 
 #[test]
 fn the_shipped_gains_are_stable_by_eigenvalues_and_the_nonlinear_loop_agrees() {
-    let g = Gains::paper();
+    let g = PidaGains::paper();
     let r = analyse(&Params::default(), &g, &State::hover(0.0, 0.0, 50.0, 0.0)).unwrap();
     assert!(r.closed_loop_stable, "{:?}", r.closed_loop_poles.first());
     assert!(r.equilibrium_residual < 1e-9);
@@ -131,7 +131,7 @@ fn the_shipped_gains_are_stable_by_eigenvalues_and_the_nonlinear_loop_agrees() {
 fn a_destabilising_gain_set_is_reported_unstable_and_its_nonlinear_loop_grows() {
     // Roll with no derivative or acceleration action: J s³ + kp s + ki has no s² term, so a root sits
     // in the right half-plane.
-    let mut g = Gains::paper();
+    let mut g = PidaGains::paper();
     g.roll.kd = 0.0;
     g.roll.ka = 0.0;
     let r = analyse(&Params::default(), &g, &State::hover(0.0, 0.0, 50.0, 0.0)).unwrap();

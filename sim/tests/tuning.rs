@@ -1,7 +1,7 @@
 //! SDSA on the quadcopter: tuning the step experiment from the paper's gains.
 #![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
 
-use controller::Gains;
+use controller::PidaGains;
 use scenario::Scenario;
 use sim::tuning::{Bounds, DEFAULT_BOUNDS, TuningProblem, from_vector, to_vector};
 use sim::{Episode, EstimatorKind};
@@ -20,12 +20,12 @@ fn tuning_the_step_lowers_the_objective_and_meets_the_roll_and_pitch_targets() {
             saturation: 0.0,
             ..sim::tuning::Weights::default()
         },
-        base: Gains::paper().into(),
+        base: PidaGains::paper().into(),
         bounds: Bounds::from_toml_str(DEFAULT_BOUNDS, "bounds").unwrap(),
         kind: ObjectiveKind::OneSided,
         estimator: EstimatorKind::None,
     };
-    let x0 = to_vector(&Gains::paper());
+    let x0 = to_vector(&PidaGains::paper());
     let mut s = Sdsa::new(
         &p,
         SdsaConfig {
@@ -36,9 +36,9 @@ fn tuning_the_step_lowers_the_objective_and_meets_the_roll_and_pitch_targets() {
         1,
     );
     s.run(&p, |_| {}, || false);
-    let tuned = from_vector(&Gains::paper(), s.best().0);
+    let tuned = from_vector(&PidaGains::paper(), s.best().0);
     let (before, after) = (
-        p.cost(&Gains::paper().into(), step.seed),
+        p.cost(&PidaGains::paper().into(), step.seed),
         p.cost(&tuned.clone().into(), step.seed),
     );
     assert!(after < before, "objective {before} -> {after}");

@@ -10,15 +10,11 @@ use flight::results::{Who, fly_and_report};
 use scenario::BUILTIN;
 use sim::EstimatorKind;
 
-/// `pida fly`'s arguments.
+/// What `fly` and `bridge` fly with, and where the results go.
 #[derive(clap::Args)]
-pub struct FlyArgs {
-    /// Scenario names or files.
-    pub scenarios: Vec<String>,
-    /// Fly all four built-in experiments.
-    #[arg(long)]
-    pub all: bool,
-    /// Gains file of any controller (default: the shipped gains of --controller: the paper's for pida, gains/<controller>-tuned.toml for cascade and se3).
+pub struct Choice {
+    /// Gains file of any controller, its `controller` key saying which (default: the shipped gains
+    /// of --controller: the paper's for pida, gains/<controller>-tuned.toml for cascade and se3).
     #[arg(long)]
     pub gains: Option<PathBuf>,
     /// The controller: pida (default, with the paper's gains), cascade, se3.
@@ -27,12 +23,26 @@ pub struct FlyArgs {
     /// Seed for every random draw (default: the scenario's own seed).
     #[arg(long)]
     pub seed: Option<u64>,
-    /// The estimator between the sensors and the controller: none, kf, ekf, pf, gf, gf-params.
+    /// The estimator between the sensors and the controller (with `bridge`: the one the estimator
+    /// peer is asked to run): none, kf, ekf, ekf-params, ekf-classic, pf, gf, gf-params.
     #[arg(long, default_value = "none")]
     pub estimator: EstimatorKind,
     /// Results folder (created if missing).
     #[arg(long, default_value = "results")]
     pub out: PathBuf,
+}
+
+/// `pida fly`'s arguments.
+#[derive(clap::Args)]
+pub struct FlyArgs {
+    /// Scenario names or files.
+    pub scenarios: Vec<String>,
+    /// Fly all four built-in experiments.
+    #[arg(long)]
+    pub all: bool,
+    /// Controller, estimator, seed, results folder.
+    #[command(flatten)]
+    pub choice: Choice,
     /// Transport and zenoh options.
     #[command(flatten)]
     pub lockstep: lockstep::LockstepArgs,
@@ -43,21 +53,9 @@ pub struct FlyArgs {
 pub struct BridgeArgs {
     /// Scenario name or file.
     pub scenario: String,
-    /// Gains file handed to the controller (default: the shipped gains of --controller: the paper's for pida, gains/<controller>-tuned.toml for cascade and se3).
-    #[arg(long)]
-    pub gains: Option<PathBuf>,
-    /// The controller the run asks for: pida (default, the paper's gains), cascade, se3.
-    #[arg(long)]
-    pub controller: Option<ControllerKind>,
-    /// Seed for every random draw (default: the scenario's own seed).
-    #[arg(long)]
-    pub seed: Option<u64>,
-    /// The estimator the estimator peer is asked to run: none, kf, ekf, pf, gf, gf-params.
-    #[arg(long, default_value = "none")]
-    pub estimator: EstimatorKind,
-    /// Results folder (created if missing).
-    #[arg(long, default_value = "results")]
-    pub out: PathBuf,
+    /// Controller, estimator, seed, results folder.
+    #[command(flatten)]
+    pub choice: Choice,
     /// FMU, time-outs and zenoh options (--transport is ignored: always zenoh).
     #[command(flatten)]
     pub lockstep: lockstep::LockstepArgs,
@@ -69,7 +67,8 @@ pub struct BridgeArgs {
 
 /// Flies the scenarios named (or all four built-in ones) and writes their results.
 pub fn fly(a: FlyArgs) -> Result<()> {
-    let (gains, label) = flight::load_controller(a.controller, a.gains.as_deref())?;
+    let c = a.choice;
+    let (gains, label) = flight::load_controller(c.controller, c.gains.as_deref())?;
     let names: Vec<String> = if a.all {
         BUILTIN.iter().map(|(n, _)| (*n).to_owned()).collect()
     } else if a.scenarios.is_empty() {
@@ -80,14 +79,15 @@ pub fn fly(a: FlyArgs) -> Result<()> {
     let mut lockstep = a.lockstep;
     lockstep.cancel = crate::interrupt::flag();
     let who = Who::new(&gains, &label);
-    fly_and_report(&names, who, a.seed, &a.out, a.estimator, &lockstep)?;
+    fly_and_report(&names, who, c.seed, &c.out, c.estimator, &lockstep)?;
     Ok(())
 }
 
 /// Hosts the FMU and coordinates one run whose peers join from elsewhere (or, with --episodes,
 /// one episode per request of a tuner).
 pub fn bridge(a: BridgeArgs) -> Result<()> {
-    let (gains, label) = flight::load_controller(a.controller, a.gains.as_deref())?;
+    let c = a.choice;
+    let (gains, label) = flight::load_controller(c.controller, c.gains.as_deref())?;
     let mut lockstep = a.lockstep;
     if lockstep.run_id.is_none() {
         bail!("pida bridge needs --run-id: the peers join by it");
@@ -97,11 +97,11 @@ pub fn bridge(a: BridgeArgs) -> Result<()> {
     lockstep.cancel = crate::interrupt::flag();
     if a.episodes {
         let sc = scenario::Scenario::load(&a.scenario)?;
-        let setup = bridge::Setup::new(&sc, &gains, a.seed.unwrap_or(sc.seed), a.estimator);
+        let setup = bridge::Setup::new(&sc, &gains, c.seed.unwrap_or(sc.seed), c.estimator);
         flight::tune_zenoh::bridge_episodes(&setup, &lockstep)?;
         return Ok(());
     }
     let who = Who::new(&gains, &label);
-    fly_and_report(&[a.scenario], who, a.seed, &a.out, a.estimator, &lockstep)?;
+    fly_and_report(&[a.scenario], who, c.seed, &c.out, c.estimator, &lockstep)?;
     Ok(())
 }

@@ -136,7 +136,9 @@ pub struct ChannelMetrics {
     pub settling_bound: Option<f64>,
     /// Settling time / bound.
     pub settling_ratio: Option<f64>,
-    /// Mean |error| over the last second.
+    /// Mean |r_end − y| over the last second, r_end the reference's final value: on a reference that
+    /// still moves in the last second (a ramp) it includes that motion; `rms_error` is the tracking
+    /// error.
     pub steady_state_error: f64,
     /// RMS of reference − response over the run.
     pub rms_error: f64,

@@ -196,6 +196,12 @@ impl Lockstep<'_> {
                 }
             }
         }
+        self.resume(aw, vacant, seen)
+    }
+
+    /// The replacements are in: sends the awaited step again to those that answer it and records
+    /// each handover (`seen`: when the first peer was found dead).
+    fn resume(&mut self, aw: &Awaited, vacant: Vec<Vacancy>, seen: Instant) -> Result<(), BridgeError> {
         // The awaited step again, for the replacements that answer it (their handover's `next`):
         // decided by what had arrived when the role was posted, not by what came since (the dead
         // peer's last answer may have been queued behind its departure; sent again, it is

@@ -6,6 +6,7 @@
 pub mod export;
 pub mod intermediate;
 pub mod sys;
+pub mod unsupported;
 pub mod xml;
 
 /// The value reference of the independent variable `time`, which FMI 3 requires: the first one

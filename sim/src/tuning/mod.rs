@@ -3,7 +3,7 @@
 //! one or more scenarios: the paper's objective on steps, position RMSE on trajectories, and a
 //! saturation penalty on both, weighted by a weights file.
 
-use controller::{ChannelGains, ControllerGains, ControllerKind, Gains};
+use controller::{ChannelGains, ControllerGains, ControllerKind, PidaGains};
 use scenario::{Reference, Scenario};
 use serde::{Deserialize, Serialize};
 use tuner::Objective;
@@ -145,7 +145,7 @@ impl Bounds {
 }
 
 /// Gains → vector.
-pub fn to_vector(g: &Gains) -> Vec<f64> {
+pub fn to_vector(g: &PidaGains) -> Vec<f64> {
     [g.roll, g.pitch, g.yaw, g.altitude]
         .iter()
         .flat_map(|c| [c.kp, c.ki, c.kd, c.ka, c.tf])
@@ -153,7 +153,7 @@ pub fn to_vector(g: &Gains) -> Vec<f64> {
 }
 
 /// Vector → gains, the rest (options, position loop, limits) from `base`.
-pub fn from_vector(base: &Gains, x: &[f64]) -> Gains {
+pub fn from_vector(base: &PidaGains, x: &[f64]) -> PidaGains {
     let ch = |i: usize| ChannelGains {
         kp: x[5 * i],
         ki: x[5 * i + 1],
@@ -161,7 +161,7 @@ pub fn from_vector(base: &Gains, x: &[f64]) -> Gains {
         ka: x[5 * i + 3],
         tf: x[5 * i + 4],
     };
-    Gains {
+    PidaGains {
         roll: ch(0),
         pitch: ch(1),
         yaw: ch(2),
