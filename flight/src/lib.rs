@@ -5,9 +5,10 @@
 //! flight over either transport ([`fly::fly`]: in process or a zenoh lockstep, the FMU hosted by the
 //! coordinator), its results folder ([`results`]: CSV, metrics, MCAP, figures, `.incomplete` files,
 //! one atomic write), what watches it ([`mcap_out`]: the MCAP channels and their schemas,
-//! [`live`]: the Foxglove live view), the zenoh peers, replay and observers ([`lockstep`],
-//! [`observe`], [`worker`]), tuning with checkpoints ([`tune`], [`tune_zenoh`]) and the stability
-//! report ([`stability`]).
+//! [`live`]: the Foxglove live view), the zenoh lockstep ([`lockstep`]), the components served to
+//! other runs and the replay of recordings ([`peers`]), observers ([`observe`]), tuning workers
+//! ([`worker`]), tuning with checkpoints ([`tune`], [`tune_zenoh`]) and the stability report
+//! ([`stability`]).
 //!
 //! May depend on: every algorithm crate, the bridge and the FMU host. Its command-line form
 //! (clap derives on the option types) is behind the `cli` feature, which only the binary turns on.
