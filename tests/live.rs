@@ -1,7 +1,7 @@
-//! `--live`: the run served over the Foxglove WebSocket protocol, seen by an independent client (the
-//! Python `websockets` package, `support/live_client.py`): the advertised channels and schemas,
-//! messages in order up to the flight's last step, and a lockstep CSV that is byte-identical with
-//! a viewer connected (a fast one, and one too slow to keep up) and without.
+//! `--live` as a user runs it: the shipped Foxglove layout against a real flight's channels, and
+//! tuning shown live (in process and over zenoh), seen by an independent client (the Python
+//! `websockets` package, `support/live_client.py`). A flight's live view itself is tested through
+//! the library (`flight/tests/live.rs`).
 #![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
 
 mod support;
@@ -37,81 +37,6 @@ fn seen(c: Child) -> serde_json::Value {
         .find(|l| l.starts_with('{'))
         .unwrap_or_else(|| panic!("{text}"));
     serde_json::from_str(line).unwrap()
-}
-
-const TOPICS: [(&str, &str); 7] = [
-    ("/pose", "foxglove.PoseInFrame"),
-    ("/truth", "pida.State"),
-    ("/estimate", "pida.Estimate"),
-    ("/setpoint", "pida.Setpoint"),
-    ("/measurement", "pida.Measurement"),
-    ("/thrust", "pida.Thrust"),
-    ("/disturbance", "pida.Disturbance"),
-];
-
-#[test]
-fn a_viewer_sees_the_flight_in_order_and_the_lockstep_csv_does_not_change() {
-    let dir = tempdir("live");
-    let sc = short("spiral", 3.0, &dir);
-    let fly = |out: &str, live: Option<u16>| {
-        let mut c = pida();
-        c.arg("fly")
-            .arg(&sc)
-            .args(["--estimator", "gf", "--encoding", "binary", "--out"])
-            .arg(dir.join(out));
-        if let Some(port) = live {
-            // Waits for the viewer, then flies at twice real time: about 1.5 s to watch.
-            c.arg(format!("--live=127.0.0.1:{port}")).args([
-                "--live-wait",
-                "--pace",
-                "2",
-                "--live-rate",
-                "200",
-            ]);
-        }
-        c.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap()
-    };
-    let (good, text) = wait(fly("plain", None), Duration::from_secs(120), "fly");
-    assert!(good, "{text}");
-    let plain = std::fs::read(dir.join("plain").join("spiral_gf.csv")).unwrap();
-
-    for (out, slow) in [("viewed", false), ("slow", true)] {
-        let port = free_port();
-        let flight = fly(out, Some(port));
-        // The slow viewer would read its backlog long after the run: it stops after 15 s.
-        let v = viewer(port, if slow { 15 } else { 60 }, slow);
-        let (good, text) = wait(flight, Duration::from_secs(120), "fly --live");
-        assert!(good, "{text}");
-        assert!(text.contains("frames published"), "{text}");
-        let seen = seen(v);
-        let csv = std::fs::read(dir.join(out).join("spiral_gf.csv")).unwrap();
-        assert!(
-            csv == plain,
-            "{out}: the CSV with a viewer differs from the one without"
-        );
-        if slow {
-            // Too slow to take everything: it got some frames, in order, and the run did not wait.
-            assert!(seen["counts"]["/truth"].as_u64().unwrap() >= 1, "{seen}");
-            assert!(
-                seen["ordered"].as_object().unwrap().values().all(|o| o == true),
-                "{seen}"
-            );
-            continue;
-        }
-        let channels = seen["channels"].as_object().unwrap();
-        assert_eq!(channels.len(), TOPICS.len(), "{seen}");
-        for (topic, schema) in TOPICS {
-            assert_eq!(channels[topic]["schema"], schema, "{topic}: {seen}");
-            assert_eq!(channels[topic]["encoding"], "json");
-            assert_eq!(channels[topic]["schemaEncoding"], "jsonschema");
-            // 1.5 s at up to 200 frames a second: well over 50 each (the steps are 3,001).
-            let n = seen["counts"][topic].as_u64().unwrap_or(0);
-            assert!((50..=3001).contains(&n), "{topic}: {n} messages: {seen}");
-            assert_eq!(seen["ordered"][topic], true, "{topic} out of order: {seen}");
-        }
-        // The last frame shown is the flight's last step.
-        assert_eq!(seen["last_truth"].as_f64(), Some(3.0), "{seen}");
-    }
 }
 
 #[test]

@@ -1,7 +1,6 @@
-//! `--mcap`: the flight as an MCAP file, read back by an independent reader (the Python `mcap`
-//! package, `support/read_mcap.py`): channels and schemas, one message per step on every channel,
-//! log time = simulation time, and the values equal to the CSV's bit for bit; over zenoh and in
-//! process alike.
+//! MCAP as processes write it: observers (`pida observe`) beside a run, read back by an independent
+//! reader (the Python `mcap` package, `support/read_mcap.py`), and the options' refusals. A flight's
+//! own MCAP is tested through the library (`flight/tests/mcap.rs`).
 #![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
 
 mod support;
@@ -25,43 +24,11 @@ fn check(mcap: &std::path::Path, csv: &std::path::Path) -> String {
         .unwrap())
 }
 
+/// What only the command line can get wrong: one MCAP file is one flight, and N = 0 is refused by
+/// the parser (`flight/tests/mcap.rs` checks the files themselves).
 #[test]
-fn the_mcap_of_a_flight_holds_every_step_on_every_channel_equal_to_the_csv() {
-    let dir = tempdir("mcap");
-    let sc = short("spiral", 3.0, &dir);
-    for (transport, out) in [("zenoh", "zenoh"), ("in-process", "direct")] {
-        let out = dir.join(out);
-        let file = out.join("flight.mcap");
-        ok(pida()
-            .arg("fly")
-            .arg(&sc)
-            .args(["--estimator", "gf", "--transport", transport, "--mcap"])
-            .arg(&file)
-            .arg("--out")
-            .arg(&out)
-            .output()
-            .unwrap());
-        let said = check(&file, &out.join("spiral_gf.csv"));
-        assert!(said.contains("mcap: ok, 3001 messages per channel"), "{said}");
-    }
-    // The reader is not fooled: the zenoh MCAP against another flight's CSV fails.
-    let step = short("step", 3.0, &dir);
-    ok(pida()
-        .arg("fly")
-        .arg(&step)
-        .args(["--estimator", "gf", "--transport", "in-process", "--out"])
-        .arg(dir.join("other"))
-        .output()
-        .unwrap());
-    let python = root().join(".venv").join("bin").join("python");
-    let o = Command::new(python)
-        .arg(root().join("tests/support/read_mcap.py"))
-        .arg(dir.join("zenoh").join("flight.mcap"))
-        .arg(dir.join("other").join("step_gf.csv"))
-        .output()
-        .unwrap();
-    assert!(!o.status.success());
-    // One file is one flight.
+fn mcap_and_csv_every_refuse_what_they_cannot_write() {
+    let dir = tempdir("mcap-args");
     let two = pida()
         .args(["fly", "step", "hover", "--mcap"])
         .arg(dir.join("two.mcap"))
@@ -71,6 +38,12 @@ fn the_mcap_of_a_flight_holds_every_step_on_every_channel_equal_to_the_csv() {
         .unwrap();
     assert!(!two.status.success());
     assert!(String::from_utf8_lossy(&two.stderr).contains("--mcap writes one scenario"));
+    assert!(!dir.join("two.mcap").exists());
+    let bad = pida()
+        .args(["fly", "hover", "--csv-every", "0"])
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
 }
 
 /// `pida observe`: one observer subscribed before the run, one started once the run's telemetry shows
@@ -188,55 +161,4 @@ fn observers_write_what_they_saw_and_a_late_one_is_marked_partial() {
     assert!(!none.status.success());
     assert!(String::from_utf8_lossy(&none.stderr).contains("no telemetry of run `nobody`"));
     assert!(!dir.join("none.mcap").exists());
-}
-
-/// `--csv-every N --csv-gzip`: the CSV keeps the rows of steps 0, N, 2N, … of the full CSV, byte for
-/// byte once decompressed, and so does the MCAP; the full plain CSV of an earlier run under the
-/// same name goes once the compressed one is complete (one result per name).
-#[test]
-fn decimated_compressed_csv_and_mcap_keep_every_nth_row_of_the_full_one() {
-    use std::io::Read as _;
-    let dir = tempdir("every");
-    let sc = short("spiral", 2.0, &dir);
-    let fly = |args: &[&str]| {
-        ok(pida()
-            .arg("fly")
-            .arg(&sc)
-            .args(["--transport", "in-process", "--estimator", "ekf"])
-            .args(args)
-            .arg("--out")
-            .arg(dir.join("out"))
-            .output()
-            .unwrap())
-    };
-    fly(&[]);
-    let full = std::fs::read_to_string(dir.join("out").join("spiral_ekf.csv")).unwrap();
-    let mcap = dir.join("every7.mcap");
-    fly(&["--csv-every", "7", "--csv-gzip", "--mcap", mcap.to_str().unwrap()]);
-    assert!(
-        !dir.join("out").join("spiral_ekf.csv").exists(),
-        "the plain CSV of the earlier run stayed"
-    );
-    let mut text = String::new();
-    flate2::read::GzDecoder::new(std::fs::File::open(dir.join("out").join("spiral_ekf.csv.gz")).unwrap())
-        .read_to_string(&mut text)
-        .unwrap();
-    let lines: Vec<&str> = full.lines().collect();
-    let mut want: Vec<&str> = vec![lines[0]];
-    want.extend(lines[1..].iter().step_by(7));
-    assert_eq!(text.lines().collect::<Vec<_>>(), want);
-    assert_eq!(want.len(), 1 + 2001usize.div_ceil(7));
-    let plain = dir.join("every7.csv");
-    std::fs::write(&plain, &text).unwrap();
-    let said = check(&mcap, &plain);
-    assert!(
-        said.contains(&format!("mcap: ok, {} messages per channel", want.len() - 1)),
-        "{said}"
-    );
-    // N = 0 is refused by the parser.
-    let bad = pida()
-        .args(["fly", "hover", "--csv-every", "0"])
-        .output()
-        .unwrap();
-    assert!(!bad.status.success());
 }

@@ -255,170 +255,164 @@ pub struct Welcome {
     pub handover: Option<crate::handover::Handover>,
 }
 
-/// `pida/<run>/r`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ReferenceMsg {
-    /// Protocol version.
-    pub v: u32,
-    /// Run id.
-    pub run: String,
-    /// The session nonce from the [`Welcome`] (absent: refused as a stranger's).
-    #[serde(default)]
-    pub nonce: String,
-    /// Message kind.
-    pub kind: Kind,
-    /// Step index (or probe number).
-    pub k: u64,
-    /// t_k = k·h, s.
-    pub t: f64,
-    /// r_k (steps only).
-    #[serde(default)]
-    pub setpoint: Option<Setpoint>,
+/// Declares a message of the run's step keys (`r`, `y`, `xhat`, `u`, `telemetry`): the header every
+/// one of them carries, written here once, then the message's own fields (each an `Option`, absent
+/// in a probe or at the end), and `bare`, the message without them.
+///
+/// Why a macro and not a generic `Msg<Body>` holding the body under `#[serde(flatten)]`: flatten
+/// makes serde buffer every field of the message into an intermediate map before the body reads
+/// them, and the step messages are decoded four times a step. Measured on a 317-byte `y` message
+/// of a step (serde_json 1, release, three rounds of 10⁶ decodes in one run): flat 1.87–1.98 µs a
+/// decode, flattened 2.95–3.43 µs (1.58–1.75×); the two encode to the same bytes. The struct this
+/// macro writes is the flat one.
+macro_rules! step_message {
+    (
+        $(#[$meta:meta])*
+        pub struct $name:ident {
+            $($(#[$fmeta:meta])* pub $field:ident: $ty:ty,)*
+        }
+    ) => {
+        $(#[$meta])*
+        #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+        pub struct $name {
+            /// Protocol version.
+            pub v: u32,
+            /// Run id.
+            pub run: String,
+            /// The session nonce from the [`Welcome`] (absent: refused as a stranger's; an observer
+            /// may ignore it, the tuner refuses telemetry without it).
+            #[serde(default)]
+            pub nonce: String,
+            /// Message kind (`probe`, `step`, or `end`).
+            pub kind: Kind,
+            /// Step index (or probe number).
+            pub k: u64,
+            /// t_k = k·h, s (0 for a probe).
+            pub t: f64,
+            $($(#[$fmeta])* pub $field: $ty,)*
+        }
+
+        impl $name {
+            /// A message without payload: a probe, or the end of the run (t = 0 for a probe).
+            pub fn bare(run: &str, nonce: &str, kind: Kind, k: u64, t: f64) -> Self {
+                Self {
+                    v: VERSION,
+                    run: run.to_owned(),
+                    nonce: nonce.to_owned(),
+                    kind,
+                    k,
+                    t,
+                    $($field: None,)*
+                }
+            }
+        }
+    };
 }
 
-/// `pida/<run>/y`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct MeasurementMsg {
-    /// Protocol version.
-    pub v: u32,
-    /// Run id.
-    pub run: String,
-    /// The session nonce from the [`Welcome`] (absent: refused as a stranger's).
-    #[serde(default)]
-    pub nonce: String,
-    /// Message kind.
-    pub kind: Kind,
-    /// Step index (or probe number).
-    pub k: u64,
-    /// t_k, s.
-    pub t: f64,
-    /// y_k (steps only); a sensor group that dropped out is `null`.
-    #[serde(default)]
-    pub measurement: Option<Measurement>,
-    /// Rotor thrusts the plant applied over the previous period, N (steps only).
-    #[serde(default)]
-    pub applied_thrust: Option<[f64; 4]>,
+step_message! {
+    /// `pida/<run>/r`.
+    pub struct ReferenceMsg {
+        /// r_k (steps only).
+        #[serde(default)]
+        pub setpoint: Option<Setpoint>,
+    }
 }
 
-/// `pida/<run>/xhat`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct EstimateMsg {
-    /// Protocol version.
-    pub v: u32,
-    /// Run id.
-    pub run: String,
-    /// The session nonce from the [`Welcome`] (absent: refused as a stranger's).
-    #[serde(default)]
-    pub nonce: String,
-    /// Message kind.
-    pub kind: Kind,
-    /// Step index (or probe number).
-    pub k: u64,
-    /// t_k, s.
-    pub t: f64,
-    /// x̂_k = (x, y, z, u, v, w, φ, θ, ψ, p, q, r) (steps only).
-    #[serde(default)]
-    pub estimate: Option<[f64; 12]>,
-    /// The parameters estimated with x̂_k, (mass kg, roll bias rad/s²), from an estimator that
-    /// estimates them (`gf-params`); absent otherwise. The controller adapts to them before u_k.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub parameters: Option<[f64; 2]>,
-    /// Optional: the standard deviation of each state of x̂_k (same order and units), from an
-    /// estimator that states its uncertainty; each finite and ≥ 0.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub sigma: Option<[f64; 12]>,
-    /// Optional: the estimator's health at k (`consistent`, or `diverged` once its normalised
-    /// innovations have left their band for longer than the set time), from an estimator that
-    /// watches them.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub health: Option<component::Health>,
-    /// A step the peer cannot answer (e.g. its estimate is not finite: JSON has no NaN), with why;
-    /// then `estimate` is absent and the coordinator aborts the run naming the peer.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub error: Option<String>,
+step_message! {
+    /// `pida/<run>/y`.
+    pub struct MeasurementMsg {
+        /// y_k (steps only); a sensor group that dropped out is `null`.
+        #[serde(default)]
+        pub measurement: Option<Measurement>,
+        /// Rotor thrusts the plant applied over the previous period, N (steps only).
+        #[serde(default)]
+        pub applied_thrust: Option<[f64; 4]>,
+    }
 }
 
-/// `pida/<run>/u`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ControlMsg {
-    /// Protocol version.
-    pub v: u32,
-    /// Run id.
-    pub run: String,
-    /// The session nonce from the [`Welcome`] (absent: refused as a stranger's).
-    #[serde(default)]
-    pub nonce: String,
-    /// Message kind.
-    pub kind: Kind,
-    /// Step index (or probe number).
-    pub k: u64,
-    /// t_k, s.
-    pub t: f64,
-    /// Rotor thrust commands F1..F4, N (steps only).
-    #[serde(default)]
-    pub thrust: Option<[f64; 4]>,
-    /// Optional: what the law reports for the record (channel demands, attitude references,
-    /// mixer saturation).
-    #[serde(default)]
-    pub command: Option<CommandRecord>,
-    /// A step the peer cannot answer (e.g. a thrust that is not finite), with why; then `thrust`
-    /// is absent and the coordinator aborts the run naming the peer.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub error: Option<String>,
+step_message! {
+    /// `pida/<run>/xhat`.
+    pub struct EstimateMsg {
+        /// x̂_k = (x, y, z, u, v, w, φ, θ, ψ, p, q, r) (steps only).
+        #[serde(default)]
+        pub estimate: Option<[f64; 12]>,
+        /// The parameters estimated with x̂_k, (mass kg, roll bias rad/s²), from an estimator that
+        /// estimates them (`gf-params`); absent otherwise. The controller adapts to them before u_k.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        pub parameters: Option<[f64; 2]>,
+        /// Optional: the standard deviation of each state of x̂_k (same order and units), from an
+        /// estimator that states its uncertainty; each finite and ≥ 0.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        pub sigma: Option<[f64; 12]>,
+        /// Optional: the estimator's health at k (`consistent`, or `diverged` once its normalised
+        /// innovations have left their band for longer than the set time), from an estimator that
+        /// watches them.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        pub health: Option<component::Health>,
+        /// A step the peer cannot answer (e.g. its estimate is not finite: JSON has no NaN), with why;
+        /// then `estimate` is absent and the coordinator aborts the run naming the peer.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        pub error: Option<String>,
+    }
 }
 
-/// `pida/<run>/telemetry`: what happened at step k, for observers.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct TelemetryMsg {
-    /// Protocol version.
-    pub v: u32,
-    /// Run id.
-    pub run: String,
-    /// The session nonce (an observer may ignore it; the tuner refuses records without it).
-    #[serde(default)]
-    pub nonce: String,
-    /// Message kind (`step`, or `end` with the outcome in `status`).
-    pub kind: Kind,
-    /// Step index.
-    pub k: u64,
-    /// t_k, s.
-    pub t: f64,
-    /// True state at t_k.
-    #[serde(default)]
-    pub truth: Option<[f64; 12]>,
-    /// r_k.
-    #[serde(default)]
-    pub setpoint: Option<Setpoint>,
-    /// x̂_k.
-    #[serde(default)]
-    pub estimate: Option<[f64; 12]>,
-    /// u_k.
-    #[serde(default)]
-    pub thrust: Option<[f64; 4]>,
-    /// Roll disturbance over the previous period, rad/s².
-    #[serde(default)]
-    pub disturbance: Option<f64>,
-    /// For `end`: `completed`, or why the run stopped.
-    #[serde(default)]
-    pub status: Option<String>,
-    /// Whether the controller reported mixer saturation at step k (absent when it reports nothing).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub saturated: Option<bool>,
-    /// Episode mode: the episode this record belongs to.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub episode: Option<u64>,
-    /// y_k, so that an observer sees what the flight stack saw (absent before this field existed).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub measurement: Option<Measurement>,
-    /// What the controller reported of its law: channel demands, attitude references, saturation.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub command: Option<CommandRecord>,
-    /// σ of x̂_k, when the estimator states it.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub sigma: Option<[f64; 12]>,
-    /// The estimator's health at k, when it watches its innovations.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub health: Option<component::Health>,
+step_message! {
+    /// `pida/<run>/u`.
+    pub struct ControlMsg {
+        /// Rotor thrust commands F1..F4, N (steps only).
+        #[serde(default)]
+        pub thrust: Option<[f64; 4]>,
+        /// Optional: what the law reports for the record (channel demands, attitude references,
+        /// mixer saturation).
+        #[serde(default)]
+        pub command: Option<CommandRecord>,
+        /// A step the peer cannot answer (e.g. a thrust that is not finite), with why; then `thrust`
+        /// is absent and the coordinator aborts the run naming the peer.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        pub error: Option<String>,
+    }
+}
+
+step_message! {
+    /// `pida/<run>/telemetry`: what happened at step k, for observers.
+    pub struct TelemetryMsg {
+        /// True state at t_k.
+        #[serde(default)]
+        pub truth: Option<[f64; 12]>,
+        /// r_k.
+        #[serde(default)]
+        pub setpoint: Option<Setpoint>,
+        /// x̂_k.
+        #[serde(default)]
+        pub estimate: Option<[f64; 12]>,
+        /// u_k.
+        #[serde(default)]
+        pub thrust: Option<[f64; 4]>,
+        /// Roll disturbance over the previous period, rad/s².
+        #[serde(default)]
+        pub disturbance: Option<f64>,
+        /// For `end`: `completed`, or why the run stopped.
+        #[serde(default)]
+        pub status: Option<String>,
+        /// Whether the controller reported mixer saturation at step k (absent when it reports nothing).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        pub saturated: Option<bool>,
+        /// Episode mode: the episode this record belongs to.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        pub episode: Option<u64>,
+        /// y_k, so that an observer sees what the flight stack saw (absent before this field existed).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        pub measurement: Option<Measurement>,
+        /// What the controller reported of its law: channel demands, attitude references, saturation.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        pub command: Option<CommandRecord>,
+        /// σ of x̂_k, when the estimator states it.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        pub sigma: Option<[f64; 12]>,
+        /// The estimator's health at k, when it watches its innovations.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        pub health: Option<component::Health>,
+    }
 }
 
 /// One tunable parameter of a controller: its name, the value in force and its bounds.
@@ -547,21 +541,6 @@ pub fn worker_alive_key(id: &str) -> String {
 pub fn worker_eval_key(id: &str) -> String {
     format!("pida/workers/{id}/eval")
 }
-
-macro_rules! bare {
-    ($t:ty, $($field:ident),*) => {
-        impl $t {
-            /// A message without payload: a probe, or the end of the run (t = 0 for a probe).
-            pub fn bare(run: &str, nonce: &str, kind: Kind, k: u64, t: f64) -> Self {
-                Self { v: VERSION, run: run.to_owned(), nonce: nonce.to_owned(), kind, k, t, $($field: None),* }
-            }
-        }
-    };
-}
-bare!(ReferenceMsg, setpoint);
-bare!(MeasurementMsg, measurement, applied_thrust);
-bare!(EstimateMsg, estimate, parameters, sigma, health, error);
-bare!(ControlMsg, thrust, command, error);
 
 /// σ of x̂ as a receiver takes it: every element finite and ≥ 0.
 pub fn check_sigma(sigma: &[f64; 12], k: u64) -> Result<(), String> {

@@ -190,15 +190,22 @@ pub struct ReplayArgs {
     pub zenoh: ZenohArgs,
 }
 
-/// Replays a recording against a live component; an error when its outputs differ.
-pub fn replay(a: &ReplayArgs) -> Result<()> {
+/// What a replay found: the component replayed and how its answers compared with the recording's.
+#[derive(Debug, Clone)]
+pub struct Replayed {
+    /// The component replayed.
+    pub role: bridge::Role,
+    /// Steps replayed and where the live answers first differed (none: identical).
+    pub report: bridge::record::ReplayReport,
+    /// Whether the recording had its end line (false: an interrupted recording, replayed as far as
+    /// it goes).
+    pub complete: bool,
+}
+
+/// Replays a recording against a live component (ours in this process, or with `external` one
+/// that joins), and reports how its answers compared; a difference is a report, not an error.
+pub fn replay(a: &ReplayArgs) -> Result<Replayed> {
     let rec = bridge::record::Recording::load(&a.recording)?;
-    if rec.end.is_none() {
-        eprintln!(
-            "replay: {} has no end line (an interrupted recording)",
-            a.recording.display()
-        );
-    }
     let mut setup = rec.header.setup.clone();
     if let Some(g) = &a.gains {
         setup.gains = crate::load_controller(None, Some(g))?.0;
@@ -238,9 +245,9 @@ pub fn replay(a: &ReplayArgs) -> Result<()> {
         }
         r
     })?;
-    println!("replay of the {role} ({}): {report}", a.recording.display());
-    if report.first.is_some() {
-        bail!("the live {role} differs from the recording");
-    }
-    Ok(())
+    Ok(Replayed {
+        role,
+        report,
+        complete: rec.end.is_some(),
+    })
 }

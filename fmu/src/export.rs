@@ -9,8 +9,8 @@
 // The names are the standard's; their documentation is the FMI 2.0 specification.
 #![allow(clippy::missing_safety_doc, non_upper_case_globals, missing_docs)]
 
-use std::ffi::{CStr, CString, c_char};
-use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::ffi::{CString, c_char};
+use std::panic::catch_unwind;
 
 use crate::model::{Instance, Status};
 use crate::sys::*;
@@ -18,8 +18,13 @@ use crate::vars::Value;
 use crate::xml::guid;
 
 mod me;
+mod shared;
 mod state;
 pub use me::*;
+pub(crate) use shared::{
+    as_boolean, as_integer, as_real, debug_logging, free_instance, get_scalars, no_variables_of, set_scalars,
+    slice, slice_mut, str_arg, to_c, unsupported, with,
+};
 pub(crate) use state::{
     deserialize_fmu_state, free_fmu_state, get_fmu_state, serialize_fmu_state, serialized_fmu_state_size,
     set_fmu_state,
@@ -28,80 +33,6 @@ pub use state::{
     fmi2DeSerializeFMUstate, fmi2FreeFMUstate, fmi2GetFMUstate, fmi2SerializeFMUstate,
     fmi2SerializedFMUstateSize, fmi2SetFMUstate,
 };
-
-pub(crate) fn to_c(s: Status) -> fmi2Status {
-    match s {
-        Status::Ok => fmi2OK,
-        Status::Warning => fmi2Warning,
-        Status::Discard => fmi2Discard,
-        Status::Error => fmi2Error,
-        Status::Fatal => fmi2Fatal,
-    }
-}
-
-fn panic_text(p: &(dyn std::any::Any + Send)) -> String {
-    p.downcast_ref::<&str>()
-        .map(|s| (*s).to_owned())
-        .or_else(|| p.downcast_ref::<String>().cloned())
-        .unwrap_or_else(|| "unknown panic".into())
-}
-
-/// Runs `f` on the instance behind `c`, with NULL check and panic guard.
-pub(crate) unsafe fn with(
-    c: fmi2Component,
-    func: &str,
-    f: impl FnOnce(&mut Instance) -> Status,
-) -> fmi2Status {
-    if c.is_null() {
-        return fmi2Error;
-    }
-    // SAFETY: a non-NULL component is one fmi2Instantiate returned (the standard's contract).
-    let inst = unsafe { &mut *c.cast::<Instance>() };
-    match catch_unwind(AssertUnwindSafe(|| f(inst))) {
-        Ok(s) => to_c(s),
-        Err(p) => {
-            inst.poison();
-            inst.error(&format!(
-                "{func}: internal error (panic: {}); the instance must be reset or freed",
-                panic_text(&*p)
-            ));
-            fmi2Error
-        }
-    }
-}
-
-/// A slice from a C array, or None if the pointer is NULL while n > 0.
-pub(crate) unsafe fn slice<'a, T>(p: *const T, n: usize) -> Option<&'a [T]> {
-    if n == 0 {
-        Some(&[])
-    } else if p.is_null() {
-        None
-    } else {
-        // SAFETY: the host passes an array of n elements (the standard's contract).
-        Some(unsafe { std::slice::from_raw_parts(p, n) })
-    }
-}
-
-pub(crate) unsafe fn slice_mut<'a, T>(p: *mut T, n: usize) -> Option<&'a mut [T]> {
-    if n == 0 {
-        Some(&mut [])
-    } else if p.is_null() {
-        None
-    } else {
-        // SAFETY: as for `slice`.
-        Some(unsafe { std::slice::from_raw_parts_mut(p, n) })
-    }
-}
-
-/// Reads a C string, None for NULL or invalid UTF-8.
-unsafe fn str_arg<'a>(s: fmi2String) -> Option<&'a str> {
-    if s.is_null() {
-        None
-    } else {
-        // SAFETY: a non-NULL fmi2String is NUL-terminated (the standard's contract).
-        unsafe { CStr::from_ptr(s) }.to_str().ok()
-    }
-}
 
 #[unsafe(no_mangle)]
 pub extern "C" fn fmi2GetTypesPlatform() -> *const c_char {
@@ -225,13 +156,7 @@ pub unsafe extern "C" fn fmi2Instantiate(
 
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn fmi2FreeInstance(c: fmi2Component) {
-    if c.is_null() {
-        return;
-    }
-    let _ = catch_unwind(|| {
-        // SAFETY: a component from fmi2Instantiate, freed once (the standard's contract).
-        drop(unsafe { Box::from_raw(c.cast::<Instance>()) });
-    });
+    unsafe { free_instance(c) }
 }
 
 #[unsafe(no_mangle)]
@@ -241,18 +166,7 @@ pub unsafe extern "C" fn fmi2SetDebugLogging(
     n: usize,
     categories: *const fmi2String,
 ) -> fmi2Status {
-    unsafe {
-        with(c, "fmi2SetDebugLogging", |inst| {
-            let Some(cats) = slice(categories, n) else {
-                return inst.error("fmi2SetDebugLogging: categories is NULL");
-            };
-            let names: Option<Vec<&str>> = cats.iter().map(|s| str_arg(*s)).collect();
-            match names {
-                Some(names) => inst.set_debug_logging(logging_on != fmi2False, &names),
-                None => inst.error("fmi2SetDebugLogging: a category name is NULL or not UTF-8"),
-            }
-        })
-    }
+    unsafe { debug_logging(c, "fmi2SetDebugLogging", logging_on != fmi2False, n, categories) }
 }
 
 #[unsafe(no_mangle)]
@@ -303,8 +217,9 @@ pub unsafe extern "C" fn fmi2Reset(c: fmi2Component) -> fmi2Status {
     unsafe { with(c, "fmi2Reset", Instance::reset) }
 }
 
-macro_rules! getter {
-    ($fn:ident, $ty:ty, $variant:ident, $conv:expr) => {
+/// fmi2Get<Type> / fmi2Set<Type>: one count for value references and values.
+macro_rules! scalar_access {
+    (get $fn:ident, $ty:ty, $from:expr) => {
         #[unsafe(no_mangle)]
         pub unsafe extern "C" fn $fn(
             c: fmi2Component,
@@ -312,26 +227,10 @@ macro_rules! getter {
             n: usize,
             value: *mut $ty,
         ) -> fmi2Status {
-            unsafe {
-                with(c, stringify!($fn), |inst| {
-                    let (Some(vrs), Some(out)) = (slice(vr, n), slice_mut(value, n)) else {
-                        return inst.error(concat!(stringify!($fn), ": NULL array"));
-                    };
-                    inst.get(stringify!($fn), vrs, &mut |i, v| match v {
-                        Value::$variant(x) => {
-                            out[i] = $conv(x);
-                            true
-                        }
-                        _ => false,
-                    })
-                })
-            }
+            unsafe { get_scalars(c, stringify!($fn), (vr, n), (value, n), $from) }
         }
     };
-}
-
-macro_rules! setter {
-    ($fn:ident, $ty:ty, $variant:ident, $conv:expr) => {
+    (set $fn:ident, $ty:ty, $into:expr) => {
         #[unsafe(no_mangle)]
         pub unsafe extern "C" fn $fn(
             c: fmi2Component,
@@ -339,29 +238,18 @@ macro_rules! setter {
             n: usize,
             value: *const $ty,
         ) -> fmi2Status {
-            unsafe {
-                with(c, stringify!($fn), |inst| {
-                    let (Some(vrs), Some(vals)) = (slice(vr, n), slice(value, n)) else {
-                        return inst.error(concat!(stringify!($fn), ": NULL array"));
-                    };
-                    inst.set(stringify!($fn), vrs, &|i| Value::$variant($conv(vals[i])))
-                })
-            }
+            unsafe { set_scalars(c, stringify!($fn), (vr, n), (value, n), $into) }
         }
     };
 }
 
-getter!(fmi2GetReal, fmi2Real, Real, |x: f64| x);
-getter!(fmi2GetInteger, fmi2Integer, Integer, |x: i32| x);
-getter!(fmi2GetBoolean, fmi2Boolean, Boolean, |x: bool| if x {
-    fmi2True
-} else {
-    fmi2False
-});
-setter!(fmi2SetReal, fmi2Real, Real, |x: f64| x);
-setter!(fmi2SetInteger, fmi2Integer, Integer, |x: i32| x);
-setter!(fmi2SetBoolean, fmi2Boolean, Boolean, |x: fmi2Boolean| x
-    != fmi2False);
+scalar_access!(get fmi2GetReal, fmi2Real, as_real);
+scalar_access!(get fmi2GetInteger, fmi2Integer, as_integer);
+scalar_access!(get fmi2GetBoolean, fmi2Boolean, |v| as_boolean(v)
+    .map(|b| if b { fmi2True } else { fmi2False }));
+scalar_access!(set fmi2SetReal, fmi2Real, Value::Real);
+scalar_access!(set fmi2SetInteger, fmi2Integer, Value::Integer);
+scalar_access!(set fmi2SetBoolean, fmi2Boolean, |x| Value::Boolean(x != fmi2False));
 
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn fmi2GetString(
@@ -370,16 +258,7 @@ pub unsafe extern "C" fn fmi2GetString(
     n: usize,
     _value: *mut fmi2String,
 ) -> fmi2Status {
-    unsafe {
-        with(c, "fmi2GetString", |inst| match slice(vr, n) {
-            Some([]) => inst.get("fmi2GetString", &[], &mut |_, _| true),
-            Some(v) => inst.error(&format!(
-                "fmi2GetString: unknown value reference {} (this FMU has no String variables)",
-                v[0]
-            )),
-            None => inst.error("fmi2GetString: NULL array"),
-        })
-    }
+    unsafe { no_variables_of(c, (vr, n), "fmi2GetString", "String", false) }
 }
 
 #[unsafe(no_mangle)]
@@ -389,16 +268,7 @@ pub unsafe extern "C" fn fmi2SetString(
     n: usize,
     _value: *const fmi2String,
 ) -> fmi2Status {
-    unsafe {
-        with(c, "fmi2SetString", |inst| match slice(vr, n) {
-            Some([]) => inst.set("fmi2SetString", &[], &|_| Value::Boolean(false)),
-            Some(v) => inst.error(&format!(
-                "fmi2SetString: unknown value reference {} (this FMU has no String variables)",
-                v[0]
-            )),
-            None => inst.error("fmi2SetString: NULL array"),
-        })
-    }
+    unsafe { no_variables_of(c, (vr, n), "fmi2SetString", "String", true) }
 }
 
 #[unsafe(no_mangle)]
@@ -410,9 +280,11 @@ pub unsafe extern "C" fn fmi2SetRealInputDerivatives(
     _value: *const fmi2Real,
 ) -> fmi2Status {
     unsafe {
-        with(c, "fmi2SetRealInputDerivatives", |inst| {
-            inst.error("fmi2SetRealInputDerivatives is not supported (canInterpolateInputs=\"false\")")
-        })
+        unsupported(
+            c,
+            "fmi2SetRealInputDerivatives",
+            "is not supported (canInterpolateInputs=\"false\")",
+        )
     }
 }
 
@@ -425,9 +297,11 @@ pub unsafe extern "C" fn fmi2GetRealOutputDerivatives(
     _value: *mut fmi2Real,
 ) -> fmi2Status {
     unsafe {
-        with(c, "fmi2GetRealOutputDerivatives", |inst| {
-            inst.error("fmi2GetRealOutputDerivatives is not supported (maxOutputDerivativeOrder=\"0\")")
-        })
+        unsupported(
+            c,
+            "fmi2GetRealOutputDerivatives",
+            "is not supported (maxOutputDerivativeOrder=\"0\")",
+        )
     }
 }
 
@@ -448,26 +322,45 @@ pub unsafe extern "C" fn fmi2DoStep(
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn fmi2CancelStep(c: fmi2Component) -> fmi2Status {
     unsafe {
-        with(c, "fmi2CancelStep", |inst| {
-            inst.error("fmi2CancelStep: steps are never asynchronous (canRunAsynchronuously=\"false\")")
-        })
+        unsupported(
+            c,
+            "fmi2CancelStep",
+            "is not supported: steps are never asynchronous (canRunAsynchronuously=\"false\")",
+        )
     }
 }
 
-fn status_phase_ok(inst: &Instance, func: &str) -> Result<(), Status> {
+/// The fmi2Get*Status functions: legal after a step, in Co-Simulation only; `answer` is the value
+/// for the kind asked (None: Discard, nothing written, as for a kind this FMU has no answer to).
+unsafe fn status_query<T>(
+    c: fmi2Component,
+    func: &str,
+    value: *mut T,
+    answer: impl FnOnce(&Instance) -> Option<T>,
+) -> fmi2Status {
     use crate::model::Phase::*;
-    if inst.model_exchange() {
-        return Err(inst.error(&format!(
-            "{func} is a Co-Simulation function; this instance was instantiated for Model Exchange"
-        )));
-    }
-    if matches!(inst.phase(), StepComplete | StepFailed | Terminated) {
-        Ok(())
-    } else {
-        Err(inst.error(&format!(
-            "illegal call sequence: {func} is not allowed in state {:?}",
-            inst.phase()
-        )))
+    unsafe {
+        with(c, func, |inst| {
+            if inst.model_exchange() {
+                return inst.error(&format!(
+                    "{func} is a Co-Simulation function; this instance was instantiated for Model Exchange"
+                ));
+            }
+            if !matches!(inst.phase(), StepComplete | StepFailed | Terminated) {
+                return inst.error(&format!(
+                    "illegal call sequence: {func} is not allowed in state {:?}",
+                    inst.phase()
+                ));
+            }
+            match answer(inst) {
+                None => Status::Discard,
+                Some(_) if value.is_null() => inst.error(&format!("{func}: NULL value")),
+                Some(v) => {
+                    *value = v;
+                    Status::Ok
+                }
+            }
+        })
     }
 }
 
@@ -477,18 +370,8 @@ pub unsafe extern "C" fn fmi2GetStatus(
     _kind: fmi2StatusKind,
     value: *mut fmi2Status,
 ) -> fmi2Status {
-    unsafe {
-        with(c, "fmi2GetStatus", |inst| {
-            if let Err(s) = status_phase_ok(inst, "fmi2GetStatus") {
-                return s;
-            }
-            if !value.is_null() {
-                *value = fmi2OK;
-            }
-            // No asynchronous steps: there is no pending status to report.
-            Status::Discard
-        })
-    }
+    // No asynchronous steps: there is no pending status to report.
+    unsafe { status_query(c, "fmi2GetStatus", value, |_| None) }
 }
 
 #[unsafe(no_mangle)]
@@ -498,19 +381,8 @@ pub unsafe extern "C" fn fmi2GetRealStatus(
     value: *mut fmi2Real,
 ) -> fmi2Status {
     unsafe {
-        with(c, "fmi2GetRealStatus", |inst| {
-            if let Err(s) = status_phase_ok(inst, "fmi2GetRealStatus") {
-                return s;
-            }
-            if value.is_null() {
-                return inst.error("fmi2GetRealStatus: NULL value");
-            }
-            if kind == fmi2LastSuccessfulTime {
-                *value = inst.last_successful_time();
-                Status::Ok
-            } else {
-                Status::Discard
-            }
+        status_query(c, "fmi2GetRealStatus", value, |inst| {
+            (kind == fmi2LastSuccessfulTime).then(|| inst.last_successful_time())
         })
     }
 }
@@ -519,13 +391,9 @@ pub unsafe extern "C" fn fmi2GetRealStatus(
 pub unsafe extern "C" fn fmi2GetIntegerStatus(
     c: fmi2Component,
     _kind: fmi2StatusKind,
-    _value: *mut fmi2Integer,
+    value: *mut fmi2Integer,
 ) -> fmi2Status {
-    unsafe {
-        with(c, "fmi2GetIntegerStatus", |inst| {
-            status_phase_ok(inst, "fmi2GetIntegerStatus").map_or_else(|s| s, |()| Status::Discard)
-        })
-    }
+    unsafe { status_query(c, "fmi2GetIntegerStatus", value, |_| None) }
 }
 
 #[unsafe(no_mangle)]
@@ -535,19 +403,8 @@ pub unsafe extern "C" fn fmi2GetBooleanStatus(
     value: *mut fmi2Boolean,
 ) -> fmi2Status {
     unsafe {
-        with(c, "fmi2GetBooleanStatus", |inst| {
-            if let Err(s) = status_phase_ok(inst, "fmi2GetBooleanStatus") {
-                return s;
-            }
-            if value.is_null() {
-                return inst.error("fmi2GetBooleanStatus: NULL value");
-            }
-            if kind == fmi2Terminated {
-                *value = if inst.terminated() { fmi2True } else { fmi2False };
-                Status::Ok
-            } else {
-                Status::Discard
-            }
+        status_query(c, "fmi2GetBooleanStatus", value, |inst| {
+            (kind == fmi2Terminated).then(|| if inst.terminated() { fmi2True } else { fmi2False })
         })
     }
 }
@@ -556,11 +413,7 @@ pub unsafe extern "C" fn fmi2GetBooleanStatus(
 pub unsafe extern "C" fn fmi2GetStringStatus(
     c: fmi2Component,
     _kind: fmi2StatusKind,
-    _value: *mut fmi2String,
+    value: *mut fmi2String,
 ) -> fmi2Status {
-    unsafe {
-        with(c, "fmi2GetStringStatus", |inst| {
-            status_phase_ok(inst, "fmi2GetStringStatus").map_or_else(|s| s, |()| Status::Discard)
-        })
-    }
+    unsafe { status_query(c, "fmi2GetStringStatus", value, |_| None) }
 }

@@ -155,9 +155,17 @@ pub fn lineup() -> Result<Vec<(String, controller::ControllerGains)>> {
 /// step on a realistic yaw coefficient} ×
 /// estimator {none, ekf, gf}, seeds 1..=`seeds`, medians; `<out>/bench_controllers.{json,md}`.
 /// Flights run one after the other so that µs/step is measured on an otherwise idle loop.
-pub fn controllers(out: &Path, seeds: u64) -> Result<()> {
+/// `duration` (s) cuts every scenario that is longer to that length: a quick look at the whole
+/// table (the table's title says so), not the numbers of record.
+pub fn controllers(out: &Path, seeds: u64, duration: Option<f64>) -> Result<()> {
     flight::ensure!((1..=1000).contains(&seeds), "--seeds must be in 1..=1000");
-    let scenarios = [
+    if let Some(d) = duration {
+        flight::ensure!(
+            d.is_finite() && d > 0.0,
+            "--duration must be a positive number of seconds, not {d}"
+        );
+    }
+    let mut scenarios = [
         "step",
         "spiral",
         "hold-disturbance",
@@ -167,6 +175,12 @@ pub fn controllers(out: &Path, seeds: u64) -> Result<()> {
     .iter()
     .map(|n| Scenario::load(n))
     .collect::<Result<Vec<_>, _>>()?;
+    if let Some(d) = duration {
+        for sc in &mut scenarios {
+            sc.duration = sc.duration.min(d);
+            sc.validate("bench controllers --duration")?;
+        }
+    }
     let mut rows = Vec::new();
     for (name, gains) in lineup()? {
         for sc in &scenarios {
@@ -186,7 +200,7 @@ pub fn controllers(out: &Path, seeds: u64) -> Result<()> {
         }
     }
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let md = controllers_table(&rows, seeds);
+    let md = controllers_table(&rows, seeds, duration);
     println!("{md}");
     for (file, body) in [
         ("bench_controllers.json", serde_json::to_string_pretty(&rows)?),
@@ -197,10 +211,13 @@ pub fn controllers(out: &Path, seeds: u64) -> Result<()> {
     Ok(())
 }
 
-fn controllers_table(rows: &[sim::lineup::BenchRow], seeds: u64) -> String {
+fn controllers_table(rows: &[sim::lineup::BenchRow], seeds: u64, duration: Option<f64>) -> String {
     let f = |v: Option<f64>, d: usize| v.map_or("-".to_owned(), |x| format!("{x:.d$}"));
+    let cut = duration.map_or(String::new(), |d| {
+        format!(", every scenario cut to at most {d} s (a quick look, not the numbers of record)")
+    });
     let mut s = format!(
-        "# Controllers: medians over seeds 1..={seeds}\n\nSaturated: the fraction of the flight with the mixer cutting the demand. Per channel: overshoot % / 2 % settling s (bang-bang bound s).\n\n| controller | gains | scenario | estimator | position RMSE m | max m | saturated % | roll | pitch | yaw | altitude | µs/step |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+        "# Controllers: medians over seeds 1..={seeds}{cut}\n\nSaturated: the fraction of the flight with the mixer cutting the demand. Per channel: overshoot % / 2 % settling s (bang-bang bound s).\n\n| controller | gains | scenario | estimator | position RMSE m | max m | saturated % | roll | pitch | yaw | altitude | µs/step |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     );
     for r in rows {
         let ch = |c: &sim::lineup::ChannelRow| {

@@ -65,7 +65,7 @@ pub fn table(i: &Inputs<'_>) -> String {
     let mut s = String::from(
         "# The paper's claims, reproduced\n\n\
          Written by `pida paper` (results/paper.md); docs/paper.md is this file for the default seeds, and\n\
-         `cargo test -p pida --test cli` checks that they are equal. Every number below comes from the run.\n\
+         `cargo test -p lab --test experiments` checks that they are equal. Every number below comes from the run.\n\
          The figures are `fig02_…` to `fig12_…` in the results folder.\n\n\
          | where | the paper's claim | our number | verdict |\n|---|---|---|---|\n",
     );

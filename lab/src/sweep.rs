@@ -68,8 +68,7 @@ pub fn run(folder: &ResultsFolder<'_>, seed: Option<u64>, gains: &ControllerGain
     let (out, lockstep) = (folder.path(), folder.lockstep());
     let base = Scenario::load("step_dropout")?;
     let seed = crate::paper::seed_of(&base, seed);
-    let mut rows = Vec::new();
-    let mut hardest = Vec::new();
+    let mut points = Vec::new();
     for latency in LATENCIES {
         for dropout in DROPOUTS {
             let mut sc = base.clone();
@@ -77,50 +76,75 @@ pub fn run(folder: &ResultsFolder<'_>, seed: Option<u64>, gains: &ControllerGain
             sc.plant.latency_periods = (latency / sc.period).round() as u32;
             sc.name = format!("step_dropout_{:.0}pct_{:.0}ms", dropout * 100.0, latency * 1e3);
             sc.validate("the dropout sweep")?;
-            for (kind, label) in ESTIMATORS {
-                let spec = flight::FlightSpec {
-                    scenario: &sc,
-                    gains,
-                    label,
-                    seed,
-                    estimator: kind,
-                    lockstep,
-                };
-                let flight = flight::fly(&spec, folder.sinks())?;
-                let stopped_at = match &flight.end {
-                    sim::Outcome::Completed => None,
-                    sim::Outcome::Stopped { t, .. } => Some(*t),
-                    sim::Outcome::Aborted(e) => bail!("{} with {label}: {e}", sc.name),
-                };
-                let m = &flight.metrics;
-                println!(
-                    "{}: {label}: attitude rms {:.4} rad, altitude rms {:.3} m{}",
-                    sc.name,
-                    m.channels[..3].iter().map(|c| c.rms_error).sum::<f64>(),
-                    m.channels[3].rms_error,
-                    stopped_at.map_or(String::new(), |t| format!(", stopped at {t} s"))
-                );
-                rows.push(Row {
-                    estimator: label,
-                    dropout,
-                    latency,
-                    stopped_at,
-                    time_saturated: m.channels[0].time_saturated,
-                    channels: m
-                        .channels
-                        .iter()
-                        .map(|c| Channel {
-                            channel: c.channel,
-                            overshoot_pct: c.overshoot_pct,
-                            settling_time: c.settling_time,
-                            rms_error: c.rms_error,
-                        })
-                        .collect(),
-                });
-                if dropout == DROPOUTS[2] && latency == LATENCIES[1] {
-                    hardest.push((label, flight.samples));
-                }
-            }
+            points.push((sc, dropout, latency));
+        }
+    }
+    let jobs: Vec<(usize, EstimatorKind, &'static str)> = (0..points.len())
+        .flat_map(|i| ESTIMATORS.iter().map(move |(kind, label)| (i, *kind, *label)))
+        .collect();
+    let spec = |&(i, estimator, label): &(usize, EstimatorKind, &'static str)| flight::FlightSpec {
+        scenario: &points[i].0,
+        gains,
+        label,
+        seed,
+        estimator,
+        lockstep,
+    };
+    // The flights are independent and each is deterministic, so they fly side by side (the
+    // machine's cores, through rayon) and come back in the sweep's order: the same numbers as
+    // one after the other. Not when someone watches (the live view shows one flight at a time, at
+    // its pace) or under a run id of the user's (the three estimators of a point would share it).
+    let sinks = folder.sinks();
+    let side_by_side = sinks.live.is_none() && sinks.pace == 0.0 && lockstep.run_id.is_none();
+    // Only the hardest point's samples are kept (for its overlay): the others go as they land.
+    let hardest_point = |i: usize| points[i].1 == DROPOUTS[2] && points[i].2 == LATENCIES[1];
+    let fly = |j: &(usize, EstimatorKind, &'static str), sinks| {
+        flight::fly(&spec(j), sinks).map(|f| (f.end, f.metrics, hardest_point(j.0).then_some(f.samples)))
+    };
+    let flights: Vec<_> = if side_by_side {
+        use rayon::prelude::*;
+        jobs.par_iter()
+            .map(|j| fly(j, flight::Sinks::default()))
+            .collect::<Result<_>>()?
+    } else {
+        jobs.iter().map(|j| fly(j, sinks)).collect::<Result<_>>()?
+    };
+    let mut rows = Vec::new();
+    let mut hardest = Vec::new();
+    for (&(i, _, label), (end, metrics, samples)) in jobs.iter().zip(flights) {
+        let (sc, dropout, latency) = (&points[i].0, points[i].1, points[i].2);
+        let stopped_at = match &end {
+            sim::Outcome::Completed => None,
+            sim::Outcome::Stopped { t, .. } => Some(*t),
+            sim::Outcome::Aborted(e) => bail!("{} with {label}: {e}", sc.name),
+        };
+        let m = &metrics;
+        println!(
+            "{}: {label}: attitude rms {:.4} rad, altitude rms {:.3} m{}",
+            sc.name,
+            m.channels[..3].iter().map(|c| c.rms_error).sum::<f64>(),
+            m.channels[3].rms_error,
+            stopped_at.map_or(String::new(), |t| format!(", stopped at {t} s"))
+        );
+        rows.push(Row {
+            estimator: label,
+            dropout,
+            latency,
+            stopped_at,
+            time_saturated: m.channels[0].time_saturated,
+            channels: m
+                .channels
+                .iter()
+                .map(|c| Channel {
+                    channel: c.channel,
+                    overshoot_pct: c.overshoot_pct,
+                    settling_time: c.settling_time,
+                    rms_error: c.rms_error,
+                })
+                .collect(),
+        });
+        if let Some(samples) = samples {
+            hardest.push((label, samples));
         }
     }
     let runs: Vec<(&str, &[sim::Sample])> = hardest.iter().map(|(l, s)| (*l, &s[..])).collect();

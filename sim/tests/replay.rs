@@ -134,7 +134,16 @@ fn replayed_on_recorded_flights_the_ekf_and_the_gf_are_accurate_and_consistent()
 /// although it holds lock.
 #[test]
 fn replayed_with_the_plant_heavier_than_the_model_every_filter_keeps_lock() {
-    for pct in [0.5, 1.0, 2.0, 5.0] {
+    // The four mass errors are independent flights and replays: side by side, on every core.
+    std::thread::scope(|s| {
+        for pct in [0.5, 1.0, 2.0, 5.0] {
+            s.spawn(move || keeps_lock_with_the_plant_heavier_by(pct));
+        }
+    });
+}
+
+fn keeps_lock_with_the_plant_heavier_by(pct: f64) {
+    {
         let mut sc = Scenario::load("step").unwrap();
         let m = sc.model_params().mass;
         sc.model.mass = Some(m);

@@ -16,6 +16,9 @@ pub struct BenchArgs {
     /// `controllers`, `estimators`: seeds 1..=N per row.
     #[arg(long, default_value_t = 5)]
     pub seeds: u64,
+    /// `controllers`: cut every scenario longer than S seconds to S (a quick look at the table).
+    #[arg(long, value_name = "S")]
+    pub duration: Option<f64>,
     /// `soak`: steps of the run (the spiral, lengthened).
     #[arg(long, default_value_t = 1_000_000)]
     pub steps: u64,
@@ -98,7 +101,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
         }
         BenchWhat::Tuners => bench::tuners(out)?,
         BenchWhat::Lockstep => bench_lockstep::run(out)?,
-        BenchWhat::Controllers => bench::controllers(out, a.seeds)?,
+        BenchWhat::Controllers => bench::controllers(out, a.seeds, a.duration)?,
         BenchWhat::Soak => bench_soak::run(out, a.steps)?,
         BenchWhat::Handover => bench_handover::run(out, a.kills)?,
         BenchWhat::Live => bench_live::run(out, a.rounds)?,

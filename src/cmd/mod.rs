@@ -84,7 +84,7 @@ pub fn run(command: Command) -> Result<()> {
             a.cancel = interrupt::flag();
             flight::worker::worker(&a)?
         }
-        Command::Replay(a) => flight::peers::replay(&a)?,
+        Command::Replay(a) => replay(&a)?,
         Command::BenchPong(a) => lab::bench_lockstep::pong(&a.listen, &a.run_id, a.rounds)?,
         Command::Tune(mut a) => {
             a.cancel = interrupt::flag();
@@ -94,4 +94,58 @@ pub fn run(command: Command) -> Result<()> {
         Command::CommandsMd => print!("{}", docs::markdown(&crate::cli())),
     }
     Ok(())
+}
+
+/// `pida replay`: the report on stdout, an error (exit 1) when the live component differs.
+fn replay(a: &flight::peers::ReplayArgs) -> anyhow::Result<()> {
+    let r = flight::peers::replay(a)?;
+    if !r.complete {
+        eprintln!(
+            "replay: {} has no end line (an interrupted recording)",
+            a.recording.display()
+        );
+    }
+    println!(
+        "replay of the {} ({}): {}",
+        r.role,
+        a.recording.display(),
+        r.report
+    );
+    if r.report.first.is_some() {
+        anyhow::bail!("the live {} differs from the recording", r.role);
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::Parser as _;
+
+    fn parse(args: &[&str]) -> super::Command {
+        crate::Cli::try_parse_from(std::iter::once("pida").chain(args.iter().copied()))
+            .unwrap_or_else(|e| panic!("{e}"))
+            .command
+    }
+
+    /// The options' `Default` is what the command line means with no option given: the library's
+    /// tests (the paper's, the transports') fly with `Default`, so they test what a user runs.
+    #[test]
+    fn the_libraries_defaults_are_the_command_lines() {
+        let super::Command::Paper(p) = parse(&["paper"]) else {
+            unreachable!("`pida paper` parses as the paper")
+        };
+        assert_eq!(p.out, std::path::PathBuf::from("results"));
+        assert_eq!((p.seed, p.tune), (None, false));
+        assert_eq!(
+            format!("{:?}", p.lockstep),
+            format!("{:?}", flight::LockstepArgs::default())
+        );
+        let super::Command::Tune(t) = parse(&["tune"]) else {
+            unreachable!("`pida tune` parses as tuning")
+        };
+        assert_eq!(
+            format!("{t:?}"),
+            format!("{:?}", flight::tune::TuneArgs::default())
+        );
+    }
 }

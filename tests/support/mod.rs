@@ -3,8 +3,6 @@
 // Each test binary uses its own subset of these.
 #![allow(dead_code, clippy::unwrap_used)]
 
-pub mod facts;
-
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};

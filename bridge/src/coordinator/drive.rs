@@ -18,40 +18,7 @@ pub(super) fn drive(
     let (tx, rx): (Sender<Event>, Receiver<Event>) = channel();
 
     // Subscribers first, so the peers' outputs are matched as soon as they declare them.
-    let (t, estimates) = (tx.clone(), Arc::new(Estimates::default()));
-    let e = estimates.clone();
-    let _sub_x = session
-        .declare_subscriber(&keys.estimate)
-        .callback(move |s| e.arrive(s.payload().to_bytes().into_owned(), &t))
-        .wait()
-        .map_err(zerr("subscribing to x̂"))?;
-    let t = tx.clone();
-    let _sub_u = session
-        .declare_subscriber(&keys.control)
-        .callback(move |s| {
-            let _ = t.send(Event::Control(s.payload().to_bytes().into_owned()));
-        })
-        .wait()
-        .map_err(zerr("subscribing to u"))?;
-    let t = tx.clone();
-    let _sub_checkpoint = session
-        .declare_subscriber(&keys.checkpoint)
-        .callback(move |s| {
-            let _ = t.send(Event::Checkpoint(s.payload().to_bytes().into_owned()));
-        })
-        .wait()
-        .map_err(zerr("subscribing to checkpoints"))?;
-    let t = tx.clone();
-    let _alive = session
-        .liveliness()
-        .declare_subscriber(&keys.alive_all)
-        .history(true)
-        .callback(move |s| {
-            let role = s.key_expr().as_str().rsplit('/').next().unwrap_or("").to_owned();
-            let _ = t.send(Event::Alive(role, s.kind() == SampleKind::Put));
-        })
-        .wait()
-        .map_err(zerr("watching liveliness"))?;
+    let (estimates, _subscribers) = subscribe(session, &keys, &tx)?;
     let block = |key: &str| {
         session
             .declare_publisher(key.to_owned())
@@ -87,67 +54,7 @@ pub(super) fn drive(
         standby: Vec::new(),
         swaps: setup.scenario.swap.iter().map(|s| (s.at, s.controller)).collect(),
     };
-    let mut listeners = Vec::new();
-    for p in [&link.pub_r, &link.pub_y] {
-        let t = tx.clone();
-        listeners.push(
-            p.matching_listener()
-                .callback(move |_| {
-                    let _ = t.send(Event::Matching);
-                })
-                .wait()
-                .map_err(zerr("matching listener"))?,
-        );
-    }
-    // Telemetry is encoded only while someone listens: at 1 kHz the encoding is a fifth of a step.
-    let o = link.observed.clone();
-    let _tel_listener = link
-        .pub_tel
-        .matching_listener()
-        .callback(move |m| o.store(m.matching(), std::sync::atomic::Ordering::Release))
-        .wait()
-        .map_err(zerr("telemetry matching listener"))?;
-    let _episodes = if opts.episodes {
-        let t = tx.clone();
-        Some(
-            session
-                .declare_queryable(&keys.episode)
-                .callback(move |q| {
-                    let _ = t.send(Event::Episode(q));
-                })
-                .wait()
-                .map_err(zerr("declaring the episode queryable"))?,
-        )
-    } else {
-        None
-    };
-    let _token = session
-        .liveliness()
-        .declare_token(keys.alive(Role::Bridge))
-        .wait()
-        .map_err(zerr("declaring the bridge's liveliness token"))?;
-    let t = tx.clone();
-    let _queryable = joins::JoinDesk {
-        joins: joins.clone(),
-        setup: setup.clone(),
-        run: run.to_owned(),
-        nonce: nonce.to_owned(),
-        serves: vec![Role::Estimator, Role::Controller, Role::Tuner],
-        encoding: opts.encoding,
-        on_join: Box::new(move |role, name, snapshots, imp| {
-            let _ = t.send(Event::Joined(role, name, snapshots, imp));
-        }),
-        on_standby: if opts.episodes {
-            None
-        } else {
-            let t = tx.clone();
-            Some(Box::new(move |j, q| {
-                let _ = t.send(Event::Standby(j, q));
-            }))
-        },
-    }
-    .declare(session, &keys)?;
-    drop(tx);
+    let _desks = open_desks(&link, setup, opts, &joins, tx)?;
 
     let pending = await_peers(&mut link, &keys, opts)?;
 
@@ -202,6 +109,136 @@ pub(super) fn drive(
         fmi_version: 0,
         wall,
         handovers: link.handovers,
+    })
+}
+
+/// The subscriptions of a run (x̂, u, checkpoints, the peers' liveliness), each turning what
+/// arrives into an [`Event`]; kept alive as long as the run by the caller.
+fn subscribe(
+    session: &Session,
+    keys: &Keys,
+    tx: &Sender<Event>,
+) -> Result<(Arc<Estimates>, Vec<zenoh::pubsub::Subscriber<()>>), BridgeError> {
+    let (t, estimates) = (tx.clone(), Arc::new(Estimates::default()));
+    let e = estimates.clone();
+    let estimate = session
+        .declare_subscriber(&keys.estimate)
+        .callback(move |s| e.arrive(s.payload().to_bytes().into_owned(), &t))
+        .wait()
+        .map_err(zerr("subscribing to x̂"))?;
+    let t = tx.clone();
+    let control = session
+        .declare_subscriber(&keys.control)
+        .callback(move |s| {
+            let _ = t.send(Event::Control(s.payload().to_bytes().into_owned()));
+        })
+        .wait()
+        .map_err(zerr("subscribing to u"))?;
+    let t = tx.clone();
+    let checkpoint = session
+        .declare_subscriber(&keys.checkpoint)
+        .callback(move |s| {
+            let _ = t.send(Event::Checkpoint(s.payload().to_bytes().into_owned()));
+        })
+        .wait()
+        .map_err(zerr("subscribing to checkpoints"))?;
+    let t = tx.clone();
+    let alive = session
+        .liveliness()
+        .declare_subscriber(&keys.alive_all)
+        .history(true)
+        .callback(move |s| {
+            let role = s.key_expr().as_str().rsplit('/').next().unwrap_or("").to_owned();
+            let _ = t.send(Event::Alive(role, s.kind() == SampleKind::Put));
+        })
+        .wait()
+        .map_err(zerr("watching liveliness"))?;
+    Ok((estimates, vec![estimate, control, checkpoint, alive]))
+}
+
+/// What a run declares for the peers to find it by: matching listeners on r and y (the start
+/// waits for both) and on the telemetry (encoded only while someone listens), the episode
+/// queryable in episode mode, the bridge's liveliness token and the join desk. Dropped at the
+/// end of the run, which undeclares them all.
+struct Desks {
+    _listeners: Vec<zenoh::matching::MatchingListener<()>>,
+    _queryables: Vec<zenoh::query::Queryable<()>>,
+    _token: zenoh::liveliness::LivelinessToken,
+}
+
+fn open_desks(
+    link: &Lockstep<'_>,
+    setup: &Setup,
+    opts: &CoordinatorOptions,
+    joins: &Arc<Mutex<joins::Joins>>,
+    tx: Sender<Event>,
+) -> Result<Desks, BridgeError> {
+    let (session, keys) = (link.session, &link.keys);
+    let mut listeners = Vec::new();
+    for p in [&link.pub_r, &link.pub_y] {
+        let t = tx.clone();
+        listeners.push(
+            p.matching_listener()
+                .callback(move |_| {
+                    let _ = t.send(Event::Matching);
+                })
+                .wait()
+                .map_err(zerr("matching listener"))?,
+        );
+    }
+    // Telemetry is encoded only while someone listens: at 1 kHz the encoding is a fifth of a step.
+    let o = link.observed.clone();
+    listeners.push(
+        link.pub_tel
+            .matching_listener()
+            .callback(move |m| o.store(m.matching(), std::sync::atomic::Ordering::Release))
+            .wait()
+            .map_err(zerr("telemetry matching listener"))?,
+    );
+    let mut queryables = Vec::new();
+    if opts.episodes {
+        let t = tx.clone();
+        queryables.push(
+            session
+                .declare_queryable(&keys.episode)
+                .callback(move |q| {
+                    let _ = t.send(Event::Episode(q));
+                })
+                .wait()
+                .map_err(zerr("declaring the episode queryable"))?,
+        );
+    }
+    let token = session
+        .liveliness()
+        .declare_token(keys.alive(Role::Bridge))
+        .wait()
+        .map_err(zerr("declaring the bridge's liveliness token"))?;
+    let t = tx.clone();
+    queryables.push(
+        joins::JoinDesk {
+            joins: joins.clone(),
+            setup: setup.clone(),
+            run: link.run.clone(),
+            nonce: link.nonce.clone(),
+            serves: vec![Role::Estimator, Role::Controller, Role::Tuner],
+            encoding: opts.encoding,
+            on_join: Box::new(move |role, name, snapshots, imp| {
+                let _ = t.send(Event::Joined(role, name, snapshots, imp));
+            }),
+            on_standby: if opts.episodes {
+                None
+            } else {
+                Some(Box::new(move |j, q| {
+                    let _ = tx.send(Event::Standby(j, q));
+                }))
+            },
+        }
+        .declare(session, keys)?,
+    );
+    Ok(Desks {
+        _listeners: listeners,
+        _queryables: queryables,
+        _token: token,
     })
 }
 

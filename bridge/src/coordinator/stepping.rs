@@ -232,8 +232,6 @@ impl Lockstep<'_> {
         on_sample: &mut impl FnMut(&Sample),
         on_message: &mut impl FnMut(u64, Channel, &[u8]),
     ) -> Result<(u64, Outcome), BridgeError> {
-        let (run, nonce) = (self.run.clone(), self.nonce.clone());
-        let (run, nonce) = (run.as_str(), nonce.as_str());
         let h = setup.period;
         let n_steps = setup.steps;
         let mut samples = 0u64;
@@ -245,29 +243,7 @@ impl Lockstep<'_> {
             }
             let out = hosted.read()?;
             let setpoint = setup.scenario.reference.setpoint(t, &setup.scenario.initial);
-            let r_bytes = self.encode_step(&ReferenceMsg {
-                v: VERSION,
-                run: run.to_owned(),
-                nonce: nonce.to_owned(),
-                kind: Kind::Step,
-                k,
-                t,
-                setpoint: Some(setpoint),
-            })?;
-            let y_bytes = self.encode_step(&MeasurementMsg {
-                v: VERSION,
-                run: run.to_owned(),
-                nonce: nonce.to_owned(),
-                kind: Kind::Step,
-                k,
-                t,
-                measurement: Some(out.measurement),
-                applied_thrust: Some(out.applied),
-            })?;
-            on_message(k, Channel::Reference, &r_bytes);
-            on_message(k, Channel::Measurement, &y_bytes);
-            put(&self.pub_r, r_bytes)?;
-            put(&self.pub_y, y_bytes)?;
+            self.send_inputs(k, t, setpoint, &out, on_message)?;
             let mut aw = Awaited {
                 k,
                 t,
@@ -285,64 +261,11 @@ impl Lockstep<'_> {
             if aw.continuable {
                 self.hold(Role::Estimator, aw.estimator_input());
             }
-            let mut deadline = Instant::now() + self.timeout;
-            while aw.estimate.is_none() || aw.control.is_none() {
-                let left = deadline.saturating_duration_since(Instant::now());
-                // Woken by u; by x̂ only once u is in (one wake-up per step).
-                let ev = match self.next_event(left.min(POLL), aw.estimate.is_none() && aw.control.is_some())
-                {
-                    Ok(ev) => ev,
-                    Err(RecvTimeoutError::Timeout) if !left.is_zero() => {
-                        self.check_cancel(k, t)?;
-                        continue;
-                    }
-                    Err(_) => {
-                        let (role, what) = if aw.estimate.is_none() {
-                            (Role::Estimator, "x̂")
-                        } else {
-                            (Role::Controller, "u")
-                        };
-                        return Err(BridgeError::Aborted {
-                            role,
-                            name: self.names.get(&role).cloned().unwrap_or_default(),
-                            k,
-                            t,
-                            why: format!("no {what} within {:?}", self.timeout),
-                        });
-                    }
-                };
-                match self.take(ev, &mut aw, on_message)? {
-                    None => {}
-                    Some(Event::Alive(role, false)) => {
-                        if let Some(r) = self.watched(&role, episode.is_some()) {
-                            if !aw.continuable {
-                                return Err(BridgeError::Aborted {
-                                    role: r,
-                                    name: self.names.get(&r).cloned().unwrap_or_default(),
-                                    k,
-                                    t,
-                                    why: "its liveliness token went away (the peer died or disconnected)"
-                                        .into(),
-                                });
-                            }
-                            self.replace(r, &mut aw, on_message)?;
-                            deadline = Instant::now() + self.timeout;
-                        }
-                    }
-                    Some(Event::Episode(q)) => {
-                        let _ = q
-                            .reply_err(format!("episode running (step {k}): ask again when it ends"))
-                            .wait();
-                    }
-                    Some(_) => {}
-                }
-            }
+            self.await_answers(&mut aw, episode, on_message)?;
             let (Some(estimate), Some(control)) = (aw.estimate, aw.control.take()) else {
-                unreachable!("the loop above exits only with both")
+                unreachable!("await_answers returns only with both")
             };
-            let parameters = aw.parameters;
             let thrust = control.thrust.unwrap_or(out.applied);
-            let saturated = control.command.map(|c| c.saturated);
             let sample = Sample {
                 k,
                 t,
@@ -352,7 +275,8 @@ impl Lockstep<'_> {
                 estimate: State {
                     x: StateVector::from_column_slice(&estimate),
                 },
-                parameters: parameters
+                parameters: aw
+                    .parameters
                     .map(|[mass, roll_bias]| component::ParameterEstimate { mass, roll_bias }),
                 sigma: aw.sigma,
                 health: aw.health,
@@ -366,29 +290,7 @@ impl Lockstep<'_> {
             if self.telemetry
                 && (episode.is_some() || self.observed.load(std::sync::atomic::Ordering::Acquire))
             {
-                publish(
-                    &self.pub_tel,
-                    &TelemetryMsg {
-                        v: VERSION,
-                        run: run.to_owned(),
-                        nonce: nonce.to_owned(),
-                        kind: Kind::Step,
-                        k,
-                        t,
-                        truth: Some(arr12(&out.truth)),
-                        setpoint: Some(setpoint),
-                        estimate: Some(estimate),
-                        thrust: Some(thrust),
-                        disturbance: Some(out.disturbance),
-                        status: None,
-                        saturated,
-                        episode,
-                        measurement: Some(out.measurement),
-                        command: control.command,
-                        sigma: aw.sigma,
-                        health: aw.health,
-                    },
-                )?;
+                self.telemetry_step(&sample, episode)?;
             }
             if k == n_steps {
                 break;
@@ -398,6 +300,99 @@ impl Lockstep<'_> {
             }
         }
         Ok((samples, Outcome::Completed))
+    }
+
+    /// r_k and y_k (with the thrusts applied over the last period) to the peers, and to the record.
+    fn send_inputs(
+        &mut self,
+        k: u64,
+        t: f64,
+        setpoint: controller::Setpoint,
+        out: &Outputs,
+        on_message: &mut impl FnMut(u64, Channel, &[u8]),
+    ) -> Result<(), BridgeError> {
+        let mut r = ReferenceMsg::bare(&self.run, &self.nonce, Kind::Step, k, t);
+        r.setpoint = Some(setpoint);
+        let mut y = MeasurementMsg::bare(&self.run, &self.nonce, Kind::Step, k, t);
+        y.measurement = Some(out.measurement);
+        y.applied_thrust = Some(out.applied);
+        let (r_bytes, y_bytes) = (self.encode_step(&r)?, self.encode_step(&y)?);
+        on_message(k, Channel::Reference, &r_bytes);
+        on_message(k, Channel::Measurement, &y_bytes);
+        put(&self.pub_r, r_bytes)?;
+        put(&self.pub_y, y_bytes)
+    }
+
+    /// Waits for x̂_k and u_k, replacing a peer that dies when the run allows it (`continuable`),
+    /// aborting (naming the peer) when one is silent past the time-out or dies otherwise.
+    fn await_answers(
+        &mut self,
+        aw: &mut Awaited,
+        episode: Option<u64>,
+        on_message: &mut impl FnMut(u64, Channel, &[u8]),
+    ) -> Result<(), BridgeError> {
+        let (k, t) = (aw.k, aw.t);
+        let mut deadline = Instant::now() + self.timeout;
+        while aw.estimate.is_none() || aw.control.is_none() {
+            let left = deadline.saturating_duration_since(Instant::now());
+            // Woken by u; by x̂ only once u is in (one wake-up per step).
+            let ev = match self.next_event(left.min(POLL), aw.estimate.is_none() && aw.control.is_some()) {
+                Ok(ev) => ev,
+                Err(RecvTimeoutError::Timeout) if !left.is_zero() => {
+                    self.check_cancel(k, t)?;
+                    continue;
+                }
+                Err(_) => {
+                    let (role, what) = if aw.estimate.is_none() {
+                        (Role::Estimator, "x̂")
+                    } else {
+                        (Role::Controller, "u")
+                    };
+                    return Err(self.failed(role, k, t, format!("no {what} within {:?}", self.timeout)));
+                }
+            };
+            match self.take(ev, aw, on_message)? {
+                None => {}
+                Some(Event::Alive(role, false)) => {
+                    if let Some(r) = self.watched(&role, episode.is_some()) {
+                        if !aw.continuable {
+                            return Err(self.failed(
+                                r,
+                                k,
+                                t,
+                                "its liveliness token went away (the peer died or disconnected)".into(),
+                            ));
+                        }
+                        self.replace(r, aw, on_message)?;
+                        deadline = Instant::now() + self.timeout;
+                    }
+                }
+                Some(Event::Episode(q)) => {
+                    let _ = q
+                        .reply_err(format!("episode running (step {k}): ask again when it ends"))
+                        .wait();
+                }
+                Some(_) => {}
+            }
+        }
+        Ok(())
+    }
+
+    /// The telemetry record of a step, for observers (and the tuner in episode mode).
+    fn telemetry_step(&self, sample: &Sample, episode: Option<u64>) -> Result<(), BridgeError> {
+        let mut m = TelemetryMsg::bare(&self.run, &self.nonce, Kind::Step, sample.k, sample.t);
+        m.truth = Some(arr12(&sample.truth));
+        m.setpoint = Some(sample.setpoint);
+        m.estimate = Some(arr12(&sample.estimate));
+        m.thrust = Some(sample.thrust);
+        m.disturbance = Some(sample.disturbance);
+        m.saturated = sample.command.map(|c| c.saturated);
+        m.episode = episode;
+        m.measurement = Some(sample.measurement);
+        m.command = sample.command;
+        m.sigma = sample.sigma;
+        m.health = sample.health;
+        publish(&self.pub_tel, &m)
     }
 
     /// The abort when the peer of `role` says (or shows) it cannot answer step k.

@@ -68,109 +68,8 @@ pub fn replay(
             "replay a component: estimator or controller".into(),
         ));
     }
-    let keys = Keys::new(run);
-    // The replay is the live peer's coordinator: a session of its own.
-    let nonce = crate::protocol::new_nonce();
-    let nonce = nonce.as_str();
-    // The replayed component's output, the channels it is fed, and the one its probe goes on.
-    let (output, inputs, probed): (Channel, &[Channel], Channel) = match role {
-        Role::Estimator => (Channel::Estimate, &[Channel::Measurement], Channel::Measurement),
-        _ => (
-            Channel::Control,
-            &[Channel::Reference, Channel::Estimate],
-            Channel::Estimate,
-        ),
-    };
-    let out_key = output.key(&keys);
-    let (tx, rx) = channel::<(bool, Vec<u8>)>();
-    let t = tx.clone();
-    let _out = session
-        .declare_subscriber(out_key.to_owned())
-        .callback(move |s| {
-            let _ = t.send((true, s.payload().to_bytes().into_owned()));
-        })
-        .wait()
-        .map_err(zerr("subscribing to the output"))?;
-    let t = tx.clone();
-    let _alive = session
-        .liveliness()
-        .declare_subscriber(keys.alive(role))
-        .history(true)
-        .callback(move |s| {
-            let _ = t.send((false, vec![u8::from(s.kind() == SampleKind::Put)]));
-        })
-        .wait()
-        .map_err(zerr("watching the peer"))?;
-    let mut pubs = Vec::new();
-    for channel in inputs {
-        pubs.push((
-            *channel,
-            session
-                .declare_publisher(channel.key(&keys).clone())
-                .congestion_control(CongestionControl::Block)
-                .wait()
-                .map_err(zerr("declaring a publisher"))?,
-        ));
-    }
-    let _token = session
-        .liveliness()
-        .declare_token(keys.alive(Role::Bridge))
-        .wait()
-        .map_err(zerr("declaring the token"))?;
-    // The handshake is the coordinator's, serving the replayed role only.
-    let _q = crate::coordinator::joins::JoinDesk {
-        joins: Default::default(),
-        setup: setup.clone(),
-        run: run.to_owned(),
-        nonce: nonce.to_owned(),
-        serves: vec![role],
-        // The recorded messages are JSON, and so is what the replayed peer sends back.
-        encoding: crate::protocol::Encoding::Json,
-        // Readiness is the peer's liveliness token and the matched publishers, as for the coordinator.
-        on_join: Box::new(|_, _, _, _| {}),
-        on_standby: None,
-    }
-    .declare(session, &keys)?;
-    drop(tx);
-
-    // Ready: the peer is alive and every input publisher matched; then one probe round trip.
-    let deadline = Instant::now() + Duration::from_secs(30).max(timeout);
-    let mut alive = false;
-    let mut n = 0u64;
-    'ready: loop {
-        if Instant::now() > deadline {
-            return Err(BridgeError::Startup(format!(
-                "no {role} answered the replay of run `{run}`"
-            )));
-        }
-        let matched = pubs
-            .iter()
-            .all(|(_, p)| p.matching_status().wait().map(|m| m.matching()).unwrap_or(false));
-        if alive && matched {
-            n += 1;
-            let bytes = probe(probed, run, nonce, n)?;
-            for (channel, p) in &pubs {
-                if *channel == probed {
-                    p.put(bytes.clone()).wait().map_err(zerr("probing"))?;
-                }
-            }
-        }
-        let until = Instant::now() + Duration::from_millis(100);
-        while let Some(left) = until.checked_duration_since(Instant::now()) {
-            match rx.recv_timeout(left) {
-                Ok((false, up)) => alive = up == [1],
-                Ok((true, b)) => {
-                    if let Ok((Kind::Probe, k)) = kind_and_k(&b, run, nonce, role)
-                        && k == n
-                    {
-                        break 'ready;
-                    }
-                }
-                Err(_) => break,
-            }
-        }
-    }
-
+    let desk = Desk::open(session, role, setup, run)?;
+    desk.await_ready(timeout)?;
     let mut report = ReplayReport {
         steps: 0,
         differing: 0,
@@ -178,46 +77,18 @@ pub fn replay(
     };
     let n_steps = rec.messages.iter().map(|(k, _, _)| *k).max().map_or(0, |k| k + 1);
     for k in 0..n_steps {
-        let Some(recorded) = rec.find(k, output) else {
+        let Some(recorded) = rec.find(k, desk.output) else {
             break;
         };
-        for (channel, p) in &pubs {
+        for (channel, p) in &desk.pubs {
             let bytes = rec.find(k, *channel).ok_or_else(|| {
                 BridgeError::Config(format!("the recording has no `{}` at step {k}", channel.suffix()))
             })?;
-            p.put(rerun(bytes, *channel, run, nonce)?)
+            p.put(rerun(bytes, *channel, run, &desk.nonce)?)
                 .wait()
                 .map_err(zerr("publishing"))?;
         }
-        let until = Instant::now() + timeout;
-        let live = loop {
-            let left = until.saturating_duration_since(Instant::now());
-            match rx.recv_timeout(left) {
-                Ok((false, up)) if up == [0] => {
-                    return Err(BridgeError::Aborted {
-                        role,
-                        name: String::new(),
-                        k,
-                        t: k as f64 * setup.period,
-                        why: "the replayed peer went away".into(),
-                    });
-                }
-                Ok((false, _)) => {}
-                Ok((true, b)) => match kind_and_k(&b, run, nonce, role) {
-                    Ok((Kind::Step, got)) if got == k => break b,
-                    _ => {}
-                },
-                Err(_) => {
-                    return Err(BridgeError::Aborted {
-                        role,
-                        name: String::new(),
-                        k,
-                        t: k as f64 * setup.period,
-                        why: format!("no answer within {timeout:?}"),
-                    });
-                }
-            }
-        };
+        let live = desk.answer(k, timeout, setup.period)?;
         report.steps += 1;
         let (a, b) = (payload(recorded, role)?, payload(&live, role)?);
         if a != b {
@@ -231,27 +102,190 @@ pub fn replay(
             }
         }
     }
-    // End the peer's run.
-    for (channel, p) in &pubs {
-        let end = match channel {
-            Channel::Measurement => encode(&MeasurementMsg::bare(run, nonce, Kind::End, report.steps, 0.0)),
-            Channel::Reference => encode(&ReferenceMsg::bare(run, nonce, Kind::End, report.steps, 0.0)),
-            // The coordinator ends a run on r and y only.
-            Channel::Estimate | Channel::Control => continue,
-        }
-        .map_err(|e| BridgeError::Encode(e.to_string()))?;
-        p.put(end).wait().map_err(zerr("ending"))?;
-    }
-    // Let the peer leave before our token goes.
-    let until = Instant::now() + Duration::from_secs(2);
-    while let Some(left) = until.checked_duration_since(Instant::now()) {
-        match rx.recv_timeout(left) {
-            Ok((false, up)) if up == [0] => break,
-            Ok(_) => {}
-            Err(_) => break,
-        }
-    }
+    desk.end(report.steps)?;
     Ok(report)
+}
+
+/// The replay as the live peer's coordinator: a session nonce of its own, the join desk serving the
+/// replayed role only, publishers of the inputs it is fed and a subscriber of its output. Events on
+/// `rx`: `(true, bytes)` an output, `(false, [1|0])` the peer's liveliness coming or going.
+struct Desk<'s> {
+    run: String,
+    nonce: String,
+    role: Role,
+    /// The replayed component's output, and the channel its probe goes on.
+    output: Channel,
+    probed: Channel,
+    pubs: Vec<(Channel, zenoh::pubsub::Publisher<'s>)>,
+    rx: std::sync::mpsc::Receiver<(bool, Vec<u8>)>,
+    _subscribers: [zenoh::pubsub::Subscriber<()>; 2],
+    _token: zenoh::liveliness::LivelinessToken,
+    _join: zenoh::query::Queryable<()>,
+}
+
+impl<'s> Desk<'s> {
+    fn open(session: &'s Session, role: Role, setup: &Setup, run: &str) -> Result<Self, BridgeError> {
+        let keys = Keys::new(run);
+        let nonce = crate::protocol::new_nonce();
+        let (output, inputs, probed): (Channel, &[Channel], Channel) = match role {
+            Role::Estimator => (Channel::Estimate, &[Channel::Measurement], Channel::Measurement),
+            _ => (
+                Channel::Control,
+                &[Channel::Reference, Channel::Estimate],
+                Channel::Estimate,
+            ),
+        };
+        let (tx, rx) = channel::<(bool, Vec<u8>)>();
+        let t = tx.clone();
+        let out = session
+            .declare_subscriber(output.key(&keys).to_owned())
+            .callback(move |s| {
+                let _ = t.send((true, s.payload().to_bytes().into_owned()));
+            })
+            .wait()
+            .map_err(zerr("subscribing to the output"))?;
+        let alive = session
+            .liveliness()
+            .declare_subscriber(keys.alive(role))
+            .history(true)
+            .callback(move |s| {
+                let _ = tx.send((false, vec![u8::from(s.kind() == SampleKind::Put)]));
+            })
+            .wait()
+            .map_err(zerr("watching the peer"))?;
+        let mut pubs = Vec::new();
+        for channel in inputs {
+            pubs.push((
+                *channel,
+                session
+                    .declare_publisher(channel.key(&keys).clone())
+                    .congestion_control(CongestionControl::Block)
+                    .wait()
+                    .map_err(zerr("declaring a publisher"))?,
+            ));
+        }
+        let token = session
+            .liveliness()
+            .declare_token(keys.alive(Role::Bridge))
+            .wait()
+            .map_err(zerr("declaring the token"))?;
+        let join = crate::coordinator::joins::JoinDesk {
+            joins: Default::default(),
+            setup: setup.clone(),
+            run: run.to_owned(),
+            nonce: nonce.clone(),
+            serves: vec![role],
+            // The recorded messages are JSON, and so is what the replayed peer sends back.
+            encoding: crate::protocol::Encoding::Json,
+            // Readiness is the peer's liveliness token and the matched publishers, as for the
+            // coordinator.
+            on_join: Box::new(|_, _, _, _| {}),
+            on_standby: None,
+        }
+        .declare(session, &keys)?;
+        Ok(Self {
+            run: run.to_owned(),
+            nonce,
+            role,
+            output,
+            probed,
+            pubs,
+            rx,
+            _subscribers: [out, alive],
+            _token: token,
+            _join: join,
+        })
+    }
+
+    /// Ready: the peer is alive and every input publisher matched; then one probe round trip.
+    fn await_ready(&self, timeout: Duration) -> Result<(), BridgeError> {
+        let (run, nonce, role) = (self.run.as_str(), self.nonce.as_str(), self.role);
+        let deadline = Instant::now() + Duration::from_secs(30).max(timeout);
+        let mut alive = false;
+        let mut n = 0u64;
+        loop {
+            if Instant::now() > deadline {
+                return Err(BridgeError::Startup(format!(
+                    "no {role} answered the replay of run `{run}`"
+                )));
+            }
+            let matched = self
+                .pubs
+                .iter()
+                .all(|(_, p)| p.matching_status().wait().map(|m| m.matching()).unwrap_or(false));
+            if alive && matched {
+                n += 1;
+                let bytes = probe(self.probed, run, nonce, n)?;
+                for (channel, p) in &self.pubs {
+                    if *channel == self.probed {
+                        p.put(bytes.clone()).wait().map_err(zerr("probing"))?;
+                    }
+                }
+            }
+            let until = Instant::now() + Duration::from_millis(100);
+            while let Some(left) = until.checked_duration_since(Instant::now()) {
+                match self.rx.recv_timeout(left) {
+                    Ok((false, up)) => alive = up == [1],
+                    Ok((true, b)) => {
+                        if let Ok((Kind::Probe, k)) = kind_and_k(&b, run, nonce, role)
+                            && k == n
+                        {
+                            return Ok(());
+                        }
+                    }
+                    Err(_) => break,
+                }
+            }
+        }
+    }
+
+    /// The live peer's answer to step k, within `timeout`.
+    fn answer(&self, k: u64, timeout: Duration, period: f64) -> Result<Vec<u8>, BridgeError> {
+        let aborted = |why: String| BridgeError::Aborted {
+            role: self.role,
+            name: String::new(),
+            k,
+            t: k as f64 * period,
+            why,
+        };
+        let until = Instant::now() + timeout;
+        loop {
+            let left = until.saturating_duration_since(Instant::now());
+            match self.rx.recv_timeout(left) {
+                Ok((false, up)) if up == [0] => return Err(aborted("the replayed peer went away".into())),
+                Ok((false, _)) => {}
+                Ok((true, b)) => match kind_and_k(&b, &self.run, &self.nonce, self.role) {
+                    Ok((Kind::Step, got)) if got == k => return Ok(b),
+                    _ => {}
+                },
+                Err(_) => return Err(aborted(format!("no answer within {timeout:?}"))),
+            }
+        }
+    }
+
+    /// Ends the peer's run after `steps` steps, then lets the peer leave before our token goes.
+    fn end(&self, steps: u64) -> Result<(), BridgeError> {
+        let (run, nonce) = (self.run.as_str(), self.nonce.as_str());
+        for (channel, p) in &self.pubs {
+            let end = match channel {
+                Channel::Measurement => encode(&MeasurementMsg::bare(run, nonce, Kind::End, steps, 0.0)),
+                Channel::Reference => encode(&ReferenceMsg::bare(run, nonce, Kind::End, steps, 0.0)),
+                // The coordinator ends a run on r and y only.
+                Channel::Estimate | Channel::Control => continue,
+            }
+            .map_err(|e| BridgeError::Encode(e.to_string()))?;
+            p.put(end).wait().map_err(zerr("ending"))?;
+        }
+        let until = Instant::now() + Duration::from_secs(2);
+        while let Some(left) = until.checked_duration_since(Instant::now()) {
+            match self.rx.recv_timeout(left) {
+                Ok((false, up)) if up == [0] => break,
+                Ok(_) => {}
+                Err(_) => break,
+            }
+        }
+        Ok(())
+    }
 }
 
 fn probe(channel: Channel, run: &str, nonce: &str, n: u64) -> Result<Vec<u8>, BridgeError> {

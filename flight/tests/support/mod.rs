@@ -126,3 +126,40 @@ pub fn same_csv_over_both_transports(
 pub fn shipped(kind: controller::ControllerKind) -> (ControllerGains, String) {
     flight::load_controller(Some(kind), None).unwrap()
 }
+
+/// The project's venv Python (with `mcap`), which `scripts/setup.sh` creates.
+pub fn python() -> PathBuf {
+    let p = root().join(".venv").join("bin").join("python");
+    assert!(
+        p.is_file(),
+        "{} missing: scripts/setup.sh creates it",
+        p.display()
+    );
+    p
+}
+
+/// Waits for a child at most `limit`; kills it (and fails) if it hangs. Its stdout and stderr.
+pub fn wait(mut c: std::process::Child, limit: std::time::Duration, what: &str) -> (bool, String) {
+    let start = std::time::Instant::now();
+    loop {
+        if let Some(status) = c.try_wait().unwrap() {
+            let o = c.wait_with_output().unwrap();
+            let text = format!(
+                "{}{}",
+                String::from_utf8_lossy(&o.stdout),
+                String::from_utf8_lossy(&o.stderr)
+            );
+            return (status.success(), text);
+        }
+        if start.elapsed() > limit {
+            let _ = c.kill();
+            let o = c.wait_with_output().unwrap();
+            panic!(
+                "{what} hung for {limit:?}: {}{}",
+                String::from_utf8_lossy(&o.stdout),
+                String::from_utf8_lossy(&o.stderr)
+            );
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}

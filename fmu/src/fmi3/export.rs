@@ -15,7 +15,10 @@ use std::ffi::{CString, c_char};
 use std::panic::catch_unwind;
 
 use super::sys::*;
-use crate::export::{resource_path, slice, slice_mut, with};
+use crate::export::{
+    as_boolean, as_integer, as_real, debug_logging, free_instance, get_scalars, no_variables_of,
+    resource_path, set_scalars, slice, str_arg, unsupported, with,
+};
 use crate::model::{Instance, Status};
 use crate::vars::Value;
 use crate::xml::guid;
@@ -23,16 +26,6 @@ use crate::xml::guid;
 #[unsafe(no_mangle)]
 pub extern "C" fn fmi3GetVersion() -> *const c_char {
     c"3.0".as_ptr()
-}
-
-/// Reads a C string, None for NULL or invalid UTF-8.
-unsafe fn str_arg<'a>(s: fmi3String) -> Option<&'a str> {
-    if s.is_null() {
-        None
-    } else {
-        // SAFETY: a non-NULL fmi3String is NUL-terminated (the standard's contract).
-        unsafe { std::ffi::CStr::from_ptr(s) }.to_str().ok()
-    }
 }
 
 #[unsafe(no_mangle)]
@@ -165,7 +158,7 @@ pub unsafe extern "C" fn fmi3InstantiateScheduledExecution(
 
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn fmi3FreeInstance(instance: fmi3Instance) {
-    unsafe { crate::export::fmi2FreeInstance(instance) }
+    unsafe { free_instance(instance) }
 }
 
 #[unsafe(no_mangle)]
@@ -175,19 +168,7 @@ pub unsafe extern "C" fn fmi3SetDebugLogging(
     n: usize,
     categories: *const fmi3String,
 ) -> fmi3Status {
-    let on = logging_on;
-    unsafe {
-        with(instance, "fmi3SetDebugLogging", |inst| {
-            let Some(cats) = slice(categories, n) else {
-                return inst.error("fmi3SetDebugLogging: categories is NULL");
-            };
-            let names: Option<Vec<&str>> = cats.iter().map(|s| str_arg(*s)).collect();
-            match names {
-                Some(names) => inst.set_debug_logging(on, &names),
-                None => inst.error("fmi3SetDebugLogging: a category name is NULL or not UTF-8"),
-            }
-        })
-    }
+    unsafe { debug_logging(instance, "fmi3SetDebugLogging", logging_on, n, categories) }
 }
 
 #[unsafe(no_mangle)]
@@ -234,19 +215,9 @@ pub unsafe extern "C" fn fmi3Reset(instance: fmi3Instance) -> fmi3Status {
     unsafe { with(instance, "fmi3Reset", Instance::reset) }
 }
 
-/// nValues must equal nValueReferences: every variable is a scalar.
-fn scalars(inst: &Instance, func: &str, nvr: usize, n_values: usize) -> Result<(), Status> {
-    if nvr == n_values {
-        Ok(())
-    } else {
-        Err(inst.error(&format!(
-            "{func}: {n_values} values for {nvr} value references; every variable of this FMU is a scalar"
-        )))
-    }
-}
-
-macro_rules! getter3 {
-    ($fn:ident, $ty:ty, $variant:ident, $conv:expr) => {
+/// fmi3Get<Type> / fmi3Set<Type>: a count of value references and a count of values.
+macro_rules! scalar_access {
+    (get $fn:ident, $ty:ty, $from:expr) => {
         #[unsafe(no_mangle)]
         pub unsafe extern "C" fn $fn(
             instance: fmi3Instance,
@@ -256,28 +227,17 @@ macro_rules! getter3 {
             n_values: usize,
         ) -> fmi3Status {
             unsafe {
-                with(instance, stringify!($fn), |inst| {
-                    if let Err(s) = scalars(inst, stringify!($fn), nvr, n_values) {
-                        return s;
-                    }
-                    let (Some(vrs), Some(out)) = (slice(vr, nvr), slice_mut(values, n_values)) else {
-                        return inst.error(concat!(stringify!($fn), ": NULL array"));
-                    };
-                    inst.get(stringify!($fn), vrs, &mut |i, v| match v {
-                        Value::$variant(x) => {
-                            out[i] = $conv(x);
-                            true
-                        }
-                        _ => false,
-                    })
-                })
+                get_scalars(
+                    instance,
+                    stringify!($fn),
+                    (vr, nvr),
+                    (values, n_values),
+                    $from,
+                )
             }
         }
     };
-}
-
-macro_rules! setter3 {
-    ($fn:ident, $ty:ty, $variant:ident, $conv:expr) => {
+    (set $fn:ident, $ty:ty, $into:expr) => {
         #[unsafe(no_mangle)]
         pub unsafe extern "C" fn $fn(
             instance: fmi3Instance,
@@ -287,49 +247,27 @@ macro_rules! setter3 {
             n_values: usize,
         ) -> fmi3Status {
             unsafe {
-                with(instance, stringify!($fn), |inst| {
-                    if let Err(s) = scalars(inst, stringify!($fn), nvr, n_values) {
-                        return s;
-                    }
-                    let (Some(vrs), Some(vals)) = (slice(vr, nvr), slice(values, n_values)) else {
-                        return inst.error(concat!(stringify!($fn), ": NULL array"));
-                    };
-                    inst.set(stringify!($fn), vrs, &|i| Value::$variant($conv(vals[i])))
-                })
+                set_scalars(
+                    instance,
+                    stringify!($fn),
+                    (vr, nvr),
+                    (values, n_values),
+                    $into,
+                )
             }
         }
     };
 }
 
-getter3!(fmi3GetFloat64, fmi3Float64, Real, |x: f64| x);
-getter3!(fmi3GetInt32, fmi3Int32, Integer, |x: i32| x);
-getter3!(fmi3GetBoolean, fmi3Boolean, Boolean, |x: bool| x);
-setter3!(fmi3SetFloat64, fmi3Float64, Real, |x: f64| x);
-setter3!(fmi3SetInt32, fmi3Int32, Integer, |x: i32| x);
-setter3!(fmi3SetBoolean, fmi3Boolean, Boolean, |x: bool| x);
-
-/// Get/Set for a type this FMU has no variables of: OK for none, an error naming the first.
-unsafe fn no_variables_of(
-    instance: fmi3Instance,
-    vr: *const fmi3ValueReference,
-    nvr: usize,
-    func: &str,
-    what: &str,
-) -> fmi3Status {
-    unsafe {
-        with(instance, func, |inst| match slice(vr, nvr) {
-            Some([]) => inst.get(func, &[], &mut |_, _| true),
-            Some(v) => inst.error(&format!(
-                "{func}: unknown value reference {} (this FMU has no {what} variables)",
-                v[0]
-            )),
-            None => inst.error(&format!("{func}: NULL array")),
-        })
-    }
-}
+scalar_access!(get fmi3GetFloat64, fmi3Float64, as_real);
+scalar_access!(get fmi3GetInt32, fmi3Int32, as_integer);
+scalar_access!(get fmi3GetBoolean, fmi3Boolean, as_boolean);
+scalar_access!(set fmi3SetFloat64, fmi3Float64, Value::Real);
+scalar_access!(set fmi3SetInt32, fmi3Int32, Value::Integer);
+scalar_access!(set fmi3SetBoolean, fmi3Boolean, Value::Boolean);
 
 macro_rules! no_variables {
-    ($fn:ident, $ty:ty, $what:expr) => {
+    ($fn:ident, $ty:ty, $what:expr, $set:expr) => {
         #[unsafe(no_mangle)]
         pub unsafe extern "C" fn $fn(
             instance: fmi3Instance,
@@ -338,29 +276,29 @@ macro_rules! no_variables {
             _values: $ty,
             _n_values: usize,
         ) -> fmi3Status {
-            unsafe { no_variables_of(instance, vr, nvr, stringify!($fn), $what) }
+            unsafe { no_variables_of(instance, (vr, nvr), stringify!($fn), $what, $set) }
         }
     };
 }
 
-no_variables!(fmi3GetFloat32, *mut fmi3Float32, "Float32");
-no_variables!(fmi3GetInt8, *mut fmi3Int8, "Int8");
-no_variables!(fmi3GetUInt8, *mut fmi3UInt8, "UInt8");
-no_variables!(fmi3GetInt16, *mut fmi3Int16, "Int16");
-no_variables!(fmi3GetUInt16, *mut fmi3UInt16, "UInt16");
-no_variables!(fmi3GetUInt32, *mut fmi3UInt32, "UInt32");
-no_variables!(fmi3GetInt64, *mut fmi3Int64, "Int64");
-no_variables!(fmi3GetUInt64, *mut fmi3UInt64, "UInt64");
-no_variables!(fmi3GetString, *mut fmi3String, "String");
-no_variables!(fmi3SetFloat32, *const fmi3Float32, "Float32");
-no_variables!(fmi3SetInt8, *const fmi3Int8, "Int8");
-no_variables!(fmi3SetUInt8, *const fmi3UInt8, "UInt8");
-no_variables!(fmi3SetInt16, *const fmi3Int16, "Int16");
-no_variables!(fmi3SetUInt16, *const fmi3UInt16, "UInt16");
-no_variables!(fmi3SetUInt32, *const fmi3UInt32, "UInt32");
-no_variables!(fmi3SetInt64, *const fmi3Int64, "Int64");
-no_variables!(fmi3SetUInt64, *const fmi3UInt64, "UInt64");
-no_variables!(fmi3SetString, *const fmi3String, "String");
+no_variables!(fmi3GetFloat32, *mut fmi3Float32, "Float32", false);
+no_variables!(fmi3GetInt8, *mut fmi3Int8, "Int8", false);
+no_variables!(fmi3GetUInt8, *mut fmi3UInt8, "UInt8", false);
+no_variables!(fmi3GetInt16, *mut fmi3Int16, "Int16", false);
+no_variables!(fmi3GetUInt16, *mut fmi3UInt16, "UInt16", false);
+no_variables!(fmi3GetUInt32, *mut fmi3UInt32, "UInt32", false);
+no_variables!(fmi3GetInt64, *mut fmi3Int64, "Int64", false);
+no_variables!(fmi3GetUInt64, *mut fmi3UInt64, "UInt64", false);
+no_variables!(fmi3GetString, *mut fmi3String, "String", false);
+no_variables!(fmi3SetFloat32, *const fmi3Float32, "Float32", true);
+no_variables!(fmi3SetInt8, *const fmi3Int8, "Int8", true);
+no_variables!(fmi3SetUInt8, *const fmi3UInt8, "UInt8", true);
+no_variables!(fmi3SetInt16, *const fmi3Int16, "Int16", true);
+no_variables!(fmi3SetUInt16, *const fmi3UInt16, "UInt16", true);
+no_variables!(fmi3SetUInt32, *const fmi3UInt32, "UInt32", true);
+no_variables!(fmi3SetInt64, *const fmi3Int64, "Int64", true);
+no_variables!(fmi3SetUInt64, *const fmi3UInt64, "UInt64", true);
+no_variables!(fmi3SetString, *const fmi3String, "String", true);
 
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn fmi3GetBinary(
@@ -372,7 +310,7 @@ pub unsafe extern "C" fn fmi3GetBinary(
     n_values: usize,
 ) -> fmi3Status {
     let _ = (values, n_values);
-    unsafe { no_variables_of(instance, vr, nvr, "fmi3GetBinary", "Binary") }
+    unsafe { no_variables_of(instance, (vr, nvr), "fmi3GetBinary", "Binary", false) }
 }
 
 #[unsafe(no_mangle)]
@@ -385,7 +323,7 @@ pub unsafe extern "C" fn fmi3SetBinary(
     n_values: usize,
 ) -> fmi3Status {
     let _ = (values, n_values);
-    unsafe { no_variables_of(instance, vr, nvr, "fmi3SetBinary", "Binary") }
+    unsafe { no_variables_of(instance, (vr, nvr), "fmi3SetBinary", "Binary", true) }
 }
 
 #[unsafe(no_mangle)]
@@ -396,7 +334,7 @@ pub unsafe extern "C" fn fmi3GetClock(
     values: *mut fmi3Clock,
 ) -> fmi3Status {
     let _ = values;
-    unsafe { no_variables_of(instance, vr, nvr, "fmi3GetClock", "Clock") }
+    unsafe { no_variables_of(instance, (vr, nvr), "fmi3GetClock", "Clock", false) }
 }
 
 #[unsafe(no_mangle)]
@@ -407,7 +345,7 @@ pub unsafe extern "C" fn fmi3SetClock(
     values: *const fmi3Clock,
 ) -> fmi3Status {
     let _ = values;
-    unsafe { no_variables_of(instance, vr, nvr, "fmi3SetClock", "Clock") }
+    unsafe { no_variables_of(instance, (vr, nvr), "fmi3SetClock", "Clock", true) }
 }
 
 #[unsafe(no_mangle)]
@@ -461,9 +399,11 @@ pub unsafe extern "C" fn fmi3DeserializeFMUState(
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn fmi3EnterStepMode(instance: fmi3Instance) -> fmi3Status {
     unsafe {
-        with(instance, "fmi3EnterStepMode", |inst| {
-            inst.error("fmi3EnterStepMode: this FMU has no event mode; it is in step mode after fmi3ExitInitializationMode")
-        })
+        unsupported(
+            instance,
+            "fmi3EnterStepMode",
+            "is not supported: this FMU has no event mode; it is in step mode after fmi3ExitInitializationMode",
+        )
     }
 }
 

@@ -10,7 +10,7 @@
 )]
 
 use super::sys::*;
-use crate::export::with;
+use crate::export::unsupported;
 
 /// Functions of features this FMU does not declare: fmi3Error and a log line saying which.
 macro_rules! unsupported {
@@ -18,11 +18,7 @@ macro_rules! unsupported {
         #[unsafe(no_mangle)]
         pub unsafe extern "C" fn $fn(instance: fmi3Instance $(, $arg: $ty)*) -> fmi3Status {
             $(let _ = $arg;)*
-            unsafe {
-                with(instance, stringify!($fn), |inst| {
-                    inst.error(&format!("{} is not supported: {}", stringify!($fn), $why))
-                })
-            }
+            unsafe { unsupported(instance, stringify!($fn), &format!("is not supported: {}", $why)) }
         }
     };
 }

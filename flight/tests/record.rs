@@ -1,45 +1,61 @@
-//! `pida fly --record` then `pida replay` against both live components: identical; and a changed gain
-//! is caught at the first step it can change.
+//! A flight recorded through the library (`LockstepArgs::record`, what `pida fly --record` sets) and
+//! replayed against both live components (`flight::peers::replay`, what `pida replay` runs):
+//! identical; a changed gain is caught at the first step it can change; a recording of an earlier
+//! build, an edited one, an MCAP one and a cut one each give the report they must.
 #![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
 
-use std::path::Path;
+mod support;
+
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
-fn pida() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_pida"))
+use bridge::protocol::Encoding;
+use flight::LockstepArgs;
+use flight::peers::{PeerRole, ReplayArgs, Replayed, replay};
+use sim::EstimatorKind;
+use support::{Fly, Scratch, root, short};
+
+/// Flies `scenario` over zenoh into `out`, recording every message in `rec`.
+fn record(scenario: &str, out: &Path, rec: &Path, estimator: EstimatorKind, encoding: Encoding, run: &str) {
+    let lockstep = LockstepArgs {
+        record: Some(rec.to_path_buf()),
+        encoding,
+        run_id: Some(run.to_owned()),
+        ..Default::default()
+    };
+    Fly {
+        gains: flight::load_controller(None, None).unwrap(),
+        estimator,
+        seed: None,
+        lockstep: &lockstep,
+    }
+    .fly_into(&[scenario], out);
 }
 
-/// A fresh folder, and in it the step cut to `duration` s.
-fn short_step(tag: &str, duration: f64) -> (std::path::PathBuf, std::path::PathBuf) {
-    let dir = std::env::temp_dir().join(format!("pida-{tag}-test-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let text = std::fs::read_to_string(root.join("scenarios/step.toml")).unwrap();
-    let sc = dir.join("step.toml");
-    std::fs::write(
-        &sc,
-        text.replace("duration = 40.0", &format!("duration = {duration:?}")),
-    )
-    .unwrap();
-    (dir, sc)
+fn replay_of(rec: &Path, component: PeerRole, gains: Option<PathBuf>) -> flight::Result<Replayed> {
+    replay(&ReplayArgs {
+        recording: rec.to_path_buf(),
+        component,
+        gains,
+        estimator: None,
+        external: false,
+        run_id: None,
+        timeout: 5.0,
+        zenoh: Default::default(),
+    })
+}
+
+/// The step that differed first (None: identical) and the number of steps replayed.
+fn verdict(r: &Replayed) -> (Option<u64>, u64) {
+    (r.report.first.as_ref().map(|d| d.k), r.report.steps)
 }
 
 #[test]
 fn a_recorded_run_replays_identically_and_a_changed_gain_is_caught() {
-    let (dir, sc) = short_step("record", 3.0);
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let dir = Scratch::new("record");
+    let sc = short("step", 3.0, &dir.0);
     let rec = dir.join("run.pidarec");
-    let o = pida()
-        .arg("fly")
-        .arg(&sc)
-        .args(["--estimator", "ekf", "--record"])
-        .arg(&rec)
-        .arg("--out")
-        .arg(&dir)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    record(&sc, &dir.0, &rec, EstimatorKind::Ekf, Encoding::Json, "rec");
     let first = std::fs::read_to_string(&rec).unwrap();
     let header = first.lines().next().unwrap();
     for field in [
@@ -52,37 +68,19 @@ fn a_recorded_run_replays_identically_and_a_changed_gain_is_caught() {
         assert!(header.contains(field), "{field} not in the header");
     }
     assert!(first.lines().last().unwrap().contains("\"completed\""));
-    for component in ["controller", "estimator"] {
-        let o = pida()
-            .arg("replay")
-            .arg(&rec)
-            .args(["--component", component])
-            .output()
-            .unwrap();
-        let out = String::from_utf8_lossy(&o.stdout);
-        assert!(
-            o.status.success(),
-            "{component}: {out}{}",
-            String::from_utf8_lossy(&o.stderr)
-        );
-        assert!(out.contains("identical, 3001 steps"), "{component}: {out}");
+    for component in [PeerRole::Controller, PeerRole::Estimator] {
+        let r = replay_of(&rec, component, None).unwrap();
+        assert!(r.complete);
+        assert_eq!(verdict(&r), (None, 3001), "{component:?}: {}", r.report);
     }
     // Roll kd changed. At step 0 the derivative term is zero whatever kd (its filter starts at the
     // first measurement), so the first step that can differ is step 1.
-    let gains = std::fs::read_to_string(root.join("gains/paper.toml")).unwrap();
+    let gains = std::fs::read_to_string(root().join("gains/paper.toml")).unwrap();
     assert!(gains.contains("kd = 6.5097"));
     let g2 = dir.join("changed.toml");
     std::fs::write(&g2, gains.replace("kd = 6.5097", "kd = 6.6")).unwrap();
-    let o = pida()
-        .arg("replay")
-        .arg(&rec)
-        .args(["--component", "controller", "--gains"])
-        .arg(&g2)
-        .output()
-        .unwrap();
-    let out = String::from_utf8_lossy(&o.stdout);
-    assert!(!o.status.success(), "{out}");
-    assert!(out.contains("differs first at step 1 "), "{out}");
+    let r = replay_of(&rec, PeerRole::Controller, Some(g2)).unwrap();
+    assert_eq!(verdict(&r).0, Some(1), "{}", r.report);
 }
 
 /// A recording made with protocol version 2 before the bridge redesign (issue 17), committed as a
@@ -91,35 +89,17 @@ fn a_recorded_run_replays_identically_and_a_changed_gain_is_caught() {
 /// scenarios/step.toml > /tmp/step.toml && pida fly /tmp/step.toml --estimator gf --record FILE`.
 const FIXTURE: &str = "tests/fixtures/step-gf-protocol2.pidarec";
 
-fn replay(rec: &Path, component: &str) -> (bool, String) {
-    let o = pida()
-        .arg("replay")
-        .arg(rec)
-        .args(["--component", component])
-        .output()
-        .unwrap();
-    let out = format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    (o.status.success(), out)
-}
-
 #[test]
 fn a_recording_from_before_the_redesign_replays_identically_and_an_edited_one_does_not() {
-    let fixture = Path::new(env!("CARGO_MANIFEST_DIR")).join(FIXTURE);
-    let (ok, out) = replay(&fixture, "controller");
-    assert!(ok && out.contains("identical, 101 steps"), "controller: {out}");
+    let fixture = root().join(FIXTURE);
+    let r = replay_of(&fixture, PeerRole::Controller, None).unwrap();
+    assert_eq!(verdict(&r), (None, 101), "controller: {}", r.report);
     // The GF of the recording is the carried-population GF, replaced on purpose by the consistent
     // one (issue 28): the recording keeps the old file's layout for the controller, and the
     // estimator's replay says where the new GF parts from it (from its first answer). A fresh
     // recording's estimator replays identically (`a_recorded_run_replays_identically…`).
-    let (ok, out) = replay(&fixture, "estimator");
-    assert!(
-        !ok && out.contains("differs first at step 0 "),
-        "estimator: {out}"
-    );
+    let r = replay_of(&fixture, PeerRole::Estimator, None).unwrap();
+    assert_eq!(verdict(&r).0, Some(0), "estimator: {}", r.report);
     // The recorded roll estimate of step 60 moved by 1 µrad: the controller, fed the edited x̂,
     // answers differently there (the step flies no position loop, so an edit of x would not reach u).
     let text = std::fs::read_to_string(&fixture).unwrap();
@@ -142,53 +122,29 @@ fn a_recording_from_before_the_redesign_replays_identically_and_an_edited_one_do
         })
         .collect();
     assert_eq!(edited, 1);
-    let dir = std::env::temp_dir().join(format!("pida-record-fixture-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = Scratch::new("record-fixture");
     let copy = dir.join("edited.pidarec");
     std::fs::write(&copy, lines.join("\n") + "\n").unwrap();
-    let (ok, out) = replay(&copy, "controller");
-    assert!(
-        !ok && out.contains("differs first at step 60 "),
-        "controller: {out}"
-    );
-    let _ = std::fs::remove_dir_all(&dir);
+    let r = replay_of(&copy, PeerRole::Controller, None).unwrap();
+    assert_eq!(verdict(&r).0, Some(60), "controller: {}", r.report);
 }
 
-/// `--record FILE.mcap`: the same recording as MCAP. `pida replay` reads it like a `.pidarec` (both
+/// A recording as MCAP (`record` ending in .mcap): the replay reads it like a `.pidarec` (both
 /// components identical), the independent Python reader finds the four step channels with exactly the
 /// `.pidarec`'s messages of the same run (flown again, with binary steps: recorded in their JSON
 /// form) in the same order, and a cut file is refused with the reason.
 #[test]
 fn a_recording_in_mcap_holds_the_pidarecs_messages_and_replays_identically() {
-    let (dir, sc) = short_step("record-mcap", 2.0);
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    for (rec, encoding) in [("run.pidarec", "json"), ("run.mcap", "binary")] {
-        let o = pida()
-            .arg("fly")
-            .arg(&sc)
-            .args([
-                "--estimator",
-                "gf",
-                "--encoding",
-                encoding,
-                "--run-id",
-                "recmcap",
-                "--record",
-            ])
-            .arg(dir.join(rec))
-            .arg("--out")
-            .arg(dir.join(encoding))
-            .output()
-            .unwrap();
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let dir = Scratch::new("record-mcap");
+    let sc = short("step", 2.0, &dir.0);
+    for (rec, encoding) in [("run.pidarec", Encoding::Json), ("run.mcap", Encoding::Binary)] {
+        let out = dir.join(encoding.name());
+        record(&sc, &out, &dir.join(rec), EstimatorKind::Gf, encoding, "recmcap");
     }
     let mcap = dir.join("run.mcap");
-    for component in ["controller", "estimator"] {
-        let (good, out) = replay(&mcap, component);
-        assert!(
-            good && out.contains("identical, 2001 steps"),
-            "{component}: {out}"
-        );
+    for component in [PeerRole::Controller, PeerRole::Estimator] {
+        let r = replay_of(&mcap, component, None).unwrap();
+        assert_eq!(verdict(&r), (None, 2001), "{component:?}: {}", r.report);
     }
     let script = r#"
 import json, sys
@@ -215,8 +171,7 @@ for k in want:
     assert got[k] == want[k], k
 print("same", sum(len(v) for v in got.values()))
 "#;
-    let python = root.join(".venv").join("bin").join("python");
-    let o = Command::new(python)
+    let o = Command::new(support::python())
         .args(["-c", script])
         .arg(&mcap)
         .arg(dir.join("run.pidarec"))
@@ -229,6 +184,6 @@ print("same", sum(len(v) for v in got.values()))
     let bytes = std::fs::read(&mcap).unwrap();
     let cut = dir.join("cut.mcap");
     std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
-    let (good, out) = replay(&cut, "controller");
-    assert!(!good && out.contains("not a complete MCAP file"), "{out}");
+    let err = replay_of(&cut, PeerRole::Controller, None).unwrap_err();
+    assert!(err.to_string().contains("not a complete MCAP file"), "{err}");
 }

@@ -1,5 +1,5 @@
 //! The paper's claims table checked as facts: each verdict recomputed from the run's own files
-//! with the rule of `sim::verdict` (used by `cli.rs`'s paper test).
+//! with the rule of `sim::verdict` (used by `experiments.rs`).
 
 /// Columns of a gzip CSV of the results, by header name.
 pub fn gz_columns(path: &std::path::Path, names: &[&str]) -> Vec<Vec<f64>> {
