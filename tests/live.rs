@@ -9,34 +9,11 @@ mod support;
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
-use support::{free_port, ok, pida, root, short, tempdir, wait};
+use support::{free_port, ok, pida, python, root, seen, short, tempdir, wait};
 
-fn python() -> std::path::PathBuf {
-    let p = root().join(".venv").join("bin").join("python");
-    assert!(p.is_file(), "{} missing: scripts/test.sh creates it", p.display());
-    p
-}
-
-/// The viewer, connecting to `port` (retrying until the server is up) for at most `seconds`.
+/// The viewer of `support`, with this repository's venv and client.
 fn viewer(port: u16, seconds: u32, slow: bool) -> Child {
-    let mut c = Command::new(python());
-    c.arg(root().join("tests/support/live_client.py"))
-        .arg(format!("ws://127.0.0.1:{port}"))
-        .arg(seconds.to_string());
-    if slow {
-        c.arg("--slow");
-    }
-    c.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap()
-}
-
-fn seen(c: Child) -> serde_json::Value {
-    let (good, text) = wait(c, Duration::from_secs(90), "live viewer");
-    assert!(good, "{text}");
-    let line = text
-        .lines()
-        .find(|l| l.starts_with('{'))
-        .unwrap_or_else(|| panic!("{text}"));
-    serde_json::from_str(line).unwrap()
+    support::viewer(&support::python(), &root(), port, seconds, slow)
 }
 
 #[test]

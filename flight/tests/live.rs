@@ -7,7 +7,7 @@
 
 mod support;
 
-use std::process::{Child, Command, Stdio};
+use std::process::Child;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
@@ -16,28 +16,11 @@ use flight::LockstepArgs;
 use flight::live::Live;
 use flight::results::{ResultsFolder, Who};
 use sim::EstimatorKind;
-use support::{Scratch, python, root, short, wait};
+use support::{Scratch, python, root, seen, short};
 
-/// The viewer, connecting to `port` (retrying until the server is up) for at most `seconds`.
+/// The viewer of `support`, with this repository's venv and client.
 fn viewer(port: u16, seconds: u32, slow: bool) -> Child {
-    let mut c = Command::new(python());
-    c.arg(root().join("tests/support/live_client.py"))
-        .arg(format!("ws://127.0.0.1:{port}"))
-        .arg(seconds.to_string());
-    if slow {
-        c.arg("--slow");
-    }
-    c.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap()
-}
-
-fn seen(c: Child) -> serde_json::Value {
-    let (good, text) = wait(c, Duration::from_secs(90), "live viewer");
-    assert!(good, "{text}");
-    let line = text
-        .lines()
-        .find(|l| l.starts_with('{'))
-        .unwrap_or_else(|| panic!("{text}"));
-    serde_json::from_str(line).unwrap()
+    support::viewer(&python(), &root(), port, seconds, slow)
 }
 
 const TOPICS: [(&str, &str); 7] = [

@@ -12,7 +12,7 @@ use std::process::{Command, Output};
 use flight::output::OutputArgs;
 use flight::{LockstepArgs, Transport};
 use sim::EstimatorKind;
-use support::{Fly, Scratch, python, root, short};
+use support::{Scratch, fly_default, python, root, short};
 
 fn read_mcap(mcap: &Path, csv: &Path) -> Output {
     Command::new(python())
@@ -41,13 +41,7 @@ fn fly(scenario: &str, out: &Path, estimator: EstimatorKind, transport: Transpor
         output,
         ..Default::default()
     };
-    Fly {
-        gains: flight::load_controller(None, None).unwrap(),
-        estimator,
-        seed: None,
-        lockstep: &lockstep,
-    }
-    .fly_into(&[scenario], out);
+    fly_default(scenario, out, estimator, &lockstep);
 }
 
 #[test]

@@ -13,7 +13,7 @@ use bridge::protocol::Encoding;
 use flight::LockstepArgs;
 use flight::peers::{PeerRole, ReplayArgs, Replayed, replay};
 use sim::EstimatorKind;
-use support::{Fly, Scratch, root, short};
+use support::{Scratch, fly_default, root, short};
 
 /// Flies `scenario` over zenoh into `out`, recording every message in `rec`.
 fn record(scenario: &str, out: &Path, rec: &Path, estimator: EstimatorKind, encoding: Encoding, run: &str) {
@@ -23,13 +23,7 @@ fn record(scenario: &str, out: &Path, rec: &Path, estimator: EstimatorKind, enco
         run_id: Some(run.to_owned()),
         ..Default::default()
     };
-    Fly {
-        gains: flight::load_controller(None, None).unwrap(),
-        estimator,
-        seed: None,
-        lockstep: &lockstep,
-    }
-    .fly_into(&[scenario], out);
+    fly_default(scenario, out, estimator, &lockstep);
 }
 
 fn replay_of(rec: &Path, component: PeerRole, gains: Option<PathBuf>) -> flight::Result<Replayed> {

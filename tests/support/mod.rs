@@ -1,11 +1,14 @@
 //! Helpers the CLI's process-level tests share: the built `pida`, the repository root, temporary
 //! folders, free ports, short scenario copies, and children waited for with a limit.
 // Each test binary uses its own subset of these.
-#![allow(dead_code, clippy::unwrap_used)]
+#![allow(dead_code, unused_imports, clippy::unwrap_used)]
+
+mod children;
+pub use children::{seen, viewer, wait};
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 pub fn pida() -> Command {
     Command::new(env!("CARGO_BIN_EXE_pida"))
@@ -55,32 +58,6 @@ pub fn ok(o: Output) -> String {
     );
     assert!(o.status.success(), "{text}");
     text
-}
-
-/// Waits for a child at most `limit`; kills it (and fails) if it hangs.
-pub fn wait(mut c: Child, limit: Duration, what: &str) -> (bool, String) {
-    let start = Instant::now();
-    loop {
-        if let Some(status) = c.try_wait().unwrap() {
-            let o = c.wait_with_output().unwrap();
-            let text = format!(
-                "{}{}",
-                String::from_utf8_lossy(&o.stdout),
-                String::from_utf8_lossy(&o.stderr)
-            );
-            return (status.success(), text);
-        }
-        if start.elapsed() > limit {
-            let _ = c.kill();
-            let o = c.wait_with_output().unwrap();
-            panic!(
-                "{what} hung for {limit:?}: {}{}",
-                String::from_utf8_lossy(&o.stdout),
-                String::from_utf8_lossy(&o.stderr)
-            );
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
 }
 
 pub fn spawn(cmd: &mut Command) -> Child {

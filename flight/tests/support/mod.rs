@@ -1,6 +1,10 @@
 //! What the library's tests share: scratch folders that remove themselves, short scenarios, and
 //! the same flight over both transports.
-#![allow(dead_code, clippy::unwrap_used)] // each test binary uses part of it; a failed unwrap is a failed test
+#![allow(dead_code, unused_imports, clippy::unwrap_used)] // each test binary uses part of it; a failed unwrap is a failed test
+
+#[path = "../../../tests/support/children.rs"]
+mod children;
+pub use children::{seen, viewer, wait};
 
 use std::path::{Path, PathBuf};
 
@@ -138,28 +142,14 @@ pub fn python() -> PathBuf {
     p
 }
 
-/// Waits for a child at most `limit`; kills it (and fails) if it hangs. Its stdout and stderr.
-pub fn wait(mut c: std::process::Child, limit: std::time::Duration, what: &str) -> (bool, String) {
-    let start = std::time::Instant::now();
-    loop {
-        if let Some(status) = c.try_wait().unwrap() {
-            let o = c.wait_with_output().unwrap();
-            let text = format!(
-                "{}{}",
-                String::from_utf8_lossy(&o.stdout),
-                String::from_utf8_lossy(&o.stderr)
-            );
-            return (status.success(), text);
-        }
-        if start.elapsed() > limit {
-            let _ = c.kill();
-            let o = c.wait_with_output().unwrap();
-            panic!(
-                "{what} hung for {limit:?}: {}{}",
-                String::from_utf8_lossy(&o.stdout),
-                String::from_utf8_lossy(&o.stderr)
-            );
-        }
-        std::thread::sleep(std::time::Duration::from_millis(20));
+/// Flies `scenario` into the results folder `out` with the default controller (PIDA, the paper's
+/// gains), `estimator` and the scenario's seed, over `lockstep`.
+pub fn fly_default(scenario: &str, out: &Path, estimator: EstimatorKind, lockstep: &LockstepArgs) {
+    Fly {
+        gains: flight::load_controller(None, None).unwrap(),
+        estimator,
+        seed: None,
+        lockstep,
     }
+    .fly_into(&[scenario], out);
 }
