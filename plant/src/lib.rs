@@ -22,6 +22,7 @@ pub mod linearise;
 pub mod params;
 mod plant;
 pub mod state;
+pub mod wind;
 
 pub use dynamics::{Wrench, derivatives, hover_trim, mix, rk4_step, rotor_speeds, saturate};
 pub use linearise::{InputJacobian, StateJacobian, exact_jacobians, jacobians, saturated_jacobians};
