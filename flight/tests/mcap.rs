@@ -12,7 +12,7 @@ use std::process::{Command, Output};
 use flight::output::OutputArgs;
 use flight::{LockstepArgs, Transport};
 use sim::EstimatorKind;
-use support::{Scratch, fly_default, python, root, short};
+use support::{Scratch, fly_default, ok, python, root, short};
 
 fn read_mcap(mcap: &Path, csv: &Path) -> Output {
     Command::new(python())
@@ -25,14 +25,7 @@ fn read_mcap(mcap: &Path, csv: &Path) -> Output {
 
 /// What the reader said, asserting it succeeded.
 fn check(mcap: &Path, csv: &Path) -> String {
-    let o = read_mcap(mcap, csv);
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    assert!(o.status.success(), "{text}");
-    text
+    ok(read_mcap(mcap, csv))
 }
 
 fn fly(scenario: &str, out: &Path, estimator: EstimatorKind, transport: Transport, output: OutputArgs) {

@@ -3,8 +3,19 @@
 //! include this file by its path: test helpers of two packages, one copy).
 
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
+
+/// The output of a finished process, stdout then stderr, asserting it succeeded.
+pub fn ok(o: Output) -> String {
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(o.status.success(), "{text}");
+    text
+}
 
 /// Waits for a child at most `limit`; kills it (and fails) if it hangs. Whether it succeeded, and
 /// its stdout and stderr.

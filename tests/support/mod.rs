@@ -4,7 +4,7 @@
 #![allow(dead_code, unused_imports, clippy::unwrap_used)]
 
 mod children;
-pub use children::{seen, viewer, wait};
+pub use children::{ok, seen, viewer, wait};
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
@@ -48,16 +48,6 @@ pub fn short(name: &str, duration: f64, dir: &Path) -> PathBuf {
     let p = dir.join(format!("{name}.toml"));
     std::fs::write(&p, out).unwrap();
     p
-}
-
-pub fn ok(o: Output) -> String {
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    assert!(o.status.success(), "{text}");
-    text
 }
 
 pub fn spawn(cmd: &mut Command) -> Child {

@@ -4,7 +4,7 @@
 
 #[path = "../../../tests/support/children.rs"]
 mod children;
-pub use children::{seen, viewer, wait};
+pub use children::{ok, seen, viewer, wait};
 
 use std::path::{Path, PathBuf};
 
