@@ -87,6 +87,17 @@ pub fn derivatives(
 pub struct Actuation {
     wrench: Wrench,
     omega_r: f64,
+    /// Drag's inputs, when drag acts (`None` keeps the paper's equations, bit for bit).
+    air: Option<Air>,
+}
+
+/// What drag needs besides the state: the rotor speeds and the wind.
+#[derive(Debug, Clone, Copy)]
+pub struct Air {
+    /// Rotor speeds Ω_i, rad/s.
+    pub omega: [f64; N_INPUTS],
+    /// The air's velocity, NED, m/s.
+    pub wind: [f64; 3],
 }
 
 impl Actuation {
@@ -100,8 +111,54 @@ impl Actuation {
         Self {
             wrench: mix(params, f),
             omega_r,
+            air: None,
         }
     }
+
+    /// The actuation of rotors turning at `omega` (their thrusts `f` = k_f Ω², already limited),
+    /// in `wind` (NED, m/s): the gyroscopic term from these speeds, drag when the airframe has any.
+    pub fn with_rotors(params: &Params, f: &[f64; N_INPUTS], omega: [f64; N_INPUTS], wind: [f64; 3]) -> Self {
+        let omega_r = if params.gyroscopic {
+            -omega[0] + omega[1] - omega[2] + omega[3]
+        } else {
+            0.0
+        };
+        Self {
+            wrench: mix(params, f),
+            omega_r,
+            air: params.has_drag().then_some(Air { omega, wind }),
+        }
+    }
+}
+
+/// Drag's force (body frame, N) and moment (body frame, N·m): the frame's parasitic drag
+/// −|v_a| diag(c) v_a and each rotor's H_i = −Ω_i diag(k_d, k_d, k_z) v_i at its hub, v_i = v_a + ω × r_i,
+/// with its moment r_i × H_i (the model of [`Params::rotor_drag`]).
+pub fn drag(params: &Params, rot: &Matrix3<f64>, x: &StateVector, air: &Air) -> (Vector3<f64>, Vector3<f64>) {
+    let wind_body = rot.transpose() * Vector3::from(air.wind);
+    let va = Vector3::new(x[U], x[V], x[W]) - wind_body;
+    let speed = va.norm();
+    let mut force = Vector3::new(
+        -speed * params.drag_x * va.x,
+        -speed * params.drag_y * va.y,
+        -speed * params.drag_z * va.z,
+    );
+    let mut moment = Vector3::zeros();
+    let l = params.arm_length;
+    let (p, q, r) = (x[P], x[Q], x[R]);
+    // Rotor hubs (body frame, z = 0): 1 rear, 2 left, 3 front, 4 right.
+    let hubs = [(-l, 0.0), (0.0, -l), (l, 0.0), (0.0, l)];
+    for ((hx, hy), w) in hubs.into_iter().zip(air.omega) {
+        let vi = va + Vector3::new(-r * hy, r * hx, p * hy - q * hx);
+        let h = Vector3::new(
+            -w * params.rotor_drag * vi.x,
+            -w * params.rotor_drag * vi.y,
+            -w * params.rotor_inflow * vi.z,
+        );
+        force += h;
+        moment += Vector3::new(hy * h.z, -hx * h.z, hx * h.y - hy * h.x);
+    }
+    (force, moment)
 }
 
 /// [`derivatives`] with the actuation precomputed.
@@ -123,7 +180,8 @@ pub fn derivatives_with(
     );
 
     let mut dx = StateVector::zeros();
-    let pos_rate = rotation((sf, cf), (st, ct), x[PSI].sin_cos()) * Vector3::new(u, v, w);
+    let rot = rotation((sf, cf), (st, ct), x[PSI].sin_cos());
+    let pos_rate = rot * Vector3::new(u, v, w);
     dx[0] = pos_rate[0];
     dx[1] = pos_rate[1];
     dx[2] = pos_rate[2];
@@ -136,7 +194,32 @@ pub fn derivatives_with(
     dx[P] = ((params.iyy - params.izz) * q * r + wrench.roll + d_phi) / params.ixx + roll_disturbance;
     dx[Q] = ((params.izz - params.ixx) * p * r + wrench.pitch + d_theta) / params.iyy;
     dx[R] = ((params.ixx - params.iyy) * p * q + wrench.yaw) / params.izz;
+    if let Some(air) = &act.air {
+        let (force, moment) = drag(params, &rot, x, air);
+        dx[U] += force.x / params.mass;
+        dx[V] += force.y / params.mass;
+        dx[W] += force.z / params.mass;
+        dx[P] += moment.x / params.ixx;
+        dx[Q] += moment.y / params.iyy;
+        dx[R] += moment.z / params.izz;
+    }
     dx
+}
+
+/// One classical RK4 step of length `h` whose actuation changes within it: `acts` at its start,
+/// middle and end (rotors with lag, a gust), the roll disturbance held.
+pub fn rk4_step_varying(
+    params: &Params,
+    x: &StateVector,
+    acts: &[Actuation; 3],
+    roll_disturbance: f64,
+    h: f64,
+) -> StateVector {
+    let k1 = derivatives_with(params, x, &acts[0], roll_disturbance);
+    let k2 = derivatives_with(params, &(x + k1 * (h / 2.0)), &acts[1], roll_disturbance);
+    let k3 = derivatives_with(params, &(x + k2 * (h / 2.0)), &acts[1], roll_disturbance);
+    let k4 = derivatives_with(params, &(x + k3 * h), &acts[2], roll_disturbance);
+    x + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0)
 }
 
 /// One classical RK4 step of length `h` with the input held constant.

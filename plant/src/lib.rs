@@ -21,13 +21,14 @@ pub mod dynamics;
 pub mod linearise;
 pub mod params;
 mod plant;
+pub mod rotors;
 pub mod state;
 pub mod wind;
 
 pub use dynamics::{Wrench, derivatives, hover_trim, mix, rk4_step, rotor_speeds, saturate};
 pub use linearise::{InputJacobian, StateJacobian, exact_jacobians, jacobians, saturated_jacobians};
 pub use params::Params;
-pub use plant::{Measurement, Plant};
+pub use plant::{Measurement, Plant, Powertrain};
 pub use state::{N_INPUTS, N_STATES, STATE_NAMES, State, StateVector};
 
 /// The most RK4 sub-steps one [`Plant::step`] may take (the step length over

@@ -107,6 +107,48 @@ pub struct Params {
     /// sub-steps (and split where the disturbance changes). Our choice: 1e-3; the fastest closed-loop
     /// modes are well below 100 rad/s, where RK4 at 1 ms is accurate to far better than sensor noise.
     pub max_internal_step: f64,
+    /// Parasitic (frame) drag coefficient along body x, N/(m/s)²: the frame feels
+    /// D = −|v_a| diag(c_x, c_y, c_z) v_a, with v_a the body-frame velocity through the air (the
+    /// vehicle's minus the wind's). Our choice: 0 (the paper's airframe has no drag); the airframe
+    /// files give measured or published values. RotorPy's `c_Dx` (Folk et al., "RotorPy", 2023).
+    pub drag_x: f64,
+    /// Parasitic drag coefficient along body y, N/(m/s)². Default 0.
+    pub drag_y: f64,
+    /// Parasitic drag coefficient along body z, N/(m/s)². Default 0.
+    pub drag_z: f64,
+    /// Rotor (blade-flapping/induced) drag coefficient k_d, kg/rad: each rotor feels
+    /// H = −Ω diag(k_d, k_d, k_z) v_i in the body frame, v_i the air velocity at its hub
+    /// (v_a + ω × r_i), and its moment r_i × H acts on the body. The linear rotor-drag model RotorPy
+    /// uses (after Faessler et al., "Differential flatness of quadrotor dynamics subject to rotor
+    /// drag", RA-L 2018). Default 0.
+    pub rotor_drag: f64,
+    /// Induced-inflow coefficient k_z of the same model, kg/rad: a climb (v_z < 0, body z down)
+    /// takes thrust away, a descent adds it. Default 0.
+    pub rotor_inflow: f64,
+    /// First-order motor time constant τ_m, s: each rotor's speed follows its command as
+    /// Ω̇ = (Ω_cmd − Ω)/τ_m, with Ω_cmd = √(F_cmd / k_f) and the thrust k_f Ω². 0 (the default,
+    /// the paper's reading) makes the rotors instant: the commanded thrust acts at once. The rotors
+    /// start at the hover speed √(m g / 4 k_f) (a vehicle that starts trimmed).
+    pub motor_time_constant: f64,
+    /// Lowest rotor speed (idle), rad/s: the thrust cannot go below k_f Ω_min². Default 0.
+    pub min_rotor_speed: f64,
+    /// Battery cells in series; 0 (the default) is an ideal supply (no battery, no sag). With a
+    /// battery the available thrust is max_thrust (V / V_full)², V the terminal voltage and
+    /// V_full the pack's open-circuit voltage when full (4.2 V a cell): a motor's top speed is
+    /// proportional to its voltage.
+    pub battery_cells: u32,
+    /// Battery capacity, A·h. Default 2.2 (a 3-cell 2.2 A·h pack, common on this class).
+    pub battery_capacity: f64,
+    /// Pack internal resistance, Ω: V = E(SoC) − I R. Default 0.03 (our choice, a healthy 3-cell
+    /// pack; the ArduPilot simulator's `SIM_BATT_RES_OHM` plays the same role).
+    pub battery_resistance: f64,
+    /// State of charge at the start, in (0, 1]. Default 1.
+    pub battery_soc: f64,
+    /// Electrical power a rotor draws at speed Ω: P = k_p Ω³, W·s³/rad³. Our choice: 3.0e-8,
+    /// from momentum theory for the paper's 0.8 kg vehicle on 10-inch propellers (about 8 W of
+    /// ideal induced power a rotor at hover, over a figure of merit of 0.6 and a motor efficiency
+    /// of 0.8: 16 W a rotor, 65 W in all).
+    pub rotor_power_coefficient: f64,
 }
 
 impl Default for Params {
@@ -137,6 +179,18 @@ impl Default for Params {
             disturbance_hold: 0.01,
             disturbance_start: 1.0,
             max_internal_step: 1e-3,
+            drag_x: 0.0,
+            drag_y: 0.0,
+            drag_z: 0.0,
+            rotor_drag: 0.0,
+            rotor_inflow: 0.0,
+            motor_time_constant: 0.0,
+            min_rotor_speed: 0.0,
+            battery_cells: 0,
+            battery_capacity: 2.2,
+            battery_resistance: 0.03,
+            battery_soc: 1.0,
+            rotor_power_coefficient: 3.0e-8,
         }
     }
 }
@@ -222,6 +276,8 @@ impl Params {
             ("disturbance_hold", self.disturbance_hold),
             ("max_internal_step", self.max_internal_step),
             ("dropout_burst_length", self.dropout_burst_length),
+            ("battery_capacity", self.battery_capacity),
+            ("battery_soc", self.battery_soc),
         ];
         let non_negative = [
             ("gravity", self.gravity),
@@ -237,6 +293,15 @@ impl Params {
             ("dropout_position", self.dropout_position),
             ("disturbance_std", self.disturbance_std),
             ("disturbance_start", self.disturbance_start),
+            ("drag_x", self.drag_x),
+            ("drag_y", self.drag_y),
+            ("drag_z", self.drag_z),
+            ("rotor_drag", self.rotor_drag),
+            ("rotor_inflow", self.rotor_inflow),
+            ("motor_time_constant", self.motor_time_constant),
+            ("min_rotor_speed", self.min_rotor_speed),
+            ("battery_resistance", self.battery_resistance),
+            ("rotor_power_coefficient", self.rotor_power_coefficient),
         ];
         for (name, value) in positive.iter().chain(non_negative.iter()) {
             if !value.is_finite() {
@@ -267,6 +332,16 @@ impl Params {
                 "dropout_burst_length",
                 self.dropout_burst_length,
                 "must be >= 1 (a burst is at least one missing sample)",
+            ));
+        }
+        if self.battery_soc > 1.0 {
+            return Err(invalid("battery_soc", self.battery_soc, "must be in (0, 1]"));
+        }
+        if self.battery_cells > MAX_BATTERY_CELLS {
+            return Err(invalid(
+                "battery_cells",
+                f64::from(self.battery_cells),
+                &format!("must be <= {MAX_BATTERY_CELLS} (0: no battery)"),
             ));
         }
         if self.latency_periods > MAX_LATENCY_PERIODS {
@@ -316,9 +391,69 @@ impl Params {
                 reason: format!("must exceed the hover thrust per rotor m*g/4 = {hover:.4} N"),
             });
         }
+        let idle = self.thrust_coefficient * self.min_rotor_speed.powi(2);
+        if self.min_rotor_speed > 0.0 && idle >= hover {
+            return Err(invalid(
+                "min_rotor_speed",
+                self.min_rotor_speed,
+                &format!(
+                    "its idle thrust k_f Ω_min² = {idle:.4} N reaches the hover thrust per rotor {hover:.4} N: the vehicle could not descend"
+                ),
+            ));
+        }
+        if self.battery_cells > 0 {
+            let sag = self.full_thrust_fraction_at_hover();
+            if !(sag * self.max_thrust > hover) {
+                return Err(invalid(
+                    "battery_resistance",
+                    self.battery_resistance,
+                    &format!(
+                        "a full battery's sag at hover leaves {:.4} N a rotor, not more than the hover thrust {hover:.4} N",
+                        sag * self.max_thrust
+                    ),
+                ));
+            }
+        }
         Ok(())
     }
+
+    /// Whether any aerodynamic drag acts (frame or rotor).
+    pub fn has_drag(&self) -> bool {
+        self.drag_x > 0.0
+            || self.drag_y > 0.0
+            || self.drag_z > 0.0
+            || self.rotor_drag > 0.0
+            || self.rotor_inflow > 0.0
+    }
+
+    /// Whether anything beyond the paper's model acts on the rotors: motor lag, an idle speed or
+    /// a battery. False keeps the plant on the paper's path, bit for bit.
+    pub fn has_powertrain(&self) -> bool {
+        self.motor_time_constant > 0.0 || self.min_rotor_speed > 0.0 || self.battery_cells > 0
+    }
+
+    /// The hover rotor speed √(m g / 4 k_f), rad/s.
+    pub fn hover_rotor_speed(&self) -> f64 {
+        (self.hover_thrust_per_rotor() / self.thrust_coefficient).sqrt()
+    }
+
+    /// The fraction of `max_thrust` a full battery leaves while it holds hover:
+    /// (V / V_full)² at the hover draw (1 without a battery).
+    pub fn full_thrust_fraction_at_hover(&self) -> f64 {
+        match crate::rotors::Battery::of(self) {
+            None => 1.0,
+            Some(b) => {
+                let w = self.hover_rotor_speed();
+                let power = 4.0 * self.rotor_power_coefficient * w * w * w;
+                let v = b.terminal_voltage(self.battery_soc, b.current_for_power(self.battery_soc, power));
+                (v / b.full_voltage()).powi(2)
+            }
+        }
+    }
 }
+
+/// The most cells a pack may have (a value from a file or an FMU host is checked before use).
+pub const MAX_BATTERY_CELLS: u32 = 24;
 
 fn invalid(name: &'static str, value: f64, reason: &str) -> PlantError {
     PlantError::InvalidParameter {

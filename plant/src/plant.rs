@@ -8,9 +8,11 @@ use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
 use crate::PlantError;
-use crate::dynamics::{Actuation, rk4_step_with, saturate};
+use crate::dynamics::{Actuation, rk4_step_varying, rk4_step_with, saturate};
 use crate::params::Params;
+use crate::rotors::{Battery, mean_thrust, rotor_speed_after};
 use crate::state::{N_INPUTS, P, PHI, PSI, Q, R, State, StateVector, THETA, X, Y, Z};
+use crate::wind::{Wind, WindSettings};
 
 /// Smallest |cos θ| the Euler-angle kinematics accept; beyond it the inverse of eq. (1) blows up.
 const MIN_COS_THETA: f64 = 1e-6;
@@ -155,6 +157,30 @@ pub struct Plant {
     /// Samples taken but not delivered yet (at most `latency_periods`), oldest first.
     #[serde(default)]
     in_flight: VecDeque<Measurement>,
+    /// The rotors' speeds and the battery's charge, when the powertrain model acts
+    /// ([`Params::has_powertrain`]); `None` on the paper's model.
+    #[serde(default)]
+    powertrain: Option<Powertrain>,
+    /// The wind model, when one blows.
+    #[serde(default)]
+    wind: Option<Wind>,
+    /// When the wind's turbulence sample 0 began (the plant's start time), s.
+    #[serde(default)]
+    wind_origin: f64,
+    /// Wind from outside (an FMU's `wind.*` inputs), NED, m/s, added to the model's.
+    #[serde(default)]
+    wind_input: [f64; 3],
+}
+
+/// The powertrain's state: what the rotors turn at and what the battery holds.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Powertrain {
+    /// Rotor speeds Ω_i, rad/s.
+    pub omega: [f64; N_INPUTS],
+    /// State of charge, in [0, 1] (1 without a battery).
+    pub soc: f64,
+    /// The battery's terminal voltage at the last step's start, V (0 without a battery).
+    pub voltage: f64,
 }
 
 fn yes() -> bool {
@@ -170,6 +196,14 @@ impl Plant {
         dist_rng.set_stream(STREAM_DISTURBANCE);
         let mut sensor_rng = ChaCha8Rng::seed_from_u64(seed);
         sensor_rng.set_stream(STREAM_SENSORS);
+        let powertrain = params.has_powertrain().then(|| {
+            let w = params.hover_rotor_speed();
+            Powertrain {
+                omega: [w; N_INPUTS],
+                soc: params.battery_soc,
+                voltage: 0.0,
+            }
+        });
         Ok(Self {
             params,
             state,
@@ -184,7 +218,76 @@ impl Plant {
             sensor_rng,
             missing: None,
             in_flight: VecDeque::new(),
+            powertrain,
+            wind: None,
+            wind_origin: 0.0,
+            wind_input: [0.0; 3],
         })
+    }
+
+    /// The same plant in `settings`' wind, drawn from the wind stream of `seed` (a calm
+    /// `settings` leaves it windless, bit for bit). Call it before the first step: the turbulence's
+    /// samples count from the plant's time now. Wind acts through drag only: an airframe without
+    /// drag coefficients is refused (the wind would do nothing, silently).
+    pub fn with_wind(mut self, settings: WindSettings, seed: u64) -> Result<Self, PlantError> {
+        settings.check()?;
+        if settings.is_calm() {
+            return Ok(self);
+        }
+        if !self.params.has_drag() {
+            return Err(no_drag());
+        }
+        let period = settings.sample_period;
+        self.wind = Some(Wind::new(settings, period, seed)?);
+        self.wind_origin = self.time;
+        Ok(self)
+    }
+
+    /// Sets the wind from outside (an FMU's inputs), NED, m/s, added to the model's from the next
+    /// step on. Refused when not finite, or when it blows on an airframe without drag.
+    pub fn set_wind_input(&mut self, wind: [f64; 3]) -> Result<(), PlantError> {
+        if let Some(v) = wind.iter().find(|v| !v.is_finite()) {
+            return Err(PlantError::InvalidParameter {
+                name: "wind input",
+                value: *v,
+                reason: "must be finite".into(),
+            });
+        }
+        if wind != [0.0; 3] && !self.params.has_drag() {
+            return Err(no_drag());
+        }
+        self.wind_input = wind;
+        Ok(())
+    }
+
+    /// The wind acting now (the model's and the input's), NED, m/s.
+    pub fn wind(&self) -> [f64; 3] {
+        let mut v = self.wind.as_ref().map_or([0.0; 3], |w| w.velocity(self.time));
+        for (vi, ii) in v.iter_mut().zip(self.wind_input) {
+            *vi += ii;
+        }
+        v
+    }
+
+    /// The rotor speeds, rad/s: the powertrain's when it acts, else those of the applied thrusts.
+    pub fn rotor_speeds(&self) -> [f64; N_INPUTS] {
+        match &self.powertrain {
+            Some(pt) => pt.omega,
+            None => crate::dynamics::rotor_speeds(&self.params, &self.thrust),
+        }
+    }
+
+    /// The battery's state of charge, in [0, 1] (1 without a battery).
+    pub fn state_of_charge(&self) -> f64 {
+        match (&self.powertrain, self.params.battery_cells) {
+            (Some(pt), 1..) => pt.soc,
+            _ => 1.0,
+        }
+    }
+
+    /// The battery's terminal voltage at the last step's start, V (0 without a battery).
+    pub fn battery_voltage(&self) -> f64 {
+        self.powertrain.map_or(0.0, |pt| pt.voltage)
     }
 
     /// The same plant starting at time `t0` instead of 0 (an FMU's start time). The disturbance
@@ -285,7 +388,14 @@ impl Plant {
                 value: thrust_command[i],
             });
         }
-        let f = saturate(&self.params, &thrust_command);
+        let (f, plan) = match &self.powertrain {
+            None => (saturate(&self.params, &thrust_command), None),
+            Some(pt) => {
+                let plan = Plan::new(&self.params, pt, &thrust_command);
+                (plan.thrust, Some(plan))
+            }
+        };
+        let wind_before = self.wind.clone();
         // The disturbance is advanced in place (no copy of its RNG on the hot path); on error its
         // three fields are put back, so a refused step still changes nothing.
         let saved = (
@@ -293,21 +403,29 @@ impl Plant {
             self.disturbance.value,
             self.disturbance.rng.get_word_pos(),
         );
-        let result = integrate(self, h, &f, observe);
+        let result = integrate(self, h, &f, plan.as_ref(), observe);
         match result {
-            Ok((x, early)) => {
+            Ok((x, early, powertrain)) => {
                 self.state.x = x;
+                let t0 = self.time;
                 match early {
                     Some(t) => self.time = t,
                     None => self.time += h,
                 }
-                self.thrust = f;
+                self.thrust = match (&plan, &self.powertrain) {
+                    (Some(plan), Some(pt)) => plan.applied(&self.params, pt, self.time - t0),
+                    _ => f,
+                };
+                if let Some(pt) = powertrain {
+                    self.powertrain = Some(pt);
+                }
                 Ok(early)
             }
             Err(e) => {
                 self.disturbance.interval = saved.0;
                 self.disturbance.value = saved.1;
                 self.disturbance.rng.set_word_pos(saved.2);
+                self.wind = wind_before;
                 Err(e)
             }
         }
@@ -348,8 +466,21 @@ impl Plant {
 
     /// The state derivative now, for rotor thrust commands `command` (saturated as [`Plant::step`]
     /// does) and the disturbance [`Plant::roll_disturbance`] reports.
+    /// With drag, the rotors turn at the speeds of these thrusts and the wind is
+    /// [`Plant::wind`] now (the powertrain's lag and battery need states of their own, which
+    /// Model Exchange hosts do not integrate: [`Params::has_powertrain`] plants have none here).
     pub fn derivative(&self, command: &[f64; N_INPUTS]) -> StateVector {
         let f = saturate(&self.params, command);
+        if self.params.has_drag() {
+            let omega = crate::dynamics::rotor_speeds(&self.params, &f);
+            let act = Actuation::with_rotors(&self.params, &f, omega, self.wind());
+            return crate::dynamics::derivatives_with(
+                &self.params,
+                &self.state.x,
+                &act,
+                self.roll_disturbance(),
+            );
+        }
         crate::dynamics::derivatives(&self.params, &self.state.x, &f, self.roll_disturbance())
     }
 
@@ -443,22 +574,36 @@ const NOTHING: Measurement = Measurement {
 };
 
 /// Integrates [t0, t0 + h] from `x0` with thrusts `f`: sub-steps no longer than max_internal_step,
-/// split where the disturbance sample changes.
+/// split where the disturbance sample (or the turbulence's) changes. With a powertrain `plan` or
+/// drag, each sub-step evaluates the rotors and the wind at its stages ([`Rich`]); otherwise the
+/// paper's model, unchanged. Returns the state, where an early return stopped, and the
+/// powertrain's new state (when it acts).
 fn integrate(
     plant: &mut Plant,
     h: f64,
     f: &[f64; N_INPUTS],
+    plan: Option<&Plan>,
     mut observe: Option<SubStepObserver<'_>>,
-) -> Result<(StateVector, Option<f64>), PlantError> {
+) -> Result<(StateVector, Option<f64>, Option<Powertrain>), PlantError> {
     let (p, disturbance, active) = (&plant.params, &mut plant.disturbance, plant.disturbance_active);
     let (x0, t0) = (&plant.state.x, plant.time);
     let act = Actuation::new(p, f);
+    let mut rich = (plan.is_some() || p.has_drag()).then(|| Rich {
+        plan,
+        thrust: *f,
+        omega: plant
+            .powertrain
+            .map_or_else(|| crate::dynamics::rotor_speeds(p, f), |pt| pt.omega),
+        soc: plant.powertrain.map_or(1.0, |pt| pt.soc),
+        wind: plant.wind.as_mut(),
+        input: plant.wind_input,
+    });
     let mut x = *x0;
     let t_end = t0 + h;
     let mut t = t0;
     let c_old = x0[THETA].cos();
     while t < t_end {
-        let (seg_end, d) = if p.disturbance_std > 0.0 {
+        let (mut seg_end, d) = if p.disturbance_std > 0.0 {
             let seg_end = next_disturbance_change(p, t)
                 .filter(|b| *b < t_end - boundary_tol(p))
                 .unwrap_or(t_end);
@@ -478,11 +623,17 @@ fn integrate(
         } else {
             (t_end, 0.0)
         };
+        if let Some(r) = rich.as_mut() {
+            seg_end = r.hold_turbulence(plant.wind_origin, t, seg_end, t_end)?;
+        }
         let len = seg_end - t;
         let n = (len / p.max_internal_step).ceil().max(1.0);
         let hs = len / n;
         for i in 0..n as u64 {
-            x = rk4_step_with(p, &x, &act, d, hs);
+            x = match rich.as_mut() {
+                None => rk4_step_with(p, &x, &act, d, hs),
+                Some(r) => r.sub_step(p, &x, t + i as f64 * hs, d, hs),
+            };
             if !x.iter().all(|v| v.is_finite()) {
                 return Err(PlantError::NonFiniteState {
                     time: t + (i + 1) as f64 * hs,
@@ -500,13 +651,158 @@ fn integrate(
                 let last = seg_end >= t_end && i + 1 == n as u64;
                 let now = if last { t_end } else { t + (i + 1) as f64 * hs };
                 if obs(now, &x) && !last {
-                    return Ok((x, Some(now)));
+                    return Ok((x, Some(now), rich.and_then(|r| r.powertrain())));
                 }
             }
         }
         t = seg_end;
     }
-    Ok((x, None))
+    Ok((x, None, rich.and_then(|r| r.powertrain())))
+}
+
+/// What a step with a powertrain heads for, fixed at its start: the thrusts the rotors can give
+/// (the idle floor, the battery's sag), their speeds, the voltage.
+#[derive(Debug, Clone, Copy)]
+struct Plan {
+    /// The limited thrust commands, N.
+    thrust: [f64; N_INPUTS],
+    /// The rotor speeds they need, rad/s.
+    command: [f64; N_INPUTS],
+    /// The battery's terminal voltage now, V (0 without one).
+    voltage: f64,
+}
+
+impl Plan {
+    fn new(p: &Params, pt: &Powertrain, command: &[f64; N_INPUTS]) -> Self {
+        let (fmax, voltage) = match Battery::of(p) {
+            None => (p.max_thrust, 0.0),
+            Some(b) => {
+                let power = electrical_power(p, &pt.omega);
+                let v = b.terminal_voltage(pt.soc, b.current_for_power(pt.soc, power));
+                (p.max_thrust * b.thrust_fraction(v), v)
+            }
+        };
+        let fmin = p.thrust_coefficient * p.min_rotor_speed * p.min_rotor_speed;
+        let thrust = command.map(|c| c.clamp(fmin, fmax.max(fmin)));
+        Self {
+            thrust,
+            command: thrust.map(|f| (f / p.thrust_coefficient).sqrt()),
+            voltage,
+        }
+    }
+
+    /// The mean thrust each rotor gave over `dt` s from the speeds `before` (the command itself
+    /// for instant rotors).
+    fn applied(&self, p: &Params, before: &Powertrain, dt: f64) -> [f64; N_INPUTS] {
+        let tau = p.motor_time_constant;
+        if tau > 0.0 && dt > 0.0 {
+            std::array::from_fn(|i| {
+                mean_thrust(p.thrust_coefficient, before.omega[i], self.command[i], tau, dt)
+            })
+        } else {
+            self.thrust
+        }
+    }
+}
+
+/// The rotors' electrical power at speeds `omega`, W.
+fn electrical_power(p: &Params, omega: &[f64; N_INPUTS]) -> f64 {
+    p.rotor_power_coefficient * omega.iter().map(|w| w * w * w).sum::<f64>()
+}
+
+/// The state a sub-step beyond the paper's model carries: the rotors, the battery, the wind.
+struct Rich<'a> {
+    plan: Option<&'a Plan>,
+    /// The thrusts without a powertrain (the saturated commands).
+    thrust: [f64; N_INPUTS],
+    omega: [f64; N_INPUTS],
+    soc: f64,
+    wind: Option<&'a mut Wind>,
+    input: [f64; 3],
+}
+
+impl Rich<'_> {
+    /// Holds the turbulence of the sample [t, …) lies in and returns where this segment must end
+    /// (at `seg_end` or the next turbulence sample, whichever is first).
+    fn hold_turbulence(&mut self, origin: f64, t: f64, seg_end: f64, t_end: f64) -> Result<f64, PlantError> {
+        let Some(w) = self.wind.as_deref_mut().filter(|w| w.has_turbulence()) else {
+            return Ok(seg_end);
+        };
+        let period = w.settings().sample_period;
+        let tol = 1e-9 * period;
+        let j = ((t - origin) / period + 1e-9).floor().max(0.0);
+        let mut b = origin + (j + 1.0) * period;
+        if b - t <= tol {
+            b += period;
+        }
+        let end = if b < seg_end - tol && b < t_end - tol {
+            b
+        } else {
+            seg_end
+        };
+        if !(end > t) {
+            return Err(PlantError::NoProgress { time: t });
+        }
+        let mid = 0.5 * (t + end);
+        w.hold_interval(((mid - origin) / period).floor().max(0.0) as u64);
+        Ok(end)
+    }
+
+    fn wind_at(&self, t: f64) -> [f64; 3] {
+        let mut v = self.wind.as_deref().map_or([0.0; 3], |w| w.velocity(t));
+        for (vi, ii) in v.iter_mut().zip(self.input) {
+            *vi += ii;
+        }
+        v
+    }
+
+    /// One RK4 sub-step [t, t + hs] with the rotors and the wind evaluated at its stages.
+    fn sub_step(&mut self, p: &Params, x: &StateVector, t: f64, d: f64, hs: f64) -> StateVector {
+        let kf = p.thrust_coefficient;
+        let tau = p.motor_time_constant;
+        let (speeds, thrusts) = match self.plan {
+            Some(plan) if tau > 0.0 => {
+                let s = [0.0, 0.5 * hs, hs].map(|dt| {
+                    std::array::from_fn(|i| rotor_speed_after(self.omega[i], plan.command[i], tau, dt))
+                });
+                let f = s.map(|w: [f64; N_INPUTS]| w.map(|wi| kf * wi * wi));
+                (s, f)
+            }
+            Some(plan) => ([plan.command; 3], [plan.thrust; 3]),
+            None => ([self.omega; 3], [self.thrust; 3]),
+        };
+        let winds = match self.wind.as_deref() {
+            Some(w) if !w.is_steady() => [t, t + 0.5 * hs, t + hs].map(|ts| self.wind_at(ts)),
+            _ => [self.wind_at(t); 3],
+        };
+        let acts: [Actuation; 3] =
+            std::array::from_fn(|k| Actuation::with_rotors(p, &thrusts[k], speeds[k], winds[k]));
+        let next = rk4_step_varying(p, x, &acts, d, hs);
+        if let Some(b) = Battery::of(p) {
+            let i = speeds.map(|w| b.current_for_power(self.soc, electrical_power(p, &w)));
+            self.soc = b
+                .soc_after(self.soc, (i[0] + 4.0 * i[1] + i[2]) / 6.0, hs)
+                .max(0.0);
+        }
+        self.omega = speeds[2];
+        next
+    }
+
+    fn powertrain(self) -> Option<Powertrain> {
+        self.plan.map(|plan| Powertrain {
+            omega: self.omega,
+            soc: self.soc,
+            voltage: plan.voltage,
+        })
+    }
+}
+
+fn no_drag() -> PlantError {
+    PlantError::InvalidParameter {
+        name: "drag_x",
+        value: 0.0,
+        reason: "wind acts through drag, and this airframe has none (drag_x, drag_y, drag_z, rotor_drag and rotor_inflow are all 0): the wind would change nothing; give drag coefficients or an airframe that has them".into(),
+    }
 }
 
 /// Tolerance for "this time is on a disturbance boundary", so that accumulated rounding in t never

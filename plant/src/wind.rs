@@ -30,6 +30,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::PlantError;
 
+/// The most gusts a wind may list (each is evaluated at every integration stage).
+pub const MAX_GUSTS: usize = 64;
+
 /// The stream of the wind's draws (the disturbance's and the sensors' are others).
 pub const STREAM_WIND: u64 = 2;
 
@@ -145,7 +148,7 @@ impl Dryden {
 }
 
 /// The wind model's settings: what [`Wind::new`] builds. Everything off by default.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct WindSettings {
     /// Steady wind, NED, m/s (the air's velocity: [5, 0, 0] blows towards the north).
@@ -157,6 +160,26 @@ pub struct WindSettings {
     /// Dryden turbulence, added to both.
     #[serde(default)]
     pub dryden: Option<Dryden>,
+    /// How often the plant samples the turbulence, s (held between samples). Default 0.01: a
+    /// hundred samples a second, far above the turbulence's corner frequencies V/L (below 1 rad/s
+    /// at low altitude) and the time the airframe takes to answer it.
+    #[serde(default = "default_sample_period")]
+    pub sample_period: f64,
+}
+
+impl Default for WindSettings {
+    fn default() -> Self {
+        Self {
+            steady: [0.0; 3],
+            gusts: Vec::new(),
+            dryden: None,
+            sample_period: default_sample_period(),
+        }
+    }
+}
+
+fn default_sample_period() -> f64 {
+    0.01
 }
 
 impl WindSettings {
@@ -174,6 +197,20 @@ impl WindSettings {
         };
         if let Some(v) = self.steady.iter().find(|v| !v.is_finite()) {
             return Err(bad("wind.steady", *v, "must be finite"));
+        }
+        if !(self.sample_period.is_finite() && self.sample_period > 0.0) {
+            return Err(bad(
+                "wind.sample_period",
+                self.sample_period,
+                "must be finite and > 0 s",
+            ));
+        }
+        if self.gusts.len() > MAX_GUSTS {
+            return Err(bad(
+                "wind.gusts",
+                self.gusts.len() as f64,
+                &format!("at most {MAX_GUSTS} gusts"),
+            ));
         }
         for g in &self.gusts {
             if !g.start.is_finite() {
@@ -281,6 +318,9 @@ pub struct Wind {
     /// The mean wind's horizontal direction (cos, sin of its heading), along which u lies.
     along: [f64; 2],
     rng: ChaCha8Rng,
+    /// Samples taken after the first (the interval the turbulence holds).
+    #[serde(default)]
+    interval: u64,
 }
 
 impl Wind {
@@ -308,7 +348,17 @@ impl Wind {
             filters,
             along,
             rng,
+            interval: 0,
         })
+    }
+
+    /// Holds the turbulence of sample `j` (sample 0 is the first), drawing the samples up to it:
+    /// the plant calls it with the interval of the time it integrates, so the turbulence at a
+    /// given time does not depend on how time was stepped.
+    pub fn hold_interval(&mut self, j: u64) {
+        while self.interval < j {
+            self.advance();
+        }
     }
 
     /// The settings it was built from.
@@ -344,10 +394,22 @@ impl Wind {
 
     /// The turbulence one sample on (a no-op without Dryden: no draw is taken).
     pub fn advance(&mut self) {
+        self.interval += 1;
         if let Some(f) = &mut self.filters {
             for x in f {
                 x.advance(&mut self.rng);
             }
         }
+    }
+
+    /// Whether the wind changes with time (gusts or turbulence): a steady wind needs no
+    /// evaluation at each stage.
+    pub fn is_steady(&self) -> bool {
+        self.settings.gusts.is_empty() && self.filters.is_none()
+    }
+
+    /// Whether turbulence is on (the plant splits its integration where a sample changes).
+    pub fn has_turbulence(&self) -> bool {
+        self.filters.is_some()
     }
 }

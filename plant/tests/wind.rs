@@ -61,6 +61,7 @@ fn samples(d: Dryden, h: f64, n: usize, segments: usize, seed: u64) -> [Vec<f64>
         steady: [7.7, 0.0, 0.0],
         gusts: Vec::new(),
         dryden: Some(d),
+        ..Default::default()
     };
     let mut w = Wind::new(settings, h, seed).unwrap();
     let mut out = [Vec::new(), Vec::new(), Vec::new()];
@@ -154,6 +155,7 @@ fn the_same_seed_gives_the_same_bits_and_a_snapshot_continues_them() {
             returns: true,
         }],
         dryden: Some(light()),
+        ..Default::default()
     };
     let mut a = Wind::new(settings.clone(), 1e-3, 42).unwrap();
     let mut b = Wind::new(settings.clone(), 1e-3, 42).unwrap();
