@@ -195,6 +195,8 @@ macro_rules! der {
     };
 }
 
+mod air;
+
 /// The table, in value-reference order: the value reference of a variable is its index.
 pub fn variables() -> &'static [Var] {
     static VARS: OnceLock<Vec<Var>> = OnceLock::new();
@@ -230,8 +232,20 @@ fn build() -> Vec<Var> {
         disturbance_hold: _,
         disturbance_start: _,
         max_internal_step: _,
+        drag_x: _,
+        drag_y: _,
+        drag_z: _,
+        rotor_drag: _,
+        rotor_inflow: _,
+        motor_time_constant: _,
+        min_rotor_speed: _,
+        battery_cells: _,
+        battery_capacity: _,
+        battery_resistance: _,
+        battery_soc: _,
+        rotor_power_coefficient: _,
     } = Params::default();
-    vec![
+    let mut table = vec![
         param!(mass, "kg", "Mass m (paper table)"),
         param!(arm_length, "m", "Arm length l (paper table)"),
         param!(gravity, "m/s2", "Gravity g (paper table)"),
@@ -562,7 +576,9 @@ fn build() -> Vec<Var> {
                 None
             )
         },
-    ]
+    ];
+    table.extend(air::rows());
+    table
 }
 
 /// The value references of the 12 continuous states (the truth outputs x … r, in state order).

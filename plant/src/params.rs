@@ -403,7 +403,7 @@ impl Params {
         }
         if self.battery_cells > 0 {
             let sag = self.full_thrust_fraction_at_hover();
-            if !(sag * self.max_thrust > hover) {
+            if (sag * self.max_thrust).partial_cmp(&hover) != Some(std::cmp::Ordering::Greater) {
                 return Err(invalid(
                     "battery_resistance",
                     self.battery_resistance,

@@ -470,10 +470,20 @@ impl Plant {
     /// [`Plant::wind`] now (the powertrain's lag and battery need states of their own, which
     /// Model Exchange hosts do not integrate: [`Params::has_powertrain`] plants have none here).
     pub fn derivative(&self, command: &[f64; N_INPUTS]) -> StateVector {
+        self.derivative_in(command, self.wind_input)
+    }
+
+    /// [`Plant::derivative`] with the outside wind `wind_input` (NED, m/s) in place of the one
+    /// set by [`Plant::set_wind_input`]: a Model Exchange host changes its inputs between steps.
+    pub fn derivative_in(&self, command: &[f64; N_INPUTS], wind_input: [f64; 3]) -> StateVector {
         let f = saturate(&self.params, command);
         if self.params.has_drag() {
             let omega = crate::dynamics::rotor_speeds(&self.params, &f);
-            let act = Actuation::with_rotors(&self.params, &f, omega, self.wind());
+            let mut wind = self.wind.as_ref().map_or([0.0; 3], |w| w.velocity(self.time));
+            for (v, i) in wind.iter_mut().zip(wind_input) {
+                *v += i;
+            }
+            let act = Actuation::with_rotors(&self.params, &f, omega, wind);
             return crate::dynamics::derivatives_with(
                 &self.params,
                 &self.state.x,
@@ -740,7 +750,7 @@ impl Rich<'_> {
         } else {
             seg_end
         };
-        if !(end > t) {
+        if end.partial_cmp(&t) != Some(std::cmp::Ordering::Greater) {
             return Err(PlantError::NoProgress { time: t });
         }
         let mid = 0.5 * (t + end);

@@ -20,7 +20,10 @@ pub use controller::Setpoint;
 use plant::{Params, PlantError, State};
 use serde::{Deserialize, Serialize};
 
+pub mod airframe;
 mod reference;
+pub use airframe::Airframe;
+pub use plant::wind::WindSettings;
 pub use reference::{PAPER_SPIRAL_OMEGA, Reference};
 
 /// Why a scenario could not be loaded. Every variant names the file.
@@ -171,9 +174,18 @@ pub struct Scenario {
     /// The reference signal.
     #[serde(default = "default_reference")]
     pub reference: Reference,
-    /// Plant parameter overrides; anything not given keeps the default of [`plant::Params`].
+    /// The airframe the plant starts from (a name from `airframes/` or a file); absent: the
+    /// paper's. `[plant]` overrides it key by key.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub airframe: Option<String>,
+    /// Plant parameter overrides; anything not given keeps the airframe's value (the default of
+    /// [`plant::Params`] without an airframe).
     #[serde(default)]
     pub plant: Params,
+    /// The wind (off by default): steady, gusts, Dryden turbulence. It acts through drag, so
+    /// the airframe needs drag coefficients.
+    #[serde(default, skip_serializing_if = "WindSettings::is_calm")]
+    pub wind: WindSettings,
     /// What the controller and the estimators believe of the airframe where it differs from the
     /// plant (a payload they were not told about); absent: they know the plant.
     #[serde(default, skip_serializing_if = "Model::is_exact")]
@@ -256,12 +268,48 @@ pub const BENCH: [(&str, &str); 5] = [
 impl Scenario {
     /// Parses and validates scenario text; `origin` names the source in errors.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ScenarioError> {
-        let scenario: Scenario = toml::from_str(text).map_err(|e| ScenarioError::Parse {
+        let mut scenario: Scenario = toml::from_str(text).map_err(|e| ScenarioError::Parse {
             file: origin.to_owned(),
             message: e.to_string(),
         })?;
+        if let Some(name) = &scenario.airframe {
+            // `[plant]` holds overrides of the airframe, not of the defaults: read it again over
+            // the airframe's values.
+            let raw: toml::Table = toml::from_str(text).map_err(|e| ScenarioError::Parse {
+                file: origin.to_owned(),
+                message: e.to_string(),
+            })?;
+            let overrides = raw
+                .get("plant")
+                .and_then(|v| v.as_table())
+                .cloned()
+                .unwrap_or_default();
+            let base = Airframe::load(name)?.apply(&Params::default(), origin)?;
+            scenario.plant = airframe::overlay(&base, &overrides, "plant", origin)?;
+        }
         scenario.validate(origin)?;
         Ok(scenario)
+    }
+
+    /// The same flight on `airframe`: its values replace the plant's airframe parameters (the
+    /// scenario's sensors, disturbance and wind stay). Refused for a scenario whose `[model]`
+    /// differs from its plant: that difference was written for its own airframe.
+    pub fn with_airframe(mut self, airframe: &Airframe, origin: &str) -> Result<Self, ScenarioError> {
+        if !self.model.is_exact() {
+            return Err(ScenarioError::Invalid {
+                file: origin.to_owned(),
+                key: "model".into(),
+                value: format!("{:?}", self.model),
+                reason: format!(
+                    "scenario `{}` gives its controller a model that differs from its plant, written for its own airframe; it cannot fly on airframe `{}`",
+                    self.name, airframe.name
+                ),
+            });
+        }
+        self.plant = airframe.apply(&self.plant, origin)?;
+        self.airframe = Some(airframe.name.clone());
+        self.validate(origin)?;
+        Ok(self)
     }
 
     /// Reads, parses and validates a scenario file.
@@ -409,6 +457,23 @@ impl Scenario {
                 return Err(bad(&format!("plant.{name}"), value.to_string(), &reason));
             }
             Err(other) => return Err(bad("plant", String::new(), &other.to_string())),
+        }
+        if let Err(e) = self.wind.check() {
+            return Err(match e {
+                PlantError::InvalidParameter { name, value, reason } => bad(
+                    &format!("wind.{}", name.trim_start_matches("wind.")),
+                    value.to_string(),
+                    &reason,
+                ),
+                other => bad("wind", String::new(), &other.to_string()),
+            });
+        }
+        if !self.wind.is_calm() && !self.plant.has_drag() {
+            return Err(bad(
+                "wind",
+                String::new(),
+                "wind acts through drag, and this plant has none (drag_x, drag_y, drag_z, rotor_drag, rotor_inflow all 0): pick an airframe with drag or give [plant] drag coefficients",
+            ));
         }
         // The model: only what it changes (the plant's own values were checked above).
         if let Some(m) = self.model.mass {

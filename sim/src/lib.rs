@@ -103,12 +103,11 @@ impl<E: EstimatorComponent, C: ControllerComponent> Episode<E, C> {
         estimator: E,
         controller: C,
     ) -> Result<Self, SimError> {
-        let plant =
-            Plant::new(scenario.plant_params(), scenario.initial_state(), seed).map_err(|source| {
-                SimError::Plant {
-                    scenario: scenario.name.clone(),
-                    source,
-                }
+        let plant = Plant::new(scenario.plant_params(), scenario.initial_state(), seed)
+            .and_then(|p| p.with_wind(scenario.wind.clone(), seed))
+            .map_err(|source| SimError::Plant {
+                scenario: scenario.name.clone(),
+                source,
             })?;
         Ok(Self {
             plant,

@@ -92,6 +92,9 @@ impl<'a> PlantPort<'a> {
                 }
             }
         }
+        if !setup.scenario.wind.is_calm() {
+            wind_parameters(fmu, &setup.scenario.wind, &mut reals_in, &mut bools_in)?;
+        }
         if !m.initial.is_empty() {
             let values = setup.scenario.initial_state().initial_condition();
             for (name, v) in m.initial.iter().zip(values) {
@@ -218,4 +221,35 @@ impl<'a> PlantPort<'a> {
         }
         Ok(None)
     }
+}
+
+/// The scenario's wind as the FMU's wind parameters: the names and values of our FMU's table
+/// (`param.wind_*`, `param.dryden_*`, `param.gust*`), looked up in the loaded FMU, so one without
+/// them is refused by name instead of flying calm.
+fn wind_parameters(
+    fmu: &Fmu,
+    wind: &scenario::WindSettings,
+    reals: &mut Vec<(u32, f64)>,
+    bools: &mut Vec<(u32, bool)>,
+) -> Result<(), BridgeError> {
+    let mut model = fmu::model::Model::default();
+    model.wind = fmu::model::FmuWind::from_settings(wind).map_err(BridgeError::Config)?;
+    for var in fmu::vars::variables().iter().filter(|v| {
+        ["param.wind_", "param.dryden_", "param.gust"]
+            .iter()
+            .any(|p| v.name.starts_with(p))
+    }) {
+        let r = fmu
+            .var(var.name)
+            .map_err(|e| {
+                BridgeError::Config(format!("the scenario has wind, and the FMU cannot take it: {e}"))
+            })?
+            .vr;
+        match (var.get)(&model) {
+            fmu::vars::Value::Real(x) => reals.push((r, x)),
+            fmu::vars::Value::Boolean(b) => bools.push((r, b)),
+            fmu::vars::Value::Integer(_) => {}
+        }
+    }
+    Ok(())
 }

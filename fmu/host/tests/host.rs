@@ -591,3 +591,111 @@ fn a_64_bit_seed_through_its_two_integers_draws_as_the_native_plant() {
         "the high half must change the draws"
     );
 }
+
+/// Through our own host: the air's parameters and the wind inputs reach the plant bit for bit
+/// (gusts and Dryden turbulence from the parameter slots, an outside wind added); a non-finite wind
+/// input is refused where it is set and the previous wind kept.
+#[test]
+fn the_air_parameters_and_wind_inputs_fly_as_the_native_plant_and_bad_wind_is_refused() {
+    use plant::wind::{Dryden, Gust, WindSettings};
+    let params = Params {
+        drag_x: 0.01,
+        drag_y: 0.01,
+        drag_z: 0.02,
+        rotor_drag: 1.2e-4,
+        rotor_inflow: 2.3e-4,
+        motor_time_constant: 0.02,
+        battery_cells: 3,
+        ..Params::default()
+    };
+    let settings = WindSettings {
+        steady: [2.0, 0.5, 0.0],
+        gusts: vec![Gust {
+            start: 0.3,
+            length: 0.2,
+            velocity: [0.0, 2.0, 0.0],
+            returns: true,
+        }],
+        dryden: Some(Dryden {
+            wind_at_6m: 7.7,
+            altitude: 50.0,
+            airspeed: 5.0,
+        }),
+        ..Default::default()
+    };
+    let outside = [0.4, -0.3, 0.1];
+    let mut native = Plant::new(params.clone(), State::hover(0.0, 0.0, 50.0, 0.0), 1)
+        .unwrap()
+        .with_wind(settings.clone(), 1)
+        .unwrap();
+    native.set_wind_input(outside).unwrap();
+    let mut inst = fmu().instantiate("air").unwrap();
+    let reals: Vec<(&str, f64)> = vec![
+        ("param.drag_x", 0.01),
+        ("param.drag_y", 0.01),
+        ("param.drag_z", 0.02),
+        ("param.rotor_drag", 1.2e-4),
+        ("param.rotor_inflow", 2.3e-4),
+        ("param.motor_time_constant", 0.02),
+        ("param.wind_north", 2.0),
+        ("param.wind_east", 0.5),
+        ("param.gust1_start", 0.3),
+        ("param.gust1_length", 0.2),
+        ("param.gust1_east", 2.0),
+        ("param.dryden_wind_at_6m", 7.7),
+        ("param.dryden_altitude", 50.0),
+        ("param.dryden_airspeed", 5.0),
+    ];
+    inst.initialize(0.0, None, |i| {
+        for (n, v) in &reals {
+            i.set_real(&vrs(&[n]), &[*v])?;
+        }
+        i.set_integer(&vrs(&["param.battery_cells"]), &[3])?;
+        i.set_boolean(&vrs(&["param.gust1_returns"]), &[true])
+    })
+    .unwrap();
+    let wind_in = vrs(&["wind.north", "wind.east", "wind.down"]);
+    inst.set_real(&wind_in, &outside).unwrap();
+    let state_vrs = vrs(&OUTPUTS[..12]);
+    let extra = vrs(&["rotor.omega1", "battery.soc", "battery.voltage"]);
+    let mut got = vec![0.0; 12];
+    let mut more = vec![0.0; 3];
+    let mut t = 0.0;
+    for k in 0..1500 {
+        let u = thrust_at(k);
+        inst.set_real(&vrs(&["F1", "F2", "F3", "F4"]), &u).unwrap();
+        assert_eq!(inst.do_step(t, 1e-3).unwrap(), fmi2OK, "step {k}");
+        native.step(u, 1e-3).unwrap();
+        t += 1e-3;
+        inst.get_real(&state_vrs, &mut got).unwrap();
+        assert_eq!(got.as_slice(), native.state().x.as_slice(), "step {k}");
+        inst.get_real(&extra, &mut more).unwrap();
+        assert_eq!(
+            more,
+            [
+                native.rotor_speeds()[0],
+                native.state_of_charge(),
+                native.battery_voltage()
+            ],
+            "step {k}"
+        );
+    }
+    assert!(
+        native.state().x[1].abs() > 1e-3,
+        "the gust and the wind did not move the vehicle"
+    );
+    // A NaN wind from outside: refused where it is set (Discard), the previous wind kept.
+    assert_eq!(
+        inst.set_real(&wind_in, &[f64::NAN, 0.0, 0.0]).unwrap(),
+        fmi2Discard
+    );
+    let mut w = [0.0; 3];
+    inst.get_real(&wind_in, &mut w).unwrap();
+    assert_eq!(w, outside);
+    // A battery that cannot exist: refused when set, naming the parameter.
+    let mut fresh = fmu().instantiate("bad-battery").unwrap();
+    let r = fresh.initialize(0.0, None, |i| {
+        i.set_real(&vrs(&["param.battery_soc"]), &[1.5]).map(|_| ())
+    });
+    assert!(r.is_err(), "a state of charge of 1.5 was taken");
+}

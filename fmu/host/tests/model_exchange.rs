@@ -346,3 +346,38 @@ fn fmpy_validates_simulates_and_differentiates_the_model_exchange_interface() {
     }
     println!("{text}");
 }
+
+/// Motor lag and a battery need states a Model Exchange host does not integrate here, and Dryden
+/// turbulence is sampled inside Co-Simulation steps: an ME instance refuses them at initialisation
+/// (an error, not a silently different model); drag in a steady wind it takes.
+#[test]
+fn model_exchange_refuses_the_powertrain_and_turbulence_and_takes_drag() {
+    for (what, reals) in [
+        ("motor lag", vec![("param.motor_time_constant", 0.02)]),
+        (
+            "turbulence",
+            vec![("param.drag_x", 0.01), ("param.dryden_wind_at_6m", 7.7)],
+        ),
+    ] {
+        let mut inst = fmu().instantiate_me("refused").unwrap();
+        let r = inst.initialize(0.0, None, |i| {
+            for (n, v) in &reals {
+                i.set_real(&vrs(&[n]), &[*v])?;
+            }
+            Ok(())
+        });
+        assert!(r.is_err(), "{what}: Model Exchange initialised");
+    }
+    let mut inst = fmu().instantiate_me("drag").unwrap();
+    inst.initialize(0.0, None, |i| {
+        i.set_real(&vrs(&["param.drag_x", "param.wind_north"]), &[0.05, 4.0])
+            .map(|_| ())
+    })
+    .unwrap();
+    inst.event_iteration().unwrap();
+    inst.enter_continuous_time_mode().unwrap();
+    let mut der = [0.0; 12];
+    inst.get_derivatives(&mut der).unwrap();
+    // At rest in a 4 m/s north wind: du/dt = c |e| e / m = 0.05 · 16 / 0.8 = 1 m/s².
+    assert!((der[3] - 1.0).abs() < 1e-12, "du/dt = {}", der[3]);
+}

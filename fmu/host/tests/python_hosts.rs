@@ -131,3 +131,97 @@ fn fmpy_and_libcosim_run_the_fmu_and_agree_with_the_native_plant() {
     // The vehicle really moved: the comparison is not of constants.
     assert!((rows.last().unwrap()[6]).abs() > 0.1);
 }
+
+/// The FMU's wind from outside equals its built-in steady wind bit for bit: FMPy flies it once with
+/// `param.wind_*` and once with the same wind read from a CSV file into the `wind.*` inputs, on a
+/// windy airframe (drag, motor lag, a battery); both equal the native plant in that wind.
+#[test]
+fn fmpy_feeds_the_wind_inputs_from_a_csv_and_gets_the_built_in_steady_wind() {
+    let lib = fmu_host::package::built_library().expect("libfmu.so next to the test binary");
+    let dir = std::env::temp_dir().join(format!("pida-fmu-wind-{}", std::process::id()));
+    let archive = dir.join("quadcopter.fmu");
+    fmu_host::package::write_fmu(&lib, &archive).unwrap();
+    let wind = [3.0, -1.5, 0.2];
+    let stop: f64 = 3.0;
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/wind_fmpy.py");
+    let run = Command::new(python())
+        .arg(&script)
+        .arg(&archive)
+        .arg(&dir)
+        .arg(stop.to_string())
+        .args(wind.map(|v| v.to_string()))
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "wind_fmpy.py failed:\n{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("wind.json")).unwrap()).unwrap();
+    let series = |run: &str, name: &str| -> Vec<f64> {
+        json[run][name]
+            .as_array()
+            .unwrap_or_else(|| panic!("{run}.{name} missing"))
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect()
+    };
+    let names = ["x", "y", "z", "u", "v", "w", "phi", "theta", "psi", "p", "q", "r"];
+    for name in names
+        .iter()
+        .chain(&["rotor.omega1", "battery.soc", "battery.voltage"])
+    {
+        assert_eq!(
+            series("built_in", name),
+            series("input", name),
+            "{name}: the wind inputs and the built-in wind differ"
+        );
+    }
+    let params = Params {
+        drag_x: 0.01,
+        drag_y: 0.01,
+        drag_z: 0.02,
+        rotor_drag: 1.2e-4,
+        rotor_inflow: 2.3e-4,
+        motor_time_constant: 0.02,
+        battery_cells: 3,
+        disturbance_std: 0.0,
+        ..Params::default()
+    };
+    let mut plant = Plant::new(params.clone(), State::hover(0.0, 0.0, 50.0, 0.0), 1)
+        .unwrap()
+        .with_wind(
+            plant::wind::WindSettings {
+                steady: wind,
+                ..Default::default()
+            },
+            1,
+        )
+        .unwrap();
+    let steps = (stop / 1e-3).round() as usize;
+    let north = series("input", "x");
+    assert_eq!(north.len(), steps + 1);
+    for k in 1..=steps {
+        plant.step(plant::hover_trim(&params), 1e-3).unwrap();
+        for (i, name) in names.iter().enumerate() {
+            let got = series("input", name)[k];
+            assert!(
+                close(got, plant.state().x[i]),
+                "{name} at step {k}: FMU {got}, native {}",
+                plant.state().x[i]
+            );
+        }
+        // FMPy's step lengths differ from 1 ms by an ulp now and then (it steps to k h from its
+        // own clock), and the charge integrates them: 1e-9, not 1e-12.
+        let soc = series("input", "battery.soc")[k];
+        assert!(
+            (soc - plant.state_of_charge()).abs() < 1e-9,
+            "SoC at step {k}: FMU {soc}, native {}",
+            plant.state_of_charge()
+        );
+    }
+    // The wind moved the vehicle (the comparison is not of a vehicle at rest).
+    assert!(plant.state().x[0] > 0.5, "north drift {} m", plant.state().x[0]);
+    assert!(plant.state_of_charge() < 1.0);
+}

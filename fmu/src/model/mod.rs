@@ -9,6 +9,9 @@ use crate::vars::{Value, Var, variables};
 pub use crate::snapshot::Snapshot;
 
 mod values;
+pub mod wind;
+
+pub use wind::FmuWind;
 
 /// FMI status, in Rust.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
@@ -94,6 +97,12 @@ pub struct Model {
     /// those of the last step.
     #[serde(default)]
     pub model_exchange: bool,
+    /// The built-in wind model's parameters (absent in older FMU states: calm).
+    #[serde(default)]
+    pub wind: FmuWind,
+    /// Wind from outside (the `wind.*` inputs), NED, m/s, added to the built-in model's.
+    #[serde(default)]
+    pub wind_input: [f64; 3],
     /// FMI 3 intermediate update: the state at the sub-step being reported, while a step is under way
     /// (never part of an FMU state: a step is never under way when one is taken).
     #[serde(skip)]
@@ -134,6 +143,8 @@ impl Default for Model {
             samples: 0,
             sample_period: default_sample_period(),
             model_exchange: false,
+            wind: FmuWind::default(),
+            wind_input: [0.0; 3],
             intermediate: None,
         }
     }
@@ -159,7 +170,7 @@ impl Model {
     /// the initial state, without disturbance).
     pub fn derivative(&self) -> plant::StateVector {
         match &self.plant {
-            Some(p) => p.derivative(&self.thrust),
+            Some(p) => p.derivative_in(&self.thrust, self.wind_input),
             None => {
                 let f = plant::saturate(&self.params, &self.thrust);
                 plant::derivatives(&self.params, &self.initial_state().x, &f, 0.0)
@@ -385,12 +396,25 @@ impl Instance {
             return s;
         }
         let m = &mut self.model;
-        let plant = Plant::new(
-            m.params.clone(),
-            m.initial_state(),
-            seed_from_halves(m.seed, m.seed_high),
-        )
-        .and_then(|p| p.starting_at(self.start_time));
+        if m.model_exchange {
+            if m.params.has_powertrain() {
+                return self.error(
+                    "cannot initialise: motor lag, an idle speed and a battery (motor_time_constant, min_rotor_speed, battery_cells) need states of their own that a Model Exchange host does not integrate here; use Co-Simulation",
+                );
+            }
+            if m.wind.dryden_wind_at_6m != 0.0 {
+                return self.error(
+                    "cannot initialise: Dryden turbulence is sampled inside Co-Simulation steps; a Model Exchange host can feed turbulence through the wind.* inputs",
+                );
+            }
+        }
+        let seed = seed_from_halves(m.seed, m.seed_high);
+        let wind = m.wind.settings();
+        let input = m.wind_input;
+        let plant = Plant::new(m.params.clone(), m.initial_state(), seed)
+            .and_then(|p| p.starting_at(self.start_time))
+            .and_then(|p| p.with_wind(wind, seed))
+            .and_then(|mut p| p.set_wind_input(input).map(|()| p));
         match plant {
             Ok(mut p) => {
                 p.set_disturbance_active(m.disturbance_on);
@@ -482,12 +506,19 @@ impl Instance {
         if self.inject_panic {
             panic!("injected panic (PIDA_FMU_INJECT_PANIC is set)");
         }
-        let Some(plant) = self.model.plant.as_ref() else {
-            return Err(self.error(&format!("{func}: the plant is not initialised")));
+        let wind_input = self.model.wind_input;
+        let limit = match self.model.plant.as_mut() {
+            None => return Err(self.error(&format!("{func}: the plant is not initialised"))),
+            Some(plant) => plant
+                .set_wind_input(wind_input)
+                .map(|()| plant.params().max_step()),
+        };
+        let limit = match limit {
+            Ok(l) => l,
+            Err(e) => return Err(self.error(&format!("{func}: wind.* inputs {wind_input:?} refused: {e}"))),
         };
         // A step the plant would take seconds (or forever) over is the host's error, not a model
         // failure: refused, and the instance stays where it was.
-        let limit = plant.params().max_step();
         if h > limit {
             return Err(self.error(&format!(
                 "{func}: step size {h} s is longer than the {limit} s this FMU integrates in one call"
