@@ -421,3 +421,77 @@ fn replay_exits_zero_when_identical_and_one_when_the_component_differs() {
         );
     }
 }
+
+/// `pida fly --airframe`: the flight on a Crazyflie holds the 27 g vehicle's hover (the rotors at
+/// m g / 4 = 0.0662 N each, the altitude kept), named `<scenario>-crazyflie`; an unknown airframe
+/// and a scenario written for its own airframe are refused, writing nothing.
+#[test]
+fn fly_on_another_airframe_from_the_command_line() {
+    let out = tempdir("airframe");
+    let run = pida()
+        .args([
+            "fly",
+            "hover",
+            "--airframe",
+            "crazyflie",
+            "--transport",
+            "in-process",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let mut reader = csv::Reader::from_path(out.join("hover-crazyflie.csv")).unwrap();
+    let header = reader.headers().unwrap().clone();
+    let col = |name: &str| header.iter().position(|h| h == name).unwrap();
+    let (f1, h) = (col("F1 [N]"), col("true altitude [m]"));
+    let rows: Vec<csv::StringRecord> = reader.records().map(|r| r.unwrap()).collect();
+    let hover = 0.027 * 9.81 / 4.0;
+    for r in [&rows[1], &rows[rows.len() - 1]] {
+        let f: f64 = r[f1].parse().unwrap();
+        assert!(
+            (f - hover).abs() < 1e-12,
+            "F1 = {f} N, a Crazyflie hovers on {hover} N a rotor"
+        );
+        let alt: f64 = r[h].parse().unwrap();
+        assert!((alt - 50.0).abs() < 1e-6, "altitude {alt} m");
+    }
+
+    let bad = tempdir("airframe-bad");
+    let run = pida()
+        .args([
+            "fly",
+            "hover",
+            "--airframe",
+            "no-such",
+            "--transport",
+            "in-process",
+            "--out",
+        ])
+        .arg(&bad)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(
+        !run.status.success() && err.contains("crazyflie") && err.contains("hummingbird"),
+        "{err}"
+    );
+    let run = pida()
+        .args([
+            "fly",
+            "step-payload",
+            "--airframe",
+            "crazyflie",
+            "--transport",
+            "in-process",
+            "--out",
+        ])
+        .arg(&bad)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(!run.status.success() && err.contains("`model`"), "{err}");
+    assert!(!bad.exists(), "a refused flight wrote {}", bad.display());
+    let _ = std::fs::remove_dir_all(&out);
+}

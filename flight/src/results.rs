@@ -65,6 +65,7 @@ pub struct ResultsFolder<'a> {
     out: PathBuf,
     lockstep: &'a lockstep::LockstepArgs,
     sinks: Sinks<'a>,
+    airframe: Option<scenario::Airframe>,
 }
 
 /// One flight's names in the folder: the file stem and the label its metrics carry.
@@ -85,12 +86,21 @@ impl<'a> ResultsFolder<'a> {
                 live,
                 pace: lockstep.output.pace,
             },
+            airframe: None,
         })
     }
 
     /// Where it is.
     pub fn path(&self) -> &Path {
         &self.out
+    }
+
+    /// Its flights on `airframe` (a name from `airframes/` or a file) instead of each scenario's
+    /// own: the airframe's values replace the plant's, and the outputs are named
+    /// `<scenario>-<airframe>`.
+    pub fn on_airframe(mut self, airframe: Option<&str>) -> Result<Self> {
+        self.airframe = airframe.map(scenario::Airframe::load).transpose()?;
+        Ok(self)
     }
 
     /// The transport and output options its flights fly with.
@@ -115,10 +125,21 @@ impl<'a> ResultsFolder<'a> {
         keep: &[String],
     ) -> Result<(Vec<RunMetrics>, Kept)> {
         let lockstep = self.lockstep;
-        let scenarios = names
+        let mut scenarios = names
             .iter()
             .map(|n| Scenario::load(n))
             .collect::<Result<Vec<_>, _>>()?;
+        if let Some(a) = &self.airframe {
+            scenarios = scenarios
+                .into_iter()
+                .map(|sc| {
+                    let name = format!("{}-{}", sc.name, a.name);
+                    let mut sc = sc.with_airframe(a, "--airframe")?;
+                    sc.name = name;
+                    Ok(sc)
+                })
+                .collect::<Result<Vec<_>>>()?;
+        }
         if lockstep.record.is_some()
             && (scenarios.len() != 1 || lockstep.transport != lockstep::Transport::Zenoh)
         {
@@ -321,10 +342,11 @@ pub fn fly_and_report(
     out: &Path,
     estimator: EstimatorKind,
     lockstep: &lockstep::LockstepArgs,
+    airframe: Option<&str>,
 ) -> Result<()> {
     let wait = lockstep::secs("--startup-timeout", lockstep.startup_timeout)?;
     let live = lockstep.output.view.start(false, wait, &lockstep.cancel)?;
-    let folder = ResultsFolder::create(out, lockstep, live.as_ref())?;
+    let folder = ResultsFolder::create(out, lockstep, live.as_ref())?.on_airframe(airframe)?;
     let (metrics, _) = folder.fly(names, who, seed, estimator, &[])?;
     folder.write_metrics(&metrics)?;
     live::report(live.as_ref());

@@ -246,3 +246,35 @@ fn a_spec_flies_the_same_twice_and_a_cancelled_one_says_interrupted() {
     let e = flight::fly(&spec, Sinks::default()).err().unwrap();
     assert!(e.is_interrupted(), "{e}");
 }
+
+/// The air crosses the transports: wind (steady, Dryden, a gust) reaches the FMU as its wind
+/// parameters, drag, the battery and an airframe's motor lag as its plant parameters, and the CSV
+/// is the same bytes as in process.
+#[test]
+fn wind_gusts_and_an_airframe_fly_byte_identically_over_both_transports() {
+    let dir = Scratch::new("air-files");
+    let windy = short("spiral-wind", 12.0, &dir.0);
+    let gust = short("step-gust", 23.0, &dir.0);
+    let hummingbird = dir.join("hummingbird-spiral.toml");
+    let spiral = std::fs::read_to_string(short("spiral", 8.0, &dir.0)).unwrap();
+    std::fs::write(
+        &hummingbird,
+        spiral.replace(
+            "name = \"spiral\"",
+            "name = \"hummingbird-spiral\"\nairframe = \"hummingbird\"",
+        ),
+    )
+    .unwrap();
+    same_csv_over_both_transports(
+        "air",
+        &[&windy, &gust, &hummingbird.display().to_string()],
+        shipped(ControllerKind::Cascade),
+        EstimatorKind::Ekf,
+        None,
+        &[
+            "spiral-wind_cascade_ekf.csv",
+            "step-gust_cascade_ekf.csv",
+            "hummingbird-spiral_cascade_ekf.csv",
+        ],
+    );
+}

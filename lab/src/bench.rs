@@ -151,8 +151,8 @@ pub fn lineup() -> Result<Vec<(String, controller::ControllerGains)>> {
     Ok(v)
 }
 
-/// `pida bench controllers`: every controller × {step, spiral, hold-disturbance, hold-noise, and the
-/// step on a realistic yaw coefficient} ×
+/// `pida bench controllers`: every controller × {step, spiral, hold-disturbance, hold-noise, the
+/// step on a realistic yaw coefficient, the spiral in wind and the step with a gust} ×
 /// estimator {none, ekf, gf}, seeds 1..=`seeds`, medians; `<out>/bench_controllers.{json,md}`.
 /// Flights run one after the other so that µs/step is measured on an otherwise idle loop.
 /// `duration` (s) cuts every scenario that is longer to that length: a quick look at the whole
@@ -171,6 +171,8 @@ pub fn controllers(out: &Path, seeds: u64, duration: Option<f64>) -> Result<()> 
         "hold-disturbance",
         "hold-noise",
         "step-realistic-c",
+        "spiral-wind",
+        "step-gust",
     ]
     .iter()
     .map(|n| Scenario::load(n))

@@ -111,9 +111,9 @@ fn bench_controllers_writes_one_finite_row_per_combination() {
     let rows: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("bench_controllers.json")).unwrap()).unwrap();
     let rows = rows.as_array().unwrap();
-    // 6 gains sets (paper, pida-tuned, cascade, cascade-tuned, se3, se3-tuned) × 5 scenarios ×
+    // 6 gains sets (paper, pida-tuned, cascade, cascade-tuned, se3, se3-tuned) × 7 scenarios ×
     // 3 estimators.
-    assert_eq!(rows.len(), 6 * 5 * 3);
+    assert_eq!(rows.len(), 6 * 7 * 3);
     let fields = [
         "controller",
         "gains",
@@ -149,7 +149,7 @@ fn bench_controllers_writes_one_finite_row_per_combination() {
         }
         let f = o["time_saturated_fraction"].as_f64().unwrap();
         assert!((0.0..=1.0).contains(&f));
-        let trajectory = o["scenario"] != "step" && o["scenario"] != "step-realistic-c";
+        let trajectory = !o["scenario"].as_str().unwrap().starts_with("step");
         assert_eq!(o["position_rmse_m"].is_null(), !trajectory, "{r}");
         let ch = o["channels"].as_array().unwrap();
         assert_eq!(ch.len(), 4);
@@ -177,6 +177,12 @@ fn bench_controllers_writes_one_finite_row_per_combination() {
         md.lines()
             .filter(|l| l.starts_with("| ") && !l.starts_with("| controller"))
             .count(),
-        90
+        6 * 7 * 3
+    );
+    let scenarios: std::collections::BTreeSet<&str> =
+        rows.iter().map(|r| r["scenario"].as_str().unwrap()).collect();
+    assert!(
+        scenarios.contains("spiral-wind") && scenarios.contains("step-gust"),
+        "the bench flies in wind too: {scenarios:?}"
     );
 }

@@ -251,7 +251,7 @@ pub const MAX_STEPS: u64 = 10_000_000;
 /// The controller benchmark's scenarios (`pida bench controllers`) and the step on a realistic yaw
 /// coefficient and with missing measurements, also loadable by name; not part of `pida fly --all`
 /// (the paper's experiments).
-pub const BENCH: [(&str, &str); 5] = [
+pub const BENCH: [(&str, &str); 8] = [
     ("hold-noise", include_str!("../../scenarios/hold-noise.toml")),
     ("step_dropout", include_str!("../../scenarios/step_dropout.toml")),
     ("step-payload", include_str!("../../scenarios/step-payload.toml")),
@@ -263,6 +263,9 @@ pub const BENCH: [(&str, &str); 5] = [
         "step-realistic-c",
         include_str!("../../scenarios/step-realistic-c.toml"),
     ),
+    ("spiral-wind", include_str!("../../scenarios/spiral-wind.toml")),
+    ("step-gust", include_str!("../../scenarios/step-gust.toml")),
+    ("step-lag", include_str!("../../scenarios/step-lag.toml")),
 ];
 
 impl Scenario {

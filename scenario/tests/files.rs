@@ -325,3 +325,142 @@ fn a_planned_swap_is_read_and_a_bad_one_is_refused_naming_its_key() {
         .is_err()
     );
 }
+
+/// The error's key, for refusals that name one.
+fn refused_key(e: ScenarioError) -> String {
+    match e {
+        ScenarioError::Invalid { key, .. } => key,
+        ScenarioError::Parse { message, .. } => message,
+        other => panic!("expected a refusal naming a key, got {other}"),
+    }
+}
+
+#[test]
+fn the_shipped_airframes_load_and_the_papers_is_the_default_plant() {
+    use scenario::airframe::{Airframe, BUILTIN as AIRFRAMES};
+    for (name, text) in AIRFRAMES {
+        let on_disk = std::fs::read_to_string(
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../airframes/{name}.toml")),
+        )
+        .unwrap();
+        assert_eq!(
+            on_disk, text,
+            "airframes/{name}.toml differs from the compiled-in copy"
+        );
+        let a = Airframe::load(name).unwrap();
+        assert_eq!(a.name, name);
+    }
+    let paper = Airframe::load("paper")
+        .unwrap()
+        .apply(&plant::Params::default(), "t")
+        .unwrap();
+    assert_eq!(
+        paper,
+        plant::Params::default(),
+        "airframes/paper.toml is today's plant, value for value"
+    );
+    let cf = Airframe::load("crazyflie")
+        .unwrap()
+        .apply(&plant::Params::default(), "t")
+        .unwrap();
+    assert_eq!(
+        (cf.mass, cf.battery_cells, cf.motor_time_constant),
+        (0.027, 1, 0.072)
+    );
+    // Each flies its own hover: the thrust ceiling is above the hover thrust with the battery's sag.
+    for name in ["crazyflie", "hummingbird"] {
+        let p = Airframe::load(name)
+            .unwrap()
+            .apply(&plant::Params::default(), "t")
+            .unwrap();
+        assert!(
+            p.full_thrust_fraction_at_hover() * p.max_thrust > p.hover_thrust_per_rotor(),
+            "{name}"
+        );
+    }
+}
+
+#[test]
+fn a_scenario_takes_an_airframe_by_name_and_its_plant_table_overrides_it() {
+    let text = format!("{MINIMAL}airframe = \"hummingbird\"\n[plant]\nmass = 0.55\nnoise_position = 0.0\n");
+    let sc = Scenario::from_toml_str(&text, "t.toml").unwrap();
+    assert_eq!(sc.plant.mass, 0.55, "[plant] overrides the airframe");
+    assert_eq!(sc.plant.ixx, 3.65e-3, "the rest is the airframe's");
+    assert_eq!(sc.plant.noise_position, 0.0);
+    assert_eq!(sc.plant.noise_attitude, plant::Params::default().noise_attitude);
+    // The resolved scenario goes over the wire as JSON and comes back the same.
+    let back: Scenario = serde_json::from_str(&serde_json::to_string(&sc).unwrap()).unwrap();
+    assert_eq!(back, sc);
+    // --airframe: the airframe's values replace the scenario's, its sensors stay.
+    let step = Scenario::load("step").unwrap();
+    let cf = scenario::Airframe::load("crazyflie").unwrap();
+    let on_cf = step.clone().with_airframe(&cf, "--airframe").unwrap();
+    assert_eq!(
+        (on_cf.plant.mass, on_cf.plant.noise_attitude),
+        (0.027, step.plant.noise_attitude)
+    );
+    // A scenario whose controller model differs from its plant was written for its own airframe.
+    let payload = Scenario::load("step-payload").unwrap();
+    assert_eq!(
+        refused_key(payload.with_airframe(&cf, "--airframe").unwrap_err()),
+        "model"
+    );
+}
+
+#[test]
+fn bad_airframe_files_are_refused_naming_the_key() {
+    use scenario::Airframe;
+    let with = |body: &str| Airframe::from_toml_str(&format!("name = \"x\"\n[params]\n{body}\n"), "x.toml");
+    assert_eq!(refused_key(with("mass = -0.5").unwrap_err()), "params.mass");
+    // A motor that cannot lift the vehicle: four times 1 N against 0.8 kg · 9.81 m/s².
+    assert_eq!(
+        refused_key(with("max_thrust = 1.0").unwrap_err()),
+        "params.max_thrust"
+    );
+    assert_eq!(
+        refused_key(with("noise_position = 0.1").unwrap_err()),
+        "params.noise_position"
+    );
+    let unknown = refused_key(with("masss = 0.8").unwrap_err());
+    assert!(unknown.contains("masss"), "{unknown}");
+    let e = Airframe::from_toml_str("name = \"x\"\nweight = 1\n[params]\n", "x.toml").unwrap_err();
+    assert!(e.to_string().contains("weight"), "{e}");
+    // A battery that sags below hover when full.
+    assert_eq!(
+        refused_key(with("battery_cells = 1\nbattery_resistance = 0.5").unwrap_err()),
+        "params.battery_resistance"
+    );
+    match Airframe::load("no-such-airframe") {
+        Err(ScenarioError::Unknown { known, .. }) => assert!(known.contains("crazyflie"), "{known}"),
+        other => panic!("{other:?}"),
+    }
+    // A scenario naming an airframe that refuses its [plant] override names the scenario's key.
+    let text = format!("{MINIMAL}airframe = \"crazyflie\"\n[plant]\nmax_thrust = 0.05\n");
+    assert_eq!(
+        refused_key(Scenario::from_toml_str(&text, "t.toml").unwrap_err()),
+        "plant.max_thrust"
+    );
+}
+
+#[test]
+fn wind_is_read_checked_and_refused_on_a_plant_without_drag() {
+    let windy = Scenario::load("spiral-wind").unwrap();
+    assert_eq!(windy.wind.steady, [0.0, 3.0, 0.0]);
+    assert!(windy.wind.dryden.is_some() && windy.plant.has_drag());
+    let gust = Scenario::load("step-gust").unwrap();
+    assert_eq!(gust.wind.gusts.len(), 1);
+    let calm_plant = format!("{MINIMAL}[wind]\nsteady = [2.0, 0.0, 0.0]\n");
+    assert_eq!(
+        refused_key(Scenario::from_toml_str(&calm_plant, "t.toml").unwrap_err()),
+        "wind"
+    );
+    let bad_gust = format!(
+        "{MINIMAL}[plant]\ndrag_x = 0.01\n[[wind.gusts]]\nstart = 1.0\nlength = -1.0\nvelocity = [1.0, 0.0, 0.0]\n"
+    );
+    assert_eq!(
+        refused_key(Scenario::from_toml_str(&bad_gust, "t.toml").unwrap_err()),
+        "wind.gust.length"
+    );
+    let typo = format!("{MINIMAL}[wind]\nstedy = [2.0, 0.0, 0.0]\n");
+    assert!(refused_key(Scenario::from_toml_str(&typo, "t.toml").unwrap_err()).contains("stedy"));
+}

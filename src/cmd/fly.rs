@@ -30,6 +30,10 @@ pub struct Choice {
     /// Results folder (created if missing).
     #[arg(long, default_value = "results")]
     pub out: PathBuf,
+    /// Fly on this airframe instead of each scenario's own: a name (paper, crazyflie,
+    /// hummingbird) or an airframe file; the outputs are named <scenario>-<airframe>.
+    #[arg(long, value_name = "NAME|FILE")]
+    pub airframe: Option<String>,
 }
 
 /// `pida fly`'s arguments.
@@ -79,7 +83,15 @@ pub fn fly(a: FlyArgs) -> Result<()> {
     let mut lockstep = a.lockstep;
     lockstep.cancel = crate::interrupt::flag();
     let who = Who::new(&gains, &label);
-    fly_and_report(&names, who, c.seed, &c.out, c.estimator, &lockstep)?;
+    fly_and_report(
+        &names,
+        who,
+        c.seed,
+        &c.out,
+        c.estimator,
+        &lockstep,
+        c.airframe.as_deref(),
+    )?;
     Ok(())
 }
 
@@ -96,12 +108,23 @@ pub fn bridge(a: BridgeArgs) -> Result<()> {
     lockstep.external_peers = true;
     lockstep.cancel = crate::interrupt::flag();
     if a.episodes {
-        let sc = scenario::Scenario::load(&a.scenario)?;
+        let mut sc = scenario::Scenario::load(&a.scenario)?;
+        if let Some(af) = &c.airframe {
+            sc = sc.with_airframe(&scenario::Airframe::load(af)?, "--airframe")?;
+        }
         let setup = bridge::Setup::new(&sc, &gains, c.seed.unwrap_or(sc.seed), c.estimator);
         flight::tune_zenoh::bridge_episodes(&setup, &lockstep)?;
         return Ok(());
     }
     let who = Who::new(&gains, &label);
-    fly_and_report(&[a.scenario], who, c.seed, &c.out, c.estimator, &lockstep)?;
+    fly_and_report(
+        &[a.scenario],
+        who,
+        c.seed,
+        &c.out,
+        c.estimator,
+        &lockstep,
+        c.airframe.as_deref(),
+    )?;
     Ok(())
 }
