@@ -8,6 +8,7 @@
 //! May depend on: flight and every crate below it.
 
 pub mod bench;
+pub mod bench_air;
 pub mod bench_estimators;
 pub mod bench_handover;
 pub mod bench_live;

@@ -186,3 +186,29 @@ fn bench_controllers_writes_one_finite_row_per_combination() {
         "the bench flies in wind too: {scenarios:?}"
     );
 }
+
+#[test]
+fn bench_air_writes_its_two_ratios_from_one_run() {
+    let scratch = Scratch::new("bench-air");
+    lab::bench_air::run(&scratch.0, 1).unwrap();
+    let rows: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(scratch.0.join("bench_air.json")).unwrap()).unwrap();
+    let rows = rows.as_array().unwrap();
+    assert_eq!(rows.len(), 2, "the closed loop and the plant alone");
+    for r in rows {
+        let (off, on, ratio) = (
+            r["off_us_per_step"].as_f64().unwrap(),
+            r["on_us_per_step"].as_f64().unwrap(),
+            r["ratio"].as_f64().unwrap(),
+        );
+        assert!(off > 0.0 && on > 0.0 && off.is_finite() && on.is_finite(), "{r}");
+        assert!((ratio - on / off).abs() < 1e-12, "{r}");
+    }
+    let md = std::fs::read_to_string(scratch.0.join("bench_air.md")).unwrap();
+    assert_eq!(
+        md.lines()
+            .filter(|l| l.starts_with("| ") && !l.starts_with("| what"))
+            .count(),
+        2
+    );
+}

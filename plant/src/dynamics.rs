@@ -91,13 +91,32 @@ pub struct Actuation {
     air: Option<Air>,
 }
 
-/// What drag needs besides the state: the rotor speeds and the wind.
+/// What drag needs besides the state: the rotor speeds (as the sums the drag model uses) and the
+/// wind.
 #[derive(Debug, Clone, Copy)]
 pub struct Air {
-    /// Rotor speeds Ω_i, rad/s.
-    pub omega: [f64; N_INPUTS],
     /// The air's velocity, NED, m/s.
     pub wind: [f64; 3],
+    /// Σ Ω_i, rad/s.
+    sum: f64,
+    /// Σ Ω_i r_i (body x, y; the hubs lie in z = 0), m·rad/s.
+    moment_arm: [f64; 2],
+    /// Ω1 + Ω3 (the rotors on the x axis) and Ω2 + Ω4 (on the y axis), rad/s.
+    pairs: [f64; 2],
+}
+
+impl Air {
+    /// The drag inputs of rotors at `omega` in `wind`.
+    pub fn new(params: &Params, omega: [f64; N_INPUTS], wind: [f64; 3]) -> Self {
+        let l = params.arm_length;
+        Self {
+            wind,
+            sum: omega[0] + omega[1] + omega[2] + omega[3],
+            // Hubs: 1 rear (−l, 0), 2 left (0, −l), 3 front (l, 0), 4 right (0, l).
+            moment_arm: [l * (omega[2] - omega[0]), l * (omega[3] - omega[1])],
+            pairs: [omega[0] + omega[2], omega[1] + omega[3]],
+        }
+    }
 }
 
 impl Actuation {
@@ -126,38 +145,42 @@ impl Actuation {
         Self {
             wrench: mix(params, f),
             omega_r,
-            air: params.has_drag().then_some(Air { omega, wind }),
+            air: params.has_drag().then(|| Air::new(params, omega, wind)),
         }
     }
 }
 
 /// Drag's force (body frame, N) and moment (body frame, N·m): the frame's parasitic drag
-/// −|v_a| diag(c) v_a and each rotor's H_i = −Ω_i diag(k_d, k_d, k_z) v_i at its hub, v_i = v_a + ω × r_i,
-/// with its moment r_i × H_i (the model of [`Params::rotor_drag`]).
+/// −|v_a| diag(c) v_a and each rotor's H_i = −Ω_i K v_i at its hub, K = diag(k_d, k_d, k_z),
+/// v_i = v_a + ω × r_i, with its moment r_i × H_i (the model of [`Params::rotor_drag`]).
+///
+/// The four rotors are summed in closed form (exactly, not approximately): with S = Σ Ω_i and
+/// c = Σ Ω_i r_i, Σ H_i = −K (S v_a + ω × c), and for hubs on the body axes at distance l,
+/// Σ r_i × H_i = −c × (K v_a) − l² (k_z p (Ω2 + Ω4), k_z q (Ω1 + Ω3), k_d r S). That is a third
+/// of the work of the sum over hubs, on every derivative evaluation.
+#[inline]
 pub fn drag(params: &Params, rot: &Matrix3<f64>, x: &StateVector, air: &Air) -> (Vector3<f64>, Vector3<f64>) {
-    let wind_body = rot.transpose() * Vector3::from(air.wind);
-    let va = Vector3::new(x[U], x[V], x[W]) - wind_body;
+    let wind_body = rot.tr_mul(&Vector3::from(air.wind));
+    let va = Vector3::new(x[U] - wind_body.x, x[V] - wind_body.y, x[W] - wind_body.z);
     let speed = va.norm();
-    let mut force = Vector3::new(
-        -speed * params.drag_x * va.x,
-        -speed * params.drag_y * va.y,
-        -speed * params.drag_z * va.z,
-    );
-    let mut moment = Vector3::zeros();
-    let l = params.arm_length;
+    let (kd, kz) = (params.rotor_drag, params.rotor_inflow);
     let (p, q, r) = (x[P], x[Q], x[R]);
-    // Rotor hubs (body frame, z = 0): 1 rear, 2 left, 3 front, 4 right.
-    let hubs = [(-l, 0.0), (0.0, -l), (l, 0.0), (0.0, l)];
-    for ((hx, hy), w) in hubs.into_iter().zip(air.omega) {
-        let vi = va + Vector3::new(-r * hy, r * hx, p * hy - q * hx);
-        let h = Vector3::new(
-            -w * params.rotor_drag * vi.x,
-            -w * params.rotor_drag * vi.y,
-            -w * params.rotor_inflow * vi.z,
-        );
-        force += h;
-        moment += Vector3::new(hy * h.z, -hx * h.z, hx * h.y - hy * h.x);
-    }
+    let [cx, cy] = air.moment_arm;
+    // ω × c with c = (cx, cy, 0).
+    let wc = Vector3::new(-r * cy, r * cx, p * cy - q * cx);
+    let force = Vector3::new(
+        -speed * params.drag_x * va.x - kd * (air.sum * va.x + wc.x),
+        -speed * params.drag_y * va.y - kd * (air.sum * va.y + wc.y),
+        -speed * params.drag_z * va.z - kz * (air.sum * va.z + wc.z),
+    );
+    // c × (K v_a) with c = (cx, cy, 0).
+    let (kvx, kvy, kvz) = (kd * va.x, kd * va.y, kz * va.z);
+    let l2 = params.arm_length * params.arm_length;
+    let moment = Vector3::new(
+        -(cy * kvz) - l2 * kz * p * air.pairs[1],
+        -(-cx * kvz) - l2 * kz * q * air.pairs[0],
+        -(cx * kvy - cy * kvx) - l2 * kd * r * air.sum,
+    );
     (force, moment)
 }
 

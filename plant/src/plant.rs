@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 use crate::PlantError;
 use crate::dynamics::{Actuation, rk4_step_varying, rk4_step_with, saturate};
 use crate::params::Params;
-use crate::rotors::{Battery, mean_thrust, rotor_speed_after};
+use crate::rotors::{Battery, mean_thrust_decayed};
 use crate::state::{N_INPUTS, P, PHI, PSI, Q, R, State, StateVector, THETA, X, Y, Z};
 use crate::wind::{Wind, WindSettings};
 
@@ -395,7 +395,7 @@ impl Plant {
                 (plan.thrust, Some(plan))
             }
         };
-        let wind_before = self.wind.clone();
+        let wind_before = self.wind.as_ref().map(Wind::mark);
         // The disturbance is advanced in place (no copy of its RNG on the hot path); on error its
         // three fields are put back, so a refused step still changes nothing.
         let saved = (
@@ -425,7 +425,9 @@ impl Plant {
                 self.disturbance.interval = saved.0;
                 self.disturbance.value = saved.1;
                 self.disturbance.rng.set_word_pos(saved.2);
-                self.wind = wind_before;
+                if let (Some(w), Some(m)) = (self.wind.as_mut(), wind_before) {
+                    w.reset_to(&m);
+                }
                 Err(e)
             }
         }
@@ -597,8 +599,14 @@ fn integrate(
 ) -> Result<(StateVector, Option<f64>, Option<Powertrain>), PlantError> {
     let (p, disturbance, active) = (&plant.params, &mut plant.disturbance, plant.disturbance_active);
     let (x0, t0) = (&plant.state.x, plant.time);
-    let act = Actuation::new(p, f);
-    let mut rich = (plan.is_some() || p.has_drag()).then(|| Rich {
+    let rich_path = plan.is_some() || p.has_drag();
+    // The paper's actuation (its square roots for the gyroscopic term) only where it is used.
+    let act = if rich_path {
+        Actuation::with_rotors(p, f, [0.0; N_INPUTS], [0.0; 3])
+    } else {
+        Actuation::new(p, f)
+    };
+    let mut rich = rich_path.then(|| Rich {
         plan,
         thrust: *f,
         omega: plant
@@ -680,16 +688,19 @@ struct Plan {
     command: [f64; N_INPUTS],
     /// The battery's terminal voltage now, V (0 without one).
     voltage: f64,
+    /// The battery's open-circuit voltage now, V (0 without one).
+    open_circuit: f64,
 }
 
 impl Plan {
     fn new(p: &Params, pt: &Powertrain, command: &[f64; N_INPUTS]) -> Self {
-        let (fmax, voltage) = match Battery::of(p) {
-            None => (p.max_thrust, 0.0),
+        let (fmax, voltage, open_circuit) = match Battery::of(p) {
+            None => (p.max_thrust, 0.0, 0.0),
             Some(b) => {
+                let e = b.open_circuit(pt.soc);
                 let power = electrical_power(p, &pt.omega);
-                let v = b.terminal_voltage(pt.soc, b.current_for_power(pt.soc, power));
-                (p.max_thrust * b.thrust_fraction(v), v)
+                let v = e - b.current_at(e, power) * p.battery_resistance;
+                (p.max_thrust * b.thrust_fraction(v), v, e)
             }
         };
         let fmin = p.thrust_coefficient * p.min_rotor_speed * p.min_rotor_speed;
@@ -698,6 +709,7 @@ impl Plan {
             thrust,
             command: thrust.map(|f| (f / p.thrust_coefficient).sqrt()),
             voltage,
+            open_circuit,
         }
     }
 
@@ -706,8 +718,16 @@ impl Plan {
     fn applied(&self, p: &Params, before: &Powertrain, dt: f64) -> [f64; N_INPUTS] {
         let tau = p.motor_time_constant;
         if tau > 0.0 && dt > 0.0 {
+            let e1 = (-dt / tau).exp();
             std::array::from_fn(|i| {
-                mean_thrust(p.thrust_coefficient, before.omega[i], self.command[i], tau, dt)
+                mean_thrust_decayed(
+                    p.thrust_coefficient,
+                    before.omega[i],
+                    self.command[i],
+                    tau,
+                    dt,
+                    e1,
+                )
             })
         } else {
             self.thrust
@@ -758,41 +778,56 @@ impl Rich<'_> {
         Ok(end)
     }
 
-    fn wind_at(&self, t: f64) -> [f64; 3] {
-        let mut v = self.wind.as_deref().map_or([0.0; 3], |w| w.velocity(t));
-        for (vi, ii) in v.iter_mut().zip(self.input) {
-            *vi += ii;
-        }
-        v
-    }
-
-    /// One RK4 sub-step [t, t + hs] with the rotors and the wind evaluated at its stages.
+    /// One RK4 sub-step [t, t + hs] with the rotors and the wind evaluated at its stages. Written
+    /// out without array maps: they did not inline here and cost a quarter of the sub-step.
     fn sub_step(&mut self, p: &Params, x: &StateVector, t: f64, d: f64, hs: f64) -> StateVector {
         let kf = p.thrust_coefficient;
         let tau = p.motor_time_constant;
-        let (speeds, thrusts) = match self.plan {
+        let mut speeds = [self.omega; 3];
+        let mut thrusts = [self.thrust; 3];
+        match self.plan {
             Some(plan) if tau > 0.0 => {
-                let s = [0.0, 0.5 * hs, hs].map(|dt| {
-                    std::array::from_fn(|i| rotor_speed_after(self.omega[i], plan.command[i], tau, dt))
-                });
-                let f = s.map(|w: [f64; N_INPUTS]| w.map(|wi| kf * wi * wi));
-                (s, f)
+                // Ω(t) = Ω_cmd + (Ω₀ − Ω_cmd) e^{−t/τ} at the stages 0, hs/2, hs: one exponential.
+                let half = (-0.5 * hs / tau).exp();
+                let decay = [1.0, half, half * half];
+                for k in 0..3 {
+                    for i in 0..N_INPUTS {
+                        let w = plan.command[i] + (self.omega[i] - plan.command[i]) * decay[k];
+                        speeds[k][i] = w;
+                        thrusts[k][i] = kf * w * w;
+                    }
+                }
             }
-            Some(plan) => ([plan.command; 3], [plan.thrust; 3]),
-            None => ([self.omega; 3], [self.thrust; 3]),
-        };
-        let winds = match self.wind.as_deref() {
-            Some(w) if !w.is_steady() => [t, t + 0.5 * hs, t + hs].map(|ts| self.wind_at(ts)),
-            _ => [self.wind_at(t); 3],
-        };
-        let acts: [Actuation; 3] =
-            std::array::from_fn(|k| Actuation::with_rotors(p, &thrusts[k], speeds[k], winds[k]));
+            Some(plan) => {
+                speeds = [plan.command; 3];
+                thrusts = [plan.thrust; 3];
+            }
+            None => {}
+        }
+        let mut held = self.wind.as_deref().map_or([0.0; 3], Wind::held);
+        for (h, i) in held.iter_mut().zip(self.input) {
+            *h += i;
+        }
+        let mut winds = [held; 3];
+        if let Some(w) = self.wind.as_deref().filter(|w| w.has_gusts()) {
+            for (k, ts) in [t, t + 0.5 * hs, t + hs].into_iter().enumerate() {
+                let g = w.gusts_at(ts);
+                for i in 0..3 {
+                    winds[k][i] += g[i];
+                }
+            }
+        }
+        let acts = [
+            Actuation::with_rotors(p, &thrusts[0], speeds[0], winds[0]),
+            Actuation::with_rotors(p, &thrusts[1], speeds[1], winds[1]),
+            Actuation::with_rotors(p, &thrusts[2], speeds[2], winds[2]),
+        ];
         let next = rk4_step_varying(p, x, &acts, d, hs);
-        if let Some(b) = Battery::of(p) {
-            let i = speeds.map(|w| b.current_for_power(self.soc, electrical_power(p, &w)));
-            self.soc = b
-                .soc_after(self.soc, (i[0] + 4.0 * i[1] + i[2]) / 6.0, hs)
-                .max(0.0);
+        // The charge by the midpoint rule, at the open-circuit voltage of the step's start: it
+        // moves by about 1e-6 a millisecond, so the error is far below anything that acts.
+        if let (Some(b), Some(plan)) = (Battery::of(p), self.plan) {
+            let i = b.current_at(plan.open_circuit, electrical_power(p, &speeds[1]));
+            self.soc = b.soc_after(self.soc, i, hs).max(0.0);
         }
         self.omega = speeds[2];
         next

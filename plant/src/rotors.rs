@@ -87,7 +87,11 @@ impl Battery {
     /// The current that delivers electrical `power` W at `soc`, A (held at E/(2R) beyond the
     /// pack's maximum power).
     pub fn current_for_power(&self, soc: f64, power: f64) -> f64 {
-        let e = self.open_circuit(soc);
+        self.current_at(self.open_circuit(soc), power)
+    }
+
+    /// [`Battery::current_for_power`] at the open-circuit voltage `e` (V).
+    pub fn current_at(&self, e: f64, power: f64) -> f64 {
         if self.resistance == 0.0 {
             return power / e;
         }
@@ -120,8 +124,12 @@ pub fn rotor_speed_after(omega0: f64, command: f64, tau: f64, dt: f64) -> f64 {
 /// The mean of k_f Ω(t)² over a step of length `h` that starts at `omega0` towards `command`:
 /// the thrust a rotor with lag delivered on average (what the plant reports as applied).
 pub fn mean_thrust(kf: f64, omega0: f64, command: f64, tau: f64, h: f64) -> f64 {
+    mean_thrust_decayed(kf, omega0, command, tau, h, (-h / tau).exp())
+}
+
+/// [`mean_thrust`] with the step's decay e^{−h/τ} given (the same for every rotor).
+pub fn mean_thrust_decayed(kf: f64, omega0: f64, command: f64, tau: f64, h: f64, e1: f64) -> f64 {
     let (a, b) = (command, omega0 - command);
-    let e1 = (-h / tau).exp();
     let e2 = e1 * e1;
     kf * (a * a + 2.0 * a * b * tau * (1.0 - e1) / h + b * b * tau * (1.0 - e2) / (2.0 * h))
 }

@@ -309,6 +309,14 @@ fn chol2(a: &Matrix2<f64>) -> Matrix2<f64> {
     Matrix2::new(l11, 0.0, l21, l22)
 }
 
+/// What [`Wind::mark`] saves.
+#[derive(Debug, Clone, Copy)]
+pub struct WindMark {
+    z: Option<[Vector2<f64>; 3]>,
+    word: u128,
+    interval: u64,
+}
+
 /// The wind the vehicle flies in: steady + gusts + turbulence, NED, sampled every `h` seconds.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Wind {
@@ -400,6 +408,55 @@ impl Wind {
                 x.advance(&mut self.rng);
             }
         }
+    }
+
+    /// What a step changes (the filters' states, the draws, the sample index), to put back when
+    /// the step is refused: cheaper than a clone (no gust list copied every step).
+    pub fn mark(&self) -> WindMark {
+        WindMark {
+            z: self.filters.as_ref().map(|f| [f[0].z, f[1].z, f[2].z]),
+            word: self.rng.get_word_pos(),
+            interval: self.interval,
+        }
+    }
+
+    /// Puts back what [`Wind::mark`] saved.
+    pub fn reset_to(&mut self, m: &WindMark) {
+        if let (Some(f), Some(z)) = (&mut self.filters, m.z) {
+            for (fi, zi) in f.iter_mut().zip(z) {
+                fi.z = zi;
+            }
+        }
+        self.rng.set_word_pos(m.word);
+        self.interval = m.interval;
+    }
+
+    /// The steady wind plus the turbulence of the sample held, NED, m/s: what does not change
+    /// within a turbulence sample (the gusts do, see [`Wind::gusts_at`]).
+    pub fn held(&self) -> [f64; 3] {
+        let mut v = self.settings.steady;
+        let tb = self.turbulence();
+        for i in 0..3 {
+            v[i] += tb[i];
+        }
+        v
+    }
+
+    /// The sum of the gusts at `t`, NED, m/s.
+    pub fn gusts_at(&self, t: f64) -> [f64; 3] {
+        let mut v = [0.0; 3];
+        for g in &self.settings.gusts {
+            let gv = g.at(t);
+            for i in 0..3 {
+                v[i] += gv[i];
+            }
+        }
+        v
+    }
+
+    /// Whether any gust blows.
+    pub fn has_gusts(&self) -> bool {
+        !self.settings.gusts.is_empty()
     }
 
     /// Whether the wind changes with time (gusts or turbulence): a steady wind needs no

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use anyhow::Result;
-use lab::{bench, bench_estimators, bench_handover, bench_live, bench_lockstep, bench_soak};
+use lab::{bench, bench_air, bench_estimators, bench_handover, bench_live, bench_lockstep, bench_soak};
 
 /// `pida bench`'s arguments.
 #[derive(clap::Args)]
@@ -25,7 +25,7 @@ pub struct BenchArgs {
     /// `handover`: how many kills (and replacements) to time.
     #[arg(long, default_value_t = 10)]
     pub kills: usize,
-    /// `live`: flights with and without the viewer, alternated (medians).
+    /// `live`, `air`: flights with and without the viewer (the air), alternated (medians).
     #[arg(long, default_value_t = 3)]
     pub rounds: usize,
     /// `estimators`: the estimators of the in-loop grid (comma-separated).
@@ -55,7 +55,8 @@ pub enum BenchWhat {
     /// The 60 s spiral over zenoh (one process; three processes pinned and unpinned) against
     /// zenoh's raw round trip.
     Lockstep,
-    /// Every controller × {step, spiral, hold-disturbance, hold-noise} × estimator {none, ekf, gf}.
+    /// Every controller × {step, spiral, hold-disturbance, hold-noise, step-realistic-c,
+    /// spiral-wind, step-gust} × estimator {none, ekf, gf}.
     Controllers,
     /// Three processes over TCP for --steps steps with a rogue publishing garbage on every key at
     /// 1 kHz: CSV against the in-process run, refusals, RSS of each process at start and end.
@@ -67,6 +68,9 @@ pub enum BenchWhat {
     /// The step time with the live view and one viewer connected against without (the 60 s
     /// spiral with the GF, in process and over zenoh), samples checked identical.
     Live,
+    /// The step with the air and the powertrain on (drag, wind, Dryden, a gust, motor lag, a
+    /// battery) against the paper's plant: the in-process loop and the plant alone, ratios.
+    Air,
 }
 
 /// `pida bench-pong`'s arguments.
@@ -105,6 +109,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
         BenchWhat::Soak => bench_soak::run(out, a.steps)?,
         BenchWhat::Handover => bench_handover::run(out, a.kills)?,
         BenchWhat::Live => bench_live::run(out, a.rounds)?,
+        BenchWhat::Air => bench_air::run(out, a.rounds)?,
     }
     Ok(())
 }
