@@ -15,7 +15,6 @@ use std::panic::catch_unwind;
 use crate::model::{Instance, Status};
 use crate::sys::*;
 use crate::vars::Value;
-use crate::xml::guid;
 
 mod me;
 mod shared;
@@ -118,28 +117,47 @@ pub unsafe extern "C" fn fmi2Instantiate(
             );
             return std::ptr::null_mut();
         }
+        // An airframe's FMU carries its defaults in the resources folder (crate::airframe).
+        // SAFETY: as above.
+        let res = unsafe { str_arg(fmu_resource_location) };
+        let defaults = match res.and_then(resource_path) {
+            Some(dir) => match crate::airframe::read(std::path::Path::new(&dir)) {
+                Ok(d) => d,
+                Err(e) => {
+                    log_raw(
+                        Status::Error,
+                        "logStatusError",
+                        &format!("fmi2Instantiate: the airframe in the resources is refused: {e}"),
+                        name,
+                    );
+                    return std::ptr::null_mut();
+                }
+            },
+            None => None,
+        };
+        let expected = crate::airframe::expected_guid(defaults.as_ref());
         // SAFETY: as above.
         let given = unsafe { str_arg(fmu_guid) };
-        if given != Some(guid()) {
+        if given != Some(&*expected) {
             log_raw(
                 Status::Error,
                 "logStatusError",
-                &format!("fmi2Instantiate: wrong GUID {given:?}, this FMU is {}", guid()),
+                &format!("fmi2Instantiate: wrong GUID {given:?}, this FMU is {expected}"),
                 name,
             );
             return std::ptr::null_mut();
         }
-        // The model needs no resources; a malformed location is only worth a note.
-        // SAFETY: as above.
-        let res = unsafe { str_arg(fmu_resource_location) };
         let owned = name.to_owned();
         let logger: crate::model::Logger = Box::new(move |s, c, m| log_raw(s, c, m, &owned));
-        let inst = Instance::new(
+        let mut inst = Instance::new(
             name,
             logger,
             logging_on != fmi2False,
             fmu_type == fmi2ModelExchange,
         );
+        if let Some(d) = defaults {
+            inst.set_defaults(d);
+        }
         if let Some(r) = res
             && resource_path(r).is_none()
         {

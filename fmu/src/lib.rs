@@ -12,6 +12,7 @@
 //! May depend on: `plant`, serde, sha2. With `fmu-host`, the only crates of the workspace with
 //! `extern "C"` and `unsafe`; no panic crosses the C boundary.
 
+pub mod airframe;
 pub mod export;
 pub mod fmi3;
 pub mod me;

@@ -91,7 +91,12 @@ impl Var {
 
     /// The start value (parameters and inputs), from a default model.
     pub fn start(&self) -> Option<Value> {
-        matches!(self.causality, Causality::Parameter | Causality::Input).then(|| (self.get)(default_model()))
+        self.start_in(default_model())
+    }
+
+    /// The start value in an FMU whose variables start from `defaults` (an airframe's FMU).
+    pub fn start_in(&self, defaults: &Model) -> Option<Value> {
+        matches!(self.causality, Causality::Parameter | Causality::Input).then(|| (self.get)(defaults))
     }
 
     /// For `der(NAME)`: the value reference of the state NAME it is the derivative of.

@@ -8,7 +8,7 @@ use std::sync::OnceLock;
 
 use sha2::{Digest, Sha256};
 
-use crate::model::LOG_CATEGORIES;
+use crate::model::{LOG_CATEGORIES, Model};
 use crate::vars::{Causality, Ty, Value, Var, variables};
 
 /// The modelIdentifier: the shared library's base name inside the .fmu.
@@ -30,7 +30,7 @@ pub(crate) fn value_text(v: Value) -> String {
     }
 }
 
-fn table_fingerprint() -> String {
+fn table_fingerprint(defaults: &Model) -> String {
     let mut s = String::from("pida-quadcopter/1\n");
     for (i, v) in variables().iter().enumerate() {
         let _ = writeln!(
@@ -40,7 +40,7 @@ fn table_fingerprint() -> String {
             v.ty,
             v.causality,
             v.unit,
-            v.start()
+            v.start_in(defaults)
         );
     }
     s
@@ -50,21 +50,25 @@ fn table_fingerprint() -> String {
 /// XML and the binary agree by construction and any change to the interface changes it.
 pub fn guid() -> &'static str {
     static GUID: OnceLock<String> = OnceLock::new();
-    GUID.get_or_init(|| {
-        let d = Sha256::digest(table_fingerprint().as_bytes());
-        let h: String = d.iter().take(16).map(|b| format!("{b:02x}")).collect();
-        format!(
-            "{{{}-{}-{}-{}-{}}}",
-            &h[0..8],
-            &h[8..12],
-            &h[12..16],
-            &h[16..20],
-            &h[20..32]
-        )
-    })
+    GUID.get_or_init(|| guid_of(&Model::default()))
 }
 
-fn scalar(v: &Var, vr: usize) -> String {
+/// The GUID of an FMU whose variables start from `defaults` (an airframe's): its start values
+/// are part of the interface.
+pub fn guid_of(defaults: &Model) -> String {
+    let d = Sha256::digest(table_fingerprint(defaults).as_bytes());
+    let h: String = d.iter().take(16).map(|b| format!("{b:02x}")).collect();
+    format!(
+        "{{{}-{}-{}-{}-{}}}",
+        &h[0..8],
+        &h[8..12],
+        &h[12..16],
+        &h[16..20],
+        &h[20..32]
+    )
+}
+
+fn scalar(v: &Var, vr: usize, defaults: &Model) -> String {
     let (causality, variability, initial) = match (v.causality, v.ty) {
         (Causality::Parameter, _) => ("parameter", "fixed", Some("exact")),
         (Causality::Input, Ty::Real) => ("input", "continuous", None),
@@ -93,7 +97,7 @@ fn scalar(v: &Var, vr: usize) -> String {
     if let Some(state) = v.derivative_of() {
         let _ = write!(s, " derivative=\"{}\"", state + 1);
     }
-    if let Some(start) = v.start() {
+    if let Some(start) = v.start_in(defaults) {
         let _ = write!(s, " start=\"{}\"", value_text(start));
     }
     s.push_str("/>\n    </ScalarVariable>\n");
@@ -130,6 +134,11 @@ pub(crate) fn units_categories_experiment(units: &[&str]) -> String {
 
 /// modelDescription.xml.
 pub fn model_description() -> String {
+    model_description_of(&Model::default())
+}
+
+/// modelDescription.xml of an FMU whose variables start from `defaults` (an airframe's).
+pub fn model_description_of(defaults: &Model) -> String {
     let vars = variables();
     let units = units(&[]);
     let mut s = String::new();
@@ -141,12 +150,12 @@ pub fn model_description() -> String {
   <CoSimulation modelIdentifier="{MODEL_IDENTIFIER}" canHandleVariableCommunicationStepSize="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" canNotUseMemoryManagementFunctions="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
 "#,
-        guid = guid(),
+        guid = guid_of(defaults),
         version = env!("CARGO_PKG_VERSION"),
     );
     s.push_str(&units_categories_experiment(&units));
     for (i, v) in vars.iter().enumerate() {
-        s.push_str(&scalar(v, i));
+        s.push_str(&scalar(v, i, defaults));
     }
     s.push_str("  </ModelVariables>\n");
     s.push_str(&model_structure());
@@ -230,9 +239,14 @@ fn model_structure() -> String {
 
 /// documentation/index.html: every variable with its unit, default and description.
 pub fn documentation() -> String {
+    documentation_of(&Model::default())
+}
+
+/// documentation/index.html of an FMU whose variables start from `defaults`.
+pub fn documentation_of(defaults: &Model) -> String {
     let mut s = format!(
         "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>quadcopter.fmu</title></head><body>\n<h1>quadcopter.fmu</h1>\n<p>FMI 2.0 Co-Simulation and Model Exchange FMU of the 6-DOF quadcopter of the PIDA paper, exported by pida-cosim. GUID {}.</p><p>Model Exchange: the states are x … r with der(x) … der(r); the disturbance holds and the sensor samples (every param.sample_period) are time events; fmi2GetDirectionalDerivative gives the exact derivatives of der(…), the state outputs, altitude and applied.F* with respect to the states and F1 … F4.</p>\n<p>Inputs are the four rotor thrusts (N) and the disturbance switch; outputs are the true state, every sensor reading (held while a sensor drops out, with a validity flag) and the applied thrusts. Parameters are fixed once initialisation ends. Non-finite inputs are refused with fmi2Discard; a step that would leave the state non-finite or reach the Euler singularity returns fmi2Discard and the state of its start is kept.</p>\n<table border=\"1\"><tr><th>value reference</th><th>name</th><th>type</th><th>causality</th><th>unit</th><th>default</th><th>description</th></tr>\n",
-        escape(guid())
+        escape(&guid_of(defaults))
     );
     for (i, v) in variables().iter().enumerate() {
         let _ = writeln!(
@@ -242,7 +256,7 @@ pub fn documentation() -> String {
             v.ty,
             v.causality,
             escape(v.unit),
-            v.start().map(value_text).unwrap_or_default(),
+            v.start_in(defaults).map(value_text).unwrap_or_default(),
             escape(v.description)
         );
     }

@@ -22,6 +22,10 @@ pub struct FmuArgs {
     /// ReadMe.
     #[arg(long, value_name = "DIR", conflicts_with_all = ["out", "fmi"])]
     pub cross_check: Option<PathBuf>,
+    /// Package the FMU for an airframe (a name: paper, crazyflie, hummingbird; or an airframe
+    /// file): every parameter starts from its values (default archive quadcopter-<name>.fmu).
+    #[arg(long, value_name = "NAME|FILE", conflicts_with = "cross_check")]
+    pub airframe: Option<String>,
 }
 
 /// Packages the FMU (or writes the cross-check layouts).
@@ -31,6 +35,7 @@ pub fn run(a: FmuArgs) -> Result<()> {
         out,
         fmi,
         cross_check,
+        airframe,
     } = a;
     let lib = match lib {
         Some(l) => l,
@@ -54,8 +59,26 @@ pub fn run(a: FmuArgs) -> Result<()> {
     } else {
         (fmu_host::package::FmiVersion::Two, "quadcopter.fmu")
     };
-    let out = out.unwrap_or_else(|| PathBuf::from(default));
-    fmu_host::package::write_fmu_version(&lib, &out, version)?;
-    println!("wrote {} (FMI {fmi}, GUID {})", out.display(), fmu::xml::guid());
+    let airframe = airframe
+        .map(|a| -> Result<_> {
+            let af = scenario::Airframe::load(&a)?;
+            let params = af.apply(&fmu::airframe::Params::default(), &a)?;
+            Ok((af.name, params))
+        })
+        .transpose()?;
+    let out = out.unwrap_or_else(|| match &airframe {
+        Some((name, _)) => PathBuf::from(default.replace(".fmu", &format!("-{name}.fmu"))),
+        None => PathBuf::from(default),
+    });
+    let params = airframe.as_ref().map(|(_, p)| p);
+    fmu_host::package::write_fmu_airframe(&lib, &out, version, params)?;
+    let guid = fmu::airframe::expected_guid(params);
+    match &airframe {
+        Some((name, _)) => println!(
+            "wrote {} (FMI {fmi}, airframe {name}, GUID {guid})",
+            out.display()
+        ),
+        None => println!("wrote {} (FMI {fmi}, GUID {guid})", out.display()),
+    }
     Ok(())
 }

@@ -7,7 +7,8 @@ use std::path::Path;
 
 use zip::write::SimpleFileOptions;
 
-use fmu::xml::{MODEL_IDENTIFIER, documentation, model_description};
+use fmu::model::Model;
+use fmu::xml::{MODEL_IDENTIFIER, documentation_of, model_description_of};
 
 /// Why packaging failed.
 #[derive(Debug, thiserror::Error)]
@@ -35,14 +36,19 @@ pub enum FmiVersion {
 }
 
 impl FmiVersion {
-    /// The model description, the binaries folder (the platform tuple) and the documentation.
-    fn content(self) -> (String, &'static str, String) {
+    /// The model description, the binaries folder (the platform tuple) and the documentation,
+    /// for variables that start from `defaults`.
+    fn content(self, defaults: &Model) -> (String, &'static str, String) {
         match self {
-            FmiVersion::Two => (model_description(), "linux64", documentation()),
+            FmiVersion::Two => (
+                model_description_of(defaults),
+                "linux64",
+                documentation_of(defaults),
+            ),
             FmiVersion::Three => (
-                fmu::fmi3::xml::model_description(),
+                fmu::fmi3::xml::model_description_of(defaults),
                 "x86_64-linux",
-                documentation(),
+                documentation_of(defaults),
             ),
         }
     }
@@ -55,6 +61,18 @@ pub fn write_fmu(library: &Path, out: &Path) -> Result<(), PackageError> {
 
 /// Writes the `.fmu` archive of `version` at `out` from the built cdylib at `library`.
 pub fn write_fmu_version(library: &Path, out: &Path, version: FmiVersion) -> Result<(), PackageError> {
+    write_fmu_airframe(library, out, version, None)
+}
+
+/// [`write_fmu_version`] for an airframe: every parameter starts from `airframe`'s values (in
+/// modelDescription.xml, so in the GUID too, and in `resources/airframe.json`, which the instance
+/// reads). `None` is the paper's plant, the default FMU.
+pub fn write_fmu_airframe(
+    library: &Path,
+    out: &Path,
+    version: FmiVersion,
+    airframe: Option<&fmu::airframe::Params>,
+) -> Result<(), PackageError> {
     let so =
         std::fs::read(library).map_err(|_| PackageError::MissingLibrary(library.display().to_string()))?;
     let err = |e: &dyn std::fmt::Display| PackageError::Write {
@@ -67,12 +85,17 @@ pub fn write_fmu_version(library: &Path, out: &Path, version: FmiVersion) -> Res
     let file = std::fs::File::create(out).map_err(|e| err(&e))?;
     let mut zip = zip::ZipWriter::new(file);
     let opts = SimpleFileOptions::default().compression_method(zip::CompressionMethod::Deflated);
-    let (md, platform, doc) = version.content();
-    let entries: [(String, &[u8]); 3] = [
+    let defaults = fmu::airframe::defaults(airframe);
+    let (md, platform, doc) = version.content(&defaults);
+    let json = airframe.map(fmu::airframe::resource_json);
+    let mut entries: Vec<(String, &[u8])> = vec![
         ("modelDescription.xml".into(), md.as_bytes()),
         (format!("binaries/{platform}/{MODEL_IDENTIFIER}.so"), &so),
         ("documentation/index.html".into(), doc.as_bytes()),
     ];
+    if let Some(j) = &json {
+        entries.push((format!("resources/{}", fmu::airframe::FILE), j.as_bytes()));
+    }
     for (name, data) in entries {
         zip.start_file(name, opts).map_err(|e| err(&e))?;
         zip.write_all(data).map_err(|e| err(&e))?;
@@ -96,7 +119,7 @@ pub fn write_dir_version(library: &Path, dir: &Path, version: FmiVersion) -> Res
     if !library.is_file() {
         return Err(PackageError::MissingLibrary(library.display().to_string()));
     }
-    let (md, platform, doc) = version.content();
+    let (md, platform, doc) = version.content(&Model::default());
     let bin = dir.join("binaries").join(platform);
     std::fs::create_dir_all(&bin).map_err(|e| err(&e))?;
     std::fs::create_dir_all(dir.join("documentation")).map_err(|e| err(&e))?;

@@ -699,3 +699,76 @@ fn the_air_parameters_and_wind_inputs_fly_as_the_native_plant_and_bad_wind_is_re
     });
     assert!(r.is_err(), "a state of charge of 1.5 was taken");
 }
+
+/// `pida fmu --airframe`: the packaged FMU's parameters start from the airframe's values (the XML,
+/// its GUID and `resources/airframe.json` agree), it flies as the native plant on that airframe bit
+/// for bit in FMI 2 and FMI 3, and a resources file that does not match the description or is
+/// malformed is refused at instantiation.
+#[test]
+fn an_airframe_fmu_starts_from_the_airframe_and_flies_as_the_native_plant() {
+    use fmu_host::package::{FmiVersion, write_fmu_airframe};
+    let lib = fmu_host::package::built_library().unwrap();
+    let dir = std::env::temp_dir().join(format!("pida-fmu-airframe-{}", std::process::id()));
+    let params = Params {
+        mass: 0.5,
+        ixx: 3.65e-3,
+        iyy: 3.68e-3,
+        izz: 7.03e-3,
+        arm_length: 0.17,
+        thrust_coefficient: 5.57e-6,
+        max_thrust: 12.5,
+        drag_x: 0.005,
+        rotor_drag: 1.19e-4,
+        motor_time_constant: 0.005,
+        battery_cells: 3,
+        ..Params::default()
+    };
+    for (version, file) in [(FmiVersion::Two, "af2.fmu"), (FmiVersion::Three, "af3.fmu")] {
+        let archive = dir.join(file);
+        write_fmu_airframe(&lib, &archive, version, Some(&params)).unwrap();
+        let fmu = Fmu::open(&archive).unwrap();
+        let vr = |n: &str| fmu.vr(n).unwrap();
+        let start = |n: &str| -> f64 { fmu.var(n).unwrap().start.as_deref().unwrap().parse().unwrap() };
+        assert_eq!(
+            [start("param.mass"), start("F1")],
+            [0.5, 0.5 * 9.81 / 4.0],
+            "{file}: the description's start values are the airframe's"
+        );
+        let mut inst = fmu.instantiate("airframe").unwrap();
+        inst.initialize(0.0, None, |_| Ok(())).unwrap();
+        // What the instance holds before anything is set: the description's start values.
+        let mut got = [0.0; 2];
+        inst.get_real(&[vr("param.mass"), vr("F1")], &mut got).unwrap();
+        assert_eq!(
+            got,
+            [0.5, 0.5 * 9.81 / 4.0],
+            "{file}: the instance starts from the airframe"
+        );
+        let mut native = Plant::new(params.clone(), State::hover(0.0, 0.0, 50.0, 0.0), 1).unwrap();
+        let states: Vec<u32> = OUTPUTS[..12].iter().map(|n| vr(n)).collect();
+        let mut x = vec![0.0; 12];
+        let mut t = 0.0;
+        for k in 0..500 {
+            assert_eq!(inst.do_step(t, 1e-3).unwrap(), fmi2OK);
+            native.step(plant::hover_trim(&params), 1e-3).unwrap();
+            t += 1e-3;
+            inst.get_real(&states, &mut x).unwrap();
+            assert_eq!(x.as_slice(), native.state().x.as_slice(), "{file} step {k}");
+        }
+        assert!(native.state_of_charge() < 1.0);
+    }
+    // The default FMU's description with an airframe's resources: the GUIDs disagree, refused;
+    // a malformed resources file too.
+    let plain = dir.join("plain");
+    fmu_host::package::write_dir(&lib, &plain).unwrap();
+    std::fs::create_dir_all(plain.join("resources")).unwrap();
+    for text in [
+        fmu::airframe::resource_json(&params),
+        "{\"mass\": \"heavy\"}".to_owned(),
+    ] {
+        std::fs::write(plain.join("resources").join(fmu::airframe::FILE), text).unwrap();
+        let fmu = Fmu::open(&plain).unwrap();
+        assert!(fmu.instantiate("mismatch").is_err());
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -141,6 +141,22 @@ fn fmpy_feeds_the_wind_inputs_from_a_csv_and_gets_the_built_in_steady_wind() {
     let dir = std::env::temp_dir().join(format!("pida-fmu-wind-{}", std::process::id()));
     let archive = dir.join("quadcopter.fmu");
     fmu_host::package::write_fmu(&lib, &archive).unwrap();
+    // An FMU packaged for an airframe (`pida fmu --airframe`), for FMPy to validate.
+    let airframe = Params {
+        mass: 0.5,
+        max_thrust: 12.5,
+        motor_time_constant: 0.005,
+        battery_cells: 3,
+        ..Params::default()
+    };
+    let airframe_fmu = dir.join("quadcopter-airframe.fmu");
+    fmu_host::package::write_fmu_airframe(
+        &lib,
+        &airframe_fmu,
+        fmu_host::package::FmiVersion::Two,
+        Some(&airframe),
+    )
+    .unwrap();
     let wind = [3.0, -1.5, 0.2];
     let stop: f64 = 3.0;
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/wind_fmpy.py");
@@ -150,6 +166,7 @@ fn fmpy_feeds_the_wind_inputs_from_a_csv_and_gets_the_built_in_steady_wind() {
         .arg(&dir)
         .arg(stop.to_string())
         .args(wind.map(|v| v.to_string()))
+        .arg(&airframe_fmu)
         .output()
         .unwrap();
     assert!(

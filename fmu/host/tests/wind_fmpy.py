@@ -4,7 +4,10 @@ into the wind.north|east|down inputs (the way a master connects a wind or turbul
 both runs' outputs to a JSON file for the Rust test (python_hosts.rs) to compare bit for bit and with
 the native plant.
 
-usage: wind_fmpy.py FMU WORKDIR STOP_TIME NORTH EAST DOWN
+usage: wind_fmpy.py FMU WORKDIR STOP_TIME NORTH EAST DOWN [AIRFRAME_FMU]
+
+With AIRFRAME_FMU (an FMU packaged for an airframe) it is validated by FMPy too and its
+parameters' start values are written out.
 """
 import csv
 import json
@@ -13,6 +16,7 @@ import sys
 
 import numpy as np
 import fmpy
+from fmpy.validation import validate_fmu
 
 OUTPUTS = ["x", "y", "z", "u", "v", "w", "phi", "theta", "psi", "p", "q", "r",
            "rotor.omega1", "battery.soc", "battery.voltage"]
@@ -51,6 +55,13 @@ def main():
         "built_in": {n: [float(v) for v in a[n]] for n in ["time"] + OUTPUTS},
         "input": {n: [float(v) for v in b[n]] for n in ["time"] + OUTPUTS},
     }
+    if len(sys.argv) > 7:
+        other = sys.argv[7]
+        md = fmpy.read_model_description(other)
+        result["airframe"] = {
+            "validate": [str(p) for p in validate_fmu(other)],
+            "starts": {v.name: v.start for v in md.modelVariables if v.start is not None},
+        }
     with open(os.path.join(work, "wind.json"), "w") as f:
         json.dump(result, f)
 

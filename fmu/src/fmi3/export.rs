@@ -21,7 +21,6 @@ use crate::export::{
 };
 use crate::model::{Instance, Status};
 use crate::vars::Value;
-use crate::xml::guid;
 
 #[unsafe(no_mangle)]
 pub extern "C" fn fmi3GetVersion() -> *const c_char {
@@ -66,12 +65,23 @@ pub unsafe extern "C" fn fmi3InstantiateCoSimulation(
         if name.is_empty() {
             return refuse("the instance name is NULL or empty");
         }
+        // An airframe's FMU carries its defaults in the resources folder (crate::airframe); FMI 3
+        // passes a path with a trailing separator.
+        // SAFETY: as above.
+        let resources = unsafe { str_arg(resource_path_arg) };
+        let defaults = match resources.filter(|r| r.starts_with('/')) {
+            Some(dir) => match crate::airframe::read(std::path::Path::new(dir)) {
+                Ok(d) => d,
+                Err(e) => return refuse(&format!("the airframe in the resources is refused: {e}")),
+            },
+            None => None,
+        };
+        let expected = crate::airframe::expected_guid(defaults.as_ref());
         // SAFETY: as above.
         let token = unsafe { str_arg(instantiation_token) };
-        if token != Some(guid()) {
+        if token != Some(&*expected) {
             return refuse(&format!(
-                "wrong instantiation token {token:?}, this FMU is {}",
-                guid()
+                "wrong instantiation token {token:?}, this FMU is {expected}"
             ));
         }
         if event_mode_used {
@@ -89,6 +99,9 @@ pub unsafe extern "C" fn fmi3InstantiateCoSimulation(
         let logger: crate::model::Logger = Box::new(move |s, c, m| log_raw(s, c, m));
         let mut inst = Instance::new(name, logger, logging_on, false);
         inst.fmi3 = true;
+        if let Some(d) = defaults {
+            inst.set_defaults(d);
+        }
         inst.intermediate_hook = intermediate_update.map(|callback| super::intermediate::Hook {
             callback,
             env,

@@ -5,14 +5,20 @@
 
 use std::fmt::Write as _;
 
+use crate::model::Model;
 use crate::vars::{Causality, Ty, variables};
-use crate::xml::{MODEL_IDENTIFIER, escape, guid, value_text};
+use crate::xml::{MODEL_IDENTIFIER, escape, guid_of, value_text};
 
 /// The archive's name beside `quadcopter.fmu`.
 pub const ARCHIVE: &str = "quadcopter-fmi3.fmu";
 
 /// modelDescription.xml of `quadcopter-fmi3.fmu`.
 pub fn model_description() -> String {
+    model_description_of(&Model::default())
+}
+
+/// modelDescription.xml of an FMI 3 FMU whose variables start from `defaults` (an airframe's).
+pub fn model_description_of(defaults: &Model) -> String {
     let vars = variables();
     let units = crate::xml::units(&["s"]);
     let mut s = String::new();
@@ -23,7 +29,7 @@ pub fn model_description() -> String {
   <CoSimulation modelIdentifier="{MODEL_IDENTIFIER}" canHandleVariableCommunicationStepSize="true" canGetAndSetFMUState="true" canSerializeFMUState="true" canBeInstantiatedOnlyOncePerProcess="false" providesDirectionalDerivatives="false" providesAdjointDerivatives="false" providesPerElementDependencies="false" maxOutputDerivativeOrder="0" providesIntermediateUpdate="true" mightReturnEarlyFromDoStep="true" canReturnEarlyAfterIntermediateUpdate="true" hasEventMode="false" providesEvaluateDiscreteStates="false"/>
   <UnitDefinitions>
 "#,
-        token = guid(),
+        token = guid_of(defaults),
         version = env!("CARGO_PKG_VERSION"),
     );
     s.push_str(&crate::xml::units_categories_experiment(&units));
@@ -66,7 +72,7 @@ pub fn model_description() -> String {
         if super::intermediate::readable(vr as u32) {
             s.push_str(" intermediateUpdate=\"true\"");
         }
-        if let Some(start) = v.start() {
+        if let Some(start) = v.start_in(defaults) {
             let _ = write!(s, " start=\"{}\"", value_text(start));
         }
         s.push_str("/>\n");

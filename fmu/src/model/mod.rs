@@ -126,7 +126,14 @@ pub fn seed_to_halves(seed: u64) -> (i32, i32) {
 
 impl Default for Model {
     fn default() -> Self {
-        let params = Params::default();
+        Self::with_params(Params::default())
+    }
+}
+
+impl Model {
+    /// Every variable at its start value, the plant's parameters `params` (an airframe's) and the
+    /// thrust inputs at their hover trim.
+    pub fn with_params(params: Params) -> Self {
         let mut initial = [0.0; 12];
         initial[2] = 50.0;
         Self {
@@ -223,6 +230,9 @@ pub struct Instance {
     /// An FMI 3.0 instance (the same model and state machine; the function names in its log
     /// messages are fmi3's).
     pub(crate) fmi3: bool,
+    /// The parameters every variable starts from (the airframe's, or the default), what
+    /// fmi2Reset goes back to.
+    defaults: Params,
     /// FMI 3: the importer's intermediate-update callback, called after every RK4 sub-step.
     pub(crate) intermediate_hook: Option<crate::fmi3::intermediate::Hook>,
     /// Test builds only (`--features fault-injection`): panic in fmi2DoStep, to prove a panic never
@@ -279,10 +289,22 @@ impl Instance {
             time: 0.0,
             terminated: false,
             fmi3: false,
+            defaults: Params::default(),
             intermediate_hook: None,
             #[cfg(feature = "fault-injection")]
             inject_panic: std::env::var_os("PIDA_FMU_INJECT_PANIC").is_some(),
         }
+    }
+
+    /// Starts every variable from `params` (an airframe's) instead of the default, now and after
+    /// every reset.
+    pub fn set_defaults(&mut self, params: Params) {
+        self.model = Model {
+            model_exchange: self.model.model_exchange,
+            ..Model::with_params(params.clone())
+        };
+        self.model.preview_measurement();
+        self.defaults = params;
     }
 
     /// The instance name.
@@ -458,7 +480,7 @@ impl Instance {
         self.log(Status::Ok, "logFmiCall", &self.c_name("Reset"));
         self.model = Model {
             model_exchange: self.model.model_exchange,
-            ..Model::default()
+            ..Model::with_params(self.defaults.clone())
         };
         self.model.preview_measurement();
         self.phase = Instantiated;
