@@ -50,3 +50,34 @@ fn a_step_allocates_nothing_after_warm_up_for_every_estimator_and_controller() {
     });
     assert_eq!(info.count_total, 1);
 }
+
+/// The air costs no allocation either: the spiral in wind (steady, Dryden, drag, a battery) with
+/// a gust blowing and 20 ms motor lag, 1,000 steps after warm-up, the cascade and the EKF.
+#[test]
+fn a_step_in_wind_with_motors_and_a_battery_allocates_nothing() {
+    let mut sc = Scenario::load("spiral-wind").unwrap();
+    sc.plant.motor_time_constant = 0.02;
+    sc.wind.gusts.push(plant::wind::Gust {
+        start: 2.2,
+        length: 0.5,
+        velocity: [1.0, 0.0, 0.0],
+        returns: true,
+    });
+    let gains = ControllerGains::shipped(ControllerKind::Cascade);
+    let mut e = Episode::flying(&sc, &gains, 1, EstimatorKind::Ekf).unwrap();
+    for _ in 0..2000 {
+        assert!(e.step().1.is_ok());
+    }
+    let mut ok = true;
+    let info = allocation_counter::measure(|| {
+        for _ in 0..1000 {
+            ok &= e.step().1.is_ok();
+        }
+    });
+    assert!(ok, "the plant refused a step");
+    assert_eq!(
+        info.count_total, 0,
+        "{} allocations in 1,000 steps",
+        info.count_total
+    );
+}
