@@ -1,6 +1,6 @@
 //! `pida bench air`: what the air and the powertrain cost a step. The in-process loop (the cascade
 //! controller, no estimator: the cheapest loop, where the plant's share is largest) flies the 60 s
-//! spiral on the paper's plant and on the same plant with everything on (frame and rotor drag, a
+//! spiral on the paper's plant and `spiral-wind` with everything on (frame and rotor drag, a
 //! steady wind, Dryden turbulence, a gust, 20 ms motor lag, a 3-cell battery), alternated, medians
 //! of `rounds` pairs; then the plant alone, stepped with the same commands in both settings. The
 //! ratios are read within one run (the machine is shared: absolute times drift, ratios less).
@@ -9,42 +9,26 @@ use std::path::Path;
 use std::time::Instant;
 
 use flight::Result;
-use plant::wind::{Dryden, Gust, WindSettings};
+use plant::wind::{Gust, WindSettings};
 use plant::{Params, Plant, State};
 use scenario::Scenario;
 use sim::EstimatorKind;
 use sim::lineup::median;
 
-/// The settings of the "everything on" flight.
-fn everything(base: &Scenario) -> Scenario {
-    let mut sc = base.clone();
-    sc.name = format!("{}-air", base.name);
-    sc.plant = Params {
-        drag_x: 0.01,
-        drag_y: 0.01,
-        drag_z: 0.02,
-        rotor_drag: 1.2e-4,
-        rotor_inflow: 2.3e-4,
-        motor_time_constant: 0.02,
-        battery_cells: 3,
-        ..sc.plant.clone()
-    };
-    sc.wind = WindSettings {
-        steady: [0.0, 3.0, 0.0],
-        gusts: vec![Gust {
-            start: 20.0,
-            length: 1.0,
-            velocity: [0.0, 4.0, 0.0],
-            returns: true,
-        }],
-        dryden: Some(Dryden {
-            wind_at_6m: 7.7,
-            altitude: 50.0,
-            airspeed: 3.5,
-        }),
-        ..Default::default()
-    };
-    sc
+/// The "everything on" flight: the spiral of `spiral-wind` (its drag, battery, steady wind and
+/// Dryden turbulence) with 20 ms motor lag and a gust blowing at 20 s as well.
+fn everything() -> Result<Scenario> {
+    let mut sc = Scenario::load("spiral-wind")?;
+    sc.name = "spiral-air".into();
+    sc.plant.motor_time_constant = 0.02;
+    sc.wind.gusts.push(Gust {
+        start: 20.0,
+        length: 1.0,
+        velocity: [0.0, 4.0, 0.0],
+        returns: true,
+    });
+    sc.validate("bench air")?;
+    Ok(sc)
 }
 
 /// One measured pair of settings.
@@ -60,8 +44,7 @@ struct Pair {
 pub fn run(out: &Path, rounds: usize) -> Result<()> {
     flight::ensure!((1..=100).contains(&rounds), "--rounds must be in 1..=100");
     let off = Scenario::load("spiral")?;
-    let on = everything(&off);
-    on.validate("bench air")?;
+    let on = everything()?;
     let gains = controller::ControllerGains::shipped(controller::ControllerKind::Cascade);
     let (mut a, mut b) = (Vec::new(), Vec::new());
     for _ in 0..rounds {

@@ -74,11 +74,7 @@ impl Airframe {
 
     /// Reads and checks an airframe file.
     pub fn from_path(path: &Path) -> Result<Self, ScenarioError> {
-        let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
-            file: file.clone(),
-            source,
-        })?;
+        let (file, text) = crate::read_text(path)?;
         Self::from_toml_str(&text, &file)
     }
 

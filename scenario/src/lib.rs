@@ -244,6 +244,31 @@ pub const BUILTIN: [(&str, &str); 4] = [
     ("spiral", include_str!("../../scenarios/spiral.toml")),
 ];
 
+/// The largest scenario or airframe file read, bytes: the shipped ones are under 4 KB; a larger
+/// one is not a hand-written experiment, and is refused before it is read into memory.
+pub const MAX_FILE_BYTES: u64 = 1 << 20;
+
+/// A scenario's or an airframe's file as text, with its name for errors; refused beyond
+/// [`MAX_FILE_BYTES`].
+pub(crate) fn read_text(path: &Path) -> Result<(String, String), ScenarioError> {
+    let file = path.display().to_string();
+    let io = |source| ScenarioError::Io {
+        file: file.clone(),
+        source,
+    };
+    let len = std::fs::metadata(path).map_err(io)?.len();
+    if len > MAX_FILE_BYTES {
+        return Err(ScenarioError::Invalid {
+            file: file.clone(),
+            key: "size".into(),
+            value: format!("{len} bytes"),
+            reason: format!("larger than {MAX_FILE_BYTES} bytes: not a scenario or airframe file"),
+        });
+    }
+    let text = std::fs::read_to_string(path).map_err(io)?;
+    Ok((file, text))
+}
+
 /// The most steps a scenario may have (duration / period): every record, trace and CSV is sized by
 /// it, and a scenario may come from the network (a worker's request, a run's setup).
 pub const MAX_STEPS: u64 = 10_000_000;
@@ -317,11 +342,7 @@ impl Scenario {
 
     /// Reads, parses and validates a scenario file.
     pub fn from_path(path: &Path) -> Result<Self, ScenarioError> {
-        let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
-            file: file.clone(),
-            source,
-        })?;
+        let (file, text) = read_text(path)?;
         Self::from_toml_str(&text, &file)
     }
 

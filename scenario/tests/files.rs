@@ -464,3 +464,19 @@ fn wind_is_read_checked_and_refused_on_a_plant_without_drag() {
     let typo = format!("{MINIMAL}[wind]\nstedy = [2.0, 0.0, 0.0]\n");
     assert!(refused_key(Scenario::from_toml_str(&typo, "t.toml").unwrap_err()).contains("stedy"));
 }
+
+#[test]
+fn a_file_too_large_to_be_a_scenario_is_refused_before_it_is_read() {
+    let dir = std::env::temp_dir().join(format!("pida-scenario-large-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let big = dir.join("big.toml");
+    let f = std::fs::File::create(&big).unwrap();
+    f.set_len(scenario::MAX_FILE_BYTES + 1).unwrap();
+    for e in [
+        Scenario::from_path(&big).unwrap_err(),
+        scenario::Airframe::from_path(&big).unwrap_err(),
+    ] {
+        assert!(e.to_string().contains("larger than"), "{e}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

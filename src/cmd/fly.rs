@@ -82,17 +82,23 @@ pub fn fly(a: FlyArgs) -> Result<()> {
     };
     let mut lockstep = a.lockstep;
     lockstep.cancel = crate::interrupt::flag();
-    let who = Who::new(&gains, &label);
-    fly_and_report(
-        &names,
-        who,
-        c.seed,
-        &c.out,
-        c.estimator,
-        &lockstep,
-        c.airframe.as_deref(),
-    )?;
-    Ok(())
+    c.fly(&names, Who::new(&gains, &label), &lockstep)
+}
+
+impl Choice {
+    /// Flies `names` as chosen and writes the results folder with its metrics.
+    fn fly(&self, names: &[String], who: Who<'_>, lockstep: &lockstep::LockstepArgs) -> Result<()> {
+        fly_and_report(
+            names,
+            who,
+            self.seed,
+            &self.out,
+            self.estimator,
+            lockstep,
+            self.airframe.as_deref(),
+        )?;
+        Ok(())
+    }
 }
 
 /// Hosts the FMU and coordinates one run whose peers join from elsewhere (or, with --episodes,
@@ -116,15 +122,5 @@ pub fn bridge(a: BridgeArgs) -> Result<()> {
         flight::tune_zenoh::bridge_episodes(&setup, &lockstep)?;
         return Ok(());
     }
-    let who = Who::new(&gains, &label);
-    fly_and_report(
-        &[a.scenario],
-        who,
-        c.seed,
-        &c.out,
-        c.estimator,
-        &lockstep,
-        c.airframe.as_deref(),
-    )?;
-    Ok(())
+    c.fly(&[a.scenario], Who::new(&gains, &label), &lockstep)
 }
