@@ -12,6 +12,10 @@ cargo test --workspace --release
 # The FMU's panic guard, on a library built with test-only fault injection, in its own target directory
 # so that the libfmu.so the FMU is packaged from is never the instrumented one.
 cargo test -p fmu-host --release --features fault-injection --target-dir target/fault-injection --test panic
+# The Python package (python/): built from this tree into the venv (the extension shares the release
+# build above), then its pytest suite against the `pida` binary and physics.
+bash scripts/python.sh
+PIDA_BIN="$PWD/target/release/pida" .venv/bin/python -m pytest -q python/tests
 # The skips, by reason, so a run that skipped never looks like one that ran everything.
 skips=$(cat target/tmp/skips/* 2>/dev/null | sort | uniq -c || true)
 echo "skipped tests: $(ls target/tmp/skips 2>/dev/null | wc -l)${skips:+ (by reason:)}"

@@ -197,57 +197,62 @@ fn write_csv_to<'a, W: std::io::Write>(out: W, samples: impl Iterator<Item = &'a
     let mut w = csv::Writer::from_writer(out);
     w.write_record(header())?;
     let mut buf = String::new();
+    let mut values = Vec::with_capacity(header().len());
     for s in samples {
-        let mut field = |v: Option<f64>| -> csv::Result<()> {
+        values.clear();
+        row(s, &mut values);
+        for v in &values {
             buf.clear();
             if let Some(v) = v {
                 let _ = write!(buf, "{v}");
             }
-            w.write_field(buf.as_bytes())
-        };
-        field(Some(s.t))?;
-        let att_ref = s.command.map_or(s.setpoint.attitude, |c| c.attitude_ref);
-        for a in att_ref {
-            field(Some(a))?;
+            w.write_field(buf.as_bytes())?;
         }
-        field(Some(s.setpoint.altitude))?;
-        field(s.setpoint.position.map(|p| p[0]))?;
-        field(s.setpoint.position.map(|p| p[1]))?;
-        for v in s.truth.x.iter() {
-            field(Some(*v))?;
-        }
-        field(Some(s.truth.altitude()))?;
-        let m = &s.measurement;
-        for k in 0..3 {
-            field(m.attitude.map(|a| a[k]))?;
-        }
-        for k in 0..3 {
-            field(m.rates.map(|a| a[k]))?;
-        }
-        field(m.altitude)?;
-        for k in 0..3 {
-            field(m.position.map(|a| a[k]))?;
-        }
-        for v in s.estimate.x.iter() {
-            field(Some(*v))?;
-        }
-        for k in 0..4 {
-            field(s.command.map(|c| c.wrench[k]))?;
-        }
-        for f in s.thrust {
-            field(Some(f))?;
-        }
-        field(s.command.map(|c| f64::from(u8::from(c.saturated))))?;
-        field(Some(s.disturbance))?;
-        field(s.parameters.map(|p| p.mass))?;
-        field(s.parameters.map(|p| p.roll_bias))?;
-        for i in 0..12 {
-            field(s.sigma.map(|v| v[i]))?;
-        }
-        field(s.health.map(|h| f64::from(u8::from(h == sim::Health::Diverged))))?;
         w.write_record(None::<&[u8]>)?;
     }
     w.into_inner().map_err(|e| crate::msg!("{}", e.error()))
+}
+
+/// One sample's CSV fields in the header's order (`None`: an empty field).
+fn row(s: &Sample, out: &mut Vec<Option<f64>>) {
+    out.push(Some(s.t));
+    let att_ref = s.command.map_or(s.setpoint.attitude, |c| c.attitude_ref);
+    out.extend(att_ref.iter().map(|a| Some(*a)));
+    out.push(Some(s.setpoint.altitude));
+    out.push(s.setpoint.position.map(|p| p[0]));
+    out.push(s.setpoint.position.map(|p| p[1]));
+    out.extend(s.truth.x.iter().map(|v| Some(*v)));
+    out.push(Some(s.truth.altitude()));
+    let m = &s.measurement;
+    out.extend((0..3).map(|k| m.attitude.map(|a| a[k])));
+    out.extend((0..3).map(|k| m.rates.map(|a| a[k])));
+    out.push(m.altitude);
+    out.extend((0..3).map(|k| m.position.map(|a| a[k])));
+    out.extend(s.estimate.x.iter().map(|v| Some(*v)));
+    out.extend((0..4).map(|k| s.command.map(|c| c.wrench[k])));
+    out.extend(s.thrust.iter().map(|f| Some(*f)));
+    out.push(s.command.map(|c| f64::from(u8::from(c.saturated))));
+    out.push(Some(s.disturbance));
+    out.push(s.parameters.map(|p| p.mass));
+    out.push(s.parameters.map(|p| p.roll_bias));
+    out.extend((0..12).map(|i| s.sigma.map(|v| v[i])));
+    out.push(s.health.map(|h| f64::from(u8::from(h == sim::Health::Diverged))));
+}
+
+/// The samples as the CSV's columns: the header's names and one vector per column, NaN where the
+/// CSV's field is empty (what the Python package returns as NumPy arrays).
+pub fn columns(samples: &[Sample]) -> (Vec<String>, Vec<Vec<f64>>) {
+    let names = header();
+    let mut cols = vec![Vec::with_capacity(samples.len()); names.len()];
+    let mut values = Vec::with_capacity(names.len());
+    for s in samples {
+        values.clear();
+        row(s, &mut values);
+        for (c, v) in cols.iter_mut().zip(&values) {
+            c.push(v.unwrap_or(f64::NAN));
+        }
+    }
+    (names, cols)
 }
 
 fn opt(v: Option<f64>, digits: usize) -> String {

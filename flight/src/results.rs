@@ -175,16 +175,7 @@ impl<'a> ResultsFolder<'a> {
     /// of another controller than PIDA (spiral_se3.csv, after its gains' label) and tagged runs
     /// (step_pida-tuned.csv), so that a comparison in one folder overwrites nothing.
     fn names(scenario: &Scenario, who: Who<'_>, estimator: EstimatorKind) -> Names {
-        let Who { gains, label, tag } = who;
-        let base = match tag {
-            Some(t) => format!("{}_{t}", scenario.name),
-            None if gains.kind() == ControllerKind::Pida => scenario.name.clone(),
-            None => format!("{}_{label}", scenario.name),
-        };
-        let (stem, variant) = match estimator {
-            EstimatorKind::None => (base, label.to_owned()),
-            e => (format!("{base}_{}", e.name()), format!("{label}+{}", e.name())),
-        };
+        let (stem, variant) = names(scenario, who, estimator);
         Names { stem, variant }
     }
 
@@ -352,6 +343,21 @@ pub fn fly_and_report(
     live::report(live.as_ref());
     println!("results written to {}", out.display());
     Ok(())
+}
+
+/// A flight's names in a results folder: the file stem (`<scenario>[_<label>|_<tag>][_<estimator>]`)
+/// and the label its metrics carry (`cascade+ekf`).
+pub fn names(scenario: &Scenario, who: Who<'_>, estimator: EstimatorKind) -> (String, String) {
+    let Who { gains, label, tag } = who;
+    let base = match tag {
+        Some(t) => format!("{}_{t}", scenario.name),
+        None if gains.kind() == ControllerKind::Pida => scenario.name.clone(),
+        None => format!("{}_{label}", scenario.name),
+    };
+    match estimator {
+        EstimatorKind::None => (base, label.to_owned()),
+        e => (format!("{base}_{}", e.name()), format!("{label}+{}", e.name())),
+    }
 }
 
 /// What `pida bridge` writes next to the CSV: the lockstep run's report.
