@@ -115,19 +115,9 @@ impl Battery {
     }
 }
 
-/// Rotor speed at `dt` s into a step that started at `omega0` with the command `command`, for
-/// time constant `tau` (> 0).
-pub fn rotor_speed_after(omega0: f64, command: f64, tau: f64, dt: f64) -> f64 {
-    command + (omega0 - command) * (-dt / tau).exp()
-}
-
-/// The mean of k_f Ω(t)² over a step of length `h` that starts at `omega0` towards `command`:
-/// the thrust a rotor with lag delivered on average (what the plant reports as applied).
-pub fn mean_thrust(kf: f64, omega0: f64, command: f64, tau: f64, h: f64) -> f64 {
-    mean_thrust_decayed(kf, omega0, command, tau, h, (-h / tau).exp())
-}
-
-/// [`mean_thrust`] with the step's decay e^{−h/τ} given (the same for every rotor).
+/// The mean of k_f Ω(t)² over a step of length `h` that starts at `omega0` towards `command`
+/// (Ω(t) = Ω_cmd + (Ω₀ − Ω_cmd) e^{−t/τ}): the thrust a rotor with lag delivered on average, what
+/// the plant reports as applied. `e1` is the step's decay e^{−h/τ}, the same for every rotor.
 pub fn mean_thrust_decayed(kf: f64, omega0: f64, command: f64, tau: f64, h: f64, e1: f64) -> f64 {
     let (a, b) = (command, omega0 - command);
     let e2 = e1 * e1;

@@ -1,14 +1,17 @@
 //! The FMU instance in safe Rust: the standard's state machine, the variable values, stepping, FMU
 //! state. The C layer (`export`) only converts pointers and statuses.
 
-use plant::{Measurement, Params, Plant, State, hover_trim};
+use plant::{Measurement, Params, Plant, State};
 use serde::{Deserialize, Serialize};
 
 use crate::vars::{Value, Var, variables};
 
 pub use crate::snapshot::Snapshot;
 
+mod defaults;
+mod seed;
 mod values;
+pub use seed::{seed_from_halves, seed_to_halves};
 pub mod wind;
 
 pub use wind::FmuWind;
@@ -111,50 +114,6 @@ pub struct Model {
 
 fn default_sample_period() -> f64 {
     0.001
-}
-
-/// The plant's u64 seed from the two FMI Integers that carry it: `high:low`, each half read as an
-/// unsigned 32-bit pattern (so seed 2^40 + 3 is high = 256, low = 3, and low = -1 is 2^32 - 1).
-pub fn seed_from_halves(low: i32, high: i32) -> u64 {
-    (u64::from(high as u32) << 32) | u64::from(low as u32)
-}
-
-/// The two FMI Integers (low, high) that carry a u64 seed; the inverse of [`seed_from_halves`].
-pub fn seed_to_halves(seed: u64) -> (i32, i32) {
-    ((seed & 0xFFFF_FFFF) as u32 as i32, (seed >> 32) as u32 as i32)
-}
-
-impl Default for Model {
-    fn default() -> Self {
-        Self::with_params(Params::default())
-    }
-}
-
-impl Model {
-    /// Every variable at its start value, the plant's parameters `params` (an airframe's) and the
-    /// thrust inputs at their hover trim.
-    pub fn with_params(params: Params) -> Self {
-        let mut initial = [0.0; 12];
-        initial[2] = 50.0;
-        Self {
-            thrust: hover_trim(&params),
-            params,
-            seed: 1,
-            seed_high: 0,
-            initial,
-            disturbance_on: true,
-            plant: None,
-            meas: [0.0; 10],
-            valid: [true; 4],
-            taken: 0.0,
-            samples: 0,
-            sample_period: default_sample_period(),
-            model_exchange: false,
-            wind: FmuWind::default(),
-            wind_input: [0.0; 3],
-            intermediate: None,
-        }
-    }
 }
 
 impl Model {
