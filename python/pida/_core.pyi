@@ -18,16 +18,52 @@ class Flight:
     def __len__(self) -> int: ...
 
 def fly(
-    scenario: str,
-    controller: Optional[str] = None,
-    estimator: str = "none",
+    scenario: str | PathLike[str] | dict[str, Any],
+    controller: Optional[str | Any] = None,
+    estimator: Optional[str | Any] = None,
     seed: Optional[int] = None,
     transport: str = "in-process",
-    gains: Optional[str | PathLike[str]] = None,
+    gains: Optional[str | PathLike[str] | dict[str, Any]] = None,
     airframe: Optional[str] = None,
     fmu: Optional[str | PathLike[str]] = None,
 ) -> Flight: ...
 def scenarios() -> list[str]: ...
+def setup_of(
+    scenario: str | PathLike[str] | dict[str, Any],
+    controller: Optional[str] = None,
+    seed: Optional[int] = None,
+    estimator: str = "none",
+    gains: Optional[str | PathLike[str] | dict[str, Any]] = None,
+) -> dict[str, Any]: ...
+
+class VecEnv:
+    def __init__(
+        self,
+        n: int,
+        task: str = "hover",
+        action: str = "thrust",
+        estimator: str = "truth",
+        scenario: Optional[str] = None,
+        max_steps: Optional[int] = None,
+        spread: float = 0.2,
+        threads: int = 1,
+        seed: int = 0,
+    ) -> None: ...
+    @property
+    def num_envs(self) -> int: ...
+    @property
+    def max_steps(self) -> int: ...
+    @property
+    def period(self) -> float: ...
+    def reset_one(self, i: int, obs: npt.NDArray[np.float32], seed: Optional[int] = None) -> None: ...
+    def step(
+        self,
+        actions: npt.NDArray[np.float64],
+        obs: npt.NDArray[np.float32],
+        rewards: npt.NDArray[np.float64],
+        terminated: npt.NDArray[np.bool_],
+        truncated: npt.NDArray[np.bool_],
+    ) -> None: ...
 
 class Plant:
     def __init__(
