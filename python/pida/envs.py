@@ -8,7 +8,7 @@ GIL released::
 
     env = gymnasium.make("pida/Hover-v0")
     envs = gymnasium.make_vec("pida/Hover-v0", num_envs=1024, vectorization_mode="vector_entry_point",
-                              vector_kwargs={"threads": 2})
+                              threads=2)
 
 Observation (15 float32): the position error to the target (north, east, down, m), the body
 velocity (u, v, w, m/s), roll, pitch and the heading error (rad), the body rates (p, q, r, rad/s)

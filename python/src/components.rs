@@ -54,14 +54,21 @@ impl Failure {
     }
 }
 
+/// `v` as the Python objects `json.loads` makes of its JSON (dicts, lists, floats, None): through
+/// `serde_json::Value`, because `pythonize` makes a tuple of a fixed-size array, and the object a
+/// peer is handed over zenoh has lists.
+pub fn to_py<'py>(py: Python<'py>, v: &impl serde::Serialize) -> PyResult<Bound<'py, PyAny>> {
+    let v = serde_json::to_value(v).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    pythonize::pythonize(py, &v).map_err(|e| PyValueError::new_err(e.to_string()))
+}
+
 /// Calls `setup(setup)` on `obj` when it has the method: the run's setup as the zenoh welcome
 /// carries it (`bridge::Setup`: scenario, seed, gains, estimator, plant parameters, x₀, period,
 /// steps).
 pub fn call_setup(py: Python<'_>, obj: &Py<PyAny>, setup: &bridge::Setup) -> PyResult<()> {
     let o = obj.bind(py);
     if o.hasattr("setup")? {
-        let d = pythonize::pythonize(py, setup).map_err(|e| PyValueError::new_err(e.to_string()))?;
-        o.call_method1("setup", (d,))?;
+        o.call_method1("setup", (to_py(py, setup)?,))?;
     }
     Ok(())
 }
@@ -80,7 +87,7 @@ impl PyController {
     }
 
     fn decide(&self, py: Python<'_>, k: u64, sp: &Setpoint, x: &State) -> PyResult<Decision> {
-        let setpoint = pythonize::pythonize(py, sp).map_err(|e| PyValueError::new_err(e.to_string()))?;
+        let setpoint = to_py(py, sp)?;
         let estimate: Vec<f64> = x.x.iter().copied().collect();
         let out = self.obj.bind(py).call_method1("control", (setpoint, estimate))?;
         let (thrust, record) = match out.extract::<(Bound<'_, PyAny>, Bound<'_, PyAny>)>() {
@@ -155,7 +162,7 @@ impl PyEstimator {
         m: &Measurement,
         applied: &[f64; 4],
     ) -> PyResult<(State, Answer)> {
-        let y = pythonize::pythonize(py, m).map_err(|e| PyValueError::new_err(e.to_string()))?;
+        let y = to_py(py, m)?;
         let out = self
             .obj
             .bind(py)

@@ -303,7 +303,7 @@ pub fn setup_of<'py>(
     let (g, _) = gains_of(py, kind, gains)?;
     let estimator: sim::EstimatorKind = estimator.parse().map_err(value_error)?;
     let setup = bridge::Setup::new(&sc, &g, seed.unwrap_or(sc.seed), estimator);
-    pythonize::pythonize(py, &setup).map_err(|e| PyValueError::new_err(e.to_string()))
+    crate::components::to_py(py, &setup)
 }
 
 /// The built-in scenarios' names.

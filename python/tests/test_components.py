@@ -1,0 +1,116 @@
+"""Components written in Python: in the in-process loop, and the same objects as zenoh peers of
+`pida bridge`, byte for byte."""
+import math
+import os
+import pathlib
+import socket
+import subprocess
+import threading
+
+import numpy as np
+import pytest
+
+import pida
+from components import PD, Hold
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+PIDA = os.environ.get("PIDA_BIN", str(ROOT / "target" / "release" / "pida"))
+
+
+def short(tmp_path, name, seconds):
+    """A built-in scenario cut to `seconds`, as a file."""
+    text = (ROOT / "scenarios" / f"{name}.toml").read_text()
+    lines = [f"duration = {seconds:.1f}" if l.startswith("duration") else l for l in text.splitlines()]
+    path = tmp_path / f"{name}.toml"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_a_python_controller_flies_the_spiral_in_process():
+    f = pida.fly("spiral", controller=PD(), estimator="ekf")
+    m = f.metrics
+    # The spiral grows to about 8 m across; a controller that lost it would be metres off.
+    assert len(f) == 60_001
+    assert m["position_rmse"] < 0.3 and m["position_max_error"] < 1.0, m
+    # What it returned as its record is in the samples, as a Rust controller's is.
+    assert np.isfinite(f["u_T [N]"]).all()
+
+
+def test_the_same_objects_fly_the_same_flight_over_zenoh_byte_for_byte(tmp_path):
+    scenario = short(tmp_path, "spiral", 3.0)
+    here = tmp_path / "in-process.csv"
+    pida.fly(str(scenario), controller=PD(), estimator=Hold()).to_csv(here)
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    out = tmp_path / "zenoh"
+    bridge = subprocess.Popen([PIDA, "bridge", str(scenario), "--run-id", "pyobj", "--listen", ep, "--out", str(out)],
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    results, errors = {}, []
+
+    def run(role, obj):
+        try:
+            results[role] = pida.peer.serve(obj, role, "pyobj", connect=[ep], timeout=60)
+        except BaseException as e:  # reported below
+            errors.append(f"{role}: {e!r}")
+
+    peers = [threading.Thread(target=run, args=a) for a in (("controller", PD()), ("estimator", Hold()))]
+    for p in peers:
+        p.start()
+    try:
+        log = bridge.communicate(timeout=300)[0].decode()
+    finally:
+        bridge.kill()
+    for p in peers:
+        p.join(60)
+    assert bridge.returncode == 0 and not errors, f"{log}\n{errors}"
+    assert here.read_bytes() == (out / "spiral.csv").read_bytes()
+    # Every step answered, nothing refused.
+    for role in ("controller", "estimator"):
+        r = results[role]
+        assert r["steps"] == 3001 and r["malformed"] == r["stale"] == r["foreign_run"] == r["version"] == 0, r
+
+
+class Raises:
+    def control(self, r, x):
+        if r["altitude"] > 0 and x[0] > -1e9 and self.k >= 5:
+            raise RuntimeError("my controller broke")
+        self.k += 1
+        return [0.6] * 4
+
+    k = 0
+
+
+class NotFinite:
+    def control(self, r, x):
+        return [0.6, 0.6, float("nan"), 0.6]
+
+
+class Short:
+    def estimate(self, y, applied):
+        return [0.0] * 11
+
+
+def test_a_component_that_fails_raises_naming_the_step():
+    with pytest.raises(RuntimeError, match="my controller broke") as e:
+        pida.fly("hover", controller=Raises())
+    assert "step 5" in str(e.value.__cause__)
+    with pytest.raises(ValueError, match=r"`thrust`\[2\] = NaN is not finite"):
+        pida.fly("hover", controller=NotFinite())
+    with pytest.raises(ValueError, match="`estimate` must be 12 numbers"):
+        pida.fly("hover", controller="cascade", estimator=Short())
+    with pytest.raises(ValueError, match=r"needs a method control\(setpoint, estimate\)"):
+        pida.fly("hover", controller=object())
+    with pytest.raises(ValueError, match="pida.peer.serve"):
+        pida.fly("hover", controller=PD(), transport="zenoh")
+
+
+def test_the_setup_a_component_gets_is_the_runs():
+    s = pida.setup("spiral", controller="cascade")
+    assert s["period"] == 0.001 and s["steps"] == 60_000
+    assert s["initial_state"][2] == -50.0 and s["params"]["mass"] > 0
+    assert s["gains"]["controller"] == "cascade"
