@@ -35,6 +35,30 @@ fn pole_rows(s: &mut String, poles: &[Pole]) {
     }
 }
 
+/// What `stability.json` holds, as a value (the Python package's `pida.stability`): for PIDA the
+/// continuous analysis with the sampled loop under `sampled`, for the other laws the sampled loop.
+/// `at` is `hover` or a file with an `[initial]` table; `state` overrides it.
+pub fn analysis(gains: &ControllerGains, at: &str, state: Option<State>) -> Result<serde_json::Value> {
+    let params = Params::default();
+    let state = match state {
+        Some(s) => s,
+        None => state_at(at)?,
+    };
+    let sampled = sim::stability::sampled_loop(&params, gains, &state, 1e-3)?;
+    let v = match gains {
+        ControllerGains::Pida(g) => {
+            let r = analyse(&params, g, &state)?;
+            let mut v = serde_json::to_value(&r)?;
+            if let Some(o) = v.as_object_mut() {
+                o.insert("sampled".into(), serde_json::to_value(&sampled)?);
+            }
+            v
+        }
+        _ => serde_json::to_value(&sampled)?,
+    };
+    Ok(v)
+}
+
 /// Runs the analysis, prints the tables and writes `<out>/stability.json`.
 pub fn run(gains: &ControllerGains, at: &str, out: &Path) -> Result<()> {
     let params = Params::default();

@@ -7,7 +7,8 @@ numbers, so the two runs write the same CSV, byte for byte.
 
 A component is an object with ``control(setpoint, estimate)`` (a controller) or
 ``estimate(measurement, applied_thrust)`` (an estimator), and optionally ``setup(setup)`` (called
-once with the run's setup), ``reset()`` (a new episode, tuning) and, for a tunable controller,
+once with the run's setup), ``reset()`` (a new episode, tuning), for a controller ``adapt(parameters)`` (the [mass, roll bias]
+an estimator sent with x̂, before ``control`` of the same step) and, for a tunable controller,
 ``parameters()`` (a list of ``{name, value, lo, hi}``) with ``set_parameters(values)`` (raise
 ``ValueError`` to refuse; the values take effect at the next reset).
 
@@ -349,6 +350,8 @@ def serve(component, role, run_id, connect=(), listen=(), timeout=30.0, name=Non
             if "r" in inbox and "xhat" in inbox:  # r_k and x̂_k arrive in either order
                 r, x = inbox.pop("r"), inbox.pop("xhat")
                 k = msg["k"]
+                if x.get("parameters") is not None and callable(getattr(component, "adapt", None)):
+                    component.adapt(x["parameters"])  # before u_k, as the Rust controller peer does
                 answer(msg, lambda: control_fields(component.control(r["setpoint"], x["estimate"]), k))
 
         if callable(getattr(component, "parameters", None)) and callable(getattr(component, "set_parameters", None)):

@@ -114,6 +114,24 @@ impl PyController {
 }
 
 impl ControllerComponent for PyController {
+    /// Calls `adapt([mass, roll_bias])` when the object has it (as `pida.peer` does with the
+    /// parameters an x̂ message carries).
+    fn adapt(&mut self, p: &ParameterEstimate) {
+        Python::attach(|py| {
+            let o = self.obj.bind(py);
+            let r = o.hasattr("adapt").and_then(|has| {
+                if has {
+                    o.call_method1("adapt", (vec![p.mass, p.roll_bias],)).map(|_| ())
+                } else {
+                    Ok(())
+                }
+            });
+            if let Err(e) = r {
+                self.failure.set(e);
+            }
+        });
+    }
+
     fn control(&mut self, k: u64, _t: f64, setpoint: &Setpoint, estimate: &State) -> Decision {
         Python::attach(|py| match self.decide(py, k, setpoint, estimate) {
             Ok(d) => d,
@@ -307,8 +325,9 @@ impl ControllerComponent for Controller {
         }
     }
     fn adapt(&mut self, p: &ParameterEstimate) {
-        if let Self::Ours(s) = self {
-            s.adapt(p);
+        match self {
+            Self::Ours(s) => s.adapt(p),
+            Self::Python(c) => c.adapt(p),
         }
     }
 }

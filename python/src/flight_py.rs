@@ -86,7 +86,7 @@ impl Flight {
 
 /// A scenario from a name, a TOML file's path or a dict (the TOML file's keys), validated as a file
 /// is (errors name the key).
-fn scenario_of(py: Python<'_>, v: &Bound<'_, PyAny>) -> PyResult<scenario::Scenario> {
+pub(crate) fn scenario_of(py: Python<'_>, v: &Bound<'_, PyAny>) -> PyResult<scenario::Scenario> {
     if let Ok(name) = v.extract::<PathBuf>() {
         let name = name.to_string_lossy().into_owned();
         return scenario::Scenario::load(&name).map_err(value_error);
@@ -110,7 +110,7 @@ fn toml_of(py: Python<'_>, v: &Bound<'_, PyAny>, what: &str) -> PyResult<String>
 }
 
 /// The controller's gains: the shipped ones of `kind`, a gains file, or a dict of a file's keys.
-fn gains_of(
+pub(crate) fn gains_of(
     py: Python<'_>,
     kind: Option<controller::ControllerKind>,
     gains: Option<&Bound<'_, PyAny>>,

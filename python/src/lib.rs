@@ -8,6 +8,7 @@
 mod components;
 mod env;
 mod flight_py;
+mod lineup_py;
 mod plant_py;
 
 use pyo3::exceptions::PyValueError;
@@ -26,6 +27,9 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(flight_py::setup_of, m)?)?;
     m.add_class::<flight_py::Flight>()?;
     m.add_class::<plant_py::Plant>()?;
+    m.add_function(wrap_pyfunction!(lineup_py::stability, m)?)?;
+    m.add_class::<lineup_py::Controller>()?;
+    m.add_class::<lineup_py::Estimator>()?;
     m.add_class::<env::VecEnv>()?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())

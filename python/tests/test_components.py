@@ -114,3 +114,41 @@ def test_the_setup_a_component_gets_is_the_runs():
     assert s["period"] == 0.001 and s["steps"] == 60_000
     assert s["initial_state"][2] == -50.0 and s["params"]["mass"] > 0
     assert s["gains"]["controller"] == "cascade"
+
+
+@pytest.mark.parametrize("controller,estimator", [("cascade", "ekf"), ("pida", "gf-params")])
+def test_the_lineup_one_step_at_a_time_is_the_lineup_in_the_loop(tmp_path, controller, estimator):
+    # pida.Controller and pida.Estimator have a Python component's methods: flown as Python objects
+    # (every value through the protocol's dicts and back) they fly the flight of the names.
+    scenario = str(short(tmp_path, "step-payload", 4.0))
+    objects = pida.fly(scenario, controller=pida.Controller(controller, scenario, estimator=estimator),
+                       estimator=pida.Estimator(estimator, scenario))
+    names = pida.fly(scenario, controller=controller, estimator=estimator)
+    objects.to_csv(tmp_path / "objects.csv"), names.to_csv(tmp_path / "names.csv")
+    assert (tmp_path / "objects.csv").read_bytes() == (tmp_path / "names.csv").read_bytes()
+
+
+def test_a_controller_snapshot_continues_bit_for_bit():
+    c = pida.Controller("cascade", "spiral")
+    sp = {"attitude": [0.0, 0.0, 0.0], "altitude": 50.5, "position": [0.3, -0.2], "acceleration": None, "velocity": None}
+    x = pida.setup("spiral")["initial_state"]
+    for _ in range(50):
+        c.control(sp, x)
+    saved = c.snapshot()
+    a = [c.control(sp, x)[0] for _ in range(20)]
+    c.restore(saved)
+    assert [c.control(sp, x)[0] for _ in range(20)] == a
+    with pytest.raises(ValueError, match="setpoint"):
+        c.control({"altitude": 1.0}, x)
+    with pytest.raises(ValueError, match="12 states"):
+        c.control(sp, x[:11])
+
+
+def test_stability_is_what_pida_stability_writes(tmp_path):
+    import json
+    subprocess.run([PIDA, "stability", "--out", str(tmp_path)], check=True, capture_output=True)
+    cli = json.loads((tmp_path / "stability.json").read_text())
+    mine = pida.stability()
+    assert mine == cli
+    assert mine["closed_loop_stable"] is True
+    assert pida.stability("cascade")["spectral_radius"] < 1.0
