@@ -167,7 +167,7 @@ class Peer:
                         self.seen[key] = msg["k"]
                     try:
                         handler(msg)
-                    except (KeyError, TypeError, IndexError) as e:
+                    except (KeyError, TypeError, ValueError, IndexError) as e:
                         # The envelope was right but the payload cannot be used: refused as
                         # malformed, like a payload of the wrong shape in Rust.
                         raise Refused("malformed", f"unreadable payload: {e!r}")
