@@ -66,7 +66,8 @@ pub struct Plant {
     /// still made when it comes back on, so the sequence stays tied to time.
     #[serde(default = "yes")]
     disturbance_active: bool,
-    sensor_rng: ChaCha8Rng,
+    /// Boxed for the same reason as the wind: read only when the sensors are sampled.
+    sensor_rng: Box<ChaCha8Rng>,
     /// Which sensor groups are inside a dropout burst (attitude, rates, altitude, position); `None`
     /// before the first sample, which is drawn from the chain's stationary distribution.
     #[serde(default)]
@@ -78,9 +79,11 @@ pub struct Plant {
     /// ([`Params::has_powertrain`]); `None` on the paper's model.
     #[serde(default)]
     powertrain: Option<Powertrain>,
-    /// The wind model, when one blows.
+    /// The wind model, when one blows. Boxed: it is large (its turbulence stream and gusts) and
+    /// most plants have none, and a plant stepped among thousands (the vector environment) reads
+    /// fewer cache lines a step without it inline (serde sees through the box: the same snapshot).
     #[serde(default)]
-    wind: Option<Wind>,
+    wind: Option<Box<Wind>>,
     /// When the wind's turbulence sample 0 began (the plant's start time), s.
     #[serde(default)]
     wind_origin: f64,
@@ -132,7 +135,7 @@ impl Plant {
                 value: 0.0,
             },
             disturbance_active: true,
-            sensor_rng,
+            sensor_rng: Box::new(sensor_rng),
             missing: None,
             in_flight: VecDeque::new(),
             powertrain,
@@ -155,7 +158,7 @@ impl Plant {
             return Err(no_drag());
         }
         let period = settings.sample_period;
-        self.wind = Some(Wind::new(settings, period, seed)?);
+        self.wind = Some(Box::new(Wind::new(settings, period, seed)?));
         self.wind_origin = self.time;
         Ok(self)
     }
@@ -312,13 +315,14 @@ impl Plant {
                 (plan.thrust, Some(plan))
             }
         };
-        let wind_before = self.wind.as_ref().map(Wind::mark);
+        let wind_before = self.wind.as_deref().map(Wind::mark);
         // The disturbance is advanced in place (no copy of its RNG on the hot path); on error its
-        // three fields are put back, so a refused step still changes nothing.
+        // three fields are put back, so a refused step still changes nothing. Without a
+        // disturbance the integrator never draws, so its stream's position is not read either.
         let saved = (
             self.disturbance.interval,
             self.disturbance.value,
-            self.disturbance.rng.get_word_pos(),
+            (self.params.disturbance_std > 0.0).then(|| self.disturbance.rng.get_word_pos()),
         );
         let result = integrate(self, h, &f, plan.as_ref(), observe);
         match result {
@@ -341,7 +345,9 @@ impl Plant {
             Err(e) => {
                 self.disturbance.interval = saved.0;
                 self.disturbance.value = saved.1;
-                self.disturbance.rng.set_word_pos(saved.2);
+                if let Some(pos) = saved.2 {
+                    self.disturbance.rng.set_word_pos(pos);
+                }
                 if let (Some(w), Some(m)) = (self.wind.as_mut(), wind_before) {
                     w.reset_to(&m);
                 }

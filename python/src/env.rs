@@ -19,6 +19,9 @@ use rand_chacha::ChaCha8Rng;
 use scenario::Scenario;
 use sim::{EstimatorComponent, EstimatorKind, EstimatorSlot};
 
+use std::sync::Arc;
+
+use crate::env_workers::{Job, Reply, Worker};
 use crate::value_error;
 
 /// Observation length: position error (3, NED, m), body velocity (3, m/s), roll, pitch and heading
@@ -52,7 +55,7 @@ enum Action {
 }
 
 /// Everything the vehicles of a batch share.
-struct Common {
+pub struct Common {
     task: Task,
     action: Action,
     estimator: Option<EstimatorKind>,
@@ -63,7 +66,7 @@ struct Common {
 }
 
 /// One vehicle.
-struct Vehicle {
+pub struct Vehicle {
     plant: Plant,
     estimator: Option<Box<EstimatorSlot>>,
     rate: Option<Box<Cascade>>,
@@ -218,6 +221,19 @@ impl Vehicle {
         (reward, terminated, truncated)
     }
 
+    /// Starts episode 0 of `seed`, or without a seed the next episode, and writes the first
+    /// observation.
+    pub fn restart(&mut self, c: &Common, seed: Option<u64>, obs: &mut [f32]) -> Result<(), String> {
+        let (s, e) = match seed {
+            Some(s) => (s, 0),
+            None => (self.seed, self.episode + 1),
+        };
+        *self = c.start(s, e)?;
+        let x = self.observe();
+        self.write_obs(c, &x, obs);
+        Ok(())
+    }
+
     fn reset(&mut self, c: &Common, seed: u64, episode: u64, obs: &mut [f32]) {
         match c.start(seed, episode) {
             Ok(v) => *self = v,
@@ -233,13 +249,15 @@ impl Vehicle {
 /// `N` vehicles flying one task. Python's `pida.envs` wraps it as Gymnasium environments.
 #[pyclass(module = "pida._core")]
 pub struct VecEnv {
-    common: Common,
-    /// Behind a mutex only because a Python class must be shareable between threads (the
-    /// estimators' boxed models are `Send`, not `Sync`); every method holds `&mut self`, so it is
-    /// reached through `get_mut`, never locked.
+    common: Arc<Common>,
+    /// The calling thread's share (the first vehicles). Behind a mutex only because a Python
+    /// class must be shareable between threads (the estimators' boxed models are `Send`, not
+    /// `Sync`); every method holds `&mut self`, so it is reached through `get_mut`, never locked.
     vehicles: std::sync::Mutex<Vec<Vehicle>>,
-    pool: Option<rayon::ThreadPool>,
-    threads: usize,
+    /// The other shares, each owned by a worker thread (behind a mutex for the same reason: a
+    /// channel's receiver is not `Sync`).
+    workers: std::sync::Mutex<Vec<Worker>>,
+    n: usize,
 }
 
 #[pymethods]
@@ -327,32 +345,39 @@ impl VecEnv {
             max_steps,
             spread,
         };
-        let vehicles = (0..n as u64)
+        let mut vehicles = (0..n as u64)
             .map(|i| common.start(seed.wrapping_add(i), 0))
             .collect::<Result<Vec<_>, _>>()
             .map_err(value_error)?;
-        let pool = if threads > 1 {
-            Some(
-                rayon::ThreadPoolBuilder::new()
-                    .num_threads(threads)
-                    .build()
-                    .map_err(value_error)?,
-            )
-        } else {
-            None
-        };
+        // Below 256 vehicles a thread a share is too small to pay for the hand-over (two thread
+        // wake-ups a step, tens of µs on this virtual machine).
+        let threads = if n >= 256 * threads { threads } else { 1 };
+        let chunk = n.div_ceil(threads);
+        let common = Arc::new(common);
+        let mut workers = Vec::new();
+        let cores = core_affinity::get_core_ids().unwrap_or_default();
+        let mut start = n;
+        while start > chunk {
+            let from = ((start - 1) / chunk) * chunk;
+            let share = vehicles.split_off(from);
+            // Worker w (counted from the last share) on core w + 1; the caller keeps core 0's share.
+            let core = cores.get((workers.len() + 1) % cores.len().max(1)).copied();
+            workers.push(Worker::spawn(common.clone(), share, from, core).map_err(value_error)?);
+            start = from;
+        }
+        workers.reverse();
         Ok(Self {
             common,
             vehicles: std::sync::Mutex::new(vehicles),
-            pool,
-            threads,
+            workers: std::sync::Mutex::new(workers),
+            n,
         })
     }
 
     /// Number of vehicles.
     #[getter]
     fn num_envs(&self) -> usize {
-        self.vehicles().len()
+        self.n
     }
 
     /// Steps of an episode before it is truncated.
@@ -376,20 +401,25 @@ impl VecEnv {
         mut obs: PyReadwriteArray2<'_, f32>,
         seed: Option<u64>,
     ) -> PyResult<()> {
-        let n = self.vehicles().len();
+        let n = self.n;
         check_shape(obs.shape(), n, OBS, "obs")?;
-        let common = &self.common;
-        let v = vehicles_mut(&mut self.vehicles)
-            .get_mut(i)
+        if i >= n {
+            return Err(PyValueError::new_err(format!("vehicle {i} of {n}")));
+        }
+        let out = &mut obs.as_slice_mut().map_err(value_error)?[i * OBS..(i + 1) * OBS];
+        let local = vehicles_mut(&mut self.vehicles);
+        if let Some(v) = local.get_mut(i) {
+            return v.restart(&self.common, seed, out).map_err(value_error);
+        }
+        let w = vehicles_mut(&mut self.workers)
+            .iter()
+            .find(|w| (w.start..w.start + w.len).contains(&i))
             .ok_or_else(|| PyValueError::new_err(format!("vehicle {i} of {n}")))?;
-        let (s, e) = match seed {
-            Some(s) => (s, 0),
-            None => (v.seed, v.episode + 1),
-        };
-        *v = common.start(s, e).map_err(value_error)?;
-        let out = obs.as_slice_mut().map_err(value_error)?;
-        let x = v.observe();
-        v.write_obs(common, &x, &mut out[i * OBS..(i + 1) * OBS]);
+        w.send(Job::Reset { i: i - w.start, seed }).map_err(value_error)?;
+        match w.receive().map_err(value_error)? {
+            Reply::Reset(r) => out.copy_from_slice(&r.map_err(value_error)?),
+            Reply::Step(..) => return Err(PyValueError::new_err("a worker answered out of turn")),
+        }
         Ok(())
     }
 
@@ -405,7 +435,7 @@ impl VecEnv {
         mut terminated: PyReadwriteArray1<'_, bool>,
         mut truncated: PyReadwriteArray1<'_, bool>,
     ) -> PyResult<()> {
-        let n = self.vehicles().len();
+        let n = self.n;
         check_shape(actions.shape(), n, 4, "actions")?;
         check_shape(obs.shape(), n, OBS, "obs")?;
         for (what, len) in [
@@ -432,58 +462,67 @@ impl VecEnv {
         let r = rewards.as_slice_mut().map_err(value_error)?;
         let te = terminated.as_slice_mut().map_err(value_error)?;
         let tr = truncated.as_slice_mut().map_err(value_error)?;
-        let (common, vehicles, pool) = (&self.common, vehicles_mut(&mut self.vehicles), &self.pool);
-        let chunk = n.div_ceil(self.threads);
-        py.detach(|| {
-            let run = |(((((vs, a), o), r), te), tr): Part<'_>| {
-                for (j, v) in vs.iter_mut().enumerate() {
-                    let (rw, t1, t2) = v.step(common, &a[j * 4..j * 4 + 4], &mut o[j * OBS..(j + 1) * OBS]);
-                    r[j] = rw;
-                    te[j] = t1;
-                    tr[j] = t2;
-                }
-            };
-            let parts = vehicles
-                .chunks_mut(chunk)
-                .zip(a.chunks(chunk * 4))
-                .zip(o.chunks_mut(chunk * OBS))
-                .zip(r.chunks_mut(chunk))
-                .zip(te.chunks_mut(chunk))
-                .zip(tr.chunks_mut(chunk));
-            match pool {
-                None => parts.for_each(run),
-                Some(p) => p.install(|| {
-                    use rayon::prelude::*;
-                    parts.collect::<Vec<_>>().into_par_iter().for_each(run)
-                }),
+        let (common, local) = (&self.common, vehicles_mut(&mut self.vehicles));
+        let workers = vehicles_mut(&mut self.workers);
+        py.detach(move || -> Result<(), String> {
+            for w in workers.iter_mut() {
+                let mut b = w.spare.take().ok_or("a worker's buffers are lost")?;
+                b.a.copy_from_slice(&a[w.start * 4..(w.start + w.len) * 4]);
+                w.send(Job::Step(b))?;
             }
-        });
+            let m = local.len();
+            step_share(
+                common,
+                local,
+                &a[..m * 4],
+                &mut o[..m * OBS],
+                &mut r[..m],
+                &mut te[..m],
+                &mut tr[..m],
+            );
+            for w in workers.iter_mut() {
+                let (s, e) = (w.start, w.start + w.len);
+                match w.receive()? {
+                    Reply::Step(b) => {
+                        o[s * OBS..e * OBS].copy_from_slice(&b.o);
+                        r[s..e].copy_from_slice(&b.r);
+                        te[s..e].copy_from_slice(&b.te);
+                        tr[s..e].copy_from_slice(&b.tr);
+                        w.spare = Some(b);
+                    }
+                    Reply::Reset(_) => return Err("a worker answered out of turn".into()),
+                }
+            }
+            Ok(())
+        })
+        .map_err(PyValueError::new_err)?;
         Ok(())
     }
 }
 
-impl VecEnv {
-    fn vehicles(&self) -> std::sync::MutexGuard<'_, Vec<Vehicle>> {
-        self.vehicles
-            .lock()
-            .unwrap_or_else(std::sync::PoisonError::into_inner)
-    }
-}
-
-/// The vehicles, without locking (a `&mut` proves no one else holds them); a poisoned lock (a
-/// panic while stepping, which does not happen) still holds whole vehicles.
-fn vehicles_mut(m: &mut std::sync::Mutex<Vec<Vehicle>>) -> &mut Vec<Vehicle> {
+/// The vehicles (or workers), without locking (a `&mut` proves no one else holds them); a
+/// poisoned lock (a panic while stepping, which does not happen) still holds whole vehicles.
+fn vehicles_mut<T>(m: &mut std::sync::Mutex<Vec<T>>) -> &mut Vec<T> {
     m.get_mut().unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
-/// One thread's share of a step: its vehicles, their actions, observations, rewards and flags.
-type Part<'a> = (
-    (
-        (((&'a mut [Vehicle], &'a [f64]), &'a mut [f32]), &'a mut [f64]),
-        &'a mut [bool],
-    ),
-    &'a mut [bool],
-);
+/// Steps a share of the vehicles: `a` holds 4 actions a vehicle, `o` 15 observations.
+pub fn step_share(
+    common: &Common,
+    vehicles: &mut [Vehicle],
+    a: &[f64],
+    o: &mut [f32],
+    r: &mut [f64],
+    te: &mut [bool],
+    tr: &mut [bool],
+) {
+    for (j, v) in vehicles.iter_mut().enumerate() {
+        let (rw, t1, t2) = v.step(common, &a[j * 4..j * 4 + 4], &mut o[j * OBS..(j + 1) * OBS]);
+        r[j] = rw;
+        te[j] = t1;
+        tr[j] = t2;
+    }
+}
 
 fn check_shape(shape: &[usize], n: usize, m: usize, what: &str) -> PyResult<()> {
     if shape != [n, m] {

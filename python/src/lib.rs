@@ -7,6 +7,7 @@
 
 mod components;
 mod env;
+mod env_workers;
 mod flight_py;
 mod lineup_py;
 mod plant_py;

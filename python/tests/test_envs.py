@@ -46,7 +46,8 @@ def test_the_same_seed_gives_the_same_first_observation_and_episode_bit_for_bit(
 @pytest.mark.parametrize("threads", [1, 2])
 @pytest.mark.parametrize("action", ["thrust", "rates"])
 def test_the_vector_env_is_n_single_envs_bit_for_bit(threads, action):
-    n, steps, seed = 7, 120, 100
+    # 600 vehicles: with 2 threads the second half is stepped by the worker thread.
+    n, steps, seed = 600, 120, 100
     rng = np.random.default_rng(5)
     # Random actions around hover: some vehicles get lost (terminated), all are truncated at 50.
     actions = rng.uniform(-1, 1, (steps, n, 4)) * 0.5

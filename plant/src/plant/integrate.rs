@@ -31,7 +31,7 @@ pub(super) fn integrate(
             .powertrain
             .map_or_else(|| crate::dynamics::rotor_speeds(p, f), |pt| pt.omega),
         soc: plant.powertrain.map_or(1.0, |pt| pt.soc),
-        wind: plant.wind.as_mut(),
+        wind: plant.wind.as_deref_mut(),
         input: plant.wind_input,
     });
     let mut x = *x0;
