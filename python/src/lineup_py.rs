@@ -94,16 +94,12 @@ impl Controller {
             .slot
             .lock()
             .unwrap_or_else(std::sync::PoisonError::into_inner);
-        let mut bytes = self.k.to_le_bytes().to_vec();
-        bytes.extend(s.snapshot().ok_or_else(|| PyValueError::new_err("no snapshot"))?);
-        Ok(PyBytes::new(py, &bytes))
+        counted(py, self.k, s.snapshot())
     }
 
     /// Restores a [`Controller.snapshot`] of a controller built alike.
     fn restore(&mut self, bytes: &[u8]) -> PyResult<()> {
-        let (k, rest) = split_counter(bytes)?;
-        slot(&mut self.slot).restore(rest).map_err(value_error)?;
-        self.k = k;
+        self.k = restore_counted(bytes, |rest| slot(&mut self.slot).restore(rest))?;
         Ok(())
     }
 }
@@ -171,16 +167,12 @@ impl Estimator {
             .slot
             .lock()
             .unwrap_or_else(std::sync::PoisonError::into_inner);
-        let mut bytes = self.k.to_le_bytes().to_vec();
-        bytes.extend(s.snapshot().ok_or_else(|| PyValueError::new_err("no snapshot"))?);
-        Ok(PyBytes::new(py, &bytes))
+        counted(py, self.k, s.snapshot())
     }
 
     /// Restores an [`Estimator.snapshot`] of an estimator built alike.
     fn restore(&mut self, bytes: &[u8]) -> PyResult<()> {
-        let (k, rest) = split_counter(bytes)?;
-        slot(&mut self.slot).restore(rest).map_err(value_error)?;
-        self.k = k;
+        self.k = restore_counted(bytes, |rest| slot(&mut self.slot).restore(rest))?;
         Ok(())
     }
 }
@@ -199,11 +191,23 @@ fn slot<T>(m: &mut std::sync::Mutex<T>) -> &mut T {
     m.get_mut().unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
-fn split_counter(bytes: &[u8]) -> PyResult<(u64, &[u8])> {
-    match bytes.split_first_chunk::<8>() {
-        Some((k, rest)) => Ok((u64::from_le_bytes(*k), rest)),
-        None => Err(PyValueError::new_err("not a snapshot of this component")),
-    }
+/// A component's snapshot behind its step counter (8 bytes, little-endian).
+fn counted<'py>(py: Python<'py>, k: u64, snapshot: Option<Vec<u8>>) -> PyResult<Bound<'py, PyBytes>> {
+    let mut bytes = k.to_le_bytes().to_vec();
+    bytes.extend(snapshot.ok_or_else(|| PyValueError::new_err("this component takes no snapshots"))?);
+    Ok(PyBytes::new(py, &bytes))
+}
+
+/// Restores [`counted`]'s bytes through `restore`; returns the step counter they hold.
+fn restore_counted<E: std::fmt::Display>(
+    bytes: &[u8],
+    restore: impl FnOnce(&[u8]) -> Result<(), E>,
+) -> PyResult<u64> {
+    let (k, rest) = bytes
+        .split_first_chunk::<8>()
+        .ok_or_else(|| PyValueError::new_err("not a snapshot of this component"))?;
+    restore(rest).map_err(value_error)?;
+    Ok(u64::from_le_bytes(*k))
 }
 
 /// The linear analysis `pida stability` writes (`stability.json`), as a dict: `controller` and its
