@@ -114,7 +114,7 @@ def markdown(r):
         "| --- | --- |",
         f"| single env, `PidaEnv.step` loop | {r['single_env_steps_per_s']:,.0f} steps/s |",
         f"| single env, `gymnasium.make` (its wrappers) | {r['single_env_make_steps_per_s']:,.0f} steps/s |",
-        f"| Rust in-process loop, hover trim | {r['rust_loop_us_per_step']:.2f} µs/step |",
+        f"| `pida.fly('hover')`: the Rust loop with hover trim, the columns and metrics | {r['rust_loop_us_per_step']:.2f} µs/step |",
         f"| the same loop with the trim as a Python controller | +{r['python_controller_us_per_step']:.2f} µs/step |",
         "",
         "| vector env N | 1 thread (vehicle-steps/s) | 2 threads | 2 / 1 |",
