@@ -13,6 +13,7 @@
 //! May depend on: every algorithm crate, the bridge and the FMU host. Its command-line form
 //! (clap derives on the option types) is behind the `cli` feature, which only the binary turns on.
 
+pub mod campaign;
 mod error;
 pub mod figures;
 pub mod fly;

@@ -1,0 +1,412 @@
+//! A campaign file and its plan: the runs it declares, each with a stable id.
+//!
+//! The id of a run is a hash of its resolved definition (the scenario as flown, the controller's
+//! gains, the estimator, the seed, the perturbation values drawn), never of its position in the
+//! plan, so a campaign's run list is the same on every machine, and a changed definition changes
+//! exactly the ids of the runs it changes.
+
+use std::collections::BTreeMap;
+
+use controller::{ControllerGains, ControllerKind};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use scenario::Scenario;
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+use sim::EstimatorKind;
+
+/// Why a campaign file is refused: the file, the key and the reason.
+#[derive(Debug, thiserror::Error)]
+#[error("{file}: `{key}`: {why}")]
+pub struct CampaignError {
+    /// The file (or `<campaign>`).
+    pub file: String,
+    /// The key at fault.
+    pub key: String,
+    /// Why.
+    pub why: String,
+}
+
+fn refuse(file: &str, key: &str, why: impl Into<String>) -> CampaignError {
+    CampaignError {
+        file: file.to_owned(),
+        key: key.to_owned(),
+        why: why.into(),
+    }
+}
+
+/// A controller of a campaign: a name of the line-up with its shipped gains, or a gains file.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(untagged)]
+enum ControllerEntry {
+    Name(String),
+    File {
+        /// Gains file (`gains/*.toml`).
+        gains: String,
+    },
+}
+
+/// Seeds `first`, `first + 1`, …, `count` of them.
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Seeds {
+    first: u64,
+    count: u64,
+}
+
+/// A relative perturbation of one plant parameter the controller and estimators are not told of:
+/// drawn per run uniformly from `uniform = [lo, hi]`, or one axis more with `list = [...]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "snake_case")]
+enum Perturbation {
+    Uniform([f64; 2]),
+    List(Vec<f64>),
+}
+
+/// The parameters a campaign may perturb (relative: 0.1 is +10 %).
+pub const PERTURBABLE: [&str; 7] = [
+    "mass",
+    "ixx",
+    "iyy",
+    "izz",
+    "arm_length",
+    "thrust_coefficient",
+    "yaw_coefficient",
+];
+
+/// The campaign file as written.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct File {
+    name: String,
+    /// Cut every scenario to this many seconds (default: each scenario's own duration).
+    #[serde(default)]
+    duration: Option<f64>,
+    scenarios: Vec<String>,
+    controllers: Vec<ControllerEntry>,
+    estimators: Vec<String>,
+    seeds: Seeds,
+    #[serde(default)]
+    perturb: BTreeMap<String, Perturbation>,
+}
+
+/// One run, resolved: everything that decides its result.
+#[derive(Debug, Clone, Serialize)]
+pub struct Run {
+    /// The stable id (16 hex digits of the definition's SHA-256).
+    pub id: String,
+    /// The scenario as flown (its duration cut, its plant perturbed).
+    pub scenario: Scenario,
+    /// The controller and its gains.
+    pub gains: ControllerGains,
+    /// The estimator.
+    pub estimator: EstimatorKind,
+    /// The seed of every draw of the flight.
+    pub seed: u64,
+    /// The relative perturbation of each perturbed parameter.
+    pub perturbation: BTreeMap<String, f64>,
+}
+
+/// A campaign's plan: its runs in plan order.
+#[derive(Debug, Clone)]
+pub struct Plan {
+    /// The campaign's name.
+    pub name: String,
+    /// The runs.
+    pub runs: Vec<Run>,
+}
+
+/// The most runs a campaign file may declare (a typo in a count must not plan a billion runs).
+pub const MAX_RUNS: u64 = 10_000_000;
+
+impl Plan {
+    /// Reads and plans a campaign file's text; errors name the key.
+    pub fn from_toml_str(text: &str, file: &str) -> Result<Self, CampaignError> {
+        let f: File = toml::from_str(text).map_err(|e| {
+            let key = e.message().split('`').nth(1).unwrap_or("(file)").to_owned();
+            refuse(file, &key, e.to_string())
+        })?;
+        for (key, empty) in [
+            ("scenarios", f.scenarios.is_empty()),
+            ("controllers", f.controllers.is_empty()),
+            ("estimators", f.estimators.is_empty()),
+            ("seeds.count", f.seeds.count == 0),
+        ] {
+            if empty {
+                return Err(refuse(file, key, "an empty axis plans no run"));
+            }
+        }
+        if let Some(d) = f.duration
+            && !(d.is_finite() && d > 0.0)
+        {
+            return Err(refuse(file, "duration", format!("{d} s: a positive duration")));
+        }
+        let mut scenarios = Vec::new();
+        for (i, name) in f.scenarios.iter().enumerate() {
+            let mut sc =
+                Scenario::load(name).map_err(|e| refuse(file, &format!("scenarios[{i}]"), e.to_string()))?;
+            if let Some(d) = f.duration {
+                sc.duration = d;
+            }
+            scenarios.push(sc);
+        }
+        let mut controllers = Vec::new();
+        for (i, c) in f.controllers.iter().enumerate() {
+            let key = format!("controllers[{i}]");
+            let g = match c {
+                ControllerEntry::Name(n) => {
+                    let kind: ControllerKind = n.parse().map_err(|e: String| refuse(file, &key, e))?;
+                    ControllerGains::shipped(kind)
+                }
+                ControllerEntry::File { gains } => {
+                    let text = std::fs::read_to_string(gains)
+                        .map_err(|e| refuse(file, &key, format!("reading {gains}: {e}")))?;
+                    ControllerGains::from_toml_str(&text, gains)
+                        .map_err(|e| refuse(file, &key, e.to_string()))?
+                }
+            };
+            controllers.push(g);
+        }
+        let mut estimators = Vec::new();
+        for (i, e) in f.estimators.iter().enumerate() {
+            let kind: EstimatorKind = e.parse().map_err(|e: sim::UnknownEstimator| {
+                refuse(file, &format!("estimators[{i}]"), e.to_string())
+            })?;
+            estimators.push(kind);
+        }
+        // The list perturbations are axes of their own; the uniform ones are drawn per run.
+        let mut lists: Vec<(String, Vec<f64>)> = Vec::new();
+        let mut uniform: Vec<(String, [f64; 2])> = Vec::new();
+        for (name, p) in &f.perturb {
+            let key = format!("perturb.{name}");
+            if !PERTURBABLE.contains(&name.as_str()) {
+                return Err(refuse(
+                    file,
+                    &key,
+                    format!("not perturbable; one of {}", PERTURBABLE.join(", ")),
+                ));
+            }
+            let ok = |v: f64| v.is_finite() && v > -1.0 && v < 10.0;
+            match p {
+                Perturbation::Uniform([lo, hi]) => {
+                    if !(ok(*lo) && ok(*hi) && lo <= hi) {
+                        return Err(refuse(file, &key, "uniform = [lo, hi] with -1 < lo <= hi < 10"));
+                    }
+                    uniform.push((name.clone(), [*lo, *hi]));
+                }
+                Perturbation::List(v) => {
+                    if v.is_empty() || !v.iter().all(|x| ok(*x)) {
+                        return Err(refuse(
+                            file,
+                            &key,
+                            "list = [...] of values in (-1, 10), not empty",
+                        ));
+                    }
+                    lists.push((name.clone(), v.clone()));
+                }
+            }
+        }
+        let combos: u64 = lists.iter().map(|(_, v)| v.len() as u64).product();
+        let total = (scenarios.len() * controllers.len() * estimators.len()) as u64;
+        let total = total
+            .checked_mul(f.seeds.count)
+            .and_then(|t| t.checked_mul(combos))
+            .filter(|t| *t <= MAX_RUNS)
+            .ok_or_else(|| refuse(file, "seeds.count", format!("more than {MAX_RUNS} runs")))?;
+        let mut runs = Vec::with_capacity(total as usize);
+        for sc in &scenarios {
+            for g in &controllers {
+                for &e in &estimators {
+                    for seed in f.seeds.first..f.seeds.first + f.seeds.count {
+                        for combo in 0..combos {
+                            let mut values = BTreeMap::new();
+                            let mut rest = combo;
+                            for (name, v) in &lists {
+                                values.insert(name.clone(), v[(rest % v.len() as u64) as usize]);
+                                rest /= v.len() as u64;
+                            }
+                            runs.push(resolve(file, sc, g, e, seed, values, &uniform)?);
+                        }
+                    }
+                }
+            }
+        }
+        Ok(Self { name: f.name, runs })
+    }
+
+    /// Reads and plans a campaign file.
+    pub fn from_path(path: &std::path::Path) -> Result<Self, CampaignError> {
+        let file = path.display().to_string();
+        // Bounded before it is read: a campaign file is a few kilobytes.
+        let len = std::fs::metadata(path)
+            .map_err(|e| refuse(&file, "(file)", e.to_string()))?
+            .len();
+        if len > 1 << 20 {
+            return Err(refuse(
+                &file,
+                "(file)",
+                format!("{len} bytes: a campaign file is under 1 MiB"),
+            ));
+        }
+        let text = std::fs::read_to_string(path).map_err(|e| refuse(&file, "(file)", e.to_string()))?;
+        Self::from_toml_str(&text, &file)
+    }
+}
+
+/// The run of these axes: the uniform perturbations drawn from a stream seeded by the run's axes
+/// (so its draws do not depend on where it sits in the plan), applied to the plant and not to the
+/// model the controller and estimators are built with (its mass; see `scenario::Model`).
+fn resolve(
+    file: &str,
+    sc: &Scenario,
+    g: &ControllerGains,
+    estimator: EstimatorKind,
+    seed: u64,
+    mut values: BTreeMap<String, f64>,
+    uniform: &[(String, [f64; 2])],
+) -> Result<Run, CampaignError> {
+    let axes = serde_json::json!({
+        "scenario": sc,
+        "gains": g,
+        "estimator": estimator,
+        "seed": seed,
+        "lists": values,
+    });
+    let digest = Sha256::digest(axes.to_string().as_bytes());
+    let mut rng = ChaCha8Rng::from_seed(digest.into());
+    for (name, [lo, hi]) in uniform {
+        let v = if lo == hi {
+            *lo
+        } else {
+            rng.random_range(*lo..=*hi)
+        };
+        values.insert(name.clone(), v);
+    }
+    let mut scenario = sc.clone();
+    let nominal_mass = scenario.model_params().mass;
+    let p = &mut scenario.plant;
+    for (name, v) in &values {
+        let x = match name.as_str() {
+            "mass" => &mut p.mass,
+            "ixx" => &mut p.ixx,
+            "iyy" => &mut p.iyy,
+            "izz" => &mut p.izz,
+            "arm_length" => &mut p.arm_length,
+            "thrust_coefficient" => &mut p.thrust_coefficient,
+            _ => &mut p.yaw_coefficient,
+        };
+        *x *= 1.0 + v;
+    }
+    if values.contains_key("mass") {
+        scenario.model.mass = Some(nominal_mass);
+    }
+    let key = || {
+        format!(
+            "perturb ({} with {} {} seed {seed})",
+            sc.name,
+            g.kind().name(),
+            estimator.name()
+        )
+    };
+    scenario.plant_params().validate().map_err(|e| {
+        refuse(
+            file,
+            &key(),
+            format!("{values:?} makes the plant invalid (it checks that it can hover): {e}"),
+        )
+    })?;
+    let definition = serde_json::json!({
+        "scenario": scenario,
+        "gains": g,
+        "estimator": estimator,
+        "seed": seed,
+        "perturbation": values,
+    });
+    let id = Sha256::digest(definition.to_string().as_bytes())
+        .iter()
+        .take(8)
+        .map(|b| format!("{b:02x}"))
+        .collect();
+    Ok(Run {
+        id,
+        scenario,
+        gains: g.clone(),
+        estimator,
+        seed,
+        perturbation: values,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const FILE: &str = r#"
+name = "t"
+duration = 2.0
+scenarios = ["step", "spiral"]
+controllers = ["pida", "cascade"]
+estimators = ["none", "ekf"]
+seeds = { first = 1, count = 3 }
+[perturb]
+mass = { uniform = [-0.1, 0.1] }
+ixx = { list = [-0.05, 0.05] }
+"#;
+
+    fn ids(text: &str) -> Vec<String> {
+        Plan::from_toml_str(text, "t.toml")
+            .unwrap()
+            .runs
+            .into_iter()
+            .map(|r| r.id)
+            .collect()
+    }
+
+    #[test]
+    fn the_plan_is_the_grid_with_distinct_stable_ids() {
+        let a = ids(FILE);
+        assert_eq!(a.len(), 2 * 2 * 2 * 3 * 2);
+        let unique: std::collections::BTreeSet<_> = a.iter().collect();
+        assert_eq!(unique.len(), a.len());
+        assert_eq!(a, ids(FILE), "the same file plans the same ids");
+        let p = Plan::from_toml_str(FILE, "t.toml").unwrap();
+        for r in &p.runs {
+            let m = r.perturbation["mass"];
+            assert!((-0.1..=0.1).contains(&m));
+            assert!((r.scenario.plant.mass / r.scenario.model_params().mass - (1.0 + m)).abs() < 1e-12);
+            assert_eq!(r.scenario.duration, 2.0);
+        }
+    }
+
+    #[test]
+    fn a_changed_definition_changes_exactly_the_affected_ids() {
+        let a = ids(FILE);
+        // A third seed more: the old runs keep their ids, the new ones are new.
+        let more = ids(&FILE.replace("count = 3", "count = 4"));
+        assert_eq!(more.len(), a.len() / 3 * 4);
+        assert!(a.iter().all(|id| more.contains(id)));
+        // The spiral dropped: exactly the step's runs remain, with their ids.
+        let step_only = ids(&FILE.replace(r#"["step", "spiral"]"#, r#"["step"]"#));
+        assert_eq!(step_only, a[..a.len() / 2]);
+        // The controllers' order swapped: the same set of ids.
+        let mut swapped = ids(&FILE.replace(r#"["pida", "cascade"]"#, r#"["cascade", "pida"]"#));
+        let mut sorted = a.clone();
+        swapped.sort();
+        sorted.sort();
+        assert_eq!(swapped, sorted);
+        // Another duration changes every id.
+        let longer = ids(&FILE.replace("duration = 2.0", "duration = 3.0"));
+        assert!(longer.iter().all(|id| !a.contains(id)));
+    }
+
+    #[test]
+    fn bad_files_are_refused_naming_the_key() {
+        let err = |text: &str| Plan::from_toml_str(text, "t.toml").unwrap_err().to_string();
+        assert!(err(&FILE.replace("seeds =", "sedes =")).contains("sedes"));
+        assert!(err(&FILE.replace(r#"["none", "ekf"]"#, "[]")).contains("`estimators`"));
+        assert!(err(&FILE.replace(r#""ekf""#, r#""gps""#)).contains("`estimators[1]`"));
+        assert!(err(&FILE.replace("ixx =", "colour =")).contains("`perturb.colour`"));
+        let heavy = err(&FILE.replace("[-0.1, 0.1]", "[2.0, 2.0]"));
+        assert!(heavy.contains("must exceed the hover thrust"), "{heavy}");
+    }
+}
