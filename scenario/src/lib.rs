@@ -217,12 +217,48 @@ pub struct Model {
     /// The mass they assume, kg (default: the plant's).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mass: Option<f64>,
+    /// The roll inertia they assume, kg·m² (default: the plant's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ixx: Option<f64>,
+    /// The pitch inertia they assume, kg·m².
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub iyy: Option<f64>,
+    /// The yaw inertia they assume, kg·m².
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub izz: Option<f64>,
+    /// The arm length they assume, m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub arm_length: Option<f64>,
+    /// The thrust coefficient they assume.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub thrust_coefficient: Option<f64>,
+    /// The yaw (drag-torque) coefficient they assume.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub yaw_coefficient: Option<f64>,
 }
 
 impl Model {
     /// True when the model is the plant.
     pub fn is_exact(&self) -> bool {
-        self.mass.is_none()
+        *self == Self::default()
+    }
+
+    /// `p` as the controller and estimators see it: each value this model states replaces the
+    /// plant's.
+    pub fn apply(&self, p: &mut Params) {
+        for (mine, theirs) in [
+            (self.mass, &mut p.mass),
+            (self.ixx, &mut p.ixx),
+            (self.iyy, &mut p.iyy),
+            (self.izz, &mut p.izz),
+            (self.arm_length, &mut p.arm_length),
+            (self.thrust_coefficient, &mut p.thrust_coefficient),
+            (self.yaw_coefficient, &mut p.yaw_coefficient),
+        ] {
+            if let Some(v) = mine {
+                *theirs = v;
+            }
+        }
     }
 }
 
@@ -386,9 +422,7 @@ impl Scenario {
     /// ([`Scenario::plant_params`]) with the `[model]` differences.
     pub fn model_params(&self) -> Params {
         let mut p = self.plant_params();
-        if let Some(m) = self.model.mass {
-            p.mass = m;
-        }
+        self.model.apply(&mut p);
         p
     }
 
@@ -500,9 +534,22 @@ impl Scenario {
             ));
         }
         // The model: only what it changes (the plant's own values were checked above).
-        if let Some(m) = self.model.mass {
-            if !(m.is_finite() && m > 0.0) {
-                return Err(bad("model.mass", m.to_string(), "must be finite and > 0 kg"));
+        if !self.model.is_exact() {
+            let m = &self.model;
+            for (key, v) in [
+                ("model.mass", m.mass),
+                ("model.ixx", m.ixx),
+                ("model.iyy", m.iyy),
+                ("model.izz", m.izz),
+                ("model.arm_length", m.arm_length),
+                ("model.thrust_coefficient", m.thrust_coefficient),
+                ("model.yaw_coefficient", m.yaw_coefficient),
+            ] {
+                if let Some(v) = v
+                    && !(v.is_finite() && v > 0.0)
+                {
+                    return Err(bad(key, v.to_string(), "must be finite and > 0"));
+                }
             }
             if let Err(PlantError::InvalidParameter { name, value, reason }) = self.model_params().validate()
             {

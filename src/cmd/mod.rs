@@ -2,6 +2,7 @@
 //! types as they are (their clap form is the libraries' `cli` feature).
 
 pub mod bench;
+pub mod campaign;
 pub mod docs;
 pub mod fly;
 pub mod fmu;
@@ -51,6 +52,11 @@ pub enum Command {
     /// Tune any controller's gains (PIDA, cascade, SE(3)) with SDSA on one or more scenarios, in
     /// process or over zenoh workers (Ctrl-C writes a checkpoint; --resume continues it).
     Tune(flight::tune::TuneArgs),
+    /// Campaigns: a grid of flights (scenarios × controllers × estimators × seeds × plant
+    /// perturbations) in a file, planned with stable ids, run as shards locally, on Slurm or
+    /// Kubernetes, resumed after a kill, merged into one table (Parquet, CSV, a Markdown summary).
+    #[command(subcommand)]
+    Campaign(campaign::CampaignCommand),
     /// Benchmarks: `estimators`, `tuners`, `lockstep`, `controllers`, `soak`, `handover`, `live`.
     Bench(bench::BenchArgs),
     /// Print docs/commands.md: every verb and option, from these definitions.
@@ -90,6 +96,7 @@ pub fn run(command: Command) -> Result<()> {
             a.cancel = interrupt::flag();
             flight::tune::run(a)?
         }
+        Command::Campaign(c) => campaign::run(c)?,
         Command::Bench(a) => bench::run(a)?,
         Command::CommandsMd => print!("{}", docs::markdown(&crate::cli())),
     }

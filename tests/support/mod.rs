@@ -105,6 +105,8 @@ pub enum MissingPrivilege {
     NotRoot,
     /// Root in an unprivileged container: `ip netns add` is not permitted.
     NoCapSysAdmin,
+    /// Installing and starting Slurm's daemons (apt-get, slurmd running jobs) needs root.
+    NotRootForSlurm,
 }
 
 impl MissingPrivilege {
@@ -112,6 +114,7 @@ impl MissingPrivilege {
         match self {
             Self::NotRoot => "not root (network namespaces need root)",
             Self::NoCapSysAdmin => "root lacks CAP_SYS_ADMIN here (`ip netns add`: Operation not permitted)",
+            Self::NotRootForSlurm => "not root (installing and starting Slurm needs root)",
         }
     }
 }

@@ -1,10 +1,18 @@
 //! Campaigns: a grid of flights declared in a file (scenarios × controllers × estimators × seeds ×
-//! plant perturbations), planned with stable ids, run anywhere, merged into one table.
+//! plant perturbations), planned with stable ids ([`plan`]), run as shards anywhere, locally, on a
+//! Slurm array or a Kubernetes Indexed Job ([`run`], [`cluster`]), checked ([`status`]) and merged
+//! into one table that does not depend on where the runs were flown ([`merge`]).
 //!
-//! Work in progress (issue 31): the plan, and running a shard into one result file per run.
+//! The file format, the results folder and the cluster recipes are in docs/campaign.md.
 
+pub mod cluster;
+pub mod merge;
 pub mod plan;
 pub mod run;
+pub mod status;
 
+pub use cluster::{JobSpec, kubernetes_job, slurm_script};
+pub use merge::{Merged, merge};
 pub use plan::{CampaignError, Plan, Run};
-pub use run::{RunResult, Shard, read_result, run_shard};
+pub use run::{Manifest, RunResult, Shard, ShardOptions, ShardReport, read_result, run_shard};
+pub use status::{Status, status};

@@ -120,8 +120,23 @@ pub struct Plan {
 pub const MAX_RUNS: u64 = 10_000_000;
 
 impl Plan {
-    /// Reads and plans a campaign file's text; errors name the key.
+    /// Reads and plans a campaign file's text; errors name the key. Scenario and gains files are
+    /// found relative to the working directory.
     pub fn from_toml_str(text: &str, file: &str) -> Result<Self, CampaignError> {
+        Self::from_toml_in(text, file, std::path::Path::new("."))
+    }
+
+    /// [`Plan::from_toml_str`] with scenario and gains files found relative to `base` (the campaign
+    /// file's folder), so that a campaign folder plans the same wherever it is run from.
+    pub fn from_toml_in(text: &str, file: &str, base: &std::path::Path) -> Result<Self, CampaignError> {
+        let near = |p: &str| -> String {
+            let q = base.join(p);
+            if std::path::Path::new(p).is_relative() && q.is_file() {
+                q.display().to_string()
+            } else {
+                p.to_owned()
+            }
+        };
         let f: File = toml::from_str(text).map_err(|e| {
             let key = e.message().split('`').nth(1).unwrap_or("(file)").to_owned();
             refuse(file, &key, e.to_string())
@@ -144,7 +159,7 @@ impl Plan {
         let mut scenarios = Vec::new();
         for (i, name) in f.scenarios.iter().enumerate() {
             let mut sc =
-                Scenario::load(name).map_err(|e| refuse(file, &format!("scenarios[{i}]"), e.to_string()))?;
+                Scenario::load(&near(name)).map_err(|e| refuse(file, &format!("scenarios[{i}]"), e.to_string()))?;
             if let Some(d) = f.duration {
                 sc.duration = d;
             }
@@ -159,6 +174,7 @@ impl Plan {
                     ControllerGains::shipped(kind)
                 }
                 ControllerEntry::File { gains } => {
+                    let gains = &near(gains);
                     let text = std::fs::read_to_string(gains)
                         .map_err(|e| refuse(file, &key, format!("reading {gains}: {e}")))?;
                     ControllerGains::from_toml_str(&text, gains)
@@ -249,13 +265,14 @@ impl Plan {
             ));
         }
         let text = std::fs::read_to_string(path).map_err(|e| refuse(&file, "(file)", e.to_string()))?;
-        Self::from_toml_str(&text, &file)
+        let base = path.parent().unwrap_or(std::path::Path::new("."));
+        Self::from_toml_in(&text, &file, base)
     }
 }
 
 /// The run of these axes: the uniform perturbations drawn from a stream seeded by the run's axes
 /// (so its draws do not depend on where it sits in the plan), applied to the plant and not to the
-/// model the controller and estimators are built with (its mass; see `scenario::Model`).
+/// model the controller and estimators are built with (`scenario::Model` keeps the nominal values).
 fn resolve(
     file: &str,
     sc: &Scenario,
@@ -283,7 +300,8 @@ fn resolve(
         values.insert(name.clone(), v);
     }
     let mut scenario = sc.clone();
-    let nominal_mass = scenario.model_params().mass;
+    // What the controller and estimators are told: the nominal values, whatever the plant's.
+    let nominal = scenario.model_params();
     let p = &mut scenario.plant;
     for (name, v) in &values {
         let x = match name.as_str() {
@@ -297,8 +315,18 @@ fn resolve(
         };
         *x *= 1.0 + v;
     }
-    if values.contains_key("mass") {
-        scenario.model.mass = Some(nominal_mass);
+    let m = &mut scenario.model;
+    for name in values.keys() {
+        let (slot, v) = match name.as_str() {
+            "mass" => (&mut m.mass, nominal.mass),
+            "ixx" => (&mut m.ixx, nominal.ixx),
+            "iyy" => (&mut m.iyy, nominal.iyy),
+            "izz" => (&mut m.izz, nominal.izz),
+            "arm_length" => (&mut m.arm_length, nominal.arm_length),
+            "thrust_coefficient" => (&mut m.thrust_coefficient, nominal.thrust_coefficient),
+            _ => (&mut m.yaw_coefficient, nominal.yaw_coefficient),
+        };
+        *slot = Some(v);
     }
     let key = || {
         format!(

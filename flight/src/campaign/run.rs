@@ -1,13 +1,32 @@
 //! Running a shard of a plan: each run flown in process, its result written to
 //! `<out>/runs/<id>.json` through a temporary name, so a killed shard loses at most the runs it
 //! had in flight, and `resume` skips the runs whose valid result is there.
+//!
+//! A results folder holds `campaign.json` (the plan's run ids in plan order: what merge and status
+//! compare the results against, written the same by every shard) and `runs/`: `<id>.json` for a run
+//! flown (whatever its outcome: a vehicle lost is a result), `<id>.failed` for a run that could not
+//! be flown (the reason, one line), retried by the next `--resume`.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 use serde::{Deserialize, Serialize};
 
 use super::plan::{Plan, Run};
 use crate::{Context, Result};
+
+/// One channel's step-response figures (step scenarios) and tracking error.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ChannelResult {
+    /// Overshoot, % (step references only).
+    pub overshoot_pct: Option<f64>,
+    /// 2 % settling time from the step, s (`None`: a step that never settled, or no step).
+    pub settling_time: Option<f64>,
+    /// RMS of reference − response, rad or m.
+    pub rms_error: f64,
+}
 
 /// What one run's result file holds.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -28,21 +47,34 @@ pub struct RunResult {
     /// Seed.
     pub seed: u64,
     /// Relative perturbation of each perturbed parameter.
-    pub perturbation: std::collections::BTreeMap<String, f64>,
-    /// `completed`, or why the flight stopped.
+    pub perturbation: BTreeMap<String, f64>,
+    /// `completed` or `stopped` (the plant refused a step: the vehicle was lost).
     pub outcome: String,
-    /// Position RMSE, m (trajectory references only).
+    /// The outcome in a line (`stopped at t = … s: …`).
+    pub outcome_detail: String,
+    /// Simulated time reached, s.
+    pub duration: f64,
+    /// Horizontal position RMSE against the trajectory, m (trajectory references only).
     pub position_rmse: Option<f64>,
-    /// Largest position error, m.
+    /// Largest horizontal position error, m (trajectory references only).
     pub position_max_error: Option<f64>,
-    /// The estimator's NEES over the flight, when it states σ.
+    /// Time the mixer spent saturated, s.
+    pub time_saturated: f64,
+    /// Roll, pitch, yaw, altitude.
+    pub channels: BTreeMap<String, ChannelResult>,
+    /// The estimator's time-averaged NEES from t = 1 s (12 when its stated σ are honest), for an
+    /// estimator that states σ.
     pub estimator_nees: Option<f64>,
+    /// How long the estimator's health flag said `diverged`, s, for an estimator that watches its
+    /// innovations.
+    pub estimator_diverged_s: Option<f64>,
 }
 
 /// The result format's version.
 pub const VERSION: u32 = 1;
 
-/// Which runs of a plan a shard takes.
+/// Which runs of a plan a shard takes: plan positions `index`, `index + count`, … (interleaved, so
+/// every shard gets its share of each axis and the shards take about as long).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Shard {
     /// This shard, 0..count.
@@ -52,21 +84,150 @@ pub struct Shard {
 }
 
 impl Shard {
-    /// `I/N`.
-    pub fn parse(s: &str) -> std::result::Result<Self, String> {
-        let (i, n) = s
-            .split_once('/')
-            .ok_or_else(|| format!("--shard {s}: I/N, e.g. 0/4"))?;
-        let (index, count) = (i.parse::<usize>(), n.parse::<usize>());
-        match (index, count) {
-            (Ok(index), Ok(count)) if count > 0 && index < count => Ok(Self { index, count }),
-            _ => Err(format!("--shard {s}: I/N with 0 <= I < N")),
+    /// All the runs.
+    pub const ALL: Self = Self { index: 0, count: 1 };
+
+    /// `I/N`, `auto` (the cluster's task index: `SLURM_ARRAY_TASK_ID` or Kubernetes'
+    /// `JOB_COMPLETION_INDEX`, with `N` from `shards` or else `SLURM_ARRAY_TASK_COUNT`), or
+    /// `auto/N`.
+    pub fn parse(s: &str, shards: Option<usize>) -> std::result::Result<Self, String> {
+        Self::parse_with(s, shards, |k| std::env::var(k).ok())
+    }
+
+    /// [`Shard::parse`] with the environment as a function (tests).
+    pub fn parse_with(
+        s: &str,
+        shards: Option<usize>,
+        env: impl Fn(&str) -> Option<String>,
+    ) -> std::result::Result<Self, String> {
+        let (i, n) = s.split_once('/').unwrap_or((s, ""));
+        let num = |what: &str, v: &str| {
+            v.trim()
+                .parse::<usize>()
+                .map_err(|_| format!("--shard {s}: {what} `{v}` is not a whole number"))
+        };
+        let count = match (n, shards) {
+            ("", Some(c)) => c,
+            ("", None) if i != "auto" => return Err(format!("--shard {s}: I/N, e.g. 0/4, or auto")),
+            ("", None) => match env("SLURM_ARRAY_TASK_COUNT") {
+                Some(c) => num("SLURM_ARRAY_TASK_COUNT", &c)?,
+                None => {
+                    return Err(format!(
+                        "--shard auto: the shard count is not known (give --shards N; only a \
+                         Slurm array says it, in SLURM_ARRAY_TASK_COUNT)"
+                    ));
+                }
+            },
+            (n, None) => num("N", n)?,
+            (n, Some(c)) => {
+                let n = num("N", n)?;
+                if n != c {
+                    return Err(format!("--shard {s} and --shards {c} disagree"));
+                }
+                n
+            }
+        };
+        let index = if i == "auto" {
+            match (env("SLURM_ARRAY_TASK_ID"), env("JOB_COMPLETION_INDEX")) {
+                (Some(v), _) => num("SLURM_ARRAY_TASK_ID", &v)?,
+                (None, Some(v)) => num("JOB_COMPLETION_INDEX", &v)?,
+                (None, None) => {
+                    return Err(format!(
+                        "--shard {s}: neither SLURM_ARRAY_TASK_ID nor JOB_COMPLETION_INDEX is set \
+                         (not a Slurm array task or a Kubernetes Indexed Job)"
+                    ));
+                }
+            }
+        } else {
+            num("I", i)?
+        };
+        if count == 0 || index >= count {
+            return Err(format!("--shard {s}: shard {index} of {count}: 0 <= I < N"));
         }
+        Ok(Self { index, count })
     }
 }
 
-fn result_path(out: &Path, id: &str) -> PathBuf {
+/// `campaign.json`: the plan's ids, in plan order.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Manifest {
+    /// Format version.
+    pub v: u32,
+    /// The campaign's name.
+    pub campaign: String,
+    /// Every run's id, in plan order (the first `limit` when a shard was run with one).
+    pub runs: Vec<String>,
+}
+
+impl Manifest {
+    /// The manifest of `plan`'s first `limit` runs.
+    pub fn of(plan: &Plan, limit: Option<usize>) -> Self {
+        Self {
+            v: VERSION,
+            campaign: plan.name.clone(),
+            runs: plan
+                .runs
+                .iter()
+                .take(limit.unwrap_or(usize::MAX))
+                .map(|r| r.id.clone())
+                .collect(),
+        }
+    }
+
+    /// Reads `<dir>/campaign.json`, refused naming it unless it is one.
+    pub fn read(dir: &Path) -> Result<Self> {
+        let path = dir.join("campaign.json");
+        let len = std::fs::metadata(&path)
+            .with_context(|| format!("{}: no campaign results here (run `pida campaign run` first)", path.display()))?
+            .len();
+        // 17 bytes a run at most plus the name: bounded by the plan's own limit.
+        crate::ensure!(
+            len <= 20 * super::plan::MAX_RUNS + 4096,
+            "{}: {len} bytes is no campaign manifest",
+            path.display()
+        );
+        let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+        let m: Self = serde_json::from_str(&text)
+            .with_context(|| format!("{}: not a campaign manifest", path.display()))?;
+        crate::ensure!(
+            m.v == VERSION,
+            "{}: manifest version {}, this build reads {VERSION}",
+            path.display(),
+            m.v
+        );
+        Ok(m)
+    }
+
+    /// Writes `<dir>/campaign.json` atomically, refusing to replace another campaign's (a results
+    /// folder holds one campaign: two would mix in merge).
+    pub fn write(&self, dir: &Path) -> Result<()> {
+        if dir.join("campaign.json").is_file() {
+            let old = Self::read(dir)?;
+            crate::ensure!(
+                old == *self,
+                "{}: holds results of another plan (campaign `{}`, {} runs; this is `{}`, {} runs): \
+                 use another --out, or remove it",
+                dir.display(),
+                old.campaign,
+                old.runs.len(),
+                self.campaign,
+                self.runs.len()
+            );
+            return Ok(());
+        }
+        crate::write_atomic(&dir.join("campaign.json"), serde_json::to_vec(self)?)
+    }
+}
+
+/// Where run `id`'s result goes.
+pub fn result_path(out: &Path, id: &str) -> PathBuf {
     out.join("runs").join(format!("{id}.json"))
+}
+
+/// Where run `id`'s failure goes.
+pub fn failure_path(out: &Path, id: &str) -> PathBuf {
+    out.join("runs").join(format!("{id}.failed"))
 }
 
 /// Reads a result file: refused (naming it) unless it is a result of this format whose id is its
@@ -96,6 +257,20 @@ pub fn fly_run(campaign: &str, run: &Run) -> Result<RunResult> {
     let mut samples = Vec::with_capacity(run.scenario.steps() as usize + 1);
     let outcome = episode.run(|s| samples.push(*s));
     let m = sim::report::metrics(&run.scenario, run.gains.kind().name(), run.seed, &samples);
+    let channels = m
+        .channels
+        .iter()
+        .map(|c| {
+            (
+                c.channel.to_owned(),
+                ChannelResult {
+                    overshoot_pct: c.overshoot_pct,
+                    settling_time: c.settling_time,
+                    rms_error: c.rms_error,
+                },
+            )
+        })
+        .collect();
     Ok(RunResult {
         v: VERSION,
         campaign: campaign.to_owned(),
@@ -106,52 +281,111 @@ pub fn fly_run(campaign: &str, run: &Run) -> Result<RunResult> {
         seed: run.seed,
         perturbation: run.perturbation.clone(),
         outcome: match outcome {
-            sim::Outcome::Completed => "completed".to_owned(),
-            other => format!("{other:?}"),
-        },
+            sim::Outcome::Completed => "completed",
+            sim::Outcome::Stopped { .. } => "stopped",
+            sim::Outcome::Aborted(_) => "aborted",
+        }
+        .to_owned(),
+        outcome_detail: outcome.status(),
+        duration: m.duration,
         position_rmse: m.position_rmse,
         position_max_error: m.position_max_error,
+        time_saturated: m.channels.first().map_or(0.0, |c| c.time_saturated),
+        channels,
         estimator_nees: m.estimator_nees,
+        estimator_diverged_s: m.estimator_diverged_s,
     })
 }
 
-/// Runs the shard's runs (the first `limit` of the plan only, when given) across `threads`
-/// threads; with `resume`, a run whose valid result is there is skipped. Returns (flown, skipped).
+/// What a shard did.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct ShardReport {
+    /// Runs of this shard.
+    pub runs: usize,
+    /// Flown now.
+    pub flown: usize,
+    /// Skipped: their valid result was there (`--resume`).
+    pub skipped: usize,
+    /// Could not be flown: (id, why), also in `runs/<id>.failed`.
+    pub failed: Vec<(String, String)>,
+}
+
+/// Options of [`run_shard`].
+#[derive(Debug, Clone)]
+pub struct ShardOptions {
+    /// Which runs.
+    pub shard: Shard,
+    /// The plan's first `limit` runs only.
+    pub limit: Option<usize>,
+    /// Skip the runs whose valid result is there.
+    pub resume: bool,
+    /// Threads flying runs side by side.
+    pub threads: usize,
+}
+
+/// Runs the shard's runs into `out` (see the module's doc); `on_done` is called after each run
+/// (for a progress bar). A run that cannot be flown is written down as failed and the others go
+/// on; a result that cannot be written stops the shard.
 pub fn run_shard(
     plan: &Plan,
-    shard: Shard,
-    limit: Option<usize>,
-    resume: bool,
-    threads: usize,
+    o: &ShardOptions,
     out: &Path,
-) -> Result<(usize, usize)> {
+    on_done: &(dyn Fn() + Sync),
+) -> Result<ShardReport> {
     use rayon::prelude::*;
     let runs_dir = out.join("runs");
     std::fs::create_dir_all(&runs_dir).with_context(|| format!("creating {}", runs_dir.display()))?;
+    Manifest::of(plan, o.limit).write(out)?;
     let mine: Vec<&Run> = plan
         .runs
         .iter()
-        .take(limit.unwrap_or(usize::MAX))
+        .take(o.limit.unwrap_or(usize::MAX))
         .enumerate()
-        .filter(|(i, _)| i % shard.count == shard.index)
+        .filter(|(i, _)| i % o.shard.count == o.shard.index)
         .map(|(_, r)| r)
         .collect();
     let todo: Vec<&Run> = mine
         .iter()
         .copied()
-        .filter(|r| !(resume && read_result(&result_path(out, &r.id)).is_ok()))
+        .filter(|r| !(o.resume && read_result(&result_path(out, &r.id)).is_ok()))
         .collect();
     let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads.max(1))
+        .num_threads(o.threads.max(1))
         .build()
         .map_err(|e| crate::Error::msg(e.to_string()))?;
+    let flown = AtomicUsize::new(0);
+    let failed = std::sync::Mutex::new(Vec::new());
     pool.install(|| {
         todo.par_iter().try_for_each(|r| -> Result<()> {
-            let result = fly_run(&plan.name, r)?;
-            crate::write_atomic(&result_path(out, &r.id), serde_json::to_vec_pretty(&result)?)
+            let _ = std::fs::remove_file(failure_path(out, &r.id));
+            match fly_run(&plan.name, r) {
+                Ok(result) => {
+                    crate::write_atomic(&result_path(out, &r.id), serde_json::to_vec_pretty(&result)?)?;
+                    flown.fetch_add(1, Ordering::Relaxed);
+                }
+                Err(e) => {
+                    let why = format!("{e:#}").replace('\n', " ");
+                    crate::write_atomic(&failure_path(out, &r.id), format!("{why}\n"))?;
+                    failed
+                        .lock()
+                        .map_err(|_| crate::Error::msg("a run panicked"))?
+                        .push((r.id.clone(), why));
+                }
+            }
+            on_done();
+            Ok(())
         })
     })?;
-    Ok((todo.len(), mine.len() - todo.len()))
+    let mut failed = failed
+        .into_inner()
+        .map_err(|_| crate::Error::msg("a run panicked"))?;
+    failed.sort();
+    Ok(ShardReport {
+        runs: mine.len(),
+        flown: flown.into_inner(),
+        skipped: mine.len() - todo.len(),
+        failed,
+    })
 }
 
 #[cfg(test)]
@@ -175,17 +409,24 @@ mass = { uniform = [-0.05, 0.05] }
         d
     }
 
+    fn opts(s: &str, resume: bool, threads: usize) -> ShardOptions {
+        ShardOptions {
+            shard: Shard::parse_with(s, None, |_| None).unwrap(),
+            limit: None,
+            resume,
+            threads,
+        }
+    }
+
     #[test]
     fn shards_write_the_runs_of_one_run_and_resume_skips_the_done() {
         let plan = Plan::from_toml_str(FILE, "t.toml").unwrap();
         let (one, three) = (tmp("one"), tmp("three"));
-        assert_eq!(
-            run_shard(&plan, Shard::parse("0/1").unwrap(), None, false, 2, &one).unwrap(),
-            (6, 0)
-        );
+        let r = run_shard(&plan, &opts("0/1", false, 2), &one, &|| {}).unwrap();
+        assert_eq!((r.runs, r.flown, r.skipped, r.failed.len()), (6, 6, 0, 0));
         for i in 0..3 {
-            let s = Shard::parse(&format!("{i}/3")).unwrap();
-            assert_eq!(run_shard(&plan, s, None, false, 1, &three).unwrap(), (2, 0));
+            let r = run_shard(&plan, &opts(&format!("{i}/3"), false, 1), &three, &|| {}).unwrap();
+            assert_eq!((r.flown, r.skipped), (2, 0));
         }
         for r in &plan.runs {
             let a = std::fs::read(result_path(&one, &r.id)).unwrap();
@@ -195,15 +436,44 @@ mass = { uniform = [-0.05, 0.05] }
         // A run lost (a killed shard) is the only one flown again on resume.
         std::fs::remove_file(result_path(&one, &plan.runs[4].id)).unwrap();
         std::fs::write(result_path(&one, &plan.runs[5].id), b"{not json").unwrap();
-        assert_eq!(
-            run_shard(&plan, Shard::parse("0/1").unwrap(), None, true, 2, &one).unwrap(),
-            (2, 4)
-        );
+        let r = run_shard(&plan, &opts("0/1", true, 2), &one, &|| {}).unwrap();
+        assert_eq!((r.flown, r.skipped), (2, 4));
         // A foreign file under a run's name is refused naming it.
         let foreign = one.join("runs").join("0000000000000000.json");
         std::fs::copy(result_path(&one, &plan.runs[0].id), &foreign).unwrap();
         let e = read_result(&foreign).unwrap_err().to_string();
         assert!(e.contains("0000000000000000.json"), "{e}");
-        assert!(Shard::parse("3/3").is_err() && Shard::parse("1").is_err());
+        // Another plan into the same folder is refused.
+        let other = Plan::from_toml_str(&FILE.replace("count = 3", "count = 2"), "t.toml").unwrap();
+        let e = run_shard(&other, &opts("0/1", true, 1), &one, &|| {}).unwrap_err();
+        assert!(e.to_string().contains("another plan"), "{e}");
+        let _ = std::fs::remove_dir_all(&one);
+        let _ = std::fs::remove_dir_all(&three);
+    }
+
+    #[test]
+    fn shards_parse_from_the_command_line_and_the_cluster() {
+        let none = |_: &str| None;
+        assert_eq!(Shard::parse_with("2/4", None, none), Ok(Shard { index: 2, count: 4 }));
+        assert!(Shard::parse_with("4/4", None, none).is_err());
+        assert!(Shard::parse_with("1", None, none).is_err());
+        assert!(Shard::parse_with("auto", None, none).is_err());
+        assert!(Shard::parse_with("1/4", Some(3), none).is_err());
+        let slurm = |k: &str| match k {
+            "SLURM_ARRAY_TASK_ID" => Some("3".to_owned()),
+            "SLURM_ARRAY_TASK_COUNT" => Some("4".to_owned()),
+            _ => None,
+        };
+        assert_eq!(Shard::parse_with("auto", None, slurm), Ok(Shard { index: 3, count: 4 }));
+        // A task resubmitted alone (`sbatch --array=3`) sees a count of 1: --shards says 4.
+        let alone = |k: &str| match k {
+            "SLURM_ARRAY_TASK_ID" => Some("3".to_owned()),
+            "SLURM_ARRAY_TASK_COUNT" => Some("1".to_owned()),
+            _ => None,
+        };
+        assert!(Shard::parse_with("auto", None, alone).is_err());
+        assert_eq!(Shard::parse_with("auto", Some(4), alone), Ok(Shard { index: 3, count: 4 }));
+        let k8s = |k: &str| (k == "JOB_COMPLETION_INDEX").then(|| "1".to_owned());
+        assert_eq!(Shard::parse_with("auto/2", None, k8s), Ok(Shard { index: 1, count: 2 }));
     }
 }
