@@ -9,9 +9,11 @@ fn pida() -> Command {
     Command::new(env!("CARGO_BIN_EXE_pida"))
 }
 
-fn tempdir(tag: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("pida-cli-test-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
+/// A folder for one test, removed when the test passes (see [`support::TempDir`]); created by the
+/// command under test, which is part of what these tests check.
+fn tempdir(tag: &str) -> support::TempDir {
+    let d = support::tempdir(&format!("cli-{tag}"));
+    let _ = std::fs::remove_dir(&d);
     d
 }
 
