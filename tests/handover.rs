@@ -18,7 +18,7 @@ use support::{free_port, ok, pida, python, root, short, spawn, tempdir, wait};
 const LIMIT: Duration = Duration::from_secs(180);
 
 struct Run {
-    dir: PathBuf,
+    dir: support::TempDir,
     ep: String,
     id: String,
     sc: PathBuf,
