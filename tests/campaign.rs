@@ -72,7 +72,9 @@ fn plan_ids(file: &Path, cwd: &Path) -> Vec<String> {
         .output()
         .unwrap());
     o.lines()
-        .filter(|l| l.len() > 17 && l.as_bytes()[16] == b' ' && l[..16].bytes().all(|b| b.is_ascii_hexdigit()))
+        .filter(|l| {
+            l.len() > 17 && l.as_bytes()[16] == b' ' && l[..16].bytes().all(|b| b.is_ascii_hexdigit())
+        })
         .map(|l| l.to_owned())
         .collect()
 }
@@ -84,7 +86,11 @@ fn a_plan_is_the_same_from_any_folder_and_its_ids_are_distinct() {
     let b = campaign_in(&d.join("elsewhere/b"), CAMPAIGN);
     let here = plan_ids(&a, &d.join("a"));
     assert_eq!(here.len(), RUNS, "the grid's product");
-    assert_eq!(here, plan_ids(&a, Path::new("/")), "planned from another working directory");
+    assert_eq!(
+        here,
+        plan_ids(&a, Path::new("/")),
+        "planned from another working directory"
+    );
     assert_eq!(here, plan_ids(&b, &d), "a copy of the campaign folder elsewhere");
     let ids: std::collections::BTreeSet<&str> = here.iter().map(|l| &l[..16]).collect();
     assert_eq!(ids.len(), RUNS, "distinct ids");
@@ -97,12 +103,18 @@ fn a_plan_is_the_same_from_any_folder_and_its_ids_are_distinct() {
     std::fs::write(&step, text.replace("roll_deg = -5.0", "roll_deg = -6.0")).unwrap();
     let after = plan_ids(&a, &d);
     let of = |v: &[String], sc: &str| -> Vec<String> {
-        v.iter().filter(|l| l.contains(&format!(" {sc} "))).map(|l| l[..16].to_owned()).collect()
+        v.iter()
+            .filter(|l| l.contains(&format!(" {sc} ")))
+            .map(|l| l[..16].to_owned())
+            .collect()
     };
     assert_eq!(of(&after, "spiral"), of(&here, "spiral"));
     let (old, new) = (of(&here, "step"), of(&after, "step"));
     assert_eq!(new.len(), RUNS / 2);
-    assert!(new.iter().all(|id| !old.contains(id)), "every step run changed id");
+    assert!(
+        new.iter().all(|id| !old.contains(id)),
+        "every step run changed id"
+    );
 }
 
 #[test]
@@ -136,13 +148,20 @@ fn merged_tables_are_byte_identical_whatever_the_shards_their_order_and_folders(
     let want = tables(&d.join("m1"));
     for m in ["m3", "m3b", "m7"] {
         let got = tables(&d.join(m));
-        for (k, name) in ["results.parquet", "results.csv", "summary.md"].iter().enumerate() {
+        for (k, name) in ["results.parquet", "results.csv", "summary.md"]
+            .iter()
+            .enumerate()
+        {
             assert!(got[k] == want[k], "{m}/{name} differs from the one-shard merge");
         }
     }
     // The rows are the plan's runs in plan order.
     let csv = String::from_utf8(want[1].clone()).unwrap();
-    let ids: Vec<&str> = csv.lines().skip(1).map(|l| l.split(',').nth(1).unwrap()).collect();
+    let ids: Vec<&str> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(1).unwrap())
+        .collect();
     let planned: Vec<String> = plan_ids(&file, &d).iter().map(|l| l[..16].to_owned()).collect();
     assert_eq!(ids, planned);
     // Read by an independent reader: pyarrow's table is the CSV, and the summary's medians are
@@ -158,8 +177,14 @@ fn merged_tables_are_byte_identical_whatever_the_shards_their_order_and_folders(
 #[test]
 fn a_killed_shard_resumes_flying_only_the_runs_it_lost() {
     let d = tempdir("campaign-kill");
-    // Longer runs, one at a time, so the kill lands mid-campaign.
-    let file = campaign_in(&d.join("c"), &CAMPAIGN.replace("duration = 1.0", "duration = 4.0"));
+    // Longer runs (the Genetic Filter is the slowest estimator), one at a time, so the kill lands
+    // mid-campaign.
+    let file = campaign_in(
+        &d.join("c"),
+        &CAMPAIGN
+            .replace("duration = 1.0", "duration = 4.0")
+            .replace(r#"["none", "ekf"]"#, r#"["gf", "ekf"]"#),
+    );
     let out = d.join("out");
     let mut child = support::spawn(
         pida()
@@ -187,8 +212,14 @@ fn a_killed_shard_resumes_flying_only_the_runs_it_lost() {
     };
     let start = Instant::now();
     while results(&out).len() < 3 {
-        assert!(start.elapsed() < Duration::from_secs(300), "no results after 300 s");
-        assert!(child.try_wait().unwrap().is_none(), "the run ended before it was killed");
+        assert!(
+            start.elapsed() < Duration::from_secs(300),
+            "no results after 300 s"
+        );
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the run ended before it was killed"
+        );
         std::thread::sleep(Duration::from_millis(20));
     }
     child.kill().unwrap();
@@ -196,7 +227,10 @@ fn a_killed_shard_resumes_flying_only_the_runs_it_lost() {
     let before = results(&out);
     assert!(before.len() < RUNS, "killed mid-way");
     let status = ok(pida().args(["campaign", "status"]).arg(&out).output().unwrap());
-    assert!(status.contains(&format!("{} of {RUNS} runs done", before.len())), "{status}");
+    assert!(
+        status.contains(&format!("{} of {RUNS} runs done", before.len())),
+        "{status}"
+    );
     let check = pida()
         .args(["campaign", "status", "--check"])
         .arg(&out)
@@ -209,7 +243,11 @@ fn a_killed_shard_resumes_flying_only_the_runs_it_lost() {
     let after = results(&out);
     assert_eq!(after.len(), RUNS);
     for (p, t) in &before {
-        assert!(after.contains(&(p.clone(), *t)), "{} was flown again", p.display());
+        assert!(
+            after.contains(&(p.clone(), *t)),
+            "{} was flown again",
+            p.display()
+        );
     }
     ok(pida()
         .args(["campaign", "status", "--check"])
@@ -239,14 +277,23 @@ fn merge_refuses_a_corrupt_a_foreign_or_a_missing_result_naming_it() {
     std::fs::write(a, &good[..good.len() / 2]).unwrap();
     let m = merge(&[&out], &d.join("m"));
     let err = String::from_utf8_lossy(&m.stderr).into_owned();
-    assert!(!m.status.success() && err.contains(&a.display().to_string()), "{err}");
+    assert!(
+        !m.status.success() && err.contains(&a.display().to_string()),
+        "{err}"
+    );
     let status = ok(pida().args(["campaign", "status"]).arg(&out).output().unwrap());
-    assert!(status.contains("corrupt") && status.contains(&a.display().to_string()), "{status}");
+    assert!(
+        status.contains("corrupt") && status.contains(&a.display().to_string()),
+        "{status}"
+    );
     // Foreign: another run's result under this run's name.
     std::fs::copy(b, a).unwrap();
     let m = merge(&[&out], &d.join("m"));
     let err = String::from_utf8_lossy(&m.stderr).into_owned();
-    assert!(!m.status.success() && err.contains(&a.display().to_string()), "{err}");
+    assert!(
+        !m.status.success() && err.contains(&a.display().to_string()),
+        "{err}"
+    );
     // Missing: refused unless --partial, which says how many.
     std::fs::remove_file(a).unwrap();
     let m = merge(&[&out], &d.join("m"));
@@ -262,12 +309,17 @@ fn merge_refuses_a_corrupt_a_foreign_or_a_missing_result_naming_it() {
     assert!(md.contains("(1 missing)"), "{md}");
     // A failed merge left nothing half-written, and did not destroy the earlier good one.
     assert!(
-        std::fs::read_dir(d.join("m"))
+        std::fs::read_dir(d.join("m")).unwrap().all(|e| !e
             .unwrap()
-            .all(|e| !e.unwrap().file_name().to_string_lossy().contains(".tmp-"))
+            .file_name()
+            .to_string_lossy()
+            .contains(".tmp-"))
     );
     // Another campaign into the same folder is refused.
-    let other = campaign_in(&d.join("c2"), &CAMPAIGN.replace("name = \"test\"", "name = \"other\""));
+    let other = campaign_in(
+        &d.join("c2"),
+        &CAMPAIGN.replace("name = \"test\"", "name = \"other\""),
+    );
     let o = pida()
         .args(["campaign", "run"])
         .arg(&other)
@@ -284,10 +336,16 @@ fn bad_campaign_files_are_refused_naming_the_key() {
     for (edit, key) in [
         (CAMPAIGN.replace("seeds =", "sedes ="), "sedes"),
         (CAMPAIGN.replace(r#"["none", "ekf"]"#, "[]"), "`estimators`"),
-        (CAMPAIGN.replace(r#""spiral""#, r#""spiral-typo""#), "`scenarios[1]`"),
+        (
+            CAMPAIGN.replace(r#""spiral""#, r#""spiral-typo""#),
+            "`scenarios[1]`",
+        ),
         (CAMPAIGN.replace("[-0.1, 0.1]", "[3.0, 3.0]"), "hover"),
         (CAMPAIGN.replace("ixx = {", "colour = {"), "`perturb.colour`"),
-        (CAMPAIGN.replace("count = 3", "count = 100000000"), "`seeds.count`"),
+        (
+            CAMPAIGN.replace("count = 3", "count = 100000000"),
+            "`seeds.count`",
+        ),
     ] {
         let f = campaign_in(&d.join(key.replace('`', "")), &edit);
         let o = pida().args(["campaign", "plan"]).arg(&f).output().unwrap();
@@ -315,7 +373,14 @@ fn the_cluster_jobs_run_every_shard_with_resume() {
     let k8s = ok(pida()
         .args(["campaign", "kubernetes"])
         .arg(&file)
-        .args(["--tasks", "5", "--image", "registry.example/pida:1", "--claim", "results"])
+        .args([
+            "--tasks",
+            "5",
+            "--image",
+            "registry.example/pida:1",
+            "--claim",
+            "results",
+        ])
         .output()
         .unwrap());
     let v: serde_json::Value = serde_json::from_str(&k8s).unwrap();
@@ -329,7 +394,10 @@ fn the_cluster_jobs_run_every_shard_with_resume() {
         .iter()
         .map(|c| c.as_str().unwrap())
         .collect();
-    assert!(cmd.windows(4).any(|w| w == ["--shard", "auto", "--shards", "5"]), "{cmd:?}");
+    assert!(
+        cmd.windows(4).any(|w| w == ["--shard", "auto", "--shards", "5"]),
+        "{cmd:?}"
+    );
     // The ConfigMap carries the campaign file as it is.
     assert_eq!(v["items"][0]["data"]["campaign.toml"], CAMPAIGN);
     // A Kubernetes task is its completion index: shard 4 of 5 flies plan positions 4, 9, …

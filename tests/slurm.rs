@@ -12,13 +12,14 @@ use std::time::{Duration, Instant};
 
 use support::{MissingPrivilege, ok, pida, root, skip, tempdir};
 
-/// 2 × 2 × 2 × 6 = 48 runs of 3 s, ±10 % mass.
+/// 2 × 2 × 2 × 6 = 48 runs of 3 s, ±10 % mass; the Genetic Filter's runs take long enough
+/// (about 0.3 s each) for a task to be cancelled mid-way.
 const CAMPAIGN: &str = r#"
 name = "slurm-test"
 duration = 3.0
 scenarios = ["step", "spiral"]
 controllers = ["pida", "cascade"]
-estimators = ["none", "ekf"]
+estimators = ["gf", "ekf"]
 seeds = { first = 1, count = 6 }
 [perturb]
 mass = { uniform = [-0.1, 0.1] }
@@ -49,7 +50,10 @@ impl Cluster {
             .args(["-h", "-r", "-j", job, "-o", "%i"])
             .output()
             .unwrap();
-        String::from_utf8_lossy(&o.stdout).lines().filter(|l| !l.trim().is_empty()).count()
+        String::from_utf8_lossy(&o.stdout)
+            .lines()
+            .filter(|l| !l.trim().is_empty())
+            .count()
     }
 
     fn wait(&self, job: &str) {
@@ -115,7 +119,12 @@ fn a_job_array_with_a_task_killed_and_resubmitted_merges_to_the_local_table() {
         .output()
         .unwrap();
     let cluster = Cluster(d.join("cluster"));
-    assert!(up.status.success(), "{}{}", String::from_utf8_lossy(&up.stdout), String::from_utf8_lossy(&up.stderr));
+    assert!(
+        up.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&up.stdout),
+        String::from_utf8_lossy(&up.stderr)
+    );
 
     let shared = d.join("shared");
     ok(pida()
@@ -127,7 +136,11 @@ fn a_job_array_with_a_task_killed_and_resubmitted_merges_to_the_local_table() {
         .unwrap());
     let script = shared.join("campaign.sbatch");
     // Task 2's runs: plan positions 2, 6, 10, …
-    let plan = ok(pida().args(["campaign", "plan", "--ids"]).arg(&file).output().unwrap());
+    let plan = ok(pida()
+        .args(["campaign", "plan", "--ids"])
+        .arg(&file)
+        .output()
+        .unwrap());
     let ids: Vec<String> = plan
         .lines()
         .filter(|l| l.len() > 17 && l.as_bytes()[16] == b' ')

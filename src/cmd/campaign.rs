@@ -177,9 +177,12 @@ fn plan(a: &PlanArgs) -> Result<()> {
         );
     }
     if a.ids {
+        use std::io::Write as _;
+        let mut w = std::io::BufWriter::new(std::io::stdout().lock());
         for r in &p.runs {
             let perturbation: Vec<String> = r.perturbation.iter().map(|(k, v)| format!("{k}={v}")).collect();
-            println!(
+            let line = writeln!(
+                w,
                 "{} {} {} {} seed={} {}",
                 r.id,
                 r.scenario.name,
@@ -188,6 +191,19 @@ fn plan(a: &PlanArgs) -> Result<()> {
                 r.seed,
                 perturbation.join(" ")
             );
+            // A reader that stopped (`| head`) ends the listing, not the process with a panic.
+            if let Err(e) = line {
+                return if e.kind() == std::io::ErrorKind::BrokenPipe {
+                    Ok(())
+                } else {
+                    Err(e.into())
+                };
+            }
+        }
+        if let Err(e) = w.flush()
+            && e.kind() != std::io::ErrorKind::BrokenPipe
+        {
+            return Err(e.into());
         }
     }
     Ok(())
@@ -207,7 +223,8 @@ fn fly(a: &RunArgs) -> Result<()> {
     };
     let total = p.runs.len().min(a.limit.unwrap_or(usize::MAX));
     let mine = (total + shard.count - 1 - shard.index) / shard.count;
-    let bar = indicatif::ProgressBar::new(mine as u64).with_message(format!("shard {}/{}", shard.index, shard.count));
+    let bar = indicatif::ProgressBar::new(mine as u64)
+        .with_message(format!("shard {}/{}", shard.index, shard.count));
     bar.set_style(
         indicatif::ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} runs, {eta} left")
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
@@ -231,7 +248,11 @@ fn fly(a: &RunArgs) -> Result<()> {
         eprintln!("  failed {id}: {why}");
     }
     if !r.failed.is_empty() {
-        bail!("{} runs could not be flown (written down in {}/runs/<id>.failed)", r.failed.len(), a.out.display());
+        bail!(
+            "{} runs could not be flown (written down in {}/runs/<id>.failed)",
+            r.failed.len(),
+            a.out.display()
+        );
     }
     Ok(())
 }
@@ -342,13 +363,18 @@ fn slurm(a: &SlurmArgs) -> Result<()> {
 
 fn kubernetes(a: &KubernetesArgs) -> Result<()> {
     let p = load(&a.job.file)?;
-    let text = std::fs::read_to_string(&a.job.file).with_context(|| format!("reading {}", a.job.file.display()))?;
+    let text =
+        std::fs::read_to_string(&a.job.file).with_context(|| format!("reading {}", a.job.file.display()))?;
     let s = spec(&a.job, "/results", "pida".to_owned())?;
     let manifest = campaign::kubernetes_job(&p, &s, &a.image, &a.claim, &text);
     match &a.manifest {
         Some(path) => {
             flight::write_atomic(path, manifest)?;
-            eprintln!("{}: apply with `kubectl apply -f {}`", path.display(), path.display());
+            eprintln!(
+                "{}: apply with `kubectl apply -f {}`",
+                path.display(),
+                path.display()
+            );
         }
         None => print!("{manifest}"),
     }

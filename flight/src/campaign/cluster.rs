@@ -44,7 +44,13 @@ fn job_name(plan: &Plan) -> String {
     let n: String = plan
         .name
         .chars()
-        .map(|c| if c.is_ascii_alphanumeric() { c.to_ascii_lowercase() } else { '-' })
+        .map(|c| {
+            if c.is_ascii_alphanumeric() {
+                c.to_ascii_lowercase()
+            } else {
+                '-'
+            }
+        })
         .collect();
     format!("pida-{}", n.trim_matches('-')).chars().take(63).collect()
 }
@@ -94,9 +100,10 @@ pub fn slurm_script(plan: &Plan, spec: &JobSpec) -> String {
 /// A failed pod is retried by Kubernetes with the same index, which resumes.
 pub fn kubernetes_job(plan: &Plan, spec: &JobSpec, image: &str, claim: &str, campaign_text: &str) -> String {
     let name = job_name(plan);
-    let file = Path::new(&spec.campaign)
-        .file_name()
-        .map_or_else(|| "campaign.toml".to_owned(), |f| f.to_string_lossy().into_owned());
+    let file = Path::new(&spec.campaign).file_name().map_or_else(
+        || "campaign.toml".to_owned(),
+        |f| f.to_string_lossy().into_owned(),
+    );
     let config_map = serde_json::json!({
         "apiVersion": "v1",
         "kind": "ConfigMap",

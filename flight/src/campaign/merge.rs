@@ -36,11 +36,14 @@ pub struct Merged {
     pub files: Vec<PathBuf>,
 }
 
+/// A real-valued column's value of a result (none: empty in the CSV, null in Parquet).
+type RealOf = Box<dyn Fn(&RunResult) -> Option<f64>>;
+
 /// One column of the table.
 enum Column {
     Text(&'static str, fn(&RunResult) -> String),
     Int(&'static str, fn(&RunResult) -> u64),
-    Real(String, Box<dyn Fn(&RunResult) -> Option<f64>>),
+    Real(String, RealOf),
 }
 
 impl Column {
@@ -73,12 +76,18 @@ fn columns(perturbed: &[String]) -> Vec<Column> {
     c.push(Column::Text("outcome", |r| r.outcome.clone()));
     c.push(Column::Text("outcome_detail", |r| r.outcome_detail.clone()));
     c.push(Column::Real("duration".into(), Box::new(|r| Some(r.duration))));
-    c.push(Column::Real("position_rmse".into(), Box::new(|r| r.position_rmse)));
+    c.push(Column::Real(
+        "position_rmse".into(),
+        Box::new(|r| r.position_rmse),
+    ));
     c.push(Column::Real(
         "position_max_error".into(),
         Box::new(|r| r.position_max_error),
     ));
-    c.push(Column::Real("time_saturated".into(), Box::new(|r| Some(r.time_saturated))));
+    c.push(Column::Real(
+        "time_saturated".into(),
+        Box::new(|r| Some(r.time_saturated)),
+    ));
     for ch in CHANNELS {
         c.push(Column::Real(
             format!("{ch}_overshoot_pct"),
@@ -93,7 +102,10 @@ fn columns(perturbed: &[String]) -> Vec<Column> {
             Box::new(move |r| r.channels.get(ch).map(|c| c.rms_error)),
         ));
     }
-    c.push(Column::Real("estimator_nees".into(), Box::new(|r| r.estimator_nees)));
+    c.push(Column::Real(
+        "estimator_nees".into(),
+        Box::new(|r| r.estimator_nees),
+    ));
     c.push(Column::Real(
         "estimator_diverged_s".into(),
         Box::new(|r| r.estimator_diverged_s),
@@ -201,15 +213,19 @@ struct Group {
 
 type Groups = BTreeMap<(String, String, String), Group>;
 
-#[allow(clippy::type_complexity)]
+/// What the tables' pass returns: rows written, runs missing, the summary's groups, the perturbed
+/// parameters' names.
+type Tables = (usize, usize, Groups, Vec<String>);
+
 fn write_tables(
     dirs: &[PathBuf],
     manifest: &Manifest,
     partial: bool,
     csv_tmp: &Path,
     parquet_tmp: &Path,
-) -> Result<(usize, usize, Groups, Vec<String>)> {
-    let mut csv = csv::Writer::from_path(csv_tmp).with_context(|| format!("writing {}", csv_tmp.display()))?;
+) -> Result<Tables> {
+    let mut csv =
+        csv::Writer::from_path(csv_tmp).with_context(|| format!("writing {}", csv_tmp.display()))?;
     let mut parquet: Option<(parquet::arrow::ArrowWriter<std::fs::File>, Arc<Schema>)> = None;
     let mut cols: Option<Vec<Column>> = None;
     let mut perturbed: Vec<String> = Vec::new();
@@ -286,7 +302,7 @@ fn write_tables(
                 match col {
                     Column::Text(_, f) => Arc::new(StringArray::from_iter_values(batch.iter().map(f))),
                     Column::Int(_, f) => Arc::new(UInt64Array::from_iter_values(batch.iter().map(f))),
-                    Column::Real(_, f) => Arc::new(Float64Array::from_iter(batch.iter().map(|r| f(r)))),
+                    Column::Real(_, f) => Arc::new(Float64Array::from_iter(batch.iter().map(f))),
                 }
             })
             .collect();
@@ -357,7 +373,13 @@ fn spread(v: &mut [f64]) -> String {
     }
 }
 
-fn summary(manifest: &Manifest, rows: usize, missing: usize, perturbed: &[String], groups: &Groups) -> String {
+fn summary(
+    manifest: &Manifest,
+    rows: usize,
+    missing: usize,
+    perturbed: &[String],
+    groups: &Groups,
+) -> String {
     let lost: usize = groups.values().map(|g| g.lost).sum();
     let mut s = String::new();
     let _ = writeln!(s, "# Campaign `{}`\n", manifest.campaign);
@@ -380,37 +402,57 @@ fn summary(manifest: &Manifest, rows: usize, missing: usize, perturbed: &[String
         v
     };
     for sc in scenarios {
-        let rows: Vec<(&(String, String, String), &Group)> = groups.iter().filter(|(k, _)| &k.0 == sc).collect();
+        let rows: Vec<(&(String, String, String), &Group)> =
+            groups.iter().filter(|(k, _)| &k.0 == sc).collect();
         // The metrics this scenario has at all.
         let metrics: Vec<(&str, &str)> = SUMMARY
             .iter()
             .copied()
-            .filter(|(m, _)| rows.iter().any(|(_, g)| g.values.get(m).is_some_and(|v| !v.is_empty())))
+            .filter(|(m, _)| {
+                rows.iter()
+                    .any(|(_, g)| g.values.get(m).is_some_and(|v| !v.is_empty()))
+            })
             .collect();
         let _ = writeln!(s, "## {sc}\n");
         let head: Vec<String> = metrics
             .iter()
-            .map(|(m, u)| if u.is_empty() { m.to_string() } else { format!("{m} ({u})") })
+            .map(|(m, u)| {
+                if u.is_empty() {
+                    m.to_string()
+                } else {
+                    format!("{m} ({u})")
+                }
+            })
             .collect();
-        let _ = writeln!(s, "| controller | estimator | runs | lost | {} |", head.join(" | "));
+        let _ = writeln!(
+            s,
+            "| controller | estimator | runs | lost | {} |",
+            head.join(" | ")
+        );
         let _ = writeln!(s, "|---|---|---:|---:|{}", "---:|".repeat(metrics.len()));
         for ((_, c, e), g) in &rows {
             let cells: Vec<String> = metrics
                 .iter()
                 .map(|(m, _)| spread(&mut g.values.get(m).cloned().unwrap_or_default()))
                 .collect();
-            let _ = writeln!(s, "| {c} | {e} | {} | {} | {} |", g.runs, g.lost, cells.join(" | "));
+            let _ = writeln!(
+                s,
+                "| {c} | {e} | {} | {} | {} |",
+                g.runs,
+                g.lost,
+                cells.join(" | ")
+            );
         }
         // The same over each component alone.
         for (axis, pick) in [("controller", 1usize), ("estimator", 2)] {
-            let mut by: BTreeMap<&str, (usize, usize, BTreeMap<&str, Vec<f64>>)> = BTreeMap::new();
+            let mut by: BTreeMap<&str, Group> = BTreeMap::new();
             for (k, g) in &rows {
                 let name = if pick == 1 { k.1.as_str() } else { k.2.as_str() };
                 let e = by.entry(name).or_default();
-                e.0 += g.runs;
-                e.1 += g.lost;
+                e.runs += g.runs;
+                e.lost += g.lost;
                 for (m, v) in &g.values {
-                    e.2.entry(m).or_default().extend(v);
+                    e.values.entry(m).or_default().extend(v);
                 }
             }
             if by.len() < 2 {
@@ -419,12 +461,12 @@ fn summary(manifest: &Manifest, rows: usize, missing: usize, perturbed: &[String
             let _ = writeln!(s, "\nBy {axis}, over the rest:\n");
             let _ = writeln!(s, "| {axis} | runs | lost | {} |", head.join(" | "));
             let _ = writeln!(s, "|---|---:|---:|{}", "---:|".repeat(metrics.len()));
-            for (name, (runs, lost, values)) in by {
+            for (name, g) in by {
                 let cells: Vec<String> = metrics
                     .iter()
-                    .map(|(m, _)| spread(&mut values.get(m).cloned().unwrap_or_default()))
+                    .map(|(m, _)| spread(&mut g.values.get(m).cloned().unwrap_or_default()))
                     .collect();
-                let _ = writeln!(s, "| {name} | {runs} | {lost} | {} |", cells.join(" | "));
+                let _ = writeln!(s, "| {name} | {} | {} | {} |", g.runs, g.lost, cells.join(" | "));
             }
         }
         s.push('\n');

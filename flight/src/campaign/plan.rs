@@ -158,8 +158,8 @@ impl Plan {
         }
         let mut scenarios = Vec::new();
         for (i, name) in f.scenarios.iter().enumerate() {
-            let mut sc =
-                Scenario::load(&near(name)).map_err(|e| refuse(file, &format!("scenarios[{i}]"), e.to_string()))?;
+            let mut sc = Scenario::load(&near(name))
+                .map_err(|e| refuse(file, &format!("scenarios[{i}]"), e.to_string()))?;
             if let Some(d) = f.duration {
                 sc.duration = d;
             }

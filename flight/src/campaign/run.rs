@@ -112,10 +112,11 @@ impl Shard {
             ("", None) => match env("SLURM_ARRAY_TASK_COUNT") {
                 Some(c) => num("SLURM_ARRAY_TASK_COUNT", &c)?,
                 None => {
-                    return Err(format!(
+                    return Err(
                         "--shard auto: the shard count is not known (give --shards N; only a \
-                         Slurm array says it, in SLURM_ARRAY_TASK_COUNT)"
-                    ));
+                                Slurm array says it, in SLURM_ARRAY_TASK_COUNT)"
+                            .to_owned(),
+                    );
                 }
             },
             (n, None) => num("N", n)?,
@@ -179,7 +180,12 @@ impl Manifest {
     pub fn read(dir: &Path) -> Result<Self> {
         let path = dir.join("campaign.json");
         let len = std::fs::metadata(&path)
-            .with_context(|| format!("{}: no campaign results here (run `pida campaign run` first)", path.display()))?
+            .with_context(|| {
+                format!(
+                    "{}: no campaign results here (run `pida campaign run` first)",
+                    path.display()
+                )
+            })?
             .len();
         // 17 bytes a run at most plus the name: bounded by the plan's own limit.
         crate::ensure!(
@@ -454,7 +460,10 @@ mass = { uniform = [-0.05, 0.05] }
     #[test]
     fn shards_parse_from_the_command_line_and_the_cluster() {
         let none = |_: &str| None;
-        assert_eq!(Shard::parse_with("2/4", None, none), Ok(Shard { index: 2, count: 4 }));
+        assert_eq!(
+            Shard::parse_with("2/4", None, none),
+            Ok(Shard { index: 2, count: 4 })
+        );
         assert!(Shard::parse_with("4/4", None, none).is_err());
         assert!(Shard::parse_with("1", None, none).is_err());
         assert!(Shard::parse_with("auto", None, none).is_err());
@@ -464,7 +473,10 @@ mass = { uniform = [-0.05, 0.05] }
             "SLURM_ARRAY_TASK_COUNT" => Some("4".to_owned()),
             _ => None,
         };
-        assert_eq!(Shard::parse_with("auto", None, slurm), Ok(Shard { index: 3, count: 4 }));
+        assert_eq!(
+            Shard::parse_with("auto", None, slurm),
+            Ok(Shard { index: 3, count: 4 })
+        );
         // A task resubmitted alone (`sbatch --array=3`) sees a count of 1: --shards says 4.
         let alone = |k: &str| match k {
             "SLURM_ARRAY_TASK_ID" => Some("3".to_owned()),
@@ -472,8 +484,14 @@ mass = { uniform = [-0.05, 0.05] }
             _ => None,
         };
         assert!(Shard::parse_with("auto", None, alone).is_err());
-        assert_eq!(Shard::parse_with("auto", Some(4), alone), Ok(Shard { index: 3, count: 4 }));
+        assert_eq!(
+            Shard::parse_with("auto", Some(4), alone),
+            Ok(Shard { index: 3, count: 4 })
+        );
         let k8s = |k: &str| (k == "JOB_COMPLETION_INDEX").then(|| "1".to_owned());
-        assert_eq!(Shard::parse_with("auto/2", None, k8s), Ok(Shard { index: 1, count: 2 }));
+        assert_eq!(
+            Shard::parse_with("auto/2", None, k8s),
+            Ok(Shard { index: 1, count: 2 })
+        );
     }
 }
