@@ -18,6 +18,9 @@ pub enum CampaignCommand {
     /// Merge results folders (the shards' own, or one they shared) into results.parquet,
     /// results.csv and summary.md, byte-identical whatever the shards, their order or where they ran.
     Merge(MergeArgs),
+    /// Draw a merged campaign's comparison figures: per scenario and metric, a box per controller
+    /// and estimator over the seeds and perturbations.
+    Report(ReportArgs),
     /// Write the sbatch script of the campaign as a Slurm job array (one task per shard, each
     /// resuming), and create its log folder.
     Slurm(SlurmArgs),
@@ -86,6 +89,16 @@ pub struct MergeArgs {
     pub partial: bool,
 }
 
+/// `pida campaign report`.
+#[derive(clap::Args)]
+pub struct ReportArgs {
+    /// A merged campaign (the --out of `pida campaign merge`).
+    pub merged: PathBuf,
+    /// Where figures/ goes (default: the merged folder).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
 /// What both cluster jobs take.
 #[derive(clap::Args)]
 pub struct JobArgs {
@@ -145,6 +158,15 @@ pub fn run(c: CampaignCommand) -> Result<()> {
         CampaignCommand::Run(a) => fly(&a),
         CampaignCommand::Status(a) => status(&a),
         CampaignCommand::Merge(a) => merge(&a),
+        CampaignCommand::Report(a) => {
+            let files = campaign::report(&a.merged, a.out.as_deref().unwrap_or(&a.merged))?;
+            println!(
+                "{} figures -> {}",
+                files.len(),
+                a.out.as_deref().unwrap_or(&a.merged).join("figures").display()
+            );
+            Ok(())
+        }
         CampaignCommand::Slurm(a) => slurm(&a),
         CampaignCommand::Kubernetes(a) => kubernetes(&a),
     }

@@ -30,12 +30,18 @@ fn verb(s: &mut String, parent: &str, c: &Command) {
         .get_arguments()
         .filter(|a| !a.is_hide_set() && !matches!(a.get_id().as_str(), "help" | "version"))
         .collect();
-    if args.is_empty() {
-        return;
+    if !args.is_empty() {
+        s.push_str("| argument | meaning | default |\n|---|---|---|\n");
+        for a in args {
+            let _ = writeln!(s, "| `{}` | {} | {} |", spelling(a), meaning(a), default(a));
+        }
     }
-    s.push_str("| argument | meaning | default |\n|---|---|---|\n");
-    for a in args {
-        let _ = writeln!(s, "| `{}` | {} | {} |", spelling(a), meaning(a), default(a));
+    // A verb of verbs (`pida campaign run`).
+    for sub in c
+        .get_subcommands()
+        .filter(|c| !c.is_hide_set() && c.get_name() != "help")
+    {
+        verb(s, &name, sub);
     }
 }
 

@@ -8,13 +8,15 @@ use crate::{Result, msg};
 use plotters::prelude::*;
 use sim::Sample;
 
+mod boxes;
 mod overlays;
+pub use boxes::*;
 pub use overlays::*;
 
 /// At most this many points per line: more are invisible at this resolution and slow to draw.
 const MAX_POINTS: usize = 3000;
 
-fn register_font() {
+pub(crate) fn register_font() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| {
         // Failing only means text is missing from the figures; the data are unaffected.
@@ -71,19 +73,19 @@ fn bounds(points: impl Iterator<Item = (f64, f64)>) -> ((f64, f64), (f64, f64)) 
 
 /// Draws a figure atomically ([`crate::written_atomically`]): a failed drawing never leaves half an
 /// image nor destroys an earlier one.
-fn drawn_atomically(path: &Path, draw: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
+pub(crate) fn drawn_atomically(path: &Path, draw: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
     crate::written_atomically(path, draw)
 }
 
 /// An RGB canvas of `size` pixels.
-fn canvas(size: (u32, u32)) -> Vec<u8> {
+pub(crate) fn canvas(size: (u32, u32)) -> Vec<u8> {
     vec![0; size.0 as usize * size.1 as usize * 3]
 }
 
 /// Writes the canvas as PNG with the best deflate compression. Why not plotters' own file output: it
 /// saves with the `image` crate's fast setting, five times larger for these line drawings (24 MB of
 /// figures per `pida paper` against under 5 MB), which is what puts its results past 60 MB.
-fn save_png(path: &Path, pixels: &[u8], size: (u32, u32)) -> Result<()> {
+pub(crate) fn save_png(path: &Path, pixels: &[u8], size: (u32, u32)) -> Result<()> {
     use image::ImageEncoder as _;
     let file = std::fs::File::create(path).map_err(|e| msg!("creating {}: {e}", path.display()))?;
     let mut out = std::io::BufWriter::new(file);
