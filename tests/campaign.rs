@@ -414,3 +414,42 @@ fn the_cluster_jobs_run_every_shard_with_resume() {
     let n = std::fs::read_dir(d.join("k8s/runs")).unwrap().count();
     assert_eq!(n, (RUNS - 4).div_ceil(5));
 }
+
+/// The rows of `table` (a Markdown summary) under the heading `heading` whose first two cells are
+/// `controller` and `estimator`, up to the next heading of that level.
+fn row(summary: &str, heading: &str, controller: &str, estimator: &str) -> Option<String> {
+    let level = heading.split(' ').next().unwrap_or_default();
+    let mut lines = summary.lines().skip_while(|l| *l != heading).skip(1);
+    let prefix = format!("| {controller} | {estimator} |");
+    lines
+        .by_ref()
+        .take_while(|l| !(l.starts_with(level) && l.as_bytes().get(level.len()) == Some(&b' ')))
+        .find(|l| l.starts_with(&prefix))
+        .map(str::to_owned)
+}
+
+#[test]
+fn the_shipped_lineup_report_is_what_its_runs_give_when_flown_again() {
+    // docs/campaign.md holds the merged summary of campaigns/lineup.toml. Its first 40 runs are the
+    // step flown by PIDA without an estimator and with the KF over the 20 seeds: flown again here,
+    // their rows are the committed ones, digit for digit.
+    let d = tempdir("campaign-lineup");
+    let file = root().join("campaigns/lineup.toml");
+    run(&["--limit", "40"], &file, &d.join("out"));
+    ok(pida()
+        .args(["campaign", "merge", "--partial"])
+        .arg(d.join("out"))
+        .arg("--out")
+        .arg(d.join("m"))
+        .output()
+        .unwrap());
+    let mine = std::fs::read_to_string(d.join("m/summary.md")).unwrap();
+    let doc = std::fs::read_to_string(root().join("docs/campaign.md")).unwrap();
+    for estimator in ["none", "kf"] {
+        let here = row(&mine, "## step", "pida", estimator).unwrap();
+        assert!(here.contains("| 20 |"), "{here}");
+        let committed = row(&doc, "### step", "pida", estimator)
+            .unwrap_or_else(|| panic!("docs/campaign.md has no step row for pida / {estimator}"));
+        assert_eq!(here, committed, "pida / {estimator} on the step");
+    }
+}

@@ -166,6 +166,12 @@ fn a_bad_value_is_an_error_naming_file_key_and_reason() {
             "shorter than the run",
         ),
         (format!("{MINIMAL}[model]\nmass = -0.5\n"), "`model.mass`", "> 0"),
+        (format!("{MINIMAL}[model]\nizz = 0.0\n"), "`model.izz`", "> 0"),
+        (
+            format!("{MINIMAL}[model]\ncolour = 1.0\n"),
+            "colour",
+            "unknown field",
+        ),
         (
             // A model so heavy the plant's rotors could not hold it.
             format!("{MINIMAL}[model]\nmass = 2.0\n"),
@@ -193,6 +199,24 @@ fn a_bad_value_is_an_error_naming_file_key_and_reason() {
     assert!(e.contains("bad.toml") && e.contains("latency_periods"), "{e}");
     let e = parse_err(&MINIMAL.replace("\"none\"", "\"lqr\""));
     assert!(e.contains("lqr") && e.contains("control"), "{e}");
+}
+
+#[test]
+fn a_model_states_what_the_controller_is_told_and_not_what_flies() {
+    let sc = Scenario::from_toml_str(
+        &format!(
+            "{MINIMAL}[plant]\nixx = 0.03\narm_length = 0.25\n[model]\nixx = 0.02\nyaw_coefficient = 4e-5\n"
+        ),
+        "m.toml",
+    )
+    .unwrap();
+    let (plant, model) = (sc.plant_params(), sc.model_params());
+    assert_eq!((plant.ixx, model.ixx), (0.03, 0.02));
+    assert_eq!((plant.yaw_coefficient, model.yaw_coefficient), (3.0e-5, 4e-5));
+    // What the model does not state is the plant's.
+    assert_eq!((plant.arm_length, model.arm_length), (0.25, 0.25));
+    assert_eq!(plant.mass, model.mass);
+    assert!(!sc.model.is_exact());
 }
 
 #[test]

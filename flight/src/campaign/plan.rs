@@ -402,6 +402,12 @@ ixx = { list = [-0.05, 0.05] }
             let m = r.perturbation["mass"];
             assert!((-0.1..=0.1).contains(&m));
             assert!((r.scenario.plant.mass / r.scenario.model_params().mass - (1.0 + m)).abs() < 1e-12);
+            // The controller and estimators are told the nominal inertia, the plant flies the other.
+            let i = r.perturbation["ixx"];
+            assert!(
+                (r.scenario.plant_params().ixx / r.scenario.model_params().ixx - (1.0 + i)).abs() < 1e-12
+            );
+            assert_eq!(r.scenario.model_params().ixx, plant::Params::default().ixx);
             assert_eq!(r.scenario.duration, 2.0);
         }
     }
