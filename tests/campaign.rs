@@ -265,7 +265,10 @@ fn merge_refuses_a_corrupt_a_foreign_or_a_missing_result_naming_it() {
     let d = tempdir("campaign-bad-results");
     let file = campaign_in(&d.join("c"), &CAMPAIGN.replace("count = 3", "count = 1"));
     let out = d.join("out");
-    run(&["--threads", "2"], &file, &out);
+    // A quick look at the first runs, then the whole campaign into the same folder.
+    run(&["--limit", "3"], &file, &out);
+    assert_eq!(std::fs::read_dir(out.join("runs")).unwrap().count(), 3);
+    run(&["--threads", "2", "--resume"], &file, &out);
     let mut ids: Vec<PathBuf> = std::fs::read_dir(out.join("runs"))
         .unwrap()
         .map(|e| e.unwrap().path())

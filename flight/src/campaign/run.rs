@@ -157,22 +157,18 @@ pub struct Manifest {
     pub v: u32,
     /// The campaign's name.
     pub campaign: String,
-    /// Every run's id, in plan order (the first `limit` when a shard was run with one).
+    /// Every run's id, in plan order (all of them, also when a shard flies only the first few:
+    /// a quick look with `--limit` and the whole campaign later share the folder).
     pub runs: Vec<String>,
 }
 
 impl Manifest {
-    /// The manifest of `plan`'s first `limit` runs.
-    pub fn of(plan: &Plan, limit: Option<usize>) -> Self {
+    /// The manifest of `plan`.
+    pub fn of(plan: &Plan) -> Self {
         Self {
             v: VERSION,
             campaign: plan.name.clone(),
-            runs: plan
-                .runs
-                .iter()
-                .take(limit.unwrap_or(usize::MAX))
-                .map(|r| r.id.clone())
-                .collect(),
+            runs: plan.runs.iter().map(|r| r.id.clone()).collect(),
         }
     }
 
@@ -341,7 +337,7 @@ pub fn run_shard(
     use rayon::prelude::*;
     let runs_dir = out.join("runs");
     std::fs::create_dir_all(&runs_dir).with_context(|| format!("creating {}", runs_dir.display()))?;
-    Manifest::of(plan, o.limit).write(out)?;
+    Manifest::of(plan).write(out)?;
     let mine: Vec<&Run> = plan
         .runs
         .iter()
