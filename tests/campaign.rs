@@ -418,17 +418,31 @@ fn the_cluster_jobs_run_every_shard_with_resume() {
     assert_eq!(n, (RUNS - 4).div_ceil(5));
 }
 
-/// The rows of `table` (a Markdown summary) under the heading `heading` whose first two cells are
-/// `controller` and `estimator`, up to the next heading of that level.
-fn row(summary: &str, heading: &str, controller: &str, estimator: &str) -> Option<String> {
+/// The row of a Markdown summary under `heading` (up to the next heading of that level) whose
+/// first two cells are `controller` and `estimator`, as (column, cell) pairs.
+fn row(summary: &str, heading: &str, controller: &str, estimator: &str) -> Option<Vec<(String, String)>> {
     let level = heading.split(' ').next().unwrap_or_default();
-    let mut lines = summary.lines().skip_while(|l| *l != heading).skip(1);
-    let prefix = format!("| {controller} | {estimator} |");
-    lines
-        .by_ref()
+    let section: Vec<&str> = summary
+        .lines()
+        .skip_while(|l| *l != heading)
+        .skip(1)
         .take_while(|l| !(l.starts_with(level) && l.as_bytes().get(level.len()) == Some(&b' ')))
-        .find(|l| l.starts_with(&prefix))
-        .map(str::to_owned)
+        .collect();
+    let cells = |l: &str| -> Vec<String> {
+        l.trim()
+            .trim_matches('|')
+            .split('|')
+            .map(|c| c.trim().to_owned())
+            .collect()
+    };
+    let header = cells(
+        section
+            .iter()
+            .find(|l| l.starts_with("| controller | estimator |"))?,
+    );
+    let prefix = format!("| {controller} | {estimator} |");
+    let row = cells(section.iter().find(|l| l.starts_with(&prefix))?);
+    Some(header.into_iter().zip(row).collect())
 }
 
 #[test]
@@ -450,9 +464,16 @@ fn the_shipped_lineup_report_is_what_its_runs_give_when_flown_again() {
     let doc = std::fs::read_to_string(root().join("docs/campaign.md")).unwrap();
     for estimator in ["none", "kf"] {
         let here = row(&mine, "## step", "pida", estimator).unwrap();
-        assert!(here.contains("| 20 |"), "{here}");
+        assert_eq!(here[2], ("runs".to_owned(), "20".to_owned()));
         let committed = row(&doc, "### step", "pida", estimator)
             .unwrap_or_else(|| panic!("docs/campaign.md has no step row for pida / {estimator}"));
-        assert_eq!(here, committed, "pida / {estimator} on the step");
+        // The committed table has the columns of every estimator (NEES): these runs' are a subset.
+        for cell in &here {
+            assert!(
+                committed.contains(cell),
+                "pida / {estimator} on the step: {cell:?} vs {committed:?}"
+            );
+        }
+        assert!(here.len() >= 8, "{here:?}");
     }
 }
