@@ -255,10 +255,24 @@ pub fn read_result(path: &Path) -> Result<RunResult> {
 
 /// Flies one run.
 pub fn fly_run(campaign: &str, run: &Run) -> Result<RunResult> {
+    thread_local! {
+        /// The samples of this thread's runs, one buffer kept across them: a fresh 6 MB vector per
+        /// 10 s run was mapped, faulted in and unmapped each time, which cost two threads together
+        /// an eighth more CPU than one thread alone.
+        static SAMPLES: std::cell::RefCell<Vec<sim::Sample>> = const { std::cell::RefCell::new(Vec::new()) };
+    }
     let mut episode = sim::Episode::flying(&run.scenario, &run.gains, run.seed, run.estimator)?;
-    let mut samples = Vec::with_capacity(run.scenario.steps() as usize + 1);
-    let outcome = episode.run(|s| samples.push(*s));
-    let m = sim::report::metrics(&run.scenario, run.gains.kind().name(), run.seed, &samples);
+    let (outcome, m) = SAMPLES.with_borrow_mut(|samples| {
+        samples.clear();
+        samples.reserve(run.scenario.steps() as usize + 1);
+        let outcome = episode.run(|s| samples.push(*s));
+        let m = sim::report::metrics(&run.scenario, run.gains.kind().name(), run.seed, samples);
+        // A long run's buffer is not kept for the next.
+        if samples.capacity() > 1 << 17 {
+            *samples = Vec::new();
+        }
+        (outcome, m)
+    });
     let channels = m
         .channels
         .iter()
