@@ -235,6 +235,18 @@ pub struct Model {
     /// The yaw (drag-torque) coefficient they assume.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub yaw_coefficient: Option<f64>,
+    /// The attitude sensor's σ the estimators assume, rad.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise_attitude: Option<f64>,
+    /// The rate gyro's σ they assume, rad/s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise_rates: Option<f64>,
+    /// The altimeter's σ they assume, m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise_altitude: Option<f64>,
+    /// The position sensor's σ they assume, m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise_position: Option<f64>,
 }
 
 impl Model {
@@ -254,6 +266,10 @@ impl Model {
             (self.arm_length, &mut p.arm_length),
             (self.thrust_coefficient, &mut p.thrust_coefficient),
             (self.yaw_coefficient, &mut p.yaw_coefficient),
+            (self.noise_attitude, &mut p.noise_attitude),
+            (self.noise_rates, &mut p.noise_rates),
+            (self.noise_altitude, &mut p.noise_altitude),
+            (self.noise_position, &mut p.noise_position),
         ] {
             if let Some(v) = mine {
                 *theirs = v;
@@ -549,6 +565,18 @@ impl Scenario {
                     && !(v.is_finite() && v > 0.0)
                 {
                     return Err(bad(key, v.to_string(), "must be finite and > 0"));
+                }
+            }
+            for (key, v) in [
+                ("model.noise_attitude", m.noise_attitude),
+                ("model.noise_rates", m.noise_rates),
+                ("model.noise_altitude", m.noise_altitude),
+                ("model.noise_position", m.noise_position),
+            ] {
+                if let Some(v) = v
+                    && !(v.is_finite() && v >= 0.0)
+                {
+                    return Err(bad(key, v.to_string(), "must be finite and >= 0"));
                 }
             }
             if let Err(PlantError::InvalidParameter { name, value, reason }) = self.model_params().validate()

@@ -63,8 +63,11 @@ enum Perturbation {
     List(Vec<f64>),
 }
 
-/// The parameters a campaign may perturb (relative: 0.1 is +10 %).
-pub const PERTURBABLE: [&str; 7] = [
+/// The parameters a campaign may perturb. All but `dropout` are relative (0.1 is +10 %) and act on
+/// the plant only: `sensor_noise` scales every sensor's σ. `dropout` is the long-run fraction of
+/// samples every sensor group loses (absolute, in [0, 0.95]; the estimators see the gaps, no
+/// parameter tells them).
+pub const PERTURBABLE: [&str; 9] = [
     "mass",
     "ixx",
     "iyy",
@@ -72,7 +75,23 @@ pub const PERTURBABLE: [&str; 7] = [
     "arm_length",
     "thrust_coefficient",
     "yaw_coefficient",
+    "sensor_noise",
+    "dropout",
 ];
+
+/// Whether `v` is a value of perturbation `name`, and the range said when it is not.
+fn in_range(name: &str, v: f64) -> Result<(), &'static str> {
+    let ok = if name == "dropout" {
+        (0.0..=0.95).contains(&v)
+    } else {
+        v.is_finite() && v > -1.0 && v < 10.0
+    };
+    match (ok, name == "dropout") {
+        (true, _) => Ok(()),
+        (false, true) => Err("a dropout fraction in [0, 0.95]"),
+        (false, false) => Err("a relative change in (-1, 10)"),
+    }
+}
 
 /// The campaign file as written.
 #[derive(Debug, Clone, Deserialize)]
@@ -202,21 +221,22 @@ impl Plan {
                     format!("not perturbable; one of {}", PERTURBABLE.join(", ")),
                 ));
             }
-            let ok = |v: f64| v.is_finite() && v > -1.0 && v < 10.0;
+            let check = |v: f64| in_range(name, v).map_err(|why| refuse(file, &key, format!("{v}: {why}")));
             match p {
                 Perturbation::Uniform([lo, hi]) => {
-                    if !(ok(*lo) && ok(*hi) && lo <= hi) {
-                        return Err(refuse(file, &key, "uniform = [lo, hi] with -1 < lo <= hi < 10"));
+                    check(*lo)?;
+                    check(*hi)?;
+                    if lo > hi {
+                        return Err(refuse(file, &key, "uniform = [lo, hi] with lo <= hi"));
                     }
                     uniform.push((name.clone(), [*lo, *hi]));
                 }
                 Perturbation::List(v) => {
-                    if v.is_empty() || !v.iter().all(|x| ok(*x)) {
-                        return Err(refuse(
-                            file,
-                            &key,
-                            "list = [...] of values in (-1, 10), not empty",
-                        ));
+                    if v.is_empty() {
+                        return Err(refuse(file, &key, "list = [...] of at least one value"));
+                    }
+                    for x in v {
+                        check(*x)?;
                     }
                     lists.push((name.clone(), v.clone()));
                 }
@@ -303,30 +323,55 @@ fn resolve(
     // What the controller and estimators are told: the nominal values, whatever the plant's.
     let nominal = scenario.model_params();
     let p = &mut scenario.plant;
-    for (name, v) in &values {
-        let x = match name.as_str() {
-            "mass" => &mut p.mass,
-            "ixx" => &mut p.ixx,
-            "iyy" => &mut p.iyy,
-            "izz" => &mut p.izz,
-            "arm_length" => &mut p.arm_length,
-            "thrust_coefficient" => &mut p.thrust_coefficient,
-            _ => &mut p.yaw_coefficient,
+    for (name, &v) in &values {
+        let relative: Vec<&mut f64> = match name.as_str() {
+            "mass" => vec![&mut p.mass],
+            "ixx" => vec![&mut p.ixx],
+            "iyy" => vec![&mut p.iyy],
+            "izz" => vec![&mut p.izz],
+            "arm_length" => vec![&mut p.arm_length],
+            "thrust_coefficient" => vec![&mut p.thrust_coefficient],
+            "yaw_coefficient" => vec![&mut p.yaw_coefficient],
+            "sensor_noise" => vec![
+                &mut p.noise_attitude,
+                &mut p.noise_rates,
+                &mut p.noise_altitude,
+                &mut p.noise_position,
+            ],
+            _ => {
+                p.dropout_attitude = v;
+                p.dropout_rates = v;
+                p.dropout_altitude = v;
+                p.dropout_position = v;
+                vec![]
+            }
         };
-        *x *= 1.0 + v;
+        for x in relative {
+            *x *= 1.0 + v;
+        }
     }
     let m = &mut scenario.model;
     for name in values.keys() {
-        let (slot, v) = match name.as_str() {
-            "mass" => (&mut m.mass, nominal.mass),
-            "ixx" => (&mut m.ixx, nominal.ixx),
-            "iyy" => (&mut m.iyy, nominal.iyy),
-            "izz" => (&mut m.izz, nominal.izz),
-            "arm_length" => (&mut m.arm_length, nominal.arm_length),
-            "thrust_coefficient" => (&mut m.thrust_coefficient, nominal.thrust_coefficient),
-            _ => (&mut m.yaw_coefficient, nominal.yaw_coefficient),
+        let told: Vec<(&mut Option<f64>, f64)> = match name.as_str() {
+            "mass" => vec![(&mut m.mass, nominal.mass)],
+            "ixx" => vec![(&mut m.ixx, nominal.ixx)],
+            "iyy" => vec![(&mut m.iyy, nominal.iyy)],
+            "izz" => vec![(&mut m.izz, nominal.izz)],
+            "arm_length" => vec![(&mut m.arm_length, nominal.arm_length)],
+            "thrust_coefficient" => vec![(&mut m.thrust_coefficient, nominal.thrust_coefficient)],
+            "yaw_coefficient" => vec![(&mut m.yaw_coefficient, nominal.yaw_coefficient)],
+            "sensor_noise" => vec![
+                (&mut m.noise_attitude, nominal.noise_attitude),
+                (&mut m.noise_rates, nominal.noise_rates),
+                (&mut m.noise_altitude, nominal.noise_altitude),
+                (&mut m.noise_position, nominal.noise_position),
+            ],
+            // The gaps are seen, not told.
+            _ => vec![],
         };
-        *slot = Some(v);
+        for (slot, v) in told {
+            *slot = Some(v);
+        }
     }
     let key = || {
         format!(
@@ -431,6 +476,33 @@ ixx = { list = [-0.05, 0.05] }
         // Another duration changes every id.
         let longer = ids(&FILE.replace("duration = 2.0", "duration = 3.0"));
         assert!(longer.iter().all(|id| !a.contains(id)));
+    }
+
+    #[test]
+    fn sensor_noise_is_hidden_from_the_estimators_and_dropout_is_absolute() {
+        let text = FILE.replace(
+            "ixx = { list = [-0.05, 0.05] }",
+            "sensor_noise = { list = [0.0, 1.0] }\ndropout = { list = [0.0, 0.3] }",
+        );
+        let p = Plan::from_toml_str(&text, "t.toml").unwrap();
+        let nominal = plant::Params::default();
+        for r in &p.runs {
+            let (plant, model) = (r.scenario.plant_params(), r.scenario.model_params());
+            let k = 1.0 + r.perturbation["sensor_noise"];
+            assert!((plant.noise_rates / nominal.noise_rates - k).abs() < 1e-12);
+            assert!((plant.noise_position / nominal.noise_position - k).abs() < 1e-12);
+            assert_eq!(
+                model.noise_rates, nominal.noise_rates,
+                "the estimators are told the nominal σ"
+            );
+            let d = r.perturbation["dropout"];
+            assert_eq!((plant.dropout_attitude, plant.dropout_position), (d, d));
+        }
+        let err = |t: &str| Plan::from_toml_str(t, "t.toml").unwrap_err().to_string();
+        let e = err(&text.replace("[0.0, 0.3]", "[0.0, 1.5]"));
+        assert!(e.contains("`perturb.dropout`") && e.contains("[0, 0.95]"), "{e}");
+        let e = err(&text.replace("[0.0, 1.0]", "[-1.0, 1.0]"));
+        assert!(e.contains("`perturb.sensor_noise`"), "{e}");
     }
 
     #[test]

@@ -468,6 +468,38 @@ mass = { uniform = [-0.05, 0.05] }
     }
 
     #[test]
+    fn a_hidden_sensor_noise_makes_the_ekf_overconfident() {
+        // The same flights with every sensor's σ doubled and the EKF told the nominal σ: its error
+        // grows and its stated σ do not, so its NEES (12 when honest) grows, about fourfold.
+        let text = r#"
+name = "noise"
+duration = 4.0
+scenarios = ["step"]
+controllers = ["cascade"]
+estimators = ["ekf"]
+seeds = { first = 1, count = 3 }
+[perturb]
+sensor_noise = { list = [0.0, 1.0] }
+"#;
+        let plan = Plan::from_toml_str(text, "t.toml").unwrap();
+        let nees = |k: f64| -> f64 {
+            let v: Vec<f64> = plan
+                .runs
+                .iter()
+                .filter(|r| r.perturbation["sensor_noise"] == k)
+                .map(|r| fly_run("noise", r).unwrap().estimator_nees.unwrap())
+                .collect();
+            v.iter().sum::<f64>() / v.len() as f64
+        };
+        let (honest, hidden) = (nees(0.0), nees(1.0));
+        assert!(honest < 24.0, "nominal NEES {honest}");
+        assert!(
+            hidden > 2.5 * honest,
+            "doubled σ, told nominal: NEES {hidden} vs {honest}"
+        );
+    }
+
+    #[test]
     fn shards_parse_from_the_command_line_and_the_cluster() {
         let none = |_: &str| None;
         assert_eq!(
