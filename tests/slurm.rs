@@ -197,8 +197,18 @@ fn a_job_array_with_a_task_killed_and_resubmitted_merges_to_the_local_table() {
         assert!(a == b, "{f}: the Slurm run's table differs from the local one");
     }
     // Every task logged where the script said.
-    let logs = std::fs::read_dir(shared.join("slurm")).unwrap().count();
-    assert!(logs >= TASKS, "{logs} task logs");
+    let logs: Vec<PathBuf> = std::fs::read_dir(shared.join("slurm"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    assert!(logs.len() >= TASKS, "{} task logs", logs.len());
+    // A batch log shows the progress (no terminal there for a bar).
+    let progress = logs.iter().any(|l| {
+        std::fs::read_to_string(l)
+            .unwrap_or_default()
+            .contains("flown (of 12 in the shard)")
+    });
+    assert!(progress, "no progress line in the task logs");
     println!(
         "slurm: local {:.1} s; array with task 2 cancelled {:.1} s ({lost} runs lost), resubmitted {:.1} s",
         local.as_secs_f64(),

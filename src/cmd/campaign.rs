@@ -252,7 +252,23 @@ fn fly(a: &RunArgs) -> Result<()> {
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     let start = std::time::Instant::now();
-    let r = campaign::run_shard(&p, &o, &a.out, &|| bar.inc(1))?;
+    // In a batch job's log (no terminal: the bar draws nothing) a line at every tenth instead.
+    let logged = !std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let on_done = || {
+        bar.inc(1);
+        let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+        if logged && mine > 0 && (k * 10 / mine) > ((k - 1) * 10 / mine) {
+            eprintln!(
+                "campaign `{}` shard {}/{}: {k} flown (of {mine} in the shard) in {:.0} s",
+                p.name,
+                shard.index,
+                shard.count,
+                start.elapsed().as_secs_f64()
+            );
+        }
+    };
+    let r = campaign::run_shard(&p, &o, &a.out, &on_done)?;
     bar.finish_and_clear();
     println!(
         "campaign `{}` shard {}/{}: {} runs, {} flown, {} already done, {} failed, in {:.1} s on {threads} threads -> {}",
