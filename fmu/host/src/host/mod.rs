@@ -166,6 +166,12 @@ impl Fmu {
         } else {
             let n = UNPACK_COUNTER.fetch_add(1, Ordering::Relaxed);
             let dir = std::env::temp_dir().join(format!("pida-fmu-{}-{n}", std::process::id()));
+            // Fresh: a folder of this name may be left by an earlier process that had this id, and
+            // a file of its FMU that this one lacks (an airframe's resources/airframe.json, read at
+            // instantiation) would make this FMU another one.
+            if dir.exists() {
+                std::fs::remove_dir_all(&dir).map_err(|e| io(&dir, e))?;
+            }
             let file = std::fs::File::open(path).map_err(|e| io(path, e))?;
             let mut zip = zip::ZipArchive::new(file).map_err(|e| io(path, e))?;
             zip.extract(&dir).map_err(|e| io(path, e))?;
