@@ -525,8 +525,12 @@ pub struct EvalRequest {
 pub struct EvalAnswer {
     /// Protocol version.
     pub v: u32,
-    /// The value; `None` when it was not finite.
+    /// The value; `None` when it was not finite (or the answer is a [`EvalAnswer::result`]).
     pub value: Option<f64>,
+    /// A whole result instead of a value (a campaign run's result file); absent from a tuning
+    /// evaluation's answer.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub result: Option<serde_json::Value>,
 }
 
 /// Liveliness tokens of the tuning workers, one per worker id.

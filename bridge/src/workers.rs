@@ -20,6 +20,16 @@ use crate::protocol::{
 };
 use crate::{BridgeError, zerr};
 
+/// What a worker answers a job with: a tuning objective's value, or a whole result (a campaign
+/// run's), as JSON.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Answer {
+    /// An objective's value.
+    Value(f64),
+    /// A result as JSON ([`EvalAnswer::result`]).
+    Json(serde_json::Value),
+}
+
 /// Serves evaluations until `stop` is set: `threads` threads take queries from one queue and answer
 /// each with `eval(problem, x, seed)`.
 pub fn serve_worker(
@@ -27,7 +37,7 @@ pub fn serve_worker(
     id: &str,
     threads: usize,
     stop: &AtomicBool,
-    eval: impl Fn(&serde_json::Value, &[f64], u64) -> Result<f64, String> + Sync,
+    eval: impl Fn(&serde_json::Value, &[f64], u64) -> Result<Answer, String> + Sync,
 ) -> Result<u64, BridgeError> {
     crate::protocol::check_run_id(id).map_err(BridgeError::Config)?;
     let queryable = session
@@ -51,10 +61,18 @@ pub fn serve_worker(
                     let answer = decode_versioned::<EvalRequest>(&bytes, "request")
                         .and_then(|r| eval(&r.problem, &r.x, r.seed));
                     let _ = match answer {
-                        Ok(v) => {
-                            let a = EvalAnswer {
-                                v: VERSION,
-                                value: v.is_finite().then_some(v),
+                        Ok(answer) => {
+                            let a = match answer {
+                                Answer::Value(v) => EvalAnswer {
+                                    v: VERSION,
+                                    value: v.is_finite().then_some(v),
+                                    result: None,
+                                },
+                                Answer::Json(r) => EvalAnswer {
+                                    v: VERSION,
+                                    value: None,
+                                    result: Some(r),
+                                },
                             };
                             q.reply(q.key_expr().clone(), serde_json::to_vec(&a).unwrap_or_default())
                                 .wait()
@@ -111,9 +129,12 @@ pub struct PoolStats {
     pub redispatched: u64,
 }
 
-struct Queue {
+struct Queue<T> {
     todo: VecDeque<usize>,
-    results: Vec<Option<f64>>,
+    /// A job whose result is being handed to the caller's `landed` (taken by whoever finished it
+    /// first: a late answer of a job given back is dropped).
+    claimed: Vec<bool>,
+    results: Vec<Option<T>>,
     left: usize,
 }
 
@@ -180,11 +201,43 @@ impl Pool {
         jobs: &[(&[f64], u64)],
         local: &(dyn Fn(&[f64], u64) -> f64 + Sync),
     ) -> Vec<f64> {
+        let results = self.run_jobs(
+            jobs.len(),
+            &|i| local(jobs[i].0, jobs[i].1),
+            &|i| EvalRequest {
+                v: VERSION,
+                problem: self.problem.clone(),
+                x: jobs[i].0.to_vec(),
+                seed: jobs[i].1,
+            },
+            &|_, a| Ok(a.value.unwrap_or(f64::MAX)),
+            &|_, _| {},
+        );
+        // Every slot is filled: local threads run until none is left.
+        results.into_iter().map(|v| v.unwrap_or(f64::MAX)).collect()
+    }
+
+    /// Jobs `0..n`, each computed once: by `local` on this machine's threads, or by a worker present
+    /// now, sent `request(i)`, its answer read by `decode` (an error: the answer is refused, the job
+    /// goes back to the queue and that worker gets no more jobs here, as for one that fails or falls
+    /// silent past the time-out). `landed(i, &result)` is called once per job as it lands, from the
+    /// thread that finished it (a campaign writes its result file there, so a killed coordinator
+    /// loses only the jobs in flight). Every slot is filled when it returns: the local threads run
+    /// until none is left.
+    pub fn run_jobs<T: Send>(
+        &self,
+        n: usize,
+        local: &(dyn Fn(usize) -> T + Sync),
+        request: &(dyn Fn(usize) -> EvalRequest + Sync),
+        decode: &(dyn Fn(usize, EvalAnswer) -> Result<T, String> + Sync),
+        landed: &(dyn Fn(usize, &T) + Sync),
+    ) -> Vec<Option<T>> {
         let workers = self.present().unwrap_or_default();
         let q = Mutex::new(Queue {
-            todo: (0..jobs.len()).collect(),
-            results: vec![None; jobs.len()],
-            left: jobs.len(),
+            todo: (0..n).collect(),
+            claimed: vec![false; n],
+            results: (0..n).map(|_| None).collect(),
+            left: n,
         });
         let cv = Condvar::new();
         let take = || -> Option<usize> {
@@ -200,17 +253,23 @@ impl Pool {
                 g = cv.wait_timeout(g, Duration::from_millis(20)).ok()?.0;
             }
         };
-        let done = |i: usize, v: f64| {
-            if let Ok(mut g) = q.lock()
-                && g.results[i].is_none()
-            {
-                g.results[i] = Some(v);
-                g.left -= 1;
+        let done = |i: usize, v: T| {
+            let first = q
+                .lock()
+                .is_ok_and(|mut g| !std::mem::replace(&mut g.claimed[i], true));
+            if first {
+                landed(i, &v);
+                if let Ok(mut g) = q.lock() {
+                    g.results[i] = Some(v);
+                    g.left -= 1;
+                }
             }
             cv.notify_all();
         };
         let give_back = |i: usize| {
-            if let Ok(mut g) = q.lock() {
+            if let Ok(mut g) = q.lock()
+                && !g.claimed[i]
+            {
                 g.todo.push_front(i);
             }
             cv.notify_all();
@@ -222,7 +281,7 @@ impl Pool {
                 handles.push(s.spawn(|| {
                     let mut n = 0u64;
                     while let Some(i) = take() {
-                        done(i, local(jobs[i].0, jobs[i].1));
+                        done(i, local(i));
                         n += 1;
                     }
                     (n, 0u64, 0u64)
@@ -232,7 +291,7 @@ impl Pool {
                 handles.push(s.spawn(move || {
                     let mut n = 0u64;
                     while let Some(i) = take() {
-                        match self.remote(id, jobs[i].0, jobs[i].1) {
+                        match self.remote(id, &request(i)).and_then(|a| decode(i, a)) {
                             Ok(v) => {
                                 done(i, v);
                                 n += 1;
@@ -259,19 +318,11 @@ impl Pool {
             st.remote += n_remote;
             st.redispatched += n_back;
         }
-        let results = q.into_inner().map(|g| g.results).unwrap_or_default();
-        // Every slot is filled: local threads run until none is left.
-        results.into_iter().map(|v| v.unwrap_or(f64::MAX)).collect()
+        q.into_inner().map(|g| g.results).unwrap_or_default()
     }
 
-    fn remote(&self, id: &str, x: &[f64], seed: u64) -> Result<f64, String> {
-        let req = EvalRequest {
-            v: VERSION,
-            problem: self.problem.clone(),
-            x: x.to_vec(),
-            seed,
-        };
-        let body = serde_json::to_vec(&req).map_err(|e| e.to_string())?;
+    fn remote(&self, id: &str, req: &EvalRequest) -> Result<EvalAnswer, String> {
+        let body = serde_json::to_vec(req).map_err(|e| e.to_string())?;
         let replies = self
             .session
             .get(worker_eval_key(id))
@@ -284,10 +335,7 @@ impl Pool {
             .map_err(|e| e.to_string())?
             .ok_or_else(|| format!("worker {id} did not answer within {:?}", self.timeout))?;
         match reply.result() {
-            Ok(s) => {
-                let a: EvalAnswer = decode_versioned(&s.payload().to_bytes(), "worker's answer")?;
-                Ok(a.value.unwrap_or(f64::MAX))
-            }
+            Ok(s) => decode_versioned(&s.payload().to_bytes(), "worker's answer"),
             Err(e) => Err(String::from_utf8_lossy(&e.payload().to_bytes()).into_owned()),
         }
     }

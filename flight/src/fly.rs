@@ -9,15 +9,18 @@ use crate::{Context, Result};
 use controller::ControllerGains;
 use plant::STATE_NAMES;
 use scenario::Scenario;
-use sim::report::{RunMetrics, metrics};
+use sim::report::RunMetrics;
 use sim::{Episode, EstimatorKind, Outcome, Sample};
 
 use crate::lockstep::{LockstepArgs, Transport};
 
 /// A finished flight.
 pub struct Flight {
-    /// Every sample, steps 0..=N (fewer when stopped or aborted).
+    /// The samples it kept ([`Keep`]): every one, steps 0..=N (fewer when stopped or aborted), or
+    /// a uniform decimation of them.
     pub samples: Vec<Sample>,
+    /// How many samples it flew (handed to the caller's sink), kept or not.
+    pub steps: u64,
     /// Metrics.
     pub metrics: RunMetrics,
     /// How it ended.
@@ -52,10 +55,71 @@ pub struct Sinks<'a> {
     pub pace: f64,
 }
 
-/// Flies `spec`, its steps offered to `sinks` as they come. The lockstep options' cancel flag
-/// stops it at its next step (an aborted flight that keeps what it flew, or, before step 0,
-/// [`crate::Error::Interrupted`]).
+/// What a flight keeps of its samples in memory.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Keep {
+    /// Every sample: for a caller that reads them whole (the Python package's arrays, the paper's
+    /// figures).
+    All,
+    /// At most this many (at least 2): every step while they fit, then every 2nd, 4th, … step,
+    /// halved in place whenever the buffer fills. What figures need (a plot is a few thousand
+    /// pixels wide), in memory bounded whatever the run's length.
+    AtMost(usize),
+}
+
+/// The samples of [`Keep`], kept as they come.
+struct Kept {
+    keep: Keep,
+    /// Every `stride`-th step is kept.
+    stride: u64,
+    samples: Vec<Sample>,
+}
+
+impl Kept {
+    fn new(keep: Keep, steps: u64) -> Self {
+        let cap = match keep {
+            Keep::All => steps as usize + 1,
+            Keep::AtMost(n) => n.max(2).min(steps as usize + 1),
+        };
+        Self {
+            keep,
+            stride: 1,
+            samples: Vec::with_capacity(cap),
+        }
+    }
+
+    fn push(&mut self, s: &Sample) {
+        if !s.k.is_multiple_of(self.stride) {
+            return;
+        }
+        self.samples.push(*s);
+        if let Keep::AtMost(n) = self.keep
+            && self.samples.len() > n.max(2)
+        {
+            let wider = self.stride * 2;
+            self.samples.retain(|s| s.k.is_multiple_of(wider));
+            self.stride = wider;
+        }
+    }
+}
+
+/// Flies `spec`, keeping every sample, its steps offered to `sinks` as they come. The lockstep
+/// options' cancel flag stops it at its next step (an aborted flight that keeps what it flew, or,
+/// before step 0, [`crate::Error::Interrupted`]).
 pub fn fly(spec: &FlightSpec<'_>, sinks: Sinks<'_>) -> Result<Flight> {
+    fly_into(spec, sinks, Keep::All, &mut |_| {})
+}
+
+/// Flies `spec` as [`fly`] does, handing every sample to `each` as it comes (a CSV or MCAP
+/// written while flying) and keeping only what `keep` says: the metrics are accumulated as it
+/// flies ([`sim::report::Running`]), so with [`Keep::AtMost`] its memory does not grow with the
+/// steps.
+pub fn fly_into(
+    spec: &FlightSpec<'_>,
+    sinks: Sinks<'_>,
+    keep: Keep,
+    each: &mut dyn FnMut(&Sample),
+) -> Result<Flight> {
     let FlightSpec {
         scenario,
         gains,
@@ -64,12 +128,15 @@ pub fn fly(spec: &FlightSpec<'_>, sinks: Sinks<'_>) -> Result<Flight> {
         estimator,
         lockstep,
     } = *spec;
-    let mut samples = Vec::with_capacity(scenario.steps() as usize + 1);
+    let mut kept = Kept::new(keep, scenario.steps());
+    let mut running = sim::report::Running::new(scenario);
     let (live, mut pacer) = (sinks.live, crate::live::Pacer::new(sinks.pace));
     let period = scenario.period;
-    // What every step does here besides being kept: offered to the live view, and paced.
+    // What every step does: accumulated, handed on, kept or not, offered to the live view, paced.
     let mut keep = |s: &Sample| {
-        samples.push(*s);
+        running.push(s);
+        each(s);
+        kept.push(s);
         if let Some(l) = live {
             let f = crate::mcap_out::Frame::of(s);
             l.offer(f, f.ns(period));
@@ -84,7 +151,7 @@ pub fn fly(spec: &FlightSpec<'_>, sinks: Sinks<'_>) -> Result<Flight> {
                 Some(outcome) => outcome,
                 // Before step 0 nothing ran: an error that touches nothing, as for any other failure
                 // before the first step.
-                None if samples.is_empty() => {
+                None if running.samples() == 0 => {
                     return Err(crate::Error::Interrupted(format!(
                         "before {} started",
                         scenario.name
@@ -92,8 +159,8 @@ pub fn fly(spec: &FlightSpec<'_>, sinks: Sinks<'_>) -> Result<Flight> {
                 }
                 None => Outcome::Aborted(format!(
                     "interrupted (Ctrl-C) at step {} (t = {} s)",
-                    samples.len(),
-                    samples.len() as f64 * scenario.period
+                    running.samples(),
+                    running.samples() as f64 * scenario.period
                 )),
             };
             (end, Some(episode.estimator_seconds_per_update() * 1e6), None)
@@ -105,15 +172,16 @@ pub fn fly(spec: &FlightSpec<'_>, sinks: Sinks<'_>) -> Result<Flight> {
                 // A run that failed before its first step (no peers, a bad zenoh configuration, no FMU)
                 // is an error, not an aborted flight: there is nothing to keep, and nothing may be
                 // touched.
-                Err(e) if samples.is_empty() => return Err(e),
+                Err(e) if running.samples() == 0 => return Err(e),
                 Err(e) => (Outcome::Aborted(format!("{e:#}")), None, None),
             }
         }
     };
-    let mut metrics = metrics(scenario, label, seed, &samples);
+    let mut metrics = running.metrics(label, seed);
     metrics.estimator_us_per_update = us;
     Ok(Flight {
-        samples,
+        samples: kept.samples,
+        steps: running.samples(),
         metrics,
         end,
         lockstep: report,
@@ -171,46 +239,127 @@ fn header() -> Vec<String> {
     h
 }
 
-/// Writes every sample as a CSV row. Missing values (a dropped sensor, no position reference, no
-/// controller) are empty fields. Numbers are Rust's shortest round-trip form: the file is exact.
 /// Writes the CSV of `samples` to `path`, through a temporary file renamed into place when complete
 /// (a failure never leaves half a CSV, nor destroys an earlier complete one).
 /// Every `files.every`-th step is kept; `files.gzip` compresses it (the caller names it `.csv.gz`).
 pub fn write_csv(path: &Path, samples: &[Sample], files: crate::output::Files) -> Result<()> {
-    let every = files.every.max(1);
-    let kept = samples.iter().filter(|s| s.k % every == 0);
-    crate::written_atomically(path, |tmp| {
-        let file = File::create(tmp).with_context(|| format!("creating {}", tmp.display()))?;
-        if files.gzip {
-            let gz = flate2::write::GzEncoder::new(BufWriter::new(file), flate2::Compression::default());
-            let gz = write_csv_to(gz, kept)?;
-            gz.finish()?.into_inner().map_err(|e| e.into_error())?;
-        } else {
-            let w = write_csv_to(BufWriter::new(file), kept)?;
-            w.into_inner().map_err(|e| e.into_error())?;
-        }
-        Ok(())
-    })
+    let mut out = CsvOut::create(path, files)?;
+    for s in samples {
+        out.push(s)?;
+    }
+    out.finish(path)
 }
 
-fn write_csv_to<'a, W: std::io::Write>(out: W, samples: impl Iterator<Item = &'a Sample>) -> Result<W> {
-    let mut w = csv::Writer::from_writer(out);
-    w.write_record(header())?;
-    let mut buf = String::new();
-    let mut values = Vec::with_capacity(header().len());
-    for s in samples {
-        values.clear();
-        row(s, &mut values);
-        for v in &values {
-            buf.clear();
-            if let Some(v) = v {
-                let _ = write!(buf, "{v}");
-            }
-            w.write_field(buf.as_bytes())?;
-        }
-        w.write_record(None::<&[u8]>)?;
+/// The CSV's writer, plain or gzip-compressed (boxed: one allocation per flight keeps the
+/// writer's hundreds of bytes out of [`CsvOut`]).
+enum CsvSink {
+    Plain(Box<csv::Writer<BufWriter<File>>>),
+    Gzip(Box<csv::Writer<flate2::write::GzEncoder<BufWriter<File>>>>),
+}
+
+/// A flight's CSV written row by row while it flies, under a temporary name beside its final one,
+/// renamed by [`CsvOut::finish`] (to the complete name, or to the `.incomplete` one for an aborted
+/// flight); dropped unfinished, the temporary file goes. Every sample is one row: missing values
+/// (a dropped sensor, no position reference, no controller) are empty fields; numbers are Rust's
+/// shortest round-trip form, so the file is exact.
+pub struct CsvOut {
+    sink: Option<CsvSink>,
+    every: u64,
+    tmp: std::path::PathBuf,
+    field: String,
+    values: Vec<Option<f64>>,
+}
+
+impl CsvOut {
+    /// Starts the CSV that will be named `path` (or another name in its folder), with the header
+    /// row; every `files.every`-th step, gzip if `files.gzip`.
+    pub fn create(path: &Path, files: crate::output::Files) -> Result<Self> {
+        let tmp = crate::temporary_beside(path);
+        let file = File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+        let mut sink = if files.gzip {
+            CsvSink::Gzip(Box::new(csv::Writer::from_writer(flate2::write::GzEncoder::new(
+                BufWriter::new(file),
+                flate2::Compression::default(),
+            ))))
+        } else {
+            CsvSink::Plain(Box::new(csv::Writer::from_writer(BufWriter::new(file))))
+        };
+        let header = header();
+        let written = match &mut sink {
+            CsvSink::Plain(w) => w.write_record(&header),
+            CsvSink::Gzip(w) => w.write_record(&header),
+        };
+        let out = Self {
+            sink: Some(sink),
+            every: files.every.max(1),
+            tmp,
+            field: String::new(),
+            values: Vec::with_capacity(header.len()),
+        };
+        written.with_context(|| format!("writing {}", out.tmp.display()))?;
+        Ok(out)
     }
-    w.into_inner().map_err(|e| crate::msg!("{}", e.error()))
+
+    /// Writes `s` as a row if its step is one the file keeps.
+    pub fn push(&mut self, s: &Sample) -> Result<()> {
+        if !s.k.is_multiple_of(self.every) {
+            return Ok(());
+        }
+        let Some(sink) = self.sink.as_mut() else {
+            return Ok(());
+        };
+        self.values.clear();
+        row(s, &mut self.values);
+        let result: std::result::Result<(), csv::Error> = (|| {
+            for v in &self.values {
+                self.field.clear();
+                if let Some(v) = v {
+                    let _ = write!(self.field, "{v}");
+                }
+                match sink {
+                    CsvSink::Plain(w) => w.write_field(self.field.as_bytes())?,
+                    CsvSink::Gzip(w) => w.write_field(self.field.as_bytes())?,
+                }
+            }
+            match sink {
+                CsvSink::Plain(w) => w.write_record(None::<&[u8]>),
+                CsvSink::Gzip(w) => w.write_record(None::<&[u8]>),
+            }
+        })();
+        result.with_context(|| format!("writing {}", self.tmp.display()))
+    }
+
+    /// Completes the file and names it `path`.
+    pub fn finish(mut self, path: &Path) -> Result<()> {
+        let Some(sink) = self.sink.take() else {
+            return Ok(());
+        };
+        let flushed: Result<()> = (|| {
+            match sink {
+                CsvSink::Plain(w) => {
+                    let w = (*w).into_inner().map_err(|e| crate::msg!("{}", e.error()))?;
+                    w.into_inner().map_err(|e| e.into_error())?;
+                }
+                CsvSink::Gzip(w) => {
+                    let gz = (*w).into_inner().map_err(|e| crate::msg!("{}", e.error()))?;
+                    gz.finish()?.into_inner().map_err(|e| e.into_error())?;
+                }
+            }
+            Ok(())
+        })();
+        flushed.with_context(|| format!("writing {}", self.tmp.display()))?;
+        // Drop removes the temporary file if this fails.
+        std::fs::rename(&self.tmp, path).with_context(|| format!("writing {}", path.display()))
+    }
+}
+
+impl Drop for CsvOut {
+    fn drop(&mut self) {
+        // Not finished (an error, an interrupt) or not renamed: the temporary file goes.
+        if self.tmp.exists() {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+    }
 }
 
 /// One sample's CSV fields in the header's order (`None`: an empty field).

@@ -14,7 +14,8 @@ pub struct OutputArgs {
     #[cfg_attr(feature = "cli", arg(long, value_name = "FILE"))]
     pub mcap: Option<PathBuf>,
     /// Keep every N-th step in the CSV and MCAP files (1: every step; `pida paper` defaults to
-    /// 10, i.e. 100 Hz). Figures and metrics always use every step.
+    /// 10, i.e. 100 Hz). The metrics always use every step; the figures every step of a flight up
+    /// to 16,384 steps, a uniform decimation (every 2nd, 4th, … step) of a longer one.
     #[cfg_attr(feature = "cli", arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..)))]
     pub csv_every: Option<u64>,
     /// Write the CSV gzip-compressed (`<name>.csv.gz`; pandas, R and zcat read it as is).

@@ -56,6 +56,36 @@ impl<'a> Who<'a> {
     }
 }
 
+/// The most samples a flight's figures are drawn from (a flight that a caller does not keep whole):
+/// every step of a 16 s flight at 1 kHz, a uniform decimation of a longer one (every 2nd, 4th, …
+/// step), 9.5 MB whatever the length.
+pub const FIGURE_SAMPLES: usize = 1 << 14;
+
+/// What one flight writes while it flies; the first error stops the writing and is reported when
+/// it lands.
+struct Recorder {
+    csv: Option<run::CsvOut>,
+    mcap: Option<mcap_out::McapOut>,
+    error: Option<crate::Error>,
+}
+
+impl Recorder {
+    fn push(&mut self, s: &sim::Sample) {
+        if self.error.is_some() {
+            return;
+        }
+        let mut result = self.csv.as_mut().map_or(Ok(()), |c| c.push(s));
+        if result.is_ok()
+            && let Some(m) = self.mcap.as_mut()
+        {
+            result = m.push(&mcap_out::Frame::of(s));
+        }
+        if let Err(e) = result {
+            self.error = Some(e);
+        }
+    }
+}
+
 /// The samples of the flights a caller asked [`ResultsFolder::fly`] to keep, by scenario name.
 pub type Kept = std::collections::HashMap<String, Vec<sim::Sample>>;
 
@@ -161,8 +191,7 @@ impl<'a> ResultsFolder<'a> {
                 estimator,
                 lockstep,
             };
-            let flight = run::fly(&spec, self.sinks)?;
-            self.write(&spec, &n.stem, &flight)?;
+            let flight = self.fly_one(&spec, &n.stem, keep.contains(&scenario.name))?;
             all.push(flight.metrics);
             if keep.contains(&scenario.name) {
                 kept.insert(scenario.name.clone(), flight.samples);
@@ -179,24 +208,62 @@ impl<'a> ResultsFolder<'a> {
         Names { stem, variant }
     }
 
-    /// Writes one flight's files: an aborted one's record as `.incomplete` (and an error), a
+    /// Flies one flight, its CSV and MCAP written while it flies (under temporary names), its
+    /// figures drawn from at most [`FIGURE_SAMPLES`] of its samples unless `keep_all`: what the
+    /// process holds does not grow with the steps. Then its files ([`ResultsFolder::write`]).
+    fn fly_one(&self, spec: &FlightSpec<'_>, stem: &str, keep_all: bool) -> Result<Flight> {
+        let files = self.lockstep.output.files();
+        let csv = self.out.join(files.csv_names(stem).0);
+        let mut recorder = Recorder {
+            csv: Some(run::CsvOut::create(&csv, files)?),
+            mcap: self.mcap_out(spec, stem)?,
+            error: None,
+        };
+        let keep = if keep_all {
+            run::Keep::All
+        } else {
+            run::Keep::AtMost(FIGURE_SAMPLES)
+        };
+        // A failure before the first step drops the recorder, and its temporary files with it.
+        let flight = run::fly_into(spec, self.sinks, keep, &mut |s| recorder.push(s))?;
+        self.write(spec, stem, &flight, recorder)?;
+        Ok(flight)
+    }
+
+    /// Completes one flight's files: an aborted one's record as `.incomplete` (and an error), a
     /// finished one's CSV, MCAP, figures, metrics and, over zenoh, its handovers and lockstep report.
-    fn write(&self, spec: &FlightSpec<'_>, stem: &str, flight: &Flight) -> Result<()> {
+    fn write(&self, spec: &FlightSpec<'_>, stem: &str, flight: &Flight, recorder: Recorder) -> Result<()> {
         let (out, scenario, files) = (&self.out, spec.scenario, self.lockstep.output.files());
         let (csv_name, other) = files.csv_names(stem);
         let csv = out.join(csv_name);
         let partial = out.join(files.csv_names(&format!("{stem}.incomplete")).0);
         let why = out.join(format!("{stem}.incomplete.txt"));
+        let Recorder {
+            csv: csv_out,
+            mcap,
+            error,
+        } = recorder;
+        if let Some(e) = error {
+            // The disk refused a row (full, gone): nothing of this flight is kept, nothing earlier
+            // is touched (the temporary files go with the writers).
+            return Err(crate::Error::Context {
+                context: format!("{}: its files could not be written", scenario.name),
+                source: Box::new(e),
+            });
+        }
+        let csv_out = csv_out.ok_or_else(|| crate::msg!("{}: no CSV writer", scenario.name))?;
         if let sim::Outcome::Aborted(e) = &flight.end {
             // Keep what was recorded, under a name no one mistakes for a finished run. The rule for
             // an earlier complete result of the same name: it stays, whole (CSV, figures, metrics),
-            // beside the incomplete one; a failure never destroys a good result.
-            run::write_csv(&partial, &flight.samples, files)?;
+            // beside the incomplete one; a failure never destroys a good result. (The MCAP of an
+            // aborted flight is not kept: its temporary file goes.)
+            drop(mcap);
+            csv_out.finish(&partial)?;
             write_atomic(
                 &why,
                 format!(
                     "incomplete: {} of {} samples\n{e}\n",
-                    flight.samples.len(),
+                    flight.steps,
                     scenario.steps() + 1
                 ),
             )?;
@@ -208,15 +275,17 @@ impl<'a> ResultsFolder<'a> {
             bail!(
                 "{}: {e}; the {} samples recorded are in {} (marked incomplete){kept}",
                 scenario.name,
-                flight.samples.len(),
+                flight.steps,
                 partial.display()
             );
         }
         let _ = std::fs::remove_file(&partial);
         let _ = std::fs::remove_file(&why);
-        run::write_csv(&csv, &flight.samples, files)?;
+        csv_out.finish(&csv)?;
         let _ = std::fs::remove_file(out.join(other));
-        self.write_mcap(spec, stem, &csv, flight)?;
+        if let Some(m) = mcap {
+            self.finish_mcap(spec, m, &csv, flight)?;
+        }
         let figures = plots::flight_figures(out, stem, stem, &flight.samples)?;
         let json = out.join(format!("{stem}_metrics.json"));
         write_atomic(&json, serde_json::to_string_pretty(&flight.metrics)?)?;
@@ -228,14 +297,35 @@ impl<'a> ResultsFolder<'a> {
         Ok(())
     }
 
-    /// The flight as MCAP (`--mcap FILE`, or `<stem>.mcap` for `pida paper`), the setup as metadata.
-    fn write_mcap(&self, spec: &FlightSpec<'_>, stem: &str, csv: &Path, flight: &Flight) -> Result<()> {
-        let (scenario, files) = (spec.scenario, self.lockstep.output.files());
+    /// The flight's MCAP file (`--mcap FILE`, or `<stem>.mcap` for `pida paper`), started before it
+    /// flies.
+    fn mcap_out(&self, spec: &FlightSpec<'_>, stem: &str) -> Result<Option<mcap_out::McapOut>> {
+        let files = self.lockstep.output.files();
         let path = match &self.lockstep.output.mcap {
             Some(p) => p.clone(),
             None if files.mcap_per_flight => self.out.join(format!("{stem}.mcap")),
-            None => return Ok(()),
+            None => return Ok(None),
         };
+        let shape = mcap_out::Shape {
+            period: Some(spec.scenario.period),
+            every: files.every,
+            measurements: true,
+            compact: files.mcap_per_flight,
+        };
+        let out = mcap_out::McapOut::undescribed(&path, shape)
+            .with_context(|| format!("writing MCAP {}", path.display()))?;
+        Ok(Some(out))
+    }
+
+    /// Describes the flown MCAP (the setup as metadata) and gives it its name.
+    fn finish_mcap(
+        &self,
+        spec: &FlightSpec<'_>,
+        mut mcap: mcap_out::McapOut,
+        csv: &Path,
+        flight: &Flight,
+    ) -> Result<()> {
+        let (scenario, files) = (spec.scenario, self.lockstep.output.files());
         let mut setup = std::collections::BTreeMap::new();
         setup.insert("scenario".to_owned(), scenario.name.clone());
         setup.insert("seed".to_owned(), spec.seed.to_string());
@@ -248,13 +338,8 @@ impl<'a> ResultsFolder<'a> {
             setup.insert("fmu_guid".to_owned(), r.guid.clone());
             setup.insert("run".to_owned(), r.run.clone());
         }
-        mcap_out::write(
-            &path,
-            &flight.samples,
-            scenario.period,
-            (files.every, files.mcap_per_flight),
-            &setup,
-        )
+        mcap.describe(&setup)?;
+        mcap.finish()
     }
 
     /// The CSV's companions over zenoh: which steps came from a replacement, and whether with the

@@ -1,4 +1,5 @@
-//! `pida worker`: serves tuning evaluations to `pida tune --workers` over zenoh.
+//! `pida worker`: serves tuning evaluations to `pida tune --workers` and campaign runs to `pida
+//! campaign run --workers` over zenoh.
 
 use crate::Result;
 use tuner::Objective;
@@ -23,7 +24,7 @@ pub struct WorkerArgs {
     pub cancel: std::sync::Arc<std::sync::atomic::AtomicBool>,
 }
 
-/// Serves tuning evaluations until Ctrl-C.
+/// Serves tuning evaluations and campaign runs until Ctrl-C.
 pub fn worker(a: &WorkerArgs) -> Result<()> {
     let stop = a.cancel.clone();
     let id = a
@@ -36,13 +37,16 @@ pub fn worker(a: &WorkerArgs) -> Result<()> {
     let session = a.zenoh.options().open()?;
     eprintln!("worker `{id}`: {threads} threads, zenoh id {}", session.zid());
     let served = bridge::workers::serve_worker(&session, &id, threads, &stop, |problem, x, seed| {
+        if let Some(answer) = crate::campaign::remote::serve(problem) {
+            return answer.map(bridge::workers::Answer::Json);
+        }
         let spec: ProblemSpec =
             serde_json::from_value(problem.clone()).map_err(|e| format!("problem: {e}"))?;
         let p = spec.problem()?;
         if x.len() != p.dim() {
             return Err(format!("a point of {} values for {} variables", x.len(), p.dim()));
         }
-        Ok(p.eval(x, seed))
+        Ok(bridge::workers::Answer::Value(p.eval(x, seed)))
     })?;
     println!("worker `{id}`: {served} evaluations");
     // The worker serves until Ctrl-C: that is how it ends, and it says so with exit code 130.

@@ -25,6 +25,8 @@ struct Rss {
     process: String,
     /// The first sample, 2 s after the start (the start-up over, stepping under way).
     start_kb: u64,
+    /// The sample halfway through the run.
+    mid_kb: u64,
     end_kb: u64,
     max_kb: u64,
     samples: usize,
@@ -43,11 +45,17 @@ struct Soak {
     estimator_refused: String,
     controller_refused: String,
     rss: Vec<Rss>,
-    /// The bridge keeps every sample for the metrics and figures it writes at the end: its RSS grows
-    /// by about this much per step (the peers keep nothing per step).
+    /// Every how many steps the CSVs keep a row (about 10⁵ rows whatever the steps: a 10⁷-step
+    /// CSV of every step would be 12 GB).
+    csv_every: u64,
+    /// What one sample takes in memory: what a bridge that kept every one would grow by per step
+    /// (it keeps none: metrics accumulate as it flies, figures come from a bounded decimation).
     sample_bytes: usize,
-    /// The bridge's RSS growth from the first sample to its maximum, per step, bytes.
+    /// The bridge's RSS growth from the first sample to its maximum, per step, bytes (the start-up
+    /// of a bounded buffer, the figures' decimated samples, shows here; it does not grow with N).
     bridge_growth_bytes_per_step: f64,
+    /// The bridge's RSS growth over the second half of the run, kB (flat: about 0).
+    bridge_growth_second_half_kb: i64,
 }
 
 fn rss_kb(pid: u32) -> Option<u64> {
@@ -166,12 +174,22 @@ pub fn run(out: &Path, steps: u64) -> Result<()> {
     let ep = format!("tcp/127.0.0.1:{port}");
     let run_id = "soak";
     let zen = work.join("zenoh");
-    eprintln!("soak: {steps} steps over {ep}, a rogue at 1 kHz on every key");
+    let every = (steps / 100_000).max(1);
+    let every_arg = every.to_string();
+    eprintln!("soak: {steps} steps over {ep}, a rogue at 1 kHz on every key, a CSV row every {every} steps");
     let started = Instant::now();
     let bridge = Command::new(&exe)
         .arg("bridge")
         .arg(&sc_path)
-        .args(["--run-id", run_id, "--listen", &ep, "--out"])
+        .args([
+            "--run-id",
+            run_id,
+            "--listen",
+            &ep,
+            "--csv-every",
+            &every_arg,
+            "--out",
+        ])
         .arg(&zen)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -231,7 +249,7 @@ pub fn run(out: &Path, steps: u64) -> Result<()> {
     let status = Command::new(&exe)
         .arg("fly")
         .arg(&sc_path)
-        .args(["--transport", "in-process", "--out"])
+        .args(["--transport", "in-process", "--csv-every", &every_arg, "--out"])
         .arg(&direct)
         .stdout(Stdio::null())
         .status()?;
@@ -249,9 +267,11 @@ pub fn run(out: &Path, steps: u64) -> Result<()> {
         bridge_refused: summary.get("rejected").cloned().unwrap_or_default(),
         estimator_refused: refused(&peer_text[0]),
         controller_refused: refused(&peer_text[1]),
+        csv_every: every,
         sample_bytes: std::mem::size_of::<sim::Sample>(),
         // From the maximum: the last sample may come after the bridge freed its samples.
         bridge_growth_bytes_per_step: (rss[0].max_kb as f64 - rss[0].start_kb as f64) * 1024.0 / steps as f64,
+        bridge_growth_second_half_kb: rss[0].end_kb as i64 - rss[0].mid_kb as i64,
         rss,
     };
     say(&report);
@@ -273,15 +293,18 @@ fn watch(mut bridge: Child, pids: &[(&str, u32); 3], started: Instant) -> (Vec<R
         .map(|(n, _)| Rss {
             process: (*n).into(),
             start_kb: 0,
+            mid_kb: 0,
             end_kb: 0,
             max_kb: 0,
             samples: 0,
         })
         .collect();
+    let mut series: Vec<Vec<u64>> = vec![Vec::new(); pids.len()];
     while bridge.try_wait().ok().flatten().is_none() {
         if started.elapsed() > Duration::from_secs(2) {
-            for (row, (_, pid)) in rss.iter_mut().zip(pids) {
+            for ((row, (_, pid)), series) in rss.iter_mut().zip(pids).zip(&mut series) {
                 if let Some(kb) = rss_kb(*pid) {
+                    series.push(kb);
                     if row.samples == 0 {
                         row.start_kb = kb;
                     }
@@ -292,6 +315,9 @@ fn watch(mut bridge: Child, pids: &[(&str, u32); 3], started: Instant) -> (Vec<R
             }
         }
         std::thread::sleep(Duration::from_secs(1));
+    }
+    for (row, series) in rss.iter_mut().zip(&series) {
+        row.mid_kb = series.get(series.len() / 2).copied().unwrap_or(0);
     }
     (rss, bridge)
 }
@@ -316,12 +342,13 @@ fn say(report: &Soak) {
     );
     for r in &report.rss {
         println!(
-            "RSS {}: {} kB at the start, {} kB at the end, {} kB max ({} samples)",
-            r.process, r.start_kb, r.end_kb, r.max_kb, r.samples
+            "RSS {}: {} kB at the start, {} kB halfway, {} kB at the end, {} kB max ({} samples)",
+            r.process, r.start_kb, r.mid_kb, r.end_kb, r.max_kb, r.samples
         );
     }
     println!(
-        "the bridge grew {:.0} bytes per step; one kept sample is {} bytes",
-        report.bridge_growth_bytes_per_step, report.sample_bytes
+        "the bridge grew {:.2} bytes per step from the start, {} kB over the second half (keeping \
+         every sample would be {} bytes per step)",
+        report.bridge_growth_bytes_per_step, report.bridge_growth_second_half_kb, report.sample_bytes
     );
 }

@@ -204,10 +204,7 @@ fn a_step_that_has_not_settled_is_reported_unsettled_by_both() {
     // Cut 0.1 s after the step: the response is still on its way.
     let cut = samples.iter().position(|s| s.t > delay + 0.1).unwrap();
     let m = streamed(&sc, &samples[..cut]);
-    assert!(
-        m.channels.iter().any(|c| c.settling_time.is_none()),
-        "{m:?}"
-    );
+    assert!(m.channels.iter().any(|c| c.settling_time.is_none()), "{m:?}");
     assert_eq!(bits(&m), bits(&from_slices(&sc, "x", 7, &samples[..cut])));
 }
 

@@ -60,9 +60,21 @@ pub struct RunArgs {
     /// Skip the runs whose valid result is already in --out (after a kill or a lost node).
     #[arg(long)]
     pub resume: bool,
-    /// Runs flown side by side (default: every core).
+    /// Runs flown side by side on this machine (default: every core).
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Fly runs on the `pida worker`s of the zenoh network too, beside this machine's threads:
+    /// `auto` (whoever is present when the shard starts) or N (wait for N first). The results are
+    /// byte-identical to a local run; a worker that dies or falls silent has its runs flown again
+    /// elsewhere.
+    #[arg(long)]
+    pub workers: Option<bridge::workers::Workers>,
+    /// Longest wait for one run flown by a worker before it is given to someone else, s.
+    #[arg(long, default_value_t = 600.0, value_name = "S")]
+    pub worker_timeout: f64,
+    /// zenoh configuration (with --workers).
+    #[command(flatten)]
+    pub zenoh: flight::lockstep::ZenohArgs,
 }
 
 /// `pida campaign status`.
@@ -237,11 +249,23 @@ fn fly(a: &RunArgs) -> Result<()> {
     let threads = a
         .threads
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let remote = match a.workers {
+        None => None,
+        Some(workers) => Some(campaign::run::Remote {
+            zenoh: a.zenoh.options(),
+            workers,
+            timeout: std::time::Duration::try_from_secs_f64(a.worker_timeout)
+                .ok()
+                .filter(|t| !t.is_zero())
+                .ok_or_else(|| anyhow::anyhow!("--worker-timeout must be a positive number of seconds"))?,
+        }),
+    };
     let o = ShardOptions {
         shard,
         limit: a.limit,
         resume: a.resume,
         threads,
+        remote,
     };
     let total = p.runs.len().min(a.limit.unwrap_or(usize::MAX));
     let mine = (total + shard.count - 1 - shard.index) / shard.count;
@@ -282,6 +306,11 @@ fn fly(a: &RunArgs) -> Result<()> {
         start.elapsed().as_secs_f64(),
         a.out.display()
     );
+    if let Some((present, remote, redispatched)) = &r.workers {
+        println!(
+            "  workers present: {present:?}; {remote} runs flown by workers, {redispatched} given back to the queue"
+        );
+    }
     for (id, why) in &r.failed {
         eprintln!("  failed {id}: {why}");
     }

@@ -9,6 +9,7 @@
 pub mod cluster;
 pub mod merge;
 pub mod plan;
+pub mod remote;
 pub mod report;
 pub mod run;
 pub mod status;

@@ -388,26 +388,75 @@ fn resolve(
             format!("{values:?} makes the plant invalid (it checks that it can hover): {e}"),
         )
     })?;
-    let definition = serde_json::json!({
-        "scenario": scenario,
-        "gains": g,
-        "estimator": estimator,
-        "seed": seed,
-        "perturbation": values,
-    });
-    let id = Sha256::digest(definition.to_string().as_bytes())
-        .iter()
-        .take(8)
-        .map(|b| format!("{b:02x}"))
-        .collect();
-    Ok(Run {
-        id,
+    let mut run = Run {
+        id: String::new(),
         scenario,
         gains: g.clone(),
         estimator,
         seed,
         perturbation: values,
-    })
+    };
+    run.id = id_of(&run.definition());
+    Ok(run)
+}
+
+/// The id of a run's definition: 16 hex digits of the SHA-256 of its JSON text.
+fn id_of(definition: &serde_json::Value) -> String {
+    Sha256::digest(definition.to_string().as_bytes())
+        .iter()
+        .take(8)
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+/// A run's definition as it travels (to a worker): every field of [`Run`] but the id.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Definition {
+    scenario: Scenario,
+    gains: ControllerGains,
+    estimator: EstimatorKind,
+    seed: u64,
+    perturbation: BTreeMap<String, f64>,
+}
+
+impl Run {
+    /// The resolved definition: what the id hashes, and what a worker is sent to fly the run.
+    pub fn definition(&self) -> serde_json::Value {
+        serde_json::json!({
+            "scenario": self.scenario,
+            "gains": self.gains,
+            "estimator": self.estimator,
+            "seed": self.seed,
+            "perturbation": self.perturbation,
+        })
+    }
+
+    /// The run of `definition` (as [`Run::definition`] wrote it), refused unless every value is
+    /// valid and it hashes to `id`: what a worker flies is then exactly the run the coordinator
+    /// planned, read back to the bit (a definition altered on the way, or one this build reads
+    /// differently, is refused rather than flown).
+    pub fn from_definition(definition: &serde_json::Value, id: &str) -> Result<Self, String> {
+        let d = Definition::deserialize(definition).map_err(|e| format!("run {id}: {e}"))?;
+        d.scenario
+            .validate("the run's scenario")
+            .map_err(|e| format!("run {id}: {e}"))?;
+        let run = Run {
+            id: id.to_owned(),
+            scenario: d.scenario,
+            gains: d.gains,
+            estimator: d.estimator,
+            seed: d.seed,
+            perturbation: d.perturbation,
+        };
+        let again = id_of(&run.definition());
+        if again != id {
+            return Err(format!(
+                "run {id}: its definition hashes to {again} here (altered, or read differently by this build)"
+            ));
+        }
+        Ok(run)
+    }
 }
 
 #[cfg(test)]

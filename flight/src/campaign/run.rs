@@ -255,24 +255,12 @@ pub fn read_result(path: &Path) -> Result<RunResult> {
 
 /// Flies one run.
 pub fn fly_run(campaign: &str, run: &Run) -> Result<RunResult> {
-    thread_local! {
-        /// The samples of this thread's runs, one buffer kept across them: a fresh 6 MB vector per
-        /// 10 s run was mapped, faulted in and unmapped each time, which cost two threads together
-        /// an eighth more CPU than one thread alone.
-        static SAMPLES: std::cell::RefCell<Vec<sim::Sample>> = const { std::cell::RefCell::new(Vec::new()) };
-    }
     let mut episode = sim::Episode::flying(&run.scenario, &run.gains, run.seed, run.estimator)?;
-    let (outcome, m) = SAMPLES.with_borrow_mut(|samples| {
-        samples.clear();
-        samples.reserve(run.scenario.steps() as usize + 1);
-        let outcome = episode.run(|s| samples.push(*s));
-        let m = sim::report::metrics(&run.scenario, run.gains.kind().name(), run.seed, samples);
-        // A long run's buffer is not kept for the next.
-        if samples.capacity() > 1 << 17 {
-            *samples = Vec::new();
-        }
-        (outcome, m)
-    });
+    // The metrics accumulate as it flies: no sample is kept (a vector of them per 10 s run, mapped,
+    // faulted in and unmapped each time, had cost two threads an eighth more CPU than one).
+    let mut running = sim::report::Running::new(&run.scenario);
+    let outcome = episode.run(|s| running.push(s));
+    let m = running.metrics(run.gains.kind().name(), run.seed);
     let channels = m
         .channels
         .iter()
@@ -324,6 +312,20 @@ pub struct ShardReport {
     pub skipped: usize,
     /// Could not be flown: (id, why), also in `runs/<id>.failed`.
     pub failed: Vec<(String, String)>,
+    /// With workers: those present when it started, the runs they flew (or failed) and the runs
+    /// given back to the queue after a worker failed, fell silent or answered something else.
+    pub workers: Option<(Vec<String>, u64, u64)>,
+}
+
+/// Where a shard's runs may also be flown: the zenoh workers (`pida worker`).
+#[derive(Debug, Clone)]
+pub struct Remote {
+    /// The zenoh session's configuration.
+    pub zenoh: bridge::ZenohOptions,
+    /// How many workers to wait for.
+    pub workers: bridge::workers::Workers,
+    /// How long a worker may take over one run before it is given to someone else.
+    pub timeout: std::time::Duration,
 }
 
 /// Options of [`run_shard`].
@@ -337,11 +339,17 @@ pub struct ShardOptions {
     pub resume: bool,
     /// Threads flying runs side by side.
     pub threads: usize,
+    /// The workers that fly runs too (`None`: this machine's threads only).
+    pub remote: Option<Remote>,
 }
+
+/// A run's outcome: its result, or why it could not be flown.
+type Landed = std::result::Result<RunResult, String>;
 
 /// Runs the shard's runs into `out` (see the module's doc); `on_done` is called after each run
 /// (for a progress bar). A run that cannot be flown is written down as failed and the others go
-/// on; a result that cannot be written stops the shard.
+/// on; a result that cannot be written stops the shard (with workers: is reported when the runs in
+/// flight have landed).
 pub fn run_shard(
     plan: &Plan,
     o: &ShardOptions,
@@ -365,33 +373,78 @@ pub fn run_shard(
         .copied()
         .filter(|r| !(o.resume && read_result(&result_path(out, &r.id)).is_ok()))
         .collect();
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(o.threads.max(1))
-        .build()
-        .map_err(|e| crate::Error::msg(e.to_string()))?;
     let flown = AtomicUsize::new(0);
     let failed = std::sync::Mutex::new(Vec::new());
-    pool.install(|| {
-        todo.par_iter().try_for_each(|r| -> Result<()> {
-            let _ = std::fs::remove_file(failure_path(out, &r.id));
-            match fly_run(&plan.name, r) {
-                Ok(result) => {
-                    crate::write_atomic(&result_path(out, &r.id), serde_json::to_vec_pretty(&result)?)?;
-                    flown.fetch_add(1, Ordering::Relaxed);
-                }
-                Err(e) => {
-                    let why = format!("{e:#}").replace('\n', " ");
-                    crate::write_atomic(&failure_path(out, &r.id), format!("{why}\n"))?;
-                    failed
-                        .lock()
-                        .map_err(|_| crate::Error::msg("a run panicked"))?
-                        .push((r.id.clone(), why));
-                }
+    // Each run's file, written as it lands (whoever flew it).
+    let land = |r: &Run, outcome: &Landed| -> Result<()> {
+        match outcome {
+            Ok(result) => {
+                crate::write_atomic(&result_path(out, &r.id), serde_json::to_vec_pretty(result)?)?;
+                let _ = std::fs::remove_file(failure_path(out, &r.id));
+                flown.fetch_add(1, Ordering::Relaxed);
             }
-            on_done();
-            Ok(())
-        })
-    })?;
+            Err(why) => {
+                crate::write_atomic(&failure_path(out, &r.id), format!("{why}\n"))?;
+                failed
+                    .lock()
+                    .map_err(|_| crate::Error::msg("a run panicked"))?
+                    .push((r.id.clone(), why.clone()));
+            }
+        }
+        on_done();
+        Ok(())
+    };
+    let fly = |r: &Run| -> Landed { fly_run(&plan.name, r).map_err(|e| format!("{e:#}").replace('\n', " ")) };
+    let mut workers = None;
+    match &o.remote {
+        None => {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(o.threads.max(1))
+                .build()
+                .map_err(|e| crate::Error::msg(e.to_string()))?;
+            pool.install(|| todo.par_iter().try_for_each(|r| land(r, &fly(r))))?;
+        }
+        Some(remote) => {
+            let session = remote.zenoh.open()?;
+            let pool = bridge::workers::Pool::new(
+                session,
+                serde_json::Value::Null,
+                o.threads,
+                remote.workers,
+                remote.timeout,
+            )?;
+            let present = pool.present()?;
+            let error = std::sync::Mutex::new(None);
+            pool.run_jobs(
+                todo.len(),
+                &|i| fly(todo[i]),
+                &|i| bridge::protocol::EvalRequest {
+                    v: bridge::VERSION,
+                    problem: super::remote::problem(&plan.name, todo[i]),
+                    x: Vec::new(),
+                    seed: todo[i].seed,
+                },
+                &|i, a| {
+                    super::remote::read_answer(&plan.name, todo[i], a.result).map(|a| match a {
+                        super::remote::JobAnswer::Flown(r) => Ok(*r),
+                        super::remote::JobAnswer::Failed(why) => Err(why),
+                    })
+                },
+                &|i, outcome| {
+                    if let Err(e) = land(todo[i], outcome)
+                        && let Ok(mut g) = error.lock()
+                    {
+                        g.get_or_insert(e);
+                    }
+                },
+            );
+            if let Some(e) = error.into_inner().ok().flatten() {
+                return Err(e);
+            }
+            let st = pool.stats.lock().map(|g| *g).unwrap_or_default();
+            workers = Some((present, st.remote, st.redispatched));
+        }
+    }
     let mut failed = failed
         .into_inner()
         .map_err(|_| crate::Error::msg("a run panicked"))?;
@@ -401,6 +454,7 @@ pub fn run_shard(
         flown: flown.into_inner(),
         skipped: mine.len() - todo.len(),
         failed,
+        workers,
     })
 }
 
@@ -431,6 +485,7 @@ mass = { uniform = [-0.05, 0.05] }
             limit: None,
             resume,
             threads,
+            remote: None,
         }
     }
 

@@ -34,11 +34,21 @@ pub struct Shape {
 }
 
 impl McapOut {
-    /// Starts `path` for a flight of the given shape.
+    /// Starts `path` for a flight of the given shape, described by `setup`.
     pub fn create(path: &Path, setup: &BTreeMap<String, String>, shape: Shape) -> Result<Self> {
+        let mut out = Self::undescribed(path, shape)?;
+        out.describe(setup)?;
+        Ok(out)
+    }
+
+    /// Starts `path` for a flight whose setup is known only once it has flown (over zenoh, the
+    /// FMU's GUID and the run's name come with its report): [`McapOut::describe`] it before
+    /// [`McapOut::finish`] (MCAP readers find metadata and attachments anywhere in the file,
+    /// through its summary).
+    pub fn undescribed(path: &Path, shape: Shape) -> Result<Self> {
         let tmp = crate::temporary_beside(path);
         let file = File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
-        match Self::start(BufWriter::new(file), setup, shape) {
+        match Self::start(BufWriter::new(file), shape) {
             Ok((writer, channels)) => Ok(Self {
                 writer: Some(writer),
                 channels,
@@ -55,11 +65,29 @@ impl McapOut {
         }
     }
 
-    fn start(
-        file: BufWriter<File>,
-        setup: &BTreeMap<String, String>,
-        shape: Shape,
-    ) -> Result<(Writer, [Option<u16>; 7])> {
+    /// Writes the run's setup as its `pida.setup` metadata, and the FMU's GUID (when the setup
+    /// has one) as an attachment.
+    pub fn describe(&mut self, setup: &BTreeMap<String, String>) -> Result<()> {
+        let Some(w) = self.writer.as_mut() else {
+            return Ok(());
+        };
+        w.write_metadata(&mcap::records::Metadata {
+            name: "pida.setup".into(),
+            metadata: setup.clone(),
+        })?;
+        if let Some(guid) = setup.get("fmu_guid") {
+            w.attach(&mcap::Attachment {
+                log_time: 0,
+                create_time: 0,
+                name: "fmu-guid.txt".into(),
+                media_type: "text/plain".into(),
+                data: std::borrow::Cow::Borrowed(guid.as_bytes()),
+            })?;
+        }
+        Ok(())
+    }
+
+    fn start(file: BufWriter<File>, shape: Shape) -> Result<(Writer, [Option<u16>; 7])> {
         let measurements = shape.measurements;
         let opts = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
@@ -84,19 +112,6 @@ impl McapOut {
                 }
             };
             channels[i] = Some(w.add_channel(sid, topic, "json", &none)?);
-        }
-        w.write_metadata(&mcap::records::Metadata {
-            name: "pida.setup".into(),
-            metadata: setup.clone(),
-        })?;
-        if let Some(guid) = setup.get("fmu_guid") {
-            w.attach(&mcap::Attachment {
-                log_time: 0,
-                create_time: 0,
-                name: "fmu-guid.txt".into(),
-                media_type: "text/plain".into(),
-                data: std::borrow::Cow::Borrowed(guid.as_bytes()),
-            })?;
         }
         Ok((w, channels))
     }
