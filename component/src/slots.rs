@@ -176,7 +176,8 @@ impl EstimatorSlot {
         // What the estimator believes: the scenario's model of the airframe (its plant unless the
         // scenario says otherwise), not the plant's true parameters.
         let params = scenario.model_params();
-        let initial = scenario.initial_state();
+        // And the start it believes: the scenario's `[model.initial]` when it differs from the truth.
+        let initial = scenario.believed_initial_state();
         let est_seed = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(0xE57);
         let x0 = initial.x.as_slice();
         let model = QuadModel::new(&params, scenario.period);

@@ -381,6 +381,11 @@ impl Scenario {
         self.initial.to_state()
     }
 
+    /// The start the estimators believe: `[model.initial]` when given, else the true one.
+    pub fn believed_initial_state(&self) -> State {
+        self.model.initial.as_ref().unwrap_or(&self.initial).to_state()
+    }
+
     /// Number of control periods in the run.
     pub fn steps(&self) -> u64 {
         // Validated: duration and period are finite and positive, period <= duration.
@@ -430,22 +435,26 @@ impl Scenario {
                 ),
             ));
         }
-        let i = &self.initial;
-        for (k, v) in [("initial.altitude", i.altitude)]
-            .into_iter()
-            .chain(i.position.iter().map(|v| ("initial.position", *v)))
-            .chain(i.attitude_deg.iter().map(|v| ("initial.attitude_deg", *v)))
-            .chain(i.body_velocity.iter().map(|v| ("initial.body_velocity", *v)))
-            .chain(i.body_rates.iter().map(|v| ("initial.body_rates", *v)))
-        {
-            finite(k, v)?;
-        }
-        if i.attitude_deg[1].abs() >= 89.0 {
-            return Err(bad(
-                "initial.attitude_deg",
-                format!("{:?}", i.attitude_deg),
-                "pitch must be within ±89° (Euler angles are singular at ±90°)",
-            ));
+        let starts = std::iter::once(("initial", &self.initial))
+            .chain(self.model.initial.as_ref().map(|i| ("model.initial", i)));
+        for (table, i) in starts {
+            let key = |k: &str| format!("{table}.{k}");
+            for (k, v) in [("altitude", i.altitude)]
+                .into_iter()
+                .chain(i.position.iter().map(|v| ("position", *v)))
+                .chain(i.attitude_deg.iter().map(|v| ("attitude_deg", *v)))
+                .chain(i.body_velocity.iter().map(|v| ("body_velocity", *v)))
+                .chain(i.body_rates.iter().map(|v| ("body_rates", *v)))
+            {
+                finite(&key(k), v)?;
+            }
+            if i.attitude_deg[1].abs() >= 89.0 {
+                return Err(bad(
+                    &key("attitude_deg"),
+                    format!("{:?}", i.attitude_deg),
+                    "pitch must be within ±89° (Euler angles are singular at ±90°)",
+                ));
+            }
         }
         self.reference.check(&bad)?;
         if u64::from(self.plant.latency_periods) >= self.steps() {

@@ -1,5 +1,6 @@
-//! The `[model]` table: what the controller and the estimators are told of the airframe and the
-//! sensors where it differs from the plant (a payload they do not know of, a campaign's perturbation).
+//! The `[model]` table: what the controller and the estimators are told of the airframe, the
+//! sensors and the start where they differ from the truth (a payload they do not know of, a
+//! campaign's perturbation).
 
 use plant::Params;
 use serde::{Deserialize, Serialize};
@@ -41,6 +42,10 @@ pub struct Model {
     /// The position sensor's σ they assume, m.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub noise_position: Option<f64>,
+    /// The start the estimators believe (their initial estimate; default: the true `[initial]`).
+    /// Its keys are those of `[initial]`, each defaulting to the paper's start.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub initial: Option<crate::Initial>,
 }
 
 impl Model {

@@ -219,3 +219,46 @@ fn a_diverging_estimator_says_so() {
         );
     }
 }
+
+/// A start the estimators are wrong about (`[model.initial]`, what a campaign's `initial_*`
+/// offsets write): each filter begins from the believed start, not from the truth (its first
+/// estimate, after fusing one noisy sample, lies between the two, where a filter told the truth
+/// starts at the truth), and the filters that fuse the position sensor find the vehicle within
+/// seconds.
+#[test]
+fn the_filters_start_where_they_are_told_and_find_the_true_start() {
+    let mut told = Scenario::load("hold-noise").unwrap();
+    told.duration = 6.0;
+    told.initial.position[0] += 1.5;
+    let mut wrong = told.clone();
+    wrong.model.initial = Some(Scenario::load("hold-noise").unwrap().initial);
+    let (truth, believed) = (wrong.initial_state().x[0], wrong.believed_initial_state().x[0]);
+    assert_eq!(truth, believed + 1.5);
+    let gains = pida_tuned();
+    let fly = |sc: &Scenario, kind| {
+        let mut ep = sim::Episode::flying(sc, &gains, 3, kind).unwrap();
+        let mut samples = Vec::new();
+        assert_eq!(ep.run(|s| samples.push(*s)), sim::Outcome::Completed);
+        samples
+    };
+    for kind in [EstimatorKind::Ekf, EstimatorKind::Gf] {
+        let (a, b) = (fly(&told, kind), fly(&wrong, kind));
+        let name = kind.name();
+        assert_eq!(a[0].truth.x, b[0].truth.x, "{name}: the same vehicle");
+        let x0 = b[0].estimate.x[0];
+        assert!(
+            (a[0].estimate.x[0] - truth).abs() < 0.05,
+            "{name}: told the truth, it starts at {} (truth {truth})",
+            a[0].estimate.x[0]
+        );
+        assert!(
+            x0 > believed && x0 < truth - 0.05,
+            "{name}: its first estimate {x0} is not between the believed start {believed} and the truth {truth}"
+        );
+        let worst = b
+            .iter()
+            .filter(|s| s.t >= 4.0)
+            .fold(0.0_f64, |m, s| m.max((s.estimate.x[0] - s.truth.x[0]).abs()));
+        assert!(worst < 0.2, "{name}: still {worst} m off the truth after 4 s");
+    }
+}

@@ -41,7 +41,8 @@ pub enum Command {
     /// Watch a running run from anywhere on the zenoh network: its telemetry as MCAP (--mcap) and/or
     /// live (--live); marked partial when started mid-run.
     Observe(flight::observe::ObserveArgs),
-    /// Serve tuning evaluations to `pida tune --workers` over zenoh (until Ctrl-C).
+    /// Serve tuning evaluations to `pida tune --workers` and campaign runs to `pida campaign run
+    /// --workers` over zenoh (until Ctrl-C).
     Worker(flight::worker::WorkerArgs),
     /// Feed a recording's inputs to a live component and report the first step where its outputs
     /// differ from the recorded ones (or "identical, N steps").

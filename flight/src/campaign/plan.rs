@@ -63,11 +63,14 @@ enum Perturbation {
     List(Vec<f64>),
 }
 
-/// The parameters a campaign may perturb. All but `dropout` are relative (0.1 is +10 %) and act on
-/// the plant only: `sensor_noise` scales every sensor's σ. `dropout` is the long-run fraction of
-/// samples every sensor group loses (absolute, in [0, 0.95]; the estimators see the gaps, no
-/// parameter tells them).
-pub const PERTURBABLE: [&str; 9] = [
+/// The parameters a campaign may perturb. The airframe's (`mass` … `yaw_coefficient`) and
+/// `sensor_noise` are relative (0.1 is +10 %) and act on the plant only: `sensor_noise` scales
+/// every sensor's σ, and the controller and estimators are told the nominal values. `dropout` is
+/// the long-run fraction of samples every sensor group loses (absolute, in [0, 0.95]; the
+/// estimators see the gaps, no parameter tells them). The `initial_*` are absolute offsets of the
+/// true start (`initial_x`, `initial_y`, `initial_altitude` in m, `initial_roll`, `initial_pitch`,
+/// `initial_yaw` in degrees); the estimators start from the nominal one.
+pub const PERTURBABLE: [&str; 15] = [
     "mass",
     "ixx",
     "iyy",
@@ -77,19 +80,41 @@ pub const PERTURBABLE: [&str; 9] = [
     "yaw_coefficient",
     "sensor_noise",
     "dropout",
+    "initial_x",
+    "initial_y",
+    "initial_altitude",
+    "initial_roll",
+    "initial_pitch",
+    "initial_yaw",
 ];
 
 /// Whether `v` is a value of perturbation `name`, and the range said when it is not.
 fn in_range(name: &str, v: f64) -> Result<(), &'static str> {
-    let ok = if name == "dropout" {
-        (0.0..=0.95).contains(&v)
+    if name == "dropout" {
+        return if (0.0..=0.95).contains(&v) {
+            Ok(())
+        } else {
+            Err("a dropout fraction in [0, 0.95]")
+        };
+    }
+    if matches!(name, "initial_x" | "initial_y" | "initial_altitude") {
+        return if v.is_finite() && v.abs() <= 1000.0 {
+            Ok(())
+        } else {
+            Err("an offset in [-1000, 1000] m")
+        };
+    }
+    if name.starts_with("initial_") {
+        return if v.is_finite() && v.abs() <= 85.0 {
+            Ok(())
+        } else {
+            Err("an offset in [-85, 85] degrees")
+        };
+    }
+    if v.is_finite() && v > -1.0 && v < 10.0 {
+        Ok(())
     } else {
-        v.is_finite() && v > -1.0 && v < 10.0
-    };
-    match (ok, name == "dropout") {
-        (true, _) => Ok(()),
-        (false, true) => Err("a dropout fraction in [0, 0.95]"),
-        (false, false) => Err("a relative change in (-1, 10)"),
+        Err("a relative change in (-1, 10)")
     }
 }
 
@@ -338,17 +363,35 @@ fn resolve(
                 &mut p.noise_altitude,
                 &mut p.noise_position,
             ],
-            _ => {
+            "dropout" => {
                 p.dropout_attitude = v;
                 p.dropout_rates = v;
                 p.dropout_altitude = v;
                 p.dropout_position = v;
                 vec![]
             }
+            // The initial offsets, absolute.
+            _ => {
+                let i = &mut scenario.initial;
+                let slot = match name.as_str() {
+                    "initial_x" => &mut i.position[0],
+                    "initial_y" => &mut i.position[1],
+                    "initial_altitude" => &mut i.altitude,
+                    "initial_roll" => &mut i.attitude_deg[0],
+                    "initial_pitch" => &mut i.attitude_deg[1],
+                    _ => &mut i.attitude_deg[2],
+                };
+                *slot += v;
+                vec![]
+            }
         };
         for x in relative {
             *x *= 1.0 + v;
         }
+    }
+    if values.keys().any(|k| k.starts_with("initial_")) && scenario.model.initial.is_none() {
+        // The estimators start from where the scenario says the vehicle is, not where it is.
+        scenario.model.initial = Some(sc.initial.clone());
     }
     let m = &mut scenario.model;
     for name in values.keys() {
@@ -386,6 +429,13 @@ fn resolve(
             file,
             &key(),
             format!("{values:?} makes the plant invalid (it checks that it can hover): {e}"),
+        )
+    })?;
+    scenario.validate(file).map_err(|e| {
+        refuse(
+            file,
+            &key(),
+            format!("{values:?} makes the scenario invalid: {e}"),
         )
     })?;
     let mut run = Run {
@@ -552,6 +602,40 @@ ixx = { list = [-0.05, 0.05] }
         assert!(e.contains("`perturb.dropout`") && e.contains("[0, 0.95]"), "{e}");
         let e = err(&text.replace("[0.0, 1.0]", "[-1.0, 1.0]"));
         assert!(e.contains("`perturb.sensor_noise`"), "{e}");
+    }
+
+    #[test]
+    fn initial_offsets_move_the_true_start_and_not_the_believed_one() {
+        let text = FILE.replace(
+            "ixx = { list = [-0.05, 0.05] }",
+            "initial_x = { list = [-2.0, 3.0] }\ninitial_yaw = { uniform = [-20.0, 20.0] }",
+        );
+        let p = Plan::from_toml_str(&text, "t.toml").unwrap();
+        for r in &p.runs {
+            let nominal = Scenario::load(&r.scenario.name).unwrap();
+            let (truth, believed) = (r.scenario.initial_state(), r.scenario.believed_initial_state());
+            let (dx, dyaw) = (r.perturbation["initial_x"], r.perturbation["initial_yaw"]);
+            assert!((-20.0..=20.0).contains(&dyaw));
+            assert_eq!(truth.x[0], nominal.initial.position[0] + dx);
+            assert_eq!(
+                truth.x[plant::state::PSI],
+                (nominal.initial.attitude_deg[2] + dyaw).to_radians()
+            );
+            assert_eq!(
+                believed,
+                nominal.initial_state(),
+                "the estimators start from the scenario's start"
+            );
+        }
+        // Without initial offsets, no believed start is written: the ids of such runs are those
+        // of earlier releases.
+        let plain = Plan::from_toml_str(FILE, "t.toml").unwrap();
+        assert!(plain.runs.iter().all(|r| r.scenario.model.initial.is_none()));
+        let err = |t: &str| Plan::from_toml_str(t, "t.toml").unwrap_err().to_string();
+        let e = err(&text.replace("[-2.0, 3.0]", "[-2.0, 3000.0]"));
+        assert!(e.contains("`perturb.initial_x`") && e.contains("1000"), "{e}");
+        let e = err(&text.replace("[-20.0, 20.0]", "[-20.0, 90.0]"));
+        assert!(e.contains("`perturb.initial_yaw`") && e.contains("85"), "{e}");
     }
 
     #[test]
