@@ -8,6 +8,7 @@
 
 pub mod cluster;
 pub mod merge;
+mod perturb;
 pub mod plan;
 pub mod remote;
 pub mod report;
@@ -16,6 +17,7 @@ pub mod status;
 
 pub use cluster::{JobSpec, kubernetes_job, slurm_script};
 pub use merge::{Merged, merge};
+pub use perturb::PERTURBABLE;
 pub use plan::{CampaignError, Plan, Run};
 pub use report::report;
 pub use run::{Manifest, RunResult, Shard, ShardOptions, ShardReport, read_result, run_shard};
