@@ -12,10 +12,11 @@ use std::time::{Duration, Instant};
 use support::{free_port, ok, pida, python, root, tempdir};
 
 /// 2 scenarios × 2 controllers × 6 seeds = 24 runs of 20 s (a tenth of a second or so each, so
-/// that a worker is killed while it flies).
+/// that a worker is killed while it flies), each with its trace (a row every 0.5 s).
 const CAMPAIGN: &str = r#"
 name = "workers"
 duration = 20.0
+traces = { every = 500 }
 scenarios = ["step", "spiral"]
 controllers = ["pida", "cascade"]
 estimators = ["ekf"]
@@ -152,5 +153,22 @@ fn a_campaign_over_workers_one_killed_one_silent_one_forging_gives_the_local_tab
         "the CSV of the campaign over workers differs from the local one:\n{text}"
     );
     assert!(a.0 == b.0, "the Parquet tables differ:\n{text}");
+    // And every run's trace, whoever flew it.
+    let traces = |d: &std::path::Path| {
+        let mut v: Vec<(std::ffi::OsString, Vec<u8>)> = std::fs::read_dir(d.join("runs"))
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.to_string_lossy().ends_with(".csv.gz"))
+            .map(|p| (p.file_name().unwrap().to_owned(), std::fs::read(&p).unwrap()))
+            .collect();
+        v.sort();
+        v
+    };
+    let (ta, tb) = (traces(&dir.join("local")), traces(&out));
+    assert_eq!(ta.len(), 24);
+    assert!(
+        ta == tb,
+        "the traces of the campaign over workers differ from the local ones"
+    );
     eprintln!("{} of 24 runs had landed at the kill\n{text}", at_kill);
 }

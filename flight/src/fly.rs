@@ -308,24 +308,11 @@ impl CsvOut {
         let Some(sink) = self.sink.as_mut() else {
             return Ok(());
         };
-        self.values.clear();
-        row(s, &mut self.values);
-        let result: std::result::Result<(), csv::Error> = (|| {
-            for v in &self.values {
-                self.field.clear();
-                if let Some(v) = v {
-                    let _ = write!(self.field, "{v}");
-                }
-                match sink {
-                    CsvSink::Plain(w) => w.write_field(self.field.as_bytes())?,
-                    CsvSink::Gzip(w) => w.write_field(self.field.as_bytes())?,
-                }
-            }
-            match sink {
-                CsvSink::Plain(w) => w.write_record(None::<&[u8]>),
-                CsvSink::Gzip(w) => w.write_record(None::<&[u8]>),
-            }
-        })();
+        let (field, values) = (&mut self.field, &mut self.values);
+        let result = match sink {
+            CsvSink::Plain(w) => write_row(w, s, field, values),
+            CsvSink::Gzip(w) => write_row(w, s, field, values),
+        };
         result.with_context(|| format!("writing {}", self.tmp.display()))
     }
 
@@ -360,6 +347,39 @@ impl Drop for CsvOut {
             let _ = std::fs::remove_file(&self.tmp);
         }
     }
+}
+
+/// Writes `s` as one row: its fields in the header's order, an empty field for a missing value,
+/// numbers in Rust's shortest round-trip form. `field` and `values` are the caller's buffers, so
+/// that a row allocates nothing.
+fn write_row<W: std::io::Write>(
+    w: &mut csv::Writer<W>,
+    s: &Sample,
+    field: &mut String,
+    values: &mut Vec<Option<f64>>,
+) -> std::result::Result<(), csv::Error> {
+    values.clear();
+    row(s, values);
+    for v in values.iter() {
+        field.clear();
+        if let Some(v) = v {
+            let _ = write!(field, "{v}");
+        }
+        w.write_field(field.as_bytes())?;
+    }
+    w.write_record(None::<&[u8]>)
+}
+
+/// The CSV of `samples` (header and one row each, as [`CsvOut`] writes them) in memory: a
+/// campaign run's trace, which may travel from a worker before it is written.
+pub fn csv_bytes(samples: &[Sample]) -> Result<Vec<u8>> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.write_record(header())?;
+    let (mut field, mut values) = (String::new(), Vec::new());
+    for s in samples {
+        write_row(&mut w, s, &mut field, &mut values)?;
+    }
+    w.into_inner().map_err(|e| crate::msg!("{}", e.error()))
 }
 
 /// One sample's CSV fields in the header's order (`None`: an empty field).

@@ -55,7 +55,7 @@ def forged(query):
         "estimator_nees": None,
         "estimator_diverged_s": None,
     }
-    return json.dumps({"v": request["v"], "value": None, "result": {"flown": result}})
+    return json.dumps({"v": request["v"], "value": None, "result": {"flown": {"result": result}}})
 
 
 def on_query(query):

@@ -79,7 +79,22 @@ struct File {
     seeds: Seeds,
     #[serde(default)]
     perturb: BTreeMap<String, Perturbation>,
+    /// Keep a decimated trace of every run besides its metrics.
+    #[serde(default)]
+    traces: Option<Traces>,
 }
+
+/// `traces = { every = N }`: every run's flight CSV (the `pida fly` columns), every N-th step, as
+/// `runs/<id>.csv.gz`.
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Traces {
+    every: u64,
+}
+
+/// The most rows a run's trace may have (about 25 MB of CSV): a trace travels in one message from a
+/// worker, and a thread holds its samples until the run ends.
+pub const MAX_TRACE_ROWS: u64 = 20_000;
 
 /// One run, resolved: everything that decides its result.
 #[derive(Debug, Clone, Serialize)]
@@ -105,6 +120,8 @@ pub struct Plan {
     pub name: String,
     /// The runs.
     pub runs: Vec<Run>,
+    /// Every how many steps a run's trace keeps a row (`None`: no traces, metrics only).
+    pub traces: Option<u64>,
 }
 
 /// The most runs a campaign file may declare (a typo in a count must not plan a billion runs).
@@ -240,7 +257,31 @@ impl Plan {
                 }
             }
         }
-        Ok(Self { name: f.name, runs })
+        let traces = f.traces.map(|t| t.every);
+        if let Some(every) = traces {
+            let longest = runs.iter().max_by_key(|r| r.scenario.steps());
+            match longest {
+                _ if every == 0 => return Err(refuse(file, "traces.every", "at least 1 (every step)")),
+                Some(r) if r.scenario.steps() / every + 1 > MAX_TRACE_ROWS => {
+                    return Err(refuse(
+                        file,
+                        "traces.every",
+                        format!(
+                            "{every}: {} rows for {} ({} steps): at most {MAX_TRACE_ROWS} rows a run",
+                            r.scenario.steps() / every + 1,
+                            r.scenario.name,
+                            r.scenario.steps()
+                        ),
+                    ));
+                }
+                _ => {}
+            }
+        }
+        Ok(Self {
+            name: f.name,
+            runs,
+            traces,
+        })
     }
 
     /// Reads and plans a campaign file.

@@ -227,6 +227,11 @@ pub fn result_path(out: &Path, id: &str) -> PathBuf {
     out.join("runs").join(format!("{id}.json"))
 }
 
+/// Where run `id`'s trace goes (campaigns with `traces`).
+pub fn trace_path(out: &Path, id: &str) -> PathBuf {
+    out.join("runs").join(format!("{id}.csv.gz"))
+}
+
 /// Where run `id`'s failure goes.
 pub fn failure_path(out: &Path, id: &str) -> PathBuf {
     out.join("runs").join(format!("{id}.failed"))
@@ -255,11 +260,34 @@ pub fn read_result(path: &Path) -> Result<RunResult> {
 
 /// Flies one run.
 pub fn fly_run(campaign: &str, run: &Run) -> Result<RunResult> {
+    fly_traced(campaign, run, None).map(|f| f.result)
+}
+
+/// A run flown: its result, and its trace when one was asked for.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Flown {
+    /// The result file's contents.
+    pub result: RunResult,
+    /// The flight's CSV, every `every`-th step ([`crate::fly::csv_bytes`]).
+    pub trace: Option<Vec<u8>>,
+}
+
+/// Flies one run, keeping every `trace_every`-th sample for its trace when asked (bounded by the
+/// plan's [`super::plan::MAX_TRACE_ROWS`]).
+pub fn fly_traced(campaign: &str, run: &Run, trace_every: Option<u64>) -> Result<Flown> {
     let mut episode = sim::Episode::flying(&run.scenario, &run.gains, run.seed, run.estimator)?;
-    // The metrics accumulate as it flies: no sample is kept (a vector of them per 10 s run, mapped,
-    // faulted in and unmapped each time, had cost two threads an eighth more CPU than one).
+    // The metrics accumulate as it flies: no sample is kept but the trace's (a vector of every one
+    // per 10 s run, mapped, faulted in and unmapped each time, had cost two threads an eighth more
+    // CPU than one).
     let mut running = sim::report::Running::new(&run.scenario);
-    let outcome = episode.run(|s| running.push(s));
+    let mut kept = Vec::new();
+    let outcome = episode.run(|s| {
+        running.push(s);
+        if trace_every.is_some_and(|e| s.k.is_multiple_of(e.max(1))) {
+            kept.push(*s);
+        }
+    });
+    let trace = trace_every.map(|_| crate::fly::csv_bytes(&kept)).transpose()?;
     let m = running.metrics(run.gains.kind().name(), run.seed);
     let channels = m
         .channels
@@ -275,7 +303,7 @@ pub fn fly_run(campaign: &str, run: &Run) -> Result<RunResult> {
             )
         })
         .collect();
-    Ok(RunResult {
+    let result = RunResult {
         v: VERSION,
         campaign: campaign.to_owned(),
         id: run.id.clone(),
@@ -298,7 +326,8 @@ pub fn fly_run(campaign: &str, run: &Run) -> Result<RunResult> {
         channels,
         estimator_nees: m.estimator_nees,
         estimator_diverged_s: m.estimator_diverged_s,
-    })
+    };
+    Ok(Flown { result, trace })
 }
 
 /// What a shard did.
@@ -344,7 +373,7 @@ pub struct ShardOptions {
 }
 
 /// A run's outcome: its result, or why it could not be flown.
-type Landed = std::result::Result<RunResult, String>;
+type Landed = std::result::Result<Flown, String>;
 
 /// Runs the shard's runs into `out` (see the module's doc); `on_done` is called after each run
 /// (for a progress bar). A run that cannot be flown is written down as failed and the others go
@@ -371,17 +400,37 @@ pub fn run_shard(
     let todo: Vec<&Run> = mine
         .iter()
         .copied()
-        .filter(|r| !(o.resume && read_result(&result_path(out, &r.id)).is_ok()))
+        .filter(|r| {
+            let done = read_result(&result_path(out, &r.id)).is_ok()
+                && (plan.traces.is_none() || trace_path(out, &r.id).is_file());
+            !(o.resume && done)
+        })
         .collect();
-    let flown = AtomicUsize::new(0);
+    let flown_count = AtomicUsize::new(0);
     let failed = std::sync::Mutex::new(Vec::new());
     // Each run's file, written as it lands (whoever flew it).
     let land = |r: &Run, outcome: &Landed| -> Result<()> {
         match outcome {
-            Ok(result) => {
-                crate::write_atomic(&result_path(out, &r.id), serde_json::to_vec_pretty(result)?)?;
+            Ok(flown) => {
+                // The trace first: a run whose result is there has its trace too.
+                if let Some(csv) = &flown.trace {
+                    crate::written_atomically(&trace_path(out, &r.id), |tmp| {
+                        let f = std::fs::File::create(tmp)?;
+                        let mut gz = flate2::write::GzEncoder::new(
+                            std::io::BufWriter::new(f),
+                            flate2::Compression::default(),
+                        );
+                        std::io::Write::write_all(&mut gz, csv)?;
+                        gz.finish()?.into_inner().map_err(|e| e.into_error())?;
+                        Ok(())
+                    })?;
+                }
+                crate::write_atomic(
+                    &result_path(out, &r.id),
+                    serde_json::to_vec_pretty(&flown.result)?,
+                )?;
                 let _ = std::fs::remove_file(failure_path(out, &r.id));
-                flown.fetch_add(1, Ordering::Relaxed);
+                flown_count.fetch_add(1, Ordering::Relaxed);
             }
             Err(why) => {
                 crate::write_atomic(&failure_path(out, &r.id), format!("{why}\n"))?;
@@ -394,7 +443,9 @@ pub fn run_shard(
         on_done();
         Ok(())
     };
-    let fly = |r: &Run| -> Landed { fly_run(&plan.name, r).map_err(|e| format!("{e:#}").replace('\n', " ")) };
+    let fly = |r: &Run| -> Landed {
+        fly_traced(&plan.name, r, plan.traces).map_err(|e| format!("{e:#}").replace('\n', " "))
+    };
     let mut workers = None;
     match &o.remote {
         None => {
@@ -420,16 +471,11 @@ pub fn run_shard(
                 &|i| fly(todo[i]),
                 &|i| bridge::protocol::EvalRequest {
                     v: bridge::VERSION,
-                    problem: super::remote::problem(&plan.name, todo[i]),
+                    problem: super::remote::problem(&plan.name, plan.traces, todo[i]),
                     x: Vec::new(),
                     seed: todo[i].seed,
                 },
-                &|i, a| {
-                    super::remote::read_answer(&plan.name, todo[i], a.result).map(|a| match a {
-                        super::remote::JobAnswer::Flown(r) => Ok(*r),
-                        super::remote::JobAnswer::Failed(why) => Err(why),
-                    })
-                },
+                &|i, a| super::remote::read_answer(&plan.name, plan.traces, todo[i], a.result),
                 &|i, outcome| {
                     if let Err(e) = land(todo[i], outcome)
                         && let Ok(mut g) = error.lock()
@@ -451,7 +497,7 @@ pub fn run_shard(
     failed.sort();
     Ok(ShardReport {
         runs: mine.len(),
-        flown: flown.into_inner(),
+        flown: flown_count.into_inner(),
         skipped: mine.len() - todo.len(),
         failed,
         workers,
@@ -459,136 +505,5 @@ pub fn run_shard(
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    const FILE: &str = r#"
-name = "t"
-duration = 0.5
-scenarios = ["step"]
-controllers = ["pida", "cascade"]
-estimators = ["none"]
-seeds = { first = 1, count = 3 }
-[perturb]
-mass = { uniform = [-0.05, 0.05] }
-"#;
-
-    fn tmp(name: &str) -> PathBuf {
-        let d = std::env::temp_dir().join(format!("pida-campaign-{name}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&d);
-        d
-    }
-
-    fn opts(s: &str, resume: bool, threads: usize) -> ShardOptions {
-        ShardOptions {
-            shard: Shard::parse_with(s, None, |_| None).unwrap(),
-            limit: None,
-            resume,
-            threads,
-            remote: None,
-        }
-    }
-
-    #[test]
-    fn shards_write_the_runs_of_one_run_and_resume_skips_the_done() {
-        let plan = Plan::from_toml_str(FILE, "t.toml").unwrap();
-        let (one, three) = (tmp("one"), tmp("three"));
-        let r = run_shard(&plan, &opts("0/1", false, 2), &one, &|| {}).unwrap();
-        assert_eq!((r.runs, r.flown, r.skipped, r.failed.len()), (6, 6, 0, 0));
-        for i in 0..3 {
-            let r = run_shard(&plan, &opts(&format!("{i}/3"), false, 1), &three, &|| {}).unwrap();
-            assert_eq!((r.flown, r.skipped), (2, 0));
-        }
-        for r in &plan.runs {
-            let a = std::fs::read(result_path(&one, &r.id)).unwrap();
-            let b = std::fs::read(result_path(&three, &r.id)).unwrap();
-            assert_eq!(a, b, "run {} differs between 1 and 3 shards", r.id);
-        }
-        // A run lost (a killed shard) is the only one flown again on resume.
-        std::fs::remove_file(result_path(&one, &plan.runs[4].id)).unwrap();
-        std::fs::write(result_path(&one, &plan.runs[5].id), b"{not json").unwrap();
-        let r = run_shard(&plan, &opts("0/1", true, 2), &one, &|| {}).unwrap();
-        assert_eq!((r.flown, r.skipped), (2, 4));
-        // A foreign file under a run's name is refused naming it.
-        let foreign = one.join("runs").join("0000000000000000.json");
-        std::fs::copy(result_path(&one, &plan.runs[0].id), &foreign).unwrap();
-        let e = read_result(&foreign).unwrap_err().to_string();
-        assert!(e.contains("0000000000000000.json"), "{e}");
-        // Another plan into the same folder is refused.
-        let other = Plan::from_toml_str(&FILE.replace("count = 3", "count = 2"), "t.toml").unwrap();
-        let e = run_shard(&other, &opts("0/1", true, 1), &one, &|| {}).unwrap_err();
-        assert!(e.to_string().contains("another plan"), "{e}");
-        let _ = std::fs::remove_dir_all(&one);
-        let _ = std::fs::remove_dir_all(&three);
-    }
-
-    #[test]
-    fn a_hidden_sensor_noise_makes_the_ekf_overconfident() {
-        // The same flights with every sensor's σ doubled and the EKF told the nominal σ: its error
-        // grows and its stated σ do not, so its NEES (12 when honest) grows, about fourfold.
-        let text = r#"
-name = "noise"
-duration = 4.0
-scenarios = ["step"]
-controllers = ["cascade"]
-estimators = ["ekf"]
-seeds = { first = 1, count = 3 }
-[perturb]
-sensor_noise = { list = [0.0, 1.0] }
-"#;
-        let plan = Plan::from_toml_str(text, "t.toml").unwrap();
-        let nees = |k: f64| -> f64 {
-            let v: Vec<f64> = plan
-                .runs
-                .iter()
-                .filter(|r| r.perturbation["sensor_noise"] == k)
-                .map(|r| fly_run("noise", r).unwrap().estimator_nees.unwrap())
-                .collect();
-            v.iter().sum::<f64>() / v.len() as f64
-        };
-        let (honest, hidden) = (nees(0.0), nees(1.0));
-        assert!(honest < 24.0, "nominal NEES {honest}");
-        assert!(
-            hidden > 2.5 * honest,
-            "doubled σ, told nominal: NEES {hidden} vs {honest}"
-        );
-    }
-
-    #[test]
-    fn shards_parse_from_the_command_line_and_the_cluster() {
-        let none = |_: &str| None;
-        assert_eq!(
-            Shard::parse_with("2/4", None, none),
-            Ok(Shard { index: 2, count: 4 })
-        );
-        assert!(Shard::parse_with("4/4", None, none).is_err());
-        assert!(Shard::parse_with("1", None, none).is_err());
-        assert!(Shard::parse_with("auto", None, none).is_err());
-        assert!(Shard::parse_with("1/4", Some(3), none).is_err());
-        let slurm = |k: &str| match k {
-            "SLURM_ARRAY_TASK_ID" => Some("3".to_owned()),
-            "SLURM_ARRAY_TASK_COUNT" => Some("4".to_owned()),
-            _ => None,
-        };
-        assert_eq!(
-            Shard::parse_with("auto", None, slurm),
-            Ok(Shard { index: 3, count: 4 })
-        );
-        // A task resubmitted alone (`sbatch --array=3`) sees a count of 1: --shards says 4.
-        let alone = |k: &str| match k {
-            "SLURM_ARRAY_TASK_ID" => Some("3".to_owned()),
-            "SLURM_ARRAY_TASK_COUNT" => Some("1".to_owned()),
-            _ => None,
-        };
-        assert!(Shard::parse_with("auto", None, alone).is_err());
-        assert_eq!(
-            Shard::parse_with("auto", Some(4), alone),
-            Ok(Shard { index: 3, count: 4 })
-        );
-        let k8s = |k: &str| (k == "JOB_COMPLETION_INDEX").then(|| "1".to_owned());
-        assert_eq!(
-            Shard::parse_with("auto/2", None, k8s),
-            Ok(Shard { index: 1, count: 2 })
-        );
-    }
-}
+#[path = "run_tests.rs"]
+mod tests;
