@@ -57,6 +57,29 @@ fn paper_climb() -> f64 {
 }
 
 impl Reference {
+    /// A step reference's delay, s, and its targets in channel order (roll, pitch, yaw in rad;
+    /// altitude in m); `None` for any other reference.
+    pub fn step_targets(&self) -> Option<(f64, [f64; 4])> {
+        match *self {
+            Reference::Step {
+                delay,
+                roll_deg,
+                pitch_deg,
+                yaw_deg,
+                altitude,
+            } => Some((
+                delay,
+                [
+                    roll_deg.to_radians(),
+                    pitch_deg.to_radians(),
+                    yaw_deg.to_radians(),
+                    altitude,
+                ],
+            )),
+            _ => None,
+        }
+    }
+
     /// The setpoint at time `t` for a run that started at `initial`.
     pub fn setpoint(&self, t: f64, initial: &Initial) -> Setpoint {
         let hold = Setpoint {

@@ -44,15 +44,6 @@ pub struct RunMetrics {
     pub estimator_diverged_s: Option<f64>,
 }
 
-/// The response of channel `c` (true roll, pitch, yaw in rad; altitude in m).
-fn response(s: &Sample, c: usize) -> f64 {
-    if c < 3 {
-        s.truth.euler()[c]
-    } else {
-        s.truth.altitude()
-    }
-}
-
 /// The reference of channel `c` the controller tracked.
 fn reference(s: &Sample, c: usize) -> f64 {
     if c < 3 {

@@ -11,10 +11,10 @@ use std::collections::VecDeque;
 
 use plant::Params;
 use plant::state::{P, PHI, PSI, Q, R, THETA, W};
-use scenario::{Reference, Scenario};
+use scenario::Scenario;
 use tuner::metrics::{ChannelMetrics, settling_bound};
 
-use super::{CHANNELS, RunMetrics, axis_accelerations, reference, response};
+use super::{CHANNELS, RunMetrics, axis_accelerations, reference};
 use crate::Sample;
 use crate::consistency::Consistency;
 
@@ -87,24 +87,10 @@ pub struct Running {
 impl Running {
     /// Nothing seen yet, for a run of `scenario`.
     pub fn new(scenario: &Scenario) -> Self {
-        let step = match scenario.reference {
-            Reference::Step {
-                delay,
-                roll_deg,
-                pitch_deg,
-                yaw_deg,
-                altitude,
-            } => Some(Step {
-                delay,
-                target: [
-                    roll_deg.to_radians(),
-                    pitch_deg.to_radians(),
-                    yaw_deg.to_radians(),
-                    altitude,
-                ],
-            }),
-            _ => None,
-        };
+        let step = scenario
+            .reference
+            .step_targets()
+            .map(|(delay, target)| Step { delay, target });
         Self {
             scenario: scenario.name.clone(),
             params: scenario.plant_params(),
@@ -143,10 +129,11 @@ impl Running {
         if s.command.is_some_and(|c| c.saturated) {
             self.saturated += 1;
         }
-        let mut y = [0.0; 4];
+        // The responses (true roll, pitch, yaw in rad; altitude in m), the Euler angles taken once.
+        let e = s.truth.euler();
+        let y = [e[0], e[1], e[2], s.truth.altitude()];
         for (c, ch) in self.channels.iter_mut().enumerate() {
-            let (yc, r) = (response(s, c), reference(s, c));
-            y[c] = yc;
+            let (yc, r) = (y[c], reference(s, c));
             let u = s.command.map_or(0.0, |cmd| cmd.wrench[c]);
             if first {
                 ch.y0 = yc;

@@ -424,22 +424,9 @@ impl TuningProblem {
     }
 
     fn step_cost(&self, scenario: &Scenario, trace: &StepTrace) -> f64 {
-        let Reference::Step {
-            delay,
-            roll_deg,
-            pitch_deg,
-            yaw_deg,
-            altitude,
-        } = scenario.reference
-        else {
+        let Some((delay, targets)) = scenario.reference.step_targets() else {
             return tuner::objective::DIVERGED_PENALTY;
         };
-        let targets = [
-            roll_deg.to_radians(),
-            pitch_deg.to_radians(),
-            yaw_deg.to_radians(),
-            altitude,
-        ];
         let (t, ys) = (&trace.t, &trace.ys);
         let params = scenario.plant_params();
         let channels: Vec<ChannelResult> = (0..4)
