@@ -43,6 +43,13 @@ pub trait EstimatorComponent: Send {
     fn health(&self) -> Option<Health> {
         None
     }
+    /// Why the last x̂ must not be used, when the component itself failed producing it (an FMU
+    /// that returned fmi2Error, a NaN output): the loop and the peer runtime end the run with this
+    /// sentence instead of flying on the answer. A step always has an answer (the trait has no
+    /// `Result`, so the transports stay alike); this is how a component says it is not one.
+    fn fault(&self) -> Option<String> {
+        None
+    }
     /// The whole memory as bytes (a checkpoint a replacement restores to continue bit for bit), or
     /// `None` when this component cannot snapshot itself (the default).
     fn snapshot(&self) -> Option<Vec<u8>> {
@@ -61,6 +68,10 @@ pub trait ControllerComponent: Send {
     /// Takes the parameters the estimator estimated with x̂_k, before [`Self::control`] of the same
     /// step; a controller that has no use for them ignores them.
     fn adapt(&mut self, _parameters: &ParameterEstimate) {}
+    /// As [`EstimatorComponent::fault`], for the last u.
+    fn fault(&self) -> Option<String> {
+        None
+    }
     /// As [`EstimatorComponent::snapshot`].
     fn snapshot(&self) -> Option<Vec<u8>> {
         None

@@ -193,6 +193,74 @@ fn cascade_slots(g: &mut CascadeGains) -> [&mut f64; 22] {
     ]
 }
 
+/// PIDA's gains as [`ControllerGains::named_values`] names them: the four channels, then the
+/// position loop's five numbers.
+const PIDA_NAMES: [&str; 25] = [
+    "roll.kp",
+    "roll.ki",
+    "roll.kd",
+    "roll.ka",
+    "roll.tf",
+    "pitch.kp",
+    "pitch.ki",
+    "pitch.kd",
+    "pitch.ka",
+    "pitch.tf",
+    "yaw.kp",
+    "yaw.ki",
+    "yaw.kd",
+    "yaw.ka",
+    "yaw.tf",
+    "altitude.kp",
+    "altitude.ki",
+    "altitude.kd",
+    "altitude.ka",
+    "altitude.tf",
+    "position.kp",
+    "position.ki",
+    "position.kd",
+    "position.ka",
+    "position.tf",
+];
+
+fn pida_slots(g: &mut PidaGains) -> [&mut f64; 25] {
+    let PidaGains {
+        roll,
+        pitch,
+        yaw,
+        altitude,
+        position,
+        ..
+    } = g;
+    [
+        &mut roll.kp,
+        &mut roll.ki,
+        &mut roll.kd,
+        &mut roll.ka,
+        &mut roll.tf,
+        &mut pitch.kp,
+        &mut pitch.ki,
+        &mut pitch.kd,
+        &mut pitch.ka,
+        &mut pitch.tf,
+        &mut yaw.kp,
+        &mut yaw.ki,
+        &mut yaw.kd,
+        &mut yaw.ka,
+        &mut yaw.tf,
+        &mut altitude.kp,
+        &mut altitude.ki,
+        &mut altitude.kd,
+        &mut altitude.ka,
+        &mut altitude.tf,
+        &mut position.kp,
+        &mut position.ki,
+        &mut position.kd,
+        &mut position.ka,
+        &mut position.tf,
+    ]
+}
+
 fn se3_slots(g: &mut Se3Gains) -> [&mut f64; 12] {
     let Se3Gains {
         kx,
@@ -338,6 +406,45 @@ impl ControllerGains {
         }
         .unwrap_or_default();
         format!("controller = \"{}\"\n{body}", self.kind().name())
+    }
+
+    /// Every gain a component FMU offers as a parameter, named as in the gains files (`roll.kp`,
+    /// `position.tf`, `velocity.kd`, `kx`), with its value: PIDA's four channels and its position
+    /// loop, the other laws' tunable numbers ([`ControllerGains::builtin_bounds`]). The order is
+    /// the one [`ControllerGains::with_named_values`] takes.
+    pub fn named_values(&self) -> Vec<(String, f64)> {
+        let mut g = self.clone();
+        match &mut g {
+            Self::Pida(p) => pida_slots(p)
+                .into_iter()
+                .zip(PIDA_NAMES.iter())
+                .map(|(v, n)| ((*n).to_owned(), *v))
+                .collect(),
+            other => {
+                let kind = other.kind();
+                Self::builtin_bounds(kind)
+                    .iter()
+                    .zip(other.builtin_values())
+                    .map(|((n, _, _), v)| ((*n).to_owned(), v))
+                    .collect()
+            }
+        }
+    }
+
+    /// A copy with the values of [`ControllerGains::named_values`] replaced by `x`, in that order
+    /// (extra or missing entries are ignored/kept). The result is not validated: the caller does
+    /// ([`ControllerGains::validate`]).
+    pub fn with_named_values(&self, x: &[f64]) -> Self {
+        match self {
+            Self::Pida(p) => {
+                let mut p = p.clone();
+                for (s, v) in pida_slots(&mut p).into_iter().zip(x) {
+                    *s = *v;
+                }
+                Self::Pida(p)
+            }
+            other => other.with_builtin_values(x),
+        }
     }
 
     /// The names of the tunable numbers of a non-PIDA controller with their bounds; PIDA's come

@@ -144,6 +144,18 @@ pub fn fly_into(
         pacer.wait(s.t);
     };
     let (end, us, report) = match lockstep.transport {
+        Transport::InProcess if lockstep.controller_fmu.is_some() || lockstep.estimator_fmu.is_some() => {
+            let fmus = lockstep.component_fmus()?;
+            let e = crate::fmu_component::AnyEstimator::new(scenario, seed, estimator, &fmus)?;
+            let c = crate::fmu_component::AnyController::new(scenario, gains, estimator, &fmus, true)?;
+            let mut episode = Episode::with_components(scenario, seed, e, c)?;
+            let end = in_process_end(
+                episode.run_unless(&lockstep.cancel, &mut keep),
+                &running,
+                scenario,
+            )?;
+            (end, episode_estimator_us(&episode), None)
+        }
         Transport::InProcess => {
             let mut episode = Episode::flying(scenario, gains, seed, estimator)?;
             let stop = lockstep.cancel.clone();
@@ -186,6 +198,34 @@ pub fn fly_into(
         end,
         lockstep: report,
     })
+}
+
+/// How an in-process flight ended: its outcome, or (stopped by the cancel flag) an aborted flight
+/// that keeps what it flew, or before step 0 [`crate::Error::Interrupted`].
+fn in_process_end(
+    end: Option<Outcome>,
+    running: &sim::report::Running,
+    scenario: &Scenario,
+) -> Result<Outcome> {
+    match end {
+        Some(outcome) => Ok(outcome),
+        None if running.samples() == 0 => Err(crate::Error::Interrupted(format!(
+            "before {} started",
+            scenario.name
+        ))),
+        None => Ok(Outcome::Aborted(format!(
+            "interrupted (Ctrl-C) at step {} (t = {} s)",
+            running.samples(),
+            running.samples() as f64 * scenario.period
+        ))),
+    }
+}
+
+/// The mean estimator update of an episode with an FMU slot, µs (ours only).
+fn episode_estimator_us(
+    e: &Episode<crate::fmu_component::AnyEstimator, crate::fmu_component::AnyController>,
+) -> Option<f64> {
+    e.estimator().seconds_per_update().map(|s| s * 1e6)
 }
 
 fn header() -> Vec<String> {

@@ -17,6 +17,7 @@ pub mod campaign;
 mod error;
 pub mod figures;
 pub mod fly;
+pub mod fmu_component;
 pub mod live;
 pub mod lockstep;
 pub mod mcap_out;

@@ -67,6 +67,20 @@ pub struct LockstepArgs {
     /// Run config (TOML, an `[fmu]` table) mapping another FMU's variables to the protocol's signals.
     #[cfg_attr(feature = "cli", arg(long, value_name = "FILE"))]
     pub run_config: Option<PathBuf>,
+    /// An FMU (FMI 2.0 or 3.0 Co-Simulation) as the controller instead of ours: one of ours
+    /// (`pida fmu --component controller`) or another tool's, its variables found by
+    /// --component-config.
+    #[cfg_attr(feature = "cli", arg(long, value_name = "FMU"))]
+    pub controller_fmu: Option<PathBuf>,
+    /// An FMU as the estimator instead of ours (`pida fmu --component estimator`, or another
+    /// tool's).
+    #[cfg_attr(feature = "cli", arg(long, value_name = "FMU"))]
+    pub estimator_fmu: Option<PathBuf>,
+    /// Which variables of --controller-fmu / --estimator-fmu carry which signals (TOML: a
+    /// `[controller]` and/or `[estimator]` table, docs/fmi-components.md); default: our own
+    /// component FMUs' names.
+    #[cfg_attr(feature = "cli", arg(long, value_name = "MAP.toml"))]
+    pub component_config: Option<PathBuf>,
     /// Run id: every key of the run lies under pida/<run-id>/ (default: pida-<process id>).
     #[cfg_attr(feature = "cli", arg(long))]
     pub run_id: Option<String>,
@@ -114,6 +128,9 @@ impl Default for LockstepArgs {
             transport: Transport::Zenoh,
             fmu: None,
             run_config: None,
+            controller_fmu: None,
+            estimator_fmu: None,
+            component_config: None,
             run_id: None,
             timeout: 5.0,
             startup_timeout: 30.0,
@@ -158,6 +175,24 @@ impl LockstepArgs {
             cancel: self.cancel.clone(),
             encoding: self.encoding,
             grace: secs("--grace", self.grace)?,
+        })
+    }
+
+    /// The component FMUs of the run, with their mapping (checked at load).
+    pub fn component_fmus(&self) -> Result<crate::fmu_component::ComponentFmus> {
+        let map = match &self.component_config {
+            Some(p) => crate::fmu_component::ComponentMap::load(p)?,
+            None => crate::fmu_component::ComponentMap::default(),
+        };
+        for p in [&self.controller_fmu, &self.estimator_fmu].into_iter().flatten() {
+            if !p.exists() {
+                bail!("component FMU {} not found", p.display());
+            }
+        }
+        Ok(crate::fmu_component::ComponentFmus {
+            controller: self.controller_fmu.clone(),
+            estimator: self.estimator_fmu.clone(),
+            map,
         })
     }
 
@@ -360,25 +395,78 @@ pub fn fly_zenoh(
     let session = args.zenoh.options().open()?;
     let setup = setup(scenario, gains, seed, estimator);
     let record = args.record.as_deref();
-    if args.external_peers {
-        eprintln!(
-            "bridge: run `{}`, zenoh id {}, waiting up to {:?} for an estimator and a controller",
-            copts.run,
-            session.zid(),
-            copts.startup_timeout
-        );
-        let report = coordinate(&session, &fmu_path, &mapping, &setup, &copts, record, on_sample)?;
-        return Ok((report, None));
-    }
+    let fmus = args.component_fmus()?;
     let mut popts = PeerOptions::new(&copts.run, "in-process");
     popts.timeout = copts.timeout;
     popts.startup_timeout = copts.startup_timeout;
     popts.checkpoint_every = args.checkpoint_every;
+    if args.external_peers {
+        eprintln!(
+            "bridge: run `{}`, zenoh id {}, waiting up to {:?} for {}",
+            copts.run,
+            session.zid(),
+            copts.startup_timeout,
+            match (&fmus.estimator, &fmus.controller) {
+                (None, None) => "an estimator and a controller",
+                (Some(_), None) => "a controller (the estimator is the FMU this process hosts)",
+                (None, Some(_)) => "an estimator (the controller is the FMU this process hosts)",
+                (Some(_), Some(_)) => "nobody (both components are FMUs this process hosts)",
+            }
+        );
+        // The component FMUs given are served by this process, as peers of its own session.
+        return std::thread::scope(|scope| {
+            let mut peers = Vec::new();
+            if fmus.estimator.is_some() {
+                let (s1, o1, f1) = (session.clone(), popts.clone(), fmus.clone());
+                peers.push(scope.spawn(move || {
+                    bridge::serve_estimator(&s1, &o1, move |s: &Setup| {
+                        crate::fmu_component::AnyEstimator::new(&s.scenario, s.seed, s.estimator, &f1)
+                            .map_err(|e| -> bridge::BuildError { e.to_string().into() })
+                    })
+                }));
+            }
+            if fmus.controller.is_some() {
+                let (s2, o2, f2) = (session.clone(), popts.clone(), fmus.clone());
+                peers.push(scope.spawn(move || {
+                    bridge::serve_controller(&s2, &o2, move |s: &Setup| {
+                        crate::fmu_component::AnyController::new(
+                            &s.scenario,
+                            &s.gains,
+                            s.estimator,
+                            &f2,
+                            false,
+                        )
+                        .map_err(|e| -> bridge::BuildError { e.to_string().into() })
+                    })
+                }));
+            }
+            let report = coordinate(&session, &fmu_path, &mapping, &setup, &copts, record, on_sample);
+            if report.is_err() {
+                popts.cancel.store(true, std::sync::atomic::Ordering::Release);
+            }
+            for p in peers {
+                let _ = p.join();
+            }
+            Ok((report?, None))
+        });
+    }
     let (report, peers) = std::thread::scope(|scope| {
         let (s1, o1) = (session.clone(), popts.clone());
-        let est = scope.spawn(move || bridge::serve_estimator(&s1, &o1, make_estimator));
+        let f1 = fmus.clone();
+        let est = scope.spawn(move || {
+            bridge::serve_estimator(&s1, &o1, move |s: &Setup| {
+                crate::fmu_component::AnyEstimator::new(&s.scenario, s.seed, s.estimator, &f1)
+                    .map_err(|e| -> bridge::BuildError { e.to_string().into() })
+            })
+        });
         let (s2, o2) = (session.clone(), popts.clone());
-        let ctl = scope.spawn(move || bridge::serve_controller(&s2, &o2, make_controller));
+        let f2 = fmus.clone();
+        let ctl = scope.spawn(move || {
+            bridge::serve_controller(&s2, &o2, move |s: &Setup| {
+                crate::fmu_component::AnyController::new(&s.scenario, &s.gains, s.estimator, &f2, false)
+                    .map_err(|e| -> bridge::BuildError { e.to_string().into() })
+            })
+        });
         // The scenario's planned swaps: one standby per swap, each with the controller it names
         // and its shipped gains (as the in-process loop swaps); the coordinator gives each swap
         // the first standby of its controller.

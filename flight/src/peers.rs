@@ -62,6 +62,13 @@ pub struct PeerCommon {
     /// Fly these gains (any controller's file) instead of the run's.
     #[cfg_attr(feature = "cli", arg(long, value_name = "FILE"))]
     pub gains: Option<PathBuf>,
+    /// Serve this FMU (FMI 2.0 or 3.0 Co-Simulation: one of ours from `pida fmu --component`, or
+    /// another tool's) as the component, its variables found by --component-config.
+    #[cfg_attr(feature = "cli", arg(long, value_name = "FMU"))]
+    pub fmu: Option<PathBuf>,
+    /// Which variables of --fmu carry which signals (docs/fmi-components.md); default: ours.
+    #[cfg_attr(feature = "cli", arg(long, value_name = "MAP.toml", requires = "fmu"))]
+    pub component_config: Option<PathBuf>,
     /// Send the component's snapshot to the coordinator every N steps, so that a replacement of
     /// this peer continues it bit for bit; 0: never (a replacement then starts without state).
     #[cfg_attr(feature = "cli", arg(long, value_name = "N", default_value_t = bridge::peer::DEFAULT_CHECKPOINT_EVERY))]
@@ -142,9 +149,47 @@ fn peer_at(role_served: PeerRole, standby: bool, a: &PeerCommon, swap_at: Option
         a.run_id,
         session.zid()
     );
-    let report = match role_served {
-        PeerRole::Estimator => bridge::serve_estimator(&session, &opts, make_estimator)?,
-        PeerRole::Controller => {
+    let report = match (role_served, &a.fmu) {
+        (role, Some(path)) => {
+            if !path.exists() {
+                bail!("--fmu {}: not found", path.display());
+            }
+            if a.controller.is_some() || a.gains.is_some() {
+                bail!("--fmu serves the FMU: --controller and --gains choose one of ours instead");
+            }
+            let map = match &a.component_config {
+                Some(p) => crate::fmu_component::ComponentMap::load(p)?,
+                None => crate::fmu_component::ComponentMap::default(),
+            };
+            let fmus = crate::fmu_component::ComponentFmus {
+                controller: (role == PeerRole::Controller).then(|| path.clone()),
+                estimator: (role == PeerRole::Estimator).then(|| path.clone()),
+                map,
+            };
+            opts.implementation = Some(format!("fmu:{}", path.display()));
+            match role {
+                PeerRole::Estimator => {
+                    bridge::serve_estimator(&session, &opts, move |s: &bridge::protocol::Setup| {
+                        crate::fmu_component::AnyEstimator::new(&s.scenario, s.seed, s.estimator, &fmus)
+                            .map_err(|e| -> bridge::BuildError { e.to_string().into() })
+                    })?
+                }
+                PeerRole::Controller => {
+                    bridge::serve_controller(&session, &opts, move |s: &bridge::protocol::Setup| {
+                        crate::fmu_component::AnyController::new(
+                            &s.scenario,
+                            &s.gains,
+                            s.estimator,
+                            &fmus,
+                            false,
+                        )
+                        .map_err(|e| -> bridge::BuildError { e.to_string().into() })
+                    })?
+                }
+            }
+        }
+        (PeerRole::Estimator, None) => bridge::serve_estimator(&session, &opts, make_estimator)?,
+        (PeerRole::Controller, None) => {
             let chosen = match (a.controller, &a.gains) {
                 (None, None) => None,
                 (kind, path) => Some(crate::load_controller(kind, path.as_deref())?.0),

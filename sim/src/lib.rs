@@ -26,7 +26,8 @@ pub mod verdict;
 // bridge can use them without this one; re-exported so every `sim::X` keeps working.
 pub use component::{
     CommandRecord, ControllerComponent, ControllerSlot, Decision, EstimatorComponent, EstimatorKind,
-    EstimatorSlot, Health, LOOP_PARTICLES, Outcome, ParameterEstimate, Sample, UnknownEstimator,
+    EstimatorSlot, Health, LOOP_PARTICLES, Outcome, ParameterEstimate, RestoreError, Sample,
+    UnknownEstimator,
 };
 use controller::{ControllerGains, PidaGains};
 use plant::{Plant, PlantError};
@@ -118,6 +119,11 @@ impl<E: EstimatorComponent, C: ControllerComponent> Episode<E, C> {
         })
     }
 
+    /// The estimator in the slot.
+    pub fn estimator(&self) -> &E {
+        &self.estimator
+    }
+
     /// The plant (true state, parameters).
     pub fn plant(&self) -> &Plant {
         &self.plant
@@ -127,11 +133,29 @@ impl<E: EstimatorComponent, C: ControllerComponent> Episode<E, C> {
     /// took the step (on error nothing advanced).
     pub fn step(&mut self) -> (Sample, Result<(), PlantError>) {
         let sample = self.sample();
+        let result = self.advance(&sample);
+        (sample, result)
+    }
+
+    /// The plant takes the sample's thrust over one period.
+    fn advance(&mut self, sample: &Sample) -> Result<(), PlantError> {
         let result = self.plant.step(sample.thrust, self.scenario.period);
         if result.is_ok() {
             self.k += 1;
         }
-        (sample, result)
+        result
+    }
+
+    /// A component's failure at the step just decided (the estimator's first).
+    fn fault(&self) -> Option<String> {
+        self.estimator
+            .fault()
+            .map(|w| format!("the estimator failed at step {}: {w}", self.k))
+            .or_else(|| {
+                self.controller
+                    .fault()
+                    .map(|w| format!("the controller failed at step {}: {w}", self.k))
+            })
     }
 
     /// Measures, estimates and decides at the current step without advancing the plant.
@@ -189,7 +213,14 @@ impl<E: EstimatorComponent, C: ControllerComponent> Episode<E, C> {
             if stop.load(Ordering::Relaxed) {
                 return None;
             }
-            let (s, result) = self.step();
+            let sample = self.sample();
+            // A component that failed producing its answer ends the run before the plant takes
+            // it; the sample is not handed on (its x̂ or u is no answer).
+            if let Some(why) = self.fault() {
+                return Some(Outcome::Aborted(why));
+            }
+            let result = self.advance(&sample);
+            let s = sample;
             on_sample(&s);
             if let Err(reason) = result {
                 return Some(Outcome::Stopped {
@@ -202,6 +233,9 @@ impl<E: EstimatorComponent, C: ControllerComponent> Episode<E, C> {
             return None;
         }
         let last = self.sample();
+        if let Some(why) = self.fault() {
+            return Some(Outcome::Aborted(why));
+        }
         on_sample(&last);
         Some(Outcome::Completed)
     }

@@ -26,16 +26,97 @@ pub struct FmuArgs {
     /// file): every parameter starts from its values (default archive quadcopter-<name>.fmu).
     #[arg(long, value_name = "NAME|FILE", conflicts_with = "cross_check")]
     pub airframe: Option<String>,
+    /// Package a component of the loop instead of the plant: a controller of the line-up
+    /// (--controller, --gains) or an estimator (--estimator), built for --scenario, as an FMI 2.0
+    /// Co-Simulation FMU (default archive pida-controller-<controller>.fmu or
+    /// pida-estimator-<estimator>.fmu; docs/fmi-components.md).
+    #[arg(long, value_enum, conflicts_with_all = ["cross_check", "airframe"])]
+    pub component: Option<ComponentRole>,
+    /// The component's scenario: its model of the vehicle, period, noise and initial belief.
+    #[arg(
+        long,
+        value_name = "NAME|FILE",
+        default_value = "hover",
+        requires = "component"
+    )]
+    pub scenario: String,
+    /// The controller (with --component controller; default pida with the paper's gains).
+    #[arg(long, requires = "component")]
+    pub controller: Option<controller::ControllerKind>,
+    /// The controller's gains file (any controller's).
+    #[arg(long, value_name = "FILE", requires = "component")]
+    pub gains: Option<PathBuf>,
+    /// The estimator: the filter of --component estimator, or the one a controller flies beside
+    /// (the cascade and SE(3) take velocities only from one that estimates them).
+    #[arg(long, default_value = "none", requires = "component")]
+    pub estimator: sim::EstimatorKind,
+}
+
+/// Which component `pida fmu --component` packages.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ComponentRole {
+    /// r_k and x̂_k in, u_k out.
+    Controller,
+    /// y_k and the applied thrust in, x̂_k out.
+    Estimator,
+}
+
+/// Packages a component FMU.
+fn component(a: &FmuArgs, role: ComponentRole) -> Result<()> {
+    if a.fmi == 3 {
+        anyhow::bail!("--component: the component FMUs are FMI 2.0 Co-Simulation only (no FMI 3 twin yet)");
+    }
+    let lib = match &a.lib {
+        Some(l) => l.clone(),
+        None => flight::fmu_component::built_library().context(
+            "no built libcomponent_fmu.so beside this executable: build it with `cargo build --release -p component-fmu` or pass --lib",
+        )?,
+    };
+    let scenario = scenario::Scenario::load(&a.scenario)?;
+    let (role, gains, default) = match role {
+        ComponentRole::Controller => {
+            let (g, _) = flight::load_controller(a.controller, a.gains.as_deref())?;
+            let name = format!("pida-controller-{}.fmu", g.kind().name());
+            (fmu_component::Role::Controller, Some(g.to_toml_string()), name)
+        }
+        ComponentRole::Estimator => {
+            if a.controller.is_some() || a.gains.is_some() {
+                anyhow::bail!("--component estimator takes no --controller or --gains");
+            }
+            let name = format!("pida-estimator-{}.fmu", a.estimator.name());
+            (fmu_component::Role::Estimator, None, name)
+        }
+    };
+    let config = fmu_component::ComponentConfig {
+        format: fmu_component::config::FORMAT,
+        role,
+        scenario,
+        gains,
+        estimator: a.estimator,
+    };
+    let out = a.out.clone().unwrap_or_else(|| PathBuf::from(default));
+    flight::fmu_component::write_component_fmu(&lib, &out, &config)?;
+    println!(
+        "wrote {} (FMI 2 CS, {}, GUID {})",
+        out.display(),
+        role.model_identifier(),
+        fmu_component::xml::guid_of(&config)
+    );
+    Ok(())
 }
 
 /// Packages the FMU (or writes the cross-check layouts).
 pub fn run(a: FmuArgs) -> Result<()> {
+    if let Some(role) = a.component {
+        return component(&a, role);
+    }
     let FmuArgs {
         lib,
         out,
         fmi,
         cross_check,
         airframe,
+        ..
     } = a;
     let lib = match lib {
         Some(l) => l,

@@ -156,18 +156,23 @@ impl<F: ControllerFactory> ControllerCore<F> {
             if let Some([mass, roll_bias]) = parameters {
                 comp.adapt(&component::ParameterEstimate { mass, roll_bias });
             }
-            (comp.control(k, t, &sp, &state), snapshot)
+            let d = comp.control(k, t, &sp, &state);
+            (d, snapshot, comp.fault())
         }));
         self.base.busy += started.elapsed();
         match result {
-            Ok((d, snapshot)) => {
+            Ok((d, snapshot, fault)) => {
                 let record_bad = d.command.as_ref().and_then(|c| {
                     crate::protocol::first_non_finite(&c.wrench).or_else(|| {
                         crate::protocol::first_non_finite(&c.attitude_ref).map(|(i, v)| (i + 4, v))
                     })
                 });
-                let bad = crate::protocol::first_non_finite(&d.thrust)
-                    .map(|(i, v)| format!("non-finite value in u_{k} (thrust {i} = {v})"))
+                let failed = fault.map(|why| format!("the controller failed at step {k}: {why}"));
+                let bad = failed
+                    .or_else(|| {
+                        crate::protocol::first_non_finite(&d.thrust)
+                            .map(|(i, v)| format!("non-finite value in u_{k} (thrust {i} = {v})"))
+                    })
                     .or_else(|| {
                         record_bad.map(|(i, v)| {
                             format!("non-finite value in the command record of step {k} (element {i} = {v})")

@@ -101,25 +101,34 @@ impl<E: EstimatorComponent> EstimatorCore<E> {
                 let result = catch_unwind(AssertUnwindSafe(|| {
                     let snapshot = if due { comp.snapshot() } else { None };
                     let x = comp.estimate(m.k, &y, &u);
-                    (x, comp.parameters(), (comp.sigma(), comp.health()), snapshot)
+                    (
+                        x,
+                        comp.parameters(),
+                        (comp.sigma(), comp.health()),
+                        snapshot,
+                        comp.fault(),
+                    )
                 }));
                 self.base.busy += started.elapsed();
                 match result {
-                    Ok((x, parameters, extra, snapshot)) => {
+                    Ok((x, parameters, extra, snapshot, fault)) => {
                         let mut a = [0.0; 12];
                         a.copy_from_slice(x.x.as_slice());
                         let p = parameters.map(|p| [p.mass, p.roll_bias]);
-                        let bad = crate::protocol::first_non_finite(&a)
-                            .or_else(|| p.and_then(|p| first_non_finite(&p)).map(|(i, v)| (12 + i, v)))
-                            .or_else(|| {
-                                extra
-                                    .0
-                                    .and_then(|s| first_non_finite(&s))
-                                    .map(|(i, v)| (14 + i, v))
-                            });
-                        if let Some((i, v)) = bad {
+                        let bad = fault.map(|why| format!("the estimator failed at step {}: {why}", m.k));
+                        let bad = bad.or_else(|| {
+                            crate::protocol::first_non_finite(&a)
+                                .or_else(|| p.and_then(|p| first_non_finite(&p)).map(|(i, v)| (12 + i, v)))
+                                .or_else(|| {
+                                    extra
+                                        .0
+                                        .and_then(|s| first_non_finite(&s))
+                                        .map(|(i, v)| (14 + i, v))
+                                })
+                                .map(|(i, v)| format!("non-finite value in x̂_{} (element {i} = {v})", m.k))
+                        });
+                        if let Some(why) = bad {
                             // JSON has no NaN: say so to the coordinator instead of sending a null.
-                            let why = format!("non-finite value in x̂_{} (element {i} = {v})", m.k);
                             let mut msg = reply(m.k, m.t, None, None, (None, None));
                             msg.kind = Kind::Step;
                             msg.error = Some(why.clone());

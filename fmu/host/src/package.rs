@@ -75,16 +75,6 @@ pub fn write_fmu_airframe(
 ) -> Result<(), PackageError> {
     let so =
         std::fs::read(library).map_err(|_| PackageError::MissingLibrary(library.display().to_string()))?;
-    let err = |e: &dyn std::fmt::Display| PackageError::Write {
-        path: out.display().to_string(),
-        message: e.to_string(),
-    };
-    if let Some(dir) = out.parent() {
-        std::fs::create_dir_all(dir).map_err(|e| err(&e))?;
-    }
-    let file = std::fs::File::create(out).map_err(|e| err(&e))?;
-    let mut zip = zip::ZipWriter::new(file);
-    let opts = SimpleFileOptions::default().compression_method(zip::CompressionMethod::Deflated);
     let defaults = fmu::airframe::defaults(airframe);
     let (md, platform, doc) = version.content(&defaults);
     let json = airframe.map(fmu::airframe::resource_json);
@@ -96,12 +86,38 @@ pub fn write_fmu_airframe(
     if let Some(j) = &json {
         entries.push((format!("resources/{}", fmu::airframe::FILE), j.as_bytes()));
     }
-    for (name, data) in entries {
-        zip.start_file(name, opts).map_err(|e| err(&e))?;
-        zip.write_all(data).map_err(|e| err(&e))?;
+    write_archive(out, &entries)
+}
+
+/// Writes a `.fmu` archive of `entries` (path inside the archive, content) at `out`, under a
+/// temporary name renamed into place when complete: a failure never leaves half an FMU, nor
+/// destroys an earlier one.
+pub fn write_archive(out: &Path, entries: &[(String, &[u8])]) -> Result<(), PackageError> {
+    let err = |e: &dyn std::fmt::Display| PackageError::Write {
+        path: out.display().to_string(),
+        message: e.to_string(),
+    };
+    if let Some(dir) = out.parent() {
+        std::fs::create_dir_all(dir).map_err(|e| err(&e))?;
     }
-    zip.finish().map_err(|e| err(&e))?;
-    Ok(())
+    let mut tmp = out.as_os_str().to_owned();
+    tmp.push(format!(".{}.tmp", std::process::id()));
+    let tmp = std::path::PathBuf::from(tmp);
+    let written = (|| -> Result<(), PackageError> {
+        let file = std::fs::File::create(&tmp).map_err(|e| err(&e))?;
+        let mut zip = zip::ZipWriter::new(file);
+        let opts = SimpleFileOptions::default().compression_method(zip::CompressionMethod::Deflated);
+        for (name, data) in entries {
+            zip.start_file(name.as_str(), opts).map_err(|e| err(&e))?;
+            zip.write_all(data).map_err(|e| err(&e))?;
+        }
+        zip.finish().map_err(|e| err(&e))?;
+        std::fs::rename(&tmp, out).map_err(|e| err(&e))
+    })();
+    if written.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    written
 }
 
 /// Writes the same content unpacked into the folder `dir` (what a host extracts), for tests and
@@ -133,13 +149,18 @@ pub fn write_dir_version(library: &Path, dir: &Path, version: FmiVersion) -> Res
 /// next to it; the `pida` binary in target/<profile>, where `cargo build` copies it up but
 /// `cargo test` leaves it in deps. The newest of the candidates wins, so a stale copy never does.
 pub fn built_library() -> Option<std::path::PathBuf> {
+    built_library_named("libfmu.so")
+}
+
+/// [`built_library`] for any library of the workspace by its file name (`libfmu_component.so`).
+pub fn built_library_named(file: &str) -> Option<std::path::PathBuf> {
     let exe = std::env::current_exe().ok()?;
     let dir = exe.parent()?;
     let mtime = |p: &std::path::Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
     [
-        dir.join("libfmu.so"),
-        dir.join("deps").join("libfmu.so"),
-        dir.parent()?.join("libfmu.so"),
+        dir.join(file),
+        dir.join("deps").join(file),
+        dir.parent()?.join(file),
     ]
     .into_iter()
     .filter(|p| p.is_file())

@@ -559,3 +559,42 @@ impl Drop for Instance<'_> {
         }
     }
 }
+
+/// An FMU and one instance of it in one value, for a holder that must own both (a component
+/// served for a whole run, moved to the thread that steps it).
+///
+/// Why unsafe here: [`Instance`] borrows its [`Fmu`] (it must not outlive the library), and a
+/// value that owns both borrows from itself. The FMU is boxed, so its address never moves while
+/// the instance lives; the instance is a field declared first, so it is dropped (freed) before the
+/// FMU (its library unloaded); and the `'static` borrow never leaves this type.
+pub struct OwnedInstance {
+    inst: Instance<'static>,
+    fmu: Box<Fmu>,
+}
+
+impl OwnedInstance {
+    /// Instantiates `fmu` (co-simulation, its own GUID) and keeps both.
+    pub fn new(fmu: Fmu, name: &str) -> Result<Self, HostError> {
+        let fmu = Box::new(fmu);
+        // SAFETY: the box's content lives as long as `Self`, and is dropped after the instance
+        // (field order); the reference is only ever used through `Self`.
+        let fmu_ref: &'static Fmu = unsafe { &*std::ptr::from_ref::<Fmu>(&*fmu) };
+        let inst = fmu_ref.instantiate(name)?;
+        Ok(Self { inst, fmu })
+    }
+
+    /// The FMU.
+    pub fn fmu(&self) -> &Fmu {
+        &self.fmu
+    }
+
+    /// The instance.
+    pub fn get(&self) -> &Instance<'_> {
+        &self.inst
+    }
+
+    /// The instance, to call.
+    pub fn get_mut(&mut self) -> &mut Instance<'static> {
+        &mut self.inst
+    }
+}

@@ -1,0 +1,181 @@
+//! modelDescription.xml and the GUID of a component FMU, generated from its variable table.
+//!
+//! Written with `format!` and one escape function rather than an XML crate, as the plant's is: the
+//! document has a fixed shape, and every text that goes into it passes through [`escape`].
+
+use std::fmt::Write as _;
+
+use sha2::{Digest, Sha256};
+
+use crate::config::{ComponentConfig, Role};
+use crate::model::{Value, start_of};
+use crate::vars::{Causality, Ty, units, variables};
+
+/// Log categories declared in modelDescription.xml.
+pub const LOG_CATEGORIES: [(&str, &str); 2] = [
+    ("logStatusError", "Errors (always logged)"),
+    ("logFmiCall", "Every step"),
+];
+
+fn escape(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+fn value_text(v: Value) -> String {
+    match v {
+        // `{:?}` prints the shortest round-trip form, always with a decimal point or exponent.
+        Value::Real(x) => format!("{x:?}"),
+        Value::Integer(i) => i.to_string(),
+        Value::Boolean(b) => b.to_string(),
+    }
+}
+
+/// The GUID: a hash of the description (with the GUID left out) and of the component file, so the
+/// XML, the resources and the binary agree by construction and any change to either changes it.
+pub fn guid_of(config: &ComponentConfig) -> String {
+    let mut h = Sha256::new();
+    h.update(description(config, "").as_bytes());
+    h.update(config.to_json().as_bytes());
+    let d = h.finalize();
+    let s: String = d.iter().take(16).map(|b| format!("{b:02x}")).collect();
+    format!(
+        "{{{}-{}-{}-{}-{}}}",
+        &s[0..8],
+        &s[8..12],
+        &s[12..16],
+        &s[16..20],
+        &s[20..32]
+    )
+}
+
+/// modelDescription.xml of the FMU `config` describes.
+pub fn model_description(config: &ComponentConfig) -> String {
+    description(config, &guid_of(config))
+}
+
+fn description(config: &ComponentConfig, guid: &str) -> String {
+    let gains = config.controller_gains().ok().flatten();
+    let gain_values: Vec<f64> = gains
+        .as_ref()
+        .map(|g| g.named_values().into_iter().map(|(_, v)| v).collect())
+        .unwrap_or_default();
+    let vars = variables(config, gains.as_ref());
+    let id = config.role.model_identifier();
+    let what = match (config.role, &gains) {
+        (Role::Controller, Some(g)) => format!(
+            "The {} controller of pida-cosim (beside the {} estimator), built for scenario {}: r_k and x̂_k in, the rotor thrusts u_k out",
+            g.kind().name(),
+            config.estimator.name(),
+            config.scenario.name
+        ),
+        _ => format!(
+            "The {} estimator of pida-cosim, built for scenario {}: y_k and the applied thrust in, x̂_k, σ_k, the parameter estimates and the health flag out",
+            config.estimator.name(),
+            config.scenario.name
+        ),
+    };
+    let mut s = String::new();
+    let _ = writeln!(s, "<?xml version=\"1.0\" encoding=\"UTF-8\"?>");
+    let _ = writeln!(
+        s,
+        "<fmiModelDescription fmiVersion=\"2.0\" modelName=\"{id}\" guid=\"{guid}\" description=\"{}\" generationTool=\"pida-cosim {}\" variableNamingConvention=\"structured\" numberOfEventIndicators=\"0\">",
+        escape(&what),
+        env!("CARGO_PKG_VERSION")
+    );
+    let _ = writeln!(
+        s,
+        "  <CoSimulation modelIdentifier=\"{id}\" canHandleVariableCommunicationStepSize=\"false\" canGetAndSetFMUstate=\"true\" canSerializeFMUstate=\"true\" canNotUseMemoryManagementFunctions=\"true\" providesDirectionalDerivative=\"false\"/>"
+    );
+    let _ = writeln!(s, "  <UnitDefinitions>");
+    for u in units(&vars) {
+        let _ = writeln!(s, "    <Unit name=\"{}\"/>", escape(u));
+    }
+    let _ = writeln!(s, "  </UnitDefinitions>");
+    let _ = writeln!(s, "  <LogCategories>");
+    for (n, d) in LOG_CATEGORIES {
+        let _ = writeln!(s, "    <Category name=\"{n}\" description=\"{}\"/>", escape(d));
+    }
+    let _ = writeln!(s, "  </LogCategories>");
+    let period = config.scenario.period;
+    let _ = writeln!(
+        s,
+        "  <DefaultExperiment startTime=\"0.0\" stopTime=\"{:?}\" stepSize=\"{period:?}\"/>",
+        config.scenario.steps() as f64 * period
+    );
+    let _ = writeln!(s, "  <ModelVariables>");
+    for (vr, v) in vars.iter().enumerate() {
+        let (causality, variability, initial) = match (v.causality, v.ty) {
+            (Causality::Parameter, _) => ("parameter", "fixed", Some("exact")),
+            (Causality::Input, Ty::Real) => ("input", "continuous", None),
+            (Causality::Input, _) => ("input", "discrete", None),
+            // Held between steps: discrete, and known before the first (the start values).
+            (Causality::Output, _) => ("output", "discrete", Some("exact")),
+        };
+        let _ = write!(
+            s,
+            "    <ScalarVariable name=\"{}\" valueReference=\"{vr}\" description=\"{}\" causality=\"{causality}\" variability=\"{variability}\"",
+            escape(&v.name),
+            escape(&v.description)
+        );
+        if let Some(i) = initial {
+            let _ = write!(s, " initial=\"{i}\"");
+        }
+        let ty = match v.ty {
+            Ty::Real => "Real",
+            Ty::Integer => "Integer",
+            Ty::Boolean => "Boolean",
+        };
+        let _ = write!(s, ">\n      <{ty}");
+        if !v.unit.is_empty() {
+            let _ = write!(s, " unit=\"{}\"", escape(v.unit));
+        }
+        let _ = writeln!(
+            s,
+            " start=\"{}\"/>\n    </ScalarVariable>",
+            value_text(start_of(config, &gain_values, v))
+        );
+    }
+    let _ = writeln!(s, "  </ModelVariables>");
+    let _ = writeln!(s, "  <ModelStructure>");
+    let _ = writeln!(s, "    <Outputs>");
+    for (i, v) in vars.iter().enumerate() {
+        if v.causality == Causality::Output {
+            // A step's answer is held until the next: no output depends on an input of its own
+            // communication point.
+            let _ = writeln!(s, "      <Unknown index=\"{}\" dependencies=\"\"/>", i + 1);
+        }
+    }
+    let _ = writeln!(s, "    </Outputs>");
+    let _ = writeln!(s, "  </ModelStructure>");
+    let _ = writeln!(s, "</fmiModelDescription>");
+    s
+}
+
+/// A short documentation page: what the FMU is and its variables.
+pub fn documentation(config: &ComponentConfig) -> String {
+    let gains = config.controller_gains().ok().flatten();
+    let vars = variables(config, gains.as_ref());
+    let mut s = format!(
+        "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>{id}</title></head><body>\n<h1>{id}</h1>\n<p>Built for scenario {} (period {} s), estimator {}. Inputs set at t_k are taken by fmi2DoStep(t_k, h), whose answer is held on the outputs until the next step.</p>\n<table><tr><th>name</th><th>causality</th><th>type</th><th>unit</th><th>description</th></tr>\n",
+        escape(&config.scenario.name),
+        config.scenario.period,
+        config.estimator.name(),
+        id = config.role.model_identifier()
+    );
+    for v in &vars {
+        let _ = writeln!(
+            s,
+            "<tr><td>{}</td><td>{:?}</td><td>{:?}</td><td>{}</td><td>{}</td></tr>",
+            escape(&v.name),
+            v.causality,
+            v.ty,
+            escape(v.unit),
+            escape(&v.description)
+        );
+    }
+    s.push_str("</table></body></html>\n");
+    s
+}
