@@ -48,7 +48,7 @@ down) down ;;
 demo)
     cd "$(dirname "$0")/.."
     pida=target/release/pida
-    [ -x "$pida" ] || cargo build --release -p fmu -p pida
+    [ -x "$pida" ] || cargo build --release -p fmu -p component-fmu -p pida
     trap down EXIT
     down
     up

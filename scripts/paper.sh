@@ -5,6 +5,6 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
-cargo build --release -p fmu -p pida
+cargo build --release -p fmu -p component-fmu -p pida
 target/release/pida fmu --lib target/release/libfmu.so --out target/fmu/quadcopter.fmu
 target/release/pida paper --out "${1:-results}"

@@ -1,6 +1,7 @@
 """FMPy runs our component FMUs: validate_fmu finds no problem, simulate_fmu steps each.
 
-Usage: component_fmpy.py CONTROLLER.fmu ESTIMATOR.fmu (from flight/tests/component_fmus.rs).
+Usage: component_fmpy.py CONTROLLER.fmu ESTIMATOR.fmu (from flight/tests/component_fmus.rs), both built
+for a closed-loop scenario at a 1 ms period.
 """
 import sys
 
@@ -16,7 +17,7 @@ for path in (controller, estimator):
     assert not problems, f"{path}: {problems}"
     md = read_model_description(path, validate=True)
     outputs = [v for v in md.modelVariables if v.causality == "output"]
-    for o in md.modelStructure.outputs:
+    for o in md.outputs:
         assert o.dependencies == [], f"{path}: output {o.variable.name} declares dependencies {o.dependencies}"
     assert outputs, path
 
@@ -29,11 +30,12 @@ t = np.arange(0.0, 0.5 + H / 2, H)
 names = ["time", "ref.altitude", "xhat.z"]
 signal = np.array([(x, 0.0, 0.0) for x in t], dtype=[(n, np.float64) for n in names])
 r = simulate_fmu(controller, stop_time=0.5, step_size=H, output_interval=H, input=signal,
-                 output=["F1", "F2", "F3", "F4", "cmd.u_T"])
+                 output=["F1", "F2", "F3", "F4", "cmd.u_T", "cmd.valid"])
 thrust = np.array([r[f"F{i}"] for i in range(1, 5)])
 assert np.all(np.isfinite(thrust)), "non-finite thrust"
 assert np.allclose(thrust[:, -1], trim, rtol=1e-6), (thrust[:, -1], trim)
 weight = sum(trim)
+assert r["cmd.valid"][-1], "no command record from a closed-loop controller"
 assert abs(r["cmd.u_T"][-1] - weight) < 1e-6 * weight, (r["cmd.u_T"][-1], weight)
 print("controller ok", thrust[:, -1])
 

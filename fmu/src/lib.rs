@@ -9,7 +9,8 @@
 //! The host side (loading any FMU, packaging this one) is the crate `fmu-host`, so that the shared
 //! library FMI hosts load links none of it (no libloading, zip, roxmltree or logger shim).
 //!
-//! May depend on: `plant`, serde, sha2. With `fmu-host`, the only crates of the workspace with
+//! May depend on: `plant`, serde, sha2. With `fmu-host` and `component-fmu` (the component FMUs'
+//! library), the only crates of the workspace with
 //! `extern "C"` and `unsafe`; no panic crosses the C boundary.
 
 pub mod airframe;

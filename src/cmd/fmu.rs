@@ -32,7 +32,8 @@ pub struct FmuArgs {
     /// pida-estimator-<estimator>.fmu; docs/fmi-components.md).
     #[arg(long, value_enum, conflicts_with_all = ["cross_check", "airframe"])]
     pub component: Option<ComponentRole>,
-    /// The component's scenario: its model of the vehicle, period, noise and initial belief.
+    /// The component's scenario: its model of the vehicle, period, noise and initial belief (hover flies
+    /// open loop: its controller is the hover trim).
     #[arg(
         long,
         value_name = "NAME|FILE",

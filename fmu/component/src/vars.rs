@@ -214,11 +214,11 @@ pub fn variables(config: &ComponentConfig, gains: Option<&ControllerGains>) -> V
                 "r_k: the trajectory's climb velocity (when ref.velocity_valid)",
                 10,
             );
-            for i in 0..12 {
+            for (i, (unit, name)) in STATE_UNITS.iter().zip(STATE_NAMES).enumerate() {
                 t.real_in(
                     format!("xhat.{}", state_short(i)),
-                    STATE_UNITS[i],
-                    format!("x̂_k: {}", STATE_NAMES[i]),
+                    unit,
+                    format!("x̂_k: {name}"),
                     11 + i,
                 );
             }
@@ -322,18 +322,18 @@ pub fn variables(config: &ComponentConfig, gains: Option<&ControllerGains>) -> V
             for (i, n) in MEAS_VALID.iter().enumerate() {
                 t.bool_in(*n, "This sensor group delivered at this step", i);
             }
-            for i in 0..12 {
+            for (i, (unit, name)) in STATE_UNITS.iter().zip(STATE_NAMES).enumerate() {
                 t.real_out(
                     format!("xhat.{}", state_short(i)),
-                    STATE_UNITS[i],
-                    format!("x̂_k: {}", STATE_NAMES[i]),
+                    unit,
+                    format!("x̂_k: {name}"),
                     i,
                 );
             }
-            for i in 0..12 {
+            for (i, unit) in STATE_UNITS.iter().enumerate() {
                 t.real_out(
                     format!("sigma.{}", state_short(i)),
-                    STATE_UNITS[i],
+                    unit,
                     format!("σ of x̂_k's {} (when sigma_valid)", state_short(i)),
                     12 + i,
                 );

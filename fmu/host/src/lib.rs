@@ -8,7 +8,7 @@
 //!
 //! Why apart from `fmu`: the FMU's shared library is what FMI hosts load; it must not carry a host
 //! (libloading, zip, roxmltree, the C logger shim). The two crates are the two sides of one C
-//! boundary and the only crates of the workspace with `unsafe`; this one depends on `fmu` only for
+//! boundary and, with `component-fmu`, the only crates of the workspace with `unsafe`; this one depends on `fmu` only for
 //! the FMI C types and, to package, the generated model description.
 //!
 //! May depend on: `fmu`, libloading, zip, roxmltree.
