@@ -26,7 +26,9 @@ mod replies;
 pub mod tuning;
 pub mod workers;
 
-pub use coordinator::{CoordinatorOptions, Outcome, Report, coordinate, coordinate_recorded};
+pub use coordinator::{
+    CoordinatorOptions, Outcome, Report, StartValues, coordinate, coordinate_recorded, start_values,
+};
 pub use mapping::{Mapping, RunConfig};
 pub use net::ZenohOptions;
 pub use peer::{

@@ -144,11 +144,22 @@ pub fn fly_into(
         pacer.wait(s.t);
     };
     let (end, us, report) = match lockstep.transport {
-        Transport::InProcess if lockstep.controller_fmu.is_some() || lockstep.estimator_fmu.is_some() => {
+        Transport::Zenoh if lockstep.schedule != sim::Schedule::Sequential => {
+            return Err(crate::Error::msg(format!(
+                "--schedule {}: flies in process only (--transport in-process); the zenoh lockstep is sequential",
+                lockstep.schedule.name()
+            )));
+        }
+        Transport::InProcess
+            if lockstep.controller_fmu.is_some()
+                || lockstep.estimator_fmu.is_some()
+                || lockstep.schedule != sim::Schedule::Sequential =>
+        {
             let fmus = lockstep.component_fmus()?;
             let e = crate::fmu_component::AnyEstimator::new(scenario, seed, estimator, &fmus)?;
             let c = crate::fmu_component::AnyController::new(scenario, gains, estimator, &fmus, true)?;
-            let mut episode = Episode::with_components(scenario, seed, e, c)?;
+            let mut episode =
+                Episode::with_components(scenario, seed, e, c)?.with_schedule(lockstep.schedule);
             let end = in_process_end(
                 episode.run_unless(&lockstep.cancel, &mut keep),
                 &running,

@@ -25,6 +25,7 @@ pub mod observe;
 pub mod output;
 pub mod peers;
 pub mod results;
+pub mod ssp;
 pub mod stability;
 pub mod tune;
 pub mod tune_zenoh;

@@ -81,6 +81,14 @@ pub struct LockstepArgs {
     /// component FMUs' names.
     #[cfg_attr(feature = "cli", arg(long, value_name = "MAP.toml"))]
     pub component_config: Option<PathBuf>,
+    /// The order of the components within a period: sequential (y_k → x̂_k → u_k, our lockstep)
+    /// or jacobi (every component steps on the others' outputs at t_k, as libcosim and FMPy's SSP
+    /// runner do: x̂ and u each one period late). Jacobi flies in process only.
+    #[cfg_attr(
+        feature = "cli",
+        arg(long, default_value = "sequential", value_name = "sequential|jacobi")
+    )]
+    pub schedule: sim::Schedule,
     /// Run id: every key of the run lies under pida/<run-id>/ (default: pida-<process id>).
     #[cfg_attr(feature = "cli", arg(long))]
     pub run_id: Option<String>,
@@ -131,6 +139,7 @@ impl Default for LockstepArgs {
             controller_fmu: None,
             estimator_fmu: None,
             component_config: None,
+            schedule: sim::Schedule::Sequential,
             run_id: None,
             timeout: 5.0,
             startup_timeout: 30.0,

@@ -46,6 +46,54 @@ pub enum SimError {
     },
 }
 
+/// The order in which the components answer within a period.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Schedule {
+    /// y_k → x̂_k → u_k in one period, u_k applied over [t_k, t_k + h]: our lockstep.
+    #[default]
+    Sequential,
+    /// What a Jacobi co-simulation master (libcosim, FMPy's SSP runner) does with the loop's
+    /// FMUs: every component steps at once on the others' outputs at t_k, so x̂ reaches the
+    /// controller one period late and u the plant another: the plant flies u_{k-1} (the hover trim
+    /// at k = 0), computed from x̂_{k-1} (the initial belief at k = 0). The plant steps on a clock
+    /// counted in whole nanoseconds, as libcosim's is: step k spans t_{k+1} − t_k of the doubles of
+    /// those times (t_k = k·h_ns / 10⁹), which differs from h in the last bits (0.001 is
+    /// 0.0009999999999999992 at k = 8), so that a run of `pida ssp`'s system in libcosim is this
+    /// run's arithmetic.
+    Jacobi,
+}
+
+impl std::str::FromStr for Schedule {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "sequential" => Ok(Self::Sequential),
+            "jacobi" => Ok(Self::Jacobi),
+            other => Err(format!("unknown schedule `{other}`: sequential or jacobi")),
+        }
+    }
+}
+
+impl Schedule {
+    /// The command-line name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Sequential => "sequential",
+            Self::Jacobi => "jacobi",
+        }
+    }
+}
+
+/// What the estimator last answered and the controller last decided, held for a Jacobi schedule.
+#[derive(Debug, Clone, Copy)]
+struct Held {
+    estimate: plant::State,
+    parameters: Option<ParameterEstimate>,
+    sigma: Option<[f64; 12]>,
+    health: Option<Health>,
+    decision: Decision,
+}
+
 /// One closed-loop run of a scenario, in process: the native plant and the two components called
 /// directly.
 pub struct Episode<E = EstimatorSlot, C = ControllerSlot> {
@@ -54,6 +102,10 @@ pub struct Episode<E = EstimatorSlot, C = ControllerSlot> {
     controller: C,
     scenario: Scenario,
     k: u64,
+    /// Some under [`Schedule::Jacobi`].
+    held: Option<Held>,
+    /// The period in whole nanoseconds, under [`Schedule::Jacobi`].
+    clock_ns: Option<u64>,
 }
 
 impl Episode {
@@ -116,7 +168,32 @@ impl<E: EstimatorComponent, C: ControllerComponent> Episode<E, C> {
             controller,
             scenario: scenario.clone(),
             k: 0,
+            held: None,
+            clock_ns: None,
         })
+    }
+
+    /// The same episode under `schedule` (before its first step).
+    pub fn with_schedule(mut self, schedule: Schedule) -> Self {
+        self.clock_ns = match schedule {
+            Schedule::Sequential => None,
+            // A period of whole nanoseconds (every scenario's: validated to be finite and > 0).
+            Schedule::Jacobi => Some((self.scenario.period * 1e9).round().max(1.0) as u64),
+        };
+        self.held = match schedule {
+            Schedule::Sequential => None,
+            Schedule::Jacobi => Some(Held {
+                estimate: self.scenario.believed_initial_state(),
+                parameters: None,
+                sigma: None,
+                health: None,
+                decision: Decision {
+                    thrust: plant::hover_trim(&self.scenario.model_params()),
+                    command: None,
+                },
+            }),
+        };
+        self
     }
 
     /// The estimator in the slot.
@@ -139,7 +216,14 @@ impl<E: EstimatorComponent, C: ControllerComponent> Episode<E, C> {
 
     /// The plant takes the sample's thrust over one period.
     fn advance(&mut self, sample: &Sample) -> Result<(), PlantError> {
-        let result = self.plant.step(sample.thrust, self.scenario.period);
+        let h = match self.clock_ns {
+            None => self.scenario.period,
+            Some(ns) => {
+                let at = |k: u64| (k * ns) as f64 / 1e9;
+                at(self.k + 1) - at(self.k)
+            }
+        };
+        let result = self.plant.step(sample.thrust, h);
         if result.is_ok() {
             self.k += 1;
         }
@@ -160,6 +244,9 @@ impl<E: EstimatorComponent, C: ControllerComponent> Episode<E, C> {
 
     /// Measures, estimates and decides at the current step without advancing the plant.
     fn sample(&mut self) -> Sample {
+        if let Some(held) = self.held {
+            return self.sample_jacobi(held);
+        }
         let t = self.k as f64 * self.scenario.period;
         let truth = *self.plant.state();
         let disturbance = self.plant.roll_disturbance();
@@ -186,6 +273,45 @@ impl<E: EstimatorComponent, C: ControllerComponent> Episode<E, C> {
             health,
             command: decision.command,
             thrust: decision.thrust,
+            disturbance,
+        }
+    }
+
+    /// A step under [`Schedule::Jacobi`]: both components answer the others' outputs at t_k (the
+    /// estimator y_k, the controller r_k and the x̂ held from the last step), the plant flies the
+    /// decision held from the last step; the sample records what acted (that x̂, that u).
+    fn sample_jacobi(&mut self, held: Held) -> Sample {
+        let t = self.k as f64 * self.scenario.period;
+        let truth = *self.plant.state();
+        let disturbance = self.plant.roll_disturbance();
+        let measurement = self.plant.measure();
+        let fresh = self
+            .estimator
+            .estimate(self.k, &measurement, &self.plant.applied_thrust());
+        if let Some(p) = &held.parameters {
+            self.controller.adapt(p);
+        }
+        let setpoint = self.scenario.reference.setpoint(t, &self.scenario.initial);
+        let decision = self.controller.control(self.k, t, &setpoint, &held.estimate);
+        self.held = Some(Held {
+            estimate: fresh,
+            parameters: self.estimator.parameters(),
+            sigma: self.estimator.sigma(),
+            health: self.estimator.health(),
+            decision,
+        });
+        Sample {
+            k: self.k,
+            t,
+            setpoint,
+            truth,
+            measurement,
+            estimate: held.estimate,
+            parameters: held.parameters,
+            sigma: held.sigma,
+            health: held.health,
+            command: held.decision.command,
+            thrust: held.decision.thrust,
             disturbance,
         }
     }

@@ -6,6 +6,7 @@ pub mod campaign;
 pub mod docs;
 pub mod fly;
 pub mod fmu;
+pub mod ssp;
 pub mod stability;
 
 use anyhow::Result;
@@ -24,6 +25,11 @@ pub enum Command {
     /// default) or FMI 3.0 Co-Simulation (`--fmi 3`), from the same library
     /// (`cargo build --release -p fmu` first, or use scripts/fmu.sh which does both).
     Fmu(fmu::FmuArgs),
+    /// Write the closed loop of a scenario as a system for other masters: an SSP 1.0 package (its
+    /// SystemStructure.ssd, the plant, estimator, controller and reference FMUs under resources/)
+    /// and libcosim's OspSystemStructure.xml. They are Jacobi masters: compare with
+    /// `pida fly --schedule jacobi --transport in-process`.
+    Ssp(ssp::SspArgs),
     /// Linearise about hover (or a state file), and report closed-loop eigenvalues, per-channel margins
     /// and the Lyapunov certificate AᵀP + PA = −I.
     Stability(stability::StabilityArgs),
@@ -72,6 +78,7 @@ pub fn run(command: Command) -> Result<()> {
             lab::paper::run(&a)?
         }
         Command::Fmu(a) => fmu::run(a)?,
+        Command::Ssp(a) => ssp::run(a)?,
         Command::Stability(a) => stability::run(a)?,
         Command::Fly(a) => fly::fly(a)?,
         Command::Bridge(a) => fly::bridge(a)?,

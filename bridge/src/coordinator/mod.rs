@@ -35,6 +35,7 @@ use drive::drive;
 mod episodes;
 pub(crate) mod joins;
 mod plant_port;
+pub use plant_port::{StartValues, start_values};
 mod replacement;
 mod stepping;
 mod swap;

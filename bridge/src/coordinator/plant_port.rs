@@ -33,77 +33,12 @@ impl<'a> PlantPort<'a> {
                 )));
             }
         };
-        // (value reference, value) of each Integer that carries the seed.
-        let seed: Vec<(u32, i32)> = match (&m.seed, &m.seed_high) {
-            (Some(low), Some(high)) => {
-                let (l, h) = fmu::model::seed_to_halves(setup.seed);
-                vec![(vr(low)?, l), (vr(high)?, h)]
-            }
-            (Some(name), None) => vec![(
-                vr(name)?,
-                i32::try_from(setup.seed).map_err(|_| {
-                    BridgeError::Config(format!(
-                        "seed {} does not fit the FMU's Integer seed `{name}` (at most {}; map \
-                         `seed_high` too for 64-bit seeds)",
-                        setup.seed,
-                        i32::MAX
-                    ))
-                })?,
-            )],
-            (None, Some(_)) => {
-                return Err(BridgeError::Config(
-                    "the mapping has `seed_high` without `seed`".into(),
-                ));
-            }
-            (None, None) => Vec::new(),
-        };
-        // Every plant parameter, by name, from the scenario's effective parameters.
-        let mut reals_in: Vec<(u32, f64)> = Vec::new();
-        let mut ints_in: Vec<(u32, i32)> = Vec::new();
-        let mut bools_in: Vec<(u32, bool)> = Vec::new();
-        if let Some(prefix) = &m.parameter_prefix {
-            let v = serde_json::to_value(&setup.params).map_err(|e| BridgeError::Config(e.to_string()))?;
-            for (field, value) in v.as_object().into_iter().flatten() {
-                let name = format!("{prefix}{field}");
-                let var = fmu.var(&name).map_err(|e| BridgeError::fmu("mapping", e))?;
-                let r = var.vr;
-                match value {
-                    serde_json::Value::Bool(b) => bools_in.push((r, *b)),
-                    // The FMU's declared type decides: a whole number may be an Integer parameter.
-                    serde_json::Value::Number(n) if var.ty == "Integer" => {
-                        let i = n.as_i64().and_then(|i| i32::try_from(i).ok()).ok_or_else(|| {
-                            BridgeError::Config(format!(
-                                "plant parameter {field} = {n} does not fit the FMU's Integer `{name}`"
-                            ))
-                        })?;
-                        ints_in.push((r, i));
-                    }
-                    serde_json::Value::Number(n) => {
-                        let x = n
-                            .as_f64()
-                            .ok_or_else(|| BridgeError::Config(format!("parameter {field}")))?;
-                        reals_in.push((r, x));
-                    }
-                    other => {
-                        return Err(BridgeError::Config(format!(
-                            "plant parameter {field} = {other} has no FMI type"
-                        )));
-                    }
-                }
-            }
-        }
-        if !setup.scenario.wind.is_calm() {
-            wind_parameters(fmu, &setup.scenario.wind, &mut reals_in, &mut bools_in)?;
-        }
-        if !m.initial.is_empty() {
-            let values = setup.scenario.initial_state().initial_condition();
-            for (name, v) in m.initial.iter().zip(values) {
-                reals_in.push((vr(name)?, v));
-            }
-        }
-        if let Some(name) = &m.disturbance_enabled {
-            bools_in.push((vr(name)?, setup.scenario.environment.roll_disturbance));
-        }
+        let StartValues {
+            seed,
+            reals: reals_in,
+            integers: ints_in,
+            booleans: bools_in,
+        } = start_values(fmu, m, setup)?;
         let mut inst = fmu
             .instantiate(run)
             .map_err(|e| BridgeError::fmu("instantiating", e))?;
@@ -226,6 +161,104 @@ impl<'a> PlantPort<'a> {
 /// The scenario's wind as the FMU's wind parameters: the names and values of our FMU's table
 /// (`param.wind_*`, `param.dryden_*`, `param.gust*`), looked up in the loaded FMU, so one without
 /// them is refused by name instead of flying calm.
+/// What the coordinator sets on a plant FMU before it runs `setup`, by value reference: the
+/// Integers of the seed, then the scenario's effective plant parameters, its wind and its initial
+/// state through the mapping. A master that runs the plant elsewhere (`pida ssp`) is handed the
+/// same values, so the FMU starts as it does under our coordinator.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct StartValues {
+    /// The seed's Integers.
+    pub seed: Vec<(u32, i32)>,
+    /// Real parameters.
+    pub reals: Vec<(u32, f64)>,
+    /// Other Integer parameters.
+    pub integers: Vec<(u32, i32)>,
+    /// Boolean parameters and inputs.
+    pub booleans: Vec<(u32, bool)>,
+}
+
+/// The [`StartValues`] of a run of `setup` on `fmu` through the mapping `m`.
+pub fn start_values(fmu: &Fmu, m: &Mapping, setup: &Setup) -> Result<StartValues, BridgeError> {
+    let vr = |n: &str| fmu.vr(n).map_err(|e| BridgeError::fmu("mapping", e));
+    // (value reference, value) of each Integer that carries the seed.
+    let seed: Vec<(u32, i32)> = match (&m.seed, &m.seed_high) {
+        (Some(low), Some(high)) => {
+            let (l, h) = fmu::model::seed_to_halves(setup.seed);
+            vec![(vr(low)?, l), (vr(high)?, h)]
+        }
+        (Some(name), None) => vec![(
+            vr(name)?,
+            i32::try_from(setup.seed).map_err(|_| {
+                BridgeError::Config(format!(
+                    "seed {} does not fit the FMU's Integer seed `{name}` (at most {}; map \
+                     `seed_high` too for 64-bit seeds)",
+                    setup.seed,
+                    i32::MAX
+                ))
+            })?,
+        )],
+        (None, Some(_)) => {
+            return Err(BridgeError::Config(
+                "the mapping has `seed_high` without `seed`".into(),
+            ));
+        }
+        (None, None) => Vec::new(),
+    };
+    // Every plant parameter, by name, from the scenario's effective parameters.
+    let mut reals_in: Vec<(u32, f64)> = Vec::new();
+    let mut ints_in: Vec<(u32, i32)> = Vec::new();
+    let mut bools_in: Vec<(u32, bool)> = Vec::new();
+    if let Some(prefix) = &m.parameter_prefix {
+        let v = serde_json::to_value(&setup.params).map_err(|e| BridgeError::Config(e.to_string()))?;
+        for (field, value) in v.as_object().into_iter().flatten() {
+            let name = format!("{prefix}{field}");
+            let var = fmu.var(&name).map_err(|e| BridgeError::fmu("mapping", e))?;
+            let r = var.vr;
+            match value {
+                serde_json::Value::Bool(b) => bools_in.push((r, *b)),
+                // The FMU's declared type decides: a whole number may be an Integer parameter.
+                serde_json::Value::Number(n) if var.ty == "Integer" => {
+                    let i = n.as_i64().and_then(|i| i32::try_from(i).ok()).ok_or_else(|| {
+                        BridgeError::Config(format!(
+                            "plant parameter {field} = {n} does not fit the FMU's Integer `{name}`"
+                        ))
+                    })?;
+                    ints_in.push((r, i));
+                }
+                serde_json::Value::Number(n) => {
+                    let x = n
+                        .as_f64()
+                        .ok_or_else(|| BridgeError::Config(format!("parameter {field}")))?;
+                    reals_in.push((r, x));
+                }
+                other => {
+                    return Err(BridgeError::Config(format!(
+                        "plant parameter {field} = {other} has no FMI type"
+                    )));
+                }
+            }
+        }
+    }
+    if !setup.scenario.wind.is_calm() {
+        wind_parameters(fmu, &setup.scenario.wind, &mut reals_in, &mut bools_in)?;
+    }
+    if !m.initial.is_empty() {
+        let values = setup.scenario.initial_state().initial_condition();
+        for (name, v) in m.initial.iter().zip(values) {
+            reals_in.push((vr(name)?, v));
+        }
+    }
+    if let Some(name) = &m.disturbance_enabled {
+        bools_in.push((vr(name)?, setup.scenario.environment.roll_disturbance));
+    }
+    Ok(StartValues {
+        seed,
+        reals: reals_in,
+        integers: ints_in,
+        booleans: bools_in,
+    })
+}
+
 fn wind_parameters(
     fmu: &Fmu,
     wind: &scenario::WindSettings,

@@ -23,6 +23,9 @@ pub enum Role {
     Controller,
     /// y_k and the applied thrust in, x̂_k out.
     Estimator,
+    /// The scenario's reference r(t) out (what a master without our coordinator needs to drive a
+    /// controller: `pida ssp`).
+    Reference,
 }
 
 impl Role {
@@ -31,6 +34,7 @@ impl Role {
         match self {
             Role::Controller => "pida_controller",
             Role::Estimator => "pida_estimator",
+            Role::Reference => "pida_reference",
         }
     }
 }
@@ -77,8 +81,10 @@ impl ComponentConfig {
                 .map(Some)
                 .map_err(|e| ConfigError::Invalid(e.to_string())),
             (Role::Controller, None) => Err(ConfigError::Invalid("a controller needs `gains`".into())),
-            (Role::Estimator, None) => Ok(None),
-            (Role::Estimator, Some(_)) => Err(ConfigError::Invalid("an estimator takes no `gains`".into())),
+            (Role::Estimator | Role::Reference, None) => Ok(None),
+            (Role::Estimator | Role::Reference, Some(_)) => {
+                Err(ConfigError::Invalid("only a controller takes `gains`".into()))
+            }
         }
     }
 

@@ -19,7 +19,8 @@ use plant::{Measurement, State, StateVector, hover_trim};
 use crate::config::{ComponentConfig, Role};
 use crate::vars::{
     self, CONTROLLER_BOOL_IN, CONTROLLER_BOOL_OUT, CONTROLLER_REAL_IN, CONTROLLER_REAL_OUT, Causality,
-    ESTIMATOR_BOOL_IN, ESTIMATOR_BOOL_OUT, ESTIMATOR_REAL_IN, ESTIMATOR_REAL_OUT, Slot, Ty, Var,
+    ESTIMATOR_BOOL_IN, ESTIMATOR_BOOL_OUT, ESTIMATOR_REAL_IN, ESTIMATOR_REAL_OUT, REFERENCE_BOOL_OUT,
+    REFERENCE_REAL_OUT, Slot, Ty, Var,
 };
 
 /// FMI status, in Rust.
@@ -70,6 +71,8 @@ pub type Logger = Box<dyn Fn(Status, &str, &str) + Send>;
 enum Built {
     Controller(Box<ControllerSlot>),
     Estimator(Box<EstimatorSlot>),
+    /// A reference has no memory but its step count.
+    Reference,
 }
 
 /// What a Get/SetFMUstate copies: every value and the component's whole memory.
@@ -164,6 +167,7 @@ impl Instance {
         let (ri, bi) = match self.config.role {
             Role::Controller => (CONTROLLER_REAL_IN, CONTROLLER_BOOL_IN),
             Role::Estimator => (ESTIMATOR_REAL_IN, ESTIMATOR_BOOL_IN),
+            Role::Reference => (0, 0),
         };
         self.real_in = vec![0.0; ri];
         self.bool_in = vec![false; bi];
@@ -246,6 +250,7 @@ impl Instance {
             (Role::Controller, None) => {
                 return self.error("fmi2ExitInitializationMode: a controller without gains");
             }
+            (Role::Reference, _) => Built::Reference,
             (Role::Estimator, _) => {
                 let seed = u64::from(self.seed[0] as u32) | (u64::from(self.seed[1] as u32) << 32);
                 Built::Estimator(Box::new(EstimatorSlot::new(
@@ -429,6 +434,14 @@ impl Instance {
                     health == Some(Health::Diverged),
                 ];
             }
+            Some(Built::Reference) => {
+                // r at the next communication point, timed by the step count (as the loop times
+                // it: k·h), not by summing the master's step sizes.
+                let t_next = self.start + (k + 1) as f64 * period;
+                let (ro, bo) = reference_at(&self.config, t_next);
+                self.real_out = ro;
+                self.bool_out = bo;
+            }
             None => return self.error("fmi2DoStep: the component was not built"),
         }
         self.k += 1;
@@ -443,6 +456,7 @@ impl Instance {
         let component = match &self.built {
             Some(Built::Controller(c)) => c.snapshot(),
             Some(Built::Estimator(e)) => e.snapshot(),
+            Some(Built::Reference) => Some(Vec::new()),
             None => None,
         };
         let Some(component) = component else {
@@ -474,6 +488,7 @@ impl Instance {
         let restored = match &mut self.built {
             Some(Built::Controller(c)) => c.restore(&s.component),
             Some(Built::Estimator(e)) => e.restore(&s.component),
+            Some(Built::Reference) => Ok(()),
             None => return self.error("fmi2SetFMUstate: the component was not built"),
         };
         if let Err(e) = restored {
@@ -541,6 +556,7 @@ pub fn start_outputs(config: &ComponentConfig) -> (Vec<f64>, Vec<bool>) {
             r[0..4].copy_from_slice(&hover_trim(&config.scenario.model_params()));
             (r, vec![false; CONTROLLER_BOOL_OUT])
         }
+        Role::Reference => reference_at(config, 0.0),
         Role::Estimator => {
             let mut r = vec![0.0; ESTIMATOR_REAL_OUT];
             r[0..12].copy_from_slice(config.scenario.believed_initial_state().x.as_slice());
@@ -548,6 +564,25 @@ pub fn start_outputs(config: &ComponentConfig) -> (Vec<f64>, Vec<bool>) {
             (r, vec![false; ESTIMATOR_BOOL_OUT])
         }
     }
+}
+
+/// A reference FMU's outputs at time `t`: the scenario's r(t).
+fn reference_at(config: &ComponentConfig, t: f64) -> (Vec<f64>, Vec<bool>) {
+    let s = &config.scenario;
+    let sp = s.reference.setpoint(t, &s.initial);
+    let mut r = vec![0.0; REFERENCE_REAL_OUT];
+    r[0..3].copy_from_slice(&sp.attitude);
+    r[3] = sp.altitude;
+    r[4..6].copy_from_slice(&sp.position.unwrap_or_default());
+    r[6..8].copy_from_slice(&sp.acceleration.unwrap_or_default());
+    r[8..11].copy_from_slice(&sp.velocity.unwrap_or_default());
+    let b = vec![
+        sp.position.is_some(),
+        sp.acceleration.is_some(),
+        sp.velocity.is_some(),
+    ];
+    debug_assert_eq!(b.len(), REFERENCE_BOOL_OUT);
+    (r, b)
 }
 
 /// The start value a variable declares.

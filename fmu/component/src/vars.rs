@@ -86,6 +86,33 @@ pub const ESTIMATOR_REAL_OUT: usize = 26;
 /// Its Boolean outputs: σ, the parameters and the health are stated; the health flag.
 pub const ESTIMATOR_BOOL_OUT: usize = 4;
 
+/// A reference FMU's Real outputs: r(t)'s attitude, altitude, position, acceleration, velocity.
+pub const REFERENCE_REAL_OUT: usize = 11;
+/// Its Boolean outputs: which optional parts r(t) has.
+pub const REFERENCE_BOOL_OUT: usize = 3;
+
+/// The reference's signals, in the controller's input order (`ref.*`, unit): the names are the
+/// controller FMU's inputs, so a master wires them by name.
+pub const REFERENCE: [(&str, &str); 11] = [
+    ("ref.phi", "rad"),
+    ("ref.theta", "rad"),
+    ("ref.psi", "rad"),
+    ("ref.altitude", "m"),
+    ("ref.north", "m"),
+    ("ref.east", "m"),
+    ("ref.accel_north", "m/s2"),
+    ("ref.accel_east", "m/s2"),
+    ("ref.vel_north", "m/s"),
+    ("ref.vel_east", "m/s"),
+    ("ref.vel_up", "m/s"),
+];
+/// Its flags, in the controller's Boolean input order.
+pub const REFERENCE_VALID: [&str; 3] = [
+    "ref.position_valid",
+    "ref.acceleration_valid",
+    "ref.velocity_valid",
+];
+
 /// The state's units, in [`STATE_NAMES`] order.
 const STATE_UNITS: [&str; 12] = [
     "m", "m", "m", "m/s", "m/s", "m/s", "rad", "rad", "rad", "rad/s", "rad/s", "rad/s",
@@ -284,6 +311,19 @@ pub fn variables(config: &ComponentConfig, gains: Option<&ControllerGains>) -> V
                 "cmd.* hold the law's record (false: the open-loop hover trim flies)",
                 1,
             );
+        }
+        Role::Reference => {
+            for (i, (n, u)) in REFERENCE.iter().enumerate() {
+                t.real_out(
+                    *n,
+                    u,
+                    format!("r(t): {n} (the next communication point's after a step)"),
+                    i,
+                );
+            }
+            for (i, n) in REFERENCE_VALID.iter().enumerate() {
+                t.bool_out(*n, format!("r(t) has this part ({n})"), i);
+            }
         }
         Role::Estimator => {
             t.push(

@@ -71,6 +71,10 @@ fn description(config: &ComponentConfig, guid: &str) -> String {
             config.estimator.name(),
             config.scenario.name
         ),
+        (Role::Reference, _) => format!(
+            "The reference r(t) of scenario {} of pida-cosim (the inputs ref.* of a controller FMU)",
+            config.scenario.name
+        ),
         _ => format!(
             "The {} estimator of pida-cosim, built for scenario {}: y_k and the applied thrust in, x̂_k, σ_k, the parameter estimates and the health flag out",
             config.estimator.name(),
