@@ -332,11 +332,11 @@ fn fmpy_validates_and_simulates_the_component_fmus() {
     let c = package(
         &scratch.0,
         Role::Controller,
-        "hover",
+        "step",
         Some(&gains.0),
         EstimatorKind::Ekf,
     );
-    let e = package(&scratch.0, Role::Estimator, "hover", None, EstimatorKind::Ekf);
+    let e = package(&scratch.0, Role::Estimator, "step", None, EstimatorKind::Ekf);
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/component_fmpy.py");
     let out = std::process::Command::new(support::python())
         .arg(&script)

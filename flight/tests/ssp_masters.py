@@ -35,6 +35,11 @@ def run_libcosim(execution):
     return {"ok": bool(ok), "states": states}
 
 
+# The SSD against the SSP 1.0 schema (FMPy's reader, validating).
+from fmpy.ssp.ssd import read_ssd  # noqa: E402
+
+read_ssd(archive, validate=True)
+
 log_output_level(CosimLogLevel.ERROR)
 result["ssp"] = run_libcosim(CosimExecution.from_ssp_file(ssp_path=ssp_dir))
 result["osp"] = run_libcosim(CosimExecution.from_osp_config_file(osp_path=f"{ssp_dir}/OspSystemStructure.xml"))
