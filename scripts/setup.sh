@@ -24,9 +24,10 @@ if ! command -v ip >/dev/null && [ "$(id -u)" -eq 0 ]; then
     DEBIAN_FRONTEND=noninteractive apt-get install -y -qq iproute2 >/dev/null
 fi
 
-# The Python FMI hosts the tests use (fmpy, libcosimpy), in a venv of the project's own.
-PY_REQS="FMPy==0.3.32 libcosimpy==0.0.6 eclipse-zenoh==1.10.2 numpy mcap==1.6.0 zstandard==0.26.0 websockets==15.0.1 gymnasium==1.2.2 matplotlib==3.10.8 pyarrow==22.0.0"
-if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c "import fmpy, libcosimpy, zenoh, mcap, zstandard, websockets, gymnasium, matplotlib, pyarrow" >/dev/null 2>&1; then
+# The Python FMI hosts the tests use (fmpy, libcosimpy) and the FMU builder a controller of theirs is
+# written with (pythonfmu), in a venv of the project's own.
+PY_REQS="FMPy==0.3.32 libcosimpy==0.0.6 eclipse-zenoh==1.10.2 numpy mcap==1.6.0 zstandard==0.26.0 websockets==15.0.1 gymnasium==1.2.2 matplotlib==3.10.8 pyarrow==22.0.0 pythonfmu==0.7.0"
+if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c "import fmpy, libcosimpy, zenoh, mcap, zstandard, websockets, gymnasium, matplotlib, pyarrow, pythonfmu" >/dev/null 2>&1; then
     echo "setup: creating .venv with $PY_REQS"
     python3 -m venv .venv
     .venv/bin/pip install -q --disable-pip-version-check $PY_REQS

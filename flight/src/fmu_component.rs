@@ -250,6 +250,8 @@ fn vrs(
         .collect()
 }
 
+/// An optional signal's variable; none, or an empty name (how a mapping file says "this FMU has
+/// no such variable" for a key whose default is ours), gives none.
 fn opt_vr(
     fmu: &Fmu,
     label: &str,
@@ -257,7 +259,8 @@ fn opt_vr(
     ty: &str,
     causality: &[&str],
 ) -> Result<Option<u32>> {
-    name.map(|n| var(fmu, label, n, ty, causality).map(|v| v.vr))
+    name.filter(|n| !n.is_empty())
+        .map(|n| var(fmu, label, n, ty, causality).map(|v| v.vr))
         .transpose()
 }
 

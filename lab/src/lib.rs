@@ -9,6 +9,7 @@
 
 pub mod bench;
 pub mod bench_air;
+pub mod bench_components;
 pub mod bench_estimators;
 pub mod bench_handover;
 pub mod bench_live;

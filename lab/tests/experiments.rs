@@ -212,3 +212,30 @@ fn bench_air_writes_its_two_ratios_from_one_run() {
         2
     );
 }
+
+/// `pida bench components`: every row's FMU answered the native component's inputs to the bit
+/// (the benchmark fails otherwise) and its numbers are one run's.
+#[test]
+fn bench_components_times_each_component_native_and_as_its_fmu() {
+    let scratch = Scratch::new("bench-components");
+    let rows = lab::bench_components::run(&scratch.0).unwrap();
+    let names: Vec<&str> = rows.iter().map(|r| r.component.as_str()).collect();
+    assert_eq!(
+        names,
+        [
+            "controller pida",
+            "controller cascade",
+            "controller se3",
+            "estimator none",
+            "estimator ekf",
+            "estimator pf"
+        ]
+    );
+    for r in &rows {
+        assert!(r.native_us > 0.0 && r.fmu_us > 0.0, "{r:?}");
+        assert!((r.ratio - r.fmu_us / r.native_us).abs() < 1e-12, "{r:?}");
+    }
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(scratch.0.join("bench_components.json")).unwrap()).unwrap();
+    assert_eq!(json.as_array().unwrap().len(), rows.len());
+}

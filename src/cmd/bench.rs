@@ -3,7 +3,10 @@
 use std::path::PathBuf;
 
 use anyhow::Result;
-use lab::{bench, bench_air, bench_estimators, bench_handover, bench_live, bench_lockstep, bench_soak};
+use lab::{
+    bench, bench_air, bench_components, bench_estimators, bench_handover, bench_live, bench_lockstep,
+    bench_soak,
+};
 
 /// `pida bench`'s arguments.
 #[derive(clap::Args)]
@@ -68,6 +71,11 @@ pub enum BenchWhat {
     /// The step time with the live view and one viewer connected against without (the 60 s
     /// spiral with the GF, in process and over zenoh), samples checked identical.
     Live,
+    /// Each controller of the line-up and the none, EKF and PF estimators, native and as our own
+    /// component FMU hosted through fmu-host, on the same inputs (the spiral's), alternated in
+    /// blocks of 2,000 steps: µs a step, the FMU's overhead and the ratio; every answer checked
+    /// equal to the bit.
+    Components,
     /// The step with the air and the powertrain on (drag, wind, Dryden, a gust, motor lag, a
     /// battery) against the paper's plant: the in-process loop and the plant alone, ratios.
     Air,
@@ -110,6 +118,9 @@ pub fn run(a: BenchArgs) -> Result<()> {
         BenchWhat::Handover => bench_handover::run(out, a.kills)?,
         BenchWhat::Live => bench_live::run(out, a.rounds)?,
         BenchWhat::Air => bench_air::run(out, a.rounds)?,
+        BenchWhat::Components => {
+            bench_components::run(out)?;
+        }
     }
     Ok(())
 }

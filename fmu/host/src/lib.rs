@@ -19,6 +19,7 @@ mod fns;
 mod host;
 pub mod me;
 pub mod package;
+pub mod python;
 
 pub use fns::Fns;
 pub use host::*;

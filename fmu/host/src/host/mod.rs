@@ -199,6 +199,9 @@ impl Fmu {
             .join("binaries")
             .join(if three { "x86_64-linux" } else { "linux64" })
             .join(format!("{model_identifier}.so"));
+        if crate::python::embeds_python(&dir) {
+            crate::python::ensure_libpython()?;
+        }
         // SAFETY: loading a shared library runs its initialisers; an FMU's are the FMU vendor's.
         let lib = unsafe { libloading::Library::new(&so) }.map_err(|e| io(&so, e))?;
         let name = so.display().to_string();
