@@ -449,3 +449,49 @@ fn pida_swap_at_run_time_equals_the_scenario_swap_in_process() {
     let zenoh = std::fs::read(dir.join("zenoh").join("spiral_gf.csv")).unwrap();
     assert!(zenoh == fly_in_process(&sc, &dir.join("direct")));
 }
+
+/// The same for a controller that is an FMU (`pida fmu --component controller`, served by
+/// `pida peer controller --fmu`): its checkpoint is its FMU state (fmi2GetFMUstate +
+/// fmi2SerializeFMUstate), the replacement FMU is handed it and the inputs since, and the run is
+/// the uninterrupted native one byte for byte.
+#[test]
+fn a_killed_controller_fmu_replaced_mid_run_gives_the_uninterrupted_csv_byte_for_byte() {
+    let r = Run::new("fmu");
+    let fmu = r.dir.join("controller.fmu");
+    ok(pida()
+        .args([
+            "fmu",
+            "--component",
+            "controller",
+            "--estimator",
+            "gf",
+            "--scenario",
+        ])
+        .arg(&r.sc)
+        .arg("--out")
+        .arg(&fmu)
+        .output()
+        .unwrap());
+    let f = fmu.to_str().unwrap();
+    let bridge = r.bridge(&[]);
+    let est = r.peer("estimator", &[]);
+    let mut ctl = r.peer("controller", &["--fmu", f]);
+    r.wait_step(4000);
+    kill9(&mut ctl);
+    let next = r.peer("controller", &["--fmu", f]);
+    let (b_ok, b) = wait(bridge, LIMIT, "bridge");
+    let (n_ok, n) = wait(next, LIMIT, "replacement");
+    let (e_ok, e) = wait(est, LIMIT, "estimator");
+    assert!(
+        b_ok && n_ok && e_ok,
+        "bridge: {b}\nreplacement: {n}\nestimator: {e}"
+    );
+    let h = r.handovers();
+    assert_eq!(h.len(), 1, "{b}");
+    assert_eq!(h[0]["role"], "controller", "{b}");
+    assert_eq!(h[0]["with_state"], true, "{b}");
+    assert!(
+        r.zenoh_csv() == r.direct(),
+        "the FMU controller's replacement changed the flight\n{b}"
+    );
+}

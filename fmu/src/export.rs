@@ -43,30 +43,7 @@ pub extern "C" fn fmi2GetVersion() -> *const c_char {
     c"2.0".as_ptr()
 }
 
-/// Percent-decodes a `file:` URI (`file:///abs` or `file:/abs`) to a path; None if it is not one.
-pub fn resource_path(uri: &str) -> Option<String> {
-    let rest = uri
-        .strip_prefix("file://")
-        .or_else(|| uri.strip_prefix("file:"))?;
-    let bytes = rest.as_bytes();
-    let mut out = Vec::with_capacity(bytes.len());
-    let mut i = 0;
-    while i < bytes.len() {
-        let hex = bytes.get(i + 1..i + 3).and_then(|h| std::str::from_utf8(h).ok());
-        match (bytes[i], hex.and_then(|h| u8::from_str_radix(h, 16).ok())) {
-            (b'%', Some(b)) => {
-                out.push(b);
-                i += 3;
-            }
-            (c, _) => {
-                out.push(c);
-                i += 1;
-            }
-        }
-    }
-    let path = String::from_utf8(out).ok()?;
-    path.starts_with('/').then_some(path)
-}
+pub use fmi_abi::ffi::resource_path;
 
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn fmi2Instantiate(

@@ -19,6 +19,7 @@ pub mod fmi3;
 pub mod me;
 pub mod model;
 pub mod snapshot;
-pub mod sys;
+/// The FMI 2.0 C types, shared with the components' library (crate `fmi-abi`).
+pub use fmi_abi::sys;
 pub mod vars;
 pub mod xml;

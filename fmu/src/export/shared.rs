@@ -4,7 +4,9 @@
 //! standards' components and statuses are the same C types (`void*`, an unsigned enum with the
 //! same numbering), which is what lets one body serve both.
 
-use std::ffi::{CStr, c_char, c_uint, c_void};
+use std::ffi::{c_char, c_uint, c_void};
+
+pub(crate) use fmi_abi::ffi::{panic_text, slice, slice_mut, str_arg};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 
 use crate::model::{Instance, Status};
@@ -26,13 +28,6 @@ pub(crate) fn to_c(s: Status) -> CStatus {
         Status::Error => C_ERROR,
         Status::Fatal => 4,
     }
-}
-
-fn panic_text(p: &(dyn std::any::Any + Send)) -> String {
-    p.downcast_ref::<&str>()
-        .map(|s| (*s).to_owned())
-        .or_else(|| p.downcast_ref::<String>().cloned())
-        .unwrap_or_else(|| "unknown panic".into())
 }
 
 /// Runs `f` on the instance behind `c`, with NULL check and panic guard.
@@ -64,39 +59,6 @@ pub(crate) unsafe fn free_instance(c: Component) {
         // SAFETY: a component from the instantiate function, freed once (the standards' contract).
         drop(unsafe { Box::from_raw(c.cast::<Instance>()) });
     });
-}
-
-/// A slice from a C array, or None if the pointer is NULL while n > 0.
-pub(crate) unsafe fn slice<'a, T>(p: *const T, n: usize) -> Option<&'a [T]> {
-    if n == 0 {
-        Some(&[])
-    } else if p.is_null() {
-        None
-    } else {
-        // SAFETY: the host passes an array of n elements (the standards' contract).
-        Some(unsafe { std::slice::from_raw_parts(p, n) })
-    }
-}
-
-pub(crate) unsafe fn slice_mut<'a, T>(p: *mut T, n: usize) -> Option<&'a mut [T]> {
-    if n == 0 {
-        Some(&mut [])
-    } else if p.is_null() {
-        None
-    } else {
-        // SAFETY: as for `slice`.
-        Some(unsafe { std::slice::from_raw_parts_mut(p, n) })
-    }
-}
-
-/// Reads a C string (fmi2String and fmi3String alike), None for NULL or invalid UTF-8.
-pub(crate) unsafe fn str_arg<'a>(s: *const c_char) -> Option<&'a str> {
-    if s.is_null() {
-        None
-    } else {
-        // SAFETY: a non-NULL string from the host is NUL-terminated (the standards' contract).
-        unsafe { CStr::from_ptr(s) }.to_str().ok()
-    }
 }
 
 /// fmi2SetDebugLogging / fmi3SetDebugLogging.

@@ -17,43 +17,19 @@
     missing_docs
 )]
 
-use std::ffi::{CStr, CString, c_char, c_int, c_uint, c_void};
+use std::ffi::{CString, c_char, c_int, c_void};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 
 use fmu_component::config::ComponentConfig;
 use fmu_component::model::{Instance, Saved, Status, Value};
 use fmu_component::vars::Ty;
 
-// The FMI 2.0 C types this library uses (fmi2TypesPlatform.h, fmi2FunctionTypes.h). Declared here
-// and not taken from the `fmu` crate: its library carries the plant's fmi2* symbols, which would
-// clash with these in one shared library.
-pub type fmi2Component = *mut c_void;
-pub type fmi2FMUstate = *mut c_void;
-pub type fmi2ValueReference = c_uint;
-pub type fmi2Real = f64;
-pub type fmi2Integer = c_int;
-pub type fmi2Boolean = c_int;
-pub type fmi2String = *const c_char;
-pub type fmi2Byte = c_char;
-pub type fmi2Status = c_uint;
-pub type fmi2Type = c_uint;
-pub type fmi2StatusKind = c_uint;
-const fmi2Error: fmi2Status = 3;
-const fmi2CoSimulation: fmi2Type = 1;
-const fmi2False: fmi2Boolean = 0;
-const fmi2LastSuccessfulTime: fmi2StatusKind = 2;
-pub type fmi2CallbackLogger =
-    Option<unsafe extern "C" fn(*mut c_void, fmi2String, fmi2Status, fmi2String, fmi2String, ...)>;
-
-#[repr(C)]
-#[derive(Clone, Copy)]
-pub struct fmi2CallbackFunctions {
-    pub logger: fmi2CallbackLogger,
-    pub allocateMemory: Option<unsafe extern "C" fn(usize, usize) -> *mut c_void>,
-    pub freeMemory: Option<unsafe extern "C" fn(*mut c_void)>,
-    pub stepFinished: Option<unsafe extern "C" fn(*mut c_void, fmi2Status)>,
-    pub componentEnvironment: *mut c_void,
-}
+use fmi_abi::ffi::{panic_text, resource_path, slice, slice_mut, str_arg};
+use fmi_abi::sys::{
+    fmi2Boolean, fmi2Byte, fmi2CallbackFunctions, fmi2CoSimulation, fmi2Component, fmi2Error, fmi2FMUstate,
+    fmi2False, fmi2Integer, fmi2LastSuccessfulTime, fmi2Real, fmi2Status, fmi2StatusKind, fmi2String,
+    fmi2Type, fmi2ValueReference,
+};
 
 fn to_c(s: Status) -> fmi2Status {
     match s {
@@ -63,13 +39,6 @@ fn to_c(s: Status) -> fmi2Status {
         Status::Error => 3,
         Status::Fatal => 4,
     }
-}
-
-fn panic_text(p: &(dyn std::any::Any + Send)) -> String {
-    p.downcast_ref::<&str>()
-        .map(|s| (*s).to_owned())
-        .or_else(|| p.downcast_ref::<String>().cloned())
-        .unwrap_or_else(|| "unknown panic".into())
 }
 
 /// The instance behind a component, with the instance's last time for fmi2GetRealStatus.
@@ -96,62 +65,6 @@ unsafe fn with(c: fmi2Component, func: &str, f: impl FnOnce(&mut Boxed) -> Statu
             fmi2Error
         }
     }
-}
-
-unsafe fn slice<'a, T>(p: *const T, n: usize) -> Option<&'a [T]> {
-    if n == 0 {
-        Some(&[])
-    } else if p.is_null() {
-        None
-    } else {
-        // SAFETY: the host passes an array of n elements (the standard's contract).
-        Some(unsafe { std::slice::from_raw_parts(p, n) })
-    }
-}
-
-unsafe fn slice_mut<'a, T>(p: *mut T, n: usize) -> Option<&'a mut [T]> {
-    if n == 0 {
-        Some(&mut [])
-    } else if p.is_null() {
-        None
-    } else {
-        // SAFETY: as for `slice`.
-        Some(unsafe { std::slice::from_raw_parts_mut(p, n) })
-    }
-}
-
-unsafe fn str_arg<'a>(s: *const c_char) -> Option<&'a str> {
-    if s.is_null() {
-        None
-    } else {
-        // SAFETY: a non-NULL string from the host is NUL-terminated (the standard's contract).
-        unsafe { CStr::from_ptr(s) }.to_str().ok()
-    }
-}
-
-/// Percent-decodes a `file:` URI (`file:///abs` or `file:/abs`) to a path; None if it is not one.
-fn resource_path(uri: &str) -> Option<String> {
-    let rest = uri
-        .strip_prefix("file://")
-        .or_else(|| uri.strip_prefix("file:"))?;
-    let bytes = rest.as_bytes();
-    let mut out = Vec::with_capacity(bytes.len());
-    let mut i = 0;
-    while i < bytes.len() {
-        let hex = bytes.get(i + 1..i + 3).and_then(|h| std::str::from_utf8(h).ok());
-        match (bytes[i], hex.and_then(|h| u8::from_str_radix(h, 16).ok())) {
-            (b'%', Some(b)) => {
-                out.push(b);
-                i += 3;
-            }
-            (c, _) => {
-                out.push(c);
-                i += 1;
-            }
-        }
-    }
-    let path = String::from_utf8(out).ok()?;
-    path.starts_with('/').then_some(path)
 }
 
 #[unsafe(no_mangle)]
