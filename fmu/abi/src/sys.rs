@@ -2,7 +2,7 @@
 //!
 //! Hand-written rather than taken from `fmi-sys`: its bindgen build needs libclang at build time and
 //! it links a C logger plus a `#[no_mangle]` Rust callback that a cdylib would export next to our
-//! fmi2* symbols. A test (`tests/abi.rs`) checks every exported function against the `fmi-sys`
+//! fmi2* symbols. A test (`fmu/tests/abi.rs`) checks every exported function against the `fmi-sys`
 //! bindings of the official headers, so the signatures cannot drift.
 #![allow(non_camel_case_types, non_upper_case_globals, non_snake_case)]
 
