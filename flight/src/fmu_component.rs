@@ -69,7 +69,7 @@ pub struct ControllerMap {
     /// The command record is present (Boolean output); none: present when `command_wrench` is named.
     pub command_valid: Option<String>,
     /// Parameters set before initialisation (name → value), e.g. gains.
-    pub parameters_set: BTreeMap<String, f64>,
+    pub parameters_set: BTreeMap<String, ParamValue>,
 }
 
 fn names(v: &[&str]) -> Vec<String> {
@@ -138,7 +138,7 @@ pub struct EstimatorMap {
     /// Integer parameter set to its high 32 bits.
     pub seed_high: Option<String>,
     /// Parameters set before initialisation (name → value).
-    pub parameters_set: BTreeMap<String, f64>,
+    pub parameters_set: BTreeMap<String, ParamValue>,
 }
 
 impl Default for EstimatorMap {
@@ -166,6 +166,27 @@ impl Default for EstimatorMap {
             parameters_set: BTreeMap::new(),
         }
     }
+}
+
+/// A parameter's value in a mapping file: a number or a Boolean; the FMU's declared type says what
+/// it is set as (a whole number may set a Real or an Integer).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum ParamValue {
+    /// `true` / `false`.
+    Boolean(bool),
+    /// A whole number.
+    Integer(i64),
+    /// Any other number.
+    Real(f64),
+}
+
+/// What is set on an FMU before initialisation, by value reference.
+#[derive(Debug, Default)]
+struct Starts {
+    reals: Vec<(u32, f64)>,
+    ints: Vec<(u32, i32)>,
+    bools: Vec<(u32, bool)>,
 }
 
 /// A mapping file (`--component-config`): a `[controller]` and/or an `[estimator]` table.
@@ -268,25 +289,27 @@ const INPUT: &[&str] = &["input"];
 const OUTPUT: &[&str] = &["output"];
 const PARAMETER: &[&str] = &["parameter"];
 
-/// Opens, instantiates and initialises an FMU, setting `reals` and `ints` (value reference,
-/// value) in initialisation mode.
+/// Opens, instantiates and initialises an FMU, setting what `set` says in initialisation mode.
 fn open(
     path: &Path,
     label: &str,
     scenario: &Scenario,
-    set: impl FnOnce(&Fmu) -> Result<(Vec<(u32, f64)>, Vec<(u32, i32)>)>,
+    set: impl FnOnce(&Fmu) -> Result<Starts>,
 ) -> Result<OwnedInstance> {
     let fmu = Fmu::open(path).context(format!("opening {label}"))?;
-    let (reals, ints) = set(&fmu)?;
+    let starts = set(&fmu)?;
     let mut inst = OwnedInstance::new(fmu, label).context(format!("instantiating {label}"))?;
     let stop = scenario.steps() as f64 * scenario.period;
     inst.get_mut()
         .initialize(0.0, Some(stop), |i| {
-            for (r, v) in &reals {
+            for (r, v) in &starts.reals {
                 i.set_real(&[*r], &[*v])?;
             }
-            for (r, v) in &ints {
+            for (r, v) in &starts.ints {
                 i.set_integer(&[*r], &[*v])?;
+            }
+            for (r, v) in &starts.bools {
+                i.set_boolean(&[*r], &[*v])?;
             }
             Ok(())
         })
@@ -294,15 +317,36 @@ fn open(
     Ok(inst)
 }
 
-fn parameters_set(fmu: &Fmu, label: &str, set: &BTreeMap<String, f64>) -> Result<Vec<(u32, f64)>> {
-    set.iter()
-        .map(|(n, v)| {
-            if !v.is_finite() {
-                bail!("{label}: parameter `{n}` = {v} is not finite");
-            }
-            var(fmu, label, n, "Real", PARAMETER).map(|x| (x.vr, *v))
-        })
-        .collect()
+/// The mapping's `parameters_set`, each checked against the FMU's variable: a parameter, of a
+/// type the value can set.
+fn parameters_set(fmu: &Fmu, label: &str, set: &BTreeMap<String, ParamValue>) -> Result<Starts> {
+    let mut s = Starts::default();
+    for (n, v) in set {
+        let x = fmu.var(n).map_err(|_| {
+            crate::Error::msg(format!(
+                "{label}: no variable `{n}` (check the mapping file's parameters_set)"
+            ))
+        })?;
+        if x.causality != "parameter" {
+            bail!(
+                "{label}: variable `{n}` has causality {}, parameters_set sets parameters",
+                x.causality
+            );
+        }
+        match (x.ty.as_str(), *v) {
+            ("Real", ParamValue::Real(f)) if f.is_finite() => s.reals.push((x.vr, f)),
+            ("Real", ParamValue::Integer(i)) => s.reals.push((x.vr, i as f64)),
+            ("Integer", ParamValue::Integer(i)) => match i32::try_from(i) {
+                Ok(i) => s.ints.push((x.vr, i)),
+                Err(_) => bail!("{label}: parameter `{n}` = {i} does not fit an FMI Integer"),
+            },
+            ("Boolean", ParamValue::Boolean(b)) => s.bools.push((x.vr, b)),
+            (ty, v) => bail!(
+                "{label}: parameter `{n}` is a {ty}; {v:?} cannot set it (a finite number for a Real, a whole number for an Integer, true or false for a Boolean)"
+            ),
+        }
+    }
+    Ok(s)
 }
 
 /// The FMU state as bytes (the component's snapshot), or why not.
@@ -425,7 +469,7 @@ impl FmuController {
                 saturated,
                 valid,
             ));
-            Ok((parameters_set(fmu, l, &map.parameters_set)?, Vec::new()))
+            parameters_set(fmu, l, &map.parameters_set)
         })?;
         let Some((real_in, real_src, bool_in, bool_src, real_out, wrench, attitude, saturated, valid)) =
             layout
@@ -638,7 +682,9 @@ impl FmuEstimator {
                 ints.push((r, (seed >> 32) as u32 as i32));
             }
             layout = Some((real_in, real_src, bool_in, real_out, n_sigma, n_params, flags));
-            Ok((parameters_set(fmu, l, &map.parameters_set)?, ints))
+            let mut starts = parameters_set(fmu, l, &map.parameters_set)?;
+            starts.ints.extend(ints);
+            Ok(starts)
         })?;
         let Some((real_in, real_src, bool_in, real_out, n_sigma, n_params, flags)) = layout else {
             bail!("{label}: no layout");

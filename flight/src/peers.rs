@@ -128,10 +128,14 @@ fn peer_at(role_served: PeerRole, standby: bool, a: &PeerCommon, swap_at: Option
         PeerRole::Estimator => "estimator",
         PeerRole::Controller => "controller",
     };
-    let name = a
-        .name
-        .clone()
-        .unwrap_or_else(|| format!("{role}@pid{}", std::process::id()));
+    let name = a.name.clone().unwrap_or_else(|| {
+        let base = format!("{role}@pid{}", std::process::id());
+        // A hosted FMU is named by its file, so the coordinator's messages say which one.
+        match a.fmu.as_ref().and_then(|p| p.file_name()) {
+            Some(f) => format!("{base} ({})", f.to_string_lossy()),
+            None => base,
+        }
+    });
     let mut opts = PeerOptions::new(&a.run_id, &name);
     // Ctrl-C: the peer leaves within 50 ms (its token goes, so the coordinator names it).
     opts.cancel = a.cancel.clone();
