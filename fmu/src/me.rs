@@ -49,6 +49,47 @@ enum Unknown {
 enum Known {
     State(usize),
     Input(usize),
+    /// `wind.north`, `wind.east`, `wind.down`.
+    Wind(usize),
+}
+
+/// The three wind inputs' value references (north, east, down).
+fn wind_inputs() -> [u32; 3] {
+    ["wind.north", "wind.east", "wind.down"].map(|n| vr(n).unwrap_or(u32::MAX))
+}
+
+/// Columns of ∂ẋ/∂(state, rotor command, wind input) of `plant` at its state with `command` and
+/// `wind` held, by central differences of [`plant::Plant::derivative_in`]: with the air on, the
+/// dynamics have frame and rotor drag, which the exact Jacobians (differentiated by hand without
+/// the air) do not carry. Steps of 1e-6 of each variable's scale (at least 1), the difference's
+/// error O(h²) ~ 1e-12 relative.
+fn numeric_column(
+    plant: &plant::Plant,
+    command: &[f64; 4],
+    wind: [f64; 3],
+    known: Known,
+) -> Result<[f64; N_STATES], String> {
+    let eval = |delta: f64| -> Result<plant::StateVector, String> {
+        let (mut p, mut c, mut w) = (plant.clone(), *command, wind);
+        match known {
+            Known::State(j) => {
+                let mut x = *p.state();
+                x.x[j] += delta;
+                p.set_state(x).map_err(|e| e.to_string())?;
+            }
+            Known::Input(j) => c[j] += delta,
+            Known::Wind(j) => w[j] += delta,
+        }
+        Ok(p.derivative_in(&c, w))
+    };
+    let at = match known {
+        Known::State(j) => plant.state().x[j],
+        Known::Input(j) => command[j],
+        Known::Wind(j) => wind[j],
+    };
+    let h = 1e-6 * at.abs().max(1.0);
+    let (up, down) = (eval(h)?, eval(-h)?);
+    Ok(std::array::from_fn(|i| (up[i] - down[i]) / (2.0 * h)))
 }
 
 impl Instance {
@@ -266,8 +307,9 @@ impl Instance {
 
     /// fmi2GetDirectionalDerivative: `dv_unknown = J · dv_known`, J the exact partial derivatives
     /// of the unknowns (`der(…)`, the state outputs, `altitude`, `applied.F*`) with respect to the
-    /// knowns (the states and the rotor inputs) at the current state and inputs, from
-    /// [`plant::saturated_jacobians`]. Anything else (a discrete output, a parameter, an unknown
+    /// knowns (the states, the rotor inputs and the wind inputs) at the current state and inputs,
+    /// from [`plant::saturated_jacobians`] (the wind then acts on nothing), or with the air's drag
+    /// on by central differences of the derivatives (`numeric_column`). Anything else (a discrete output, a parameter, an unknown
     /// reference) is refused with a log line, as is a point where the dynamics have no derivative.
     pub fn directional_derivative(
         &self,
@@ -322,6 +364,8 @@ impl Instance {
                 Known::State(j)
             } else if let Some(j) = inp.iter().position(|d| *d == r) {
                 Known::Input(j)
+            } else if let Some(j) = wind_inputs().iter().position(|d| *d == r) {
+                Known::Wind(j)
             } else {
                 return self.error(&format!(
                     "{func}: known value reference {r} (`{}`) is not a continuous state or a Real input",
@@ -336,38 +380,56 @@ impl Instance {
             Err(e) => return self.error(&format!("{func}: no derivative here: {e}")),
         };
         let fmax = self.model.params.max_thrust;
-        let entry = |row: Unknown, col: Known| -> f64 {
+        // ∂ẋ/∂known for each known: exact without the air (the wind then acts on nothing: its
+        // columns are zero); with drag on, by central differences of the same derivative function
+        // fmi2GetDerivatives evaluates.
+        let mut columns: Vec<[f64; N_STATES]> = Vec::with_capacity(cols.len());
+        for col in &cols {
+            let c = match (self.model.params.has_drag(), self.model.plant.as_ref(), *col) {
+                (true, Some(p), known) => {
+                    match numeric_column(p, &self.model.thrust, self.model.wind_input, known) {
+                        Ok(c) => c,
+                        Err(e) => return self.error(&format!("{func}: no derivative here: {e}")),
+                    }
+                }
+                (_, _, Known::State(j)) => std::array::from_fn(|i| a[(i, j)]),
+                (_, _, Known::Input(j)) => std::array::from_fn(|i| b[(i, j)]),
+                (_, _, Known::Wind(_)) => [0.0; N_STATES],
+            };
+            columns.push(c);
+        }
+        let entry = |row: Unknown, (col, column): (Known, &[f64; N_STATES])| -> f64 {
             let delta = |i: usize, j: usize| if i == j { 1.0 } else { 0.0 };
             match (row, col) {
-                (Unknown::Derivative(i), Known::State(j)) => a[(i, j)],
-                (Unknown::Derivative(i), Known::Input(j)) => b[(i, j)],
+                (Unknown::Derivative(i), _) => column[i],
                 (Unknown::State(i), Known::State(j)) => delta(i, j),
                 (Unknown::Altitude, Known::State(j)) => -delta(plant::state::Z, j),
                 (Unknown::Applied(i), Known::Input(j)) => {
                     let f = self.model.thrust[i];
                     if f > 0.0 && f < fmax { delta(i, j) } else { 0.0 }
                 }
-                (Unknown::State(_) | Unknown::Altitude, Known::Input(_))
-                | (Unknown::Applied(_), Known::State(_)) => 0.0,
+                (Unknown::State(_) | Unknown::Altitude, Known::Input(_) | Known::Wind(_))
+                | (Unknown::Applied(_), Known::State(_) | Known::Wind(_)) => 0.0,
             }
         };
         for (out, row) in dv_unknown.iter_mut().zip(&rows) {
             *out = cols
                 .iter()
+                .zip(&columns)
                 .zip(dv_known)
-                .map(|(col, dv)| entry(*row, *col) * dv)
+                .map(|((col, column), dv)| entry(*row, (*col, column)) * dv)
                 .sum();
         }
         Status::Ok
     }
 }
 
-/// Which knowns each state derivative depends on: `[i][j]` for state j (j < 12) and rotor input
-/// j − 12. Read off the exact Jacobians at a generic point (every angle and rate nonzero, distinct
+/// Which knowns each state derivative depends on: `[i][j]` for state j (j < 12), rotor input
+/// j − 12 (j < 16) and wind input j − 16. Read off the exact Jacobians at a generic point (every angle and rate nonzero, distinct
 /// inertias, the gyroscopic term on), so an entry is true wherever the dynamics' formula has a term,
 /// whatever the parameters: the `ModelStructure/Derivatives` dependencies. The roll derivative also
 /// depends on the discrete input `disturbance_enabled`, which [`crate::xml`] adds.
-pub fn derivative_structure() -> [[bool; N_STATES + 4]; N_STATES] {
+pub fn derivative_structure() -> [[bool; N_STATES + 7]; N_STATES] {
     let params = plant::Params {
         ixx: 0.011,
         iyy: 0.013,
@@ -382,13 +444,13 @@ pub fn derivative_structure() -> [[bool; N_STATES + 4]; N_STATES] {
     s.x.copy_from_slice(&x);
     let trim = plant::hover_trim(&params);
     let f = [trim[0] * 1.1, trim[1] * 0.9, trim[2] * 1.05, trim[3] * 0.97];
-    let mut out = [[false; N_STATES + 4]; N_STATES];
+    let mut out = [[false; N_STATES + 7]; N_STATES];
     // The point is inside the domain by construction; were it not, every entry stays true
     // (depends on everything), which is never wrong.
     match plant::saturated_jacobians(&params, &s, &f) {
         Ok((a, b)) => {
             for (i, row) in out.iter_mut().enumerate() {
-                for (j, e) in row.iter_mut().enumerate() {
+                for (j, e) in row.iter_mut().enumerate().take(N_STATES + 4) {
                     *e = if j < N_STATES {
                         a[(i, j)] != 0.0
                     } else {
@@ -397,9 +459,45 @@ pub fn derivative_structure() -> [[bool; N_STATES + 4]; N_STATES] {
                 }
             }
         }
-        Err(_) => out = [[true; N_STATES + 4]; N_STATES],
+        Err(_) => return [[true; N_STATES + 7]; N_STATES],
+    }
+    // What the air adds (frame and rotor drag, through the air-relative velocity, and so the wind
+    // inputs): read off central differences with every drag coefficient on and a wind blowing,
+    // where a term that is there changes the derivative and one that is not leaves it to the bit.
+    let air = plant::Params {
+        drag_x: 0.1,
+        drag_y: 0.12,
+        drag_z: 0.15,
+        rotor_drag: 0.01,
+        rotor_inflow: 0.02,
+        ..params
+    };
+    let wind = [2.0, -1.5, 0.7];
+    let knowns = (0..N_STATES)
+        .map(Known::State)
+        .chain((0..4).map(Known::Input))
+        .chain((0..3).map(Known::Wind));
+    match plant::Plant::new(air, s, 1) {
+        Ok(p) => {
+            for (j, known) in knowns.enumerate() {
+                match numeric_column(&p, &f, wind, known) {
+                    Ok(c) => {
+                        for (i, row) in out.iter_mut().enumerate() {
+                            row[j] |= c[i] != 0.0;
+                        }
+                    }
+                    Err(_) => return [[true; N_STATES + 7]; N_STATES],
+                }
+            }
+        }
+        Err(_) => return [[true; N_STATES + 7]; N_STATES],
     }
     out
+}
+
+/// The value references of the wind inputs (north, east, down).
+pub fn wind_refs() -> [u32; 3] {
+    wind_inputs()
 }
 
 /// The value references of the rotor inputs F1 … F4.

@@ -165,7 +165,8 @@ pub fn model_description_of(defaults: &Model) -> String {
 
 /// `ModelStructure`: the outputs with their dependencies (a state output none: it is a known; the
 /// altitude on z; an applied thrust on its input; the sampled outputs, left without the attribute,
-/// on anything), the 12 derivatives with the exact structure of the Jacobians, and the initial
+/// on anything), the 12 derivatives with the structure of their Jacobians (the states, the rotor
+/// inputs, and through the air's drag the wind inputs: `me::derivative_structure`), and the initial
 /// unknowns (every output and derivative is calculated at initialisation from the parameters, so
 /// they are listed without dependencies: on every parameter and input).
 fn model_structure() -> String {
@@ -206,14 +207,13 @@ fn model_structure() -> String {
     let structure = crate::me::derivative_structure();
     let switch = crate::vars::vr("disturbance_enabled").map(index);
     for (i, der) in crate::vars::derivatives().iter().enumerate() {
-        let mut deps: Vec<usize> = (0..16)
+        let wind = crate::me::wind_refs();
+        let mut deps: Vec<usize> = (0..19)
             .filter(|j| structure[i][*j])
-            .map(|j| {
-                if j < 12 {
-                    index(states[j])
-                } else {
-                    index(inputs[j - 12])
-                }
+            .map(|j| match j {
+                0..12 => index(states[j]),
+                12..16 => index(inputs[j - 12]),
+                _ => index(wind[j - 16]),
             })
             .collect();
         if i == plant::state::P {

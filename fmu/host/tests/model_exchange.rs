@@ -7,7 +7,7 @@
 use std::path::PathBuf;
 use std::sync::OnceLock;
 
-use fmu_host::{Fmu, Instance};
+use fmu_host::{Fmu, HostVar, Instance};
 
 mod common;
 use plant::{Params, State, hover_trim};
@@ -380,4 +380,107 @@ fn model_exchange_refuses_the_powertrain_and_turbulence_and_takes_drag() {
     inst.get_derivatives(&mut der).unwrap();
     // At rest in a 4 m/s north wind: du/dt = c |e| e / m = 0.05 · 16 / 0.8 = 1 m/s².
     assert!((der[3] - 1.0).abs() < 1e-12, "du/dt = {}", der[3]);
+}
+
+/// Every continuous Real input the description declares is a known a master may differentiate
+/// with respect to (FMI 2.0, fmi2GetDirectionalDerivative), and the derivatives' `dependencies`
+/// name the wind inputs, which act through the air's drag. Without drag the wind changes nothing
+/// (exactly zero); with frame drag c at rest in a north wind W the north body acceleration is
+/// u̇ = c |v_a| v_a,x / m with v_a = −W: ∂u̇/∂W_north = 2 c W / m (analytic), and the other inputs'
+/// columns agree with central differences of fmi2GetDerivatives.
+#[test]
+fn every_declared_input_has_directional_derivatives_and_the_wind_acts_through_drag() {
+    let inputs: Vec<&HostVar> = fmu()
+        .variables
+        .iter()
+        .filter(|v| v.causality == "input" && v.ty == "Real")
+        .collect();
+    let names: Vec<&str> = inputs.iter().map(|v| v.name.as_str()).collect();
+    assert!(
+        names.contains(&"wind.north") && names.contains(&"F1"),
+        "{names:?}"
+    );
+    let der: Vec<u32> = (0..12)
+        .map(|i| fmu().vr(&format!("der({})", STATES[i])).unwrap())
+        .collect();
+    let u_dot = fmu().vr("der(u)").unwrap();
+    // Without the air: every input answers; the wind's columns are exactly zero.
+    let params = Params::default();
+    let hover: [f64; 12] = State::hover(0.0, 0.0, 50.0, 0.0).x.as_slice().try_into().unwrap();
+    let inst = at(&hover, &hover_trim(&params));
+    for v in &inputs {
+        let col = inst.directional_derivative(&der, &[v.vr], &[1.0]).unwrap();
+        if v.name.starts_with("wind.") {
+            assert!(col.iter().all(|x| *x == 0.0), "{}: {col:?}", v.name);
+        }
+    }
+    // With frame drag in a steady north wind, at rest.
+    let (c, w, m) = (0.05, 4.0, params.mass);
+    let mut inst = fmu().instantiate_me("drag-dd").unwrap();
+    inst.initialize(0.0, None, |i| {
+        i.set_real(&vrs(&["param.drag_x"]), &[c]).map(|_| ())?;
+        i.set_real(&vrs(&["F1", "F2", "F3", "F4"]), &hover_trim(&params))
+            .map(|_| ())?;
+        i.set_real(&vrs(&["wind.north"]), &[w]).map(|_| ())
+    })
+    .unwrap();
+    inst.event_iteration().unwrap();
+    inst.enter_continuous_time_mode().unwrap();
+    let wn = fmu().vr("wind.north").unwrap();
+    let d = inst.directional_derivative(&[u_dot], &[wn], &[1.0]).unwrap()[0];
+    assert!(
+        (d - 2.0 * c * w / m).abs() < 1e-6 * (2.0 * c * w / m),
+        "∂u̇/∂W_north = {d}, want {}",
+        2.0 * c * w / m
+    );
+    // Every input's column against central differences of the derivatives the FMU reports.
+    for v in &inputs {
+        let col = inst.directional_derivative(&der, &[v.vr], &[1.0]).unwrap();
+        let base = {
+            let mut x = [0.0; 1];
+            inst.get_real(&[v.vr], &mut x).unwrap();
+            x[0]
+        };
+        let h = 1e-5 * base.abs().max(1.0);
+        let mut derivs = |val: f64| {
+            inst.set_real(&[v.vr], &[val]).unwrap();
+            let mut out = [0.0; 12];
+            inst.get_derivatives(&mut out).unwrap();
+            out
+        };
+        let (up, down) = (derivs(base + h), derivs(base - h));
+        derivs(base);
+        for i in 0..12 {
+            let want = (up[i] - down[i]) / (2.0 * h);
+            assert!(
+                (col[i] - want).abs() <= 1e-6 * want.abs().max(1.0),
+                "∂der({})/∂{}: {} by fmi2GetDirectionalDerivative, {want} by differences",
+                STATES[i],
+                v.name,
+                col[i]
+            );
+        }
+    }
+    // The description says so: der(u) depends on wind.north.
+    let md = std::fs::read_to_string(fmu().dir().join("modelDescription.xml")).unwrap();
+    let index = |vr: u32| (vr + 1).to_string();
+    let line = md
+        .lines()
+        .skip_while(|l| !l.contains("<Derivatives>"))
+        .find(|l| l.contains(&format!("index=\"{}\"", index(u_dot))))
+        .unwrap()
+        .to_owned();
+    let deps: Vec<&str> = line
+        .split("dependencies=\"")
+        .nth(1)
+        .unwrap()
+        .split('"')
+        .next()
+        .unwrap()
+        .split(' ')
+        .collect();
+    assert!(
+        deps.contains(&index(wn).as_str()),
+        "der(u)'s dependencies {deps:?} lack wind.north"
+    );
 }
