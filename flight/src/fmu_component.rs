@@ -971,18 +971,34 @@ pub fn write_component_fmu(
     out: &Path,
     config: &fmu_component::ComponentConfig,
 ) -> Result<()> {
+    write_component_fmu_as(library, out, config, fmu_host::package::FmiVersion::Two)
+}
+
+/// [`write_component_fmu`] for either FMI version: the FMI 3 twin has the same library (it exports
+/// both APIs), resources and value references, its own model description and platform folder.
+pub fn write_component_fmu_as(
+    library: &Path,
+    out: &Path,
+    config: &fmu_component::ComponentConfig,
+    version: fmu_host::package::FmiVersion,
+) -> Result<()> {
     config.validate().map_err(crate::Error::msg)?;
     let so = std::fs::read(library).context(format!(
         "reading the component library {} (build it with `cargo build --release -p component-fmu`)",
         library.display()
     ))?;
-    let md = fmu_component::xml::model_description(config);
+    let (md, platform) = match version {
+        fmu_host::package::FmiVersion::Two => (fmu_component::xml::model_description(config), "linux64"),
+        fmu_host::package::FmiVersion::Three => {
+            (fmu_component::xml::model_description3(config), "x86_64-linux")
+        }
+    };
     let doc = fmu_component::xml::documentation(config);
     let json = config.to_json();
     let id = config.role.model_identifier();
     let entries: Vec<(String, &[u8])> = vec![
         ("modelDescription.xml".into(), md.as_bytes()),
-        (format!("binaries/linux64/{id}.so"), &so),
+        (format!("binaries/{platform}/{id}.so"), &so),
         ("documentation/index.html".into(), doc.as_bytes()),
         (
             format!("resources/{}", fmu_component::config::FILE),

@@ -9,9 +9,10 @@ mod support;
 use std::path::{Path, PathBuf};
 
 use controller::{ControllerGains, ControllerKind, Setpoint};
-use flight::fmu_component::{ComponentFmus, ComponentMap, FmuController, write_component_fmu};
+use flight::fmu_component::{ComponentFmus, ComponentMap, FmuController, write_component_fmu_as};
 use flight::{LockstepArgs, Transport};
 use fmu_component::{ComponentConfig, Role};
+use fmu_host::package::FmiVersion;
 use scenario::Scenario;
 use sim::{ControllerComponent, EstimatorKind};
 use support::{Fly, Scratch, root, shipped, short};
@@ -24,6 +25,18 @@ fn package(
     gains: Option<&ControllerGains>,
     estimator: EstimatorKind,
 ) -> PathBuf {
+    package_as(dir, role, scenario, gains, estimator, FmiVersion::Two)
+}
+
+/// [`package`] as the FMI version asked for (the FMI 3 twin's archive ends in -fmi3.fmu).
+fn package_as(
+    dir: &Path,
+    role: Role,
+    scenario: &str,
+    gains: Option<&ControllerGains>,
+    estimator: EstimatorKind,
+    version: FmiVersion,
+) -> PathBuf {
     let lib = flight::fmu_component::built_library().expect("libcomponent_fmu.so built with the tests");
     let config = ComponentConfig {
         format: fmu_component::config::FORMAT,
@@ -32,8 +45,13 @@ fn package(
         gains: gains.map(ControllerGains::to_toml_string),
         estimator,
     };
-    let out = dir.join(format!("{}-{}.fmu", role.model_identifier(), estimator.name()));
-    write_component_fmu(&lib, &out, &config).unwrap();
+    let name = format!("{}-{}.fmu", role.model_identifier(), estimator.name());
+    let name = match version {
+        FmiVersion::Two => name,
+        FmiVersion::Three => fmu_component::xml::fmi3_archive(&name),
+    };
+    let out = dir.join(name);
+    write_component_fmu_as(&lib, &out, &config, version).unwrap();
     out
 }
 
@@ -64,11 +82,41 @@ fn same_csv_with_fmus(
     estimator_fmu: bool,
     csv: &str,
 ) {
+    same_csv_with_fmus_as(
+        tag,
+        scenario,
+        kind,
+        estimator,
+        (controller_fmu, estimator_fmu),
+        csv,
+        FmiVersion::Two,
+    );
+}
+
+/// [`same_csv_with_fmus`] with the FMUs of one FMI version.
+fn same_csv_with_fmus_as(
+    tag: &str,
+    scenario: &str,
+    kind: ControllerKind,
+    estimator: EstimatorKind,
+    (controller_fmu, estimator_fmu): (bool, bool),
+    csv: &str,
+    version: FmiVersion,
+) {
     let scratch = Scratch::new(&format!("components-{tag}"));
     let gains = shipped(kind);
-    let c =
-        controller_fmu.then(|| package(&scratch.0, Role::Controller, scenario, Some(&gains.0), estimator));
-    let e = estimator_fmu.then(|| package(&scratch.0, Role::Estimator, scenario, None, estimator));
+    let c = controller_fmu.then(|| {
+        package_as(
+            &scratch.0,
+            Role::Controller,
+            scenario,
+            Some(&gains.0),
+            estimator,
+            version,
+        )
+    });
+    let e =
+        estimator_fmu.then(|| package_as(&scratch.0, Role::Estimator, scenario, None, estimator, version));
     let native = scratch.join("native");
     fly(
         &native,
@@ -142,6 +190,22 @@ fn an_se3_and_an_ekf_fmu_fly_step_dropout_with_latency_byte_identically() {
 
 /// The GF estimating the mass and roll bias: its random draws seeded through the FMU's seed
 /// parameters, its parameters handed to the controller FMU through `param.*` and `param.valid`.
+/// The FMI 3.0 twins (`pida fmu --component … --fmi 3`), hosted through the FMI 3 API: the same
+/// bytes as the native components on the flight that crosses the most of the interface (the
+/// validity flags as C `bool`s, the sample stamps, the command record).
+#[test]
+fn fmi3_twins_of_an_se3_and_an_ekf_fly_step_dropout_byte_identically() {
+    same_csv_with_fmus_as(
+        "fmi3-se3-dropout",
+        "step_dropout",
+        ControllerKind::Se3,
+        EstimatorKind::Ekf,
+        (true, true),
+        "step_dropout_se3_ekf.csv",
+        FmiVersion::Three,
+    );
+}
+
 #[test]
 fn gf_params_fmus_fly_the_payload_step_byte_identically() {
     let scratch = Scratch::new("components-gf-short");
@@ -267,14 +331,24 @@ fn an_fmu_that_fails_ends_the_run_with_its_error_and_keeps_earlier_results() {
 /// another instance at step 500 answers the next 500 steps as the uninterrupted one does, to the bit.
 #[test]
 fn a_controller_fmus_state_continues_it_bit_for_bit() {
-    let scratch = Scratch::new("components-state");
+    state_continues(FmiVersion::Two);
+}
+
+#[test]
+fn an_fmi3_controller_fmus_state_continues_it_bit_for_bit() {
+    state_continues(FmiVersion::Three);
+}
+
+fn state_continues(version: FmiVersion) {
+    let scratch = Scratch::new(&format!("components-state-{version:?}"));
     let gains = shipped(ControllerKind::Cascade);
-    let c = package(
+    let c = package_as(
         &scratch.0,
         Role::Controller,
         "spiral",
         Some(&gains.0),
         EstimatorKind::Ekf,
+        version,
     );
     let scenario = Scenario::load("spiral").unwrap();
     let map = ComponentMap::default();
@@ -309,12 +383,13 @@ fn a_controller_fmus_state_continues_it_bit_for_bit() {
     }
     assert!(a.fault().is_none() && b.fault().is_none());
     // Another FMU's state is refused naming the GUIDs.
-    let e = package(
+    let e = package_as(
         &scratch.0,
         Role::Controller,
         "step",
         Some(&gains.0),
         EstimatorKind::None,
+        version,
     );
     let mut other = FmuController::open(&e, &map.controller, &Scenario::load("step").unwrap()).unwrap();
     let err = other.restore(&snap).unwrap_err().to_string();
@@ -322,9 +397,10 @@ fn a_controller_fmus_state_continues_it_bit_for_bit() {
     let _ = ComponentFmus::default();
 }
 
-/// FMPy, an independent FMI 2 host: `validate_fmu` finds no problem in either component FMU, and
-/// `simulate_fmu` runs each with an input signal (the controller on a constant hover estimate
-/// returns its hover thrust; the estimator on a constant, noiseless level reading holds it).
+/// FMPy, an independent FMI 2 and 3 host: `validate_fmu` finds no problem in either component FMU
+/// nor in their FMI 3 twins, and `simulate_fmu` runs each with an input signal (the controller on
+/// a constant hover estimate returns its hover thrust; the estimator on a constant, noiseless
+/// level reading holds it).
 #[test]
 fn fmpy_validates_and_simulates_the_component_fmus() {
     let scratch = Scratch::new("components-fmpy");
@@ -337,11 +413,27 @@ fn fmpy_validates_and_simulates_the_component_fmus() {
         EstimatorKind::Ekf,
     );
     let e = package(&scratch.0, Role::Estimator, "step", None, EstimatorKind::Ekf);
+    let three = FmiVersion::Three;
+    let c3 = package_as(
+        &scratch.0,
+        Role::Controller,
+        "step",
+        Some(&gains.0),
+        EstimatorKind::Ekf,
+        three,
+    );
+    let e3 = package_as(
+        &scratch.0,
+        Role::Estimator,
+        "step",
+        None,
+        EstimatorKind::Ekf,
+        three,
+    );
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/component_fmpy.py");
     let out = std::process::Command::new(support::python())
         .arg(&script)
-        .arg(&c)
-        .arg(&e)
+        .args([&c, &e, &c3, &e3])
         .output()
         .unwrap();
     let text = format!(
@@ -350,8 +442,56 @@ fn fmpy_validates_and_simulates_the_component_fmus() {
         String::from_utf8_lossy(&out.stderr)
     );
     assert!(out.status.success(), "{text}");
-    assert!(
-        text.contains("controller ok") && text.contains("estimator ok"),
-        "{text}"
+    for what in ["controller", "estimator"] {
+        for version in ["2.0", "3.0"] {
+            assert!(text.contains(&format!("FMI {version} {what} ok")), "{text}");
+        }
+    }
+}
+
+/// The FMI 3 twin keeps the FMI 2 one's checks, in FMI 3's terms: a wrong instantiation token is
+/// refused naming both tokens, a step before initialisation is an error naming fmi3DoStep (not
+/// fmi2DoStep), and `time` (the independent variable, after the table) reads the last
+/// communication point and cannot be set.
+#[test]
+fn an_fmi3_twin_refuses_what_its_fmi2_twin_refuses_in_fmi3_terms() {
+    let scratch = Scratch::new("components-fmi3-checks");
+    let gains = shipped(ControllerKind::Pida);
+    let c = package_as(
+        &scratch.0,
+        Role::Controller,
+        "step",
+        Some(&gains.0),
+        EstimatorKind::None,
+        FmiVersion::Three,
     );
+    let fmu = fmu_host::Fmu::open(&c).unwrap();
+    assert_eq!(fmu.fmi_version(), 3);
+    let err = fmu
+        .instantiate_with("wrong", "{00000000-0000-0000-0000-000000000000}", 1)
+        .err()
+        .expect("a wrong instantiation token is refused")
+        .to_string();
+    assert!(
+        err.contains("fmi3InstantiateCoSimulation: wrong instantiation token") && err.contains(&fmu.guid),
+        "{err}"
+    );
+    let mut inst = fmu.instantiate("early").unwrap();
+    let err = inst.do_step(0.0, 0.001).unwrap_err().to_string();
+    assert!(err.contains("fmi3DoStep: only after initialisation"), "{err}");
+    assert!(!err.contains("fmi2"), "{err}");
+    drop(inst);
+
+    let mut inst = fmu.instantiate("timed").unwrap();
+    inst.initialize(0.0, Some(1.0), |_| Ok(())).unwrap();
+    let time = fmu.vr("time").unwrap();
+    assert_eq!(time as usize, fmu.variables.len() - 1, "time after the table");
+    for k in 0..3 {
+        inst.do_step(f64::from(k) * 0.001, 0.001).unwrap();
+    }
+    let mut t = [0.0];
+    inst.get_real(&[time], &mut t).unwrap();
+    assert!((t[0] - 0.003).abs() < 1e-15, "time = {}", t[0]);
+    let err = inst.set_real(&[time], &[5.0]).unwrap_err().to_string();
+    assert!(err.contains("is `time`, the independent variable"), "{err}");
 }

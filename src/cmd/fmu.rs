@@ -28,8 +28,9 @@ pub struct FmuArgs {
     pub airframe: Option<String>,
     /// Package a component of the loop instead of the plant: a controller of the line-up
     /// (--controller, --gains) or an estimator (--estimator), built for --scenario, as an FMI 2.0
-    /// Co-Simulation FMU (default archive pida-controller-<controller>.fmu or
-    /// pida-estimator-<estimator>.fmu; docs/fmi-components.md).
+    /// Co-Simulation FMU, or with --fmi 3 its FMI 3.0 Co-Simulation twin (default archive
+    /// pida-controller-<controller>.fmu or pida-estimator-<estimator>.fmu, -fmi3.fmu for the twin;
+    /// docs/fmi-components.md).
     #[arg(long, value_enum, conflicts_with_all = ["cross_check", "airframe"])]
     pub component: Option<ComponentRole>,
     /// The component's scenario: its model of the vehicle, period, noise and initial belief (hover flies
@@ -64,9 +65,6 @@ pub enum ComponentRole {
 
 /// Packages a component FMU.
 fn component(a: &FmuArgs, role: ComponentRole) -> Result<()> {
-    if a.fmi == 3 {
-        anyhow::bail!("--component: the component FMUs are FMI 2.0 Co-Simulation only (no FMI 3 twin yet)");
-    }
     let lib = match &a.lib {
         Some(l) => l.clone(),
         None => flight::fmu_component::built_library().context(
@@ -95,12 +93,21 @@ fn component(a: &FmuArgs, role: ComponentRole) -> Result<()> {
         gains,
         estimator: a.estimator,
     };
+    let (version, default) = match a.fmi {
+        3 => (
+            fmu_host::package::FmiVersion::Three,
+            fmu_component::xml::fmi3_archive(&default),
+        ),
+        _ => (fmu_host::package::FmiVersion::Two, default),
+    };
     let out = a.out.clone().unwrap_or_else(|| PathBuf::from(default));
-    flight::fmu_component::write_component_fmu(&lib, &out, &config)?;
+    flight::fmu_component::write_component_fmu_as(&lib, &out, &config, version)?;
     println!(
-        "wrote {} (FMI 2 CS, {}, GUID {})",
+        "wrote {} (FMI {} CS, {}, {} {})",
         out.display(),
+        a.fmi,
         role.model_identifier(),
+        if a.fmi == 3 { "instantiation token" } else { "GUID" },
         fmu_component::xml::guid_of(&config)
     );
     Ok(())

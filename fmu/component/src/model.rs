@@ -115,6 +115,28 @@ pub struct Instance {
     /// Steps taken: the component's k.
     k: u64,
     start: f64,
+    /// Instantiated through the FMI 3 API: messages name FMI 3's functions.
+    pub fmi3: bool,
+}
+
+/// FMI 2 function names as FMI 3 calls them, where the two differ by more than the prefix (the
+/// rest is renamed by the prefix alone: fmi2DoStep is fmi3DoStep, and so on).
+const FMI3_NAMES: [(&str, &str); 6] = [
+    ("fmi2GetFMUstate", "fmi3GetFMUState"),
+    ("fmi2SetFMUstate", "fmi3SetFMUState"),
+    ("fmi2SerializeFMUstate", "fmi3SerializeFMUState"),
+    ("fmi2DeSerializeFMUstate", "fmi3DeserializeFMUState"),
+    ("fmi2SetupExperiment", "fmi3EnterInitializationMode"),
+    ("fmi2Instantiate", "fmi3InstantiateCoSimulation"),
+];
+
+/// `msg` with the FMI 2 calls it names renamed to their FMI 3 twins.
+fn in_fmi3_terms(msg: &str) -> String {
+    let mut m = msg.to_owned();
+    for (two, three) in FMI3_NAMES {
+        m = m.replace(two, three);
+    }
+    m.replace("fmi2", "fmi3")
 }
 
 impl Instance {
@@ -146,6 +168,7 @@ impl Instance {
             built: None,
             k: 0,
             start: 0.0,
+            fmi3: false,
         };
         inst.reset();
         Ok(inst)
@@ -187,12 +210,23 @@ impl Instance {
 
     /// Logs an error and returns the Error status.
     pub fn error(&self, msg: &str) -> Status {
+        if self.fmi3 {
+            (self.logger)(Status::Error, "logStatusError", &in_fmi3_terms(msg));
+            return Status::Error;
+        }
         (self.logger)(Status::Error, "logStatusError", msg);
         Status::Error
     }
 
     fn trace(&self, msg: &str) {
         if self.logging {
+            let renamed;
+            let msg = if self.fmi3 {
+                renamed = in_fmi3_terms(msg);
+                &renamed
+            } else {
+                msg
+            };
             (self.logger)(Status::Ok, "logFmiCall", msg);
         }
     }

@@ -64,23 +64,7 @@ fn description(config: &ComponentConfig, guid: &str) -> String {
         .unwrap_or_default();
     let vars = variables(config, gains.as_ref());
     let id = config.role.model_identifier();
-    let what = match (config.role, &gains) {
-        (Role::Controller, Some(g)) => format!(
-            "The {} controller of pida-cosim (beside the {} estimator), built for scenario {}: r_k and x̂_k in, the rotor thrusts u_k out",
-            g.kind().name(),
-            config.estimator.name(),
-            config.scenario.name
-        ),
-        (Role::Reference, _) => format!(
-            "The reference r(t) of scenario {} of pida-cosim (the inputs ref.* of a controller FMU)",
-            config.scenario.name
-        ),
-        _ => format!(
-            "The {} estimator of pida-cosim, built for scenario {}: y_k and the applied thrust in, x̂_k, σ_k, the parameter estimates and the health flag out",
-            config.estimator.name(),
-            config.scenario.name
-        ),
-    };
+    let what = what_of(config, gains.as_ref());
     let mut s = String::new();
     let _ = writeln!(s, "<?xml version=\"1.0\" encoding=\"UTF-8\"?>");
     let _ = writeln!(
@@ -158,12 +142,137 @@ fn description(config: &ComponentConfig, guid: &str) -> String {
     s
 }
 
+/// The description attribute: what the component is and what it was built for.
+fn what_of(config: &ComponentConfig, gains: Option<&controller::ControllerGains>) -> String {
+    match (config.role, gains) {
+        (Role::Controller, Some(g)) => format!(
+            "The {} controller of pida-cosim (beside the {} estimator), built for scenario {}: r_k and x̂_k in, the rotor thrusts u_k out",
+            g.kind().name(),
+            config.estimator.name(),
+            config.scenario.name
+        ),
+        (Role::Reference, _) => format!(
+            "The reference r(t) of scenario {} of pida-cosim (the inputs ref.* of a controller FMU)",
+            config.scenario.name
+        ),
+        _ => format!(
+            "The {} estimator of pida-cosim, built for scenario {}: y_k and the applied thrust in, x̂_k, σ_k, the parameter estimates and the health flag out",
+            config.estimator.name(),
+            config.scenario.name
+        ),
+    }
+}
+
+/// The archive name of a component's FMI 3 twin beside its FMI 2 archive `name` (`x.fmu` →
+/// `x-fmi3.fmu`, as the plant's `quadcopter-fmi3.fmu`).
+pub fn fmi3_archive(name: &str) -> String {
+    match name.strip_suffix(".fmu") {
+        Some(stem) => format!("{stem}-fmi3.fmu"),
+        None => format!("{name}-fmi3"),
+    }
+}
+
+/// modelDescription.xml of the FMI 3.0 Co-Simulation twin of the FMU `config` describes: the same
+/// variables with the same value references (FMI 3's type elements instead of ScalarVariable),
+/// the independent variable `time` after them, the instantiation token = the FMI 2 GUID (the
+/// interface and the resources are the same), the same empty output dependencies.
+pub fn model_description3(config: &ComponentConfig) -> String {
+    let gains = config.controller_gains().ok().flatten();
+    let gain_values: Vec<f64> = gains
+        .as_ref()
+        .map(|g| g.named_values().into_iter().map(|(_, v)| v).collect())
+        .unwrap_or_default();
+    let vars = variables(config, gains.as_ref());
+    let id = config.role.model_identifier();
+    let mut s = String::new();
+    let _ = writeln!(s, "<?xml version=\"1.0\" encoding=\"UTF-8\"?>");
+    let _ = writeln!(
+        s,
+        "<fmiModelDescription fmiVersion=\"3.0\" modelName=\"{id}\" instantiationToken=\"{}\" description=\"{}\" generationTool=\"pida-cosim {}\" variableNamingConvention=\"structured\">",
+        guid_of(config),
+        escape(&what_of(config, gains.as_ref())),
+        env!("CARGO_PKG_VERSION")
+    );
+    let _ = writeln!(
+        s,
+        "  <CoSimulation modelIdentifier=\"{id}\" canHandleVariableCommunicationStepSize=\"false\" fixedInternalStepSize=\"{:?}\" canGetAndSetFMUState=\"true\" canSerializeFMUState=\"true\" providesDirectionalDerivatives=\"false\" providesAdjointDerivatives=\"false\" providesPerElementDependencies=\"false\" maxOutputDerivativeOrder=\"0\" providesIntermediateUpdate=\"false\" mightReturnEarlyFromDoStep=\"false\" canReturnEarlyAfterIntermediateUpdate=\"false\" hasEventMode=\"false\" providesEvaluateDiscreteStates=\"false\"/>",
+        config.scenario.period
+    );
+    let mut unit_names = units(&vars);
+    if !unit_names.contains(&"s") {
+        unit_names.push("s");
+    }
+    let _ = writeln!(s, "  <UnitDefinitions>");
+    for u in unit_names {
+        let _ = writeln!(s, "    <Unit name=\"{}\"/>", escape(u));
+    }
+    let _ = writeln!(s, "  </UnitDefinitions>");
+    let _ = writeln!(s, "  <LogCategories>");
+    for (n, d) in LOG_CATEGORIES {
+        let _ = writeln!(s, "    <Category name=\"{n}\" description=\"{}\"/>", escape(d));
+    }
+    let _ = writeln!(s, "  </LogCategories>");
+    let period = config.scenario.period;
+    let _ = writeln!(
+        s,
+        "  <DefaultExperiment startTime=\"0.0\" stopTime=\"{:?}\" stepSize=\"{period:?}\"/>",
+        config.scenario.steps() as f64 * period
+    );
+    let _ = writeln!(s, "  <ModelVariables>");
+    for (vr, v) in vars.iter().enumerate() {
+        let (causality, variability, initial) = match (v.causality, v.ty) {
+            (Causality::Parameter, _) => ("parameter", "fixed", Some("exact")),
+            (Causality::Input, Ty::Real) => ("input", "continuous", None),
+            (Causality::Input, _) => ("input", "discrete", None),
+            (Causality::Output, _) => ("output", "discrete", Some("exact")),
+        };
+        let element = match v.ty {
+            Ty::Real => "Float64",
+            Ty::Integer => "Int32",
+            Ty::Boolean => "Boolean",
+        };
+        let _ = write!(
+            s,
+            "    <{element} name=\"{}\" valueReference=\"{vr}\" description=\"{}\" causality=\"{causality}\" variability=\"{variability}\"",
+            escape(&v.name),
+            escape(&v.description)
+        );
+        if let Some(i) = initial {
+            let _ = write!(s, " initial=\"{i}\"");
+        }
+        if !v.unit.is_empty() {
+            let _ = write!(s, " unit=\"{}\"", escape(v.unit));
+        }
+        let _ = writeln!(
+            s,
+            " start=\"{}\"/>",
+            value_text(start_of(config, &gain_values, v))
+        );
+    }
+    let _ = writeln!(
+        s,
+        "    <Float64 name=\"time\" valueReference=\"{}\" description=\"Simulation time\" causality=\"independent\" variability=\"continuous\" unit=\"s\"/>",
+        vars.len()
+    );
+    let _ = writeln!(s, "  </ModelVariables>");
+    let _ = writeln!(s, "  <ModelStructure>");
+    for (vr, v) in vars.iter().enumerate() {
+        if v.causality == Causality::Output {
+            // As in FMI 2: a step's answer is held until the next, no same-point dependency.
+            let _ = writeln!(s, "    <Output valueReference=\"{vr}\" dependencies=\"\"/>");
+        }
+    }
+    let _ = writeln!(s, "  </ModelStructure>");
+    let _ = writeln!(s, "</fmiModelDescription>");
+    s
+}
+
 /// A short documentation page: what the FMU is and its variables.
 pub fn documentation(config: &ComponentConfig) -> String {
     let gains = config.controller_gains().ok().flatten();
     let vars = variables(config, gains.as_ref());
     let mut s = format!(
-        "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>{id}</title></head><body>\n<h1>{id}</h1>\n<p>Built for scenario {} (period {} s), estimator {}. Inputs set at t_k are taken by fmi2DoStep(t_k, h), whose answer is held on the outputs until the next step.</p>\n<table><tr><th>name</th><th>causality</th><th>type</th><th>unit</th><th>description</th></tr>\n",
+        "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>{id}</title></head><body>\n<h1>{id}</h1>\n<p>Built for scenario {} (period {} s), estimator {}. Inputs set at t_k are taken by the step from t_k (fmi2DoStep / fmi3DoStep(t_k, h)), whose answer is held on the outputs until the next step.</p>\n<table><tr><th>name</th><th>causality</th><th>type</th><th>unit</th><th>description</th></tr>\n",
         escape(&config.scenario.name),
         config.scenario.period,
         config.estimator.name(),

@@ -16,8 +16,8 @@ use std::panic::catch_unwind;
 
 use super::sys::*;
 use crate::export::{
-    as_boolean, as_integer, as_real, debug_logging, free_instance, get_scalars, no_variables_of,
-    resource_path, set_scalars, slice, str_arg, unsupported, with,
+    as_boolean, as_integer, as_real, debug_logging, free_instance, get_scalars, resource_path, set_scalars,
+    slice, str_arg, unsupported, with,
 };
 use crate::model::{Instance, Status};
 use crate::vars::Value;
@@ -278,88 +278,6 @@ scalar_access!(get fmi3GetBoolean, fmi3Boolean, as_boolean);
 scalar_access!(set fmi3SetFloat64, fmi3Float64, Value::Real);
 scalar_access!(set fmi3SetInt32, fmi3Int32, Value::Integer);
 scalar_access!(set fmi3SetBoolean, fmi3Boolean, Value::Boolean);
-
-macro_rules! no_variables {
-    ($fn:ident, $ty:ty, $what:expr, $set:expr) => {
-        #[unsafe(no_mangle)]
-        pub unsafe extern "C" fn $fn(
-            instance: fmi3Instance,
-            vr: *const fmi3ValueReference,
-            nvr: usize,
-            _values: $ty,
-            _n_values: usize,
-        ) -> fmi3Status {
-            unsafe { no_variables_of(instance, (vr, nvr), stringify!($fn), $what, $set) }
-        }
-    };
-}
-
-no_variables!(fmi3GetFloat32, *mut fmi3Float32, "Float32", false);
-no_variables!(fmi3GetInt8, *mut fmi3Int8, "Int8", false);
-no_variables!(fmi3GetUInt8, *mut fmi3UInt8, "UInt8", false);
-no_variables!(fmi3GetInt16, *mut fmi3Int16, "Int16", false);
-no_variables!(fmi3GetUInt16, *mut fmi3UInt16, "UInt16", false);
-no_variables!(fmi3GetUInt32, *mut fmi3UInt32, "UInt32", false);
-no_variables!(fmi3GetInt64, *mut fmi3Int64, "Int64", false);
-no_variables!(fmi3GetUInt64, *mut fmi3UInt64, "UInt64", false);
-no_variables!(fmi3GetString, *mut fmi3String, "String", false);
-no_variables!(fmi3SetFloat32, *const fmi3Float32, "Float32", true);
-no_variables!(fmi3SetInt8, *const fmi3Int8, "Int8", true);
-no_variables!(fmi3SetUInt8, *const fmi3UInt8, "UInt8", true);
-no_variables!(fmi3SetInt16, *const fmi3Int16, "Int16", true);
-no_variables!(fmi3SetUInt16, *const fmi3UInt16, "UInt16", true);
-no_variables!(fmi3SetUInt32, *const fmi3UInt32, "UInt32", true);
-no_variables!(fmi3SetInt64, *const fmi3Int64, "Int64", true);
-no_variables!(fmi3SetUInt64, *const fmi3UInt64, "UInt64", true);
-no_variables!(fmi3SetString, *const fmi3String, "String", true);
-
-#[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi3GetBinary(
-    instance: fmi3Instance,
-    vr: *const fmi3ValueReference,
-    nvr: usize,
-    _sizes: *mut usize,
-    values: *mut fmi3Binary,
-    n_values: usize,
-) -> fmi3Status {
-    let _ = (values, n_values);
-    unsafe { no_variables_of(instance, (vr, nvr), "fmi3GetBinary", "Binary", false) }
-}
-
-#[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi3SetBinary(
-    instance: fmi3Instance,
-    vr: *const fmi3ValueReference,
-    nvr: usize,
-    _sizes: *const usize,
-    values: *const fmi3Binary,
-    n_values: usize,
-) -> fmi3Status {
-    let _ = (values, n_values);
-    unsafe { no_variables_of(instance, (vr, nvr), "fmi3SetBinary", "Binary", true) }
-}
-
-#[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi3GetClock(
-    instance: fmi3Instance,
-    vr: *const fmi3ValueReference,
-    nvr: usize,
-    values: *mut fmi3Clock,
-) -> fmi3Status {
-    let _ = values;
-    unsafe { no_variables_of(instance, (vr, nvr), "fmi3GetClock", "Clock", false) }
-}
-
-#[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi3SetClock(
-    instance: fmi3Instance,
-    vr: *const fmi3ValueReference,
-    nvr: usize,
-    values: *const fmi3Clock,
-) -> fmi3Status {
-    let _ = values;
-    unsafe { no_variables_of(instance, (vr, nvr), "fmi3SetClock", "Clock", true) }
-}
 
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn fmi3GetFMUState(instance: fmi3Instance, state: *mut fmi3FMUState) -> fmi3Status {

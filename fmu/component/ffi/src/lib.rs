@@ -1,6 +1,6 @@
 //! # component-fmu: the component FMUs' shared library
 //!
-//! The FMI 2.0 C API of the component FMUs: the common and Co-Simulation functions (every one
+//! The FMI 2.0 and (in [`fmi3`]) 3.0 C APIs of the component FMUs: the common and Co-Simulation functions (every one
 //! exists, as hosts resolve them all; those of capabilities the description does not declare log
 //! why and return fmi2Error).
 //!
@@ -16,6 +16,8 @@
     non_snake_case,
     missing_docs
 )]
+
+mod fmi3;
 
 use std::ffi::{CString, c_char, c_int, c_void};
 use std::panic::{AssertUnwindSafe, catch_unwind};
@@ -114,47 +116,78 @@ pub unsafe extern "C" fn fmi2Instantiate(
                 )
             };
         };
+        let owned = name.clone();
+        let log = move |s: Status, c: &str, m: &str| log_raw(s, c, m, &owned);
         let fail = |msg: &str| {
-            log_raw(
+            log(
                 Status::Error,
                 "logStatusError",
                 &format!("fmi2Instantiate: {msg}"),
-                &name,
             );
             std::ptr::null_mut()
         };
-        if name.is_empty() {
-            return fail("the instance name is NULL or empty");
-        }
         if fmu_type != fmi2CoSimulation {
             return fail(&format!(
                 "interface type {fmu_type}: this FMU is Co-Simulation only (1)"
             ));
         }
         // SAFETY: as above.
-        let Some(dir) = unsafe { str_arg(fmu_resource_location) }.and_then(resource_path) else {
-            return fail(
-                "the resource location is not a file: URI; a component FMU reads resources/component.json",
-            );
-        };
-        let config = match ComponentConfig::read(std::path::Path::new(&dir)) {
-            Ok((c, _)) => c,
-            Err(e) => return fail(&format!("the component in the resources is refused: {e}")),
-        };
-        let expected = fmu_component::xml::guid_of(&config);
+        let dir = unsafe { str_arg(fmu_resource_location) }.and_then(resource_path);
         // SAFETY: as above.
-        let given = unsafe { str_arg(fmu_guid) };
-        if given != Some(&*expected) {
-            return fail(&format!("wrong GUID {given:?}, this FMU is {expected}"));
-        }
-        let owned = name.clone();
-        let logger: fmu_component::model::Logger = Box::new(move |s, c, m| log_raw(s, c, m, &owned));
-        match Instance::new(&name, logger, logging_on != fmi2False, config, expected) {
-            Ok(inst) => Box::into_raw(Box::new(Boxed { inst, last_time: 0.0 })).cast(),
-            Err(e) => fail(&e),
-        }
+        let guid = unsafe { str_arg(fmu_guid) };
+        new_instance(&name, guid, dir, logging_on != fmi2False, false, log)
     });
     result.unwrap_or(std::ptr::null_mut())
+}
+
+/// The instance both APIs' instantiate functions create, or NULL after a log line saying why:
+/// `dir` is the resources folder (None: the host gave no usable location), `guid` what the host
+/// passed as the GUID (FMI 2) or instantiation token (FMI 3).
+fn new_instance(
+    name: &str,
+    guid: Option<&str>,
+    dir: Option<String>,
+    logging_on: bool,
+    fmi3: bool,
+    log: impl Fn(Status, &str, &str) + Send + Sync + 'static,
+) -> *mut c_void {
+    // Shared by the refusals here and the instance's logger.
+    let log = std::sync::Arc::new(log);
+    let func = if fmi3 {
+        "fmi3InstantiateCoSimulation"
+    } else {
+        "fmi2Instantiate"
+    };
+    let fail = |msg: &str| {
+        log(Status::Error, "logStatusError", &format!("{func}: {msg}"));
+        std::ptr::null_mut()
+    };
+    if name.is_empty() {
+        return fail("the instance name is NULL or empty");
+    }
+    let Some(dir) = dir else {
+        return fail(
+            "the resource location is not a folder (FMI 3: an absolute path; FMI 2: a file: URI); a component FMU reads resources/component.json",
+        );
+    };
+    let config = match ComponentConfig::read(std::path::Path::new(&dir)) {
+        Ok((c, _)) => c,
+        Err(e) => return fail(&format!("the component in the resources is refused: {e}")),
+    };
+    let expected = fmu_component::xml::guid_of(&config);
+    if guid != Some(&*expected) {
+        let what = if fmi3 { "instantiation token" } else { "GUID" };
+        return fail(&format!("wrong {what} {guid:?}, this FMU is {expected}"));
+    }
+    let shared = std::sync::Arc::clone(&log);
+    let logger: fmu_component::model::Logger = Box::new(move |s, c, m| shared(s, c, m));
+    match Instance::new(name, logger, logging_on, config, expected) {
+        Ok(mut inst) => {
+            inst.fmi3 = fmi3;
+            Box::into_raw(Box::new(Boxed { inst, last_time: 0.0 })).cast()
+        }
+        Err(e) => fail(&e),
+    }
 }
 
 #[unsafe(no_mangle)]

@@ -1,6 +1,7 @@
 //! The FMI 3.0 C types (fmi3PlatformTypes.h, fmi3FunctionTypes.h), written out by hand for the same
-//! reasons as [`crate::sys`]; `tests/abi.rs` checks every exported function against `fmi-sys`'s
-//! bindings of the official headers.
+//! reasons as [`crate::sys`]; `fmu/tests/abi.rs` checks the plant's exported functions against
+//! `fmi-sys`'s bindings of the official headers (the component library's share these types and,
+//! for the absent capabilities, the same generated functions).
 #![allow(non_camel_case_types, non_upper_case_globals, non_snake_case)]
 
 use std::ffi::{c_char, c_uint, c_void};
