@@ -219,6 +219,9 @@ pub struct ComponentFmus {
     pub estimator: Option<PathBuf>,
     /// The variable mapping (ours by default).
     pub map: ComponentMap,
+    /// The longest a call of an FMU another tool made may take before the run ends naming it
+    /// (None: called inline, unbounded, as ours always are).
+    pub call_timeout: Option<std::time::Duration>,
 }
 
 impl ComponentFmus {
@@ -391,6 +394,12 @@ pub struct FmuController {
 }
 
 impl FmuController {
+    /// Whether this build's pida-cosim made the FMU (its generationTool says so): ours are called
+    /// inline, another tool's on a thread of their own with a time-out ([`crate::fmu_watch`]).
+    pub fn made_by_us(&self) -> bool {
+        self.inst.borrow().fmu().generation_tool.starts_with("pida-cosim")
+    }
+
     /// Opens the controller FMU at `path` for a run of `scenario`, its variables found by `map`.
     pub fn open(path: &Path, map: &ControllerMap, scenario: &Scenario) -> Result<Self> {
         let label = format!("controller FMU {}", path.display());
@@ -633,6 +642,12 @@ pub struct FmuEstimator {
 }
 
 impl FmuEstimator {
+    /// Whether this build's pida-cosim made the FMU (its generationTool says so): ours are called
+    /// inline, another tool's on a thread of their own with a time-out ([`crate::fmu_watch`]).
+    pub fn made_by_us(&self) -> bool {
+        self.inst.borrow().fmu().generation_tool.starts_with("pida-cosim")
+    }
+
     /// Opens the estimator FMU at `path` for a run of `scenario` with `seed`, its variables found
     /// by `map`.
     pub fn open(path: &Path, map: &EstimatorMap, scenario: &Scenario, seed: u64) -> Result<Self> {
@@ -815,28 +830,39 @@ impl EstimatorComponent for FmuEstimator {
 pub enum AnyEstimator {
     /// Ours.
     Native(Box<EstimatorSlot>),
-    /// An FMU.
+    /// An FMU of ours, called inline.
     Fmu(Box<FmuEstimator>),
+    /// An FMU another tool made, on a thread of its own with a time-out ([`crate::fmu_watch`]).
+    Watched(Box<crate::fmu_watch::WatchedEstimator<FmuEstimator>>),
 }
 
 /// Our controller or an FMU, in one slot type.
 pub enum AnyController {
     /// Ours.
     Native(Box<ControllerSlot>),
-    /// An FMU.
+    /// An FMU of ours, called inline.
     Fmu(Box<FmuController>),
+    /// An FMU another tool made, on a thread of its own with a time-out ([`crate::fmu_watch`]).
+    Watched(Box<crate::fmu_watch::WatchedController<FmuController>>),
 }
 
 impl AnyEstimator {
     /// The slot a run of `scenario` (seed, estimator kind) gets under `fmus`.
     pub fn new(scenario: &Scenario, seed: u64, kind: EstimatorKind, fmus: &ComponentFmus) -> Result<Self> {
         Ok(match &fmus.estimator {
-            Some(p) => Self::Fmu(Box::new(FmuEstimator::open(
-                p,
-                &fmus.map.estimator,
-                scenario,
-                seed,
-            )?)),
+            Some(p) => {
+                let e = FmuEstimator::open(p, &fmus.map.estimator, scenario, seed)?;
+                match fmus.call_timeout.filter(|_| !e.made_by_us()) {
+                    Some(timeout) => {
+                        let label = e.label.clone();
+                        Self::Watched(Box::new(
+                            crate::fmu_watch::WatchedEstimator::new(e, &label, timeout)
+                                .context(format!("starting the thread of {label}"))?,
+                        ))
+                    }
+                    None => Self::Fmu(Box::new(e)),
+                }
+            }
             None => Self::Native(Box::new(EstimatorSlot::new(scenario, seed, kind))),
         })
     }
@@ -845,7 +871,7 @@ impl AnyEstimator {
     pub fn seconds_per_update(&self) -> Option<f64> {
         match self {
             Self::Native(e) => Some(e.seconds_per_update()),
-            Self::Fmu(_) => None,
+            Self::Fmu(_) | Self::Watched(_) => None,
         }
     }
 }
@@ -868,7 +894,17 @@ impl AnyController {
                         scenario.name
                     );
                 }
-                Self::Fmu(Box::new(FmuController::open(p, &fmus.map.controller, scenario)?))
+                let c = FmuController::open(p, &fmus.map.controller, scenario)?;
+                match fmus.call_timeout.filter(|_| !c.made_by_us()) {
+                    Some(timeout) => {
+                        let label = c.label.clone();
+                        Self::Watched(Box::new(
+                            crate::fmu_watch::WatchedController::new(c, &label, timeout)
+                                .context(format!("starting the thread of {label}"))?,
+                        ))
+                    }
+                    None => Self::Fmu(Box::new(c)),
+                }
             }
             None => {
                 let slot = ControllerSlot::new(scenario, gains, kind);
@@ -887,42 +923,49 @@ impl EstimatorComponent for AnyEstimator {
         match self {
             Self::Native(e) => e.estimate(k, m, u),
             Self::Fmu(e) => e.estimate(k, m, u),
+            Self::Watched(e) => e.estimate(k, m, u),
         }
     }
     fn parameters(&self) -> Option<ParameterEstimate> {
         match self {
             Self::Native(e) => e.parameters(),
             Self::Fmu(e) => e.parameters(),
+            Self::Watched(e) => e.parameters(),
         }
     }
     fn sigma(&self) -> Option<[f64; 12]> {
         match self {
             Self::Native(e) => e.sigma(),
             Self::Fmu(e) => e.sigma(),
+            Self::Watched(e) => e.sigma(),
         }
     }
     fn health(&self) -> Option<Health> {
         match self {
             Self::Native(e) => e.health(),
             Self::Fmu(e) => e.health(),
+            Self::Watched(e) => e.health(),
         }
     }
     fn fault(&self) -> Option<String> {
         match self {
             Self::Native(e) => e.fault(),
             Self::Fmu(e) => e.fault(),
+            Self::Watched(e) => e.fault(),
         }
     }
     fn snapshot(&self) -> Option<Vec<u8>> {
         match self {
             Self::Native(e) => e.snapshot(),
             Self::Fmu(e) => e.snapshot(),
+            Self::Watched(e) => e.snapshot(),
         }
     }
     fn restore(&mut self, bytes: &[u8]) -> std::result::Result<(), RestoreError> {
         match self {
             Self::Native(e) => e.restore(bytes),
             Self::Fmu(e) => e.restore(bytes),
+            Self::Watched(e) => e.restore(bytes),
         }
     }
 }
@@ -932,30 +975,35 @@ impl ControllerComponent for AnyController {
         match self {
             Self::Native(c) => c.control(k, t, sp, x),
             Self::Fmu(c) => c.control(k, t, sp, x),
+            Self::Watched(c) => c.control(k, t, sp, x),
         }
     }
     fn adapt(&mut self, p: &ParameterEstimate) {
         match self {
             Self::Native(c) => c.adapt(p),
             Self::Fmu(c) => c.adapt(p),
+            Self::Watched(c) => c.adapt(p),
         }
     }
     fn fault(&self) -> Option<String> {
         match self {
             Self::Native(c) => c.fault(),
             Self::Fmu(c) => c.fault(),
+            Self::Watched(c) => c.fault(),
         }
     }
     fn snapshot(&self) -> Option<Vec<u8>> {
         match self {
             Self::Native(c) => c.snapshot(),
             Self::Fmu(c) => c.snapshot(),
+            Self::Watched(c) => c.snapshot(),
         }
     }
     fn restore(&mut self, bytes: &[u8]) -> std::result::Result<(), RestoreError> {
         match self {
             Self::Native(c) => c.restore(bytes),
             Self::Fmu(c) => c.restore(bytes),
+            Self::Watched(c) => c.restore(bytes),
         }
     }
 }

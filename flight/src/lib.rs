@@ -18,6 +18,7 @@ mod error;
 pub mod figures;
 pub mod fly;
 pub mod fmu_component;
+pub mod fmu_watch;
 pub mod live;
 pub mod lockstep;
 pub mod mcap_out;

@@ -202,6 +202,8 @@ impl LockstepArgs {
             controller: self.controller_fmu.clone(),
             estimator: self.estimator_fmu.clone(),
             map,
+            // The coordinator's own bound on any reply bounds each call of another tool's FMU.
+            call_timeout: Some(Duration::from_secs_f64(self.timeout.max(0.001))),
         })
     }
 

@@ -169,6 +169,7 @@ fn peer_at(role_served: PeerRole, standby: bool, a: &PeerCommon, swap_at: Option
                 controller: (role == PeerRole::Controller).then(|| path.clone()),
                 estimator: (role == PeerRole::Estimator).then(|| path.clone()),
                 map,
+                call_timeout: Some(opts.timeout),
             };
             opts.implementation = Some(format!("fmu:{}", path.display()));
             match role {

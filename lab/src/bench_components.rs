@@ -11,6 +11,7 @@ use std::time::Instant;
 
 use controller::{ControllerGains, ControllerKind, Setpoint};
 use flight::fmu_component::{ComponentMap, FmuController, FmuEstimator, write_component_fmu};
+use flight::fmu_watch::WatchedController;
 use flight::{Result, bail};
 use fmu_component::{ComponentConfig, Role};
 use plant::{Measurement, State};
@@ -138,6 +139,19 @@ pub fn run(out: &Path) -> Result<Vec<Row>> {
             d.thrust.iter().map(|x| x.to_bits()).collect()
         })?;
         rows.push(row(format!("controller {}", kind.name()), a, b));
+        if kind == ControllerKind::Pida {
+            // The same FMU as another tool's would run: on a thread of its own, each step bounded
+            // by a time-out (flight::fmu_watch): what the hand-over costs on top of the FFI.
+            let mut native = ControllerSlot::new(&sc, &gains, EstimatorKind::Ekf);
+            let fmu = FmuController::open(&path, &map.controller, &sc)?;
+            let mut watched = WatchedController::new(fmu, "bench", std::time::Duration::from_secs(10))?;
+            let (a, b) = alternate(n, |is_fmu, k| {
+                let c: &mut dyn ControllerComponent = if is_fmu { &mut watched } else { &mut native };
+                let d = c.control(k as u64, rec.t[k], &rec.setpoints[k], &rec.estimates[k]);
+                d.thrust.iter().map(|x| x.to_bits()).collect()
+            })?;
+            rows.push(row("controller pida, watched (another tool's FMU)".into(), a, b));
+        }
     }
     for kind in [EstimatorKind::None, EstimatorKind::Ekf, EstimatorKind::Pf] {
         let path = work.join(format!("estimator-{}.fmu", kind.name()));

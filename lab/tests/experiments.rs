@@ -224,6 +224,7 @@ fn bench_components_times_each_component_native_and_as_its_fmu() {
         names,
         [
             "controller pida",
+            "controller pida, watched (another tool's FMU)",
             "controller cascade",
             "controller se3",
             "estimator none",

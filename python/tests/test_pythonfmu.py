@@ -113,6 +113,28 @@ def test_a_controller_fmu_that_errs_or_answers_nan_mid_run_ends_it_naming_the_fm
         assert (out / "step.csv").read_bytes() == before
 
 
+def test_a_controller_fmu_hosted_by_the_run_that_hangs_is_bounded_by_the_timeout(tmp_path):
+    """The FMU hosted by `pida fly` itself (in process, and as a peer of the one-process zenoh
+    lockstep, where a local peer's step runs inside the coordinator's own put) never returns from
+    fmi2DoStep at t = 0.5 s: after --timeout the run ends naming the FMU and the step, keeps the 500
+    samples, leaves the earlier complete CSV alone, and the process exits though the FMU's thread is
+    still inside the call."""
+    out = tmp_path / "out"
+    good = subprocess.run([PIDA, "fly", "step", "--transport", "in-process", "--out", str(out)], capture_output=True)
+    assert good.returncode == 0
+    before = (out / "step.csv").read_bytes()
+    fmu, config = faulty(tmp_path, 3)
+    for transport in ["in-process", "zenoh"]:
+        run = subprocess.run([PIDA, "fly", "step", "--controller-fmu", str(fmu), "--component-config", str(config),
+                              "--transport", transport, "--timeout", "2", "--out", str(out)],
+                             capture_output=True, text=True, timeout=120)
+        assert run.returncode != 0, (transport, run.stderr)
+        says = "Faulty.fmu: step 500 (t = 0.5 s) did not return within 2s"
+        assert says in run.stderr, (transport, run.stderr)
+        assert len((out / "step.incomplete.csv").read_text().splitlines()) == 501, transport
+        assert (out / "step.csv").read_bytes() == before, transport
+
+
 def test_a_controller_fmu_that_hangs_is_bounded_by_the_coordinators_timeout(tmp_path):
     """The FMU served by `pida peer controller --fmu` in a process of its own never returns from
     fmi2DoStep at t = 0.5 s: the coordinator waits --timeout for u, ends the run naming the peer

@@ -95,6 +95,8 @@ pub struct Fmu {
     pub guid: String,
     /// The CoSimulation modelIdentifier.
     pub model_identifier: String,
+    /// The model description's generationTool (empty when it names none): what made the FMU.
+    pub generation_tool: String,
     /// Every variable.
     pub variables: Vec<HostVar>,
     by_name: HashMap<String, usize>,
@@ -218,6 +220,7 @@ impl Fmu {
             dir,
             guid,
             model_identifier,
+            generation_tool: root.attribute("generationTool").unwrap_or("").to_owned(),
             variables,
             by_name,
             api,
