@@ -78,3 +78,31 @@ pub fn panic_text(p: &(dyn std::any::Any + Send)) -> String {
         .or_else(|| p.downcast_ref::<String>().cloned())
         .unwrap_or_else(|| "unknown panic".into())
 }
+
+/// What instantiating an FMI 3 interface an FMU does not declare does: a log line saying `why`
+/// (when the host gave a logger), then NULL. Never unwinds.
+///
+/// # Safety
+/// `log_message` and `env` are what the host passed to the instantiate function.
+pub unsafe fn refuse_interface3(
+    log_message: crate::sys3::fmi3LogMessageCallback,
+    env: crate::sys3::fmi3InstanceEnvironment,
+    func: &str,
+    why: &str,
+) -> crate::sys3::fmi3Instance {
+    let _ = std::panic::catch_unwind(|| {
+        if let Some(logger) = log_message {
+            let msg = std::ffi::CString::new(format!("{func}: {why}").replace('\0', " ")).unwrap_or_default();
+            // SAFETY: the host's callback with NUL-terminated strings that outlive the call.
+            unsafe {
+                logger(
+                    env,
+                    crate::sys3::fmi3Error,
+                    c"logStatusError".as_ptr(),
+                    msg.as_ptr(),
+                )
+            };
+        }
+    });
+    std::ptr::null_mut()
+}

@@ -12,10 +12,40 @@
 /// - `no_variables`: `unsafe fn(fmi3Instance, (vr, nvr), func, what, set) -> fmi3Status`, for the
 ///   Get/Set functions of a type the FMU has no variable of (zero value references is fmi3OK
 ///   in a state where the call is legal, any other an error naming the first);
-/// - `no_me`: why Model Exchange is absent; `directional`: why directional derivatives are.
+/// - `no_me`: why Model Exchange is absent (also what instantiating it or Scheduled Execution
+///   logs, before it returns NULL); `directional`: why directional derivatives are absent.
 #[macro_export]
 macro_rules! fmi3_absent_functions {
     (unsupported: $u:path, no_variables: $nv:path, no_me: $no_me:expr, directional: $dd:expr $(,)?) => {
+        #[unsafe(no_mangle)]
+        pub unsafe extern "C" fn fmi3InstantiateModelExchange(
+            _instance_name: $crate::sys3::fmi3String,
+            _instantiation_token: $crate::sys3::fmi3String,
+            _resource_path: $crate::sys3::fmi3String,
+            _visible: $crate::sys3::fmi3Boolean,
+            _logging_on: $crate::sys3::fmi3Boolean,
+            env: $crate::sys3::fmi3InstanceEnvironment,
+            log_message: $crate::sys3::fmi3LogMessageCallback,
+        ) -> $crate::sys3::fmi3Instance {
+            unsafe { $crate::ffi::refuse_interface3(log_message, env, "fmi3InstantiateModelExchange", $no_me) }
+        }
+
+        #[unsafe(no_mangle)]
+        pub unsafe extern "C" fn fmi3InstantiateScheduledExecution(
+            _instance_name: $crate::sys3::fmi3String,
+            _instantiation_token: $crate::sys3::fmi3String,
+            _resource_path: $crate::sys3::fmi3String,
+            _visible: $crate::sys3::fmi3Boolean,
+            _logging_on: $crate::sys3::fmi3Boolean,
+            env: $crate::sys3::fmi3InstanceEnvironment,
+            log_message: $crate::sys3::fmi3LogMessageCallback,
+            _clock_update: $crate::sys3::fmi3ClockUpdateCallback,
+            _lock: $crate::sys3::fmi3LockPreemptionCallback,
+            _unlock: $crate::sys3::fmi3UnlockPreemptionCallback,
+        ) -> $crate::sys3::fmi3Instance {
+            unsafe { $crate::ffi::refuse_interface3(log_message, env, "fmi3InstantiateScheduledExecution", $no_me) }
+        }
+
         $crate::__fmi3_unsupported!($u, fmi3EnterEventMode(), "this FMU has no event mode (hasEventMode=\"false\")");
         $crate::__fmi3_unsupported!($u, fmi3EnterConfigurationMode(), "this FMU has no structural parameters");
         $crate::__fmi3_unsupported!($u, fmi3ExitConfigurationMode(), "this FMU has no structural parameters");

@@ -58,10 +58,7 @@ pub fn model_description(config: &ComponentConfig) -> String {
 
 fn description(config: &ComponentConfig, guid: &str) -> String {
     let gains = config.controller_gains().ok().flatten();
-    let gain_values: Vec<f64> = gains
-        .as_ref()
-        .map(|g| g.named_values().into_iter().map(|(_, v)| v).collect())
-        .unwrap_or_default();
+    let gain_values = gain_values(gains.as_ref());
     let vars = variables(config, gains.as_ref());
     let id = config.role.model_identifier();
     let what = what_of(config, gains.as_ref());
@@ -77,31 +74,10 @@ fn description(config: &ComponentConfig, guid: &str) -> String {
         s,
         "  <CoSimulation modelIdentifier=\"{id}\" canHandleVariableCommunicationStepSize=\"false\" canGetAndSetFMUstate=\"true\" canSerializeFMUstate=\"true\" canNotUseMemoryManagementFunctions=\"true\" providesDirectionalDerivative=\"false\"/>"
     );
-    let _ = writeln!(s, "  <UnitDefinitions>");
-    for u in units(&vars) {
-        let _ = writeln!(s, "    <Unit name=\"{}\"/>", escape(u));
-    }
-    let _ = writeln!(s, "  </UnitDefinitions>");
-    let _ = writeln!(s, "  <LogCategories>");
-    for (n, d) in LOG_CATEGORIES {
-        let _ = writeln!(s, "    <Category name=\"{n}\" description=\"{}\"/>", escape(d));
-    }
-    let _ = writeln!(s, "  </LogCategories>");
-    let period = config.scenario.period;
-    let _ = writeln!(
-        s,
-        "  <DefaultExperiment startTime=\"0.0\" stopTime=\"{:?}\" stepSize=\"{period:?}\"/>",
-        config.scenario.steps() as f64 * period
-    );
+    units_categories_experiment(&mut s, &units(&vars), config);
     let _ = writeln!(s, "  <ModelVariables>");
     for (vr, v) in vars.iter().enumerate() {
-        let (causality, variability, initial) = match (v.causality, v.ty) {
-            (Causality::Parameter, _) => ("parameter", "fixed", Some("exact")),
-            (Causality::Input, Ty::Real) => ("input", "continuous", None),
-            (Causality::Input, _) => ("input", "discrete", None),
-            // Held between steps: discrete, and known before the first (the start values).
-            (Causality::Output, _) => ("output", "discrete", Some("exact")),
-        };
+        let (causality, variability, initial) = attributes(v);
         let _ = write!(
             s,
             "    <ScalarVariable name=\"{}\" valueReference=\"{vr}\" description=\"{}\" causality=\"{causality}\" variability=\"{variability}\"",
@@ -142,6 +118,44 @@ fn description(config: &ComponentConfig, guid: &str) -> String {
     s
 }
 
+/// The gains' values in the table's order (none for a component without gains).
+fn gain_values(gains: Option<&controller::ControllerGains>) -> Vec<f64> {
+    gains
+        .map(|g| g.named_values().into_iter().map(|(_, v)| v).collect())
+        .unwrap_or_default()
+}
+
+/// A variable's causality, variability and initial attributes (the same in FMI 2 and 3).
+fn attributes(v: &crate::vars::Var) -> (&'static str, &'static str, Option<&'static str>) {
+    match (v.causality, v.ty) {
+        (Causality::Parameter, _) => ("parameter", "fixed", Some("exact")),
+        (Causality::Input, Ty::Real) => ("input", "continuous", None),
+        (Causality::Input, _) => ("input", "discrete", None),
+        // Held between steps: discrete, and known before the first (the start values).
+        (Causality::Output, _) => ("output", "discrete", Some("exact")),
+    }
+}
+
+/// UnitDefinitions, LogCategories and DefaultExperiment, whose form both versions share.
+fn units_categories_experiment(s: &mut String, unit_names: &[&str], config: &ComponentConfig) {
+    let _ = writeln!(s, "  <UnitDefinitions>");
+    for u in unit_names {
+        let _ = writeln!(s, "    <Unit name=\"{}\"/>", escape(u));
+    }
+    let _ = writeln!(s, "  </UnitDefinitions>");
+    let _ = writeln!(s, "  <LogCategories>");
+    for (n, d) in LOG_CATEGORIES {
+        let _ = writeln!(s, "    <Category name=\"{n}\" description=\"{}\"/>", escape(d));
+    }
+    let _ = writeln!(s, "  </LogCategories>");
+    let period = config.scenario.period;
+    let _ = writeln!(
+        s,
+        "  <DefaultExperiment startTime=\"0.0\" stopTime=\"{:?}\" stepSize=\"{period:?}\"/>",
+        config.scenario.steps() as f64 * period
+    );
+}
+
 /// The description attribute: what the component is and what it was built for.
 fn what_of(config: &ComponentConfig, gains: Option<&controller::ControllerGains>) -> String {
     match (config.role, gains) {
@@ -178,10 +192,7 @@ pub fn fmi3_archive(name: &str) -> String {
 /// interface and the resources are the same), the same empty output dependencies.
 pub fn model_description3(config: &ComponentConfig) -> String {
     let gains = config.controller_gains().ok().flatten();
-    let gain_values: Vec<f64> = gains
-        .as_ref()
-        .map(|g| g.named_values().into_iter().map(|(_, v)| v).collect())
-        .unwrap_or_default();
+    let gain_values = gain_values(gains.as_ref());
     let vars = variables(config, gains.as_ref());
     let id = config.role.model_identifier();
     let mut s = String::new();
@@ -202,30 +213,10 @@ pub fn model_description3(config: &ComponentConfig) -> String {
     if !unit_names.contains(&"s") {
         unit_names.push("s");
     }
-    let _ = writeln!(s, "  <UnitDefinitions>");
-    for u in unit_names {
-        let _ = writeln!(s, "    <Unit name=\"{}\"/>", escape(u));
-    }
-    let _ = writeln!(s, "  </UnitDefinitions>");
-    let _ = writeln!(s, "  <LogCategories>");
-    for (n, d) in LOG_CATEGORIES {
-        let _ = writeln!(s, "    <Category name=\"{n}\" description=\"{}\"/>", escape(d));
-    }
-    let _ = writeln!(s, "  </LogCategories>");
-    let period = config.scenario.period;
-    let _ = writeln!(
-        s,
-        "  <DefaultExperiment startTime=\"0.0\" stopTime=\"{:?}\" stepSize=\"{period:?}\"/>",
-        config.scenario.steps() as f64 * period
-    );
+    units_categories_experiment(&mut s, &unit_names, config);
     let _ = writeln!(s, "  <ModelVariables>");
     for (vr, v) in vars.iter().enumerate() {
-        let (causality, variability, initial) = match (v.causality, v.ty) {
-            (Causality::Parameter, _) => ("parameter", "fixed", Some("exact")),
-            (Causality::Input, Ty::Real) => ("input", "continuous", None),
-            (Causality::Input, _) => ("input", "discrete", None),
-            (Causality::Output, _) => ("output", "discrete", Some("exact")),
-        };
+        let (causality, variability, initial) = attributes(v);
         let element = match v.ty {
             Ty::Real => "Float64",
             Ty::Integer => "Int32",

@@ -124,51 +124,6 @@ pub unsafe extern "C" fn fmi3InstantiateCoSimulation(
     result.unwrap_or(std::ptr::null_mut())
 }
 
-/// Instantiating an interface this FMU does not declare: NULL, after a log line.
-unsafe fn refuse_interface(
-    log_message: fmi3LogMessageCallback,
-    env: fmi3InstanceEnvironment,
-    what: &str,
-) -> fmi3Instance {
-    let _ = catch_unwind(|| {
-        if let Some(logger) = log_message {
-            let msg = CString::new(format!("{what}: this FMI 3 FMU is Co-Simulation only (quadcopter.fmu, FMI 2, also offers Model Exchange)")).unwrap_or_default();
-            // SAFETY: the host's callback with NUL-terminated strings.
-            unsafe { logger(env, fmi3Error, c"logStatusError".as_ptr(), msg.as_ptr()) };
-        }
-    });
-    std::ptr::null_mut()
-}
-
-#[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi3InstantiateModelExchange(
-    _instance_name: fmi3String,
-    _instantiation_token: fmi3String,
-    _resource_path: fmi3String,
-    _visible: fmi3Boolean,
-    _logging_on: fmi3Boolean,
-    env: fmi3InstanceEnvironment,
-    log_message: fmi3LogMessageCallback,
-) -> fmi3Instance {
-    unsafe { refuse_interface(log_message, env, "fmi3InstantiateModelExchange") }
-}
-
-#[unsafe(no_mangle)]
-pub unsafe extern "C" fn fmi3InstantiateScheduledExecution(
-    _instance_name: fmi3String,
-    _instantiation_token: fmi3String,
-    _resource_path: fmi3String,
-    _visible: fmi3Boolean,
-    _logging_on: fmi3Boolean,
-    env: fmi3InstanceEnvironment,
-    log_message: fmi3LogMessageCallback,
-    _clock_update: fmi3ClockUpdateCallback,
-    _lock: fmi3LockPreemptionCallback,
-    _unlock: fmi3UnlockPreemptionCallback,
-) -> fmi3Instance {
-    unsafe { refuse_interface(log_message, env, "fmi3InstantiateScheduledExecution") }
-}
-
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn fmi3FreeInstance(instance: fmi3Instance) {
     unsafe { free_instance(instance) }
