@@ -231,6 +231,10 @@ pub struct Join {
     /// What the peer runs (`pida`, `cascade`, `se3`; absent: the setup's): swaps keep equal ones' state.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub implementation: Option<String>,
+    /// The peer runs the Jacobi schedule when the setup asks for it (absent: it does not, and a
+    /// Jacobi run refuses it rather than fly it sequentially).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub jacobi: bool,
 }
 
 /// The reply to an accepted [`Join`].

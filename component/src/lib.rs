@@ -202,3 +202,47 @@ impl Outcome {
         }
     }
 }
+
+/// The order in which the components answer within a period.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Schedule {
+    /// y_k → x̂_k → u_k in one period, u_k applied over [t_k, t_k + h]: our lockstep.
+    #[default]
+    Sequential,
+    /// What a Jacobi co-simulation master (libcosim, FMPy's SSP runner) does with the loop's
+    /// FMUs: every component steps at once on the others' outputs at t_k, so x̂ reaches the
+    /// controller one period late and u the plant another: the plant flies u_{k-1} (the hover trim
+    /// at k = 0), computed from x̂_{k-1} (the initial belief at k = 0). The plant steps on a clock
+    /// counted in whole nanoseconds, as libcosim's is: step k spans t_{k+1} − t_k of the doubles of
+    /// those times (t_k = k·h_ns / 10⁹), which differs from h in the last bits (0.001 is
+    /// 0.0009999999999999992 at k = 8), so that a run of `pida ssp`'s system in libcosim is this
+    /// run's arithmetic.
+    Jacobi,
+}
+
+impl std::str::FromStr for Schedule {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "sequential" => Ok(Self::Sequential),
+            "jacobi" => Ok(Self::Jacobi),
+            other => Err(format!("unknown schedule `{other}`: sequential or jacobi")),
+        }
+    }
+}
+
+impl Schedule {
+    /// Whether this is the default, sequential schedule (what a setup without the field means).
+    pub fn is_sequential(&self) -> bool {
+        *self == Self::Sequential
+    }
+
+    /// The command-line name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Sequential => "sequential",
+            Self::Jacobi => "jacobi",
+        }
+    }
+}

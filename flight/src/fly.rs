@@ -144,10 +144,11 @@ pub fn fly_into(
         pacer.wait(s.t);
     };
     let (end, us, report) = match lockstep.transport {
-        Transport::Zenoh if lockstep.schedule != sim::Schedule::Sequential => {
+        Transport::Zenoh if !lockstep.schedule.is_sequential() && !scenario.swap.is_empty() => {
             return Err(crate::Error::msg(format!(
-                "--schedule {}: flies in process only (--transport in-process); the zenoh lockstep is sequential",
-                lockstep.schedule.name()
+                "--schedule {}: scenario {} plans controller swaps, which the zenoh lockstep makes by handing the controller over, and a handover does not carry the Jacobi hold; fly it with --transport in-process",
+                lockstep.schedule.name(),
+                scenario.name
             )));
         }
         Transport::InProcess

@@ -47,9 +47,14 @@ pub fn temporary_beside(path: &Path) -> PathBuf {
     let stem = path
         .file_stem()
         .map_or_else(|| "out".into(), |s| s.to_string_lossy().into_owned());
+    // The process id keeps processes apart, the count the threads of one (two tests packaging the
+    // same FMU at once wrote one temporary file, and one's rename then failed).
+    static COUNT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let n = COUNT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let id = format!("{}-{n}", std::process::id());
     let name = match path.extension() {
-        Some(ext) => format!("{stem}.tmp-{}.{}", std::process::id(), ext.to_string_lossy()),
-        None => format!("{stem}.tmp-{}", std::process::id()),
+        Some(ext) => format!("{stem}.tmp-{id}.{}", ext.to_string_lossy()),
+        None => format!("{stem}.tmp-{id}"),
     };
     path.with_file_name(name)
 }

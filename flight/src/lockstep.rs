@@ -83,7 +83,8 @@ pub struct LockstepArgs {
     pub component_config: Option<PathBuf>,
     /// The order of the components within a period: sequential (y_k → x̂_k → u_k, our lockstep)
     /// or jacobi (every component steps on the others' outputs at t_k, as libcosim and FMPy's SSP
-    /// runner do: x̂ and u each one period late). Jacobi flies in process only.
+    /// runner do: x̂ and u each one period late). In process and over zenoh alike (the same bytes);
+    /// over zenoh every peer must declare it at its join, and a peer that dies ends the run.
     #[cfg_attr(
         feature = "cli",
         arg(long, default_value = "sequential", value_name = "sequential|jacobi")
@@ -404,7 +405,8 @@ pub fn fly_zenoh(
     let (fmu_path, mapping) = args.plant()?;
     let copts = args.coordinator(&scenario.name)?;
     let session = args.zenoh.options().open()?;
-    let setup = setup(scenario, gains, seed, estimator);
+    let mut setup = setup(scenario, gains, seed, estimator);
+    setup.schedule = args.schedule;
     let record = args.record.as_deref();
     let fmus = args.component_fmus()?;
     let mut popts = PeerOptions::new(&copts.run, "in-process");

@@ -1,6 +1,6 @@
 //! `pida ssp`'s system run by real masters: libcosim (from the SSP folder and from
 //! OspSystemStructure.xml) flies the plant state for state as `--schedule jacobi` does in process,
-//! bit for bit over the 60 s spiral; FMPy's SSP runner completes it and tracks the spiral (it
+//! bit for bit over the 60 s spiral (and `--schedule jacobi` over zenoh gives the in-process bytes); FMPy's SSP runner completes it and tracks the spiral (it
 //! applies no parameter binding, so its plant flies the FMU's defaults: within 5 % of the RMSE).
 #![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
 
@@ -83,6 +83,27 @@ fn masters(
         .map(|e| e.unwrap().path())
         .find(|p| p.extension().is_some_and(|e| e == "csv"))
         .unwrap();
+    // The same schedule over zenoh (the coordinator hosting the plant FMU, the peers holding what
+    // acts a period later, binary step messages): the same bytes as in process.
+    let over = scratch.join("jacobi-zenoh");
+    let zenoh = LockstepArgs {
+        transport: Transport::Zenoh,
+        schedule: Schedule::Jacobi,
+        encoding: bridge::protocol::Encoding::Binary,
+        ..Default::default()
+    };
+    Fly {
+        gains: gains.clone(),
+        estimator,
+        seed: None,
+        lockstep: &zenoh,
+    }
+    .fly_into(&[scenario], &over);
+    let name = csv.file_name().unwrap();
+    assert!(
+        std::fs::read(&csv).unwrap() == std::fs::read(over.join(name)).unwrap(),
+        "{tag}: the Jacobi schedule over zenoh differs from in process"
+    );
     let (states, xy) = csv_states(&csv);
     let steps = s.steps() as usize;
     assert_eq!(states.len(), steps + 1, "{tag}: {} rows", states.len());

@@ -152,3 +152,23 @@ def test_stability_is_what_pida_stability_writes(tmp_path):
     assert mine == cli
     assert mine["closed_loop_stable"] is True
     assert pida.stability("cascade")["spectral_radius"] < 1.0
+
+
+def test_a_jacobi_run_refuses_a_peer_that_does_not_declare_the_schedule(tmp_path):
+    """`pida bridge --schedule jacobi`: the Python peer runtime does not hold x̂ a period (it
+    declares no `jacobi` at its join), so the coordinator refuses it naming the schedule instead of
+    letting it fly another run; the bridge ends at its startup time-out without a result."""
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    out = tmp_path / "out"
+    bridge = subprocess.Popen([PIDA, "bridge", "step", "--schedule", "jacobi", "--run-id", "pyjac", "--listen", ep,
+                               "--startup-timeout", "4", "--out", str(out)],
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    try:
+        with pytest.raises(BaseException) as refused:
+            pida.peer.serve(PD(), "controller", "pyjac", connect=[ep], timeout=20)
+        log = bridge.communicate(timeout=120)[0].decode()
+    finally:
+        bridge.kill()
+    assert "jacobi schedule" in str(refused.value) and "does not declare" in str(refused.value), refused.value
+    assert bridge.returncode != 0, log
+    assert not (out / "step.csv").exists()

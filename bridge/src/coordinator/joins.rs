@@ -71,6 +71,15 @@ impl JoinDesk {
                 j.name
             ));
         }
+        if !self.setup.schedule.is_sequential() && j.role != Role::Tuner && !j.jacobi {
+            return Err(format!(
+                "run `{run}` flies the {} schedule, which {} `{}` does not declare (join field `jacobi`): \
+                 it would fly sequentially and give another run",
+                self.setup.schedule.name(),
+                j.role,
+                j.name
+            ));
+        }
         let mut g = self
             .joins
             .lock()

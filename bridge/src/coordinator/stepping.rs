@@ -235,6 +235,13 @@ impl Lockstep<'_> {
         let h = setup.period;
         let n_steps = setup.steps;
         let mut samples = 0u64;
+        let jacobi = !setup.schedule.is_sequential();
+        // Jacobi: what acts at step k is what the components answered at k − 1 (held here; the
+        // controller peer holds its x̂ itself), and the plant steps on a clock of whole nanoseconds,
+        // as sim's Jacobi episode and libcosim do.
+        let mut held = jacobi.then(|| Held::start(setup));
+        let ns = (h * 1e9).round().max(1.0) as u64;
+        let at = |k: u64| (k * ns) as f64 / 1e9;
         for k in 0..=n_steps {
             let t = k as f64 * h;
             self.check_cancel(k, t)?;
@@ -256,7 +263,8 @@ impl Lockstep<'_> {
                 health: None,
                 control: None,
                 x_bytes: None,
-                continuable: episode.is_none() && !self.grace.is_zero(),
+                // A replacement is handed the inputs since its checkpoint, not the Jacobi hold.
+                continuable: episode.is_none() && !self.grace.is_zero() && !jacobi,
             };
             if aw.continuable {
                 self.hold(Role::Estimator, aw.estimator_input());
@@ -265,7 +273,19 @@ impl Lockstep<'_> {
             let (Some(estimate), Some(control)) = (aw.estimate, aw.control.take()) else {
                 unreachable!("await_answers returns only with both")
             };
-            let thrust = control.thrust.unwrap_or(out.applied);
+            let fresh = Held {
+                estimate,
+                parameters: aw.parameters,
+                sigma: aw.sigma,
+                health: aw.health,
+                thrust: control.thrust.unwrap_or(out.applied),
+                command: control.command,
+            };
+            let acting = match held.as_mut() {
+                Some(last) => std::mem::replace(last, fresh),
+                None => fresh,
+            };
+            let thrust = acting.thrust;
             let sample = Sample {
                 k,
                 t,
@@ -273,14 +293,14 @@ impl Lockstep<'_> {
                 truth: out.truth,
                 measurement: out.measurement,
                 estimate: State {
-                    x: StateVector::from_column_slice(&estimate),
+                    x: StateVector::from_column_slice(&acting.estimate),
                 },
-                parameters: aw
+                parameters: acting
                     .parameters
                     .map(|[mass, roll_bias]| component::ParameterEstimate { mass, roll_bias }),
-                sigma: aw.sigma,
-                health: aw.health,
-                command: control.command,
+                sigma: acting.sigma,
+                health: acting.health,
+                command: acting.command,
                 thrust,
                 disturbance: out.disturbance,
             };
@@ -295,7 +315,12 @@ impl Lockstep<'_> {
             if k == n_steps {
                 break;
             }
-            if let Some(reason) = hosted.step(thrust, t, h)? {
+            let (t_step, h_step) = if jacobi {
+                (at(k), at(k + 1) - at(k))
+            } else {
+                (t, h)
+            };
+            if let Some(reason) = hosted.step(thrust, t_step, h_step)? {
                 return Ok((samples, Outcome::Stopped { t, reason }));
             }
         }
@@ -447,5 +472,32 @@ impl Lockstep<'_> {
                 health: None,
             },
         )
+    }
+}
+
+/// What the components answered at one step: under the Jacobi schedule, what acts at the next.
+struct Held {
+    estimate: [f64; 12],
+    parameters: Option<[f64; 2]>,
+    sigma: Option<[f64; 12]>,
+    health: Option<component::Health>,
+    thrust: [f64; 4],
+    command: Option<component::CommandRecord>,
+}
+
+impl Held {
+    /// Before step 0: the believed x₀ and the hover trim of the controller's model (what
+    /// `sim::Episode::with_schedule` starts a Jacobi run from).
+    fn start(setup: &Setup) -> Self {
+        let mut estimate = [0.0; 12];
+        estimate.copy_from_slice(setup.scenario.believed_initial_state().x.as_slice());
+        Self {
+            estimate,
+            parameters: None,
+            sigma: None,
+            health: None,
+            thrust: plant::hover_trim(&setup.scenario.model_params()),
+            command: None,
+        }
     }
 }

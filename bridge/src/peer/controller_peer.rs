@@ -6,6 +6,10 @@ use super::*;
 impl<F: ControllerFactory> ControllerCore<F> {
     /// As [`super::EstimatorCore::resume`], for the controller.
     pub(super) fn resume(&mut self, h: &crate::handover::Handover) -> Result<(), String> {
+        if !self.base.setup.schedule.is_sequential() {
+            // The held x̂ is not in the handover's inputs; the coordinator never offers one.
+            return Err("a Jacobi run is not handed over".into());
+        }
         let state = h.check(Role::Controller)?;
         if let Some(bytes) = state {
             self.component.restore(&bytes).map_err(|e| error_chain(&e))?;
@@ -67,6 +71,7 @@ impl<F: ControllerFactory> ControllerCore<F> {
                     self.component = c;
                     self.reference = None;
                     self.estimate = None;
+                    self.held = super::believed_start(&self.base.setup);
                     self.base.reset();
                     // The acknowledgement: x̂ comes from another peer, so the probe through the
                     // chain cannot tell whether this reset on `r` was taken.
@@ -141,8 +146,13 @@ impl<F: ControllerFactory> ControllerCore<F> {
 
     /// Steps once both inputs of the awaited step are in (they arrive in either order).
     pub(super) fn fire(&mut self) {
-        let (Some((t, sp)), Some((x, parameters))) = (self.reference, self.estimate) else {
+        let (Some((t, sp)), Some(fresh)) = (self.reference, self.estimate) else {
             return;
+        };
+        // Jacobi: decide on the last step's x̂, and keep this one for the next.
+        let (x, parameters) = match self.base.setup.schedule {
+            component::Schedule::Sequential => fresh,
+            component::Schedule::Jacobi => std::mem::replace(&mut self.held, fresh),
         };
         let k = self.base.expected;
         let state = State {

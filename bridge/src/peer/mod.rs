@@ -155,6 +155,7 @@ pub fn join(session: &Session, role: Role, opts: &PeerOptions) -> Result<Welcome
         standby: opts.standby,
         swap_at: opts.swap_at,
         implementation: opts.implementation.clone(),
+        jacobi: true,
     };
     let body = encode(&body).map_err(|e| BridgeError::Encode(e.to_string()))?;
     let replies = querier
@@ -357,6 +358,16 @@ struct ControllerCore<F: ControllerFactory> {
     reference: Option<(f64, Setpoint)>,
     /// x̂ of the awaited step and the parameters estimated with it, if any.
     estimate: Option<([f64; 12], Option<[f64; 2]>)>,
+    /// Under the Jacobi schedule, the x̂ (and parameters) of the last step, which this step's
+    /// decision answers: the believed x₀ before step 0.
+    held: ([f64; 12], Option<[f64; 2]>),
+}
+
+/// What a Jacobi controller answers at step 0: the belief the estimator starts from.
+fn believed_start(setup: &Setup) -> ([f64; 12], Option<[f64; 2]>) {
+    let mut x = [0.0; 12];
+    x.copy_from_slice(setup.scenario.believed_initial_state().x.as_slice());
+    (x, None)
 }
 
 /// Serves an estimator for one run: joins, builds the component from the run's setup with `make`,
@@ -421,6 +432,7 @@ pub fn serve_tunable_controller<F: ControllerFactory>(
                     source,
                 })?,
                 factory,
+                held: believed_start(&base.setup),
                 base,
                 reference: None,
                 estimate: None,

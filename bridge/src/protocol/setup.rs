@@ -29,6 +29,13 @@ pub struct Setup {
     pub period: f64,
     /// Number of steps N: messages carry k = 0..=N (step N is decided but not applied).
     pub steps: u64,
+    /// The order of the components within a period (absent: sequential, y_k → x̂_k → u_k). Under
+    /// `jacobi` the controller decides u_k from r_k and x̂_{k-1} (the believed x₀ at k = 0), and the
+    /// plant flies u_{k-1} (the hover trim at k = 0) over a step of the nanosecond clock, as a
+    /// Jacobi master runs the loop's FMUs (docs/protocol.md). Only peers that declare it at their
+    /// join (`jacobi`) are let into such a run.
+    #[serde(default, skip_serializing_if = "component::Schedule::is_sequential")]
+    pub schedule: component::Schedule,
 }
 
 impl Setup {
@@ -78,6 +85,7 @@ impl Setup {
             estimator,
             params: scenario.plant_params(),
             initial_state,
+            schedule: component::Schedule::Sequential,
             period: scenario.period,
             steps: scenario.steps(),
         }

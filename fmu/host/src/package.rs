@@ -100,8 +100,11 @@ pub fn write_archive(out: &Path, entries: &[(String, &[u8])]) -> Result<(), Pack
     if let Some(dir) = out.parent() {
         std::fs::create_dir_all(dir).map_err(|e| err(&e))?;
     }
+    // Per process and per call: two threads writing the same archive must not share a file.
+    static COUNT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let n = COUNT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     let mut tmp = out.as_os_str().to_owned();
-    tmp.push(format!(".{}.tmp", std::process::id()));
+    tmp.push(format!(".{}-{n}.tmp", std::process::id()));
     let tmp = std::path::PathBuf::from(tmp);
     let written = (|| -> Result<(), PackageError> {
         let file = std::fs::File::create(&tmp).map_err(|e| err(&e))?;
