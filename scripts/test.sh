@@ -8,6 +8,10 @@ cargo fmt --all -- --check
 cargo clippy --workspace --all-targets --release -- -D warnings
 # Skipped tests (only for a named missing privilege) leave their reason here; counted at the end.
 rm -rf target/tmp/skips
+# The main job's build first: the component FMU's library (component-fmu) is a cdylib that no test
+# links, so `cargo test` alone never builds it, and the tests package FMUs from it (a fresh clone's
+# target/ has none). The same command as the main job's, so the two still share one build.
+cargo build --release -p fmu -p component-fmu -p pida
 cargo test --workspace --release
 # The FMU's panic guard, on a library built with test-only fault injection, in its own target directory
 # so that the libfmu.so the FMU is packaged from is never the instrumented one.

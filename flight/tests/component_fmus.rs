@@ -37,7 +37,9 @@ fn package_as(
     estimator: EstimatorKind,
     version: FmiVersion,
 ) -> PathBuf {
-    let lib = flight::fmu_component::built_library().expect("libcomponent_fmu.so built with the tests");
+    let lib = flight::fmu_component::built_library().expect(
+        "libcomponent_fmu.so: `cargo build --release -p component-fmu` (scripts/test.sh builds it first)",
+    );
     let config = ComponentConfig {
         format: fmu_component::config::FORMAT,
         role,
