@@ -76,6 +76,153 @@ fn bridge_and_peers_in_three_processes_over_tcp_equal_the_in_process_run() {
     assert!(a == b, "the three-process GF run differs from the in-process one");
 }
 
+/// zenoh's low-latency transport and unix sockets change how the bytes travel, never which bytes:
+/// three processes over tcp in low-latency mode, and over a unix socket in either mode (one of them
+/// with the Python estimator), each give the in-process CSV byte for byte. The unix runs listen
+/// where a killed run left its socket file (zenoh's listener would fail on it; the bridge clears a
+/// socket no process listens on), and a path that holds a plain file is refused, the file kept.
+#[test]
+fn low_latency_and_unix_socket_runs_equal_the_in_process_run() {
+    let dir = tempdir("ll-unix");
+    let sc = short("spiral", 3.0, &dir);
+    ok(pida()
+        .args(["fly"])
+        .arg(&sc)
+        .args(["--transport", "in-process", "--out"])
+        .arg(dir.join("direct"))
+        .output()
+        .unwrap());
+    let direct = std::fs::read(dir.join("direct").join("spiral.csv")).unwrap();
+    let stale = dir.join("stale.sock");
+    drop(std::os::unix::net::UnixListener::bind(&stale).unwrap());
+    assert!(stale.exists());
+    let stale_ep = format!("unixsock-stream/{}", stale.display());
+    let fresh_ep = format!("unixsock-stream/{}", dir.join("fresh.sock").display());
+    let tcp_ep = format!("tcp/127.0.0.1:{}", free_port());
+    for (i, (ep, ll, python_estimator)) in [
+        (tcp_ep.as_str(), true, false),
+        (stale_ep.as_str(), false, false),
+        (fresh_ep.as_str(), true, true),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let run = format!("llu{i}");
+        let mode: &[&str] = if ll { &["--zenoh-low-latency"] } else { &[] };
+        let out = dir.join(&run);
+        let bridge = spawn(
+            pida()
+                .arg("bridge")
+                .arg(&sc)
+                .args(["--run-id", &run, "--listen", ep])
+                .args(mode)
+                .arg("--out")
+                .arg(&out),
+        );
+        let est = if python_estimator {
+            spawn(
+                Command::new(python())
+                    .arg(root().join("examples/python/estimator.py"))
+                    .args(["--run-id", &run, "--connect", ep])
+                    .args(mode),
+            )
+        } else {
+            spawn(
+                pida()
+                    .args(["peer", "estimator", "--run-id", &run, "--connect", ep])
+                    .args(mode),
+            )
+        };
+        let ctl = spawn(
+            pida()
+                .args(["peer", "controller", "--run-id", &run, "--connect", ep])
+                .args(mode),
+        );
+        let limit = Duration::from_secs(120);
+        let (b_ok, b) = wait(bridge, limit, "bridge");
+        let (e_ok, e) = wait(est, limit, "estimator");
+        let (c_ok, c) = wait(ctl, limit, "controller");
+        assert!(
+            b_ok && e_ok && c_ok,
+            "{ep}: bridge: {b}\nestimator: {e}\ncontroller: {c}"
+        );
+        let csv = std::fs::read(out.join("spiral.csv")).unwrap();
+        assert!(
+            csv == direct,
+            "the run over {ep} (low latency {ll}) differs from the in-process one"
+        );
+    }
+    let plain = dir.join("notes.sock");
+    std::fs::write(&plain, "not a socket").unwrap();
+    let refused = pida()
+        .arg("bridge")
+        .arg(&sc)
+        .args(["--run-id", "plain", "--startup-timeout", "2", "--listen"])
+        .arg(format!("unixsock-stream/{}", plain.display()))
+        .arg("--out")
+        .arg(dir.join("plain"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert!(!refused.status.success(), "{err}");
+    assert!(
+        err.contains("not a socket") && err.contains("notes.sock"),
+        "{err}"
+    );
+    assert_eq!(std::fs::read_to_string(&plain).unwrap(), "not a socket");
+}
+
+/// zenoh connects a low-latency session and a default one over a plain transport without a word,
+/// so a run would fly slower than both ends asked for: the coordinator refuses a peer whose mode
+/// differs from the run's, naming both modes, in either direction.
+#[test]
+fn a_peer_in_the_other_transport_mode_is_refused_naming_both_modes() {
+    let dir = tempdir("ll-mismatch");
+    let sc = short("step", 0.5, &dir);
+    for (bridge_ll, peer_ll) in [(true, false), (false, true)] {
+        let ep = format!("tcp/127.0.0.1:{}", free_port());
+        let run = format!("mix{}", u8::from(bridge_ll));
+        let flag = |on: bool| -> &'static [&'static str] { if on { &["--zenoh-low-latency"] } else { &[] } };
+        let bridge = spawn(
+            pida()
+                .arg("bridge")
+                .arg(&sc)
+                .args(["--run-id", &run, "--startup-timeout", "8", "--listen", &ep])
+                .args(flag(bridge_ll))
+                .arg("--out")
+                .arg(dir.join(&run)),
+        );
+        let est = spawn(
+            pida()
+                .args([
+                    "peer",
+                    "estimator",
+                    "--run-id",
+                    &run,
+                    "--startup-timeout",
+                    "8",
+                    "--connect",
+                    &ep,
+                ])
+                .args(flag(peer_ll)),
+        );
+        let (e_ok, e) = wait(est, Duration::from_secs(60), "estimator");
+        let (b_ok, b) = wait(bridge, Duration::from_secs(60), "bridge");
+        assert!(!e_ok && !b_ok, "estimator: {e}\nbridge: {b}");
+        assert!(
+            e.contains("low-latency (QoS off)")
+                && e.contains("default (QoS on)")
+                && e.contains("--zenoh-low-latency"),
+            "{e}"
+        );
+        assert!(
+            b.contains("refused: run") && b.contains("--zenoh-low-latency"),
+            "{b}"
+        );
+        assert!(!dir.join(&run).join("step.csv").exists());
+    }
+}
+
 /// A run that fails before its first step (a missing zenoh configuration, no peers within the
 /// start-up time-out) is an error that writes nothing and touches no earlier result. On the main
 /// before this fix both deleted the earlier `step.csv` and wrote a header-only `step.incomplete.csv`.

@@ -23,6 +23,20 @@ pub struct ZenohOptions {
     pub connect: Vec<String>,
     /// Endpoints to listen on, replacing the file's.
     pub listen: Vec<String>,
+    /// zenoh's low-latency unicast transport (`transport/unicast/lowlatency`, with QoS off, which
+    /// zenoh requires of it), over the file's settings. Every session of a run must agree: zenoh
+    /// negotiates a mismatched pair down to a plain transport without a word, so the peers declare
+    /// their mode at the join and the coordinator refuses one that differs.
+    pub low_latency: bool,
+}
+
+/// The two transport modes, as errors and docs name them.
+pub fn mode_name(low_latency: bool) -> &'static str {
+    if low_latency {
+        "low-latency (QoS off)"
+    } else {
+        "default (QoS on)"
+    }
 }
 
 impl ZenohOptions {
@@ -64,15 +78,78 @@ impl ZenohOptions {
             c.insert_json5("listen/endpoints", &list(&listen))
                 .map_err(zerr(format!("listen endpoints {listen:?}")))?;
         }
+        if self.low_latency {
+            c.insert_json5("transport/unicast/lowlatency", "true")
+                .map_err(zerr("low latency".into()))?;
+            c.insert_json5("transport/unicast/qos/enabled", "false")
+                .map_err(zerr("qos".into()))?;
+        }
         Ok(c)
+    }
+
+    /// Whether sessions opened with these options use the low-latency transport: the flag, or the
+    /// configuration file's own `transport.unicast.lowlatency`.
+    pub fn is_low_latency(&self) -> Result<bool, BridgeError> {
+        let c = self.to_config()?;
+        Ok(c.get_json("transport/unicast/lowlatency")
+            .is_ok_and(|v| v.trim() == "true"))
+    }
+
+    /// The unix-socket files this session will listen on (`unixsock-stream/<path>`).
+    fn socket_paths(&self) -> Vec<PathBuf> {
+        self.listen
+            .iter()
+            .filter_map(|e| e.strip_prefix("unixsock-stream/"))
+            .map(|p| PathBuf::from(p.split('#').next().unwrap_or(p)))
+            .collect()
     }
 
     /// Opens a session with this configuration.
     pub fn open(&self) -> Result<Session, BridgeError> {
         let c = self.to_config()?;
+        for path in self.socket_paths() {
+            clear_stale_socket(&path)?;
+        }
         zenoh::open(c)
             .wait()
             .map_err(|e| BridgeError::Zenoh(format!("opening the zenoh session: {e}")))
+    }
+}
+
+/// Removes a unix socket file no process listens on any more (one left by a killed run), so that a
+/// new run can listen there; refuses a path another process listens on, or one that is not a
+/// socket. Why here: zenoh's listener deletes whatever is at the path whenever its own lock file
+/// (`<path>.lock`) is free, which would be a user's file, or the live socket of a program that is
+/// not zenoh; and its error for a zenoh listener already there names only the lock.
+fn clear_stale_socket(path: &std::path::Path) -> Result<(), BridgeError> {
+    use std::os::unix::fs::FileTypeExt as _;
+    let Ok(meta) = std::fs::symlink_metadata(path) else {
+        return Ok(());
+    };
+    if !meta.file_type().is_socket() {
+        return Err(BridgeError::Zenoh(format!(
+            "listen endpoint unixsock-stream/{}: the path exists and is not a socket",
+            path.display()
+        )));
+    }
+    match std::os::unix::net::UnixStream::connect(path) {
+        Ok(_) => Err(BridgeError::Zenoh(format!(
+            "listen endpoint unixsock-stream/{}: another process listens on this socket",
+            path.display()
+        ))),
+        Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => {
+            tracing::info!("removing the stale socket {}", path.display());
+            std::fs::remove_file(path).map_err(|e| {
+                BridgeError::Zenoh(format!(
+                    "listen endpoint unixsock-stream/{}: a stale socket that cannot be removed: {e}",
+                    path.display()
+                ))
+            })
+        }
+        Err(e) => Err(BridgeError::Zenoh(format!(
+            "listen endpoint unixsock-stream/{}: {e}",
+            path.display()
+        ))),
     }
 }
 
@@ -80,8 +157,16 @@ impl ZenohOptions {
 /// ephemeral port. Why: peers of a run must reach each other directly (zenoh peers do not route for
 /// one another, and the chain's x̂ goes estimator → controller), and gossip tells each peer the
 /// others' listen endpoints; a peer that only connects could never be reached. The address is found
-/// by connecting a UDP socket, which sends nothing.
+/// by connecting a UDP socket, which sends nothing. Toward a unix socket: a socket of this session's
+/// own beside it (`<path>.<pid>.<n>`; zenoh removes it when the session closes, and a leftover of a
+/// killed process is never reused: the name is new for every session).
 fn listen_toward(endpoint: &str) -> Option<String> {
+    static SESSIONS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    if let Some(path) = endpoint.strip_prefix("unixsock-stream/") {
+        let path = path.split('#').next()?;
+        let n = SESSIONS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        return Some(format!("unixsock-stream/{path}.{}.{n}", std::process::id()));
+    }
     let (proto, addr) = endpoint.split_once('/')?;
     let addr = addr.split('#').next()?;
     let target = std::net::ToSocketAddrs::to_socket_addrs(addr).ok()?.next()?;
@@ -268,6 +353,68 @@ mod tests {
             Some("tcp/127.0.0.1:0")
         );
         assert_eq!(listen_toward("nonsense"), None);
+        let own = listen_toward("unixsock-stream//tmp/pida.sock").unwrap_or_default();
+        let pid = std::process::id();
+        assert!(
+            own.starts_with(&format!("unixsock-stream//tmp/pida.sock.{pid}.")),
+            "{own}"
+        );
+        assert_ne!(Some(own), listen_toward("unixsock-stream//tmp/pida.sock"));
+    }
+
+    #[test]
+    fn low_latency_turns_qos_off_and_is_read_back_from_a_file_too() {
+        let o = ZenohOptions {
+            low_latency: true,
+            ..Default::default()
+        };
+        let c = o.to_config().expect("config");
+        assert_eq!(
+            c.get_json("transport/unicast/qos/enabled").ok().as_deref(),
+            Some("false")
+        );
+        assert!(o.is_low_latency().expect("mode"));
+        assert!(!ZenohOptions::default().is_low_latency().expect("mode"));
+        let dir = std::env::temp_dir().join(format!("pida-net-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let file = dir.join("ll.json5");
+        std::fs::write(
+            &file,
+            "{ mode: 'peer', transport: { unicast: { lowlatency: true, qos: { enabled: false } } } }",
+        )
+        .expect("write");
+        let from_file = ZenohOptions {
+            config: Some(file),
+            ..Default::default()
+        };
+        assert!(from_file.is_low_latency().expect("mode"));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_stale_socket_is_cleared_a_live_one_or_a_plain_file_refused() {
+        let dir = std::env::temp_dir().join(format!("pida-sock-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let stale = dir.join("stale.sock");
+        drop(std::os::unix::net::UnixListener::bind(&stale).expect("bind"));
+        assert!(stale.exists(), "a dropped listener leaves its file");
+        clear_stale_socket(&stale).expect("a stale socket is removed");
+        assert!(!stale.exists());
+        let live = dir.join("live.sock");
+        let _l = std::os::unix::net::UnixListener::bind(&live).expect("bind");
+        let e = clear_stale_socket(&live)
+            .expect_err("a live socket is kept")
+            .to_string();
+        assert!(e.contains("another process listens"), "{e}");
+        assert!(live.exists());
+        let plain = dir.join("notes.txt");
+        std::fs::write(&plain, "keep me").expect("write");
+        let e = clear_stale_socket(&plain)
+            .expect_err("a plain file is kept")
+            .to_string();
+        assert!(e.contains("not a socket"), "{e}");
+        assert_eq!(std::fs::read_to_string(&plain).ok().as_deref(), Some("keep me"));
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]

@@ -235,6 +235,10 @@ pub struct Join {
     /// Jacobi run refuses it rather than fly it sequentially).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub jacobi: bool,
+    /// The peer's zenoh session uses the low-latency transport (absent: the default one). A run
+    /// refuses a peer in the other mode: zenoh would connect the two over a plain transport.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub low_latency: bool,
 }
 
 /// The reply to an accepted [`Join`].

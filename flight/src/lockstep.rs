@@ -38,6 +38,11 @@ pub struct ZenohArgs {
     /// Endpoint to listen on, e.g. tcp/127.0.0.1:7447 (repeatable).
     #[cfg_attr(feature = "cli", arg(long, value_name = "ENDPOINT"))]
     pub listen: Vec<String>,
+    /// zenoh's low-latency transport (QoS off): every process of the run must be started with it
+    /// (or a zenoh config that sets transport.unicast.lowlatency); a peer in the other mode is
+    /// refused at the join, naming both modes.
+    #[cfg_attr(feature = "cli", arg(long))]
+    pub zenoh_low_latency: bool,
 }
 
 impl ZenohArgs {
@@ -47,6 +52,7 @@ impl ZenohArgs {
             config: self.zenoh_config.clone(),
             connect: self.connect.clone(),
             listen: self.listen.clone(),
+            low_latency: self.zenoh_low_latency,
         }
     }
 }
@@ -185,6 +191,7 @@ impl LockstepArgs {
             cancel: self.cancel.clone(),
             encoding: self.encoding,
             grace: secs("--grace", self.grace)?,
+            low_latency: self.zenoh.options().is_low_latency()?,
         })
     }
 
@@ -413,6 +420,7 @@ pub fn fly_zenoh(
     popts.timeout = copts.timeout;
     popts.startup_timeout = copts.startup_timeout;
     popts.checkpoint_every = args.checkpoint_every;
+    popts.low_latency = copts.low_latency;
     if args.external_peers {
         eprintln!(
             "bridge: run `{}`, zenoh id {}, waiting up to {:?} for {}",

@@ -144,6 +144,7 @@ fn peer_at(role_served: PeerRole, standby: bool, a: &PeerCommon, swap_at: Option
     opts.checkpoint_every = a.checkpoint_every;
     opts.standby = standby;
     opts.swap_at = swap_at;
+    opts.low_latency = a.zenoh.options().is_low_latency()?;
     if standby && role_served != PeerRole::Controller {
         bail!("--standby: only the controller can be swapped");
     }

@@ -146,6 +146,7 @@ pub fn run(
         encoding: bridge::protocol::Encoding::Json,
         // Episodes are not continued across a peer's death.
         grace: Duration::ZERO,
+        low_latency: a.zenoh.options().is_low_latency()?,
     };
     let episode_timeout = secs("--episode-timeout", a.episode_timeout)?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
@@ -169,6 +170,7 @@ pub fn run(
     let mut popts = PeerOptions::new(&run_id, "in-process");
     popts.timeout = copts.timeout;
     popts.startup_timeout = copts.startup_timeout;
+    popts.low_latency = copts.low_latency;
     let mut topts = popts.clone();
     topts.name = "tuner".into();
     println!(

@@ -1,6 +1,7 @@
 //! `pida bench lockstep`: the 60 s spiral at 1 kHz over zenoh, all in one process and as three
-//! processes on tcp/127.0.0.1, pinned to one core and not, each next to zenoh's raw ping-pong round
-//! trip for the same payload and placement, measured in the same run.
+//! processes on one host, over tcp/127.0.0.1 and over unix sockets, in zenoh's default and
+//! low-latency transports, pinned to one core and not, each next to zenoh's raw ping-pong round
+//! trip for the same payload, setting and placement, measured in the same run.
 //!
 //! Why ratios: this machine is shared and noisy; a lockstep step is judged against the raw hops it
 //! needs (the chain needs three one-way hops, 1.5 round trips), measured minutes apart at most.
@@ -26,6 +27,51 @@ use flight::results::LockstepSummary;
 const PAYLOAD: usize = 320;
 const ROUNDS: usize = 5_000;
 
+/// How three processes on this host reach each other.
+#[derive(Debug, Clone, Copy)]
+struct Setting {
+    /// Unix sockets instead of tcp/127.0.0.1.
+    unix: bool,
+    /// zenoh's low-latency transport (QoS off).
+    low_latency: bool,
+}
+
+impl Setting {
+    fn name(self) -> String {
+        format!(
+            "{}, {}",
+            if self.unix {
+                "unixsock-stream"
+            } else {
+                "tcp/127.0.0.1"
+            },
+            if self.low_latency {
+                "low latency"
+            } else {
+                "default"
+            }
+        )
+    }
+
+    /// A fresh endpoint of this setting (a free port, or a socket path of its own).
+    fn endpoint(self, work: &Path, tag: &str) -> Result<String> {
+        Ok(if self.unix {
+            std::fs::create_dir_all(work)?;
+            format!("unixsock-stream/{}", work.join(format!("{tag}.sock")).display())
+        } else {
+            format!("tcp/127.0.0.1:{}", free_port()?)
+        })
+    }
+
+    fn flags(self) -> Vec<&'static str> {
+        if self.low_latency {
+            vec!["--zenoh-low-latency"]
+        } else {
+            vec![]
+        }
+    }
+}
+
 #[derive(Serialize)]
 struct Row {
     placement: String,
@@ -47,9 +93,10 @@ fn stats(mut v: Vec<f64>) -> (f64, f64) {
 }
 
 /// Round trips between this process and a `pida bench-pong` (or, with `local`, inside one session).
-fn ping(connect: Option<&str>, run: &str) -> Result<Vec<f64>> {
+fn ping(connect: Option<&str>, run: &str, low_latency: bool) -> Result<Vec<f64>> {
     let z = ZenohArgs {
         connect: connect.into_iter().map(str::to_owned).collect(),
+        zenoh_low_latency: low_latency,
         ..Default::default()
     };
     let session = z.options().open()?;
@@ -64,6 +111,7 @@ fn ping(connect: Option<&str>, run: &str) -> Result<Vec<f64>> {
                     let _ = s2
                         .put(pk.clone(), s.payload().clone())
                         .congestion_control(CongestionControl::Block)
+                        .express(true)
                         .wait();
                 })
                 .wait()
@@ -83,6 +131,7 @@ fn ping(connect: Option<&str>, run: &str) -> Result<Vec<f64>> {
     let publisher = session
         .declare_publisher(ping_key)
         .congestion_control(CongestionControl::Block)
+        .express(true)
         .wait()
         .map_err(|e| flight::msg!("{e}"))?;
     let deadline = Instant::now() + Duration::from_secs(20);
@@ -126,9 +175,10 @@ fn ping(connect: Option<&str>, run: &str) -> Result<Vec<f64>> {
 }
 
 /// `pida bench-pong`: echoes every ping (the far end of the raw round trip).
-pub fn pong(listen: &str, run: &str, rounds: usize) -> Result<()> {
+pub fn pong(listen: &str, run: &str, rounds: usize, low_latency: bool) -> Result<()> {
     let z = ZenohArgs {
         listen: vec![listen.to_owned()],
+        zenoh_low_latency: low_latency,
         ..Default::default()
     };
     let session = z.options().open()?;
@@ -136,6 +186,7 @@ pub fn pong(listen: &str, run: &str, rounds: usize) -> Result<()> {
     let publisher = session
         .declare_publisher(pong_key)
         .congestion_control(CongestionControl::Block)
+        .express(true)
         .wait()
         .map_err(|e| flight::msg!("{e}"))?;
     let (tx, rx) = channel();
@@ -164,6 +215,20 @@ fn free_port() -> Result<u16> {
 }
 
 fn command(pin: bool, exe: &Path) -> Command {
+    command_in(None, pin, exe)
+}
+
+/// `exe` run in network namespace `ns` (`ip netns exec`), or here.
+fn command_in(ns: Option<&str>, pin: bool, exe: &Path) -> Command {
+    if let Some(ns) = ns {
+        let mut c = Command::new("ip");
+        c.args(["netns", "exec", ns]);
+        if pin {
+            c.args(["taskset", "-c", "0"]);
+        }
+        c.arg(exe);
+        return c;
+    }
     if pin {
         let mut c = Command::new("taskset");
         c.args(["-c", "0"]).arg(exe);
@@ -173,16 +238,28 @@ fn command(pin: bool, exe: &Path) -> Command {
     }
 }
 
-/// Raw round trips to a ponger process with the given placement.
-fn raw_remote(pin: bool, exe: &Path, tag: &str) -> Result<Vec<f64>> {
-    let port = free_port()?;
-    let ep = format!("tcp/127.0.0.1:{port}");
-    let mut ponger = command(pin, exe)
-        .args(["bench-pong", "--listen", &ep, "--run-id", tag, "--rounds"])
+/// Raw round trips to a ponger process with the given placement and setting.
+fn raw_remote(pin: bool, exe: &Path, work: &Path, tag: &str, setting: Setting) -> Result<Vec<f64>> {
+    let ep = setting.endpoint(work, tag)?;
+    raw_to(None, &ep, pin, exe, tag, setting)
+}
+
+/// Raw round trips to a ponger listening on `ep`, in namespace `ns` or here.
+fn raw_to(
+    ns: Option<&str>,
+    ep: &str,
+    pin: bool,
+    exe: &Path,
+    tag: &str,
+    setting: Setting,
+) -> Result<Vec<f64>> {
+    let mut ponger = command_in(ns, pin, exe)
+        .args(["bench-pong", "--listen", ep, "--run-id", tag, "--rounds"])
         .arg(ROUNDS.to_string())
+        .args(setting.flags())
         .stdout(Stdio::null())
         .spawn()?;
-    let r = ping(Some(&ep), tag);
+    let r = ping(Some(ep), tag, setting.low_latency);
     let _ = ponger.kill();
     let _ = ponger.wait();
     r
@@ -195,22 +272,42 @@ fn lockstep_remote(
     dir: &Path,
     tag: &str,
     encoding: Encoding,
+    setting: Setting,
 ) -> Result<LockstepSummary> {
-    let port = free_port()?;
-    let ep = format!("tcp/127.0.0.1:{port}");
+    let ep = setting.endpoint(dir, tag)?;
+    lockstep_at(&ep, None, pin, exe, dir, tag, encoding, setting)
+}
+
+/// The spiral with the bridge listening on `ep`, the estimator in namespace `estimator_ns` (or
+/// here) and the controller here.
+#[allow(clippy::too_many_arguments)] // one call site per placement; a struct would only rename them
+fn lockstep_at(
+    ep: &str,
+    estimator_ns: Option<&str>,
+    pin: bool,
+    exe: &Path,
+    dir: &Path,
+    tag: &str,
+    encoding: Encoding,
+    setting: Setting,
+) -> Result<LockstepSummary> {
+    let ep = ep.to_owned();
     let out = dir.join(tag);
     let mut bridge = command(pin, exe)
         .args(["bridge", "spiral", "--run-id", tag, "--listen", &ep, "--encoding"])
         .arg(encoding.name())
+        .args(setting.flags())
         .arg("--out")
         .arg(&out)
         .stdout(Stdio::null())
         .spawn()?;
     let mut peers = Vec::new();
     for role in ["estimator", "controller"] {
+        let ns = if role == "estimator" { estimator_ns } else { None };
         peers.push(
-            command(pin, exe)
+            command_in(ns, pin, exe)
                 .args(["peer", role, "--run-id", tag, "--connect", &ep])
+                .args(setting.flags())
                 .stdout(Stdio::null())
                 .spawn()?,
         );
@@ -256,7 +353,7 @@ pub fn run(out: &Path) -> Result<()> {
             },
             |_| samples += 1,
         )?;
-        let (mean, median) = stats(ping(None, "local")?);
+        let (mean, median) = stats(ping(None, "local", false)?);
         rows.push(row(
             &format!("one process (one session), {}", encoding.name()),
             report.wall.as_secs_f64(),
@@ -273,17 +370,80 @@ pub fn run(out: &Path) -> Result<()> {
             continue;
         }
         let tag = if pin { "pinned" } else { "unpinned" };
-        let (mean, median) = stats(raw_remote(pin, &exe, &format!("raw-{tag}"))?);
-        for encoding in [Encoding::Json, Encoding::Binary] {
-            let e = encoding.name();
-            let s = lockstep_remote(pin, &exe, &work, &format!("bench-{tag}-{e}"), encoding)?;
-            let place = if pin {
-                format!("3 processes, tcp/127.0.0.1, all on core 0 (taskset -c 0), {e}")
+        for (i, (unix, low_latency)) in [(false, false), (false, true), (true, false), (true, true)]
+            .into_iter()
+            .enumerate()
+        {
+            let setting = Setting { unix, low_latency };
+            let raw = raw_remote(pin, &exe, &work, &format!("raw-{tag}-{i}"), setting)?;
+            let (mean, median) = stats(raw);
+            // JSON only in the first setting, for scale: the encoding costs the same in every one.
+            let encodings: &[Encoding] = if i == 0 {
+                &[Encoding::Json, Encoding::Binary]
             } else {
-                format!("3 processes, tcp/127.0.0.1, unpinned, {e}")
+                &[Encoding::Binary]
             };
-            rows.push(row(&place, s.wall_s, s.samples, mean, median));
+            for &encoding in encodings {
+                let e = encoding.name();
+                let t = format!("bench-{tag}-{i}-{e}");
+                let s = lockstep_remote(pin, &exe, &work, &t, encoding, setting)?;
+                let place = if pin {
+                    format!(
+                        "3 processes, {}, all on core 0 (taskset -c 0), {e}",
+                        setting.name()
+                    )
+                } else {
+                    format!("3 processes, {}, unpinned, {e}", setting.name())
+                };
+                rows.push(row(&place, s.wall_s, s.samples, mean, median));
+            }
         }
+    }
+    // Two network namespaces (this one and another) joined by a veth pair: separate hosts as far
+    // as zenoh can tell. The estimator runs over there, so y and x̂ cross the pair, u does not.
+    match Netns::up(&format!("pbl{}", std::process::id() % 100_000)) {
+        Ok(Some(ns)) => {
+            for low_latency in [false, true] {
+                let setting = Setting {
+                    unix: false,
+                    low_latency,
+                };
+                let name = format!("veth, {}", if low_latency { "low latency" } else { "default" });
+                let t = format!("raw-ns-{}", u8::from(low_latency));
+                let raw = raw_to(
+                    Some(&ns.name),
+                    &format!("tcp/{}:{}", Netns::THEIRS, free_port()?),
+                    false,
+                    &exe,
+                    &t,
+                    setting,
+                )?;
+                let (mean, median) = stats(raw);
+                let t = format!("bench-ns-{}", u8::from(low_latency));
+                let ep = format!("tcp/{}:{}", Netns::OURS, free_port()?);
+                let s = lockstep_at(
+                    &ep,
+                    Some(&ns.name),
+                    false,
+                    &exe,
+                    &work,
+                    &t,
+                    Encoding::Binary,
+                    setting,
+                )?;
+                rows.push(row(
+                    &format!(
+                        "3 processes, the estimator in another network namespace ({name}), unpinned, binary"
+                    ),
+                    s.wall_s,
+                    s.samples,
+                    mean,
+                    median,
+                ));
+            }
+        }
+        Ok(None) => {}
+        Err(e) => println!("the network-namespace rows are not measured: {e}"),
     }
     let _ = std::fs::remove_dir_all(&work);
 
@@ -321,6 +481,72 @@ pub fn run(out: &Path) -> Result<()> {
     )?;
     println!("wrote {}", json.display());
     Ok(())
+}
+
+/// A network namespace joined to this one by a veth pair (ours 10.78.0.1, theirs 10.78.0.2),
+/// removed on drop.
+struct Netns {
+    name: String,
+}
+
+impl Netns {
+    const OURS: &'static str = "10.78.0.1";
+    const THEIRS: &'static str = "10.78.0.2";
+
+    /// None (said why) when this process may not create namespaces: not root, or no iproute2.
+    fn up(name: &str) -> Result<Option<Self>> {
+        let root = Command::new("id")
+            .arg("-u")
+            .output()
+            .map(|o| o.stdout.starts_with(b"0"))
+            .unwrap_or(false);
+        if !root || Command::new("ip").arg("-V").output().is_err() {
+            println!("the network-namespace rows are not measured: they need root and iproute2");
+            return Ok(None);
+        }
+        let ns = Self {
+            name: name.to_owned(),
+        };
+        let (ours, theirs) = (format!("v{name}"), format!("p{name}"));
+        let steps: [&[&str]; 8] = [
+            &["netns", "add", name],
+            &["link", "add", &ours, "type", "veth", "peer", "name", &theirs],
+            &["link", "set", &theirs, "netns", name],
+            &["addr", "add", &format!("{}/24", Self::OURS), "dev", &ours],
+            &["link", "set", &ours, "up"],
+            &[
+                "-n",
+                name,
+                "addr",
+                "add",
+                &format!("{}/24", Self::THEIRS),
+                "dev",
+                &theirs,
+            ],
+            &["-n", name, "link", "set", &theirs, "up"],
+            &["-n", name, "link", "set", "lo", "up"],
+        ];
+        for args in steps {
+            let o = Command::new("ip").args(args).output()?;
+            if !o.status.success() {
+                bail!(
+                    "ip {}: {}",
+                    args.join(" "),
+                    String::from_utf8_lossy(&o.stderr).trim()
+                );
+            }
+        }
+        Ok(Some(ns))
+    }
+}
+
+impl Drop for Netns {
+    fn drop(&mut self) {
+        let _ = Command::new("ip")
+            .args(["link", "del", &format!("v{}", self.name)])
+            .output();
+        let _ = Command::new("ip").args(["netns", "del", &self.name]).output();
+    }
 }
 
 fn row(placement: &str, wall: f64, steps: u64, rtt_mean: f64, rtt_median: f64) -> Row {

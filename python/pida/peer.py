@@ -25,6 +25,7 @@ This module needs only ``eclipse-zenoh`` (1.10.x) and the standard library: it d
 extension, so ``examples/python`` load it by path.
 """
 import argparse
+import itertools
 import json
 import math
 import threading
@@ -56,7 +57,23 @@ def arguments(description):
     p.add_argument("--connect", action="append", default=[], help="e.g. tcp/127.0.0.1:7447")
     p.add_argument("--listen", action="append", default=[], help="default tcp/127.0.0.1:0")
     p.add_argument("--timeout", type=float, default=30.0, help="longest wait for the coordinator, s")
+    p.add_argument("--zenoh-low-latency", action="store_true",
+                   help="zenoh's low-latency transport (QoS off), as the run's other processes")
     return p
+
+
+_SESSIONS = itertools.count()
+
+
+def _listen_toward(connect):
+    """Where a peer listens when told only where to connect: toward a unix socket, a socket of its
+    own beside it (as the Rust peers do, bridge::net); otherwise an ephemeral port on loopback."""
+    import os
+
+    for e in connect:
+        if e.startswith("unixsock-stream/"):
+            return f"{e.split('#')[0]}.{os.getpid()}.py{next(_SESSIONS)}"
+    return "tcp/127.0.0.1:0"
 
 
 class Peer:
@@ -74,7 +91,12 @@ class Peer:
         conf.insert_json5("scouting/gossip/autoconnect_strategy", '"greater-zid"')
         conf.insert_json5("connect/endpoints", json.dumps(list(args.connect)))
         # Peers reach each other directly: listen where the others can connect.
-        conf.insert_json5("listen/endpoints", json.dumps(list(args.listen) or ["tcp/127.0.0.1:0"]))
+        conf.insert_json5("listen/endpoints", json.dumps(list(args.listen) or [_listen_toward(args.connect)]))
+        # The run's transport mode: every process the same, told at the join (docs/protocol.md).
+        self.low_latency = bool(getattr(args, "zenoh_low_latency", False))
+        if self.low_latency:
+            conf.insert_json5("transport/unicast/lowlatency", "true")
+            conf.insert_json5("transport/unicast/qos/enabled", "false")
         self.session = zenoh.open(conf)
         self.run, self.role, self.timeout = args.run_id, role, args.timeout
         self.name = name or f"python-{role}"
@@ -96,7 +118,10 @@ class Peer:
             self.expected = int(handover["next"])
 
     def _join(self):
-        body = json.dumps({"v": VERSION, "run": self.run, "role": self.role, "name": self.name})
+        join = {"v": VERSION, "run": self.run, "role": self.role, "name": self.name}
+        if self.low_latency:
+            join["low_latency"] = True
+        body = json.dumps(join)
         deadline = time.monotonic() + self.timeout
         while time.monotonic() < deadline:
             # No reply at all means the coordinator's queryable is not known yet: ask again.
@@ -293,16 +318,18 @@ def control_fields(out, k):
     return fields
 
 
-def serve(component, role, run_id, connect=(), listen=(), timeout=30.0, name=None):
+def serve(component, role, run_id, connect=(), listen=(), timeout=30.0, name=None, low_latency=False):
     """Serves ``component`` as the ``role`` (``controller`` or ``estimator``) peer of run
-    ``run_id`` until the run ends. Returns the refusal counts; raises ``RuntimeError`` when the run
+    ``run_id`` until the run ends (``low_latency``: zenoh's low-latency transport, which the run's
+    other processes must use too). Returns the refusal counts; raises ``RuntimeError`` when the run
     ended because of this peer (its component raised or answered NaN) or the coordinator went away."""
     if role not in OUTPUT:
         raise ValueError(f"role {role!r}: controller or estimator")
     method = "control" if role == "controller" else "estimate"
     if not callable(getattr(component, method, None)):
         raise ValueError(f"a {role} needs a method {method}() (docs/python.md)")
-    args = argparse.Namespace(run_id=run_id, connect=list(connect), listen=list(listen), timeout=timeout)
+    args = argparse.Namespace(run_id=run_id, connect=list(connect), listen=list(listen), timeout=timeout,
+                              zenoh_low_latency=bool(low_latency))
     peer = Peer(args, role, name)
     if callable(getattr(component, "setup", None)):
         component.setup(peer.setup)

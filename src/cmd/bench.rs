@@ -93,6 +93,9 @@ pub struct PongArgs {
     /// Pings to answer before leaving.
     #[arg(long)]
     pub rounds: usize,
+    /// zenoh's low-latency transport (QoS off).
+    #[arg(long)]
+    pub zenoh_low_latency: bool,
 }
 
 /// Runs one benchmark.

@@ -99,7 +99,9 @@ pub fn run(command: Command) -> Result<()> {
             flight::worker::worker(&a)?
         }
         Command::Replay(a) => replay(&a)?,
-        Command::BenchPong(a) => lab::bench_lockstep::pong(&a.listen, &a.run_id, a.rounds)?,
+        Command::BenchPong(a) => {
+            lab::bench_lockstep::pong(&a.listen, &a.run_id, a.rounds, a.zenoh_low_latency)?
+        }
         Command::Tune(mut a) => {
             a.cancel = interrupt::flag();
             flight::tune::run(a)?

@@ -22,7 +22,11 @@ pub(super) fn drive(
     let block = |key: &str| {
         session
             .declare_publisher(key.to_owned())
+            // Express: a step's message goes out at once instead of through zenoh's batching
+            // queue; a lockstep never has a second message to batch it with (pida bench lockstep,
+            // tcp default, binary: 185 µs a step vs 190 pinned, 299 vs 450 unpinned, in two runs).
             .congestion_control(CongestionControl::Block)
+            .express(true)
             .wait()
             .map_err(zerr("declaring a publisher"))
     };
@@ -222,6 +226,7 @@ fn open_desks(
             nonce: link.nonce.clone(),
             serves: vec![Role::Estimator, Role::Controller, Role::Tuner],
             encoding: opts.encoding,
+            low_latency: Some(opts.low_latency),
             on_join: Box::new(move |role, name, snapshots, imp| {
                 let _ = t.send(Event::Joined(role, name, snapshots, imp));
             }),
@@ -297,8 +302,20 @@ fn await_peers(
                 } else {
                     format!("no {} ready (joined and alive)", missing.join(" and no "))
                 };
+                // Why a peer that did come was sent away (the first few), so the coordinator's own
+                // error says it and not only the refused peer's.
+                let refused = link
+                    .joins
+                    .lock()
+                    .map(|g| g.refused.iter().take(3).cloned().collect::<Vec<_>>())
+                    .unwrap_or_default();
+                let refused = if refused.is_empty() {
+                    String::new()
+                } else {
+                    format!("; refused: {}", refused.join("; "))
+                };
                 return Err(BridgeError::Startup(format!(
-                    "run `{}`: {what} within {:?}{}",
+                    "run `{}`: {what} within {:?}{refused}{}",
                     opts.run,
                     opts.startup_timeout,
                     crate::net::refusals_since_start()

@@ -28,6 +28,9 @@ pub(crate) struct JoinDesk {
     /// The encoding of the run's step messages; with binary, a peer must offer it. (The tuner sends
     /// no step messages: any tuner is welcome.)
     pub(crate) encoding: Encoding,
+    /// zenoh's transport mode of this run (see [`crate::ZenohOptions::low_latency`]): a peer must
+    /// declare the same; none: any (a replay).
+    pub(crate) low_latency: Option<bool>,
     /// Called with each accepted join (role, peer name, whether it offered snapshots), after the
     /// welcome went out.
     pub(crate) on_join: Box<dyn Fn(Role, String, bool, Option<String>) + Send + Sync>,
@@ -69,6 +72,22 @@ impl JoinDesk {
                 self.encoding.name(),
                 j.role,
                 j.name
+            ));
+        }
+        if let Some(ours) = self.low_latency
+            && j.role != Role::Tuner
+            && j.low_latency != ours
+        {
+            // zenoh negotiates a mismatched pair down to a plain transport silently: the run would
+            // fly, slower than either side asked for.
+            return Err(format!(
+                "run `{run}` uses zenoh's {} transport, {} `{}` joined in the {} one: start every process \
+                 of the run {} --zenoh-low-latency (or the same transport.unicast.lowlatency in the zenoh config)",
+                crate::net::mode_name(ours),
+                j.role,
+                j.name,
+                crate::net::mode_name(j.low_latency),
+                if ours { "with" } else { "without" }
             ));
         }
         if !self.setup.schedule.is_sequential() && j.role != Role::Tuner && !j.jacobi {

@@ -65,6 +65,9 @@ pub struct CoordinatorOptions {
     /// How long a run waits for a replacement when a peer's liveliness token goes mid-run, the
     /// plant held at the awaited step (zero: abort at once). Not in episode mode.
     pub grace: Duration,
+    /// The run's zenoh sessions use the low-latency transport ([`crate::ZenohOptions::low_latency`]):
+    /// a peer that declares the other mode at its join is refused.
+    pub low_latency: bool,
 }
 
 impl CoordinatorOptions {
@@ -79,6 +82,7 @@ impl CoordinatorOptions {
             cancel: Arc::new(std::sync::atomic::AtomicBool::new(false)),
             encoding: Encoding::Json,
             grace: Duration::from_secs(10),
+            low_latency: false,
         }
     }
 }

@@ -240,6 +240,7 @@ impl Lockstep<'_> {
                             .session
                             .declare_publisher(self.keys.estimate.clone())
                             .congestion_control(CongestionControl::Block)
+                            .express(true)
                             .allowed_destination(zenoh::sample::Locality::Remote)
                             .wait()
                             .map_err(zerr("declaring the x̂ re-sender"))?;

@@ -344,8 +344,12 @@ impl Lockstep<'_> {
         let (r_bytes, y_bytes) = (self.encode_step(&r)?, self.encode_step(&y)?);
         on_message(k, Channel::Reference, &r_bytes);
         on_message(k, Channel::Measurement, &y_bytes);
-        put(&self.pub_r, r_bytes)?;
-        put(&self.pub_y, y_bytes)
+        // y first: it starts the chain (y → estimator → x̂ → controller), and r is needed only
+        // when x̂ reaches the controller, which takes it in either order. In the low-latency
+        // transport a put is a write on the socket in this thread, so r second takes its write off
+        // the step's critical path.
+        put(&self.pub_y, y_bytes)?;
+        put(&self.pub_r, r_bytes)
     }
 
     /// Waits for x̂_k and u_k, replacing a peer that dies when the run allows it (`continuable`),

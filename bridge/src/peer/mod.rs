@@ -64,6 +64,9 @@ pub struct PeerOptions {
     pub implementation: Option<String>,
     /// A standby that asks for its own swap at this time, s (`pida swap`).
     pub swap_at: Option<f64>,
+    /// This peer's session uses zenoh's low-latency transport, told at the join (the coordinator
+    /// refuses a peer whose mode differs from the run's).
+    pub low_latency: bool,
 }
 
 impl PeerOptions {
@@ -81,6 +84,7 @@ impl PeerOptions {
             standby: false,
             implementation: None,
             swap_at: None,
+            low_latency: false,
         }
     }
 }
@@ -156,6 +160,7 @@ pub fn join(session: &Session, role: Role, opts: &PeerOptions) -> Result<Welcome
         swap_at: opts.swap_at,
         implementation: opts.implementation.clone(),
         jacobi: true,
+        low_latency: opts.low_latency,
     };
     let body = encode(&body).map_err(|e| BridgeError::Encode(e.to_string()))?;
     let replies = querier

@@ -120,7 +120,11 @@ pub(super) fn serve<T: Send + 'static>(
 fn block_publisher(session: &Session, key: &str) -> Result<Publisher<'static>, BridgeError> {
     session
         .declare_publisher(key.to_owned())
+        // Express: a step's message goes out at once instead of through zenoh's batching
+        // queue; a lockstep never has a second message to batch it with (pida bench lockstep,
+        // tcp default, binary: 185 µs a step vs 190 pinned, 299 vs 450 unpinned, in two runs).
         .congestion_control(CongestionControl::Block)
+        .express(true)
         .wait()
         .map_err(zerr("declaring a publisher"))
 }

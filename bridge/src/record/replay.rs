@@ -177,6 +177,8 @@ impl<'s> Desk<'s> {
             serves: vec![role],
             // The recorded messages are JSON, and so is what the replayed peer sends back.
             encoding: crate::protocol::Encoding::Json,
+            // A replay is a debugging tool: whichever mode the replayed peer uses.
+            low_latency: None,
             // Readiness is the peer's liveliness token and the matched publishers, as for the
             // coordinator.
             on_join: Box::new(|_, _, _, _| {}),
