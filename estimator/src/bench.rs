@@ -64,3 +64,111 @@ pub fn ungm_rmse(kind: Kind, seed: u64) -> f64 {
     }
     (se / steps as f64).sqrt()
 }
+
+/// The samples of a flight and the thrusts applied before each (one a step at 1 ms), with the
+/// truth: the default airframe, noisy, held near level by a PD on its true attitude while its roll
+/// and yaw follow slow sines and its vertical speed is damped. Why a flight of its own: the tests
+/// and the benchmark of the delayed EKF need a trajectory that neither tumbles (an open-loop
+/// plant drifts into large angles within seconds) nor depends on the controller crates.
+pub fn attitude_held_flight(steps: usize) -> AttitudeHeldFlight {
+    use plant::state::{P, PHI, PSI, Q, R, THETA, W};
+    let params = plant::Params::default();
+    let start = plant::State::hover(0.0, 0.0, 50.0, 0.0);
+    let mut plant = match plant::Plant::new(params.clone(), start.clone(), 3) {
+        Ok(p) => p,
+        Err(e) => unreachable!("the default airframe is valid: {e}"),
+    };
+    let (l, c) = (params.arm_length, params.yaw_coefficient);
+    let mut flight = AttitudeHeldFlight {
+        params: params.clone(),
+        start: start.x.iter().copied().collect(),
+        samples: Vec::with_capacity(steps),
+        truth: Vec::with_capacity(steps),
+    };
+    for k in 0..steps {
+        let m = plant.measure();
+        flight.samples.push((m, plant.applied_thrust()));
+        let x = plant.state().x;
+        flight.truth.push(std::array::from_fn(|i| x[i]));
+        let t = k as f64 * 1e-3;
+        let (w, zeta) = (12.0, 0.8);
+        let pd = |inertia: f64, err: f64, rate: f64| inertia * (w * w * err - 2.0 * zeta * w * rate);
+        let roll = pd(params.ixx, 0.1 * (2.0 * t).sin() - x[PHI], x[P]);
+        let pitch = pd(params.iyy, -x[THETA], x[Q]);
+        let yaw = pd(params.izz, 0.3 * (0.5 * t).sin() - x[PSI], x[R]);
+        let thrust = params.mass * (params.gravity + 5.0 * x[W]) / (x[PHI].cos() * x[THETA].cos());
+        // The mixer inverted: roll = l(f1 − f3), pitch = l(f2 − f0), yaw = c(f1 + f3 − f0 − f2).
+        let (a, b) = ((thrust + yaw / c) / 2.0, (thrust - yaw / c) / 2.0);
+        let u = [
+            (b - pitch / l) / 2.0,
+            (a + roll / l) / 2.0,
+            (b + pitch / l) / 2.0,
+            (a - roll / l) / 2.0,
+        ];
+        if let Err(e) = plant.step(u, 1e-3) {
+            unreachable!("a finite thrust at a valid period steps: {e}");
+        }
+    }
+    flight
+}
+
+/// What [`attitude_held_flight`] returns.
+#[derive(Debug, Clone)]
+pub struct AttitudeHeldFlight {
+    /// The airframe.
+    pub params: plant::Params,
+    /// The initial state (12).
+    pub start: Vec<f64>,
+    /// Each step's sample and the thrust applied over the period before it.
+    pub samples: Vec<(plant::Measurement, [f64; 4])>,
+    /// Each step's true state.
+    pub truth: Vec<[f64; 12]>,
+}
+
+impl AttitudeHeldFlight {
+    /// Step `k`'s sample as it arrives `lag` periods late (stamped when taken); none before.
+    pub fn late_sample(&self, k: usize, lag: usize) -> plant::Measurement {
+        if k >= lag {
+            let mut m = self.samples[k - lag].0;
+            m.taken = Some((k - lag) as f64 * 1e-3);
+            m
+        } else {
+            plant::Measurement::from_flat(&[0.0; 10], [false; 4])
+        }
+    }
+}
+
+/// The delayed EKF's cost, µs an update, with its present carried (the default) and re-propagated
+/// from the horizon at every step, at `lag` periods of latency, on the same flight of `steps`
+/// steps; the two alternate in blocks of 500 steps so that a busy machine weighs on both alike.
+pub fn delayed_ekf_cost(lag: usize, steps: usize) -> (f64, f64) {
+    let flight = attitude_held_flight(steps);
+    let std0 = [
+        0.05, 0.05, 0.05, 0.05, 0.05, 0.05, 0.005, 0.005, 0.005, 0.01, 0.01, 0.01,
+    ];
+    let make = |re_propagate: bool| {
+        crate::DelayedEkf::new(
+            &flight.params,
+            1e-3,
+            &flight.start,
+            &std0,
+            crate::EkfConfig {
+                re_propagate,
+                ..crate::EkfConfig::default()
+            },
+        )
+    };
+    let mut filters = [make(false), make(true)];
+    let mut seconds = [0.0; 2];
+    for block in (0..steps).collect::<Vec<_>>().chunks(500) {
+        for (f, s) in filters.iter_mut().zip(seconds.iter_mut()) {
+            let t = std::time::Instant::now();
+            for &k in block {
+                // A refused sample is counted by the filter; the cost is what is measured here.
+                let _ = f.step(k as u64, &flight.late_sample(k, lag), &flight.samples[k].1);
+            }
+            *s += t.elapsed().as_secs_f64();
+        }
+    }
+    (seconds[0] / steps as f64 * 1e6, seconds[1] / steps as f64 * 1e6)
+}

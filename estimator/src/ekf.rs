@@ -6,8 +6,20 @@
 //! controller flying on a lagging estimate saturates (measured on the 20 ms step: 39.9 s of 40). So
 //! the filter keeps its state at a *fusion horizon* behind now, with a buffer of the thrusts applied
 //! since; each sample is fused at its own stamp, and the estimate handed to the controller is the
-//! horizon state brought forward to the present through the buffered thrusts (the output
-//! predictor). Without latency the horizon is now and this is a plain EKF.
+//! horizon state brought forward to the present (the output predictor). Without latency the
+//! horizon is now and this is a plain EKF.
+//!
+//! Why the present is carried and corrected rather than re-propagated (PX4 EKF2's output
+//! predictor, with its correction made exact to first order): bringing the horizon forward through
+//! every buffered thrust at every fusion costs as many model steps as the latency has periods
+//! (17.7 / 28 / 42.7 µs an update at 20 / 50 / 100 ms). Instead the present goes one period on each
+//! step like a plain EKF, its transition kept with the period; a fusion at the horizon, which moves
+//! the horizon by δx and its covariance by −g gᵀ/s per scalar, moves the present by Φδx and
+//! −(Φg)(Φg)ᵀ/s, Φ the product of the transitions since the horizon ([`window`]). The covariance
+//! is then exactly the horizon's carried through those transitions (they are the ones the horizon
+//! is predicted with), the mean equal to the re-propagation up to second order in δx (measured in
+//! the tests: far below a thousandth of σ). Without a fusion in between (no latency, any dropout)
+//! the present is the horizon's prediction, bit for bit.
 //!
 //! Why fixed-size matrices and exact Jacobians: the filter runs at 1 kHz beside the controller, and
 //! the generic [`crate::Kalman`] spends 25 model propagations a step on central differences; the
@@ -20,6 +32,8 @@
 //! parameter states are random walks with a prior.
 
 use std::collections::VecDeque;
+
+mod window;
 
 use nalgebra::{SMatrix, SVector};
 use plant::state::{N_STATES, P, PHI, PSI, Q, R, THETA, U, V, W, X, Y, Z};
@@ -53,6 +67,13 @@ const READS: [(usize, f64); 10] = [
     (Z, 1.0),
 ];
 
+/// Steps between two re-anchorings of the present at the least. Why anchors: between two, the
+/// present is carried and corrected to first order, and what that leaves (second order in the
+/// corrections, integrated by the model) would otherwise add up without end (measured: 1e-2 m of
+/// position after 18 s at 20 ms without anchors). Anchoring every max(this, latency) steps costs at
+/// most one model step and two 14×14 products a step on average.
+pub const ANCHOR_EVERY: usize = 32;
+
 /// Settings of [`DelayedEkf`]. The defaults are ours, chosen on the noisy step and spiral (seed 1)
 /// for consistency rather than for the smallest error of one run: the model is exact up to the
 /// roll disturbance and the attitude errors, so the white accelerations are small (with 0.05 the
@@ -79,6 +100,11 @@ pub struct EkfConfig {
     pub bias_walk: f64,
     /// The most periods a sample may be late (the thrust buffer's length); older ones are refused.
     pub horizon: usize,
+    /// Bring the present forward from the horizon anew at every step (re-anchor it), at the cost
+    /// of as many model steps as the latency has periods, instead of carrying it and correcting it
+    /// to first order between anchors every [`ANCHOR_EVERY`] steps or the latency, whichever is
+    /// longer. For the tests that hold the present to the re-propagation bit for bit.
+    pub re_propagate: bool,
     /// Gain of the process noise's inflation per step (on log λ, per unit of excess of the largest
     /// windowed normalised innovation over 1.5): a model error (a mass it does not estimate) shows
     /// as innovations larger than stated, and λ widens Q until the filter follows.
@@ -99,6 +125,7 @@ impl Default for EkfConfig {
             bias_prior: 0.5,
             bias_walk: 0.02,
             horizon: 256,
+            re_propagate: false,
             inflation_gain: 2e-3,
             max_inflation: 1e6,
         }
@@ -170,6 +197,17 @@ pub enum SampleError {
     },
 }
 
+/// One period between the horizon and the present, as the present went through it.
+#[derive(Debug, Clone, Copy)]
+struct Period {
+    /// The thrusts applied.
+    u: [f64; 4],
+    /// The transition at the present's state then.
+    f: Mat,
+    /// The process noise's inflation then.
+    inflation: f64,
+}
+
 /// The delayed-horizon EKF. See the module documentation.
 #[derive(Debug, Clone)]
 pub struct DelayedEkf {
@@ -189,14 +227,19 @@ pub struct DelayedEkf {
     at: u64,
     /// The last step fused, if any.
     fused: Option<u64>,
-    /// Thrusts applied over the periods since the horizon, oldest first.
-    inputs: VecDeque<[f64; 4]>,
+    /// The periods since the horizon, oldest first: thrusts, transitions, inflation.
+    periods: VecDeque<Period>,
+    /// The product of the periods' transitions.
+    window: window::Window,
     /// The present: its step, the predicted state and covariance.
     now: Option<u64>,
     x_now: Vector,
     p_now: Mat,
-    /// The transition of the horizon's last prediction, for bringing P forward.
-    f_last: Mat,
+    /// The present is the horizon carried through the periods with nothing corrected in between
+    /// (so a horizon that catches up with it may take it as it is).
+    present_is_prediction: bool,
+    /// Steps since the present was last brought forward from the horizon.
+    since_anchor: u64,
     health: HealthMonitor,
     /// The process noise's inflation factor λ (1 while the innovations are consistent).
     inflation: f64,
@@ -223,11 +266,13 @@ impl DelayedEkf {
             p: Mat::zeros(),
             at: 0,
             fused: None,
-            inputs: VecDeque::with_capacity(cfg.horizon.max(1) + 1),
+            periods: VecDeque::with_capacity(cfg.horizon.max(1) + 1),
+            window: window::Window::default(),
             now: None,
             x_now: Vector::zeros(),
             p_now: Mat::zeros(),
-            f_last: Mat::identity(),
+            present_is_prediction: true,
+            since_anchor: 0,
             health: HealthMonitor::new(h),
             inflation: 1.0,
             rejected: 0,
@@ -251,11 +296,13 @@ impl DelayedEkf {
         }
         self.at = 0;
         self.fused = None;
-        self.inputs.clear();
+        self.periods.clear();
+        self.window.clear();
         self.now = None;
         self.x_now = self.x;
         self.p_now = self.p;
-        self.f_last = Mat::identity();
+        self.present_is_prediction = true;
+        self.since_anchor = 0;
         self.health = HealthMonitor::new(self.h);
         self.inflation = 1.0;
         self.rejected = 0;
@@ -299,18 +346,76 @@ impl DelayedEkf {
         Mat::identity() + ha + ha * ha * 0.5
     }
 
-    /// The horizon one period ahead with thrusts `u`: mean and covariance.
-    fn predict(&mut self, u: &[f64; 4]) {
-        let mut x = self.x;
+    /// The present one period ahead with thrusts `u`, the period kept for the horizon.
+    fn advance_present(&mut self, u: &[f64; 4]) {
+        let mut x = self.x_now;
         let f = self.transition(&x, u);
         self.propagate_mean(&mut x, u);
+        self.x_now = x;
+        self.p_now = f * self.p_now * f.transpose();
+        for i in 0..N {
+            self.p_now[(i, i)] += self.qd[i] * self.inflation;
+        }
+        self.window.push(&f);
+        self.periods.push_back(Period {
+            u: *u,
+            f,
+            inflation: self.inflation,
+        });
+    }
+
+    /// The horizon one period ahead through the oldest period's thrusts, with its own transition
+    /// (so that the horizon is the filter without latency, bit for bit: the tests hold it to that).
+    fn predict(&mut self) {
+        let Some(u) = self.periods.front().map(|p| p.u) else {
+            return;
+        };
+        self.window.pop(self.periods.iter().map(|p| &p.f));
+        self.periods.pop_front();
+        let mut x = self.x;
+        let f = self.transition(&x, &u);
+        self.propagate_mean(&mut x, &u);
         self.x = x;
         self.p = f * self.p * f.transpose();
         for i in 0..N {
             self.p[(i, i)] += self.qd[i] * self.inflation;
         }
-        self.f_last = f;
         self.at += 1;
+    }
+
+    /// The present brought forward from the horizon anew: the mean through every period's thrusts
+    /// by the model, the covariance through their transitions with their process noise.
+    fn anchor(&mut self) {
+        let mut x = self.x;
+        let mut p = self.p;
+        for i in 0..self.periods.len() {
+            let u = self.periods[i].u;
+            self.propagate_mean(&mut x, &u);
+            let period = &self.periods[i];
+            p = period.f * p * period.f.transpose();
+            for d in 0..N {
+                p[(d, d)] += self.qd[d] * period.inflation;
+            }
+        }
+        self.x_now = x;
+        self.p_now = p;
+        self.since_anchor = 0;
+    }
+
+    /// The horizon up to step `j`; when that is the present and the present is the horizon's own
+    /// prediction, the present as it is (the same bits, without computing them twice).
+    fn predict_to(&mut self, j: u64) {
+        if self.present_is_prediction && Some(j) == self.now {
+            self.x = self.x_now;
+            self.p = self.p_now;
+            self.at = j;
+            self.periods.clear();
+            self.window.clear();
+            return;
+        }
+        while self.at < j && !self.periods.is_empty() {
+            self.predict();
+        }
     }
 
     /// Fuses the present components of `m` at the horizon (sequential scalar updates; R is
@@ -319,6 +424,8 @@ impl DelayedEkf {
         let mut z = [0.0; 10];
         let mut present = [false; 10];
         crate::quad::to_vector(m, &mut z, &mut present);
+        // The horizon to the present; none when they coincide (then the present is the horizon).
+        let phi = (!self.periods.is_empty()).then(|| self.window.product());
         for i in (0..10).filter(|i| present[*i]) {
             let (s_idx, sign) = READS[i];
             let mut innovation = z[i] - sign * self.x[s_idx];
@@ -340,9 +447,26 @@ impl DelayedEkf {
                     self.p[(r, c)] -= ph[r] * ph[c] / s;
                 }
             }
+            if let Some(phi) = &phi {
+                let g: Vector = phi * ph;
+                self.x_now += g * (innovation / s);
+                for c in 0..N {
+                    for r in 0..N {
+                        self.p_now[(r, c)] -= g[r] * g[c] / s;
+                    }
+                }
+            }
         }
         if self.cfg.parameters {
             self.x[MASS] = self.x[MASS].max(0.2 * self.mass0);
+            self.x_now[MASS] = self.x_now[MASS].max(0.2 * self.mass0);
+        }
+        if phi.is_some() {
+            self.present_is_prediction = false;
+        } else {
+            self.x_now = self.x;
+            self.p_now = self.p;
+            self.present_is_prediction = true;
         }
         self.health.end_step();
         self.inflation = self
@@ -350,54 +474,40 @@ impl DelayedEkf {
             .inflate(self.inflation, self.cfg.inflation_gain, self.cfg.max_inflation);
     }
 
-    /// Step `k`: the thrust applied over the last period in, then the sample `m` fused at its stamp
-    /// (none: at t_k), then the present estimate brought forward. A sample refused (its stamp in the
-    /// future, going backwards, older than the buffer) is counted and not fused; the steps go on.
+    /// Step `k`: the present one period on with the thrust applied over it, then the sample `m`
+    /// fused at its stamp (none: at t_k) and the present corrected. A sample refused (its stamp in
+    /// the future, going backwards, older than the buffer) is counted and not fused; the steps go on.
     pub fn step(&mut self, k: u64, m: &Measurement, applied: &[f64; 4]) -> Result<(), SampleError> {
         match self.now {
             None if k != 0 => return Err(SampleError::OutOfOrder { got: k, last: 0 }),
             Some(n) if k != n + 1 => return Err(SampleError::OutOfOrder { got: k, last: n }),
-            Some(_) => self.inputs.push_back(*applied),
+            Some(_) => self.advance_present(applied),
             None => {}
         }
         self.now = Some(k);
         let result = if m.any() { self.place(k, m) } else { Ok(None) };
-        let fused_now = match result {
+        match result {
             Ok(Some(j)) => {
-                while self.at < j {
-                    let u = self.inputs.pop_front().unwrap_or(*applied);
-                    self.predict(&u);
-                }
+                self.predict_to(j);
                 self.fuse(m);
                 self.fused = Some(j);
-                true
             }
-            Ok(None) => false,
-            Err(_) => {
-                self.rejected += 1;
-                false
-            }
-        };
-        // Nothing arrived for as long as the buffer reaches: the horizon moves on, predicting.
-        let mut moved = false;
-        while self.inputs.len() > self.cfg.horizon {
-            let u = self.inputs.pop_front().unwrap_or(*applied);
-            self.predict(&u);
-            moved = true;
+            Ok(None) => {}
+            Err(_) => self.rejected += 1,
         }
-        if fused_now || moved || k == 0 {
-            self.bring_forward();
-        } else if k > 0 {
-            // The horizon did not move: the present goes one period on, which is what bringing the
-            // horizon forward through every buffered thrust gives, bit for bit.
-            let mut x = self.x_now;
-            let f = self.transition(&x, applied);
-            self.propagate_mean(&mut x, applied);
-            self.x_now = x;
-            self.p_now = f * self.p_now * f.transpose();
-            for i in 0..N {
-                self.p_now[(i, i)] += self.qd[i] * self.inflation;
-            }
+        // Nothing arrived for as long as the buffer reaches: the horizon moves on, predicting (the
+        // present, already carried through these periods, stays).
+        while self.periods.len() > self.cfg.horizon {
+            self.predict();
+        }
+        self.since_anchor += 1;
+        let every = if self.cfg.re_propagate {
+            1
+        } else {
+            ANCHOR_EVERY.max(self.periods.len()) as u64
+        };
+        if !self.present_is_prediction && self.since_anchor >= every {
+            self.anchor();
         }
         result.map(|_| ())
     }
@@ -425,45 +535,6 @@ impl DelayedEkf {
             });
         }
         Ok(Some(j))
-    }
-
-    /// The present from the horizon: the mean through every buffered thrust (the output predictor)
-    /// and the covariance through the horizon's last transition raised to the latency, plus the
-    /// process noise of those periods.
-    fn bring_forward(&mut self) {
-        let mut x = self.x;
-        for i in 0..self.inputs.len() {
-            let u = self.inputs[i];
-            self.propagate_mean(&mut x, &u);
-        }
-        self.x_now = x;
-        let lag = self.inputs.len();
-        if lag == 0 {
-            self.p_now = self.p;
-            return;
-        }
-        // Φ = F^lag and the process noise the lag adds, Σ_{i<lag} Fⁱ Q Fⁱᵀ, by doubling: a pair
-        // (Φ_a, Q_a) for a periods composes with (Φ_b, Q_b) as (Φ_b Φ_a, Φ_b Q_a Φ_bᵀ + Q_b), so
-        // log₂(lag) steps; adding lag·Q unpropagated understated the attitude's σ at 100 ms (the
-        // disturbance's effect on the roll grows as t³).
-        let mut q1 = Mat::zeros();
-        for i in 0..N {
-            q1[(i, i)] = self.qd[i] * self.inflation;
-        }
-        let (mut phi, mut qacc) = (Mat::identity(), Mat::zeros());
-        let (mut base, mut qbase, mut e) = (self.f_last, q1, lag);
-        while e > 0 {
-            if e & 1 == 1 {
-                qacc = base * qacc * base.transpose() + qbase;
-                phi = base * phi;
-            }
-            e >>= 1;
-            if e > 0 {
-                qbase = base * qbase * base.transpose() + qbase;
-                base = base * base;
-            }
-        }
-        self.p_now = phi * self.p * phi.transpose() + qacc;
     }
 
     /// The present estimate of the plant's 12 states.
@@ -520,10 +591,14 @@ impl DelayedEkf {
         w.u64(self.now.map_or(0, |n| n + 1));
         w.f64s(self.x_now.as_slice());
         w.f64s(self.p_now.as_slice());
-        w.f64s(self.f_last.as_slice());
-        w.u64(self.inputs.len() as u64);
-        for u in &self.inputs {
-            w.f64s(u);
+        w.u64(u64::from(self.present_is_prediction));
+        w.u64(self.since_anchor);
+        w.u64(self.periods.len() as u64);
+        w.u64(self.window.front_len() as u64);
+        for period in &self.periods {
+            w.f64s(&period.u);
+            w.f64s(period.f.as_slice());
+            w.f64s(&[period.inflation]);
         }
         self.health.save(&mut w);
         w.f64s(&[self.inflation]);
@@ -541,21 +616,39 @@ impl DelayedEkf {
         self.now = r.u64()?.checked_sub(1);
         r.f64s("x now", self.x_now.as_mut_slice())?;
         r.f64s("P now", self.p_now.as_mut_slice())?;
-        r.f64s("F", self.f_last.as_mut_slice())?;
+        self.present_is_prediction = r.u64()? != 0;
+        self.since_anchor = r.u64()?;
         let n = r.u64()? as usize;
         if n > self.cfg.horizon + 1 {
             return Err(SnapshotError::Size {
-                field: "thrust buffer",
+                field: "periods since the horizon",
                 expected: self.cfg.horizon + 1,
                 found: n,
             });
         }
-        self.inputs.clear();
-        for _ in 0..n {
-            let mut u = [0.0; 4];
-            r.f64s("buffered thrust", &mut u)?;
-            self.inputs.push_back(u);
+        let front_len = r.u64()? as usize;
+        if front_len > n {
+            return Err(SnapshotError::Size {
+                field: "window front",
+                expected: n,
+                found: front_len,
+            });
         }
+        self.periods.clear();
+        for _ in 0..n {
+            let mut period = Period {
+                u: [0.0; 4],
+                f: Mat::zeros(),
+                inflation: 0.0,
+            };
+            r.f64s("period thrust", &mut period.u)?;
+            r.f64s("period transition", period.f.as_mut_slice())?;
+            let mut l = [0.0];
+            r.f64s("period inflation", &mut l)?;
+            period.inflation = l[0];
+            self.periods.push_back(period);
+        }
+        self.window.rebuild(self.periods.iter().map(|p| &p.f), front_len);
         self.health.load(&mut r)?;
         let mut l = [0.0];
         r.f64s("inflation", &mut l)?;

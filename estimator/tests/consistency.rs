@@ -3,6 +3,7 @@
 //! the refusals of bad stamps.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+use estimator::ekf::ANCHOR_EVERY;
 use estimator::model::{Linear, Meas};
 use estimator::{DelayedEkf, EkfConfig, Estimator, GeneticConfig, GeneticFilter, Kalman, SampleError};
 use plant::{Measurement, Params, Plant, State, hover_trim};
@@ -104,6 +105,8 @@ fn hover_samples(n: usize) -> (Params, Vec<(Measurement, [f64; 4])>) {
     (params, out)
 }
 
+/// With the present re-anchored every step (`re_propagate`), the late filter's estimate is the
+/// no-latency filter at the sample's stamp brought forward by the plant's RK4, bit for bit.
 #[test]
 fn a_delayed_filter_is_the_undelayed_one_brought_forward_bit_for_bit() {
     let (params, samples) = hover_samples(600);
@@ -114,6 +117,7 @@ fn a_delayed_filter_is_the_undelayed_one_brought_forward_bit_for_bit() {
     for lag in [1usize, 20, 50] {
         let cfg = EkfConfig {
             parameters: true,
+            re_propagate: true,
             ..EkfConfig::default()
         };
         let mut now = DelayedEkf::new(&params, 1e-3, x0.x.as_slice(), &std0, cfg);
@@ -154,6 +158,80 @@ fn a_delayed_filter_is_the_undelayed_one_brought_forward_bit_for_bit() {
         }
         // And with the no-latency filter's own trajectory: the late one's horizon is the same filter.
         let _ = now;
+    }
+}
+
+/// The default filter carries its present and corrects it to first order between anchors. Against
+/// the same filter re-anchored every step (the exact re-propagation, held bit for bit to the
+/// no-latency filter above; the horizons of the two are the same filter, so any difference is the
+/// carried present's), on a flight at 1, 20, 50 and 100 ms of latency:
+/// - its present is the same bits at least once every max(ANCHOR_EVERY, latency) steps;
+/// - between anchors, within a tenth of its σ on every state, and its σ within a tenth (what
+///   is left is second order in the corrections since the anchor, largest at 100 ms: 0.088 σ on
+///   the yaw rate measured);
+/// - against the truth, its diagonal NEES within 1 % of the exact filter's: the approximation is
+///   invisible to the consistency it is held to elsewhere.
+#[test]
+fn the_carried_present_stays_within_a_tenth_of_sigma_of_the_re_propagation() {
+    let flight = estimator::bench::attitude_held_flight(6_000);
+    let (params, samples, truth) = (&flight.params, &flight.samples, &flight.truth);
+    let x0 = State::hover(0.0, 0.0, 50.0, 0.0);
+    let std0 = [
+        0.05, 0.05, 0.05, 0.05, 0.05, 0.05, 0.005, 0.005, 0.005, 0.01, 0.01, 0.01,
+    ];
+    for lag in [1usize, 20, 50, 100] {
+        let cfg = EkfConfig {
+            parameters: true,
+            ..EkfConfig::default()
+        };
+        let exact_cfg = EkfConfig {
+            re_propagate: true,
+            ..cfg
+        };
+        let mut carried = DelayedEkf::new(params, 1e-3, x0.x.as_slice(), &std0, cfg);
+        let mut exact = DelayedEkf::new(params, 1e-3, x0.x.as_slice(), &std0, exact_cfg);
+        let (mut worst_x, mut worst_sigma) = (0.0f64, 0.0f64);
+        let (mut since_equal, mut equal) = (0usize, 0);
+        let (mut nees, mut nees_exact, mut n) = (0.0, 0.0, 0.0);
+        for k in 0..samples.len() {
+            let applied = samples[k].1;
+            let m = flight.late_sample(k, lag);
+            carried.step(k as u64, &m, &applied).unwrap();
+            exact.step(k as u64, &m, &applied).unwrap();
+            let (a, b) = (carried.estimate(), exact.estimate());
+            let (sa, sb) = (carried.sigma(), exact.sigma());
+            if a == b {
+                since_equal = 0;
+                equal += 1;
+            } else {
+                since_equal += 1;
+            }
+            assert!(
+                since_equal <= ANCHOR_EVERY.max(lag),
+                "lag {lag}, step {k}: {since_equal} steps without an anchor"
+            );
+            for i in 0..12 {
+                worst_x = worst_x.max((a[i] - b[i]).abs() / sb[i]);
+                worst_sigma = worst_sigma.max((sa[i] / sb[i] - 1.0).abs());
+            }
+            // Past the convergence from the prior.
+            if k >= lag + 1_000 {
+                let t = &truth[k];
+                nees += (0..12).map(|i| ((a[i] - t[i]) / sa[i]).powi(2)).sum::<f64>();
+                nees_exact += (0..12).map(|i| ((b[i] - t[i]) / sb[i]).powi(2)).sum::<f64>();
+                n += 1.0;
+            }
+        }
+        let (nees, nees_exact) = (nees / n, nees_exact / n);
+        eprintln!(
+            "lag {lag}: worst |Δx|/σ {worst_x:.2e}, |Δσ|/σ {worst_sigma:.2e}, {equal} steps equal; NEES {nees:.3} (exact {nees_exact:.3})"
+        );
+        assert!(worst_x < 0.1, "lag {lag}: |Δx|/σ {worst_x}");
+        assert!(worst_sigma < 0.1, "lag {lag}: |Δσ|/σ {worst_sigma}");
+        assert!(
+            (nees / nees_exact - 1.0).abs() < 0.01,
+            "lag {lag}: NEES {nees} against {nees_exact}"
+        );
     }
 }
 

@@ -52,17 +52,63 @@ pub fn estimators(out: &Path) -> Result<()> {
             r.estimator, r.model_evaluations_per_step, r.mean_rmse, r.median_rmse, r.us_per_step
         );
     }
+    let delayed = delayed_ekf_rows();
+    s.push_str(
+        "\n## Delayed EKF: the present carried (default) against re-propagated from the horizon every step\n\n\
+         The same 10 s attitude-held flight, samples every step arriving late, the two alternated in blocks of 500 steps.\n\n\
+         | latency [ms] | carried [µs / update] | re-propagated [µs / update] | ratio |\n|---|---|---|---|\n",
+    );
+    for r in &delayed {
+        let _ = writeln!(
+            s,
+            "| {} | {:.2} | {:.2} | {:.2} |",
+            r.latency_ms,
+            r.carried_us,
+            r.re_propagated_us,
+            r.re_propagated_us / r.carried_us
+        );
+    }
     println!("{s}");
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     #[derive(Serialize)]
     struct All<'a> {
         ungm: &'a [UngmRow],
+        delayed_ekf: &'a [DelayedEkfRow],
     }
     let json = out.join("bench_estimators.json");
-    flight::write_atomic(&json, serde_json::to_string_pretty(&All { ungm: &ungm })?)?;
+    flight::write_atomic(
+        &json,
+        serde_json::to_string_pretty(&All {
+            ungm: &ungm,
+            delayed_ekf: &delayed,
+        })?,
+    )?;
     flight::write_atomic(&out.join("bench_estimators.md"), &s)?;
     println!("written: {}", json.display());
     Ok(())
+}
+
+#[derive(Serialize)]
+struct DelayedEkfRow {
+    latency_ms: usize,
+    carried_us: f64,
+    re_propagated_us: f64,
+}
+
+/// The delayed EKF's update cost at 0, 20, 50 and 100 ms of latency, both ways of bringing the
+/// horizon to the present.
+fn delayed_ekf_rows() -> Vec<DelayedEkfRow> {
+    [0, 20, 50, 100]
+        .into_iter()
+        .map(|latency_ms| {
+            let (carried_us, re_propagated_us) = estimator::bench::delayed_ekf_cost(latency_ms, 10_000);
+            DelayedEkfRow {
+                latency_ms,
+                carried_us,
+                re_propagated_us,
+            }
+        })
+        .collect()
 }
 
 #[derive(Serialize)]
