@@ -74,7 +74,7 @@ pub fn attitude_held_flight(steps: usize) -> AttitudeHeldFlight {
     use plant::state::{P, PHI, PSI, Q, R, THETA, W};
     let params = plant::Params::default();
     let start = plant::State::hover(0.0, 0.0, 50.0, 0.0);
-    let mut plant = match plant::Plant::new(params.clone(), start.clone(), 3) {
+    let mut plant = match plant::Plant::new(params.clone(), start, 3) {
         Ok(p) => p,
         Err(e) => unreachable!("the default airframe is valid: {e}"),
     };
