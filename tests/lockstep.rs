@@ -9,7 +9,9 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use support::{bridge_and_peers, free_port, ok, pida, root, short, spawn, tempdir, wait};
+use support::{
+    bridge_and_peers, fly_in_process, free_port, ok, pida, root, short, spawn, tempdir, wait, wait_three,
+};
 
 #[test]
 fn a_controller_peer_started_with_its_own_controller_flies_it_in_the_run() {
@@ -24,15 +26,13 @@ fn a_controller_peer_started_with_its_own_controller_flies_it_in_the_run() {
         &["--controller", "se3"],
         &dir.join("zenoh"),
     );
-    ok(pida()
-        .args(["fly"])
-        .arg(&sc)
-        .args(["--controller", "se3", "--transport", "in-process", "--out"])
-        .arg(dir.join("direct"))
-        .output()
-        .unwrap());
+    let b = fly_in_process(
+        &sc,
+        &["--controller", "se3"],
+        &dir.join("direct"),
+        "spiral_se3.csv",
+    );
     let a = std::fs::read(dir.join("zenoh").join("spiral.csv")).unwrap();
-    let b = std::fs::read(dir.join("direct").join("spiral_se3.csv")).unwrap();
     assert!(
         a == b,
         "the peer's own SE(3) run differs from the in-process SE(3) run"
@@ -64,15 +64,8 @@ fn bridge_and_peers_in_three_processes_over_tcp_equal_the_in_process_run() {
         &dir.join("zenoh"),
     );
     assert!(e.contains("3001 steps") && c.contains("3001 steps"), "{e}\n{c}");
-    ok(pida()
-        .args(["fly"])
-        .arg(&sc)
-        .args(["--estimator", "gf", "--transport", "in-process", "--out"])
-        .arg(dir.join("direct"))
-        .output()
-        .unwrap());
+    let b = fly_in_process(&sc, &["--estimator", "gf"], &dir.join("direct"), "spiral_gf.csv");
     let a = std::fs::read(dir.join("zenoh").join("spiral_gf.csv")).unwrap();
-    let b = std::fs::read(dir.join("direct").join("spiral_gf.csv")).unwrap();
     assert!(a == b, "the three-process GF run differs from the in-process one");
 }
 
@@ -85,14 +78,7 @@ fn bridge_and_peers_in_three_processes_over_tcp_equal_the_in_process_run() {
 fn low_latency_and_unix_socket_runs_equal_the_in_process_run() {
     let dir = tempdir("ll-unix");
     let sc = short("spiral", 3.0, &dir);
-    ok(pida()
-        .args(["fly"])
-        .arg(&sc)
-        .args(["--transport", "in-process", "--out"])
-        .arg(dir.join("direct"))
-        .output()
-        .unwrap());
-    let direct = std::fs::read(dir.join("direct").join("spiral.csv")).unwrap();
+    let direct = fly_in_process(&sc, &[], &dir.join("direct"), "spiral.csv");
     let stale = dir.join("stale.sock");
     drop(std::os::unix::net::UnixListener::bind(&stale).unwrap());
     assert!(stale.exists());
@@ -138,14 +124,7 @@ fn low_latency_and_unix_socket_runs_equal_the_in_process_run() {
                 .args(["peer", "controller", "--run-id", &run, "--connect", ep])
                 .args(mode),
         );
-        let limit = Duration::from_secs(120);
-        let (b_ok, b) = wait(bridge, limit, "bridge");
-        let (e_ok, e) = wait(est, limit, "estimator");
-        let (c_ok, c) = wait(ctl, limit, "controller");
-        assert!(
-            b_ok && e_ok && c_ok,
-            "{ep}: bridge: {b}\nestimator: {e}\ncontroller: {c}"
-        );
+        wait_three(bridge, est, ctl, ep);
         let csv = std::fs::read(out.join("spiral.csv")).unwrap();
         assert!(
             csv == direct,
@@ -409,15 +388,8 @@ fn the_python_estimator_stands_in_refuses_a_rogue_and_the_run_stays_byte_identic
         serde_json::json!({"malformed": 1, "version": 1, "foreign_run": 2, "stale": 1}),
         "{e}"
     );
-    ok(pida()
-        .args(["fly"])
-        .arg(&sc)
-        .args(["--transport", "in-process", "--out"])
-        .arg(dir.join("direct"))
-        .output()
-        .unwrap());
+    let b = fly_in_process(&sc, &[], &dir.join("direct"), "spiral.csv");
     let a = std::fs::read(dir.join("zenoh").join("spiral.csv")).unwrap();
-    let b = std::fs::read(dir.join("direct").join("spiral.csv")).unwrap();
     assert!(a == b, "the Python pass-through differs from the Rust one");
 }
 

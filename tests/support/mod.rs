@@ -87,6 +87,34 @@ pub fn spawn(cmd: &mut Command) -> Child {
     cmd.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap()
 }
 
+/// `pida fly <scenario> <args> --transport in-process --out <out>` (asserting success) and the
+/// bytes of `<out>/<csv>`: the reference a distributed run must equal.
+pub fn fly_in_process(scenario: &Path, args: &[&str], out: &Path, csv: &str) -> Vec<u8> {
+    ok(pida()
+        .arg("fly")
+        .arg(scenario)
+        .args(args)
+        .args(["--transport", "in-process", "--out"])
+        .arg(out)
+        .output()
+        .unwrap());
+    std::fs::read(out.join(csv)).unwrap()
+}
+
+/// Waits at most 120 s for a run's bridge, estimator and controller and returns their output,
+/// asserting all three succeeded (`what` names the run in the message).
+pub fn wait_three(bridge: Child, est: Child, ctl: Child, what: &str) -> (String, String, String) {
+    let limit = Duration::from_secs(120);
+    let (b_ok, b) = wait(bridge, limit, "bridge");
+    let (e_ok, e) = wait(est, limit, "estimator");
+    let (c_ok, c) = wait(ctl, limit, "controller");
+    assert!(
+        b_ok && e_ok && c_ok,
+        "{what}: bridge: {b}\nestimator: {e}\ncontroller: {c}"
+    );
+    (b, e, c)
+}
+
 /// `pida bridge <scenario>` listening on `ep` with `bridge_args`, and `pida peer estimator` and
 /// `pida peer controller` (with `controller_args`) joining run `run` from other processes; waits for
 /// all three at most 120 s and returns (bridge, estimator, controller) output, asserting success.
@@ -114,15 +142,7 @@ pub fn bridge_and_peers(
         "--connect",
         ep,
     ]));
-    let limit = Duration::from_secs(120);
-    let (b_ok, b) = wait(bridge, limit, "bridge");
-    let (e_ok, e) = wait(est, limit, "estimator");
-    let (c_ok, c) = wait(ctl, limit, "controller");
-    assert!(
-        b_ok && e_ok && c_ok,
-        "bridge: {b}\nestimator: {e}\ncontroller: {c}"
-    );
-    (b, e, c)
+    wait_three(bridge, est, ctl, run)
 }
 
 /// Where skipped tests leave their reason, one file per test; `scripts/test.sh` empties it before
