@@ -15,11 +15,12 @@
 //! (17.7 / 28 / 42.7 µs an update at 20 / 50 / 100 ms). Instead the present goes one period on each
 //! step like a plain EKF, its transition kept with the period; a fusion at the horizon, which moves
 //! the horizon by δx and its covariance by −g gᵀ/s per scalar, moves the present by Φδx and
-//! −(Φg)(Φg)ᵀ/s, Φ the product of the transitions since the horizon ([`window`]). The covariance
-//! is then exactly the horizon's carried through those transitions (they are the ones the horizon
-//! is predicted with), the mean equal to the re-propagation up to second order in δx (measured in
-//! the tests: far below a thousandth of σ). Without a fusion in between (no latency, any dropout)
-//! the present is the horizon's prediction, bit for bit.
+//! −(Φg)(Φg)ᵀ/s, Φ the product of the transitions since the horizon ([`window`]). What that
+//! leaves against the re-propagation (second order in δx, and the horizon's transitions taken at
+//! its own state where the present's were taken at its carried one) is cleared by re-anchoring the
+//! present from the horizon every [`ANCHOR_EVERY`] steps or the latency; measured in the tests: at
+//! most 0.088 σ between anchors at 100 ms, the NEES against the truth unchanged to 0.1 %. Without a
+//! fusion in between (no latency, any dropout) the present is the horizon's prediction, bit for bit.
 //!
 //! Why fixed-size matrices and exact Jacobians: the filter runs at 1 kHz beside the controller, and
 //! the generic [`crate::Kalman`] spends 25 model propagations a step on central differences; the
@@ -33,6 +34,7 @@
 
 use std::collections::VecDeque;
 
+mod snapshot;
 mod window;
 
 use nalgebra::{SMatrix, SVector};
@@ -40,7 +42,6 @@ use plant::state::{N_STATES, P, PHI, PSI, Q, R, THETA, U, V, W, X, Y, Z};
 use plant::{Measurement, Params};
 
 use crate::health::{Health, HealthMonitor};
-use crate::snapshot::{Reader, SnapshotError, Writer};
 
 /// States: the plant's 12, then the mass (kg) and the roll angular-acceleration bias (rad/s²).
 pub const N: usize = N_STATES + 2;
@@ -579,85 +580,5 @@ impl DelayedEkf {
     /// Samples refused so far.
     pub fn rejected(&self) -> u64 {
         self.rejected
-    }
-
-    /// The whole memory as bytes.
-    pub fn snapshot(&self) -> Vec<u8> {
-        let mut w = Writer::new(self.tag());
-        w.f64s(self.x.as_slice());
-        w.f64s(self.p.as_slice());
-        w.u64(self.at);
-        w.u64(self.fused.map_or(0, |f| f + 1));
-        w.u64(self.now.map_or(0, |n| n + 1));
-        w.f64s(self.x_now.as_slice());
-        w.f64s(self.p_now.as_slice());
-        w.u64(u64::from(self.present_is_prediction));
-        w.u64(self.since_anchor);
-        w.u64(self.periods.len() as u64);
-        w.u64(self.window.front_len() as u64);
-        for period in &self.periods {
-            w.f64s(&period.u);
-            w.f64s(period.f.as_slice());
-            w.f64s(&[period.inflation]);
-        }
-        self.health.save(&mut w);
-        w.f64s(&[self.inflation]);
-        w.u64(self.rejected);
-        w.finish()
-    }
-
-    /// Restores [`DelayedEkf::snapshot`] of a filter built the same way.
-    pub fn restore(&mut self, bytes: &[u8]) -> Result<(), SnapshotError> {
-        let mut r = Reader::new(bytes, self.tag())?;
-        r.f64s("x", self.x.as_mut_slice())?;
-        r.f64s("P", self.p.as_mut_slice())?;
-        self.at = r.u64()?;
-        self.fused = r.u64()?.checked_sub(1);
-        self.now = r.u64()?.checked_sub(1);
-        r.f64s("x now", self.x_now.as_mut_slice())?;
-        r.f64s("P now", self.p_now.as_mut_slice())?;
-        self.present_is_prediction = r.u64()? != 0;
-        self.since_anchor = r.u64()?;
-        let n = r.u64()? as usize;
-        if n > self.cfg.horizon + 1 {
-            return Err(SnapshotError::Size {
-                field: "periods since the horizon",
-                expected: self.cfg.horizon + 1,
-                found: n,
-            });
-        }
-        let front_len = r.u64()? as usize;
-        if front_len > n {
-            return Err(SnapshotError::Size {
-                field: "window front",
-                expected: n,
-                found: front_len,
-            });
-        }
-        self.periods.clear();
-        for _ in 0..n {
-            let mut period = Period {
-                u: [0.0; 4],
-                f: Mat::zeros(),
-                inflation: 0.0,
-            };
-            r.f64s("period thrust", &mut period.u)?;
-            r.f64s("period transition", period.f.as_mut_slice())?;
-            let mut l = [0.0];
-            r.f64s("period inflation", &mut l)?;
-            period.inflation = l[0];
-            self.periods.push_back(period);
-        }
-        self.window.rebuild(self.periods.iter().map(|p| &p.f), front_len);
-        self.health.load(&mut r)?;
-        let mut l = [0.0];
-        r.f64s("inflation", &mut l)?;
-        self.inflation = l[0];
-        self.rejected = r.u64()?;
-        r.finish()
-    }
-
-    fn tag(&self) -> &'static str {
-        if self.cfg.parameters { "ekf-params" } else { "ekf" }
     }
 }
