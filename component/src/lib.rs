@@ -19,8 +19,8 @@ use controller::{Command, Setpoint};
 pub use estimator::Health;
 use plant::{Measurement, State};
 pub use slots::{
-    ControllerComponent, ControllerSlot, Decision, EstimatorComponent, EstimatorSlot, LOOP_PARTICLES,
-    ParameterEstimate, RestoreError,
+    ControllerComponent, ControllerSlot, Decision, EstimatorComponent, EstimatorSlot, GF_ACCEL_NOISE,
+    LOOP_PARTICLES, ParameterEstimate, RestoreError,
 };
 
 /// Which estimator fills the slot between the sensors and the controller.

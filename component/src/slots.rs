@@ -127,22 +127,24 @@ pub struct Decision {
 const TIMED_EVERY: u64 = 16;
 
 /// Particles of the PF in the loop: as many model propagations per step as the GF's symmetric
-/// points and a few more, a tenth of the GF's cost (22 µs an update against 210–260). The PF is the
+/// points and a few more, about the GF's cost (22 µs an update against 15–20). The PF is the
 /// line-up's baseline, not a filter to fly on: measured on the step (pida-tuned, seed 1), its
 /// velocity σ are far too small at any count we can afford (diagonal NEES 5.7e3 with 40 particles,
 /// 794 with 400 at 220 µs, 285 with 2,000 at 1.1 ms), and with no mass state it loses the vehicle
 /// from about 1 % mass error, which its health flag then says.
 pub const LOOP_PARTICLES: usize = 40;
 
-/// White acceleration of the GF's model on the body velocities, m/s² per √Hz (the EKF's is 2e-4):
-/// the GA's search error is a process noise of its own, and with the EKF's value the GF's position
-/// NEES per state was 6; with 1e-3 it is 3.5 and the velocity error 1.5× the EKF's (step, seed 1).
-pub const GF_ACCEL_NOISE: f64 = 1e-3;
+/// White acceleration of the GF's model on the body velocities, m/s² per √Hz: the EKF's. Seeded at
+/// the linearised mode, the GF adds no search error where h is linear (the quadcopter's), so it
+/// needs no margin of its own. Measured (seed 1, pida-tuned): step NEES 8.8, velocity 2.0e-3 m/s;
+/// spiral 8.2, 4.1e-4 (the EKF 8.7 / 2.0e-3 and 8.5 / 6.2e-4); with 1e-3 (the margin issue 28's
+/// GF needed for its search noise) the spiral's velocity error was 8.5e-4.
+pub const GF_ACCEL_NOISE: f64 = 2e-4;
 /// The same for `gf-params`' state GF, whose model takes a mass still being estimated: its white
 /// acceleration also covers what the mass estimate's error leaves unexplained (its belief wanders
-/// by 0.5 %, 0.05 m/s² of unmodelled acceleration). Measured (seed 1, pida-tuned): with 1e-3 its
-/// NEES was 155 on the correct step and 402 on the payload, altitude 3.5e-3 / 5.5e-3 m; with 1e-2,
-/// 11.6 and 11.5, altitude 7.3e-4 / 7.4e-4 m.
+/// by 0.5 %, 0.05 m/s² of unmodelled acceleration). Measured (seed 1, pida-tuned, the GF seeded at
+/// the linearised mode): with 3e-3 its NEES was 33 on the correct step and 30 on the payload,
+/// altitude 1.2e-3 m; with 1e-2, 9.6 and 9.4, altitude 6.0e-4 / 5.9e-4 m.
 pub const GF_PARAMS_ACCEL_NOISE: f64 = 1e-2;
 
 /// Standard deviation of the filters' initial estimate: position, velocity, attitude, rates.

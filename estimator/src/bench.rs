@@ -172,3 +172,76 @@ pub fn delayed_ekf_cost(lag: usize, steps: usize) -> (f64, f64) {
     }
     (seconds[0] / steps as f64 * 1e6, seconds[1] / steps as f64 * 1e6)
 }
+
+/// What [`gf_cost`] measures of one configuration of the GF.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GfCost {
+    /// Wall time of an update (predict and fuse), µs.
+    pub us_per_update: f64,
+    /// Time-averaged (error/σ)² summed over the 12 states against the truth (the diagonal NEES).
+    pub nees: f64,
+    /// Altitude and roll RMSE against the truth, m and rad.
+    pub altitude_rmse: f64,
+    /// Roll RMSE, rad.
+    pub roll_rmse: f64,
+}
+
+/// The GF's cost and accuracy with each of `configs`, on the same attitude-held flight of `steps`
+/// steps (the loop's model: the consistent process noise of `accel` m/s² per √Hz); the filters
+/// alternate in blocks of 500 steps so that a busy machine weighs on all alike. The first second
+/// is left out of the errors (the filters start 5 cm off).
+pub fn gf_cost(configs: &[crate::GeneticConfig], accel: f64, steps: usize) -> Vec<GfCost> {
+    let flight = attitude_held_flight(steps);
+    let std0 = [
+        0.05, 0.05, 0.05, 0.05, 0.05, 0.05, 0.005, 0.005, 0.005, 0.01, 0.01, 0.01,
+    ];
+    let model = crate::quad::QuadModel::new(&flight.params, 1e-3).with_consistent_noise(accel);
+    let mut filters: Vec<_> = configs
+        .iter()
+        .map(|c| crate::GeneticFilter::new(model.clone(), *c, &flight.start, &std0, 1e-3, 7))
+        .collect();
+    let mut seconds = vec![0.0; configs.len()];
+    let mut sums = vec![(0.0, 0.0, 0.0, 0usize); configs.len()];
+    let mut z = [0.0; crate::quad::MEAS_DIM];
+    let mut present = [false; crate::quad::MEAS_DIM];
+    for block in (0..steps).collect::<Vec<_>>().chunks(500) {
+        for ((f, s), sum) in filters.iter_mut().zip(seconds.iter_mut()).zip(sums.iter_mut()) {
+            for &k in block {
+                let (m, u) = &flight.samples[k];
+                crate::quad::to_vector(m, &mut z, &mut present);
+                let t = std::time::Instant::now();
+                if k > 0 {
+                    f.predict(u);
+                }
+                f.update(Some(Meas {
+                    z: &z,
+                    present: &present,
+                }));
+                *s += t.elapsed().as_secs_f64();
+                if k >= 1000 {
+                    let (x, truth) = (f.estimate(), &flight.truth[k]);
+                    let sigma = f.spread();
+                    sum.0 += (0..12)
+                        .map(|i| ((x[i] - truth[i]) / sigma[i]).powi(2))
+                        .sum::<f64>();
+                    sum.1 += (x[2] - truth[2]).powi(2);
+                    sum.2 += (x[6] - truth[6]).powi(2);
+                    sum.3 += 1;
+                }
+            }
+        }
+    }
+    seconds
+        .iter()
+        .zip(&sums)
+        .map(|(s, (nees, alt, roll, n))| {
+            let n = (*n).max(1) as f64;
+            GfCost {
+                us_per_update: s / steps as f64 * 1e6,
+                nees: nees / n,
+                altitude_rmse: (alt / n).sqrt(),
+                roll_rmse: (roll / n).sqrt(),
+            }
+        })
+        .collect()
+}

@@ -24,7 +24,7 @@ pub mod snapshot;
 
 pub use ekf::{DelayedEkf, EkfConfig, SampleError};
 pub use filters::{Estimator, Genetic, GfConfig, Kalman};
-pub use gf::{GeneticConfig, GeneticFilter, Regeneration};
+pub use gf::{GeneticConfig, GeneticFilter, Regeneration, Seed};
 pub use health::{Health, HealthMonitor};
 pub use model::{Meas, Model};
 pub use particle::{PF_KERNEL, Particle};

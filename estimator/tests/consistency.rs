@@ -4,7 +4,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use estimator::ekf::ANCHOR_EVERY;
-use estimator::model::{Linear, Meas};
+use estimator::model::{Linear, Meas, Model};
 use estimator::{DelayedEkf, EkfConfig, Estimator, GeneticConfig, GeneticFilter, Kalman, SampleError};
 use plant::{Measurement, Params, Plant, State, hover_trim};
 use rand::SeedableRng;
@@ -36,12 +36,19 @@ fn constant_velocity() -> Linear {
 
 #[test]
 fn the_gf_estimates_an_unmeasured_velocity_within_1_5_times_the_kalman_filter() {
+    // The default GF (seeded at the linearised mode) and issue 28's (seeded at the prior).
+    for cfg in [GeneticConfig::default(), GeneticConfig::prior_seeded()] {
+        unmeasured_velocity(cfg);
+    }
+}
+
+fn unmeasured_velocity(cfg: GeneticConfig) {
     let m = constant_velocity();
     let (x0, std0) = ([0.0, 1.0, 0.0, -0.5], [0.05, 0.3, 0.05, 0.3]);
     let mut truth = [0.0, 1.2, 0.0, -0.3];
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let mut kf = Kalman::new(m.clone(), "kf", &x0, &std0);
-    let mut gf = GeneticFilter::new(m.clone(), GeneticConfig::default(), &x0, &std0, 1e-3, 11);
+    let mut gf = GeneticFilter::new(m.clone(), cfg, &x0, &std0, 1e-3, 11);
     let (mut kf_v, mut gf_v, mut n) = (0.0, 0.0, 0.0);
     let mut nees = 0.0;
     for k in 0..6000 {
@@ -81,11 +88,127 @@ fn the_gf_estimates_an_unmeasured_velocity_within_1_5_times_the_kalman_filter() 
     let (kf_v, gf_v) = ((kf_v / (2.0 * n)).sqrt(), (gf_v / (2.0 * n)).sqrt());
     assert!(
         gf_v <= 1.5 * kf_v,
-        "GF velocity RMSE {gf_v:.4e} m/s, KF {kf_v:.4e} m/s"
+        "{:?}: GF velocity RMSE {gf_v:.4e} m/s, KF {kf_v:.4e} m/s",
+        cfg.seed
     );
     // Its stated σ are honest: the diagonal NEES of 4 states near 4.
     let nees = nees / n;
-    assert!((1.0..10.0).contains(&nees), "GF NEES {nees}");
+    assert!((1.0..10.0).contains(&nees), "{:?}: GF NEES {nees}", cfg.seed);
+}
+
+/// Where the measurement is linear, the cost's mode is the Kalman update's and nothing beats it:
+/// one update of the default GF from a correlated 12-D prior is the Kalman filter's, estimate and
+/// covariance, to rounding (the prior from the symmetric points is exact for linear dynamics).
+#[test]
+fn on_a_linear_system_one_update_of_the_gf_is_the_kalman_update() {
+    let n = 12;
+    let mut f = vec![0.0; n * n];
+    for i in 0..n {
+        f[i * n + i] = 1.0;
+        if i + 1 < n {
+            f[i * n + i + 1] = 0.01 * (i as f64 + 1.0);
+        }
+    }
+    // Nine of the twelve states measured (what the quadcopter's sensors see), unequal noise.
+    let nz = 9;
+    let mut h = vec![0.0; nz * n];
+    for r in 0..nz {
+        h[r * n + r + (r / 3)] = 1.0;
+    }
+    let m = Linear {
+        f,
+        h,
+        q: (0..n).map(|i| 1e-3 * (1.0 + i as f64)).collect(),
+        r: (0..nz).map(|r| 0.02 * (1.0 + r as f64)).collect(),
+    };
+    let x0: Vec<f64> = (0..n).map(|i| 0.1 * i as f64).collect();
+    let std0: Vec<f64> = (0..n).map(|i| 0.05 + 0.01 * i as f64).collect();
+    let mut kf = Kalman::new(m.clone(), "kf", &x0, &std0);
+    let mut gf = GeneticFilter::new(m, GeneticConfig::default(), &x0, &std0, 1e-3, 5);
+    let z: Vec<f64> = (0..nz).map(|r| 0.3 - 0.07 * r as f64).collect();
+    let present = vec![true; nz];
+    for f in [&mut kf as &mut dyn Estimator, &mut gf] {
+        f.predict(&[]);
+        f.update(Some(Meas {
+            z: &z,
+            present: &present,
+        }));
+    }
+    let (kx, gx, ks, gs) = (kf.estimate(), gf.estimate(), kf.spread(), gf.spread());
+    for i in 0..n {
+        // The Kalman correction is of order 0.1; rounding, of 1e-15 per operation.
+        assert!(
+            (kx[i] - gx[i]).abs() < 1e-9,
+            "state {i}: GF {} KF {}",
+            gx[i],
+            kx[i]
+        );
+        assert!(
+            (ks[i] - gs[i]).abs() < 1e-9 * ks[i],
+            "state {i}: GF σ {} KF σ {}",
+            gs[i],
+            ks[i]
+        );
+    }
+}
+
+/// z = x²/20 (UNGM's measurement), prior N(5, 1), z = 1.8 with σ 0.05: the cost linearised at the
+/// prior puts the mode at 6.089, the true one (a fine grid) is at 5.993, one posterior σ (0.083)
+/// away. Where h is not linear the GA searches on the true cost: the default GF's estimate is
+/// within a third of the linearisation's error of the true mode (measured 0.023 against 0.096
+/// RMS over 100 seeds), and issue 28's GF (80 individuals around the prior) closer still.
+#[test]
+fn where_the_measurement_is_nonlinear_the_ga_corrects_the_linearised_mode() {
+    #[derive(Debug, Clone)]
+    struct Square;
+    impl Model for Square {
+        fn state_dim(&self) -> usize {
+            1
+        }
+        fn meas_dim(&self) -> usize {
+            1
+        }
+        fn propagate(&self, _k: u64, _x: &mut [f64], _u: &[f64]) {}
+        fn measure(&self, x: &[f64], z: &mut [f64]) {
+            z[0] = x[0] * x[0] / 20.0;
+        }
+        fn q_std(&self) -> &[f64] {
+            &[1e-9]
+        }
+        fn r_std(&self) -> &[f64] {
+            &[0.05]
+        }
+    }
+    let (m, s, z, r) = (5.0_f64, 1.0_f64, 1.8_f64, 0.05_f64);
+    let cost = |x: f64| ((x - m) / s).powi(2) + ((z - x * x / 20.0) / r).powi(2);
+    let mode = (0..400_000)
+        .map(|i| 5.5 + i as f64 * 2.5e-6)
+        .min_by(|a, b| cost(*a).total_cmp(&cost(*b)))
+        .unwrap();
+    let (slope, at) = (m / 10.0, m * m / 20.0);
+    let linearised = m + s * s * slope * (z - at) / (slope * slope * s * s + r * r);
+    let lin_err = (linearised - mode).abs();
+    assert!(lin_err > 0.09, "the example's linearisation is {lin_err} off");
+    for (cfg, within) in [
+        (GeneticConfig::default(), 1.0 / 3.0),
+        (GeneticConfig::prior_seeded(), 0.05),
+    ] {
+        let mut se = 0.0;
+        for seed in 0..100 {
+            let mut f = GeneticFilter::new(Square, cfg, &[m], &[s], 1e-3, seed);
+            f.update(Some(Meas {
+                z: &[z],
+                present: &[true],
+            }));
+            se += (f.estimate()[0] - mode).powi(2);
+        }
+        let rms = (se / 100.0).sqrt();
+        assert!(
+            rms < within * lin_err,
+            "{:?}: {rms} from the mode, the linearisation {lin_err}",
+            cfg.seed
+        );
+    }
 }
 
 /// A hovering plant with noise and its samples, every step.

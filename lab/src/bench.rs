@@ -68,12 +68,34 @@ pub fn estimators(out: &Path) -> Result<()> {
             r.re_propagated_us / r.carried_us
         );
     }
+    let gf = gf_rows();
+    s.push_str(
+        "\n## The GF: seeded at the linearised mode (default) against issue 28's GF and the paper's literal reading\n\n\
+         The same 6 s attitude-held flight (the loop's model), the three alternated in blocks of 500 steps; errors and \
+         NEES against the truth from t = 1 s.\n\n\
+         | GF | individuals × generations | µs / update | ratio to the default | diagonal NEES | altitude RMSE [m] | roll RMSE [rad] |\n|---|---|---|---|---|---|---|\n",
+    );
+    for r in &gf {
+        let _ = writeln!(
+            s,
+            "| {} | {} × {} | {:.1} | {:.1} | {:.1} | {:.2e} | {:.2e} |",
+            r.gf,
+            r.population,
+            r.generations,
+            r.cost.us_per_update,
+            r.cost.us_per_update / gf[0].cost.us_per_update,
+            r.cost.nees,
+            r.cost.altitude_rmse,
+            r.cost.roll_rmse
+        );
+    }
     println!("{s}");
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     #[derive(Serialize)]
     struct All<'a> {
         ungm: &'a [UngmRow],
         delayed_ekf: &'a [DelayedEkfRow],
+        gf: &'a [GfRow],
     }
     let json = out.join("bench_estimators.json");
     flight::write_atomic(
@@ -81,11 +103,63 @@ pub fn estimators(out: &Path) -> Result<()> {
         serde_json::to_string_pretty(&All {
             ungm: &ungm,
             delayed_ekf: &delayed,
+            gf: &gf,
         })?,
     )?;
     flight::write_atomic(&out.join("bench_estimators.md"), &s)?;
     println!("written: {}", json.display());
     Ok(())
+}
+
+#[derive(Serialize)]
+struct GfRow {
+    gf: &'static str,
+    population: usize,
+    generations: usize,
+    #[serde(flatten)]
+    cost: GfCostRow,
+}
+
+#[derive(Serialize)]
+struct GfCostRow {
+    us_per_update: f64,
+    nees: f64,
+    altitude_rmse: f64,
+    roll_rmse: f64,
+}
+
+/// The default GF, issue 28's (seeded at the prior, every generation) and the literal reading
+/// (every individual drawn and propagated), on one flight, alternated.
+fn gf_rows() -> Vec<GfRow> {
+    use estimator::{GeneticConfig, Regeneration};
+    let configs = [
+        ("linearised seed (default)", GeneticConfig::default()),
+        ("prior seed (issue 28)", GeneticConfig::prior_seeded()),
+        (
+            "literal (every draw propagated)",
+            GeneticConfig {
+                regeneration: Regeneration::Random,
+                ..GeneticConfig::prior_seeded()
+            },
+        ),
+    ];
+    let cfgs: Vec<GeneticConfig> = configs.iter().map(|(_, c)| *c).collect();
+    let accel = sim::GF_ACCEL_NOISE;
+    configs
+        .iter()
+        .zip(estimator::bench::gf_cost(&cfgs, accel, 6_000))
+        .map(|((name, c), r)| GfRow {
+            gf: name,
+            population: c.population,
+            generations: c.generations,
+            cost: GfCostRow {
+                us_per_update: r.us_per_update,
+                nees: r.nees,
+                altitude_rmse: r.altitude_rmse,
+                roll_rmse: r.roll_rmse,
+            },
+        })
+        .collect()
 }
 
 #[derive(Serialize)]

@@ -26,8 +26,8 @@ pub mod verdict;
 // bridge can use them without this one; re-exported so every `sim::X` keeps working.
 pub use component::{
     CommandRecord, ControllerComponent, ControllerSlot, Decision, EstimatorComponent, EstimatorKind,
-    EstimatorSlot, Health, LOOP_PARTICLES, Outcome, ParameterEstimate, RestoreError, Sample, Schedule,
-    UnknownEstimator,
+    EstimatorSlot, GF_ACCEL_NOISE, Health, LOOP_PARTICLES, Outcome, ParameterEstimate, RestoreError, Sample,
+    Schedule, UnknownEstimator,
 };
 use controller::{ControllerGains, PidaGains};
 use plant::{Plant, PlantError};

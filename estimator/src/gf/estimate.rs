@@ -19,34 +19,55 @@ impl<M: Model + Send> Estimator for GeneticFilter<M> {
         // the update), so only they are propagated; the literal reading propagates every draw.
         let m = if sym { 2 * n } else { np };
         for i in 0..m {
-            for j in 0..n {
-                self.child[j] = if sym && i < 2 * n {
-                    let sign = if i < n { spread } else { -spread };
-                    if j == i % n { sign } else { 0.0 }
-                } else {
-                    self.rng.sample(StandardNormal)
-                };
-            }
             let x = &mut self.states[i * n..(i + 1) * n];
-            for r in 0..n {
-                x[r] = self.mean[r] + (0..=r).map(|c| self.chol[r * n + c] * self.child[c]).sum::<f64>();
+            if sym {
+                // m ± √n·(column j of L): the column is row j of Lᵀ, zero above the diagonal.
+                let (j, sign) = if i < n { (i, spread) } else { (i - n, -spread) };
+                x.copy_from_slice(&self.mean);
+                for r in j..n {
+                    x[r] += sign * self.chol[r * n + j];
+                }
+            } else {
+                for c in self.child.iter_mut() {
+                    *c = self.rng.sample(StandardNormal);
+                }
+                x.copy_from_slice(&self.mean);
+                for r in 0..n {
+                    let row = &self.chol[r * n..r * n + r + 1];
+                    x[r] += row.iter().zip(&self.child).map(|(l, e)| l * e).sum::<f64>();
+                }
             }
             self.model.propagate(self.k, x, u);
         }
         // The prior: the propagated points' mean and covariance (the symmetric points alone when
         // there are, which carry the moments exactly; all of them otherwise), Q, the inflation.
-        for j in 0..n {
-            self.prior[j] = (0..m).map(|i| self.states[i * n + j]).sum::<f64>() / m as f64;
+        self.prior.fill(0.0);
+        for x in self.states[..m * n].chunks_exact(n) {
+            for (p, v) in self.prior.iter_mut().zip(x) {
+                *p += v;
+            }
+        }
+        for p in self.prior.iter_mut() {
+            *p /= m as f64;
         }
         let denom = if sym { m as f64 } else { (m - 1) as f64 };
+        // Lower triangle accumulated point by point (contiguous rows), then mirrored.
+        self.prior_cov.fill(0.0);
+        for x in self.states[..m * n].chunks_exact(n) {
+            for (d, (v, p)) in self.xbuf.iter_mut().zip(x.iter().zip(&self.prior)) {
+                *d = v - p;
+            }
+            for a in 0..n {
+                let da = self.xbuf[a];
+                let row = &mut self.prior_cov[a * n..a * n + a + 1];
+                for (c, db) in row.iter_mut().zip(&self.xbuf) {
+                    *c += da * db;
+                }
+            }
+        }
         for a in 0..n {
             for b in 0..=a {
-                let c = (0..m)
-                    .map(|i| {
-                        (self.states[i * n + a] - self.prior[a]) * (self.states[i * n + b] - self.prior[b])
-                    })
-                    .sum::<f64>()
-                    / denom;
+                let c = self.prior_cov[a * n + b] / denom;
                 self.prior_cov[a * n + b] = c;
                 self.prior_cov[b * n + a] = c;
             }
@@ -73,10 +94,19 @@ impl<M: Model + Send> Estimator for GeneticFilter<M> {
             self.prior_cov.copy_from_slice(&self.cov);
         }
         let propagated = std::mem::replace(&mut self.predicted, false);
+        self.ga = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(self.rng.random());
+        self.set_measurement(&meas);
         self.watch_innovations(&meas);
         self.generation_zero(&meas, propagated);
-        self.evaluate(&meas);
-        self.evolve(&meas);
+        self.evaluate();
+        if self.seed_holds() {
+            // Nothing in generation 0 beats the linearised mode: it is the estimate, and the
+            // covariance is its Laplace one (no search error: no search moved it).
+            Self::to_state(&self.prior, &self.prior_chol_t, &self.seed_xi, &mut self.mean);
+            self.state_covariance(&meas);
+            return;
+        }
+        self.evolve();
         self.mean_of_last_generation();
         self.state_covariance(&meas);
         self.add_search_error();
@@ -156,6 +186,11 @@ impl<M: Model + Send> GeneticFilter<M> {
     fn generation_zero(&mut self, meas: &Meas<'_>, propagated: bool) {
         let (n, np) = (self.dim(), self.cfg.population);
         cholesky(n, &self.prior_cov, &mut self.prior_chol);
+        for r in 0..n {
+            for c in 0..n {
+                self.prior_chol_t[c * n + r] = self.prior_chol[r * n + c];
+            }
+        }
         // Generation 0: the propagated individuals whitened (solve L⁻ξ = x − m⁻), or before any
         // prediction draws from the prior; and the prior mean itself (ξ = 0) in place of the last.
         if self.cfg.regeneration == Regeneration::Random && propagated {
@@ -170,48 +205,134 @@ impl<M: Model + Send> GeneticFilter<M> {
                 }
             }
         } else {
-            // The search region: per whitened coordinate j, how far the measurement can move the
-            // mode, sqrt(d_j / (1 + d_j)) with d_j = Σ_r G_rj² (the share of the prior variance the
-            // sample removes), times `search_scale`. At 1 kHz a sample moves the mode by a few
-            // hundredths of the prior's σ; a population spread over the whole prior has its mean
-            // scattered by σ/√N, more than the correction itself (measured on a 12-state linear
-            // update: a GA error of 1.7× the Kalman correction; with the region, 0.6×).
-            self.jacobian_into_g(true);
-            let nz = self.zbuf.len();
-            for j in 0..n {
-                let d: f64 = (0..nz)
-                    .filter(|r| meas.present[*r])
-                    .map(|r| self.g[r * n + j].powi(2))
-                    .sum();
-                self.scale[j] = self.cfg.search_scale * (d / (1.0 + d)).sqrt();
+            // The mean is the prior here: H at the prior is in `hjac` (watch_innovations).
+            self.whiten();
+            match self.cfg.seed {
+                Seed::Linearised => self.seed_at_linearised_mode(meas),
+                Seed::Prior => self.seed_at_prior(meas),
             }
-            // Generation 0, regenerated for this measurement: mirrored pairs around the prior mean
-            // (so its mean is the prior's exactly).
-            for i in 0..np {
-                for j in 0..n {
-                    self.xi[i * n + j] = if i % 2 == 1 {
-                        -self.xi[(i - 1) * n + j]
-                    } else {
-                        self.scale[j] * self.rng.sample::<f64, _>(StandardNormal)
-                    };
+        }
+    }
+
+    /// Generation 0 around the prior mean ([`Seed::Prior`]), the prior mean the last individual.
+    fn seed_at_prior(&mut self, meas: &Meas<'_>) {
+        let (n, np) = (self.dim(), self.cfg.population);
+        // The search region: per whitened coordinate j, how far the measurement can move the
+        // mode, sqrt(d_j / (1 + d_j)) with d_j = Σ_r G_rj² (the share of the prior variance the
+        // sample removes), times `search_scale`. At 1 kHz a sample moves the mode by a few
+        // hundredths of the prior's σ; a population spread over the whole prior has its mean
+        // scattered by σ/√N, more than the correction itself (measured on a 12-state linear
+        // update: a GA error of 1.7× the Kalman correction; with the region, 0.6×).
+        let nz = self.zbuf.len();
+        for j in 0..n {
+            let d: f64 = (0..nz)
+                .filter(|r| meas.present[*r])
+                .map(|r| self.g[r * n + j].powi(2))
+                .sum();
+            self.scale[j] = self.cfg.search_scale * (d / (1.0 + d)).sqrt();
+        }
+        // Mirrored pairs around the prior mean (so its mean is the prior's exactly).
+        for i in 0..np {
+            for j in 0..n {
+                self.xi[i * n + j] = if i % 2 == 1 {
+                    -self.xi[(i - 1) * n + j]
+                } else {
+                    self.scale[j] * self.ga.sample::<f64, _>(StandardNormal)
+                };
+            }
+        }
+        self.xi[(np - 1) * n..].fill(0.0);
+    }
+
+    /// Generation 0 around the mode of the cost linearised at the prior ([`Seed::Linearised`]):
+    /// with G the whitened Jacobian at m⁻ (in `g`) and ρ = R^{-1/2}(z − h(m⁻)), the mode is
+    /// ξ* = (I + GᵀG)⁻¹Gᵀρ and the linearisation's posterior N(ξ*, (I + GᵀG)⁻¹); mirrored pairs
+    /// ξ* ± s·C⁻ᵀε (C Cᵀ = I + GᵀG, ε standard normal), ξ* itself the last individual.
+    fn seed_at_linearised_mode(&mut self, meas: &Meas<'_>) {
+        let (n, np, nz) = (self.dim(), self.cfg.population, self.zbuf.len());
+        self.information(meas);
+        self.model.measure(&self.prior, &mut self.zplus);
+        let rs = self.model.r_std();
+        // Gᵀρ into seed_xi, then the two triangular solves in place.
+        self.seed_xi.fill(0.0);
+        for r in (0..nz).filter(|r| meas.present[*r]) {
+            let rho = (meas.z[r] - self.zplus[r]) / rs[r];
+            for j in 0..n {
+                self.seed_xi[j] += self.g[r * n + j] * rho;
+            }
+        }
+        let c = &self.info_chol;
+        for i in 0..n {
+            let s: f64 = (0..i).map(|k| c[i * n + k] * self.seed_xi[k]).sum();
+            self.seed_xi[i] = (self.seed_xi[i] - s) / c[i * n + i];
+        }
+        for i in (0..n).rev() {
+            let s: f64 = (i + 1..n).map(|k| c[k * n + i] * self.seed_xi[k]).sum();
+            self.seed_xi[i] = (self.seed_xi[i] - s) / c[i * n + i];
+        }
+        let scale = self.cfg.posterior_scale;
+        for i in (0..np).step_by(2) {
+            // y = C⁻ᵀε by back substitution (Cᵀ upper triangular), in `child`.
+            for j in 0..n {
+                self.child[j] = self.ga.sample(StandardNormal);
+            }
+            for j in (0..n).rev() {
+                let s: f64 = (j + 1..n).map(|k| c[k * n + j] * self.child[k]).sum();
+                self.child[j] = (self.child[j] - s) / c[j * n + j];
+            }
+            for j in 0..n {
+                let d = scale * self.child[j];
+                self.xi[i * n + j] = self.seed_xi[j] + d;
+                if i + 1 < np {
+                    self.xi[(i + 1) * n + j] = self.seed_xi[j] - d;
                 }
             }
         }
-        // And the prior mean itself as the last individual.
-        self.xi[(np - 1) * n..].fill(0.0);
+        self.xi[(np - 1) * n..].copy_from_slice(&self.seed_xi);
+    }
+
+    /// With [`Seed::Linearised`]: whether no individual of generation 0 has a cost lower than the
+    /// linearised mode's (the last individual) by [`GeneticConfig::tolerance`] or more. Where h is
+    /// linear the mode of the cost is the linearised one, which no individual can beat, and a
+    /// generation bred from its neighbours could only move the estimate off it at random: at
+    /// 1 kHz that random move, stated as the search error, was a process noise of 0.2 % of the
+    /// posterior variance a step (16 individuals at a quarter of the posterior σ), and the spiral's
+    /// velocity error was 3.7× the EKF's.
+    fn seed_holds(&self) -> bool {
+        if self.cfg.seed != Seed::Linearised || self.cfg.regeneration == Regeneration::Random {
+            return false;
+        }
+        let np = self.cfg.population;
+        let seed = self.cost[np - 1];
+        !self.cost[..np - 1]
+            .iter()
+            .any(|c| *c <= seed - self.cfg.tolerance)
     }
 
     /// The generations of the GA: ranking, per-coordinate mutation from the generation's spread,
     /// elites kept, the rest bred by tournament selection, blend crossover and mutation.
-    fn evolve(&mut self, meas: &Meas<'_>) {
+    fn evolve(&mut self) {
         let (n, np) = (self.dim(), self.cfg.population);
         let mut child = std::mem::take(&mut self.child);
+        let best_cost = |cost: &[f64]| cost.iter().copied().fold(f64::INFINITY, f64::min);
+        let mut best = best_cost(&self.cost);
         for _ in 0..self.cfg.generations {
-            // The ranking from scratch each time (a stable sort of the last one would make ties
-            // depend on memory a snapshot does not keep).
+            // The elites, best first, ties to the lower index (what a stable sort's head would be;
+            // only the head is needed, so a scan per elite rather than a sort of all).
+            let elites = self.cfg.elites.min(np);
             self.order.clear();
-            self.order.extend(0..np);
-            self.order.sort_by(|a, b| self.cost[*a].total_cmp(&self.cost[*b]));
+            for _ in 0..elites {
+                let mut best = None::<usize>;
+                for i in 0..np {
+                    if self.order.contains(&i) {
+                        continue;
+                    }
+                    if best.is_none_or(|b| self.cost[i].total_cmp(&self.cost[b]).is_lt()) {
+                        best = Some(i);
+                    }
+                }
+                self.order.extend(best);
+            }
             // The generation's spread per whitened coordinate sets that coordinate's mutation
             // (one pass over the individuals, contiguous: `scale` holds the sums, `mutation` the
             // sums of squares until they become the spread).
@@ -228,15 +349,14 @@ impl<M: Model + Send> GeneticFilter<M> {
                 let var = (self.mutation[j] / np as f64 - mu * mu).max(0.0);
                 self.mutation[j] = self.cfg.mutation_scale * var.sqrt();
             }
-            let elites = self.cfg.elites.min(np);
             for e in 0..elites {
                 let i = self.order[e];
                 self.next[e * n..(e + 1) * n].copy_from_slice(&self.xi[i * n..(i + 1) * n]);
             }
             for slot in elites..np {
                 let (a, b) = (self.select(), self.select());
-                let blend = self.rng.random::<f64>() < self.cfg.crossover;
-                let alpha: f64 = self.rng.random();
+                let blend = self.ga.random::<f64>() < self.cfg.crossover;
+                let alpha: f64 = self.ga.random();
                 for (j, c) in child.iter_mut().enumerate() {
                     let (xa, xb) = (self.xi[a * n + j], self.xi[b * n + j]);
                     *c = if blend {
@@ -244,12 +364,20 @@ impl<M: Model + Send> GeneticFilter<M> {
                     } else {
                         xa
                     };
-                    *c += self.mutation[j] * self.rng.sample::<f64, _>(StandardNormal);
+                    *c += self.mutation[j] * self.ga.sample::<f64, _>(StandardNormal);
                 }
                 self.next[slot * n..(slot + 1) * n].copy_from_slice(&child);
             }
             std::mem::swap(&mut self.xi, &mut self.next);
-            self.evaluate(meas);
+            self.evaluate();
+            // Stop when the best stopped improving: the elites hold it, and more generations only
+            // narrow the population around it (the search error they would remove is stated).
+            let now = best_cost(&self.cost);
+            let improved = best - now;
+            best = now;
+            if improved.is_nan() || improved < self.cfg.tolerance {
+                break;
+            }
         }
         self.child = child;
     }
@@ -264,47 +392,36 @@ impl<M: Model + Send> GeneticFilter<M> {
                 child[j] += self.xi[i * n + j] / np as f64;
             }
         }
-        for r in 0..n {
-            self.mean[r] = self.prior[r]
-                + (0..=r)
-                    .map(|c| self.prior_chol[r * n + c] * child[c])
-                    .sum::<f64>();
-        }
+        Self::to_state(&self.prior, &self.prior_chol_t, &child, &mut self.mean);
         self.child = child;
     }
 
     /// The stated covariance from the curvature of the cost at the estimate.
     fn state_covariance(&mut self, meas: &Meas<'_>) {
         let n = self.dim();
-        // The stated covariance: P⁺ = L⁻ (I + GᵀG)⁻¹ L⁻ᵀ, the curvature of the cost at the estimate.
-        self.jacobian_into_g(true);
-        let nz = self.zbuf.len();
-        for a in 0..n {
-            for b in 0..=a {
-                let mut s = if a == b { 1.0 } else { 0.0 };
-                for r in (0..nz).filter(|r| meas.present[*r]) {
-                    s += self.g[r * n + a] * self.g[r * n + b];
-                }
-                self.info[a * n + b] = s;
-                self.info[b * n + a] = s;
-            }
+        // The stated covariance: P⁺ = L⁻ (I + GᵀG)⁻¹ L⁻ᵀ, the curvature of the cost: at the
+        // prior with the linearised seed, whose factorisation is reused (the EKF's choice, H at the
+        // prior; the two differ by the curvature of h over one step's correction), at the
+        // estimate otherwise.
+        if self.cfg.seed == Seed::Prior || self.cfg.regeneration == Regeneration::Random {
+            self.jacobian(true);
+            self.whiten();
+            self.information(meas);
         }
-        cholesky(n, &self.info, &mut self.info_chol);
         // W = L⁻ · C⁻ᵀ where C Cᵀ = I + GᵀG, so P⁺ = W Wᵀ. Solve row by row: W Cᵀ = L⁻, i.e. for each
         // row w of W, C w = (row of L⁻) — forward substitution; `states` is free work space now.
-        for r in 0..n {
+        let w = &mut self.states[..n * n];
+        for (wrow, lrow) in w.chunks_exact_mut(n).zip(self.prior_chol.chunks_exact(n)) {
             for c in 0..n {
-                let s: f64 = (0..c)
-                    .map(|k| self.info_chol[c * n + k] * self.states[r * n + k])
-                    .sum();
-                self.states[r * n + c] = (self.prior_chol[r * n + c] - s) / self.info_chol[c * n + c];
+                let crow = &self.info_chol[c * n..c * n + c];
+                let s: f64 = crow.iter().zip(&wrow[..c]).map(|(a, b)| a * b).sum();
+                wrow[c] = (lrow[c] - s) / self.info_chol[c * n + c];
             }
         }
         for a in 0..n {
             for b in 0..=a {
-                let v: f64 = (0..n)
-                    .map(|k| self.states[a * n + k] * self.states[b * n + k])
-                    .sum();
+                let (ra, rb) = (&w[a * n..(a + 1) * n], &w[b * n..(b + 1) * n]);
+                let v: f64 = ra.iter().zip(rb).map(|(x, y)| x * y).sum();
                 self.cov[a * n + b] = v;
                 self.cov[b * n + a] = v;
             }
@@ -318,20 +435,21 @@ impl<M: Model + Send> GeneticFilter<M> {
         // whitened coordinates); stated as L⁻ D L⁻ᵀ / N on top of the curvature's P⁺. Without it the
         // filter would claim the precision of an exact mode while its selection noise, at 1 kHz
         // larger than a step's correction, accumulates unseen (measured: position NEES 20 per state).
-        for j in 0..n {
-            self.child[j] = 0.0;
-        }
+        self.child.fill(0.0);
         for ind in self.xi.chunks_exact(n) {
-            for j in 0..n {
-                self.child[j] += ind[j] / np as f64;
+            for (c, v) in self.child.iter_mut().zip(ind) {
+                *c += v / np as f64;
             }
         }
         self.info.fill(0.0);
         for ind in self.xi.chunks_exact(n) {
+            for (d, (v, c)) in self.xbuf.iter_mut().zip(ind.iter().zip(&self.child)) {
+                *d = v - c;
+            }
             for a in 0..n {
-                let da = ind[a] - self.child[a];
-                for b in 0..=a {
-                    self.info[a * n + b] += da * (ind[b] - self.child[b]);
+                let da = self.xbuf[a];
+                for (i, db) in self.info[a * n..a * n + a + 1].iter_mut().zip(&self.xbuf) {
+                    *i += da * db;
                 }
             }
         }
@@ -344,18 +462,26 @@ impl<M: Model + Send> GeneticFilter<M> {
             }
         }
         // states ← L⁻ D (row r: Σ_k L⁻_rk D_kc), then cov += states · L⁻ᵀ.
-        for r in 0..n {
-            for c in 0..n {
-                self.states[r * n + c] = (0..=r)
-                    .map(|k| self.prior_chol[r * n + k] * self.info[k * n + c])
-                    .sum();
+        // Row r of L⁻D is Σ_k L⁻_rk·(row k of D): axpys over contiguous rows.
+        for (r, (srow, lrow)) in self.states[..n * n]
+            .chunks_exact_mut(n)
+            .zip(self.prior_chol.chunks_exact(n))
+            .enumerate()
+        {
+            srow.fill(0.0);
+            for (k, l) in lrow[..=r].iter().enumerate() {
+                for (sc, d) in srow.iter_mut().zip(&self.info[k * n..(k + 1) * n]) {
+                    *sc += l * d;
+                }
             }
         }
         for a in 0..n {
             for b in 0..=a {
-                let v: f64 = (0..=b)
-                    .map(|k| self.states[a * n + k] * self.prior_chol[b * n + k])
-                    .sum();
+                let (ra, rb) = (
+                    &self.states[a * n..a * n + b + 1],
+                    &self.prior_chol[b * n..b * n + b + 1],
+                );
+                let v: f64 = ra.iter().zip(rb).map(|(x, y)| x * y).sum();
                 self.cov[a * n + b] += v;
                 if a != b {
                     self.cov[b * n + a] += v;
