@@ -186,19 +186,22 @@ pub struct GfCost {
     pub roll_rmse: f64,
 }
 
-/// The GF's cost and accuracy with each of `configs`, on the same attitude-held flight of `steps`
-/// steps (the loop's model: the consistent process noise of `accel` m/s² per √Hz); the filters
+/// The GF's cost and accuracy with each of `configs` (a configuration and the white acceleration
+/// of its model's consistent process noise, m/s² per √Hz), on the same attitude-held flight of
+/// `steps` steps; the filters
 /// alternate in blocks of 500 steps so that a busy machine weighs on all alike. The first second
 /// is left out of the errors (the filters start 5 cm off).
-pub fn gf_cost(configs: &[crate::GeneticConfig], accel: f64, steps: usize) -> Vec<GfCost> {
+pub fn gf_cost(configs: &[(crate::GeneticConfig, f64)], steps: usize) -> Vec<GfCost> {
     let flight = attitude_held_flight(steps);
     let std0 = [
         0.05, 0.05, 0.05, 0.05, 0.05, 0.05, 0.005, 0.005, 0.005, 0.01, 0.01, 0.01,
     ];
-    let model = crate::quad::QuadModel::new(&flight.params, 1e-3).with_consistent_noise(accel);
     let mut filters: Vec<_> = configs
         .iter()
-        .map(|c| crate::GeneticFilter::new(model.clone(), *c, &flight.start, &std0, 1e-3, 7))
+        .map(|(c, accel)| {
+            let model = crate::quad::QuadModel::new(&flight.params, 1e-3).with_consistent_noise(*accel);
+            crate::GeneticFilter::new(model, *c, &flight.start, &std0, 1e-3, 7)
+        })
         .collect();
     let mut seconds = vec![0.0; configs.len()];
     let mut sums = vec![(0.0, 0.0, 0.0, 0usize); configs.len()];

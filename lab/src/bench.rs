@@ -132,23 +132,29 @@ struct GfCostRow {
 /// (every individual drawn and propagated), on one flight, alternated.
 fn gf_rows() -> Vec<GfRow> {
     use estimator::{GeneticConfig, Regeneration};
+    // Each with the white acceleration its model was tuned with: the loop's for the default, 1e-3
+    // (the margin its search noise needed) for issue 28's GF and the literal reading.
     let configs = [
-        ("linearised seed (default)", GeneticConfig::default()),
-        ("prior seed (issue 28)", GeneticConfig::prior_seeded()),
+        (
+            "linearised seed (default)",
+            GeneticConfig::default(),
+            sim::GF_ACCEL_NOISE,
+        ),
+        ("prior seed (issue 28)", GeneticConfig::prior_seeded(), 1e-3),
         (
             "literal (every draw propagated)",
             GeneticConfig {
                 regeneration: Regeneration::Random,
                 ..GeneticConfig::prior_seeded()
             },
+            1e-3,
         ),
     ];
-    let cfgs: Vec<GeneticConfig> = configs.iter().map(|(_, c)| *c).collect();
-    let accel = sim::GF_ACCEL_NOISE;
+    let cfgs: Vec<(GeneticConfig, f64)> = configs.iter().map(|(_, c, a)| (*c, *a)).collect();
     configs
         .iter()
-        .zip(estimator::bench::gf_cost(&cfgs, accel, 6_000))
-        .map(|((name, c), r)| GfRow {
+        .zip(estimator::bench::gf_cost(&cfgs, 6_000))
+        .map(|((name, c, _), r)| GfRow {
             gf: name,
             population: c.population,
             generations: c.generations,
