@@ -592,3 +592,73 @@ fn tuning_across_four_processes_fails_fast_and_clearly_when_the_controller_dies(
         "a failed tuning wrote results: {all}"
     );
 }
+
+/// `PIDA_TRACE` (what `pida bench lockstep --trace` sets): each of the three processes writes its
+/// marks of every step, the seven marks of a step follow the chain on the one clock they share
+/// (y sent → y received → x̂ sent → x̂ received → u sent → u received → u taken → the next y sent),
+/// and tracing changes no byte of the run.
+#[test]
+fn a_traced_run_marks_every_step_along_the_chain_and_changes_nothing() {
+    let dir = tempdir("trace");
+    let sc = short("spiral", 1.0, &dir);
+    let ep = format!("tcp/127.0.0.1:{}", free_port());
+    let trace = dir.join("trace");
+    let run = "traced";
+    let bridge = spawn(
+        pida()
+            .env("PIDA_TRACE", &trace)
+            .arg("bridge")
+            .arg(&sc)
+            .args(["--run-id", run, "--listen", &ep, "--encoding", "binary", "--out"])
+            .arg(dir.join("zenoh")),
+    );
+    let peer = |role: &str| {
+        spawn(
+            pida()
+                .env("PIDA_TRACE", &trace)
+                .args(["peer", role, "--run-id", run, "--connect", &ep]),
+        )
+    };
+    let (e, c) = (peer("estimator"), peer("controller"));
+    wait_three(bridge, e, c, run);
+    let steps = 1001u64;
+    let mut marks = vec![[None::<u64>; 7]; steps as usize];
+    for (name, own) in [
+        ("coordinator", [0u8, 5, 6].as_slice()),
+        ("estimator", &[1, 2]),
+        ("controller", &[3, 4]),
+    ] {
+        let text = std::fs::read_to_string(trace.join(format!("{name}.csv"))).unwrap();
+        let mut lines = text.lines();
+        assert_eq!(lines.next(), Some("k,mark,ns"), "{name}");
+        for line in lines {
+            let v: Vec<u64> = line.split(',').map(|f| f.parse().unwrap()).collect();
+            let (k, m) = (v[0], v[1] as u8);
+            assert!(own.contains(&m), "{name} wrote mark {m}");
+            assert!(k < steps, "{name}: step {k}");
+            assert!(
+                marks[k as usize][m as usize].replace(v[2]).is_none(),
+                "{name}: mark {m} of step {k} twice"
+            );
+        }
+    }
+    let mut in_order = 0;
+    for k in 0..steps as usize {
+        let m: Vec<u64> = marks[k]
+            .iter()
+            .map(|v| v.unwrap_or_else(|| panic!("step {k}: {:?}", marks[k])))
+            .collect();
+        let next = marks.get(k + 1).and_then(|n| n[0]).unwrap_or(u64::MAX);
+        if m.windows(2).all(|w| w[0] <= w[1]) && m[6] <= next {
+            in_order += 1;
+        }
+    }
+    // The realtime clock may be stepped by a time daemon mid-run: allow a handful of steps.
+    assert!(
+        in_order >= steps - 5,
+        "{in_order} of {steps} steps in the chain's order"
+    );
+    let b = fly_in_process(&sc, &[], &dir.join("direct"), "spiral.csv");
+    let a = std::fs::read(dir.join("zenoh").join("spiral.csv")).unwrap();
+    assert!(a == b, "the traced run differs from the in-process one");
+}

@@ -23,6 +23,7 @@ pub mod protocol;
 pub mod record;
 pub mod record_mcap;
 mod replies;
+pub mod trace;
 pub mod tuning;
 pub mod workers;
 

@@ -84,6 +84,99 @@ struct Row {
     raw_rtt_us_median: f64,
     sequential_hops: f64,
     ratio_to_raw_hops: f64,
+    /// With `--trace`: where the step's time went, medians per segment.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    trace: Option<Hops>,
+}
+
+/// The medians of a step's segments over a traced run, µs (`bridge::trace`'s marks of the three
+/// processes on one clock). The segments follow the chain; their sum is close to the median
+/// step, not equal to it (medians do not add).
+#[derive(Debug, Clone, Serialize)]
+struct Hops {
+    /// y_k published → the estimator's callback has it.
+    y: f64,
+    /// The estimator peer: y_k in → x̂_k published (decode, estimate, encode, put).
+    estimator: f64,
+    /// x̂_k published → the controller's callback has it.
+    estimate: f64,
+    /// The controller peer: x̂_k in → u_k published.
+    controller: f64,
+    /// u_k published → the coordinator's callback has it.
+    control: f64,
+    /// The coordinator's callback has u_k → its stepping thread takes it (the hand-off).
+    wake_up: f64,
+    /// The coordinator: u_k taken → y_{k+1} published (the FMU step, the sample, the record).
+    coordinator: f64,
+    /// The median step (y_k published → y_{k+1} published).
+    step: f64,
+    /// Steps with every mark.
+    steps: usize,
+}
+
+/// Reads the three processes' trace files in `dir` into [`Hops`].
+fn hops(dir: &Path) -> Result<Hops> {
+    use bridge::trace::Mark;
+    let mut marks: std::collections::BTreeMap<u64, [Option<u64>; 7]> = Default::default();
+    for name in ["coordinator", "estimator", "controller"] {
+        let path = dir.join(format!("{name}.csv"));
+        let text = std::fs::read_to_string(&path)
+            .map_err(|e| flight::Error::msg(format!("reading {}: {e}", path.display())))?;
+        for line in text.lines().skip(1) {
+            let mut f = line.split(',');
+            let (Some(k), Some(m), Some(ns)) = (f.next(), f.next(), f.next()) else {
+                bail!("{}: a line without k, mark and ns: {line:?}", path.display());
+            };
+            let (k, m, ns): (u64, u8, u64) = match (k.parse(), m.parse(), ns.parse()) {
+                (Ok(k), Ok(m), Ok(ns)) => (k, m, ns),
+                _ => bail!("{}: not numbers: {line:?}", path.display()),
+            };
+            let Some(mark) = Mark::from_number(m) else {
+                bail!("{}: unknown mark {m}", path.display());
+            };
+            marks.entry(k).or_default()[mark as usize] = Some(ns);
+        }
+    }
+    let mut seg: [Vec<f64>; 8] = Default::default();
+    for (k, m) in &marks {
+        let Some(next) = marks.get(&(k + 1)).and_then(|n| n[Mark::YSent as usize]) else {
+            continue;
+        };
+        let Some(all) = m.iter().copied().collect::<Option<Vec<u64>>>() else {
+            continue;
+        };
+        let us = |a: u64, b: u64| (b as f64 - a as f64) / 1e3;
+        for i in 0..6 {
+            seg[i].push(us(all[i], all[i + 1]));
+        }
+        seg[6].push(us(all[6], next));
+        seg[7].push(us(all[0], next));
+    }
+    let steps = seg[7].len();
+    if steps == 0 {
+        bail!("{}: no step has every mark", dir.display());
+    }
+    let [
+        y,
+        estimator,
+        estimate,
+        controller,
+        control,
+        wake_up,
+        coordinator,
+        step,
+    ] = seg.map(|v| stats(v).1);
+    Ok(Hops {
+        y,
+        estimator,
+        estimate,
+        controller,
+        control,
+        wake_up,
+        coordinator,
+        step,
+        steps,
+    })
 }
 
 fn stats(mut v: Vec<f64>) -> (f64, f64) {
@@ -273,10 +366,13 @@ fn lockstep_remote(
     tag: &str,
     encoding: Encoding,
     setting: Setting,
-) -> Result<LockstepSummary> {
+) -> Result<Traced> {
     let ep = setting.endpoint(dir, tag)?;
     lockstep_at(&ep, None, pin, exe, dir, tag, encoding, setting)
 }
+
+/// A lockstep run's summary, and with `trace` its segments.
+type Traced = (LockstepSummary, Option<Hops>);
 
 /// The spiral with the bridge listening on `ep`, the estimator in namespace `estimator_ns` (or
 /// here) and the controller here.
@@ -290,10 +386,17 @@ fn lockstep_at(
     tag: &str,
     encoding: Encoding,
     setting: Setting,
-) -> Result<LockstepSummary> {
+) -> Result<Traced> {
     let ep = ep.to_owned();
     let out = dir.join(tag);
-    let mut bridge = command(pin, exe)
+    let trace_dir = dir.join(format!("{tag}-trace"));
+    let traced = |mut c: Command| {
+        if TRACE.load(std::sync::atomic::Ordering::Relaxed) {
+            c.env(bridge::trace::ENV, &trace_dir);
+        }
+        c
+    };
+    let mut bridge = traced(command(pin, exe))
         .args(["bridge", "spiral", "--run-id", tag, "--listen", &ep, "--encoding"])
         .arg(encoding.name())
         .args(setting.flags())
@@ -305,7 +408,7 @@ fn lockstep_at(
     for role in ["estimator", "controller"] {
         let ns = if role == "estimator" { estimator_ns } else { None };
         peers.push(
-            command_in(ns, pin, exe)
+            traced(command_in(ns, pin, exe))
                 .args(["peer", role, "--run-id", tag, "--connect", &ep])
                 .args(setting.flags())
                 .stdout(Stdio::null())
@@ -320,11 +423,22 @@ fn lockstep_at(
         bail!("the {tag} bridge failed");
     }
     let text = std::fs::read_to_string(out.join("spiral_lockstep.json"))?;
-    Ok(serde_json::from_str(&text)?)
+    let summary = serde_json::from_str(&text)?;
+    let hops = if TRACE.load(std::sync::atomic::Ordering::Relaxed) {
+        Some(hops(&trace_dir)?)
+    } else {
+        None
+    };
+    Ok((summary, hops))
 }
 
-/// Runs the benchmark, prints the table, writes `<out>/bench_lockstep.json`.
-pub fn run(out: &Path) -> Result<()> {
+/// Whether this run traces its three-process rows (`--trace`).
+static TRACE: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Runs the benchmark, prints the table, writes `<out>/bench_lockstep.json`; with `trace`, every
+/// three-process row also says where its step's time went (`bridge::trace`).
+pub fn run(out: &Path, trace: bool) -> Result<()> {
+    TRACE.store(trace, std::sync::atomic::Ordering::Relaxed);
     std::fs::create_dir_all(out)?;
     let exe = std::env::current_exe()?;
     let sc = Scenario::load("spiral")?;
@@ -386,7 +500,7 @@ pub fn run(out: &Path) -> Result<()> {
             for &encoding in encodings {
                 let e = encoding.name();
                 let t = format!("bench-{tag}-{i}-{e}");
-                let s = lockstep_remote(pin, &exe, &work, &t, encoding, setting)?;
+                let (s, hops) = lockstep_remote(pin, &exe, &work, &t, encoding, setting)?;
                 let place = if pin {
                     format!(
                         "3 processes, {}, all on core 0 (taskset -c 0), {e}",
@@ -395,7 +509,10 @@ pub fn run(out: &Path) -> Result<()> {
                 } else {
                     format!("3 processes, {}, unpinned, {e}", setting.name())
                 };
-                rows.push(row(&place, s.wall_s, s.samples, mean, median));
+                rows.push(Row {
+                    trace: hops,
+                    ..row(&place, s.wall_s, s.samples, mean, median)
+                });
             }
         }
     }
@@ -421,7 +538,7 @@ pub fn run(out: &Path) -> Result<()> {
                 let (mean, median) = stats(raw);
                 let t = format!("bench-ns-{}", u8::from(low_latency));
                 let ep = format!("tcp/{}:{}", Netns::OURS, free_port()?);
-                let s = lockstep_at(
+                let (s, hops) = lockstep_at(
                     &ep,
                     Some(&ns.name),
                     false,
@@ -431,7 +548,9 @@ pub fn run(out: &Path) -> Result<()> {
                     Encoding::Binary,
                     setting,
                 )?;
-                rows.push(row(
+                rows.push(Row {
+                    trace: hops,
+                    ..row(
                     &format!(
                         "3 processes, the estimator in another network namespace ({name}), unpinned, binary"
                     ),
@@ -439,7 +558,8 @@ pub fn run(out: &Path) -> Result<()> {
                     s.samples,
                     mean,
                     median,
-                ));
+                )
+                });
             }
         }
         Ok(None) => {}
@@ -468,6 +588,31 @@ pub fn run(out: &Path) -> Result<()> {
             r.sequential_hops * r.raw_rtt_us_mean / 2.0,
             r.ratio_to_raw_hops
         );
+    }
+    if rows.iter().any(|r| r.trace.is_some()) {
+        println!(
+            "\nWhere a step's time went (medians, µs; bridge::trace's marks of the three processes on one clock):\n"
+        );
+        println!(
+            "| placement | y → estimator | estimator | x̂ → controller | controller | u → coordinator | wake-up | coordinator | step |"
+        );
+        println!("|---|---|---|---|---|---|---|---|---|");
+        for r in &rows {
+            if let Some(h) = &r.trace {
+                println!(
+                    "| {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} |",
+                    r.placement,
+                    h.y,
+                    h.estimator,
+                    h.estimate,
+                    h.controller,
+                    h.control,
+                    h.wake_up,
+                    h.coordinator,
+                    h.step
+                );
+            }
+        }
     }
     let json = out.join("bench_lockstep.json");
     flight::write_atomic(
@@ -564,5 +709,6 @@ fn row(placement: &str, wall: f64, steps: u64, rtt_mean: f64, rtt_median: f64) -
         raw_rtt_us_median: rtt_median,
         sequential_hops: hops,
         ratio_to_raw_hops: us / (hops * rtt_mean / 2.0),
+        trace: None,
     }
 }

@@ -31,6 +31,10 @@ pub struct BenchArgs {
     /// `live`, `air`: flights with and without the viewer (the air), alternated (medians).
     #[arg(long, default_value_t = 3)]
     pub rounds: usize,
+    /// `lockstep`: also trace every three-process run (send and receive marks of each step in
+    /// each process, on one clock) and say where a step's time goes, segment by segment.
+    #[arg(long)]
+    pub trace: bool,
     /// `estimators`: the estimators of the in-loop grid (comma-separated).
     #[arg(
         long,
@@ -115,7 +119,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
             )?;
         }
         BenchWhat::Tuners => bench::tuners(out)?,
-        BenchWhat::Lockstep => bench_lockstep::run(out)?,
+        BenchWhat::Lockstep => bench_lockstep::run(out, a.trace)?,
         BenchWhat::Controllers => bench::controllers(out, a.seeds, a.duration)?,
         BenchWhat::Soak => bench_soak::run(out, a.steps)?,
         BenchWhat::Handover => bench_handover::run(out, a.kills)?,

@@ -134,6 +134,7 @@ fn subscribe(
     let control = session
         .declare_subscriber(&keys.control)
         .callback(move |s| {
+            crate::trace::control_arrived();
             let _ = t.send(Event::Control(s.payload().to_bytes().into_owned()));
         })
         .wait()

@@ -164,6 +164,11 @@ impl Lockstep<'_> {
     /// The next event: a queued x̂ first, else whatever the channel brings within `timeout`; an x̂
     /// arriving meanwhile ends the wait only if `wake_on_estimate` (else it is queued, and read at
     /// the next call).
+    ///
+    /// It parks at once. A bounded spin before parking (100 µs, on two cores or more) measured no
+    /// better: with `pida bench lockstep --trace` on this 2-core machine, unpinned, the hand-off
+    /// from u's callback to this thread took 8–13 µs parked and 12–31 µs spinning (the spin
+    /// takes the core a peer or a zenoh thread needed), 225–317 µs a step either way.
     fn next_event(&self, timeout: Duration, wake_on_estimate: bool) -> Result<Event, RecvTimeoutError> {
         {
             let mut g = self.estimates.lock();
@@ -241,6 +246,9 @@ pub fn coordinate_recorded(
     let result = drive(session, &mut hosted, setup, opts, &mut on_sample, &mut on_message);
     if let Some(s) = hosted.initial.take() {
         let _ = hosted.inst.free_state(s);
+    }
+    if let Err(e) = crate::trace::write("coordinator") {
+        tracing::warn!("the trace could not be written: {e}");
     }
     // Terminate cleanly whatever happened; dropping the instance frees it.
     let terminated = hosted.inst.terminate();

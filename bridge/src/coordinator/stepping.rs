@@ -91,6 +91,7 @@ impl Lockstep<'_> {
             Event::Control(b) => {
                 match accept::<ControlMsg>(&b, &self.run, &self.nonce, k, aw.control.is_some()) {
                     Ok(Accepted::Step(m)) => {
+                        crate::trace::control_taken(k);
                         on_message(k, Channel::Control, &b);
                         aw.control = Some(m);
                     }
@@ -349,6 +350,7 @@ impl Lockstep<'_> {
         // transport a put is a write on the socket in this thread, so r second takes its write off
         // the step's critical path.
         put(&self.pub_y, y_bytes)?;
+        crate::trace::mark(k, crate::trace::Mark::YSent);
         put(&self.pub_r, r_bytes)
     }
 

@@ -111,10 +111,14 @@ impl<F: ControllerFactory> ControllerCore<F> {
         if self.base.ended {
             return;
         }
+        let arrived = crate::trace::enabled().then(crate::trace::now_ns);
         let m: EstimateMsg = match decode_in(bytes, &self.base.run, &self.base.nonce) {
             Ok(m) => m,
             Err(r) => return self.base.rejected.count(&r),
         };
+        if let (Some(ns), Kind::Step) = (arrived, m.kind) {
+            crate::trace::mark_at(m.k, crate::trace::Mark::EstimateReceived, ns);
+        }
         match m.kind {
             Kind::Probe => {
                 self.base.alive();
@@ -208,6 +212,7 @@ impl<F: ControllerFactory> ControllerCore<F> {
                     error: None,
                 };
                 self.base.send_step(&msg);
+                crate::trace::mark(k, crate::trace::Mark::ControlSent);
                 self.base.send_checkpoint(k, snapshot);
                 self.reference = None;
                 self.estimate = None;

@@ -28,10 +28,14 @@ impl<E: EstimatorComponent> EstimatorCore<E> {
         if self.base.ended {
             return;
         }
+        let arrived = crate::trace::enabled().then(crate::trace::now_ns);
         let m: MeasurementMsg = match decode_in(bytes, &self.base.run, &self.base.nonce) {
             Ok(m) => m,
             Err(r) => return self.base.rejected.count(&r),
         };
+        if let (Some(ns), Kind::Step) = (arrived, m.kind) {
+            crate::trace::mark_at(m.k, crate::trace::Mark::YReceived, ns);
+        }
         type Extra = (Option<[f64; 12]>, Option<component::Health>);
         let reply = |k: u64,
                      t: f64,
@@ -137,6 +141,7 @@ impl<E: EstimatorComponent> EstimatorCore<E> {
                             return;
                         }
                         self.base.send_step(&reply(m.k, m.t, Some(a), p, extra));
+                        crate::trace::mark(m.k, crate::trace::Mark::EstimateSent);
                         self.base.send_checkpoint(m.k, snapshot);
                         self.base.advance();
                     }

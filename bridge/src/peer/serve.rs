@@ -105,6 +105,9 @@ pub(super) fn serve<T: Send + 'static>(
         (&steps, &progress),
         last_step,
     )?;
+    if let Err(e) = crate::trace::write(role.name()) {
+        tracing::warn!("the trace could not be written: {e}");
+    }
     let g = core
         .lock()
         .map_err(|_| BridgeError::Zenoh(format!("{role} state poisoned")))?;
