@@ -24,15 +24,16 @@ const CAPACITY: usize = 1 << 22;
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[repr(u8)]
 pub enum Mark {
-    /// The coordinator published y_k.
+    /// The coordinator handed y_k to zenoh (marks of sending are taken before the put: in the
+    /// low-latency transport the put is the socket write, which may run the receiver first).
     YSent = 0,
     /// The estimator peer's callback received y_k.
     YReceived = 1,
-    /// The estimator peer published x̂_k.
+    /// The estimator peer handed x̂_k to zenoh.
     EstimateSent = 2,
     /// The controller peer's callback received x̂_k.
     EstimateReceived = 3,
-    /// The controller peer published u_k.
+    /// The controller peer handed u_k to zenoh.
     ControlSent = 4,
     /// The coordinator's callback received u_k.
     ControlReceived = 5,

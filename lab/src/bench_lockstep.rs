@@ -94,21 +94,22 @@ struct Row {
 /// step, not equal to it (medians do not add).
 #[derive(Debug, Clone, Serialize)]
 struct Hops {
-    /// y_k published → the estimator's callback has it.
+    /// y_k handed to zenoh → the estimator's callback has it (the put, the transport, the wake-up).
     y: f64,
-    /// The estimator peer: y_k in → x̂_k published (decode, estimate, encode, put).
+    /// The estimator peer: y_k in → x̂_k handed to zenoh (decode, estimate, encode).
     estimator: f64,
-    /// x̂_k published → the controller's callback has it.
+    /// x̂_k handed to zenoh → the controller's callback has it.
     estimate: f64,
-    /// The controller peer: x̂_k in → u_k published.
+    /// The controller peer: x̂_k in → u_k handed to zenoh.
     controller: f64,
-    /// u_k published → the coordinator's callback has it.
+    /// u_k handed to zenoh → the coordinator's callback has it.
     control: f64,
     /// The coordinator's callback has u_k → its stepping thread takes it (the hand-off).
     wake_up: f64,
-    /// The coordinator: u_k taken → y_{k+1} published (the FMU step, the sample, the record).
+    /// The coordinator: u_k taken → y_{k+1} handed to zenoh (the FMU step, the sample and its
+    /// record, the outputs read, the encoding).
     coordinator: f64,
-    /// The median step (y_k published → y_{k+1} published).
+    /// The median step (y_k handed to zenoh → y_{k+1}).
     step: f64,
     /// Steps with every mark.
     steps: usize,

@@ -349,8 +349,8 @@ impl Lockstep<'_> {
         // when x̂ reaches the controller, which takes it in either order. In the low-latency
         // transport a put is a write on the socket in this thread, so r second takes its write off
         // the step's critical path.
-        put(&self.pub_y, y_bytes)?;
         crate::trace::mark(k, crate::trace::Mark::YSent);
+        put(&self.pub_y, y_bytes)?;
         put(&self.pub_r, r_bytes)
     }
 

@@ -211,8 +211,8 @@ impl<F: ControllerFactory> ControllerCore<F> {
                     command: d.command,
                     error: None,
                 };
-                self.base.send_step(&msg);
-                crate::trace::mark(k, crate::trace::Mark::ControlSent);
+                self.base
+                    .send_step_marked(&msg, Some((k, crate::trace::Mark::ControlSent)));
                 self.base.send_checkpoint(k, snapshot);
                 self.reference = None;
                 self.estimate = None;

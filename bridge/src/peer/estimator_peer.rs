@@ -140,8 +140,10 @@ impl<E: EstimatorComponent> EstimatorCore<E> {
                             let _ = self.base.tx.send(PeerEvent::Failed(why));
                             return;
                         }
-                        self.base.send_step(&reply(m.k, m.t, Some(a), p, extra));
-                        crate::trace::mark(m.k, crate::trace::Mark::EstimateSent);
+                        self.base.send_step_marked(
+                            &reply(m.k, m.t, Some(a), p, extra),
+                            Some((m.k, crate::trace::Mark::EstimateSent)),
+                        );
                         self.base.send_checkpoint(m.k, snapshot);
                         self.base.advance();
                     }

@@ -257,9 +257,24 @@ struct PeerState {
 impl PeerState {
     /// Publishes a step answer in the run's encoding (probes and resets go as JSON with [`send`]).
     fn send_step<T: serde::Serialize + crate::binary::Binary>(&self, msg: &T) {
+        self.send_step_marked(msg, None);
+    }
+
+    /// [`Self::send_step`], noting `mark` of step k in the trace as the message is handed to zenoh
+    /// (after the encoding, before the put: in the low-latency transport the put is the write).
+    fn send_step_marked<T: serde::Serialize + crate::binary::Binary>(
+        &self,
+        msg: &T,
+        mark: Option<(u64, crate::trace::Mark)>,
+    ) {
         let r = crate::protocol::encode_step(msg, self.encoding)
             .map_err(|e| format!("encoding: {e}"))
-            .and_then(|b| self.out.put(b).wait().map_err(|e| format!("publishing: {e}")));
+            .and_then(|b| {
+                if let Some((k, m)) = mark {
+                    crate::trace::mark(k, m);
+                }
+                self.out.put(b).wait().map_err(|e| format!("publishing: {e}"))
+            });
         if let Err(e) = r {
             let _ = self.tx.send(PeerEvent::Failed(e));
         }
