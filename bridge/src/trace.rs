@@ -59,9 +59,16 @@ impl Mark {
     }
 }
 
+/// The marks kept (step, mark, ns) and how many were dropped past [`CAPACITY`].
+#[derive(Default)]
+struct Marks {
+    kept: Vec<(u64, u8, u64)>,
+    dropped: u64,
+}
+
 struct Trace {
     folder: PathBuf,
-    marks: Mutex<(Vec<(u64, u8, u64)>, u64)>,
+    marks: Mutex<Marks>,
 }
 
 fn trace() -> Option<&'static Trace> {
@@ -71,7 +78,10 @@ fn trace() -> Option<&'static Trace> {
             let folder = std::env::var_os(ENV).filter(|v| !v.is_empty())?;
             Some(Trace {
                 folder: PathBuf::from(folder),
-                marks: Mutex::new((Vec::with_capacity(1 << 16), 0)),
+                marks: Mutex::new(Marks {
+                    kept: Vec::with_capacity(1 << 16),
+                    dropped: 0,
+                }),
             })
         })
         .as_ref()
@@ -93,10 +103,10 @@ pub fn now_ns() -> u64 {
 pub fn mark_at(k: u64, mark: Mark, ns: u64) {
     if let Some(t) = trace() {
         let mut g = t.marks.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
-        if g.0.len() < CAPACITY {
-            g.0.push((k, mark as u8, ns));
+        if g.kept.len() < CAPACITY {
+            g.kept.push((k, mark as u8, ns));
         } else {
-            g.1 += 1;
+            g.dropped += 1;
         }
     }
 }
@@ -136,13 +146,13 @@ pub fn write(name: &str) -> std::io::Result<()> {
         return Ok(());
     };
     let g = t.marks.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
-    let mut s = String::with_capacity(g.0.len() * 24 + 32);
+    let mut s = String::with_capacity(g.kept.len() * 24 + 32);
     s.push_str("k,mark,ns\n");
-    for (k, m, ns) in &g.0 {
+    for (k, m, ns) in &g.kept {
         let _ = writeln!(s, "{k},{m},{ns}");
     }
-    if g.1 > 0 {
-        tracing::warn!("trace: {} marks past the first {CAPACITY} dropped", g.1);
+    if g.dropped > 0 {
+        tracing::warn!("trace: {} marks past the first {CAPACITY} dropped", g.dropped);
     }
     std::fs::create_dir_all(&t.folder)?;
     let path = t.folder.join(format!("{name}.csv"));
