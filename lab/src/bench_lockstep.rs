@@ -157,25 +157,16 @@ fn hops(dir: &Path) -> Result<Hops> {
     if steps == 0 {
         bail!("{}: no step has every mark", dir.display());
     }
-    let [
-        y,
-        estimator,
-        estimate,
-        controller,
-        control,
-        wake_up,
-        coordinator,
-        step,
-    ] = seg.map(|v| stats(v).1);
+    let m = seg.map(|v| stats(v).1);
     Ok(Hops {
-        y,
-        estimator,
-        estimate,
-        controller,
-        control,
-        wake_up,
-        coordinator,
-        step,
+        y: m[0],
+        estimator: m[1],
+        estimate: m[2],
+        controller: m[3],
+        control: m[4],
+        wake_up: m[5],
+        coordinator: m[6],
+        step: m[7],
         steps,
     })
 }
