@@ -169,27 +169,7 @@ impl FmuController {
         if !self.bool_in.is_empty() {
             i.set_boolean(&self.bool_in, &bools).map_err(e)?;
         }
-        if i.do_step(t, self.period).map_err(e)? == fmu::sys::fmi2Discard {
-            return Err(format!(
-                "{}: fmi2DoStep discarded the step at t = {t} s",
-                self.label
-            ));
-        }
-        i.get_real(&self.real_out, &mut self.out).map_err(e)?;
-        if let Some(j) = self.out.iter().position(|v| !v.is_finite()) {
-            let name = inst
-                .fmu()
-                .variables
-                .iter()
-                .find(|v| v.vr == self.real_out[j])
-                .map(|v| v.name.clone());
-            return Err(format!(
-                "{}: output `{}` = {} at t = {t} s is not finite",
-                self.label,
-                name.unwrap_or_default(),
-                self.out[j]
-            ));
-        }
+        step_and_read(inst, t, self.period, &self.real_out, &mut self.out, &self.label)?;
         let thrust = [self.out[0], self.out[1], self.out[2], self.out[3]];
         let flags = |vr: Option<u32>| -> std::result::Result<Option<bool>, String> {
             vr.map(|r| inst.get().get_booleans(&[r]).map(|[b]| b))

@@ -130,23 +130,7 @@ impl FmuEstimator {
         if !self.bool_in.is_empty() {
             i.set_boolean(&self.bool_in, &m.validity()).map_err(e)?;
         }
-        if i.do_step(t, self.period).map_err(e)? == fmu::sys::fmi2Discard {
-            return Err(format!("{label}: fmi2DoStep discarded the step at t = {t} s"));
-        }
-        i.get_real(&self.real_out, &mut self.out).map_err(e)?;
-        if let Some(j) = self.out.iter().position(|v| !v.is_finite()) {
-            let name = inst
-                .fmu()
-                .variables
-                .iter()
-                .find(|v| v.vr == self.real_out[j])
-                .map(|v| v.name.clone());
-            return Err(format!(
-                "{label}: output `{}` = {} at t = {t} s is not finite",
-                name.unwrap_or_default(),
-                self.out[j]
-            ));
-        }
+        step_and_read(inst, t, self.period, &self.real_out, &mut self.out, label)?;
         let mut f = [false; 4];
         for (b, vr) in f.iter_mut().zip(self.flags) {
             if let Some(r) = vr {

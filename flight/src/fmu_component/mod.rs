@@ -353,6 +353,38 @@ fn parameters_set(fmu: &Fmu, label: &str, set: &BTreeMap<String, ParamValue>) ->
 }
 
 /// The FMU state as bytes (the component's snapshot), or why not.
+/// fmi2DoStep over `period` from `t`, then the real outputs `real_out` into `out`: a discarded step
+/// or an output that is not finite is the component's fault, named with the variable.
+fn step_and_read(
+    inst: &mut OwnedInstance,
+    t: f64,
+    period: f64,
+    real_out: &[u32],
+    out: &mut [f64],
+    label: &str,
+) -> std::result::Result<(), String> {
+    let e = |e: fmu_host::HostError| format!("{label}: {e}");
+    let i = inst.get_mut();
+    if i.do_step(t, period).map_err(e)? == fmu::sys::fmi2Discard {
+        return Err(format!("{label}: fmi2DoStep discarded the step at t = {t} s"));
+    }
+    i.get_real(real_out, out).map_err(e)?;
+    if let Some(j) = out.iter().position(|v| !v.is_finite()) {
+        let name = inst
+            .fmu()
+            .variables
+            .iter()
+            .find(|v| v.vr == real_out[j])
+            .map(|v| v.name.clone());
+        return Err(format!(
+            "{label}: output `{}` = {} at t = {t} s is not finite",
+            name.unwrap_or_default(),
+            out[j]
+        ));
+    }
+    Ok(())
+}
+
 fn snapshot_of(inst: &mut OwnedInstance) -> std::result::Result<Vec<u8>, fmu_host::HostError> {
     let i = inst.get_mut();
     let s = i.get_state()?;

@@ -23,6 +23,12 @@ use zenoh::qos::CongestionControl;
 use flight::lockstep::{LockstepArgs, Transport, ZenohArgs};
 use flight::results::LockstepSummary;
 
+mod netns;
+mod trace;
+
+use netns::Netns;
+use trace::{Hops, hops};
+
 /// A step message's size: the measurement message of the spiral is about this long.
 const PAYLOAD: usize = 320;
 const ROUNDS: usize = 5_000;
@@ -87,88 +93,6 @@ struct Row {
     /// With `--trace`: where the step's time went, medians per segment.
     #[serde(skip_serializing_if = "Option::is_none")]
     trace: Option<Hops>,
-}
-
-/// The medians of a step's segments over a traced run, µs (`bridge::trace`'s marks of the three
-/// processes on one clock). The segments follow the chain; their sum is close to the median
-/// step, not equal to it (medians do not add).
-#[derive(Debug, Clone, Serialize)]
-struct Hops {
-    /// y_k handed to zenoh → the estimator's callback has it (the put, the transport, the wake-up).
-    y: f64,
-    /// The estimator peer: y_k in → x̂_k handed to zenoh (decode, estimate, encode).
-    estimator: f64,
-    /// x̂_k handed to zenoh → the controller's callback has it.
-    estimate: f64,
-    /// The controller peer: x̂_k in → u_k handed to zenoh.
-    controller: f64,
-    /// u_k handed to zenoh → the coordinator's callback has it.
-    control: f64,
-    /// The coordinator's callback has u_k → its stepping thread takes it (the hand-off).
-    wake_up: f64,
-    /// The coordinator: u_k taken → y_{k+1} handed to zenoh (the FMU step, the sample and its
-    /// record, the outputs read, the encoding).
-    coordinator: f64,
-    /// The median step (y_k handed to zenoh → y_{k+1}).
-    step: f64,
-    /// Steps with every mark.
-    steps: usize,
-}
-
-/// Reads the three processes' trace files in `dir` into [`Hops`].
-fn hops(dir: &Path) -> Result<Hops> {
-    use bridge::trace::Mark;
-    let mut marks: std::collections::BTreeMap<u64, [Option<u64>; 7]> = Default::default();
-    for name in ["coordinator", "estimator", "controller"] {
-        let path = dir.join(format!("{name}.csv"));
-        let text = std::fs::read_to_string(&path)
-            .map_err(|e| flight::Error::msg(format!("reading {}: {e}", path.display())))?;
-        for line in text.lines().skip(1) {
-            let mut f = line.split(',');
-            let (Some(k), Some(m), Some(ns)) = (f.next(), f.next(), f.next()) else {
-                bail!("{}: a line without k, mark and ns: {line:?}", path.display());
-            };
-            let (k, m, ns): (u64, u8, u64) = match (k.parse(), m.parse(), ns.parse()) {
-                (Ok(k), Ok(m), Ok(ns)) => (k, m, ns),
-                _ => bail!("{}: not numbers: {line:?}", path.display()),
-            };
-            let Some(mark) = Mark::from_number(m) else {
-                bail!("{}: unknown mark {m}", path.display());
-            };
-            marks.entry(k).or_default()[mark as usize] = Some(ns);
-        }
-    }
-    let mut seg: [Vec<f64>; 8] = Default::default();
-    for (k, m) in &marks {
-        let Some(next) = marks.get(&(k + 1)).and_then(|n| n[Mark::YSent as usize]) else {
-            continue;
-        };
-        let Some(all) = m.iter().copied().collect::<Option<Vec<u64>>>() else {
-            continue;
-        };
-        let us = |a: u64, b: u64| (b as f64 - a as f64) / 1e3;
-        for i in 0..6 {
-            seg[i].push(us(all[i], all[i + 1]));
-        }
-        seg[6].push(us(all[6], next));
-        seg[7].push(us(all[0], next));
-    }
-    let steps = seg[7].len();
-    if steps == 0 {
-        bail!("{}: no step has every mark", dir.display());
-    }
-    let m = seg.map(|v| stats(v).1);
-    Ok(Hops {
-        y: m[0],
-        estimator: m[1],
-        estimate: m[2],
-        controller: m[3],
-        control: m[4],
-        wake_up: m[5],
-        coordinator: m[6],
-        step: m[7],
-        steps,
-    })
 }
 
 fn stats(mut v: Vec<f64>) -> (f64, f64) {
@@ -581,31 +505,10 @@ pub fn run(out: &Path, trace: bool) -> Result<()> {
             r.ratio_to_raw_hops
         );
     }
-    if rows.iter().any(|r| r.trace.is_some()) {
-        println!(
-            "\nWhere a step's time went (medians, µs; bridge::trace's marks of the three processes on one clock):\n"
-        );
-        println!(
-            "| placement | y → estimator | estimator | x̂ → controller | controller | u → coordinator | wake-up | coordinator | step |"
-        );
-        println!("|---|---|---|---|---|---|---|---|---|");
-        for r in &rows {
-            if let Some(h) = &r.trace {
-                println!(
-                    "| {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} |",
-                    r.placement,
-                    h.y,
-                    h.estimator,
-                    h.estimate,
-                    h.controller,
-                    h.control,
-                    h.wake_up,
-                    h.coordinator,
-                    h.step
-                );
-            }
-        }
-    }
+    trace::print(
+        rows.iter()
+            .filter_map(|r| r.trace.as_ref().map(|h| (r.placement.as_str(), h))),
+    );
     let json = out.join("bench_lockstep.json");
     flight::write_atomic(
         &json,
@@ -618,72 +521,6 @@ pub fn run(out: &Path, trace: bool) -> Result<()> {
     )?;
     println!("wrote {}", json.display());
     Ok(())
-}
-
-/// A network namespace joined to this one by a veth pair (ours 10.78.0.1, theirs 10.78.0.2),
-/// removed on drop.
-struct Netns {
-    name: String,
-}
-
-impl Netns {
-    const OURS: &'static str = "10.78.0.1";
-    const THEIRS: &'static str = "10.78.0.2";
-
-    /// None (said why) when this process may not create namespaces: not root, or no iproute2.
-    fn up(name: &str) -> Result<Option<Self>> {
-        let root = Command::new("id")
-            .arg("-u")
-            .output()
-            .map(|o| o.stdout.starts_with(b"0"))
-            .unwrap_or(false);
-        if !root || Command::new("ip").arg("-V").output().is_err() {
-            println!("the network-namespace rows are not measured: they need root and iproute2");
-            return Ok(None);
-        }
-        let ns = Self {
-            name: name.to_owned(),
-        };
-        let (ours, theirs) = (format!("v{name}"), format!("p{name}"));
-        let steps: [&[&str]; 8] = [
-            &["netns", "add", name],
-            &["link", "add", &ours, "type", "veth", "peer", "name", &theirs],
-            &["link", "set", &theirs, "netns", name],
-            &["addr", "add", &format!("{}/24", Self::OURS), "dev", &ours],
-            &["link", "set", &ours, "up"],
-            &[
-                "-n",
-                name,
-                "addr",
-                "add",
-                &format!("{}/24", Self::THEIRS),
-                "dev",
-                &theirs,
-            ],
-            &["-n", name, "link", "set", &theirs, "up"],
-            &["-n", name, "link", "set", "lo", "up"],
-        ];
-        for args in steps {
-            let o = Command::new("ip").args(args).output()?;
-            if !o.status.success() {
-                bail!(
-                    "ip {}: {}",
-                    args.join(" "),
-                    String::from_utf8_lossy(&o.stderr).trim()
-                );
-            }
-        }
-        Ok(Some(ns))
-    }
-}
-
-impl Drop for Netns {
-    fn drop(&mut self) {
-        let _ = Command::new("ip")
-            .args(["link", "del", &format!("v{}", self.name)])
-            .output();
-        let _ = Command::new("ip").args(["netns", "del", &self.name]).output();
-    }
 }
 
 fn row(placement: &str, wall: f64, steps: u64, rtt_mean: f64, rtt_median: f64) -> Row {
