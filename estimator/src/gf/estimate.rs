@@ -251,12 +251,12 @@ impl<M: Model + Send> GeneticFilter<M> {
     fn seed_at_linearised_mode(&mut self, meas: &Meas<'_>) {
         let (n, np, nz) = (self.dim(), self.cfg.population, self.zbuf.len());
         self.information(meas);
-        self.model.measure(&self.prior, &mut self.zplus);
+        // h(m⁻) is in `zbuf` since watch_innovations (nothing since has measured).
         let rs = self.model.r_std();
         // Gᵀρ into seed_xi, then the two triangular solves in place.
         self.seed_xi.fill(0.0);
         for r in (0..nz).filter(|r| meas.present[*r]) {
-            let rho = (meas.z[r] - self.zplus[r]) / rs[r];
+            let rho = (meas.z[r] - self.zbuf[r]) / rs[r];
             for j in 0..n {
                 self.seed_xi[j] += self.g[r * n + j] * rho;
             }
